@@ -1,0 +1,48 @@
+# Two set-up commands (README): `make demo` and `make test`. Both build .venv from scratch when
+# needed: lmplace with its dev extra, every plugin under plugins/, and the system library open3d
+# needs at import time (libusb-1.0-0, installed with apt-get when running as root).
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+PLUGINS := $(wildcard plugins/*/pyproject.toml)
+DEMO_OUT ?= demo-output
+
+.PHONY: setup system-deps test demo bench lint clean
+
+setup: system-deps $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml $(PLUGINS)
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev]' $(foreach p,$(PLUGINS),-e $(dir $(p)))
+	touch $@
+
+system-deps:
+	@if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "installing libusb-1.0-0 (needed by open3d)"; \
+	    (apt-get install -y -q libusb-1.0-0 >/dev/null 2>&1 || \
+	     (apt-get update -q >/dev/null && apt-get install -y -q libusb-1.0-0 >/dev/null)); \
+	  else \
+	    echo "open3d needs the system library libusb-1.0-0: run 'sudo apt-get install libusb-1.0-0'"; \
+	    exit 1; \
+	  fi; \
+	fi
+
+test: setup
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -q -n 2 tests $(foreach p,$(PLUGINS),$(dir $(p))tests)
+
+demo: setup
+	$(BIN)/lmplace maps make symmetric --out $(DEMO_OUT)/map
+	$(BIN)/lmplace maps show $(DEMO_OUT)/map/map.yaml --out $(DEMO_OUT)/map.png
+	@echo "demo output in $(DEMO_OUT)/"
+
+bench: setup
+	$(BIN)/python benchmarks/run.py
+
+lint: setup
+	$(BIN)/ruff check .
+
+clean:
+	rm -rf $(VENV) $(DEMO_OUT) .pytest_cache

@@ -1,0 +1,187 @@
+"""Abstract interfaces of the plugin kinds (DESIGN section 2).
+
+Small surfaces on purpose: a third-party map, sensor, objective, placer, localizer or executor
+implements one of these and registers a factory for it (:mod:`lmplace.hookspecs`).
+:mod:`lmplace.testing` has contract tests for each.
+
+Conventions: map frame as in ROS (x right, y up), metres and radians; arrays are numpy with the
+shapes given. "Working" means the coarse representation placement runs on (cells of
+``working_resolution_m``, DESIGN section 3); otherwise the map's own full fidelity.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any, ClassVar
+
+import numpy as np
+
+from lmplace.types import DistanceGrid, FreeSpace, Placement, Scan, ScanBatch, Sites
+
+
+class MapModel(ABC):
+    """An environment: geometry queries in the map frame.
+
+    A *site* is a place a landmark can be mounted (for grids: an occupied working cell). Site
+    ids are stable for a given map and working resolution. A beam that hits an obstacle inside
+    a landmark's site is a landmark beam.
+    """
+
+    #: Registered map kind, e.g. ``"occupancy-grid"``.
+    kind: ClassVar[str] = ""
+    #: Cell size of the working representation (placement, uniqueness), metres.
+    working_resolution_m: float
+
+    @property
+    @abstractmethod
+    def bounds(self) -> tuple[float, float, float, float]:
+        """``(xmin, ymin, xmax, ymax)`` of the map, metres."""
+
+    @abstractmethod
+    def raycast(self, origins: np.ndarray, angles: np.ndarray, max_range_m: float, *,
+                working: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Cast rays from ``origins`` ``(R, 2)`` along map-frame ``angles`` ``(R,)``.
+
+        Returns ``ranges`` ``(R,)`` (``inf`` where nothing is hit within ``max_range_m``) and
+        ``hit_ids`` ``(R,)``: the site id holding the hit (``-1`` for no hit). With
+        ``working=True`` the working representation is traversed and the range is chosen so
+        that the endpoint lies inside the hit working cell.
+        """
+
+    @abstractmethod
+    def obstacle_distance(self, points: np.ndarray, *, working: bool = False) -> np.ndarray:
+        """Distance ``(P,)`` from points ``(P, 2)`` to the nearest obstacle, metres."""
+
+    @abstractmethod
+    def landmark_distance(self, points: np.ndarray, landmark_ids: np.ndarray, *,
+                          working: bool = False) -> np.ndarray:
+        """Distance ``(P,)`` to the nearest landmark among ``landmark_ids`` (``inf`` if none)."""
+
+    @abstractmethod
+    def candidates(self) -> Sites:
+        """Every site a landmark could be mounted at (before visibility and mask filters)."""
+
+    @abstractmethod
+    def free_space(self) -> FreeSpace:
+        """Centres of the free working cells (where states are)."""
+
+    @abstractmethod
+    def is_free(self, points: np.ndarray) -> np.ndarray:
+        """Bool ``(P,)``: can the robot be at these points (full fidelity)?"""
+
+    def distance_grid(self, *, working: bool = False) -> DistanceGrid | None:
+        """Obstacle distances as a raster for fast kernels, or None if the map has none."""
+        return None
+
+    def landmark_distance_grid(self, landmark_ids: np.ndarray, *,
+                               working: bool = False) -> np.ndarray | None:
+        """Distance to the nearest landmark per cell of :meth:`distance_grid`'s raster."""
+        return None
+
+    def site_cells(self, site_ids: np.ndarray) -> np.ndarray:
+        """Flat cell ids of ``distance_grid(working=True)`` holding the given sites."""
+        raise NotImplementedError
+
+
+class SensorModel(ABC):
+    """A laser with landmark detection, and its observation model.
+
+    ``likelihood_field`` is True when :meth:`log_likelihood` is a sum of per-beam terms
+    ``log N(min(d, max_dist_m); 0, sigma)`` of the endpoint's distance ``d`` (to obstacles, or
+    to landmarks for landmark beams); fast kernels then use ``sigma_range_m``,
+    ``sigma_landmark_m`` and ``max_dist_m`` directly.
+    """
+
+    likelihood_field: ClassVar[bool] = False
+    bearings_rad: np.ndarray
+    max_range_m: float
+
+    @abstractmethod
+    def ideal_scans(self, map: MapModel, poses: np.ndarray,
+                    landmark_ids: np.ndarray) -> ScanBatch:
+        """Most likely scans z^{x*} at poses ``(S, 3)`` on the working representation."""
+
+    @abstractmethod
+    def log_likelihood(self, map: MapModel, landmark_ids: np.ndarray, scan: Scan,
+                       poses: np.ndarray, *, working: bool = False) -> np.ndarray:
+        """``log p(scan | pose, m)`` ``(P,)`` for poses ``(P, 3)``."""
+
+    @abstractmethod
+    def simulate(self, map: MapModel, landmark_ids: np.ndarray, pose: np.ndarray,
+                 rng: np.random.Generator) -> Scan:
+        """A noisy scan from a continuous pose ``(3,)`` (full fidelity)."""
+
+
+class Objective(ABC):
+    """Reduces per-state normalized uniqueness ``(M,)`` to one number to maximize.
+
+    ``reduction`` tells incremental engines how: ``"mean"`` (weighted mean) or ``"min"``.
+    """
+
+    name: ClassVar[str] = ""
+    reduction: ClassVar[str] = "mean"
+
+    @abstractmethod
+    def __call__(self, u_n: np.ndarray, weights: np.ndarray | None = None) -> float:
+        """The objective value."""
+
+
+class Placer(ABC):
+    """Chooses landmark sites for a placement problem (see :mod:`lmplace.placement`)."""
+
+    name: ClassVar[str] = ""
+
+    @abstractmethod
+    def place(self, problem: Any, rng: np.random.Generator) -> Placement:
+        """Return the ordered picks and the objective trace."""
+
+
+class Localizer(ABC):
+    """A pose filter over a map with landmarks."""
+
+    @abstractmethod
+    def init_global(self, n_particles: int, rng: np.random.Generator) -> None:
+        """Spread particles uniformly over free space."""
+
+    @abstractmethod
+    def init_tracking(self, pose: np.ndarray, std: np.ndarray, n_particles: int,
+                      rng: np.random.Generator) -> None:
+        """Gaussian particles around ``pose`` ``(3,)`` with std ``(3,)``."""
+
+    @abstractmethod
+    def step(self, odometry: np.ndarray | None, scan: Scan | None) -> None:
+        """Predict with the odometry increment ``(dx, dy, dtheta)`` (robot frame of the previous
+        odometry pose, i.e. ``prev⁻¹ ∘ cur``), then correct with ``scan`` (either may be None)."""
+
+    @abstractmethod
+    def estimate(self) -> np.ndarray:
+        """Weighted mean pose ``(3,)`` (circular mean of the heading)."""
+
+    @property
+    @abstractmethod
+    def particles(self) -> np.ndarray:
+        """Particle poses ``(P, 3)``."""
+
+    @property
+    @abstractmethod
+    def weights(self) -> np.ndarray:
+        """Normalized particle weights ``(P,)``."""
+
+
+class Executor(ABC):
+    """Runs independent trials: ``fn(item)`` for each item, results as they finish."""
+
+    @abstractmethod
+    def map_unordered(self, fn: Callable[[Any], Any],
+                      items: Iterable[Any]) -> Iterator[tuple[int, Any]]:
+        """Yield ``(index, fn(items[index]))`` in completion order."""
+
+    def close(self) -> None:
+        """Release workers."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

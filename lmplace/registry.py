@@ -1,0 +1,175 @@
+"""Plugin manager factory and the registry of implementations by kind and name.
+
+The plugin manager is built on first use by :func:`get_registry`, never at import time:
+
+1. add the hook specifications (:mod:`lmplace.hookspecs`);
+2. block the entry-point names listed in ``LMPLACE_DISABLE_PLUGINS`` (comma separated);
+3. load every module of the ``lmplace`` entry-point group (built-ins included);
+4. ``check_pending()`` so a misspelt hook implementation fails loudly.
+
+Each plugin's registration hooks are then called one plugin at a time with a ``register``
+callable that knows the plugin's distribution, so a duplicate name is reported with both
+distributions.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import pluggy
+
+from lmplace import hookspecs
+from lmplace.errors import DuplicatePluginError, UnknownPluginError
+
+DISABLE_ENV = "LMPLACE_DISABLE_PLUGINS"
+RUNTIME_DISTRIBUTION = "(registered at runtime)"
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One registered implementation."""
+
+    kind: str
+    name: str
+    factory: Callable[..., Any]
+    summary: str
+    plugin: str
+    distribution: str
+    version: str
+
+
+def make_plugin_manager(*, load_entry_points: bool = True) -> pluggy.PluginManager:
+    """Build a plugin manager with lmplace's hook specifications and installed plugins."""
+    pm = pluggy.PluginManager(hookspecs.PROJECT_NAME)
+    pm.add_hookspecs(hookspecs)
+    for name in _disabled_names():
+        pm.set_blocked(name)
+    if load_entry_points:
+        pm.load_setuptools_entrypoints(hookspecs.PROJECT_NAME)
+    pm.check_pending()
+    return pm
+
+
+def _disabled_names() -> list[str]:
+    return [n.strip() for n in os.environ.get(DISABLE_ENV, "").split(",") if n.strip()]
+
+
+class Registry:
+    """Implementations by kind and name, gathered from a plugin manager.
+
+    Tables are rebuilt lazily whenever plugins are added or removed, so tests can register a
+    plugin at runtime (:meth:`add_plugin`) and remove it afterwards (:meth:`remove_plugin`).
+    """
+
+    def __init__(self, pm: pluggy.PluginManager):
+        self.pm = pm
+        self._tables: dict[str, dict[str, Entry]] | None = None
+
+    # -- plugins -------------------------------------------------------------------------
+    def add_plugin(self, plugin: object, name: str | None = None) -> str:
+        """Register a plugin object (a module or an instance with hook implementations)."""
+        registered = self.pm.register(plugin, name=name)
+        if registered is None:
+            raise UnknownPluginError(f"plugin {name!r} is blocked by {DISABLE_ENV}")
+        self.pm.check_pending()
+        self._tables = None
+        return registered
+
+    def remove_plugin(self, name: str) -> None:
+        """Unregister a plugin by the name it was registered under."""
+        self.pm.unregister(name=name)
+        self._tables = None
+
+    # -- lookup --------------------------------------------------------------------------
+    def names(self, kind: str) -> list[str]:
+        """Sorted names registered for ``kind``."""
+        return sorted(self._table(kind))
+
+    def entries(self, kind: str | None = None) -> list[Entry]:
+        """All entries, or those of one kind, sorted by kind then name."""
+        kinds = [kind] if kind else list(hookspecs.KINDS)
+        return [self._table(k)[n] for k in kinds for n in sorted(self._table(k))]
+
+    def get(self, kind: str, name: str) -> Entry:
+        """The entry registered as ``name`` for ``kind``.
+
+        Raises
+        ------
+        UnknownPluginError
+            With the known names, when none matches.
+        """
+        table = self._table(kind)
+        try:
+            return table[name]
+        except KeyError:
+            known = ", ".join(sorted(table)) or "none installed"
+            raise UnknownPluginError(f"unknown {kind} {name!r} (known: {known})") from None
+
+    def create(self, kind: str, name: str, /, *args: Any, **options: Any) -> Any:
+        """Call the factory registered as ``name`` for ``kind``."""
+        return self.get(kind, name).factory(*args, **options)
+
+    def __iter__(self) -> Iterator[Entry]:
+        return iter(self.entries())
+
+    # -- building --------------------------------------------------------------------------
+    def _table(self, kind: str) -> dict[str, Entry]:
+        if kind not in hookspecs.KINDS:
+            known = ", ".join(hookspecs.KINDS)
+            raise UnknownPluginError(f"unknown plugin kind {kind!r} (known: {known})")
+        if self._tables is None:
+            self._tables = self._collect()
+        return self._tables[kind]
+
+    def _collect(self) -> dict[str, dict[str, Entry]]:
+        dists = {id(plugin): dist for plugin, dist in self.pm.list_plugin_distinfo()}
+        tables: dict[str, dict[str, Entry]] = {kind: {} for kind in hookspecs.KINDS}
+        for kind, hook_name in hookspecs.KINDS.items():
+            caller = getattr(self.pm.hook, hook_name)
+            # pluggy calls the last registered first; reverse for registration order.
+            for impl in reversed(caller.get_hookimpls()):
+                plugin_name = self.pm.get_name(impl.plugin) or repr(impl.plugin)
+                dist = dists.get(id(impl.plugin))
+                dist_name = dist.project_name if dist is not None else RUNTIME_DISTRIBUTION
+                version = dist.version if dist is not None else ""
+                register = self._register_callable(tables[kind], kind, plugin_name,
+                                                   dist_name, version)
+                kwargs = {"register": register} if "register" in impl.argnames else {}
+                impl.function(**kwargs)
+        return tables
+
+    @staticmethod
+    def _register_callable(table: dict[str, Entry], kind: str, plugin: str,
+                           distribution: str, version: str) -> Callable[..., None]:
+        def register(name: str, factory: Callable[..., Any], *, summary: str = "") -> None:
+            if not isinstance(name, str) or not name:
+                raise ValueError(f"plugin {plugin!r} registered a {kind} with an empty name")
+            if name in table:
+                other = table[name]
+                raise DuplicatePluginError(
+                    f"{kind} {name!r} is registered twice: by {other.distribution} "
+                    f"(plugin {other.plugin}) and by {distribution} (plugin {plugin})"
+                )
+            table[name] = Entry(kind, name, factory, summary, plugin, distribution, version)
+
+        return register
+
+
+_REGISTRY: Registry | None = None
+
+
+def get_registry() -> Registry:
+    """The process-wide registry, built on first call."""
+    global _REGISTRY
+    if _REGISTRY is None:
+        _REGISTRY = Registry(make_plugin_manager())
+    return _REGISTRY
+
+
+def reset_registry() -> None:
+    """Forget the process-wide registry (the next :func:`get_registry` rebuilds it)."""
+    global _REGISTRY
+    _REGISTRY = None
