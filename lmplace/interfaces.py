@@ -177,7 +177,7 @@ class Executor(ABC):
                       items: Iterable[Any]) -> Iterator[tuple[int, Any]]:
         """Yield ``(index, fn(items[index]))`` in completion order."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - optional hook, most executors hold nothing
         """Release workers."""
 
     def __enter__(self):

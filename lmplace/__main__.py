@@ -1,0 +1,5 @@
+"""``python -m lmplace`` runs the CLI."""
+
+from lmplace.cli import run
+
+run()
