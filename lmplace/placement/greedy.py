@@ -1,0 +1,117 @@
+"""Greedy incremental placement (the paper's Algorithm 1) and its *min u* variant.
+
+References
+----------
+Meyer-Delius et al., ICRA 2011, section V, Algorithm 1, and section VI-B for the stopping rule:
+stop when the normalized gradient of the objective drops below ``epsilon``. With ``N``
+candidates, adding one landmark adds ``1/N`` of them, so the gradient of a pick is
+``gain * N``; ``epsilon = 1`` means 1 % more landmarks must buy at least 1 percentage point.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from lmplace.errors import InputError
+from lmplace.interfaces import Objective, Placer
+from lmplace.types import Placement
+
+
+def _check_count(value, name: str) -> int | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or int(value) != value or value < 0:
+        raise InputError(f"expected a whole number >= 0, got {value!r}", field=name)
+    return int(value)
+
+
+class GreedyPlacer(Placer):
+    """Add, one at a time, the candidate that maximizes the objective.
+
+    Parameters
+    ----------
+    epsilon : float
+        Stop when ``gain * N < epsilon`` (the pick failing the test is not kept).
+    count : int, optional
+        Place exactly this many (a budget); the gradient rule is not applied.
+    max_count : int, optional
+        Stop at this many even if the gradient rule would go on.
+    extend_to : int, optional
+        Keep picking past the stop point up to this many, for the objective curve (paper
+        Fig. 2); ``Placement.stop_count`` still marks where the rule stopped.
+    objective : Objective, optional
+        Overrides the problem's objective (``min-u`` uses :class:`MinimumUniqueness`).
+    """
+
+    name = "greedy"
+
+    def __init__(self, *, epsilon: float = 1.0, count: int | None = None,
+                 max_count: int | None = None, extend_to: int | None = None,
+                 objective: Objective | None = None):
+        epsilon = float(epsilon)
+        if not np.isfinite(epsilon) or epsilon < 0:
+            raise InputError(f"expected a number >= 0, got {epsilon}", field="epsilon")
+        self.epsilon = epsilon
+        self.count = _check_count(count, "count")
+        self.max_count = _check_count(max_count, "max_count")
+        self.extend_to = _check_count(extend_to, "extend_to")
+        self.objective = objective
+
+    def place(self, problem, rng: np.random.Generator | None = None) -> Placement:
+        objective = self.objective or problem.objective
+        n = problem.n_candidates
+        if self.count is not None and self.count > n:
+            raise InputError(f"count {self.count} is larger than the number of candidates "
+                             f"({n})", field="count")
+        # Picks the result keeps, and picks made in all (more with extend_to, for the curve).
+        if self.count is not None:
+            keep_limit = self.count
+        else:
+            keep_limit = n if self.max_count is None else min(n, self.max_count)
+        run_limit = keep_limit
+        if self.extend_to is not None:
+            run_limit = max(keep_limit, min(self.extend_to, n))
+        start = time.perf_counter()
+        session = problem.engine.session(problem.existing_ids)
+        trace = [objective(session.u_n, problem.weights)]
+        picks: list[int] = []
+        rule_stop = None
+        while len(picks) < run_limit:
+            site, value = session.best_candidate(objective, problem.weights)
+            if site is None or site < 0:
+                break
+            gain = value - trace[-1]
+            if self.count is None and rule_stop is None and gain * n < self.epsilon:
+                rule_stop = len(picks)  # Algorithm 1 line 9: this pick is not kept
+                if self.extend_to is None:
+                    break
+            session.add(int(site))
+            picks.append(int(site))
+            trace.append(float(value))
+        if self.count is not None:
+            stop_count = min(self.count, len(picks))
+        else:
+            stop_count = min(len(picks) if rule_stop is None else rule_stop, keep_limit)
+        trace_arr = np.asarray(trace, dtype=np.float64)
+        return Placement(
+            landmark_ids=tuple(picks), existing_ids=tuple(problem.existing_ids),
+            objective_trace=trace_arr, gains=np.diff(trace_arr), stop_count=stop_count,
+            n_candidates=n, placer=self.name,
+            info={"objective": objective.name, "epsilon": self.epsilon, "count": self.count,
+                  "max_count": self.max_count, "extend_to": self.extend_to,
+                  "seconds": time.perf_counter() - start},
+        )
+
+
+class MinUniquenessPlacer(GreedyPlacer):
+    """Greedy on the minimum normalized uniqueness (the paper's *min u* baseline)."""
+
+    name = "min-u"
+
+    def __init__(self, **options):
+        from lmplace.uniqueness.objectives import MinimumUniqueness
+
+        options.pop("objective", None)
+        super().__init__(objective=MinimumUniqueness(), **options)

@@ -1,0 +1,102 @@
+"""The placement problem: what a placer chooses from and what it maximizes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from lmplace.errors import InputError
+from lmplace.interfaces import MapModel, Objective, SensorModel
+from lmplace.types import Sites
+
+
+@dataclass
+class PlacementProblem:
+    """Everything a :class:`~lmplace.interfaces.Placer` needs.
+
+    Attributes
+    ----------
+    uniqueness : UniquenessProblem
+        States, ideal scans and the visible sites (:func:`lmplace.uniqueness.build_problem`).
+    engine : object
+        A uniqueness engine over ``uniqueness`` (``evaluate``, ``session``).
+    objective : Objective
+        What greedy placers maximize (``avg`` by default).
+    candidates : Sites
+        Sites a placer may pick: visible, allowed by the masks, not already installed.
+    existing_ids : tuple of int
+        Installed landmarks that stay.
+    weights : ndarray or None
+        Per-state weights ``(M,)`` for the objective.
+    """
+
+    uniqueness: Any
+    engine: Any
+    objective: Objective
+    candidates: Sites
+    existing_ids: tuple[int, ...] = ()
+    weights: np.ndarray | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def map(self) -> MapModel:
+        return self.uniqueness.map
+
+    @property
+    def n_candidates(self) -> int:
+        return len(self.candidates)
+
+    def positions(self, site_ids) -> np.ndarray:
+        """Map-frame positions ``(L, 2)`` of sites."""
+        sites = self.map.candidates()
+        lookup = {int(s): i for i, s in enumerate(sites.ids)}
+        return sites.positions[[lookup[int(s)] for s in site_ids]].reshape(-1, 2)
+
+    def trace(self, site_ids) -> np.ndarray:
+        """Objective with the existing landmarks plus the first ``k`` of ``site_ids``."""
+        session = self.engine.session(self.existing_ids)
+        values = [self.objective(session.u_n, self.weights)]
+        for site in site_ids:
+            session.add(int(site))
+            values.append(self.objective(session.u_n, self.weights))
+        return np.asarray(values)
+
+
+def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Objective,
+                            engine: str = "fast", n_theta: int = 4,
+                            normalization: str = "self", allowed_site_ids=None,
+                            existing_ids=(), weights=None,
+                            engine_options: dict | None = None) -> PlacementProblem:
+    """Build states, ideal scans and the engine, then restrict candidates.
+
+    Existing landmarks are kept in the map (they shape every scan) but are not candidates.
+    """
+    from lmplace.uniqueness import ENGINES, build_problem
+
+    existing = tuple(int(s) for s in existing_ids)
+    sites = map.candidates()
+    known = set(sites.ids.tolist())
+    for s in existing:
+        if s not in known:
+            raise InputError(f"existing landmark {s} is not a site of the map",
+                             field="existing")
+    allowed = None
+    if allowed_site_ids is not None:
+        allowed = np.union1d(np.asarray(allowed_site_ids, dtype=np.int64),
+                             np.asarray(existing, dtype=np.int64))
+    uniqueness = build_problem(map, sensor, n_theta=n_theta, normalization=normalization,
+                               allowed_site_ids=allowed)
+    if engine not in ENGINES:
+        raise InputError(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})",
+                         field="engine")
+    eng = ENGINES[engine](uniqueness, **(engine_options or {}))
+    if weights is not None:
+        weights = np.asarray(weights, dtype=np.float64)
+        if weights.shape != (len(uniqueness.states),):
+            raise InputError(f"expected {len(uniqueness.states)} state weights, got "
+                             f"{weights.shape}", field="weights")
+    pick = ~np.isin(uniqueness.candidates.ids, np.asarray(existing, dtype=np.int64))
+    candidates = Sites(uniqueness.candidates.ids[pick], uniqueness.candidates.positions[pick])
+    return PlacementProblem(uniqueness, eng, objective, candidates, existing, weights)
