@@ -46,6 +46,8 @@ class GreedyPlacer(Placer):
     """
 
     name = "greedy"
+    #: Optional ``callback(picks_so_far, objective)`` after each pick (progress bars).
+    on_pick = None
 
     def __init__(self, *, epsilon: float = 1.0, count: int | None = None,
                  max_count: int | None = None, extend_to: int | None = None,
@@ -90,6 +92,8 @@ class GreedyPlacer(Placer):
             session.add(int(site))
             picks.append(int(site))
             trace.append(float(value))
+            if self.on_pick is not None:
+                self.on_pick(len(picks), float(value))
         if self.count is not None:
             stop_count = min(self.count, len(picks))
         else:

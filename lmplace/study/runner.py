@@ -1,0 +1,373 @@
+"""Expand a study spec into layouts and independent localization trials, and run them.
+
+Phases
+------
+1. **Maps**: synthetic environments are written as ROS maps into ``OUT/maps/<env>/`` so every
+   worker loads the same files.
+2. **Layouts** (in this process, once per environment): the greedy placer with the gradient
+   rule fixes the common count (``counts = "auto"``, as in the paper), or each count of an
+   explicit list is used; every placer then places that many landmarks. Layouts are written to
+   ``OUT/layouts/<env>/<placer>-<count>.yaml`` (plus ``.json`` with the objective trace) and
+   reused when the study is resumed. The greedy curve for Fig. 2 goes to
+   ``OUT/layouts/<env>/curve.json``.
+3. **Trials**: one trial is one localization run: (environment, layout, trajectory ``i``,
+   run ``j``). The trajectory's path and odometry come from a seed of (study seed,
+   environment, ``i``) only, so every layout is tested on the same paths (a paired design);
+   the simulated scans then see each layout's landmarks. The filter's seed adds ``j``. Trials
+   run through the executor plugin; each finished trial is appended to the result store
+   (:mod:`lmplace.study.store`), and a re-run skips finished trials.
+
+Results do not depend on the executor: every random draw comes from the trial's own seed.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from lmplace.errors import InputError
+from lmplace.study.spec import NO_LANDMARKS, StudySpec
+from lmplace.study.store import ResultStore
+
+COLUMNS = ["environment", "placer", "count", "trajectory", "run", "step", "fraction_within",
+           "error_m", "heading_error_rad", "n_landmarks", "particles"]
+
+#: How reports name placers: the paper's labels.
+LABELS = {"greedy": "avg-u", "none": "none"}
+
+
+def label(placer: str) -> str:
+    return LABELS.get(placer, placer)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """A landmark layout of one environment."""
+
+    environment: str
+    placer: str
+    count: int
+    site_ids: tuple[int, ...]
+    objective: float | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return f"{self.placer}-{self.count}"
+
+
+@dataclass(frozen=True)
+class TrialTask:
+    """Everything a worker needs for one trial (plain values: cheap to pickle)."""
+
+    key: str
+    environment: str
+    env_index: int
+    map_path: str
+    map_kind: str | None
+    map_options: dict[str, Any]
+    resolution_m: float
+    sensor: str
+    sensor_options: dict[str, Any]
+    localizer: str
+    localizer_options: dict[str, Any]
+    trajectory_options: dict[str, Any]
+    placer: str
+    count: int
+    site_ids: tuple[int, ...]
+    trajectory: int
+    run: int
+    seed: int
+    particles: int
+    steps: int
+    radius_m: float
+
+
+def trial_key(environment: str, layout: str, trajectory: int, run: int) -> str:
+    return f"{environment}/{layout}/t{trajectory}/r{run}"
+
+
+def _seed(*words: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence(list(words)))
+
+
+@functools.lru_cache(maxsize=8)
+def _load(map_path: str, kind: str | None, resolution_m: float, options_json: str):
+    from lmplace.maps import load_map
+
+    return load_map(map_path, kind=kind, working_resolution_m=resolution_m,
+                    **json.loads(options_json))
+
+
+def _sensor(name: str, options: dict[str, Any]):
+    from lmplace.registry import get_registry
+
+    return get_registry().create("sensor", name, **options)
+
+
+def run_trial(task: TrialTask) -> dict[str, Any]:
+    """One localization run: global localization from uniform particles along a random path.
+
+    Returns ``{"key": ..., "rows": [...], "seconds": ...}`` with one row per step.
+    """
+    from lmplace.localization.metrics import fraction_within, pose_error
+    from lmplace.localization.trajectories import random_trajectory
+    from lmplace.registry import get_registry
+
+    start = time.perf_counter()
+    map_ = _load(task.map_path, task.map_kind, task.resolution_m,
+                 json.dumps(task.map_options, sort_keys=True))
+    sensor = _sensor(task.sensor, task.sensor_options)
+    ids = np.asarray(task.site_ids, dtype=np.int64)
+    # The path and odometry are drawn before the scans, so every layout gets the same ones.
+    trajectory = random_trajectory(map_, sensor, ids, task.steps,
+                                   _seed(task.seed, task.env_index, task.trajectory),
+                                   **task.trajectory_options)
+    filter_rng = _seed(task.seed, task.env_index, task.trajectory, 1 + task.run)
+    localizer = get_registry().create("localizer", task.localizer, map_, sensor, ids,
+                                      **task.localizer_options)
+    localizer.init_global(task.particles, filter_rng)
+    rows = []
+    for t in range(len(trajectory)):
+        odometry = trajectory.odometry[t] if t > 0 else None
+        localizer.step(odometry, trajectory.scans[t])
+        err, herr = pose_error(localizer.estimate(), trajectory.poses[t])
+        rows.append({
+            "environment": task.environment, "placer": task.placer, "count": task.count,
+            "trajectory": task.trajectory, "run": task.run, "step": t + 1,
+            "fraction_within": fraction_within(localizer.particles, trajectory.poses[t],
+                                               task.radius_m, localizer.weights),
+            "error_m": err, "heading_error_rad": herr, "n_landmarks": len(ids),
+            "particles": task.particles,
+        })
+    return {"key": task.key, "rows": rows, "seconds": time.perf_counter() - start}
+
+
+# -- layouts -----------------------------------------------------------------------------------
+
+def environment_map_path(spec: StudySpec, env, out: Path) -> str:
+    """The map file of an environment (synthetic ones are written under ``out/maps``)."""
+    if env.map is not None:
+        return env.map
+    from lmplace.maps.ros import write_ros_map
+    from lmplace.maps.synthetic import make_environment
+
+    path = out / "maps" / env.name / "map.yaml"
+    if not path.exists():
+        write_ros_map(make_environment(env.synthetic), path)
+    return str(path)
+
+
+def _placer_options(spec: StudySpec, placer: str) -> dict[str, Any]:
+    return dict(spec.placer_options.get(placer, {}))
+
+
+def compute_layouts(spec: StudySpec, out: Path, *,
+                    progress: Callable[[str], None] | None = None) -> list[Layout]:
+    """Place landmarks for every environment, placer and count (reusing saved layouts)."""
+    from lmplace.placement import build_placement_problem
+    from lmplace.registry import get_registry
+
+    registry = get_registry()
+    layouts: list[Layout] = []
+    for env_index, env in enumerate(spec.environments):
+        folder = out / "layouts" / env.name
+        folder.mkdir(parents=True, exist_ok=True)
+        map_path = environment_map_path(spec, env, out)
+        map_ = _load(map_path, env.kind, spec.resolution_m, json.dumps(env.options,
+                                                                       sort_keys=True))
+        if progress:
+            progress(f"layouts: {env.name}")
+        sensor = _sensor(spec.sensor, spec.sensor_options)
+        objective = registry.create("objective", spec.objective)
+        problem = build_placement_problem(map_, sensor, objective=objective,
+                                          engine=spec.engine, n_theta=spec.n_theta,
+                                          normalization=spec.normalization)
+        counts = _resolve_counts(spec, problem, folder, registry)
+        for placer in spec.placers:
+            for count in counts:
+                layouts.append(_layout(spec, env, env_index, placer, count, problem, folder,
+                                       registry))
+    return layouts
+
+
+def _resolve_counts(spec, problem, folder: Path, registry) -> list[int]:
+    """The gradient rule's count (``auto``) and the greedy curve for Fig. 2."""
+    curve_path = folder / "curve.json"
+    if curve_path.exists():
+        curve = json.loads(curve_path.read_text())
+    else:
+        options = {k: v for k, v in _placer_options(spec, "greedy").items()
+                   if k in ("epsilon",)}
+        options.setdefault("epsilon", spec.epsilon)
+        n = problem.n_candidates
+        extend = max(spec.curve_landmarks, 0)
+        placer = registry.create("placer", "greedy", extend_to=min(extend, n) or None,
+                                 **options)
+        placement = placer.place(problem, np.random.default_rng(spec.seed))
+        curve = {"site_ids": list(placement.landmark_ids),
+                 "objective": placement.objective_trace.tolist(),
+                 "stop_count": placement.stop_count, "n_candidates": n,
+                 "n_states": len(problem.uniqueness.states),
+                 "seconds": placement.info.get("seconds")}
+        curve_path.write_text(json.dumps(curve))
+    if spec.counts == "auto":
+        if curve["stop_count"] < 1:
+            raise InputError("the gradient rule placed no landmark (lower epsilon or give "
+                             "explicit counts)", source=spec.source, field="placement.counts")
+        return [int(curve["stop_count"])]
+    return [int(c) for c in spec.counts]
+
+
+def _layout(spec, env, env_index, placer, count, problem, folder: Path, registry) -> Layout:
+    if placer == NO_LANDMARKS:
+        return Layout(env.name, placer, 0, ())
+    path = folder / f"{placer}-{count}.json"
+    if path.exists():
+        data = json.loads(path.read_text())
+        return Layout(env.name, placer, count, tuple(data["site_ids"]), data.get("objective"),
+                      data.get("info", {}))
+    options = _placer_options(spec, placer)
+    if placer in ("greedy", "min-u"):
+        options.setdefault("epsilon", spec.epsilon)
+    options["count"] = count
+    rng = _seed(spec.seed, env_index, 7_000 + sum(map(ord, placer)))
+    placement = registry.create("placer", placer, **options).place(problem, rng)
+    ids = tuple(int(s) for s in placement.selected_ids)
+    objective = float(placement.objective_trace[len(placement.landmark_ids)]) \
+        if len(placement.objective_trace) else None
+    info = {k: v for k, v in placement.info.items() if isinstance(v, int | float | str | bool)}
+    path.write_text(json.dumps({"site_ids": list(ids), "objective": objective,
+                                "trace": placement.objective_trace.tolist(), "info": info}))
+    from lmplace.placement.landmarks import layout_records, write_landmarks
+
+    records = layout_records(ids, problem.positions(ids), gains=placement.gains)
+    yaml_dir = folder / f"{placer}-{count}"
+    write_landmarks(records, yaml_dir, meta={"placer": placer, "environment": env.name})
+    return Layout(env.name, placer, count, ids, objective, info)
+
+
+# -- trials ------------------------------------------------------------------------------------
+
+def expand_trials(spec: StudySpec, layouts: list[Layout], out: Path) -> list[TrialTask]:
+    """Every (layout, trajectory, run) as a trial task, in a fixed order."""
+    envs = {env.name: (i, env) for i, env in enumerate(spec.environments)}
+    tasks = []
+    for layout in layouts:
+        env_index, env = envs[layout.environment]
+        map_path = environment_map_path(spec, env, out)
+        for i in range(spec.trajectories):
+            for j in range(spec.runs):
+                tasks.append(TrialTask(
+                    key=trial_key(env.name, layout.name, i, j), environment=env.name,
+                    env_index=env_index, map_path=map_path, map_kind=env.kind,
+                    map_options=dict(env.options), resolution_m=spec.resolution_m,
+                    sensor=spec.sensor, sensor_options=dict(spec.sensor_options),
+                    localizer=spec.localizer, localizer_options=dict(spec.localizer_options),
+                    trajectory_options=dict(spec.trajectory_options), placer=layout.placer,
+                    count=layout.count, site_ids=layout.site_ids, trajectory=i, run=j,
+                    seed=spec.seed, particles=spec.particles, steps=spec.steps,
+                    radius_m=spec.radius_m))
+    return tasks
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python, lmplace and every distribution that registered a plugin."""
+    from lmplace.registry import get_registry
+
+    found = {"python": platform.python_version()}
+    for entry in get_registry().entries():
+        found.setdefault(entry.distribution, entry.version)
+    for name in ("numpy", "scipy", "numba", "filterpy", "dask", "distributed"):
+        try:
+            found[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return found
+
+
+@dataclass
+class StudyRun:
+    """What :func:`run_study` did."""
+
+    out: Path
+    layouts: list[Layout]
+    n_trials: int
+    n_skipped: int
+    n_run: int
+    seconds: float
+
+
+def run_study(spec: StudySpec, out: Path | str, *, executor=None,
+              on_trial: Callable[[int, int], None] | None = None,
+              progress: Callable[[str], None] | None = None) -> StudyRun:
+    """Run (or resume) a study into ``out``.
+
+    Parameters
+    ----------
+    executor : Executor, optional
+        Default: the spec's executor plugin with its options.
+    on_trial : callable, optional
+        ``on_trial(done, total)`` after each finished trial (progress bars).
+    """
+    from lmplace.registry import get_registry
+
+    start = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    _record_spec(spec, out)
+    layouts = compute_layouts(spec, out, progress=progress)
+    _write_layout_table(layouts, out)
+    store = ResultStore(out, COLUMNS)
+    tasks = expand_trials(spec, layouts, out)
+    todo = [t for t in tasks if t.key not in store]
+    skipped = len(tasks) - len(todo)
+    if on_trial:
+        on_trial(skipped, len(tasks))
+    own = executor is None
+    if own:
+        executor = get_registry().create("executor", spec.executor, **spec.executor_options)
+    try:
+        done = skipped
+        for _, result in executor.map_unordered(run_trial, todo):
+            store.add(result["key"], result["rows"], seconds=result["seconds"])
+            done += 1
+            if on_trial:
+                on_trial(done, len(tasks))
+    finally:
+        if own:
+            executor.close()
+    return StudyRun(out, layouts, len(tasks), skipped, len(todo),
+                    time.perf_counter() - start)
+
+
+def _record_spec(spec: StudySpec, out: Path) -> None:
+    """Write the spec and versions; a resumed run must use the same spec."""
+    path = out / "spec.json"
+    data = spec.to_dict()
+    data.pop("source", None)
+    if path.exists():
+        old = json.loads(path.read_text())
+        old.pop("source", None)
+        if json.loads(json.dumps(data)) != old:
+            raise InputError("this folder holds results of a different spec; use another "
+                             "--out or delete it", source=path)
+    else:
+        path.write_text(json.dumps(data, indent=2))
+    (out / "versions.yaml").write_text(yaml.safe_dump(versions(), sort_keys=False))
+
+
+def _write_layout_table(layouts: list[Layout], out: Path) -> None:
+    rows = [{"environment": lay.environment, "placer": lay.placer, "count": lay.count,
+             "objective": lay.objective, "site_ids": list(lay.site_ids)} for lay in layouts]
+    (out / "layouts.json").write_text(json.dumps(rows))

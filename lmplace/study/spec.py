@@ -1,0 +1,268 @@
+"""Study specification (TOML): what to compare, where, and how often.
+
+A study composes map, sensor, objective, placer, localizer and executor plugins into the paper's
+experiments (section VI). See ``docs/studies.md`` for the reference and a worked example. Every
+key is checked when the spec is loaded; a bad one raises :class:`~lmplace.errors.InputError`
+naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from lmplace.errors import InputError, UnknownPluginError
+
+NO_LANDMARKS = "none"
+
+
+@dataclass(frozen=True)
+class Environment:
+    """One map: a file (``map``, with ``kind``) or a synthetic environment (``synthetic``)."""
+
+    name: str
+    map: str | None = None
+    synthetic: str | None = None
+    kind: str | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """A validated study specification (see ``docs/studies.md``)."""
+
+    name: str
+    seed: int
+    environments: tuple[Environment, ...]
+    sensor: str = "likelihood-field"
+    sensor_options: dict[str, Any] = field(default_factory=dict)
+    resolution_m: float = 0.5
+    n_theta: int = 4
+    engine: str = "fast"
+    normalization: str = "self"
+    objective: str = "avg"
+    placers: tuple[str, ...] = ("greedy", "contour", "space", "random", "min-u")
+    counts: tuple[int, ...] | str = "auto"
+    epsilon: float = 1.0
+    placer_options: dict[str, dict[str, Any]] = field(default_factory=dict)
+    curve_landmarks: int = 0
+    localizer: str = "mcl"
+    localizer_options: dict[str, Any] = field(default_factory=dict)
+    particles: int = 10000
+    trajectories: int = 10
+    runs: int = 1
+    steps: int = 10
+    report_steps: tuple[int, ...] = (2, 3, 4, 5, 10)
+    radius_m: float = 1.5
+    trajectory_options: dict[str, Any] = field(default_factory=dict)
+    executor: str = "process"
+    executor_options: dict[str, Any] = field(default_factory=dict)
+    source: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class _Reader:
+    """Typed access to a TOML table with errors naming the dotted key."""
+
+    def __init__(self, table: dict, path: str, prefix: str = ""):
+        self.table, self.path, self.prefix = table, path, prefix
+        self.used: set[str] = set()
+
+    def key(self, name: str) -> str:
+        return f"{self.prefix}{name}"
+
+    def fail(self, name: str, expected: str, value: Any = None) -> InputError:
+        got = "" if value is None else f", got {value!r}"
+        return InputError(f"expected {expected}{got}", source=self.path, field=self.key(name))
+
+    def get(self, name: str, default: Any = None) -> Any:
+        self.used.add(name)
+        return self.table.get(name, default)
+
+    def str(self, name: str, default: str | None = None, choices=None) -> str | None:
+        value = self.get(name, default)
+        if value is None:
+            return None
+        if not isinstance(value, str) or not value:
+            raise self.fail(name, "a non-empty string", value)
+        if choices is not None and value not in choices:
+            raise self.fail(name, "one of " + ", ".join(map(repr, choices)), value)
+        return value
+
+    def int(self, name: str, default: int, minimum: int = 0) -> int:
+        value = self.get(name, default)
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            raise self.fail(name, f"a whole number >= {minimum}", value)
+        return value
+
+    def float(self, name: str, default: float, *, positive: bool = True) -> float:
+        value = self.get(name, default)
+        if isinstance(value, bool) or not isinstance(value, int | float) \
+                or not math.isfinite(value) or (positive and value <= 0) or value < 0:
+            raise self.fail(name, "a number > 0" if positive else "a number >= 0", value)
+        return float(value)
+
+    def table_(self, name: str) -> _Reader:
+        value = self.get(name, {})
+        if not isinstance(value, dict):
+            raise self.fail(name, "a table", value)
+        return _Reader(value, self.path, f"{self.key(name)}.")
+
+    def options(self, name: str) -> dict[str, Any]:
+        value = self.get(name, {})
+        if not isinstance(value, dict):
+            raise self.fail(name, "a table of options", value)
+        return dict(value)
+
+    def int_list(self, name: str, default, minimum: int = 1) -> tuple[int, ...]:
+        value = self.get(name, default)
+        if not isinstance(value, list | tuple) or not value or any(
+                isinstance(v, bool) or not isinstance(v, int) or v < minimum for v in value):
+            raise self.fail(name, f"a non-empty list of whole numbers >= {minimum}", value)
+        return tuple(value)
+
+    def check_unknown(self) -> None:
+        for name in self.table:
+            if name not in self.used:
+                raise InputError("unknown key", source=self.path, field=self.key(name))
+
+
+def load_spec(path: Path | str, *, registry=None) -> StudySpec:
+    """Read and validate a study spec; relative map paths resolve against the spec's folder."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("study spec not found", source=path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"not valid TOML ({exc})", source=path) from None
+    return parse_spec(doc, source=str(path), base=path.parent, registry=registry)
+
+
+def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
+               registry=None) -> StudySpec:
+    """Validate a spec given as a dict (the TOML document)."""
+    from lmplace.registry import get_registry
+
+    registry = registry or get_registry()
+    r = _Reader(doc, source)
+    name = r.str("name", "study")
+    seed = r.int("seed", 0)
+
+    envs = r.get("environments")
+    if not isinstance(envs, list) or not envs:
+        raise r.fail("environments", "a non-empty array of tables ([[environments]])", envs)
+    environments = []
+    for i, table in enumerate(envs):
+        if not isinstance(table, dict):
+            raise r.fail(f"environments[{i}]", "a table", table)
+        e = _Reader(table, source, f"environments[{i}].")
+        synthetic = e.str("synthetic")
+        map_path = e.str("map")
+        if (synthetic is None) == (map_path is None):
+            raise e.fail("map", "exactly one of 'map' (a file) or 'synthetic' (a kind)")
+        if synthetic is not None:
+            from lmplace.maps.synthetic import ENVIRONMENTS
+
+            if synthetic not in ENVIRONMENTS:
+                raise e.fail("synthetic", "one of " + ", ".join(ENVIRONMENTS), synthetic)
+        if map_path is not None:
+            resolved = Path(map_path) if base is None else (base / map_path)
+            if not resolved.exists():
+                raise e.fail("map", "an existing map file", str(resolved))
+            map_path = str(resolved.resolve())
+        kind = e.str("kind")
+        if kind is not None:
+            _check_plugin(registry, "map", kind, source, e.key("kind"))
+        env_name = e.str("name", synthetic or Path(map_path).stem)
+        environments.append(Environment(env_name, map_path, synthetic, kind,
+                                        e.options("options")))
+        e.check_unknown()
+    names = [env.name for env in environments]
+    if len(set(names)) != len(names):
+        raise r.fail("environments", "unique environment names", names)
+
+    s = r.table_("sensor")
+    sensor = s.str("plugin", "likelihood-field")
+    _check_plugin(registry, "sensor", sensor, source, s.key("plugin"))
+    sensor_options = {k: v for k, v in s.table.items() if k != "plugin"}
+    s.used.update(sensor_options)
+
+    u = r.table_("uniqueness")
+    resolution_m = u.float("resolution_m", 0.5)
+    n_theta = u.int("n_theta", 4, minimum=1)
+    engine = u.str("engine", "fast", choices=("fast", "reference"))
+    normalization = u.str("normalization", "self", choices=("self", "bound"))
+    u.check_unknown()
+
+    p = r.table_("placement")
+    objective = p.str("objective", "avg")
+    _check_plugin(registry, "objective", objective, source, p.key("objective"))
+    placers_value = p.get("placers", ["none", "greedy", "contour", "space", "random", "min-u"])
+    if not isinstance(placers_value, list) or not placers_value or not all(
+            isinstance(v, str) for v in placers_value):
+        raise p.fail("placers", "a non-empty list of placer names", placers_value)
+    for pl in placers_value:
+        if pl != NO_LANDMARKS:
+            _check_plugin(registry, "placer", pl, source, p.key("placers"))
+    counts_value = p.get("counts", "auto")
+    counts: tuple[int, ...] | str
+    if counts_value == "auto":
+        counts = "auto"
+    else:
+        counts = p.int_list("counts", counts_value)
+    epsilon = p.float("epsilon", 1.0, positive=False)
+    curve = p.int("curve_landmarks", 0)
+    options = p.options("options")
+    for pl, opts in options.items():
+        if pl not in placers_value:
+            raise p.fail(f"options.{pl}", "options only for placers listed in 'placers'", pl)
+        if not isinstance(opts, dict):
+            raise p.fail(f"options.{pl}", "a table", opts)
+    p.check_unknown()
+
+    loc = r.table_("localization")
+    localizer = loc.str("plugin", "mcl")
+    _check_plugin(registry, "localizer", localizer, source, loc.key("plugin"))
+    particles = loc.int("particles", 10000, minimum=1)
+    trajectories = loc.int("trajectories", 10, minimum=1)
+    runs = loc.int("runs", 1, minimum=1)
+    steps = loc.int("steps", 10, minimum=1)
+    report_steps = loc.int_list("report_steps", [s for s in (2, 3, 4, 5, 10) if s <= steps])
+    if max(report_steps) > steps:
+        raise loc.fail("report_steps", f"steps <= steps ({steps})", list(report_steps))
+    radius_m = loc.float("radius_m", 1.5)
+    localizer_options = loc.options("options")
+    trajectory_options = loc.options("trajectory")
+    loc.check_unknown()
+
+    x = r.table_("executor")
+    executor = x.str("plugin", "process")
+    _check_plugin(registry, "executor", executor, source, x.key("plugin"))
+    executor_options = {k: v for k, v in x.table.items() if k != "plugin"}
+    x.used.update(executor_options)
+    r.check_unknown()
+
+    return StudySpec(
+        name=name, seed=seed, environments=tuple(environments), sensor=sensor,
+        sensor_options=sensor_options, resolution_m=resolution_m, n_theta=n_theta,
+        engine=engine, normalization=normalization, objective=objective,
+        placers=tuple(placers_value), counts=counts, epsilon=epsilon, placer_options=options,
+        curve_landmarks=curve, localizer=localizer, localizer_options=localizer_options,
+        particles=particles, trajectories=trajectories, runs=runs, steps=steps,
+        report_steps=tuple(sorted(set(report_steps))), radius_m=radius_m,
+        trajectory_options=trajectory_options, executor=executor,
+        executor_options=executor_options, source=source,
+    )
+
+
+def _check_plugin(registry, kind: str, name: str, source: str, key: str) -> None:
+    try:
+        registry.get(kind, name)
+    except UnknownPluginError as exc:
+        raise InputError(str(exc), source=source, field=key) from None
