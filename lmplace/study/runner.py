@@ -194,11 +194,30 @@ def compute_layouts(spec: StudySpec, out: Path, *,
                                           engine=spec.engine, n_theta=spec.n_theta,
                                           normalization=spec.normalization)
         counts = _resolve_counts(spec, problem, folder, registry)
-        for placer in spec.placers:
-            for count in counts:
-                layouts.append(_layout(spec, env, env_index, placer, count, problem, folder,
-                                       registry))
+        env_layouts = [_layout(spec, env, env_index, placer, count, problem, folder, registry)
+                       for placer in spec.placers for count in counts]
+        _save_uniqueness(problem, env_layouts, folder)
+        layouts += env_layouts
     return layouts
+
+
+def _save_uniqueness(problem, layouts: list[Layout], folder: Path) -> None:
+    """Per-state U_n without landmarks and with each layout, for the report's Fig. 3."""
+    path = folder / "uniqueness.npz"
+    if path.exists():
+        return
+    states = problem.uniqueness.states
+    arrays = {"xy": states.xy, "theta": states.theta, "cell_ids": states.cell_ids,
+              "heading_index": states.heading_index, "n_theta": np.int64(states.n_theta),
+              "u_n:none-0": problem.engine.evaluate(np.zeros(0, dtype=np.int64)).u_n}
+    for layout in layouts:
+        if layout.site_ids:
+            ids = np.asarray(layout.site_ids, dtype=np.int64)
+            arrays[f"u_n:{layout.name}"] = problem.engine.evaluate(ids).u_n
+            arrays[f"xy:{layout.name}"] = problem.positions(ids)
+    tmp = folder / "uniqueness.tmp.npz"
+    np.savez_compressed(tmp, **arrays)
+    tmp.replace(path)
 
 
 def _resolve_counts(spec, problem, folder: Path, registry) -> list[int]:
