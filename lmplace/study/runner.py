@@ -195,7 +195,8 @@ def compute_layouts(spec: StudySpec, out: Path, *,
                                           normalization=spec.normalization)
         counts = _resolve_counts(spec, problem, folder, registry)
         env_layouts = [_layout(spec, env, env_index, placer, count, problem, folder, registry)
-                       for placer in spec.placers for count in counts]
+                       for placer in spec.placers
+                       for count in ([0] if placer == NO_LANDMARKS else counts)]
         _save_uniqueness(problem, env_layouts, folder)
         layouts += env_layouts
     return layouts
