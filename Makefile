@@ -34,9 +34,12 @@ test: setup
 	$(BIN)/python -m pytest -q -n 2 tests $(foreach p,$(PLUGINS),$(dir $(p))tests)
 
 demo: setup
-	$(BIN)/lmplace maps make symmetric --out $(DEMO_OUT)/map
-	$(BIN)/lmplace maps show $(DEMO_OUT)/map/map.yaml --out $(DEMO_OUT)/map.png
-	@echo "demo output in $(DEMO_OUT)/"
+	$(BIN)/lmplace maps make symmetric --out $(DEMO_OUT)/symmetric
+	$(BIN)/lmplace place $(DEMO_OUT)/symmetric/map.yaml --placer greedy --extend-to 150 \
+	  --out $(DEMO_OUT)/place
+	$(BIN)/lmplace study run examples/quick.toml --out $(DEMO_OUT)/quick
+	$(BIN)/lmplace study report $(DEMO_OUT)/quick
+	@echo "demo: layout in $(DEMO_OUT)/place/, study report in $(DEMO_OUT)/quick/report/report.md"
 
 bench: setup
 	$(BIN)/python benchmarks/run.py
