@@ -36,8 +36,7 @@ def draw_uniqueness(ax, map, states: StateSpace, u_n: np.ndarray, landmark_xy=No
     image = uniqueness_image(states, u_n, raster)
     walls = np.where(grid.obstacle_m == 0, 1.0, np.nan)
     extent = _extent(raster)
-    cmap = plt.get_cmap("gray").copy()
-    cmap.set_bad("#d9e2ec")
+    cmap = plt.get_cmap("gray").with_extremes(bad="#d9e2ec")
     top = vmax if vmax is not None else max(float(np.nanmax(image)) if np.isfinite(
         image).any() else 1.0, 1e-12)
     shown = ax.imshow(image, origin="lower", extent=extent, cmap=cmap, vmin=0.0, vmax=top,

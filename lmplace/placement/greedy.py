@@ -67,37 +67,36 @@ class GreedyPlacer(Placer):
         if self.count is not None and self.count > n:
             raise InputError(f"count {self.count} is larger than the number of candidates "
                              f"({n})", field="count")
-        # Picks the result keeps, and picks made in all (more with extend_to, for the curve).
-        if self.count is not None:
-            keep_limit = self.count
-        else:
-            keep_limit = n if self.max_count is None else min(n, self.max_count)
-        run_limit = keep_limit
-        if self.extend_to is not None:
-            run_limit = max(keep_limit, min(self.extend_to, n))
         start = time.perf_counter()
         session = problem.engine.session(problem.existing_ids)
         trace = [objective(session.u_n, problem.weights)]
         picks: list[int] = []
-        rule_stop = None
-        while len(picks) < run_limit:
+        stop_count = None  # picks the result keeps; later picks only extend the curve
+        while len(picks) < n:
+            if stop_count is None:
+                if self.count is not None and len(picks) >= self.count:
+                    stop_count = self.count
+                elif self.count is None and self.max_count is not None \
+                        and len(picks) >= self.max_count:
+                    stop_count = len(picks)
+            if stop_count is not None and (self.extend_to is None
+                                           or len(picks) >= self.extend_to):
+                break
             site, value = session.best_candidate(objective, problem.weights)
             if site is None or site < 0:
                 break
-            gain = value - trace[-1]
-            if self.count is None and rule_stop is None and gain * n < self.epsilon:
-                rule_stop = len(picks)  # Algorithm 1 line 9: this pick is not kept
-                if self.extend_to is None:
+            if stop_count is None and self.count is None \
+                    and (value - trace[-1]) * n < self.epsilon:
+                stop_count = len(picks)  # Algorithm 1 line 9: this pick is not kept
+                if self.extend_to is None or len(picks) >= self.extend_to:
                     break
             session.add(int(site))
             picks.append(int(site))
             trace.append(float(value))
             if self.on_pick is not None:
                 self.on_pick(len(picks), float(value))
-        if self.count is not None:
-            stop_count = min(self.count, len(picks))
-        else:
-            stop_count = min(len(picks) if rule_stop is None else rule_stop, keep_limit)
+        if stop_count is None:
+            stop_count = len(picks)  # every candidate was placed
         trace_arr = np.asarray(trace, dtype=np.float64)
         return Placement(
             landmark_ids=tuple(picks), existing_ids=tuple(problem.existing_ids),

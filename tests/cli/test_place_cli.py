@@ -84,7 +84,7 @@ def test_place_bad_input(tmp_path, map_yaml, capsys, args, expected):
 
 def test_place_unknown_landmark_position(tmp_path, map_yaml, capsys):
     bad = tmp_path / "bad.yaml"
-    bad.write_text("landmarks:\n  - {x: 2.75, y: 1.25}\n  - {x: 40.0, y: 40.0}\n")
+    bad.write_text("landmarks:\n  - {x: 2.75, y: 0.25}\n  - {x: 40.0, y: 40.0}\n")
     assert main(["place", str(map_yaml), "--existing", str(bad), "--out",
                  str(tmp_path / "o")]) == 2
     line = _one_error_line(capsys)

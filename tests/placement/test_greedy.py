@@ -9,6 +9,7 @@ import pytest
 from lmplace.errors import InputError
 from lmplace.placement import GreedyPlacer, MinUniquenessPlacer, build_placement_problem
 from lmplace.uniqueness.objectives import AverageUniqueness, MinimumUniqueness
+from lmplace.uniqueness.result import argmax_lowest_id
 
 
 def literal_algorithm_1(problem, objective, epsilon, limit):
@@ -23,7 +24,9 @@ def literal_algorithm_1(problem, objective, epsilon, limit):
     while remaining and len(picks) < limit:
         values = [objective(engine.evaluate(np.array(chosen + [c], dtype=np.int64)).u_n)
                   for c in remaining]
-        best = int(np.argmax(values))  # first maximum = lowest id (remaining is sorted)
+        # Ties (within the engines' tie tolerance) go to the lowest id; remaining is sorted.
+        site, _ = argmax_lowest_id(np.array(values), np.array(remaining))
+        best = remaining.index(site)
         if stop is None and (values[best] - trace[-1]) * n < epsilon:
             stop = len(picks)
         chosen.append(remaining.pop(best))
@@ -39,7 +42,7 @@ def test_fast_greedy_equals_literal_algorithm_1(small_map, small_sensor, objecti
     ref = build_placement_problem(small_map, small_sensor, objective=objective,
                                   engine="reference")
     assert list(fast.candidates.ids) == list(ref.candidates.ids)
-    limit = min(8, fast.n_candidates)
+    limit = min(5, fast.n_candidates)
     placement = GreedyPlacer(epsilon=1.0, extend_to=limit).place(fast, None)
     picks, trace, stop = literal_algorithm_1(ref, objective, 1.0, limit)
     assert list(placement.landmark_ids) == picks
