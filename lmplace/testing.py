@@ -5,6 +5,16 @@ Fixtures
 lmplace_registry
     The process registry; plugins registered through :func:`register_plugin` during a test are
     removed afterwards.
+tiny_grid, tiny_map, tiny_sensor, tiny_problem
+    A 6 x 4 m room (:func:`make_tiny_grid`), its occupancy-grid map at 0.5 m, a 19-beam
+    likelihood-field sensor and a placement problem on them (fast engine, ``avg``).
+
+Contract tests (plain functions that raise ``AssertionError``)
+---------------------------------------------------------------
+:func:`check_map_model`, :func:`check_sensor_model`, :func:`check_objective`,
+:func:`check_placer`, :func:`check_localizer`, :func:`check_executor`.
+
+Heavy imports happen inside the fixtures and checks, so loading this plugin costs nothing.
 """
 
 from __future__ import annotations
@@ -48,3 +58,300 @@ def check_executor(executor, n_items: int = 6) -> None:
         got[index] = result
     assert sorted(got) == list(range(n_items)), "every item must be run exactly once"
     assert [got[i] for i in range(n_items)] == expected
+
+
+# ---------------------------------------------------------------------------------------------
+# Small synthetic fixtures for plugin authors
+# ---------------------------------------------------------------------------------------------
+def make_tiny_grid():
+    """A 6 x 4 m room at 0.05 m with a wall stub and a pillar (so places differ), walls 0.1 m.
+
+    Returns an :class:`lmplace.maps.grid.OccupancyGrid` (origin (0, 0), yaw 0); at the default
+    working resolution 0.5 m it has about 60 free cells.
+    """
+    import numpy as np
+
+    from lmplace.maps.grid import FREE, OCCUPIED, OccupancyGrid
+    from lmplace.types import Raster
+
+    res, rows, cols = 0.05, 80, 120
+    cells = np.full((rows, cols), FREE, np.int8)
+    cells[:2, :] = cells[-2:, :] = OCCUPIED
+    cells[:, :2] = cells[:, -2:] = OCCUPIED
+    cells[:40, 70:72] = OCCUPIED  # wall stub from the bottom wall
+    cells[55:61, 25:31] = OCCUPIED  # pillar
+    return OccupancyGrid(cells, Raster(0.0, 0.0, 0.0, res, rows, cols))
+
+
+@pytest.fixture
+def tiny_grid():
+    """:func:`make_tiny_grid`."""
+    return make_tiny_grid()
+
+
+@pytest.fixture
+def tiny_map(tiny_grid):
+    """An :class:`~lmplace.maps.grid.OccupancyGridMap` of :func:`make_tiny_grid` at 0.5 m."""
+    from lmplace.maps.grid import OccupancyGridMap
+
+    return OccupancyGridMap(tiny_grid, 0.5)
+
+
+@pytest.fixture
+def tiny_sensor():
+    """A small likelihood-field sensor: 180°, 19 beams, 6 m."""
+    from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
+
+    return LikelihoodFieldSensor(fov_deg=180.0, n_beams=19, max_range_m=6.0)
+
+
+def make_placement_problem(map, sensor, *, objective=None, engine: str = "fast"):
+    """A :class:`lmplace.placement.problem.PlacementProblem` (``avg`` objective by default)."""
+    from lmplace.placement.problem import build_placement_problem
+    from lmplace.uniqueness.objectives import AverageUniqueness
+
+    return build_placement_problem(map, sensor, objective=objective or AverageUniqueness(),
+                                   engine=engine)
+
+
+@pytest.fixture
+def tiny_problem(tiny_map, tiny_sensor):
+    """A placement problem on :func:`tiny_map` with :func:`tiny_sensor` (fast engine, avg)."""
+    return make_placement_problem(tiny_map, tiny_sensor)
+
+
+# ---------------------------------------------------------------------------------------------
+# Contract tests: call them from your plugin's tests with your implementation
+# ---------------------------------------------------------------------------------------------
+def _rays_from_free_space(map, n_rays: int, seed: int):
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    free = map.free_space()
+    pick = rng.integers(len(free), size=n_rays)
+    return np.asarray(free.positions, float)[pick], rng.uniform(-np.pi, np.pi, n_rays)
+
+
+def check_map_model(map, *, n_rays: int = 300, max_range_m: float = 8.0, seed: int = 0) -> None:
+    """Contract test of a :class:`~lmplace.interfaces.MapModel`.
+
+    Checks bounds, sites (stable, unique ids), free space, ``raycast`` at both fidelities
+    (shapes, broadcasting, ``inf`` / ``-1`` together, hit ids are sites, the range limit),
+    the working-range convention (an ideal endpoint lies in the raster cell of its hit site, so
+    its obstacle distance is 0: what the fast uniqueness engine relies on), distances
+    (non-negative, landmark distance >= obstacle distance, ``inf`` without landmarks) and the
+    optional distance rasters.
+    """
+    import numpy as np
+
+    from lmplace.types import FreeSpace, Sites
+
+    b = tuple(float(v) for v in map.bounds)
+    assert len(b) == 4 and all(np.isfinite(b)), f"bounds must be 4 finite numbers, got {b}"
+    assert b[0] < b[2] and b[1] < b[3], f"bounds must be (xmin, ymin, xmax, ymax), got {b}"
+    assert float(map.working_resolution_m) > 0, "working_resolution_m must be > 0"
+
+    sites = map.candidates()
+    assert isinstance(sites, Sites), "candidates() must return Sites"
+    ids = np.asarray(sites.ids)
+    pos = np.asarray(sites.positions, float)
+    assert len(ids) >= 1, "a map needs at least one site"
+    assert np.issubdtype(ids.dtype, np.integer), "site ids must be integers"
+    assert len(np.unique(ids)) == len(ids), "site ids must be unique"
+    assert pos.shape == (len(ids), 2) and np.isfinite(pos).all(), "site positions (N, 2)"
+    again = map.candidates()
+    assert np.array_equal(np.asarray(again.ids), ids), "site ids must be stable"
+
+    free = map.free_space()
+    assert isinstance(free, FreeSpace), "free_space() must return FreeSpace"
+    fpos = np.asarray(free.positions, float)
+    assert len(free) >= 1 and fpos.shape == (len(free), 2), "free space positions (M, 2)"
+    assert len(np.unique(np.asarray(free.cell_ids))) == len(free), "free cell ids unique"
+    inside = (fpos[:, 0] >= b[0]) & (fpos[:, 0] <= b[2]) & (fpos[:, 1] >= b[1]) & \
+        (fpos[:, 1] <= b[3])
+    assert inside.all(), "free space must lie inside the bounds"
+    flags = np.asarray(map.is_free(fpos))
+    assert flags.shape == (len(free),) and flags.dtype == bool, "is_free -> bool (P,)"
+    far = np.array([[b[2] + 100.0, b[3] + 100.0]])
+    assert not np.asarray(map.is_free(far))[0], "a point far outside the map is not free"
+
+    origins, angles = _rays_from_free_space(map, n_rays, seed)
+    site_set = set(ids.tolist())
+    for working in (False, True):
+        r, h = map.raycast(origins, angles, max_range_m, working=working)
+        r, h = np.asarray(r, float), np.asarray(h)
+        assert r.shape == (n_rays,) and h.shape == (n_rays,), "raycast -> (R,), (R,)"
+        hit = h >= 0
+        assert np.array_equal(hit, np.isfinite(r)), "a range is finite exactly when hit_id >= 0"
+        assert hit.any(), "no ray from free space hit anything within max_range_m"
+        assert set(h[hit].tolist()) <= site_set, "hit ids must be site ids"
+        assert (r[hit] >= 0).all(), "ranges must be >= 0"
+        slack = 0.75 * map.working_resolution_m if working else 1e-6
+        assert (r[hit] <= max_range_m + slack).all(), "hits must lie within max_range_m"
+        r2, h2 = map.raycast(origins[:1], angles[:1], max_range_m, working=working)
+        assert np.array_equal(np.asarray(h2), h[:1]), "raycast must be deterministic"
+        rb, hb = map.raycast(origins[0], angles[:5], max_range_m, working=working)
+        assert np.asarray(rb).shape == (5,), "origins (2,) must broadcast against angles (R,)"
+        ends = origins[hit] + r[hit, None] * np.stack([np.cos(angles[hit]),
+                                                       np.sin(angles[hit])], -1)
+        d_end = np.asarray(map.obstacle_distance(ends, working=working), float)
+        assert d_end.shape == (int(hit.sum()),) and (d_end >= 0).all(), "distances >= 0"
+        limit = 1e-9 if working else map.working_resolution_m
+        assert np.mean(d_end <= limit) >= 0.99, (
+            f"beam endpoints must lie on obstacles (working={working}): "
+            f"{np.mean(d_end <= limit):.3f} do")
+        if working:
+            grid = map.distance_grid(working=True)
+            if grid is not None:
+                raster = grid.raster
+                row, col, ok = raster.cell_of(ends)
+                cells = np.asarray(map.site_cells(h[hit]))
+                assert ok.all() and np.array_equal(row * raster.cols + col, cells), (
+                    "working-range convention: an ideal endpoint must lie in its hit site's "
+                    "raster cell")
+    d_free = np.asarray(map.obstacle_distance(fpos, working=True), float)
+    assert np.isfinite(d_free).all() and (d_free >= 0).all()
+    none = np.asarray(map.landmark_distance(fpos[:5], np.zeros(0, np.int64)), float)
+    assert np.isinf(none).all(), "landmark distance without landmarks must be inf"
+    lm = ids[: min(3, len(ids))]
+    for working in (False, True):
+        d_o = np.asarray(map.obstacle_distance(fpos, working=working), float)
+        d_l = np.asarray(map.landmark_distance(fpos, lm, working=working), float)
+        assert (d_l >= d_o - 1e-6).all(), "landmarks are obstacles: D_lm >= D_obst"
+        grid = map.distance_grid(working=working)
+        if grid is not None:
+            assert grid.obstacle_m.shape == grid.raster.shape and (grid.obstacle_m >= 0).all()
+            lg = map.landmark_distance_grid(lm, working=working)
+            assert lg is not None and lg.shape == grid.raster.shape
+            assert (lg >= grid.obstacle_m - 1e-6).all(), "landmark raster >= obstacle raster"
+            if working:
+                cells = np.asarray(map.site_cells(ids))
+                assert (grid.obstacle_m.ravel()[cells] == 0).all(), "0 on every site cell"
+                assert (lg.ravel()[np.asarray(map.site_cells(lm))] == 0).all()
+
+
+def check_sensor_model(sensor, map, *, n_states: int = 20, seed: int = 0) -> None:
+    """Contract test of a :class:`~lmplace.interfaces.SensorModel` on ``map``.
+
+    Ideal scans have the documented shapes; on the working representation the true pose scores
+    at least as well as any other pose (the ideal scan is the most likely one there);
+    ``simulate`` is reproducible for a seed.
+    """
+    import numpy as np
+
+    from lmplace.types import Scan, ScanBatch
+
+    free = map.free_space()
+    rng = np.random.default_rng(seed)
+    pick = rng.choice(len(free), size=min(n_states, len(free)), replace=False)
+    poses = np.column_stack([np.asarray(free.positions)[pick],
+                             rng.integers(0, 4, len(pick)) * (np.pi / 2)])
+    k = len(sensor.bearings_rad)
+    assert k >= 1 and float(sensor.max_range_m) > 0
+    scans = sensor.ideal_scans(map, poses, np.zeros(0, np.int64))
+    assert isinstance(scans, ScanBatch)
+    assert scans.ranges.shape == scans.hit_ids.shape == scans.landmark.shape == (len(poses), k)
+    assert not scans.landmark.any(), "no landmark beams without landmarks"
+    lm = np.unique(scans.hit_ids[scans.hit_ids >= 0])[:2]
+    with_lm = sensor.ideal_scans(map, poses, lm)
+    assert np.array_equal(with_lm.landmark, np.isin(with_lm.hit_ids, lm) & (with_lm.hit_ids >= 0))
+    for i in range(min(5, len(poses))):
+        scan = scans.scan(i)
+        ll = np.asarray(sensor.log_likelihood(map, np.zeros(0, np.int64), scan, poses,
+                                              working=True), float)
+        assert ll.shape == (len(poses),) and np.isfinite(ll).all()
+        assert ll[i] >= ll.max() - 1e-9, "the true pose must score best on its ideal scan"
+    a = sensor.simulate(map, lm, poses[0], np.random.default_rng(seed))
+    b2 = sensor.simulate(map, lm, poses[0], np.random.default_rng(seed))
+    assert isinstance(a, Scan) and len(a) == k
+    assert np.array_equal(a.ranges, b2.ranges) and np.array_equal(a.landmark, b2.landmark), \
+        "simulate must be reproducible for a seed"
+    assert ((a.ranges >= 0) | np.isinf(a.ranges)).all()
+
+
+def check_objective(objective, *, seed: int = 0) -> None:
+    """Contract test of an :class:`~lmplace.interfaces.Objective`: a name, a known reduction,
+    a finite float in [0, 1] for U_n in (0, 1], weights accepted, monotone in every U_n, and
+    the reduction it declares (mean / min) matching its value for unit weights."""
+    import numpy as np
+
+    assert objective.name, "an objective needs a name"
+    assert objective.reduction in ("mean", "min"), "reduction must be 'mean' or 'min'"
+    rng = np.random.default_rng(seed)
+    u = rng.uniform(0.01, 1.0, 50)
+    v = float(objective(u))
+    assert isinstance(objective(u), float) and np.isfinite(v) and 0.0 <= v <= 1.0
+    expected = float(np.mean(u) if objective.reduction == "mean" else np.min(u))
+    # engines update the objective incrementally by its declared reduction, so it must match
+    assert abs(v - expected) <= 1e-9 * max(1.0, abs(expected)), (
+        f"{objective.reduction} reduction: expected {expected}, got {v}")
+    w = rng.uniform(0.5, 2.0, 50)
+    assert np.isfinite(float(objective(u, w)))
+    assert abs(float(objective(u, np.ones(50))) - v) < 1e-12, "unit weights must not change it"
+    up = u.copy()
+    up[int(np.argmin(u))] = 1.0
+    assert float(objective(up)) >= v - 1e-12, "raising a state's U_n must not lower the value"
+
+
+def check_placer(placer, problem, *, seed: int = 0) -> None:
+    """Contract test of a :class:`~lmplace.interfaces.Placer` on a placement problem.
+
+    The picks are distinct candidates, not installed ones; the trace has one value more than
+    the picks (NaN allowed), ``gains`` is its difference, ``stop_count`` is within range, and the
+    same seed gives the same picks.
+    """
+    import numpy as np
+
+    from lmplace.types import Placement
+
+    a = placer.place(problem, np.random.default_rng(seed))
+    assert isinstance(a, Placement), "place() must return a Placement"
+    picks = list(a.landmark_ids)
+    assert len(set(picks)) == len(picks), "picks must be distinct"
+    cand = set(np.asarray(problem.candidates.ids).tolist())
+    assert set(picks) <= cand, "picks must be candidates"
+    assert not set(picks) & set(problem.existing_ids), "installed landmarks are not picked"
+    assert 0 <= a.stop_count <= len(picks)
+    trace = np.asarray(a.objective_trace, float)
+    assert trace.shape == (len(picks) + 1,), "objective_trace has len(picks) + 1 values"
+    gains = np.asarray(a.gains, float)
+    assert gains.shape == (len(picks),)
+    np.testing.assert_allclose(gains, np.diff(trace), equal_nan=True)
+    assert a.n_candidates == problem.n_candidates
+    assert a.placer, "Placement.placer must name the placer"
+    b = placer.place(problem, np.random.default_rng(seed))
+    assert list(b.landmark_ids) == picks, "the same seed must give the same picks"
+
+
+def check_localizer(localizer, map, sensor, *, n_particles: int = 200, seed: int = 0) -> None:
+    """Contract test of a :class:`~lmplace.interfaces.Localizer` built on ``map`` and ``sensor``.
+
+    Global initialization puts particles on free space with normalized weights; tracking
+    initialization stays near the pose; a step with an odometry increment and a simulated scan
+    keeps the weights normalized and the estimate a finite pose; the same seed reproduces it.
+    """
+    import numpy as np
+
+    def run(rng_seed: int):
+        rng = np.random.default_rng(rng_seed)
+        localizer.init_global(n_particles, rng)
+        p = np.asarray(localizer.particles, float)
+        w = np.asarray(localizer.weights, float)
+        assert p.shape == (n_particles, 3) and w.shape == (n_particles,)
+        assert abs(w.sum() - 1.0) < 1e-9 and (w >= 0).all(), "weights must be normalized"
+        assert np.asarray(map.is_free(p[:, :2])).mean() >= 0.99, "particles on free space"
+        free = map.free_space()
+        pose = np.array([*np.asarray(free.positions)[len(free) // 2], 0.0])
+        localizer.init_tracking(pose, np.array([0.1, 0.1, 0.05]), n_particles, rng)
+        p = np.asarray(localizer.particles, float)
+        assert np.abs(p[:, :2] - pose[:2]).max() < 1.0, "tracking particles near the pose"
+        scan = sensor.simulate(map, np.zeros(0, np.int64), pose, rng)
+        localizer.step(np.array([0.0, 0.0, 0.0]), scan)
+        w = np.asarray(localizer.weights, float)
+        assert abs(w.sum() - 1.0) < 1e-9, "weights normalized after a step"
+        est = np.asarray(localizer.estimate(), float)
+        assert est.shape == (3,) and np.isfinite(est).all()
+        localizer.step(None, None)
+        return est
+
+    assert np.array_equal(run(seed), run(seed)), "the same seed must give the same estimate"

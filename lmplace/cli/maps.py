@@ -5,3 +5,107 @@ from __future__ import annotations
 import typer
 
 app = typer.Typer(help="Make, inspect and build maps.", no_args_is_help=True)
+
+
+@app.command("make")
+def make(
+    kind: str = typer.Argument(..., help="Synthetic environment: symmetric, office, irregular, "
+                               "corridor."),
+    out: str = typer.Option(..., "--out", "-o", help="Folder for map.yaml + map.pgm."),
+) -> None:
+    """Write a synthetic environment as a ROS map (DIR/map.yaml + DIR/map.pgm)."""
+    from pathlib import Path
+
+    from lmplace.maps.ros import write_ros_map
+    from lmplace.maps.synthetic import make_environment
+
+    grid = make_environment(kind)
+    path = write_ros_map(grid, Path(out) / "map.yaml")
+    typer.echo(f"wrote {path} ({grid.shape[1]} x {grid.shape[0]} cells at "
+               f"{grid.resolution_m:g} m)")
+
+
+@app.command("show")
+def show(
+    map_path: str = typer.Argument(..., metavar="MAP", help="Map file (ROS map YAML)."),
+    out: str = typer.Option(..., "--out", "-o", help="Figure to write (PNG, SVG, PDF)."),
+    map_kind: str = typer.Option(None, "--map-kind", help="Map kind (default: from the "
+                                 "suffix; see `lmplace plugins --kind map`)."),
+    resolution: float = typer.Option(0.5, "--resolution", help="Working resolution, metres."),
+) -> None:
+    """Draw the native map and its working grid; print the counts."""
+    from pathlib import Path
+
+    from lmplace.errors import InputError
+    from lmplace.maps import load_map
+    from lmplace.maps.figures import map_figure, summary_lines
+
+    m = load_map(map_path, map_kind, working_resolution_m=resolution)
+    if not hasattr(m, "summary") or not hasattr(m, "working"):
+        raise InputError(f"maps show draws occupancy grids, got map kind {m.kind!r}",
+                         source=map_path, field="map kind")
+    fig = map_figure(m, title=str(map_path))
+    out_path = Path(out)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_path, dpi=120)
+    for line in summary_lines(m.summary()):
+        typer.echo(line)
+    typer.echo(f"wrote {out_path}")
+
+
+@app.command("from-log")
+def from_log(
+    log_path: str = typer.Argument(..., metavar="LOG", help="CARMEN log with corrected poses "
+                                   "(plain or .gz)."),
+    resolution: float = typer.Option(..., "--resolution", help="Cell size, metres."),
+    out: str = typer.Option(..., "--out", "-o", help="Folder for map.yaml + map.pgm."),
+    max_range: float = typer.Option(10.0, "--max-range", help="Returns within this end in a "
+                                    "hit; longer ones clear free space up to it (metres)."),
+    map_transform: str = typer.Option(None, "--map-transform", help="x,y,yaw_deg applied to "
+                                      "the log's poses first (p_map = Rot(yaw) p_log + t)."),
+    skip_malformed: bool = typer.Option(False, "--skip-malformed",
+                                        help="Skip malformed log lines instead of failing."),
+) -> None:
+    """Build a ROS map from a corrected CARMEN log (hit/pass counts, inverse sensor model)."""
+    from pathlib import Path
+
+    from lmplace.maps.carmen import MapTransform, build_map_from_log, read_carmen_log
+    from lmplace.maps.ros import write_ros_map
+
+    log = read_carmen_log(log_path, skip_malformed=skip_malformed)
+    if map_transform:
+        log = log.transformed(MapTransform.parse(map_transform))
+    grid = build_map_from_log(log, resolution, max_range_m=max_range)
+    path = write_ros_map(grid, Path(out) / "map.yaml")
+    skipped = f", {log.skipped} malformed lines skipped" if log.skipped else ""
+    typer.echo(f"read {len(log)} scans from {log_path}{skipped}")
+    typer.echo(f"wrote {path} ({grid.shape[1]} x {grid.shape[0]} cells at {resolution:g} m: "
+               f"{int(grid.occupied.sum())} occupied, {int(grid.free.sum())} free)")
+
+
+@app.command("convert")
+def convert(
+    grid_path: str = typer.Argument(..., metavar="GRID", help="Occupancy grid (ROS map YAML)."),
+    to: str = typer.Option(..., "--to", help="points (PLY/PCD/XYZ) or mesh (PLY/OBJ/STL)."),
+    out: str = typer.Option(..., "--out", "-o", help="File to write; the suffix picks the "
+                            "format."),
+    height: float = typer.Option(2.0, "--height", help="Wall height, metres."),
+) -> None:
+    """Extrude the walls of an occupancy grid to a point cloud or a triangle mesh (needs the
+    lmplace-open3d plugin)."""
+    from lmplace.errors import LmplaceError
+    from lmplace.maps.ros import read_ros_map
+
+    try:
+        from lmplace_open3d.convert import convert_grid
+    except ModuleNotFoundError as exc:
+        if (exc.name or "").split(".")[0] != "lmplace_open3d":
+            raise
+        raise LmplaceError("maps convert needs the lmplace-open3d plugin: install it with "
+                           "'pip install -e plugins/lmplace-open3d' (or 'pip install "
+                           "lmplace-open3d')") from None
+    grid = read_ros_map(grid_path)
+    path = convert_grid(grid, to, out, height_m=height)
+    kind = "open3d-points" if to == "points" else "open3d-mesh"
+    typer.echo(f"wrote {path} ({int(grid.occupied.sum())} occupied cells extruded to "
+               f"{height:g} m); load it with --map-kind {kind}")

@@ -7,4 +7,7 @@ from lmplace.hookspecs import hookimpl
 
 @hookimpl
 def lmplace_register_localizers(register):
-    pass
+    from lmplace.localization.mcl import make_mcl
+
+    register("mcl", make_mcl,
+             summary="Monte Carlo localization, likelihood field with landmark beams")

@@ -5,6 +5,17 @@ from __future__ import annotations
 from lmplace.hookspecs import hookimpl
 
 
+def _occupancy_grid(path, working_resolution_m: float = 0.5):
+    """Factory ``(path, working_resolution_m=0.5) -> OccupancyGridMap`` (ROS map_server YAML)."""
+    from lmplace.maps.grid import OccupancyGridMap
+
+    return OccupancyGridMap.from_yaml(path, working_resolution_m=working_resolution_m)
+
+
+_occupancy_grid.suffixes = (".yaml", ".yml")  # load_map picks this kind for these files
+
+
 @hookimpl
 def lmplace_register_maps(register):
-    pass
+    register("occupancy-grid", _occupancy_grid,
+             summary="occupancy grid from a ROS map_server YAML + PGM/PNG")

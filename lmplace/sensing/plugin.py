@@ -5,6 +5,13 @@ from __future__ import annotations
 from lmplace.hookspecs import hookimpl
 
 
+def _likelihood_field(**options):
+    from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
+
+    return LikelihoodFieldSensor(**options)
+
+
 @hookimpl
 def lmplace_register_sensors(register):
-    pass
+    register("likelihood-field", _likelihood_field,
+             summary="laser likelihood field with landmark detection (paper eq. 7-8)")

@@ -268,7 +268,7 @@ def _markdown(spec, summary, ttests, figures, folder: Path, out: Path) -> str:
         lines += ["## Layouts", "", "| environment | placer | landmarks | avg U_n |",
                   "|---|---|---:|---:|"]
         for lay in json.loads(layouts_path.read_text()):
-            obj = "" if lay["objective"] is None else f"{lay['objective']:.4f}"
+            obj = "" if lay["avg_u_n"] is None else f"{lay['avg_u_n']:.4f}"
             lines.append(f"| {lay['environment']} | {label(lay['placer'])} | {lay['count']} | "
                          f"{obj} |")
         lines.append("")

@@ -7,7 +7,8 @@ Phases
 2. **Layouts** (in this process, once per environment): the greedy placer with the gradient
    rule fixes the common count (``counts = "auto"``, as in the paper), or each count of an
    explicit list is used; every placer then places that many landmarks. Layouts are written to
-   ``OUT/layouts/<env>/<placer>-<count>.yaml`` (plus ``.json`` with the objective trace) and
+   ``OUT/layouts/<env>/<placer>-<count>/landmarks.yaml`` (plus ``<placer>-<count>.json`` with
+   the objective trace and the average uniqueness, written last as the done mark) and
    reused when the study is resumed. The greedy curve for Fig. 2 goes to
    ``OUT/layouts/<env>/curve.json``.
 3. **Trials**: one trial is one localization run: (environment, layout, trajectory ``i``,
@@ -58,7 +59,7 @@ class Layout:
     placer: str
     count: int
     site_ids: tuple[int, ...]
-    objective: float | None = None
+    avg_u_n: float | None = None
     info: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -209,13 +210,11 @@ def _save_uniqueness(problem, layouts: list[Layout], folder: Path) -> None:
         return
     states = problem.uniqueness.states
     arrays = {"xy": states.xy, "theta": states.theta, "cell_ids": states.cell_ids,
-              "heading_index": states.heading_index, "n_theta": np.int64(states.n_theta),
-              "u_n:none-0": problem.engine.evaluate(np.zeros(0, dtype=np.int64)).u_n}
+              "heading_index": states.heading_index, "n_theta": np.int64(states.n_theta)}
     for layout in layouts:
+        arrays[f"u_n:{layout.name}"] = np.load(folder / f"{layout.name}.u_n.npy")
         if layout.site_ids:
-            ids = np.asarray(layout.site_ids, dtype=np.int64)
-            arrays[f"u_n:{layout.name}"] = problem.engine.evaluate(ids).u_n
-            arrays[f"xy:{layout.name}"] = problem.positions(ids)
+            arrays[f"xy:{layout.name}"] = problem.positions(layout.site_ids)
     tmp = folder / "uniqueness.tmp.npz"
     np.savez_compressed(tmp, **arrays)
     tmp.replace(path)
@@ -250,31 +249,40 @@ def _resolve_counts(spec, problem, folder: Path, registry) -> list[int]:
 
 
 def _layout(spec, env, env_index, placer, count, problem, folder: Path, registry) -> Layout:
-    if placer == NO_LANDMARKS:
-        return Layout(env.name, placer, 0, ())
-    path = folder / f"{placer}-{count}.json"
+    name = f"{placer}-{count}"
+    path = folder / f"{name}.json"
     if path.exists():
         data = json.loads(path.read_text())
-        return Layout(env.name, placer, count, tuple(data["site_ids"]), data.get("objective"),
+        return Layout(env.name, placer, count, tuple(data["site_ids"]), data["avg_u_n"],
                       data.get("info", {}))
-    options = _placer_options(spec, placer)
-    if placer in ("greedy", "min-u"):
-        options.setdefault("epsilon", spec.epsilon)
-    options["count"] = count
-    rng = _seed(spec.seed, env_index, 7_000 + sum(map(ord, placer)))
-    placement = registry.create("placer", placer, **options).place(problem, rng)
-    ids = tuple(int(s) for s in placement.selected_ids)
-    objective = float(placement.objective_trace[len(placement.landmark_ids)]) \
-        if len(placement.objective_trace) else None
-    info = {k: v for k, v in placement.info.items() if isinstance(v, int | float | str | bool)}
-    path.write_text(json.dumps({"site_ids": list(ids), "objective": objective,
-                                "trace": placement.objective_trace.tolist(), "info": info}))
-    from lmplace.placement.landmarks import layout_records, write_landmarks
+    info: dict[str, Any] = {}
+    trace: list[float] = []
+    gains: np.ndarray = np.zeros(0)
+    if placer == NO_LANDMARKS:
+        ids: tuple[int, ...] = ()
+    else:
+        options = _placer_options(spec, placer)
+        if placer in ("greedy", "min-u"):
+            options.setdefault("epsilon", spec.epsilon)
+        options["count"] = count
+        rng = _seed(spec.seed, env_index, 7_000 + sum(map(ord, placer)))
+        placement = registry.create("placer", placer, **options).place(problem, rng)
+        ids = tuple(int(s) for s in placement.selected_ids)
+        trace, gains = placement.objective_trace.tolist(), placement.gains
+        info = {k: v for k, v in placement.info.items()
+                if isinstance(v, int | float | str | bool)}
+    result = problem.engine.evaluate(np.asarray(ids, dtype=np.int64))
+    np.save(folder / f"{name}.u_n.npy", result.u_n)
+    if ids:
+        from lmplace.placement.landmarks import layout_records, write_landmarks
 
-    records = layout_records(ids, problem.positions(ids), gains=placement.gains)
-    yaml_dir = folder / f"{placer}-{count}"
-    write_landmarks(records, yaml_dir, meta={"placer": placer, "environment": env.name})
-    return Layout(env.name, placer, count, ids, objective, info)
+        records = layout_records(ids, problem.positions(ids), gains=gains)
+        write_landmarks(records, folder / name, meta={"placer": placer,
+                                                      "environment": env.name})
+    # The .json is written last: its presence marks the layout as done.
+    path.write_text(json.dumps({"site_ids": list(ids), "avg_u_n": result.average,
+                                "min_u_n": result.minimum, "trace": trace, "info": info}))
+    return Layout(env.name, placer, count, ids, result.average, info)
 
 
 # -- trials ------------------------------------------------------------------------------------
@@ -389,5 +397,5 @@ def _record_spec(spec: StudySpec, out: Path) -> None:
 
 def _write_layout_table(layouts: list[Layout], out: Path) -> None:
     rows = [{"environment": lay.environment, "placer": lay.placer, "count": lay.count,
-             "objective": lay.objective, "site_ids": list(lay.site_ids)} for lay in layouts]
+             "avg_u_n": lay.avg_u_n, "site_ids": list(lay.site_ids)} for lay in layouts]
     (out / "layouts.json").write_text(json.dumps(rows))

@@ -1,0 +1,181 @@
+"""``lmplace localize``: global localization over random trajectories, or MCL on a real log."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import typer
+
+from lmplace.cli._common import (
+    FovOption,
+    MapArgument,
+    MapKindOption,
+    ResolutionOption,
+    console,
+    load_map,
+    make_sensor,
+    progress_bar,
+)
+from lmplace.errors import InputError
+
+app = typer.Typer()
+
+#: Filter options used on real logs unless given (docs/localization.md, "Real data").
+LOG_PRESETS = {
+    "tracking": dict(max_beams=60, z_hit=0.9, z_rand=0.1, temperature=1.0),
+    "global": dict(max_beams=30, z_hit=0.9, z_rand=0.1, temperature=2.0),
+}
+
+
+def _alphas(text: str | None):
+    if text is None:
+        return None
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 4 or not all(math.isfinite(v) and v >= 0 for v in values):
+        raise InputError(f"expected four numbers >= 0 (a1,a2,a3,a4), got {text!r}",
+                         field="--alphas")
+    return values
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        for r in rows:
+            writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v)
+                             for k, v in r.items()})
+
+
+@app.command("localize")
+def localize(
+    map_path: Path = MapArgument,
+    out: Path = typer.Option(..., "--out", "-o", help="Folder for the CSV and the figure."),
+    map_kind: str = MapKindOption,
+    resolution: float = ResolutionOption,
+    landmarks: Path = typer.Option(None, "--landmarks", help="Landmark layout (landmarks.yaml "
+                                   "or .csv) installed in the map."),
+    trajectories: int = typer.Option(10, "--trajectories", help="Random trajectories."),
+    steps: int = typer.Option(10, "--steps", help="Measurement steps per trajectory."),
+    particles: int = typer.Option(10000, "--particles", help="Particles."),
+    runs: int = typer.Option(1, "--runs", help="Filter runs per trajectory."),
+    seed: int = typer.Option(0, "--seed", help="Seed of trajectories and filter."),
+    radius: float = typer.Option(1.5, "--radius", help="Radius of the 'near the truth' "
+                                 "fraction, metres."),
+    log: Path = typer.Option(None, "--log", help="Run on a CARMEN log (corrected poses are "
+                             "the truth) instead of simulated trajectories."),
+    map_transform: str = typer.Option(None, "--map-transform",
+                                      help="x,y,yaw_deg from the log's frame to the map's."),
+    mode: str = typer.Option("tracking", "--mode", help="With --log: tracking or global."),
+    fov_deg: float = FovOption,
+    beams: int = typer.Option(61, "--beams", help="Simulated beams per scan (logs: the log's)."),
+    max_range: float = typer.Option(None, "--max-range", help="Laser range limit, metres "
+                                    "(default 10 simulated, 30 on logs)."),
+    range_noise: float = typer.Option(0.05, "--range-noise", help="Simulated range noise std, m."),
+    fn_rate: float = typer.Option(0.05, "--fn-rate", help="Simulated landmark false negatives."),
+    fp_rate: float = typer.Option(0.01, "--fp-rate", help="Simulated landmark false positives."),
+    alphas: str = typer.Option(None, "--alphas", help="Odometry noise a1,a2,a3,a4."),
+    resampler: str = typer.Option("systematic", "--resampler",
+                                  help="systematic, stratified, residual or multinomial."),
+    resample_neff: float = typer.Option(None, "--resample-neff", help="Resample only when "
+                                        "N_eff < this fraction of the particles."),
+    beam_step: int = typer.Option(1, "--beam-step", help="Use every n-th beam."),
+    max_beams: int = typer.Option(None, "--max-beams", help="At most this many beams."),
+    temperature: float = typer.Option(None, "--temperature", help="Divide the scan "
+                                      "log-likelihood by this."),
+    z_rand: float = typer.Option(None, "--z-rand", help="Weight of the uniform beam component "
+                                 "(z_hit = 1 - z_rand)."),
+    converged: float = typer.Option(1.0, "--converged", help="Error (m) the mean pose must "
+                                    "stay below to count as converged."),
+) -> None:
+    """Measure localization: fraction of particles near the truth over random trajectories
+    (paper Fig. 4), or the mean-pose error along a real log (--log, paper Fig. 8)."""
+    from lmplace.localization.figures import error_figure, fraction_figure
+
+    m = load_map(map_path, map_kind, resolution)
+    ids = ()
+    if landmarks is not None:
+        from lmplace.placement.landmarks import read_landmarks
+
+        ids = tuple(int(i) for i in read_landmarks(landmarks, m))
+    opts: dict = dict(resampler=resampler, resample_neff_ratio=resample_neff,
+                      beam_step=beam_step)
+    if _alphas(alphas) is not None:
+        opts["alphas"] = _alphas(alphas)
+    given = {k: v for k, v in (("max_beams", max_beams), ("temperature", temperature))
+             if v is not None}
+    if z_rand is not None:
+        given.update(z_hit=1.0 - z_rand, z_rand=z_rand)
+    out.mkdir(parents=True, exist_ok=True)
+    if log is None:
+        sensor = make_sensor(fov_deg, beams, 10.0 if max_range is None else max_range,
+                             range_noise_m=range_noise, false_negative_rate=fn_rate,
+                             false_positive_rate=fp_rate)
+        _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, radius,
+                   {**opts, **given}, fraction_figure)
+    else:
+        if mode not in LOG_PRESETS:
+            raise InputError(f"expected tracking or global, got {mode!r}", field="--mode")
+        _on_log(m, ids, log, map_transform, mode, particles, seed, radius, converged,
+                max_range, fov_deg, out, {**opts, **LOG_PRESETS[mode], **given}, error_figure)
+
+
+def _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, radius, opts,
+               fraction_figure):
+    from lmplace.localization.runs import simulate_global, summarize_fraction
+
+    with progress_bar("global localization", trajectories * runs) as advance:
+        rows = simulate_global(m, sensor, ids, n_trajectories=trajectories, n_steps=steps,
+                               n_particles=particles, runs=runs, seed=seed, radius_m=radius,
+                               progress=lambda done, total: advance(done), **opts)
+    _write_csv(out / "localization.csv", rows)
+    steps_, mean, std = summarize_fraction(rows)
+    label = f"{len(ids)} landmarks" if ids else "no landmarks"
+    fig = fraction_figure({label: (steps_, mean, std)}, radius_m=radius,
+                          title=f"global localization, {particles} particles")
+    fig.savefig(out / "fraction.png", dpi=120)
+    for s, mu, sd in zip(steps_, mean, std, strict=True):
+        if s in (1, 2, 3, 4, 5, 10) or s == steps_[-1]:
+            console.print(f"step {s:3d}: fraction within {radius:g} m = {mu:.3f} ± {sd:.3f}")
+    console.print(f"wrote {out / 'localization.csv'} and {out / 'fraction.png'}")
+
+
+def _on_log(m, ids, log_path, map_transform, mode, particles, seed, radius, converged,
+            max_range, fov_deg, out, opts, error_figure):
+    import numpy as np
+
+    from lmplace.localization.runs import log_run
+    from lmplace.maps.carmen import MapTransform, read_carmen_log
+
+    log = read_carmen_log(log_path)
+    if map_transform:
+        log = log.transformed(MapTransform.parse(map_transform))
+    sensor = make_sensor(math.degrees(log.bearings_rad[-1] - log.bearings_rad[0]) or fov_deg,
+                         log.n_beams, 30.0 if max_range is None else max_range)
+    with progress_bar(f"{mode} on {Path(log_path).name}", len(log)) as advance:
+        trace = log_run(m, sensor, log, mode=mode, n_particles=particles,
+                        rng=np.random.default_rng(seed), landmark_ids=ids, radius_m=radius,
+                        progress=lambda t: advance(t + 1), **opts)
+    rows = [{"step": t + 1, "time_s": float(log.timestamps[t] - log.timestamps[0]),
+             "mean_error_m": float(trace.error_m[t]),
+             "heading_error_deg": math.degrees(float(trace.heading_error_rad[t])),
+             "fraction_within": float(trace.fraction[t]), "n_eff": float(trace.n_eff[t]),
+             "x": float(trace.estimates[t, 0]), "y": float(trace.estimates[t, 1]),
+             "theta": float(trace.estimates[t, 2])} for t in range(len(trace))]
+    _write_csv(out / "localization.csv", rows)
+    conv = trace.convergence(converged)
+    fig = error_figure({mode: trace.error_m}, converged_at={mode: conv},
+                       title=f"{Path(log_path).name}: {mode}, {particles} particles")
+    fig.savefig(out / "error.png", dpi=120)
+    after = trace.error_m[conv - 1:] if conv else trace.error_m[:0]
+    console.print(f"{len(log)} scans, {particles} particles, {mode}: RMSE "
+                  f"{trace.rmse_m:.3f} m, max error {trace.max_error_m:.3f} m, "
+                  f"converged after {conv if conv else 'never'} updates"
+                  + (f" (RMSE after convergence {np.sqrt(np.mean(after**2)):.3f} m)"
+                     if len(after) else ""))
+    console.print(f"wrote {out / 'localization.csv'} and {out / 'error.png'}")

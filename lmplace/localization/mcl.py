@@ -1,0 +1,389 @@
+"""Monte Carlo localization (MCL) with the landmark likelihood field (paper sec. III, eq. 7-8).
+
+One :meth:`MonteCarloLocalizer.step` is the textbook particle filter update:
+
+1. **predict**: every particle is moved by a sample of the odometry motion model
+   (:func:`lmplace.localization.motion.sample_motion_model_odometry`, alphas ``a1..a4``);
+2. **correct**: log-weights gain ``log p(z | x, m) / temperature`` from the likelihood field
+   with landmark beams, evaluated by a compiled kernel parallel over particles on the map's
+   native-resolution distance rasters (``map.distance_grid(working=False)`` and
+   ``map.landmark_distance_grid(ids, working=False)``);
+3. **resample** with one of filterpy's resamplers (systematic by default) -- always, or only when
+   the effective sample size ``N_eff = 1 / sum(w²)`` falls below ``resample_neff_ratio · N``.
+
+filterpy's resamplers draw from numpy's global random state; the localizer seeds it from its own
+Generator right before each resampling (DESIGN sec. 5), so a run is reproducible by its seed.
+
+Robustness options for real data (the defaults keep the plain model of the paper, for simulation
+studies):
+
+``beam_step``
+    Use every n-th beam of a scan (1: all). Beams of a real scan are correlated, and fewer beams
+    make the likelihood less overconfident and the update cheaper.
+``max_beams``
+    Keep at most this many of the usable beams, evenly spaced (as AMCL's ``laser_max_beams``).
+``max_range_m``
+    Beams longer than this are dropped as no-return (default: the sensor's ``max_range_m``).
+``temperature``
+    Divide the scan log-likelihood by this (>= 1 flattens it, as if beams were fewer or more
+    independent); 1 is the plain model.
+``z_hit``, ``z_rand``
+    Per-beam mixture ``z_hit·N(d; 0, sigma) + z_rand/max_range`` (Thrun table 6.3) so that one
+    unexplained beam (a person, glass, a map error) cannot kill a particle. ``z_hit=1, z_rand=0``
+    is the plain model.
+``resample_neff_ratio``
+    ``None``: resample after every correction (plain MCL). A ratio in (0, 1]: resample only
+    when ``N_eff < ratio·N`` (weights carry over otherwise).
+``random_particle_ratio``
+    Replace this fraction of particles by uniform samples from free space at each resampling
+    (a crude recovery from a wrong convergence in global localization); 0 by default.
+
+References
+----------
+F. Dellaert, D. Fox, W. Burgard, S. Thrun, "Monte Carlo localization for mobile robots",
+ICRA 1999. S. Thrun, W. Burgard, D. Fox, *Probabilistic Robotics* (2005), tables 5.6, 6.3, 8.2.
+D. Meyer-Delius et al., ICRA 2011, eq. 7-8.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from filterpy.monte_carlo import (
+    multinomial_resample,
+    residual_resample,
+    stratified_resample,
+    systematic_resample,
+)
+from scipy.special import logsumexp
+
+from lmplace.errors import InputError
+from lmplace.interfaces import Localizer, MapModel, SensorModel
+from lmplace.localization import _kernels
+from lmplace.localization.motion import (
+    DEFAULT_ALPHAS,
+    sample_motion_model_odometry,
+    validate_alphas,
+    wrap_angle,
+)
+from lmplace.types import Scan
+
+#: filterpy resamplers by name.
+RESAMPLERS = {
+    "systematic": systematic_resample,
+    "stratified": stratified_resample,
+    "residual": residual_resample,
+    "multinomial": multinomial_resample,
+}
+
+
+def sample_free_poses(map: MapModel, n: int, rng: np.random.Generator, *,
+                      max_rounds: int = 1000) -> np.ndarray:
+    """``n`` poses uniform over the map's free space (full fidelity) with uniform heading.
+
+    Rejection sampling: uniform points in the map's bounds, kept where ``map.is_free``.
+
+    Raises
+    ------
+    InputError
+        If the map has (almost) no free space.
+    """
+    xmin, ymin, xmax, ymax = map.bounds
+    out = np.empty((0, 2))
+    batch = max(1024, 2 * n)
+    for _ in range(max_rounds):
+        pts = np.column_stack([rng.uniform(xmin, xmax, batch), rng.uniform(ymin, ymax, batch)])
+        out = np.concatenate([out, pts[np.asarray(map.is_free(pts), dtype=bool)]])
+        if len(out) >= n:
+            break
+    else:
+        raise InputError(f"could not sample {n} free positions: the map has (almost) no free "
+                         "space")
+    theta = rng.uniform(-np.pi, np.pi, n)
+    return np.column_stack([out[:n], theta])
+
+
+def _check_count(n_particles) -> int:
+    if isinstance(n_particles, bool) or not float(n_particles).is_integer() or n_particles < 1:
+        raise InputError(f"expected an integer >= 1, got {n_particles!r}", field="particles")
+    return int(n_particles)
+
+
+class MonteCarloLocalizer(Localizer):
+    """Particle filter over continuous poses (registered localizer ``"mcl"``).
+
+    Parameters
+    ----------
+    map : MapModel
+        The environment; its native distance rasters drive the fast kernel.
+    sensor : SensorModel
+        Supplies ``sigma_range_m``, ``sigma_landmark_m``, ``max_dist_m`` and ``max_range_m``
+        (likelihood-field sensors); any other sensor is scored through its own
+        ``log_likelihood(..., working=False)``.
+    landmark_ids : sequence of int
+        Installed landmark site ids of ``map``.
+    alphas : 4 floats
+        Odometry noise ``a1..a4`` (:mod:`lmplace.localization.motion`; default
+        :data:`~lmplace.localization.motion.DEFAULT_ALPHAS`).
+    resampler : {"systematic", "stratified", "residual", "multinomial"}
+        filterpy resampler.
+    resample_neff_ratio, beam_step, max_beams, max_range_m, temperature, z_hit, z_rand, \
+random_particle_ratio
+        Real-data options (module docstring); the defaults are the plain model.
+    kernel : {"auto", "numba", "numpy", "sensor"}
+        ``auto``: the compiled kernel when the sensor is a likelihood field and the map has a
+        native distance raster, else the sensor's ``log_likelihood``. ``numpy``: the plain
+        vectorized reference (slow; for tests and benchmarks).
+    """
+
+    name = "mcl"
+
+    def __init__(self, map: MapModel, sensor: SensorModel, landmark_ids: Sequence[int] = (), *,
+                 alphas=DEFAULT_ALPHAS, resampler: str = "systematic",
+                 resample_neff_ratio: float | None = None, beam_step: int = 1,
+                 max_beams: int | None = None, max_range_m: float | None = None,
+                 temperature: float = 1.0, z_hit: float = 1.0, z_rand: float = 0.0,
+                 random_particle_ratio: float = 0.0, kernel: str = "auto"):
+        self.map = map
+        self.sensor = sensor
+        self.alphas = validate_alphas(alphas)
+        if resampler not in RESAMPLERS:
+            raise InputError(f"unknown resampler {resampler!r} (known: {', '.join(RESAMPLERS)})",
+                             field="resampler")
+        self.resampler = resampler
+        if resample_neff_ratio is not None and not (0.0 < resample_neff_ratio <= 1.0):
+            raise InputError(f"expected a ratio in (0, 1] or None, got {resample_neff_ratio}",
+                             field="resample_neff_ratio")
+        self.resample_neff_ratio = resample_neff_ratio
+        if int(beam_step) != beam_step or beam_step < 1:
+            raise InputError(f"expected an integer >= 1, got {beam_step!r}", field="beam_step")
+        self.beam_step = int(beam_step)
+        if max_beams is not None and (int(max_beams) != max_beams or max_beams < 1):
+            raise InputError(f"expected an integer >= 1 or None, got {max_beams!r}",
+                             field="max_beams")
+        self.max_beams = None if max_beams is None else int(max_beams)
+        self.max_range_m = float(sensor.max_range_m if max_range_m is None else max_range_m)
+        if not self.max_range_m > 0:
+            raise InputError(f"expected > 0, got {max_range_m}", field="max_range_m")
+        if not (temperature > 0 and math.isfinite(temperature)):
+            raise InputError(f"expected a finite number > 0, got {temperature}",
+                             field="temperature")
+        self.temperature = float(temperature)
+        if not (0.0 <= z_hit and 0.0 <= z_rand and z_hit + z_rand > 0):
+            raise InputError(f"expected z_hit, z_rand >= 0 with z_hit + z_rand > 0, got "
+                             f"{z_hit}, {z_rand}", field="z_hit")
+        self.z_hit, self.z_rand = float(z_hit), float(z_rand)
+        if not (0.0 <= random_particle_ratio < 1.0):
+            raise InputError(f"expected a ratio in [0, 1), got {random_particle_ratio}",
+                             field="random_particle_ratio")
+        self.random_particle_ratio = float(random_particle_ratio)
+        self.landmark_ids = self._check_landmarks(landmark_ids)
+        if kernel not in ("auto", "numba", "numpy", "sensor"):
+            raise InputError(f"unknown kernel {kernel!r} (known: auto, numba, numpy, sensor)",
+                             field="kernel")
+        grid = map.distance_grid(working=False) if kernel != "sensor" else None
+        if kernel == "auto":
+            kernel = "numba" if (grid is not None and sensor.likelihood_field) else "sensor"
+        if kernel in ("numba", "numpy") and (grid is None or not sensor.likelihood_field):
+            raise InputError(f"kernel {kernel!r} needs a likelihood-field sensor and a map with "
+                             "a native distance raster", field="kernel")
+        self.kernel = kernel
+        if kernel in ("numba", "numpy"):
+            self._setup_tables(grid)
+        self._particles = np.zeros((0, 3))
+        self._log_w = np.zeros(0)
+        self._rng: np.random.Generator | None = None
+        self.n_updates = 0
+        self.n_resamples = 0
+        self.last_beams = 0
+        #: N_eff after the last correction, before resampling.
+        self.last_n_eff = math.nan
+
+    # -- setup -------------------------------------------------------------------------------
+    def _check_landmarks(self, landmark_ids) -> np.ndarray:
+        ids = np.asarray(list(landmark_ids), dtype=np.int64).ravel()
+        if len(ids):
+            known = np.asarray(self.map.candidates().ids, dtype=np.int64)
+            bad = ids[~np.isin(ids, known)]
+            if len(bad):
+                raise InputError(f"landmark id {int(bad[0])} is not a site of the map "
+                                 f"({len(bad)} of {len(ids)} unknown)", field="landmark_ids")
+        return np.unique(ids)
+
+    def _setup_tables(self, grid) -> None:
+        s = self.sensor
+        self.raster = grid.raster
+        self.obstacle_m = np.asarray(grid.obstacle_m, dtype=np.float64)
+        if len(self.landmark_ids):
+            lm = self.map.landmark_distance_grid(self.landmark_ids, working=False)
+            self.landmark_m = np.asarray(lm, dtype=np.float64)
+        else:
+            self.landmark_m = np.full(self.obstacle_m.shape, np.inf)
+        self._model = dict(sigma_range_m=float(s.sigma_range_m),
+                           sigma_landmark_m=float(s.sigma_landmark_m),
+                           max_dist_m=float(s.max_dist_m), z_hit=self.z_hit, z_rand=self.z_rand,
+                           max_range_m=self.max_range_m)
+        self.table, self.off = _kernels.term_tables(self.obstacle_m, self.landmark_m,
+                                                    **self._model)
+
+    # -- initialization ---------------------------------------------------------------------
+    def init_global(self, n_particles: int, rng: np.random.Generator) -> None:
+        """``n_particles`` poses uniform over free space, uniform heading, equal weights."""
+        n = _check_count(n_particles)
+        self._rng = rng
+        self._set(sample_free_poses(self.map, n, rng))
+
+    def init_tracking(self, pose, std, n_particles: int, rng: np.random.Generator) -> None:
+        """``n_particles`` Gaussian poses around ``pose`` ``(3,)`` with std ``(3,)``."""
+        n = _check_count(n_particles)
+        pose = np.asarray(pose, dtype=np.float64)
+        std = np.asarray(std, dtype=np.float64)
+        if pose.shape != (3,) or std.shape != (3,) or np.any(std < 0) or not (
+                np.all(np.isfinite(pose)) and np.all(np.isfinite(std))):
+            raise InputError("expected pose and std of three finite numbers (std >= 0)",
+                             field="init_tracking")
+        self._rng = rng
+        p = pose + std * rng.standard_normal((n, 3))
+        p[:, 2] = wrap_angle(p[:, 2])
+        self._set(p)
+
+    def init_particles(self, particles: np.ndarray, rng: np.random.Generator,
+                       weights: np.ndarray | None = None) -> None:
+        """Start from given particles ``(P, 3)`` (and optional weights ``(P,)``)."""
+        p = np.array(particles, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != 3 or len(p) < 1:
+            raise InputError("expected particles of shape (P, 3), P >= 1", field="particles")
+        self._rng = rng
+        self._set(p)
+        if weights is not None:
+            w = np.asarray(weights, dtype=np.float64)
+            with np.errstate(divide="ignore"):
+                self._log_w = np.log(w / w.sum())
+
+    def _set(self, particles: np.ndarray) -> None:
+        self._particles = particles
+        self._log_w = np.full(len(particles), -math.log(len(particles)))
+        self.n_updates = 0
+        self.n_resamples = 0
+
+    # -- filter ------------------------------------------------------------------------------
+    def _require_init(self) -> None:
+        if self._rng is None:
+            raise RuntimeError("call init_global or init_tracking first")
+
+    def predict(self, odometry: np.ndarray) -> None:
+        """Move every particle by a motion-model sample given ``odometry`` ``(3,)``."""
+        self._require_init()
+        self._particles = sample_motion_model_odometry(self._particles, odometry, self._rng,
+                                                       self.alphas)
+
+    def select_beams(self, scan: Scan) -> np.ndarray:
+        """Indices of the beams used: finite, within ``max_range_m``, every ``beam_step``-th,
+        at most ``max_beams`` evenly spaced."""
+        r = np.asarray(scan.ranges, dtype=np.float64)
+        idx = np.arange(0, len(r), self.beam_step)
+        idx = idx[np.isfinite(r[idx]) & (r[idx] <= self.max_range_m) & (r[idx] > 0)]
+        if self.max_beams is not None and len(idx) > self.max_beams:
+            pick = np.round(np.linspace(0, len(idx) - 1, self.max_beams)).astype(np.int64)
+            idx = idx[np.unique(pick)]
+        return idx
+
+    def scan_log_likelihood(self, scan: Scan, poses: np.ndarray | None = None) -> np.ndarray:
+        """``log p(z | x, m)`` ``(P,)`` of the selected beams (before the temperature)."""
+        poses = self._particles if poses is None else np.asarray(poses, dtype=np.float64)
+        idx = self.select_beams(scan)
+        self.last_beams = len(idx)
+        if len(idx) == 0:
+            return np.zeros(len(poses))
+        r = np.asarray(scan.ranges, dtype=np.float64)[idx]
+        b = np.asarray(scan.bearings_rad, dtype=np.float64)[idx]
+        lm = np.asarray(scan.landmark, dtype=bool)[idx]
+        if self.kernel == "numba":
+            return _kernels.log_likelihood(self.raster, self.table, self.off, poses, r, b, lm)
+        if self.kernel == "numpy":
+            return _kernels.log_likelihood_numpy(self.raster, self.obstacle_m, self.landmark_m,
+                                                 poses, r, b, lm, **self._model)
+        sub = Scan(r, lm, b, None if scan.hit_ids is None else np.asarray(scan.hit_ids)[idx])
+        return np.asarray(self.sensor.log_likelihood(self.map, self.landmark_ids, sub, poses,
+                                                     working=False), dtype=np.float64)
+
+    def correct(self, scan: Scan) -> None:
+        """Weight the particles by the scan (log space), then resample per the policy."""
+        self._require_init()
+        ll = self.scan_log_likelihood(scan)
+        if self.temperature != 1.0:
+            ll = ll / self.temperature
+        log_w = self._log_w + ll
+        total = logsumexp(log_w)
+        if not np.isfinite(total):  # every particle impossible: keep the prior weights
+            log_w = self._log_w
+            total = logsumexp(log_w)
+        self._log_w = log_w - total
+        self.n_updates += 1
+        self.last_n_eff = self.n_eff
+        if self.resample_neff_ratio is None or self.n_eff < self.resample_neff_ratio * len(
+                self._log_w):
+            self.resample()
+
+    def resample(self) -> None:
+        """Draw a new equally weighted particle set with the chosen filterpy resampler."""
+        self._require_init()
+        n = len(self._particles)
+        w = np.exp(self._log_w)
+        w /= w.sum()
+        # filterpy draws from numpy's global state: seed it from our Generator (DESIGN sec. 5)
+        np.random.seed(int(self._rng.integers(2**32)))  # noqa: NPY002
+        idx = np.asarray(RESAMPLERS[self.resampler](w), dtype=np.int64)
+        idx = np.minimum(idx, n - 1)
+        new = self._particles[idx]
+        n_rand = int(round(self.random_particle_ratio * n))
+        if n_rand:
+            slots = self._rng.choice(n, n_rand, replace=False)
+            new[slots] = sample_free_poses(self.map, n_rand, self._rng)
+        self._particles = new
+        self._log_w = np.full(n, -math.log(n))
+        self.n_resamples += 1
+
+    def step(self, odometry: np.ndarray | None, scan: Scan | None) -> None:
+        """Predict with ``odometry`` (if given), then correct with ``scan`` (if given)."""
+        self._require_init()
+        if odometry is not None:
+            self.predict(odometry)
+        if scan is not None:
+            self.correct(scan)
+
+    # -- results -----------------------------------------------------------------------------
+    def estimate(self) -> np.ndarray:
+        """Weighted mean pose ``(3,)``; heading by circular mean."""
+        self._require_init()
+        w = self.weights
+        p = self._particles
+        th = math.atan2(float(w @ np.sin(p[:, 2])), float(w @ np.cos(p[:, 2])))
+        return np.array([float(w @ p[:, 0]), float(w @ p[:, 1]), th])
+
+    @property
+    def particles(self) -> np.ndarray:
+        return self._particles
+
+    @property
+    def weights(self) -> np.ndarray:
+        return np.exp(self._log_w)
+
+    @property
+    def log_weights(self) -> np.ndarray:
+        """Normalized log-weights ``(P,)``."""
+        return self._log_w
+
+    @property
+    def n_eff(self) -> float:
+        """Effective sample size ``1 / sum(w²)``."""
+        w = self.weights
+        return float(1.0 / np.dot(w, w))
+
+
+def make_mcl(map: MapModel, sensor: SensorModel, landmark_ids: Sequence[int] = (),
+             **options) -> MonteCarloLocalizer:
+    """Factory of the ``"mcl"`` localizer plugin: ``(map, sensor, landmark_ids=(), **options)``."""
+    return MonteCarloLocalizer(map, sensor, landmark_ids, **options)

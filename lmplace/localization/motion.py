@@ -1,0 +1,155 @@
+"""Odometry motion model: Thrun's ``sample_motion_model_odometry``.
+
+The odometry increment ``u = (dx, dy, dtheta)`` is the motion between two odometry readings in
+the robot frame of the first (``prev⁻¹ ∘ cur``). It is decomposed into a first rotation, a
+translation and a second rotation (Probabilistic Robotics, sec. 5.4)::
+
+    trans = hypot(dx, dy)
+    rot1  = atan2(dy, dx)          (0 when trans < MIN_TRANS_M)
+    rot2  = dtheta - rot1
+
+and each part is perturbed by zero-mean Gaussian noise whose *variance* is (table 5.6)::
+
+    var(rot1)  = a1 rot1² + a2 trans²
+    var(trans) = a3 trans² + a4 (rot1² + rot2²)
+    var(rot2)  = a1 rot2² + a2 trans²
+
+Units: ``a1`` rad²/rad², ``a2`` rad²/m², ``a3`` m²/m², ``a4`` m²/rad².
+
+Defaults (:data:`DEFAULT_ALPHAS` = ``(0.05, 0.05, 0.05, 0.05)``): a 1 m step gets about
+0.22 m and 0.22 rad (13°) of standard deviation, a 90° turn in place 0.35 rad (20°) -- broad
+enough to cover the drift of the Radish logs (3-9 cm per scan) and the simulated odometry noise
+of :mod:`lmplace.localization.trajectories` (which uses the same model) without making position
+tracking sloppy.
+
+References
+----------
+S. Thrun, W. Burgard, D. Fox, *Probabilistic Robotics*, MIT Press 2005, table 5.6.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Default ``(alpha1, alpha2, alpha3, alpha4)``.
+DEFAULT_ALPHAS: tuple[float, float, float, float] = (0.05, 0.05, 0.05, 0.05)
+#: Below this translation (metres) the first rotation is taken as 0 (its direction is noise).
+MIN_TRANS_M = 1e-6
+
+
+def wrap_angle(a):
+    """Angles wrapped to ``[-pi, pi)``."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def validate_alphas(alphas) -> np.ndarray:
+    """``alphas`` as a float array of four finite values >= 0, or ValueError."""
+    a = np.asarray(alphas, dtype=np.float64)
+    if a.shape != (4,) or not np.all(np.isfinite(a)) or np.any(a < 0):
+        raise ValueError(f"alphas must be four finite numbers >= 0, got {alphas!r}")
+    return a
+
+
+def decompose(odometry: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(rot1, trans, rot2)`` of increments ``(..., 3)`` (robot frame of the previous pose)."""
+    u = np.asarray(odometry, dtype=np.float64)
+    dx, dy, dth = u[..., 0], u[..., 1], u[..., 2]
+    trans = np.hypot(dx, dy)
+    rot1 = np.where(trans < MIN_TRANS_M, 0.0, np.arctan2(dy, dx))
+    rot2 = wrap_angle(dth - rot1)
+    return rot1, trans, rot2
+
+
+def compose(rot1, trans, rot2) -> np.ndarray:
+    """Inverse of :func:`decompose`: increments ``(..., 3)``."""
+    rot1, trans, rot2 = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64)
+                                              for v in (rot1, trans, rot2)))
+    return np.stack([trans * np.cos(rot1), trans * np.sin(rot1), wrap_angle(rot1 + rot2)], -1)
+
+
+def motion_std(rot1, trans, rot2, alphas=DEFAULT_ALPHAS):
+    """Standard deviations ``(s_rot1, s_trans, s_rot2)`` of the three motion parts."""
+    a1, a2, a3, a4 = validate_alphas(alphas)
+    r1, t, r2 = (np.asarray(v, dtype=np.float64) for v in (rot1, trans, rot2))
+    s_rot1 = np.sqrt(a1 * r1 * r1 + a2 * t * t)
+    s_trans = np.sqrt(a3 * t * t + a4 * (r1 * r1 + r2 * r2))
+    s_rot2 = np.sqrt(a1 * r2 * r2 + a2 * t * t)
+    return s_rot1, s_trans, s_rot2
+
+
+def sample_motion_model_odometry(poses: np.ndarray, odometry: np.ndarray,
+                                 rng: np.random.Generator,
+                                 alphas=DEFAULT_ALPHAS) -> np.ndarray:
+    """Sample successor poses ``(P, 3)`` of ``poses`` ``(P, 3)`` given one odometry increment.
+
+    Parameters
+    ----------
+    poses : ndarray, shape (P, 3)
+        ``x, y, theta`` in the map frame (metres, radians).
+    odometry : array_like, shape (3,)
+        ``(dx, dy, dtheta)`` in the robot frame of the previous odometry pose.
+    rng : numpy.random.Generator
+        Source of the noise.
+    alphas : sequence of 4 floats
+        Noise parameters ``a1..a4`` (module docstring).
+
+    Returns
+    -------
+    ndarray, shape (P, 3)
+        New poses, heading wrapped to ``[-pi, pi)``.
+
+    References
+    ----------
+    Thrun, Burgard, Fox, *Probabilistic Robotics* (2005), table 5.6.
+    """
+    poses = np.asarray(poses, dtype=np.float64)
+    u = np.asarray(odometry, dtype=np.float64)
+    if u.shape != (3,) or not np.all(np.isfinite(u)):
+        raise ValueError(f"odometry must be three finite numbers, got {odometry!r}")
+    rot1, trans, rot2 = (float(v) for v in decompose(u))
+    s1, st, s2 = (float(v) for v in motion_std(rot1, trans, rot2, alphas))
+    n = len(poses)
+    noise = rng.standard_normal((3, n))
+    r1 = rot1 - s1 * noise[0]
+    t = trans - st * noise[1]
+    r2 = rot2 - s2 * noise[2]
+    heading = poses[:, 2] + r1
+    out = np.empty_like(poses)
+    out[:, 0] = poses[:, 0] + t * np.cos(heading)
+    out[:, 1] = poses[:, 1] + t * np.sin(heading)
+    out[:, 2] = wrap_angle(heading + r2)
+    return out
+
+
+def perturb_odometry(true_increment: np.ndarray, rng: np.random.Generator,
+                     alphas=DEFAULT_ALPHAS) -> np.ndarray:
+    """A noisy odometry reading ``(3,)`` of a true increment, with the motion model's noise.
+
+    The true ``(rot1, trans, rot2)`` is perturbed by zero-mean Gaussian noise of the variances
+    above (computed from the true motion), so that the true motion is, to first order, a sample
+    of the motion model given the returned reading.
+    """
+    rot1, trans, rot2 = (float(v) for v in decompose(true_increment))
+    s1, st, s2 = (float(v) for v in motion_std(rot1, trans, rot2, alphas))
+    e = rng.standard_normal(3)
+    return compose(rot1 + s1 * e[0], max(trans + st * e[1], 0.0), rot2 + s2 * e[2])
+
+
+def relative_pose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a⁻¹ ∘ b``: pose(s) ``b`` ``(..., 3)`` in the frame of ``a`` ``(..., 3)``."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    dx = b[..., 0] - a[..., 0]
+    dy = b[..., 1] - a[..., 1]
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[..., 2] - a[..., 2])], -1)
+
+
+def compose_pose(a: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``a ∘ u``: apply increment(s) ``u`` (robot frame of ``a``) to pose(s) ``a``."""
+    a = np.asarray(a, dtype=np.float64)
+    u = np.asarray(u, dtype=np.float64)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    return np.stack([a[..., 0] + c * u[..., 0] - s * u[..., 1],
+                     a[..., 1] + s * u[..., 0] + c * u[..., 1],
+                     wrap_angle(a[..., 2] + u[..., 2])], -1)

@@ -1,0 +1,350 @@
+"""Occupancy grids and the occupancy-grid map model (DESIGN sections 2-3).
+
+:class:`OccupancyGrid` is a value: int8 cells (``OCCUPIED = 1``, ``FREE = 0``, ``UNKNOWN = -1``,
+row 0 at the bottom, y up) placed in the map frame by a :class:`~lmplace.types.Raster`.
+
+:class:`OccupancyGridMap` implements :class:`~lmplace.interfaces.MapModel` on a native grid and
+its working grid (resampled to ``working_resolution_m``, same origin and yaw). Conventions:
+
+- *Sites* are occupied working cells; a site id is the working cell's flat id
+  (``row * cols + col`` of :attr:`OccupancyGridMap.working`'s raster).
+- ``raycast(working=True)`` traverses the working grid; the range is the midpoint of the ray's
+  segment inside the hit cell, so the endpoint lies strictly inside its hit cell (the obstacle
+  distance there is 0 at the true pose). It may exceed ``max_range_m`` by up to half a cell
+  diagonal; a cell is hit when the ray *enters* it within ``max_range_m``.
+- ``raycast(working=False)`` traverses the native grid; the range is the distance to the hit
+  native cell's entry point and the hit id is the working cell holding the hit native cell
+  (by its centre, as in resampling).
+- Unknown cells are transparent; rays leaving the grid return no hit (``inf``, ``-1``).
+- Distances are Euclidean between cell centres (``scipy.ndimage.distance_transform_edt`` with
+  ``sampling = resolution``), 0 on obstacle cells; points off the raster get ``inf``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from os import PathLike
+from typing import ClassVar
+
+import numpy as np
+from scipy import ndimage
+
+from lmplace.errors import InputError
+from lmplace.interfaces import MapModel
+from lmplace.maps.resample import resample_cells, source_to_target_index
+from lmplace.sensing.raycast import cast_rays
+from lmplace.types import DistanceGrid, FreeSpace, Raster, Sites
+
+__all__ = ["OCCUPIED", "FREE", "UNKNOWN", "OccupancyGrid", "OccupancyGridMap"]
+
+OCCUPIED, FREE, UNKNOWN = 1, 0, -1
+
+
+@dataclass(frozen=True, eq=False)
+class OccupancyGrid:
+    """A 2-D occupancy grid in the map frame.
+
+    Parameters
+    ----------
+    cells : array_like of int, shape (rows, cols)
+        ``1`` occupied, ``0`` free, ``-1`` unknown; row 0 is the bottom row (y up). Stored as a
+        read-only int8 array.
+    raster : Raster
+        Placement of the cells in the map frame; ``raster.shape`` must equal ``cells.shape``.
+
+    Two grids are equal when their cells and rasters are equal.
+    """
+
+    cells: np.ndarray
+    raster: Raster
+
+    def __post_init__(self):
+        if not isinstance(self.raster, Raster):
+            raise ValueError(f"raster must be a Raster, got {type(self.raster).__name__}")
+        cells = np.asarray(self.cells)
+        if cells.ndim != 2:
+            raise ValueError(f"cells must be 2-D, got shape {cells.shape}")
+        if cells.shape != self.raster.shape:
+            raise ValueError(f"cells shape {cells.shape} != raster shape {self.raster.shape}")
+        if cells.dtype != np.int8:
+            if not np.issubdtype(cells.dtype, np.integer):
+                raise ValueError(f"cells must be integers in {{-1, 0, 1}}, got {cells.dtype}")
+            if cells.size and (cells.min() < -1 or cells.max() > 1):
+                raise ValueError("cells must be in {-1, 0, 1}")
+            cells = cells.astype(np.int8)
+        elif cells.size and (cells.min() < -1 or cells.max() > 1):
+            raise ValueError("cells must be in {-1, 0, 1}")
+        cells = np.ascontiguousarray(cells).copy()
+        cells.setflags(write=False)
+        object.__setattr__(self, "cells", cells)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, OccupancyGrid):
+            return NotImplemented
+        return self.raster == other.raster and np.array_equal(self.cells, other.cells)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        r = self.raster
+        return (f"OccupancyGrid({r.rows}x{r.cols} @ {r.resolution_m} m, origin=({r.origin_x_m}, "
+                f"{r.origin_y_m}, {r.yaw_rad}), occupied={int(self.occupied.sum())}, "
+                f"free={int(self.free.sum())})")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.cells.shape
+
+    @property
+    def resolution_m(self) -> float:
+        return self.raster.resolution_m
+
+    @property
+    def occupied(self) -> np.ndarray:
+        """Bool ``(rows, cols)``: occupied cells."""
+        return self.cells == OCCUPIED
+
+    @property
+    def free(self) -> np.ndarray:
+        """Bool ``(rows, cols)``: free cells."""
+        return self.cells == FREE
+
+    @property
+    def unknown(self) -> np.ndarray:
+        """Bool ``(rows, cols)``: unknown cells."""
+        return self.cells == UNKNOWN
+
+    def resample(self, resolution_m: float) -> OccupancyGrid:
+        """The grid at ``resolution_m`` by the rule of DESIGN section 3.
+
+        Occupied if any source cell (assigned by its centre) is occupied, else free if at least
+        half the source cells are free, else unknown. Same origin and yaw; ``ceil`` rows and
+        columns, so edge cells may be partial. See :mod:`lmplace.maps.resample`.
+        """
+        resolution_m = float(resolution_m)
+        if not (resolution_m > 0 and np.isfinite(resolution_m)):
+            raise ValueError(f"resolution_m must be > 0, got {resolution_m}")
+        r = self.raster
+        if resolution_m == r.resolution_m:
+            return self
+        cells = resample_cells(self.cells, r.resolution_m, resolution_m)
+        raster = Raster(r.origin_x_m, r.origin_y_m, r.yaw_rad, resolution_m, *cells.shape)
+        return OccupancyGrid(cells, raster)
+
+
+def _edt_m(obstacle: np.ndarray, resolution_m: float) -> np.ndarray:
+    """Distance (m) from each cell centre to the nearest ``obstacle`` cell centre; inf if none."""
+    if not obstacle.any():
+        return np.full(obstacle.shape, np.inf)
+    return ndimage.distance_transform_edt(~obstacle, sampling=resolution_m)
+
+
+class OccupancyGridMap(MapModel):
+    """:class:`~lmplace.interfaces.MapModel` on an occupancy grid (kind ``"occupancy-grid"``).
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+        The native grid (full fidelity; localization runs here).
+    working_resolution_m : float, default 0.5
+        Cell size of the working grid (placement, uniqueness), metres; at least the native
+        resolution.
+    source : str or path, optional
+        Where the grid came from (for messages).
+
+    Attributes
+    ----------
+    grid : OccupancyGrid
+        Native grid.
+    working : OccupancyGrid
+        ``grid.resample(working_resolution_m)``.
+    """
+
+    kind: ClassVar[str] = "occupancy-grid"
+
+    def __init__(self, grid: OccupancyGrid, working_resolution_m: float = 0.5, *,
+                 source: str | PathLike | None = None):
+        if not isinstance(grid, OccupancyGrid):
+            raise ValueError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+        try:
+            wres = float(working_resolution_m)
+        except (TypeError, ValueError):
+            raise InputError(f"expected a number > 0, got {working_resolution_m!r}",
+                             source=source, field="working_resolution_m") from None
+        if not (wres > 0 and np.isfinite(wres)):
+            raise InputError(f"expected a number > 0, got {working_resolution_m!r}",
+                             source=source, field="working_resolution_m")
+        native = grid.raster.resolution_m
+        if wres < native * (1 - 1e-9):
+            raise InputError(f"must be at least the map's resolution {native} m, got {wres}",
+                             source=source, field="working_resolution_m")
+        self.grid = grid
+        self.working_resolution_m = wres
+        self.source = None if source is None else str(source)
+        self.working = grid.resample(wres)
+        if not self.working.free.any():
+            raise InputError(f"the map has no free cell at the working resolution {wres} m",
+                             source=source, field="working_resolution_m")
+        r, wr = grid.raster, self.working.raster
+        ri = source_to_target_index(r.rows, r.resolution_m, wres, wr.rows)
+        ci = source_to_target_index(r.cols, r.resolution_m, wres, wr.cols)
+        #: Working cell id holding each native cell, ``(rows, cols)``.
+        self.native_to_working = ri[:, None] * wr.cols + ci[None, :]
+        self._dist: dict[bool, DistanceGrid] = {}
+        self._lm_cache: dict[tuple[bool, tuple[int, ...]], np.ndarray] = {}
+
+    @classmethod
+    def from_yaml(cls, path: str | PathLike, working_resolution_m: float = 0.5
+                  ) -> OccupancyGridMap:
+        """Read a ROS map_server YAML + image (:func:`lmplace.maps.ros.read_ros_map`)."""
+        from lmplace.maps.ros import read_ros_map
+
+        return cls(read_ros_map(path), working_resolution_m, source=path)
+
+    def __repr__(self) -> str:
+        return (f"OccupancyGridMap(native={self.grid.shape} @ {self.grid.resolution_m} m, "
+                f"working={self.working.shape} @ {self.working_resolution_m} m)")
+
+    def _grid(self, working: bool) -> OccupancyGrid:
+        return self.working if working else self.grid
+
+    # -- MapModel ------------------------------------------------------------------------
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        return self.grid.raster.bounds()
+
+    def raycast(self, origins: np.ndarray, angles: np.ndarray, max_range_m: float, *,
+                working: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Cast rays; see the module docstring for the range and site-id conventions.
+
+        ``origins`` ``(..., 2)`` and ``angles`` ``(...)`` broadcast against each other (the
+        basic case is ``(R, 2)`` and ``(R,)``); the results have the broadcast shape.
+        """
+        origins = np.asarray(origins, dtype=np.float64)
+        angles = np.asarray(angles, dtype=np.float64)
+        if origins.shape[-1:] != (2,):
+            raise ValueError(f"origins must have shape (..., 2), got {origins.shape}")
+        max_range_m = float(max_range_m)
+        if not max_range_m > 0:
+            raise ValueError(f"max_range_m must be > 0, got {max_range_m}")
+        shape = np.broadcast_shapes(origins.shape[:-1], angles.shape)
+        grid = self._grid(working)
+        r = grid.raster
+        local = np.broadcast_to(r.to_local(origins) / r.resolution_m, (*shape, 2)).reshape(-1, 2)
+        a = np.broadcast_to(angles - r.yaw_rad, shape).ravel()
+        hit, t_in, t_out = cast_rays(grid.cells, np.ascontiguousarray(local[:, 0]),
+                                     np.ascontiguousarray(local[:, 1]), np.cos(a), np.sin(a),
+                                     max_range_m / r.resolution_m)
+        found = hit >= 0
+        if working:
+            ranges = 0.5 * (t_in + t_out) * r.resolution_m
+            ids = hit
+        else:
+            ranges = t_in * r.resolution_m
+            ids = np.where(found, self.native_to_working.ravel()[np.maximum(hit, 0)], -1)
+        ranges = np.where(found, ranges, np.inf)
+        return ranges.reshape(shape), ids.astype(np.int64).reshape(shape)
+
+    def distance_grid(self, *, working: bool = False) -> DistanceGrid:
+        """Distance to the nearest occupied cell, metres, per cell of the chosen grid."""
+        if working not in self._dist:
+            grid = self._grid(working)
+            d = _edt_m(grid.occupied, grid.resolution_m)
+            d.setflags(write=False)
+            self._dist[working] = DistanceGrid(grid.raster, d)
+        return self._dist[working]
+
+    def _lookup(self, field: np.ndarray, raster: Raster, points: np.ndarray) -> np.ndarray:
+        points = np.asarray(points, dtype=np.float64)
+        row, col, inside = raster.cell_of(points)
+        out = np.full(inside.shape, np.inf)
+        out[inside] = field[row[inside], col[inside]]
+        return out
+
+    def obstacle_distance(self, points: np.ndarray, *, working: bool = False) -> np.ndarray:
+        """Distance ``(P,)`` from each point's cell to the nearest obstacle (inf off the grid)."""
+        dg = self.distance_grid(working=working)
+        return self._lookup(dg.obstacle_m, dg.raster, points)
+
+    def _check_sites(self, landmark_ids) -> np.ndarray:
+        ids = np.unique(np.asarray(landmark_ids, dtype=np.int64).ravel())
+        wocc = self.working.occupied.ravel()
+        if len(ids) and (ids.min() < 0 or ids.max() >= len(wocc) or not wocc[ids].all()):
+            bad = [int(i) for i in ids if not (0 <= i < len(wocc)) or not wocc[i]][:5]
+            raise ValueError(f"landmark ids {bad} are not sites (occupied working cells)")
+        return ids
+
+    def landmark_distance_grid(self, landmark_ids: np.ndarray, *,
+                               working: bool = False) -> np.ndarray:
+        """Distance (m) per cell to the nearest landmark cell (inf without landmarks).
+
+        Landmark cells are the landmark working cells (``working=True``) or the occupied native
+        cells inside them (``working=False``).
+        """
+        ids = self._check_sites(landmark_ids)
+        key = (bool(working), tuple(int(i) for i in ids))
+        if key not in self._lm_cache:
+            if working:
+                mask = np.zeros(self.working.raster.size, bool)
+                mask[ids] = True
+                mask = mask.reshape(self.working.shape)
+            else:
+                mask = np.isin(self.native_to_working, ids) & self.grid.occupied
+            d = _edt_m(mask, self._grid(working).resolution_m)
+            d.setflags(write=False)
+            if len(self._lm_cache) >= 8:
+                self._lm_cache.pop(next(iter(self._lm_cache)))
+            self._lm_cache[key] = d
+        return self._lm_cache[key]
+
+    def landmark_distance(self, points: np.ndarray, landmark_ids: np.ndarray, *,
+                          working: bool = False) -> np.ndarray:
+        """Distance ``(P,)`` to the nearest landmark cell (inf with no landmarks or off grid)."""
+        field = self.landmark_distance_grid(landmark_ids, working=working)
+        return self._lookup(field, self._grid(working).raster, points)
+
+    def candidates(self) -> Sites:
+        """All occupied working cells: ids (flat working ids) and centres."""
+        ids = np.flatnonzero(self.working.occupied.ravel())
+        return Sites(ids, self.working.raster.centres(ids))
+
+    def free_space(self) -> FreeSpace:
+        """Centres and ids of the free working cells (in id order)."""
+        ids = np.flatnonzero(self.working.free.ravel())
+        return FreeSpace(self.working.raster.centres(ids), ids)
+
+    def is_free(self, points: np.ndarray) -> np.ndarray:
+        """Bool ``(P,)``: the native cell holding each point is free (off the grid: False)."""
+        row, col, inside = self.grid.raster.cell_of(np.asarray(points, dtype=np.float64))
+        out = np.zeros(inside.shape, bool)
+        out[inside] = self.grid.cells[row[inside], col[inside]] == FREE
+        return out
+
+    def site_cells(self, site_ids: np.ndarray) -> np.ndarray:
+        """Flat ids in ``distance_grid(working=True).raster``: the site ids themselves."""
+        return np.asarray(site_ids, dtype=np.int64)
+
+    # -- summaries -----------------------------------------------------------------------
+    def summary(self, n_theta: int = 4) -> dict[str, object]:
+        """Counts for ``lmplace maps show``: sizes, free cells, states and sites."""
+        g, w = self.grid, self.working
+        n_free = int(w.free.sum())
+        return {
+            "source": self.source,
+            "native_shape": g.shape,
+            "native_resolution_m": g.resolution_m,
+            "native_occupied": int(g.occupied.sum()),
+            "native_free": int(g.free.sum()),
+            "native_unknown": int(g.unknown.sum()),
+            "working_shape": w.shape,
+            "working_resolution_m": w.resolution_m,
+            "working_free": n_free,
+            "working_occupied": int(w.occupied.sum()),
+            "working_unknown": int(w.unknown.sum()),
+            "n_theta": int(n_theta),
+            "states": n_free * int(n_theta),
+            "sites": int(w.occupied.sum()),
+            "origin": (g.raster.origin_x_m, g.raster.origin_y_m, g.raster.yaw_rad),
+            "bounds": self.bounds,
+        }
+

@@ -1,0 +1,232 @@
+"""Exact ray traversal of occupancy grids (Amanatides & Woo 1987), compiled with numba.
+
+All quantities here are in **cell units** of the grid's local frame: a grid of ``rows x cols``
+cells covers ``[0, cols) x [0, rows)``, cell ``(row, col)`` is ``[col, col+1) x [row, row+1)``
+(row 0 at the bottom) and its flat id is ``row * cols + col``. Multiply distances by the
+resolution to get metres; :class:`lmplace.maps.grid.OccupancyGridMap` does the conversion from the
+map frame.
+
+A ray ``o + t d`` (``d`` a unit vector, ``t >= 0``) *traverses* a cell when its segment inside the
+cell is longer than :data:`EPS_CELLS`: a ray that only touches a cell at a corner (or grazes it
+within rounding) does not see it. The result for a ray is the first traversed cell whose value is
+``1`` (occupied); free (``0``) and unknown (``-1``) cells are transparent. Rays that leave the grid
+stop; rays starting outside the grid are clipped to it first. A cell counts as hit when its entry
+distance is at most ``max_t``.
+
+Per ray the kernels return ``(hit, t_in, t_out)``: the hit cell's flat id (``-1`` for none), and
+the distances along the ray at which the ray enters and leaves the hit cell (``t_in = 0`` when
+the ray starts inside an occupied cell); both are ``inf`` when nothing is hit.
+
+:func:`cast_ray` is an ``@njit`` function usable from other numba code; :func:`cast_rays` is the
+batch version, parallel over rays. :func:`cast_ray_reference` (exact, per-cell slab intersection)
+and :func:`march_ray` (fine fixed-step marching) are slow, obvious Python implementations used as
+test references.
+
+References
+----------
+J. Amanatides and A. Woo, "A Fast Voxel Traversal Algorithm for Ray Tracing", Eurographics 1987.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["EPS_CELLS", "cast_ray", "cast_rays", "cast_ray_reference", "march_ray",
+           "clip_to_grid"]
+
+#: Minimum length (cell units) of a ray's segment inside a cell for the cell to count as traversed.
+EPS_CELLS = 1e-9
+
+_INF = np.inf
+
+
+@numba.njit(cache=True, inline="always")
+def _clip(ox, oy, dx, dy, rows, cols):
+    """``(t_lo, t_hi)`` of the ray inside ``[0, cols] x [0, rows]`` (``t_lo > t_hi``: misses)."""
+    t_lo = 0.0
+    t_hi = _INF
+    if dx != 0.0:
+        t1 = (0.0 - ox) / dx
+        t2 = (cols - ox) / dx
+        t_lo = max(t_lo, min(t1, t2))
+        t_hi = min(t_hi, max(t1, t2))
+    elif not (0.0 <= ox < cols):
+        return 1.0, 0.0
+    if dy != 0.0:
+        t1 = (0.0 - oy) / dy
+        t2 = (rows - oy) / dy
+        t_lo = max(t_lo, min(t1, t2))
+        t_hi = min(t_hi, max(t1, t2))
+    elif not (0.0 <= oy < rows):
+        return 1.0, 0.0
+    return t_lo, t_hi
+
+
+@numba.njit(cache=True)
+def clip_to_grid(ox, oy, dx, dy, rows, cols):
+    """Interval ``(t_lo, t_hi)`` of a ray inside the grid box; empty if ``t_lo > t_hi``."""
+    return _clip(ox, oy, dx, dy, rows, cols)
+
+
+@numba.njit(cache=True)
+def cast_ray(cells, ox, oy, dx, dy, max_t):
+    """Traverse one ray through ``cells`` (int8, ``(rows, cols)``, ``1`` = occupied).
+
+    Parameters
+    ----------
+    cells : ndarray of int8, shape (rows, cols)
+        Cell values; ``1`` blocks the ray, anything else is transparent.
+    ox, oy : float
+        Ray origin in cell units of the grid's local frame.
+    dx, dy : float
+        Unit direction.
+    max_t : float
+        Largest entry distance (cell units) that still counts as a hit.
+
+    Returns
+    -------
+    hit : int
+        Flat id of the first occupied cell traversed, ``-1`` if none.
+    t_in, t_out : float
+        Entry and exit distances of the ray in the hit cell (``inf`` without a hit).
+    """
+    rows, cols = cells.shape
+    t_lo, t_hi = _clip(ox, oy, dx, dy, rows, cols)
+    if t_lo > t_hi or t_lo > max_t:
+        return -1, _INF, _INF
+    px = ox + t_lo * dx
+    py = oy + t_lo * dy
+    ix = min(max(int(math.floor(px)), 0), cols - 1)
+    iy = min(max(int(math.floor(py)), 0), rows - 1)
+    sx = 1 if dx > 0.0 else -1
+    sy = 1 if dy > 0.0 else -1
+    t_in = t_lo
+    while True:
+        if dx != 0.0:
+            tx = ((ix + 1 if sx > 0 else ix) - ox) / dx
+        else:
+            tx = _INF
+        if dy != 0.0:
+            ty = ((iy + 1 if sy > 0 else iy) - oy) / dy
+        else:
+            ty = _INF
+        t_out = min(tx, ty)
+        if t_in > max_t:
+            return -1, _INF, _INF
+        if t_out - t_in > EPS_CELLS and cells[iy, ix] == 1:
+            return iy * cols + ix, t_in, t_out
+        if tx < ty:
+            ix += sx
+            t_in = max(t_in, tx)
+            if ix < 0 or ix >= cols:
+                return -1, _INF, _INF
+        else:
+            iy += sy
+            t_in = max(t_in, ty)
+            if iy < 0 or iy >= rows:
+                return -1, _INF, _INF
+        if t_in == _INF:
+            return -1, _INF, _INF
+
+
+@numba.njit(cache=True, parallel=True)
+def cast_rays(cells, ox, oy, dx, dy, max_t):
+    """Batch :func:`cast_ray` over ``R`` rays (parallel over rays).
+
+    Parameters
+    ----------
+    cells : ndarray of int8, shape (rows, cols)
+    ox, oy, dx, dy : ndarray of float64, shape (R,)
+        Origins (cell units) and unit directions.
+    max_t : float
+        Range limit in cell units (entry distance).
+
+    Returns
+    -------
+    hit : ndarray of int64, shape (R,)
+    t_in, t_out : ndarray of float64, shape (R,)
+    """
+    n = ox.shape[0]
+    hit = np.empty(n, np.int64)
+    t_in = np.empty(n, np.float64)
+    t_out = np.empty(n, np.float64)
+    for i in numba.prange(n):
+        h, a, b = cast_ray(cells, ox[i], oy[i], dx[i], dy[i], max_t)
+        hit[i] = h
+        t_in[i] = a
+        t_out[i] = b
+    return hit, t_in, t_out
+
+
+def cast_ray_reference(cells: np.ndarray, ox: float, oy: float, dx: float, dy: float,
+                       max_t: float) -> tuple[int, float, float]:
+    """Brute-force exact reference for :func:`cast_ray`: intersect the ray with every cell.
+
+    For each occupied cell the ray's parametric interval inside the cell's box is computed (slab
+    test); cells whose interval (clipped to ``t >= 0``) is longer than :data:`EPS_CELLS` and starts
+    at most at ``max_t`` are candidates; the one entered first wins. O(rows * cols) per ray.
+    """
+    cells = np.asarray(cells)
+    rows, cols = cells.shape
+    ox, oy, dx, dy = float(ox), float(oy), float(dx), float(dy)
+    best = (-1, np.inf, np.inf)
+    for r, c in zip(*np.nonzero(cells == 1), strict=True):
+        lo, hi = 0.0, np.inf
+        ok = True
+        for o, d, a in ((ox, dx, c), (oy, dy, r)):
+            if d == 0.0:
+                if not (a <= o < a + 1):
+                    ok = False
+                    break
+            else:
+                with np.errstate(over="ignore"):
+                    t1, t2 = (a - o) / d, (a + 1 - o) / d
+                lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
+        if not ok or hi - lo <= EPS_CELLS or lo > max_t:
+            continue
+        if lo < best[1]:
+            best = (int(r * cols + c), float(lo), float(hi))
+    return best
+
+
+def march_ray(cells: np.ndarray, ox: float, oy: float, dx: float, dy: float, max_t: float,
+              step: float = 1e-3) -> tuple[int, float, float]:
+    """Fine-step reference: sample the ray every ``step`` cells and report the first occupied cell.
+
+    ``t_in`` / ``t_out`` are the first and last samples inside the hit cell, so they are accurate
+    to ``step``; segments shorter than ``step`` may be missed. Samples start at ``step / 2``.
+    """
+    cells = np.asarray(cells)
+    rows, cols = cells.shape
+    t_lo, t_hi = clip_to_grid(ox, oy, dx, dy, rows, cols)
+    if t_lo > t_hi:
+        return -1, np.inf, np.inf
+    t = np.arange(step / 2, min(t_hi, max_t + step), step)
+    if len(t) == 0:
+        return -1, np.inf, np.inf
+    col = np.floor(ox + t * dx).astype(np.int64)
+    row = np.floor(oy + t * dy).astype(np.int64)
+    inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
+    occ = np.zeros(len(t), bool)
+    occ[inside] = cells[row[inside], col[inside]] == 1
+    first = np.flatnonzero(occ & (t <= max_t + step / 2))
+    if len(first) == 0:
+        return -1, np.inf, np.inf
+    k = first[0]
+    same = (row == row[k]) & (col == col[k])
+    end = k
+    while end + 1 < len(t) and same[end + 1]:
+        end += 1
+    t_full = np.arange(step / 2, t_hi, step)  # extend past max_t to find the exit
+    if end == len(t) - 1 and len(t_full) > len(t):
+        col2 = np.floor(ox + t_full * dx).astype(np.int64)
+        row2 = np.floor(oy + t_full * dy).astype(np.int64)
+        same2 = (row2 == row[k]) & (col2 == col[k])
+        end = k
+        while end + 1 < len(t_full) and same2[end + 1]:
+            end += 1
+        return int(row[k] * cols + col[k]), float(t[k]), float(t_full[end])
+    return int(row[k] * cols + col[k]), float(t[k]), float(t[end])

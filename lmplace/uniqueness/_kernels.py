@@ -1,0 +1,459 @@
+"""Numba kernels of the fast uniqueness engine (DESIGN section 4).
+
+Notation: state ``x`` (row) with ideal scan ``ranges[x, k]``; a *pair* ``p`` is a surviving
+``(x, x~)`` with ``x~ = tilde[p]``, stored row by row (CSR ``row_ptr``, ``x~`` ascending).
+
+Cells are indexed in a *padded* raster: the working raster with a border of ``B`` cells on every
+side (``B`` beyond the longest beam), so that every endpoint of every pair falls inside it and
+off-raster endpoints need no bounds check: border cells score the off-raster penalty and never
+hold landmarks (``real[c]`` is False there). The endpoint of beam ``k`` of ``x`` seen from ``x~``
+is the cell ``base[x~] + delta[x, heading[x~], k]``: states sit on cell centres, so the endpoint
+``pos(x~) + r[x,k] u(θ~ + φ_k)`` is a fixed cell offset per ``(x, heading of x~, k)``. Offsets
+whose endpoint lies within ``1e-9`` cells of a cell boundary are marked :data:`AMBIGUOUS` and
+evaluated with the floating-point formula of the reference engine instead
+(``xy[x~] + r * (ucos, usin)[heading, k]``, then :func:`endpoint_cell`), so both engines pick the
+same cell for every beam.
+
+Per pair the engine keeps the *relative* log-likelihood
+``rel[p] = log p(z^x | x~, m) - C[x] = -sum_k min(d_k, d_max)^2 / (2 sigma_k^2) <= 0`` where
+``C[x] = sum_k log N(0; 0, sigma_k)`` over x's beams with a return, and per row
+``S[x] = sum_p exp(rel[p])``: a log-sum-exp shifted by the row maximum 0, which the self pair
+``x~ = x`` reaches (its endpoints lie in their own hit cells). Then
+``log U(x) = -C[x] - log S[x]`` and ``log U_n(x) = rel[self] - log S[x]`` (``"self"``) or
+``B - C[x] - log S[x]`` (``"bound"``).
+
+Penalties ``pen = min(d, d_max)^2 / (2 sigma^2)`` are tabulated per padded cell: ``pen_r`` from the
+obstacle distance, ``pen_l`` from the current landmark distance.
+
+Tuples passed to the kernels (built by :class:`lmplace.uniqueness.fast.FastEngine`):
+
+``geo = (origin_x, origin_y, cos_yaw, sin_yaw, yaw_is_zero, resolution, rows, cols, border,
+cols_padded)``
+
+``st = (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
+pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real)``
+(static; ``hit`` are padded cells, ``inv_*`` the inverted index padded cell -> (row, beam))
+
+``par = (pen_r_off, pen_l_off, c_r, c_l, inv_2sl2, max_dist, norm_self, bound_const)``
+
+``dyn = (is_lm, dlm, pen_l, rel, S, C, log_un, ent_ptr, ent_pair)`` (changes with landmarks;
+``ent_*``: CSR by padded cell of pair entries, one per landmark-beam endpoint of a pair in that
+cell, to find the pairs whose landmark beams score better when a landmark appears nearby).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from lmplace.sensing._kernels import endpoint_cell
+
+#: Marks a cell offset whose endpoint is too close to a cell boundary for integer arithmetic.
+AMBIGUOUS = np.int32(-(2**31))
+_AMB = -(2**31)
+#: Margin (cells) below which an endpoint counts as on a boundary.
+BOUNDARY_EPS = 1e-9
+
+
+@numba.njit(cache=True, parallel=True)
+def cell_offsets(ranges, ucos, usin, cos_yaw, sin_yaw, resolution, cols_p):
+    """``delta`` ``(M, n_theta, K)`` int32: padded-cell offset of each beam endpoint.
+
+    For a state at a cell centre, the endpoint of beam ``k`` of ``x`` from a state with heading
+    ``j`` lies ``o = R(-yaw) r[x,k] u_jk / resolution`` cells from the centre, i.e. in the cell
+    ``floor(0.5 + o)`` relative to the state's cell. :data:`AMBIGUOUS` where ``0.5 + o`` is within
+    :data:`BOUNDARY_EPS` of an integer, or the beam has no return.
+    """
+    m, k_beams = ranges.shape
+    n_theta = ucos.shape[0]
+    out = np.empty((m, n_theta, k_beams), np.int32)
+    for x in numba.prange(m):
+        for j in range(n_theta):
+            for k in range(k_beams):
+                r = ranges[x, k]
+                if not math.isfinite(r):
+                    out[x, j, k] = _AMB
+                    continue
+                ox = r * ucos[j, k]
+                oy = r * usin[j, k]
+                lx = (cos_yaw * ox + sin_yaw * oy) / resolution + 0.5
+                ly = (-sin_yaw * ox + cos_yaw * oy) / resolution + 0.5
+                fx = math.floor(lx)
+                fy = math.floor(ly)
+                if (lx - fx < BOUNDARY_EPS or fx + 1.0 - lx < BOUNDARY_EPS
+                        or ly - fy < BOUNDARY_EPS or fy + 1.0 - ly < BOUNDARY_EPS):
+                    out[x, j, k] = _AMB
+                else:
+                    out[x, j, k] = np.int32(int(fy) * cols_p + int(fx))
+    return out
+
+
+@numba.njit(cache=True, inline="always")
+def _pc(x, t, k, heading, base, delta, xy, ranges, ucos, usin, geo):
+    """Padded cell of the endpoint of beam ``k`` of ``x`` seen from ``t`` (0: off the raster)."""
+    j = heading[t]
+    d = delta[x, j, k]
+    if d != _AMB:
+        return base[t] + d
+    r = ranges[x, k]
+    c = endpoint_cell(xy[t, 0] + r * ucos[j, k], xy[t, 1] + r * usin[j, k], geo[0], geo[1],
+                      geo[2], geo[3], geo[4], geo[5], geo[6], geo[7])
+    if c < 0:
+        return 0
+    rr = c // geo[7]
+    cc = c - rr * geo[7]
+    return (rr + geo[8]) * geo[9] + cc + geo[8]
+
+
+@numba.njit(cache=True, parallel=True)
+def beam_order(heading, base, delta, validk, nvalid, pen_s, n_sample):
+    """Screening order ``(M, n_theta, K)`` int16: per row and heading of ``x~``, beams by
+    decreasing mean screening penalty over ``n_sample`` evenly spread states of that heading
+    (a beam that lands far from walls for most poses prunes most pairs). Ambiguous offsets go
+    last (screening skips them)."""
+    m = heading.shape[0]
+    n_theta, k_beams = delta.shape[1], delta.shape[2]
+    order = np.zeros((m, n_theta, k_beams), np.int16)
+    n_cells = m // n_theta
+    step = max(1, n_cells // max(1, n_sample))
+    for x in numba.prange(m):
+        nv = nvalid[x]
+        score = np.empty(nv)
+        for j in range(n_theta):
+            for q in range(nv):
+                k = validk[x, q]
+                d = delta[x, j, k]
+                if d == _AMB:
+                    score[q] = np.inf
+                    continue
+                s = 0.0
+                cnt = 0
+                for c in range(0, n_cells, step):
+                    t = c * n_theta + j
+                    if t >= m or heading[t] != j:
+                        continue
+                    s += pen_s[base[t] + d]
+                    cnt += 1
+                score[q] = -s / max(cnt, 1)
+            srt = np.argsort(score, kind="mergesort")
+            for q in range(nv):
+                order[x, j, q] = validk[x, srt[q]]
+    return order
+
+
+@numba.njit(cache=True, parallel=True)
+def screen_block(r0, r1, heading, base, delta, order, nvalid, pen_s, log_tau, buf, buf_val):
+    """Pair screening of rows ``r0..r1-1`` against every state (parallel over rows).
+
+    For each ``x~`` the landmark-free relative log-likelihood with the screening sigma is
+    accumulated beam by beam in ``order`` and the pair is dropped as soon as it falls below
+    ``log_tau`` (ambiguous offsets are left out, which only keeps more pairs). Survivors' ``x~``
+    go to ``buf[x - r0, :count]`` (``buf`` ``(r1 - r0, M)`` int32) and their accumulated value
+    to ``buf_val`` (the exact landmark-free ``rel`` when the screening sigma is ``sigma_r`` and
+    the row has no ambiguous offset); the self pair is always kept. Returns the counts.
+    """
+    m = heading.shape[0]
+    n_theta = delta.shape[1]
+    counts = np.zeros(r1 - r0, np.int64)
+    for i in numba.prange(r1 - r0):
+        x = r0 + i
+        nv = nvalid[x]
+        sd = np.empty((n_theta, nv), np.int64)
+        ns = np.zeros(n_theta, np.int64)
+        for j in range(n_theta):
+            for q in range(nv):
+                d = delta[x, j, order[x, j, q]]
+                if d != _AMB:
+                    sd[j, ns[j]] = d
+                    ns[j] += 1
+        cnt = 0
+        for t in range(m):
+            j = heading[t]
+            b = base[t]
+            n = ns[j]
+            row = sd[j]
+            acc = 0.0
+            q = 0
+            while q < n:
+                acc -= pen_s[b + row[q]]
+                if acc < log_tau:
+                    break
+                q += 1
+            if q == n or t == x:
+                buf[i, cnt] = t
+                buf_val[i, cnt] = acc
+                cnt += 1
+        counts[i] = cnt
+    return counts
+
+
+@numba.njit(cache=True, parallel=True)
+def row_values(rows, st, par, geo, is_lm, pen_l, rel, S, C):
+    """Recompute ``rel`` of every pair of ``rows``, and ``S``, ``C`` of those rows, in place."""
+    (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
+     pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
+    c_r, c_l = par[2], par[3]
+    for i in numba.prange(rows.shape[0]):
+        x = rows[i]
+        nv = nvalid[x]
+        lm = np.empty(nv, np.bool_)
+        cx = 0.0
+        for q in range(nv):
+            lm[q] = is_lm[hit[x, validk[x, q]]]
+            cx += c_l if lm[q] else c_r
+        C[x] = cx
+        s = 0.0
+        for p in range(row_ptr[x], row_ptr[x + 1]):
+            t = tilde[p]
+            acc = 0.0
+            for q in range(nv):
+                c = _pc(x, t, validk[x, q], heading, base, delta, xy, ranges, ucos, usin, geo)
+                acc -= pen_l[c] if lm[q] else pen_r[c]
+            rel[p] = acc
+            s += math.exp(acc)
+        S[x] = s
+
+
+@numba.njit(cache=True)
+def _count_in(sorted_rows, lo, hi, x):
+    """Occurrences of ``x`` in ``sorted_rows[lo:hi]`` (sorted ascending)."""
+    a = np.searchsorted(sorted_rows[lo:hi], x, side="left")
+    b = np.searchsorted(sorted_rows[lo:hi], x, side="right")
+    return b - a
+
+
+@numba.njit(cache=True)
+def candidate_effect(site, st, par, geo, dyn):
+    """Rows whose uniqueness changes if a landmark is added at padded cell ``site``, and their
+    new ``log U_n``: ``(rows ascending, log_un_new)``.
+
+    Two effects are combined per pair: (a) beams of rows hitting ``site`` turn into landmark
+    beams, scored against the landmark field including ``site``; (b) existing landmark beams
+    whose endpoints lie within ``d_max`` of ``site``, where it is nearer than the current
+    nearest landmark, score better.
+    """
+    (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
+     pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
+    pen_r_off, pen_l_off, c_r, c_l, inv_l, dmax, norm_self, bconst = par
+    is_lm, dlm, pen_l, rel, S, C, log_un, ent_ptr, ent_pair = dyn
+    res = geo[5]
+    cols_p = geo[9]
+    lr = site // cols_p
+    lc = site - lr * cols_p
+    a0 = inv_ptr[site]
+    a1 = inv_ptr[site + 1]
+    n = 0
+    i = a0
+    while i < a1:
+        x = inv_row[i]
+        n += row_ptr[x + 1] - row_ptr[x]
+        while i < a1 and inv_row[i] == x:
+            i += 1
+    for d in range(disc_dr.shape[0]):
+        c = (lr + disc_dr[d]) * cols_p + lc + disc_dc[d]
+        if real[c] and disc_dist[d] < dlm[c]:
+            n += ent_ptr[c + 1] - ent_ptr[c]
+    pairs = np.empty(n, np.int64)
+    delta_rel = np.empty(n, np.float64)
+    n = 0
+    i = a0
+    while i < a1:
+        x = inv_row[i]
+        i0 = i
+        while i < a1 and inv_row[i] == x:
+            i += 1
+        for p in range(row_ptr[x], row_ptr[x + 1]):
+            t = tilde[p]
+            dl = 0.0
+            for q in range(i0, i):
+                c = _pc(x, t, inv_beam[q], heading, base, delta, xy, ranges, ucos, usin, geo)
+                if not real[c]:
+                    dl += pen_r_off - pen_l_off
+                else:
+                    cr = c // cols_p
+                    dr = (cr - lr) * res
+                    dc = (c - cr * cols_p - lc) * res
+                    dd = math.sqrt(dr * dr + dc * dc)
+                    if dlm[c] < dd:
+                        dd = dlm[c]
+                    if dd > dmax:
+                        dd = dmax
+                    dl += pen_r[c] - dd * dd * inv_l
+            pairs[n] = p
+            delta_rel[n] = dl
+            n += 1
+    for d in range(disc_dr.shape[0]):
+        c = (lr + disc_dr[d]) * cols_p + lc + disc_dc[d]
+        nd = disc_dist[d]
+        if real[c] and nd < dlm[c]:
+            dl = pen_l[c] - nd * nd * inv_l
+            for e in range(ent_ptr[c], ent_ptr[c + 1]):
+                pairs[n] = ent_pair[e]
+                delta_rel[n] = dl
+                n += 1
+    idx = np.argsort(pairs)
+    out_rows = np.empty(n, np.int64)
+    out_val = np.empty(n, np.float64)
+    nr = 0
+    q = 0
+    cur = -1
+    ds = 0.0
+    self_rel = 0.0
+    while q < n:
+        p = pairs[idx[q]]
+        acc = 0.0
+        while q < n and pairs[idx[q]] == p:
+            acc += delta_rel[idx[q]]
+            q += 1
+        x = pair_row[p]
+        if x != cur:
+            cur = x
+            ds = 0.0
+            self_rel = rel[selfp[x]]
+        old = rel[p]
+        new = old + acc
+        ds += math.exp(new) - math.exp(old)
+        if p == selfp[x]:
+            self_rel = new
+        if q >= n or pair_row[pairs[idx[q]]] != x:
+            s_new = S[x] + ds
+            if norm_self:
+                v = self_rel - math.log(s_new)
+            else:
+                nb = _count_in(inv_row, a0, a1, x)
+                v = bconst - (C[x] + nb * (c_l - c_r)) - math.log(s_new)
+            out_rows[nr] = x
+            out_val[nr] = v
+            nr += 1
+    return out_rows[:nr], out_val[:nr]
+
+
+@numba.njit(cache=True)
+def _first_unaffected(order_rows, rows, log_un):
+    """Smallest current ``U_n`` over ``order_rows`` (ascending by U_n) not in sorted ``rows``."""
+    for o in range(order_rows.shape[0]):
+        x = order_rows[o]
+        pos = np.searchsorted(rows, x)
+        if pos < rows.shape[0] and rows[pos] == x:
+            continue
+        return math.exp(log_un[x])
+    return np.inf
+
+
+@numba.njit(cache=True, parallel=True)
+def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows):
+    """Objective change per candidate (parallel over candidates).
+
+    ``mode_min = False``: ``sum_x w_x (U_n'(x) - U_n(x))`` over the affected rows (add it to the
+    weighted sum and divide by the weight total for the new mean). ``mode_min = True``: the new
+    minimum of ``U_n`` over rows with ``w > 0`` (``order_rows``: those rows sorted by current
+    ``U_n`` ascending).
+    """
+    log_un = dyn[6]
+    out = np.empty(sites.shape[0])
+    for i in numba.prange(sites.shape[0]):
+        rows, vals = candidate_effect(sites[i], st, par, geo, dyn)
+        if not mode_min:
+            s = 0.0
+            for q in range(rows.shape[0]):
+                x = rows[q]
+                s += weights[x] * (math.exp(vals[q]) - math.exp(log_un[x]))
+            out[i] = s
+        else:
+            mn = _first_unaffected(order_rows, rows, log_un)
+            for q in range(rows.shape[0]):
+                if weights[rows[q]] > 0:
+                    mn = min(mn, math.exp(vals[q]))
+            out[i] = mn
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, exact_self):
+    """Exact upper bound per candidate of what :func:`candidate_values` returns.
+
+    Affected rows (those hitting the site, and those with landmark-beam endpoints near it) can at
+    best reach ``U_n = 1`` (``"self"``) or ``exp(B - C'[x])`` (``"bound"``: ``S >= 1`` because
+    the self pair scores 0); every other row keeps its value. A pass over the inverted index
+    and the nearby entries, no likelihood evaluation.
+    """
+    (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
+     pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
+    c_r, c_l, norm_self, bconst = par[2], par[3], par[6], par[7]
+    is_lm, dlm, pen_l, rel, S, C, log_un, ent_ptr, ent_pair = dyn
+    cols_p = geo[9]
+    out = np.empty(sites.shape[0])
+    for i in numba.prange(sites.shape[0]):
+        site = sites[i]
+        lr = site // cols_p
+        lc = site - lr * cols_p
+        a0 = inv_ptr[site]
+        a1 = inv_ptr[site + 1]
+        n = a1 - a0
+        for d in range(disc_dr.shape[0]):
+            c = (lr + disc_dr[d]) * cols_p + lc + disc_dc[d]
+            if real[c] and disc_dist[d] < dlm[c]:
+                n += ent_ptr[c + 1] - ent_ptr[c]
+        rows = np.empty(n, np.int64)
+        n = 0
+        for q in range(a0, a1):
+            rows[n] = inv_row[q]
+            n += 1
+        for d in range(disc_dr.shape[0]):
+            c = (lr + disc_dr[d]) * cols_p + lc + disc_dc[d]
+            if real[c] and disc_dist[d] < dlm[c]:
+                for e in range(ent_ptr[c], ent_ptr[c + 1]):
+                    rows[n] = pair_row[ent_pair[e]]
+                    n += 1
+        rows = np.unique(rows)
+        mn = _first_unaffected(order_rows, rows, log_un) if mode_min else 0.0
+        s = 0.0
+        for q in range(rows.shape[0]):
+            x = rows[q]
+            if not exact_self:
+                cap = np.inf
+            elif norm_self:
+                cap = 1.0
+            else:
+                nb = _count_in(inv_row, a0, a1, x)
+                cap = math.exp(bconst - (C[x] + nb * (c_l - c_r)))
+            if mode_min:
+                if weights[x] > 0:
+                    mn = min(mn, cap)
+            else:
+                s += weights[x] * (cap - math.exp(log_un[x]))
+        out[i] = mn if mode_min else s
+    return out
+
+
+@numba.njit(cache=True)
+def landmark_entries(site, st, geo, dlm):
+    """``(pairs, cells)`` of the new landmark beams' endpoints after adding padded cell ``site``.
+
+    One entry per surviving pair of every row hitting ``site`` and per beam hitting it, where
+    the endpoint is on the raster and not on a landmark cell (``dlm > 0``: such entries can
+    never change again).
+    """
+    (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
+     pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
+    a0 = inv_ptr[site]
+    a1 = inv_ptr[site + 1]
+    n = 0
+    for q in range(a0, a1):
+        x = inv_row[q]
+        n += row_ptr[x + 1] - row_ptr[x]
+    pairs = np.empty(n, np.int32)
+    cells = np.empty(n, np.int64)
+    n = 0
+    for q in range(a0, a1):
+        x = inv_row[q]
+        k = inv_beam[q]
+        for p in range(row_ptr[x], row_ptr[x + 1]):
+            c = _pc(x, tilde[p], k, heading, base, delta, xy, ranges, ucos, usin, geo)
+            if real[c] and dlm[c] > 0.0:
+                pairs[n] = p
+                cells[n] = c
+                n += 1
+    return pairs[:n], cells[:n]

@@ -1,0 +1,534 @@
+"""The fast uniqueness engine: pair screening, sparse rows, incremental landmark updates.
+
+Algorithm (DESIGN section 4; :mod:`lmplace.uniqueness._kernels` has the kernels):
+
+1. Ideal scans once (the problem). States sit on cell centres and headings are multiples of
+   ``2π/n_theta``, so the endpoint of beam ``k`` of ``x`` seen from ``x~`` is
+   ``pos(x~) + r[x,k] · u(θ~ + φ_k)``, a fixed offset per ``(x, heading of x~, k)``.
+2. Pair screening: for every ``(x, x~)`` accumulate the landmark-free relative log-likelihood
+   ``-Σ_k min(d_k, d_max)² / 2σ_s²`` beam by beam, most discriminative beams first (scored on a
+   sample of states), and drop the pair once it falls below ``log τ``. Survivors are stored per
+   row (CSR). ``σ_s = max(σ_r, σ_l)`` keeps this sound for any landmark set: a landmark beam is
+   scored against a subset of the obstacles (``D_lm >= D_obst``), so adding landmarks never
+   raises a pair above its screening value.
+3. Per pair the current relative log-likelihood, per row the shifted log-sum-exp; ``U_n``
+   follows.
+4. Candidate ``l`` changes only rows whose beams hit ``l`` (inverted index cell -> (row, beam))
+   and rows with landmark beams ending within ``d_max`` of ``l`` (an index of landmark-beam
+   endpoints by cell); only those beams' terms are recomputed, in those rows' surviving pairs.
+   An exact upper bound per candidate (affected rows reach at best ``U_n = 1``) lets
+   :meth:`FastSession.best_candidate` skip candidates that cannot beat the best found so far.
+5. Committing a pick updates the landmark distance field in a disc of radius ``d_max`` and
+   recomputes the affected rows exactly.
+
+Exactness: pruned pairs have ``p(z^x|x~) < τ · p(z^x|x)``, so each row's sum misses at most
+``(M - 1) τ`` of its value: ``|log U_fast - log U_exact| <= log(1 + (M - 1) τ)`` (also for
+``log U_n``). Everything else is exact up to rounding.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterable
+
+import numba
+import numpy as np
+
+from lmplace.errors import InputError, ResourceError
+from lmplace.interfaces import Objective
+from lmplace.uniqueness import _kernels as K
+from lmplace.uniqueness.problem import UniquenessProblem, check_memory, format_bytes
+from lmplace.uniqueness.result import (
+    TIE_TOL,
+    Session,
+    UniquenessResult,
+    argmax_lowest_id,
+    check_weights,
+)
+
+__all__ = ["FastEngine", "FastSession", "pruning_bound"]
+
+#: Bytes per surviving pair: tilde (4) + rel (8) + pair_row (4) (+ row sums, amortized).
+PAIR_BYTES = 16
+
+
+def pruning_bound(n_states: int, tau: float) -> float:
+    """Largest ``|log U_fast - log U_exact|`` the pruning can cause: ``log(1 + (M-1) τ)``."""
+    return math.log1p(max(n_states - 1, 0) * tau)
+
+
+class _State:
+    """Mutable per-landmark-set arrays (see :mod:`lmplace.uniqueness._kernels`, ``dyn``)."""
+
+    __slots__ = ("landmarks", "is_lm", "dlm", "pen_l", "rel", "S", "C", "log_un", "ent_ptr",
+                 "ent_pair", "ent_cell", "_order")
+
+    def copy(self) -> _State:
+        new = _State()
+        for name in self.__slots__:
+            value = getattr(self, name, None)
+            setattr(new, name, value.copy() if hasattr(value, "copy") else value)
+        new.landmarks = list(self.landmarks)
+        new._order = None
+        return new
+
+    def dyn(self):
+        return (self.is_lm, self.dlm, self.pen_l, self.rel, self.S, self.C, self.log_un,
+                self.ent_ptr, self.ent_pair)
+
+
+class FastEngine:
+    """Exact-up-to-τ uniqueness with sparse pairs and incremental landmark updates.
+
+    Parameters
+    ----------
+    problem : UniquenessProblem
+        Needs a likelihood-field sensor (``sensor.likelihood_field``) and a map with distance
+        rasters (``distance_grid(working=True)``).
+    tau : float
+        Pairs with ``p(z^x | x~) < tau · p(z^x | x)`` are dropped (default 1e-12).
+    progress : callable, optional
+        ``progress(rows_done, rows_total)`` during screening (the CLI draws a bar with it).
+    n_sample : int
+        States sampled per row to order beams for screening.
+
+    Attributes
+    ----------
+    n_pairs : int
+        Surviving pairs.
+    build_seconds : float
+        Time of the ordering + screening + first evaluation.
+    """
+
+    name = "fast"
+
+    def __init__(self, problem: UniquenessProblem, *, tau: float = 1e-12,
+                 progress: Callable[[int, int], None] | None = None, n_sample: int = 16):
+        start = time.perf_counter()
+        tau = float(tau)
+        if not (0.0 < tau < 1.0):
+            raise InputError(f"expected a number in (0, 1), got {tau}", field="tau")
+        self.problem = problem
+        self.tau = tau
+        sensor = problem.sensor
+        if not getattr(sensor, "likelihood_field", False):
+            raise InputError("the fast engine needs a likelihood-field sensor; use the "
+                             "reference engine for other sensor models", field="engine")
+        grid = problem.map.distance_grid(working=True)
+        if grid is None:
+            raise InputError("the fast engine needs a map with distance rasters; use the "
+                             "reference engine", field="engine")
+        st, sc = problem.states, problem.scans
+        m, k = len(st), sc.ranges.shape[1]
+        r = grid.raster
+        n_theta = st.n_theta
+        pad_cells = (r.rows + 2 * (sensor.max_range_m / r.resolution_m + 4)) * (
+            r.cols + 2 * (sensor.max_range_m / r.resolution_m + 4))
+        limit = problem.memory_limit_bytes
+        block = int(max(64, min(m, (8 << 20) // max(1, 4 * m))))
+        # ranges, hits, valid beams, inverted index; offsets + screening order; per row;
+        # per padded cell; screening buffer
+        dense = (m * k * (8 + 8 + 2 + 16) + m * n_theta * k * (4 + 2) + m * 64
+                 + pad_cells * 8 * 8 + block * m * 4)
+        check_memory(dense + m * PAIR_BYTES, limit,
+                     f"the fast engine's arrays ({m:,} states x {k} beams)")
+        self.raster = r
+        sr, sl, dmax = sensor.sigma_range_m, sensor.sigma_landmark_m, sensor.max_dist_m
+        res = float(r.resolution_m)
+        xy = np.ascontiguousarray(st.xy, dtype=np.float64)
+        heading = np.ascontiguousarray(st.heading_index, dtype=np.int64)
+        ranges = np.asarray(sc.ranges, dtype=np.float64)
+        hit_sites = np.asarray(sc.hit_ids, dtype=np.int64)
+        ok = (hit_sites >= 0) & np.isfinite(ranges)
+        ranges = np.ascontiguousarray(np.where(ok, ranges, np.inf))
+        longest = float(ranges[ok].max()) if ok.any() else 0.0
+        border = int(math.ceil(max(longest, dmax) / res)) + 2
+        rows_p, cols_p = r.rows + 2 * border, r.cols + 2 * border
+        n_cells = rows_p * cols_p
+        self._border, self._cols_p = border, cols_p
+        geo = (float(r.origin_x_m), float(r.origin_y_m), math.cos(r.yaw_rad),
+               math.sin(r.yaw_rad), bool(r.yaw_rad == 0.0), res, int(r.rows), int(r.cols),
+               border, cols_p)
+        self._geo = geo
+
+        def padded(real_cells):
+            rr, cc = np.divmod(np.asarray(real_cells, dtype=np.int64), r.cols)
+            return (rr + border) * cols_p + cc + border
+
+        self._padded = padded
+        hit = np.zeros(hit_sites.shape, dtype=np.int64)  # padded cell 0 is border: never a lm
+        hit[ok] = padded(problem.map.site_cells(hit_sites[ok]))
+        # state cells; the integer offsets need states on cell centres
+        srow, scol, sin_ = r.cell_of(xy)
+        if not sin_.all():
+            raise InputError("states must lie on the working raster", field="states")
+        base = (srow + border) * cols_p + scol + border
+        centre = r.centres(srow * r.cols + scol)
+        on_centre = bool(np.all(np.abs(centre - xy) <= 1e-9 * max(1.0, res)))
+
+        inv_r, inv_l = 1.0 / (2 * sr * sr), 1.0 / (2 * sl * sl)
+        self.sigma_screen = max(sr, sl)
+        inv_s = 1.0 / (2 * self.sigma_screen ** 2)
+        real = np.zeros((rows_p, cols_p), dtype=np.bool_)
+        real[border:border + r.rows, border:border + r.cols] = True
+        real = real.ravel()
+        d_obst = np.full((rows_p, cols_p), dmax)
+        d_obst[border:border + r.rows, border:border + r.cols] = np.minimum(
+            np.asarray(grid.obstacle_m, dtype=np.float64), dmax)
+        d_obst = d_obst.ravel()
+        pen_r = d_obst * d_obst * inv_r
+        pen_s = d_obst * d_obst * inv_s
+        c_r = -0.5 * math.log(2 * math.pi) - math.log(sr)
+        c_l = -0.5 * math.log(2 * math.pi) - math.log(sl)
+        self._inv_l = inv_l
+        self._dmax = dmax
+        ucos, usin = (np.ascontiguousarray(a) for a in problem.directions)
+
+        # 1. cell offsets and beam order
+        delta = K.cell_offsets(ranges, ucos, usin, math.cos(r.yaw_rad), math.sin(r.yaw_rad),
+                               res, cols_p)
+        if not on_centre:
+            delta[:] = K.AMBIGUOUS
+        self.n_ambiguous = int(np.sum(delta[np.broadcast_to(ok[:, None, :], delta.shape)]
+                                      == K.AMBIGUOUS))
+        nvalid = ok.sum(axis=1).astype(np.int64)
+        validk = np.zeros((m, k), dtype=np.int16)
+        vr, vk = np.nonzero(ok)
+        validk[vr, np.arange(len(vr)) - np.repeat(np.cumsum(nvalid) - nvalid, nvalid)] = vk
+        order = K.beam_order(heading, base, delta, validk, nvalid, pen_s, int(n_sample))
+
+        # 2. pair screening
+        log_tau = math.log(tau)
+        buf = np.empty((block, m), dtype=np.int32)
+        buf_val = np.empty((block, m), dtype=np.float64)
+        chunks, val_chunks, counts_all = [], [], np.zeros(m, dtype=np.int64)
+        total = 0
+        previous_chunk = numba.set_parallel_chunksize(8)  # rows differ in cost: balance
+        try:
+            for r0 in range(0, m, block):
+                r1 = min(m, r0 + block)
+                counts = K.screen_block(r0, r1, heading, base, delta, order, nvalid, pen_s,
+                                        log_tau, buf, buf_val)
+                counts_all[r0:r1] = counts
+                total += int(counts.sum())
+                projected = total / r1 * m
+                if dense + total * PAIR_BYTES > limit:
+                    raise ResourceError(
+                        f"the fast engine's surviving pairs need about "
+                        f"{format_bytes(dense + projected * PAIR_BYTES)} (projected from "
+                        f"{r1:,} of {m:,} rows), more than the memory limit "
+                        f"{format_bytes(limit)}; use a coarser working resolution, fewer "
+                        "headings, fewer beams, a smaller max range or a larger tau")
+                mask = np.arange(m)[None, :] < counts[:, None]
+                chunks.append(buf[: r1 - r0][mask])
+                val_chunks.append(buf_val[: r1 - r0][mask])
+                if progress is not None:
+                    progress(r1, m)
+        finally:
+            numba.set_parallel_chunksize(previous_chunk)
+        del buf, buf_val
+        row_ptr = np.zeros(m + 1, dtype=np.int64)
+        np.cumsum(counts_all, out=row_ptr[1:])
+        tilde = np.concatenate(chunks) if chunks else np.zeros(0, np.int32)
+        rel0 = np.concatenate(val_chunks) if val_chunks else np.zeros(0)
+        del chunks, val_chunks
+        # rows whose screening value is not their exact landmark-free rel
+        if sl > sr:
+            recompute = np.arange(m, dtype=np.int64)
+        else:
+            amb = (delta == K.AMBIGUOUS) & ok[:, None, :]
+            recompute = np.flatnonzero(amb.any(axis=(1, 2))).astype(np.int64)
+            del amb
+        pair_row = np.repeat(np.arange(m, dtype=np.int32), counts_all)
+        # position of the self pair x~ = x in each row (rows are sorted by x~)
+        key = pair_row.astype(np.int64) * m + tilde
+        selfp = np.searchsorted(key, np.arange(m, dtype=np.int64) * (m + 1)).astype(np.int64)
+        del key
+
+        # inverted index: padded cell -> (row, beam) of ideal beams hitting it
+        vc = hit[vr, vk]
+        srt = np.lexsort((vk, vr, vc))
+        inv_row = vr[srt].astype(np.int64)
+        inv_beam = vk[srt].astype(np.int64)
+        inv_ptr = np.zeros(n_cells + 1, dtype=np.int64)
+        np.cumsum(np.bincount(vc, minlength=n_cells), out=inv_ptr[1:])
+
+        # disc of radius d_max (cell offsets and centre distances, EDT arithmetic)
+        rad = int(math.ceil(dmax / res))
+        dr, dc = np.mgrid[-rad:rad + 1, -rad:rad + 1]
+        dr, dc = dr.ravel(), dc.ravel()
+        dist = np.sqrt((dr * res) ** 2 + (dc * res) ** 2)
+        inside = dist < dmax
+        self._disc = (dr[inside].astype(np.int64), dc[inside].astype(np.int64), dist[inside])
+
+        self._st = (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr,
+                    tilde, pair_row, selfp, inv_ptr, inv_row, inv_beam, *self._disc, pen_r,
+                    real)
+        self._real = real
+        self._pen_r_off, self._pen_l_off = dmax * dmax * inv_r, dmax * dmax * inv_l
+        self._c = (c_r, c_l)
+        self.n_pairs = int(row_ptr[-1])
+        self.n_states = m
+        self._row_ptr = row_ptr
+        self._pair_row = pair_row
+        self._inv = (inv_ptr, inv_row)
+        self._selfp = selfp
+
+        # 3. landmark-free state
+        base = _State()
+        base.landmarks = []
+        base.is_lm = np.zeros(n_cells, dtype=np.bool_)
+        base.dlm = np.full(n_cells, np.inf)
+        base.pen_l = np.full(n_cells, self._pen_l_off)
+        base.rel = rel0
+        base.S = np.empty(m)
+        base.C = np.empty(m)
+        base.log_un = np.empty(m)
+        base.ent_ptr = np.zeros(n_cells + 1, dtype=np.int64)
+        base.ent_pair = np.zeros(0, dtype=np.int32)
+        base.ent_cell = np.zeros(0, dtype=np.int64)
+        base._order = None
+        self._bound_const = 0.0
+        self._par = self._make_par()
+        all_rows = np.arange(m, dtype=np.int64)
+        base.C[:] = nvalid * c_r
+        base.S[:] = np.add.reduceat(np.exp(rel0), row_ptr[:-1])  # every row holds its self pair
+        K.row_values(recompute, self._st, self._par, geo, base.is_lm, base.pen_l, base.rel,
+                     base.S, base.C)
+        self.exact_self = bool(np.all(base.rel[selfp] == 0.0))
+        self._bound_const = float(np.min(base.C + base.rel[selfp]))
+        self._par = self._make_par()
+        self._update_log_un(base, all_rows)
+        self._base = base
+        self.build_seconds = time.perf_counter() - start
+        self.info = {"pairs": self.n_pairs, "pairs_per_state": self.n_pairs / m, "tau": tau,
+                     "build_seconds": self.build_seconds,
+                     "pruning_bound": pruning_bound(m, tau),
+                     "threads": numba.get_num_threads()}
+
+    # -- helpers --------------------------------------------------------------------------
+    def _make_par(self):
+        c_r, c_l = self._c
+        return (self._pen_r_off, self._pen_l_off, c_r, c_l, self._inv_l, self._dmax,
+                self.problem.normalization == "self", self._bound_const)
+
+    @property
+    def bound_constant(self) -> float:
+        """``min_x log p(z^{x*} | x, ∅)``: the paper's normalizer (``"bound"``)."""
+        return self._bound_const
+
+    def _update_log_un(self, state: _State, rows: np.ndarray) -> None:
+        selfp = self._selfp
+        if self.problem.normalization == "self":
+            state.log_un[rows] = state.rel[selfp[rows]] - np.log(state.S[rows])
+        else:
+            state.log_un[rows] = self._bound_const - state.C[rows] - np.log(state.S[rows])
+        state._order = None
+
+    def _cells(self, site_ids) -> np.ndarray:
+        """Padded cells of sites."""
+        ids = np.asarray(site_ids, dtype=np.int64)
+        real = np.asarray(self.problem.map.site_cells(ids.ravel()), dtype=np.int64)
+        return self._padded(real).reshape(ids.shape)
+
+    def _disc_update(self, state: _State, cell: int) -> np.ndarray:
+        """Lower the landmark field around ``cell``; returns the cells that changed."""
+        cols = self._cols_p
+        dr, dc, dist = self._disc
+        lr, lc = divmod(int(cell), cols)
+        cells = (lr + dr) * cols + lc + dc
+        ok = self._real[cells]
+        cells, nd = cells[ok], dist[ok]
+        lower = nd < state.dlm[cells]
+        cells, nd = cells[lower], nd[lower]
+        state.dlm[cells] = nd
+        dd = np.minimum(nd, self._dmax)
+        state.pen_l[cells] = dd * dd * self._inv_l
+        return cells
+
+    def _rows_hitting(self, cell: int) -> np.ndarray:
+        inv_ptr, inv_row = self._inv
+        return np.unique(inv_row[inv_ptr[cell]:inv_ptr[cell + 1]])
+
+    def _state_with(self, landmarks: tuple[int, ...]) -> _State:
+        """A fresh state with ``landmarks`` (no endpoint index; for :meth:`evaluate`)."""
+        state = self._base.copy()
+        if not landmarks:
+            return state
+        cells = self._cells(landmarks)
+        for c in cells:
+            self._disc_update(state, int(c))
+        state.is_lm[cells] = True
+        state.landmarks = list(landmarks)
+        hit = self._st[9]
+        rows = np.flatnonzero(state.is_lm[hit].any(axis=1)).astype(np.int64)
+        K.row_values(rows, self._st, self._par, self._geo, state.is_lm, state.pen_l, state.rel,
+                     state.S, state.C)
+        self._update_log_un(state, rows)
+        return state
+
+    def _commit(self, state: _State, site: int) -> None:
+        """Add a landmark to a session state: field, affected rows, endpoint index."""
+        cell = int(self._cells([site])[0])
+        changed = self._disc_update(state, cell)
+        state.is_lm[cell] = True
+        state.landmarks.append(int(site))
+        # rows with landmark-beam endpoints in cells whose landmark distance dropped
+        ptr = state.ent_ptr
+        if len(state.ent_pair) and len(changed):
+            starts, ends = ptr[changed], ptr[changed + 1]
+            lens = ends - starts
+            sel = np.repeat(starts - np.cumsum(lens) + lens, lens) + np.arange(lens.sum())
+            rows_b = self._pair_row[state.ent_pair[sel]].astype(np.int64)
+        else:
+            rows_b = np.zeros(0, dtype=np.int64)
+        rows = np.union1d(self._rows_hitting(cell), rows_b).astype(np.int64)
+        K.row_values(rows, self._st, self._par, self._geo, state.is_lm, state.pen_l, state.rel,
+                     state.S, state.C)
+        self._update_log_un(state, rows)
+        # endpoint index: drop entries now on a landmark cell, add the new landmark beams
+        new_pairs, new_cells = K.landmark_entries(cell, self._st, self._geo, state.dlm)
+        keep = state.dlm[state.ent_cell] > 0
+        pairs = np.concatenate([state.ent_pair[keep], new_pairs])
+        cells = np.concatenate([state.ent_cell[keep], new_cells])
+        srt = np.argsort(cells, kind="stable")
+        state.ent_pair = np.ascontiguousarray(pairs[srt])
+        state.ent_cell = np.ascontiguousarray(cells[srt])
+        n_cells = len(state.dlm)
+        state.ent_ptr = np.zeros(n_cells + 1, dtype=np.int64)
+        np.cumsum(np.bincount(state.ent_cell, minlength=n_cells), out=state.ent_ptr[1:])
+
+    def _result(self, state: _State, seconds: float) -> UniquenessResult:
+        log_u = -state.C - np.log(state.S)
+        return UniquenessResult(log_u, state.log_un.copy(), tuple(state.landmarks), self.name,
+                                seconds, self.problem.normalization, dict(self.info))
+
+    # -- public ---------------------------------------------------------------------------
+    def evaluate(self, landmark_ids: Iterable[int] = ()) -> UniquenessResult:
+        """Uniqueness of every state with landmarks at ``landmark_ids``."""
+        start = time.perf_counter()
+        landmarks = self.problem.check_landmarks(landmark_ids)
+        state = self._state_with(landmarks)
+        return self._result(state, time.perf_counter() - start)
+
+    def session(self, landmark_ids: Iterable[int] = ()) -> FastSession:
+        """An incremental session starting from ``landmark_ids``."""
+        return FastSession(self, landmark_ids)
+
+
+class FastSession(Session):
+    """Incremental uniqueness for greedy placement on a :class:`FastEngine`."""
+
+    def __init__(self, engine: FastEngine, landmark_ids: Iterable[int] = ()):
+        super().__init__(engine.problem)
+        self.engine = engine
+        self._state = engine._base.copy()
+        cand_cells = engine._cells(self._cand_ids)
+        self._cand_cells = np.ascontiguousarray(cand_cells, dtype=np.int64)
+        for s in engine.problem.check_landmarks(landmark_ids):
+            engine._commit(self._state, s)
+
+    @property
+    def u_n(self) -> np.ndarray:
+        return np.exp(self._state.log_un)
+
+    @property
+    def log_un(self) -> np.ndarray:
+        return self._state.log_un.copy()
+
+    @property
+    def landmark_ids(self) -> tuple[int, ...]:
+        return tuple(self._state.landmarks)
+
+    def result(self) -> UniquenessResult:
+        """The current state as a :class:`UniquenessResult`."""
+        return self.engine._result(self._state, 0.0)
+
+    # -- candidate evaluation ---------------------------------------------------------------
+    def _remaining(self) -> np.ndarray:
+        placed = np.isin(self._cand_ids, np.asarray(self._state.landmarks, dtype=np.int64))
+        return np.flatnonzero(~placed)
+
+    def _order_rows(self, w: np.ndarray) -> np.ndarray:
+        state = self._state
+        if state._order is None:
+            rows = np.flatnonzero(w > 0)
+            state._order = rows[np.argsort(state.log_un[rows], kind="stable")].astype(np.int64)
+        return state._order
+
+    def _values(self, idx: np.ndarray, objective: Objective, w: np.ndarray | None,
+                reduction: str | None) -> np.ndarray:
+        e = self.engine
+        sites = self._cand_cells[idx]
+        dyn = self._state.dyn()
+        weights = np.ones(e.n_states) if w is None else w
+        if reduction == "mean":
+            delta = K.candidate_values(sites, e._st, e._par, e._geo, dyn, weights, False,
+                                       np.zeros(0, np.int64))
+            base = objective(self.u_n, w)
+            return base + delta / weights.sum()
+        if reduction == "min":
+            self._state._order = None
+            order = self._order_rows(weights)
+            return K.candidate_values(sites, e._st, e._par, e._geo, dyn, weights, True, order)
+        out = np.empty(len(idx))
+        u0 = self.u_n
+        for i, c in enumerate(sites):
+            rows, vals = K.candidate_effect(int(c), e._st, e._par, e._geo, dyn)
+            u = u0.copy()
+            u[rows] = np.exp(vals)
+            out[i] = objective(u, w)
+        return out
+
+    def candidate_values(self, objective: Objective, weights=None) -> np.ndarray:
+        w = check_weights(weights, self.engine.n_states)
+        out = np.full(len(self._cand_ids), np.nan)
+        idx = self._remaining()
+        if len(idx):
+            out[idx] = self._values(idx, objective, w, getattr(objective, "reduction", None))
+        return out
+
+    def best_candidate(self, objective: Objective, weights=None) -> tuple[int | None, float]:
+        """Argmax over candidates (ties: lowest id), skipping candidates by an exact bound.
+
+        Candidates are evaluated in decreasing order of their upper bound; once the bound of
+        the next one is below the best value found (minus the tie tolerance) the rest cannot win.
+        """
+        reduction = getattr(objective, "reduction", None)
+        w = check_weights(weights, self.engine.n_states)
+        idx = self._remaining()
+        if len(idx) == 0:
+            return None, float("nan")
+        if reduction not in ("mean", "min"):
+            return argmax_lowest_id(self.candidate_values(objective, weights), self._cand_ids)
+        e = self.engine
+        weights_arr = np.ones(e.n_states) if w is None else w
+        order = self._order_rows(weights_arr) if reduction == "min" else np.zeros(0, np.int64)
+        ub = K.candidate_bounds(self._cand_cells[idx], e._st, e._par, e._geo,
+                                self._state.dyn(), weights_arr, reduction == "min", order,
+                                e.exact_self)
+        if reduction == "mean":
+            ub = objective(self.u_n, w) + ub / weights_arr.sum()
+        srt = np.lexsort((self._cand_ids[idx], -ub))
+        idx, ub = idx[srt], ub[srt]
+        evaluated, values = [], []
+        best = -np.inf
+        pos, chunk = 0, max(8, 4 * numba.get_num_threads())
+        while pos < len(idx):
+            if ub[pos] < best - TIE_TOL * max(1.0, abs(best)):
+                break
+            take = idx[pos:pos + chunk]
+            vals = self._values(take, objective, w, reduction)
+            evaluated.append(take)
+            values.append(vals)
+            best = max(best, float(np.max(vals)))
+            pos += len(take)
+            chunk *= 2
+        ev = np.concatenate(evaluated)
+        self.last_evaluated = len(ev)
+        return argmax_lowest_id(np.concatenate(values), self._cand_ids[ev])
+
+    def add(self, site_id: int) -> None:
+        s = self._check_new(site_id)
+        self.engine._commit(self._state, s)

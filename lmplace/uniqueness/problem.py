@@ -1,0 +1,245 @@
+"""The uniqueness problem: state space, ideal scans and candidate sites (DESIGN section 3).
+
+References
+----------
+D. Meyer-Delius, M. Beinhofer, A. Kleiner, W. Burgard, "Using Artificial Landmarks to Reduce the
+Ambiguity in the Environment of a Mobile Robot", ICRA 2011, sections IV-VI.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from lmplace.errors import InputError, ResourceError
+from lmplace.interfaces import MapModel, SensorModel
+from lmplace.types import ScanBatch, Sites, StateSpace
+
+__all__ = ["NORMALIZATIONS", "UniquenessProblem", "build_problem", "default_memory_limit_bytes",
+           "check_memory", "format_bytes"]
+
+#: ``"self"``: U_n = p(z^x | x) · U (posterior of the true state); ``"bound"``: the paper's
+#: U_n = U · min_x p(z^x | x, ∅).
+NORMALIZATIONS = ("self", "bound")
+
+MEMORY_ENV = "LMPLACE_MEMORY_LIMIT_MB"
+
+
+def format_bytes(n: float) -> str:
+    """``1.2 GB``-style size."""
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= scale:
+            return f"{n / scale:.1f} {unit}"
+    return f"{int(n)} B"
+
+
+def default_memory_limit_bytes() -> int:
+    """Memory the engines may use: ``$LMPLACE_MEMORY_LIMIT_MB`` or half the available RAM."""
+    env = os.environ.get(MEMORY_ENV, "").strip()
+    if env:
+        try:
+            value = float(env)
+        except ValueError:
+            raise InputError(f"expected megabytes > 0, got {env!r}", field=MEMORY_ENV) from None
+        if not value > 0:
+            raise InputError(f"expected megabytes > 0, got {env!r}", field=MEMORY_ENV)
+        return int(value * 1e6)
+    avail = None
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+                    break
+    except OSError:
+        pass
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            avail = 8 * 1024**3
+    return int(avail // 2)
+
+
+def resolve_memory_limit(memory_limit_mb: float | None) -> int:
+    """Bytes from an explicit ``memory_limit_mb`` (validated) or the default."""
+    if memory_limit_mb is None:
+        return default_memory_limit_bytes()
+    try:
+        value = float(memory_limit_mb)
+    except (TypeError, ValueError):
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise InputError(f"expected megabytes > 0, got {memory_limit_mb!r}",
+                         field="memory_limit_mb")
+    return int(value * 1e6)
+
+
+_SHRINK = ("use a coarser working resolution (--resolution), fewer headings (--headings), "
+           "fewer beams (--beams) or a smaller max range (--max-range)")
+
+
+def check_memory(estimate_bytes: float, limit_bytes: int, what: str) -> None:
+    """Raise :class:`ResourceError` when ``estimate_bytes`` exceeds ``limit_bytes``."""
+    if estimate_bytes > limit_bytes:
+        raise ResourceError(
+            f"{what} needs about {format_bytes(estimate_bytes)}, more than the memory limit "
+            f"{format_bytes(limit_bytes)} (set {MEMORY_ENV} to change it); {_SHRINK}")
+
+
+@dataclass(frozen=True, eq=False)
+class UniquenessProblem:
+    """States, ideal landmark-free scans and candidate sites of a map and sensor.
+
+    Attributes
+    ----------
+    map : MapModel
+    sensor : SensorModel
+    states : StateSpace
+        Free working cells × ``n_theta`` headings ``2πj/n_theta`` (cell by cell, headings
+        fastest); ``M = len(states)``.
+    scans : ScanBatch
+        Ideal scans z^{x*} ``(M, K)`` without landmarks (``landmark`` all False); ``hit_ids``
+        are site ids (``-1``: no return, beam skipped).
+    candidates : Sites
+        Sites hit by at least one ideal beam (∩ ``allowed_site_ids``), ascending ids; ``N``.
+    normalization : str
+        ``"self"`` or ``"bound"`` (see :data:`NORMALIZATIONS`).
+    memory_limit_bytes : int
+        What engines built on this problem may allocate.
+    info : dict
+        Timings and counts.
+    """
+
+    map: MapModel
+    sensor: SensorModel
+    states: StateSpace
+    scans: ScanBatch
+    candidates: Sites
+    normalization: str = "self"
+    memory_limit_bytes: int = 0
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_states(self) -> int:
+        return len(self.states)
+
+    @property
+    def n_beams(self) -> int:
+        return self.scans.ranges.shape[1]
+
+    @cached_property
+    def directions(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(cos, sin)`` of ``theta_j + bearing_k``, each ``(n_theta, K)``.
+
+        Every engine computes beam endpoints as ``xy + r * cos/sin[...]`` from these tables, so
+        they agree bit for bit on which cell an endpoint falls in.
+        """
+        n = self.states.n_theta
+        theta = heading_values(n)
+        a = theta[:, None] + np.asarray(self.scans.bearings_rad)[None, :]
+        return np.cos(a), np.sin(a)
+
+    @cached_property
+    def site_ids(self) -> np.ndarray:
+        """All sites of the map (sorted), whether or not a beam hits them."""
+        return np.sort(np.asarray(self.map.candidates().ids, dtype=np.int64))
+
+    def check_landmarks(self, landmark_ids, *, field: str = "landmark_ids") -> tuple[int, ...]:
+        """Validated landmark ids (sites of the map), unique, in the given order."""
+        ids = np.asarray(list(landmark_ids) if not isinstance(landmark_ids, np.ndarray)
+                         else landmark_ids).ravel()
+        if ids.size and not np.issubdtype(ids.dtype, np.integer):
+            if not np.all(np.equal(np.mod(ids.astype(float), 1), 0)):
+                raise InputError(f"expected integer site ids, got {ids[:5].tolist()}",
+                                 field=field)
+        ids = ids.astype(np.int64)
+        sites = self.site_ids
+        pos = np.searchsorted(sites, ids)
+        ok = (pos < len(sites)) & (sites[np.minimum(pos, len(sites) - 1)] == ids)
+        if not ok.all():
+            bad = ids[~ok][:5].tolist()
+            raise InputError(f"{bad} are not sites of the map (occupied working cells)",
+                             field=field)
+        _, first = np.unique(ids, return_index=True)
+        return tuple(int(i) for i in ids[np.sort(first)])
+
+
+def heading_values(n_theta: int) -> np.ndarray:
+    """Headings ``2πj/n_theta``, ``j = 0..n_theta-1`` (radians, map frame)."""
+    return 2.0 * np.pi * np.arange(n_theta, dtype=np.float64) / n_theta
+
+
+def build_problem(map: MapModel, sensor: SensorModel, *, n_theta: int = 4,
+                  normalization: str = "self", allowed_site_ids=None,
+                  memory_limit_mb: float | None = None) -> UniquenessProblem:
+    """States, ideal scans and candidates for ``map`` seen by ``sensor``.
+
+    Parameters
+    ----------
+    map : MapModel
+    sensor : SensorModel
+    n_theta : int
+        Headings per free cell (4: 90°, as in the paper).
+    normalization : {"self", "bound"}
+        How engines normalize uniqueness (:data:`NORMALIZATIONS`).
+    allowed_site_ids : array_like of int, optional
+        Candidates are restricted to these sites (a mountable mask minus a forbidden one).
+    memory_limit_mb : float, optional
+        Memory budget of this problem and its engines (default: ``$LMPLACE_MEMORY_LIMIT_MB`` or
+        half the available RAM). Exceeding it raises :class:`lmplace.errors.ResourceError`.
+
+    Raises
+    ------
+    InputError
+        Bad ``n_theta`` / ``normalization``, or a map without free space.
+    ResourceError
+        The state space and its scans would not fit in memory.
+    """
+    import time
+
+    start = time.perf_counter()
+    if isinstance(n_theta, bool) or not isinstance(n_theta, (int, np.integer)) or n_theta < 1:
+        raise InputError(f"expected a whole number >= 1, got {n_theta!r}", field="n_theta")
+    n_theta = int(n_theta)
+    if normalization not in NORMALIZATIONS:
+        raise InputError(f"expected one of {', '.join(NORMALIZATIONS)}, got {normalization!r}",
+                         field="normalization")
+    limit = resolve_memory_limit(memory_limit_mb)
+    free = map.free_space()
+    n_cells = len(free)
+    if n_cells == 0:
+        raise InputError("the map has no free space at the working resolution, so there are "
+                         "no states (check the map's free threshold or use a finer resolution)",
+                         source=getattr(map, "source", None))
+    k = len(sensor.bearings_rad)
+    m = n_cells * n_theta
+    # ranges, hits, flags (8 + 8 + 1) plus ray-cast temporaries (origins, angles, outputs).
+    check_memory(m * k * (17 + 56), limit, f"the state space ({m:,} states x {k} beams)")
+    theta = heading_values(n_theta)
+    xy = np.repeat(np.asarray(free.positions, dtype=np.float64), n_theta, axis=0)
+    states = StateSpace(
+        xy=xy,
+        theta=np.tile(theta, n_cells),
+        cell_ids=np.repeat(np.asarray(free.cell_ids, dtype=np.int64), n_theta),
+        heading_index=np.tile(np.arange(n_theta, dtype=np.int64), n_cells),
+        n_theta=n_theta,
+    )
+    scans = sensor.ideal_scans(map, states.poses, np.zeros(0, dtype=np.int64))
+    hit = np.unique(scans.hit_ids[scans.hit_ids >= 0])
+    sites = map.candidates()
+    keep = np.isin(sites.ids, hit)
+    if allowed_site_ids is not None:
+        keep &= np.isin(sites.ids, np.asarray(allowed_site_ids, dtype=np.int64).ravel())
+    ids = np.asarray(sites.ids)[keep].astype(np.int64)
+    pos = np.asarray(sites.positions)[keep]
+    order = np.argsort(ids, kind="stable")
+    candidates = Sites(ids[order], pos[order])
+    info = {"n_cells": n_cells, "n_states": m, "n_beams": k, "n_candidates": len(candidates),
+            "n_sites": len(sites), "seconds": time.perf_counter() - start}
+    return UniquenessProblem(map, sensor, states, scans, candidates, normalization, limit, info)

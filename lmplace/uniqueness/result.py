@@ -1,0 +1,154 @@
+"""Result and session types shared by the uniqueness engines."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from lmplace.errors import InputError
+from lmplace.interfaces import Objective
+
+__all__ = ["TIE_TOL", "Session", "UniquenessResult", "argmax_lowest_id"]
+
+#: Objective values closer than ``TIE_TOL * max(1, |best|)`` count as ties (go to the lowest id),
+#: so that rounding in different summation orders cannot change a pick.
+TIE_TOL = 1e-12
+
+
+@dataclass(frozen=True, eq=False)
+class UniquenessResult:
+    """Per-state uniqueness for one landmark set.
+
+    Attributes
+    ----------
+    log_u : ndarray, shape (M,)
+        ``log U(x, m) = -log sum_x~ p(z^{x*} | x~, m)`` (eq. 5, natural log).
+    log_un : ndarray, shape (M,)
+        Log normalized uniqueness (``"self"``: ``log p(z^{x*}|x,m) + log U``; ``"bound"``:
+        ``log U + min_x log p(z^{x*}|x,∅)``).
+    landmark_ids : tuple of int
+    engine : str
+        ``"reference"`` or ``"fast"``.
+    seconds : float
+        Wall time of the evaluation (the fast engine's one-off screening is in ``info``).
+    normalization : str
+    info : dict
+        Engine facts (surviving pairs, ...).
+    """
+
+    log_u: np.ndarray
+    log_un: np.ndarray
+    landmark_ids: tuple[int, ...]
+    engine: str
+    seconds: float
+    normalization: str = "self"
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def u(self) -> np.ndarray:
+        """``U(x, m)`` ``(M,)`` (may under/overflow; prefer ``log_u``)."""
+        return np.exp(self.log_u)
+
+    @property
+    def u_n(self) -> np.ndarray:
+        """Normalized uniqueness ``(M,)``, in ``(0, 1]`` for ``"self"``."""
+        return np.exp(self.log_un)
+
+    @property
+    def average(self) -> float:
+        """Mean normalized uniqueness (eq. 6)."""
+        return float(np.mean(self.u_n))
+
+    @property
+    def minimum(self) -> float:
+        """Minimum normalized uniqueness (*min u*)."""
+        return float(np.min(self.u_n))
+
+
+def argmax_lowest_id(values: np.ndarray, ids: np.ndarray) -> tuple[int | None, float]:
+    """``(id, value)`` of the largest finite value; near-ties (:data:`TIE_TOL`) -> lowest id."""
+    values = np.asarray(values, dtype=np.float64)
+    ids = np.asarray(ids, dtype=np.int64)
+    ok = np.isfinite(values)
+    if not ok.any():
+        return None, float("nan")
+    best = float(values[ok].max())
+    tied = ok & (values >= best - TIE_TOL * max(1.0, abs(best)))
+    i = int(np.flatnonzero(tied)[np.argmin(ids[tied])])
+    return int(ids[i]), float(values[i])
+
+
+def check_weights(weights, m: int) -> np.ndarray | None:
+    """Validated per-state weights ``(M,)`` (finite, >= 0, not all 0) or None."""
+    if weights is None:
+        return None
+    w = np.asarray(weights, dtype=np.float64)
+    if w.shape != (m,):
+        raise InputError(f"expected {m} state weights, got shape {w.shape}", field="weights")
+    if not np.all(np.isfinite(w)) or np.any(w < 0) or not np.any(w > 0):
+        raise InputError("expected finite weights >= 0, not all zero", field="weights")
+    return w
+
+
+class Session(ABC):
+    """Incremental evaluation for greedy placement (one landmark set that grows).
+
+    Attributes
+    ----------
+    u_n : ndarray, shape (M,)
+        Current normalized uniqueness.
+    landmark_ids : tuple of int
+        Current landmarks in the order added.
+    """
+
+    def __init__(self, problem):
+        self.problem = problem
+        self._cand_ids = np.asarray(problem.candidates.ids, dtype=np.int64)
+        self._cand_index = {int(s): i for i, s in enumerate(self._cand_ids)}
+
+    @property
+    @abstractmethod
+    def u_n(self) -> np.ndarray:
+        """Current normalized uniqueness ``(M,)``."""
+
+    @property
+    def log_un(self) -> np.ndarray:
+        """Log of :attr:`u_n`."""
+        return np.log(self.u_n)
+
+    @property
+    @abstractmethod
+    def landmark_ids(self) -> tuple[int, ...]:
+        """Current landmarks, in the order added."""
+
+    @abstractmethod
+    def candidate_values(self, objective: Objective, weights=None) -> np.ndarray:
+        """Objective ``(N,)`` after adding each candidate (NaN for candidates already placed)."""
+
+    def best_candidate(self, objective: Objective, weights=None) -> tuple[int | None, float]:
+        """``(site_id, value)`` of the candidate maximizing the objective (ties: lowest id).
+
+        ``(None, nan)`` when every candidate is placed.
+        """
+        return argmax_lowest_id(self.candidate_values(objective, weights), self._cand_ids)
+
+    @abstractmethod
+    def add(self, site_id: int) -> None:
+        """Place a landmark at candidate ``site_id``."""
+
+    def _check_new(self, site_id) -> int:
+        try:
+            s = int(site_id)
+        except (TypeError, ValueError):
+            raise InputError(f"expected a site id, got {site_id!r}", field="site_id") from None
+        if s != site_id:
+            raise InputError(f"expected an integer site id, got {site_id!r}", field="site_id")
+        if s not in self._cand_index:
+            raise InputError(f"site {s} is not a candidate (no ideal beam hits it, or it is "
+                             "not allowed)", field="site_id")
+        if s in self.landmark_ids:
+            raise InputError(f"site {s} already holds a landmark", field="site_id")
+        return s

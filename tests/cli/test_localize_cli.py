@@ -1,0 +1,137 @@
+"""``lmplace localize`` and ``lmplace maps from-log``."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+
+from lmplace.cli import main
+from lmplace.maps.ros import write_ros_map
+
+_spec = importlib.util.spec_from_file_location(
+    "localization_rooms", Path(__file__).resolve().parents[1] / "localization" / "rooms.py")
+_rooms = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_rooms)
+LEFT_WALL_SITE, make_room = _rooms.LEFT_WALL_SITE, _rooms.make_room
+
+
+def _room_yaml(tmp_path) -> Path:
+    return write_ros_map(make_room(True).grid, tmp_path / "room" / "map.yaml")
+
+
+def _rows(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_simulated_global_localization(tmp_path, capsys):
+    out = tmp_path / "out"
+    args = ["localize", str(_room_yaml(tmp_path)), "--trajectories", "2", "--steps", "4",
+            "--particles", "500", "--runs", "2", "--seed", "3", "--out", str(out)]
+    assert main(args) == 0
+    rows = _rows(out / "localization.csv")
+    assert len(rows) == 2 * 2 * 4
+    assert {"trajectory", "run", "step", "fraction_within", "mean_error_m"} <= set(rows[0])
+    assert (out / "fraction.png").stat().st_size > 1000
+    assert "fraction within 1.5 m" in capsys.readouterr().out
+    # reproducible by seed
+    assert main([*args[:-1], str(tmp_path / "again")]) == 0
+    assert _rows(tmp_path / "again" / "localization.csv") == rows
+
+
+def test_landmark_file(tmp_path):
+    m = make_room(True)
+    xy = m.working.raster.centres([LEFT_WALL_SITE])[0]
+    lm = tmp_path / "landmarks.csv"
+    lm.write_text(f"id,x,y\n{LEFT_WALL_SITE},{xy[0]},{xy[1]}\n")
+    out = tmp_path / "out"
+    assert main(["localize", str(_room_yaml(tmp_path)), "--landmarks", str(lm),
+                 "--trajectories", "1", "--steps", "2", "--particles", "200",
+                 "--out", str(out)]) == 0
+    assert len(_rows(out / "localization.csv")) == 2
+
+
+def test_landmark_off_the_map(tmp_path, capsys):
+    lm = tmp_path / "landmarks.csv"
+    lm.write_text("id,x,y\n0,100.0,100.0\n")
+    code = main(["localize", str(_room_yaml(tmp_path)), "--landmarks", str(lm),
+                 "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and "landmarks.csv" in err and "nearest site" in err
+
+
+def test_particles_below_one(tmp_path, capsys):
+    code = main(["localize", str(_room_yaml(tmp_path)), "--particles", "0", "--trajectories",
+                 "1", "--steps", "2", "--out", str(tmp_path / "o")])
+    assert code == 2 and "particles" in capsys.readouterr().err
+
+
+def _synthetic_log(tmp_path) -> Path:
+    """A log of the robot driving along the room (true poses, exact odometry)."""
+    from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
+
+    m = make_room(True)
+    sensor = LikelihoodFieldSensor(n_beams=91, max_range_m=30.0, range_noise_m=0.01,
+                                   false_positive_rate=0.0, false_negative_rate=0.0)
+    rng = np.random.default_rng(0)
+    lines = []
+    for k in range(15):
+        pose = np.array([1.0 + 0.3 * k, 2.2 + 0.2 * np.sin(k / 3), 0.1 * np.cos(k / 2)])
+        scan = sensor.simulate(m, np.zeros(0, int), pose, rng)
+        r = np.where(np.isfinite(scan.ranges), scan.ranges, 81.83)
+        rs = " ".join(f"{v:.3f}" for v in r)
+        p = " ".join(f"{v:.5f}" for v in pose)
+        lines.append(f"FLASER 91 {rs} {p} {p} {k}.0 h {k}.0")
+    path = tmp_path / "room.log"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_tracking_on_a_log(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["localize", str(_room_yaml(tmp_path)), "--log", str(_synthetic_log(tmp_path)),
+                 "--mode", "tracking", "--particles", "300", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "RMSE" in text and "max error" in text
+    rows = _rows(out / "localization.csv")
+    assert len(rows) == 15 and max(float(r["mean_error_m"]) for r in rows) < 0.5
+    assert (out / "error.png").is_file()
+
+
+def test_bad_mode_and_transform(tmp_path, capsys):
+    log = str(_synthetic_log(tmp_path))
+    assert main(["localize", str(_room_yaml(tmp_path)), "--log", log, "--mode", "lost",
+                 "--out", str(tmp_path / "o")]) == 2
+    assert main(["localize", str(_room_yaml(tmp_path)), "--log", log, "--map-transform", "1,2",
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "map-transform" in capsys.readouterr().err
+
+
+def test_maps_from_log(tmp_path, capsys):
+    out = tmp_path / "built"
+    assert main(["maps", "from-log", str(_synthetic_log(tmp_path)), "--resolution", "0.1",
+                 "--out", str(out)]) == 0
+    from lmplace.maps.ros import read_ros_map
+
+    grid = read_ros_map(out / "map.yaml")
+    assert grid.occupied.sum() > 50 and grid.free.sum() > 500
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_tracking_on_the_intel_log_start(shared_data, tmp_path, capsys):
+    """The first 60 scans of the Intel log: tracking stays within a few decimetres."""
+    from lmplace.localization.runs import log_run
+    from lmplace.maps.carmen import MapTransform, read_carmen_log
+    from lmplace.maps.grid import OccupancyGridMap
+    from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
+
+    m = OccupancyGridMap.from_yaml(shared_data / "maps" / "intel" / "intel_res0.05.yaml")
+    log = read_carmen_log(shared_data / "logs" / "intel-corrected.log.gz").transformed(
+        MapTransform(10.86, 23.16, -2.9)).slice(0, 60)
+    trace = log_run(m, LikelihoodFieldSensor(n_beams=180, max_range_m=30.0), log,
+                    n_particles=1000, rng=np.random.default_rng(0), max_beams=60, z_hit=0.9,
+                    z_rand=0.1)
+    assert trace.rmse_m < 0.15 and trace.max_error_m < 0.5
