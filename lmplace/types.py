@@ -67,6 +67,14 @@ class Raster:
         inside = (row >= 0) & (row < self.rows) & (col >= 0) & (col < self.cols)
         return row, col, inside
 
+    def sample(self, field: np.ndarray, xy: np.ndarray, outside: float = np.inf) -> np.ndarray:
+        """Values of a per-cell ``field`` ``(rows, cols)`` at map-frame points ``(..., 2)``
+        (nearest cell; ``outside`` for points off the raster)."""
+        row, col, inside = self.cell_of(xy)
+        out = np.full(inside.shape, outside, dtype=np.float64)
+        out[inside] = field[row[inside], col[inside]]
+        return out
+
     def centres(self, flat_ids: np.ndarray) -> np.ndarray:
         """Map-frame centres ``(n, 2)`` of cells given by flat ids."""
         flat_ids = np.asarray(flat_ids, dtype=np.int64)

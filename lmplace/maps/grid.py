@@ -254,17 +254,10 @@ class OccupancyGridMap(MapModel):
             self._dist[working] = DistanceGrid(grid.raster, d)
         return self._dist[working]
 
-    def _lookup(self, field: np.ndarray, raster: Raster, points: np.ndarray) -> np.ndarray:
-        points = np.asarray(points, dtype=np.float64)
-        row, col, inside = raster.cell_of(points)
-        out = np.full(inside.shape, np.inf)
-        out[inside] = field[row[inside], col[inside]]
-        return out
-
     def obstacle_distance(self, points: np.ndarray, *, working: bool = False) -> np.ndarray:
         """Distance ``(P,)`` from each point's cell to the nearest obstacle (inf off the grid)."""
         dg = self.distance_grid(working=working)
-        return self._lookup(dg.obstacle_m, dg.raster, points)
+        return dg.raster.sample(dg.obstacle_m, points)
 
     def _check_sites(self, landmark_ids) -> np.ndarray:
         ids = np.unique(np.asarray(landmark_ids, dtype=np.int64).ravel())
@@ -301,7 +294,7 @@ class OccupancyGridMap(MapModel):
                           working: bool = False) -> np.ndarray:
         """Distance ``(P,)`` to the nearest landmark cell (inf with no landmarks or off grid)."""
         field = self.landmark_distance_grid(landmark_ids, working=working)
-        return self._lookup(field, self._grid(working).raster, points)
+        return self._grid(working).raster.sample(field, points)
 
     def candidates(self) -> Sites:
         """All occupied working cells: ids (flat working ids) and centres."""

@@ -55,7 +55,7 @@ from scipy import ndimage
 
 from lmplace.errors import InputError
 from lmplace.interfaces import MapModel
-from lmplace.types import DistanceGrid, FreeSpace, Raster, Sites
+from lmplace.types import DistanceGrid, FreeSpace, Sites
 from lmplace_open3d._o3d import open3d
 from lmplace_open3d.geometry import (
     PRISM_SIDES,
@@ -345,20 +345,13 @@ class PlanarMap(MapModel):
             self._dist[working] = DistanceGrid(raster, d)
         return self._dist[working]
 
-    def _lookup(self, field: np.ndarray, raster: Raster, points: np.ndarray) -> np.ndarray:
-        points = np.asarray(points, dtype=np.float64)
-        row, col, inside = raster.cell_of(points)
-        out = np.full(inside.shape, np.inf)
-        out[inside] = field[row[inside], col[inside]]
-        return out
-
     def obstacle_distance(self, points: np.ndarray, *, working: bool = False) -> np.ndarray:
         """Working: the working raster's value at each point's cell (inf off the raster);
         else the exact planar distance to the obstacles."""
         points = np.asarray(points, dtype=np.float64)
         if working:
             dg = self.distance_grid(working=True)
-            return self._lookup(dg.obstacle_m, dg.raster, points)
+            return dg.raster.sample(dg.obstacle_m, points)
         flat = points.reshape(-1, 2)
         return self._exact_distance(flat).reshape(points.shape[:-1])
 
@@ -417,7 +410,7 @@ class PlanarMap(MapModel):
         ids = self._check_sites(landmark_ids)
         if working:
             field = self.landmark_distance_grid(ids, working=True)
-            return self._lookup(field, self.working_raster, points)
+            return self.working_raster.sample(field, points)
         flat = points.reshape(-1, 2)
         d, _ = self._landmark_tree(ids).query(flat)
         return np.maximum(d - self._surface_radius_m, 0.0).reshape(points.shape[:-1])
