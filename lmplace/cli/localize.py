@@ -93,8 +93,7 @@ def localize(
     converged: float = typer.Option(1.0, "--converged", help="Error (m) the mean pose must "
                                     "stay below to count as converged."),
 ) -> None:
-    """Measure localization: fraction of particles near the truth over random trajectories
-    (paper Fig. 4), or the mean-pose error along a real log (--log, paper Fig. 8)."""
+    """Localize along random trajectories (paper Fig. 4) or a real log (--log, Fig. 8)."""
     from lmplace.localization.figures import error_figure, fraction_figure
 
     m = load_map(map_path, map_kind, resolution)

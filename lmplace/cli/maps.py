@@ -91,8 +91,7 @@ def convert(
                             "format."),
     height: float = typer.Option(2.0, "--height", help="Wall height, metres."),
 ) -> None:
-    """Extrude the walls of an occupancy grid to a point cloud or a triangle mesh (needs the
-    lmplace-open3d plugin)."""
+    """Extrude a grid's walls to a point cloud or mesh (needs the lmplace-open3d plugin)."""
     from lmplace.errors import LmplaceError
     from lmplace.maps.ros import read_ros_map
 

@@ -31,9 +31,7 @@ def uniqueness(
     memory_limit_mb: float = typer.Option(None, "--memory-limit-mb", help="Refuse runs "
                                           "needing more (default: half the free RAM)."),
 ) -> None:
-    """Compute the normalized uniqueness of every state; write uniqueness.csv (x, y, theta,
-    U, U_n per state) and uniqueness.png (per cell the minimum over headings, lighter = more
-    unique, landmarks highlighted)."""
+    """Per-state uniqueness: uniqueness.csv (x, y, theta, U, U_n) and uniqueness.png."""
     from pathlib import Path
 
     from rich.console import Console

@@ -331,104 +331,6 @@ def candidate_effect(site, st, par, geo, dyn):
 
 
 @numba.njit(cache=True)
-def _first_unaffected(order_rows, rows, log_un):
-    """Smallest current ``U_n`` over ``order_rows`` (ascending by U_n) not in sorted ``rows``."""
-    for o in range(order_rows.shape[0]):
-        x = order_rows[o]
-        pos = np.searchsorted(rows, x)
-        if pos < rows.shape[0] and rows[pos] == x:
-            continue
-        return math.exp(log_un[x])
-    return np.inf
-
-
-@numba.njit(cache=True, parallel=True)
-def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows):
-    """Objective change per candidate (parallel over candidates).
-
-    ``mode_min = False``: ``sum_x w_x (U_n'(x) - U_n(x))`` over the affected rows (add it to the
-    weighted sum and divide by the weight total for the new mean). ``mode_min = True``: the new
-    minimum of ``U_n`` over rows with ``w > 0`` (``order_rows``: those rows sorted by current
-    ``U_n`` ascending).
-    """
-    log_un = dyn[6]
-    out = np.empty(sites.shape[0])
-    for i in numba.prange(sites.shape[0]):
-        rows, vals = candidate_effect(sites[i], st, par, geo, dyn)
-        if not mode_min:
-            s = 0.0
-            for q in range(rows.shape[0]):
-                x = rows[q]
-                s += weights[x] * (math.exp(vals[q]) - math.exp(log_un[x]))
-            out[i] = s
-        else:
-            mn = _first_unaffected(order_rows, rows, log_un)
-            for q in range(rows.shape[0]):
-                if weights[rows[q]] > 0:
-                    mn = min(mn, math.exp(vals[q]))
-            out[i] = mn
-    return out
-
-
-@numba.njit(cache=True, parallel=True)
-def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, exact_self):
-    """Exact upper bound per candidate of what :func:`candidate_values` returns.
-
-    Affected rows (those hitting the site, and those with landmark-beam endpoints near it) can at
-    best reach ``U_n = 1`` (``"self"``) or ``exp(B - C'[x])`` (``"bound"``: ``S >= 1`` because
-    the self pair scores 0); every other row keeps its value. A pass over the inverted index
-    and the nearby entries, no likelihood evaluation.
-    """
-    (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
-     pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
-    c_r, c_l, norm_self, bconst = par[2], par[3], par[6], par[7]
-    is_lm, dlm, pen_l, rel, S, C, log_un, ent_ptr, ent_pair = dyn
-    cols_p = geo[9]
-    out = np.empty(sites.shape[0])
-    for i in numba.prange(sites.shape[0]):
-        site = sites[i]
-        lr = site // cols_p
-        lc = site - lr * cols_p
-        a0 = inv_ptr[site]
-        a1 = inv_ptr[site + 1]
-        n = a1 - a0
-        for d in range(disc_dr.shape[0]):
-            c = (lr + disc_dr[d]) * cols_p + lc + disc_dc[d]
-            if real[c] and disc_dist[d] < dlm[c]:
-                n += ent_ptr[c + 1] - ent_ptr[c]
-        rows = np.empty(n, np.int64)
-        n = 0
-        for q in range(a0, a1):
-            rows[n] = inv_row[q]
-            n += 1
-        for d in range(disc_dr.shape[0]):
-            c = (lr + disc_dr[d]) * cols_p + lc + disc_dc[d]
-            if real[c] and disc_dist[d] < dlm[c]:
-                for e in range(ent_ptr[c], ent_ptr[c + 1]):
-                    rows[n] = pair_row[ent_pair[e]]
-                    n += 1
-        rows = np.unique(rows)
-        mn = _first_unaffected(order_rows, rows, log_un) if mode_min else 0.0
-        s = 0.0
-        for q in range(rows.shape[0]):
-            x = rows[q]
-            if not exact_self:
-                cap = np.inf
-            elif norm_self:
-                cap = 1.0
-            else:
-                nb = _count_in(inv_row, a0, a1, x)
-                cap = math.exp(bconst - (C[x] + nb * (c_l - c_r)))
-            if mode_min:
-                if weights[x] > 0:
-                    mn = min(mn, cap)
-            else:
-                s += weights[x] * (cap - math.exp(log_un[x]))
-        out[i] = mn if mode_min else s
-    return out
-
-
-@numba.njit(cache=True)
 def landmark_entries(site, st, geo, dlm):
     """``(pairs, cells)`` of the new landmark beams' endpoints after adding padded cell ``site``.
 
@@ -457,3 +359,240 @@ def landmark_entries(site, st, geo, dlm):
                 cells[n] = c
                 n += 1
     return pairs[:n], cells[:n]
+
+
+# -- greedy steps: candidate evaluation with scratch arrays, bounds, endpoint index ------------
+
+
+@numba.njit(cache=True)
+def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, acc, mark, rds,
+                   rmark):
+    """Objective change of a landmark at padded cell ``site``.
+
+    ``mode_min = False``: ``sum_x w_x (U_n'(x) - U_n(x))`` over the rows it changes (add it to
+    the weighted sum, divide by the weight total for the new mean). ``mode_min = True``: the
+    new minimum of ``U_n`` over rows with ``w > 0`` (``order_rows``: those rows by current
+    ``U_n`` ascending).
+
+    Two effects are combined per pair: (a) beams of rows hitting ``site`` turn into landmark
+    beams, scored against the landmark field including ``site``; (b) existing landmark beams
+    whose endpoints lie within ``d_max`` of ``site``, where it is nearer than the current
+    nearest landmark, score better. ``acc``/``mark`` (per pair) and ``rds``/``rmark`` (per
+    row) are scratch arrays that enter and leave all-zero/False, so no sort is needed to
+    gather the deltas of a pair or the pairs of a row.
+    """
+    (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
+     pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
+    pen_r_off, pen_l_off, c_r, c_l, inv_l, dmax, norm_self, bconst = par
+    is_lm, dlm, pen_l, rel, S, C, log_un, ent_ptr, ent_pair = dyn
+    res = geo[5]
+    cols_p = geo[9]
+    lr = site // cols_p
+    lc = site - lr * cols_p
+    a0 = inv_ptr[site]
+    a1 = inv_ptr[site + 1]
+    n = 0
+    i = a0
+    while i < a1:
+        x = inv_row[i]
+        n += row_ptr[x + 1] - row_ptr[x]
+        while i < a1 and inv_row[i] == x:
+            i += 1
+    for d in range(disc_dr.shape[0]):
+        c = (lr + disc_dr[d]) * cols_p + lc + disc_dc[d]
+        if real[c] and disc_dist[d] < dlm[c]:
+            n += ent_ptr[c + 1] - ent_ptr[c]
+    plist = np.empty(n, np.int64)
+    npair = 0
+    # (a) beams of rows hitting the site become landmark beams (each pair once)
+    i = a0
+    while i < a1:
+        x = inv_row[i]
+        i0 = i
+        while i < a1 and inv_row[i] == x:
+            i += 1
+        for p in range(row_ptr[x], row_ptr[x + 1]):
+            t = tilde[p]
+            dl = 0.0
+            for q in range(i0, i):
+                c = _pc(x, t, inv_beam[q], heading, base, delta, xy, ranges, ucos, usin, geo)
+                if not real[c]:
+                    dl += pen_r_off - pen_l_off
+                else:
+                    cr = c // cols_p
+                    dr = (cr - lr) * res
+                    dc = (c - cr * cols_p - lc) * res
+                    dd = math.sqrt(dr * dr + dc * dc)
+                    if dlm[c] < dd:
+                        dd = dlm[c]
+                    if dd > dmax:
+                        dd = dmax
+                    dl += pen_r[c] - dd * dd * inv_l
+            acc[p] = dl
+            mark[p] = True
+            plist[npair] = p
+            npair += 1
+    # (b) existing landmark beams ending where the site is nearer than the nearest landmark
+    for d in range(disc_dr.shape[0]):
+        c = (lr + disc_dr[d]) * cols_p + lc + disc_dc[d]
+        nd = disc_dist[d]
+        if real[c] and nd < dlm[c]:
+            dl = pen_l[c] - nd * nd * inv_l
+            for e in range(ent_ptr[c], ent_ptr[c + 1]):
+                p = ent_pair[e]
+                if mark[p]:
+                    acc[p] += dl
+                else:
+                    mark[p] = True
+                    acc[p] = dl
+                    plist[npair] = p
+                    npair += 1
+    # per row: change of the row sum, then the new log U_n
+    rlist = np.empty(npair, np.int64)
+    nr = 0
+    for j in range(npair):
+        p = plist[j]
+        x = pair_row[p]
+        if not rmark[x]:
+            rmark[x] = True
+            rds[x] = 0.0
+            rlist[nr] = x
+            nr += 1
+        old = rel[p]
+        rds[x] += math.exp(old + acc[p]) - math.exp(old)
+    out = 0.0
+    if mode_min:
+        out = np.inf
+        for o in range(order_rows.shape[0]):  # the lowest U_n among unaffected rows
+            x = order_rows[o]
+            if not rmark[x]:
+                out = math.exp(log_un[x])
+                break
+    for j in range(nr):
+        x = rlist[j]
+        if norm_self:
+            sp = selfp[x]
+            self_rel = rel[sp] + acc[sp] if mark[sp] else rel[sp]
+            v = self_rel - math.log(S[x] + rds[x])
+        else:
+            nb = _count_in(inv_row, a0, a1, x)
+            v = bconst - (C[x] + nb * (c_l - c_r)) - math.log(S[x] + rds[x])
+        if mode_min:
+            if weights[x] > 0:
+                out = min(out, math.exp(v))
+        else:
+            out += weights[x] * (math.exp(v) - math.exp(log_un[x]))
+        rmark[x] = False
+    for j in range(npair):
+        mark[plist[j]] = False
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, acc, mark, rds,
+                     rmark):
+    """:func:`_candidate_one` per candidate, parallel over the ``acc.shape[0]`` scratch slots
+    (candidates ``i, i + slots, ...`` use slot ``i``)."""
+    n = sites.shape[0]
+    slots = acc.shape[0]
+    out = np.empty(n)
+    for s in numba.prange(slots):
+        for i in range(s, n, slots):
+            out[i] = _candidate_one(sites[i], st, par, geo, dyn, weights, mode_min, order_rows,
+                                    acc[s], mark[s], rds[s], rmark[s])
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, exact_self):
+    """Exact upper bound per candidate of what :func:`candidate_values` returns.
+
+    Only the rows hitting the site (set ``H``) can gain. A row that only has landmark-beam
+    endpoints near the site (effect (b)) keeps its self pair (its landmark beams end on their
+    landmark cells, ``d = 0``, when ``exact_self``) while other pairs score better, so its
+    ``S`` grows and ``U_n`` cannot rise (``C`` is unchanged too, for ``"bound"``). A row of
+    ``H`` reaches at best ``U_n = 1`` (``"self"``) or ``exp(B - C'[x])`` (``"bound"``: ``S >= 1``
+    because the self pair scores 0). Hence mean: ``sum_{x in H} w_x (cap_x - U_n(x))``; min:
+    the smaller of the lowest ``U_n`` outside ``H`` and the lowest cap in ``H``. Without
+    ``exact_self`` the bound is infinite. A pass over the inverted index only.
+    """
+    (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
+     pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
+    c_r, c_l, norm_self, bconst = par[2], par[3], par[6], par[7]
+    log_un = dyn[6]
+    C = dyn[5]
+    out = np.empty(sites.shape[0])
+    for i in numba.prange(sites.shape[0]):
+        if not exact_self:
+            out[i] = np.inf
+            continue
+        site = sites[i]
+        a0 = inv_ptr[site]
+        a1 = inv_ptr[site + 1]
+        mn = np.inf
+        if mode_min:  # the lowest U_n outside H (inv_row[a0:a1] is sorted)
+            for o in range(order_rows.shape[0]):
+                x = order_rows[o]
+                if _count_in(inv_row, a0, a1, x) == 0:
+                    mn = math.exp(log_un[x])
+                    break
+        s = 0.0
+        q = a0
+        while q < a1:
+            x = inv_row[q]
+            nb = 0
+            while q < a1 and inv_row[q] == x:
+                nb += 1
+                q += 1
+            if norm_self:
+                cap = 1.0
+            else:
+                cap = math.exp(bconst - (C[x] + nb * (c_l - c_r)))
+            if mode_min:
+                if weights[x] > 0:
+                    mn = min(mn, cap)
+            else:
+                s += weights[x] * (cap - math.exp(log_un[x]))
+        out[i] = mn if mode_min else s
+    return out
+
+
+@numba.njit(cache=True)
+def merge_entries(old_pair, old_cell, new_pair, new_cell, dlm, n_cells):
+    """The landmark-beam endpoint index after a commit: ``(pair, cell, ptr)``.
+
+    ``old_*`` and ``new_*`` are sorted by cell; old entries go first within a cell. Entries on
+    landmark cells (``dlm == 0``) are dropped: no landmark can bring them nearer.
+    """
+    n = 0
+    for i in range(old_cell.shape[0]):
+        if dlm[old_cell[i]] > 0.0:
+            n += 1
+    for i in range(new_cell.shape[0]):
+        if dlm[new_cell[i]] > 0.0:
+            n += 1
+    out_pair = np.empty(n, np.int32)
+    out_cell = np.empty(n, np.int64)
+    ptr = np.zeros(n_cells + 1, np.int64)
+    i = 0
+    j = 0
+    k = 0
+    n_old = old_cell.shape[0]
+    n_new = new_cell.shape[0]
+    while i < n_old or j < n_new:
+        if j >= n_new or (i < n_old and old_cell[i] <= new_cell[j]):
+            c = old_cell[i]
+            p = old_pair[i]
+            i += 1
+        else:
+            c = new_cell[j]
+            p = new_pair[j]
+            j += 1
+        if dlm[c] > 0.0:
+            out_pair[k] = p
+            out_cell[k] = c
+            ptr[c + 1] += 1
+            k += 1
+    for c in range(n_cells):
+        ptr[c + 1] += ptr[c]
+    return out_pair, out_cell, ptr

@@ -332,8 +332,9 @@ class FastEngine:
         real = np.asarray(self.problem.map.site_cells(ids.ravel()), dtype=np.int64)
         return self._padded(real).reshape(ids.shape)
 
-    def _disc_update(self, state: _State, cell: int) -> np.ndarray:
-        """Lower the landmark field around ``cell``; returns the cells that changed."""
+    def _disc_update(self, state: _State, cell: int) -> tuple[np.ndarray, np.ndarray]:
+        """Lower the landmark field around ``cell``; returns the cells that changed and their
+        previous landmark distances."""
         cols = self._cols_p
         dr, dc, dist = self._disc
         lr, lc = divmod(int(cell), cols)
@@ -342,10 +343,11 @@ class FastEngine:
         cells, nd = cells[ok], dist[ok]
         lower = nd < state.dlm[cells]
         cells, nd = cells[lower], nd[lower]
+        old = state.dlm[cells]
         state.dlm[cells] = nd
         dd = np.minimum(nd, self._dmax)
         state.pen_l[cells] = dd * dd * self._inv_l
-        return cells
+        return cells, old
 
     def _rows_hitting(self, cell: int) -> np.ndarray:
         inv_ptr, inv_row = self._inv
@@ -371,7 +373,7 @@ class FastEngine:
     def _commit(self, state: _State, site: int) -> None:
         """Add a landmark to a session state: field, affected rows, endpoint index."""
         cell = int(self._cells([site])[0])
-        changed = self._disc_update(state, cell)
+        changed, _ = self._disc_update(state, cell)
         state.is_lm[cell] = True
         state.landmarks.append(int(site))
         # rows with landmark-beam endpoints in cells whose landmark distance dropped
@@ -387,17 +389,12 @@ class FastEngine:
         K.row_values(rows, self._st, self._par, self._geo, state.is_lm, state.pen_l, state.rel,
                      state.S, state.C)
         self._update_log_un(state, rows)
-        # endpoint index: drop entries now on a landmark cell, add the new landmark beams
+        # endpoint index: drop entries now on a landmark cell, merge in the new landmark beams
         new_pairs, new_cells = K.landmark_entries(cell, self._st, self._geo, state.dlm)
-        keep = state.dlm[state.ent_cell] > 0
-        pairs = np.concatenate([state.ent_pair[keep], new_pairs])
-        cells = np.concatenate([state.ent_cell[keep], new_cells])
-        srt = np.argsort(cells, kind="stable")
-        state.ent_pair = np.ascontiguousarray(pairs[srt])
-        state.ent_cell = np.ascontiguousarray(cells[srt])
-        n_cells = len(state.dlm)
-        state.ent_ptr = np.zeros(n_cells + 1, dtype=np.int64)
-        np.cumsum(np.bincount(state.ent_cell, minlength=n_cells), out=state.ent_ptr[1:])
+        srt = np.argsort(new_cells, kind="stable")
+        state.ent_pair, state.ent_cell, state.ent_ptr = K.merge_entries(
+            state.ent_pair, state.ent_cell, np.ascontiguousarray(new_pairs[srt]),
+            np.ascontiguousarray(new_cells[srt]), state.dlm, len(state.dlm))
 
     def _result(self, state: _State, seconds: float) -> UniquenessResult:
         log_u = -state.C - np.log(state.S)
@@ -418,7 +415,17 @@ class FastEngine:
 
 
 class FastSession(Session):
-    """Incremental uniqueness for greedy placement on a :class:`FastEngine`."""
+    """Incremental uniqueness for greedy placement on a :class:`FastEngine`.
+
+    Attributes
+    ----------
+    last_evaluated : int
+        Candidates evaluated by the last :meth:`best_candidate` (the others were skipped by
+        their upper bound).
+    """
+
+    #: Most scratch slots (= parallel workers) of the candidate kernels.
+    max_slots = 16
 
     def __init__(self, engine: FastEngine, landmark_ids: Iterable[int] = ()):
         super().__init__(engine.problem)
@@ -426,6 +433,8 @@ class FastSession(Session):
         self._state = engine._base.copy()
         cand_cells = engine._cells(self._cand_ids)
         self._cand_cells = np.ascontiguousarray(cand_cells, dtype=np.int64)
+        self._scratch = None
+        self.last_evaluated = 0
         for s in engine.problem.check_landmarks(landmark_ids):
             engine._commit(self._state, s)
 
@@ -457,21 +466,30 @@ class FastSession(Session):
             state._order = rows[np.argsort(state.log_un[rows], kind="stable")].astype(np.int64)
         return state._order
 
+    def _slots(self) -> tuple:
+        """Scratch arrays of :func:`~lmplace.uniqueness._kernels.candidate_values` (per slot:
+        one float and one flag per pair and per row; all zero between calls)."""
+        if self._scratch is None:
+            e = self.engine
+            k = max(1, min(self.max_slots, numba.get_num_threads()))
+            self._scratch = (np.zeros((k, e.n_pairs)), np.zeros((k, e.n_pairs), np.bool_),
+                             np.zeros((k, e.n_states)), np.zeros((k, e.n_states), np.bool_))
+        return self._scratch
+
     def _values(self, idx: np.ndarray, objective: Objective, w: np.ndarray | None,
                 reduction: str | None) -> np.ndarray:
         e = self.engine
         sites = self._cand_cells[idx]
         dyn = self._state.dyn()
         weights = np.ones(e.n_states) if w is None else w
-        if reduction == "mean":
-            delta = K.candidate_values(sites, e._st, e._par, e._geo, dyn, weights, False,
-                                       np.zeros(0, np.int64))
-            base = objective(self.u_n, w)
-            return base + delta / weights.sum()
-        if reduction == "min":
-            self._state._order = None
-            order = self._order_rows(weights)
-            return K.candidate_values(sites, e._st, e._par, e._geo, dyn, weights, True, order)
+        if reduction in ("mean", "min"):
+            mode_min = reduction == "min"
+            order = self._order_rows(weights) if mode_min else np.zeros(0, np.int64)
+            out = K.candidate_values(sites, e._st, e._par, e._geo, dyn, weights, mode_min,
+                                     order, *self._slots())
+            if mode_min:
+                return out
+            return objective(self.u_n, w) + out / weights.sum()
         out = np.empty(len(idx))
         u0 = self.u_n
         for i, c in enumerate(sites):
@@ -482,6 +500,7 @@ class FastSession(Session):
         return out
 
     def candidate_values(self, objective: Objective, weights=None) -> np.ndarray:
+        """Objective after adding each candidate (NaN for placed ones), every one evaluated."""
         w = check_weights(weights, self.engine.n_states)
         out = np.full(len(self._cand_ids), np.nan)
         idx = self._remaining()
@@ -492,29 +511,33 @@ class FastSession(Session):
     def best_candidate(self, objective: Objective, weights=None) -> tuple[int | None, float]:
         """Argmax over candidates (ties: lowest id), skipping candidates by an exact bound.
 
-        Candidates are evaluated in decreasing order of their upper bound; once the bound of
-        the next one is below the best value found (minus the tie tolerance) the rest cannot win.
+        Candidates are evaluated in decreasing order of their upper bound
+        (:func:`~lmplace.uniqueness._kernels.candidate_bounds`); once the bound of the next one
+        is below the best value found (minus the tie tolerance) the rest can neither win nor
+        tie, so the result is the argmax of :meth:`candidate_values`.
         """
         reduction = getattr(objective, "reduction", None)
         w = check_weights(weights, self.engine.n_states)
         idx = self._remaining()
+        self.last_evaluated = 0
         if len(idx) == 0:
             return None, float("nan")
         if reduction not in ("mean", "min"):
+            self.last_evaluated = len(idx)
             return argmax_lowest_id(self.candidate_values(objective, weights), self._cand_ids)
         e = self.engine
         weights_arr = np.ones(e.n_states) if w is None else w
-        order = self._order_rows(weights_arr) if reduction == "min" else np.zeros(0, np.int64)
+        mode_min = reduction == "min"
+        order = self._order_rows(weights_arr) if mode_min else np.zeros(0, np.int64)
         ub = K.candidate_bounds(self._cand_cells[idx], e._st, e._par, e._geo,
-                                self._state.dyn(), weights_arr, reduction == "min", order,
-                                e.exact_self)
-        if reduction == "mean":
+                                self._state.dyn(), weights_arr, mode_min, order, e.exact_self)
+        if not mode_min:
             ub = objective(self.u_n, w) + ub / weights_arr.sum()
         srt = np.lexsort((self._cand_ids[idx], -ub))
         idx, ub = idx[srt], ub[srt]
         evaluated, values = [], []
         best = -np.inf
-        pos, chunk = 0, max(8, 4 * numba.get_num_threads())
+        pos, chunk = 0, 4 * len(self._slots()[0])
         while pos < len(idx):
             if ub[pos] < best - TIE_TOL * max(1.0, abs(best)):
                 break
@@ -524,7 +547,6 @@ class FastSession(Session):
             values.append(vals)
             best = max(best, float(np.max(vals)))
             pos += len(take)
-            chunk *= 2
         ev = np.concatenate(evaluated)
         self.last_evaluated = len(ev)
         return argmax_lowest_id(np.concatenate(values), self._cand_ids[ev])
