@@ -79,5 +79,9 @@ def report_command(
 
     report = make_report(out)
     better = sum(t["avg_u_better"] for t in report.ttests)
+    real = ""
+    if report.real_ttests:
+        real = (f"; on logs in {sum(t['avg_u_better'] for t in report.real_ttests)} of "
+                f"{len(report.real_ttests)}")
     console.print(f"wrote {report.markdown} ({len(report.figures)} figure files; avg-u better "
-                  f"with p < 0.05 in {better} of {len(report.ttests)} comparisons)")
+                  f"with p < 0.05 in {better} of {len(report.ttests)} comparisons{real})")

@@ -10,6 +10,17 @@ Figures (PNG and SVG, in ``OUT/report/``):
 - ``fig5-<env>``: fraction at t = 2, 3, 10 against the number of landmarks (Fig. 5; studies with
   several counts).
 
+Log environments (paper VI-C, :mod:`lmplace.study.real`) get instead:
+
+- ``fig6-<env>``: uniqueness before and after the avg-u layout on the map built from the log;
+- ``fig7-<env>``: global localization from the log's parts: fraction within the radius against
+  time per placer, real scans (solid) and simulated scans (dashed, *sim*);
+- ``fig8-<env>``: position-tracking error of the mean pose against time, with and without
+  landmarks;
+
+with ``real_summary.csv``, ``real_ttests.csv`` (Welch, avg-u against each other placer, per
+source) and ``real_tracking.csv`` (RMSE and maximum error per placer, Welch on per-run RMSE).
+
 Tables: ``summary.csv`` (mean, std, n per environment, placer, count and step) and
 ``ttests.csv`` (Welch's unequal-variance t-test of avg-u against each other placer at each
 reported step, alpha = 0.05), put together with the figures in ``report.md``.
@@ -21,7 +32,7 @@ import csv
 import json
 import math
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import matplotlib
@@ -50,6 +61,8 @@ class Report:
     summary: list[dict]
     ttests: list[dict]
     figures: list[Path]
+    #: Log environments (paper VI-C): Welch tests of avg-u per source (``real_ttests.csv``).
+    real_ttests: list[dict] = field(default_factory=list)
 
 
 def _read_rows(out: Path) -> list[dict]:
@@ -63,6 +76,12 @@ def _read_rows(out: Path) -> list[dict]:
             r[k] = int(r[k])
         for k in ("fraction_within", "error_m", "heading_error_rad"):
             r[k] = float(r[k])
+        r["mode"] = r.get("mode") or ""  # log trials only (lmplace.study.real)
+        for k in ("part", "landmark_beams"):
+            if r.get(k):
+                r[k] = int(r[k])
+        if r.get("time_s"):
+            r["time_s"] = float(r["time_s"])
     return rows
 
 
@@ -141,7 +160,7 @@ def _fig2(out: Path, folder: Path, env: str) -> list[Path]:
     return _save(fig, folder, f"fig2-{env}")
 
 
-def _fig3(out: Path, folder: Path, env: str, spec: dict) -> list[Path]:
+def _fig3(out: Path, folder: Path, env: str, spec: dict, stem: str = "fig3") -> list[Path]:
     path = out / "layouts" / env / "uniqueness.npz"
     if not path.exists():
         return []
@@ -171,7 +190,7 @@ def _fig3(out: Path, folder: Path, env: str, spec: dict) -> list[Path]:
         draw_uniqueness(ax, map_, states, u, xy, vmax=1.0,
                         title=f"{env}, {name.replace('greedy', 'avg-u')}: avg U_n "
                               f"{u.mean():.3f}")
-    return _save(fig, folder, f"fig3-{env}")
+    return _save(fig, folder, f"{stem}-{env}")
 
 
 def _fig4(summary: list[dict], folder: Path, env: str, count: int) -> list[Path]:
@@ -225,7 +244,9 @@ def make_report(out: Path | str) -> Report:
     if not spec_path.exists():
         raise InputError("not a study folder (no spec.json)", source=out)
     spec = json.loads(spec_path.read_text())
-    rows = _read_rows(out)
+    all_rows = _read_rows(out)
+    rows = [r for r in all_rows if not r["mode"]]
+    log_rows = [r for r in all_rows if r["mode"]]
     folder = out / "report"
     folder.mkdir(exist_ok=True)
     summary = summarize(rows)
@@ -234,7 +255,22 @@ def make_report(out: Path | str) -> Report:
     _write_csv(folder / "ttests.csv", ttests)
     figures: list[Path] = []
     envs = [e["name"] for e in spec["environments"]]
+    log_envs = {e["name"] for e in spec["environments"] if e.get("log")}
+    real = None
+    if log_rows:
+        from lmplace.study import report_real
+
+        real = report_real.tables(log_rows, set(spec["report_steps"]))
+        for name, table in real.items():
+            _write_csv(folder / f"real_{name}.csv", table)
     for env in envs:
+        if env in log_envs:
+            figures += _fig2(out, folder, env)
+            figures += _fig3(out, folder, env, spec, stem="fig6")
+            if log_rows:
+                figures += report_real.fig7(log_rows, folder, env, _save, COLORS)
+                figures += report_real.fig8(log_rows, folder, env, _save, COLORS)
+            continue
         figures += _fig2(out, folder, env)
         figures += _fig3(out, folder, env, spec)
         for count in sorted({r["count"] for r in summary
@@ -242,8 +278,12 @@ def make_report(out: Path | str) -> Report:
             figures += _fig4(summary, folder, env, count)
         figures += _fig5(summary, folder, env)
     markdown = folder / "report.md"
-    markdown.write_text(_markdown(spec, summary, ttests, figures, folder, out))
-    return Report(folder, markdown, summary, ttests, figures)
+    text = _markdown(spec, summary, ttests, figures, folder, out)
+    if real is not None:
+        text += report_real.markdown(spec, real)
+    markdown.write_text(text)
+    return Report(folder, markdown, summary, ttests, figures,
+                  real["ttests"] if real is not None else [])
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:

@@ -154,12 +154,25 @@ def run_trial(task: TrialTask) -> dict[str, Any]:
     return {"key": task.key, "rows": rows, "seconds": time.perf_counter() - start}
 
 
+def run_task(task) -> dict[str, Any]:
+    """Run one trial of either kind (the function the executor maps)."""
+    if isinstance(task, TrialTask):
+        return run_trial(task)
+    from lmplace.study.real import run_log_trial
+
+    return run_log_trial(task)
+
+
 # -- layouts -----------------------------------------------------------------------------------
 
 def environment_map_path(spec: StudySpec, env, out: Path) -> str:
     """The map file of an environment (synthetic ones are written under ``out/maps``)."""
     if env.map is not None:
         return env.map
+    if getattr(env, "log", None) is not None:
+        from lmplace.study.real import build_log_map
+
+        return build_log_map(env, out)
     from lmplace.maps.ros import write_ros_map
     from lmplace.maps.synthetic import make_environment
 
@@ -167,6 +180,14 @@ def environment_map_path(spec: StudySpec, env, out: Path) -> str:
     if not path.exists():
         write_ros_map(make_environment(env.synthetic), path)
     return str(path)
+
+
+def env_sensor_options(spec: StudySpec, env) -> dict[str, Any]:
+    """The sensor options of an environment: a log environment's ``max_range_m`` overrides."""
+    options = dict(spec.sensor_options)
+    if getattr(env, "max_range_m", None) is not None:
+        options["max_range_m"] = env.max_range_m
+    return options
 
 
 def _placer_options(spec: StudySpec, placer: str) -> dict[str, Any]:
@@ -189,7 +210,7 @@ def compute_layouts(spec: StudySpec, out: Path, *,
                                                                        sort_keys=True))
         if progress:
             progress(f"layouts: {env.name}")
-        sensor = _sensor(spec.sensor, spec.sensor_options)
+        sensor = _sensor(spec.sensor, env_sensor_options(spec, env))
         objective = registry.create("objective", spec.objective)
         problem = build_placement_problem(map_, sensor, objective=objective,
                                           engine=spec.engine, n_theta=spec.n_theta,
@@ -288,11 +309,14 @@ def _layout(spec, env, env_index, placer, count, problem, folder: Path, registry
 # -- trials ------------------------------------------------------------------------------------
 
 def expand_trials(spec: StudySpec, layouts: list[Layout], out: Path) -> list[TrialTask]:
-    """Every (layout, trajectory, run) as a trial task, in a fixed order."""
+    """Every (layout, trajectory, run) as a trial task, in a fixed order (log environments'
+    trials come from :func:`lmplace.study.real.expand_log_trials`)."""
     envs = {env.name: (i, env) for i, env in enumerate(spec.environments)}
     tasks = []
     for layout in layouts:
         env_index, env = envs[layout.environment]
+        if getattr(env, "log", None) is not None:
+            continue
         map_path = environment_map_path(spec, env, out)
         for i in range(spec.trajectories):
             for j in range(spec.runs):
@@ -356,8 +380,14 @@ def run_study(spec: StudySpec, out: Path | str, *, executor=None,
     _record_spec(spec, out)
     layouts = compute_layouts(spec, out, progress=progress)
     _write_layout_table(layouts, out)
-    store = ResultStore(out, COLUMNS)
-    tasks = expand_trials(spec, layouts, out)
+    if spec.has_logs:
+        from lmplace.study.real import LOG_COLUMNS, expand_log_trials
+
+        store = ResultStore(out, COLUMNS + LOG_COLUMNS)
+        tasks = expand_trials(spec, layouts, out) + expand_log_trials(spec, layouts, out)
+    else:
+        store = ResultStore(out, COLUMNS)
+        tasks = expand_trials(spec, layouts, out)
     todo = [t for t in tasks if t.key not in store]
     skipped = len(tasks) - len(todo)
     if on_trial:
@@ -367,7 +397,7 @@ def run_study(spec: StudySpec, out: Path | str, *, executor=None,
         executor = get_registry().create("executor", spec.executor, **spec.executor_options)
     try:
         done = skipped
-        for _, result in executor.map_unordered(run_trial, todo):
+        for _, result in executor.map_unordered(run_task, todo):
             store.add(result["key"], result["rows"], seconds=result["seconds"])
             done += 1
             if on_trial:

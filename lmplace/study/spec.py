@@ -21,13 +21,40 @@ NO_LANDMARKS = "none"
 
 @dataclass(frozen=True)
 class Environment:
-    """One map: a file (``map``, with ``kind``) or a synthetic environment (``synthetic``)."""
+    """One map: a file (``map``, with ``kind``), a synthetic environment (``synthetic``), or a
+    recorded CARMEN log (``log``: the map is built from it, trials run on its scans; see
+    :mod:`lmplace.study.real`)."""
 
     name: str
     map: str | None = None
     synthetic: str | None = None
     kind: str | None = None
     options: dict[str, Any] = field(default_factory=dict)
+    # -- log environments only (paper VI-C) --
+    log: str | None = None
+    scans: tuple[int, int] | None = None
+    log_resolution_m: float = 0.1
+    map_range_m: float = 40.0
+    max_range_m: float | None = None
+    landmark_radius_m: float = 0.4
+    parts: int = 5
+    modes: tuple[str, ...] = ("global", "tracking")
+    simulate: bool = True
+    simulate_tracking: bool = False
+    update_min_m: float = 0.5
+    update_min_deg: float = 30.0
+    tracking_particles: int = 5000
+    tracking_runs: int = 1
+    global_options: dict[str, Any] = field(default_factory=dict)
+    tracking_options: dict[str, Any] = field(default_factory=dict)
+
+
+#: Fields of :class:`Environment` that only log environments use (left out of ``spec.json``
+#: for the others, so folders of earlier studies still resume).
+LOG_FIELDS = ("log", "scans", "log_resolution_m", "map_range_m", "max_range_m", "landmark_radius_m",
+              "parts", "modes", "simulate", "simulate_tracking", "update_min_m",
+              "update_min_deg", "tracking_particles", "tracking_runs", "global_options",
+              "tracking_options")
 
 
 @dataclass(frozen=True)
@@ -63,7 +90,16 @@ class StudySpec:
     source: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        data = asdict(self)
+        for env in data["environments"]:
+            if env.get("log") is None:
+                for key in LOG_FIELDS:
+                    env.pop(key, None)
+        return data
+
+    @property
+    def has_logs(self) -> bool:
+        return any(env.log is not None for env in self.environments)
 
 
 class _Reader:
@@ -119,6 +155,12 @@ class _Reader:
             raise self.fail(name, "a table of options", value)
         return dict(value)
 
+    def bool(self, name: str, default: bool) -> bool:
+        value = self.get(name, default)
+        if not isinstance(value, bool):
+            raise self.fail(name, "true or false", value)
+        return value
+
     def int_list(self, name: str, default, minimum: int = 1) -> tuple[int, ...]:
         value = self.get(name, default)
         if not isinstance(value, list | tuple) or not value or any(
@@ -164,8 +206,14 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
         e = _Reader(table, source, f"environments[{i}].")
         synthetic = e.str("synthetic")
         map_path = e.str("map")
-        if (synthetic is None) == (map_path is None):
-            raise e.fail("map", "exactly one of 'map' (a file) or 'synthetic' (a kind)")
+        log_path = e.str("log")
+        if sum(v is not None for v in (synthetic, map_path, log_path)) != 1:
+            raise e.fail("map", "exactly one of 'map' (a file), 'synthetic' (a kind) or 'log' "
+                         "(a CARMEN log)")
+        if log_path is not None:
+            environments.append(_log_environment(e, log_path, base))
+            e.check_unknown()
+            continue
         if synthetic is not None:
             from lmplace.maps.synthetic import ENVIRONMENTS
 
@@ -259,6 +307,47 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
         trajectory_options=trajectory_options, executor=executor,
         executor_options=executor_options, source=source,
     )
+
+
+def _log_environment(e: _Reader, log_path: str, base: Path | None) -> Environment:
+    """A ``log = "..."`` environment (paper VI-C; keys in docs/studies.md)."""
+    resolved = Path(log_path) if base is None else (base / log_path)
+    if not resolved.is_file():
+        raise e.fail("log", "an existing CARMEN log file", str(resolved))
+    stem = resolved.name
+    for suffix in (".gz", ".log", ".txt"):
+        stem = stem.removesuffix(suffix)
+    name = e.str("name", stem)
+    for key in ("kind", "options"):
+        if key in e.table:
+            raise e.fail(key, "no map 'kind'/'options' with 'log' (the map is built from it)")
+    modes = e.get("modes", ["global", "tracking"])
+    if not isinstance(modes, list) or not modes or any(m not in ("global", "tracking")
+                                                        for m in modes):
+        raise e.fail("modes", "a non-empty list of 'global' and/or 'tracking'", modes)
+    scans = e.get("scans")
+    if scans is not None:
+        if not (isinstance(scans, list) and len(scans) == 2 and all(
+                isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in scans)
+                and scans[0] < scans[1]):
+            raise e.fail("scans", "[start, stop] with 0 <= start < stop (scan indices)", scans)
+        scans = (scans[0], scans[1])
+    max_range = e.get("max_range_m")
+    max_range_m = None if max_range is None else e.float("max_range_m", 10.0)
+    options = {}
+    for mode in ("global", "tracking"):
+        options[mode] = e.options(f"{mode}_options")
+    return Environment(
+        name=name, log=str(resolved.resolve()), scans=scans,
+        log_resolution_m=e.float("resolution_m", 0.1), map_range_m=e.float("map_range_m", 40.0),
+        max_range_m=max_range_m, landmark_radius_m=e.float("landmark_radius_m", 0.4),
+        parts=e.int("parts", 5, minimum=1), modes=tuple(dict.fromkeys(modes)),
+        simulate=e.bool("simulate", True), simulate_tracking=e.bool("simulate_tracking", False),
+        update_min_m=e.float("update_min_m", 0.5, positive=False),
+        update_min_deg=e.float("update_min_deg", 30.0),
+        tracking_particles=e.int("tracking_particles", 5000, minimum=1),
+        tracking_runs=e.int("tracking_runs", 1, minimum=1),
+        global_options=options["global"], tracking_options=options["tracking"])
 
 
 def _check_plugin(registry, kind: str, name: str, source: str, key: str) -> None:

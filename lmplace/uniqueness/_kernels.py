@@ -36,9 +36,14 @@ pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r,
 
 ``par = (pen_r_off, pen_l_off, c_r, c_l, inv_2sl2, max_dist, norm_self, bound_const)``
 
-``dyn = (is_lm, dlm, pen_l, rel, S, C, log_un, ent_ptr, ent_pair)`` (changes with landmarks;
-``ent_*``: CSR by padded cell of pair entries, one per landmark-beam endpoint of a pair in that
-cell, to find the pairs whose landmark beams score better when a landmark appears nearby).
+``dyn = (is_lm, dlm, pen_l, rel, S, C, log_un, ent_ptr, ent_pair, rec_ptr, rec_pair, erel)``
+(changes with landmarks; ``erel = exp(rel)`` per pair). ``ent_*`` and ``rec_*`` form the
+*endpoint index*: pair entries by padded cell, one per landmark-beam endpoint of a pair in that
+cell, to find the pairs whose landmark beams score better when a landmark appears nearby.
+``ent_ptr``/``ent_pair`` is the main CSR; ``rec_ptr`` ``(L, n_cells + 1)`` holds the CSR
+pointers of the ``L`` most recent commits' entries into ``rec_pair`` (merged into the main CSR
+every few commits, so a commit does not rewrite the whole index). Entries on landmark cells
+are never read (``dlm = 0``).
 """
 
 from __future__ import annotations
@@ -225,112 +230,6 @@ def _count_in(sorted_rows, lo, hi, x):
 
 
 @numba.njit(cache=True)
-def candidate_effect(site, st, par, geo, dyn):
-    """Rows whose uniqueness changes if a landmark is added at padded cell ``site``, and their
-    new ``log U_n``: ``(rows ascending, log_un_new)``.
-
-    Two effects are combined per pair: (a) beams of rows hitting ``site`` turn into landmark
-    beams, scored against the landmark field including ``site``; (b) existing landmark beams
-    whose endpoints lie within ``d_max`` of ``site``, where it is nearer than the current
-    nearest landmark, score better.
-    """
-    (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
-     pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
-    pen_r_off, pen_l_off, c_r, c_l, inv_l, dmax, norm_self, bconst = par
-    is_lm, dlm, pen_l, rel, S, C, log_un, ent_ptr, ent_pair = dyn
-    res = geo[5]
-    cols_p = geo[9]
-    lr = site // cols_p
-    lc = site - lr * cols_p
-    a0 = inv_ptr[site]
-    a1 = inv_ptr[site + 1]
-    n = 0
-    i = a0
-    while i < a1:
-        x = inv_row[i]
-        n += row_ptr[x + 1] - row_ptr[x]
-        while i < a1 and inv_row[i] == x:
-            i += 1
-    for d in range(disc_dr.shape[0]):
-        c = (lr + disc_dr[d]) * cols_p + lc + disc_dc[d]
-        if real[c] and disc_dist[d] < dlm[c]:
-            n += ent_ptr[c + 1] - ent_ptr[c]
-    pairs = np.empty(n, np.int64)
-    delta_rel = np.empty(n, np.float64)
-    n = 0
-    i = a0
-    while i < a1:
-        x = inv_row[i]
-        i0 = i
-        while i < a1 and inv_row[i] == x:
-            i += 1
-        for p in range(row_ptr[x], row_ptr[x + 1]):
-            t = tilde[p]
-            dl = 0.0
-            for q in range(i0, i):
-                c = _pc(x, t, inv_beam[q], heading, base, delta, xy, ranges, ucos, usin, geo)
-                if not real[c]:
-                    dl += pen_r_off - pen_l_off
-                else:
-                    cr = c // cols_p
-                    dr = (cr - lr) * res
-                    dc = (c - cr * cols_p - lc) * res
-                    dd = math.sqrt(dr * dr + dc * dc)
-                    if dlm[c] < dd:
-                        dd = dlm[c]
-                    if dd > dmax:
-                        dd = dmax
-                    dl += pen_r[c] - dd * dd * inv_l
-            pairs[n] = p
-            delta_rel[n] = dl
-            n += 1
-    for d in range(disc_dr.shape[0]):
-        c = (lr + disc_dr[d]) * cols_p + lc + disc_dc[d]
-        nd = disc_dist[d]
-        if real[c] and nd < dlm[c]:
-            dl = pen_l[c] - nd * nd * inv_l
-            for e in range(ent_ptr[c], ent_ptr[c + 1]):
-                pairs[n] = ent_pair[e]
-                delta_rel[n] = dl
-                n += 1
-    idx = np.argsort(pairs)
-    out_rows = np.empty(n, np.int64)
-    out_val = np.empty(n, np.float64)
-    nr = 0
-    q = 0
-    cur = -1
-    ds = 0.0
-    self_rel = 0.0
-    while q < n:
-        p = pairs[idx[q]]
-        acc = 0.0
-        while q < n and pairs[idx[q]] == p:
-            acc += delta_rel[idx[q]]
-            q += 1
-        x = pair_row[p]
-        if x != cur:
-            cur = x
-            ds = 0.0
-            self_rel = rel[selfp[x]]
-        old = rel[p]
-        new = old + acc
-        ds += math.exp(new) - math.exp(old)
-        if p == selfp[x]:
-            self_rel = new
-        if q >= n or pair_row[pairs[idx[q]]] != x:
-            s_new = S[x] + ds
-            if norm_self:
-                v = self_rel - math.log(s_new)
-            else:
-                nb = _count_in(inv_row, a0, a1, x)
-                v = bconst - (C[x] + nb * (c_l - c_r)) - math.log(s_new)
-            out_rows[nr] = x
-            out_val[nr] = v
-            nr += 1
-    return out_rows[:nr], out_val[:nr]
-
-
-@numba.njit(cache=True)
 def landmark_entries(site, st, geo, dlm):
     """``(pairs, cells)`` of the new landmark beams' endpoints after adding padded cell ``site``.
 
@@ -361,30 +260,48 @@ def landmark_entries(site, st, geo, dlm):
     return pairs[:n], cells[:n]
 
 
-# -- greedy steps: candidate evaluation with scratch arrays, bounds, endpoint index ------------
+# -- greedy steps: candidate evaluation with scratch arrays, bounds, commits, endpoint index --
+
+
+@numba.njit(cache=True, inline="always")
+def _qualifies(c, nd, real, dlm):
+    """Effect (b) reads cell ``c`` at distance ``nd`` from the site: nearer than the nearest
+    landmark."""
+    return real[c] and nd < dlm[c]
 
 
 @numba.njit(cache=True)
-def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, acc, mark, rds,
-                   rmark):
-    """Objective change of a landmark at padded cell ``site``.
+def _push(p, dl, f, acc, mark, fac, plist, npair):
+    """Add the effect-(b) delta ``dl`` (``f = expm1(dl)``) to pair ``p``."""
+    if mark[p]:
+        acc[p] += dl
+        mark[p] = 1
+        return npair
+    mark[p] = 2  # one effect-(b) delta only: exp(acc) - 1 is f
+    acc[p] = dl
+    fac[p] = f
+    plist[npair] = p
+    return npair + 1
 
-    ``mode_min = False``: ``sum_x w_x (U_n'(x) - U_n(x))`` over the rows it changes (add it to
-    the weighted sum, divide by the weight total for the new mean). ``mode_min = True``: the
-    new minimum of ``U_n`` over rows with ``w > 0`` (``order_rows``: those rows by current
-    ``U_n`` ascending).
 
-    Two effects are combined per pair: (a) beams of rows hitting ``site`` turn into landmark
-    beams, scored against the landmark field including ``site``; (b) existing landmark beams
-    whose endpoints lie within ``d_max`` of ``site``, where it is nearer than the current
-    nearest landmark, score better. ``acc``/``mark`` (per pair) and ``rds``/``rmark`` (per
-    row) are scratch arrays that enter and leave all-zero/False, so no sort is needed to
-    gather the deltas of a pair or the pairs of a row.
+@numba.njit(cache=True)
+def _gather(site, st, par, geo, dyn, with_b, acc, mark, fac):
+    """Per-pair change of ``rel`` if a landmark is added at padded cell ``site``.
+
+    Two effects: (a) beams of rows hitting ``site`` turn into landmark beams, scored against
+    the landmark field including ``site`` (every pair of those rows); (b) with ``with_b``,
+    existing landmark beams ending in cells within ``d_max`` of ``site`` where it is nearer
+    than the current nearest landmark score better (the pairs of the endpoint index there).
+    Writes ``acc[p]`` (the sum of the pair's deltas) and sets ``mark[p]`` for every touched
+    pair ``p`` (scratch: all zero on entry): 2 if the pair got a single effect-(b) delta, whose
+    ``expm1`` is then in ``fac[p]``, else 1. Returns ``(plist, npair)``, the touched pairs in
+    first-touch order: (a) row by row, then (b) cell by cell.
     """
     (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
      pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
-    pen_r_off, pen_l_off, c_r, c_l, inv_l, dmax, norm_self, bconst = par
-    is_lm, dlm, pen_l, rel, S, C, log_un, ent_ptr, ent_pair = dyn
+    pen_r_off, pen_l_off, inv_l, dmax = par[0], par[1], par[4], par[5]
+    dlm, pen_l = dyn[1], dyn[2]
+    ent_ptr, ent_pair, rec_ptr, rec_pair = dyn[7], dyn[8], dyn[9], dyn[10]
     res = geo[5]
     cols_p = geo[9]
     lr = site // cols_p
@@ -398,13 +315,15 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, acc, 
         n += row_ptr[x + 1] - row_ptr[x]
         while i < a1 and inv_row[i] == x:
             i += 1
-    for d in range(disc_dr.shape[0]):
+    n_disc = disc_dr.shape[0] if with_b else 0
+    for d in range(n_disc):
         c = (lr + disc_dr[d]) * cols_p + lc + disc_dc[d]
-        if real[c] and disc_dist[d] < dlm[c]:
+        if _qualifies(c, disc_dist[d], real, dlm):
             n += ent_ptr[c + 1] - ent_ptr[c]
+            for layer in range(rec_ptr.shape[0]):
+                n += rec_ptr[layer, c + 1] - rec_ptr[layer, c]
     plist = np.empty(n, np.int64)
     npair = 0
-    # (a) beams of rows hitting the site become landmark beams (each pair once)
     i = a0
     while i < a1:
         x = inv_row[i]
@@ -429,25 +348,30 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, acc, 
                         dd = dmax
                     dl += pen_r[c] - dd * dd * inv_l
             acc[p] = dl
-            mark[p] = True
+            mark[p] = 1
             plist[npair] = p
             npair += 1
-    # (b) existing landmark beams ending where the site is nearer than the nearest landmark
-    for d in range(disc_dr.shape[0]):
+    for d in range(n_disc):
         c = (lr + disc_dr[d]) * cols_p + lc + disc_dc[d]
         nd = disc_dist[d]
-        if real[c] and nd < dlm[c]:
+        if _qualifies(c, nd, real, dlm):
             dl = pen_l[c] - nd * nd * inv_l
+            f = math.expm1(dl)
             for e in range(ent_ptr[c], ent_ptr[c + 1]):
-                p = ent_pair[e]
-                if mark[p]:
-                    acc[p] += dl
-                else:
-                    mark[p] = True
-                    acc[p] = dl
-                    plist[npair] = p
-                    npair += 1
-    # per row: change of the row sum, then the new log U_n
+                npair = _push(ent_pair[e], dl, f, acc, mark, fac, plist, npair)
+            for layer in range(rec_ptr.shape[0]):
+                for e in range(rec_ptr[layer, c], rec_ptr[layer, c + 1]):
+                    npair = _push(rec_pair[e], dl, f, acc, mark, fac, plist, npair)
+    return plist, npair
+
+
+@numba.njit(cache=True)
+def _touched_rows(plist, npair, pair_row, rel, erel, acc, mark, fac, rds, rmark):
+    """Rows of the touched pairs (first-touch order; ``rmark`` set) and, in ``rds``, the
+    change of their row sums ``sum_p exp(rel + acc) - exp(rel)``: ``erel * fac`` for a pair
+    with a single effect-(b) delta (no ``exp`` per pair; ``fac <= expm1(d_max^2 / 2σ_l^2)``
+    is finite), else ``exp(rel + acc) - erel`` (``rel + acc <= 0``: no overflow, where
+    ``erel * expm1(acc)`` could meet ``0 * inf``)."""
     rlist = np.empty(npair, np.int64)
     nr = 0
     for j in range(npair):
@@ -458,25 +382,57 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, acc, 
             rds[x] = 0.0
             rlist[nr] = x
             nr += 1
-        old = rel[p]
-        rds[x] += math.exp(old + acc[p]) - math.exp(old)
+        if mark[p] == 2:
+            rds[x] += erel[p] * fac[p]
+        else:
+            rds[x] += math.exp(rel[p] + acc[p]) - erel[p]
+    return rlist, nr
+
+
+@numba.njit(cache=True, inline="always")
+def _new_log_un(x, site, st, par, dyn, acc, mark, rds):
+    """``log U_n`` of row ``x`` after the landmark (``acc``/``rds`` from :func:`_gather`,
+    :func:`_touched_rows`)."""
+    selfp, inv_ptr, inv_row = st[13], st[14], st[15]
+    c_r, c_l, norm_self, bconst = par[2], par[3], par[6], par[7]
+    rel, S, C = dyn[3], dyn[4], dyn[5]
+    if norm_self:
+        sp = selfp[x]
+        self_rel = rel[sp] + acc[sp] if mark[sp] else rel[sp]
+        return self_rel - math.log(S[x] + rds[x])
+    nb = _count_in(inv_row, inv_ptr[site], inv_ptr[site + 1], x)
+    return bconst - (C[x] + nb * (c_l - c_r)) - math.log(S[x] + rds[x])
+
+
+@numba.njit(cache=True)
+def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, with_b, acc, mark,
+                   fac, rds, rmark):
+    """Objective change of a landmark at padded cell ``site``.
+
+    ``mode_min = False``: ``sum_x w_x (U_n'(x) - U_n(x))`` over the rows it changes (add it to
+    the weighted sum, divide by the weight total for the new mean). ``mode_min = True``: the
+    new minimum of ``U_n`` over rows with ``w > 0`` (``order_rows``: those rows by current
+    ``U_n`` ascending). ``with_b = False`` leaves out effect (b) of :func:`_gather`, which can
+    only lower ``U_n`` (see :func:`candidate_bounds`): an upper bound, cheaper to compute.
+    ``acc``/``mark``/``fac`` (per pair) and ``rds``/``rmark`` (per row) are scratch arrays that
+    enter and leave all-zero/False, so no sort is needed to gather the deltas of a pair or the
+    pairs of a row.
+    """
+    log_un = dyn[6]
+    plist, npair = _gather(site, st, par, geo, dyn, with_b, acc, mark, fac)
+    rlist, nr = _touched_rows(plist, npair, st[12], dyn[3], dyn[11], acc, mark, fac, rds,
+                              rmark)
     out = 0.0
     if mode_min:
         out = np.inf
-        for o in range(order_rows.shape[0]):  # the lowest U_n among unaffected rows
+        for o in range(order_rows.shape[0]):  # the lowest U_n among the unchanged rows
             x = order_rows[o]
             if not rmark[x]:
                 out = math.exp(log_un[x])
                 break
     for j in range(nr):
         x = rlist[j]
-        if norm_self:
-            sp = selfp[x]
-            self_rel = rel[sp] + acc[sp] if mark[sp] else rel[sp]
-            v = self_rel - math.log(S[x] + rds[x])
-        else:
-            nb = _count_in(inv_row, a0, a1, x)
-            v = bconst - (C[x] + nb * (c_l - c_r)) - math.log(S[x] + rds[x])
+        v = _new_log_un(x, site, st, par, dyn, acc, mark, rds)
         if mode_min:
             if weights[x] > 0:
                 out = min(out, math.exp(v))
@@ -484,13 +440,13 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, acc, 
             out += weights[x] * (math.exp(v) - math.exp(log_un[x]))
         rmark[x] = False
     for j in range(npair):
-        mark[plist[j]] = False
+        mark[plist[j]] = 0
     return out
 
 
 @numba.njit(cache=True, parallel=True)
-def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, acc, mark, rds,
-                     rmark):
+def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, with_b, acc, mark,
+                     fac, rds, rmark):
     """:func:`_candidate_one` per candidate, parallel over the ``acc.shape[0]`` scratch slots
     (candidates ``i, i + slots, ...`` use slot ``i``)."""
     n = sites.shape[0]
@@ -499,8 +455,29 @@ def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, ac
     for s in numba.prange(slots):
         for i in range(s, n, slots):
             out[i] = _candidate_one(sites[i], st, par, geo, dyn, weights, mode_min, order_rows,
-                                    acc[s], mark[s], rds[s], rmark[s])
+                                    with_b, acc[s], mark[s], fac[s], rds[s], rmark[s])
     return out
+
+
+@numba.njit(cache=True)
+def candidate_effect(site, st, par, geo, dyn):
+    """Rows whose uniqueness changes if a landmark is added at padded cell ``site``, and their
+    new ``log U_n``: ``(rows ascending, log_un_new)`` (for objectives without a reduction)."""
+    n_pairs = st[11].shape[0]
+    m = st[0].shape[0]
+    acc = np.zeros(n_pairs)
+    mark = np.zeros(n_pairs, np.int8)
+    fac = np.zeros(n_pairs)
+    rds = np.zeros(m)
+    rmark = np.zeros(m, np.bool_)
+    plist, npair = _gather(site, st, par, geo, dyn, True, acc, mark, fac)
+    rlist, nr = _touched_rows(plist, npair, st[12], dyn[3], dyn[11], acc, mark, fac, rds,
+                              rmark)
+    rows = np.sort(rlist[:nr])
+    vals = np.empty(nr)
+    for j in range(nr):
+        vals[j] = _new_log_un(rows[j], site, st, par, dyn, acc, mark, rds)
+    return rows, vals
 
 
 @numba.njit(cache=True, parallel=True)
@@ -508,19 +485,18 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
     """Exact upper bound per candidate of what :func:`candidate_values` returns.
 
     Only the rows hitting the site (set ``H``) can gain. A row that only has landmark-beam
-    endpoints near the site (effect (b)) keeps its self pair (its landmark beams end on their
-    landmark cells, ``d = 0``, when ``exact_self``) while other pairs score better, so its
-    ``S`` grows and ``U_n`` cannot rise (``C`` is unchanged too, for ``"bound"``). A row of
-    ``H`` reaches at best ``U_n = 1`` (``"self"``) or ``exp(B - C'[x])`` (``"bound"``: ``S >= 1``
-    because the self pair scores 0). Hence mean: ``sum_{x in H} w_x (cap_x - U_n(x))``; min:
-    the smaller of the lowest ``U_n`` outside ``H`` and the lowest cap in ``H``. Without
-    ``exact_self`` the bound is infinite. A pass over the inverted index only.
+    endpoints near the site (effect (b) of :func:`_gather`) keeps its self pair (its landmark
+    beams end on their landmark cells, ``d = 0``, when ``exact_self``) while other pairs score
+    better, so its ``S`` grows and ``U_n`` cannot rise (``C`` is unchanged too, for
+    ``"bound"``). A row of ``H`` reaches at best ``U_n = 1`` (``"self"``) or ``exp(B - C'[x])``
+    (``"bound"``: ``S >= 1`` because the self pair scores 0). Hence mean:
+    ``sum_{x in H} w_x (cap_x - U_n(x))``; min: the smaller of the lowest ``U_n`` outside
+    ``H`` and the lowest cap in ``H``. Without ``exact_self`` the bound is infinite. A pass
+    over the inverted index only.
     """
-    (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
-     pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
+    inv_ptr, inv_row = st[14], st[15]
     c_r, c_l, norm_self, bconst = par[2], par[3], par[6], par[7]
-    log_un = dyn[6]
-    C = dyn[5]
+    C, log_un = dyn[5], dyn[6]
     out = np.empty(sites.shape[0])
     for i in numba.prange(sites.shape[0]):
         if not exact_self:
@@ -558,41 +534,104 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
 
 
 @numba.njit(cache=True)
-def merge_entries(old_pair, old_cell, new_pair, new_cell, dlm, n_cells):
-    """The landmark-beam endpoint index after a commit: ``(pair, cell, ptr)``.
+def commit_deltas(site, st, par, geo, dyn, acc, mark, fac, rmark):
+    """Add the landmark's effects (a) and (b) (:func:`_gather`, with the landmark field
+    *before* the commit) to ``rel`` (and ``erel = exp(rel)``) in place; returns the changed
+    rows, ascending. The caller then lowers the field and calls :func:`row_sums`. Scratch as in
+    :func:`_candidate_one`."""
+    rel, erel = dyn[3], dyn[11]
+    pair_row = st[12]
+    plist, npair = _gather(site, st, par, geo, dyn, True, acc, mark, fac)
+    rows = np.empty(npair, np.int64)
+    nr = 0
+    for j in range(npair):
+        p = plist[j]
+        rel[p] += acc[p]
+        erel[p] = math.exp(rel[p])
+        acc[p] = 0.0
+        mark[p] = 0
+        x = pair_row[p]
+        if not rmark[x]:
+            rmark[x] = True
+            rows[nr] = x
+            nr += 1
+    rows = np.sort(rows[:nr])
+    for j in range(nr):
+        rmark[rows[j]] = False
+    return rows
 
-    ``old_*`` and ``new_*`` are sorted by cell; old entries go first within a cell. Entries on
-    landmark cells (``dlm == 0``) are dropped: no landmark can bring them nearer.
-    """
+
+@numba.njit(cache=True, parallel=True)
+def row_sums(rows, st, par, is_lm, erel, S, C):
+    """``S`` (from the current ``erel = exp(rel)``) and ``C`` (from ``is_lm``) of ``rows``, in
+    place."""
+    validk, nvalid, hit, row_ptr = st[7], st[8], st[9], st[10]
+    c_r, c_l = par[2], par[3]
+    for i in numba.prange(rows.shape[0]):
+        x = rows[i]
+        cx = 0.0
+        for q in range(nvalid[x]):
+            cx += c_l if is_lm[hit[x, validk[x, q]]] else c_r
+        C[x] = cx
+        s = 0.0
+        for p in range(row_ptr[x], row_ptr[x + 1]):
+            s += erel[p]
+        S[x] = s
+
+
+@numba.njit(cache=True, parallel=True)
+def exp_of(rel):
+    """``exp(rel)`` elementwise (the ``erel`` of ``dyn``, with the kernels' ``exp``)."""
+    out = np.empty_like(rel)
+    for i in numba.prange(rel.shape[0]):
+        out[i] = math.exp(rel[i])
+    return out
+
+
+@numba.njit(cache=True)
+def entries_in(cells, ent_ptr, ent_pair, rec_ptr, rec_pair):
+    """Pairs of the endpoint index in ``cells`` (main CSR, then each recent layer)."""
     n = 0
-    for i in range(old_cell.shape[0]):
-        if dlm[old_cell[i]] > 0.0:
+    for c in cells:
+        n += ent_ptr[c + 1] - ent_ptr[c]
+        for layer in range(rec_ptr.shape[0]):
+            n += rec_ptr[layer, c + 1] - rec_ptr[layer, c]
+    out = np.empty(n, np.int64)
+    n = 0
+    for c in cells:
+        for e in range(ent_ptr[c], ent_ptr[c + 1]):
+            out[n] = ent_pair[e]
             n += 1
-    for i in range(new_cell.shape[0]):
-        if dlm[new_cell[i]] > 0.0:
-            n += 1
-    out_pair = np.empty(n, np.int32)
-    out_cell = np.empty(n, np.int64)
+        for layer in range(rec_ptr.shape[0]):
+            for e in range(rec_ptr[layer, c], rec_ptr[layer, c + 1]):
+                out[n] = rec_pair[e]
+                n += 1
+    return out
+
+
+@numba.njit(cache=True)
+def merge_layers(ent_ptr, ent_pair, rec_ptr, rec_pair, dlm):
+    """One CSR by cell from the main index and the recent layers (main first, then layers
+    in order, within a cell), dropping entries on landmark cells (``dlm == 0``: no landmark
+    can bring them nearer). Returns ``(ptr, pairs)``."""
+    n_cells = ent_ptr.shape[0] - 1
     ptr = np.zeros(n_cells + 1, np.int64)
-    i = 0
-    j = 0
-    k = 0
-    n_old = old_cell.shape[0]
-    n_new = new_cell.shape[0]
-    while i < n_old or j < n_new:
-        if j >= n_new or (i < n_old and old_cell[i] <= new_cell[j]):
-            c = old_cell[i]
-            p = old_pair[i]
-            i += 1
-        else:
-            c = new_cell[j]
-            p = new_pair[j]
-            j += 1
-        if dlm[c] > 0.0:
-            out_pair[k] = p
-            out_cell[k] = c
-            ptr[c + 1] += 1
-            k += 1
     for c in range(n_cells):
-        ptr[c + 1] += ptr[c]
-    return out_pair, out_cell, ptr
+        k = 0
+        if dlm[c] > 0.0:
+            k = ent_ptr[c + 1] - ent_ptr[c]
+            for layer in range(rec_ptr.shape[0]):
+                k += rec_ptr[layer, c + 1] - rec_ptr[layer, c]
+        ptr[c + 1] = ptr[c] + k
+    out = np.empty(ptr[n_cells], np.int32)
+    for c in range(n_cells):
+        if dlm[c] > 0.0:
+            k = ptr[c]
+            for e in range(ent_ptr[c], ent_ptr[c + 1]):
+                out[k] = ent_pair[e]
+                k += 1
+            for layer in range(rec_ptr.shape[0]):
+                for e in range(rec_ptr[layer, c], rec_ptr[layer, c + 1]):
+                    out[k] = rec_pair[e]
+                    k += 1
+    return ptr, out

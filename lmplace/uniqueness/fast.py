@@ -13,17 +13,39 @@ Algorithm (DESIGN section 4; :mod:`lmplace.uniqueness._kernels` has the kernels)
    raises a pair above its screening value.
 3. Per pair the current relative log-likelihood, per row the shifted log-sum-exp; ``U_n``
    follows.
-4. Candidate ``l`` changes only rows whose beams hit ``l`` (inverted index cell -> (row, beam))
-   and rows with landmark beams ending within ``d_max`` of ``l`` (an index of landmark-beam
-   endpoints by cell); only those beams' terms are recomputed, in those rows' surviving pairs.
-   An exact upper bound per candidate (affected rows reach at best ``U_n = 1``) lets
-   :meth:`FastSession.best_candidate` skip candidates that cannot beat the best found so far.
-5. Committing a pick updates the landmark distance field in a disc of radius ``d_max`` and
-   recomputes the affected rows exactly.
+4. Candidate ``l`` changes only rows whose beams hit ``l`` (inverted index cell -> (row, beam),
+   effect (a): those beams become landmark beams) and rows with landmark beams ending within
+   ``d_max`` of ``l`` where ``l`` is nearer than the nearest landmark (an index of
+   landmark-beam endpoints by cell, effect (b)); only those beams' terms are recomputed, in
+   those rows' surviving pairs, with per-pair and per-row scratch arrays instead of a sort.
+5. Committing a pick applies exactly these per-pair deltas to ``rel`` (and ``exp(rel)``),
+   lowers the landmark distance field in a disc of radius ``d_max``, recomputes the changed
+   rows' sums, and adds the new landmark beams' endpoints to the index as a layer (merged into
+   the main index every :data:`MERGE_LAYERS` commits).
+
+Greedy step (:meth:`FastSession.best_candidate`): the objective is not submodular, so stale
+gains are no bounds and lazy greedy is not used. Instead every step prunes with two exact upper
+bounds, valid whenever the self pair scores 0 (``exact_self``: every ideal endpoint lies in its
+hit cell, so landmark beams of the self pair end on their landmark and never enter the index):
+
+- effect (b) only raises non-self pairs (a nearer landmark can only improve a landmark beam),
+  so a row touched only by (b) keeps its self pair and ``C`` while ``S`` grows: its ``U_n``
+  cannot rise. Leaving (b) out of a candidate's evaluation therefore gives an upper bound
+  ``ub1`` of its value (mean and min), at about a third of the cost;
+- only rows hitting ``l`` can gain, and at best reach ``U_n = 1`` (``"self"``) or
+  ``exp(B - C')`` (``"bound"``): ``ub0``, a pass over the inverted index.
+
+Candidates are ranked by ``ub0``; the top chunk is evaluated exactly; ``ub1`` is computed for
+the candidates whose ``ub0`` can reach the best value, and the exact value only for those whose
+``ub1`` can, in decreasing ``ub1`` order. A candidate is skipped only when a bound is below the
+best exact value minus the tie tolerance (:data:`~lmplace.uniqueness.result.TIE_TOL`), so it can
+neither win nor tie: the pick is the argmax of :meth:`FastSession.candidate_values`, ties to the
+lowest id, exactly as in literal Algorithm 1.
 
 Exactness: pruned pairs have ``p(z^x|x~) < τ · p(z^x|x)``, so each row's sum misses at most
 ``(M - 1) τ`` of its value: ``|log U_fast - log U_exact| <= log(1 + (M - 1) τ)`` (also for
-``log U_n``). Everything else is exact up to rounding.
+``log U_n``). Everything else is exact up to rounding (the commit's incremental ``rel`` differs
+from a fresh evaluation by a few ulps).
 """
 
 from __future__ import annotations
@@ -51,6 +73,8 @@ __all__ = ["FastEngine", "FastSession", "pruning_bound"]
 
 #: Bytes per surviving pair: tilde (4) + rel (8) + pair_row (4) (+ row sums, amortized).
 PAIR_BYTES = 16
+#: Commits whose new endpoint-index entries stay in separate layers before a merge.
+MERGE_LAYERS = 8
 
 
 def pruning_bound(n_states: int, tau: float) -> float:
@@ -62,7 +86,7 @@ class _State:
     """Mutable per-landmark-set arrays (see :mod:`lmplace.uniqueness._kernels`, ``dyn``)."""
 
     __slots__ = ("landmarks", "is_lm", "dlm", "pen_l", "rel", "S", "C", "log_un", "ent_ptr",
-                 "ent_pair", "ent_cell", "_order")
+                 "ent_pair", "rec_ptr", "rec_pair", "erel")
 
     def copy(self) -> _State:
         new = _State()
@@ -70,12 +94,11 @@ class _State:
             value = getattr(self, name, None)
             setattr(new, name, value.copy() if hasattr(value, "copy") else value)
         new.landmarks = list(self.landmarks)
-        new._order = None
         return new
 
     def dyn(self):
         return (self.is_lm, self.dlm, self.pen_l, self.rel, self.S, self.C, self.log_un,
-                self.ent_ptr, self.ent_pair)
+                self.ent_ptr, self.ent_pair, self.rec_ptr, self.rec_pair, self.erel)
 
 
 class FastEngine:
@@ -287,8 +310,8 @@ class FastEngine:
         base.log_un = np.empty(m)
         base.ent_ptr = np.zeros(n_cells + 1, dtype=np.int64)
         base.ent_pair = np.zeros(0, dtype=np.int32)
-        base.ent_cell = np.zeros(0, dtype=np.int64)
-        base._order = None
+        base.rec_ptr = np.zeros((0, n_cells + 1), dtype=np.int64)
+        base.rec_pair = np.zeros(0, dtype=np.int32)
         self._bound_const = 0.0
         self._par = self._make_par()
         all_rows = np.arange(m, dtype=np.int64)
@@ -300,6 +323,7 @@ class FastEngine:
         self._bound_const = float(np.min(base.C + base.rel[selfp]))
         self._par = self._make_par()
         self._update_log_un(base, all_rows)
+        base.erel = K.exp_of(base.rel)
         self._base = base
         self.build_seconds = time.perf_counter() - start
         self.info = {"pairs": self.n_pairs, "pairs_per_state": self.n_pairs / m, "tau": tau,
@@ -324,7 +348,6 @@ class FastEngine:
             state.log_un[rows] = state.rel[selfp[rows]] - np.log(state.S[rows])
         else:
             state.log_un[rows] = self._bound_const - state.C[rows] - np.log(state.S[rows])
-        state._order = None
 
     def _cells(self, site_ids) -> np.ndarray:
         """Padded cells of sites."""
@@ -368,33 +391,47 @@ class FastEngine:
         K.row_values(rows, self._st, self._par, self._geo, state.is_lm, state.pen_l, state.rel,
                      state.S, state.C)
         self._update_log_un(state, rows)
+        state.erel = K.exp_of(state.rel)
         return state
 
-    def _commit(self, state: _State, site: int) -> None:
-        """Add a landmark to a session state: field, affected rows, endpoint index."""
+    def _scratch(self, slots: int) -> tuple:
+        """Scratch arrays of the candidate kernels: per slot two floats and a flag per pair,
+        a float and a flag per row, all zero between calls."""
+        return (np.zeros((slots, self.n_pairs)), np.zeros((slots, self.n_pairs), np.int8),
+                np.zeros((slots, self.n_pairs)), np.zeros((slots, self.n_states)),
+                np.zeros((slots, self.n_states), np.bool_))
+
+    def _commit(self, state: _State, site: int, scratch: tuple) -> None:
+        """Add a landmark to a session state: pair values, field, row sums, endpoint index.
+
+        The pairs' ``rel`` are updated by the same deltas a candidate evaluation computes
+        (:func:`~lmplace.uniqueness._kernels.commit_deltas`), then the changed rows' sums are
+        recomputed from them; the new landmark beams' endpoints form a new layer of the index.
+        """
         cell = int(self._cells([site])[0])
-        changed, _ = self._disc_update(state, cell)
+        acc, mark, fac, _, rmark = scratch
+        rows = K.commit_deltas(cell, self._st, self._par, self._geo, state.dyn(), acc[0],
+                               mark[0], fac[0], rmark[0])
+        self._disc_update(state, cell)
         state.is_lm[cell] = True
         state.landmarks.append(int(site))
-        # rows with landmark-beam endpoints in cells whose landmark distance dropped
-        ptr = state.ent_ptr
-        if len(state.ent_pair) and len(changed):
-            starts, ends = ptr[changed], ptr[changed + 1]
-            lens = ends - starts
-            sel = np.repeat(starts - np.cumsum(lens) + lens, lens) + np.arange(lens.sum())
-            rows_b = self._pair_row[state.ent_pair[sel]].astype(np.int64)
-        else:
-            rows_b = np.zeros(0, dtype=np.int64)
-        rows = np.union1d(self._rows_hitting(cell), rows_b).astype(np.int64)
-        K.row_values(rows, self._st, self._par, self._geo, state.is_lm, state.pen_l, state.rel,
-                     state.S, state.C)
+        rows = np.union1d(rows, self._rows_hitting(cell)).astype(np.int64)
+        K.row_sums(rows, self._st, self._par, state.is_lm, state.erel, state.S, state.C)
         self._update_log_un(state, rows)
-        # endpoint index: drop entries now on a landmark cell, merge in the new landmark beams
+        # endpoint index: the new landmark beams form a layer (CSR by cell)
         new_pairs, new_cells = K.landmark_entries(cell, self._st, self._geo, state.dlm)
         srt = np.argsort(new_cells, kind="stable")
-        state.ent_pair, state.ent_cell, state.ent_ptr = K.merge_entries(
-            state.ent_pair, state.ent_cell, np.ascontiguousarray(new_pairs[srt]),
-            np.ascontiguousarray(new_cells[srt]), state.dlm, len(state.dlm))
+        n_cells = len(state.dlm)
+        layer = np.zeros(n_cells + 1, dtype=np.int64)
+        np.cumsum(np.bincount(new_cells, minlength=n_cells), out=layer[1:])
+        state.rec_ptr = np.vstack([state.rec_ptr, layer + len(state.rec_pair)])
+        state.rec_pair = np.concatenate([state.rec_pair, new_pairs[srt]])
+        if len(state.rec_ptr) >= MERGE_LAYERS:
+            state.ent_ptr, state.ent_pair = K.merge_layers(state.ent_ptr, state.ent_pair,
+                                                           state.rec_ptr, state.rec_pair,
+                                                           state.dlm)
+            state.rec_ptr = state.rec_ptr[:0].copy()
+            state.rec_pair = state.rec_pair[:0].copy()
 
     def _result(self, state: _State, seconds: float) -> UniquenessResult:
         log_u = -state.C - np.log(state.S)
@@ -436,7 +473,7 @@ class FastSession(Session):
         self._scratch = None
         self.last_evaluated = 0
         for s in engine.problem.check_landmarks(landmark_ids):
-            engine._commit(self._state, s)
+            engine._commit(self._state, s, self._slots())
 
     @property
     def u_n(self) -> np.ndarray:
@@ -460,20 +497,16 @@ class FastSession(Session):
         return np.flatnonzero(~placed)
 
     def _order_rows(self, w: np.ndarray) -> np.ndarray:
-        state = self._state
-        if state._order is None:
-            rows = np.flatnonzero(w > 0)
-            state._order = rows[np.argsort(state.log_un[rows], kind="stable")].astype(np.int64)
-        return state._order
+        """Rows with ``w > 0`` by current ``U_n`` ascending (for the min objective)."""
+        rows = np.flatnonzero(w > 0)
+        return rows[np.argsort(self._state.log_un[rows], kind="stable")].astype(np.int64)
 
     def _slots(self) -> tuple:
-        """Scratch arrays of :func:`~lmplace.uniqueness._kernels.candidate_values` (per slot:
-        one float and one flag per pair and per row; all zero between calls)."""
+        """Scratch arrays of the candidate kernels (:meth:`FastEngine._scratch`), one slot per
+        parallel worker."""
         if self._scratch is None:
-            e = self.engine
             k = max(1, min(self.max_slots, numba.get_num_threads()))
-            self._scratch = (np.zeros((k, e.n_pairs)), np.zeros((k, e.n_pairs), np.bool_),
-                             np.zeros((k, e.n_states)), np.zeros((k, e.n_states), np.bool_))
+            self._scratch = self.engine._scratch(k)
         return self._scratch
 
     def _values(self, idx: np.ndarray, objective: Objective, w: np.ndarray | None,
@@ -486,7 +519,7 @@ class FastSession(Session):
             mode_min = reduction == "min"
             order = self._order_rows(weights) if mode_min else np.zeros(0, np.int64)
             out = K.candidate_values(sites, e._st, e._par, e._geo, dyn, weights, mode_min,
-                                     order, *self._slots())
+                                     order, True, *self._slots())
             if mode_min:
                 return out
             return objective(self.u_n, w) + out / weights.sum()
@@ -509,12 +542,15 @@ class FastSession(Session):
         return out
 
     def best_candidate(self, objective: Objective, weights=None) -> tuple[int | None, float]:
-        """Argmax over candidates (ties: lowest id), skipping candidates by an exact bound.
+        """Argmax over candidates (ties: lowest id), skipping candidates by exact bounds.
 
-        Candidates are evaluated in decreasing order of their upper bound
-        (:func:`~lmplace.uniqueness._kernels.candidate_bounds`); once the bound of the next one
-        is below the best value found (minus the tie tolerance) the rest can neither win nor
-        tie, so the result is the argmax of :meth:`candidate_values`.
+        Two upper bounds prune the exact evaluations: ``ub0``
+        (:func:`~lmplace.uniqueness._kernels.candidate_bounds`, a pass over the inverted index)
+        for every candidate, then, in decreasing ``ub0`` order, ``ub1`` (the candidate's
+        value without effect (b), about a third of an exact evaluation), and the exact value
+        only while ``ub1`` can still reach the best value found. A candidate is skipped only
+        when a bound is below the best value minus the tie tolerance, so it can neither win
+        nor tie: the result is the argmax of :meth:`candidate_values`.
         """
         reduction = getattr(objective, "reduction", None)
         w = check_weights(weights, self.engine.n_states)
@@ -529,28 +565,55 @@ class FastSession(Session):
         weights_arr = np.ones(e.n_states) if w is None else w
         mode_min = reduction == "min"
         order = self._order_rows(weights_arr) if mode_min else np.zeros(0, np.int64)
-        ub = K.candidate_bounds(self._cand_cells[idx], e._st, e._par, e._geo,
-                                self._state.dyn(), weights_arr, mode_min, order, e.exact_self)
-        if not mode_min:
-            ub = objective(self.u_n, w) + ub / weights_arr.sum()
-        srt = np.lexsort((self._cand_ids[idx], -ub))
-        idx, ub = idx[srt], ub[srt]
-        evaluated, values = [], []
+        dyn = self._state.dyn()
+        base = 0.0 if mode_min else objective(self.u_n, w)
+        wsum = weights_arr.sum()
+
+        def value(raw):  # as in _values
+            return raw if mode_min else base + raw / wsum
+
+        ub0 = value(K.candidate_bounds(self._cand_cells[idx], e._st, e._par, e._geo, dyn,
+                                       weights_arr, mode_min, order, e.exact_self))
+        srt = np.lexsort((self._cand_ids[idx], -ub0))
+        idx, ub0 = idx[srt], ub0[srt]
+        scratch = self._slots()
+        chunk = 4 * len(scratch[0])
+        ev_ids, ev_vals = [], []
         best = -np.inf
-        pos, chunk = 0, 4 * len(self._slots()[0])
-        while pos < len(idx):
-            if ub[pos] < best - TIE_TOL * max(1.0, abs(best)):
-                break
-            take = idx[pos:pos + chunk]
-            vals = self._values(take, objective, w, reduction)
-            evaluated.append(take)
-            values.append(vals)
+
+        def below(bound):
+            return bound < best - TIE_TOL * max(1.0, abs(best))
+
+        def exact(take):
+            nonlocal best
+            vals = value(K.candidate_values(self._cand_cells[take], e._st, e._par, e._geo, dyn,
+                                            weights_arr, mode_min, order, True, *scratch))
+            ev_ids.append(take)
+            ev_vals.append(vals)
             best = max(best, float(np.max(vals)))
+
+        # 1. the most promising candidates exactly, for a first best value
+        exact(idx[:chunk])
+        idx, ub0 = idx[chunk:], ub0[chunk:]
+        # 2. ub1 (without effect (b)) for the candidates ub0 does not rule out, then exact
+        #    values in decreasing ub1 order while ub1 can reach the best value
+        rest = idx[~below(ub0)]
+        if len(rest) and e.exact_self:
+            ub1 = value(K.candidate_values(self._cand_cells[rest], e._st, e._par, e._geo, dyn,
+                                           weights_arr, mode_min, order, False, *scratch))
+            srt = np.lexsort((self._cand_ids[rest], -ub1))
+            rest, ub1 = rest[srt], ub1[srt]
+        else:
+            ub1 = np.full(len(rest), np.inf)
+        pos = 0
+        while pos < len(rest) and not below(ub1[pos]):
+            take = rest[pos:pos + chunk]
             pos += len(take)
-        ev = np.concatenate(evaluated)
+            exact(take)
+        ev = np.concatenate(ev_ids)
         self.last_evaluated = len(ev)
-        return argmax_lowest_id(np.concatenate(values), self._cand_ids[ev])
+        return argmax_lowest_id(np.concatenate(ev_vals), self._cand_ids[ev])
 
     def add(self, site_id: int) -> None:
         s = self._check_new(site_id)
-        self.engine._commit(self._state, s)
+        self.engine._commit(self._state, s, self._slots())

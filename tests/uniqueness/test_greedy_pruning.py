@@ -1,0 +1,89 @@
+"""Validation of the fast greedy step: bound-pruned ``best_candidate`` equals the argmax of
+the full ``candidate_values``, both bounds are upper bounds, and sessions stay equal to a fresh
+evaluation across endpoint-index layer merges."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from tiny_maps import grid_map, odd_room, room, symmetric_room
+
+from lmplace.uniqueness import FastEngine, build_problem
+from lmplace.uniqueness import _kernels as K
+from lmplace.uniqueness.fast import MERGE_LAYERS
+from lmplace.uniqueness.objectives import AverageUniqueness, MinimumUniqueness
+from lmplace.uniqueness.result import argmax_lowest_id
+
+
+def pillared_hall() -> np.ndarray:
+    """12 x 16 cells with pillars and a wall stub: enough candidates for > MERGE_LAYERS picks."""
+    c = room(12, 16)
+    c[4:6, 5] = 1
+    c[7, 9:12] = 1
+    c[3, 11] = 1
+    return c
+
+
+MAPS = {"symmetric": symmetric_room, "odd": odd_room, "hall": pillared_hall}
+
+
+@pytest.mark.parametrize("normalization", ["self", "bound"])
+@pytest.mark.parametrize("name", list(MAPS))
+def test_pruned_best_candidate_equals_full_argmax(small_sensor, name, normalization):
+    p = build_problem(grid_map(MAPS[name]()), small_sensor, normalization=normalization)
+    session = FastEngine(p).session()
+    weights = np.random.default_rng(2).random(len(p.states))
+    weights[::7] = 0.0
+    steps = min(MERGE_LAYERS + 4, len(p.candidates) - 1)
+    for _ in range(steps):
+        for objective in (AverageUniqueness(), MinimumUniqueness()):
+            for w in (None, weights):
+                values = session.candidate_values(objective, w)
+                expected = argmax_lowest_id(values, p.candidates.ids)
+                site, value = session.best_candidate(objective, w)
+                assert site == expected[0]
+                assert value == pytest.approx(expected[1], rel=1e-12, abs=1e-15)
+                assert session.last_evaluated <= np.sum(~np.isnan(values))
+        session.add(session.best_candidate(AverageUniqueness())[0])
+
+
+@pytest.mark.parametrize("normalization", ["self", "bound"])
+def test_bounds_are_upper_bounds(small_sensor, normalization):
+    p = build_problem(grid_map(pillared_hall()), small_sensor, normalization=normalization)
+    engine = FastEngine(p)
+    assert engine.exact_self
+    session = engine.session()
+    rng = np.random.default_rng(5)
+    weights = rng.random(len(p.states))
+    for _ in range(MERGE_LAYERS + 2):
+        idx = session._remaining()
+        cells = session._cand_cells[idx]
+        dyn = session._state.dyn()
+        for w in (np.ones(len(p.states)), weights):
+            for mode_min in (False, True):
+                order = session._order_rows(w) if mode_min else np.zeros(0, np.int64)
+                args = (cells, engine._st, engine._par, engine._geo, dyn, w, mode_min, order)
+                exact = K.candidate_values(*args, True, *session._slots())
+                ub1 = K.candidate_values(*args, False, *session._slots())
+                ub0 = K.candidate_bounds(*args, engine.exact_self)
+                tol = 1e-12 * np.maximum(1.0, np.abs(exact))
+                assert np.all(ub1 >= exact - tol)
+                assert np.all(ub0 >= ub1 - tol)
+        session.add(int(rng.choice(p.candidates.ids[idx])))
+
+
+def test_session_equals_fresh_evaluate_across_merges(small_sensor):
+    p = build_problem(grid_map(pillared_hall()), small_sensor)
+    engine = FastEngine(p)
+    rng = np.random.default_rng(11)
+    picks = [int(i) for i in rng.choice(p.candidates.ids, size=2 * MERGE_LAYERS + 3,
+                                        replace=False)]
+    session = engine.session(picks[:3])
+    for k in range(3, len(picks)):
+        session.add(picks[k])
+        fresh = engine.evaluate(picks[:k + 1])
+        np.testing.assert_allclose(session.log_un, fresh.log_un, rtol=0, atol=1e-10)
+        values = session.candidate_values(AverageUniqueness())
+        for i in np.flatnonzero(~np.isnan(values))[::9]:
+            ref = engine.evaluate(picks[:k + 1] + [int(p.candidates.ids[i])]).average
+            assert values[i] == pytest.approx(ref, rel=1e-10, abs=1e-12)
