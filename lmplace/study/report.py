@@ -199,13 +199,15 @@ def _fig4(summary: list[dict], folder: Path, env: str, count: int) -> list[Path]
     for r in summary:
         if r["environment"] == env and (r["count"] == count or r["placer"] == "none"):
             by_placer[r["placer"]].append(r)
-    for placer, rs in sorted(by_placer.items()):
-        steps = np.array([r["step"] for r in rs])
+    n = max(len(by_placer), 1)
+    for i, (placer, rs) in enumerate(sorted(by_placer.items())):
+        # Placers side by side around each step, so the std bars stay readable.
+        steps = np.array([r["step"] for r in rs]) + 0.5 * (i - (n - 1) / 2) / n
         mean = np.array([r["mean"] for r in rs])
         std = np.array([r["std"] for r in rs])
         key = "greedy" if placer == "avg-u" else placer
-        ax.errorbar(steps, mean, yerr=std, capsize=3, marker="o", ms=3,
-                    color=COLORS.get(key), label=placer, alpha=0.9)
+        ax.errorbar(steps, mean, yerr=std, capsize=2, marker="o", ms=3, lw=1.5,
+                    elinewidth=0.8, color=COLORS.get(key), label=placer, alpha=0.9)
     ax.set_xlabel("time step (measurement updates)")
     ax.set_ylabel("fraction of particles within radius")
     ax.set_ylim(-0.02, 1.02)

@@ -36,14 +36,19 @@ pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r,
 
 ``par = (pen_r_off, pen_l_off, c_r, c_l, inv_2sl2, max_dist, norm_self, bound_const)``
 
-``dyn = (is_lm, dlm, pen_l, rel, S, C, log_un, ent_ptr, ent_pair, rec_ptr, rec_pair, erel)``
+``dyn = (is_lm, dlm, pen_l, rel, S, C, log_un, ent_ptr, ent_pair, rec_ptr, rec_pair, erel,
+imp_ptr, imp_pair, irec_ptr, irec_pair)``
 (changes with landmarks; ``erel = exp(rel)`` per pair). ``ent_*`` and ``rec_*`` form the
 *endpoint index*: pair entries by padded cell, one per landmark-beam endpoint of a pair in that
 cell, to find the pairs whose landmark beams score better when a landmark appears nearby.
 ``ent_ptr``/``ent_pair`` is the main CSR; ``rec_ptr`` ``(L, n_cells + 1)`` holds the CSR
 pointers of the ``L`` most recent commits' entries into ``rec_pair`` (merged into the main CSR
 every few commits, so a commit does not rewrite the whole index). Entries on landmark cells
-are never read (``dlm = 0``).
+are never read (``dlm = 0``). ``imp_*``/``irec_*`` are the same layout for the *important*
+subset of the entries (:data:`B_IMPORTANT`): only entries whose pair could reach a
+non-negligible value through that beam when they were filtered (see
+:func:`filter_entries`). Any subset of the entries gives an upper bound, so how it is chosen
+only affects how tight the bound is.
 """
 
 from __future__ import annotations
@@ -60,6 +65,9 @@ AMBIGUOUS = np.int32(-(2**31))
 _AMB = -(2**31)
 #: Margin (cells) below which an endpoint counts as on a boundary.
 BOUNDARY_EPS = 1e-9
+#: Effect (b) modes of :func:`_gather` (``bmode``): left out (upper bound ``ub1``), every
+#: entry of the endpoint index (exact), only the important entries (upper bound ``ub2``).
+B_NONE, B_FULL, B_IMPORTANT = 0, 1, 2
 
 
 @numba.njit(cache=True, parallel=True)
@@ -285,13 +293,15 @@ def _push(p, dl, f, acc, mark, fac, plist, npair):
 
 
 @numba.njit(cache=True)
-def _gather(site, st, par, geo, dyn, with_b, acc, mark, fac):
+def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac):
     """Per-pair change of ``rel`` if a landmark is added at padded cell ``site``.
 
     Two effects: (a) beams of rows hitting ``site`` turn into landmark beams, scored against
-    the landmark field including ``site`` (every pair of those rows); (b) with ``with_b``,
-    existing landmark beams ending in cells within ``d_max`` of ``site`` where it is nearer
-    than the current nearest landmark score better (the pairs of the endpoint index there).
+    the landmark field including ``site`` (every pair of those rows); (b) unless
+    ``bmode == B_NONE``, existing landmark beams ending in cells within ``d_max`` of ``site``
+    where it is nearer than the current nearest landmark score better (the pairs of the
+    endpoint index there: every entry for ``B_FULL``, only the important ones for
+    ``B_IMPORTANT``).
     Writes ``acc[p]`` (the sum of the pair's deltas) and sets ``mark[p]`` for every touched
     pair ``p`` (scratch: all zero on entry): 2 if the pair got a single effect-(b) delta, whose
     ``expm1`` is then in ``fac[p]``, else 1. Returns ``(plist, npair)``, the touched pairs in
@@ -301,7 +311,10 @@ def _gather(site, st, par, geo, dyn, with_b, acc, mark, fac):
      pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
     pen_r_off, pen_l_off, inv_l, dmax = par[0], par[1], par[4], par[5]
     dlm, pen_l = dyn[1], dyn[2]
-    ent_ptr, ent_pair, rec_ptr, rec_pair = dyn[7], dyn[8], dyn[9], dyn[10]
+    if bmode == B_IMPORTANT:
+        ent_ptr, ent_pair, rec_ptr, rec_pair = dyn[12], dyn[13], dyn[14], dyn[15]
+    else:
+        ent_ptr, ent_pair, rec_ptr, rec_pair = dyn[7], dyn[8], dyn[9], dyn[10]
     res = geo[5]
     cols_p = geo[9]
     lr = site // cols_p
@@ -315,7 +328,7 @@ def _gather(site, st, par, geo, dyn, with_b, acc, mark, fac):
         n += row_ptr[x + 1] - row_ptr[x]
         while i < a1 and inv_row[i] == x:
             i += 1
-    n_disc = disc_dr.shape[0] if with_b else 0
+    n_disc = disc_dr.shape[0] if bmode != B_NONE else 0
     for d in range(n_disc):
         c = (lr + disc_dr[d]) * cols_p + lc + disc_dc[d]
         if _qualifies(c, disc_dist[d], real, dlm):
@@ -405,21 +418,23 @@ def _new_log_un(x, site, st, par, dyn, acc, mark, rds):
 
 
 @numba.njit(cache=True)
-def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, with_b, acc, mark,
+def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode, acc, mark,
                    fac, rds, rmark):
     """Objective change of a landmark at padded cell ``site``.
 
     ``mode_min = False``: ``sum_x w_x (U_n'(x) - U_n(x))`` over the rows it changes (add it to
     the weighted sum, divide by the weight total for the new mean). ``mode_min = True``: the
     new minimum of ``U_n`` over rows with ``w > 0`` (``order_rows``: those rows by current
-    ``U_n`` ascending). ``with_b = False`` leaves out effect (b) of :func:`_gather`, which can
-    only lower ``U_n`` (see :func:`candidate_bounds`): an upper bound, cheaper to compute.
+    ``U_n`` ascending). ``bmode = B_NONE`` leaves out effect (b) of :func:`_gather` and
+    ``B_IMPORTANT`` keeps only part of it; effect (b) only raises non-self pairs, so it can
+    only lower ``U_n`` (see :func:`candidate_bounds`), and both give upper bounds, cheaper to
+    compute than the exact ``B_FULL``.
     ``acc``/``mark``/``fac`` (per pair) and ``rds``/``rmark`` (per row) are scratch arrays that
     enter and leave all-zero/False, so no sort is needed to gather the deltas of a pair or the
     pairs of a row.
     """
     log_un = dyn[6]
-    plist, npair = _gather(site, st, par, geo, dyn, with_b, acc, mark, fac)
+    plist, npair = _gather(site, st, par, geo, dyn, bmode, acc, mark, fac)
     rlist, nr = _touched_rows(plist, npair, st[12], dyn[3], dyn[11], acc, mark, fac, rds,
                               rmark)
     out = 0.0
@@ -445,7 +460,7 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, with_
 
 
 @numba.njit(cache=True, parallel=True)
-def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, with_b, acc, mark,
+def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, bmode, acc, mark,
                      fac, rds, rmark):
     """:func:`_candidate_one` per candidate, parallel over the ``acc.shape[0]`` scratch slots
     (candidates ``i, i + slots, ...`` use slot ``i``)."""
@@ -455,7 +470,7 @@ def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, wi
     for s in numba.prange(slots):
         for i in range(s, n, slots):
             out[i] = _candidate_one(sites[i], st, par, geo, dyn, weights, mode_min, order_rows,
-                                    with_b, acc[s], mark[s], fac[s], rds[s], rmark[s])
+                                    bmode, acc[s], mark[s], fac[s], rds[s], rmark[s])
     return out
 
 
@@ -470,7 +485,7 @@ def candidate_effect(site, st, par, geo, dyn):
     fac = np.zeros(n_pairs)
     rds = np.zeros(m)
     rmark = np.zeros(m, np.bool_)
-    plist, npair = _gather(site, st, par, geo, dyn, True, acc, mark, fac)
+    plist, npair = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac)
     rlist, nr = _touched_rows(plist, npair, st[12], dyn[3], dyn[11], acc, mark, fac, rds,
                               rmark)
     rows = np.sort(rlist[:nr])
@@ -541,7 +556,7 @@ def commit_deltas(site, st, par, geo, dyn, acc, mark, fac, rmark):
     :func:`_candidate_one`."""
     rel, erel = dyn[3], dyn[11]
     pair_row = st[12]
-    plist, npair = _gather(site, st, par, geo, dyn, True, acc, mark, fac)
+    plist, npair = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac)
     rows = np.empty(npair, np.int64)
     nr = 0
     for j in range(npair):
@@ -635,3 +650,29 @@ def merge_layers(ent_ptr, ent_pair, rec_ptr, rec_pair, dlm):
                     out[k] = rec_pair[e]
                     k += 1
     return ptr, out
+
+
+@numba.njit(cache=True)
+def filter_entries(ptr, pairs, rel, pen_l, dlm, log_thr):
+    """The important entries of one CSR by cell of the endpoint index: ``(ptr, pairs)`` of the
+    entries ``(p, c)`` with ``rel[p] + pen_l[c] >= log_thr`` on cells without a landmark.
+
+    ``rel[p] + pen_l[c]`` is what the pair would score if the landmark beam ending in ``c``
+    scored perfectly (``d = 0``): with the current ``rel``, no effect (b) through that entry
+    can take the pair above it. Which entries are kept does not matter for the validity of
+    the bound ``ub2`` (any subset gives an upper bound), only for its tightness.
+    """
+    n_cells = ptr.shape[0] - 1
+    out_ptr = np.zeros(n_cells + 1, np.int64)
+    out = np.empty(pairs.shape[0], np.int32)
+    k = 0
+    for c in range(n_cells):
+        if dlm[c] > 0.0:
+            pc = pen_l[c]
+            for e in range(ptr[c], ptr[c + 1]):
+                p = pairs[e]
+                if rel[p] + pc >= log_thr:
+                    out[k] = p
+                    k += 1
+        out_ptr[c + 1] = k
+    return out_ptr, out[:k].copy()

@@ -21,26 +21,43 @@ Algorithm (DESIGN section 4; :mod:`lmplace.uniqueness._kernels` has the kernels)
 5. Committing a pick applies exactly these per-pair deltas to ``rel`` (and ``exp(rel)``),
    lowers the landmark distance field in a disc of radius ``d_max``, recomputes the changed
    rows' sums, and adds the new landmark beams' endpoints to the index as a layer (merged into
-   the main index every :data:`MERGE_LAYERS` commits).
+   the main index every :data:`MERGE_LAYERS` commits). The entries of the layer whose pair
+   could reach :data:`IMPORTANT_THRESHOLD` through that beam (``rel[p] + pen_l[c]`` after the
+   commit, the pair's value if the beam scored ``d = 0``) also form a layer of the *important
+   index*; a merge rebuilds the important index from the merged index with the current
+   values (:func:`~lmplace.uniqueness._kernels.filter_entries`). It is a sub-multiset of the
+   endpoint index, and that is all the bound ``ub2`` below needs.
 
 Greedy step (:meth:`FastSession.best_candidate`): the objective is not submodular, so stale
-gains are no bounds and lazy greedy is not used. Instead every step prunes with two exact upper
+gains are no bounds and lazy greedy is not used. Instead every step prunes with exact upper
 bounds, valid whenever the self pair scores 0 (``exact_self``: every ideal endpoint lies in its
 hit cell, so landmark beams of the self pair end on their landmark and never enter the index):
 
-- effect (b) only raises non-self pairs (a nearer landmark can only improve a landmark beam),
-  so a row touched only by (b) keeps its self pair and ``C`` while ``S`` grows: its ``U_n``
-  cannot rise. Leaving (b) out of a candidate's evaluation therefore gives an upper bound
-  ``ub1`` of its value (mean and min), at about a third of the cost;
+- every effect-(b) entry only raises a non-self pair: its delta ``pen_l[c] - nd²/2σ_l²`` is
+  positive (``nd < min(D_lm(c), d_max)``), and the self pair has no entry. Take the
+  candidate's evaluation with effect (a) and any sub-multiset ``E'`` of its effect-(b)
+  entries. Per pair the new ``rel`` is at most the exact one, so per row the new ``S`` is at
+  most the exact one, while the self pair (numerator of ``"self"``) and ``C'`` (``"bound"``)
+  depend on (a) only and are the same; a row that ``E'`` misses keeps its current ``U_n``,
+  which is at least its exact new value (its ``S`` can only grow). So every row's ``U_n`` is
+  at least its exact new value, and so are the mean and the min: an upper bound of the
+  candidate's value. ``E' = ∅`` is ``ub1`` (``bmode = B_NONE``, about a third of the cost of
+  an exact evaluation); ``E'`` = the entries of the important index is ``ub2``
+  (``B_IMPORTANT``): nearly as cheap, and nearly tight, since a left-out entry changes its
+  row's ``S`` by at most ``exp(rel[p] + pen_l[c])``, below the threshold unless the pair's
+  ``rel`` rose since it was filtered;
 - only rows hitting ``l`` can gain, and at best reach ``U_n = 1`` (``"self"``) or
-  ``exp(B - C')`` (``"bound"``): ``ub0``, a pass over the inverted index.
+  ``exp(B - C')`` (``"bound"``): ``ub0``, a pass over the inverted index (``ub0 >= ub1``).
 
-Candidates are ranked by ``ub0``; the top chunk is evaluated exactly; ``ub1`` is computed for
-the candidates whose ``ub0`` can reach the best value, and the exact value only for those whose
-``ub1`` can, in decreasing ``ub1`` order. A candidate is skipped only when a bound is below the
-best exact value minus the tie tolerance (:data:`~lmplace.uniqueness.result.TIE_TOL`), so it can
-neither win nor tie: the pick is the argmax of :meth:`FastSession.candidate_values`, ties to the
-lowest id, exactly as in literal Algorithm 1.
+Candidates are ranked by ``ub0``; the top chunk is evaluated exactly; the bounds of
+:attr:`FastSession.bound_modes` (default: ``ub2``) are computed in turn for the candidates
+whose previous bound can reach the best value, and the exact value only for those whose last
+bound can, in decreasing order of that bound. A candidate is skipped only when a bound is
+below the best exact value minus the tie tolerance (:data:`~lmplace.uniqueness.result.TIE_TOL`),
+so it can neither win nor tie: the pick is the argmax of :meth:`FastSession.candidate_values`,
+ties to the lowest id, exactly as in literal Algorithm 1. (The bounds and the exact values are
+computed by the same kernel with the same per-entry deltas; their summation orders differ, by
+a few ulps, far below the tie tolerance.)
 
 Exactness: pruned pairs have ``p(z^x|x~) < τ · p(z^x|x)``, so each row's sum misses at most
 ``(M - 1) τ`` of its value: ``|log U_fast - log U_exact| <= log(1 + (M - 1) τ)`` (also for
@@ -75,6 +92,9 @@ __all__ = ["FastEngine", "FastSession", "pruning_bound"]
 PAIR_BYTES = 16
 #: Commits whose new endpoint-index entries stay in separate layers before a merge.
 MERGE_LAYERS = 8
+#: Endpoint-index entries whose pair could reach at least this relative likelihood (the row
+#: maximum is 1) through their landmark beam form the *important* index of the bound ``ub2``.
+IMPORTANT_THRESHOLD = 1e-9
 
 
 def pruning_bound(n_states: int, tau: float) -> float:
@@ -86,7 +106,8 @@ class _State:
     """Mutable per-landmark-set arrays (see :mod:`lmplace.uniqueness._kernels`, ``dyn``)."""
 
     __slots__ = ("landmarks", "is_lm", "dlm", "pen_l", "rel", "S", "C", "log_un", "ent_ptr",
-                 "ent_pair", "rec_ptr", "rec_pair", "erel")
+                 "ent_pair", "rec_ptr", "rec_pair", "erel", "imp_ptr", "imp_pair", "irec_ptr",
+                 "irec_pair")
 
     def copy(self) -> _State:
         new = _State()
@@ -98,7 +119,8 @@ class _State:
 
     def dyn(self):
         return (self.is_lm, self.dlm, self.pen_l, self.rel, self.S, self.C, self.log_un,
-                self.ent_ptr, self.ent_pair, self.rec_ptr, self.rec_pair, self.erel)
+                self.ent_ptr, self.ent_pair, self.rec_ptr, self.rec_pair, self.erel,
+                self.imp_ptr, self.imp_pair, self.irec_ptr, self.irec_pair)
 
 
 class FastEngine:
@@ -312,6 +334,10 @@ class FastEngine:
         base.ent_pair = np.zeros(0, dtype=np.int32)
         base.rec_ptr = np.zeros((0, n_cells + 1), dtype=np.int64)
         base.rec_pair = np.zeros(0, dtype=np.int32)
+        base.imp_ptr = base.ent_ptr.copy()
+        base.imp_pair = base.ent_pair.copy()
+        base.irec_ptr = base.rec_ptr.copy()
+        base.irec_pair = base.rec_pair.copy()
         self._bound_const = 0.0
         self._par = self._make_par()
         all_rows = np.arange(m, dtype=np.int64)
@@ -406,7 +432,10 @@ class FastEngine:
 
         The pairs' ``rel`` are updated by the same deltas a candidate evaluation computes
         (:func:`~lmplace.uniqueness._kernels.commit_deltas`), then the changed rows' sums are
-        recomputed from them; the new landmark beams' endpoints form a new layer of the index.
+        recomputed from them; the new landmark beams' endpoints form a new layer of the index,
+        and those of them that are important (:data:`IMPORTANT_THRESHOLD`, with the values after
+        the commit) a new layer of the important index. A merge rebuilds the important index
+        from the merged index with the current values.
         """
         cell = int(self._cells([site])[0])
         acc, mark, fac, _, rmark = scratch
@@ -420,18 +449,30 @@ class FastEngine:
         self._update_log_un(state, rows)
         # endpoint index: the new landmark beams form a layer (CSR by cell)
         new_pairs, new_cells = K.landmark_entries(cell, self._st, self._geo, state.dlm)
-        srt = np.argsort(new_cells, kind="stable")
         n_cells = len(state.dlm)
-        layer = np.zeros(n_cells + 1, dtype=np.int64)
-        np.cumsum(np.bincount(new_cells, minlength=n_cells), out=layer[1:])
-        state.rec_ptr = np.vstack([state.rec_ptr, layer + len(state.rec_pair)])
-        state.rec_pair = np.concatenate([state.rec_pair, new_pairs[srt]])
+        log_thr = math.log(IMPORTANT_THRESHOLD)
+        important = state.rel[new_pairs] + state.pen_l[new_cells] >= log_thr
+        for pairs, cells, ptr_name, pair_name in (
+                (new_pairs, new_cells, "rec_ptr", "rec_pair"),
+                (new_pairs[important], new_cells[important], "irec_ptr", "irec_pair")):
+            srt = np.argsort(cells, kind="stable")
+            layer = np.zeros(n_cells + 1, dtype=np.int64)
+            np.cumsum(np.bincount(cells, minlength=n_cells), out=layer[1:])
+            old_pairs = getattr(state, pair_name)
+            setattr(state, ptr_name,
+                    np.vstack([getattr(state, ptr_name), layer + len(old_pairs)]))
+            setattr(state, pair_name, np.concatenate([old_pairs, pairs[srt]]))
         if len(state.rec_ptr) >= MERGE_LAYERS:
             state.ent_ptr, state.ent_pair = K.merge_layers(state.ent_ptr, state.ent_pair,
                                                            state.rec_ptr, state.rec_pair,
                                                            state.dlm)
             state.rec_ptr = state.rec_ptr[:0].copy()
             state.rec_pair = state.rec_pair[:0].copy()
+            state.imp_ptr, state.imp_pair = K.filter_entries(state.ent_ptr, state.ent_pair,
+                                                             state.rel, state.pen_l, state.dlm,
+                                                             log_thr)
+            state.irec_ptr = state.irec_ptr[:0].copy()
+            state.irec_pair = state.irec_pair[:0].copy()
 
     def _result(self, state: _State, seconds: float) -> UniquenessResult:
         log_u = -state.C - np.log(state.S)
@@ -459,10 +500,17 @@ class FastSession(Session):
     last_evaluated : int
         Candidates evaluated by the last :meth:`best_candidate` (the others were skipped by
         their upper bound).
+    last_bounded : tuple of int
+        Candidates for which the last :meth:`best_candidate` computed each bound of
+        :attr:`bound_modes`.
     """
 
     #: Most scratch slots (= parallel workers) of the candidate kernels.
     max_slots = 16
+    #: Upper bounds applied after ``ub0``, in order (effect-(b) modes of
+    #: :func:`~lmplace.uniqueness._kernels.candidate_values`): ``ub2``, the value with only
+    #: the important entries of effect (b).
+    bound_modes: tuple[int, ...] = (K.B_IMPORTANT,)
 
     def __init__(self, engine: FastEngine, landmark_ids: Iterable[int] = ()):
         super().__init__(engine.problem)
@@ -472,6 +520,7 @@ class FastSession(Session):
         self._cand_cells = np.ascontiguousarray(cand_cells, dtype=np.int64)
         self._scratch = None
         self.last_evaluated = 0
+        self.last_bounded: tuple[int, ...] = ()
         for s in engine.problem.check_landmarks(landmark_ids):
             engine._commit(self._state, s, self._slots())
 
@@ -519,7 +568,7 @@ class FastSession(Session):
             mode_min = reduction == "min"
             order = self._order_rows(weights) if mode_min else np.zeros(0, np.int64)
             out = K.candidate_values(sites, e._st, e._par, e._geo, dyn, weights, mode_min,
-                                     order, True, *self._slots())
+                                     order, K.B_FULL, *self._slots())
             if mode_min:
                 return out
             return objective(self.u_n, w) + out / weights.sum()
@@ -544,13 +593,14 @@ class FastSession(Session):
     def best_candidate(self, objective: Objective, weights=None) -> tuple[int | None, float]:
         """Argmax over candidates (ties: lowest id), skipping candidates by exact bounds.
 
-        Two upper bounds prune the exact evaluations: ``ub0``
+        Upper bounds prune the exact evaluations: ``ub0``
         (:func:`~lmplace.uniqueness._kernels.candidate_bounds`, a pass over the inverted index)
-        for every candidate, then, in decreasing ``ub0`` order, ``ub1`` (the candidate's
-        value without effect (b), about a third of an exact evaluation), and the exact value
-        only while ``ub1`` can still reach the best value found. A candidate is skipped only
-        when a bound is below the best value minus the tie tolerance, so it can neither win
-        nor tie: the result is the argmax of :meth:`candidate_values`.
+        for every candidate, then the bounds of :attr:`bound_modes` (default ``ub2``: the
+        candidate's value with effect (a) and only the important entries of effect (b)) where
+        the previous bound can reach the best value, and the exact value, in decreasing order
+        of the last bound, only while it can still reach the best value found. A candidate is
+        skipped only when a bound is below the best value minus the tie tolerance, so it can
+        neither win nor tie: the result is the argmax of :meth:`candidate_values`.
         """
         reduction = getattr(objective, "reduction", None)
         w = check_weights(weights, self.engine.n_states)
@@ -595,23 +645,32 @@ class FastSession(Session):
         # 1. the most promising candidates exactly, for a first best value
         exact(idx[:chunk])
         idx, ub0 = idx[chunk:], ub0[chunk:]
-        # 2. ub1 (without effect (b)) for the candidates ub0 does not rule out, then exact
-        #    values in decreasing ub1 order while ub1 can reach the best value
+        # 2. the tighter bounds (bound_modes) for the candidates the previous ones do not
+        #    rule out, then exact values in decreasing order of the last bound while it can
+        #    reach the best value
         rest = idx[~below(ub0)]
-        if len(rest) and e.exact_self:
-            ub1 = value(K.candidate_values(self._cand_cells[rest], e._st, e._par, e._geo, dyn,
-                                           weights_arr, mode_min, order, False, *scratch))
-            srt = np.lexsort((self._cand_ids[rest], -ub1))
-            rest, ub1 = rest[srt], ub1[srt]
-        else:
-            ub1 = np.full(len(rest), np.inf)
+        ub = np.full(len(rest), np.inf)
+        counts = []
+        if e.exact_self:
+            for mode in self.bound_modes:
+                if not len(rest):
+                    break
+                counts.append(len(rest))
+                ub = value(K.candidate_values(self._cand_cells[rest], e._st, e._par, e._geo,
+                                              dyn, weights_arr, mode_min, order, mode,
+                                              *scratch))
+                keep = ~below(ub)
+                rest, ub = rest[keep], ub[keep]
+            srt = np.lexsort((self._cand_ids[rest], -ub))
+            rest, ub = rest[srt], ub[srt]
         pos = 0
-        while pos < len(rest) and not below(ub1[pos]):
+        while pos < len(rest) and not below(ub[pos]):
             take = rest[pos:pos + chunk]
             pos += len(take)
             exact(take)
         ev = np.concatenate(ev_ids)
         self.last_evaluated = len(ev)
+        self.last_bounded = tuple(counts)
         return argmax_lowest_id(np.concatenate(ev_vals), self._cand_ids[ev])
 
     def add(self, site_id: int) -> None:

@@ -1,6 +1,7 @@
 """Validation of the fast greedy step: bound-pruned ``best_candidate`` equals the argmax of
-the full ``candidate_values``, both bounds are upper bounds, and sessions stay equal to a fresh
-evaluation across endpoint-index layer merges."""
+the full ``candidate_values``, the bounds are upper bounds (``ub0 >= ub1 >= exact`` and
+``ub2 >= exact``), and sessions stay equal to a fresh evaluation across endpoint-index layer
+merges."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 from tiny_maps import grid_map, odd_room, room, symmetric_room
 
-from lmplace.uniqueness import FastEngine, build_problem
+from lmplace.uniqueness import FastEngine, build_problem, fast
 from lmplace.uniqueness import _kernels as K
 from lmplace.uniqueness.fast import MERGE_LAYERS
 from lmplace.uniqueness.objectives import AverageUniqueness, MinimumUniqueness
@@ -27,9 +28,13 @@ def pillared_hall() -> np.ndarray:
 MAPS = {"symmetric": symmetric_room, "odd": odd_room, "hall": pillared_hall}
 
 
+@pytest.mark.parametrize("threshold", [1e-9, 1e-2])
 @pytest.mark.parametrize("normalization", ["self", "bound"])
 @pytest.mark.parametrize("name", list(MAPS))
-def test_pruned_best_candidate_equals_full_argmax(small_sensor, name, normalization):
+def test_pruned_best_candidate_equals_full_argmax(small_sensor, name, normalization, threshold,
+                                                  monkeypatch):
+    # a high threshold leaves most entries out of the important index: ub2 is loose
+    monkeypatch.setattr(fast, "IMPORTANT_THRESHOLD", threshold)
     p = build_problem(grid_map(MAPS[name]()), small_sensor, normalization=normalization)
     session = FastEngine(p).session()
     weights = np.random.default_rng(2).random(len(p.states))
@@ -47,8 +52,10 @@ def test_pruned_best_candidate_equals_full_argmax(small_sensor, name, normalizat
         session.add(session.best_candidate(AverageUniqueness())[0])
 
 
+@pytest.mark.parametrize("threshold", [1e-9, 1e-2])
 @pytest.mark.parametrize("normalization", ["self", "bound"])
-def test_bounds_are_upper_bounds(small_sensor, normalization):
+def test_bounds_are_upper_bounds(small_sensor, normalization, threshold, monkeypatch):
+    monkeypatch.setattr(fast, "IMPORTANT_THRESHOLD", threshold)
     p = build_problem(grid_map(pillared_hall()), small_sensor, normalization=normalization)
     engine = FastEngine(p)
     assert engine.exact_self
@@ -63,11 +70,14 @@ def test_bounds_are_upper_bounds(small_sensor, normalization):
             for mode_min in (False, True):
                 order = session._order_rows(w) if mode_min else np.zeros(0, np.int64)
                 args = (cells, engine._st, engine._par, engine._geo, dyn, w, mode_min, order)
-                exact = K.candidate_values(*args, True, *session._slots())
-                ub1 = K.candidate_values(*args, False, *session._slots())
+                exact = K.candidate_values(*args, K.B_FULL, *session._slots())
+                ub1 = K.candidate_values(*args, K.B_NONE, *session._slots())
+                ub2 = K.candidate_values(*args, K.B_IMPORTANT, *session._slots())
                 ub0 = K.candidate_bounds(*args, engine.exact_self)
                 tol = 1e-12 * np.maximum(1.0, np.abs(exact))
                 assert np.all(ub1 >= exact - tol)
+                assert np.all(ub2 >= exact - tol)
+                assert np.all(ub1 >= ub2 - tol)
                 assert np.all(ub0 >= ub1 - tol)
         session.add(int(rng.choice(p.candidates.ids[idx])))
 
