@@ -20,6 +20,23 @@ import numpy as np
 from lmplace.types import DistanceGrid, FreeSpace, Placement, Scan, ScanBatch, Sites
 
 
+def check_ray_arguments(origins, angles, max_range_m) -> tuple[np.ndarray, np.ndarray, float,
+                                                               tuple[int, ...]]:
+    """Validate :meth:`MapModel.raycast` arguments: ``(origins, angles, max_range_m, shape)``.
+
+    ``origins`` ``(..., 2)`` and ``angles`` ``(...)`` broadcast against each other; ``shape`` is
+    the broadcast shape of the results.
+    """
+    origins = np.asarray(origins, dtype=np.float64)
+    angles = np.asarray(angles, dtype=np.float64)
+    if origins.shape[-1:] != (2,):
+        raise ValueError(f"origins must have shape (..., 2), got {origins.shape}")
+    max_range_m = float(max_range_m)
+    if not max_range_m > 0:
+        raise ValueError(f"max_range_m must be > 0, got {max_range_m}")
+    return origins, angles, max_range_m, np.broadcast_shapes(origins.shape[:-1], angles.shape)
+
+
 class MapModel(ABC):
     """An environment: geometry queries in the map frame.
 

@@ -30,7 +30,7 @@ import numpy as np
 from scipy import ndimage
 
 from lmplace.errors import InputError
-from lmplace.interfaces import MapModel
+from lmplace.interfaces import MapModel, check_ray_arguments
 from lmplace.maps.resample import resample_cells, source_to_target_index
 from lmplace.sensing.raycast import cast_rays
 from lmplace.types import DistanceGrid, FreeSpace, Raster, Sites
@@ -220,14 +220,7 @@ class OccupancyGridMap(MapModel):
         ``origins`` ``(..., 2)`` and ``angles`` ``(...)`` broadcast against each other (the
         basic case is ``(R, 2)`` and ``(R,)``); the results have the broadcast shape.
         """
-        origins = np.asarray(origins, dtype=np.float64)
-        angles = np.asarray(angles, dtype=np.float64)
-        if origins.shape[-1:] != (2,):
-            raise ValueError(f"origins must have shape (..., 2), got {origins.shape}")
-        max_range_m = float(max_range_m)
-        if not max_range_m > 0:
-            raise ValueError(f"max_range_m must be > 0, got {max_range_m}")
-        shape = np.broadcast_shapes(origins.shape[:-1], angles.shape)
+        origins, angles, max_range_m, shape = check_ray_arguments(origins, angles, max_range_m)
         grid = self._grid(working)
         r = grid.raster
         local = np.broadcast_to(r.to_local(origins) / r.resolution_m, (*shape, 2)).reshape(-1, 2)

@@ -54,7 +54,7 @@ import numpy as np
 from scipy import ndimage
 
 from lmplace.errors import InputError
-from lmplace.interfaces import MapModel
+from lmplace.interfaces import MapModel, check_ray_arguments
 from lmplace.types import DistanceGrid, FreeSpace, Sites
 from lmplace_open3d._o3d import open3d
 from lmplace_open3d.geometry import (
@@ -258,14 +258,7 @@ class PlanarMap(MapModel):
         ``origins`` ``(..., 2)`` and ``angles`` ``(...)`` broadcast; results have the broadcast
         shape. ``hit_ids`` are site ids (``-1``: no hit within ``max_range_m``).
         """
-        origins = np.asarray(origins, dtype=np.float64)
-        angles = np.asarray(angles, dtype=np.float64)
-        if origins.shape[-1:] != (2,):
-            raise ValueError(f"origins must have shape (..., 2), got {origins.shape}")
-        max_range_m = float(max_range_m)
-        if not max_range_m > 0:
-            raise ValueError(f"max_range_m must be > 0, got {max_range_m}")
-        shape = np.broadcast_shapes(origins.shape[:-1], angles.shape)
+        origins, angles, max_range_m, shape = check_ray_arguments(origins, angles, max_range_m)
         o = np.ascontiguousarray(np.broadcast_to(origins, (*shape, 2)).reshape(-1, 2))
         a = np.ascontiguousarray(np.broadcast_to(angles, shape).ravel())
         if working and self.working_rays == "raster":
