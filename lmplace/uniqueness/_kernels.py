@@ -659,8 +659,8 @@ def filter_entries(ptr, pairs, rel, pen_l, dlm, log_thr):
 
     ``rel[p] + pen_l[c]`` is what the pair would score if the landmark beam ending in ``c``
     scored perfectly (``d = 0``): with the current ``rel``, no effect (b) through that entry
-    can take the pair above it. Which entries are kept does not matter for the validity of
-    the bound ``ub2`` (any subset gives an upper bound), only for its tightness.
+    alone can take the pair above it. Which entries are kept does not matter for the validity
+    of the bound ``ub2`` (any subset gives an upper bound), only for its tightness.
     """
     n_cells = ptr.shape[0] - 1
     out_ptr = np.zeros(n_cells + 1, np.int64)

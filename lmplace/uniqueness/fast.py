@@ -49,7 +49,9 @@ hit cell, so landmark beams of the self pair end on their landmark and never ent
 - only rows hitting ``l`` can gain, and at best reach ``U_n = 1`` (``"self"``) or
   ``exp(B - C')`` (``"bound"``): ``ub0``, a pass over the inverted index (``ub0 >= ub1``).
 
-Candidates are ranked by ``ub0``; the top chunk is evaluated exactly; the bounds of
+Candidates are ranked by ``ub0``; the top chunk and the candidates with the best exact gains
+of the previous step (a heuristic for a good first best value: which candidates are evaluated
+first changes how many are evaluated, never the result) are evaluated exactly; the bounds of
 :attr:`FastSession.bound_modes` (default: ``ub2``) are computed in turn for the candidates
 whose previous bound can reach the best value, and the exact value only for those whose last
 bound can, in decreasing order of that bound. A candidate is skipped only when a bound is
@@ -521,6 +523,7 @@ class FastSession(Session):
         self._scratch = None
         self.last_evaluated = 0
         self.last_bounded: tuple[int, ...] = ()
+        self._hint = None  # gains of the candidates the last step evaluated exactly
         for s in engine.problem.check_landmarks(landmark_ids):
             engine._commit(self._state, s, self._slots())
 
@@ -593,7 +596,9 @@ class FastSession(Session):
     def best_candidate(self, objective: Objective, weights=None) -> tuple[int | None, float]:
         """Argmax over candidates (ties: lowest id), skipping candidates by exact bounds.
 
-        Upper bounds prune the exact evaluations: ``ub0``
+        The top of ``ub0`` and the best candidates of the previous step are evaluated exactly
+        first, for a good first best value. Upper bounds prune the other exact evaluations:
+        ``ub0``
         (:func:`~lmplace.uniqueness._kernels.candidate_bounds`, a pass over the inverted index)
         for every candidate, then the bounds of :attr:`bound_modes` (default ``ub2``: the
         candidate's value with effect (a) and only the important entries of effect (b)) where
@@ -637,14 +642,23 @@ class FastSession(Session):
         def exact(take):
             nonlocal best
             vals = value(K.candidate_values(self._cand_cells[take], e._st, e._par, e._geo, dyn,
-                                            weights_arr, mode_min, order, True, *scratch))
+                                            weights_arr, mode_min, order, K.B_FULL,
+                                            *scratch))
             ev_ids.append(take)
             ev_vals.append(vals)
             best = max(best, float(np.max(vals)))
 
-        # 1. the most promising candidates exactly, for a first best value
-        exact(idx[:chunk])
-        idx, ub0 = idx[chunk:], ub0[chunk:]
+        # 1. the most promising candidates exactly, for a first best value: the top of ub0
+        #    and the best gains of the previous step (a heuristic: the order of the exact
+        #    evaluations only affects how many there are, never the result)
+        first = idx[:chunk]
+        if self._hint is not None and len(self._hint) == len(self._cand_ids):
+            hint = self._hint[idx]
+            top = idx[np.argsort(-hint, kind="stable")[:chunk]]
+            first = np.union1d(first, top[np.isfinite(self._hint[top])])
+        exact(first)
+        keep = ~np.isin(idx, first)
+        idx, ub0 = idx[keep], ub0[keep]
         # 2. the tighter bounds (bound_modes) for the candidates the previous ones do not
         #    rule out, then exact values in decreasing order of the last bound while it can
         #    reach the best value
@@ -669,9 +683,12 @@ class FastSession(Session):
             pos += len(take)
             exact(take)
         ev = np.concatenate(ev_ids)
+        vals = np.concatenate(ev_vals)
         self.last_evaluated = len(ev)
         self.last_bounded = tuple(counts)
-        return argmax_lowest_id(np.concatenate(ev_vals), self._cand_ids[ev])
+        self._hint = np.full(len(self._cand_ids), -np.inf)
+        self._hint[ev] = vals - base
+        return argmax_lowest_id(vals, self._cand_ids[ev])
 
     def add(self, site_id: int) -> None:
         s = self._check_new(site_id)
