@@ -676,3 +676,108 @@ def filter_entries(ptr, pairs, rel, pen_l, dlm, log_thr):
                     k += 1
         out_ptr[c + 1] = k
     return out_ptr, out[:k].copy()
+
+
+def state_blocks(heading: np.ndarray, base: np.ndarray, n_theta: int, cols_p: int,
+                 side: int = 2):
+    """Group states by heading and by ``side x side`` blocks of cells (for :func:`screen_tiles`).
+
+    Returns ``(head_ptr (n_theta+1,), anchor (B,), blk_ptr (B+1,), blk_states (M,))``: blocks
+    of heading ``j`` are ``head_ptr[j]:head_ptr[j+1]``; block ``b`` has its lower-left padded
+    cell ``anchor[b]`` and states ``blk_states[blk_ptr[b]:blk_ptr[b+1]]`` (ascending).
+    """
+    row, col = np.divmod(np.asarray(base, dtype=np.int64), cols_p)
+    br, bc = row // side, col // side
+    key = (np.asarray(heading, np.int64) * (1 << 40)) + br * (1 << 20) + bc
+    order = np.lexsort((np.arange(len(key)), key))
+    k_sorted = key[order]
+    starts = np.flatnonzero(np.r_[True, k_sorted[1:] != k_sorted[:-1]])
+    blk_ptr = np.r_[starts, len(order)].astype(np.int64)
+    first = order[starts]
+    anchor = (br[first] * side) * cols_p + bc[first] * side
+    head_of_block = np.asarray(heading, np.int64)[first]
+    head_ptr = np.searchsorted(head_of_block, np.arange(n_theta + 1)).astype(np.int64)
+    return head_ptr, anchor.astype(np.int64), blk_ptr, order.astype(np.int64)
+
+
+def block_min_penalty(pen_s: np.ndarray, cols_p: int, side: int = 2) -> np.ndarray:
+    """``out[c] = min`` of ``pen_s`` over the ``side x side`` cells whose lower-left is ``c``
+    (cells past the array end count as +inf): a lower bound of every block state's penalty."""
+    n = len(pen_s)
+    out = pen_s.copy()
+    padded = np.concatenate([pen_s, np.full(side * cols_p + side, np.inf)])
+    for dr in range(side):
+        for dc in range(side):
+            off = dr * cols_p + dc
+            if off:
+                np.minimum(out, padded[off:off + n], out=out)
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def screen_tiles(r0, r1, base, delta, order, nvalid, pen_s, pen_min, log_tau, head_ptr,
+                 anchor, blk_ptr, blk_states, buf, buf_val):
+    """Pair screening like :func:`screen_block`, pruning whole blocks of states first.
+
+    For a block of nearby states with one heading, ``pen_min`` (the block minimum of the
+    penalty, :func:`block_min_penalty`) gives a lower bound of every member's penalty per
+    beam, so if the bound's sum already falls below ``log_tau`` no member can survive: exact.
+    Blocks holding ``x`` itself are always screened state by state (the self pair is kept).
+    Survivors are written in ascending ``x~`` like :func:`screen_block`.
+    """
+    n_theta = delta.shape[1]
+    counts = np.zeros(r1 - r0, np.int64)
+    for i in numba.prange(r1 - r0):
+        x = r0 + i
+        nv = nvalid[x]
+        sd = np.empty((n_theta, nv), np.int64)
+        ns = np.zeros(n_theta, np.int64)
+        for j in range(n_theta):
+            for q in range(nv):
+                d = delta[x, j, order[x, j, q]]
+                if d != _AMB:
+                    sd[j, ns[j]] = d
+                    ns[j] += 1
+        cnt = 0
+        for j in range(n_theta):
+            n = ns[j]
+            row = sd[j]
+            for b in range(head_ptr[j], head_ptr[j + 1]):
+                lo, hi = blk_ptr[b], blk_ptr[b + 1]
+                has_self = False
+                for s in range(lo, hi):
+                    if blk_states[s] == x:
+                        has_self = True
+                if not has_self:
+                    a = anchor[b]
+                    acc = 0.0
+                    q = 0
+                    while q < n:
+                        acc -= pen_min[a + row[q]]
+                        if acc < log_tau:
+                            break
+                        q += 1
+                    if q < n:
+                        continue  # the whole block is below tau
+                for s in range(lo, hi):
+                    t = blk_states[s]
+                    bt = base[t]
+                    acc = 0.0
+                    q = 0
+                    while q < n:
+                        acc -= pen_s[bt + row[q]]
+                        if acc < log_tau:
+                            break
+                        q += 1
+                    if q == n or t == x:
+                        buf[i, cnt] = t
+                        buf_val[i, cnt] = acc
+                        cnt += 1
+        # ascending x~ (blocks visit states out of order)
+        srt = np.argsort(buf[i, :cnt], kind="mergesort")
+        tmp_t = buf[i, :cnt][srt].copy()
+        tmp_v = buf_val[i, :cnt][srt].copy()
+        buf[i, :cnt] = tmp_t
+        buf_val[i, :cnt] = tmp_v
+        counts[i] = cnt
+    return counts

@@ -139,6 +139,11 @@ class FastEngine:
         ``progress(rows_done, rows_total)`` during screening (the CLI draws a bar with it).
     n_sample : int
         States sampled per row to order beams for screening.
+    screening : {"tiles", "pairs"}
+        ``tiles`` (default) first bounds whole 2x2-cell blocks of states with one heading by
+        the block minimum of the penalty and drops the block when even that bound is below
+        ``log tau``; survivors are then screened pair by pair. ``pairs`` screens every pair.
+        Both keep exactly the same pairs.
 
     Attributes
     ----------
@@ -151,7 +156,8 @@ class FastEngine:
     name = "fast"
 
     def __init__(self, problem: UniquenessProblem, *, tau: float = 1e-12,
-                 progress: Callable[[int, int], None] | None = None, n_sample: int = 16):
+                 progress: Callable[[int, int], None] | None = None, n_sample: int = 16,
+                 screening: str = "tiles"):
         start = time.perf_counter()
         tau = float(tau)
         if not (0.0 < tau < 1.0):
@@ -245,8 +251,15 @@ class FastEngine:
         validk[vr, np.arange(len(vr)) - np.repeat(np.cumsum(nvalid) - nvalid, nvalid)] = vk
         order = K.beam_order(heading, base, delta, validk, nvalid, pen_s, int(n_sample))
 
-        # 2. pair screening
+        # 2. pair screening (by 2x2 blocks of states first: an exact block lower bound)
         log_tau = math.log(tau)
+        tiles = pen_min = None
+        if screening == "tiles":
+            tiles = K.state_blocks(heading, base, n_theta, cols_p)
+            pen_min = K.block_min_penalty(pen_s, cols_p)
+        elif screening != "pairs":
+            raise InputError(f"expected 'tiles' or 'pairs', got {screening!r}",
+                             field="screening")
         buf = np.empty((block, m), dtype=np.int32)
         buf_val = np.empty((block, m), dtype=np.float64)
         chunks, val_chunks, counts_all = [], [], np.zeros(m, dtype=np.int64)
@@ -255,8 +268,12 @@ class FastEngine:
         try:
             for r0 in range(0, m, block):
                 r1 = min(m, r0 + block)
-                counts = K.screen_block(r0, r1, heading, base, delta, order, nvalid, pen_s,
-                                        log_tau, buf, buf_val)
+                if tiles is None:
+                    counts = K.screen_block(r0, r1, heading, base, delta, order, nvalid,
+                                            pen_s, log_tau, buf, buf_val)
+                else:
+                    counts = K.screen_tiles(r0, r1, base, delta, order, nvalid, pen_s,
+                                            pen_min, log_tau, *tiles, buf, buf_val)
                 counts_all[r0:r1] = counts
                 total += int(counts.sum())
                 projected = total / r1 * m
