@@ -156,6 +156,36 @@ def beam_order(heading, base, delta, validk, nvalid, pen_s, n_sample):
     return order
 
 
+@numba.njit(cache=True, inline="always")
+def _screen_offsets(x, delta, order, nvalid):
+    """Per heading of ``x~``: the non-ambiguous cell offsets of row ``x`` in screening order."""
+    n_theta = delta.shape[1]
+    nv = nvalid[x]
+    sd = np.empty((n_theta, nv), np.int64)
+    ns = np.zeros(n_theta, np.int64)
+    for j in range(n_theta):
+        for q in range(nv):
+            d = delta[x, j, order[x, j, q]]
+            if d != _AMB:
+                sd[j, ns[j]] = d
+                ns[j] += 1
+    return sd, ns
+
+
+@numba.njit(cache=True, inline="always")
+def _screen_sum(pen, b, row, n, log_tau):
+    """``(q, acc)``: ``acc = -sum(pen[b + row[:q]])`` stopped once below ``log_tau``
+    (``q == n``: the pair survives)."""
+    acc = 0.0
+    q = 0
+    while q < n:
+        acc -= pen[b + row[q]]
+        if acc < log_tau:
+            break
+        q += 1
+    return q, acc
+
+
 @numba.njit(cache=True, parallel=True)
 def screen_block(r0, r1, heading, base, delta, order, nvalid, pen_s, log_tau, buf, buf_val):
     """Pair screening of rows ``r0..r1-1`` against every state (parallel over rows).
@@ -168,32 +198,15 @@ def screen_block(r0, r1, heading, base, delta, order, nvalid, pen_s, log_tau, bu
     the row has no ambiguous offset); the self pair is always kept. Returns the counts.
     """
     m = heading.shape[0]
-    n_theta = delta.shape[1]
     counts = np.zeros(r1 - r0, np.int64)
     for i in numba.prange(r1 - r0):
         x = r0 + i
-        nv = nvalid[x]
-        sd = np.empty((n_theta, nv), np.int64)
-        ns = np.zeros(n_theta, np.int64)
-        for j in range(n_theta):
-            for q in range(nv):
-                d = delta[x, j, order[x, j, q]]
-                if d != _AMB:
-                    sd[j, ns[j]] = d
-                    ns[j] += 1
+        sd, ns = _screen_offsets(x, delta, order, nvalid)
         cnt = 0
         for t in range(m):
             j = heading[t]
-            b = base[t]
             n = ns[j]
-            row = sd[j]
-            acc = 0.0
-            q = 0
-            while q < n:
-                acc -= pen_s[b + row[q]]
-                if acc < log_tau:
-                    break
-                q += 1
+            q, acc = _screen_sum(pen_s, base[t], sd[j], n, log_tau)
             if q == n or t == x:
                 buf[i, cnt] = t
                 buf_val[i, cnt] = acc
@@ -729,15 +742,7 @@ def screen_tiles(r0, r1, base, delta, order, nvalid, pen_s, pen_min, log_tau, he
     counts = np.zeros(r1 - r0, np.int64)
     for i in numba.prange(r1 - r0):
         x = r0 + i
-        nv = nvalid[x]
-        sd = np.empty((n_theta, nv), np.int64)
-        ns = np.zeros(n_theta, np.int64)
-        for j in range(n_theta):
-            for q in range(nv):
-                d = delta[x, j, order[x, j, q]]
-                if d != _AMB:
-                    sd[j, ns[j]] = d
-                    ns[j] += 1
+        sd, ns = _screen_offsets(x, delta, order, nvalid)
         cnt = 0
         for j in range(n_theta):
             n = ns[j]
@@ -748,27 +753,11 @@ def screen_tiles(r0, r1, base, delta, order, nvalid, pen_s, pen_min, log_tau, he
                 for s in range(lo, hi):
                     if blk_states[s] == x:
                         has_self = True
-                if not has_self:
-                    a = anchor[b]
-                    acc = 0.0
-                    q = 0
-                    while q < n:
-                        acc -= pen_min[a + row[q]]
-                        if acc < log_tau:
-                            break
-                        q += 1
-                    if q < n:
-                        continue  # the whole block is below tau
+                if not has_self and _screen_sum(pen_min, anchor[b], row, n, log_tau)[0] < n:
+                    continue  # the whole block is below tau
                 for s in range(lo, hi):
                     t = blk_states[s]
-                    bt = base[t]
-                    acc = 0.0
-                    q = 0
-                    while q < n:
-                        acc -= pen_s[bt + row[q]]
-                        if acc < log_tau:
-                            break
-                        q += 1
+                    q, acc = _screen_sum(pen_s, base[t], row, n, log_tau)
                     if q == n or t == x:
                         buf[i, cnt] = t
                         buf_val[i, cnt] = acc
