@@ -11,50 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from lmplace.types import Raster, StateSpace  # noqa: E402
-
-
-def uniqueness_image(states: StateSpace, u_n: np.ndarray, raster: Raster) -> np.ndarray:
-    """Per working cell, the minimum normalized uniqueness over headings (NaN: no state)."""
-    image = np.full(raster.size, np.inf)
-    np.minimum.at(image, states.cell_ids, u_n)
-    image[np.isinf(image)] = np.nan
-    return image.reshape(raster.shape)
-
-
-def _extent(raster: Raster) -> tuple[float, float, float, float]:
-    # Drawn in the raster's own axes, shifted to its origin (exact when yaw is 0).
-    return (raster.origin_x_m, raster.origin_x_m + raster.cols * raster.resolution_m,
-            raster.origin_y_m, raster.origin_y_m + raster.rows * raster.resolution_m)
-
-
-def draw_uniqueness(ax, map, states: StateSpace, u_n: np.ndarray, landmark_xy=None, *,
-                    title: str = "", existing_xy=None, vmax: float | None = None):
-    """Paper Fig. 3 style: lighter = more unique, walls black, landmarks highlighted."""
-    grid = map.distance_grid(working=True)
-    raster = grid.raster
-    image = uniqueness_image(states, u_n, raster)
-    walls = np.where(grid.obstacle_m == 0, 1.0, np.nan)
-    extent = _extent(raster)
-    cmap = plt.get_cmap("gray").with_extremes(bad="#d9e2ec")
-    top = vmax if vmax is not None else max(float(np.nanmax(image)) if np.isfinite(
-        image).any() else 1.0, 1e-12)
-    shown = ax.imshow(image, origin="lower", extent=extent, cmap=cmap, vmin=0.0, vmax=top,
-                      interpolation="nearest")
-    ax.imshow(walls, origin="lower", extent=extent, cmap="binary", vmin=0, vmax=1,
-              interpolation="nearest")
-    if existing_xy is not None and len(existing_xy):
-        ax.scatter(existing_xy[:, 0], existing_xy[:, 1], s=28, marker="s",
-                   facecolor="none", edgecolor="#1f77b4", linewidth=1.5, label="existing")
-    if landmark_xy is not None and len(landmark_xy):
-        ax.scatter(landmark_xy[:, 0], landmark_xy[:, 1], s=22, marker="s", color="#ff7f0e",
-                   edgecolor="black", linewidth=0.5, label="landmarks")
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    if title:
-        ax.set_title(title, fontsize=10)
-    return shown
+from lmplace.uniqueness.figures import draw_uniqueness  # noqa: E402
 
 
 def placement_figure(result, path: Path | str) -> Path:

@@ -164,9 +164,9 @@ def _fig3(out: Path, folder: Path, env: str, spec: dict, stem: str = "fig3") -> 
     path = out / "layouts" / env / "uniqueness.npz"
     if not path.exists():
         return []
-    from lmplace.placement.figures import draw_uniqueness
     from lmplace.study.runner import _load
     from lmplace.types import StateSpace
+    from lmplace.uniqueness.figures import draw_uniqueness
 
     data = np.load(path)
     envs = {e["name"]: e for e in spec["environments"]}
