@@ -39,18 +39,14 @@ def _root(
 
 
 def _assemble() -> None:
-    from lmplace.cli import maps, plugins
+    from lmplace.cli import localize, maps, place, plugins, study, uniqueness
 
     app.add_typer(plugins.app)
     app.add_typer(maps.app, name="maps")
-    for module_name in ("uniqueness", "place", "localize", "study"):
-        try:
-            module = __import__(f"lmplace.cli.{module_name}", fromlist=["app"])
-        except ModuleNotFoundError as exc:
-            if exc.name != f"lmplace.cli.{module_name}":
-                raise
-            continue
-        app.add_typer(module.app, name=None if module_name != "study" else "study")
+    app.add_typer(uniqueness.app)
+    app.add_typer(place.app)
+    app.add_typer(localize.app)
+    app.add_typer(study.app, name="study")
     _add_plugin_commands()
 
 
