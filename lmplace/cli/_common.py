@@ -35,12 +35,14 @@ def make_sensor(fov_deg: float, n_beams: int, max_range_m: float, **extra):
 
 @contextmanager
 def progress_bar(description: str, total: int | None = None):
-    """A rich progress bar; yields ``advance(done, total=None)``."""
+    """A rich progress bar; yields ``advance(done, total=None, status=None)`` (``status``:
+    text shown after the description, e.g. where an open-ended loop is)."""
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TimeElapsedColumn(), console=Console(stderr=True), transient=True) as bar:
         task = bar.add_task(description, total=total)
 
-        def advance(done: int, new_total: int | None = None) -> None:
-            bar.update(task, completed=done, total=new_total if new_total else total)
+        def advance(done: int, new_total: int | None = None, status: str | None = None) -> None:
+            extra = {"description": f"{description} · {status}"} if status else {}
+            bar.update(task, completed=done, total=new_total if new_total else total, **extra)
 
         yield advance

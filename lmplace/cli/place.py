@@ -2,32 +2,31 @@
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
-import numpy as np
 import typer
 
 from lmplace.cli._common import (
     BeamsOption,
     FovOption,
     HeadingsOption,
-    MapArgument,
     MapKindOption,
     MaxRangeOption,
     ResolutionOption,
     console,
-    load_map,
-    make_sensor,
     progress_bar,
 )
+from lmplace.errors import InputError
 
 app = typer.Typer()
+
+MapsArgument = typer.Argument(..., help="Map file(s) (ROS map YAML, or files of a plugin map "
+                                        "kind); several maps go to one subfolder each.")
 
 
 @app.command("place")
 def place_command(
-    map_path: Path = MapArgument,
+    map_paths: list[Path] = MapsArgument,
     out: Path = typer.Option(..., "--out", help="Output folder."),
     placer: str = typer.Option("greedy", "--placer", help="Placer plugin (lmplace plugins)."),
     objective: str = typer.Option("avg", "--objective", help="Objective plugin (avg, min)."),
@@ -49,6 +48,19 @@ def place_command(
     seed: int = typer.Option(0, "--seed", help="Seed of random choices (baselines)."),
     engine: str = typer.Option("fast", "--engine", help="Uniqueness engine: fast, reference."),
     normalization: str = typer.Option("self", "--normalization", help="self or bound."),
+    resume: bool = typer.Option(False, "--resume",
+                                help="Continue from the checkpoint in --out (same inputs); "
+                                     "finished maps are not redone."),
+    checkpoint_every: float = typer.Option(1.0, "--checkpoint-every",
+                                           help="Rewrite checkpoint.json at most every this "
+                                                "many seconds (0: after every pick)."),
+    executor: str = typer.Option(None, "--executor",
+                                 help="Run the maps on an executor plugin: serial, process, "
+                                      "dask (default: in this process)."),
+    address: str = typer.Option(None, "--address",
+                                help="dask: scheduler address, e.g. tcp://127.0.0.1:8786."),
+    workers: int = typer.Option(None, "--workers",
+                                help="process/dask LocalCluster: worker processes."),
     map_kind: str = MapKindOption,
     resolution: float = ResolutionOption,
     headings: int = HeadingsOption,
@@ -56,57 +68,102 @@ def place_command(
     beams: int = BeamsOption,
     max_range: float = MaxRangeOption,
 ) -> None:
-    """Place landmarks; write landmarks.yaml/.csv, placement.png, trace.csv and trace.png."""
-    from lmplace.placement import place, read_landmarks, read_mask
-    from lmplace.placement.figures import placement_figure, trace_figure
-    from lmplace.placement.landmarks import layout_records, write_landmarks
+    """Place landmarks; write landmarks.yaml/.csv, placement.png, trace.csv and trace.png.
 
-    map_ = load_map(map_path, map_kind, resolution)
-    sensor = make_sensor(fov_deg, beams, max_range)
+    Several maps are placed independently, each into OUT/<map name>/, with summary.csv.
+    """
+    from lmplace.placement.place import PlaceJob, map_jobs, run_place_job
+    from lmplace.registry import get_registry
+
     options = {k: v for k, v in {"epsilon": epsilon, "count": count, "max_count": max_count,
                                  "extend_to": extend_to, "radius_m": radius,
                                  "region_m": region}.items() if v is not None}
-    forbidden = read_mask(mask_forbidden, map_) if mask_forbidden else None
-    mountable = read_mask(mask_mountable, map_) if mask_mountable else None
-    existing_ids = read_landmarks(existing, map_) if existing else ()
+    entry = get_registry().get("placer", placer)
+    placer_options = _filter_options(entry.factory, options)
+    entry.factory(**placer_options)  # bad options fail here, before any map is read
+    if (address or workers is not None) and executor is None:
+        raise InputError("expected --executor process or dask with --address/--workers",
+                         field="executor")
+    job_options = dict(
+        placer=placer, placer_options=placer_options, objective=objective,
+        sensor_options={"fov_deg": fov_deg, "n_beams": beams, "max_range_m": max_range},
+        map_kind=map_kind, resolution_m=resolution, n_theta=headings, engine=engine,
+        normalization=normalization,
+        mask_forbidden=None if mask_forbidden is None else str(mask_forbidden),
+        mask_mountable=None if mask_mountable is None else str(mask_mountable),
+        existing=None if existing is None else str(existing), resume=resume,
+        checkpoint_every_s=checkpoint_every)
+    if len(map_paths) == 1:
+        jobs = [PlaceJob(map_path=str(map_paths[0]), out=str(out), seed=seed, **job_options)]
+    else:
+        jobs = map_jobs(map_paths, out, seed=seed, **job_options)
+    if len(jobs) == 1 and executor is None:
+        with progress_bar(f"placing ({placer})", options.get("count")) as advance:
+            summary = run_place_job(jobs[0], progress=lambda e: advance(e.picks,
+                                                                        status=pick_status(e)))
+        console.print(_summary_line(summary))
+        return
+    summaries = _run_on_executor(jobs, executor or "serial", address, workers)
+    if len(jobs) == 1:
+        console.print(_summary_line(summaries[0]))
+        return
+    from lmplace.placement.place import write_summary
+
+    write_summary(summaries, out / "summary.csv")
+    console.print(_summary_table(summaries))
+    console.print(f"{len(summaries)} maps; wrote {out}/summary.csv")
+
+
+def pick_status(event) -> str:
+    """Where a greedy placement is (:class:`~lmplace.placement.place.PickProgress`): with a
+    count the average U_n; in automatic mode also the pick's gain × N against epsilon."""
+    mean = f"avg U_n {event.mean_u_n:.4f}"
+    if event.count is not None or event.epsilon is None:
+        return mean
+    relation = ">=" if event.gain_times_n >= event.epsilon else "<"
+    return (f"pick {event.picks}: gain×N {event.gain_times_n:.3g} {relation} "
+            f"ε {event.epsilon:g}, {mean}")
+
+
+def _summary_line(summary) -> str:
+    line = summary.line()
+    if summary.already_done:
+        return line + " (finished earlier; nothing redone)"
+    if summary.resumed_picks:
+        return line + f" (resumed after {summary.resumed_picks} checkpointed picks)"
+    return line
+
+
+def _run_on_executor(jobs, name: str, address: str | None, workers: int | None):
+    from lmplace.placement.place import place_maps
     from lmplace.registry import get_registry
 
-    entry = get_registry().get("placer", placer)
-    placer_obj = entry.factory(**_filter_options(entry.factory, options))
-    with progress_bar(f"placing ({placer})") as advance:
-        if hasattr(placer_obj, "on_pick"):
-            placer_obj.on_pick = lambda k, _value: advance(k)
-        result = place(map_, placer=placer_obj, objective=objective, sensor=sensor,
-                       engine=engine, n_theta=headings, normalization=normalization,
-                       forbidden=forbidden, mountable=mountable, existing_ids=existing_ids,
-                       seed=seed)
-    placement = result.placement
-    out.mkdir(parents=True, exist_ok=True)
-    kept = placement.landmark_ids[: placement.stop_count]
-    ids = (*placement.existing_ids, *kept)
-    records = layout_records(kept, result.problem.positions(ids),
-                             existing_ids=placement.existing_ids,
-                             gains=placement.gains[: placement.stop_count])
-    write_landmarks(records, out, meta={
-        "map": str(map_path), "working_resolution_m": resolution, "placer": placer,
-        "objective": placement.info.get("objective", objective),
-        "objective_before": float(result.before.average if objective == "avg"
-                                  else result.before.minimum),
-        "objective_after": float(result.after.average if objective == "avg"
-                                 else result.after.minimum)})
-    _write_trace(placement, out / "trace.csv")
-    placement_figure(result, out / "placement.png")
-    trace_figure(placement, out / "trace.png",
-                 objective_label="minimum U_n" if placement.info.get("objective") == "min"
-                 else "average U_n")
-    n = placement.n_candidates
-    k = len(kept)
-    console.print(
-        f"{placer}: {k} landmarks ({100 * k / max(n, 1):.1f} % of {n} candidates"
-        f"{f', {len(placement.existing_ids)} existing kept' if placement.existing_ids else ''})"
-        f", avg U_n {result.before.average:.4f} -> {result.after.average:.4f}, "
-        f"min U_n {result.before.minimum:.3g} -> {result.after.minimum:.3g}, "
-        f"{result.seconds:.1f} s; wrote {out}/landmarks.yaml")
+    executor_options = {k: v for k, v in {"address": address, "workers": workers}.items()
+                        if v is not None}
+    executor_obj = get_registry().create("executor", name, **executor_options)
+    try:
+        with progress_bar(f"placing {len(jobs)} maps ({name})", len(jobs)) as advance:
+            return place_maps(jobs, executor_obj, on_done=lambda done, _total: advance(done))
+    finally:
+        executor_obj.close()
+
+
+def _summary_table(summaries):
+    from rich.table import Table
+
+    from lmplace.placement.place import summary_rows
+
+    table = Table(show_edge=False, header_style="bold")
+    for column in ("folder", "placer", "landmarks", "% of candidates", "avg U_n before",
+                   "avg U_n after", "min U_n after", "s"):
+        table.add_column(column, justify="left" if column in ("folder", "placer") else "right")
+    for row, summary in zip(summary_rows(summaries), summaries, strict=True):
+        table.add_row(row["folder"] + (" (done earlier)" if summary.already_done else ""),
+                      row["placer"], str(row["landmarks"]),
+                      f"{row['percent_of_candidates']:.1f}", f"{row['avg_u_n_before']:.4f}",
+                      f"{row['avg_u_n_after']:.4f}", f"{row['min_u_n_after']:.3g}",
+                      f"{row['seconds']:.1f}")
+    return table
 
 
 def _filter_options(factory, options: dict) -> dict:
@@ -123,17 +180,3 @@ def _filter_options(factory, options: dict) -> dict:
 
         params = inspect.signature(GreedyPlacer).parameters
     return {k: v for k, v in options.items() if k in params}
-
-
-def _write_trace(placement, path: Path) -> None:
-    n = max(placement.n_candidates, 1)
-    with path.open("w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(["landmarks", "percent_of_candidates", "objective", "gain",
-                         "site_id", "kept"])
-        for k, value in enumerate(placement.objective_trace):
-            site = placement.landmark_ids[k - 1] if k > 0 else ""
-            gain = placement.gains[k - 1] if k > 0 else np.nan
-            writer.writerow([k, f"{100 * k / n:.4f}", f"{value:.9g}",
-                             "" if k == 0 else f"{gain:.9g}", site,
-                             int(k <= placement.stop_count)])

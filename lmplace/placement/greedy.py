@@ -46,7 +46,9 @@ class GreedyPlacer(Placer):
     """
 
     name = "greedy"
-    #: Optional ``callback(picks_so_far, objective)`` after each pick (progress bars).
+    #: Optional ``on_pick(pick_index, site_id, objective_value, gain, session)`` after each
+    #: pick (checkpoints, progress); ``pick_index`` counts from 1 and ``session`` (read it
+    #: only, e.g. its ``u_n``) holds the pick.
     on_pick = None
 
     def __init__(self, *, epsilon: float = 1.0, count: int | None = None,
@@ -61,7 +63,18 @@ class GreedyPlacer(Placer):
         self.extend_to = _check_count(extend_to, "extend_to")
         self.objective = objective
 
-    def place(self, problem, rng: np.random.Generator | None = None) -> Placement:
+    def place(self, problem, rng: np.random.Generator | None = None, *,
+              initial_picks=()) -> Placement:
+        """Run Algorithm 1 on ``problem``.
+
+        Parameters
+        ----------
+        initial_picks : sequence of (site_id, objective_value)
+            Picks an interrupted run of the same problem and options already made (a
+            checkpoint, :mod:`lmplace.placement.checkpoint`). They are replayed through the
+            same stopping rule instead of searched, so the result is the uninterrupted one.
+        """
+        replay = [(int(site), float(value)) for site, value in initial_picks]
         objective = self.objective or problem.objective
         n = problem.n_candidates
         if self.count is not None and self.count > n:
@@ -82,7 +95,10 @@ class GreedyPlacer(Placer):
             if stop_count is not None and (self.extend_to is None
                                            or len(picks) >= self.extend_to):
                 break
-            site, value = session.best_candidate(objective, problem.weights)
+            if len(picks) < len(replay):
+                site, value = replay[len(picks)]
+            else:
+                site, value = session.best_candidate(objective, problem.weights)
             if site is None or site < 0:
                 break
             if stop_count is None and self.count is None \
@@ -94,7 +110,8 @@ class GreedyPlacer(Placer):
             picks.append(int(site))
             trace.append(float(value))
             if self.on_pick is not None:
-                self.on_pick(len(picks), float(value))
+                self.on_pick(len(picks), int(site), float(value), trace[-1] - trace[-2],
+                             session)
         if stop_count is None:
             stop_count = len(picks)  # every candidate was placed
         trace_arr = np.asarray(trace, dtype=np.float64)
