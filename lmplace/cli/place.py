@@ -111,7 +111,10 @@ def place_command(
 
     write_summary(summaries, out / "summary.csv")
     console.print(_summary_table(summaries))
-    console.print(f"{len(summaries)} maps; wrote {out}/summary.csv")
+    earlier = sum(s.already_done for s in summaries)
+    console.print(f"{len(summaries)} maps" + (f" (* {earlier} finished earlier, not redone)"
+                                              if earlier else "")
+                  + f"; wrote {out}/summary.csv")
 
 
 def pick_status(event) -> str:
@@ -154,14 +157,14 @@ def _summary_table(summaries):
     from lmplace.placement.place import summary_rows
 
     table = Table(show_edge=False, header_style="bold")
-    for column in ("folder", "placer", "landmarks", "% of candidates", "avg U_n before",
-                   "avg U_n after", "min U_n after", "s"):
-        table.add_column(column, justify="left" if column in ("folder", "placer") else "right")
+    for column in ("map", "placer", "landmarks", "%", "avg U_n", "min U_n", "s"):
+        table.add_column(column, justify="left" if column in ("map", "placer") else "right")
     for row, summary in zip(summary_rows(summaries), summaries, strict=True):
-        table.add_row(row["folder"] + (" (done earlier)" if summary.already_done else ""),
+        table.add_row(row["folder"] + ("*" if summary.already_done else ""),
                       row["placer"], str(row["landmarks"]),
-                      f"{row['percent_of_candidates']:.1f}", f"{row['avg_u_n_before']:.4f}",
-                      f"{row['avg_u_n_after']:.4f}", f"{row['min_u_n_after']:.3g}",
+                      f"{row['percent_of_candidates']:.1f}",
+                      f"{row['avg_u_n_before']:.3f}→{row['avg_u_n_after']:.3f}",
+                      f"{row['min_u_n_before']:.3g}→{row['min_u_n_after']:.3g}",
                       f"{row['seconds']:.1f}")
     return table
 

@@ -116,7 +116,7 @@ class Checkpoint:
 def write_checkpoint(path: Path | str, checkpoint: Checkpoint) -> None:
     """Write ``checkpoint`` to ``path`` atomically (temporary file, fsync, rename)."""
     path = Path(path)
-    text = json.dumps(checkpoint.to_dict(), indent=1, allow_nan=True)
+    text = json.dumps(checkpoint.to_dict(), separators=(",", ":"), allow_nan=True)
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w") as fh:
@@ -183,8 +183,12 @@ def changed_inputs(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
         elif key == "map.file":
             phrases.append(f"map file {a.get(key)} -> {b.get(key)}")
         else:
-            phrases.append(f"{name} {a.get(key)!r} -> {b.get(key)!r}")
+            phrases.append(f"{name} {_shown(a.get(key))} -> {_shown(b.get(key))}")
     return phrases
+
+
+def _shown(value: Any) -> str:
+    return "unset" if value is None else repr(value)
 
 
 def check_resumable(checkpoint: Checkpoint, inputs: dict[str, Any], source: Path | str) -> None:
