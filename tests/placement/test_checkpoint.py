@@ -130,7 +130,8 @@ def test_greedy_from_checkpointed_picks_equals_uninterrupted(small_map, small_se
     for k in sorted({0, 1, len(done) // 2, len(done)}):
         seen = []
         placer = make()
-        placer.on_pick = lambda i, site, value, gain, session: seen.append((i, site, value))
+        placer.on_pick = lambda i, site, value, gain, session, seen=seen: seen.append(
+            (i, site, value))
         resumed = placer.place(problem(), initial_picks=done[:k])
         assert resumed.landmark_ids == full.landmark_ids
         assert resumed.stop_count == full.stop_count
