@@ -20,8 +20,9 @@ from lmplace.errors import InputError
 
 app = typer.Typer()
 
-MapsArgument = typer.Argument(..., help="Map file(s) (ROS map YAML, or files of a plugin map "
-                                        "kind); several maps go to one subfolder each.")
+MapsArgument = typer.Argument(..., metavar="MAP...",
+                              help="Map file(s) (ROS map YAML, or files of a plugin map kind); "
+                                   "several maps go to one subfolder each.")
 
 
 @app.command("place")
