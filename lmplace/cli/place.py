@@ -20,7 +20,7 @@ from lmplace.errors import InputError
 
 app = typer.Typer()
 
-MapsArgument = typer.Argument(..., metavar="MAP...",
+MapsArgument = typer.Argument(..., metavar="MAP",
                               help="Map file(s) (ROS map YAML, or files of a plugin map kind); "
                                    "several maps go to one subfolder each.")
 

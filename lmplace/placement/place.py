@@ -337,11 +337,13 @@ def run_place_job(job: PlaceJob,
             start = old.picks
     writer = CheckpointWriter(path, Checkpoint(inputs, list(start)), job.checkpoint_every_s)
     writer.flush()
-    result = place(map_, placer=placer_obj, objective=job.objective, sensor=sensor,
-                   engine=job.engine, n_theta=job.n_theta, normalization=job.normalization,
-                   forbidden=forbidden, mountable=mountable, existing_ids=existing_ids,
-                   seed=job.seed, initial_picks=start, on_pick=writer, progress=progress)
-    writer.flush()
+    try:
+        result = place(map_, placer=placer_obj, objective=job.objective, sensor=sensor,
+                       engine=job.engine, n_theta=job.n_theta, normalization=job.normalization,
+                       forbidden=forbidden, mountable=mountable, existing_ids=existing_ids,
+                       seed=job.seed, initial_picks=start, on_pick=writer, progress=progress)
+    finally:
+        writer.flush()  # also on Ctrl-C: keep every pick made
     write_outputs(result, out, map_path=job.map_path, resolution_m=job.resolution_m,
                   placer=job.placer, objective=job.objective)
     placement = result.placement
