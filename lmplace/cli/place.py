@@ -146,7 +146,8 @@ def _run_on_executor(jobs, name: str, address: str | None, workers: int | None):
                         if v is not None}
     executor_obj = get_registry().create("executor", name, **executor_options)
     try:
-        with progress_bar(f"placing {len(jobs)} maps ({name})", len(jobs)) as advance:
+        with progress_bar(f"placing {len(jobs)} map{'s' * (len(jobs) > 1)} ({name})",
+                          len(jobs)) as advance:
             return place_maps(jobs, executor_obj, on_done=lambda done, _total: advance(done))
     finally:
         executor_obj.close()
