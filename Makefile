@@ -28,6 +28,15 @@ system-deps:
 	    exit 1; \
 	  fi; \
 	fi
+	@if ! command -v chromium >/dev/null; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "installing chromium (the explorer's browser tests drive it headless)"; \
+	    (apt-get install -y -q chromium >/dev/null 2>&1 || \
+	     (apt-get update -q >/dev/null && apt-get install -y -q chromium >/dev/null)); \
+	  else \
+	    echo "the explorer's browser tests need Chromium: run 'sudo apt-get install chromium'"; \
+	  fi; \
+	fi
 
 test: setup
 	$(BIN)/ruff check .

@@ -47,6 +47,7 @@ def _assemble() -> None:
     app.add_typer(place.app)
     app.add_typer(localize.app)
     app.add_typer(study.app, name="study")
+    app.add_typer(__import__("lmplace.cli.explore", fromlist=["app"]).app)
     _add_plugin_commands()
 
 

@@ -336,6 +336,7 @@ class FastEngine:
         self.n_states = m
         self._row_ptr = row_ptr
         self._pair_row = pair_row
+        self._tilde = tilde
         self._inv = (inv_ptr, inv_row)
         self._selfp = selfp
 
@@ -559,6 +560,15 @@ class FastSession(Session):
     def result(self) -> UniquenessResult:
         """The current state as a :class:`UniquenessResult`."""
         return self.engine._result(self._state, 0.0)
+
+    def row_pairs(self, row: int) -> tuple[np.ndarray, np.ndarray]:
+        """Surviving pairs of state ``row`` (read-only copies, the self pair included): the
+        states ``x~`` and their current relative log-likelihoods ``rel``, so that
+        ``exp(rel) / sum(exp(rel))`` is the posterior ``p(x~ | z^{x*}, m)`` (the explorer's
+        "confused with" view)."""
+        ptr = self.engine._row_ptr
+        lo, hi = int(ptr[row]), int(ptr[row + 1])
+        return self.engine._tilde[lo:hi].astype(np.int64), self._state.rel[lo:hi].copy()
 
     # -- candidate evaluation ---------------------------------------------------------------
     def _remaining(self) -> np.ndarray:

@@ -1,0 +1,72 @@
+"""``lmplace explore``: a live placement explorer in the browser (docs/explorer.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from lmplace.cli._common import (
+    BeamsOption,
+    FovOption,
+    HeadingsOption,
+    MapArgument,
+    MapKindOption,
+    MaxRangeOption,
+    ResolutionOption,
+    load_map,
+    make_sensor,
+    progress_bar,
+)
+
+app = typer.Typer()
+
+
+@app.command("explore")
+def explore_command(
+    map_path: Path = MapArgument,
+    landmarks: Path = typer.Option(None, "--landmarks",
+                                   help="Starting layout (landmarks.yaml/.csv); editable."),
+    existing: Path = typer.Option(None, "--existing",
+                                  help="Installed landmarks to keep (landmarks.yaml/.csv)."),
+    port: int = typer.Option(8765, "--port", help="Port on 127.0.0.1 (0: any free port)."),
+    out: Path = typer.Option(Path("explore-out"), "--out", "-o",
+                             help="Folder Export writes landmarks.yaml/.csv into."),
+    objective: str = typer.Option("avg", "--objective",
+                                  help="What Suggest and Auto maximize (avg, min)."),
+    epsilon: float = typer.Option(1.0, "--epsilon", help="Auto's gradient stop threshold."),
+    normalization: str = typer.Option("self", "--normalization", help="self or bound."),
+    tau: float = typer.Option(1e-12, "--tau", help="Fast engine pruning threshold."),
+    verbose: bool = typer.Option(False, "--verbose", help="Log every request to stderr."),
+    map_kind: str = MapKindOption,
+    resolution: float = ResolutionOption,
+    headings: int = HeadingsOption,
+    fov_deg: float = FovOption,
+    beams: int = BeamsOption,
+    max_range: float = MaxRangeOption,
+) -> None:
+    """Serve the explorer on http://127.0.0.1:PORT/ until Ctrl-C (one session per map)."""
+    from lmplace.explore import build_explorer, make_server
+    from lmplace.placement.landmarks import read_landmarks
+
+    map_ = load_map(map_path, map_kind, resolution)
+    sensor = make_sensor(fov_deg, beams, max_range)
+    existing_ids = tuple(int(s) for s in read_landmarks(existing, map_)) if existing else ()
+    start = tuple(int(s) for s in read_landmarks(landmarks, map_)) if landmarks else ()
+    with progress_bar("screening pairs") as advance:
+        state = build_explorer(map_, sensor, objective=objective, n_theta=headings,
+                               normalization=normalization, existing_ids=existing_ids,
+                               landmark_ids=start, epsilon=epsilon, tau=tau,
+                               progress=lambda done, total: advance(done, total),
+                               meta={"map": str(map_path), "working_resolution_m": resolution})
+    server = make_server(state, out, port=port, verbose=verbose)
+    snap = state.snapshot()
+    typer.echo(f"explorer at {server.url} (Ctrl-C to stop); {len(snap['landmarks'])} "
+               f"landmarks, average U_n {snap['average']:.4f}; Export writes to {out}/",
+               )
+    try:
+        server.serve_forever(poll_interval=0.2)
+    except KeyboardInterrupt:
+        typer.echo("stopped", err=True)
+    finally:
+        server.server_close()
