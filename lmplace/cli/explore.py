@@ -49,22 +49,22 @@ def explore_command(
     from lmplace.explore import build_explorer, make_server
     from lmplace.placement.landmarks import read_landmarks
 
-    map_ = load_map(map_path, map_kind, resolution)
-    sensor = make_sensor(fov_deg, beams, max_range)
-    existing_ids = tuple(int(s) for s in read_landmarks(existing, map_)) if existing else ()
-    start = tuple(int(s) for s in read_landmarks(landmarks, map_)) if landmarks else ()
-    with progress_bar("screening pairs") as advance:
-        state = build_explorer(map_, sensor, objective=objective, n_theta=headings,
-                               normalization=normalization, existing_ids=existing_ids,
-                               landmark_ids=start, epsilon=epsilon, tau=tau,
-                               progress=lambda done, total: advance(done, total),
-                               meta={"map": str(map_path), "working_resolution_m": resolution})
-    server = make_server(state, out, port=port, verbose=verbose)
-    snap = state.snapshot()
-    typer.echo(f"explorer at {server.url} (Ctrl-C to stop); {len(snap['landmarks'])} "
-               f"landmarks, average U_n {snap['average']:.4f}; Export writes to {out}/",
-               )
+    server = make_server(None, out, port=port, verbose=verbose)  # a busy port fails first
     try:
+        map_ = load_map(map_path, map_kind, resolution)
+        sensor = make_sensor(fov_deg, beams, max_range)
+        existing_ids = tuple(int(s) for s in read_landmarks(existing, map_)) if existing else ()
+        start = tuple(int(s) for s in read_landmarks(landmarks, map_)) if landmarks else ()
+        with progress_bar("screening pairs") as advance:
+            state = build_explorer(map_, sensor, objective=objective, n_theta=headings,
+                                   normalization=normalization, existing_ids=existing_ids,
+                                   landmark_ids=start, epsilon=epsilon, tau=tau,
+                                   progress=lambda done, total: advance(done, total),
+                                   meta={"map": str(map_path), "working_resolution_m": resolution})
+        server.state = state
+        snap = state.snapshot()
+        typer.echo(f"explorer at {server.url} (Ctrl-C to stop); {len(snap['landmarks'])} "
+                   f"landmarks, average U_n {snap['average']:.4f}; Export writes to {out}/")
         server.serve_forever(poll_interval=0.2)
     except KeyboardInterrupt:
         typer.echo("stopped", err=True)

@@ -152,6 +152,8 @@ class _Handler(BaseHTTPRequestHandler):
         if path in _STATIC:
             name, ctype = _STATIC[path]
             return {"GET": lambda: self._send(200, _static(name), ctype)}
+        if path == "/favicon.ico":
+            return {"GET": lambda: self._send(204, b"", "image/x-icon")}
         m = _LANDMARK.match(path)
         if m:
             return {"DELETE": lambda: self._json(200, st.remove(int(m.group(1))))}
@@ -257,6 +259,9 @@ class _Handler(BaseHTTPRequestHandler):
 class ExplorerServer(ThreadingHTTPServer):
     """The explorer's server: ``state`` shared by every request, exports into ``out_dir``.
 
+    ``state`` may be set after binding (the CLI binds first, so that a busy port fails before
+    the engine is built); requests are served only from :meth:`serve_forever` on.
+
     Attributes
     ----------
     url : str
@@ -266,7 +271,7 @@ class ExplorerServer(ThreadingHTTPServer):
     daemon_threads = True
     allow_reuse_address = False
 
-    def __init__(self, state: ExplorerState, out_dir: Path | str, *, port: int = 0,
+    def __init__(self, state: ExplorerState | None, out_dir: Path | str, *, port: int = 0,
                  verbose: bool = False):
         self.state = state
         self.out_dir = Path(out_dir)
@@ -278,12 +283,13 @@ class ExplorerServer(ThreadingHTTPServer):
         return f"http://{HOST}:{self.server_address[1]}/"
 
     def server_close(self) -> None:
-        self.state.stop_auto()
-        self.state.wait_auto(timeout=30.0)
+        if self.state is not None:
+            self.state.stop_auto()
+            self.state.wait_auto(timeout=30.0)
         super().server_close()
 
 
-def make_server(state: ExplorerState, out_dir: Path | str, *, port: int = 0,
+def make_server(state: ExplorerState | None, out_dir: Path | str, *, port: int = 0,
                 verbose: bool = False) -> ExplorerServer:
     """An :class:`ExplorerServer` bound to 127.0.0.1:``port`` (0: any free port).
 

@@ -289,12 +289,13 @@ class ExplorerState:
         share /= share.sum()
         st = self.problem.uniqueness.states
         order = np.lexsort((tilde, -share))
+        others = (tilde != i) & (share >= MIN_SHARE)
         listed = []
         for j in order:
             t = int(tilde[j])
             if t == i:
                 continue
-            if share[j] < MIN_SHARE or len(listed) >= top:
+            if not others[j] or len(listed) >= top:
                 break
             listed.append({"state": t, "x": float(st.xy[t, 0]), "y": float(st.xy[t, 1]),
                            "heading_deg": float(np.degrees(st.theta[t])),
@@ -302,7 +303,8 @@ class ExplorerState:
         self_share = float(share[tilde == i].sum())
         return {"state": i, "x": float(st.xy[i, 0]), "y": float(st.xy[i, 1]),
                 "heading_deg": float(np.degrees(st.theta[i])), "u_n": u_n,
-                "self_share": self_share, "pairs": int(len(tilde)), "confused_with": listed}
+                "self_share": self_share, "pairs": int(len(tilde)),
+                "n_confusers": int(others.sum()), "confused_with": listed}
 
     # -- public: changing the layout ------------------------------------------------------
     def add(self, site) -> dict[str, Any]:

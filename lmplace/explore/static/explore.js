@@ -5,7 +5,7 @@
 const $ = (id) => document.getElementById(id);
 const app = {
   map: null, state: null, scale: 8, heading: "mean", busy: false, auto: false,
-  redraws: 0, clickStart: null, lastClickMs: null, hoverState: null, hoverSeq: 0,
+  redraws: 0, clickStart: null, lastClickMs: null, hoverState: null, hoverConf: null, hoverSeq: 0,
   suggestions: [],
 };
 window.lmplace = app; // tests read timings and geometry from here
@@ -217,7 +217,7 @@ function applyState(doc) {
 }
 
 // -- hover: U_n and confusions ----------------------------------------------------------
-function drawOverlay(conf) {
+function drawOverlay(conf = app.hoverConf) {
   const ctx = $("overlay").getContext("2d"), s = app.scale;
   ctx.clearRect(0, 0, $("overlay").width, $("overlay").height);
   if (!conf || app.hoverState !== conf.state) return;
@@ -245,6 +245,7 @@ async function showConfusions(state) {
   let conf;
   try { conf = await api("GET", `/api/confusions?state=${state}`); } catch (e) { return; }
   if (seq !== app.hoverSeq) return; // a newer hover won
+  app.hoverConf = conf;
   const rows = conf.confused_with.map((c) =>
     `<tr><td>(${c.x.toFixed(2)}, ${c.y.toFixed(2)}) ${c.heading_deg.toFixed(0)}°</td>` +
     `<td>${(100 * c.share).toFixed(1)} %</td></tr>`).join("");
@@ -254,7 +255,8 @@ async function showConfusions(state) {
     `<div>U<sub>n</sub> = <b id="hover-un">${conf.u_n.toFixed(4)}</b> ` +
     `(posterior of the true state ${(100 * conf.self_share).toFixed(1)} %, ` +
     `${conf.pairs} surviving pairs)</div>` +
-    (rows ? `<div>confused with (posterior share):</div><table>${rows}</table>`
+    (rows ? `<div>confused with (posterior share; ${conf.n_confusers} states above ` +
+      `0.01 %, the most likely ${conf.confused_with.length} drawn):</div><table>${rows}</table>`
       : "<div>confused with no other state</div>");
   drawOverlay(conf);
 }
@@ -268,7 +270,7 @@ function onMove(ev) {
     if (lm) $("hover").textContent = `landmark ${lm.number} (site ${lm.site}): click to remove`;
     else if (map.existingAt.has(cell)) $("hover").textContent = "existing landmark (kept)";
     else if (map.siteAt.has(cell)) $("hover").textContent = `candidate site ${map.siteAt.get(cell)}: click to add a landmark`;
-    if (app.hoverState !== null) { app.hoverState = null; drawOverlay(); }
+    if (app.hoverState !== null) { app.hoverState = app.hoverConf = null; drawOverlay(); }
     return;
   }
   let state;
@@ -368,7 +370,7 @@ async function poll() { // other pages may change the layout: follow them
 async function main() {
   setupMap(await api("GET", "/api/map"));
   $("overlay").addEventListener("mousemove", onMove);
-  $("overlay").addEventListener("mouseleave", () => { app.hoverState = null; drawOverlay(); });
+  $("overlay").addEventListener("mouseleave", () => { app.hoverState = app.hoverConf = null; drawOverlay(); });
   $("overlay").addEventListener("click", onClick);
   $("heading").addEventListener("change", (e) => { app.heading = e.target.value; app.hoverState = null; redraw(); });
   $("suggest").onclick = () => act(suggest);
