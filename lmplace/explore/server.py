@@ -250,6 +250,8 @@ class _Handler(BaseHTTPRequestHandler):
     def send_error(self, code, message=None, explain=None):
         """Errors raised by http.server itself (bad request line, header too long): JSON."""
         self.close_connection = True
+        if self.request_version == "HTTP/0.9":  # unparsed request line: answer with a status
+            self.request_version = "HTTP/1.0"
         try:
             self._error(code, message or HTTPStatus(code).phrase)
         except Exception:  # the connection is gone
