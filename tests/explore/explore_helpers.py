@@ -83,3 +83,15 @@ def assert_same_layout_format(explored: Path, placed: Path) -> None:
     for x, y in zip(ra[1:], rb[1:], strict=True):
         assert x[:4] == y[:4]
         assert np.isclose(float(x[4]), float(y[4]), rtol=1e-8)
+
+
+#: Debian's Chromium, driven headless by Playwright (never `playwright install`: no network).
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu",
+                 "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync", "--no-first-run"]
+
+
+def launch_chromium(playwright):
+    """Chromium from Debian (``apt-get install chromium``, Makefile ``system-deps``)."""
+    return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)

@@ -354,8 +354,8 @@ async function auto() {
 
 async function exportLayout() {
   const doc = await api("POST", "/api/export");
-  $("progress").textContent = `wrote ${doc.files.join(" and ")}`;
-  $("progress").dataset.files = JSON.stringify(doc.files);
+  $("exported").textContent = `Export: wrote ${doc.files.join(" and ")}`;
+  $("exported").dataset.files = JSON.stringify(doc.files);
 }
 
 async function poll() { // other pages may change the layout: follow them

@@ -1,0 +1,68 @@
+"""``lmplace explore`` from the command line: help, bad input (exit 2, one line), and a real
+server process on an ephemeral port that answers and stops cleanly on Ctrl-C."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import urllib.request
+
+from explore_helpers import SENSOR_ARGS
+
+from lmplace.cli import main
+
+
+def test_help_lists_the_options(capsys):
+    assert main(["explore", "--help"]) == 0
+    out = capsys.readouterr().out
+    for option in ("--landmarks", "--port", "--existing", "--out", "--objective", "--epsilon"):
+        assert option in out
+
+
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, symmetric_file):
+    assert main(["explore", str(tmp_path / "missing.yaml"), "--port", "0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "missing.yaml" in err
+    assert main(["explore", str(symmetric_file), "--port", "70000"]) == 2
+    assert "port" in capsys.readouterr().err
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        assert main(["explore", str(symmetric_file), "--port", str(port)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert f"127.0.0.1:{port}" in err and "--port" in err and len(err.splitlines()) == 1
+    bad = tmp_path / "bad.csv"
+    bad.write_text("x,y\n-50,-50\n")
+    assert main(["explore", str(symmetric_file), "--port", "0", "--landmarks", str(bad),
+                 *SENSOR_ARGS]) == 2
+    assert "bad.csv" in capsys.readouterr().err
+
+
+def test_serves_until_ctrl_c(symmetric_file, tmp_path):
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lmplace", "explore", str(symmetric_file), "--port", "0",
+         "--out", str(tmp_path / "out"), *SENSOR_ARGS],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("explorer at http://127.0.0.1:"), line + proc.stderr.read()
+        url = line.split()[2]
+        with urllib.request.urlopen(url + "api/state", timeout=60) as res:
+            state = json.loads(res.read())
+        assert state["landmarks"] == [] and 0 < state["average"] <= 1
+        req = urllib.request.Request(url + "api/export", data=b"", method="POST")
+        with urllib.request.urlopen(req, timeout=60) as res:
+            assert json.loads(res.read())["files"][0] == str(tmp_path / "out" / "landmarks.yaml")
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(30) == 0
+        assert "stopped" in proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
