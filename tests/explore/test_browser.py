@@ -125,3 +125,25 @@ def test_hover_shows_confusions_and_suggest_lists_five(page, explorer, tmp_path)
     items.nth(0).click()  # a suggestion is one click away
     page.wait_for_function(f"Number(document.body.dataset.redrawn) > {before}")
     assert explorer.layout == (best,)
+
+
+def test_pages_follow_each_other_and_auto_shows_progress(page, client, explorer):
+    # another user adds a landmark through the API: this page follows within its poll period
+    site = int(explorer.problem.candidates.ids[25])
+    before = _redraws(page)
+    assert client.json("POST", "/api/landmarks", {"site": site})[0] == 200
+    page.wait_for_function(f"Number(document.body.dataset.redrawn) > {before}", timeout=10000)
+    assert page.text_content("#count") == "1"
+    assert _avg(page) == float(np.mean(explorer.session.u_n))
+    # Auto, stopped from the page: the picks so far are kept and drawn
+    page.click("#auto")
+    page.wait_for_function("!document.getElementById('stop').disabled")
+    page.click("#stop")
+    page.wait_for_function("document.getElementById('progress').textContent.includes('stopped')",
+                           timeout=60000)
+    page.wait_for_function("!document.getElementById('auto').disabled")
+    assert explorer.auto_status()["stopped_by"] == "user"
+    page.wait_for_function(
+        f"document.getElementById('count').textContent === '{len(explorer.layout)}'")
+    assert len(explorer.layout) >= 2
+    assert _avg(page) == float(np.mean(explorer.session.u_n))
