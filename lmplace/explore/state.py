@@ -313,11 +313,7 @@ class ExplorerState:
         with self._engine():
             if s in self._existing:
                 raise InputError(f"{s} already holds an existing landmark", field="site")
-            if s not in self._candidates:
-                raise InputError(f"{s} is not a candidate (no ideal beam hits it, or it is "
-                                 "not allowed)", field="site")
-            if s in self._layout:
-                raise InputError(f"{s} already holds a landmark", field="site")
+            self._session._check_new(s)  # the sessions' own check: a candidate, not placed
             self._push((*self._layout, s))
             return self._snapshot()
 
