@@ -46,6 +46,7 @@ def explore_command(
     max_range: float = MaxRangeOption,
 ) -> None:
     """Serve the explorer on http://127.0.0.1:PORT/ until Ctrl-C (one session per map)."""
+    from lmplace.errors import InputError
     from lmplace.explore import build_explorer, make_server
     from lmplace.placement.landmarks import read_landmarks
 
@@ -56,11 +57,16 @@ def explore_command(
         existing_ids = tuple(int(s) for s in read_landmarks(existing, map_)) if existing else ()
         start = tuple(int(s) for s in read_landmarks(landmarks, map_)) if landmarks else ()
         with progress_bar("screening pairs") as advance:
-            state = build_explorer(map_, sensor, objective=objective, n_theta=headings,
-                                   normalization=normalization, existing_ids=existing_ids,
-                                   landmark_ids=start, epsilon=epsilon, tau=tau,
-                                   progress=lambda done, total: advance(done, total),
-                                   meta={"map": str(map_path), "working_resolution_m": resolution})
+            try:
+                state = build_explorer(
+                    map_, sensor, objective=objective, n_theta=headings,
+                    normalization=normalization, existing_ids=existing_ids, landmark_ids=start,
+                    epsilon=epsilon, tau=tau, progress=lambda done, total: advance(done, total),
+                    meta={"map": str(map_path), "working_resolution_m": resolution})
+            except InputError as exc:  # name the layout file a bad starting site came from
+                if exc.field != "landmarks" or landmarks is None:
+                    raise
+                raise InputError(exc.detail, source=landmarks) from None
         server.state = state
         snap = state.snapshot()
         typer.echo(f"explorer at {server.url} (Ctrl-C to stop); {len(snap['landmarks'])} "

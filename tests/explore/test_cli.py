@@ -41,6 +41,12 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, symmetric_file):
     assert main(["explore", str(symmetric_file), "--port", "0", "--landmarks", str(bad),
                  *SENSOR_ARGS]) == 2
     assert "bad.csv" in capsys.readouterr().err
+    both = tmp_path / "both.csv"
+    both.write_text("x,y\n0.25,0.25\n")  # a corner site, as existing and as a starting pick
+    assert main(["explore", str(symmetric_file), "--port", "0", "--landmarks", str(both),
+                 "--existing", str(both), *SENSOR_ARGS]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "both.csv" in err[-1] and "existing landmark" in err[-1]
 
 
 def test_serves_until_ctrl_c(symmetric_file, tmp_path):
