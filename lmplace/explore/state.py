@@ -121,8 +121,7 @@ class ExplorerState:
         self._position = 0
         un = problem.uniqueness
         self._n_theta = int(un.states.n_theta)
-        sites = problem.map.candidates()
-        self._site_index = {int(s): i for i, s in enumerate(sites.ids)}
+        self._last_snapshot = self._snapshot()
 
     # -- locking --------------------------------------------------------------------------
     @contextmanager
@@ -253,10 +252,11 @@ class ExplorerState:
         }
 
     def _snapshot(self) -> dict[str, Any]:
+        """The current snapshot (engine lock held); also kept for readers during Auto."""
         u_n = self._session.u_n
         p = self.problem
         xy = self._site_xy(self._layout)
-        return {
+        snap = {
             "version": self.version,
             "landmarks": [{"site": int(s), "number": k + 1, "x": float(xy[k, 0]),
                            "y": float(xy[k, 1])} for k, s in enumerate(self._layout)],
@@ -268,9 +268,16 @@ class ExplorerState:
             "can_redo": self._position < len(self._history) - 1,
             "engine_seconds": self.last_change_seconds,
         }
+        self._last_snapshot = snap
+        return snap
 
     def snapshot(self) -> dict[str, Any]:
-        """The current layout, its per-state ``U_n`` (base64 float64) and average/minimum."""
+        """The current layout, its per-state ``U_n`` (base64 float64) and average/minimum.
+
+        While Auto runs: the snapshot after its latest pick (Auto refreshes it per pick).
+        """
+        if self._job.running:
+            return self._last_snapshot
         with self._engine():
             return self._snapshot()
 
@@ -406,6 +413,9 @@ class ExplorerState:
                 def on_pick(k: int, value: float) -> None:
                     job.picks, job.objective = k, value
                     job.seconds = time.perf_counter() - job.started
+                    self._layout = self._picks()
+                    self.version += 1
+                    self._snapshot()  # pages follow Auto pick by pick
                     if job.stop_requested:
                         raise _AutoStopped
 
@@ -417,15 +427,19 @@ class ExplorerState:
             except Exception as exc:  # reported to the page; the layout so far is kept
                 job.stopped_by, job.error = "error", f"{type(exc).__name__}: {exc}"
             finally:
-                after = tuple(s for s in self._session.landmark_ids if s not in self._existing)
+                after = self._picks()
                 self._layout = after
                 if after != before:
                     del self._history[self._position + 1:]
                     self._history.append(after)
                     self._position += 1
                     self.version += 1
+                self._snapshot()
                 job.seconds = time.perf_counter() - job.started
                 job.running = False
+
+    def _picks(self) -> tuple[int, ...]:
+        return tuple(s for s in self._session.landmark_ids if s not in self._existing)
 
     def stop_auto(self) -> dict[str, Any]:
         """Ask a running Auto to stop after its current pick (the picks so far are kept)."""

@@ -4,6 +4,8 @@ reference engine, export against ``lmplace place``."""
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import pytest
 import yaml
@@ -216,3 +218,29 @@ def test_existing_landmarks_stay_and_export_first(explorer_problem, symmetric_ma
     doc = yaml.safe_load((tmp_path / "landmarks.yaml").read_text())
     assert [(e["id"], e["order"], e["gain"] is None) for e in doc["landmarks"]] == \
         [(existing, 0, True), (pick, 1, False)]
+
+
+def test_readers_follow_auto_pick_by_pick(explorer_problem):
+    problem, meta = explorer_problem
+    explorer = ExplorerState(problem, epsilon=15.0, meta=meta)
+    seen = []
+    original = explorer._snapshot
+
+    def spy():
+        snap = original()
+        if threading.current_thread().name == "lmplace-auto":
+            seen.append(snap)
+        return snap
+
+    explorer._snapshot = spy
+    explorer.start_auto()
+    while explorer.auto_status()["running"]:  # readable without waiting for the engine
+        snap = explorer.snapshot()
+        assert snap["version"] <= explorer.version
+    explorer.wait_auto(120)
+    picks = explorer.auto_status()["picks"]
+    # one snapshot per pick and one at the end, each with one more landmark
+    assert [len(s["landmarks"]) for s in seen] == [*range(1, picks + 1), picks]
+    final = explorer.snapshot()
+    assert final["average"] == float(np.mean(explorer.session.u_n))
+    assert final["can_undo"] and len(final["landmarks"]) == picks

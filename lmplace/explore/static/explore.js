@@ -341,7 +341,11 @@ async function pollAuto() {
     ? `Auto: ${job.picks} picks, objective ${fmt(job.objective)} (${job.seconds.toFixed(1)} s)`
     : `Auto ${job.stopped_by === "rule" ? "stopped by the rule" : job.stopped_by === "user" ? "stopped" : "failed"}` +
       ` after ${job.picks} picks (${job.seconds.toFixed(1)} s)` + (job.error ? `: ${job.error}` : "");
-  if (job.running) { setTimeout(() => pollAuto().catch((e) => message(e.message)), 300); return; }
+  if (job.running) {
+    if (job.version !== app.state.version) applyState(await api("GET", "/api/state")); // live picks
+    setTimeout(() => pollAuto().catch((e) => message(e.message)), 300);
+    return;
+  }
   setAuto(false);
   applyState(await api("GET", "/api/state"));
 }
