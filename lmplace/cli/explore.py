@@ -45,7 +45,7 @@ def explore_command(
     beams: int = BeamsOption,
     max_range: float = MaxRangeOption,
 ) -> None:
-    """Serve the explorer on http://127.0.0.1:PORT/ until Ctrl-C (one session per map)."""
+    """Try layouts live in the browser: http://127.0.0.1:PORT/ until Ctrl-C."""
     from lmplace.errors import InputError
     from lmplace.explore import build_explorer, make_server
     from lmplace.placement.landmarks import read_landmarks
