@@ -21,6 +21,14 @@ from lmplace.cli._common import (
     make_sensor,
     progress_bar,
 )
+from lmplace.cli.sheet import (
+    DetectionRangeOption,
+    LaserResolutionOption,
+    MountHeightOption,
+    StripeHeightOption,
+    StripeHitsOption,
+    mount_options,
+)
 
 app = typer.Typer()
 
@@ -46,6 +54,22 @@ def place_command(
                                         help="ROS mask (YAML): only occupied pixels mountable."),
     existing: Path = typer.Option(None, "--existing",
                                   help="Installed landmarks to keep (landmarks.yaml/.csv)."),
+    allow_clutter: bool = typer.Option(False, "--allow-clutter",
+                                       help="Keep sites on clutter (few occupied pixels, no "
+                                            "wall face) as candidates."),
+    traffic: Path = typer.Option(None, "--traffic", help="Weight states by robot traffic: a "
+                                 "CARMEN log or a ROS raster (YAML, dark = busy)."),
+    map_transform: str = typer.Option(None, "--map-transform",
+                                      help="With a --traffic log: x,y,yaw_deg from the log's "
+                                           "frame to the map's."),
+    traffic_kernel: float = typer.Option(0.5, "--traffic-kernel",
+                                         help="Std of the traffic kernel around each logged "
+                                              "pose, metres."),
+    mount_height: float = MountHeightOption,
+    stripe_hits: int = StripeHitsOption,
+    detection_range: float = DetectionRangeOption,
+    laser_resolution_deg: float = LaserResolutionOption,
+    stripe_height: float = StripeHeightOption,
     seed: int = typer.Option(0, "--seed", help="Seed of random choices (baselines)."),
     engine: str = typer.Option("fast", "--engine", help="Uniqueness engine: fast, reference."),
     normalization: str = typer.Option("self", "--normalization", help="self or bound."),
@@ -60,6 +84,7 @@ def place_command(
     from lmplace.placement import place, read_landmarks, read_mask
     from lmplace.placement.figures import placement_figure, trace_figure
     from lmplace.placement.landmarks import layout_records, write_landmarks
+    from lmplace.placement.mounts import mount_points
 
     map_ = load_map(map_path, map_kind, resolution)
     sensor = make_sensor(fov_deg, beams, max_range)
@@ -69,6 +94,15 @@ def place_command(
     forbidden = read_mask(mask_forbidden, map_) if mask_forbidden else None
     mountable = read_mask(mask_mountable, map_) if mask_mountable else None
     existing_ids = read_landmarks(existing, map_) if existing else ()
+    mounting = mount_options(mount_height, stripe_hits, detection_range, laser_resolution_deg,
+                             stripe_height)
+    weights = None
+    if traffic is not None:
+        from lmplace.maps.carmen import MapTransform
+        from lmplace.placement.traffic import traffic_weights
+
+        weights = traffic_weights(traffic, kernel_m=traffic_kernel, map_transform=(
+            MapTransform.parse(map_transform) if map_transform else None))
     from lmplace.registry import get_registry
 
     entry = get_registry().get("placer", placer)
@@ -79,16 +113,19 @@ def place_command(
         result = place(map_, placer=placer_obj, objective=objective, sensor=sensor,
                        engine=engine, n_theta=headings, normalization=normalization,
                        forbidden=forbidden, mountable=mountable, existing_ids=existing_ids,
-                       seed=seed)
+                       seed=seed, weights=weights, allow_clutter=allow_clutter)
     placement = result.placement
     out.mkdir(parents=True, exist_ok=True)
     kept = placement.landmark_ids[: placement.stop_count]
     ids = (*placement.existing_ids, *kept)
     records = layout_records(kept, result.problem.positions(ids),
                              existing_ids=placement.existing_ids,
-                             gains=placement.gains[: placement.stop_count])
+                             gains=placement.gains[: placement.stop_count],
+                             mounts=mount_points(result.problem.uniqueness, ids, mounting,
+                                                 strict=False))
     write_landmarks(records, out, meta={
         "map": str(map_path), "working_resolution_m": resolution, "placer": placer,
+        **({"traffic": str(traffic)} if traffic is not None else {}),
         "objective": placement.info.get("objective", objective),
         "objective_before": float(result.before.average if objective == "avg"
                                   else result.before.minimum),

@@ -6,6 +6,15 @@ before) and ``gain`` (objective gain of that pick; empty for existing ones). Rea
 position to the nearest site of the map: positions are the truth, ids are only a convenience
 (they change with the working resolution). A position farther than half a working cell from
 every site (along x or y: outside every site's cell) is an error.
+
+Layouts written by ``lmplace place`` also carry, per landmark, where the tape goes
+(:mod:`lmplace.placement.mounts`): in YAML a ``mount`` mapping (``x``, ``y``: the point on the
+wall face; ``normal``: outward unit normal ``[nx, ny]``; ``yaw_deg``: its heading; ``height_m``,
+``width_m``, ``stripe_height_m``; ``beams``: ideal beams that hit the site's faces;
+``range_m``: ``[min, max]`` of their ranges; ``beams_behind``: those of them on the wall's other
+face), in CSV the columns :data:`MOUNT_COLUMNS`. Files without them (older layouts, hand-written
+lists) still read; :func:`read_layout` returns ``mount=None`` then.
+Other per-landmark keys (e.g. a ``tolerance_m``) are kept in :attr:`LandmarkRecord.extra`.
 """
 
 from __future__ import annotations
@@ -13,7 +22,7 @@ from __future__ import annotations
 import csv
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -22,27 +31,48 @@ from scipy.spatial import cKDTree
 
 from lmplace.errors import InputError
 from lmplace.interfaces import MapModel
+from lmplace.placement.mounts import MountPoint
 
 COLUMNS = ("id", "x", "y", "order", "gain")
+MOUNT_COLUMNS = ("mount_x", "mount_y", "normal_x", "normal_y", "height_m", "width_m",
+                 "stripe_height_m", "beams", "range_min_m", "range_max_m", "beams_behind")
+_KNOWN_KEYS = {*COLUMNS, "mount", *MOUNT_COLUMNS}
 
 
 @dataclass(frozen=True)
 class LandmarkRecord:
-    """One landmark of a layout file."""
+    """One landmark of a layout file (``mount``: where the tape goes, if known)."""
 
     id: int
     x: float
     y: float
     order: int
     gain: float
+    mount: MountPoint | None = None
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """A layout file read whole: top-level keys (``meta``) and its landmarks."""
+
+    records: list[LandmarkRecord]
+    meta: dict
+    source: str | None = None
+
+    @property
+    def positions(self) -> np.ndarray:
+        return np.array([[r.x, r.y] for r in self.records], dtype=np.float64).reshape(-1, 2)
 
 
 def layout_records(site_ids: Sequence[int], positions: np.ndarray, *,
                    existing_ids: Sequence[int] = (),
-                   gains: Sequence[float] = ()) -> list[LandmarkRecord]:
+                   gains: Sequence[float] = (),
+                   mounts: Sequence[MountPoint] | None = None) -> list[LandmarkRecord]:
     """Records for existing landmarks (order 0) followed by new picks (order 1, 2, ...).
 
-    ``positions`` ``(len(existing_ids) + len(site_ids), 2)`` follows the same order.
+    ``positions`` ``(len(existing_ids) + len(site_ids), 2)`` and ``mounts`` (optional, from
+    :func:`lmplace.placement.mounts.mount_points`) follow the same order.
     """
     records = []
     n_existing = len(existing_ids)
@@ -51,8 +81,24 @@ def layout_records(site_ids: Sequence[int], positions: np.ndarray, *,
         gain = math.nan if k < n_existing or k - n_existing >= len(gains) else \
             float(gains[k - n_existing])
         records.append(LandmarkRecord(int(site), float(positions[k, 0]), float(positions[k, 1]),
-                                      order, gain))
+                                      order, gain, None if mounts is None else mounts[k]))
     return records
+
+
+def _entry(r: LandmarkRecord) -> dict:
+    entry = {"id": r.id, "x": round(r.x, 6), "y": round(r.y, 6), "order": r.order,
+             "gain": None if math.isnan(r.gain) else float(r.gain)}
+    if r.mount is not None:
+        entry["mount"] = r.mount.as_dict()
+    return {**entry, **{k: v for k, v in r.extra.items() if k not in entry}}
+
+
+def _mount_row(m: MountPoint | None) -> list[str]:
+    if m is None:
+        return [""] * len(MOUNT_COLUMNS)
+    return [f"{m.x_m:.6f}", f"{m.y_m:.6f}", f"{m.normal_x:.6f}", f"{m.normal_y:.6f}",
+            f"{m.height_m:.6g}", f"{m.width_m:.6g}", f"{m.stripe_height_m:.6g}", str(m.beams),
+            f"{m.range_min_m:.4f}", f"{m.range_max_m:.4f}", str(m.beams_behind)]
 
 
 def write_landmarks(records: Sequence[LandmarkRecord], out_dir: Path | str, *,
@@ -60,8 +106,7 @@ def write_landmarks(records: Sequence[LandmarkRecord], out_dir: Path | str, *,
     """Write ``landmarks.yaml`` and ``landmarks.csv`` into ``out_dir``; returns both paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    entries = [{"id": r.id, "x": round(r.x, 6), "y": round(r.y, 6), "order": r.order,
-                "gain": None if math.isnan(r.gain) else float(r.gain)} for r in records]
+    entries = [_entry(r) for r in records]
     doc = {**(meta or {}), "frame": "map", "landmarks": entries}
     yaml_path = out_dir / "landmarks.yaml"
     yaml_path.write_text("# lmplace landmark layout (positions in metres, map frame)\n"
@@ -69,10 +114,12 @@ def write_landmarks(records: Sequence[LandmarkRecord], out_dir: Path | str, *,
     csv_path = out_dir / "landmarks.csv"
     with csv_path.open("w", newline="") as fh:
         writer = csv.writer(fh)
-        writer.writerow(COLUMNS)
+        with_mounts = any(r.mount is not None for r in records)
+        writer.writerow(COLUMNS + (MOUNT_COLUMNS if with_mounts else ()))
         for r in records:
             writer.writerow([r.id, f"{r.x:.6f}", f"{r.y:.6f}", r.order,
-                             "" if math.isnan(r.gain) else f"{r.gain:.9g}"])
+                             "" if math.isnan(r.gain) else f"{r.gain:.9g}",
+                             *(_mount_row(r.mount) if with_mounts else ())])
     return yaml_path, csv_path
 
 
@@ -151,3 +198,106 @@ def match_sites(positions: np.ndarray, map: MapModel, *, source: Path | str | No
 def read_landmarks(path: Path | str, map: MapModel) -> np.ndarray:
     """Site ids of the landmarks in a layout file (YAML or CSV), matched by position."""
     return match_sites(read_positions(path), map, source=path)
+
+
+def _number(value, path, field_name, *, whole=False, default=None):
+    if value is None or value == "":
+        if default is not None:
+            return default
+        raise InputError("expected a number, got nothing", source=path, field=field_name)
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"expected a number, got {value!r}", source=path,
+                         field=field_name) from None
+    if whole:
+        if not (math.isfinite(out) and out.is_integer()):
+            raise InputError(f"expected a whole number, got {value!r}", source=path,
+                             field=field_name)
+        return int(out)
+    return out
+
+
+def _mount_from(entry: dict, site: int, path, field_name: str) -> MountPoint | None:
+    """A :class:`MountPoint` from a YAML ``mount`` mapping or flat CSV columns (else None)."""
+    m = entry.get("mount")
+    if m is None and entry.get("mount_x") not in (None, ""):
+        m = {"x": entry["mount_x"], "y": entry["mount_y"],
+             "normal": [entry.get("normal_x"), entry.get("normal_y")],
+             "height_m": entry.get("height_m"), "width_m": entry.get("width_m"),
+             "stripe_height_m": entry.get("stripe_height_m"), "beams": entry.get("beams"),
+             "range_m": [entry.get("range_min_m"), entry.get("range_max_m")],
+             "beams_behind": entry.get("beams_behind")}
+    if m is None:
+        return None
+    where = f"{field_name}.mount"
+    if not isinstance(m, dict):
+        raise InputError("expected a mapping (x, y, normal, height_m, width_m, ...)",
+                         source=path, field=where)
+    x, y = _as_xy(m, path, where)
+    normal = m.get("normal")
+    nx, ny = _as_xy(normal if normal is not None else (None, None), path, f"{where}.normal")
+    norm = math.hypot(nx, ny)
+    if not norm > 0:
+        raise InputError("expected a non-zero normal [nx, ny]", source=path,
+                         field=f"{where}.normal")
+    lo, hi = (m.get("range_m") or [None, None])[:2]
+    return MountPoint(
+        site, x, y, nx / norm, ny / norm,
+        _number(m.get("height_m"), path, f"{where}.height_m"),
+        _number(m.get("width_m"), path, f"{where}.width_m"),
+        _number(m.get("stripe_height_m"), path, f"{where}.stripe_height_m"),
+        _number(m.get("beams"), path, f"{where}.beams", whole=True, default=0),
+        _number(lo, path, f"{where}.range_m", default=math.nan),
+        _number(hi, path, f"{where}.range_m", default=math.nan),
+        _number(m.get("beams_behind"), path, f"{where}.beams_behind", whole=True, default=0))
+
+
+def read_layout(path: Path | str) -> Layout:
+    """A layout file (YAML or CSV) with its mounts and top-level keys.
+
+    Entries without ``id``/``order``/``gain`` (a hand-written list of ``{x, y}``) get ``id -1``,
+    ``order`` by position in the file and ``gain`` NaN; match them to a map with
+    :func:`match_sites`.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("file not found", source=path)
+    meta: dict = {}
+    if path.suffix.lower() == ".csv":
+        xy = _read_csv(path)
+        with path.open(newline="") as fh:
+            entries = list(csv.DictReader(fh))
+    else:
+        xy = _read_yaml(path)
+        doc = yaml.safe_load(path.read_text())
+        entries = doc.get("landmarks") if isinstance(doc, dict) else doc
+        if isinstance(doc, dict):
+            meta = {k: v for k, v in doc.items() if k != "landmarks"}
+    records = []
+    for i, entry in enumerate(entries):
+        where = f"landmarks[{i}]" if path.suffix.lower() != ".csv" else f"line {i + 2}"
+        entry = entry if isinstance(entry, dict) else {}
+        site = _number(entry.get("id"), path, f"{where}.id", whole=True, default=-1)
+        order = _number(entry.get("order"), path, f"{where}.order", whole=True, default=i + 1)
+        gain = _number(entry.get("gain"), path, f"{where}.gain", default=math.nan)
+        extra = {k: v for k, v in entry.items() if k not in _KNOWN_KEYS}
+        records.append(LandmarkRecord(site, float(xy[i, 0]), float(xy[i, 1]), order, gain,
+                                      _mount_from(entry, site, path, where), extra))
+    return Layout(records, meta, str(path))
+
+
+def matched_layout(path: Path | str, map: MapModel) -> Layout:
+    """:func:`read_layout` with every record's ``id`` set to the map site it lies in."""
+    layout = read_layout(path)
+    sites = map.candidates()
+    if not layout.records:
+        return layout
+    match_sites(layout.positions, map, source=path)  # one clear line for a stray position
+    _, idx = cKDTree(sites.positions).query(layout.positions, p=np.inf)
+    out = []
+    for i, r in enumerate(layout.records):
+        site = int(sites.ids[idx[i]])
+        mount = None if r.mount is None else replace(r.mount, site_id=site)
+        out.append(replace(r, id=site, mount=mount))
+    return Layout(out, layout.meta, layout.source)

@@ -33,7 +33,7 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
           sensor: SensorModel | None = None, engine: str = "fast", n_theta: int = 4,
           normalization: str = "self", forbidden=None, mountable=None, existing_ids=(),
           weights=None, seed: int | None = 0, placer_options: dict[str, Any] | None = None,
-          registry=None) -> PlacementResult:
+          registry=None, allow_clutter: bool = False) -> PlacementResult:
     """Place landmarks on ``map``.
 
     Parameters
@@ -50,6 +50,10 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
         Masks read with :func:`lmplace.placement.masks.read_mask`.
     existing_ids : sequence of int
         Installed landmarks (site ids) to keep and add to.
+    weights : ndarray or callable, optional
+        Per-state weights ``(M,)`` or ``weights(states)`` (:mod:`lmplace.placement.traffic`).
+    allow_clutter : bool
+        Keep clutter sites as candidates (:func:`lmplace.placement.mounts.wall_site_mask`).
     seed : int
         Seeds the placer's random choices (baselines).
     placer_options : dict
@@ -69,7 +73,7 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
     problem = build_placement_problem(map, sensor, objective=objective_obj, engine=engine,
                                       n_theta=n_theta, normalization=normalization,
                                       allowed_site_ids=allowed, existing_ids=existing_ids,
-                                      weights=weights)
+                                      weights=weights, allow_clutter=allow_clutter)
     placement = placer_obj.place(problem, np.random.default_rng(seed))
     before = problem.engine.evaluate(np.asarray(problem.existing_ids, dtype=np.int64))
     after = problem.engine.evaluate(np.asarray(placement.selected_ids, dtype=np.int64))

@@ -68,11 +68,20 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
                             engine: str = "fast", n_theta: int = 4,
                             normalization: str = "self", allowed_site_ids=None,
                             existing_ids=(), weights=None,
-                            engine_options: dict | None = None) -> PlacementProblem:
+                            engine_options: dict | None = None, allow_clutter: bool = False,
+                            min_wall_px: int = 3) -> PlacementProblem:
     """Build states, ideal scans and the engine, then restrict candidates.
 
     Existing landmarks are kept in the map (they shape every scan) but are not candidates.
+    Unless ``allow_clutter``, sites that are clutter rather than wall (fewer than
+    ``min_wall_px`` occupied native pixels, or no wall face an ideal beam hits on the native map;
+    :func:`lmplace.placement.mounts.wall_site_mask`) are not candidates either. ``weights`` is
+    an array ``(M,)`` or a callable ``weights(states) -> (M,)`` (e.g. traffic weights, which need
+    the state space).
     """
+    import dataclasses
+
+    from lmplace.placement.mounts import wall_site_mask
     from lmplace.uniqueness import ENGINES, build_problem
 
     existing = tuple(int(s) for s in existing_ids)
@@ -88,10 +97,20 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
                              np.asarray(existing, dtype=np.int64))
     uniqueness = build_problem(map, sensor, n_theta=n_theta, normalization=normalization,
                                allowed_site_ids=allowed)
+    if not allow_clutter:
+        cand = uniqueness.candidates
+        keep = wall_site_mask(uniqueness, cand.ids, min_wall_px=min_wall_px)
+        keep |= np.isin(cand.ids, np.asarray(existing, dtype=np.int64))
+        uniqueness = dataclasses.replace(
+            uniqueness, candidates=Sites(cand.ids[keep], cand.positions[keep]),
+            info={**uniqueness.info, "n_candidates": int(keep.sum()),
+                  "n_clutter": int((~keep).sum())})
     if engine not in ENGINES:
         raise InputError(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})",
                          field="engine")
     eng = ENGINES[engine](uniqueness, **(engine_options or {}))
+    if callable(weights):
+        weights = weights(uniqueness.states)
     if weights is not None:
         weights = np.asarray(weights, dtype=np.float64)
         if weights.shape != (len(uniqueness.states),):

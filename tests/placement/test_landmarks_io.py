@@ -94,3 +94,58 @@ def test_bad_csv(tmp_path):
 def test_missing_file(tmp_path):
     with pytest.raises(InputError, match="file not found"):
         read_positions(tmp_path / "nope.yaml")
+
+
+finite = st.floats(-50, 50, allow_nan=False)
+
+
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.integers(0, 143), finite, finite, st.floats(-math.pi, math.pi),
+                          st.floats(0.01, 3), st.integers(0, 10_000)),
+                min_size=1, max_size=8, unique_by=lambda t: t[0]),
+       st.sampled_from(["landmarks.yaml", "landmarks.csv"]), st.booleans())
+def test_mounts_round_trip(tmp_path, rows, name, one_missing):
+    from lmplace.placement.landmarks import read_layout
+    from lmplace.placement.mounts import MountPoint
+
+    m = SiteMap()
+    sites = m.candidates()
+    ids = [int(sites.ids[r[0]]) for r in rows]
+    mounts = [MountPoint(site, x, y, math.cos(a), math.sin(a), 0.3, w, 0.1, beams, 0.4, 7.5,
+                         beams // 3)
+              for site, (_, x, y, a, w, beams) in zip(ids, rows, strict=True)]
+    if one_missing:
+        mounts[0] = None  # a clutter site placed with --allow-clutter
+    records = layout_records(ids, sites.positions[[r[0] for r in rows]], mounts=mounts)
+    out = tmp_path / f"m{len(rows)}{one_missing}"
+    write_landmarks(records, out)
+    layout = read_layout(out / name)
+    assert [r.id for r in layout.records] == ids
+    for want, got in zip(mounts, [r.mount for r in layout.records], strict=True):
+        if want is None:
+            assert got is None
+            continue
+        assert got.site_id == want.site_id and got.beams == want.beams
+        assert got.beams_behind == want.beams_behind
+        assert np.allclose([got.x_m, got.y_m, got.normal_x, got.normal_y, got.width_m],
+                           [want.x_m, want.y_m, want.normal_x, want.normal_y, want.width_m],
+                           atol=1e-5)
+
+
+def test_old_layouts_without_mounts_still_read(tmp_path):
+    from lmplace.placement.landmarks import matched_layout, read_layout
+
+    path = tmp_path / "old.yaml"
+    path.write_text("frame: map\nlandmarks:\n  - {id: 0, x: 0.25, y: 0.25, order: 1, gain: 0.1}\n"
+                    "  - {x: 0.75, y: 0.25, tolerance_m: 0.4}\n")
+    layout = read_layout(path)
+    assert [r.mount for r in layout.records] == [None, None]
+    assert layout.records[1].extra == {"tolerance_m": 0.4}
+    assert layout.meta == {"frame": "map"}
+    assert [r.id for r in matched_layout(path, SiteMap()).records] == [0, 100]
+    assert list(read_landmarks(path, SiteMap())) == [0, 100]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("landmarks:\n  - {x: 0.25, y: 0.25, mount: {x: 1, y: 2, normal: [0, 0]}}\n")
+    with pytest.raises(InputError, match=r"landmarks\[0\]\.mount\.normal"):
+        read_layout(bad)

@@ -1,0 +1,210 @@
+"""Mount points: snapped to a wall face at native resolution, normals into free space, clutter."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from lmplace.errors import InputError
+from lmplace.maps.grid import FREE, OCCUPIED, OccupancyGrid, OccupancyGridMap
+from lmplace.placement.mounts import (
+    SIDE_NORMALS,
+    MountOptions,
+    mount_points,
+    native_beam_hits,
+    stripe_width_m,
+    wall_site_mask,
+)
+from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
+from lmplace.sensing.raycast import cast_ray_reference
+from lmplace.types import Raster
+from lmplace.uniqueness import build_problem
+
+NATIVE = 0.1  # 5 native pixels per 0.5 m working cell
+
+
+def room(width_px: int = 40, height_px: int = 30, *, blobs=(), wall_px: int = 2,
+         yaw: float = 0.0) -> OccupancyGridMap:
+    """A closed room with walls ``wall_px`` thick and single occupied pixels at ``blobs``."""
+    cells = np.zeros((height_px, width_px), dtype=np.int8)
+    cells[:wall_px, :] = cells[-wall_px:, :] = OCCUPIED
+    cells[:, :wall_px] = cells[:, -wall_px:] = OCCUPIED
+    for r, c in blobs:
+        cells[r, c] = OCCUPIED
+    grid = OccupancyGrid(cells, Raster(-1.0, 2.0, yaw, NATIVE, height_px, width_px))
+    return OccupancyGridMap(grid, working_resolution_m=0.5)
+
+
+def sensor():
+    return LikelihoodFieldSensor(n_beams=37, max_range_m=5.0)
+
+
+def native_hits_reference(problem, site_ids):
+    """Slow, obvious native re-cast: one exact slab traversal per beam, then the entry face."""
+    m = problem.map
+    r = m.grid.raster
+    res = r.resolution_m
+    out = set()
+    max_t = (problem.sensor.max_range_m + math.sqrt(2.0) * m.working_resolution_m) / res
+    for s in range(len(problem.states)):
+        for k in range(problem.n_beams):
+            site = int(problem.scans.hit_ids[s, k])
+            if site not in site_ids:
+                continue
+            o = r.to_local(problem.states.xy[s]) / res
+            a = problem.states.theta[s] + problem.scans.bearings_rad[k] - r.yaw_rad
+            d = (math.cos(a), math.sin(a))
+            hit, t_in, _ = cast_ray_reference(np.asarray(m.grid.cells), o[0], o[1], d[0], d[1],
+                                              max_t)
+            if hit < 0 or m.native_to_working.ravel()[hit] != site:
+                continue
+            row, col = divmod(hit, r.cols)
+            p = (o[0] + t_in * d[0], o[1] + t_in * d[1])
+            sides = [(abs(p[0] - col), 0, d[0] > 0), (abs(p[0] - col - 1), 1, d[0] < 0),
+                     (abs(p[1] - row), 2, d[1] > 0), (abs(p[1] - row - 1), 3, d[1] < 0)]
+            side = min((g, sd) for g, sd, ok in sides if ok)[1]
+            dr, dc = {0: (0, -1), 1: (0, 1), 2: (-1, 0), 3: (1, 0)}[side]
+            nr, nc = row + dr, col + dc
+            if 0 <= nr < r.rows and 0 <= nc < r.cols and m.grid.cells[nr, nc] == FREE:
+                out.add((site, row, col, side))
+    return out
+
+
+def check_on_face(m: OccupancyGridMap, mount) -> None:
+    """The mount point lies on an occupied|free pixel boundary, its normal looks into free."""
+    r = m.grid.raster
+    res = r.resolution_m
+    p = r.to_local([mount.x_m, mount.y_m]) / res
+    frac = np.abs(p - np.round(p))
+    # on a pixel edge: one coordinate on a grid line, the other at a pixel's half
+    on_x = frac[0] < 1e-6 and abs(frac[1] - 0.5) < 1e-6
+    on_y = frac[1] < 1e-6 and abs(frac[0] - 0.5) < 1e-6
+    assert on_x or on_y
+    axis = np.array([1.0, 0.0]) if on_x else np.array([0.0, 1.0])
+    a = r.to_map((p + 0.25 * axis) * res)
+    b = r.to_map((p - 0.25 * axis) * res)
+    cells = {int(m.grid.cells[rr, cc]) for rr, cc, _ in [r.cell_of(a), r.cell_of(b)]}
+    assert cells == {OCCUPIED, FREE}
+    n = np.array([mount.normal_x, mount.normal_y])
+    assert abs(np.hypot(*n) - 1) < 1e-9
+    outside = np.array([mount.x_m, mount.y_m]) + 0.25 * res * n
+    inside = np.array([mount.x_m, mount.y_m]) - 0.25 * res * n
+    assert m.is_free(outside[None])[0]
+    row, col, _ = r.cell_of(inside)
+    assert m.grid.cells[row, col] == OCCUPIED
+    # the occupied pixel belongs to the landmark's site
+    assert m.native_to_working[row, col] == mount.site_id
+
+
+def test_fast_native_hits_match_the_reference():
+    m = room(30, 24, blobs=[(8, 9)], yaw=0.3)
+    problem = build_problem(m, LikelihoodFieldSensor(n_beams=15, max_range_m=4.0), n_theta=4)
+    sites = set(int(s) for s in problem.candidates.ids)
+    fast = native_beam_hits(problem, sorted(sites))
+    got = set(zip(fast.site.tolist(), fast.row.tolist(), fast.col.tolist(), fast.side.tolist(),
+                  strict=True))
+    assert got == native_hits_reference(problem, sites)
+    assert len(got) > 20
+
+
+def test_axis_aligned_wall_mounts_face_the_room():
+    m = room()
+    problem = build_problem(m, sensor())
+    ids = problem.candidates.ids[wall_site_mask(problem, problem.candidates.ids)]
+    mounts = mount_points(problem, ids)
+    centre = np.array([-1.0 + 2.0, 2.0 + 1.5])
+    for mount in mounts:
+        check_on_face(m, mount)
+        # every wall of a closed room faces its inside: the normal points towards the centre
+        to_centre = centre - (mount.x_m, mount.y_m)
+        assert np.dot(to_centre, (mount.normal_x, mount.normal_y)) > 0
+        assert min(abs(mount.normal_x), abs(mount.normal_y)) < 1e-9  # axis-aligned walls
+        assert mount.beams > 0 and mount.range_min_m <= mount.range_max_m
+
+
+def test_clutter_sites_are_excluded_unless_allowed():
+    from lmplace.placement.problem import build_placement_problem
+    from lmplace.uniqueness.objectives import AverageUniqueness
+
+    m = room(blobs=[(15, 20)])  # one pixel in the middle of the room
+    blob_site = int(m.native_to_working[15, 20])
+    problem = build_problem(m, sensor())
+    assert blob_site in problem.candidates.ids  # the working grid sees it as an obstacle
+    keep = wall_site_mask(problem, problem.candidates.ids)
+    assert not keep[list(problem.candidates.ids).index(blob_site)]
+    # the room's corner cells are seen on the working grid, but natively the beams end on the
+    # neighbouring walls first: no face of theirs is seen, so they are not mountable either
+    corners = {0, 7, 40, 47}
+    assert set(problem.candidates.ids[~keep].tolist()) == {blob_site} | corners
+    placed = build_placement_problem(m, sensor(), objective=AverageUniqueness())
+    assert blob_site not in placed.candidates.ids
+    assert placed.uniqueness.info["n_clutter"] == 5
+    allowed = build_placement_problem(m, sensor(), objective=AverageUniqueness(),
+                                      allow_clutter=True)
+    assert blob_site in allowed.candidates.ids
+    # placed anyway, the blob still gets a mount on its face; a corner has none
+    check_on_face(m, mount_points(problem, [blob_site])[0])
+    with pytest.raises(InputError, match="no wall face"):
+        mount_points(problem, [0])
+    assert mount_points(problem, [0], strict=False) == [None]
+
+
+def test_a_blob_big_enough_is_a_wall():
+    blobs = [(15, 20), (15, 21), (16, 20), (16, 21)]
+    m = room(blobs=blobs)
+    problem = build_problem(m, sensor())
+    site = int(m.native_to_working[15, 20])
+    assert wall_site_mask(problem, [site])[0]
+    check_on_face(m, mount_points(problem, [site])[0])
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(st.integers(3, 26), st.integers(3, 36)), min_size=0, max_size=30),
+       st.floats(-math.pi, math.pi), st.integers(1, 3))
+def test_random_maps_mounts_lie_on_faces(blobs, yaw, wall_px):
+    m = room(blobs=blobs, wall_px=wall_px, yaw=yaw)
+    problem = build_problem(m, LikelihoodFieldSensor(n_beams=19, max_range_m=4.0))
+    ids = problem.candidates.ids[wall_site_mask(problem, problem.candidates.ids)]
+    for mount in mount_points(problem, ids):
+        check_on_face(m, mount)
+
+
+def test_staircase_wall_normal_is_the_walls_normal():
+    # a 45 degree wall: occupied below the diagonal
+    n = 40
+    rows, cols = np.mgrid[0:n, 0:n]
+    cells = np.where(rows < cols - 5, OCCUPIED, FREE).astype(np.int8)
+    cells[:2, :] = cells[-2:, :] = cells[:, :2] = cells[:, -2:] = OCCUPIED
+    m = OccupancyGridMap(OccupancyGrid(cells, Raster(0, 0, 0, NATIVE, n, n)), 0.5)
+    problem = build_problem(m, sensor())
+    site = int(m.native_to_working[18, 25])  # on the diagonal, far from the corners
+    mount = mount_points(problem, [site])[0]
+    check_on_face(m, mount)
+    assert np.allclose([mount.normal_x, mount.normal_y], [-math.sqrt(0.5), math.sqrt(0.5)],
+                       atol=0.2)
+
+
+@given(st.integers(1, 8), st.floats(0.5, 30.0), st.floats(0.1, 5.0), st.floats(0, 1))
+def test_stripe_width_gives_k_hits_for_any_beam_phase(k, range_m, resolution_deg, phase):
+    dtheta = math.radians(resolution_deg)
+    width = stripe_width_m(k, range_m, dtheta)
+    half_angle = math.atan(0.5 * width / range_m)
+    bearings = (np.arange(-400, 401) + phase) * dtheta
+    hits = np.sum((bearings >= -half_angle - 1e-12) & (bearings < half_angle - 1e-12))
+    assert hits >= k
+
+
+def test_side_normals_are_unit_and_opposite_in_pairs():
+    assert np.allclose(SIDE_NORMALS[0], -SIDE_NORMALS[1])
+    assert np.allclose(SIDE_NORMALS[2], -SIDE_NORMALS[3])
+
+
+def test_mount_options_are_validated():
+    with pytest.raises(InputError, match="height_m"):
+        MountOptions(height_m=-1)
+    with pytest.raises(InputError, match="k_hits"):
+        MountOptions(k_hits=0)
