@@ -39,13 +39,14 @@ def _root(
 
 
 def _assemble() -> None:
-    from lmplace.cli import localize, maps, place, plugins, study, uniqueness
+    from lmplace.cli import localize, maps, place, plugins, sheet, study, uniqueness
 
     app.add_typer(plugins.app)
     app.add_typer(maps.app, name="maps")
     app.add_typer(uniqueness.app)
     app.add_typer(place.app)
     app.add_typer(localize.app)
+    app.add_typer(sheet.app)
     app.add_typer(study.app, name="study")
     _add_plugin_commands()
 

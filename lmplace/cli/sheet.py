@@ -2,7 +2,20 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
+
+from lmplace.cli._common import (
+    BeamsOption,
+    FovOption,
+    HeadingsOption,
+    MapKindOption,
+    MaxRangeOption,
+    console,
+    load_map,
+    make_sensor,
+)
 
 app = typer.Typer()
 
@@ -25,3 +38,52 @@ def mount_options(height_m, k_hits, detection_range_m, resolution_deg, stripe_he
 
     return MountOptions(height_m=height_m, k_hits=k_hits, detection_range_m=detection_range_m,
                         angular_resolution_deg=resolution_deg, stripe_height_m=stripe_height_m)
+
+
+@app.command("sheet")
+def sheet_command(
+    layout: Path = typer.Argument(..., help="Landmark layout (landmarks.yaml or .csv)."),
+    map_path: Path = typer.Option(..., "--map", help="The map the layout was made on (ROS "
+                                  "map YAML)."),
+    out: Path = typer.Option(..., "--out", help="Output folder."),
+    map_kind: str = MapKindOption,
+    resolution: float = typer.Option(None, "--resolution",
+                                     help="Working resolution, metres (default: the layout's "
+                                          "working_resolution_m, else 0.5)."),
+    mask_radius: float = typer.Option(0.0, "--mask-radius",
+                                      help="Also mark mask pixels within this distance of "
+                                           "each mount point, metres."),
+    frame_id: str = typer.Option("map", "--frame-id", help="frame_id of the RViz markers."),
+    pdf: bool = typer.Option(False, "--pdf", help="Also print sheet.pdf with headless "
+                             "Chromium (when installed)."),
+    mount_height: float = MountHeightOption,
+    stripe_hits: int = StripeHitsOption,
+    detection_range: float = DetectionRangeOption,
+    laser_resolution_deg: float = LaserResolutionOption,
+    stripe_height: float = StripeHeightOption,
+    headings: int = HeadingsOption,
+    fov_deg: float = FovOption,
+    beams: int = BeamsOption,
+    max_range: float = MaxRangeOption,
+) -> None:
+    """Write the installer's sheet (sheet.html), RViz markers, a mount mask and GeoJSON."""
+    from lmplace.placement.landmarks import matched_layout, read_layout
+    from lmplace.placement.sheet import build_sheet, print_pdf, write_sheet
+
+    if resolution is None:
+        wres = read_layout(layout).meta.get("working_resolution_m")
+        resolution = float(wres) if isinstance(wres, (int, float)) else 0.5
+    map_ = load_map(map_path, map_kind, resolution)
+    sheet = build_sheet(map_, matched_layout(layout, map_),
+                        sensor=make_sensor(fov_deg, beams, max_range), n_theta=headings,
+                        options=mount_options(mount_height, stripe_hits, detection_range,
+                                              laser_resolution_deg, stripe_height))
+    paths = write_sheet(sheet, out, mask_radius_m=mask_radius, frame_id=frame_id)
+    if pdf:
+        paths["pdf"] = print_pdf(paths["html"], out / "sheet.pdf")
+    n_mounts = sum(e.mount is not None for e in sheet.entries)
+    console.print(f"sheet: {len(sheet.entries)} landmarks ({n_mounts} with a mount point); wrote "
+                  f"{paths['html']}, markers.yaml/.json, mount_mask.yaml, landmarks.geojson"
+                  + (", sheet.pdf" if pdf else ""))
+    for note in sheet.notes:
+        console.print(f"note: {note}")

@@ -38,7 +38,7 @@ from lmplace.maps.grid import FREE, OCCUPIED
 
 __all__ = ["MountOptions", "MountPoint", "NativeBeamHits", "NORMAL_RADIUS_PX", "SIDE_NORMALS",
            "mount_points", "native_beam_hits", "stripe_width_m", "wall_site_mask",
-           "angular_resolution_rad", "clutter_threshold_px"]
+           "angular_resolution_rad", "clutter_threshold_px", "WallEnd", "face_at", "wall_ends"]
 
 #: Outward unit normals (raster frame) of the four pixel faces: left, right, bottom, top.
 SIDE_NORMALS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
@@ -379,3 +379,103 @@ def mount_points(problem, site_ids, options: MountOptions | None = None, *,
                               options.stripe_height_m, int(mine.sum()), float(ranges.min()),
                               float(ranges.max()), int(side_counts[side ^ 1])))
     return out
+
+
+@dataclass(frozen=True)
+class WallEnd:
+    """Where the wall face through a mount point ends, in one direction along the wall.
+
+    ``distance_m``: straight-line distance from the mount point to the end of the last face;
+    ``kind``: ``"corner"`` (the wall turns towards the room: an inside corner), ``"opening"`` (the
+    wall stops or turns away: a door edge or an outside corner), ``"unknown"`` (unmapped pixels),
+    ``"map edge"`` or ``"limit"`` (longer than the search); ``x_m, y_m``: the end point.
+    """
+
+    distance_m: float
+    kind: str
+    x_m: float
+    y_m: float
+
+
+def face_at(grid, x_m: float, y_m: float) -> tuple[int, int, int] | None:
+    """``(row, col, side)`` of the exposed face whose centre is the map point, if any."""
+    r = grid.raster
+    p = r.to_local([x_m, y_m]) / r.resolution_m
+    for side in range(4):
+        n = SIDE_NORMALS[side]
+        behind = p - 0.25 * n
+        front = p + 0.25 * n
+        row, col = int(math.floor(behind[1])), int(math.floor(behind[0]))
+        frow, fcol = int(math.floor(front[1])), int(math.floor(front[0]))
+        centre = _face_centre(row, col, side)
+        if np.abs(centre - p).max() > 1e-6:
+            continue
+        if not (0 <= row < r.rows and 0 <= col < r.cols and 0 <= frow < r.rows
+                and 0 <= fcol < r.cols):
+            continue
+        if grid.cells[row, col] == OCCUPIED and grid.cells[frow, fcol] == FREE:
+            return row, col, side
+    return None
+
+
+def wall_ends(grid, mount: MountPoint, *, max_m: float = 30.0) -> tuple[WallEnd, WallEnd] | None:
+    """The wall's ends to the installer's left and right (facing the wall), on the native map.
+
+    Walks from the face under the mount point along the face's pixel row both ways, following
+    one-pixel steps in or out (a wall not aligned with the raster is a staircase of faces), until
+    the face stops being an occupied pixel with a free pixel in front. ``None`` when the mount
+    point is not on an exposed face of ``grid`` (e.g. a layout made on another map).
+    """
+    face = face_at(grid, mount.x_m, mount.y_m)
+    if face is None:
+        return None
+    row0, col0, side = face
+    r = grid.raster
+    cells = grid.cells
+    step_n = _SIDE_STEP[side]
+    # Facing the wall (along -n) the installer's right is (-n_y, n_x): (drow, dcol) = (n_x, -n_y).
+    n = SIDE_NORMALS[side]
+    right_step = np.array([int(round(n[0])), int(round(-n[1]))], dtype=np.int64)
+    ends = []
+    max_steps = int(max_m / r.resolution_m)
+
+    def state(rr, cc):
+        if not (0 <= rr < r.rows and 0 <= cc < r.cols):
+            return None
+        return int(cells[rr, cc])
+
+    for t in (-right_step, right_step):  # left first, then right
+        rr, cc = row0, col0
+        kind = "limit"
+        for _ in range(max_steps):
+            qr, qc = rr + t[0], cc + t[1]
+            q = state(qr, qc)
+            if q is None:
+                kind = "map edge"
+                break
+            front = state(qr + step_n[0], qc + step_n[1])
+            if q == OCCUPIED and front == FREE:
+                rr, cc = qr, qc  # straight on
+                continue
+            if q == OCCUPIED and front == OCCUPIED:
+                if state(qr + 2 * step_n[0], qc + 2 * step_n[1]) == FREE:
+                    rr, cc = qr + step_n[0], qc + step_n[1]  # one pixel out
+                    continue
+                kind = "corner"
+                break
+            if q == OCCUPIED:  # the pixel in front is unknown or off the map
+                kind = "unknown"
+                break
+            if q != FREE:
+                kind = "unknown"
+                break
+            if state(qr - step_n[0], qc - step_n[1]) == OCCUPIED:
+                rr, cc = qr - step_n[0], qc - step_n[1]  # one pixel in
+                continue
+            kind = "opening"
+            break
+        end_px = _face_centre(rr, cc, side) + 0.5 * np.array([t[1], t[0]], dtype=float)
+        xy = r.to_map(end_px * r.resolution_m)
+        ends.append(WallEnd(float(np.hypot(xy[0] - mount.x_m, xy[1] - mount.y_m)), kind,
+                            float(xy[0]), float(xy[1])))
+    return ends[0], ends[1]
