@@ -28,6 +28,13 @@ system-deps:
 	    exit 1; \
 	  fi; \
 	fi
+	@# headless Chromium renders the installer sheet in the tests (lmplace sheet --pdf prints it)
+	@if ! command -v chromium >/dev/null && [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; \
+	then \
+	  echo "installing chromium (renders the installer sheet in the tests)"; \
+	  (apt-get install -y -q chromium >/dev/null 2>&1 || \
+	   (apt-get update -q >/dev/null && apt-get install -y -q chromium >/dev/null)); \
+	fi
 
 test: setup
 	$(BIN)/ruff check .

@@ -286,9 +286,11 @@ def _facts(sheet: Sheet, e: SheetEntry) -> list[tuple[str, str]]:
         if abs(offset) < 1e-9:
             rows.append(("stripe", "centred on the mount point"))
         else:
+            why = ("centred on the straight wall" if run < m.width_m
+                   else "a wall end is nearer than half the stripe")
             rows.append(("stripe", f"centre {abs(offset):.2f} m to the "
                                    f"{'right' if offset > 0 else 'left'} of the mount point "
-                                   "(a wall end is nearer than half the stripe)"))
+                                   f"({why})"))
     else:
         rows.append(("along the wall", "not on a wall face of this map"))
     tol = tolerance_of(e.record)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from wall_maps import NATIVE, room, sensor
 
 from lmplace.errors import InputError
 from lmplace.maps.grid import FREE, OCCUPIED, OccupancyGrid, OccupancyGridMap
@@ -23,24 +24,6 @@ from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
 from lmplace.sensing.raycast import cast_ray_reference
 from lmplace.types import Raster
 from lmplace.uniqueness import build_problem
-
-NATIVE = 0.1  # 5 native pixels per 0.5 m working cell
-
-
-def room(width_px: int = 40, height_px: int = 30, *, blobs=(), wall_px: int = 2,
-         yaw: float = 0.0) -> OccupancyGridMap:
-    """A closed room with walls ``wall_px`` thick and single occupied pixels at ``blobs``."""
-    cells = np.zeros((height_px, width_px), dtype=np.int8)
-    cells[:wall_px, :] = cells[-wall_px:, :] = OCCUPIED
-    cells[:, :wall_px] = cells[:, -wall_px:] = OCCUPIED
-    for r, c in blobs:
-        cells[r, c] = OCCUPIED
-    grid = OccupancyGrid(cells, Raster(-1.0, 2.0, yaw, NATIVE, height_px, width_px))
-    return OccupancyGridMap(grid, working_resolution_m=0.5)
-
-
-def sensor():
-    return LikelihoodFieldSensor(n_beams=37, max_range_m=5.0)
 
 
 def native_hits_reference(problem, site_ids):
@@ -208,3 +191,45 @@ def test_mount_options_are_validated():
         MountOptions(height_m=-1)
     with pytest.raises(InputError, match="k_hits"):
         MountOptions(k_hits=0)
+
+
+def test_wall_ends_reach_the_room_corners():
+    from lmplace.placement.mounts import wall_ends
+
+    m = room()  # inside: x in [-0.8, 2.8], y in [2.2, 4.8] (2-pixel walls, origin (-1, 2))
+    problem = build_problem(m, sensor())
+    ids = problem.candidates.ids[wall_site_mask(problem, problem.candidates.ids)]
+    for mount in mount_points(problem, ids):
+        left, right = wall_ends(m.grid, mount)
+        assert left.kind == right.kind == "corner"
+        # facing the wall, the right hand is (-n_y, n_x); the corners bound the inside
+        t = np.array([-mount.normal_y, mount.normal_x])
+        p = np.array([mount.x_m, mount.y_m])
+        for end, sign in ((left, -1), (right, 1)):
+            e = np.array([end.x_m, end.y_m])
+            assert np.dot(e - p, t) * sign > 0
+            assert -0.8 - 1e-9 <= e[0] <= 2.8 + 1e-9 and 2.2 - 1e-9 <= e[1] <= 4.8 + 1e-9
+        inside = 3.6 if mount.normal_x == 0 else 2.6
+        assert left.distance_m + right.distance_m == pytest.approx(inside, abs=1e-6)
+
+
+def test_wall_ends_find_a_door_edge_and_follow_a_staircase():
+    from lmplace.placement.mounts import MountPoint, WallEnd, face_at, wall_ends
+
+    # bottom wall with a door gap at columns 20-24, and a one-pixel step at column 10
+    cells = np.zeros((30, 40), dtype=np.int8)
+    cells[:2, :] = cells[-2:, :] = cells[:, :2] = cells[:, -2:] = OCCUPIED
+    cells[:2, 20:25] = FREE
+    cells[0, 20:25] = OCCUPIED  # outside the door: keep the room closed at the map edge
+    cells[2, 10:] = OCCUPIED  # the wall steps one pixel up at x = 10 px
+    cells[2, 20:25] = FREE
+    grid = OccupancyGrid(cells, Raster(0, 0, 0, NATIVE, 30, 40))
+    mount = MountPoint(0, 0.65, 0.2, 0.0, 1.0, 0.3, 0.5, 0.1, 1, 1, 1)
+    assert face_at(grid, 0.65, 0.2) == (1, 6, 3)
+    left, right = wall_ends(grid, mount)
+    # facing the wall (south), right is west: the corner at x = 0.2; left is east: the step is
+    # followed up to the door edge at x = 2.0
+    assert right == WallEnd(pytest.approx(0.45), "corner", pytest.approx(0.2), pytest.approx(0.2))
+    assert left.kind == "opening"
+    assert left.x_m == pytest.approx(2.0) and left.y_m == pytest.approx(0.3)
+    assert wall_ends(grid, MountPoint(0, 0.6, 0.2, 0, 1, 0.3, 0.5, 0.1, 1, 1, 1)) is None
