@@ -29,8 +29,9 @@ from scipy.spatial import cKDTree
 from lmplace.errors import InputError
 from lmplace.types import StateSpace
 
-__all__ = ["TRUNCATE", "heading_kernel", "log_traffic_weights", "raster_traffic_weights",
-           "traffic_weights", "traffic_weights_reference", "pose_traffic_weights"]
+__all__ = ["TRUNCATE", "environment_traffic", "heading_kernel", "log_traffic_weights",
+           "raster_traffic_weights", "traffic_weights", "traffic_weights_reference",
+           "pose_traffic_weights"]
 
 #: Kernels are cut off at this many standard deviations.
 TRUNCATE = 3.0
@@ -149,3 +150,27 @@ def traffic_weights(source: Path | str, *, map_transform=None, kernel_m: float =
     return lambda states: log_traffic_weights(
         states, path, map_transform=map_transform, kernel_m=kernel_m,
         kernel_heading_deg=kernel_heading_deg, floor=floor)
+
+
+def environment_traffic(env):
+    """The ``weights(states)`` of a study environment's ``traffic`` (``None`` without one).
+
+    A log environment's own log (``traffic = "log"``) is read over the environment's ``scans``;
+    its map is built from the log, so no transform applies.
+    """
+    source = getattr(env, "traffic", None)
+    if source is None:
+        return None
+    from lmplace.maps.carmen import MapTransform
+
+    transform = getattr(env, "traffic_transform", None)
+    transform = MapTransform.parse(transform) if transform else None
+    if source == getattr(env, "log", None) and getattr(env, "scans", None) is not None:
+        from lmplace.maps.carmen import read_carmen_log
+
+        start, stop = env.scans
+        poses = read_carmen_log(source).poses[start:stop]
+        if transform is not None:
+            poses = transform.apply(poses)
+        return lambda states: pose_traffic_weights(states, poses)
+    return traffic_weights(source, map_transform=transform)

@@ -198,6 +198,7 @@ def compute_layouts(spec: StudySpec, out: Path, *,
                     progress: Callable[[str], None] | None = None) -> list[Layout]:
     """Place landmarks for every environment, placer and count (reusing saved layouts)."""
     from lmplace.placement import build_placement_problem
+    from lmplace.placement.traffic import environment_traffic
     from lmplace.registry import get_registry
 
     registry = get_registry()
@@ -214,7 +215,9 @@ def compute_layouts(spec: StudySpec, out: Path, *,
         objective = registry.create("objective", spec.objective)
         problem = build_placement_problem(map_, sensor, objective=objective,
                                           engine=spec.engine, n_theta=spec.n_theta,
-                                          normalization=spec.normalization)
+                                          normalization=spec.normalization,
+                                          weights=environment_traffic(env),
+                                          allow_clutter=getattr(env, "allow_clutter", False))
         counts = _resolve_counts(spec, problem, folder, registry)
         env_layouts = [_layout(spec, env, env_index, placer, count, problem, folder, registry)
                        for placer in spec.placers

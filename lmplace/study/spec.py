@@ -47,6 +47,10 @@ class Environment:
     tracking_runs: int = 1
     global_options: dict[str, Any] = field(default_factory=dict)
     tracking_options: dict[str, Any] = field(default_factory=dict)
+    # -- any environment: traffic weights and clutter sites (docs/installing.md) --
+    traffic: str | None = None
+    traffic_transform: str | None = None
+    allow_clutter: bool = False
 
 
 #: Fields of :class:`Environment` that only log environments use (left out of ``spec.json``
@@ -55,6 +59,34 @@ LOG_FIELDS = ("log", "scans", "log_resolution_m", "map_range_m", "max_range_m", 
               "parts", "modes", "simulate", "simulate_tracking", "update_min_m",
               "update_min_deg", "tracking_particles", "tracking_runs", "global_options",
               "tracking_options")
+
+
+#: Environment fields left out of ``spec.json`` at their defaults (earlier studies resume).
+TRAFFIC_DEFAULTS = {"traffic": None, "traffic_transform": None, "allow_clutter": False}
+
+
+def _traffic_fields(e, base: Path | None, log: str | None) -> dict[str, Any]:
+    """``traffic`` (a CARMEN log or ROS raster; ``"log"``: the environment's own log),
+    ``traffic_transform`` (``"x,y,yaw_deg"``) and ``allow_clutter`` of an environment."""
+    from lmplace.maps.carmen import MapTransform
+
+    traffic = e.str("traffic")
+    if traffic == "log":
+        if log is None:
+            raise e.fail("traffic", "a file ('log' names the environment's own log, and this "
+                         "environment has none)", traffic)
+        traffic = log
+    elif traffic is not None:
+        resolved = Path(traffic) if base is None else (base / traffic)
+        if not resolved.is_file():
+            raise e.fail("traffic", "an existing CARMEN log or ROS raster (YAML)",
+                         str(resolved))
+        traffic = str(resolved.resolve())
+    transform = e.str("traffic_transform")
+    if transform is not None:
+        MapTransform.parse(transform, field=e.key("traffic_transform"))
+    return {"traffic": traffic, "traffic_transform": transform,
+            "allow_clutter": e.bool("allow_clutter", False)}
 
 
 @dataclass(frozen=True)
@@ -94,6 +126,9 @@ class StudySpec:
         for env in data["environments"]:
             if env.get("log") is None:
                 for key in LOG_FIELDS:
+                    env.pop(key, None)
+            for key, default in TRAFFIC_DEFAULTS.items():
+                if env.get(key) == default:
                     env.pop(key, None)
         return data
 
@@ -229,7 +264,8 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
             _check_plugin(registry, "map", kind, source, e.key("kind"))
         env_name = e.str("name", synthetic or Path(map_path).stem)
         environments.append(Environment(env_name, map_path, synthetic, kind,
-                                        e.options("options")))
+                                        e.options("options"),
+                                        **_traffic_fields(e, base, None)))
         e.check_unknown()
     names = [env.name for env in environments]
     if len(set(names)) != len(names):
@@ -347,7 +383,8 @@ def _log_environment(e: _Reader, log_path: str, base: Path | None) -> Environmen
         update_min_deg=e.float("update_min_deg", 30.0),
         tracking_particles=e.int("tracking_particles", 5000, minimum=1),
         tracking_runs=e.int("tracking_runs", 1, minimum=1),
-        global_options=options["global"], tracking_options=options["tracking"])
+        global_options=options["global"], tracking_options=options["tracking"],
+        **_traffic_fields(e, base, str(resolved.resolve())))
 
 
 def _check_plugin(registry, kind: str, name: str, source: str, key: str) -> None:
