@@ -85,8 +85,12 @@ def run(out: Path, quick: bool) -> dict:
     from lmplace.study.real import log_sensor_options, read_log
 
     count = 10
-    particles, runs, parts, steps = (2000, 2, 3, 10) if quick else (5000, 3, 5, 10)
-    results = {}
+    # (tracking particles, tracking runs, global particles, parts, runs per part, steps)
+    t_particles, t_runs, g_particles, parts, g_runs, steps = (
+        (2000, 2, 2000, 3, 2, 10) if quick else (4000, 4, 10000, 5, 2, 20))
+    results = {"settings": {"count": count, "tracking_particles": t_particles,
+                            "tracking_runs": t_runs, "global_particles": g_particles,
+                            "parts": parts, "runs_per_part": g_runs, "steps": steps}}
     for name, file in LOGS.items():
         log_path = (DATA / file).resolve()
         log = read_log(str(log_path))
@@ -115,15 +119,15 @@ def run(out: Path, quick: bool) -> dict:
             lm_xy = sites.positions[[lookup[s] for s in ids]].reshape(-1, 2)
             det = detections(log, lm_xy, 10.0)
             start = time.perf_counter()
-            track = trials(name, log_path, map_path, ids, mode="tracking", parts=1, runs=runs,
-                           particles=particles, steps=steps)
+            track = trials(name, log_path, map_path, ids, mode="tracking", parts=1,
+                           runs=t_runs, particles=t_particles, steps=steps)
             glob = trials(name, log_path, map_path, ids, mode="global", parts=parts,
-                          runs=runs, particles=particles, steps=steps)
+                          runs=g_runs, particles=g_particles, steps=steps)
             err = np.array([r["error_m"] for r in track])
             per_run = [np.sqrt(np.mean([r["error_m"] ** 2 for r in track if r["run"] == k]))
-                       for k in range(runs)]
+                       for k in range(t_runs)]
             final = {s: float(np.mean([r["fraction_within"] for r in glob if r["step"] == s]))
-                     for s in (1, 5, 10)}
+                     for s in sorted({1, 5, 10, steps})}
             env["layouts"][label] = {
                 "site_ids": list(ids),
                 "detections_per_scan": float(det.mean()),
@@ -133,6 +137,8 @@ def run(out: Path, quick: bool) -> dict:
                 "tracking_rmse_runs_m": [float(v) for v in per_run],
                 "tracking_share_over_1m": float((err > 1.0).mean()),
                 "tracking_landmark_beams": float(np.mean([r["landmark_beams"] for r in track])),
+                "tracking_max_error_m": [float(max(r["error_m"] for r in track if r["run"] == k))
+                                         for k in range(t_runs)],
                 "global_fraction_within_1.5m": final,
                 "global_pairs": [[r["part"], r["run"], r["step"], r["fraction_within"]]
                                  for r in glob],
@@ -140,7 +146,8 @@ def run(out: Path, quick: bool) -> dict:
             }
             print(f"{name} {label}: {det.mean():.2f} detections/scan, "
                   f"{100 * (det > 0).mean():.1f} % of scans, tracking RMSE "
-                  f"{np.mean(per_run):.3f} m, global fraction@10 {final[10]:.3f}", flush=True)
+                  f"{np.mean(per_run):.3f} m, global fraction@{steps} {final[steps]:.3f}",
+                  flush=True)
         results[name] = env
     (out / "traffic_real.json").write_text(json.dumps(results, indent=1))
     return results
