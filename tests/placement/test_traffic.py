@@ -130,3 +130,23 @@ def test_place_with_traffic_puts_landmarks_where_robots_drive(tmp_path):
     assert main(["place", str(map_yaml), "--out", str(tmp_path / "u"), *common]) == 0
     plain = yaml.safe_load((tmp_path / "u" / "landmarks.yaml").read_text())
     assert [e["id"] for e in plain["landmarks"]] != [e["id"] for e in weighted["landmarks"]]
+
+
+@pytest.mark.parametrize("args, expected", [
+    (["--traffic", "nope.log"], "nope.log: --traffic: file not found"),
+    (["--traffic", "LOG", "--map-transform", "1,2"], "--map-transform: expected x,y,yaw_deg"),
+    (["--mount-height", "-1"], "height_m: expected metres > 0"),
+])
+def test_place_traffic_and_mount_options_fail_in_one_line(tmp_path, capsys, args, expected):
+    from wall_maps import room_grid
+
+    from lmplace.cli import main
+    from lmplace.maps.ros import write_ros_map
+
+    map_yaml = write_ros_map(room_grid(), tmp_path / "map.yaml")
+    log = write_log(tmp_path / "run.log", [(0.5, 0.5, 0.0)])
+    args = [str(log) if a == "LOG" else str(tmp_path / a) if a == "nope.log" else a
+            for a in args]
+    assert main(["place", str(map_yaml), "--out", str(tmp_path / "o"), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and expected in err[0], err
