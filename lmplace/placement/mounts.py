@@ -418,12 +418,17 @@ def face_at(grid, x_m: float, y_m: float) -> tuple[int, int, int] | None:
     return None
 
 
-def wall_ends(grid, mount: MountPoint, *, max_m: float = 30.0) -> tuple[WallEnd, WallEnd] | None:
+def wall_ends(grid, mount: MountPoint, *, max_m: float = 30.0,
+              max_step_px: int = 2) -> tuple[WallEnd, WallEnd] | None:
     """The wall's ends to the installer's left and right (facing the wall), on the native map.
 
-    Walks from the face under the mount point along the face's pixel row both ways, following
-    one-pixel steps in or out (a wall not aligned with the raster is a staircase of faces), until
-    the face stops being an occupied pixel with a free pixel in front. ``None`` when the mount
+    Walks from the face under the mount point along the face's pixel row both ways. At each step
+    along the wall the next face is the occupied pixel, at most ``max_step_px`` pixels out of or
+    into the wall (a wall not aligned with the raster is a staircase of faces; real maps have
+    ragged walls), whose pixel in front is not occupied (free, or unknown: a wall's front row
+    is often unmapped on real maps). The walk stops where there is none: ``corner`` when the
+    wall goes on outwards (it turns towards the room), ``unknown`` when the next pixel along is
+    unknown, ``opening`` otherwise (a door edge or an outside corner). ``None`` when the mount
     point is not on an exposed face of ``grid`` (e.g. a layout made on another map).
     """
     face = face_at(grid, mount.x_m, mount.y_m)
@@ -432,11 +437,10 @@ def wall_ends(grid, mount: MountPoint, *, max_m: float = 30.0) -> tuple[WallEnd,
     row0, col0, side = face
     r = grid.raster
     cells = grid.cells
-    step_n = _SIDE_STEP[side]
+    dn = _SIDE_STEP[side]
     # Facing the wall (along -n) the installer's right is (-n_y, n_x): (drow, dcol) = (n_x, -n_y).
     n = SIDE_NORMALS[side]
     right_step = np.array([int(round(n[0])), int(round(-n[1]))], dtype=np.int64)
-    ends = []
     max_steps = int(max_m / r.resolution_m)
 
     def state(rr, cc):
@@ -444,6 +448,13 @@ def wall_ends(grid, mount: MountPoint, *, max_m: float = 30.0) -> tuple[WallEnd,
             return None
         return int(cells[rr, cc])
 
+    def exposed(rr, cc):
+        return state(rr, cc) == OCCUPIED and state(rr + dn[0], cc + dn[1]) not in (OCCUPIED, None)
+
+    offsets = [0]
+    for k in range(1, max_step_px + 1):
+        offsets += [k, -k]
+    ends = []
     for t in (-right_step, right_step):  # left first, then right
         rr, cc = row0, col0
         kind = "limit"
@@ -453,26 +464,22 @@ def wall_ends(grid, mount: MountPoint, *, max_m: float = 30.0) -> tuple[WallEnd,
             if q is None:
                 kind = "map edge"
                 break
-            front = state(qr + step_n[0], qc + step_n[1])
-            if q == OCCUPIED and front == FREE:
-                rr, cc = qr, qc  # straight on
-                continue
-            if q == OCCUPIED and front == OCCUPIED:
-                if state(qr + 2 * step_n[0], qc + 2 * step_n[1]) == FREE:
-                    rr, cc = qr + step_n[0], qc + step_n[1]  # one pixel out
+            nxt = None
+            for d in offsets:
+                cr, cc2 = qr + d * dn[0], qc + d * dn[1]
+                if not exposed(cr, cc2):
                     continue
-                kind = "corner"
-                break
-            if q == OCCUPIED:  # the pixel in front is unknown or off the map
-                kind = "unknown"
-                break
-            if q != FREE:
-                kind = "unknown"
-                break
-            if state(qr - step_n[0], qc - step_n[1]) == OCCUPIED:
-                rr, cc = qr - step_n[0], qc - step_n[1]  # one pixel in
+                # out: the wall bulges (pixels up to it occupied); in: it recedes (none are)
+                between = [state(qr + j * dn[0], qc + j * dn[1])
+                           for j in (range(0, d) if d > 0 else range(d + 1, 1))]
+                if d > 0 and all(v == OCCUPIED for v in between) or \
+                        d < 0 and all(v != OCCUPIED for v in between) or d == 0:
+                    nxt = (cr, cc2)
+                    break
+            if nxt is not None:
+                rr, cc = nxt
                 continue
-            kind = "opening"
+            kind = "corner" if q == OCCUPIED else "unknown" if q != FREE else "opening"
             break
         end_px = _face_centre(rr, cc, side) + 0.5 * np.array([t[1], t[0]], dtype=float)
         xy = r.to_map(end_px * r.resolution_m)

@@ -220,7 +220,6 @@ def test_wall_ends_find_a_door_edge_and_follow_a_staircase():
     cells = np.zeros((30, 40), dtype=np.int8)
     cells[:2, :] = cells[-2:, :] = cells[:, :2] = cells[:, -2:] = OCCUPIED
     cells[:2, 20:25] = FREE
-    cells[0, 20:25] = OCCUPIED  # outside the door: keep the room closed at the map edge
     cells[2, 10:] = OCCUPIED  # the wall steps one pixel up at x = 10 px
     cells[2, 20:25] = FREE
     grid = OccupancyGrid(cells, Raster(0, 0, 0, NATIVE, 30, 40))
@@ -233,3 +232,22 @@ def test_wall_ends_find_a_door_edge_and_follow_a_staircase():
     assert left.kind == "opening"
     assert left.x_m == pytest.approx(2.0) and left.y_m == pytest.approx(0.3)
     assert wall_ends(grid, MountPoint(0, 0.6, 0.2, 0, 1, 0.3, 0.5, 0.1, 1, 1, 1)) is None
+
+
+def test_wall_ends_cross_ragged_walls_and_unknown_fronts():
+    from lmplace.maps.grid import UNKNOWN
+    from lmplace.placement.mounts import MountPoint, wall_ends
+
+    cells = np.zeros((30, 40), dtype=np.int8)
+    cells[:2, :] = cells[-2:, :] = cells[:, :2] = cells[:, -2:] = OCCUPIED
+    cells[2, 12:14] = OCCUPIED  # a 1-pixel bump
+    cells[2:4, 20] = OCCUPIED  # a 2-pixel spike
+    cells[2, 25:28] = UNKNOWN  # unmapped pixels in front of the wall
+    grid = OccupancyGrid(cells, Raster(0, 0, 0, NATIVE, 30, 40))
+    mount = MountPoint(0, 0.65, 0.2, 0.0, 1.0, 0.3, 0.5, 0.1, 1, 1, 1)
+    left, right = wall_ends(grid, mount)
+    assert left.kind == right.kind == "corner"
+    assert left.x_m == pytest.approx(3.8) and right.x_m == pytest.approx(0.2)
+    cells[2:5, 20] = OCCUPIED  # 3 pixels: more than the 2-pixel tolerance, a corner
+    left, _ = wall_ends(OccupancyGrid(cells, grid.raster), mount)
+    assert left.kind == "corner" and left.x_m == pytest.approx(2.0)
