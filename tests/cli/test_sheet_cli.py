@@ -190,3 +190,11 @@ def test_sheet_renders_in_headless_chromium(placed):
         out_shot = Path(__file__).resolve().parents[2] / ".pytest_cache" / "sheet.png"
         out_shot.parent.mkdir(exist_ok=True)
         shutil.copy(shot, out_shot)  # for a person to look at
+
+
+def test_sheet_pdf_with_headless_chromium(placed):
+    if not Path(CHROMIUM).is_file():
+        pytest.skip(f"{CHROMIUM} is absent (make system-deps installs Debian's chromium)")
+    tmp, map_yaml = placed
+    out = run_sheet(tmp, map_yaml, tmp / "place" / "landmarks.yaml", "sheet-pdf", "--pdf")
+    assert (out / "sheet.pdf").read_bytes()[:5] == b"%PDF-"
