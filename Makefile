@@ -28,13 +28,14 @@ system-deps:
 	    exit 1; \
 	  fi; \
 	fi
+	@# headless Chromium: the explorer's and the installer sheet's browser tests drive it
 	@if ! command -v chromium >/dev/null; then \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
-	    echo "installing chromium (the explorer's browser tests drive it headless)"; \
+	    echo "installing chromium (browser tests of the explorer and the installer sheet)"; \
 	    (apt-get install -y -q chromium >/dev/null 2>&1 || \
 	     (apt-get update -q >/dev/null && apt-get install -y -q chromium >/dev/null)); \
 	  else \
-	    echo "the explorer's browser tests need Chromium: run 'sudo apt-get install chromium'"; \
+	    echo "browser tests need Chromium: run 'sudo apt-get install chromium'"; \
 	  fi; \
 	fi
 

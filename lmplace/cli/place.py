@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
 
 import typer
@@ -15,6 +16,14 @@ from lmplace.cli._common import (
     ResolutionOption,
     console,
     progress_bar,
+)
+from lmplace.cli.sheet import (
+    DetectionRangeOption,
+    LaserResolutionOption,
+    MountHeightOption,
+    StripeHeightOption,
+    StripeHitsOption,
+    mount_options,
 )
 from lmplace.errors import InputError
 
@@ -46,6 +55,22 @@ def place_command(
                                         help="ROS mask (YAML): only occupied pixels mountable."),
     existing: Path = typer.Option(None, "--existing",
                                   help="Installed landmarks to keep (landmarks.yaml/.csv)."),
+    allow_clutter: bool = typer.Option(False, "--allow-clutter",
+                                       help="Keep sites on clutter (few occupied pixels, no "
+                                            "wall face) as candidates."),
+    traffic: Path = typer.Option(None, "--traffic", help="Weight states by robot traffic: a "
+                                 "CARMEN log or a ROS raster (YAML, dark = busy)."),
+    map_transform: str = typer.Option(None, "--map-transform",
+                                      help="With a --traffic log: x,y,yaw_deg from the log's "
+                                           "frame to the map's."),
+    traffic_kernel: float = typer.Option(0.5, "--traffic-kernel",
+                                         help="Std of the traffic kernel around each logged "
+                                              "pose, metres."),
+    mount_height: float = MountHeightOption,
+    stripe_hits: int = StripeHitsOption,
+    detection_range: float = DetectionRangeOption,
+    laser_resolution_deg: float = LaserResolutionOption,
+    stripe_height: float = StripeHeightOption,
     seed: int = typer.Option(0, "--seed", help="Seed of random choices (baselines)."),
     engine: str = typer.Option("fast", "--engine", help="Uniqueness engine: fast, reference."),
     normalization: str = typer.Option("self", "--normalization", help="self or bound."),
@@ -93,7 +118,11 @@ def place_command(
         mask_forbidden=None if mask_forbidden is None else str(mask_forbidden),
         mask_mountable=None if mask_mountable is None else str(mask_mountable),
         existing=None if existing is None else str(existing), resume=resume,
-        checkpoint_every_s=checkpoint_every)
+        checkpoint_every_s=checkpoint_every, allow_clutter=allow_clutter,
+        traffic=None if traffic is None else str(traffic), map_transform=map_transform,
+        traffic_kernel_m=traffic_kernel,
+        mounting=asdict(mount_options(mount_height, stripe_hits, detection_range,
+                                    laser_resolution_deg, stripe_height)))
     if len(map_paths) == 1:
         jobs = [PlaceJob(map_path=str(map_paths[0]), out=str(out), seed=seed, **job_options)]
     else:

@@ -410,7 +410,8 @@ class ExplorerState:
                     candidates=Sites(cands.ids[pick], cands.positions[pick]))
                 placer = GreedyPlacer(epsilon=self.epsilon, objective=self.problem.objective)
 
-                def on_pick(k: int, value: float) -> None:
+                def on_pick(k: int, _site: int, value: float, _gain: float,
+                            _session) -> None:
                     job.picks, job.objective = k, value
                     job.seconds = time.perf_counter() - job.started
                     self._layout = self._picks()

@@ -92,7 +92,8 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
           sensor: SensorModel | None = None, engine: str = "fast", n_theta: int = 4,
           normalization: str = "self", forbidden=None, mountable=None, existing_ids=(),
           weights=None, seed: int | None = 0, placer_options: dict[str, Any] | None = None,
-          registry=None, initial_picks: Sequence[tuple[int, float]] = (),
+          registry=None, allow_clutter: bool = False,
+          initial_picks: Sequence[tuple[int, float]] = (),
           on_pick: Callable[..., None] | None = None,
           progress: Callable[[PickProgress], None] | None = None) -> PlacementResult:
     """Place landmarks on ``map``.
@@ -111,6 +112,10 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
         Masks read with :func:`lmplace.placement.masks.read_mask`.
     existing_ids : sequence of int
         Installed landmarks (site ids) to keep and add to.
+    weights : ndarray or callable, optional
+        Per-state weights ``(M,)`` or ``weights(states)`` (:mod:`lmplace.placement.traffic`).
+    allow_clutter : bool
+        Keep clutter sites as candidates (:func:`lmplace.placement.mounts.wall_site_mask`).
     seed : int
         Seeds the placer's random choices (baselines).
     placer_options : dict
@@ -143,7 +148,7 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
     problem = build_placement_problem(map, sensor, objective=objective_obj, engine=engine,
                                       n_theta=n_theta, normalization=normalization,
                                       allowed_site_ids=allowed, existing_ids=existing_ids,
-                                      weights=weights)
+                                      weights=weights, allow_clutter=allow_clutter)
     hook = _pick_hook(placer_obj, problem.n_candidates, on_pick, progress)
     had_hook = hasattr(placer_obj, "on_pick")
     old_hook = getattr(placer_obj, "on_pick", None)
@@ -205,6 +210,17 @@ class PlaceJob:
         Mask and installed-landmark files.
     seed : int
         Seeds the placer's random choices.
+    allow_clutter : bool
+        Keep clutter sites as candidates (:func:`lmplace.placement.mounts.wall_site_mask`).
+    traffic, map_transform : str, optional
+        Weight states by robot traffic from a log or raster
+        (:func:`lmplace.placement.traffic.traffic_weights`; ``map_transform`` ``"x,y,yaw_deg"``
+        from a log's frame to the map's).
+    traffic_kernel_m : float
+        Std of the traffic kernel around each logged pose, metres.
+    mounting : dict
+        Keyword arguments of :class:`lmplace.placement.mounts.MountOptions` (how the mount
+        points written with the layout are sized).
     resume : bool
         Continue from the folder's checkpoint (a finished folder is not redone).
     checkpoint_every_s : float
@@ -226,6 +242,11 @@ class PlaceJob:
     mask_mountable: str | None = None
     existing: str | None = None
     seed: int = 0
+    allow_clutter: bool = False
+    traffic: str | None = None
+    map_transform: str | None = None
+    traffic_kernel_m: float = 0.5
+    mounting: dict[str, Any] = field(default_factory=dict)
     resume: bool = False
     checkpoint_every_s: float = 1.0
 
@@ -238,11 +259,16 @@ class PlaceJob:
                    "normalization": self.normalization, "map_kind": self.map_kind,
                    "resolution_m": self.resolution_m, "n_theta": self.n_theta,
                    **{f"sensor.{k}": self.sensor_options[k] for k in sorted(self.sensor_options)},
-                   "seed": self.seed}
+                   "seed": self.seed, "allow_clutter": self.allow_clutter}
+        if self.traffic is not None:
+            options.update(traffic_transform=self.map_transform,
+                           traffic_kernel_m=self.traffic_kernel_m)
         return {"map": {"file": Path(self.map_path).name, "sha256": map_sha256(self.map_path)},
                 "mask_forbidden": {"sha256": optional_sha256(self.mask_forbidden)},
                 "mask_mountable": {"sha256": optional_sha256(self.mask_mountable)},
                 "existing": {"sha256": optional_sha256(self.existing)},
+                **({"traffic": {"sha256": optional_sha256(self.traffic)}}
+                   if self.traffic is not None else {}),
                 "options": options}
 
 
@@ -326,6 +352,13 @@ def run_place_job(job: PlaceJob,
     mountable = read_mask(job.mask_mountable, map_) if job.mask_mountable else None
     existing_ids = read_landmarks(job.existing, map_) if job.existing else ()
     placer_obj = registry.create("placer", job.placer, **job.placer_options)
+    weights = None
+    if job.traffic is not None:
+        from lmplace.maps.carmen import MapTransform
+        from lmplace.placement.traffic import traffic_weights
+
+        weights = traffic_weights(job.traffic, kernel_m=job.traffic_kernel_m, map_transform=(
+            MapTransform.parse(job.map_transform) if job.map_transform else None))
     inputs = job.inputs()
     out.mkdir(parents=True, exist_ok=True)
     path = out / CHECKPOINT
@@ -341,11 +374,13 @@ def run_place_job(job: PlaceJob,
         result = place(map_, placer=placer_obj, objective=job.objective, sensor=sensor,
                        engine=job.engine, n_theta=job.n_theta, normalization=job.normalization,
                        forbidden=forbidden, mountable=mountable, existing_ids=existing_ids,
-                       seed=job.seed, initial_picks=start, on_pick=writer, progress=progress)
+                       seed=job.seed, weights=weights, allow_clutter=job.allow_clutter,
+                       initial_picks=start, on_pick=writer, progress=progress)
     finally:
         writer.flush()  # also on Ctrl-C: keep every pick made
     write_outputs(result, out, map_path=job.map_path, resolution_m=job.resolution_m,
-                  placer=job.placer, objective=job.objective)
+                  placer=job.placer, objective=job.objective, traffic=job.traffic,
+                  mounting=job.mounting)
     placement = result.placement
     summary = PlaceSummary(
         map=str(job.map_path), out=str(out), placer=job.placer,
@@ -361,11 +396,13 @@ def run_place_job(job: PlaceJob,
 
 
 def write_outputs(result: PlacementResult, out: Path | str, *, map_path, resolution_m: float,
-                  placer: str, objective: str) -> None:
-    """Write a placement's layout (``landmarks.yaml``/``.csv``), ``trace.csv``,
-    ``placement.png`` and ``trace.png`` into ``out``."""
+                  placer: str, objective: str, traffic: str | None = None,
+                  mounting: dict[str, Any] | None = None) -> None:
+    """Write a placement's layout (``landmarks.yaml``/``.csv`` with mount points),
+    ``trace.csv``, ``placement.png`` and ``trace.png`` into ``out``."""
     from lmplace.placement.figures import placement_figure, trace_figure
     from lmplace.placement.landmarks import layout_records, write_landmarks
+    from lmplace.placement.mounts import MountOptions, mount_points
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -374,9 +411,12 @@ def write_outputs(result: PlacementResult, out: Path | str, *, map_path, resolut
     ids = (*placement.existing_ids, *kept)
     records = layout_records(kept, result.problem.positions(ids),
                              existing_ids=placement.existing_ids,
-                             gains=placement.gains[: placement.stop_count])
+                             gains=placement.gains[: placement.stop_count],
+                             mounts=mount_points(result.problem.uniqueness, ids,
+                                                 MountOptions(**(mounting or {})), strict=False))
     write_landmarks(records, out, meta={
         "map": str(map_path), "working_resolution_m": resolution_m, "placer": placer,
+        **({"traffic": str(traffic)} if traffic is not None else {}),
         "objective": placement.info.get("objective", objective),
         "objective_before": float(result.before.average if objective == "avg"
                                   else result.before.minimum),
