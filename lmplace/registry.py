@@ -9,20 +9,24 @@ The plugin manager is built on first use by :func:`get_registry`, never at impor
 
 Each plugin's registration hooks are then called one plugin at a time with a ``register``
 callable that knows the plugin's distribution, so a duplicate name is reported with both
-distributions.
+distributions. ``register(name, factory, *, summary="", options=None)`` also records the
+options the factory takes (:mod:`lmplace.options`); :meth:`Registry.check_options` validates a
+dict of options for a (kind, name) before the factory is called (docs/design.md, section 5).
 """
 
 from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import pluggy
 
 from lmplace import hookspecs
 from lmplace.errors import DuplicatePluginError, UnknownPluginError
+from lmplace.options import OptionSet, declare
 
 DISABLE_ENV = "LMPLACE_DISABLE_PLUGINS"
 RUNTIME_DISTRIBUTION = "(registered at runtime)"
@@ -39,6 +43,20 @@ class Entry:
     plugin: str
     distribution: str
     version: str
+    #: What ``register(..., options=...)`` was given (see :func:`lmplace.options.declare`).
+    declared_options: Any = field(default=None, repr=False, compare=False)
+
+    @cached_property
+    def options(self) -> OptionSet:
+        """The keyword options the factory takes (resolved on first use: a signature may need
+        an import)."""
+        skip = len(hookspecs.HOST_ARGUMENTS.get(self.kind, ()))
+        return declare(self.declared_options, self.factory, skip=skip)
+
+    @property
+    def label(self) -> str:
+        """``"sensor 'likelihood-field'"``, for messages."""
+        return f"{self.kind} {self.name!r}"
 
 
 def make_plugin_manager(*, load_entry_points: bool = True) -> pluggy.PluginManager:
@@ -112,6 +130,28 @@ class Registry:
         """Call the factory registered as ``name`` for ``kind``."""
         return self.get(kind, name).factory(*args, **options)
 
+    def options(self, kind: str, name: str) -> OptionSet:
+        """The declared options of the plugin ``name`` of ``kind``."""
+        return self.get(kind, name).options
+
+    def check_options(self, kind: str, name: str, options: dict[str, Any], *, source=None,
+                      prefix: str = "", labels: dict[str, str] | None = None) -> dict[str, Any]:
+        """Validate keyword options for the plugin ``name`` of ``kind``; returns them.
+
+        Raises
+        ------
+        UnknownPluginError
+            When no plugin of that name is registered.
+        lmplace.options.OptionError
+            In one line: an unknown key (naming the key, the plugin, a close match and the
+            known keys) or a value of the wrong type (naming the key and the expected type).
+            ``source``, ``prefix`` and ``labels`` say where the options came from
+            (:meth:`lmplace.options.OptionSet.check`).
+        """
+        entry = self.get(kind, name)
+        return entry.options.check(options, owner=entry.label, source=source, prefix=prefix,
+                                   labels=labels)
+
     def __iter__(self) -> Iterator[Entry]:
         return iter(self.entries())
 
@@ -144,7 +184,8 @@ class Registry:
     @staticmethod
     def _register_callable(table: dict[str, Entry], kind: str, plugin: str,
                            distribution: str, version: str) -> Callable[..., None]:
-        def register(name: str, factory: Callable[..., Any], *, summary: str = "") -> None:
+        def register(name: str, factory: Callable[..., Any], *, summary: str = "",
+                     options: Any = None) -> None:
             if not isinstance(name, str) or not name:
                 raise ValueError(f"plugin {plugin!r} registered a {kind} with an empty name")
             if name in table:
@@ -153,7 +194,11 @@ class Registry:
                     f"{kind} {name!r} is registered twice: by {other.distribution} "
                     f"(plugin {other.plugin}) and by {distribution} (plugin {plugin})"
                 )
-            table[name] = Entry(kind, name, factory, summary, plugin, distribution, version)
+            if not callable(factory):
+                raise TypeError(f"plugin {plugin!r} registered {kind} {name!r} with a "
+                                f"factory that is not callable: {factory!r}")
+            table[name] = Entry(kind, name, factory, summary, plugin, distribution, version,
+                                options)
 
         return register
 

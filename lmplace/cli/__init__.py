@@ -34,29 +34,89 @@ def _version_callback(value: bool) -> None:
 def _root(
     version: bool = typer.Option(False, "--version", callback=_version_callback,
                                  is_eager=True, help="Print the version and exit."),
+    quiet: bool = typer.Option(False, "--quiet", "-q",
+                               help="No progress bars and no summaries (errors still show)."),
 ) -> None:
     """lmplace: landmark placement for laser Monte Carlo localization."""
+    from lmplace.cli._common import set_quiet
+
+    set_quiet(root=quiet, command=False)
+
+
+#: ``-h`` works as ``--help`` on every group and command (click passes the setting down).
+CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"]}
 
 
 def _assemble() -> None:
     from lmplace.cli import localize, maps, place, plugins, study, uniqueness
 
+    app.info.context_settings = {**(app.info.context_settings or {}), **CONTEXT_SETTINGS}
+    groups = {"maps": maps.app, "study": study.app}
     app.add_typer(plugins.app)
     app.add_typer(maps.app, name="maps")
     app.add_typer(uniqueness.app)
     app.add_typer(place.app)
     app.add_typer(localize.app)
     app.add_typer(study.app, name="study")
-    _add_plugin_commands()
+    _add_plugin_commands(groups)
+    _add_quiet_option(app)
 
 
-def _add_plugin_commands() -> None:
+def _add_plugin_commands(groups: dict[str, typer.Typer]) -> None:
+    """Add the commands of the ``command`` plugin kind (``lmplace_register_commands``).
+
+    ``"name"``: a command group (a Typer app, or a zero-argument factory returning one);
+    ``"group name"``: a command function added to the core group ``group``.
+    """
+    from lmplace.errors import LmplaceError
     from lmplace.registry import get_registry
 
     for entry in get_registry().entries("command"):
-        sub = entry.factory() if callable(entry.factory) and not isinstance(
-            entry.factory, typer.Typer) else entry.factory
+        group, _, command = entry.name.partition(" ")
+        if command:
+            if group not in groups or isinstance(entry.factory, typer.Typer):
+                raise LmplaceError(
+                    f"plugin {entry.plugin} ({entry.distribution}) registered command "
+                    f"{entry.name!r}: expected 'GROUP NAME' with GROUP one of "
+                    f"{', '.join(groups)} and a command function")
+            groups[group].command(command.strip(), help=entry.summary or None)(entry.factory)
+            continue
+        sub = entry.factory if isinstance(entry.factory, typer.Typer) else entry.factory()
         app.add_typer(sub, name=entry.name, help=entry.summary or None)
+
+
+def _with_quiet(callback):
+    """``callback`` with a ``--quiet``/``-q`` flag added to its signature."""
+    import functools
+    import inspect
+
+    sig = inspect.signature(callback)
+    if "quiet" in sig.parameters or getattr(callback, "_lmplace_quiet", False):
+        return callback
+
+    @functools.wraps(callback)
+    def wrapper(*args, quiet: bool = False, **kwargs):
+        from lmplace.cli._common import set_quiet
+
+        set_quiet(command=quiet)
+        return callback(*args, **kwargs)
+
+    option = inspect.Parameter(
+        "quiet", inspect.Parameter.KEYWORD_ONLY, annotation=bool,
+        default=typer.Option(False, "--quiet", "-q", help="No progress bars and no summaries "
+                             "(errors still show)."))
+    params = [p for p in sig.parameters.values() if p.kind is not p.VAR_KEYWORD]
+    wrapper.__signature__ = sig.replace(parameters=[*params, option])
+    wrapper._lmplace_quiet = True
+    return wrapper
+
+
+def _add_quiet_option(typer_app: typer.Typer) -> None:
+    """Give every command of ``typer_app`` and its sub-apps ``--quiet``/``-q``."""
+    for info in typer_app.registered_commands:
+        info.callback = _with_quiet(info.callback)
+    for group in typer_app.registered_groups:
+        _add_quiet_option(group.typer_instance)
 
 
 _assembled = False

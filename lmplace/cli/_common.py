@@ -1,15 +1,36 @@
-"""Options and helpers shared by command groups (map loading, sensor options, progress)."""
+"""Options and helpers shared by command groups (map loading, plugin choices, progress, quiet).
+
+CLI conventions (docs/design.md, section 7): ``-h`` is ``--help`` and ``-o`` is ``--out`` on
+every command; ``--quiet``/``-q`` (on the root or on any command) silences progress and
+summaries; progress goes to stderr, as a rich bar on a terminal and otherwise as one plain line
+every :data:`PLAIN_INTERVAL_S` seconds (logs, CI).
+"""
 
 from __future__ import annotations
 
+import sys
+import time
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 
+#: Summaries (stdout); silent under ``--quiet``.
 console = Console(stderr=False)
+
+#: Seconds between plain-text progress lines when stderr is not a terminal.
+PLAIN_INTERVAL_S = 5.0
 
 MapArgument = typer.Argument(..., help="Map file (ROS map YAML, or a file of a plugin map kind).")
 MapKindOption = typer.Option(None, "--map-kind", help="Map plugin (default: by file type).")
@@ -18,6 +39,41 @@ HeadingsOption = typer.Option(4, "--headings", help="Headings per cell (n_theta)
 FovOption = typer.Option(180.0, "--fov-deg", help="Laser field of view, degrees.")
 BeamsOption = typer.Option(61, "--beams", help="Beams per scan.")
 MaxRangeOption = typer.Option(10.0, "--max-range", help="Laser range limit, metres.")
+SensorOption = typer.Option("likelihood-field", "--sensor",
+                            help="Sensor plugin (`lmplace plugins --kind sensor`).")
+EngineOption = typer.Option("fast", "--engine",
+                            help="Uniqueness engine plugin: fast, reference (eq. 5 over all "
+                                 "pairs; slow) or an installed one (`lmplace plugins --kind "
+                                 "engine`).")
+LocalizerOption = typer.Option("mcl", "--localizer",
+                               help="Localizer plugin (`lmplace plugins --kind localizer`).")
+
+#: CLI flags of sensor options, for messages naming what the user typed.
+SENSOR_FLAGS = {"fov_deg": "--fov-deg", "n_beams": "--beams", "max_range_m": "--max-range",
+                "range_noise_m": "--range-noise", "false_negative_rate": "--fn-rate",
+                "false_positive_rate": "--fp-rate"}
+
+_quiet = {"root": False, "command": False}
+
+
+def set_quiet(*, root: bool | None = None, command: bool | None = None) -> None:
+    """Record ``--quiet`` given on the root (``lmplace -q ...``) or on the command."""
+    if root is not None:
+        _quiet["root"] = bool(root)
+    if command is not None:
+        _quiet["command"] = bool(command)
+    console.quiet = is_quiet()
+
+
+def is_quiet() -> bool:
+    """Whether ``--quiet`` was given for this invocation."""
+    return _quiet["root"] or _quiet["command"]
+
+
+def say(message: str) -> None:
+    """Print a summary line (stdout), unless ``--quiet``; plain text, no rich markup."""
+    if not is_quiet():
+        typer.echo(message)
 
 
 def load_map(path: Path, kind: str | None, resolution_m: float):
@@ -26,21 +82,120 @@ def load_map(path: Path, kind: str | None, resolution_m: float):
     return _load(path, kind=kind, working_resolution_m=resolution_m)
 
 
-def make_sensor(fov_deg: float, n_beams: int, max_range_m: float, **extra):
+def check_plugin_options(kind: str, name: str, options: dict[str, Any],
+                         labels: dict[str, str] | None = None) -> dict[str, Any]:
+    """Options given on the command line for the plugin ``name`` of ``kind``, validated:
+    an option the plugin does not take is refused in one line naming the flag."""
     from lmplace.registry import get_registry
 
-    return get_registry().create("sensor", "likelihood-field", fov_deg=fov_deg,
-                                 n_beams=n_beams, max_range_m=max_range_m, **extra)
+    registry = get_registry()
+    shown = None
+    if labels is not None:
+        taken = registry.options(kind, name).names
+        # list only the flags this plugin takes (not the programmatic options)
+        shown = {k: v for k, v in labels.items() if k in options or k in taken}
+    return registry.check_options(kind, name, options, labels=shown)
+
+
+def make_sensor(fov_deg: float, n_beams: int, max_range_m: float, *,
+                sensor: str = "likelihood-field", **extra):
+    """The sensor plugin ``sensor`` with the CLI's sensor flags (checked against its options)."""
+    from lmplace.registry import get_registry
+
+    options = {"fov_deg": fov_deg, "n_beams": n_beams, "max_range_m": max_range_m, **extra}
+    check_plugin_options("sensor", sensor, options, SENSOR_FLAGS)
+    return get_registry().create("sensor", sensor, **options)
+
+
+class ProgressReporter:
+    """``advance(done, total=None)`` and ``describe(text)`` for a long step.
+
+    On a terminal: a rich bar with the count, elapsed and remaining time (totals are shown as
+    soon as they are known). Otherwise: a plain line on stderr at most every ``interval_s``
+    seconds and one at the end, e.g. ``trials: 120/360 (33 %), 41 s elapsed, ~82 s left``.
+    Under ``--quiet``: nothing.
+    """
+
+    def __init__(self, description: str, total: int | None = None, *,
+                 interval_s: float = PLAIN_INTERVAL_S, stream=None, terminal: bool | None = None):
+        self.description = description
+        self.total = total
+        self.done = 0
+        self.interval_s = float(interval_s)
+        self.stream = stream if stream is not None else sys.stderr
+        self.quiet = is_quiet()
+        if terminal is None:
+            terminal = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.terminal = terminal
+        self._start = time.monotonic()
+        self._last = -float("inf")
+        self._bar: Progress | None = None
+        self._task = None
+        self._last_line = ""
+
+    # -- lifecycle --------------------------------------------------------------------------
+    def __enter__(self) -> ProgressReporter:
+        if not self.quiet and self.terminal:
+            self._bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                                 MofNCompleteColumn(), TimeElapsedColumn(), TextColumn("left"),
+                                 TimeRemainingColumn(),
+                                 console=Console(file=self.stream, force_terminal=True),
+                                 transient=True)
+            self._bar.__enter__()
+            self._task = self._bar.add_task(self.description, total=self.total)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._bar is not None:
+            self._bar.__exit__(*exc)
+        elif not self.quiet and exc[0] is None and self.done:
+            self._line(force=True)
+
+    # -- updates ----------------------------------------------------------------------------
+    def advance(self, done: int, total: int | None = None) -> None:
+        """Set the count of finished units (and the total, once known)."""
+        self.done = int(done)
+        if total:
+            self.total = int(total)
+        if self._bar is not None:
+            self._bar.update(self._task, completed=self.done, total=self.total)
+        elif not self.quiet:
+            self._line()
+
+    def describe(self, description: str) -> None:
+        """Change what the bar says (a new phase)."""
+        self.description = description
+        if self._bar is not None:
+            self._bar.update(self._task, description=description)
+        elif not self.quiet:
+            self._line(force=True)
+
+    __call__ = advance
+
+    def text(self) -> str:
+        """The plain progress line."""
+        elapsed = time.monotonic() - self._start
+        parts = [f"{self.description}: {self.done}"]
+        if self.total:
+            parts[0] += f"/{self.total} ({100 * self.done / self.total:.0f} %)"
+        parts.append(f"{elapsed:.0f} s elapsed")
+        if self.total and 0 < self.done < self.total:
+            parts.append(f"~{elapsed / self.done * (self.total - self.done):.0f} s left")
+        return ", ".join(parts)
+
+    def _line(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now - self._last < self.interval_s:
+            return
+        line = self.text()
+        if line == self._last_line:
+            return
+        self._last, self._last_line = now, line
+        print(line, file=self.stream, flush=True)
 
 
 @contextmanager
-def progress_bar(description: str, total: int | None = None):
-    """A rich progress bar; yields ``advance(done, total=None)``."""
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TimeElapsedColumn(), console=Console(stderr=True), transient=True) as bar:
-        task = bar.add_task(description, total=total)
-
-        def advance(done: int, new_total: int | None = None) -> None:
-            bar.update(task, completed=done, total=new_total if new_total else total)
-
-        yield advance
+def progress_bar(description: str, total: int | None = None) -> Iterator[Callable[..., None]]:
+    """A :class:`ProgressReporter` as a context; yields ``advance(done, total=None)``."""
+    with ProgressReporter(description, total) as reporter:
+        yield reporter

@@ -1,10 +1,17 @@
-"""``lmplace maps``: make, show, convert and build maps."""
+"""``lmplace maps``: make, show and build maps.
+
+Plugins add commands to this group through the command hook: lmplace-open3d adds
+``lmplace maps convert`` (a grid's walls to a point cloud or mesh).
+"""
 
 from __future__ import annotations
 
 import typer
 
-app = typer.Typer(help="Make, inspect and build maps.", no_args_is_help=True)
+from lmplace.cli._common import say
+
+app = typer.Typer(help="Make, inspect and build maps (plugins add more: lmplace-open3d adds "
+                  "'maps convert').", no_args_is_help=True)
 
 
 @app.command("make")
@@ -21,7 +28,7 @@ def make(
 
     grid = make_environment(kind)
     path = write_ros_map(grid, Path(out) / "map.yaml")
-    typer.echo(f"wrote {path} ({grid.shape[1]} x {grid.shape[0]} cells at "
+    say(f"wrote {path} ({grid.shape[1]} x {grid.shape[0]} cells at "
                f"{grid.resolution_m:g} m)")
 
 
@@ -49,8 +56,8 @@ def show(
     out_path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out_path, dpi=120)
     for line in summary_lines(m.summary()):
-        typer.echo(line)
-    typer.echo(f"wrote {out_path}")
+        say(line)
+    say(f"wrote {out_path}")
 
 
 @app.command("from-log")
@@ -78,33 +85,6 @@ def from_log(
     grid = build_map_from_log(log, resolution, max_range_m=max_range)
     path = write_ros_map(grid, Path(out) / "map.yaml")
     skipped = f", {log.skipped} malformed lines skipped" if log.skipped else ""
-    typer.echo(f"read {len(log)} scans from {log_path}{skipped}")
-    typer.echo(f"wrote {path} ({grid.shape[1]} x {grid.shape[0]} cells at {resolution:g} m: "
+    say(f"read {len(log)} scans from {log_path}{skipped}")
+    say(f"wrote {path} ({grid.shape[1]} x {grid.shape[0]} cells at {resolution:g} m: "
                f"{int(grid.occupied.sum())} occupied, {int(grid.free.sum())} free)")
-
-
-@app.command("convert")
-def convert(
-    grid_path: str = typer.Argument(..., metavar="GRID", help="Occupancy grid (ROS map YAML)."),
-    to: str = typer.Option(..., "--to", help="points (PLY/PCD/XYZ) or mesh (PLY/OBJ/STL)."),
-    out: str = typer.Option(..., "--out", "-o", help="File to write; the suffix picks the "
-                            "format."),
-    height: float = typer.Option(2.0, "--height", help="Wall height, metres."),
-) -> None:
-    """Extrude a grid's walls to a point cloud or mesh (needs the lmplace-open3d plugin)."""
-    from lmplace.errors import LmplaceError
-    from lmplace.maps.ros import read_ros_map
-
-    try:
-        from lmplace_open3d.convert import convert_grid
-    except ModuleNotFoundError as exc:
-        if (exc.name or "").split(".")[0] != "lmplace_open3d":
-            raise
-        raise LmplaceError("maps convert needs the lmplace-open3d plugin: install it with "
-                           "'pip install -e plugins/lmplace-open3d' (or 'pip install "
-                           "lmplace-open3d')") from None
-    grid = read_ros_map(grid_path)
-    path = convert_grid(grid, to, out, height_m=height)
-    kind = "open3d-points" if to == "points" else "open3d-mesh"
-    typer.echo(f"wrote {path} ({int(grid.occupied.sum())} occupied cells extruded to "
-               f"{height:g} m); load it with --map-kind {kind}")

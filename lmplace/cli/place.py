@@ -28,7 +28,7 @@ app = typer.Typer()
 @app.command("place")
 def place_command(
     map_path: Path = MapArgument,
-    out: Path = typer.Option(..., "--out", help="Output folder."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
     placer: str = typer.Option("greedy", "--placer", help="Placer plugin (lmplace plugins)."),
     objective: str = typer.Option("avg", "--objective", help="Objective plugin (avg, min)."),
     epsilon: float = typer.Option(None, "--epsilon",
@@ -71,8 +71,8 @@ def place_command(
     existing_ids = read_landmarks(existing, map_) if existing else ()
     from lmplace.registry import get_registry
 
-    entry = get_registry().get("placer", placer)
-    placer_obj = entry.factory(**_filter_options(entry.factory, options))
+    _check_placer_options(placer, options)
+    placer_obj = get_registry().create("placer", placer, **options)
     with progress_bar(f"placing ({placer})") as advance:
         if hasattr(placer_obj, "on_pick"):
             placer_obj.on_pick = lambda k, _value: advance(k)
@@ -109,20 +109,17 @@ def place_command(
         f"{result.seconds:.1f} s; wrote {out}/landmarks.yaml")
 
 
-def _filter_options(factory, options: dict) -> dict:
-    """Options the placer's factory accepts (baselines take no epsilon, greedy no radius)."""
-    import inspect
+#: The flags of placer options, for messages naming what the user typed.
+PLACER_FLAGS = {"epsilon": "--epsilon", "count": "--count", "max_count": "--max-count",
+                "extend_to": "--extend-to", "radius_m": "--radius", "region_m": "--region"}
 
-    try:
-        params = inspect.signature(factory).parameters
-    except (TypeError, ValueError):
-        return options
-    if any(p.kind is p.VAR_KEYWORD for p in params.values()) and "radius_m" not in params:
-        # e.g. MinUniquenessPlacer(**options) forwards to GreedyPlacer.
-        from lmplace.placement.greedy import GreedyPlacer
 
-        params = inspect.signature(GreedyPlacer).parameters
-    return {k: v for k, v in options.items() if k in params}
+def _check_placer_options(placer: str, options: dict) -> None:
+    """Refuse, in one line naming the flag, an option the chosen placer does not take
+    (``--radius`` with greedy, ``--epsilon`` with a baseline)."""
+    from lmplace.cli._common import check_plugin_options
+
+    check_plugin_options("placer", placer, options, PLACER_FLAGS)
 
 
 def _write_trace(placement, path: Path) -> None:

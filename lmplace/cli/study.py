@@ -5,17 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 
-from lmplace.cli._common import console
+from lmplace.cli._common import ProgressReporter, console
 
 app = typer.Typer(help="Run studies that compare layouts with localization runs, and report.",
                   no_args_is_help=True)
@@ -24,7 +15,7 @@ app = typer.Typer(help="Run studies that compare layouts with localization runs,
 @app.command("run")
 def run_command(
     spec_path: Path = typer.Argument(..., help="Study spec (TOML)."),
-    out: Path = typer.Option(..., "--out", help="Output folder (re-run to resume)."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder (re-run to resume)."),
     executor: str = typer.Option(None, "--executor",
                                  help="Executor plugin (serial, process, dask); default: the "
                                       "spec's."),
@@ -33,6 +24,7 @@ def run_command(
     workers: int = typer.Option(None, "--workers", help="Worker processes."),
 ) -> None:
     """Run or resume a study; results go to OUT/results.csv as trials finish."""
+    from lmplace.cli._common import check_plugin_options
     from lmplace.registry import get_registry
     from lmplace.study.runner import run_study
     from lmplace.study.spec import load_spec
@@ -45,26 +37,17 @@ def run_command(
     if workers:
         options["workers"] = workers
     registry = get_registry()
-    registry.get("executor", name)
-    progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
-                        MofNCompleteColumn(), TextColumn("{task.fields[rate]}"),
-                        TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn(),
-                        console=Console(stderr=True))
-    with progress, registry.create("executor", name, **options) as ex:
-        task = progress.add_task("layouts", total=None, rate="")
-        state = {"first": None}
-
+    check_plugin_options("executor", name, options,
+                         {"address": "--address", "workers": "--workers"})
+    with ProgressReporter("layouts") as progress, \
+            registry.create("executor", name, **options) as ex:
         def on_trial(done: int, total: int) -> None:
-            elapsed = progress.tasks[0].elapsed or 0.0
-            if state["first"] is None:
-                state["first"] = (done, elapsed)
-            d0, t0 = state["first"]
-            rate = (done - d0) / (elapsed - t0) if elapsed > t0 and done > d0 else 0.0
-            progress.update(task, description="trials", completed=done, total=total,
-                            rate=f"{rate:.2f}/s" if rate else "")
+            if progress.description != "trials":
+                progress.describe("trials")
+            progress.advance(done, total)
 
         result = run_study(spec, out, executor=ex, on_trial=on_trial,
-                           progress=lambda msg: progress.update(task, description=msg))
+                           progress=progress.describe)
     console.print(f"{spec.name}: {result.n_trials} trials ({result.n_skipped} already done, "
                   f"{result.n_run} run) in {result.seconds:.0f} s with {name}; results in "
                   f"{out}/results.csv. Next: lmplace study report {out}")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import typer
 
+from lmplace.cli._common import EngineOption, SensorOption, console
+
 app = typer.Typer()
 
 
@@ -17,8 +19,8 @@ def uniqueness(
                                  "suffix; see `lmplace plugins --kind map`)."),
     landmarks: str = typer.Option(None, "--landmarks", help="Landmark layout (landmarks.yaml "
                                   "or landmarks.csv from `lmplace place`)."),
-    engine: str = typer.Option("fast", "--engine", help="fast or reference (eq. 5 over all "
-                               "pairs; slow)."),
+    engine: str = EngineOption,
+    sensor: str = SensorOption,
     resolution: float = typer.Option(0.5, "--resolution", help="Working resolution, metres."),
     headings: int = typer.Option(4, "--headings", help="Headings per free cell."),
     fov_deg: float = typer.Option(180.0, "--fov-deg", help="Field of view, degrees."),
@@ -26,43 +28,33 @@ def uniqueness(
     max_range: float = typer.Option(10.0, "--max-range", help="Range limit, metres."),
     normalization: str = typer.Option("self", "--normalization", help="self (posterior of "
                                       "the true state) or bound (the paper's)."),
-    tau: float = typer.Option(1e-12, "--tau", help="Fast engine: pairs below this relative "
-                              "likelihood are dropped."),
+    tau: float = typer.Option(None, "--tau", help="Fast engine: pairs below this relative "
+                              "likelihood are dropped (default 1e-12)."),
     memory_limit_mb: float = typer.Option(None, "--memory-limit-mb", help="Refuse runs "
                                           "needing more (default: half the free RAM)."),
 ) -> None:
     """Per-state uniqueness: uniqueness.csv (x, y, theta, U, U_n) and uniqueness.png."""
     from pathlib import Path
 
-    from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
+    from lmplace.cli._common import check_plugin_options, make_sensor, progress_bar
     from lmplace.maps import load_map
-    from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
     from lmplace.uniqueness.figures import plot_uniqueness, write_uniqueness_csv
     from lmplace.uniqueness.run import uniqueness_map
 
-    sensor = LikelihoodFieldSensor(fov_deg=fov_deg, n_beams=beams, max_range_m=max_range)
+    engine_options = {"tau": tau} if tau is not None else {}
+    check_plugin_options("engine", engine, engine_options, {"tau": "--tau"})
+    sensor_model = make_sensor(fov_deg, beams, max_range, sensor=sensor)
     m = load_map(map_path, map_kind, working_resolution_m=resolution)
     ids = ()
     if landmarks:
         from lmplace.placement.landmarks import read_landmarks
 
         ids = tuple(int(i) for i in read_landmarks(landmarks, m))
-    err = Console(stderr=True)
-    with Progress(TextColumn("screening pairs"), BarColumn(),
-                  TextColumn("{task.percentage:>3.0f}%"), TimeRemainingColumn(), console=err,
-                  transient=True,
-                  disable=not err.is_terminal) as bar:
-        task = bar.add_task("screen", total=None)
-
-        def progress(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
-
-        run = uniqueness_map(m, sensor, n_theta=headings, normalization=normalization,
+    with progress_bar("screening pairs (rows of states)") as progress:
+        run = uniqueness_map(m, sensor_model, n_theta=headings, normalization=normalization,
                              engine=engine, landmark_ids=ids, landmarks_source=landmarks,
-                             engine_options={"tau": tau} if engine == "fast" else None,
-                             memory_limit_mb=memory_limit_mb, progress=progress)
+                             engine_options=engine_options, memory_limit_mb=memory_limit_mb,
+                             progress=progress)
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     res, prob = run.result, run.problem
@@ -70,7 +62,7 @@ def uniqueness(
     png_path = plot_uniqueness(prob, res.u_n, out_dir / "uniqueness.png", landmark_ids=ids,
                                title=f"{Path(map_path).name}: U_n (min over headings), "
                                      f"{len(ids)} landmarks")
-    con = Console()
+    con = console
     pairs = getattr(run.engine, "n_pairs", None)
     con.print(f"states M = {len(prob.states):,}  candidates N = {len(prob.candidates):,}  "
               f"landmarks = {len(ids)}")

@@ -31,15 +31,15 @@ from __future__ import annotations
 
 import numpy as np
 
+# Pose maths lives in lmplace.geometry (below maps in the layer order, docs/design.md
+# section 6); re-exported here for existing imports.
+from lmplace.geometry import compose_pose, relative_pose, wrap_angle  # noqa: F401
+
 #: Default ``(alpha1, alpha2, alpha3, alpha4)``.
 DEFAULT_ALPHAS: tuple[float, float, float, float] = (0.05, 0.05, 0.05, 0.05)
 #: Below this translation (metres) the first rotation is taken as 0 (its direction is noise).
 MIN_TRANS_M = 1e-6
 
-
-def wrap_angle(a):
-    """Angles wrapped to ``[-pi, pi)``."""
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def validate_alphas(alphas) -> np.ndarray:
@@ -133,23 +133,3 @@ def perturb_odometry(true_increment: np.ndarray, rng: np.random.Generator,
     s1, st, s2 = (float(v) for v in motion_std(rot1, trans, rot2, alphas))
     e = rng.standard_normal(3)
     return compose(rot1 + s1 * e[0], max(trans + st * e[1], 0.0), rot2 + s2 * e[2])
-
-
-def relative_pose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a⁻¹ ∘ b``: pose(s) ``b`` ``(..., 3)`` in the frame of ``a`` ``(..., 3)``."""
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    dx = b[..., 0] - a[..., 0]
-    dy = b[..., 1] - a[..., 1]
-    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[..., 2] - a[..., 2])], -1)
-
-
-def compose_pose(a: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """``a ∘ u``: apply increment(s) ``u`` (robot frame of ``a``) to pose(s) ``a``."""
-    a = np.asarray(a, dtype=np.float64)
-    u = np.asarray(u, dtype=np.float64)
-    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
-    return np.stack([a[..., 0] + c * u[..., 0] - s * u[..., 1],
-                     a[..., 1] + s * u[..., 0] + c * u[..., 1],
-                     wrap_angle(a[..., 2] + u[..., 2])], -1)

@@ -5,9 +5,16 @@ from __future__ import annotations
 from lmplace.hookspecs import hookimpl
 
 
-@hookimpl
-def lmplace_register_localizers(register):
+def _mcl(map, sensor, landmark_ids=(), **options):
+    """Factory of the ``mcl`` localizer: ``(map, sensor, landmark_ids=(), **options)``."""
     from lmplace.localization.mcl import make_mcl
 
-    register("mcl", make_mcl,
+    return make_mcl(map, sensor, landmark_ids, **options)
+
+
+@hookimpl
+def lmplace_register_localizers(register):
+    # options from MonteCarloLocalizer's signature (after map, sensor, landmark_ids), imported
+    # only when they are first checked
+    register("mcl", _mcl, options="lmplace.localization.mcl:MonteCarloLocalizer",
              summary="Monte Carlo localization, likelihood field with landmark beams")

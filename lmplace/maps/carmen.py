@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from lmplace.errors import InputError
-from lmplace.localization.motion import relative_pose, wrap_angle
+from lmplace.geometry import relative_pose, wrap_angle
 
 _ODOM_TOKENS = 10
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from lmplace.hookspecs import hookimpl
+from lmplace.options import options_from
 from lmplace.placement.baselines import ContourPlacer, RandomPlacer, SpacePlacer
 from lmplace.placement.greedy import GreedyPlacer, MinUniquenessPlacer
 
@@ -11,9 +12,13 @@ from lmplace.placement.greedy import GreedyPlacer, MinUniquenessPlacer
 def lmplace_register_placers(register):
     register("greedy", GreedyPlacer,
              summary="Algorithm 1: add the best candidate until the normalized gradient < epsilon")
-    register("min-u", MinUniquenessPlacer, summary="greedy on the minimum uniqueness (min u)")
-    register("contour", ContourPlacer,
+    # min-u forwards **options to GreedyPlacer and sets the objective itself
+    register("min-u", MinUniquenessPlacer, options=options_from(GreedyPlacer).without("objective"),
+             summary="greedy on the minimum uniqueness (min u)")
+    # the baselines share a constructor; each takes count and its own spacing parameter
+    register("contour", ContourPlacer, options=options_from(ContourPlacer).without("region_m"),
              summary="uniform contour sampling: nearest next candidate, radius exclusion")
-    register("space", SpacePlacer,
+    register("space", SpacePlacer, options=options_from(SpacePlacer).without("radius_m"),
              summary="uniform space sampling: candidate nearest each square region's centre")
-    register("random", RandomPlacer, summary="random candidates with radius exclusion")
+    register("random", RandomPlacer, options=options_from(RandomPlacer).without("region_m"),
+             summary="random candidates with radius exclusion")

@@ -13,5 +13,7 @@ def _likelihood_field(**options):
 
 @hookimpl
 def lmplace_register_sensors(register):
+    # options from the class's signature, imported only when they are first checked
     register("likelihood-field", _likelihood_field,
+             options="lmplace.sensing.likelihood_field:LikelihoodFieldSensor",
              summary="laser likelihood field with landmark detection (paper eq. 7-8)")

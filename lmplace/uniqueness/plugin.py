@@ -1,9 +1,36 @@
-"""Built-in plugin: the ``avg`` and ``min`` objectives."""
+"""Built-in plugin: the ``reference`` and ``fast`` engines and the ``avg`` and ``min`` objectives.
+
+Engines are a plugin kind like any other (docs/design.md, section 5): a third-party engine
+registers ``(problem, **options) -> Engine`` under ``lmplace_register_engines``.
+"""
 
 from __future__ import annotations
 
 from lmplace.hookspecs import hookimpl
 from lmplace.uniqueness.objectives import AverageUniqueness, MinimumUniqueness
+
+
+def _reference(problem, **options):
+    """Factory of the ``reference`` engine (eq. 5 over all pairs)."""
+    from lmplace.uniqueness.reference import ReferenceEngine
+
+    return ReferenceEngine(problem, **options)
+
+
+def _fast(problem, **options):
+    """Factory of the ``fast`` engine (screened pairs, incremental sessions)."""
+    from lmplace.uniqueness.fast import FastEngine
+
+    return FastEngine(problem, **options)
+
+
+@hookimpl
+def lmplace_register_engines(register):
+    register("reference", _reference, options="lmplace.uniqueness.reference:ReferenceEngine",
+             summary="eq. 5 literally: every pair of states, every candidate re-evaluated")
+    register("fast", _fast, options="lmplace.uniqueness.fast:FastEngine",
+             summary="screened pairs (relative likelihood >= tau), incremental greedy sessions "
+                     "with exact bounds (likelihood-field sensors)")
 
 
 @hookimpl

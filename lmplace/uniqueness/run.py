@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from lmplace.errors import InputError
+from lmplace.errors import InputError, UnknownPluginError
 from lmplace.interfaces import MapModel, SensorModel
 from lmplace.uniqueness.problem import UniquenessProblem, build_problem
 from lmplace.uniqueness.result import UniquenessResult
@@ -48,22 +48,31 @@ def uniqueness_map(map: MapModel, sensor: SensorModel, *, n_theta: int = 4,
                    landmark_ids: Iterable[int] = (), landmarks_source=None,
                    engine_options: dict | None = None, memory_limit_mb: float | None = None,
                    progress: Callable[[int, int], None] | None = None) -> UniquenessRun:
-    """Build the problem, the engine, and evaluate uniqueness with ``landmark_ids``."""
-    from lmplace.uniqueness import ENGINES
+    """Build the problem, the engine, and evaluate uniqueness with ``landmark_ids``.
 
-    if engine not in ENGINES:
-        raise InputError(f"expected one of {', '.join(ENGINES)}, got {engine!r}",
-                         field="engine")
+    ``engine`` names an ``engine`` plugin; ``engine_options`` are checked against its declared
+    options before anything is computed. ``progress(done, total)`` goes to engines that take a
+    ``progress`` option.
+    """
+    from lmplace.registry import get_registry
+    from lmplace.uniqueness import make_engine
+
+    registry = get_registry()
+    try:
+        entry = registry.get("engine", engine)
+    except UnknownPluginError as exc:
+        raise InputError(str(exc), field="engine") from None
+    options = dict(engine_options or {})
+    registry.check_options("engine", engine, options)
     t0 = time.perf_counter()
     problem = build_problem(map, sensor, n_theta=n_theta, normalization=normalization,
                             memory_limit_mb=memory_limit_mb)
     ids = check_candidates(problem, np.asarray(list(landmark_ids), dtype=np.int64).tolist(),
                            source=landmarks_source)
     t1 = time.perf_counter()
-    options = dict(engine_options or {})
-    if engine == "fast" and progress is not None:
+    if progress is not None and "progress" in entry.options:
         options.setdefault("progress", progress)
-    eng = ENGINES[engine](problem, **options)
+    eng = make_engine(engine, problem, **options)
     t2 = time.perf_counter()
     result = eng.evaluate(ids)
     t3 = time.perf_counter()

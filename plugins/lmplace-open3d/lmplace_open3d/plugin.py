@@ -1,4 +1,5 @@
-"""lmplace plugin module (entry point ``open3d`` in the ``lmplace`` group): two map kinds.
+"""lmplace plugin module (entry point ``open3d`` in the ``lmplace`` group): two map kinds and
+the ``lmplace maps convert`` command.
 
 Importing this module does not import Open3D; the factories do, on first use.
 """
@@ -34,3 +35,11 @@ def lmplace_register_maps(register):
              summary="Open3D point cloud (PCD/PLY/XYZ) sliced at the sensor height")
     register("open3d-mesh", open_mesh,
              summary="Open3D triangle mesh (PLY/OBJ/STL) cut by the sensor plane")
+
+
+@hookimpl
+def lmplace_register_commands(register):
+    from lmplace_open3d.cli import convert
+
+    register("maps convert", convert,
+             summary="Extrude a grid's walls to a point cloud or mesh (lmplace-open3d).")
