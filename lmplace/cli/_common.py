@@ -111,9 +111,10 @@ class ProgressReporter:
     """``advance(done, total=None)`` and ``describe(text)`` for a long step.
 
     On a terminal: a rich bar with the count, elapsed and remaining time (totals are shown as
-    soon as they are known). Otherwise: a plain line on stderr at most every ``interval_s``
-    seconds and one at the end, e.g. ``trials: 120/360 (33 %), 41 s elapsed, ~82 s left``.
-    Under ``--quiet``: nothing.
+    soon as they are known). Otherwise: a plain line on stderr every ``interval_s`` seconds,
+    e.g. ``trials: 120/360 (33 %), 41 s elapsed, ~82 s left``, and a last one at the end if
+    any was written (a step shorter than ``interval_s`` stays silent). Under ``--quiet``:
+    nothing.
     """
 
     def __init__(self, description: str, total: int | None = None, *,
@@ -128,7 +129,7 @@ class ProgressReporter:
             terminal = bool(getattr(self.stream, "isatty", lambda: False)())
         self.terminal = terminal
         self._start = time.monotonic()
-        self._last = -float("inf")
+        self._last = self._start
         self._bar: Progress | None = None
         self._task = None
         self._last_line = ""
@@ -148,7 +149,7 @@ class ProgressReporter:
     def __exit__(self, *exc) -> None:
         if self._bar is not None:
             self._bar.__exit__(*exc)
-        elif not self.quiet and exc[0] is None and self.done:
+        elif not self.quiet and exc[0] is None and self._last_line:
             self._line(force=True)
 
     # -- updates ----------------------------------------------------------------------------
@@ -168,7 +169,7 @@ class ProgressReporter:
         if self._bar is not None:
             self._bar.update(self._task, description=description)
         elif not self.quiet:
-            self._line(force=True)
+            self._line()
 
     __call__ = advance
 

@@ -3,7 +3,11 @@
 A study composes map, sensor, objective, placer, localizer and executor plugins into the paper's
 experiments (section VI). See ``docs/studies.md`` for the reference and a worked example. Every
 key is checked when the spec is loaded; a bad one raises :class:`~lmplace.errors.InputError`
-naming the file and the key.
+naming the file and the key. That includes the keys and types of every plugin table
+(``[sensor]``, ``[localization.options]``, ``[localization.trajectory]``, environment
+``options``, ``[placement.options.<placer>]``, ``[executor]``, a log environment's
+``global_options``/``tracking_options``): each is checked against the options the chosen
+plugin declares (:meth:`lmplace.registry.Registry.check_options`), before any work starts.
 """
 
 from __future__ import annotations
@@ -228,8 +232,9 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
         if kind is not None:
             _check_plugin(registry, "map", kind, source, e.key("kind"))
         env_name = e.str("name", synthetic or Path(map_path).stem)
-        environments.append(Environment(env_name, map_path, synthetic, kind,
-                                        e.options("options")))
+        map_options = e.options("options")
+        _check_map_options(registry, kind, map_path, map_options, source, e.key("options."))
+        environments.append(Environment(env_name, map_path, synthetic, kind, map_options))
         e.check_unknown()
     names = [env.name for env in environments]
     if len(set(names)) != len(names):
@@ -240,11 +245,13 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
     _check_plugin(registry, "sensor", sensor, source, s.key("plugin"))
     sensor_options = {k: v for k, v in s.table.items() if k != "plugin"}
     s.used.update(sensor_options)
+    registry.check_options("sensor", sensor, sensor_options, source=source, prefix="sensor.")
 
     u = r.table_("uniqueness")
     resolution_m = u.float("resolution_m", 0.5)
     n_theta = u.int("n_theta", 4, minimum=1)
-    engine = u.str("engine", "fast", choices=("fast", "reference"))
+    engine = u.str("engine", "fast")
+    _check_plugin(registry, "engine", engine, source, u.key("engine"))
     normalization = u.str("normalization", "self", choices=("self", "bound"))
     u.check_unknown()
 
@@ -272,6 +279,9 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
             raise p.fail(f"options.{pl}", "options only for placers listed in 'placers'", pl)
         if not isinstance(opts, dict):
             raise p.fail(f"options.{pl}", "a table", opts)
+        if pl != NO_LANDMARKS:
+            registry.check_options("placer", pl, opts, source=source,
+                                   prefix=p.key(f"options.{pl}."))
     p.check_unknown()
 
     loc = r.table_("localization")
@@ -286,7 +296,17 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
         raise loc.fail("report_steps", f"steps <= steps ({steps})", list(report_steps))
     radius_m = loc.float("radius_m", 1.5)
     localizer_options = loc.options("options")
+    registry.check_options("localizer", localizer, localizer_options, source=source,
+                           prefix=loc.key("options."))
     trajectory_options = loc.options("trajectory")
+    trajectory_option_set().check(trajectory_options, owner="random trajectories",
+                                  source=source, prefix=loc.key("trajectory."))
+    for i, env in enumerate(environments):
+        if env.log is not None:
+            for mode in ("global", "tracking"):
+                registry.check_options("localizer", localizer, getattr(env, f"{mode}_options"),
+                                       source=source,
+                                       prefix=f"environments[{i}].{mode}_options.")
     loc.check_unknown()
 
     x = r.table_("executor")
@@ -294,6 +314,8 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
     _check_plugin(registry, "executor", executor, source, x.key("plugin"))
     executor_options = {k: v for k, v in x.table.items() if k != "plugin"}
     x.used.update(executor_options)
+    registry.check_options("executor", executor, executor_options, source=source,
+                           prefix="executor.")
     r.check_unknown()
 
     return StudySpec(
@@ -355,3 +377,34 @@ def _check_plugin(registry, kind: str, name: str, source: str, key: str) -> None
         registry.get(kind, name)
     except UnknownPluginError as exc:
         raise InputError(str(exc), source=source, field=key) from None
+
+
+def trajectory_option_set():
+    """Options of ``[localization.trajectory]``: the keywords of
+    :func:`~lmplace.localization.trajectories.random_trajectory` (after its positional
+    arguments) and of :func:`~lmplace.localization.trajectories.random_path` it forwards to."""
+    from lmplace.localization.trajectories import random_path, random_trajectory
+    from lmplace.options import OptionSet, options_from
+
+    own = options_from(random_trajectory, skip=5)  # map, sensor, landmark_ids, n_steps, rng
+    path = options_from(random_path, skip=3)  # map, n_steps, rng
+    return OptionSet(own.options + tuple(o for o in path if o.name not in own), path.open)
+
+
+def _check_map_options(registry, kind: str | None, map_path: str | None, options: dict,
+                       source: str, prefix: str) -> None:
+    """Environment ``options`` against the map kind's declared options (the host passes
+    ``working_resolution_m`` itself). Synthetic environments are occupancy grids; a file's kind
+    is chosen from its suffix as :func:`lmplace.maps.load_map` does (an ambiguous suffix is
+    reported when the map is loaded)."""
+    from lmplace.maps import kinds_for_suffix
+
+    if kind is None:
+        claimed = (["occupancy-grid"] if map_path is None
+                   else kinds_for_suffix(Path(map_path).suffix, registry))
+        if len(claimed) != 1:
+            return
+        kind = claimed[0]
+    entry = registry.get("map", kind)
+    entry.options.without("working_resolution_m").check(options, owner=entry.label,
+                                                        source=source, prefix=prefix)

@@ -54,3 +54,72 @@ def test_not_toml(tmp_path, capsys):
     path.write_text("name = [unclosed\n")
     assert main(["study", "run", str(path), "--out", str(tmp_path / "o")]) == 2
     assert "bad.toml: not valid TOML" in capsys.readouterr().err
+
+
+# -- plugin tables: every key and type against the chosen plugin's declared options ----------
+@pytest.mark.parametrize("old, new, key, words", [
+    ("n_beams = 21", "fov_degg = 90.0\nn_beams = 21", "sensor.fov_degg",
+     ["sensor 'likelihood-field' takes no option 'fov_degg'", "did you mean 'fov_deg'?"]),
+    ("n_beams = 21", 'n_beams = "21"', "sensor.n_beams",
+     ["expected a whole number", "option 'n_beams' of sensor 'likelihood-field'"]),
+    ("report_steps = [2, 3]", "report_steps = [2, 3]\n[localization.options]\ntemperatur = 2.0",
+     "localization.options.temperatur", ["localizer 'mcl' takes no option", "temperature"]),
+    ("report_steps = [2, 3]", 'report_steps = [2, 3]\n[localization.options]\nz_rand = "x"',
+     "localization.options.z_rand", ["expected a number"]),
+    ("report_steps = [2, 3]",
+     "report_steps = [2, 3]\n[localization.trajectory]\nmax_turn_degs = 30.0",
+     "localization.trajectory.max_turn_degs", ["did you mean 'max_turn_deg'?"]),
+    ("report_steps = [2, 3]",
+     "report_steps = [2, 3]\n[localization.trajectory]\nclearance_m = \"wide\"",
+     "localization.trajectory.clearance_m", ["expected a number"]),
+    ('name = "rooms"', 'name = "rooms"\noptions = { working_resolutoin_m = 0.5 }',
+     "environments[0].options.working_resolutoin_m", ["map 'occupancy-grid' takes no option"]),
+    ("counts = [2]", "counts = [2]\n[placement.options.greedy]\nepsilom = 2.0",
+     "placement.options.greedy.epsilom", ["placer 'greedy' takes no option",
+                                          "did you mean 'epsilon'?"]),
+    ("counts = [2]", "counts = [2]\n[placement.options.random]\nregion_m = 2.0",
+     "placement.options.random.region_m", ["placer 'random' takes no option",
+                                           "known: count, radius_m"]),
+    ("counts = [2]", "counts = [2]\n[placement.options.random]\nradius_m = \"far\"",
+     "placement.options.random.radius_m", ["expected a number or none"]),
+    ('plugin = "serial"', 'plugin = "serial"\nworkers = 2', "executor.workers",
+     ["executor 'serial' takes no option 'workers'"]),
+    ('plugin = "serial"', 'plugin = "process"\nworker = 2', "executor.worker",
+     ["did you mean 'workers'?"]),
+    ("max_range_m = 6.0", "max_range_m = 6.0\n[uniqueness]\nengine = \"quick\"",
+     "uniqueness.engine", ["unknown engine 'quick'", "fast, reference"]),
+])
+def test_plugin_tables_are_checked_against_declared_options(tiny_spec, old, new, key, words):
+    text = tiny_spec.read_text()
+    assert old in text
+    tiny_spec.write_text(text.replace(old, new, 1))
+    with pytest.raises(InputError) as info:
+        load_spec(tiny_spec)
+    message = str(info.value)
+    assert f"{tiny_spec}: {key}: " in message, message
+    assert all(w in message for w in words), message
+    assert "\n" not in message
+
+
+def test_log_environment_filter_options_are_checked(tmp_path):
+    from lmplace.study.spec import parse_spec
+
+    log = tmp_path / "run.log"
+    log.write_text("")
+    doc = {"environments": [{"log": "run.log", "tracking_options": {"z_randd": 0.1}}]}
+    with pytest.raises(InputError, match=r"environments\[0\]\.tracking_options\.z_randd: "
+                                         r"localizer 'mcl' takes no option 'z_randd'"):
+        parse_spec(doc, source="s.toml", base=tmp_path)
+
+
+def test_valid_plugin_tables_pass(tiny_spec):
+    text = tiny_spec.read_text().replace("report_steps = [2, 3]", (
+        "report_steps = [2, 3]\n[localization.options]\ntemperature = 2\nz_hit = 0.9\n"
+        "z_rand = 0.1\n[localization.trajectory]\nstep_range_m = [0.4, 0.8]\n"
+        "clearance_m = 0.2"))
+    tiny_spec.write_text(text.replace("counts = [2]", "counts = [2]\n[placement.options.random]"
+                                      "\nradius_m = 1.0"))
+    spec = load_spec(tiny_spec)
+    assert spec.localizer_options == {"temperature": 2, "z_hit": 0.9, "z_rand": 0.1}
+    assert spec.trajectory_options == {"step_range_m": [0.4, 0.8], "clearance_m": 0.2}
+    assert spec.placer_options == {"random": {"radius_m": 1.0}}
