@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -130,18 +131,73 @@ class SensorModel(ABC):
         """A noisy scan from a continuous pose ``(3,)`` (full fidelity)."""
 
 
+@dataclass(frozen=True, eq=False)
+class ObjectiveContext:
+    """What an objective without an incremental reduction sees besides ``U_n``.
+
+    Engines pass it as ``context=`` to objectives whose ``reduction`` is None, once per
+    candidate set they score (docs/design.md, section 5). With it an objective can look at the
+    states, their weights, the map and sensor, and evaluate uniqueness for *other* landmark
+    sets, e.g. the expected average when each landmark is missing with probability ``p``.
+
+    Attributes
+    ----------
+    engine : object
+        The uniqueness engine (``evaluate(landmark_ids) -> UniquenessResult``).
+    landmark_ids : tuple of int
+        The landmark set ``u_n`` belongs to (installed ones first, then picks, then the
+        candidate being scored).
+    weights : ndarray or None
+        Per-state weights ``(M,)``.
+    """
+
+    engine: Any
+    landmark_ids: tuple[int, ...]
+    weights: np.ndarray | None = None
+
+    @property
+    def problem(self) -> Any:
+        """The :class:`~lmplace.uniqueness.problem.UniquenessProblem` (states, scans, map,
+        sensor, candidates)."""
+        return self.engine.problem
+
+    @property
+    def states(self) -> Any:
+        """The :class:`~lmplace.types.StateSpace` (``poses`` ``(M, 3)``, cells, headings)."""
+        return self.problem.states
+
+    def u_n(self, landmark_ids: Iterable[int]) -> np.ndarray:
+        """Normalized uniqueness ``(M,)`` with another landmark set."""
+        return self.engine.evaluate(tuple(int(i) for i in landmark_ids)).u_n
+
+
 class Objective(ABC):
     """Reduces per-state normalized uniqueness ``(M,)`` to one number to maximize.
 
-    ``reduction`` tells incremental engines how: ``"mean"`` (weighted mean) or ``"min"``.
+    ``reduction`` tells incremental engines how to update the value when one landmark is added:
+    ``"mean"`` (weighted mean) or ``"min"`` (minimum over states with positive weight), which
+    the fast engine evaluates in compiled code with exact bounds; or None: the engine computes
+    ``U_n`` for each candidate set and calls the objective with ``context=`` an
+    :class:`ObjectiveContext` (slower, but any function of the states and landmarks works).
     """
 
     name: ClassVar[str] = ""
-    reduction: ClassVar[str] = "mean"
+    reduction: ClassVar[str | None] = "mean"
 
     @abstractmethod
-    def __call__(self, u_n: np.ndarray, weights: np.ndarray | None = None) -> float:
-        """The objective value."""
+    def __call__(self, u_n: np.ndarray, weights: np.ndarray | None = None, *,
+                 context: ObjectiveContext | None = None) -> float:
+        """The objective value (``context`` is given to objectives whose reduction is None)."""
+
+
+def objective_value(objective: Objective, u_n: np.ndarray, weights: np.ndarray | None = None,
+                    *, engine: Any = None, landmark_ids: Iterable[int] = ()) -> float:
+    """``objective(u_n, weights)``, with an :class:`ObjectiveContext` when its ``reduction`` is
+    None (what engines and placers call, so ``mean``/``min`` objectives need no context)."""
+    if getattr(objective, "reduction", None) in ("mean", "min") or engine is None:
+        return objective(u_n, weights)
+    return objective(u_n, weights, context=ObjectiveContext(
+        engine, tuple(int(i) for i in landmark_ids), weights))
 
 
 class Placer(ABC):

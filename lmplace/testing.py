@@ -11,13 +11,31 @@ tiny_grid, tiny_map, tiny_sensor, tiny_problem
 
 Contract tests (plain functions that raise ``AssertionError``)
 ---------------------------------------------------------------
-:func:`check_map_model`, :func:`check_sensor_model`, :func:`check_objective`,
-:func:`check_placer`, :func:`check_localizer`, :func:`check_executor`.
+:func:`check_map_model`, :func:`check_sensor_model`, :func:`check_engine`,
+:func:`check_objective`, :func:`check_placer`, :func:`check_localizer`, :func:`check_executor`.
+
+Every registered plugin, checked (as scikit-learn's ``parametrize_with_checks``)
+-------------------------------------------------------------------------------
+:func:`parametrize_with_checks` parametrizes a test over one :class:`PluginCheck` per
+registered plugin of the kinds asked for (yours, the built-ins and every installed one): each
+builds the plugin on the tiny fixtures with its declared defaults and runs the contract check of
+its kind::
+
+    from lmplace.testing import parametrize_with_checks
+
+    @parametrize_with_checks(kinds=("placer",), names=("farthest-point",),
+                             options={"placer:farthest-point": {"count": 3}})
+    def test_my_plugin(plugin_check):
+        plugin_check()
 
 Heavy imports happen inside the fixtures and checks, so loading this plugin costs nothing.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
 
 import pytest
 
@@ -269,14 +287,24 @@ def check_sensor_model(sensor, map, *, n_states: int = 20, seed: int = 0) -> Non
     assert ((a.ranges >= 0) | np.isinf(a.ranges)).all()
 
 
-def check_objective(objective, *, seed: int = 0) -> None:
-    """Contract test of an :class:`~lmplace.interfaces.Objective`: a name, a known reduction,
-    a finite float in [0, 1] for U_n in (0, 1], weights accepted, monotone in every U_n, and
-    the reduction it declares (mean / min) matching its value for unit weights."""
+def check_objective(objective, *, seed: int = 0, problem=None) -> None:
+    """Contract test of an :class:`~lmplace.interfaces.Objective`.
+
+    Every objective: a name and a known reduction (``"mean"``, ``"min"`` or None). With a
+    reduction: a finite float in [0, 1] for U_n in (0, 1], weights accepted, monotone in every
+    U_n, and the declared reduction matching its value for unit weights (the fast engine
+    updates it by that reduction). Without (None): called with an
+    :class:`~lmplace.interfaces.ObjectiveContext` on a uniqueness problem (``problem``, default
+    the tiny one), it gives a finite, reproducible float, and the fast and reference engines'
+    greedy sessions score every candidate alike.
+    """
     import numpy as np
 
     assert objective.name, "an objective needs a name"
-    assert objective.reduction in ("mean", "min"), "reduction must be 'mean' or 'min'"
+    assert objective.reduction in ("mean", "min", None), "reduction must be 'mean', 'min' or None"
+    if objective.reduction is None:
+        _check_context_objective(objective, problem)
+        return
     rng = np.random.default_rng(seed)
     u = rng.uniform(0.01, 1.0, 50)
     v = float(objective(u))
@@ -291,6 +319,92 @@ def check_objective(objective, *, seed: int = 0) -> None:
     up = u.copy()
     up[int(np.argmin(u))] = 1.0
     assert float(objective(up)) >= v - 1e-12, "raising a state's U_n must not lower the value"
+
+
+def _check_context_objective(objective, problem) -> None:
+    import numpy as np
+
+    from lmplace.interfaces import objective_value
+    from lmplace.uniqueness.fast import FastEngine
+    from lmplace.uniqueness.reference import ReferenceEngine
+
+    problem = problem or _coarse_problem()
+    fast, ref = FastEngine(problem), ReferenceEngine(problem)
+    ids = tuple(int(i) for i in problem.candidates.ids[:2])
+    u = fast.evaluate(ids).u_n
+    v = objective_value(objective, u, None, engine=fast, landmark_ids=ids)
+    assert isinstance(v, float) and np.isfinite(v), f"expected a finite float, got {v!r}"
+    assert objective_value(objective, u, None, engine=fast, landmark_ids=ids) == v, \
+        "the same context must give the same value"
+    fs, rs = fast.session(ids[:1]), ref.session(ids[:1])
+    vf, vr = fs.candidate_values(objective), rs.candidate_values(objective)
+    assert np.array_equal(np.isnan(vf), np.isnan(vr)), "placed candidates are NaN in both"
+    ok = ~np.isnan(vr)
+    assert ok.any(), "no candidate was scored"
+    np.testing.assert_allclose(vf[ok], vr[ok], rtol=1e-6, atol=1e-9,
+                               err_msg="fast and reference sessions disagree")
+
+
+def _coarse_problem():
+    """A uniqueness problem on :func:`make_tiny_grid` at 1 m with a 9-beam sensor."""
+    from lmplace.maps.grid import OccupancyGridMap
+    from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
+    from lmplace.uniqueness import build_problem
+
+    return build_problem(OccupancyGridMap(make_tiny_grid(), 1.0),
+                         LikelihoodFieldSensor(fov_deg=180.0, n_beams=9, max_range_m=4.0))
+
+
+def check_engine(factory, problem, *, atol_log: float = 1e-6, n_picks: int = 2,
+                 seed: int = 0) -> None:
+    """Contract test of a uniqueness engine factory ``(problem, **options) -> engine``.
+
+    ``evaluate`` gives a :class:`~lmplace.uniqueness.result.UniquenessResult` of the right
+    shapes whose ``log_u`` agrees with the reference engine (eq. 5 done literally) within
+    ``atol_log``, with and without landmarks; a session that adds landmarks one at a time
+    matches a fresh ``evaluate``; ``candidate_values`` (``avg``) is NaN for placed
+    candidates and equals fresh evaluations for the others; ``best_candidate`` is their argmax.
+    """
+    import numpy as np
+
+    from lmplace.uniqueness.objectives import AverageUniqueness
+    from lmplace.uniqueness.reference import ReferenceEngine
+    from lmplace.uniqueness.result import UniquenessResult, argmax_lowest_id
+
+    engine = factory(problem)
+    reference = ReferenceEngine(problem)
+    m = len(problem.states)
+    rng = np.random.default_rng(seed)
+    cand = np.asarray(problem.candidates.ids, dtype=np.int64)
+    picks = [int(i) for i in rng.choice(cand, size=min(n_picks, len(cand)), replace=False)]
+    for ids in ((), tuple(picks)):
+        res = engine.evaluate(ids)
+        assert isinstance(res, UniquenessResult), "evaluate() must return a UniquenessResult"
+        assert res.log_u.shape == res.log_un.shape == (m,), "log_u, log_un: shape (M,)"
+        assert np.isfinite(res.log_un).all(), "log_un must be finite"
+        assert tuple(res.landmark_ids) == ids
+        ref = reference.evaluate(ids)
+        np.testing.assert_allclose(res.log_u, ref.log_u, rtol=0, atol=atol_log,
+                                   err_msg="log U must agree with the reference engine")
+    session = engine.session()
+    for k, s in enumerate(picks):
+        session.add(s)
+        fresh = reference.evaluate(picks[:k + 1])
+        np.testing.assert_allclose(session.log_un, fresh.log_un, rtol=0, atol=atol_log,
+                                   err_msg="a session must match a fresh evaluation")
+    assert tuple(session.landmark_ids) == tuple(picks)
+    avg = AverageUniqueness()
+    values = np.asarray(session.candidate_values(avg), float)
+    assert values.shape == (len(cand),)
+    placed = np.isin(cand, picks)
+    assert np.isnan(values[placed]).all() and np.isfinite(values[~placed]).all()
+    for i in rng.choice(np.flatnonzero(~placed), size=min(3, int((~placed).sum())),
+                        replace=False):
+        expected = reference.evaluate([*picks, int(cand[i])]).average
+        assert abs(values[i] - expected) <= 1e-6, "candidate value = fresh evaluation"
+    site, value = session.best_candidate(avg)
+    best_site, best_value = argmax_lowest_id(values, cand)
+    assert site == best_site and abs(value - best_value) <= 1e-9, "best = argmax of values"
 
 
 def check_placer(placer, problem, *, seed: int = 0) -> None:
@@ -355,3 +469,125 @@ def check_localizer(localizer, map, sensor, *, n_particles: int = 200, seed: int
         return est
 
     assert np.array_equal(run(seed), run(seed)), "the same seed must give the same estimate"
+
+
+# ---------------------------------------------------------------------------------------------
+# Every registered plugin through the contract check of its kind
+# ---------------------------------------------------------------------------------------------
+#: Kinds with a contract check (commands have none: they are exercised by their own tests).
+CHECKED_KINDS = ("map", "sensor", "engine", "objective", "placer", "localizer", "executor")
+
+#: Small settings for the tiny fixtures, used for the options a plugin declares.
+TINY_OPTIONS: dict[str, dict[str, Any]] = {
+    "sensor": {"fov_deg": 180.0, "n_beams": 19, "max_range_m": 6.0},
+    "placer": {"count": 3},
+    "executor": {"workers": 2},
+}
+
+
+@dataclass(frozen=True)
+class PluginCheck:
+    """One contract check of one registered plugin: call it to run it."""
+
+    kind: str
+    name: str
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def id(self) -> str:
+        return f"{self.kind}:{self.name}"
+
+    def __call__(self) -> None:
+        import tempfile
+        from pathlib import Path
+
+        registry = get_registry()
+        entry = registry.get(self.kind, self.name)
+        declared = entry.options
+        opts = {k: v for k, v in TINY_OPTIONS.get(self.kind, {}).items() if k in declared}
+        opts.update(self.options)
+        missing = [o.name for o in declared if o.required and o.name not in opts]
+        assert not missing, (f"{entry.label} needs options {missing} for its contract check: "
+                             f"pass options={{'{self.id}': {{...}}}} to parametrize_with_checks")
+        registry.check_options(self.kind, self.name, opts)
+        if self.kind == "map":
+            example = getattr(entry.factory, "example_file", None)
+            if example is None:
+                pytest.skip(f"{entry.label} has no example_file(folder) for its contract check")
+            with tempfile.TemporaryDirectory() as folder:
+                check_map_model(entry.factory(example(Path(folder)), **opts))
+            return
+        if self.kind == "executor":
+            with entry.factory(**opts) as executor:
+                check_executor(executor)
+            return
+        if self.kind == "objective":
+            check_objective(entry.factory(**opts))
+            return
+        tiny = _tiny()
+        if self.kind == "sensor":
+            check_sensor_model(entry.factory(**opts), tiny.map)
+        elif self.kind == "engine":
+            check_engine(lambda problem: entry.factory(problem, **opts), tiny.coarse)
+        elif self.kind == "placer":
+            check_placer(entry.factory(**opts), tiny.problem)
+        elif self.kind == "localizer":
+            import numpy as np
+
+            localizer = entry.factory(tiny.map, tiny.sensor, np.zeros(0, np.int64), **opts)
+            check_localizer(localizer, tiny.map, tiny.sensor)
+        else:  # pragma: no cover - CHECKED_KINDS and this dispatch go together
+            raise AssertionError(f"no contract check for kind {self.kind!r}")
+
+
+@dataclass(frozen=True)
+class _Tiny:
+    map: Any
+    sensor: Any
+    problem: Any
+    #: A coarser uniqueness problem (1 m cells, 9 beams) for engine checks against the
+    #: reference engine, which scores every candidate by a full evaluation.
+    coarse: Any
+
+
+_TINY: list[_Tiny] = []
+
+
+def _tiny() -> _Tiny:
+    """The tiny map, sensor and placement problem, built once per process."""
+    if not _TINY:
+        from lmplace.maps.grid import OccupancyGridMap
+        from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
+
+        m = OccupancyGridMap(make_tiny_grid(), 0.5)
+        sensor = LikelihoodFieldSensor(fov_deg=180.0, n_beams=19, max_range_m=6.0)
+        _TINY.append(_Tiny(m, sensor, make_placement_problem(m, sensor), _coarse_problem()))
+    return _TINY[0]
+
+
+def plugin_checks(kinds: Iterable[str] = CHECKED_KINDS, *, names: Iterable[str] | None = None,
+                  options: Mapping[str, Mapping[str, Any]] | None = None,
+                  registry=None) -> list[PluginCheck]:
+    """One :class:`PluginCheck` per registered plugin of ``kinds`` (optionally only ``names``);
+    ``options`` maps ``"kind:name"`` to options for building that plugin."""
+    registry = registry or get_registry()
+    options = options or {}
+    wanted = None if names is None else set(names)
+    out = []
+    for kind in kinds:
+        if kind not in CHECKED_KINDS:
+            raise ValueError(f"no contract check for kind {kind!r} (checked: "
+                             f"{', '.join(CHECKED_KINDS)})")
+        for name in registry.names(kind):
+            if wanted is None or name in wanted:
+                out.append(PluginCheck(kind, name, dict(options.get(f"{kind}:{name}", {}))))
+    return out
+
+
+def parametrize_with_checks(kinds: Iterable[str] = CHECKED_KINDS, *,
+                            names: Iterable[str] | None = None,
+                            options: Mapping[str, Mapping[str, Any]] | None = None,
+                            argname: str = "plugin_check") -> Callable:
+    """``pytest.mark.parametrize`` over :func:`plugin_checks`, ids ``"kind:name"``."""
+    checks = plugin_checks(kinds, names=names, options=options)
+    return pytest.mark.parametrize(argname, checks, ids=[c.id for c in checks])

@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from lmplace.errors import InputError
-from lmplace.interfaces import Objective, Placer
+from lmplace.interfaces import Objective, Placer, objective_value
 from lmplace.types import Placement
 
 
@@ -69,7 +69,8 @@ class GreedyPlacer(Placer):
                              f"({n})", field="count")
         start = time.perf_counter()
         session = problem.engine.session(problem.existing_ids)
-        trace = [objective(session.u_n, problem.weights)]
+        trace = [objective_value(objective, session.u_n, problem.weights,
+                                 engine=problem.engine, landmark_ids=session.landmark_ids)]
         picks: list[int] = []
         stop_count = None  # picks the result keeps; later picks only extend the curve
         while len(picks) < n:

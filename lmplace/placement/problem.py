@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from lmplace.errors import InputError
-from lmplace.interfaces import MapModel, Objective, SensorModel
+from lmplace.interfaces import MapModel, Objective, SensorModel, objective_value
 from lmplace.types import Sites
 
 
@@ -57,10 +57,15 @@ class PlacementProblem:
     def trace(self, site_ids) -> np.ndarray:
         """Objective with the existing landmarks plus the first ``k`` of ``site_ids``."""
         session = self.engine.session(self.existing_ids)
-        values = [self.objective(session.u_n, self.weights)]
+
+        def value() -> float:
+            return objective_value(self.objective, session.u_n, self.weights,
+                                   engine=self.engine, landmark_ids=session.landmark_ids)
+
+        values = [value()]
         for site in site_ids:
             session.add(int(site))
-            values.append(self.objective(session.u_n, self.weights))
+            values.append(value())
         return np.asarray(values)
 
 

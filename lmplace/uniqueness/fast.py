@@ -77,7 +77,7 @@ import numba
 import numpy as np
 
 from lmplace.errors import InputError, ResourceError
-from lmplace.interfaces import Objective
+from lmplace.interfaces import Objective, objective_value
 from lmplace.uniqueness import _kernels as K
 from lmplace.uniqueness.problem import UniquenessProblem, check_memory, format_bytes
 from lmplace.uniqueness.result import (
@@ -598,7 +598,9 @@ class FastSession(Session):
             rows, vals = K.candidate_effect(int(c), e._st, e._par, e._geo, dyn)
             u = u0.copy()
             u[rows] = np.exp(vals)
-            out[i] = objective(u, w)
+            # no reduction: the objective gets a context (docs/design.md, section 5)
+            out[i] = objective_value(objective, u, w, engine=e, landmark_ids=(
+                *self._state.landmarks, int(self._cand_ids[idx[i]])))
         return out
 
     def candidate_values(self, objective: Objective, weights=None) -> np.ndarray:

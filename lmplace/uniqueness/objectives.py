@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from lmplace.interfaces import Objective
+from lmplace.interfaces import Objective, ObjectiveContext, objective_value
+
+__all__ = ["AverageUniqueness", "MinimumUniqueness", "ObjectiveContext", "objective_value"]
 
 
 def _check_weights(u_n: np.ndarray, weights: np.ndarray | None) -> np.ndarray | None:
@@ -34,7 +36,8 @@ class AverageUniqueness(Objective):
     name = "avg"
     reduction = "mean"
 
-    def __call__(self, u_n: np.ndarray, weights: np.ndarray | None = None) -> float:
+    def __call__(self, u_n: np.ndarray, weights: np.ndarray | None = None, *,
+                 context: ObjectiveContext | None = None) -> float:
         u_n = np.asarray(u_n, dtype=np.float64)
         if u_n.size == 0:
             raise ValueError("no states to average over")
@@ -50,7 +53,8 @@ class MinimumUniqueness(Objective):
     name = "min"
     reduction = "min"
 
-    def __call__(self, u_n: np.ndarray, weights: np.ndarray | None = None) -> float:
+    def __call__(self, u_n: np.ndarray, weights: np.ndarray | None = None, *,
+                 context: ObjectiveContext | None = None) -> float:
         u_n = np.asarray(u_n, dtype=np.float64)
         if u_n.size == 0:
             raise ValueError("no states to take the minimum over")

@@ -16,7 +16,7 @@ from collections.abc import Iterable
 import numpy as np
 from scipy.special import logsumexp
 
-from lmplace.interfaces import Objective
+from lmplace.interfaces import Objective, objective_value
 from lmplace.types import Scan
 from lmplace.uniqueness.problem import UniquenessProblem, check_memory
 from lmplace.uniqueness.result import Session, UniquenessResult
@@ -182,8 +182,9 @@ class ReferenceSession(Session):
         for i, site in enumerate(self._cand_ids):
             if int(site) in placed:
                 continue
-            res = self.engine.evaluate([*self._landmarks, int(site)])
-            out[i] = objective(res.u_n, weights)
+            ids = (*self._landmarks, int(site))
+            out[i] = objective_value(objective, self.engine.evaluate(ids).u_n, weights,
+                                     engine=self.engine, landmark_ids=ids)
         return out
 
     def add(self, site_id: int) -> None:

@@ -23,6 +23,20 @@ def open_mesh(path, **options):
     return MeshMap.from_file(path, **options)
 
 
+def _example(to: str, name: str):
+    def example_file(folder):
+        """A small map of this kind in ``folder`` (the lmplace.testing contract checks)."""
+        from lmplace.testing import make_tiny_grid
+        from lmplace_open3d.convert import convert_grid
+
+        return convert_grid(make_tiny_grid(), to, folder / name)
+
+    return example_file
+
+
+open_points.example_file = _example("points", "tiny.pcd")
+open_mesh.example_file = _example("mesh", "tiny.ply")
+
 # Suffixes let ``lmplace.maps.load_map`` choose the kind; ``.ply`` holds either, so it needs
 # ``--map-kind``.
 open_points.suffixes = (".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts", ".ply")
