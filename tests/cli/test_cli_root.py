@@ -34,3 +34,15 @@ def test_console_script_exit_status_and_no_traceback():
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert proc.stderr.strip().count("\n") == 0
+
+
+def test_plugins_lists_the_options_of_one_plugin(capsys):
+    assert main(["plugins", "--kind", "sensor", "--name", "likelihood-field"]) == 0
+    out = capsys.readouterr().out
+    for word in ("fov_deg", "a number", "180.0", "Field of view", "n_beams", "a whole number"):
+        assert word in out
+    assert main(["plugins", "--kind", "engine"]) == 0
+    out = capsys.readouterr().out
+    assert "fast" in out and "reference" in out
+    assert main(["plugins", "--name", "fast"]) == 2
+    assert "--name needs --kind" in capsys.readouterr().err
