@@ -1,4 +1,4 @@
-"""Abstract interfaces of the plugin kinds (DESIGN section 2).
+"""Abstract interfaces of the plugin kinds (docs/design.md, section 5).
 
 Small surfaces on purpose: a third-party map, sensor, objective, placer, localizer or executor
 implements one of these and registers a factory for it (:mod:`lmplace.hookspecs`).
@@ -6,7 +6,7 @@ implements one of these and registers a factory for it (:mod:`lmplace.hookspecs`
 
 Conventions: map frame as in ROS (x right, y up), metres and radians; arrays are numpy with the
 shapes given. "Working" means the coarse representation placement runs on (cells of
-``working_resolution_m``, DESIGN section 3); otherwise the map's own full fidelity.
+``working_resolution_m``, docs/design.md, section 3); otherwise the map's own full fidelity.
 """
 
 from __future__ import annotations

@@ -1,10 +1,10 @@
 """Compiled MCL correction kernel: per-particle log-likelihood of one scan (numba, parallel).
 
-The likelihood field with landmark beams (paper eq. 7-8, DESIGN sec. 3) is a sum over beams of
-a term that depends only on the cell holding the beam's endpoint. The terms are tabulated once
-per map and landmark set (:func:`term_tables`), so a particle x beam costs one endpoint, one
-bounds check and one table gather. :func:`log_likelihood_numpy` is the plain vectorized
-reference the compiled kernel is tested and benchmarked against.
+The likelihood field with landmark beams (paper eq. 7-8, docs/design.md, section 3) is a sum
+over beams of a term that depends only on the cell holding the beam's endpoint. The terms are
+tabulated once per map and landmark set (:func:`term_tables`), so a particle x beam costs one
+endpoint, one bounds check and one table gather. :func:`log_likelihood_numpy` is the plain
+vectorized reference the compiled kernel is tested and benchmarked against.
 """
 
 from __future__ import annotations

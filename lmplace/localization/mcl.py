@@ -12,7 +12,8 @@ One :meth:`MonteCarloLocalizer.step` is the textbook particle filter update:
    the effective sample size ``N_eff = 1 / sum(w²)`` falls below ``resample_neff_ratio · N``.
 
 filterpy's resamplers draw from numpy's global random state; the localizer seeds it from its own
-Generator right before each resampling (DESIGN sec. 5), so a run is reproducible by its seed.
+Generator right before each resampling (docs/design.md, section 7), so a run is reproducible by
+its seed.
 
 Robustness options for real data (the defaults keep the plain model of the paper, for simulation
 studies):
@@ -333,7 +334,8 @@ random_particle_ratio
         n = len(self._particles)
         w = np.exp(self._log_w)
         w /= w.sum()
-        # filterpy draws from numpy's global state: seed it from our Generator (DESIGN sec. 5)
+        # filterpy draws from numpy's global state: seed it from our Generator
+        # (docs/design.md, section 7)
         np.random.seed(int(self._rng.integers(2**32)))  # noqa: NPY002
         idx = np.asarray(RESAMPLERS[self.resampler](w), dtype=np.int64)
         idx = np.minimum(idx, n - 1)

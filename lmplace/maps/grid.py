@@ -1,4 +1,4 @@
-"""Occupancy grids and the occupancy-grid map model (DESIGN sections 2-3).
+"""Occupancy grids and the occupancy-grid map model (docs/design.md, sections 3 and 5).
 
 :class:`OccupancyGrid` is a value: int8 cells (``OCCUPIED = 1``, ``FREE = 0``, ``UNKNOWN = -1``,
 row 0 at the bottom, y up) placed in the map frame by a :class:`~lmplace.types.Raster`.
@@ -115,7 +115,7 @@ class OccupancyGrid:
         return self.cells == UNKNOWN
 
     def resample(self, resolution_m: float) -> OccupancyGrid:
-        """The grid at ``resolution_m`` by the rule of DESIGN section 3.
+        """The grid at ``resolution_m`` by the rule of docs/design.md, section 3.
 
         Occupied if any source cell (assigned by its centre) is occupied, else free if at least
         half the source cells are free, else unknown. Same origin and yaw; ``ceil`` rows and

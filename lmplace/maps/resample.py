@@ -1,4 +1,4 @@
-"""Resampling occupancy grids to the working resolution (DESIGN section 3).
+"""Resampling occupancy grids to the working resolution (docs/design.md, section 3).
 
 A working cell is **occupied** if any source cell in it is occupied (thin walls survive), else
 **free** if at least half of its source cells are free, else **unknown**. Source cells are

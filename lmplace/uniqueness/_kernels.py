@@ -1,4 +1,4 @@
-"""Numba kernels of the fast uniqueness engine (DESIGN section 4).
+"""Numba kernels of the fast uniqueness engine (docs/design.md, section 4).
 
 Notation: state ``x`` (row) with ideal scan ``ranges[x, k]``; a *pair* ``p`` is a surviving
 ``(x, x~)`` with ``x~ = tilde[p]``, stored row by row (CSR ``row_ptr``, ``x~`` ascending).

@@ -1,6 +1,6 @@
 """The fast uniqueness engine: pair screening, sparse rows, incremental landmark updates.
 
-Algorithm (DESIGN section 4; :mod:`lmplace.uniqueness._kernels` has the kernels):
+Algorithm (docs/design.md, section 4; :mod:`lmplace.uniqueness._kernels` has the kernels):
 
 1. Ideal scans once (the problem). States sit on cell centres and headings are multiples of
    ``2π/n_theta``, so the endpoint of beam ``k`` of ``x`` seen from ``x~`` is

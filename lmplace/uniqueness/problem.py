@@ -1,4 +1,4 @@
-"""The uniqueness problem: state space, ideal scans and candidate sites (DESIGN section 3).
+"""The uniqueness problem: state space, ideal scans and candidate sites (docs/design.md, section 3).
 
 References
 ----------

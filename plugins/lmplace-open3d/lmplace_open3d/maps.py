@@ -21,19 +21,19 @@ working resolution). ``site_cells(ids) == ids``.
 prism around every point (inscribed radius ``surface_radius_m``), or a vertical quad over every
 cross-section segment; rays run at z = 0. ``working=False`` returns the hit distance itself and
 the site holding the hit (a ray starting inside an obstacle returns 0). ``working=True`` follows
-DESIGN section 3 by default (``working_rays="raster"``): exact grid traversal (Amanatides-Woo) of
-the site cells, range = midpoint of the ray's segment inside the hit cell, exactly as
-:class:`lmplace.maps.grid.OccupancyGridMap` does, so the ideal endpoint lies inside its hit cell
-and scores d = 0 at the true pose. ``working_rays="geometry"`` casts against the geometry
-instead and keeps the hit site, moving the range into the ray's segment inside that site's cell
-(unchanged when already inside); a ray that never passes through its hit site's cell (a disc
-spilling over a cell edge) falls back to the traversal.
+docs/design.md, section 3 by default (``working_rays="raster"``): exact grid traversal
+(Amanatides-Woo) of the site cells, range = midpoint of the ray's segment inside the hit cell,
+exactly as :class:`lmplace.maps.grid.OccupancyGridMap` does, so the ideal endpoint lies inside
+its hit cell and scores d = 0 at the true pose. ``working_rays="geometry"`` casts against the
+geometry instead and keeps the hit site, moving the range into the ray's segment inside that
+site's cell (unchanged when already inside); a ray that never passes through its hit site's cell
+(a disc spilling over a cell edge) falls back to the traversal.
 
-*Distances.* Working: between cell centres to the nearest site cell centre (DESIGN section 3),
-from Open3D's KD-tree over the site centres. Full fidelity: the exact planar distance to the
-obstacles (points: KD-tree distance to the nearest point minus ``surface_radius_m``, at least 0;
-mesh: ``RaycastingScene.compute_distance`` to the vertical quads); the fine raster holds it at
-fine cell centres, 0 in cells that hold surface.
+*Distances.* Working: between cell centres to the nearest site cell centre (docs/design.md,
+section 3), from Open3D's KD-tree over the site centres. Full fidelity: the exact planar
+distance to the obstacles (points: KD-tree distance to the nearest point minus
+``surface_radius_m``, at least 0; mesh: ``RaycastingScene.compute_distance`` to the vertical
+quads); the fine raster holds it at fine cell centres, 0 in cells that hold surface.
 
 *Free space.* Working cells that hold no surface, whose centre is at least ``clearance_m`` from
 the obstacles, that are not inside a solid (meshes with a closed cross-section: odd crossing
@@ -530,7 +530,7 @@ class PointCloudMap(PlanarMap):
         Working cell edges lie on ``anchor + k * working_resolution_m``.
     working_rays : {"raster", "geometry"}
         How ``raycast(working=True)`` finds hits (module docstring); ``"raster"`` (default)
-        is the working-grid model of DESIGN section 3.
+        is the working-grid model of docs/design.md, section 3.
     source : str or path, optional
         Where the points came from (messages).
     """

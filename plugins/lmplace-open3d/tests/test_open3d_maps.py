@@ -58,7 +58,8 @@ def test_full_fidelity_rays_agree_with_the_grid(symmetric_maps, kind, native_sha
 
 @pytest.mark.parametrize("kind", ["points", "mesh"])
 def test_working_rays_equal_the_grids(symmetric_maps, kind):
-    """The default working model (DESIGN section 3) is the grid's: same hits, same ranges."""
+    """The default working model (docs/design.md, section 3) is the grid's: same hits and
+    ranges."""
     grid, m = symmetric_maps["grid"], symmetric_maps[kind]
     o, a = _free_rays(grid, 3000, seed=2)
     rg, ig = grid.raycast(o, a, 10.0, working=True)
