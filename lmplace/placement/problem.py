@@ -78,7 +78,7 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
 
     Existing landmarks are kept in the map (they shape every scan) but are not candidates.
     """
-    from lmplace.uniqueness import ENGINES, build_problem
+    from lmplace.uniqueness import build_problem, make_engine
 
     existing = tuple(int(s) for s in existing_ids)
     sites = map.candidates()
@@ -93,10 +93,7 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
                              np.asarray(existing, dtype=np.int64))
     uniqueness = build_problem(map, sensor, n_theta=n_theta, normalization=normalization,
                                allowed_site_ids=allowed)
-    if engine not in ENGINES:
-        raise InputError(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})",
-                         field="engine")
-    eng = ENGINES[engine](uniqueness, **(engine_options or {}))
+    eng = make_engine(engine, uniqueness, **(engine_options or {}))
     if weights is not None:
         weights = np.asarray(weights, dtype=np.float64)
         if weights.shape != (len(uniqueness.states),):
