@@ -157,8 +157,19 @@ def test_cli_convert_bad_input(tiny_yaml, tmp_path, capsys):
     assert "height" in capsys.readouterr().err
 
 
-def test_cli_convert_without_the_plugin(tiny_yaml, tmp_path, monkeypatch, capsys):
-    monkeypatch.setitem(__import__("sys").modules, "lmplace_open3d.convert", None)
-    assert main(["maps", "convert", str(tiny_yaml), "--to", "mesh", "--out",
-                 str(tmp_path / "walls.ply")]) == 2
-    assert "needs the lmplace-open3d plugin" in capsys.readouterr().err
+def test_cli_convert_comes_from_the_plugin():
+    """The core CLI does not know ``maps convert``: the plugin's command hook adds it, and with
+    the plugin disabled the command is gone (docs/design.md, section 6)."""
+    import os
+    import subprocess
+    import sys
+
+    def maps_help(disable: str) -> str:
+        env = {**os.environ, "LMPLACE_DISABLE_PLUGINS": disable}
+        out = subprocess.run([sys.executable, "-m", "lmplace", "maps", "-h"], env=env,
+                             capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stderr
+        return out.stdout
+
+    assert "Extrude a grid's walls" in maps_help("")
+    assert "Extrude a grid's walls" not in maps_help("open3d")
