@@ -10,6 +10,7 @@ __version__ = "0.1.0"
 
 from lmplace.errors import InputError, LmplaceError, UnknownPluginError  # noqa: E402
 from lmplace.hookspecs import hookimpl  # noqa: E402
+from lmplace.options import Option  # noqa: E402
 from lmplace.registry import get_registry, reset_registry  # noqa: E402
 from lmplace.types import (  # noqa: E402
     DistanceGrid,
@@ -27,6 +28,7 @@ __all__ = [
     "FreeSpace",
     "InputError",
     "LmplaceError",
+    "Option",
     "Placement",
     "Raster",
     "Scan",

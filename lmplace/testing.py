@@ -87,18 +87,9 @@ def make_tiny_grid():
     Returns an :class:`lmplace.maps.grid.OccupancyGrid` (origin (0, 0), yaw 0); at the default
     working resolution 0.5 m it has about 60 free cells.
     """
-    import numpy as np
+    from lmplace.maps._tiny import tiny_room
 
-    from lmplace.maps.grid import FREE, OCCUPIED, OccupancyGrid
-    from lmplace.types import Raster
-
-    res, rows, cols = 0.05, 80, 120
-    cells = np.full((rows, cols), FREE, np.int8)
-    cells[:2, :] = cells[-2:, :] = OCCUPIED
-    cells[:, :2] = cells[:, -2:] = OCCUPIED
-    cells[:40, 70:72] = OCCUPIED  # wall stub from the bottom wall
-    cells[55:61, 25:31] = OCCUPIED  # pillar
-    return OccupancyGrid(cells, Raster(0.0, 0.0, 0.0, res, rows, cols))
+    return tiny_room()
 
 
 @pytest.fixture

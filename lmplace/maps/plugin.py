@@ -14,10 +14,10 @@ def _occupancy_grid(path, working_resolution_m: float = 0.5):
 
 def _example_file(folder):
     """A small map of this kind in ``folder``, for the contract checks of lmplace.testing."""
+    from lmplace.maps._tiny import tiny_room
     from lmplace.maps.ros import write_ros_map
-    from lmplace.testing import make_tiny_grid
 
-    return write_ros_map(make_tiny_grid(), folder / "tiny.yaml")
+    return write_ros_map(tiny_room(), folder / "tiny.yaml")
 
 
 _occupancy_grid.suffixes = (".yaml", ".yml")  # load_map picks this kind for these files
