@@ -5,16 +5,12 @@ from __future__ import annotations
 
 import io
 
-import numpy as np
 import pytest
 import typer
 from typer.testing import CliRunner
 
 from lmplace.cli import _add_plugin_commands, get_app, main
 from lmplace.cli._common import ProgressReporter, set_quiet
-from lmplace.maps.grid import OccupancyGrid
-from lmplace.maps.ros import write_ros_map
-from lmplace.types import Raster
 
 
 def _commands():
@@ -53,15 +49,6 @@ def test_out_has_dash_o_and_quiet_is_everywhere(path, cmd):
     if "--out" in opts:
         assert "-o" in opts and opts["-o"] is opts["--out"], f"{path}: --out without -o"
     assert "--quiet" in opts and "-q" in opts, f"{path}: no --quiet"
-
-
-@pytest.fixture
-def map_yaml(tmp_path):
-    c = np.zeros((14, 20), np.int8)
-    c[0, :] = c[-1, :] = c[:, 0] = c[:, -1] = 1
-    c[5:9, 9:11] = 1
-    return write_ros_map(OccupancyGrid(c, Raster(0.0, 0.0, 0.0, 0.25, 14, 20)),
-                         tmp_path / "map.yaml")
 
 
 def _one_error_line(capsys) -> str:

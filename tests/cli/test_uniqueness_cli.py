@@ -8,19 +8,6 @@ import numpy as np
 import pytest
 
 from lmplace.cli import main
-from lmplace.maps.grid import OccupancyGrid
-from lmplace.maps.ros import write_ros_map
-from lmplace.types import Raster
-
-
-@pytest.fixture
-def map_yaml(tmp_path):
-    c = np.zeros((14, 20), np.int8)
-    c[0, :] = c[-1, :] = c[:, 0] = c[:, -1] = 1
-    c[5:9, 9:11] = 1
-    return write_ros_map(OccupancyGrid(c, Raster(0.0, 0.0, 0.0, 0.25, 14, 20)),
-                         tmp_path / "map.yaml")
-
 
 SMALL = ["--beams", "11", "--max-range", "3"]
 

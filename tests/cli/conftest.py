@@ -1,0 +1,20 @@
+"""Shared CLI fixtures."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lmplace.maps.grid import OccupancyGrid
+from lmplace.maps.ros import write_ros_map
+from lmplace.types import Raster
+
+
+@pytest.fixture
+def map_yaml(tmp_path):
+    """A 5 x 3.5 m room with a pillar at 0.25 m (modules may define their own ``map_yaml``)."""
+    c = np.zeros((14, 20), np.int8)
+    c[0, :] = c[-1, :] = c[:, 0] = c[:, -1] = 1
+    c[5:9, 9:11] = 1
+    return write_ros_map(OccupancyGrid(c, Raster(0.0, 0.0, 0.0, 0.25, 14, 20)),
+                         tmp_path / "map.yaml")
