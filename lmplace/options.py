@@ -209,6 +209,8 @@ def value_matches(value: Any, tp: Any) -> bool:
     if seq in (dict, cabc.Mapping):
         return isinstance(value, Mapping)
     if isinstance(seq, type):
+        if issubclass(seq, os.PathLike):  # pathlib.Path: a spec or the CLI gives a string
+            return isinstance(value, str | os.PathLike)
         if getattr(seq, "__module__", "") == "numpy" and seq.__name__ == "ndarray":
             return isinstance(value, list | tuple) or isinstance(value, seq)
         return isinstance(value, seq)
@@ -265,11 +267,24 @@ def _resolve(target: Any) -> Any:
 
 
 def _hints(fn: Callable[..., Any]) -> dict[str, Any]:
+    """Resolved annotations of ``fn`` (a class: its ``__init__``); one that cannot be resolved
+    (a name imported only for type checking) is left out, not the others."""
     target = fn.__init__ if isinstance(fn, type) else fn
     try:
         return typing.get_type_hints(target)
-    except Exception:  # noqa: BLE001 - unresolvable annotations fall back to the defaults' types
-        return {}
+    except Exception:  # noqa: BLE001 - resolve one by one below
+        pass
+    out = {}
+    namespace = getattr(inspect.unwrap(target), "__globals__", {})
+    for name, annotation in getattr(target, "__annotations__", {}).items():
+        if not isinstance(annotation, str):
+            out[name] = annotation
+            continue
+        try:
+            out[name] = eval(annotation, namespace)  # noqa: S307 - an annotation of the plugin
+        except Exception:  # noqa: BLE001 - falls back to the default's type
+            continue
+    return out
 
 
 _PARAM_LINE = re.compile(r"^(\*{0,2}\w+(?:\s*,\s*\w+)*)\s*:\s*(.*)$")

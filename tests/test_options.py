@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Literal
 
 import pytest
@@ -128,3 +129,14 @@ def test_every_builtin_declares_its_options_closed():
     assert {"temperature", "z_hit", "z_rand"} <= set(registry.options("localizer", "mcl").names)
     assert "tau" in registry.options("engine", "fast")
     assert "region_m" not in registry.options("placer", "random")
+
+
+def test_an_unresolvable_annotation_spoils_only_its_own_option():
+    def factory(*, out: Path = Path("x"), missing: NotDefinedAnywhere = 3,  # noqa: F821
+                n: int = 1):
+        pass
+
+    opts = options_from(factory)
+    assert opts.get("out").type is Path and opts.get("n").type is int
+    assert opts.get("missing").type is float, "falls back to the default's type (any number)"
+    assert opts.get("out").matches("folder/file.png"), "a path option takes a string"
