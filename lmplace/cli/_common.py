@@ -45,8 +45,6 @@ EngineOption = typer.Option("fast", "--engine",
                             help="Uniqueness engine plugin: fast, reference (eq. 5 over all "
                                  "pairs; slow) or an installed one (`lmplace plugins --kind "
                                  "engine`).")
-LocalizerOption = typer.Option("mcl", "--localizer",
-                               help="Localizer plugin (`lmplace plugins --kind localizer`).")
 
 #: CLI flags of sensor options, for messages naming what the user typed.
 SENSOR_FLAGS = {"fov_deg": "--fov-deg", "n_beams": "--beams", "max_range_m": "--max-range",
