@@ -25,7 +25,7 @@ from typing import Any
 import pluggy
 
 from lmplace import hookspecs
-from lmplace.errors import DuplicatePluginError, UnknownPluginError
+from lmplace.errors import DuplicatePluginError, LmplaceError, UnknownPluginError
 from lmplace.options import OptionSet, declare
 
 DISABLE_ENV = "LMPLACE_DISABLE_PLUGINS"
@@ -51,7 +51,12 @@ class Entry:
         """The keyword options the factory takes (resolved on first use: a signature may need
         an import)."""
         skip = len(hookspecs.HOST_ARGUMENTS.get(self.kind, ()))
-        return declare(self.declared_options, self.factory, skip=skip)
+        try:
+            return declare(self.declared_options, self.factory, skip=skip)
+        except (ImportError, AttributeError) as exc:
+            raise LmplaceError(f"{self.label} of {self.distribution} (plugin {self.plugin}): "
+                               f"cannot read its options from {self.declared_options!r} "
+                               f"({exc})") from None
 
     @property
     def label(self) -> str:
@@ -197,6 +202,8 @@ class Registry:
             if not callable(factory):
                 raise TypeError(f"plugin {plugin!r} registered {kind} {name!r} with a "
                                 f"factory that is not callable: {factory!r}")
+            if isinstance(options, list | tuple):
+                declare(options, factory)  # a malformed list fails at registration
             table[name] = Entry(kind, name, factory, summary, plugin, distribution, version,
                                 options)
 

@@ -140,3 +140,22 @@ def test_an_unresolvable_annotation_spoils_only_its_own_option():
     assert opts.get("out").type is Path and opts.get("n").type is int
     assert opts.get("missing").type is float, "falls back to the default's type (any number)"
     assert opts.get("out").matches("folder/file.png"), "a path option takes a string"
+
+
+def test_bad_declarations_fail_clearly(lmplace_registry):
+    from lmplace.errors import LmplaceError
+
+    class Plugin:
+        @staticmethod
+        @lmplace.hookimpl
+        def lmplace_register_placers(register):
+            register("lost", Widget, options="lmplace_no_such_module:Thing")
+
+    lmplace_registry.add_plugin(Plugin(), name="lost-plugin")
+    with pytest.raises(LmplaceError, match="placer 'lost' .* cannot read its options from "
+                                           "'lmplace_no_such_module:Thing'"):
+        lmplace_registry.options("placer", "lost")
+    with pytest.raises(TypeError, match="an option must be an Option"):
+        from lmplace.options import declare
+
+        declare([("count",), 3], Widget)
