@@ -37,7 +37,7 @@ MapsArgument = typer.Argument(..., metavar="MAP",
 @app.command("place")
 def place_command(
     map_paths: list[Path] = MapsArgument,
-    out: Path = typer.Option(..., "--out", help="Output folder."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
     placer: str = typer.Option("greedy", "--placer", help="Placer plugin (lmplace plugins)."),
     objective: str = typer.Option("avg", "--objective", help="Objective plugin (avg, min)."),
     epsilon: float = typer.Option(None, "--epsilon",
@@ -104,9 +104,9 @@ def place_command(
     options = {k: v for k, v in {"epsilon": epsilon, "count": count, "max_count": max_count,
                                  "extend_to": extend_to, "radius_m": radius,
                                  "region_m": region}.items() if v is not None}
-    entry = get_registry().get("placer", placer)
-    placer_options = _filter_options(entry.factory, options)
-    entry.factory(**placer_options)  # bad options fail here, before any map is read
+    _check_placer_options(placer, options)
+    placer_options = options
+    get_registry().create("placer", placer, **options)  # bad values fail before any map is read
     if (address or workers is not None) and executor is None:
         raise InputError("expected --executor process or dask with --address/--workers",
                          field="executor")
@@ -200,17 +200,15 @@ def _summary_table(summaries):
     return table
 
 
-def _filter_options(factory, options: dict) -> dict:
-    """Options the placer's factory accepts (baselines take no epsilon, greedy no radius)."""
-    import inspect
+#: The flags of placer options, for messages naming what the user typed.
+PLACER_FLAGS = {"epsilon": "--epsilon", "count": "--count", "max_count": "--max-count",
+                "extend_to": "--extend-to", "radius_m": "--radius", "region_m": "--region"}
 
-    try:
-        params = inspect.signature(factory).parameters
-    except (TypeError, ValueError):
-        return options
-    if any(p.kind is p.VAR_KEYWORD for p in params.values()) and "radius_m" not in params:
-        # e.g. MinUniquenessPlacer(**options) forwards to GreedyPlacer.
-        from lmplace.placement.greedy import GreedyPlacer
 
-        params = inspect.signature(GreedyPlacer).parameters
-    return {k: v for k, v in options.items() if k in params}
+def _check_placer_options(placer: str, options: dict) -> None:
+    """Refuse, in one line naming the flag, an option the chosen placer does not take
+    (``--radius`` with greedy, ``--epsilon`` with a baseline)."""
+    from lmplace.cli._common import check_plugin_options
+
+    check_plugin_options("placer", placer, options, PLACER_FLAGS)
+

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from lmplace.errors import InputError
-from lmplace.interfaces import MapModel, Objective, SensorModel
+from lmplace.interfaces import MapModel, Objective, SensorModel, objective_value
 from lmplace.types import Sites
 
 
@@ -57,10 +57,15 @@ class PlacementProblem:
     def trace(self, site_ids) -> np.ndarray:
         """Objective with the existing landmarks plus the first ``k`` of ``site_ids``."""
         session = self.engine.session(self.existing_ids)
-        values = [self.objective(session.u_n, self.weights)]
+
+        def value() -> float:
+            return objective_value(self.objective, session.u_n, self.weights,
+                                   engine=self.engine, landmark_ids=session.landmark_ids)
+
+        values = [value()]
         for site in site_ids:
             session.add(int(site))
-            values.append(self.objective(session.u_n, self.weights))
+            values.append(value())
         return np.asarray(values)
 
 
@@ -82,7 +87,7 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
     import dataclasses
 
     from lmplace.placement.mounts import wall_site_mask
-    from lmplace.uniqueness import ENGINES, build_problem
+    from lmplace.uniqueness import build_problem, make_engine
 
     existing = tuple(int(s) for s in existing_ids)
     sites = map.candidates()
@@ -105,10 +110,7 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
             uniqueness, candidates=Sites(cand.ids[keep], cand.positions[keep]),
             info={**uniqueness.info, "n_candidates": int(keep.sum()),
                   "n_clutter": int((~keep).sum())})
-    if engine not in ENGINES:
-        raise InputError(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})",
-                         field="engine")
-    eng = ENGINES[engine](uniqueness, **(engine_options or {}))
+    eng = make_engine(engine, uniqueness, **(engine_options or {}))
     if callable(weights):
         weights = weights(uniqueness.states)
     if weights is not None:

@@ -1,6 +1,6 @@
 """The fast uniqueness engine: pair screening, sparse rows, incremental landmark updates.
 
-Algorithm (DESIGN section 4; :mod:`lmplace.uniqueness._kernels` has the kernels):
+Algorithm (docs/design.md, section 4; :mod:`lmplace.uniqueness._kernels` has the kernels):
 
 1. Ideal scans once (the problem). States sit on cell centres and headings are multiples of
    ``2π/n_theta``, so the endpoint of beam ``k`` of ``x`` seen from ``x~`` is
@@ -77,7 +77,7 @@ import numba
 import numpy as np
 
 from lmplace.errors import InputError, ResourceError
-from lmplace.interfaces import Objective
+from lmplace.interfaces import Objective, objective_value
 from lmplace.uniqueness import _kernels as K
 from lmplace.uniqueness.problem import UniquenessProblem, check_memory, format_bytes
 from lmplace.uniqueness.result import (
@@ -608,7 +608,9 @@ class FastSession(Session):
             rows, vals = K.candidate_effect(int(c), e._st, e._par, e._geo, dyn)
             u = u0.copy()
             u[rows] = np.exp(vals)
-            out[i] = objective(u, w)
+            # no reduction: the objective gets a context (docs/design.md, section 5)
+            out[i] = objective_value(objective, u, w, engine=e, landmark_ids=(
+                *self._state.landmarks, int(self._cand_ids[idx[i]])))
         return out
 
     def candidate_values(self, objective: Objective, weights=None) -> np.ndarray:
