@@ -8,6 +8,20 @@ from __future__ import annotations
 
 from os import PathLike
 
+#: Longest message an error or warning prints; longer ones (an expanded YAML value, a huge
+#: literal) keep their start and end around a marker (docs/reliability.md).
+MAX_MESSAGE_CHARS = 400
+
+
+def shorten(text: str, limit: int = MAX_MESSAGE_CHARS) -> str:
+    """``text`` on one line, at most ``limit`` characters (the middle elided)."""
+    text = " ".join(str(text).splitlines())
+    if len(text) <= limit:
+        return text
+    keep = max(limit - 40, 20)
+    return f"{text[:keep * 3 // 4]} ...[{len(text) - keep:,} characters omitted]... " \
+           f"{text[-(keep // 4):]}"
+
 
 class LmplaceError(ValueError):
     """Base class of every error lmplace raises on purpose."""
@@ -32,7 +46,7 @@ class InputError(LmplaceError):
         self.field = field
         self.detail = message
         parts = [p for p in (self.source, self.field) if p]
-        super().__init__(": ".join([*parts, message]))
+        super().__init__(shorten(": ".join([*parts, str(message)])))
 
 
 class UnknownPluginError(LmplaceError):
@@ -45,3 +59,24 @@ class DuplicatePluginError(LmplaceError):
 
 class ResourceError(LmplaceError):
     """A request that would exceed memory or another limit; says how to shrink it."""
+
+
+class StudyLockedError(LmplaceError):
+    """Another live process holds a study folder's lock."""
+
+
+class Interrupted(Exception):  # noqa: N818 - reads as what happened, like KeyboardInterrupt
+    """The user interrupted a run (Ctrl-C or SIGTERM); the CLI prints it and exits 130.
+
+    Not a :class:`ValueError`: library callers that catch bad input must not swallow it.
+
+    Parameters
+    ----------
+    message : str
+        What was done and how to resume, e.g. ``"interrupted; 12 of 40 trials done"``.
+    """
+
+
+class LmplaceWarning(UserWarning):
+    """A harmless but suspicious input (a mis-thresholded map, negative log ranges); the CLI
+    prints it as one ``warning:`` line."""

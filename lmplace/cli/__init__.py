@@ -1,14 +1,18 @@
 """The ``lmplace`` command: one Typer app per command group, assembled with ``add_typer``.
 
 Commands are thin: they parse options, call a library function that returns a value, then print
-or write files. Any :class:`lmplace.errors.LmplaceError` becomes one line on stderr and exit 2.
+or write files. Any :class:`lmplace.errors.LmplaceError` becomes one line on stderr and exit 2,
+a usage error Click's message and exit 2, an interrupt one line and exit 130 (:func:`main`).
 """
 
 from __future__ import annotations
 
+import errno
+import signal
 import sys
+import threading
+import warnings
 
-import click
 import typer
 
 from lmplace import __version__
@@ -71,26 +75,106 @@ def get_app() -> typer.Typer:
     return app
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``lmplace`` console script; returns the exit status."""
+def _click_exceptions() -> tuple[type, type, type]:
+    """``(ClickException, Abort, Exit)`` of the click that Typer runs on: Typer >= 0.20 vendors
+    its own as ``typer._click`` (a separately installed ``click`` is a different class tree)."""
     try:
-        get_app()(args=argv, prog_name="lmplace", standalone_mode=False)
-    except click.exceptions.Exit as exc:
-        return exc.exit_code
-    except click.exceptions.Abort:
-        typer.echo("aborted", err=True)
-        return 130
-    except click.ClickException as exc:
+        from typer._click import exceptions as ce
+    except ImportError:  # older Typer on the real click
+        from click import exceptions as ce
+    return ce.ClickException, getattr(ce, "Abort", typer.Abort), getattr(ce, "Exit", typer.Exit)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """lmplace's own warnings as one ``warning:`` line; others as Python prints them."""
+    from lmplace.errors import LmplaceWarning, shorten
+
+    if issubclass(category, LmplaceWarning):
+        typer.echo(f"warning: {shorten(str(message))}", err=True)
+    else:
+        _default_showwarning(message, category, filename, lineno, file, line)
+
+
+_default_showwarning = warnings.showwarning
+
+
+def _os_error_line(exc: OSError) -> str:
+    name = f"{exc.filename}: " if exc.filename else ""
+    if exc.errno == errno.ENOSPC:
+        return (f"error: {name}no space left on device; free some space and run the same "
+                "command again (a study resumes where it stopped)")
+    return f"error: {name}{exc.strerror or exc}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``lmplace`` console script; returns the exit status.
+
+    Usage errors print Click's message and return 2; an :class:`LmplaceError` (bad input,
+    resources) one ``error:`` line and 2; an interrupt (Ctrl-C, or SIGTERM) one line and 130;
+    an operating-system error on a file (a full disk) one line and 1 (docs/reliability.md).
+    """
+    from lmplace.errors import Interrupted, shorten
+
+    click_error, click_abort, click_exit = _click_exceptions()
+    previous_term = _install_sigterm()
+    warnings.showwarning = _show_warning
+    try:
+        status = get_app()(args=argv, prog_name="lmplace", standalone_mode=False)
+    except click_exit as exc:
+        status = exc.exit_code
+    except (click_abort, KeyboardInterrupt):
+        status = 130
+    except click_error as exc:
         exc.show()
         return exc.exit_code
+    except Interrupted as exc:
+        typer.echo(shorten(str(exc)), err=True)
+        return 130
     except LmplaceError as exc:
-        typer.echo(f"error: {exc}", err=True)
+        typer.echo(f"error: {shorten(str(exc))}", err=True)
         return 2
-    except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
-        name = exc.filename or ""
-        typer.echo(f"error: {name}: {exc.strerror or exc}", err=True)
+    except (FileNotFoundError, IsADirectoryError, NotADirectoryError, FileExistsError,
+            PermissionError) as exc:
+        typer.echo(shorten(_os_error_line(exc)), err=True)
         return 2
-    return 0
+    except OSError as exc:
+        typer.echo(shorten(_os_error_line(exc)), err=True)
+        return 1
+    except RecursionError:
+        typer.echo("error: input nested too deeply", err=True)
+        return 2
+    finally:
+        warnings.showwarning = _default_showwarning
+        _restore_sigterm(previous_term)
+    if not isinstance(status, int) or isinstance(status, bool):
+        status = 0
+    if status == 130:
+        # Typer turns Ctrl-C into Exit(130) without a word.
+        typer.echo("interrupted", err=True)
+    return status
+
+
+def _install_sigterm():
+    """SIGTERM as an interrupt, so ``kill`` unwinds like Ctrl-C (files closed, workers
+    stopped); only in the main thread."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def _on_term(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        return signal.signal(signal.SIGTERM, _on_term)
+    except (ValueError, OSError):
+        return None
+
+
+def _restore_sigterm(previous) -> None:
+    if previous is not None:
+        try:
+            signal.signal(signal.SIGTERM, previous)
+        except (ValueError, OSError):
+            pass
 
 
 def run() -> None:  # pragma: no cover - console script shim

@@ -8,16 +8,21 @@ Ambiguity in the Environment of a Mobile Robot", ICRA 2011, sections IV-VI.
 
 from __future__ import annotations
 
-import math
-import os
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
 import numpy as np
 
-from lmplace.errors import InputError, ResourceError
+from lmplace.errors import InputError
 from lmplace.interfaces import MapModel, SensorModel
+from lmplace.resources import (  # noqa: F401 - re-exported: the memory budget lived here
+    MEMORY_ENV,
+    check_memory,
+    default_memory_limit_bytes,
+    format_bytes,
+    resolve_memory_limit,
+)
 from lmplace.types import ScanBatch, Sites, StateSpace
 
 __all__ = ["NORMALIZATIONS", "UniquenessProblem", "build_problem", "default_memory_limit_bytes",
@@ -26,70 +31,6 @@ __all__ = ["NORMALIZATIONS", "UniquenessProblem", "build_problem", "default_memo
 #: ``"self"``: U_n = p(z^x | x) · U (posterior of the true state); ``"bound"``: the paper's
 #: U_n = U · min_x p(z^x | x, ∅).
 NORMALIZATIONS = ("self", "bound")
-
-MEMORY_ENV = "LMPLACE_MEMORY_LIMIT_MB"
-
-
-def format_bytes(n: float) -> str:
-    """``1.2 GB``-style size."""
-    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
-        if n >= scale:
-            return f"{n / scale:.1f} {unit}"
-    return f"{int(n)} B"
-
-
-def default_memory_limit_bytes() -> int:
-    """Memory the engines may use: ``$LMPLACE_MEMORY_LIMIT_MB`` or half the available RAM."""
-    env = os.environ.get(MEMORY_ENV, "").strip()
-    if env:
-        try:
-            value = float(env)
-        except ValueError:
-            raise InputError(f"expected megabytes > 0, got {env!r}", field=MEMORY_ENV) from None
-        if not value > 0:
-            raise InputError(f"expected megabytes > 0, got {env!r}", field=MEMORY_ENV)
-        return int(value * 1e6)
-    avail = None
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    avail = int(line.split()[1]) * 1024
-                    break
-    except OSError:
-        pass
-    if avail is None:
-        try:
-            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-        except (ValueError, OSError, AttributeError):
-            avail = 8 * 1024**3
-    return int(avail // 2)
-
-
-def resolve_memory_limit(memory_limit_mb: float | None) -> int:
-    """Bytes from an explicit ``memory_limit_mb`` (validated) or the default."""
-    if memory_limit_mb is None:
-        return default_memory_limit_bytes()
-    try:
-        value = float(memory_limit_mb)
-    except (TypeError, ValueError):
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise InputError(f"expected megabytes > 0, got {memory_limit_mb!r}",
-                         field="memory_limit_mb")
-    return int(value * 1e6)
-
-
-_SHRINK = ("use a coarser working resolution (--resolution), fewer headings (--headings), "
-           "fewer beams (--beams) or a smaller max range (--max-range)")
-
-
-def check_memory(estimate_bytes: float, limit_bytes: int, what: str) -> None:
-    """Raise :class:`ResourceError` when ``estimate_bytes`` exceeds ``limit_bytes``."""
-    if estimate_bytes > limit_bytes:
-        raise ResourceError(
-            f"{what} needs about {format_bytes(estimate_bytes)}, more than the memory limit "
-            f"{format_bytes(limit_bytes)} (set {MEMORY_ENV} to change it); {_SHRINK}")
 
 
 @dataclass(frozen=True, eq=False)
