@@ -65,6 +65,10 @@ def load_map(path: str | PathLike, kind: str | None = None, **options) -> MapMod
     path = Path(path)
     registry = get_registry()
     if kind is None:
+        from lmplace._io import check_input_file
+
+        if path.exists():  # a folder or /dev/zero: say so, not "names no map kind"
+            check_input_file(path, what="map file")
         claimed = kinds_for_suffix(path.suffix, registry)
         if len(claimed) != 1:
             known = ", ".join(claimed or registry.names("map")) or "none installed"

@@ -20,15 +20,25 @@ from __future__ import annotations
 
 import gzip
 import math
+import warnings
+import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from lmplace.errors import InputError
+from lmplace._io import check_input_file
+from lmplace.errors import InputError, LmplaceWarning
 from lmplace.localization.motion import relative_pose, wrap_angle
 
 _ODOM_TOKENS = 10
+#: Largest log file read (bytes; the Radish logs are tens of MB).
+MAX_LOG_BYTES = 8_000_000_000
+#: Longest line read (a FLASER line of 1,000 beams is under 10 kB).
+MAX_LINE_CHARS = 1_000_000
+#: Peak bytes held per range reading while the log is parsed (a Python float in a list,
+#: then the float64 arrays).
+BYTES_PER_READING = 48
 
 
 @dataclass(frozen=True)
@@ -201,20 +211,31 @@ def read_carmen_log(path, *, skip_malformed: bool = False,
     skipped = 0
     n_beams = None
     lineno = 0
+    from lmplace.resources import check_memory
+
+    check_input_file(path, what="CARMEN log", max_bytes=MAX_LOG_BYTES)
+    n_negative = 0
     try:
         fh = _open_text(path)
-        lines_iter = enumerate(fh, start=1)
     except OSError as exc:
-        raise InputError(f"cannot read: {exc}", source=path) from None
+        raise InputError(f"cannot read: {exc.strerror or exc}", source=path) from None
     with fh:
         while True:
             try:
-                lineno, line = next(lines_iter)
-            except StopIteration:
+                line = fh.readline(MAX_LINE_CHARS + 1)
+            except (EOFError, OSError, zlib.error) as exc:
+                raise InputError(f"truncated or corrupt compressed file ({str(exc)[:80]})",
+                                 source=path, field=f"line {lineno + 1}") from None
+            if not line:
                 break
-            except (EOFError, OSError, gzip.BadGzipFile) as exc:
-                raise InputError(f"truncated or corrupt compressed file ({exc})", source=path,
-                                 field=f"line {lineno + 1}") from None
+            lineno += 1
+            if len(line) > MAX_LINE_CHARS:
+                raise InputError(f"line longer than {MAX_LINE_CHARS:,} characters (not a "
+                                 "CARMEN log?)", source=path, field=f"line {lineno}")
+            if len(ranges) % 4096 == 4095 and n_beams:
+                check_memory(len(ranges) * n_beams * BYTES_PER_READING * 2, None,
+                             f"reading the log {path}",
+                             shrink="cut the log into parts (a study's scans = [start, stop])")
             tokens = line.split()
             if not tokens:
                 continue
@@ -251,6 +272,7 @@ def read_carmen_log(path, *, skip_malformed: bool = False,
                     continue
                 raise InputError(str(exc), source=path, field=f"line {lineno}") from None
             n_beams = n
+            n_negative += sum(1 for v in r if v < 0)
             ranges.append(r)
             poses.append(pose)
             odom_poses.append(opose)
@@ -260,6 +282,9 @@ def read_carmen_log(path, *, skip_malformed: bool = False,
             pending_odom = None
     if not ranges:
         raise InputError("no FLASER lines found", source=path)
+    if n_negative:
+        warnings.warn(f"{path}: {n_negative:,} negative range readings taken as no return",
+                      LmplaceWarning, stacklevel=2)
     rng = np.asarray(ranges, dtype=np.float64)
     if max_reading_m is None:
         top = float(rng.max())

@@ -40,13 +40,22 @@ from __future__ import annotations
 import math
 import os
 import re
+import warnings
 from os import PathLike
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from lmplace.errors import InputError
+from lmplace._io import (
+    MAX_YAML_BYTES,
+    check_input_file,
+    read_bytes,
+    read_yaml,
+    write_bytes_atomic,
+    write_text_atomic,
+)
+from lmplace.errors import InputError, LmplaceWarning, ResourceError
 from lmplace.maps.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from lmplace.types import Raster
 
@@ -56,6 +65,13 @@ MODES = ("trinary", "scale", "raw")
 DEFAULT_OCCUPIED_THRESH = 0.65
 DEFAULT_FREE_THRESH = 0.196
 _PNM_WS = b" \t\n\r\v\f"
+#: Largest map image file read (bytes); the decoded size is checked against the memory budget.
+MAX_IMAGE_BYTES = 4_000_000_000
+#: Peak bytes per pixel of :func:`read_image` + :func:`classify` (float64 RGB, shade, masks).
+BYTES_PER_PIXEL = 64
+#: Largest |origin| coordinate accepted, metres (beyond, float64 cell arithmetic loses
+#: sub-millimetre precision; 10,000 km is larger than any building or campus).
+MAX_COORDINATE_M = 1e7
 
 
 # -- images ------------------------------------------------------------------------------
@@ -87,6 +103,7 @@ def _parse_pgm(data: bytes, path: Path) -> tuple[np.ndarray, int]:
         raise InputError(f"bad PGM header: maximum value {maxval} not in 1..65535",
                          source=path, field="image")
     n = width * height
+    _check_pixels(width, height, path)
     if magic == b"P5":
         if pos >= len(data) or data[pos:pos + 1] not in (b" ", b"\t", b"\n", b"\r", b"\v",
                                                          b"\f"):
@@ -122,6 +139,15 @@ def _parse_pgm(data: bytes, path: Path) -> tuple[np.ndarray, int]:
     return values.reshape(height, width), maxval
 
 
+def _check_pixels(width: int, height: int, path: Path) -> None:
+    """Refuse an image whose decoding would exceed the memory budget (from its header)."""
+    from lmplace.resources import check_memory
+
+    check_memory(width * height * BYTES_PER_PIXEL, None,
+                 f"decoding the {width}x{height} image {path}",
+                 shrink="crop or downsample the image (a coarser map)")
+
+
 def read_image(path: str | PathLike) -> tuple[np.ndarray, np.ndarray | None]:
     """Read a map image as channels scaled to ``[0, 1]``.
 
@@ -133,13 +159,13 @@ def read_image(path: str | PathLike) -> tuple[np.ndarray, np.ndarray | None]:
         Opacity in ``[0, 1]`` (1 = opaque) when the image has an alpha channel.
     """
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError("image file not found", source=path, field="image") from None
-    except OSError as exc:
-        raise InputError(f"cannot read image: {exc.strerror or exc}", source=path,
-                         field="image") from None
+    check_input_file(path, what="image file", field="image", max_bytes=MAX_IMAGE_BYTES)
+    with open(path, "rb") as fh:
+        head = fh.read(3)
+    if head[:2] in (b"P5", b"P2") and len(head) > 2 and head[2:3] in _PNM_WS + b"#":
+        data = read_bytes(path, max_bytes=MAX_IMAGE_BYTES, what="image file", field="image")
+    else:
+        data = b""
     if data[:2] in (b"P5", b"P2") and len(data) > 2 and data[2:3] in _PNM_WS + b"#":
         values, maxval = _parse_pgm(data, path)
         grey = values.astype(np.float64) / maxval
@@ -148,6 +174,8 @@ def read_image(path: str | PathLike) -> tuple[np.ndarray, np.ndarray | None]:
 
     try:
         with Image.open(path) as im:
+            width, height = im.size
+            _check_pixels(width, height, path)
             im.load()
             mode = im.mode
             if mode == "P":
@@ -161,7 +189,12 @@ def read_image(path: str | PathLike) -> tuple[np.ndarray, np.ndarray | None]:
     except UnidentifiedImageError:
         raise InputError("not an image Pillow can read (expected PGM or PNG)", source=path,
                          field="image") from None
-    except (OSError, ValueError, SyntaxError) as exc:
+    except Image.DecompressionBombError as exc:
+        raise ResourceError(f"{path}: image refused by Pillow's decompression-bomb guard "
+                            f"({str(exc)[:120]})") from None
+    except ResourceError:
+        raise
+    except (OSError, ValueError, SyntaxError, MemoryError) as exc:
         raise InputError(f"broken image: {exc}", source=path, field="image") from None
     if mode in ("L", "LA", "RGB", "RGBA"):
         scale = 255.0
@@ -219,30 +252,22 @@ def _number(doc: dict, key: str, path: Path, default: float | None = None) -> fl
         raise InputError(f"expected a number, got {value!r}", source=path, field=key)
     try:
         x = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"expected a number, got {value!r}", source=path, field=key) from None
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"expected a number, got {_excerpt(value)}", source=path,
+                         field=key) from None
     if not math.isfinite(x):
         raise InputError(f"expected a finite number, got {value!r}", source=path, field=key)
     return x
 
 
+def _excerpt(value, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters (messages quote at most a short excerpt)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
 def _read_yaml(path: Path) -> dict:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("map YAML file not found", source=path) from None
-    except IsADirectoryError:
-        raise InputError("expected a map YAML file, got a directory", source=path) from None
-    except UnicodeDecodeError:
-        raise InputError("not a YAML text file", source=path, field="document") from None
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror or exc}", source=path) from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise InputError(f"not valid YAML{where}", source=path, field="document") from None
+    doc = read_yaml(path, max_bytes=MAX_YAML_BYTES, what="map YAML file")
     if not isinstance(doc, dict):
         raise InputError("expected a YAML mapping of map_server fields (image, resolution, "
                          f"origin, ...), got {type(doc).__name__}", source=path,
@@ -250,13 +275,17 @@ def _read_yaml(path: Path) -> dict:
     return doc
 
 
-def read_ros_map(yaml_path: str | PathLike) -> OccupancyGrid:
+def read_ros_map(yaml_path: str | PathLike, *, check_thresholds: bool = True) -> OccupancyGrid:
     """Read a ROS map_server map (YAML + PGM/PNG) as an :class:`OccupancyGrid`.
 
     Parameters
     ----------
     yaml_path : str or path
         The map's YAML file.
+    check_thresholds : bool
+        Warn (:class:`~lmplace.errors.LmplaceWarning`) when the map looks mis-thresholded:
+        under 1 % of its known cells occupied, or more dark-grey pixels between the thresholds
+        than occupied ones (masks, which mark small areas, turn this off).
 
     Returns
     -------
@@ -273,44 +302,51 @@ def read_ros_map(yaml_path: str | PathLike) -> OccupancyGrid:
 
     image = doc.get("image")
     if not isinstance(image, str) or not image.strip():
-        raise InputError(f"expected the image file name, got {image!r}", source=path,
+        raise InputError(f"expected the image file name, got {_excerpt(image)}", source=path,
                          field="image")
     image_path = Path(os.path.expanduser(image))
     if not image_path.is_absolute():
         image_path = path.parent / image_path
-    if not image_path.is_file():
-        raise InputError(f"image file {image_path} not found", source=path, field="image")
+    try:
+        check_input_file(image_path, what="image file", max_bytes=MAX_IMAGE_BYTES)
+    except InputError as exc:  # named from the YAML that points at it
+        raise InputError(f"{exc.detail}: {image_path}", source=path, field="image") from None
 
     resolution = _number(doc, "resolution", path)
     if resolution <= 0:
-        raise InputError(f"expected a number > 0, got {doc['resolution']!r}", source=path,
-                         field="resolution")
+        raise InputError(f"expected a number > 0, got {_excerpt(doc['resolution'])}",
+                         source=path, field="resolution")
 
     origin = doc.get("origin")
     if (not isinstance(origin, list | tuple) or len(origin) != 3
             or any(isinstance(v, bool) for v in origin)):
-        raise InputError(f"expected [x, y, yaw], got {origin!r}", source=path, field="origin")
+        raise InputError(f"expected [x, y, yaw], got {_excerpt(origin)}", source=path,
+                         field="origin")
     try:
         ox, oy, yaw = (float(v) for v in origin)
-    except (TypeError, ValueError):
-        raise InputError(f"expected [x, y, yaw] numbers, got {origin!r}", source=path,
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"expected [x, y, yaw] numbers, got {_excerpt(origin)}", source=path,
                          field="origin") from None
     if not all(math.isfinite(v) for v in (ox, oy, yaw)):
-        raise InputError(f"expected finite numbers, got {origin!r}", source=path,
+        raise InputError(f"expected finite numbers, got {_excerpt(origin)}", source=path,
                          field="origin")
+    if max(abs(ox), abs(oy)) > MAX_COORDINATE_M:
+        raise InputError(f"expected |x|, |y| <= {MAX_COORDINATE_M:g} m, got {_excerpt(origin)}",
+                         source=path, field="origin")
 
     negate = doc.get("negate", 0)
     if negate in (0, 1) or isinstance(negate, bool):
         negate = bool(negate)
     else:
-        raise InputError(f"expected 0 or 1, got {negate!r}", source=path, field="negate")
+        raise InputError(f"expected 0 or 1, got {_excerpt(negate)}", source=path,
+                         field="negate")
 
     occupied_thresh = _number(doc, "occupied_thresh", path, DEFAULT_OCCUPIED_THRESH)
     free_thresh = _number(doc, "free_thresh", path, DEFAULT_FREE_THRESH)
     for key, value in (("occupied_thresh", occupied_thresh), ("free_thresh", free_thresh)):
         if not 0.0 <= value <= 1.0:
-            raise InputError(f"expected a number in [0, 1], got {doc[key]!r}", source=path,
-                             field=key)
+            raise InputError(f"expected a number in [0, 1], got {_excerpt(doc[key])}",
+                             source=path, field=key)
     if free_thresh >= occupied_thresh:
         raise InputError(f"must be less than occupied_thresh ({occupied_thresh}), got "
                          f"{free_thresh}", source=path, field="free_thresh")
@@ -319,15 +355,56 @@ def read_ros_map(yaml_path: str | PathLike) -> OccupancyGrid:
     if mode is None:
         mode = "trinary"
     if not isinstance(mode, str) or mode.strip().lower() not in MODES:
-        raise InputError(f"expected one of {', '.join(MODES)}, got {mode!r}", source=path,
-                         field="mode")
+        raise InputError(f"expected one of {', '.join(MODES)}, got {_excerpt(mode)}",
+                         source=path, field="mode")
     mode = mode.strip().lower()
 
     rgb, alpha = read_image(image_path)
     cells = classify(rgb, alpha, mode=mode, negate=negate, occupied_thresh=occupied_thresh,
                      free_thresh=free_thresh)[::-1]
     rows, cols = cells.shape
+    far = max(abs(ox), abs(oy)) + resolution * max(rows, cols) * math.sqrt(2)
+    if far > MAX_COORDINATE_M:
+        raise InputError(f"the map extends to {far:.3g} m from the frame's origin (at most "
+                         f"{MAX_COORDINATE_M:g} m): check resolution and origin", source=path,
+                         field="resolution")
+    if check_thresholds and mode != "raw":
+        _warn_thresholds(rgb, alpha, cells, path, mode=mode, negate=negate,
+                         occupied_thresh=occupied_thresh, free_thresh=free_thresh)
     return OccupancyGrid(cells, Raster(ox, oy, yaw, resolution, rows, cols))
+
+
+#: A map with fewer occupied cells among its known (free or occupied) cells looks
+#: mis-thresholded (walls read as unknown, beams pass through them).
+MIN_OCCUPIED_FRACTION = 0.01
+#: Maps smaller than this many known cells are not judged (tiny test maps, masks).
+MIN_KNOWN_CELLS = 1000
+
+
+def _warn_thresholds(rgb, alpha, cells, path: Path, *, mode: str, negate: bool,
+                     occupied_thresh: float, free_thresh: float) -> None:
+    """Warn in one line when the thresholds seem not to match the image's walls."""
+    n_occ = int(np.count_nonzero(cells == OCCUPIED))
+    n_free = int(np.count_nonzero(cells == FREE))
+    n_known = n_occ + n_free
+    if n_known == 0:
+        return
+    shade = (rgb.sum(axis=2) + alpha) / 4.0 if (mode == "trinary" and alpha is not None) \
+        else rgb.sum(axis=2) / 3.0
+    occ = shade if negate else 1.0 - shade
+    between = (occ >= free_thresh) & (occ <= occupied_thresh)
+    # Pixels that are clearly not free but not occupied either: grey "walls" under the
+    # threshold. The ROS unknown value (205 -> occ 0.196) counts, so look above it.
+    grey = between & (occ > free_thresh + 0.5 * (occupied_thresh - free_thresh))
+    n_grey = int(np.count_nonzero(grey))
+    few_walls = n_known >= MIN_KNOWN_CELLS and n_occ < MIN_OCCUPIED_FRACTION * n_known
+    grey_walls = n_grey >= MIN_KNOWN_CELLS // 10 and n_grey > n_occ
+    if few_walls or grey_walls:
+        warnings.warn(
+            f"{path}: the map may be mis-thresholded: {n_occ:,} occupied of {n_known:,} known "
+            f"cells, {n_grey:,} dark pixels between the thresholds read as unknown; check "
+            f"occupied_thresh ({occupied_thresh:g}), free_thresh ({free_thresh:g}) and negate "
+            f"({int(negate)})", LmplaceWarning, stacklevel=3)
 
 
 def write_ros_map(grid: OccupancyGrid, yaml_path: str | PathLike, *,
@@ -359,9 +436,11 @@ def write_ros_map(grid: OccupancyGrid, yaml_path: str | PathLike, *,
     pixels[grid.occupied] = 0
     rows, cols = grid.shape
     header = f"P5\n# lmplace occupancy grid\n{cols} {rows}\n255\n".encode("ascii")
-    yaml_path.parent.mkdir(parents=True, exist_ok=True)
+    from lmplace._io import output_folder
+
+    output_folder(yaml_path.parent)
     image_path = yaml_path.parent / image_name
-    image_path.write_bytes(header + np.ascontiguousarray(pixels[::-1]).tobytes())
+    write_bytes_atomic(image_path, header + np.ascontiguousarray(pixels[::-1]).tobytes())
     r = grid.raster
     doc = {
         "image": image_name,
@@ -373,5 +452,5 @@ def write_ros_map(grid: OccupancyGrid, yaml_path: str | PathLike, *,
         "free_thresh": DEFAULT_FREE_THRESH,
     }
     text = yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
-    yaml_path.write_text(text, encoding="utf-8")
+    write_text_atomic(yaml_path, text)
     return yaml_path

@@ -11,6 +11,7 @@ every site (along x or y: outside every site's cell) is an error.
 from __future__ import annotations
 
 import csv
+import io
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -20,10 +21,13 @@ import numpy as np
 import yaml
 from scipy.spatial import cKDTree
 
+from lmplace._io import atomic_write, check_input_file, output_folder, read_text, read_yaml
 from lmplace.errors import InputError
 from lmplace.interfaces import MapModel
 
 COLUMNS = ("id", "x", "y", "order", "gain")
+#: Size bound of a layout file (about 60 bytes a landmark: over 100,000 landmarks).
+MAX_LAYOUT_BYTES = 8_000_000
 
 
 @dataclass(frozen=True)
@@ -58,16 +62,16 @@ def layout_records(site_ids: Sequence[int], positions: np.ndarray, *,
 def write_landmarks(records: Sequence[LandmarkRecord], out_dir: Path | str, *,
                     meta: dict | None = None) -> tuple[Path, Path]:
     """Write ``landmarks.yaml`` and ``landmarks.csv`` into ``out_dir``; returns both paths."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = output_folder(out_dir)
     entries = [{"id": r.id, "x": round(r.x, 6), "y": round(r.y, 6), "order": r.order,
                 "gain": None if math.isnan(r.gain) else float(r.gain)} for r in records]
     doc = {**(meta or {}), "frame": "map", "landmarks": entries}
     yaml_path = out_dir / "landmarks.yaml"
-    yaml_path.write_text("# lmplace landmark layout (positions in metres, map frame)\n"
-                         + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
+    with atomic_write(yaml_path) as fh:
+        fh.write("# lmplace landmark layout (positions in metres, map frame)\n"
+                 + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
     csv_path = out_dir / "landmarks.csv"
-    with csv_path.open("w", newline="") as fh:
+    with atomic_write(csv_path, newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(COLUMNS)
         for r in records:
@@ -79,8 +83,7 @@ def write_landmarks(records: Sequence[LandmarkRecord], out_dir: Path | str, *,
 def read_positions(path: Path | str) -> np.ndarray:
     """Landmark positions ``(L, 2)`` from a layout file (YAML or CSV)."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError("file not found", source=path)
+    check_input_file(path, what="landmark file", max_bytes=MAX_LAYOUT_BYTES)
     if path.suffix.lower() == ".csv":
         return _read_csv(path)
     return _read_yaml(path)
@@ -93,21 +96,17 @@ def _as_xy(value, path: Path, field: str) -> tuple[float, float]:
         value = (value["x"], value["y"])
     try:
         x, y = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise InputError(f"expected x and y numbers, got {value!r}", source=path,
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"expected x and y numbers, got {repr(value)[:60]}", source=path,
                          field=field) from None
     if not (math.isfinite(x) and math.isfinite(y)):
-        raise InputError(f"expected finite x and y, got {value!r}", source=path, field=field)
+        raise InputError(f"expected finite x and y, got {repr(value)[:60]}", source=path,
+                         field=field)
     return x, y
 
 
 def _read_yaml(path: Path) -> np.ndarray:
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark else ""
-        raise InputError(f"not valid YAML{where}", source=path) from None
+    doc = read_yaml(path, max_bytes=MAX_LAYOUT_BYTES, what="landmark file")
     entries = doc.get("landmarks") if isinstance(doc, dict) else doc
     if not isinstance(entries, list):
         raise InputError("expected a list of landmarks (or a mapping with key 'landmarks')",
@@ -117,12 +116,15 @@ def _read_yaml(path: Path) -> np.ndarray:
 
 
 def _read_csv(path: Path) -> np.ndarray:
-    with path.open(newline="") as fh:
-        reader = csv.DictReader(fh)
+    text = read_text(path, max_bytes=MAX_LAYOUT_BYTES, what="landmark file")
+    try:
+        reader = csv.DictReader(io.StringIO(text, newline=""))
         if not reader.fieldnames or not {"x", "y"} <= set(reader.fieldnames):
             raise InputError("expected a header with columns x and y", source=path,
                              field="header")
         rows = [_as_xy(row, path, f"line {i + 2}") for i, row in enumerate(reader)]
+    except csv.Error as exc:
+        raise InputError(f"not a valid CSV file ({str(exc)[:80]})", source=path) from None
     return np.array(rows, dtype=np.float64).reshape(-1, 2)
 
 

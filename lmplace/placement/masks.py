@@ -25,7 +25,7 @@ def read_mask(path: Path | str, map: MapModel):
     """Read a mask and check that it lines up with the map."""
     from lmplace.maps.ros import read_ros_map
 
-    mask = read_ros_map(path)
+    mask = read_ros_map(path, check_thresholds=False)
     native = getattr(getattr(map, "grid", None), "raster", None)
     if native is not None:
         _check_alignment(mask.raster, native, path)
