@@ -19,6 +19,13 @@ Phases
    (:mod:`lmplace.study.store`), and a re-run skips finished trials.
 
 Results do not depend on the executor: every random draw comes from the trial's own seed.
+
+Integrity (docs/reliability.md): one ``study run`` at a time holds the folder's lock
+(:class:`lmplace.study.store.StudyLock`); every file of the folder is written to a temporary
+name and renamed; ``inputs.json`` records a content hash of every input file (maps and their
+images, logs, files named in options) and a resume refuses to mix results of changed inputs,
+naming the file; an interrupt ends in :class:`lmplace.errors.Interrupted` saying how far the
+study got and how to resume.
 """
 
 from __future__ import annotations
@@ -36,9 +43,10 @@ from typing import Any
 import numpy as np
 import yaml
 
-from lmplace.errors import InputError
+from lmplace._io import atomic_write, file_digest, write_text_atomic
+from lmplace.errors import InputError, Interrupted
 from lmplace.study.spec import NO_LANDMARKS, StudySpec
-from lmplace.study.store import ResultStore
+from lmplace.study.store import ResultStore, StudyLock
 
 COLUMNS = ["environment", "placer", "count", "trajectory", "run", "step", "fraction_within",
            "error_m", "heading_error_rad", "n_landmarks", "particles"]
@@ -176,10 +184,21 @@ def environment_map_path(spec: StudySpec, env, out: Path) -> str:
     from lmplace.maps.ros import write_ros_map
     from lmplace.maps.synthetic import make_environment
 
-    path = out / "maps" / env.name / "map.yaml"
+    path = env_folder(out, "maps", env.name) / "map.yaml"
     if not path.exists():
         write_ros_map(make_environment(env.synthetic), path)
     return str(path)
+
+
+def env_folder(out: Path, group: str, name: str) -> Path:
+    """``out/<group>/<name>``, refusing a name that would leave ``out`` (``../x``, ``/x``)."""
+    base = (Path(out) / group).resolve()
+    folder = (base / name).resolve()
+    if folder.parent != base:
+        raise InputError(f"environment name {name[:60]!r} would write outside the output "
+                         "folder (use a plain name: no '/', '..' or absolute path)",
+                         field="environments.name")
+    return Path(out) / group / name
 
 
 def env_sensor_options(spec: StudySpec, env) -> dict[str, Any]:
@@ -203,7 +222,7 @@ def compute_layouts(spec: StudySpec, out: Path, *,
     registry = get_registry()
     layouts: list[Layout] = []
     for env_index, env in enumerate(spec.environments):
-        folder = out / "layouts" / env.name
+        folder = env_folder(out, "layouts", env.name)
         folder.mkdir(parents=True, exist_ok=True)
         map_path = environment_map_path(spec, env, out)
         map_ = _load(map_path, env.kind, spec.resolution_m, json.dumps(env.options,
@@ -236,9 +255,8 @@ def _save_uniqueness(problem, layouts: list[Layout], folder: Path) -> None:
         arrays[f"u_n:{layout.name}"] = np.load(folder / f"{layout.name}.u_n.npy")
         if layout.site_ids:
             arrays[f"xy:{layout.name}"] = problem.positions(layout.site_ids)
-    tmp = folder / "uniqueness.tmp.npz"
-    np.savez_compressed(tmp, **arrays)
-    tmp.replace(path)
+    with atomic_write(path, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
 
 
 def _resolve_counts(spec, problem, folder: Path, registry) -> list[int]:
@@ -260,7 +278,7 @@ def _resolve_counts(spec, problem, folder: Path, registry) -> list[int]:
                  "stop_count": placement.stop_count, "n_candidates": n,
                  "n_states": len(problem.uniqueness.states),
                  "seconds": placement.info.get("seconds")}
-        curve_path.write_text(json.dumps(curve))
+        write_text_atomic(curve_path, json.dumps(curve))
     if spec.counts == "auto":
         if curve["stop_count"] < 1:
             raise InputError("the gradient rule placed no landmark (lower epsilon or give "
@@ -293,7 +311,8 @@ def _layout(spec, env, env_index, placer, count, problem, folder: Path, registry
         info = {k: v for k, v in placement.info.items()
                 if isinstance(v, int | float | str | bool)}
     result = problem.engine.evaluate(np.asarray(ids, dtype=np.int64))
-    np.save(folder / f"{name}.u_n.npy", result.u_n)
+    with atomic_write(folder / f"{name}.u_n.npy", "wb") as fh:
+        np.save(fh, result.u_n)
     if ids:
         from lmplace.placement.landmarks import layout_records, write_landmarks
 
@@ -301,7 +320,7 @@ def _layout(spec, env, env_index, placer, count, problem, folder: Path, registry
         write_landmarks(records, folder / name, meta={"placer": placer,
                                                       "environment": env.name})
     # The .json is written last: its presence marks the layout as done.
-    path.write_text(json.dumps({"site_ids": list(ids), "avg_u_n": result.average,
+    write_text_atomic(path, json.dumps({"site_ids": list(ids), "avg_u_n": result.average,
                                 "min_u_n": result.minimum, "trace": trace, "info": info}))
     return Layout(env.name, placer, count, ids, result.average, info)
 
@@ -372,13 +391,29 @@ def run_study(spec: StudySpec, out: Path | str, *, executor=None,
     on_trial : callable, optional
         ``on_trial(done, total)`` after each finished trial (progress bars).
     """
-    from lmplace.registry import get_registry
+
+    from lmplace._io import output_folder
 
     start = time.perf_counter()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(out)
+    with StudyLock(out):
+        return _run_locked(spec, out, executor, on_trial, progress, start)
+
+
+def _resume_hint(spec: StudySpec, out: Path) -> str:
+    return f"resume with: lmplace study run {spec.source} --out {out}"
+
+
+def _run_locked(spec, out, executor, on_trial, progress, start) -> StudyRun:
+    from lmplace.registry import get_registry
+
     _record_spec(spec, out)
-    layouts = compute_layouts(spec, out, progress=progress)
+    record_inputs(spec, out)
+    try:
+        layouts = compute_layouts(spec, out, progress=progress)
+    except KeyboardInterrupt:
+        raise Interrupted(f"interrupted while placing the layouts (finished layouts are "
+                          f"kept); {_resume_hint(spec, out)}") from None
     _write_layout_table(layouts, out)
     if spec.has_logs:
         from lmplace.study.real import LOG_COLUMNS, expand_log_trials
@@ -392,16 +427,23 @@ def run_study(spec: StudySpec, out: Path | str, *, executor=None,
     skipped = len(tasks) - len(todo)
     if on_trial:
         on_trial(skipped, len(tasks))
+    check_trial_memory(spec, executor)
     own = executor is None
     if own:
         executor = get_registry().create("executor", spec.executor, **spec.executor_options)
+    done = skipped
     try:
-        done = skipped
         for _, result in executor.map_unordered(run_task, todo):
             store.add(result["key"], result["rows"], seconds=result["seconds"])
             done += 1
             if on_trial:
                 on_trial(done, len(tasks))
+    except KeyboardInterrupt:
+        stop = getattr(executor, "terminate", None)
+        if stop is not None:
+            stop()  # running trials are lost anyway; do not wait for them
+        raise Interrupted(f"interrupted; {done} of {len(tasks)} trials done, "
+                          f"{_resume_hint(spec, out)}") from None
     finally:
         if own:
             executor.close()
@@ -415,17 +457,105 @@ def _record_spec(spec: StudySpec, out: Path) -> None:
     data = spec.to_dict()
     data.pop("source", None)
     if path.exists():
-        old = json.loads(path.read_text())
-        old.pop("source", None)
+        try:
+            old = json.loads(path.read_text())
+        except (ValueError, UnicodeDecodeError):
+            raise InputError("unreadable (not the JSON lmplace writes); delete the folder or "
+                             "use another --out", source=path) from None
+        if isinstance(old, dict):
+            old.pop("source", None)
         if json.loads(json.dumps(data)) != old:
             raise InputError("this folder holds results of a different spec; use another "
                              "--out or delete it", source=path)
     else:
-        path.write_text(json.dumps(data, indent=2))
-    (out / "versions.yaml").write_text(yaml.safe_dump(versions(), sort_keys=False))
+        write_text_atomic(path, json.dumps(data, indent=2))
+    write_text_atomic(out / "versions.yaml", yaml.safe_dump(versions(), sort_keys=False))
+
+
+INPUTS = "inputs.json"
+
+
+def input_files(spec: StudySpec) -> list[Path]:
+    """Every input file a study reads: map files and the images their YAML names, logs, and
+    existing files named by string options (masks, layouts)."""
+    from lmplace._io import read_yaml
+
+    found: dict[str, None] = {}
+
+    def add(value) -> None:
+        if isinstance(value, str) and value and len(value) < 4096:
+            p = Path(value)
+            if p.is_file():
+                found[str(p.resolve())] = None
+
+    for env in spec.environments:
+        add(env.map)
+        add(getattr(env, "log", None))
+        if env.map and Path(env.map).suffix.lower() in (".yaml", ".yml"):
+            try:
+                doc = read_yaml(env.map)
+            except InputError:
+                doc = None  # the map reader reports it
+            if isinstance(doc, dict) and isinstance(doc.get("image"), str):
+                add(str(Path(env.map).parent / doc["image"]))
+        for value in (env.options or {}).values():
+            add(value)
+    for options in (spec.placer_options or {}).values():
+        for value in (options or {}).values():
+            add(value)
+    return [Path(p) for p in found]
+
+
+def record_inputs(spec: StudySpec, out: Path) -> dict[str, str]:
+    """Write (first run) or check (resume) ``inputs.json``: the content hash of every input.
+
+    Raises
+    ------
+    InputError
+        An input file changed (or vanished) since the results in ``out`` were computed.
+    """
+    path = out / INPUTS
+    now = {str(p): file_digest(p) for p in input_files(spec)}
+    if path.exists():
+        try:
+            before = json.loads(path.read_text())
+        except (ValueError, UnicodeDecodeError):
+            before = None
+        if not isinstance(before, dict):
+            raise InputError("unreadable; delete it to accept the current input files",
+                             source=path)
+        for name, digest in before.items():
+            if name not in now:
+                raise InputError(f"input file {name} is gone (the study's results were "
+                                 "computed with it); restore it or use another --out",
+                                 source=path)
+            if now[name] != digest:
+                raise InputError(f"input file {name} changed since this study's results were "
+                                 "computed; restore it, or use another --out to start over",
+                                 source=path)
+        now = {**before, **now}
+    write_text_atomic(path, json.dumps(now, indent=2))
+    return now
+
+
+def trial_memory_bytes(spec: StudySpec) -> float:
+    """Rough peak of one worker's trial: the particle filter (particles x beams temporaries)
+    plus the loaded map's rasters (not counted here: they are checked on loading)."""
+    beams = int((spec.sensor_options or {}).get("n_beams", 61))
+    return float(spec.particles) * (max(beams, 1) * 8 * 6 + 200)
+
+
+def check_trial_memory(spec: StudySpec, executor=None) -> None:
+    """Refuse (ResourceError) a study whose workers' filters together exceed the budget."""
+    from lmplace.resources import check_memory
+
+    workers = getattr(executor, "workers", None) or 1
+    check_memory(trial_memory_bytes(spec) * int(workers), None,
+                 f"{workers} worker(s) running filters of {spec.particles:,} particles",
+                 shrink="use fewer particles ([localization] particles) or fewer workers")
 
 
 def _write_layout_table(layouts: list[Layout], out: Path) -> None:
     rows = [{"environment": lay.environment, "placer": lay.placer, "count": lay.count,
              "avg_u_n": lay.avg_u_n, "site_ids": list(lay.site_ids)} for lay in layouts]
-    (out / "layouts.json").write_text(json.dumps(rows))
+    write_text_atomic(out / "layouts.json", json.dumps(rows))

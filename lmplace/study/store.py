@@ -4,12 +4,18 @@ Files
 -----
 ``trials.jsonl``
     The journal: one JSON line per finished trial (its key and all its rows). A line is
-    appended and flushed to disk in one write when the trial finishes; a torn last line left by
-    a crash is dropped on the next open. This is the source of truth.
+    appended and flushed to disk in one write when the trial finishes. This is the source of
+    truth. On open, a line that does not parse as a trial record (torn by a crash or a full
+    disk, emptied, edited) is skipped *alone* with a warning naming its line, and the journal
+    is rewritten without it, so that trial runs again and every other trial is kept.
 ``results.csv``
     Tidy table, one row per trial and time step, appended as trials finish. On open it is
     rewritten from the journal, so rows of a trial that never reached the journal vanish and no
-    row appears twice.
+    row appears twice; :func:`rebuild_table` does the same for a report that finds it corrupt.
+``.lock``
+    :class:`StudyLock`: held (``flock``) by the one process running the study, with its pid.
+
+See docs/reliability.md.
 """
 
 from __future__ import annotations
@@ -17,12 +23,133 @@ from __future__ import annotations
 import csv
 import json
 import os
+import socket
+import warnings
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from lmplace._io import atomic_write
+from lmplace.errors import LmplaceWarning, StudyLockedError
+
 JOURNAL = "trials.jsonl"
 TABLE = "results.csv"
+LOCK = ".lock"
+
+
+def _parse_record(raw: bytes) -> dict[str, Any] | None:
+    """A journal line as a trial record, or None if it is not one."""
+    if not raw.endswith(b"\n"):
+        return None
+    try:
+        record = json.loads(raw)
+    except ValueError:
+        return None
+    if (not isinstance(record, dict) or not isinstance(record.get("key"), str)
+            or not isinstance(record.get("rows"), list)
+            or not all(isinstance(r, dict) for r in record["rows"])):
+        return None
+    return record
+
+
+def read_journal(folder: Path | str) -> tuple[dict[str, dict[str, Any]], list[int]]:
+    """Trial records of a journal by key (first occurrence wins), and the 1-based numbers of
+    the lines skipped as unreadable (empty lines are ignored silently)."""
+    path = Path(folder) / JOURNAL
+    records: dict[str, dict[str, Any]] = {}
+    bad: list[int] = []
+    if not path.exists():
+        return records, bad
+    with path.open("rb") as fh:
+        for lineno, raw in enumerate(fh, start=1):
+            if not raw.strip():
+                if not raw.endswith(b"\n"):
+                    bad.append(lineno)
+                continue
+            record = _parse_record(raw)
+            if record is None:
+                bad.append(lineno)
+                continue
+            records.setdefault(record["key"], record)
+    return records, bad
+
+
+def _write_table(folder: Path, columns: Sequence[str], records: Iterable[dict]) -> None:
+    with atomic_write(folder / TABLE, newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(columns), extrasaction="ignore")
+        writer.writeheader()
+        for record in records:
+            writer.writerows(record["rows"])
+
+
+def rebuild_table(folder: Path | str, columns: Sequence[str] | None = None) -> int:
+    """Rewrite ``results.csv`` from the journal (a corrupt table); returns the rows written.
+
+    ``columns`` default to the row keys in order of first appearance.
+    """
+    folder = Path(folder)
+    records, _ = read_journal(folder)
+    if columns is None:
+        seen: dict[str, None] = {}
+        for record in records.values():
+            for row in record["rows"]:
+                seen.update(dict.fromkeys(row))
+        columns = list(seen)
+    _write_table(folder, columns, records.values())
+    return sum(len(r["rows"]) for r in records.values())
+
+
+class StudyLock:
+    """Exclusive lock of a study folder: ``OUT/.lock`` held with ``flock`` by one process.
+
+    The kernel releases the lock when its holder dies (even by SIGKILL), so a lock file left
+    by a dead process is simply taken over; the file records the holder's pid and host for the
+    message a second process gets.
+
+    Raises
+    ------
+    StudyLockedError
+        From :meth:`acquire` when another live process holds the folder.
+    """
+
+    def __init__(self, folder: Path | str):
+        self.path = Path(folder) / LOCK
+        self._fd: int | None = None
+
+    def acquire(self) -> StudyLock:
+        import fcntl
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.read(fd, 200).decode("utf-8", "replace").split()
+            os.close(fd)
+            who = f"pid {holder[0]}" if holder else "another process"
+            if len(holder) > 1 and holder[1] != socket.gethostname():
+                who += f" on {holder[1]}"
+            raise StudyLockedError(
+                f"{self.path.parent}: the study folder is in use by {who} (another `lmplace "
+                "study run`); wait for it to finish or stop it, then run again") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()} {socket.gethostname()}\n".encode())
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is not None:
+            try:
+                os.ftruncate(self._fd, 0)
+            finally:
+                os.close(self._fd)  # closing drops the flock
+                self._fd = None
+
+    def __enter__(self) -> StudyLock:
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
 
 
 class ResultStore:
@@ -47,32 +174,23 @@ class ResultStore:
     # -- reading ---------------------------------------------------------------------------
     def _load_journal(self) -> None:
         path = self.folder / JOURNAL
+        self._records, bad = read_journal(self.folder)
         if not path.exists():
             return
-        good_bytes = 0
-        with path.open("rb") as fh:
-            for raw in fh:
-                try:
-                    record = json.loads(raw)
-                    key = record["key"]
-                except (ValueError, KeyError, TypeError):
-                    break  # torn last line of a crash: drop it and what follows
-                if not raw.endswith(b"\n"):
-                    break
-                self._records.setdefault(key, record)
-                good_bytes += len(raw)
-        if good_bytes != path.stat().st_size:
-            with path.open("r+b") as fh:
-                fh.truncate(good_bytes)
+        n_lines = len(self._records)
+        if bad or n_lines != _count_lines(path):
+            if bad:
+                shown = ", ".join(map(str, bad[:5])) + (", ..." if len(bad) > 5 else "")
+                warnings.warn(
+                    f"{path}: skipped {len(bad)} unreadable line(s) (line {shown}: torn by a "
+                    "crash or a full disk?); those trials will run again, all others are kept",
+                    LmplaceWarning, stacklevel=3)
+            with atomic_write(path, "wb") as fh:
+                for record in self._records.values():
+                    fh.write(_line(record))
 
     def _rewrite_table(self) -> None:
-        tmp = self.folder / (TABLE + ".tmp")
-        with tmp.open("w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=self.columns, extrasaction="ignore")
-            writer.writeheader()
-            for record in self._records.values():
-                writer.writerows(record["rows"])
-        os.replace(tmp, self.folder / TABLE)
+        _write_table(self.folder, self.columns, self._records.values())
 
     @property
     def done(self) -> set[str]:
@@ -99,7 +217,7 @@ class ResultStore:
         if key in self._records:
             return
         record = {"key": key, "rows": list(rows), **extra}
-        line = (json.dumps(record, separators=(",", ":"), allow_nan=True) + "\n").encode()
+        line = _line(record)
         with (self.folder / JOURNAL).open("ab") as fh:
             fh.write(line)
             fh.flush()
@@ -108,3 +226,13 @@ class ResultStore:
             csv.DictWriter(fh, fieldnames=self.columns, extrasaction="ignore").writerows(
                 record["rows"])
         self._records[key] = record
+
+
+def _line(record: dict[str, Any]) -> bytes:
+    return (json.dumps(record, separators=(",", ":"), allow_nan=True) + "\n").encode()
+
+
+def _count_lines(path: Path) -> int:
+    """Non-empty lines of a file (what a clean journal has: one per distinct trial)."""
+    with path.open("rb") as fh:
+        return sum(1 for raw in fh if raw.strip())
