@@ -33,17 +33,25 @@ def run_command(
     workers: int = typer.Option(None, "--workers", help="Worker processes."),
 ) -> None:
     """Run or resume a study; results go to OUT/results.csv as trials finish."""
+    from lmplace.errors import InputError
     from lmplace.registry import get_registry
+    from lmplace.study.executors import check_workers
     from lmplace.study.runner import run_study
     from lmplace.study.spec import load_spec
 
     spec = load_spec(spec_path)
     name = executor or spec.executor
     options = dict(spec.executor_options) if name == spec.executor else {}
-    if address:
+    if address is not None:
+        if name != "dask":
+            raise InputError(f"--address is for the dask executor, not {name!r} (add "
+                             "--executor dask)", field="--address")
         options["address"] = address
-    if workers:
-        options["workers"] = workers
+    if workers is not None:
+        if name == "serial":
+            raise InputError("--workers is for the process and dask executors, not serial",
+                             field="--workers")
+        options["workers"] = check_workers(workers, field="--workers")
     registry = get_registry()
     registry.get("executor", name)
     progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
@@ -76,7 +84,10 @@ def report_command(
 ) -> None:
     """Write figures (Fig. 2-5), summary and t-test tables and report.md into OUT/report."""
     from lmplace.study.report import make_report
+    from lmplace.study.store import completeness_warnings
 
+    for line in completeness_warnings(out):
+        typer.echo(f"warning: {line}", err=True)
     report = make_report(out)
     better = sum(t["avg_u_better"] for t in report.ttests)
     real = ""

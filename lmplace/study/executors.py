@@ -9,15 +9,57 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing
 import os
+import re
+import threading
+import time
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from lmplace.errors import InputError
 from lmplace.interfaces import Executor
 
+#: Seconds a Dask scheduler address may take to answer before it is reported unreachable.
+DASK_CONNECT_TIMEOUT_S = 5.0
+#: How often a pool worker checks that its parent process is still alive.
+WATCHDOG_PERIOD_S = 0.5
 
-def _limit_threads(n_threads: int) -> None:
-    """Worker initializer: one process per core, so compiled kernels use ``n_threads`` each."""
+
+def _watch_parent(parent_pid: int, period_s: float = WATCHDOG_PERIOD_S) -> None:
+    """Exit this worker as soon as ``parent_pid`` is no longer its parent (the main process
+    died, even by SIGKILL, and the worker was re-parented): no orphaned workers."""
+    def watch() -> None:
+        while True:
+            time.sleep(period_s)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="lmplace-parent-watchdog", daemon=True).start()
+
+
+def check_workers(workers, field: str = "workers") -> int | None:
+    """``None`` or a whole number of workers in 1..4096 (InputError otherwise)."""
+    if workers is None:
+        return None
+    if isinstance(workers, bool) or not isinstance(workers, int):
+        try:
+            as_float = float(workers)
+        except (TypeError, ValueError, OverflowError):
+            as_float = float("nan")
+        if not as_float.is_integer():
+            raise InputError(f"expected a whole number >= 1, got {str(workers)[:40]!r}",
+                             field=field)
+        workers = int(as_float)
+    if not 1 <= workers <= 4096:
+        raise InputError(f"expected a whole number in 1..4096, got {str(workers)[:40]}",
+                         field=field)
+    return workers
+
+
+def _limit_threads(n_threads: int, parent_pid: int | None = None) -> None:
+    """Worker initializer: one process per core, so compiled kernels use ``n_threads`` each;
+    the worker exits when its parent dies (:func:`_watch_parent`)."""
+    if parent_pid is not None:
+        _watch_parent(parent_pid)
     os.environ.setdefault("OMP_NUM_THREADS", str(n_threads))
     try:
         import numba
@@ -51,10 +93,8 @@ class ProcessExecutor(Executor):
     """
 
     def __init__(self, workers: int | None = None, threads_per_worker: int = 1, **_options):
-        workers = (os.cpu_count() or 1) if workers is None else int(workers)
-        if workers < 1:
-            raise InputError(f"expected workers >= 1, got {workers}", field="workers")
-        self.workers = workers
+        workers = check_workers(workers)
+        self.workers = (os.cpu_count() or 1) if workers is None else workers
         self.threads_per_worker = int(threads_per_worker)
         self._pool: cf.ProcessPoolExecutor | None = None
 
@@ -62,7 +102,7 @@ class ProcessExecutor(Executor):
         if self._pool is None:
             self._pool = cf.ProcessPoolExecutor(
                 max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
-                initializer=_limit_threads, initargs=(self.threads_per_worker,))
+                initializer=_limit_threads, initargs=(self.threads_per_worker, os.getpid()))
         return self._pool
 
     def map_unordered(self, fn, items):
@@ -80,6 +120,33 @@ class ProcessExecutor(Executor):
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
+    def terminate(self) -> None:
+        """Stop the workers now, dropping running trials (after an interrupt)."""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        for process in list((getattr(pool, "_processes", None) or {}).values()):
+            try:
+                process.terminate()
+            except (OSError, AttributeError):
+                pass
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+_ADDRESS = re.compile(r"^(?:(tcp|tls|inproc|ucx|ws|wss)://)?"
+                      r"(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+)(?::(\d{1,5}))?$")
+
+
+def check_address(address: str) -> str:
+    """A Dask scheduler address ``[tcp://]host[:port]`` (InputError otherwise)."""
+    text = str(address).strip()
+    match = _ADDRESS.match(text)
+    port = match.group(3) if match else None
+    if not match or (port is not None and not 0 < int(port) < 65536):
+        raise InputError(f"expected a scheduler address like tcp://host:8786, got "
+                         f"{text[:60]!r}", field="address")
+    return text if match.group(1) else f"tcp://{text}"
+
 
 class DaskExecutor(Executor):
     """dask.distributed: a running scheduler at ``address``, or a LocalCluster.
@@ -94,8 +161,8 @@ class DaskExecutor(Executor):
     """
 
     def __init__(self, address: str | None = None, workers: int | None = None, **_options):
-        self.address = address
-        self.workers = workers
+        self.address = None if address is None else check_address(address)
+        self.workers = check_workers(workers)
         self._client = None
         self._cluster = None
 
@@ -104,7 +171,7 @@ class DaskExecutor(Executor):
             from dask.distributed import Client, LocalCluster
 
             if self.address:
-                self._client = Client(self.address)
+                self._client = _connect(Client, self.address)
             else:
                 self._cluster = LocalCluster(n_workers=self.workers or os.cpu_count() or 1,
                                              threads_per_worker=1, processes=True,
@@ -125,6 +192,10 @@ class DaskExecutor(Executor):
         finally:
             client.cancel(futures)
 
+    def terminate(self) -> None:
+        """Cancel what is running (after an interrupt); :meth:`close` then stops the rest."""
+        self.close()
+
     def close(self) -> None:
         if self._client is not None:
             self._client.close()
@@ -132,3 +203,15 @@ class DaskExecutor(Executor):
         if self._cluster is not None:
             self._cluster.close()
             self._cluster = None
+
+
+def _connect(client_class, address: str):
+    """A Client of the scheduler at ``address``, or one InputError line within
+    :data:`DASK_CONNECT_TIMEOUT_S` seconds."""
+    try:
+        return client_class(address, timeout=DASK_CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError) as exc:
+        why = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
+        raise InputError(f"no Dask scheduler answers at {address} within "
+                         f"{DASK_CONNECT_TIMEOUT_S:g} s ({why}); start one with "
+                         "`dask scheduler` or check the address", field="address") from None

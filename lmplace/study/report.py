@@ -31,6 +31,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import warnings
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,9 +43,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy import stats  # noqa: E402
 
-from lmplace.errors import InputError  # noqa: E402
-from lmplace.study.runner import label  # noqa: E402
-from lmplace.study.store import TABLE  # noqa: E402
+from lmplace.errors import InputError, LmplaceWarning  # noqa: E402
+from lmplace.study.real import LOG_COLUMNS  # noqa: E402
+from lmplace.study.runner import COLUMNS, label  # noqa: E402
+from lmplace.study.store import JOURNAL, TABLE, rebuild_table  # noqa: E402
 
 ALPHA = 0.05
 REFERENCE = "greedy"
@@ -66,9 +68,24 @@ class Report:
 
 
 def _read_rows(out: Path) -> list[dict]:
+    """Rows of ``results.csv``; a corrupt table is rebuilt from the journal (the source of
+    truth, :mod:`lmplace.study.store`) with a warning."""
     path = out / TABLE
-    if not path.exists():
+    if not path.exists() and not (out / JOURNAL).exists():
         raise InputError("no results here (run `lmplace study run` first)", source=path)
+    try:
+        return _parse_rows(path)
+    except (OSError, ValueError, KeyError, TypeError, csv.Error):
+        if not (out / JOURNAL).exists():
+            raise InputError("unreadable, and no journal (trials.jsonl) to rebuild it from",
+                             source=path) from None
+    rebuild_table(out, COLUMNS + [c for c in LOG_COLUMNS if c not in COLUMNS])
+    warnings.warn(f"{path}: unreadable or corrupt; rebuilt from {JOURNAL}", LmplaceWarning,
+                  stacklevel=2)
+    return _parse_rows(path)
+
+
+def _parse_rows(path: Path) -> list[dict]:
     with path.open() as fh:
         rows = list(csv.DictReader(fh))
     for r in rows:

@@ -9,6 +9,7 @@ naming the file and the key.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -102,6 +103,14 @@ class StudySpec:
         return any(env.log is not None for env in self.environments)
 
 
+#: Size bound of a study spec file.
+MAX_SPEC_BYTES = 1_000_000
+#: Largest whole number a spec may give (seeds, counts): numpy's int64.
+MAX_INT = 2**63 - 1
+#: Environment names become folder names under the output folder.
+_PLAIN_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}$")
+
+
 class _Reader:
     """Typed access to a TOML table with errors naming the dotted key."""
 
@@ -132,15 +141,19 @@ class _Reader:
 
     def int(self, name: str, default: int, minimum: int = 0) -> int:
         value = self.get(name, default)
-        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-            raise self.fail(name, f"a whole number >= {minimum}", value)
+        if (isinstance(value, bool) or not isinstance(value, int) or value < minimum
+                or value > MAX_INT):  # a 400-digit number overflows numpy later
+            raise self.fail(name, f"a whole number in {minimum}..{MAX_INT}",
+                            str(value)[:40] if isinstance(value, int) else value)
         return value
 
     def float(self, name: str, default: float, *, positive: bool = True) -> float:
         value = self.get(name, default)
         if isinstance(value, bool) or not isinstance(value, int | float) \
+                or (isinstance(value, int) and value.bit_length() > 1000) \
                 or not math.isfinite(value) or (positive and value <= 0) or value < 0:
-            raise self.fail(name, "a number > 0" if positive else "a number >= 0", value)
+            raise self.fail(name, "a number > 0" if positive else "a number >= 0",
+                            str(value)[:40] if isinstance(value, int) else value)
         return float(value)
 
     def table_(self, name: str) -> _Reader:
@@ -176,13 +189,16 @@ class _Reader:
 
 def load_spec(path: Path | str, *, registry=None) -> StudySpec:
     """Read and validate a study spec; relative map paths resolve against the spec's folder."""
+    from lmplace._io import read_text
+
     path = Path(path)
-    if not path.is_file():
-        raise InputError("study spec not found", source=path)
+    text = read_text(path, max_bytes=MAX_SPEC_BYTES, what="study spec")
     try:
-        doc = tomllib.loads(path.read_text())
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"not valid TOML ({exc})", source=path) from None
+        raise InputError(f"not valid TOML ({str(exc)[:120]})", source=path) from None
+    except RecursionError:
+        raise InputError("not valid TOML (nested too deeply)", source=path) from None
     return parse_spec(doc, source=str(path), base=path.parent, registry=registry)
 
 
@@ -232,6 +248,10 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
                                         e.options("options")))
         e.check_unknown()
     names = [env.name for env in environments]
+    for i, env_name in enumerate(names):
+        if not _PLAIN_NAME.match(env_name) or env_name in (".", ".."):
+            raise r.fail(f"environments[{i}].name", "a plain name (letters, digits, '.', '-', "
+                         "'_'; it names folders inside the output folder)", env_name[:60])
     if len(set(names)) != len(names):
         raise r.fail("environments", "unique environment names", names)
 

@@ -236,3 +236,45 @@ def _count_lines(path: Path) -> int:
     """Non-empty lines of a file (what a clean journal has: one per distinct trial)."""
     with path.open("rb") as fh:
         return sum(1 for raw in fh if raw.strip())
+
+
+def completeness_warnings(folder: Path | str) -> list[str]:
+    """What a report on ``folder`` should warn about: environments of the spec without
+    finished trials, and groups (environment, layout, mode, source) whose numbers of finished
+    trials differ (an interrupted or partial study: its comparisons are not balanced)."""
+    folder = Path(folder)
+    records, bad = read_journal(folder)
+    lines = []
+    if bad:
+        lines.append(f"{folder / JOURNAL}: {len(bad)} unreadable line(s) skipped; run `lmplace "
+                     "study run` again to recompute those trials")
+    groups: dict[tuple, int] = {}
+    for record in records.values():
+        rows = record["rows"]
+        if not rows:
+            continue
+        r = rows[0]
+        key = (str(r.get("environment")), f"{r.get('placer')}-{r.get('count')}",
+               str(r.get("mode") or ""), str(r.get("source") or ""))
+        groups[key] = groups.get(key, 0) + 1
+    try:
+        spec = json.loads((folder / "spec.json").read_text())
+        names = [str(e["name"]) for e in spec["environments"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        names = []
+    seen = {k[0] for k in groups}
+    missing = [n for n in names if n not in seen]
+    if missing:
+        lines.append(f"no finished trials for environment(s) {', '.join(missing)}: the report "
+                     "leaves them out (is the study complete? re-run `lmplace study run`)")
+    by_env: dict[tuple, dict[str, int]] = {}
+    for (env, layout, mode, source), n in groups.items():
+        by_env.setdefault((env, mode, source), {})[layout] = n
+    for (env, mode, source), sizes in sorted(by_env.items()):
+        if len(set(sizes.values())) > 1:
+            what = " ".join(p for p in (env, mode, source) if p)
+            shown = ", ".join(f"{k} n={v}" for k, v in sorted(sizes.items()))
+            lines.append(f"{what}: unequal numbers of finished trials ({shown}); the study "
+                         "looks partial, so comparisons are unbalanced (re-run `lmplace study "
+                         "run` to finish it)")
+    return lines
