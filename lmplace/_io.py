@@ -84,16 +84,16 @@ def read_bytes(path: str | PathLike, *, max_bytes: int, what: str = "file",
                field: str | None = None) -> bytes:
     """The content of a checked regular file (:func:`check_input_file`), at most
     ``max_bytes`` (a file that grows while read is refused too)."""
-    check_input_file(path, what=what, field=field, max_bytes=max_bytes)
+    size = check_input_file(path, what=what, field=field, max_bytes=max_bytes)
     try:
         with open(path, "rb") as fh:
-            data = fh.read(max_bytes + 1)
+            data = fh.read(size + 1)  # read(n) allocates n bytes up front: n from stat
     except OSError as exc:
         raise InputError(f"cannot read {what}: {exc.strerror or exc}", source=path,
                          field=field) from None
-    if len(data) > max_bytes:
-        raise InputError(f"the {what} is more than the {format_bytes(max_bytes)} a {what} may "
-                         "have", source=path, field=field)
+    if len(data) > size:
+        raise InputError(f"the {what} grew while it was read (still being written?)",
+                         source=path, field=field)
     return data
 
 

@@ -109,3 +109,19 @@ def check_memory(estimate_bytes: float, limit_bytes: int | None, what: str,
         raise ResourceError(
             f"{what} needs about {format_bytes(estimate_bytes)}, more than the memory limit "
             f"{format_bytes(limit)} (--memory-limit-mb or {MEMORY_ENV} change it); {shrink}")
+
+
+#: Peak bytes per particle of one filter step (poses, weights, motion samples, resampling
+#: indices and the likelihood kernel's per-particle sums; measured on the MCL filter: about
+#: 30 float64 arrays of the particle count).
+PARTICLE_BYTES = 512
+
+
+def check_filter_memory(n_particles: int, *, workers: int = 1, limit_bytes: int | None = None,
+                        what: str | None = None) -> None:
+    """Refuse (ResourceError) particle filters that would not fit: ``workers`` filters of
+    ``n_particles`` each."""
+    what = what or (f"{workers} filter(s) of {n_particles:,} particles" if workers > 1
+                    else f"a filter of {n_particles:,} particles")
+    check_memory(float(n_particles) * PARTICLE_BYTES * workers, limit_bytes, what,
+                 shrink="use fewer particles" + (" or fewer workers" if workers > 1 else ""))

@@ -144,6 +144,9 @@ def main(argv: list[str] | None = None) -> int:
         typer.echo("error: input nested too deeply", err=True)
         return 2
     finally:
+        from lmplace.resources import set_memory_limit_mb
+
+        set_memory_limit_mb(None)  # --memory-limit-mb holds for one command
         warnings.showwarning = _default_showwarning
         _restore_sigterm(previous_term)
     if not isinstance(status, int) or isinstance(status, bool):

@@ -71,7 +71,7 @@ def localize(
                              "the truth) instead of simulated trajectories."),
     map_transform: str = typer.Option(None, "--map-transform",
                                       help="x,y,yaw_deg from the log's frame to the map's."),
-    mode: str = typer.Option("tracking", "--mode", help="With --log: tracking or global."),
+    mode: str = typer.Option(None, "--mode", help="With --log: tracking (default) or global."),
     fov_deg: float = FovOption,
     beams: int = typer.Option(61, "--beams", help="Simulated beams per scan (logs: the log's)."),
     max_range: float = typer.Option(None, "--max-range", help="Laser range limit, metres "
@@ -94,6 +94,34 @@ def localize(
                                     "stay below to count as converged."),
 ) -> None:
     """Localize along random trajectories (paper Fig. 4) or a real log (--log, Fig. 8)."""
+    from lmplace._io import output_folder
+    from lmplace.resources import check_filter_memory
+    from lmplace.validation import (
+        check_common_options,
+        check_number,
+        check_seed,
+        check_whole,
+        requires,
+    )
+
+    check_common_options(resolution=resolution, fov_deg=fov_deg, beams=beams,
+                         max_range=max_range)
+    check_seed(seed)
+    for option, value in (("--trajectories", trajectories), ("--steps", steps),
+                          ("--particles", particles), ("--runs", runs),
+                          ("--beam-step", beam_step), ("--max-beams", max_beams)):
+        check_whole(value, option)
+    check_number(radius, "--radius", positive=True)
+    check_number(converged, "--converged", positive=True)
+    check_number(range_noise, "--range-noise", minimum=0)
+    for option, value in (("--fn-rate", fn_rate), ("--fp-rate", fp_rate),
+                          ("--z-rand", z_rand), ("--resample-neff", resample_neff)):
+        check_number(value, option, minimum=0, maximum=1)
+    check_number(temperature, "--temperature", positive=True)
+    requires({"--mode": mode, "--map-transform": map_transform}, "--log", log is not None)
+    mode = mode or "tracking"
+    check_filter_memory(particles)
+    output_folder(out)
     from lmplace.localization.figures import error_figure, fraction_figure
 
     m = load_map(map_path, map_kind, resolution)

@@ -16,9 +16,11 @@ def make(
     """Write a synthetic environment as a ROS map (DIR/map.yaml + DIR/map.pgm)."""
     from pathlib import Path
 
+    from lmplace._io import output_folder
     from lmplace.maps.ros import write_ros_map
     from lmplace.maps.synthetic import make_environment
 
+    output_folder(out)
     grid = make_environment(kind)
     path = write_ros_map(grid, Path(out) / "map.yaml")
     typer.echo(f"wrote {path} ({grid.shape[1]} x {grid.shape[0]} cells at "
@@ -36,18 +38,20 @@ def show(
     """Draw the native map and its working grid; print the counts."""
     from pathlib import Path
 
+    from lmplace._io import output_file, save_figure
     from lmplace.errors import InputError
     from lmplace.maps import load_map
     from lmplace.maps.figures import map_figure, summary_lines
+    from lmplace.validation import check_common_options
 
+    check_common_options(resolution=resolution)
+    output_file(out)
     m = load_map(map_path, map_kind, working_resolution_m=resolution)
     if not hasattr(m, "summary") or not hasattr(m, "working"):
         raise InputError(f"maps show draws occupancy grids, got map kind {m.kind!r}",
                          source=map_path, field="map kind")
     fig = map_figure(m, title=str(map_path))
-    out_path = Path(out)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_path, dpi=120)
+    out_path = save_figure(fig, Path(out), dpi=120)  # base -> base.png, as Matplotlib names it
     for line in summary_lines(m.summary()):
         typer.echo(line)
     typer.echo(f"wrote {out_path}")
@@ -69,9 +73,13 @@ def from_log(
     """Build a ROS map from a corrected CARMEN log (hit/pass counts, inverse sensor model)."""
     from pathlib import Path
 
+    from lmplace._io import output_folder
     from lmplace.maps.carmen import MapTransform, build_map_from_log, read_carmen_log
     from lmplace.maps.ros import write_ros_map
+    from lmplace.validation import check_common_options
 
+    check_common_options(resolution=resolution, max_range=max_range)
+    output_folder(out)
     log = read_carmen_log(log_path, skip_malformed=skip_malformed)
     if map_transform:
         log = log.transformed(MapTransform.parse(map_transform))

@@ -57,6 +57,26 @@ def place_command(
     max_range: float = MaxRangeOption,
 ) -> None:
     """Place landmarks; write landmarks.yaml/.csv, placement.png, trace.csv and trace.png."""
+    from lmplace._io import output_folder
+    from lmplace.validation import (
+        check_at_most,
+        check_common_options,
+        check_number,
+        check_seed,
+        check_whole,
+    )
+
+    check_common_options(resolution=resolution, headings=headings, fov_deg=fov_deg,
+                         beams=beams, max_range=max_range)
+    check_seed(seed)
+    check_number(epsilon, "--epsilon", minimum=0)
+    for option, value in (("--count", count), ("--max-count", max_count),
+                          ("--extend-to", extend_to)):
+        check_whole(value, option, minimum=0)
+    check_at_most(count, "--count", max_count, "--max-count")
+    check_number(radius, "--radius", positive=True)
+    check_number(region, "--region", positive=True)
+    output_folder(out)
     from lmplace.placement import place, read_landmarks, read_mask
     from lmplace.placement.figures import placement_figure, trace_figure
     from lmplace.placement.landmarks import layout_records, write_landmarks

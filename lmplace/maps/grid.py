@@ -139,6 +139,11 @@ def _edt_m(obstacle: np.ndarray, resolution_m: float) -> np.ndarray:
     return ndimage.distance_transform_edt(~obstacle, sampling=resolution_m)
 
 
+#: Peak bytes per native cell of an :class:`OccupancyGridMap` with its distance rasters
+#: (measured with tracemalloc: 9 for the model, 51 while a distance raster is computed).
+MAP_BYTES_PER_CELL = 64
+
+
 class OccupancyGridMap(MapModel):
     """:class:`~lmplace.interfaces.MapModel` on an occupancy grid (kind ``"occupancy-grid"``).
 
@@ -178,6 +183,15 @@ class OccupancyGridMap(MapModel):
         if wres < native * (1 - 1e-9):
             raise InputError(f"must be at least the map's resolution {native} m, got {wres}",
                              source=source, field="working_resolution_m")
+        from lmplace.resources import check_memory
+
+        # native_to_working (int64) and the distance rasters with their transform's
+        # temporaries: about 64 bytes per native cell at the peak (docs/reliability.md).
+        check_memory(grid.raster.size * MAP_BYTES_PER_CELL, None,
+                     f"the {grid.raster.cols}x{grid.raster.rows} map"
+                     + (f" {source}" if source else ""),
+                     shrink="use a smaller or coarser map (the native resolution sets the "
+                            "size; crop or downsample the image)")
         self.grid = grid
         self.working_resolution_m = wres
         self.source = None if source is None else str(source)

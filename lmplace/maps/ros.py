@@ -67,8 +67,9 @@ DEFAULT_FREE_THRESH = 0.196
 _PNM_WS = b" \t\n\r\v\f"
 #: Largest map image file read (bytes); the decoded size is checked against the memory budget.
 MAX_IMAGE_BYTES = 4_000_000_000
-#: Peak bytes per pixel of :func:`read_image` + :func:`classify` (float64 RGB, shade, masks).
-BYTES_PER_PIXEL = 64
+#: Peak bytes per pixel of :func:`read_image` + :func:`classify` (float64 RGB, shade, masks;
+#: measured with tracemalloc: 35 + 43 + the 24 of the RGB kept).
+BYTES_PER_PIXEL = 96
 #: Largest |origin| coordinate accepted, metres (beyond, float64 cell arithmetic loses
 #: sub-millimetre precision; 10,000 km is larger than any building or campus).
 MAX_COORDINATE_M = 1e7

@@ -538,21 +538,16 @@ def record_inputs(spec: StudySpec, out: Path) -> dict[str, str]:
     return now
 
 
-def trial_memory_bytes(spec: StudySpec) -> float:
-    """Rough peak of one worker's trial: the particle filter (particles x beams temporaries)
-    plus the loaded map's rasters (not counted here: they are checked on loading)."""
-    beams = int((spec.sensor_options or {}).get("n_beams", 61))
-    return float(spec.particles) * (max(beams, 1) * 8 * 6 + 200)
-
-
 def check_trial_memory(spec: StudySpec, executor=None) -> None:
-    """Refuse (ResourceError) a study whose workers' filters together exceed the budget."""
-    from lmplace.resources import check_memory
+    """Refuse (ResourceError) a study whose workers' filters together exceed the budget,
+    before any trial starts (the loaded maps are checked when they are loaded)."""
+    from lmplace.resources import check_filter_memory
 
-    workers = getattr(executor, "workers", None) or 1
-    check_memory(trial_memory_bytes(spec) * int(workers), None,
-                 f"{workers} worker(s) running filters of {spec.particles:,} particles",
-                 shrink="use fewer particles ([localization] particles) or fewer workers")
+    workers = int(getattr(executor, "workers", None) or 1)
+    particles = max([spec.particles, *(getattr(e, "tracking_particles", 0) or 0
+                                       for e in spec.environments)])
+    check_filter_memory(particles, workers=workers,
+                        what=f"{workers} worker(s) running filters of {particles:,} particles")
 
 
 def _write_layout_table(layouts: list[Layout], out: Path) -> None:
