@@ -179,6 +179,9 @@ def load_yaml(text: str | bytes, *, source: str | PathLike | None = None) -> Any
                          field="document") from None
     except RecursionError:
         raise InputError("YAML nested too deeply", source=source, field="document") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise InputError(f"bad value in the YAML ({str(exc)[:80]})", source=source,
+                         field="document") from None
 
 
 def read_yaml(path: str | PathLike, *, max_bytes: int = MAX_YAML_BYTES,

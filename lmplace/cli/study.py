@@ -33,6 +33,7 @@ def run_command(
     workers: int = typer.Option(None, "--workers", help="Worker processes."),
 ) -> None:
     """Run or resume a study; results go to OUT/results.csv as trials finish."""
+    from lmplace._io import output_folder
     from lmplace.errors import InputError
     from lmplace.registry import get_registry
     from lmplace.study.executors import check_workers
@@ -40,6 +41,7 @@ def run_command(
     from lmplace.study.spec import load_spec
 
     spec = load_spec(spec_path)
+    output_folder(out)
     name = executor or spec.executor
     options = dict(spec.executor_options) if name == spec.executor else {}
     if address is not None:

@@ -199,6 +199,8 @@ def load_spec(path: Path | str, *, registry=None) -> StudySpec:
         raise InputError(f"not valid TOML ({str(exc)[:120]})", source=path) from None
     except RecursionError:
         raise InputError("not valid TOML (nested too deeply)", source=path) from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise InputError(f"not valid TOML ({str(exc)[:80]})", source=path) from None
     return parse_spec(doc, source=str(path), base=path.parent, registry=registry)
 
 
