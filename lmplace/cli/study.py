@@ -37,11 +37,11 @@ def run_command(
     from lmplace.errors import InputError
     from lmplace.registry import get_registry
     from lmplace.study.executors import check_workers
-    from lmplace.study.runner import run_study
+    from lmplace.study.runner import check_study_folder, run_study
     from lmplace.study.spec import load_spec
 
     spec = load_spec(spec_path)
-    output_folder(out)
+    check_study_folder(spec, output_folder(out))  # refuse early, before any progress output
     name = executor or spec.executor
     options = dict(spec.executor_options) if name == spec.executor else {}
     if address is not None:

@@ -44,8 +44,7 @@ import numpy as np  # noqa: E402
 from scipy import stats  # noqa: E402
 
 from lmplace.errors import InputError, LmplaceWarning  # noqa: E402
-from lmplace.study.real import LOG_COLUMNS  # noqa: E402
-from lmplace.study.runner import COLUMNS, label  # noqa: E402
+from lmplace.study.runner import label  # noqa: E402
 from lmplace.study.store import JOURNAL, TABLE, rebuild_table  # noqa: E402
 
 ALPHA = 0.05
@@ -79,7 +78,7 @@ def _read_rows(out: Path) -> list[dict]:
         if not (out / JOURNAL).exists():
             raise InputError("unreadable, and no journal (trials.jsonl) to rebuild it from",
                              source=path) from None
-    rebuild_table(out, COLUMNS + [c for c in LOG_COLUMNS if c not in COLUMNS])
+    rebuild_table(out)
     warnings.warn(f"{path}: unreadable or corrupt; rebuilt from {JOURNAL}", LmplaceWarning,
                   stacklevel=2)
     return _parse_rows(path)

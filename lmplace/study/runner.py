@@ -400,6 +400,15 @@ def run_study(spec: StudySpec, out: Path | str, *, executor=None,
         return _run_locked(spec, out, executor, on_trial, progress, start)
 
 
+def check_study_folder(spec: StudySpec, out: Path | str) -> None:
+    """What :func:`run_study` checks first, without running anything: the folder is not in
+    use, holds results of this spec (or none) and its input files are unchanged."""
+    out = Path(out)
+    with StudyLock(out):
+        _record_spec(spec, out)
+        record_inputs(spec, out)
+
+
 def _resume_hint(spec: StudySpec, out: Path) -> str:
     return f"resume with: lmplace study run {spec.source} --out {out}"
 
