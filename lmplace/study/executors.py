@@ -19,7 +19,7 @@ from lmplace.errors import InputError
 from lmplace.interfaces import Executor
 
 #: Seconds a Dask scheduler address may take to answer before it is reported unreachable.
-DASK_CONNECT_TIMEOUT_S = 5.0
+DASK_CONNECT_TIMEOUT_S = 4.0
 #: How often a pool worker checks that its parent process is still alive.
 WATCHDOG_PERIOD_S = 0.5
 
@@ -165,6 +165,8 @@ class DaskExecutor(Executor):
         self.workers = check_workers(workers)
         self._client = None
         self._cluster = None
+        if self.address:
+            self._get_client()  # a scheduler that does not answer is reported before any work
 
     def _get_client(self):
         if self._client is None:
