@@ -32,6 +32,12 @@ UNIQUENESS_SHRINK = ("use a coarser working resolution (--resolution), fewer hea
 
 def format_bytes(n: float) -> str:
     """``1.2 GB``-style size."""
+    try:
+        n = float(n)
+    except OverflowError:
+        n = math.inf
+    if not math.isfinite(n):
+        return "an unbounded amount"
     for unit, scale in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
         if n >= scale:
             return f"{n / scale:.1f} {unit}"
@@ -105,6 +111,10 @@ def check_memory(estimate_bytes: float, limit_bytes: int | None, what: str,
         How the user makes the request smaller.
     """
     limit = default_memory_limit_bytes() if limit_bytes is None else limit_bytes
+    try:
+        estimate_bytes = float(estimate_bytes)
+    except OverflowError:  # a product of absurd sizes
+        estimate_bytes = math.inf
     if not estimate_bytes <= limit:  # also refuses a NaN or infinite estimate
         raise ResourceError(
             f"{what} needs about {format_bytes(estimate_bytes)}, more than the memory limit "

@@ -93,9 +93,12 @@ def _parse_pgm(data: bytes, path: Path) -> tuple[np.ndarray, int]:
         start = pos
         while pos < len(data) and data[pos:pos + 1].isdigit():
             pos += 1
+        what = ("width", "height", "maximum value")[len(tokens)]
         if start == pos:
-            what = ("width", "height", "maximum value")[len(tokens)]
             raise InputError(f"bad PGM header: expected the {what}", source=path, field="image")
+        if pos - start > 9:
+            raise InputError(f"bad PGM header: the {what} has {pos - start} digits",
+                             source=path, field="image")
         tokens.append(int(data[start:pos]))
     width, height, maxval = tokens
     if width < 1 or height < 1:

@@ -262,9 +262,8 @@ def _save_uniqueness(problem, layouts: list[Layout], folder: Path) -> None:
 def _resolve_counts(spec, problem, folder: Path, registry) -> list[int]:
     """The gradient rule's count (``auto``) and the greedy curve for Fig. 2."""
     curve_path = folder / "curve.json"
-    if curve_path.exists():
-        curve = json.loads(curve_path.read_text())
-    else:
+    curve = _read_saved(curve_path, ("site_ids", "objective", "stop_count"))
+    if curve is None:
         options = {k: v for k, v in _placer_options(spec, "greedy").items()
                    if k in ("epsilon",)}
         options.setdefault("epsilon", spec.epsilon)
@@ -287,13 +286,37 @@ def _resolve_counts(spec, problem, folder: Path, registry) -> list[int]:
     return [int(c) for c in spec.counts]
 
 
+def _read_saved(path: Path, keys: tuple[str, ...]) -> dict[str, Any] | None:
+    """A JSON file the runner wrote earlier, or None when missing; an unreadable one (left by
+    an older version's non-atomic write) is recomputed with a warning."""
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+        if isinstance(data, dict) and all(k in data for k in keys):
+            return data
+    except (OSError, ValueError, UnicodeDecodeError):
+        pass
+    import warnings
+
+    from lmplace.errors import LmplaceWarning
+
+    warnings.warn(f"{path}: unreadable; computing it again", LmplaceWarning, stacklevel=3)
+    return None
+
+
 def _layout(spec, env, env_index, placer, count, problem, folder: Path, registry) -> Layout:
     name = f"{placer}-{count}"
     path = folder / f"{name}.json"
-    if path.exists():
-        data = json.loads(path.read_text())
-        return Layout(env.name, placer, count, tuple(data["site_ids"]), data["avg_u_n"],
-                      data.get("info", {}))
+    data = _read_saved(path, ("site_ids", "avg_u_n"))
+    if data is not None:
+        try:
+            ids = problem.uniqueness.check_landmarks(data["site_ids"], field="site_ids")
+        except (InputError, TypeError, ValueError):
+            raise InputError("the saved layout's landmarks are not sites of the map (was the "
+                             "map or the resolution changed?); use another --out",
+                             source=path, field="site_ids") from None
+        return Layout(env.name, placer, count, ids, data["avg_u_n"], data.get("info", {}))
     info: dict[str, Any] = {}
     trace: list[float] = []
     gains: np.ndarray = np.zeros(0)

@@ -154,3 +154,10 @@ def test_negative_log_ranges_are_warned_and_read_as_no_return(tmp_path):
     with pytest.warns(LmplaceWarning, match="1 negative range"):
         parsed = read_carmen_log(log)
     assert np.isinf(parsed.ranges[0, 1])
+
+
+def test_absurd_numbers_in_an_image_header_are_one_line(tmp_path):
+    path = tmp_path / "x.pgm"
+    path.write_bytes(b"P5\n" + b"9" * 500 + b" 10\n255\n" + b"\0" * 10)
+    with pytest.raises(InputError, match="width has 500 digits"):
+        read_image(path)

@@ -163,3 +163,15 @@ def test_report_on_a_partial_study_warns(finished, capsys):
     err = capsys.readouterr().err
     assert "no finished trials for environment(s) hall" in err
     assert "unequal numbers of finished trials" in err
+
+
+def test_an_unreadable_saved_layout_or_curve_is_recomputed(finished, tiny_spec):
+    before = (finished / "layouts" / "rooms" / "greedy-2.json").read_text()
+    (finished / "layouts" / "rooms" / "greedy-2.json").write_text('{"site_ids": [1, 2')
+    (finished / "layouts" / "rooms" / "curve.json").write_text("")
+    with pytest.warns(match="unreadable; computing it again"):
+        run = run_study(load_spec(tiny_spec), finished)
+    assert run.n_run == 0
+    again = json.loads((finished / "layouts" / "rooms" / "greedy-2.json").read_text())
+    assert again["site_ids"] == json.loads(before)["site_ids"]
+    assert "stop_count" in json.loads((finished / "layouts" / "rooms" / "curve.json").read_text())
