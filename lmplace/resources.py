@@ -62,19 +62,44 @@ def set_memory_limit_mb(memory_limit_mb: float | None) -> None:
                                                                       "memory_limit_mb")
 
 
+def _cgroup_room_bytes() -> int | None:
+    """What the memory cgroup (a container's limit) still allows, if it sets a limit."""
+    for limit_file, usage_file in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+                                   ("/sys/fs/cgroup/memory/memory.limit_in_bytes",
+                                    "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+        try:
+            with open(limit_file) as fh:
+                text = fh.read().strip()
+            if text == "max" or int(text) >= 2**60:
+                continue
+            with open(usage_file) as fh:
+                used = int(fh.read().strip())
+            return max(int(text) - used, 0)
+        except (OSError, ValueError):
+            continue
+    return None
+
+
 def available_bytes() -> int:
-    """Available RAM: ``MemAvailable`` (Linux), else the free pages, else 8 GiB."""
+    """Available RAM: ``MemAvailable`` (Linux; at most what a container's memory cgroup still
+    allows, since the kernel's out-of-memory killer enforces that), else the free pages, else
+    8 GiB."""
+    avail = None
     try:
         with open("/proc/meminfo") as fh:
             for line in fh:
                 if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
+                    avail = int(line.split()[1]) * 1024
+                    break
     except OSError:
         pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return 8 * 1024**3
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            avail = 8 * 1024**3
+    room = _cgroup_room_bytes()
+    return avail if room is None else min(avail, room)
 
 
 def default_memory_limit_bytes() -> int:
