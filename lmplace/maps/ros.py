@@ -217,14 +217,20 @@ def read_image(path: str | PathLike) -> tuple[np.ndarray, np.ndarray | None]:
     return arr[:, :, :3], None
 
 
-def classify(rgb: np.ndarray, alpha: np.ndarray | None, *, mode: str, negate: bool,
-             occupied_thresh: float, free_thresh: float) -> np.ndarray:
-    """map_server's per-pixel rule reduced to ``OCCUPIED/FREE/UNKNOWN`` (image row order)."""
+def _shade_and_occupancy(rgb: np.ndarray, alpha: np.ndarray | None, *, mode: str,
+                         negate: bool) -> tuple[np.ndarray, np.ndarray]:
+    """map_server's pixel shade and occupancy value ``occ`` in ``[0, 1]``."""
     if mode == "trinary" and alpha is not None:
         shade = (rgb.sum(axis=2) + alpha) / 4.0
     else:
         shade = rgb.sum(axis=2) / 3.0
-    occ = shade if negate else 1.0 - shade
+    return shade, (shade if negate else 1.0 - shade)
+
+
+def classify(rgb: np.ndarray, alpha: np.ndarray | None, *, mode: str, negate: bool,
+             occupied_thresh: float, free_thresh: float) -> np.ndarray:
+    """map_server's per-pixel rule reduced to ``OCCUPIED/FREE/UNKNOWN`` (image row order)."""
+    shade, occ = _shade_and_occupancy(rgb, alpha, mode=mode, negate=negate)
     out = np.full(shade.shape, UNKNOWN, np.int8)
     if mode == "raw":
         pct = np.round(shade * 255)
@@ -393,9 +399,7 @@ def _warn_thresholds(rgb, alpha, cells, path: Path, *, mode: str, negate: bool,
     n_known = n_occ + n_free
     if n_known == 0:
         return
-    shade = (rgb.sum(axis=2) + alpha) / 4.0 if (mode == "trinary" and alpha is not None) \
-        else rgb.sum(axis=2) / 3.0
-    occ = shade if negate else 1.0 - shade
+    _, occ = _shade_and_occupancy(rgb, alpha, mode=mode, negate=negate)
     between = (occ >= free_thresh) & (occ <= occupied_thresh)
     # Pixels that are clearly not free but not occupied either: grey "walls" under the
     # threshold. The ROS unknown value (205 -> occ 0.196) counts, so look above it.
