@@ -111,6 +111,11 @@ def convert(
         raise LmplaceError("maps convert needs the lmplace-open3d plugin: install it with "
                            "'pip install -e plugins/lmplace-open3d' (or 'pip install "
                            "lmplace-open3d')") from None
+    from lmplace._io import output_file
+    from lmplace.validation import check_number
+
+    check_number(height, "--height", positive=True, maximum=1e4)
+    output_file(out)
     grid = read_ros_map(grid_path)
     path = convert_grid(grid, to, out, height_m=height)
     kind = "open3d-points" if to == "points" else "open3d-mesh"
