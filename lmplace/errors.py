@@ -77,6 +77,18 @@ class Interrupted(Exception):  # noqa: N818 - reads as what happened, like Keybo
     """
 
 
+def caused_by_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` is, or was raised because of, a KeyboardInterrupt: Ctrl-C that lands in
+    a compiled callback (numba's unpickler) surfaces as a ``SystemError`` caused by it."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 class LmplaceWarning(UserWarning):
     """A harmless but suspicious input (a mis-thresholded map, negative log ranges); the CLI
     prints it as one ``warning:`` line."""

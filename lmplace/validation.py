@@ -74,14 +74,14 @@ def requires(given: dict[str, object], needed: str, present: bool) -> None:
         raise InputError(f"only applies with {needed}", field=", ".join(names))
 
 
-def check_common_options(*, resolution=None, headings=None, fov_deg=None, beams=None,
-                         max_range=None) -> None:
-    """The map and sensor options most commands share (``--resolution`` ... ``--max-range``)."""
-    check_number(resolution, "--resolution", positive=True, maximum=1e6)
-    check_whole(headings, "--headings", maximum=100_000)
-    check_number(fov_deg, "--fov-deg", positive=True, maximum=360)
-    check_whole(beams, "--beams", maximum=1_000_000)
-    check_number(max_range, "--max-range", positive=True, maximum=1e6)
+def check_common_options(*, headings=None, beams=None) -> None:
+    """Sizes the map and sensor options share that must not be absurd before anything is
+    allocated (the libraries check signs, ranges and finiteness of ``--resolution``,
+    ``--fov-deg``, ``--max-range`` and the rest, naming their fields)."""
+    for option, value, maximum in (("--headings", headings, 100_000),
+                                   ("--beams", beams, 1_000_000)):
+        if isinstance(value, int) and value > maximum:
+            check_whole(value, option, maximum=maximum)
 
 
 def check_at_most(value, field: str, bound, bound_field: str) -> None:

@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     resources) one ``error:`` line and 2; an interrupt (Ctrl-C, or SIGTERM) one line and 130;
     an operating-system error on a file (a full disk) one line and 1 (docs/reliability.md).
     """
-    from lmplace.errors import Interrupted, shorten
+    from lmplace.errors import Interrupted, caused_by_interrupt, shorten
 
     click_error, click_abort, click_exit = _click_exceptions()
     previous_term = _install_sigterm()
@@ -143,6 +143,10 @@ def main(argv: list[str] | None = None) -> int:
     except RecursionError:
         typer.echo("error: input nested too deeply", err=True)
         return 2
+    except Exception as exc:
+        if not caused_by_interrupt(exc):  # Ctrl-C inside a compiled callback
+            raise
+        status = 130
     finally:
         from lmplace.resources import set_memory_limit_mb
 

@@ -104,8 +104,7 @@ def localize(
         requires,
     )
 
-    check_common_options(resolution=resolution, fov_deg=fov_deg, beams=beams,
-                         max_range=max_range)
+    check_common_options(beams=beams)
     check_seed(seed)
     for option, value in (("--trajectories", trajectories), ("--steps", steps),
                           ("--particles", particles), ("--runs", runs),
@@ -113,11 +112,6 @@ def localize(
         check_whole(value, option)
     check_number(radius, "--radius", positive=True)
     check_number(converged, "--converged", positive=True)
-    check_number(range_noise, "--range-noise", minimum=0)
-    for option, value in (("--fn-rate", fn_rate), ("--fp-rate", fp_rate),
-                          ("--z-rand", z_rand), ("--resample-neff", resample_neff)):
-        check_number(value, option, minimum=0, maximum=1)
-    check_number(temperature, "--temperature", positive=True)
     requires({"--mode": mode, "--map-transform": map_transform}, "--log", log is not None)
     mode = mode or "tracking"
     check_filter_memory(particles)

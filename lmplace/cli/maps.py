@@ -42,9 +42,6 @@ def show(
     from lmplace.errors import InputError
     from lmplace.maps import load_map
     from lmplace.maps.figures import map_figure, summary_lines
-    from lmplace.validation import check_common_options
-
-    check_common_options(resolution=resolution)
     output_file(out)
     m = load_map(map_path, map_kind, working_resolution_m=resolution)
     if not hasattr(m, "summary") or not hasattr(m, "working"):
@@ -76,9 +73,6 @@ def from_log(
     from lmplace._io import output_folder
     from lmplace.maps.carmen import MapTransform, build_map_from_log, read_carmen_log
     from lmplace.maps.ros import write_ros_map
-    from lmplace.validation import check_common_options
-
-    check_common_options(resolution=resolution, max_range=max_range)
     output_folder(out)
     log = read_carmen_log(log_path, skip_malformed=skip_malformed)
     if map_transform:

@@ -66,10 +66,8 @@ def place_command(
         check_whole,
     )
 
-    check_common_options(resolution=resolution, headings=headings, fov_deg=fov_deg,
-                         beams=beams, max_range=max_range)
+    check_common_options(headings=headings, beams=beams)
     check_seed(seed)
-    check_number(epsilon, "--epsilon", minimum=0)
     for option, value in (("--count", count), ("--max-count", max_count),
                           ("--extend-to", extend_to)):
         check_whole(value, option, minimum=0)

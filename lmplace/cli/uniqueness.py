@@ -43,11 +43,9 @@ def uniqueness(
     from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
     from lmplace.uniqueness.figures import plot_uniqueness, write_uniqueness_csv
     from lmplace.uniqueness.run import uniqueness_map
-    from lmplace.validation import check_common_options, check_number
+    from lmplace.validation import check_common_options
 
-    check_common_options(resolution=resolution, headings=headings, fov_deg=fov_deg,
-                         beams=beams, max_range=max_range)
-    check_number(tau, "--tau", minimum=0, maximum=1)
+    check_common_options(headings=headings, beams=beams)
     set_memory_limit_mb(memory_limit_mb)  # the map loading checks it too
     output_folder(out)
     sensor = LikelihoodFieldSensor(fov_deg=fov_deg, n_beams=beams, max_range_m=max_range)

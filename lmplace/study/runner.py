@@ -44,7 +44,7 @@ import numpy as np
 import yaml
 
 from lmplace._io import atomic_write, file_digest, write_text_atomic
-from lmplace.errors import InputError, Interrupted
+from lmplace.errors import InputError, Interrupted, caused_by_interrupt
 from lmplace.study.spec import NO_LANDMARKS, StudySpec
 from lmplace.study.store import ResultStore, StudyLock
 
@@ -443,7 +443,9 @@ def _run_locked(spec, out, executor, on_trial, progress, start) -> StudyRun:
     record_inputs(spec, out)
     try:
         layouts = compute_layouts(spec, out, progress=progress)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as exc:
+        if not caused_by_interrupt(exc):
+            raise
         raise Interrupted(f"interrupted while placing the layouts (finished layouts are "
                           f"kept); {_resume_hint(spec, out)}") from None
     _write_layout_table(layouts, out)
@@ -470,7 +472,9 @@ def _run_locked(spec, out, executor, on_trial, progress, start) -> StudyRun:
             done += 1
             if on_trial:
                 on_trial(done, len(tasks))
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as exc:
+        if not caused_by_interrupt(exc):
+            raise
         stop = getattr(executor, "terminate", None)
         if stop is not None:
             stop()  # running trials are lost anyway; do not wait for them

@@ -9,7 +9,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import one_error_line, run_cli
+from reliability_helpers import one_error_line, run_cli
 
 BIG = "1" + "0" * 400
 
@@ -62,8 +62,9 @@ def test_out_that_is_an_existing_file_is_refused_by_every_command(capsys, tmp_pa
     (["localize", "{map}", "--out", "o", "--mode", "global"], "--mode"),
     (["localize", "{map}", "--out", "o", "--map-transform", "1,2,3"], "--map-transform"),
     (["place", "{map}", "--out", "o", "--count", "5", "--max-count", "2"], "--count"),
-    (["uniqueness", "{map}", "--out", "o", "--resolution", "-0.5"], "--resolution"),
-    (["maps", "from-log", "x.log", "--out", "o", "--resolution", "0"], "--resolution"),
+    (["uniqueness", "{map}", "--out", "o", "--resolution", "-0.5"], "working_resolution_m"),
+    (["uniqueness", "{map}", "--out", "o", "--beams", BIG], "--beams"),
+    (["place", "{map}", "--out", "o", "--radius", "-2"], "--radius"),
 ])
 def test_absurd_and_wrong_values_are_refused_in_one_line(capsys, tmp_path, box_map, argv,
                                                          field, monkeypatch):

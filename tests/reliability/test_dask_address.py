@@ -7,7 +7,7 @@ import socket
 import time
 
 import pytest
-from conftest import one_error_line, run_cli
+from reliability_helpers import one_error_line, run_cli
 
 from lmplace.errors import InputError
 from lmplace.study.executors import DaskExecutor, check_address

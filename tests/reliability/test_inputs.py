@@ -13,7 +13,7 @@ import zlib
 
 import numpy as np
 import pytest
-from conftest import box_grid, one_error_line, run_cli
+from reliability_helpers import box_grid, one_error_line, run_cli
 
 from lmplace._io import MAX_YAML_ALIASES, load_yaml
 from lmplace.errors import InputError, LmplaceWarning, ResourceError

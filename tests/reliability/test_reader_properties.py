@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import box_grid
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from reliability_helpers import box_grid
 
 from lmplace.errors import InputError, ResourceError
 from lmplace.maps.grid import OccupancyGridMap

@@ -49,7 +49,7 @@ def test_interrupt_is_one_line_exit_130_and_resumes(tmp_path, tiny_spec, signum)
     _wait_for_trials(proc, out, 3)
     os.kill(proc.pid, signum)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130
+    assert proc.returncode == 130, err
     assert "Traceback" not in err
     last = err.strip().splitlines()[-1]
     assert last.startswith("interrupted; ") and " of 18 trials done" in last
@@ -83,6 +83,24 @@ def test_interrupt_in_any_command_exits_130_with_a_line(capsys, monkeypatch, tmp
     assert status == 130
     assert capsys.readouterr().err.strip().splitlines()[-1] == "interrupted"
     assert not (tmp_path / "x.png").exists()
+
+
+def test_interrupt_inside_a_compiled_callback_is_still_an_interrupt(capsys, monkeypatch,
+                                                                    tmp_path):
+    import lmplace.maps
+
+    def interrupted_in_numba(*args, **kwargs):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError("_numba_unpickle returned a result with an exception set") \
+                from exc
+
+    monkeypatch.setattr(lmplace.maps, "load_map", interrupted_in_numba)
+    status = main(["maps", "show", str(tmp_path / "m.yaml"), "--out", str(tmp_path / "x.png")])
+    assert status == 130
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == "interrupted"
 
 
 def _children(pid: int) -> list[int]:
