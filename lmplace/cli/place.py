@@ -98,8 +98,26 @@ def place_command(
 
     Several maps are placed independently, each into OUT/<map name>/, with summary.csv.
     """
+    from lmplace._io import output_folder
     from lmplace.placement.place import PlaceJob, map_jobs, run_place_job
     from lmplace.registry import get_registry
+    from lmplace.validation import (
+        check_at_most,
+        check_common_options,
+        check_number,
+        check_seed,
+        check_whole,
+    )
+
+    check_common_options(headings=headings, beams=beams)
+    check_seed(seed)
+    for option, value in (("--count", count), ("--max-count", max_count),
+                          ("--extend-to", extend_to)):
+        check_whole(value, option, minimum=0)
+    check_at_most(count, "--count", max_count, "--max-count")
+    check_number(radius, "--radius", positive=True)
+    check_number(region, "--region", positive=True)
+    output_folder(out)
 
     options = {k: v for k, v in {"epsilon": epsilon, "count": count, "max_count": max_count,
                                  "extend_to": extend_to, "radius_m": radius,

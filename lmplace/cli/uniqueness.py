@@ -36,11 +36,17 @@ def uniqueness(
     """Per-state uniqueness: uniqueness.csv (x, y, theta, U, U_n) and uniqueness.png."""
     from pathlib import Path
 
+    from lmplace._io import output_folder
     from lmplace.cli._common import check_plugin_options, make_sensor, progress_bar
     from lmplace.maps import load_map
+    from lmplace.resources import set_memory_limit_mb
     from lmplace.uniqueness.figures import plot_uniqueness, write_uniqueness_csv
     from lmplace.uniqueness.run import uniqueness_map
+    from lmplace.validation import check_common_options
 
+    check_common_options(headings=headings, beams=beams)
+    set_memory_limit_mb(memory_limit_mb)  # the map loading checks it too
+    output_folder(out)
     engine_options = {"tau": tau} if tau is not None else {}
     check_plugin_options("engine", engine, engine_options, {"tau": "--tau"})
     sensor_model = make_sensor(fov_deg, beams, max_range, sensor=sensor)

@@ -19,6 +19,13 @@ Phases
    (:mod:`lmplace.study.store`), and a re-run skips finished trials.
 
 Results do not depend on the executor: every random draw comes from the trial's own seed.
+
+Integrity (docs/reliability.md): one ``study run`` at a time holds the folder's lock
+(:class:`lmplace.study.store.StudyLock`); every file of the folder is written to a temporary
+name and renamed; ``inputs.json`` records a content hash of every input file (maps and their
+images, logs, files named in options) and a resume refuses to mix results of changed inputs,
+naming the file; an interrupt ends in :class:`lmplace.errors.Interrupted` saying how far the
+study got and how to resume.
 """
 
 from __future__ import annotations
@@ -36,9 +43,10 @@ from typing import Any
 import numpy as np
 import yaml
 
-from lmplace.errors import InputError
+from lmplace._io import atomic_write, file_digest, write_text_atomic
+from lmplace.errors import InputError, Interrupted, caused_by_interrupt
 from lmplace.study.spec import NO_LANDMARKS, StudySpec
-from lmplace.study.store import ResultStore
+from lmplace.study.store import ResultStore, StudyLock
 
 COLUMNS = ["environment", "placer", "count", "trajectory", "run", "step", "fraction_within",
            "error_m", "heading_error_rad", "n_landmarks", "particles"]
@@ -176,10 +184,21 @@ def environment_map_path(spec: StudySpec, env, out: Path) -> str:
     from lmplace.maps.ros import write_ros_map
     from lmplace.maps.synthetic import make_environment
 
-    path = out / "maps" / env.name / "map.yaml"
+    path = env_folder(out, "maps", env.name) / "map.yaml"
     if not path.exists():
         write_ros_map(make_environment(env.synthetic), path)
     return str(path)
+
+
+def env_folder(out: Path, group: str, name: str) -> Path:
+    """``out/<group>/<name>``, refusing a name that would leave ``out`` (``../x``, ``/x``)."""
+    base = (Path(out) / group).resolve()
+    folder = (base / name).resolve()
+    if folder.parent != base:
+        raise InputError(f"environment name {name[:60]!r} would write outside the output "
+                         "folder (use a plain name: no '/', '..' or absolute path)",
+                         field="environments.name")
+    return Path(out) / group / name
 
 
 def env_sensor_options(spec: StudySpec, env) -> dict[str, Any]:
@@ -204,7 +223,7 @@ def compute_layouts(spec: StudySpec, out: Path, *,
     registry = get_registry()
     layouts: list[Layout] = []
     for env_index, env in enumerate(spec.environments):
-        folder = out / "layouts" / env.name
+        folder = env_folder(out, "layouts", env.name)
         folder.mkdir(parents=True, exist_ok=True)
         map_path = environment_map_path(spec, env, out)
         map_ = _load(map_path, env.kind, spec.resolution_m, json.dumps(env.options,
@@ -239,17 +258,15 @@ def _save_uniqueness(problem, layouts: list[Layout], folder: Path) -> None:
         arrays[f"u_n:{layout.name}"] = np.load(folder / f"{layout.name}.u_n.npy")
         if layout.site_ids:
             arrays[f"xy:{layout.name}"] = problem.positions(layout.site_ids)
-    tmp = folder / "uniqueness.tmp.npz"
-    np.savez_compressed(tmp, **arrays)
-    tmp.replace(path)
+    with atomic_write(path, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
 
 
 def _resolve_counts(spec, problem, folder: Path, registry) -> list[int]:
     """The gradient rule's count (``auto``) and the greedy curve for Fig. 2."""
     curve_path = folder / "curve.json"
-    if curve_path.exists():
-        curve = json.loads(curve_path.read_text())
-    else:
+    curve = _read_saved(curve_path, ("site_ids", "objective", "stop_count"))
+    if curve is None:
         options = {k: v for k, v in _placer_options(spec, "greedy").items()
                    if k in ("epsilon",)}
         options.setdefault("epsilon", spec.epsilon)
@@ -263,7 +280,7 @@ def _resolve_counts(spec, problem, folder: Path, registry) -> list[int]:
                  "stop_count": placement.stop_count, "n_candidates": n,
                  "n_states": len(problem.uniqueness.states),
                  "seconds": placement.info.get("seconds")}
-        curve_path.write_text(json.dumps(curve))
+        write_text_atomic(curve_path, json.dumps(curve))
     if spec.counts == "auto":
         if curve["stop_count"] < 1:
             raise InputError("the gradient rule placed no landmark (lower epsilon or give "
@@ -272,13 +289,37 @@ def _resolve_counts(spec, problem, folder: Path, registry) -> list[int]:
     return [int(c) for c in spec.counts]
 
 
+def _read_saved(path: Path, keys: tuple[str, ...]) -> dict[str, Any] | None:
+    """A JSON file the runner wrote earlier, or None when missing; an unreadable one (left by
+    an older version's non-atomic write) is recomputed with a warning."""
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+        if isinstance(data, dict) and all(k in data for k in keys):
+            return data
+    except (OSError, ValueError, UnicodeDecodeError):
+        pass
+    import warnings
+
+    from lmplace.errors import LmplaceWarning
+
+    warnings.warn(f"{path}: unreadable; computing it again", LmplaceWarning, stacklevel=3)
+    return None
+
+
 def _layout(spec, env, env_index, placer, count, problem, folder: Path, registry) -> Layout:
     name = f"{placer}-{count}"
     path = folder / f"{name}.json"
-    if path.exists():
-        data = json.loads(path.read_text())
-        return Layout(env.name, placer, count, tuple(data["site_ids"]), data["avg_u_n"],
-                      data.get("info", {}))
+    data = _read_saved(path, ("site_ids", "avg_u_n"))
+    if data is not None:
+        try:
+            ids = problem.uniqueness.check_landmarks(data["site_ids"], field="site_ids")
+        except (InputError, TypeError, ValueError):
+            raise InputError("the saved layout's landmarks are not sites of the map (was the "
+                             "map or the resolution changed?); use another --out",
+                             source=path, field="site_ids") from None
+        return Layout(env.name, placer, count, ids, data["avg_u_n"], data.get("info", {}))
     info: dict[str, Any] = {}
     trace: list[float] = []
     gains: np.ndarray = np.zeros(0)
@@ -296,7 +337,8 @@ def _layout(spec, env, env_index, placer, count, problem, folder: Path, registry
         info = {k: v for k, v in placement.info.items()
                 if isinstance(v, int | float | str | bool)}
     result = problem.engine.evaluate(np.asarray(ids, dtype=np.int64))
-    np.save(folder / f"{name}.u_n.npy", result.u_n)
+    with atomic_write(folder / f"{name}.u_n.npy", "wb") as fh:
+        np.save(fh, result.u_n)
     if ids:
         from lmplace.placement.landmarks import layout_records, write_landmarks
 
@@ -304,7 +346,7 @@ def _layout(spec, env, env_index, placer, count, problem, folder: Path, registry
         write_landmarks(records, folder / name, meta={"placer": placer,
                                                       "environment": env.name})
     # The .json is written last: its presence marks the layout as done.
-    path.write_text(json.dumps({"site_ids": list(ids), "avg_u_n": result.average,
+    write_text_atomic(path, json.dumps({"site_ids": list(ids), "avg_u_n": result.average,
                                 "min_u_n": result.minimum, "trace": trace, "info": info}))
     return Layout(env.name, placer, count, ids, result.average, info)
 
@@ -375,13 +417,40 @@ def run_study(spec: StudySpec, out: Path | str, *, executor=None,
     on_trial : callable, optional
         ``on_trial(done, total)`` after each finished trial (progress bars).
     """
-    from lmplace.registry import get_registry
+
+    from lmplace._io import output_folder
 
     start = time.perf_counter()
+    out = output_folder(out)
+    with StudyLock(out):
+        return _run_locked(spec, out, executor, on_trial, progress, start)
+
+
+def check_study_folder(spec: StudySpec, out: Path | str) -> None:
+    """What :func:`run_study` checks first, without running anything: the folder is not in
+    use, holds results of this spec (or none) and its input files are unchanged."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    with StudyLock(out):
+        _record_spec(spec, out)
+        record_inputs(spec, out)
+
+
+def _resume_hint(spec: StudySpec, out: Path) -> str:
+    return f"resume with: lmplace study run {spec.source} --out {out}"
+
+
+def _run_locked(spec, out, executor, on_trial, progress, start) -> StudyRun:
+    from lmplace.registry import get_registry
+
     _record_spec(spec, out)
-    layouts = compute_layouts(spec, out, progress=progress)
+    record_inputs(spec, out)
+    try:
+        layouts = compute_layouts(spec, out, progress=progress)
+    except (KeyboardInterrupt, SystemError) as exc:
+        if not caused_by_interrupt(exc):
+            raise
+        raise Interrupted(f"interrupted while placing the layouts (finished layouts are "
+                          f"kept); {_resume_hint(spec, out)}") from None
     _write_layout_table(layouts, out)
     if spec.has_logs:
         from lmplace.study.real import LOG_COLUMNS, expand_log_trials
@@ -395,16 +464,25 @@ def run_study(spec: StudySpec, out: Path | str, *, executor=None,
     skipped = len(tasks) - len(todo)
     if on_trial:
         on_trial(skipped, len(tasks))
+    check_trial_memory(spec, executor)
     own = executor is None
     if own:
         executor = get_registry().create("executor", spec.executor, **spec.executor_options)
+    done = skipped
     try:
-        done = skipped
         for _, result in executor.map_unordered(run_task, todo):
             store.add(result["key"], result["rows"], seconds=result["seconds"])
             done += 1
             if on_trial:
                 on_trial(done, len(tasks))
+    except (KeyboardInterrupt, SystemError) as exc:
+        if not caused_by_interrupt(exc):
+            raise
+        stop = getattr(executor, "terminate", None)
+        if stop is not None:
+            stop()  # running trials are lost anyway; do not wait for them
+        raise Interrupted(f"interrupted; {done} of {len(tasks)} trials done, "
+                          f"{_resume_hint(spec, out)}") from None
     finally:
         if own:
             executor.close()
@@ -418,17 +496,100 @@ def _record_spec(spec: StudySpec, out: Path) -> None:
     data = spec.to_dict()
     data.pop("source", None)
     if path.exists():
-        old = json.loads(path.read_text())
-        old.pop("source", None)
+        try:
+            old = json.loads(path.read_text())
+        except (ValueError, UnicodeDecodeError):
+            raise InputError("unreadable (not the JSON lmplace writes); delete the folder or "
+                             "use another --out", source=path) from None
+        if isinstance(old, dict):
+            old.pop("source", None)
         if json.loads(json.dumps(data)) != old:
             raise InputError("this folder holds results of a different spec; use another "
                              "--out or delete it", source=path)
     else:
-        path.write_text(json.dumps(data, indent=2))
-    (out / "versions.yaml").write_text(yaml.safe_dump(versions(), sort_keys=False))
+        write_text_atomic(path, json.dumps(data, indent=2))
+    write_text_atomic(out / "versions.yaml", yaml.safe_dump(versions(), sort_keys=False))
+
+
+INPUTS = "inputs.json"
+
+
+def input_files(spec: StudySpec) -> list[Path]:
+    """Every input file a study reads: map files and the images their YAML names, logs, and
+    existing files named by string options (masks, layouts)."""
+    from lmplace._io import read_yaml
+
+    found: dict[str, None] = {}
+
+    def add(value) -> None:
+        if isinstance(value, str) and value and len(value) < 4096:
+            p = Path(value)
+            if p.is_file():
+                found[str(p.resolve())] = None
+
+    for env in spec.environments:
+        add(env.map)
+        add(getattr(env, "log", None))
+        if env.map and Path(env.map).suffix.lower() in (".yaml", ".yml"):
+            try:
+                doc = read_yaml(env.map)
+            except InputError:
+                doc = None  # the map reader reports it
+            if isinstance(doc, dict) and isinstance(doc.get("image"), str):
+                add(str(Path(env.map).parent / doc["image"]))
+        for value in (env.options or {}).values():
+            add(value)
+    for options in (spec.placer_options or {}).values():
+        for value in (options or {}).values():
+            add(value)
+    return [Path(p) for p in found]
+
+
+def record_inputs(spec: StudySpec, out: Path) -> dict[str, str]:
+    """Write (first run) or check (resume) ``inputs.json``: the content hash of every input.
+
+    Raises
+    ------
+    InputError
+        An input file changed (or vanished) since the results in ``out`` were computed.
+    """
+    path = out / INPUTS
+    now = {str(p): file_digest(p) for p in input_files(spec)}
+    if path.exists():
+        try:
+            before = json.loads(path.read_text())
+        except (ValueError, UnicodeDecodeError):
+            before = None
+        if not isinstance(before, dict):
+            raise InputError("unreadable; delete it to accept the current input files",
+                             source=path)
+        for name, digest in before.items():
+            if name not in now:
+                raise InputError(f"input file {name} is gone (the study's results were "
+                                 "computed with it); restore it or use another --out",
+                                 source=path)
+            if now[name] != digest:
+                raise InputError(f"input file {name} changed since this study's results were "
+                                 "computed; restore it, or use another --out to start over",
+                                 source=path)
+        now = {**before, **now}
+    write_text_atomic(path, json.dumps(now, indent=2))
+    return now
+
+
+def check_trial_memory(spec: StudySpec, executor=None) -> None:
+    """Refuse (ResourceError) a study whose workers' filters together exceed the budget,
+    before any trial starts (the loaded maps are checked when they are loaded)."""
+    from lmplace.resources import check_filter_memory
+
+    workers = int(getattr(executor, "workers", None) or 1)
+    particles = max([spec.particles, *(getattr(e, "tracking_particles", 0) or 0
+                                       for e in spec.environments)])
+    check_filter_memory(particles, workers=workers,
+                        what=f"{workers} worker(s) running filters of {particles:,} particles")
 
 
 def _write_layout_table(layouts: list[Layout], out: Path) -> None:
     rows = [{"environment": lay.environment, "placer": lay.placer, "count": lay.count,
              "avg_u_n": lay.avg_u_n, "site_ids": list(lay.site_ids)} for lay in layouts]
-    (out / "layouts.json").write_text(json.dumps(rows))
+    write_text_atomic(out / "layouts.json", json.dumps(rows))

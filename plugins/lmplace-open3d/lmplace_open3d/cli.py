@@ -17,10 +17,14 @@ def convert(
     height: float = typer.Option(2.0, "--height", help="Wall height, metres."),
 ) -> None:
     """Extrude a grid's walls to a point cloud or mesh (lmplace-open3d)."""
+    from lmplace._io import output_file
     from lmplace.cli._common import say
     from lmplace.maps.ros import read_ros_map
+    from lmplace.validation import check_number
     from lmplace_open3d.convert import convert_grid
 
+    check_number(height, "--height", positive=True, maximum=1e4)
+    output_file(out)
     grid = read_ros_map(grid_path)
     path = convert_grid(grid, to, out, height_m=height)
     kind = "open3d-points" if to == "points" else "open3d-mesh"
