@@ -28,7 +28,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("placement", ("lmplace.placement",)),
     ("localization", ("lmplace.localization",)),
     ("study", ("lmplace.study",)),
-    ("interface", ("lmplace.cli", "lmplace.testing", "lmplace.__main__")),
+    ("interface", ("lmplace.cli", "lmplace.explore", "lmplace.testing", "lmplace.__main__")),
 ]
 
 

@@ -45,7 +45,7 @@ def sheet_command(
     layout: Path = typer.Argument(..., help="Landmark layout (landmarks.yaml or .csv)."),
     map_path: Path = typer.Option(..., "--map", help="The map the layout was made on (ROS "
                                   "map YAML)."),
-    out: Path = typer.Option(..., "--out", help="Output folder."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
     map_kind: str = MapKindOption,
     resolution: float = typer.Option(None, "--resolution",
                                      help="Working resolution, metres (default: the layout's "

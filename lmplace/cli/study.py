@@ -26,7 +26,6 @@ def run_command(
     """Run or resume a study; results go to OUT/results.csv as trials finish."""
     from lmplace._io import output_folder
     from lmplace.cli._common import check_plugin_options
-    from lmplace.errors import InputError
     from lmplace.registry import get_registry
     from lmplace.study.executors import check_workers
     from lmplace.study.runner import check_study_folder, run_study
@@ -36,15 +35,10 @@ def run_command(
     check_study_folder(spec, output_folder(out))  # refuse early, before any progress output
     name = executor or spec.executor
     options = dict(spec.executor_options) if name == spec.executor else {}
+    # which executor takes which option comes from the registry (plugin executors too)
     if address is not None:
-        if name != "dask":
-            raise InputError(f"--address is for the dask executor, not {name!r} (add "
-                             "--executor dask)", field="--address")
         options["address"] = address
     if workers is not None:
-        if name == "serial":
-            raise InputError("--workers is for the process and dask executors, not serial",
-                             field="--workers")
         options["workers"] = check_workers(workers, field="--workers")
     registry = get_registry()
     check_plugin_options("executor", name, options,

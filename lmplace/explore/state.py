@@ -23,6 +23,7 @@ import numpy as np
 from lmplace.errors import InputError, LmplaceError
 from lmplace.placement.greedy import GreedyPlacer
 from lmplace.placement.landmarks import layout_records, write_landmarks
+from lmplace.placement.mounts import mount_points
 from lmplace.placement.problem import PlacementProblem, build_placement_problem
 from lmplace.types import Sites
 from lmplace.uniqueness.result import argmax_lowest_id
@@ -464,7 +465,8 @@ class ExplorerState:
     def export(self, out_dir: Path | str) -> dict[str, Any]:
         """Write ``landmarks.yaml`` and ``landmarks.csv`` as ``lmplace place`` does.
 
-        Same writer (:func:`~lmplace.placement.landmarks.write_landmarks`) and fields:
+        Same writer (:func:`~lmplace.placement.landmarks.write_landmarks`) and fields (mount
+        points with the default :class:`~lmplace.placement.mounts.MountOptions`):
         existing landmarks (order 0) then the picks in order, each with its objective gain
         in that order (:meth:`~lmplace.placement.problem.PlacementProblem.trace`).
         """
@@ -474,7 +476,8 @@ class ExplorerState:
             trace = p.trace(layout)
         ids = (*self._existing, *layout)
         records = layout_records(layout, p.positions(ids), existing_ids=self._existing,
-                                 gains=np.diff(trace))
+                                 gains=np.diff(trace),
+                                 mounts=mount_points(p.uniqueness, ids, strict=False))
         meta = {"map": self.meta.get("map"),
                 "working_resolution_m": self.meta.get("working_resolution_m"),
                 "placer": "explore", "objective": p.objective.name,

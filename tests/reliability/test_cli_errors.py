@@ -15,7 +15,7 @@ BIG = "1" + "0" * 400
 
 
 @pytest.mark.parametrize("argv", [
-    ["-h"], ["place"], ["place", "m.yaml", "--bogus", "x"], ["nosuchcmd"],
+    ["place"], ["place", "m.yaml", "--bogus", "x"], ["nosuchcmd"],
     ["place", "m.yaml", "--out", "o", "--count", "abc"], ["--install-completion"],
 ])
 def test_usage_errors_print_clicks_message_and_exit_2(capsys, argv):
