@@ -1,0 +1,268 @@
+"""AMCL's parameters and KLD-adaptive particle count, as ROS / nav2 users already have them.
+
+:func:`read_amcl_params` reads the ``amcl`` node's parameters from a nav2 params file (ROS 2:
+``amcl: ros__parameters: {...}``, as nav2_bringup's ``nav2_params.yaml``) or a ROS 1 amcl YAML
+(the keys at the top level or under ``amcl:``) and maps them to lmplace's names
+(:meth:`AmclParams.sensor_options`, :meth:`AmclParams.filter_options`):
+
+============================== ==================================================
+AMCL                           lmplace
+============================== ==================================================
+``laser_model_type``           weighting: ``likelihood_field`` → ``amcl`` (1 + Σ p³),
+                               ``likelihood_field_prob`` → product of the beam
+                               mixtures; ``beam`` is refused (no beam model)
+``sigma_hit``                  ``sigma_range_m`` (and ``sigma_landmark_m``)
+``z_hit``, ``z_rand``          mixture weights of each beam
+``laser_likelihood_max_dist``  ``max_dist_m``
+``laser_max_range``            ``max_range_m`` (``-1``: the scan's own maximum)
+``laser_min_range``            ``min_range_m`` (``-1``: none)
+``max_beams``                  ``max_beams``
+``alpha1`` … ``alpha4``        ``alphas`` (the same variance form, Thrun table 5.6)
+``min_particles``,             KLD-adaptive particle count (:func:`kld_sample_limit`)
+``max_particles``, ``pf_err``,
+``pf_z``
+``update_min_d``,              filter updates only after this much motion (m, rad)
+``update_min_a``
+``resample_interval``          resample every n-th update
+============================== ==================================================
+
+Keys AMCL has that lmplace does not use (frames, topics, recovery ``recovery_alpha_*``,
+``beam_skip_*``, ``alpha5`` of the omni model, ...) are listed in
+:attr:`AmclParams.unused`; the CLI prints them in one warning line.
+
+References
+----------
+D. Fox, "Adapting the sample size in particle filters through KLD-sampling", IJRR 22(12), 2003.
+ROS ``amcl`` / nav2 ``nav2_amcl`` (``pf.c``: ``pf_resample_limit``; ``pf_kdtree.c``: bins of
+0.5 m × 0.5 m × 10°; ``likelihood_field_model.cpp``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lmplace.errors import InputError
+
+__all__ = ["AmclParams", "KLD_BIN_SIZES", "kld_sample_limit", "kld_resample_count",
+           "read_amcl_params"]
+
+#: AMCL's kd-tree bin sizes for KLD sampling: x, y (metres), heading (radians).
+KLD_BIN_SIZES = (0.5, 0.5, math.radians(10.0))
+
+#: nav2's defaults (nav2_amcl ``amcl_node.cpp``) for the keys lmplace uses.
+NAV2_DEFAULTS: dict[str, Any] = {
+    "laser_model_type": "likelihood_field", "sigma_hit": 0.2, "z_hit": 0.5, "z_rand": 0.5,
+    "z_short": 0.05, "z_max": 0.05, "laser_likelihood_max_dist": 2.0,
+    "laser_max_range": 100.0, "laser_min_range": -1.0, "max_beams": 60,
+    "alpha1": 0.2, "alpha2": 0.2, "alpha3": 0.2, "alpha4": 0.2, "alpha5": 0.2,
+    "min_particles": 500, "max_particles": 2000, "pf_err": 0.05, "pf_z": 0.99,
+    "update_min_d": 0.25, "update_min_a": 0.2, "resample_interval": 1,
+    "robot_model_type": "nav2_amcl::DifferentialMotionModel",
+}
+_MODELS = {"likelihood_field": "amcl", "likelihood_field_prob": "product"}
+_DIFF_MODELS = ("nav2_amcl::DifferentialMotionModel", "differential", "diff",
+                "diff-corrected")
+#: AMCL keys that lmplace reads but that do not change what it computes.
+_KNOWN_IGNORED = {"z_short", "z_max", "alpha5", "robot_model_type"}
+
+
+@dataclass(frozen=True)
+class AmclParams:
+    """AMCL parameters (nav2 names and units), validated.
+
+    ``values`` holds every key lmplace uses (nav2's default where the file has none);
+    ``given`` the keys the file set; ``unused`` the file's keys lmplace does not use.
+    """
+
+    values: dict[str, Any]
+    given: tuple[str, ...] = ()
+    unused: tuple[str, ...] = ()
+    source: str = ""
+
+    @property
+    def weighting(self) -> str:
+        """``"amcl"`` (1 + Σ p³, ``likelihood_field``) or ``"product"``
+        (``likelihood_field_prob``)."""
+        return _MODELS[self.values["laser_model_type"]]
+
+    def sensor_options(self) -> dict[str, Any]:
+        """Options of the ``likelihood-field`` sensor."""
+        v = self.values
+        out = {"sigma_range_m": float(v["sigma_hit"]), "sigma_landmark_m": float(v["sigma_hit"]),
+               "max_dist_m": float(v["laser_likelihood_max_dist"])}
+        if float(v["laser_max_range"]) > 0:
+            out["max_range_m"] = float(v["laser_max_range"])
+        return out
+
+    def filter_options(self) -> dict[str, Any]:
+        """Options of the ``mcl`` localizer (AMCL's weighting, motion noise, updates, KLD)."""
+        v = self.values
+        out = {
+            "weighting": self.weighting, "z_hit": float(v["z_hit"]),
+            "z_rand": float(v["z_rand"]), "max_beams": int(v["max_beams"]),
+            "alphas": tuple(float(v[f"alpha{i}"]) for i in range(1, 5)),
+            "update_min_d_m": float(v["update_min_d"]),
+            "update_min_a_rad": float(v["update_min_a"]),
+            "resample_interval": int(v["resample_interval"]),
+            "kld": {"min_particles": int(v["min_particles"]),
+                    "max_particles": int(v["max_particles"]),
+                    "pf_err": float(v["pf_err"]), "pf_z": float(v["pf_z"])},
+        }
+        if float(v["laser_min_range"]) > 0:
+            out["min_range_m"] = float(v["laser_min_range"])
+        return out
+
+    def summary(self) -> str:
+        """One line: what is used, in AMCL's names."""
+        v = self.values
+        keys = ["laser_model_type", "sigma_hit", "z_hit", "z_rand", "laser_likelihood_max_dist",
+                "laser_max_range", "max_beams", "alpha1", "alpha2", "alpha3", "alpha4",
+                "min_particles", "max_particles", "pf_err", "pf_z", "update_min_d",
+                "update_min_a", "resample_interval"]
+        return "amcl: " + ", ".join(f"{k}={v[k]}" for k in keys)
+
+
+def _amcl_section(doc: Any, path: Path) -> dict[str, Any]:
+    """The amcl node's parameters: ``amcl: ros__parameters:`` (ROS 2), ``amcl:`` or the top
+    level (ROS 1)."""
+    if not isinstance(doc, dict):
+        raise InputError("expected a YAML mapping of AMCL parameters", source=path)
+    node = doc.get("amcl", doc)
+    if isinstance(node, dict) and "ros__parameters" in node:
+        node = node["ros__parameters"]
+    if not isinstance(node, dict):
+        raise InputError("expected 'amcl: ros__parameters:' (ROS 2) or amcl keys (ROS 1)",
+                         source=path, field="amcl")
+    return node
+
+
+def _number(key: str, value: Any, path: Path, *, integer: bool = False, low: float | None = None,
+            high: float | None = None, allow_negative_one: bool = False) -> float | int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(f"expected a number, got {value!r}", source=path, field=f"amcl.{key}")
+    if integer and float(value) != int(value):
+        raise InputError(f"expected a whole number, got {value!r}", source=path,
+                         field=f"amcl.{key}")
+    if allow_negative_one and value == -1:
+        return int(value) if integer else float(value)
+    if not math.isfinite(value) or (low is not None and value < low) or (
+            high is not None and value > high):
+        bounds = f"in [{low}, {high}]" if high is not None else f">= {low}"
+        raise InputError(f"expected a number {bounds}, got {value!r}", source=path,
+                         field=f"amcl.{key}")
+    return int(value) if integer else float(value)
+
+
+def read_amcl_params(path) -> AmclParams:
+    """Read and validate the AMCL parameters of a nav2 (ROS 2) or ROS 1 params YAML.
+
+    Raises
+    ------
+    InputError
+        Unreadable YAML, a value of the wrong type or out of range (naming the key),
+        ``laser_model_type: beam`` (lmplace has no beam model), or a non-differential motion
+        model.
+    """
+    import yaml
+
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read: {exc}", source=path) from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark is not None else None
+        raise InputError(f"malformed YAML ({getattr(exc, 'problem', exc)})", source=path,
+                         field=where) from None
+    section = _amcl_section(doc, path)
+    values = dict(NAV2_DEFAULTS)
+    given, unused = [], []
+    for key, value in section.items():
+        if key in NAV2_DEFAULTS:
+            values[key] = value
+            given.append(key)
+        else:
+            unused.append(str(key))
+    model = values["laser_model_type"]
+    if model == "beam":
+        raise InputError("laser_model_type 'beam' needs a beam (ray-cast) sensor model, which "
+                         "is not installed; use likelihood_field or likelihood_field_prob",
+                         source=path, field="amcl.laser_model_type")
+    if model not in _MODELS:
+        raise InputError(f"expected likelihood_field or likelihood_field_prob, got {model!r}",
+                         source=path, field="amcl.laser_model_type")
+    if str(values["robot_model_type"]) not in _DIFF_MODELS:
+        raise InputError(f"only the differential motion model is supported, got "
+                         f"{values['robot_model_type']!r}", source=path,
+                         field="amcl.robot_model_type")
+    for key in ("sigma_hit", "laser_likelihood_max_dist"):
+        values[key] = _number(key, values[key], path, low=1e-9)
+    for key in ("z_hit", "z_rand", "z_short", "z_max"):
+        values[key] = _number(key, values[key], path, low=0.0, high=1.0)
+    if values["z_hit"] + values["z_rand"] <= 0:
+        raise InputError("z_hit + z_rand must be > 0", source=path, field="amcl.z_hit")
+    for key in ("laser_max_range", "laser_min_range"):
+        values[key] = _number(key, values[key], path, low=0.0, allow_negative_one=True)
+    values["max_beams"] = _number("max_beams", values["max_beams"], path, integer=True, low=2)
+    for i in range(1, 6):
+        values[f"alpha{i}"] = _number(f"alpha{i}", values[f"alpha{i}"], path, low=0.0)
+    values["min_particles"] = _number("min_particles", values["min_particles"], path,
+                                      integer=True, low=1)
+    values["max_particles"] = _number("max_particles", values["max_particles"], path,
+                                      integer=True, low=1)
+    if values["min_particles"] > values["max_particles"]:
+        raise InputError(f"min_particles {values['min_particles']} exceeds max_particles "
+                         f"{values['max_particles']}", source=path, field="amcl.min_particles")
+    values["pf_err"] = _number("pf_err", values["pf_err"], path, low=1e-9, high=1.0)
+    values["pf_z"] = _number("pf_z", values["pf_z"], path, low=-10.0, high=10.0)
+    values["update_min_d"] = _number("update_min_d", values["update_min_d"], path, low=0.0)
+    values["update_min_a"] = _number("update_min_a", values["update_min_a"], path, low=0.0)
+    values["resample_interval"] = _number("resample_interval", values["resample_interval"],
+                                          path, integer=True, low=1)
+    return AmclParams(values, tuple(given), tuple(sorted(unused)), str(path))
+
+
+def kld_sample_limit(k_bins, pf_err: float, pf_z: float, min_particles: int,
+                     max_particles: int):
+    """AMCL's particle limit for ``k_bins`` occupied histogram bins (Fox 2003, eq. 12).
+
+    ``n = ceil((k - 1) / (2 ε) · (1 - 2/(9(k-1)) + sqrt(2/(9(k-1))) · z)³)`` clamped to
+    ``[min_particles, max_particles]``; ``k <= 1`` gives ``max_particles`` (as ``pf.c``).
+    ``pf_z`` is used as the normal quantile, as AMCL does (nav2's default 0.99 is the
+    parameter's value, not a probability converted to a quantile).
+    """
+    k = np.asarray(k_bins, dtype=np.float64)
+    km1 = np.maximum(k - 1.0, 1.0)
+    b = 2.0 / (9.0 * km1)
+    x = 1.0 - b + np.sqrt(b) * pf_z
+    n = np.ceil(km1 / (2.0 * pf_err) * x * x * x)
+    n = np.where(k <= 1, max_particles, np.clip(n, min_particles, max_particles))
+    return n.astype(np.int64) if n.ndim else int(n)
+
+
+def kld_resample_count(particles: np.ndarray, order: np.ndarray, pf_err: float, pf_z: float,
+                       min_particles: int, max_particles: int,
+                       bin_sizes=KLD_BIN_SIZES) -> int:
+    """How many of the drawn samples AMCL keeps: the first ``j`` with ``j > limit(k_j)``.
+
+    ``order`` are the indices of up to ``max_particles`` samples drawn i.i.d. from the weights
+    (AMCL's ``pf_update_resample``), in draw order; ``k_j`` is the number of distinct bins
+    among the first ``j`` drawn poses.
+    """
+    drawn = np.asarray(particles, dtype=np.float64)[np.asarray(order)[:max_particles]]
+    keys = np.floor(drawn / np.asarray(bin_sizes, dtype=np.float64)).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    new_bin = np.zeros(len(keys), dtype=np.int64)
+    new_bin[first] = 1
+    k = np.cumsum(new_bin)
+    j = np.arange(1, len(keys) + 1)
+    over = np.flatnonzero(j > kld_sample_limit(k, pf_err, pf_z, min_particles, max_particles))
+    return int(j[over[0]]) if len(over) else len(keys)
