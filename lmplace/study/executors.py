@@ -101,7 +101,12 @@ class DaskExecutor(Executor):
 
     def _get_client(self):
         if self._client is None:
-            from dask.distributed import Client, LocalCluster
+            try:
+                from dask.distributed import Client, LocalCluster
+            except ImportError:
+                raise InputError("the dask executor needs the optional package "
+                                 "dask.distributed: pip install 'lmplace[dask]'",
+                                 field="executor") from None
 
             if self.address:
                 self._client = Client(self.address)
