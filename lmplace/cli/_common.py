@@ -207,3 +207,27 @@ def progress_bar(description: str, total: int | None = None) -> Iterator[Callabl
     ``advance(done, total=None, status=None)``."""
     with ProgressReporter(description, total) as reporter:
         yield reporter
+
+
+# -- recorded logs (CARMEN files and ROS bags) ------------------------------------------------
+ScanTopicOption = typer.Option(None, "--scan-topic", help="ROS bag: sensor_msgs/LaserScan "
+                               "topic (default: the only one).")
+OdomTopicOption = typer.Option(None, "--odom-topic", help="ROS bag: nav_msgs/Odometry topic "
+                               "(default: the only one, else /tf odom -> --base-frame).")
+TruthTopicOption = typer.Option(None, "--truth-topic", help="ROS bag: ground-truth pose topic "
+                                "(default: /ground_truth-like topics, else /tf map -> "
+                                "--base-frame, else the odometry).")
+BaseFrameOption = typer.Option("base_link", "--base-frame", help="ROS bag: the robot's frame "
+                               "in /tf.")
+
+
+def read_recorded_log(path, *, scan_topic=None, odom_topic=None, truth_topic=None,
+                      base_frame: str = "base_link", skip_malformed: bool = False):
+    """A CARMEN log or a ROS bag (:func:`lmplace.maps.logs.read_log`) with the bag options."""
+    from lmplace.maps.bags import BagTopics
+    from lmplace.maps.logs import read_log
+
+    return read_log(path, skip_malformed=skip_malformed,
+                    topics=BagTopics(scan_topic=scan_topic, odom_topic=odom_topic,
+                                     truth_topic=truth_topic, base_frame=base_frame))
+

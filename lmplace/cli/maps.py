@@ -8,7 +8,14 @@ from __future__ import annotations
 
 import typer
 
-from lmplace.cli._common import say
+from lmplace.cli._common import (
+    BaseFrameOption,
+    OdomTopicOption,
+    ScanTopicOption,
+    TruthTopicOption,
+    read_recorded_log,
+    say,
+)
 
 app = typer.Typer(help="Make, inspect and build maps (plugins add more: lmplace-open3d adds "
                   "'maps convert').", no_args_is_help=True)
@@ -64,7 +71,7 @@ def show(
 @app.command("from-log")
 def from_log(
     log_path: str = typer.Argument(..., metavar="LOG", help="CARMEN log with corrected poses "
-                                   "(plain or .gz)."),
+                                   "(plain or .gz), or a ROS 1 .bag / ROS 2 bag folder."),
     resolution: float = typer.Option(..., "--resolution", help="Cell size, metres."),
     out: str = typer.Option(..., "--out", "-o", help="Folder for map.yaml + map.pgm."),
     max_range: float = typer.Option(10.0, "--max-range", help="Returns within this end in a "
@@ -73,15 +80,22 @@ def from_log(
                                       "the log's poses first (p_map = Rot(yaw) p_log + t)."),
     skip_malformed: bool = typer.Option(False, "--skip-malformed",
                                         help="Skip malformed log lines instead of failing."),
+    scan_topic: str = ScanTopicOption,
+    odom_topic: str = OdomTopicOption,
+    truth_topic: str = TruthTopicOption,
+    base_frame: str = BaseFrameOption,
 ) -> None:
-    """Build a ROS map from a corrected CARMEN log (hit/pass counts, inverse sensor model)."""
+    """Build a ROS map from a log with corrected poses (hit/pass counts, inverse sensor model)."""
     from pathlib import Path
 
     from lmplace._io import output_folder
-    from lmplace.maps.carmen import MapTransform, build_map_from_log, read_carmen_log
+    from lmplace.maps.carmen import MapTransform, build_map_from_log
     from lmplace.maps.ros import write_ros_map
+
     output_folder(out)
-    log = read_carmen_log(log_path, skip_malformed=skip_malformed)
+    log = read_recorded_log(log_path, scan_topic=scan_topic, odom_topic=odom_topic,
+                            truth_topic=truth_topic, base_frame=base_frame,
+                            skip_malformed=skip_malformed)
     if map_transform:
         log = log.transformed(MapTransform.parse(map_transform))
     grid = build_map_from_log(log, resolution, max_range_m=max_range)

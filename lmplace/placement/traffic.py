@@ -105,11 +105,11 @@ def traffic_weights_reference(states: StateSpace, poses: np.ndarray, *, kernel_m
 
 def log_traffic_weights(states: StateSpace, log_path: Path | str, *, map_transform=None,
                         **options) -> np.ndarray:
-    """State weights from the poses of a CARMEN log (``map_transform``: a
+    """State weights from the poses of a recorded log, CARMEN or ROS bag (``map_transform``: a
     :class:`lmplace.maps.carmen.MapTransform` from the log's frame to the map's)."""
-    from lmplace.maps.carmen import read_carmen_log
+    from lmplace.maps.logs import read_log
 
-    log = read_carmen_log(log_path)
+    log = read_log(log_path)
     if map_transform is not None:
         log = log.transformed(map_transform)
     return pose_traffic_weights(states, log.poses, **options)
@@ -135,11 +135,11 @@ def traffic_weights(source: Path | str, *, map_transform=None, kernel_m: float =
                     kernel_heading_deg: float = 45.0, floor: float = 0.0):
     """A ``weights(states)`` callable for :func:`lmplace.placement.place` from a log or raster.
 
-    ``source`` ending in ``.yaml``/``.yml`` is a raster; anything else (``.log``, ``.log.gz``) a
-    CARMEN log.
+    ``source`` ending in ``.yaml``/``.yml`` is a raster; anything else a recorded log (a CARMEN
+    ``.log``/``.log.gz``, a ROS 1 ``.bag`` or a ROS 2 bag folder).
     """
     path = Path(source)
-    if not path.is_file():
+    if not path.exists():
         raise InputError("file not found", source=path, field="--traffic")
     _check_kernels(kernel_m, kernel_heading_deg)
     if path.suffix.lower() in (".yaml", ".yml"):
@@ -166,10 +166,10 @@ def environment_traffic(env):
     transform = getattr(env, "traffic_transform", None)
     transform = MapTransform.parse(transform) if transform else None
     if source == getattr(env, "log", None) and getattr(env, "scans", None) is not None:
-        from lmplace.maps.carmen import read_carmen_log
+        from lmplace.maps.logs import read_log
 
         start, stop = env.scans
-        poses = read_carmen_log(source).poses[start:stop]
+        poses = read_log(source).poses[start:stop]
         if transform is not None:
             poses = transform.apply(poses)
         return lambda states: pose_traffic_weights(states, poses)
