@@ -301,7 +301,11 @@ def _traverse_kernel():
     @nb.njit(cache=True, nogil=True)
     def count(x0, y0, x1, y1, is_hit, rows, cols, hits, passes):
         """Amanatides-Woo traversal from (x0, y0) to (x1, y1) (cell units): every cell before
-        the end cell gets a pass, the end cell a hit (if is_hit) or a pass."""
+        the end cell gets a pass, the end cell a hit (if is_hit) or a pass.
+
+        A beam through a grid vertex steps diagonally: the two cells touching the vertex get no
+        pass (the beam only grazed them, so it proves neither free; as in
+        :mod:`lmplace.sensing.raycast`, a corner between two cells is not an opening)."""
         for i in range(x0.shape[0]):
             cx = int(math.floor(x0[i]))
             cy = int(math.floor(y0[i]))
@@ -326,15 +330,26 @@ def _traverse_kernel():
             else:
                 tmy = math.inf
             n_max = abs(ex - cx) + abs(ey - cy) + 1
+            # vertex tolerance: 1e-9 cells along the beam, in units of the segment parameter
+            tol = 1e-9 / max(math.hypot(dx, dy), 1e-300)
+            t_enter = 0.0
             for _ in range(n_max):
-                if cx == ex and cy == ey:
+                if (cx == ex and cy == ey) or t_enter >= 1.0:
                     break
                 if 0 <= cx < cols and 0 <= cy < rows:
                     passes[cy, cx] += 1
-                if tmx < tmy:
+                if abs(tmx - tmy) <= tol:
+                    t_enter = max(tmx, tmy)
+                    tmx += tdx
+                    tmy += tdy
+                    cx += sx
+                    cy += sy
+                elif tmx < tmy:
+                    t_enter = tmx
                     tmx += tdx
                     cx += sx
                 else:
+                    t_enter = tmy
                     tmy += tdy
                     cy += sy
             if 0 <= ex < cols and 0 <= ey < rows:

@@ -7,20 +7,26 @@ resolution to get metres; :class:`lmplace.maps.grid.OccupancyGridMap` does the c
 map frame.
 
 A ray ``o + t d`` (``d`` a unit vector, ``t >= 0``) *traverses* a cell when its segment inside the
-cell is longer than :data:`EPS_CELLS`: a ray that only touches a cell at a corner (or grazes it
-within rounding) does not see it. The result for a ray is the first traversed cell whose value is
-``1`` (occupied); free (``0``) and unknown (``-1``) cells are transparent. Rays that leave the grid
-stop; rays starting outside the grid are clipped to it first. A cell counts as hit when its entry
-distance is at most ``max_t``.
+cell is longer than :data:`EPS_CELLS`. The result for a ray is the first occupied (``1``) cell it
+traverses *or whose corner it crosses*; free (``0``) and unknown (``-1``) cells are transparent.
+A ray through a grid vertex (within :data:`EPS_CELLS`) goes from one cell to the diagonally
+opposite one and touches the two *side* cells only at that point; it is blocked there when
+either side cell is occupied, so a diagonal wall of cells joined at their corners is sealed
+(with states on cell centres and headings a multiple of 90°, every ±45° beam runs through
+vertices; docs/maps.md, "Ray casting"). For such a *corner hit* the hit cell is the occupied side
+cell (the one beside the ray's x step first) and ``t_in = t_out`` = the distance to the vertex.
+Rays that leave the grid stop; rays starting outside the grid are clipped to it first. A cell
+counts as hit when its entry distance is at most ``max_t``.
 
 Per ray the kernels return ``(hit, t_in, t_out)``: the hit cell's flat id (``-1`` for none), and
 the distances along the ray at which the ray enters and leaves the hit cell (``t_in = 0`` when
-the ray starts inside an occupied cell); both are ``inf`` when nothing is hit.
+the ray starts inside an occupied cell; ``t_in = t_out`` for a corner hit); both are ``inf`` when
+nothing is hit.
 
 :func:`cast_ray` is an ``@njit`` function usable from other numba code; :func:`cast_rays` is the
-batch version, parallel over rays. :func:`cast_ray_reference` (exact, per-cell slab intersection)
-and :func:`march_ray` (fine fixed-step marching) are slow, obvious Python implementations used as
-test references.
+batch version, parallel over rays. :func:`cast_ray_reference` (exact, per-cell slab intersection),
+:func:`cast_beam_supersampled` (a bundle of parallel rays, no corner rule) and :func:`march_ray`
+(fine fixed-step marching) are slow, obvious Python implementations used as test references.
 
 References
 ----------
@@ -34,8 +40,8 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["EPS_CELLS", "cast_ray", "cast_rays", "cast_ray_reference", "march_ray",
-           "clip_to_grid"]
+__all__ = ["EPS_CELLS", "cast_ray", "cast_rays", "cast_ray_reference", "cast_beam_supersampled",
+           "march_ray", "clip_to_grid"]
 
 #: Minimum length (cell units) of a ray's segment inside a cell for the cell to count as traversed.
 EPS_CELLS = 1e-9
@@ -103,6 +109,7 @@ def cast_ray(cells, ox, oy, dx, dy, max_t):
     iy = min(max(int(math.floor(py)), 0), rows - 1)
     sx = 1 if dx > 0.0 else -1
     sy = 1 if dy > 0.0 else -1
+    diagonal = dx != 0.0 and dy != 0.0
     t_in = t_lo
     while True:
         if dx != 0.0:
@@ -116,9 +123,31 @@ def cast_ray(cells, ox, oy, dx, dy, max_t):
         t_out = min(tx, ty)
         if t_in > max_t:
             return -1, _INF, _INF
-        if t_out - t_in > EPS_CELLS and cells[iy, ix] == 1:
-            return iy * cols + ix, t_in, t_out
-        if tx < ty:
+        if cells[iy, ix] == 1:
+            if t_out - t_in > EPS_CELLS:
+                return iy * cols + ix, t_in, t_out
+            if t_in > EPS_CELLS and diagonal:
+                # entering the grid through this cell's corner
+                return iy * cols + ix, t_in, t_in
+        if abs(tx - ty) <= EPS_CELLS:
+            # The ray crosses the corner shared with the diagonal neighbour: the two side cells
+            # touch it only at that point, and a wall through either seals the corner.
+            t_c = max(t_in, min(tx, ty))
+            if t_c > max_t:
+                return -1, _INF, _INF
+            jx = ix + sx
+            jy = iy + sy
+            if t_c > EPS_CELLS:
+                if 0 <= jx < cols and cells[iy, jx] == 1:
+                    return iy * cols + jx, t_c, t_c
+                if 0 <= jy < rows and cells[jy, ix] == 1:
+                    return jy * cols + ix, t_c, t_c
+            ix = jx
+            iy = jy
+            t_in = t_c
+            if ix < 0 or ix >= cols or iy < 0 or iy >= rows:
+                return -1, _INF, _INF
+        elif tx < ty:
             ix += sx
             t_in = max(t_in, tx)
             if ix < 0 or ix >= cols:
@@ -166,8 +195,10 @@ def cast_ray_reference(cells: np.ndarray, ox: float, oy: float, dx: float, dy: f
     """Brute-force exact reference for :func:`cast_ray`: intersect the ray with every cell.
 
     For each occupied cell the ray's parametric interval inside the cell's box is computed (slab
-    test); cells whose interval (clipped to ``t >= 0``) is longer than :data:`EPS_CELLS` and starts
-    at most at ``max_t`` are candidates; the one entered first wins. O(rows * cols) per ray.
+    test); cells whose interval (clipped to ``t >= 0``) is longer than :data:`EPS_CELLS`, or that
+    a non-axis-aligned ray touches at a corner (an interval of length 0 within
+    :data:`EPS_CELLS`) beyond ``t = EPS_CELLS``, and that start at most at ``max_t`` are
+    candidates; the one entered first wins. O(rows * cols) per ray.
     """
     cells = np.asarray(cells)
     rows, cols = cells.shape
@@ -185,11 +216,48 @@ def cast_ray_reference(cells: np.ndarray, ox: float, oy: float, dx: float, dy: f
                 with np.errstate(over="ignore"):
                     t1, t2 = (a - o) / d, (a + 1 - o) / d
                 lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
-        if not ok or hi - lo <= EPS_CELLS or lo > max_t:
+        if not ok or lo > max_t:
             continue
+        if hi - lo <= EPS_CELLS:
+            if not (hi - lo >= -EPS_CELLS and lo > EPS_CELLS and dx != 0.0 and dy != 0.0):
+                continue
+            hi = lo  # a corner touch
         if lo < best[1]:
             best = (int(r * cols + c), float(lo), float(hi))
     return best
+
+
+def cast_beam_supersampled(cells: np.ndarray, ox: float, oy: float, dx: float, dy: float,
+                           max_t: float, width: float = 1e-6, n_rays: int = 5) -> float:
+    """Entry distance of a thin beam: the earliest hit of ``n_rays`` parallel rays.
+
+    The rays are spread evenly across ``width`` cells perpendicular to the direction and each
+    is traced with the plain slab test (a cell counts only when a ray's segment in it is longer
+    than :data:`EPS_CELLS`, no corner rule), so a beam through a vertex sees the cells on both
+    sides of it. An independent, slow reference for the corner rule of :func:`cast_ray`:
+    their distances agree within ``width`` unless a vertex lies within ``width`` of the ray.
+    Returns ``inf`` when no ray hits.
+    """
+    cells = np.asarray(cells)
+    rows, cols = cells.shape
+    px, py = -dy, dx
+    best = np.inf
+    for off in np.linspace(-width / 2, width / 2, n_rays):
+        sx, sy = ox + off * px, oy + off * py
+        for r, c in zip(*np.nonzero(cells == 1), strict=True):
+            lo, hi, ok = 0.0, np.inf, True
+            for o, d, a in ((sx, dx, c), (sy, dy, r)):
+                if d == 0.0:
+                    if not (a <= o < a + 1):
+                        ok = False
+                        break
+                else:
+                    with np.errstate(over="ignore"):
+                        t1, t2 = (a - o) / d, (a + 1 - o) / d
+                    lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
+            if ok and hi - lo > EPS_CELLS and lo <= max_t:
+                best = min(best, lo)
+    return float(best)
 
 
 def march_ray(cells: np.ndarray, ox: float, oy: float, dx: float, dy: float, max_t: float,

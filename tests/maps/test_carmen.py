@@ -165,3 +165,27 @@ def test_intel_endpoints_fall_on_the_map_walls(shared_data):
     ends = np.concatenate([log.endpoints(k, 10.0) for k in range(0, len(log), 10)])
     d = m.obstacle_distance(ends)
     assert np.mean(d <= 0.1) > 0.9
+
+
+def test_log_map_beam_through_vertices_clears_no_side_cell():
+    """A 45° beam steps diagonally through vertices: the cells it only touches at a corner get
+    no pass (a corner between two cells is not an opening, as in lmplace.sensing.raycast)."""
+    from lmplace.maps import carmen
+
+    count = carmen._traverse_kernel()
+    for x1, y1 in ((3.5, 3.5), (3.0, 3.0)):  # ends in a cell centre / exactly on a vertex
+        hits = np.zeros((5, 5), np.int32)
+        passes = np.zeros((5, 5), np.int32)
+        count(np.array([0.5]), np.array([0.5]), np.array([x1]), np.array([y1]),
+              np.array([True]), 5, 5, hits, passes)
+        want = np.zeros((5, 5), np.int32)
+        want[0, 0] = want[1, 1] = want[2, 2] = 1
+        assert passes.tolist() == want.tolist()
+        assert hits.sum() == 1 and hits[3, 3] == 1
+    # off 45° the traversal is the usual one: 4-connected, every crossed cell passed
+    hits[:] = 0
+    passes[:] = 0
+    count(np.array([0.5]), np.array([0.5]), np.array([4.5]), np.array([1.5]),
+          np.array([True]), 5, 5, hits, passes)
+    assert np.argwhere(passes).tolist() == [[0, 0], [0, 1], [0, 2], [1, 2], [1, 3]]
+    assert hits[1, 4] == 1

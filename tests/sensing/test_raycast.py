@@ -10,7 +10,13 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from lmplace.sensing.raycast import cast_ray, cast_ray_reference, cast_rays, march_ray
+from lmplace.sensing.raycast import (
+    cast_beam_supersampled,
+    cast_ray,
+    cast_ray_reference,
+    cast_rays,
+    march_ray,
+)
 
 grids = st.tuples(st.integers(1, 12), st.integers(1, 12)).flatmap(
     lambda shape: arrays(np.int8, shape, elements=st.sampled_from([-1, 0, 0, 0, 1])))
@@ -33,7 +39,7 @@ def test_matches_exact_brute_force(cells, fx, fy, angle, max_t):
         assert got[1] == pytest.approx(want[1], abs=1e-9)
         assert got[2] == pytest.approx(want[2], abs=1e-9)
         assert got[1] <= max_t
-        assert got[2] > got[1]
+        assert got[2] >= got[1]
     else:
         assert got[1] == math.inf and got[2] == math.inf
 
@@ -96,12 +102,111 @@ def test_diagonal_exact():
     assert hit == 4 * 6 + 4
     assert t_in == pytest.approx(3.5 * math.sqrt(2), abs=1e-12)
     assert t_out == pytest.approx(4.5 * math.sqrt(2), abs=1e-12)
-    # a corner touch is not a hit: the ray passes exactly between (1, 2) and (2, 1)
+    # a corner between two cells seals the ray: it passes exactly between (1, 2) and (2, 1)
     cells = np.zeros((4, 4), np.int8)
-    cells[1, 2] = 1
-    assert cast_ray(cells, 0.5, 0.5, c, s, 20.0)[0] == -1
     cells[3, 3] = 1
     assert cast_ray(cells, 0.5, 0.5, c, s, 20.0)[0] == 15
+    for side in ((1, 2), (2, 1)):
+        cells[:] = 0
+        cells[side] = 1
+        hit, t_in, t_out = cast_ray(cells, 0.5, 0.5, c, s, 20.0)
+        assert hit == side[0] * 4 + side[1]
+        assert t_in == t_out == pytest.approx(1.5 * math.sqrt(2), abs=1e-12)
+        # the range limit applies to the vertex distance
+        assert cast_ray(cells, 0.5, 0.5, c, s, 1.5 * math.sqrt(2) - 1e-6)[0] == -1
+        assert cast_ray_reference(cells, 0.5, 0.5, c, s, 20.0)[0] == hit
+
+
+def _diagonal_wall(n: int = 40) -> np.ndarray:
+    """An n x n grid with a one-cell staircase wall along the anti-diagonal, cells joined only at
+    their corners (row + col = n - 1): from either side a 45° ray crosses it at a vertex."""
+    cells = np.zeros((n, n), np.int8)
+    k = np.arange(n)
+    cells[k, n - 1 - k] = 1
+    return cells
+
+
+def _wall_rays(cells, angle_deg):
+    """Every ray at ``angle_deg`` from the centre of a free cell below the wall."""
+    n = cells.shape[0]
+    a = math.radians(angle_deg)
+    rows, cols = np.nonzero((cells == 0) & (np.add.outer(np.arange(n), np.arange(n)) < n - 1))
+    return cols + 0.5, rows + 0.5, math.cos(a), math.sin(a)
+
+
+@pytest.mark.parametrize("angle_deg", [45.0, 44.0, 46.0])
+def test_diagonal_wall_is_sealed(angle_deg):
+    cells = _diagonal_wall()
+    n = cells.shape[0]
+    ox, oy, dx, dy = _wall_rays(cells, angle_deg)
+    hit, t_in, _ = cast_rays(cells, ox, oy, np.full(len(ox), dx), np.full(len(ox), dy), 1e3)
+    # every ray ends on the wall, at the wall: none gets through to the far side
+    assert (hit >= 0).all()
+    assert (cells.ravel()[hit] == 1).all()
+    ex, ey = ox + t_in * dx, oy + t_in * dy
+    assert (ex + ey <= n + 1e-9).all()  # the far side of the wall is x + y > n
+    for i in range(len(ox)):
+        assert (hit[i], t_in[i]) == pytest.approx(
+            cast_ray_reference(cells, ox[i], oy[i], dx, dy, 1e3)[:2], abs=1e-9)
+        assert t_in[i] == pytest.approx(
+            cast_beam_supersampled(cells, ox[i], oy[i], dx, dy, 1e3), abs=1e-5)
+    if angle_deg == 45.0:
+        # rays through centres on the wall's diagonals enter a wall cell (x + y = n - 1 at its
+        # lower-left corner); the others meet the vertex where two wall cells join (x + y = n)
+        # and used to pass through it
+        through_vertex = (np.floor(ox) + np.floor(oy)) % 2 != (n - 1) % 2
+        assert through_vertex.sum() > 0
+        assert np.allclose(ex + ey, np.where(through_vertex, n, n - 1))
+        _, t_in2, t_out2 = cast_rays(cells, ox, oy, np.full(len(ox), dx), np.full(len(ox), dy),
+                                     1e3)
+        assert (t_out2[through_vertex] == t_in2[through_vertex]).all()
+
+
+def test_diagonal_wall_44_46_match_plain_traversal():
+    """Off 45° no ray passes through a vertex, so the corner rule changes nothing."""
+    cells = _diagonal_wall()
+    for angle_deg in (44.0, 46.0):
+        ox, oy, dx, dy = _wall_rays(cells, angle_deg)
+        for i in range(len(ox)):
+            got = cast_ray(cells, ox[i], oy[i], dx, dy, 1e3)
+            assert got[2] - got[1] > 1e-6  # a real traversal, not a corner hit
+            assert got == pytest.approx(march_ray(cells, ox[i], oy[i], dx, dy, 1e3, 1e-4)[:3],
+                                        abs=2e-4)
+
+
+def _vertex_gap(ox, oy, dx, dy, rows, cols, t_max):
+    """Smallest positive distance from a grid vertex to the ray segment (0 excluded)."""
+    vx, vy = np.meshgrid(np.arange(cols + 1.0), np.arange(rows + 1.0))
+    rx, ry = vx - ox, vy - oy
+    t = np.clip(rx * dx + ry * dy, 0.0, t_max)
+    d = np.hypot(rx - t * dx, ry - t * dy)
+    d = d[d > 1e-12]
+    return d.min() if d.size else np.inf
+
+
+@settings(max_examples=200, deadline=None)
+@given(cells=grids, cx=st.integers(0, 11), cy=st.integers(0, 11),
+       octant=st.integers(0, 7), jitter_deg=st.sampled_from([0.0, 0.0, 1.0, -1.0, 17.0]))
+def test_no_ray_passes_a_sealing_cell(cells, cx, cy, octant, jitter_deg):
+    """From cell centres at multiples of 45° (and off them), the caster stops where a thin
+    supersampled beam (no corner rule, independent code) first touches an occupied cell."""
+    rows, cols = cells.shape
+    ox, oy = cx % cols + 0.5, cy % rows + 0.5
+    a = math.radians(45.0 * octant + jitter_deg)
+    dx, dy = math.cos(a), math.sin(a)
+    max_t = 30.0
+    width = 1e-6
+    assume(_vertex_gap(ox, oy, dx, dy, rows, cols, max_t) > 10 * width)
+    hit, t_in, t_out = cast_ray(cells, ox, oy, dx, dy, max_t)
+    want = cast_beam_supersampled(cells, ox, oy, dx, dy, max_t, width=width)
+    ref = cast_ray_reference(cells, ox, oy, dx, dy, max_t)
+    if want == math.inf:
+        assert hit == -1 and ref[0] == -1
+        return
+    assert hit >= 0 and cells.flat[hit] == 1
+    assert t_in == pytest.approx(want, abs=10 * width)
+    assert t_in == pytest.approx(ref[1], abs=1e-9)
+    assert t_out >= t_in
 
 
 def test_batch_matches_single():
