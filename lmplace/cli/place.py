@@ -49,6 +49,9 @@ def place_command(
     seed: int = typer.Option(0, "--seed", help="Seed of random choices (baselines)."),
     engine: str = typer.Option("fast", "--engine", help="Uniqueness engine: fast, reference."),
     normalization: str = typer.Option("self", "--normalization", help="self or bound."),
+    candidates: str = typer.Option("visible", "--candidates", help="Candidate sites: visible (hit by "
+                                   "an ideal beam; N of the stop rule) or occupied (every "
+                                   "occupied cell, the paper's set)."),
     map_kind: str = MapKindOption,
     resolution: float = ResolutionOption,
     headings: int = HeadingsOption,
@@ -79,7 +82,7 @@ def place_command(
         result = place(map_, placer=placer_obj, objective=objective, sensor=sensor,
                        engine=engine, n_theta=headings, normalization=normalization,
                        forbidden=forbidden, mountable=mountable, existing_ids=existing_ids,
-                       seed=seed)
+                       seed=seed, candidates=candidates)
     placement = result.placement
     out.mkdir(parents=True, exist_ok=True)
     kept = placement.landmark_ids[: placement.stop_count]

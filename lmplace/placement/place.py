@@ -33,7 +33,7 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
           sensor: SensorModel | None = None, engine: str = "fast", n_theta: int = 4,
           normalization: str = "self", forbidden=None, mountable=None, existing_ids=(),
           weights=None, seed: int | None = 0, placer_options: dict[str, Any] | None = None,
-          registry=None) -> PlacementResult:
+          registry=None, candidates: str = "visible") -> PlacementResult:
     """Place landmarks on ``map``.
 
     Parameters
@@ -54,6 +54,8 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
         Seeds the placer's random choices (baselines).
     placer_options : dict
         Passed to the placer's factory (``epsilon``, ``count``, ``max_count``, ...).
+    candidates : {"visible", "occupied"}
+        The candidate set (:data:`lmplace.uniqueness.problem.CANDIDATE_SETS`).
     """
     from lmplace.registry import get_registry
 
@@ -69,7 +71,7 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
     problem = build_placement_problem(map, sensor, objective=objective_obj, engine=engine,
                                       n_theta=n_theta, normalization=normalization,
                                       allowed_site_ids=allowed, existing_ids=existing_ids,
-                                      weights=weights)
+                                      weights=weights, candidates=candidates)
     placement = placer_obj.place(problem, np.random.default_rng(seed))
     before = problem.engine.evaluate(np.asarray(problem.existing_ids, dtype=np.int64))
     after = problem.engine.evaluate(np.asarray(placement.selected_ids, dtype=np.int64))

@@ -68,10 +68,12 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
                             engine: str = "fast", n_theta: int = 4,
                             normalization: str = "self", allowed_site_ids=None,
                             existing_ids=(), weights=None,
-                            engine_options: dict | None = None) -> PlacementProblem:
+                            engine_options: dict | None = None,
+                            candidates: str = "visible") -> PlacementProblem:
     """Build states, ideal scans and the engine, then restrict candidates.
 
     Existing landmarks are kept in the map (they shape every scan) but are not candidates.
+    ``candidates`` picks the candidate set (:data:`lmplace.uniqueness.problem.CANDIDATE_SETS`).
     """
     from lmplace.uniqueness import ENGINES, build_problem
 
@@ -87,7 +89,7 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
         allowed = np.union1d(np.asarray(allowed_site_ids, dtype=np.int64),
                              np.asarray(existing, dtype=np.int64))
     uniqueness = build_problem(map, sensor, n_theta=n_theta, normalization=normalization,
-                               allowed_site_ids=allowed)
+                               allowed_site_ids=allowed, candidates=candidates)
     if engine not in ENGINES:
         raise InputError(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})",
                          field="engine")

@@ -10,7 +10,10 @@ Phases
    ``OUT/layouts/<env>/<placer>-<count>/landmarks.yaml`` (plus ``<placer>-<count>.json`` with
    the objective trace and the average uniqueness, written last as the done mark) and
    reused when the study is resumed. The greedy curve for Fig. 2 goes to
-   ``OUT/layouts/<env>/curve.json``.
+   ``OUT/layouts/<env>/curve.json``. Random baselines (every placer but
+   :data:`DETERMINISTIC_PLACERS`) are placed ``baseline_seeds`` times from independent seeds
+   (``<placer>-<count>-s<k>`` for ``k >= 1``); each draw is a layout with its own trials, and
+   the report averages over the draws per trajectory and run before pairing.
 3. **Trials**: one trial is one localization run: (environment, layout, trajectory ``i``,
    run ``j``). The trajectory's path and odometry come from a seed of (study seed,
    environment, ``i``) only, so every layout is tested on the same paths (a paired design);
@@ -41,14 +44,30 @@ from lmplace.study.spec import NO_LANDMARKS, StudySpec
 from lmplace.study.store import ResultStore
 
 COLUMNS = ["environment", "placer", "count", "trajectory", "run", "step", "fraction_within",
-           "error_m", "heading_error_rad", "n_landmarks", "particles"]
+           "error_m", "heading_error_rad", "n_landmarks", "particles", "layout"]
 
-#: How reports name placers: the paper's labels.
-LABELS = {"greedy": "avg-u", "none": "none"}
+#: Placers whose layout does not depend on the random generator: placed once, whatever
+#: ``baseline_seeds`` says (every other placer is placed once per baseline seed).
+DETERMINISTIC_PLACERS = (NO_LANDMARKS, "greedy", "min-u")
+
+#: How reports name placers. Empty: reports, figures, the CLI and specs all use the plugin
+#: names (``greedy`` is the paper's "avg-u" placer; #16).
+LABELS: dict[str, str] = {}
 
 
 def label(placer: str) -> str:
     return LABELS.get(placer, placer)
+
+
+def layout_name(placer: str, count: int, seed_index: int = 0) -> str:
+    """``<placer>-<count>``, plus ``-s<k>`` for baseline seed ``k >= 1``."""
+    return f"{placer}-{count}" + (f"-s{seed_index}" if seed_index else "")
+
+
+def layout_of_key(key: str) -> str:
+    """The layout name inside a trial key (``<environment>/<layout>/...``)."""
+    parts = key.split("/")
+    return parts[1] if len(parts) > 1 else ""
 
 
 @dataclass(frozen=True)
@@ -61,10 +80,12 @@ class Layout:
     site_ids: tuple[int, ...]
     avg_u_n: float | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    #: Which draw of a random baseline this is (``0 .. baseline_seeds - 1``).
+    seed_index: int = 0
 
     @property
     def name(self) -> str:
-        return f"{self.placer}-{self.count}"
+        return layout_name(self.placer, self.count, self.seed_index)
 
 
 @dataclass(frozen=True)
@@ -214,11 +235,14 @@ def compute_layouts(spec: StudySpec, out: Path, *,
         objective = registry.create("objective", spec.objective)
         problem = build_placement_problem(map_, sensor, objective=objective,
                                           engine=spec.engine, n_theta=spec.n_theta,
-                                          normalization=spec.normalization)
+                                          normalization=spec.normalization,
+                                          candidates=spec.candidates)
         counts = _resolve_counts(spec, problem, folder, registry)
-        env_layouts = [_layout(spec, env, env_index, placer, count, problem, folder, registry)
+        env_layouts = [_layout(spec, env, env_index, placer, count, problem, folder, registry,
+                               seed_index)
                        for placer in spec.placers
-                       for count in ([0] if placer == NO_LANDMARKS else counts)]
+                       for count in ([0] if placer == NO_LANDMARKS else counts)
+                       for seed_index in range(baseline_seeds(spec, placer))]
         _save_uniqueness(problem, env_layouts, folder)
         layouts += env_layouts
     return layouts
@@ -269,13 +293,20 @@ def _resolve_counts(spec, problem, folder: Path, registry) -> list[int]:
     return [int(c) for c in spec.counts]
 
 
-def _layout(spec, env, env_index, placer, count, problem, folder: Path, registry) -> Layout:
-    name = f"{placer}-{count}"
+def baseline_seeds(spec: StudySpec, placer: str) -> int:
+    """How many layouts ``placer`` gets per count: ``spec.baseline_seeds`` for random
+    baselines, 1 for :data:`DETERMINISTIC_PLACERS`."""
+    return 1 if placer in DETERMINISTIC_PLACERS else spec.baseline_seeds
+
+
+def _layout(spec, env, env_index, placer, count, problem, folder: Path, registry,
+            seed_index: int = 0) -> Layout:
+    name = layout_name(placer, count, seed_index)
     path = folder / f"{name}.json"
     if path.exists():
         data = json.loads(path.read_text())
         return Layout(env.name, placer, count, tuple(data["site_ids"]), data["avg_u_n"],
-                      data.get("info", {}))
+                      data.get("info", {}), seed_index)
     info: dict[str, Any] = {}
     trace: list[float] = []
     gains: np.ndarray = np.zeros(0)
@@ -286,7 +317,9 @@ def _layout(spec, env, env_index, placer, count, problem, folder: Path, registry
         if placer in ("greedy", "min-u"):
             options.setdefault("epsilon", spec.epsilon)
         options["count"] = count
-        rng = _seed(spec.seed, env_index, 7_000 + sum(map(ord, placer)))
+        # seed 0 keeps the single-draw stream of earlier versions (their folders resume)
+        words = (spec.seed, env_index, 7_000 + sum(map(ord, placer)))
+        rng = _seed(*words, seed_index) if seed_index else _seed(*words)
         placement = registry.create("placer", placer, **options).place(problem, rng)
         ids = tuple(int(s) for s in placement.selected_ids)
         trace, gains = placement.objective_trace.tolist(), placement.gains
@@ -299,11 +332,12 @@ def _layout(spec, env, env_index, placer, count, problem, folder: Path, registry
 
         records = layout_records(ids, problem.positions(ids), gains=gains)
         write_landmarks(records, folder / name, meta={"placer": placer,
-                                                      "environment": env.name})
+                                                      "environment": env.name,
+                                                      "seed_index": seed_index})
     # The .json is written last: its presence marks the layout as done.
     path.write_text(json.dumps({"site_ids": list(ids), "avg_u_n": result.average,
                                 "min_u_n": result.minimum, "trace": trace, "info": info}))
-    return Layout(env.name, placer, count, ids, result.average, info)
+    return Layout(env.name, placer, count, ids, result.average, info, seed_index)
 
 
 # -- trials ------------------------------------------------------------------------------------
@@ -398,7 +432,9 @@ def run_study(spec: StudySpec, out: Path | str, *, executor=None,
     try:
         done = skipped
         for _, result in executor.map_unordered(run_task, todo):
-            store.add(result["key"], result["rows"], seconds=result["seconds"])
+            layout = layout_of_key(result["key"])
+            store.add(result["key"], [dict(row, layout=layout) for row in result["rows"]],
+                      seconds=result["seconds"])
             done += 1
             if on_trial:
                 on_trial(done, len(tasks))
@@ -427,5 +463,6 @@ def _record_spec(spec: StudySpec, out: Path) -> None:
 
 def _write_layout_table(layouts: list[Layout], out: Path) -> None:
     rows = [{"environment": lay.environment, "placer": lay.placer, "count": lay.count,
-             "avg_u_n": lay.avg_u_n, "site_ids": list(lay.site_ids)} for lay in layouts]
+             "seed_index": lay.seed_index, "avg_u_n": lay.avg_u_n,
+             "site_ids": list(lay.site_ids)} for lay in layouts]
     (out / "layouts.json").write_text(json.dumps(rows))

@@ -57,6 +57,11 @@ LOG_FIELDS = ("log", "scans", "log_resolution_m", "map_range_m", "max_range_m", 
               "tracking_options")
 
 
+#: Spec fields added after studies were first run, with their defaults: left out of
+#: ``spec.json`` at these values.
+NEWER_DEFAULTS = {"baseline_seeds": 1, "candidates": "visible"}
+
+
 @dataclass(frozen=True)
 class StudySpec:
     """A validated study specification (see ``docs/studies.md``)."""
@@ -76,6 +81,8 @@ class StudySpec:
     epsilon: float = 1.0
     placer_options: dict[str, dict[str, Any]] = field(default_factory=dict)
     curve_landmarks: int = 0
+    baseline_seeds: int = 1
+    candidates: str = "visible"
     localizer: str = "mcl"
     localizer_options: dict[str, Any] = field(default_factory=dict)
     particles: int = 10000
@@ -95,6 +102,10 @@ class StudySpec:
             if env.get("log") is None:
                 for key in LOG_FIELDS:
                     env.pop(key, None)
+        # Keys at their defaults are left out, so folders of earlier studies still resume.
+        for key, default in NEWER_DEFAULTS.items():
+            if data.get(key) == default:
+                data.pop(key)
         return data
 
     @property
@@ -266,6 +277,10 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
         counts = p.int_list("counts", counts_value)
     epsilon = p.float("epsilon", 1.0, positive=False)
     curve = p.int("curve_landmarks", 0)
+    n_baseline_seeds = p.int("baseline_seeds", 1, minimum=1)
+    from lmplace.uniqueness.problem import CANDIDATE_SETS
+
+    candidates = p.str("candidates", "visible", choices=CANDIDATE_SETS)
     options = p.options("options")
     for pl, opts in options.items():
         if pl not in placers_value:
@@ -301,7 +316,8 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
         sensor_options=sensor_options, resolution_m=resolution_m, n_theta=n_theta,
         engine=engine, normalization=normalization, objective=objective,
         placers=tuple(placers_value), counts=counts, epsilon=epsilon, placer_options=options,
-        curve_landmarks=curve, localizer=localizer, localizer_options=localizer_options,
+        curve_landmarks=curve, baseline_seeds=n_baseline_seeds, candidates=candidates,
+        localizer=localizer, localizer_options=localizer_options,
         particles=particles, trajectories=trajectories, runs=runs, steps=steps,
         report_steps=tuple(sorted(set(report_steps))), radius_m=radius_m,
         trajectory_options=trajectory_options, executor=executor,

@@ -20,12 +20,19 @@ from lmplace.errors import InputError, ResourceError
 from lmplace.interfaces import MapModel, SensorModel
 from lmplace.types import ScanBatch, Sites, StateSpace
 
-__all__ = ["NORMALIZATIONS", "UniquenessProblem", "build_problem", "default_memory_limit_bytes",
+__all__ = ["NORMALIZATIONS", "CANDIDATE_SETS", "UniquenessProblem", "build_problem", "default_memory_limit_bytes",
            "check_memory", "format_bytes"]
 
 #: ``"self"``: U_n = p(z^x | x) · U (posterior of the true state); ``"bound"``: the paper's
 #: U_n = U · min_x p(z^x | x, ∅).
 NORMALIZATIONS = ("self", "bound")
+
+#: Candidate sets: ``"visible"`` (default), the sites at least one ideal beam hits (a landmark
+#: nothing sees cannot change any scan); ``"occupied"``, every site (occupied working cell), the
+#: paper's set. The gradient rule multiplies each gain by ``N = len(candidates)``, so with
+#: ``"occupied"`` the same ``epsilon`` stops later: on real maps the visible set is 15-18 %
+#: smaller (docs/uniqueness.md, "Candidates").
+CANDIDATE_SETS = ("visible", "occupied")
 
 MEMORY_ENV = "LMPLACE_MEMORY_LIMIT_MB"
 
@@ -107,11 +114,14 @@ class UniquenessProblem:
         Ideal scans z^{x*} ``(M, K)`` without landmarks (``landmark`` all False); ``hit_ids``
         are site ids (``-1``: no return, beam skipped).
     candidates : Sites
-        Sites hit by at least one ideal beam (∩ ``allowed_site_ids``), ascending ids; ``N``.
+        Sites hit by at least one ideal beam (``candidate_set = "visible"``) or every site
+        (``"occupied"``), ∩ ``allowed_site_ids``, ascending ids; ``N``.
     normalization : str
         ``"self"`` or ``"bound"`` (see :data:`NORMALIZATIONS`).
     memory_limit_bytes : int
         What engines built on this problem may allocate.
+    candidate_set : str
+        ``"visible"`` or ``"occupied"`` (see :data:`CANDIDATE_SETS`).
     info : dict
         Timings and counts.
     """
@@ -124,6 +134,7 @@ class UniquenessProblem:
     normalization: str = "self"
     memory_limit_bytes: int = 0
     info: dict[str, Any] = field(default_factory=dict)
+    candidate_set: str = "visible"
 
     @property
     def n_states(self) -> int:
@@ -177,7 +188,8 @@ def heading_values(n_theta: int) -> np.ndarray:
 
 def build_problem(map: MapModel, sensor: SensorModel, *, n_theta: int = 4,
                   normalization: str = "self", allowed_site_ids=None,
-                  memory_limit_mb: float | None = None) -> UniquenessProblem:
+                  memory_limit_mb: float | None = None,
+                  candidates: str = "visible") -> UniquenessProblem:
     """States, ideal scans and candidates for ``map`` seen by ``sensor``.
 
     Parameters
@@ -193,11 +205,14 @@ def build_problem(map: MapModel, sensor: SensorModel, *, n_theta: int = 4,
     memory_limit_mb : float, optional
         Memory budget of this problem and its engines (default: ``$LMPLACE_MEMORY_LIMIT_MB`` or
         half the available RAM). Exceeding it raises :class:`lmplace.errors.ResourceError`.
+    candidates : {"visible", "occupied"}
+        Which sites are candidates (:data:`CANDIDATE_SETS`): those an ideal beam hits
+        (default), or every occupied working cell, as in the paper.
 
     Raises
     ------
     InputError
-        Bad ``n_theta`` / ``normalization``, or a map without free space.
+        Bad ``n_theta`` / ``normalization`` / ``candidates``, or a map without free space.
     ResourceError
         The state space and its scans would not fit in memory.
     """
@@ -210,6 +225,9 @@ def build_problem(map: MapModel, sensor: SensorModel, *, n_theta: int = 4,
     if normalization not in NORMALIZATIONS:
         raise InputError(f"expected one of {', '.join(NORMALIZATIONS)}, got {normalization!r}",
                          field="normalization")
+    if candidates not in CANDIDATE_SETS:
+        raise InputError(f"expected one of {', '.join(CANDIDATE_SETS)}, got {candidates!r}",
+                         field="candidates")
     limit = resolve_memory_limit(memory_limit_mb)
     free = map.free_space()
     n_cells = len(free)
@@ -233,13 +251,15 @@ def build_problem(map: MapModel, sensor: SensorModel, *, n_theta: int = 4,
     scans = sensor.ideal_scans(map, states.poses, np.zeros(0, dtype=np.int64))
     hit = np.unique(scans.hit_ids[scans.hit_ids >= 0])
     sites = map.candidates()
-    keep = np.isin(sites.ids, hit)
+    keep = np.isin(sites.ids, hit) if candidates == "visible" else np.ones(len(sites.ids), bool)
     if allowed_site_ids is not None:
         keep &= np.isin(sites.ids, np.asarray(allowed_site_ids, dtype=np.int64).ravel())
     ids = np.asarray(sites.ids)[keep].astype(np.int64)
     pos = np.asarray(sites.positions)[keep]
     order = np.argsort(ids, kind="stable")
-    candidates = Sites(ids[order], pos[order])
-    info = {"n_cells": n_cells, "n_states": m, "n_beams": k, "n_candidates": len(candidates),
-            "n_sites": len(sites), "seconds": time.perf_counter() - start}
-    return UniquenessProblem(map, sensor, states, scans, candidates, normalization, limit, info)
+    chosen = Sites(ids[order], pos[order])
+    info = {"n_cells": n_cells, "n_states": m, "n_beams": k, "n_candidates": len(chosen),
+            "n_visible": int(np.isin(sites.ids, hit).sum()), "n_sites": len(sites),
+            "candidate_set": candidates, "seconds": time.perf_counter() - start}
+    return UniquenessProblem(map, sensor, states, scans, chosen, normalization, limit, info,
+                             candidates)

@@ -47,8 +47,10 @@ def uniqueness_map(map: MapModel, sensor: SensorModel, *, n_theta: int = 4,
                    normalization: str = "self", engine: str = "fast",
                    landmark_ids: Iterable[int] = (), landmarks_source=None,
                    engine_options: dict | None = None, memory_limit_mb: float | None = None,
-                   progress: Callable[[int, int], None] | None = None) -> UniquenessRun:
-    """Build the problem, the engine, and evaluate uniqueness with ``landmark_ids``."""
+                   progress: Callable[[int, int], None] | None = None,
+                   candidates: str = "visible") -> UniquenessRun:
+    """Build the problem, the engine, and evaluate uniqueness with ``landmark_ids``
+    (``candidates``: the candidate set, :data:`lmplace.uniqueness.problem.CANDIDATE_SETS`)."""
     from lmplace.uniqueness import ENGINES
 
     if engine not in ENGINES:
@@ -56,7 +58,7 @@ def uniqueness_map(map: MapModel, sensor: SensorModel, *, n_theta: int = 4,
                          field="engine")
     t0 = time.perf_counter()
     problem = build_problem(map, sensor, n_theta=n_theta, normalization=normalization,
-                            memory_limit_mb=memory_limit_mb)
+                            memory_limit_mb=memory_limit_mb, candidates=candidates)
     ids = check_candidates(problem, np.asarray(list(landmark_ids), dtype=np.int64).tolist(),
                            source=landmarks_source)
     t1 = time.perf_counter()
