@@ -49,9 +49,9 @@ def place_command(
     seed: int = typer.Option(0, "--seed", help="Seed of random choices (baselines)."),
     engine: str = typer.Option("fast", "--engine", help="Uniqueness engine: fast, reference."),
     normalization: str = typer.Option("self", "--normalization", help="self or bound."),
-    candidates: str = typer.Option("visible", "--candidates", help="Candidate sites: visible (hit by "
-                                   "an ideal beam; N of the stop rule) or occupied (every "
-                                   "occupied cell, the paper's set)."),
+    candidates: str = typer.Option(
+        "visible", "--candidates", help="Candidate sites: visible (hit by an ideal beam; N of "
+        "the stop rule) or occupied (every occupied cell, the paper's set)."),
     map_kind: str = MapKindOption,
     resolution: float = ResolutionOption,
     headings: int = HeadingsOption,

@@ -26,9 +26,9 @@ def uniqueness(
     max_range: float = typer.Option(10.0, "--max-range", help="Range limit, metres."),
     normalization: str = typer.Option("self", "--normalization", help="self (posterior of "
                                       "the true state) or bound (the paper's)."),
-    candidates: str = typer.Option("visible", "--candidates", help="Candidate sites: visible (hit by "
-                                   "an ideal beam; N of the stop rule) or occupied (every "
-                                   "occupied cell, the paper's set)."),
+    candidates: str = typer.Option(
+        "visible", "--candidates", help="Candidate sites: visible (hit by an ideal beam; N of "
+        "the stop rule) or occupied (every occupied cell, the paper's set)."),
     tau: float = typer.Option(1e-12, "--tau", help="Fast engine: pairs below this relative "
                               "likelihood are dropped."),
     memory_limit_mb: float = typer.Option(None, "--memory-limit-mb", help="Refuse runs "

@@ -20,8 +20,8 @@ from lmplace.errors import InputError, ResourceError
 from lmplace.interfaces import MapModel, SensorModel
 from lmplace.types import ScanBatch, Sites, StateSpace
 
-__all__ = ["NORMALIZATIONS", "CANDIDATE_SETS", "UniquenessProblem", "build_problem", "default_memory_limit_bytes",
-           "check_memory", "format_bytes"]
+__all__ = ["NORMALIZATIONS", "CANDIDATE_SETS", "UniquenessProblem", "build_problem",
+           "default_memory_limit_bytes", "check_memory", "format_bytes"]
 
 #: ``"self"``: U_n = p(z^x | x) · U (posterior of the true state); ``"bound"``: the paper's
 #: U_n = U · min_x p(z^x | x, ∅).
