@@ -74,14 +74,19 @@ def run_command(
 def report_command(
     out: Path = typer.Argument(..., help="A study's output folder."),
 ) -> None:
-    """Write figures (Fig. 2-5), summary and t-test tables and report.md into OUT/report."""
+    """Write figures (Fig. 2-5), summary and paired-test tables and report.md into OUT/report;
+    print one headline per environment (greedy's fraction at the last step, the tests)."""
     from lmplace.study.report import make_report
+    from lmplace.study.statistics import ALPHA
 
     report = make_report(out)
-    better = sum(t["avg_u_better"] for t in report.ttests)
+    better = sum(t["better"] for t in report.tests)
     real = ""
-    if report.real_ttests:
-        real = (f"; on logs in {sum(t['avg_u_better'] for t in report.real_ttests)} of "
-                f"{len(report.real_ttests)}")
-    console.print(f"wrote {report.markdown} ({len(report.figures)} figure files; avg-u better "
-                  f"with p < 0.05 in {better} of {len(report.ttests)} comparisons{real})")
+    if report.real_tests:
+        real = (f"; on logs in {sum(t['better'] for t in report.real_tests)} of "
+                f"{len(report.real_tests)}")
+    console.print(f"wrote {report.markdown} ({len(report.figures)} figure files; greedy better "
+                  f"(paired Wilcoxon, Holm-adjusted p < {ALPHA}) in {better} of "
+                  f"{len(report.tests)} comparisons{real})", soft_wrap=True)
+    for line in report.headlines:
+        console.print(f"headline: {line}", soft_wrap=True, highlight=False)

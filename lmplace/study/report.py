@@ -1,29 +1,34 @@
-"""Study report: tables, Welch t-tests and the paper's figures from a study's output folder.
+"""Study report: tables, paired tests and the paper's figures from a study's output folder.
 
 Figures (PNG and SVG, in ``OUT/report/``):
 
 - ``fig2-<env>``: normalized average uniqueness against the number of landmarks (greedy curve),
   with the gradient rule's stop point (paper Fig. 2);
-- ``fig3-<env>``: uniqueness before and after the avg-u layout, landmarks highlighted (Fig. 3);
-- ``fig4-<env>``: fraction of particles within the radius against time, mean ± std per placer
-  (Fig. 4);
+- ``fig3-<env>``: uniqueness before and after the greedy layout, landmarks numbered (Fig. 3);
+- ``fig4-<env>``: fraction of particles within the radius against time, mean and 95 %
+  bootstrap interval per placer (Fig. 4);
 - ``fig5-<env>``: fraction at t = 2, 3, 10 against the number of landmarks (Fig. 5; studies with
   several counts).
 
 Log environments (paper VI-C, :mod:`lmplace.study.real`) get instead:
 
-- ``fig6-<env>``: uniqueness before and after the avg-u layout on the map built from the log;
+- ``fig6-<env>``: uniqueness before and after the greedy layout on the map built from the log;
 - ``fig7-<env>``: global localization from the log's parts: fraction within the radius against
   time per placer, real scans (solid) and simulated scans (dashed, *sim*);
 - ``fig8-<env>``: position-tracking error of the mean pose against time, with and without
   landmarks;
 
-with ``real_summary.csv``, ``real_ttests.csv`` (Welch, avg-u against each other placer, per
-source) and ``real_tracking.csv`` (RMSE and maximum error per placer, Welch on per-run RMSE).
+with ``real_summary.csv``, ``real_tests.csv`` (paired tests, greedy against each other placer,
+per source) and ``real_tracking.csv`` (RMSE and maximum error per placer, paired tests on
+per-run RMSE).
 
-Tables: ``summary.csv`` (mean, std, n per environment, placer, count and step) and
-``ttests.csv`` (Welch's unequal-variance t-test of avg-u against each other placer at each
-reported step, alpha = 0.05), put together with the figures in ``report.md``.
+Tables: ``summary.csv`` (per environment, placer, count and step: mean over the paired trials
+with a bootstrap interval, the share of converged runs, n) and ``tests.csv`` (greedy against
+each other placer at each reported step: paired t and Wilcoxon signed-rank tests, Holm-adjusted
+over each environment; :mod:`lmplace.study.statistics`), put together with the figures in
+``report.md``. Trials are paired by (trajectory, run): the same path, odometry and filter seed
+for every layout. A random baseline placed from several seeds (``baseline_seeds``) is first
+averaged over its seeds per trajectory and run.
 """
 
 from __future__ import annotations
@@ -31,6 +36,8 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
+import zlib
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,16 +47,23 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy import stats  # noqa: E402
 
 from lmplace.errors import InputError  # noqa: E402
 from lmplace.study.runner import label  # noqa: E402
+from lmplace.study.statistics import (  # noqa: E402
+    ALPHA,
+    CONVERGED_FRACTION,
+    bootstrap_ci,
+    holm,
+    paired_test,
+)
 from lmplace.study.store import TABLE  # noqa: E402
 
-ALPHA = 0.05
 REFERENCE = "greedy"
 COLORS = {"greedy": "#d62728", "contour": "#1f77b4", "space": "#2ca02c", "random": "#9467bd",
           "min-u": "#ff7f0e", "none": "#7f7f7f"}
+
+_SEED_SUFFIX = re.compile(r"-s(\d+)$")
 
 
 @dataclass
@@ -59,10 +73,13 @@ class Report:
     folder: Path
     markdown: Path
     summary: list[dict]
-    ttests: list[dict]
+    #: Paired tests of greedy against each other placer (``tests.csv``).
+    tests: list[dict]
     figures: list[Path]
-    #: Log environments (paper VI-C): Welch tests of avg-u per source (``real_ttests.csv``).
-    real_ttests: list[dict] = field(default_factory=list)
+    #: Log environments (paper VI-C): paired tests per source (``real_tests.csv``).
+    real_tests: list[dict] = field(default_factory=list)
+    #: One line per environment: greedy's fraction at the last reported step and the tests.
+    headlines: list[str] = field(default_factory=list)
 
 
 def _read_rows(out: Path) -> list[dict]:
@@ -82,50 +99,107 @@ def _read_rows(out: Path) -> list[dict]:
                 r[k] = int(r[k])
         if r.get("time_s"):
             r["time_s"] = float(r["time_s"])
+        seed = _SEED_SUFFIX.search(r.get("layout") or "")
+        r["seed_index"] = int(seed.group(1)) if seed else 0
     return rows
 
 
-def _groups(rows: list[dict]) -> dict[tuple, np.ndarray]:
-    """(env, placer, count, step) -> fractions over trajectories and runs."""
-    groups: dict[tuple, list[float]] = defaultdict(list)
+def paired_values(rows: list[dict], value: str = "fraction_within",
+                  keys=("environment", "placer", "count", "step")) -> dict[tuple, dict]:
+    """``group -> {(trajectory, run): [value per baseline seed]}`` (groups by ``keys``)."""
+    groups: dict[tuple, dict] = defaultdict(lambda: defaultdict(list))
     for r in rows:
-        groups[(r["environment"], r["placer"], r["count"], r["step"])].append(
-            r["fraction_within"])
-    return {k: np.asarray(v) for k, v in groups.items()}
+        groups[tuple(r[k] for k in keys)][(r["trajectory"], r["run"])].append(r[value])
+    return groups
 
 
-def summarize(rows: list[dict]) -> list[dict]:
+def _seeded(*words) -> int:
+    """A bootstrap seed from the study seed and the group's name (reproducible)."""
+    return zlib.crc32(json.dumps([str(w) for w in words]).encode())
+
+
+def _describe(pairs: dict, seed: int) -> dict:
+    """Mean over pairs (each pair averaged over seeds), bootstrap interval, converged share."""
+    values = np.array([np.mean(v) for v in pairs.values()])
+    conv = np.array([np.mean(np.asarray(v) >= CONVERGED_FRACTION) for v in pairs.values()])
+    lo, hi = bootstrap_ci(values, seed=seed)
+    clo, chi = bootstrap_ci(conv, seed=seed + 1)
+    return {"n": len(values), "seeds": max(len(v) for v in pairs.values()),
+            "mean": float(values.mean()),
+            "std": float(values.std(ddof=1)) if len(values) > 1 else 0.0,
+            "ci_low": lo, "ci_high": hi, "converged": float(conv.mean()),
+            "converged_ci_low": clo, "converged_ci_high": chi}
+
+
+def summarize(rows: list[dict], seed: int = 0) -> list[dict]:
+    """Per (environment, placer, count, step): mean of the pairs with a 95 % bootstrap
+    interval, the share of runs converged (fraction >= :data:`CONVERGED_FRACTION`) with its
+    interval, the number of pairs ``n`` and of baseline seeds."""
     out = []
-    for (env, placer, count, step), v in sorted(_groups(rows).items()):
+    for (env, placer, count, step), pairs in sorted(paired_values(rows).items()):
         out.append({"environment": env, "placer": label(placer), "count": count, "step": step,
-                    "mean": float(v.mean()), "std": float(v.std(ddof=1)) if len(v) > 1 else 0.0,
-                    "n": len(v)})
+                    **_describe(pairs, _seeded(seed, env, placer, count, step))})
     return out
 
 
-def welch_tests(rows: list[dict], report_steps) -> list[dict]:
-    """avg-u against every other placer at each reported step (same environment and count;
-    the no-landmark layout is compared at its count 0)."""
-    groups = _groups(rows)
+def paired_comparisons(rows: list[dict], report_steps, seed: int = 0) -> list[dict]:
+    """Greedy against every other placer at each reported step (same environment and count;
+    the no-landmark layout is compared at its count 0), on the (trajectory, run) pairs both
+    have. Holm's correction runs over each environment's comparisons."""
+    groups = paired_values(rows)
     out = []
     for (env, placer, count, step), ref in sorted(groups.items()):
         if placer != REFERENCE or step not in report_steps:
             continue
-        for (env2, other, count2, step2), v in sorted(groups.items()):
+        for (env2, other, count2, step2), pairs in sorted(groups.items()):
             if env2 != env or step2 != step or other == REFERENCE:
                 continue
             if count2 != count and not (other == "none" and count2 == 0):
                 continue
-            if len(ref) > 1 and len(v) > 1 and (ref.std() > 0 or v.std() > 0):
-                t, p = stats.ttest_ind(ref, v, equal_var=False)
-            else:
-                t, p = math.nan, math.nan
-            diff = float(ref.mean() - v.mean())
-            out.append({"environment": env, "count": count, "step": step, "versus": label(other),
-                        "avg_u_mean": float(ref.mean()), "other_mean": float(v.mean()),
-                        "difference": diff, "t": float(t), "p": float(p),
-                        "avg_u_better": bool(diff > 0 and p < ALPHA)})
+            keys = sorted(set(ref) & set(pairs))
+            a = np.array([np.mean(ref[k]) for k in keys])
+            b = np.array([np.mean(pairs[k]) for k in keys])
+            test = paired_test(a, b)
+            lo, hi = bootstrap_ci(a - b, seed=_seeded(seed, env, other, count, step))
+            out.append({"environment": env, "count": count, "step": step,
+                        "placer": label(REFERENCE), "versus": label(other), "pairs": len(keys),
+                        "mean": float(a.mean()), "versus_mean": float(b.mean()),
+                        "difference": test.mean_difference, "difference_ci_low": lo,
+                        "difference_ci_high": hi,
+                        "converged": float(np.mean(a >= CONVERGED_FRACTION)),
+                        "versus_converged": float(np.mean(b >= CONVERGED_FRACTION)),
+                        "t": test.t, "p_t": test.p_t, "w": test.w, "p_w": test.p_w})
+    for env in {t["environment"] for t in out}:
+        family = [t for t in out if t["environment"] == env]
+        for key in ("p_t", "p_w"):
+            for t, adj in zip(family, holm([t[key] for t in family]), strict=True):
+                t[f"{key}_holm"] = float(adj)
+    for t in out:
+        significant = t["p_w_holm"] < ALPHA
+        t["better"] = bool(significant and t["difference"] > 0)
+        t["worse"] = bool(significant and t["difference"] < 0)
     return out
+
+
+def headlines(tests: list[dict], radius_m: float) -> list[str]:
+    """Per environment, at its last reported step: greedy's mean fraction within the radius
+    and, per other placer, its mean and the Holm-adjusted Wilcoxon p."""
+    lines = []
+    for env in sorted({t["environment"] for t in tests}):
+        mine = [t for t in tests if t["environment"] == env]
+        last = max(t["step"] for t in mine)
+        at = sorted((t for t in mine if t["step"] == last), key=lambda t: t["versus_mean"],
+                    reverse=True)
+        better = sum(t["better"] for t in at)
+        others = "; ".join(
+            f"{t['versus']} {t['versus_mean']:.2f} (p = {t['p_w_holm']:.2g}"
+            f"{', greedy better' if t['better'] else ', worse' if t['worse'] else ''})"
+            for t in at)
+        lines.append(f"{env}, step {last}: greedy {at[0]['mean']:.2f} of the particle weight "
+                     f"within {radius_m:g} m ({at[0]['pairs']} paired runs); better than "
+                     f"{better} of {len(at)} placers (paired Wilcoxon, Holm, p < {ALPHA}): "
+                     f"{others}")
+    return lines
 
 
 def _save(fig, folder: Path, stem: str) -> list[Path]:
@@ -188,8 +262,7 @@ def _fig3(out: Path, folder: Path, env: str, spec: dict, stem: str = "fig3") -> 
         u = data[f"u_n:{name}"]
         xy = data[f"xy:{name}"] if f"xy:{name}" in data.files else None
         draw_uniqueness(ax, map_, states, u, xy, vmax=1.0,
-                        title=f"{env}, {name.replace('greedy', 'avg-u')}: avg U_n "
-                              f"{u.mean():.3f}")
+                        title=f"{env}, {name}: avg U_n {u.mean():.3f}")
     return _save(fig, folder, f"{stem}-{env}")
 
 
@@ -204,17 +277,26 @@ def _fig4(summary: list[dict], folder: Path, env: str, count: int) -> list[Path]
         # Placers side by side around each step, so the std bars stay readable.
         steps = np.array([r["step"] for r in rs]) + 0.5 * (i - (n - 1) / 2) / n
         mean = np.array([r["mean"] for r in rs])
-        std = np.array([r["std"] for r in rs])
-        key = "greedy" if placer == "avg-u" else placer
-        ax.errorbar(steps, mean, yerr=std, capsize=2, marker="o", ms=3, lw=1.5,
-                    elinewidth=0.8, color=COLORS.get(key), label=placer, alpha=0.9)
+        yerr = _ci_err(rs)
+        seeds = rs[0].get("seeds", 1)
+        ax.errorbar(steps, mean, yerr=yerr, capsize=2, marker="o", ms=3, lw=1.5,
+                    elinewidth=0.8, color=COLORS.get(placer), alpha=0.9,
+                    label=placer + (f" ({seeds} seeds)" if seeds > 1 else ""))
     ax.set_xlabel("time step (measurement updates)")
     ax.set_ylabel("fraction of particles within radius")
     ax.set_ylim(-0.02, 1.02)
-    ax.set_title(f"{env}: {count} landmarks", fontsize=10)
+    ax.set_title(f"{env}: {count} landmarks (mean, 95 % bootstrap interval)", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, folder, f"fig4-{env}-{count}")
+
+
+def _ci_err(rs: list[dict]) -> np.ndarray:
+    """``errorbar`` offsets ``(2, n)`` of the bootstrap intervals (0 where undefined)."""
+    mean = np.array([r["mean"] for r in rs])
+    lo = np.array([r["ci_low"] for r in rs], dtype=float)
+    hi = np.array([r["ci_high"] for r in rs], dtype=float)
+    return np.nan_to_num(np.vstack([mean - lo, hi - mean]), nan=0.0).clip(min=0.0)
 
 
 def _fig5(summary: list[dict], folder: Path, env: str) -> list[Path]:
@@ -224,13 +306,12 @@ def _fig5(summary: list[dict], folder: Path, env: str) -> list[Path]:
         return []
     fig, ax = plt.subplots(figsize=(6.5, 4))
     for step, marker in ((2, "o"), (3, "s"), (10, "^")):
-        rs = sorted((r for r in rows if r["step"] == step and r["placer"] == "avg-u"),
+        rs = sorted((r for r in rows if r["step"] == step and r["placer"] == REFERENCE),
                     key=lambda r: r["count"])
         if rs:
             ax.errorbar([r["count"] for r in rs], [r["mean"] for r in rs],
-                        yerr=[r["std"] for r in rs], marker=marker, capsize=3,
-                        label=f"t = {step}")
-    ax.set_xlabel("number of landmarks (avg-u)")
+                        yerr=_ci_err(rs), marker=marker, capsize=3, label=f"t = {step}")
+    ax.set_xlabel("number of landmarks (greedy)")
     ax.set_ylabel("fraction of particles within radius")
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
@@ -251,10 +332,11 @@ def make_report(out: Path | str) -> Report:
     log_rows = [r for r in all_rows if r["mode"]]
     folder = out / "report"
     folder.mkdir(exist_ok=True)
-    summary = summarize(rows)
-    ttests = welch_tests(rows, set(spec["report_steps"]))
+    seed = int(spec.get("seed", 0))
+    summary = summarize(rows, seed)
+    tests = paired_comparisons(rows, set(spec["report_steps"]), seed)
     _write_csv(folder / "summary.csv", summary)
-    _write_csv(folder / "ttests.csv", ttests)
+    _write_csv(folder / "tests.csv", tests)
     figures: list[Path] = []
     envs = [e["name"] for e in spec["environments"]]
     log_envs = {e["name"] for e in spec["environments"] if e.get("log")}
@@ -262,7 +344,7 @@ def make_report(out: Path | str) -> Report:
     if log_rows:
         from lmplace.study import report_real
 
-        real = report_real.tables(log_rows, set(spec["report_steps"]))
+        real = report_real.tables(log_rows, set(spec["report_steps"]), seed)
         for name, table in real.items():
             _write_csv(folder / f"real_{name}.csv", table)
     for env in envs:
@@ -280,12 +362,13 @@ def make_report(out: Path | str) -> Report:
             figures += _fig4(summary, folder, env, count)
         figures += _fig5(summary, folder, env)
     markdown = folder / "report.md"
-    text = _markdown(spec, summary, ttests, figures, folder, out)
+    heads = headlines(tests, spec["radius_m"]) if tests else []
+    text = _markdown(spec, summary, tests, heads, figures, folder, out)
     if real is not None:
         text += report_real.markdown(spec, real)
     markdown.write_text(text)
-    return Report(folder, markdown, summary, ttests, figures,
-                  real["ttests"] if real is not None else [])
+    return Report(folder, markdown, summary, tests, figures,
+                  real["tests"] if real is not None else [], heads)
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
@@ -298,44 +381,76 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
-def _markdown(spec, summary, ttests, figures, folder: Path, out: Path) -> str:
+def _fmt_ci(r: dict) -> str:
+    if not math.isfinite(r["ci_low"]):
+        return f"{r['mean']:.3f}"
+    return f"{r['mean']:.3f} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]"
+
+
+def _markdown(spec, summary, tests, heads, figures, folder: Path, out: Path) -> str:
     steps = spec["report_steps"]
+    seeds = spec.get("baseline_seeds", 1)
     lines = [f"# Study report: {spec['name']}", "",
              f"Seed {spec['seed']}; {spec['trajectories']} trajectories x {spec['runs']} runs, "
              f"{spec['particles']} particles, {spec['steps']} steps; radius "
              f"{spec['radius_m']} m; working resolution {spec['resolution_m']} m, "
-             f"{spec['n_theta']} headings.", ""]
+             f"{spec['n_theta']} headings; random baselines from {seeds} seed"
+             f"{'s' if seeds > 1 else ''} each.", ""]
+    if heads:
+        lines += ["## Headline", ""] + [f"- {h}" for h in heads] + [""]
     layouts_path = out / "layouts.json"
     if layouts_path.exists():
-        lines += ["## Layouts", "", "| environment | placer | landmarks | avg U_n |",
-                  "|---|---|---:|---:|"]
+        lines += ["## Layouts", "", "| environment | placer | landmarks | seeds | avg U_n |",
+                  "|---|---|---:|---:|---:|"]
+        grouped: dict[tuple, list] = defaultdict(list)
         for lay in json.loads(layouts_path.read_text()):
-            obj = "" if lay["avg_u_n"] is None else f"{lay['avg_u_n']:.4f}"
-            lines.append(f"| {lay['environment']} | {label(lay['placer'])} | {lay['count']} | "
-                         f"{obj} |")
+            grouped[(lay["environment"], lay["placer"], lay["count"])].append(lay["avg_u_n"])
+        for (env, placer, count), values in grouped.items():
+            vals = [v for v in values if v is not None]
+            obj = "" if not vals else f"{np.mean(vals):.4f}" + (
+                f" ({min(vals):.4f}-{max(vals):.4f})" if len(vals) > 1 else "")
+            lines.append(f"| {env} | {label(placer)} | {count} | {len(values)} | {obj} |")
         lines.append("")
-    lines += ["## Fraction of particles within the radius (mean ± std)", ""]
+    lines += ["## Fraction of particles within the radius", "",
+              "Mean over the paired runs (a random baseline first averaged over its seeds) and "
+              "its 95 % bootstrap interval; below, the share of runs converged (at least "
+              f"{CONVERGED_FRACTION:g} of the particle weight within the radius).", ""]
     for env in sorted({r["environment"] for r in summary}):
-        lines += [f"### {env}", "", "| placer | landmarks | " +
-                  " | ".join(f"t={s}" for s in steps) + " |",
-                  "|---|---:|" + "---:|" * len(steps)]
         keys = sorted({(r["placer"], r["count"]) for r in summary if r["environment"] == env})
-        for placer, count in keys:
-            cells = []
-            for s in steps:
-                match = [r for r in summary if r["environment"] == env and r["placer"] == placer
-                         and r["count"] == count and r["step"] == s]
-                cells.append(f"{match[0]['mean']:.3f} ± {match[0]['std']:.3f}" if match else "")
-            lines.append(f"| {placer} | {count} | " + " | ".join(cells) + " |")
-        lines.append("")
-    lines += ["## Welch t-tests: avg-u against each other placer", "",
-              f"Two-sided, alpha = {ALPHA}; 'better' means avg-u's mean is higher and p < alpha.",
-              "", "| environment | landmarks | step | versus | avg-u | other | p | better |",
-              "|---|---:|---:|---|---:|---:|---:|---|"]
-    for t in ttests:
+        for what in ("fraction", "converged"):
+            lines += [f"### {env}: {'mean fraction' if what == 'fraction' else 'runs converged'}",
+                      "", "| placer | landmarks | " + " | ".join(f"t={s}" for s in steps)
+                      + " |", "|---|---:|" + "---:|" * len(steps)]
+            for placer, count in keys:
+                cells = []
+                for s in steps:
+                    match = [r for r in summary if r["environment"] == env
+                             and r["placer"] == placer and r["count"] == count
+                             and r["step"] == s]
+                    if not match:
+                        cells.append("")
+                    elif what == "fraction":
+                        cells.append(_fmt_ci(match[0]))
+                    else:
+                        cells.append(f"{100 * match[0]['converged']:.0f} %")
+                lines.append(f"| {placer} | {count} | " + " | ".join(cells) + " |")
+            lines.append("")
+    lines += ["## Paired tests: greedy against each other placer", "",
+              "Pairs are runs on the same trajectory with the same filter seed. Paired t-test "
+              "and Wilcoxon signed-rank test, two-sided, p adjusted with Holm's method over each "
+              f"environment's comparisons; 'better' / 'worse': the adjusted Wilcoxon p < {ALPHA} "
+              "and greedy's mean is higher / lower. A large p means these trials did not show a "
+              "difference, not that the placers are equal.", "",
+              "| environment | landmarks | step | versus | pairs | greedy | other | difference "
+              "[95 % CI] | p (t, Holm) | p (Wilcoxon, Holm) | verdict |",
+              "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---|"]
+    for t in tests:
+        verdict = "better" if t["better"] else "worse" if t["worse"] else "not shown"
         lines.append(f"| {t['environment']} | {t['count']} | {t['step']} | {t['versus']} | "
-                     f"{t['avg_u_mean']:.3f} | {t['other_mean']:.3f} | {t['p']:.3g} | "
-                     f"{'yes' if t['avg_u_better'] else 'no'} |")
+                     f"{t['pairs']} | {t['mean']:.3f} | {t['versus_mean']:.3f} | "
+                     f"{t['difference']:+.3f} [{t['difference_ci_low']:+.2f}, "
+                     f"{t['difference_ci_high']:+.2f}] | {t['p_t_holm']:.3g} | "
+                     f"{t['p_w_holm']:.3g} | {verdict} |")
     lines += ["", "## Figures", ""]
     for f in figures:
         if f.suffix == ".png":

@@ -1,6 +1,9 @@
-"""Report of log trials (paper VI-C): tables, Welch t-tests and Fig. 7 / Fig. 8.
+"""Report of log trials (paper VI-C): tables, paired tests and Fig. 7 / Fig. 8.
 
-Used by :func:`lmplace.study.report.make_report` for studies with log environments.
+Used by :func:`lmplace.study.report.make_report` for studies with log environments. Every layout
+is localized on the same parts of the log with the same filter seeds and detection draws, so
+placers are compared with paired tests (:mod:`lmplace.study.statistics`), Holm-adjusted over
+each (environment, source) family.
 """
 
 from __future__ import annotations
@@ -9,11 +12,10 @@ import math
 from collections import defaultdict
 
 import numpy as np
-from scipy import stats
 
 from lmplace.study.runner import label
+from lmplace.study.statistics import ALPHA, holm, paired_test
 
-ALPHA = 0.05
 REFERENCE = "greedy"
 
 
@@ -26,59 +28,56 @@ def _global_groups(rows, source=None):
     return {k: np.asarray(v) for k, v in groups.items()}
 
 
-def _welch(a, b) -> tuple[float, float]:
-    if len(a) > 1 and len(b) > 1 and (np.std(a) > 0 or np.std(b) > 0):
-        t, p = stats.ttest_ind(a, b, equal_var=False)
-        return float(t), float(p)
-    return math.nan, math.nan
+def tables(rows: list[dict], report_steps, seed: int = 0) -> dict[str, list[dict]]:
+    """``summary`` (global: fraction per env, source, placer, step), ``tests`` (greedy against
+    each other placer per source and reported step, paired) and ``tracking`` (RMSE / max error,
+    greedy's per-run RMSE paired with each other placer's)."""
+    from lmplace.study.report import paired_comparisons, paired_values, summarize
 
-
-def tables(rows: list[dict], report_steps) -> dict[str, list[dict]]:
-    """``summary`` (global: fraction per env, source, placer, step), ``ttests`` (avg-u against
-    each other placer per source and reported step) and ``tracking`` (RMSE / max error)."""
-    from lmplace.study.report import welch_tests
-
-    groups = _global_groups(rows)
-    summary = [{"environment": env, "source": src, "placer": label(pl), "count": c, "step": s,
-                "mean": float(v.mean()), "std": float(v.std(ddof=1)) if len(v) > 1 else 0.0,
-                "n": len(v)}
-               for (env, src, pl, c, s), v in sorted(groups.items())]
-    ttests = []
-    for src in sorted({r["source"] for r in rows if r["mode"] == "global"}):
-        sub = [r for r in rows if r["mode"] == "global" and r["source"] == src]
-        for t in welch_tests(sub, report_steps):
-            ttests.append({"source": src, **t})
-    per_run = defaultdict(list)
-    for r in rows:
-        if r["mode"] == "tracking":
-            per_run[(r["environment"], r["source"], r["placer"], r["count"], r["run"])].append(
-                r["error_m"])
-    stats_by = defaultdict(list)
-    for (env, src, pl, c, _run), errs in per_run.items():
-        e = np.asarray(errs)
-        stats_by[(env, src, pl, c)].append((float(np.sqrt(np.mean(e * e))), float(e.max()),
-                                            float(np.mean(e > 1.0)), len(e)))
+    global_rows = [r for r in rows if r["mode"] == "global"]
+    summary = []
+    tests = []
+    for src in sorted({r["source"] for r in global_rows}):
+        sub = [r for r in global_rows if r["source"] == src]
+        summary += [{"source": src, **row} for row in summarize(sub, seed)]
+        tests += [{"source": src, **t} for t in paired_comparisons(sub, report_steps, seed)]
+    per_run = paired_values([r for r in rows if r["mode"] == "tracking"], "error_m",
+                            keys=("environment", "source", "placer", "count"))
+    stats_by = {}
+    for key, runs in per_run.items():
+        stats_by[key] = {run: (float(np.sqrt(np.mean(np.square(e)))), float(np.max(e)),
+                               float(np.mean(np.asarray(e) > 1.0)), len(e))
+                         for run, e in runs.items()}
     tracking = []
     for (env, src, pl, c), runs in sorted(stats_by.items()):
-        rmse = np.array([x[0] for x in runs])
-        ref = stats_by.get(next((k for k in stats_by if k[:3] == (env, src, REFERENCE)),
-                                None), [])
-        ref_rmse = np.array([x[0] for x in ref])
-        t, p = _welch(ref_rmse, rmse) if pl != REFERENCE and len(ref) else (math.nan, math.nan)
+        rmse = np.array([x[0] for x in runs.values()])
+        ref_key = next((k for k in stats_by if k[:3] == (env, src, REFERENCE)), None)
+        ref = stats_by.get(ref_key, {})
+        common = sorted(set(ref) & set(runs))
+        test = paired_test([ref[k][0] for k in common], [runs[k][0] for k in common]) \
+            if pl != REFERENCE and common else None
+        first = next(iter(runs.values()))
         tracking.append({
             "environment": env, "source": src, "placer": label(pl), "count": c,
-            "runs": len(runs), "updates": runs[0][3],
+            "runs": len(runs), "updates": first[3],
             "rmse_m": float(rmse.mean()), "rmse_std_m": float(rmse.std(ddof=1))
             if len(rmse) > 1 else 0.0,
-            "max_error_m": float(max(x[1] for x in runs)),
-            "mean_max_error_m": float(np.mean([x[1] for x in runs])),
-            "fraction_over_1m": float(np.mean([x[2] for x in runs])),
-            "avg_u_rmse_m": float(ref_rmse.mean()) if len(ref_rmse) else math.nan,
-            "t": t, "p": p,
-            "avg_u_better": bool(len(ref_rmse) and ref_rmse.mean() < rmse.mean() and p < ALPHA)
-            if pl != REFERENCE else False,
+            "max_error_m": float(max(x[1] for x in runs.values())),
+            "mean_max_error_m": float(np.mean([x[1] for x in runs.values()])),
+            "fraction_over_1m": float(np.mean([x[2] for x in runs.values()])),
+            "greedy_rmse_m": float(np.mean([x[0] for x in ref.values()])) if ref else math.nan,
+            "pairs": len(common) if test else 0,
+            "p_t": test.p_t if test else math.nan, "p_w": test.p_w if test else math.nan,
         })
-    return {"summary": summary, "ttests": ttests, "tracking": tracking}
+    for env, src in {(t["environment"], t["source"]) for t in tracking}:
+        family = [t for t in tracking if (t["environment"], t["source"]) == (env, src)]
+        for key in ("p_t", "p_w"):
+            for t, adj in zip(family, holm([t[key] for t in family]), strict=True):
+                t[f"{key}_holm"] = float(adj)
+    for t in tracking:
+        # lower RMSE is better for greedy
+        t["better"] = bool(t["p_w_holm"] < ALPHA and t["greedy_rmse_m"] < t["rmse_m"])
+    return {"summary": summary, "tests": tests, "tracking": tracking}
 
 
 def fig7(rows, folder, env, save, colors) -> list:
@@ -143,7 +142,8 @@ def markdown(spec: dict, real: dict) -> str:
     envs = sorted({r["environment"] for r in real["summary"]} |
                   {r["environment"] for r in real["tracking"]})
     for env in envs:
-        lines += [f"### {env}: fraction within {spec['radius_m']} m (mean ± std)", "",
+        lines += [f"### {env}: fraction within {spec['radius_m']} m (mean [95 % bootstrap "
+                  "interval])", "",
                   "| source | placer | landmarks | " + " | ".join(f"t={s}" for s in steps)
                   + " |", "|---|---|---:|" + "---:|" * len(steps)]
         keys = sorted({(r["source"], r["placer"], r["count"]) for r in real["summary"]
@@ -153,26 +153,31 @@ def markdown(spec: dict, real: dict) -> str:
             for s in steps:
                 m = [r for r in real["summary"] if r["environment"] == env and
                      (r["source"], r["placer"], r["count"], r["step"]) == (src, pl, c, s)]
-                cells.append(f"{m[0]['mean']:.3f} ± {m[0]['std']:.3f}" if m else "")
+                cells.append(f"{m[0]['mean']:.3f} [{m[0]['ci_low']:.2f}, "
+                             f"{m[0]['ci_high']:.2f}]" if m else "")
             lines.append(f"| {src} | {pl} | {c} | " + " | ".join(cells) + " |")
-        lines += ["", f"Welch t-tests, avg-u against each other placer (alpha = {ALPHA}):", "",
-                  "| source | step | versus | avg-u | other | p | better |",
-                  "|---|---:|---|---:|---:|---:|---|"]
-        for t in real["ttests"]:
+        lines += ["", "Paired tests, greedy against each other placer (same parts and seeds; "
+                  f"Wilcoxon signed-rank, Holm over each source, alpha = {ALPHA}; 'not shown' "
+                  "is not equality):", "",
+                  "| source | step | versus | pairs | greedy | other | p (t, Holm) | "
+                  "p (Wilcoxon, Holm) | verdict |",
+                  "|---|---:|---|---:|---:|---:|---:|---:|---|"]
+        for t in real["tests"]:
             if t["environment"] == env:
-                lines.append(f"| {t['source']} | {t['step']} | {t['versus']} | "
-                             f"{t['avg_u_mean']:.3f} | {t['other_mean']:.3f} | {t['p']:.3g} | "
-                             f"{'yes' if t['avg_u_better'] else 'no'} |")
+                verdict = "better" if t["better"] else "worse" if t["worse"] else "not shown"
+                lines.append(f"| {t['source']} | {t['step']} | {t['versus']} | {t['pairs']} | "
+                             f"{t['mean']:.3f} | {t['versus_mean']:.3f} | {t['p_t_holm']:.3g} "
+                             f"| {t['p_w_holm']:.3g} | {verdict} |")
         track = [r for r in real["tracking"] if r["environment"] == env]
         if track:
             lines += ["", f"### {env}: position tracking", "",
                       "| source | placer | landmarks | runs | updates | RMSE m | max error m | "
-                      "updates > 1 m | p (avg-u RMSE vs this) |",
+                      "updates > 1 m | p (greedy's RMSE vs this, paired Wilcoxon, Holm) |",
                       "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
             for r in track:
                 lines.append(f"| {r['source']} | {r['placer']} | {r['count']} | {r['runs']} | "
                              f"{r['updates']} | {r['rmse_m']:.3f} ± {r['rmse_std_m']:.3f} | "
                              f"{r['max_error_m']:.2f} | {100 * r['fraction_over_1m']:.1f} % | "
-                             f"{r['p']:.3g} |")
+                             f"{r['p_w_holm']:.3g} |")
         lines.append("")
     return "\n".join(lines) + "\n"

@@ -74,15 +74,60 @@ def test_report_writes_figures_tables_and_markdown(tmp_path, tiny_spec, capsys):
     assert main(["study", "report", str(out)]) == 0
     report = out / "report"
     text = (report / "report.md").read_text()
-    assert "Welch t-tests" in text and "| rooms |" in text
-    for name in ("summary.csv", "ttests.csv", "fig2-rooms.png", "fig2-rooms.svg",
+    assert "Paired tests" in text and "| rooms |" in text and "## Headline" in text
+    assert "statistically equal" not in text and "avg-u" not in text
+    for name in ("summary.csv", "tests.csv", "fig2-rooms.png", "fig2-rooms.svg",
                  "fig3-rooms.png", "fig4-rooms-2.png", "fig4-rooms-2.svg"):
         assert (report / name).stat().st_size > 0, name
-    with (report / "ttests.csv").open() as fh:
+    with (report / "tests.csv").open() as fh:
         tests = list(csv.DictReader(fh))
     assert {t["versus"] for t in tests} == {"none", "random"}
     assert {int(t["step"]) for t in tests} == {2, 3}
+    assert {int(t["pairs"]) for t in tests} == {3 * 2}
+    assert all(float(t["p_w_holm"]) >= float(t["p_w"]) or t["p_w"] == "nan" for t in tests)
+    printed = capsys.readouterr().out
+    assert "headline: rooms, step 3: greedy" in printed
     assert (out / "versions.yaml").read_text().startswith("python:")
+
+
+def test_baseline_seeds_are_layouts_averaged_before_pairing(tmp_path, tiny_spec, capsys):
+    """``baseline_seeds = 3``: the random baseline gets three layouts from independent seeds
+    (the first is the single-seed one), each run on every trajectory; the report averages the
+    three per (trajectory, run) and pairs the means with greedy's runs."""
+    single = tmp_path / "single"
+    assert main(["study", "run", str(tiny_spec), "--out", str(single)]) == 0
+    tiny_spec.write_text(tiny_spec.read_text().replace('counts = [2]',
+                                                       'counts = [2]\nbaseline_seeds = 3'))
+    out = tmp_path / "seeds"
+    assert main(["study", "run", str(tiny_spec), "--out", str(out)]) == 0
+    layouts = {p.stem for p in (out / "layouts" / "rooms").glob("*.json")
+               if p.stem != "curve"}
+    assert layouts == {"none-0", "greedy-2", "random-2", "random-2-s1", "random-2-s2"}
+    site_sets = {tuple(__import__("json").loads(
+        (out / "layouts" / "rooms" / f"{n}.json").read_text())["site_ids"])
+        for n in ("random-2", "random-2-s1", "random-2-s2")}
+    assert len(site_sets) > 1
+    rows = _rows(out)
+    assert {r["layout"] for r in rows if r["placer"] == "random"} == {
+        "random-2", "random-2-s1", "random-2-s2"}
+    # seed 0 is the layout of the single-seed study
+    one = [r for r in _rows(single) if r["placer"] == "random"]
+    assert [r["fraction_within"] for r in rows if r["layout"] == "random-2"] == \
+        [r["fraction_within"] for r in one]
+    from lmplace.study.report import make_report
+
+    report = make_report(out)
+    by = {(t["versus"], t["step"]): t for t in report.tests}
+    t = by[("random", 3)]
+    want = {}
+    for r in rows:
+        if r["placer"] == "random" and r["step"] == "3":
+            want.setdefault((r["trajectory"], r["run"]), []).append(float(r["fraction_within"]))
+    assert t["pairs"] == 6
+    assert t["versus_mean"] == pytest.approx(sum(sum(v) / 3 for v in want.values()) / 6)
+    summary = {(r["placer"], r["step"]): r for r in report.summary}
+    assert summary[("random", 3)]["seeds"] == 3 and summary[("random", 3)]["n"] == 6
+    assert summary[("greedy", 3)]["seeds"] == 1
 
 
 def test_resume_with_another_spec_is_refused(tmp_path, tiny_spec, capsys):
