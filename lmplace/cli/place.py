@@ -49,6 +49,9 @@ def place_command(
     seed: int = typer.Option(0, "--seed", help="Seed of random choices (baselines)."),
     engine: str = typer.Option("fast", "--engine", help="Uniqueness engine: fast, reference."),
     normalization: str = typer.Option("self", "--normalization", help="self or bound."),
+    cell_value: str = typer.Option(
+        "mean", "--cell-value", help="What a cell of the figure shows: mean (default) or min "
+        "of U_n over its headings."),
     candidates: str = typer.Option(
         "visible", "--candidates", help="Candidate sites: visible (hit by an ideal beam; N of "
         "the stop rule) or occupied (every occupied cell, the paper's set)."),
@@ -63,6 +66,9 @@ def place_command(
     from lmplace.placement import place, read_landmarks, read_mask
     from lmplace.placement.figures import placement_figure, trace_figure
     from lmplace.placement.landmarks import layout_records, write_landmarks
+    from lmplace.uniqueness.figures import check_reduction
+
+    check_reduction(cell_value, field="--cell-value")
 
     map_ = load_map(map_path, map_kind, resolution)
     sensor = make_sensor(fov_deg, beams, max_range)
@@ -98,7 +104,7 @@ def place_command(
         "objective_after": float(result.after.average if objective == "avg"
                                  else result.after.minimum)})
     _write_trace(placement, out / "trace.csv")
-    placement_figure(result, out / "placement.png")
+    placement_figure(result, out / "placement.png", reduce=cell_value)
     trace_figure(placement, out / "trace.png",
                  objective_label="minimum U_n" if placement.info.get("objective") == "min"
                  else "average U_n")

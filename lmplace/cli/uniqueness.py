@@ -29,6 +29,9 @@ def uniqueness(
     candidates: str = typer.Option(
         "visible", "--candidates", help="Candidate sites: visible (hit by an ideal beam; N of "
         "the stop rule) or occupied (every occupied cell, the paper's set)."),
+    cell_value: str = typer.Option(
+        "mean", "--cell-value", help="What a cell of the figure shows: mean (default) or min "
+        "of U_n over its headings."),
     tau: float = typer.Option(1e-12, "--tau", help="Fast engine: pairs below this relative "
                               "likelihood are dropped."),
     memory_limit_mb: float = typer.Option(None, "--memory-limit-mb", help="Refuse runs "
@@ -42,8 +45,14 @@ def uniqueness(
 
     from lmplace.maps import load_map
     from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
-    from lmplace.uniqueness.figures import plot_uniqueness, write_uniqueness_csv
+    from lmplace.uniqueness.figures import (
+        check_reduction,
+        plot_uniqueness,
+        write_uniqueness_csv,
+    )
     from lmplace.uniqueness.run import uniqueness_map
+
+    check_reduction(cell_value, field="--cell-value")
 
     sensor = LikelihoodFieldSensor(fov_deg=fov_deg, n_beams=beams, max_range_m=max_range)
     m = load_map(map_path, map_kind, working_resolution_m=resolution)
@@ -72,8 +81,8 @@ def uniqueness(
     res, prob = run.result, run.problem
     csv_path = write_uniqueness_csv(prob, res, out_dir / "uniqueness.csv")
     png_path = plot_uniqueness(prob, res.u_n, out_dir / "uniqueness.png", landmark_ids=ids,
-                               title=f"{Path(map_path).name}: U_n (min over headings), "
-                                     f"{len(ids)} landmarks")
+                               title=f"{Path(map_path).name}: {len(ids)} landmarks",
+                               reduce=cell_value)
     con = Console()
     pairs = getattr(run.engine, "n_pairs", None)
     con.print(f"states M = {len(prob.states):,}  candidates N = {len(prob.candidates):,}  "

@@ -11,32 +11,40 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from lmplace.uniqueness.figures import draw_uniqueness  # noqa: E402
+from lmplace.uniqueness.figures import (  # noqa: E402
+    draw_uniqueness,
+    figure_size,
+    uniqueness_colorbar,
+)
 
 
-def placement_figure(result, path: Path | str) -> Path:
-    """Uniqueness before and after the placement, side by side (``placement.png``)."""
+def placement_figure(result, path: Path | str, *, reduce: str = "mean") -> Path:
+    """Uniqueness before and after the placement, one panel above the other
+    (``placement.png``): new landmarks numbered in placement order, existing ones cyan, sites
+    a mask excludes red; cells show the mean (or ``reduce="min"``: the minimum) of U_n over
+    their headings."""
     problem, placement = result.problem, result.placement
     states = problem.uniqueness.states
     existing = problem.positions(placement.existing_ids)
     new = problem.positions(placement.landmark_ids[: placement.stop_count])
-    xmin, ymin, xmax, ymax = problem.map.bounds
-    aspect = (ymax - ymin) / max(xmax - xmin, 1e-9)
-    vertical = aspect < 0.5
-    fig, axes = plt.subplots(2 if vertical else 1, 1 if vertical else 2,
-                             figsize=(10, 2 * 4.2 * max(aspect, 0.12) + 1.5) if vertical
-                             else (12, 6 * min(max(aspect, 0.3), 1.5) + 1))
+    masked = problem.info.get("masked_site_ids")
+    what = "mean" if reduce == "mean" else "minimum"
+    fig, axes = plt.subplots(2, 1, figsize=figure_size(problem.map.bounds, 2),
+                             layout="constrained")
     draw_uniqueness(axes[0], problem.map, states, result.before.u_n, existing_xy=existing,
-                    title=f"before: avg U_n {result.before.average:.3f}, "
-                          f"min {result.before.minimum:.3g}", vmax=1.0)
+                    title=f"before: average U_n {result.before.average:.3f}, minimum "
+                          f"{result.before.minimum:.3g} (cells: {what} over headings)",
+                    vmax=1.0, reduce=reduce, masked_site_ids=masked)
     shown = draw_uniqueness(axes[1], problem.map, states, result.after.u_n, new,
-                            existing_xy=existing, vmax=1.0,
-                            title=f"after {len(new)} landmarks ({placement.placer}): avg U_n "
-                                  f"{result.after.average:.3f}, min {result.after.minimum:.3g}")
-    fig.colorbar(shown, ax=list(axes), shrink=0.8, label="normalized uniqueness (min over "
-                                                          "headings)")
+                            existing_xy=existing, vmax=1.0, reduce=reduce,
+                            masked_site_ids=masked,
+                            title=f"after {len(new)} landmarks ({placement.placer}): average "
+                                  f"U_n {result.after.average:.3f}, minimum "
+                                  f"{result.after.minimum:.3g}")
+    uniqueness_colorbar(fig, shown, list(axes), reduce,
+                        masked=masked is not None and len(masked) > 0)
     path = Path(path)
-    fig.savefig(path, dpi=130, bbox_inches="tight")
+    fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
 

@@ -101,4 +101,8 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
                              f"{weights.shape}", field="weights")
     pick = ~np.isin(uniqueness.candidates.ids, np.asarray(existing, dtype=np.int64))
     candidates = Sites(uniqueness.candidates.ids[pick], uniqueness.candidates.positions[pick])
-    return PlacementProblem(uniqueness, eng, objective, candidates, existing, weights)
+    info = {}
+    if allowed is not None:
+        # for figures: the sites a mask keeps a landmark off
+        info["masked_site_ids"] = sites.ids[~np.isin(sites.ids, allowed)]
+    return PlacementProblem(uniqueness, eng, objective, candidates, existing, weights, info)

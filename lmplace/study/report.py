@@ -255,14 +255,18 @@ def _fig3(out: Path, folder: Path, env: str, spec: dict, stem: str = "fig3") -> 
     if "none-0" not in layouts or not shown:
         return []
     panels = ["none-0", *shown]
-    xmin, ymin, xmax, ymax = map_.bounds
-    aspect = (ymax - ymin) / max(xmax - xmin, 1e-9)
-    fig, axes = plt.subplots(len(panels), 1, figsize=(9, len(panels) * (9 * aspect + 0.9)))
-    for ax, name in zip(np.atleast_1d(axes), panels, strict=True):
+    from lmplace.uniqueness.figures import figure_size, uniqueness_colorbar
+
+    fig, axes = plt.subplots(len(panels), 1, figsize=figure_size(map_.bounds, len(panels)),
+                             layout="constrained")
+    axes = list(np.atleast_1d(axes))
+    for ax, name in zip(axes, panels, strict=True):
         u = data[f"u_n:{name}"]
         xy = data[f"xy:{name}"] if f"xy:{name}" in data.files else None
-        draw_uniqueness(ax, map_, states, u, xy, vmax=1.0,
-                        title=f"{env}, {name}: avg U_n {u.mean():.3f}")
+        shown_image = draw_uniqueness(ax, map_, states, u, xy, vmax=1.0,
+                                      title=f"{env}, {name}: average U_n {u.mean():.3f} "
+                                            "(cells: mean over headings)")
+    uniqueness_colorbar(fig, shown_image, axes)
     return _save(fig, folder, f"{stem}-{env}")
 
 

@@ -3,7 +3,10 @@
 References
 ----------
 Meyer-Delius et al., ICRA 2011, Fig. 3: uniqueness per pose projected onto the grid by
-minimizing over the orientation; the lighter, the more unique; landmarks highlighted.
+minimizing over the orientation; the lighter, the more unique; landmarks highlighted. Here the
+default projection is the mean over headings (the minimum is an option, named in the title and
+the colour bar) and the colours of walls and of cells without states are off the U_n scale
+(docs/uniqueness.md, "Figures").
 """
 
 from __future__ import annotations
@@ -14,58 +17,161 @@ from pathlib import Path
 
 import numpy as np
 
+from lmplace.errors import InputError
 from lmplace.types import Raster, StateSpace
 from lmplace.uniqueness.problem import UniquenessProblem
 from lmplace.uniqueness.result import UniquenessResult
 
-__all__ = ["cell_minimum", "draw_uniqueness", "plot_uniqueness", "write_uniqueness_csv"]
+__all__ = ["REDUCTIONS", "check_reduction", "cell_minimum", "cell_reduce", "draw_uniqueness",
+           "figure_size", "plot_uniqueness", "uniqueness_colorbar", "write_uniqueness_csv"]
+
+#: How a cell's headings are combined into one pixel: ``"mean"`` (default; the average U_n of
+#: the states in the cell, so the picture agrees with the average in the title) or ``"min"``
+#: (the paper's Fig. 3: the worst heading).
+REDUCTIONS = ("mean", "min")
+
+#: Colours of what is not a state: walls (occupied working cells), cells a mask excludes from
+#: mounting, and cells that hold no state (unknown space, free cells outside the state space).
+#: None of them is on the U_n colour scale (viridis: dark violet = 0, yellow = 1).
+WALL_COLOUR = "#8c8c8c"
+MASKED_COLOUR = "#c0392b"
+NO_STATE_COLOUR = "#f2f2f2"
+LANDMARK_COLOUR = "#ff2d2d"
+EXISTING_COLOUR = "#00bcd4"
+U_N_CMAP = "viridis"
 
 
-def cell_minimum(states: StateSpace, u_n: np.ndarray, raster: Raster) -> np.ndarray:
-    """Per working cell the minimum of ``u_n`` over its headings, ``(rows, cols)``; NaN where
-    the cell holds no state."""
-    out = np.full(raster.size, np.inf)
-    np.minimum.at(out, np.asarray(states.cell_ids, dtype=np.int64),
-                  np.asarray(u_n, dtype=np.float64))
-    out[np.isinf(out)] = np.nan
+def check_reduction(reduce: str, *, field: str = "reduce") -> str:
+    """``reduce`` if it is one of :data:`REDUCTIONS`, else an :class:`InputError`."""
+    if reduce not in REDUCTIONS:
+        raise InputError(f"expected one of {', '.join(REDUCTIONS)}, got {reduce!r}",
+                         field=field)
+    return reduce
+
+
+def cell_reduce(states: StateSpace, u_n: np.ndarray, raster: Raster,
+                reduce: str = "mean") -> np.ndarray:
+    """Per working cell the mean (or minimum) of ``u_n`` over its headings, ``(rows, cols)``;
+    NaN where the cell holds no state."""
+    check_reduction(reduce)
+    ids = np.asarray(states.cell_ids, dtype=np.int64)
+    u = np.asarray(u_n, dtype=np.float64)
+    if reduce == "min":
+        out = np.full(raster.size, np.inf)
+        np.minimum.at(out, ids, u)
+        out[np.isinf(out)] = np.nan
+    else:
+        total = np.bincount(ids, weights=u, minlength=raster.size)
+        count = np.bincount(ids, minlength=raster.size)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out = np.where(count > 0, total / np.maximum(count, 1), np.nan)
     return out.reshape(raster.shape)
 
 
-def draw_uniqueness(ax, map, states: StateSpace, u_n: np.ndarray, landmark_xy=None, *,
-                    title: str = "", existing_xy=None, vmax: float | None = None):
-    """Paper Fig. 3 style on a matplotlib axis: per cell the minimum ``U_n`` over headings
-    (grey, lighter = more unique), walls black, landmarks orange squares, existing ones blue.
+def cell_minimum(states: StateSpace, u_n: np.ndarray, raster: Raster) -> np.ndarray:
+    """Per working cell the minimum of ``u_n`` over its headings (:func:`cell_reduce`)."""
+    return cell_reduce(states, u_n, raster, "min")
 
-    Drawn in the working raster's own axes shifted to its origin (exact when its yaw is 0).
-    Returns the image (for a colour bar).
+
+def figure_size(bounds, panels: int = 1, *, colorbar: bool = True) -> tuple[float, float]:
+    """Figure size (inches) for ``panels`` map panels stacked vertically.
+
+    The width grows with the floor's extent (about 6 m per inch, 6-16 in), so a 90 m floor at
+    0.5 m gets about 8 pixels per cell at 130 dpi and its landmark numbers stay legible; each
+    panel gets its map's aspect plus room for a two-line title.
+    """
+    xmin, ymin, xmax, ymax = bounds
+    width_m, height_m = max(xmax - xmin, 1e-9), max(ymax - ymin, 1e-9)
+    width = float(np.clip(width_m / 6.0, 6.0, 16.0))
+    map_w = width - (1.3 if colorbar else 0.6)
+    panel_h = float(np.clip(map_w * height_m / width_m, 1.5, 14.0)) + 0.9
+    return width, panels * panel_h + 0.3
+
+
+def draw_uniqueness(ax, map, states: StateSpace, u_n: np.ndarray, landmark_xy=None, *,
+                    title: str = "", existing_xy=None, vmax: float | None = None,
+                    reduce: str = "mean", masked_site_ids=None, number: bool = True):
+    """Paper Fig. 3 style on a matplotlib axis.
+
+    Per cell the mean (``reduce="mean"``, default) or minimum (``"min"``) of ``U_n`` over its
+    headings on the viridis scale (dark = ambiguous, yellow = unique); walls grey, cells that
+    hold no state near-white, sites excluded by a mask (``masked_site_ids``) red, so none of
+    them reads as a U_n value. Landmarks are red squares numbered in placement order
+    (``number``), existing ones cyan. Drawn in the working raster's own axes shifted to its
+    origin (exact when its yaw is 0). Returns the U_n image (for a colour bar).
     """
     import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
 
     grid = map.distance_grid(working=True)
     raster = grid.raster
-    image = cell_minimum(states, u_n, raster)
-    walls = np.where(grid.obstacle_m == 0, 1.0, np.nan)
+    image = cell_reduce(states, u_n, raster, reduce)
     extent = (raster.origin_x_m, raster.origin_x_m + raster.cols * raster.resolution_m,
               raster.origin_y_m, raster.origin_y_m + raster.rows * raster.resolution_m)
-    cmap = plt.get_cmap("gray").with_extremes(bad="#d9e2ec")
+    # 0: no state, 1: wall, 2: masked site; NaN where U_n is drawn
+    kind = np.where(grid.obstacle_m == 0, 1.0, 0.0)
+    if masked_site_ids is not None and len(masked_site_ids):
+        flat = kind.ravel()
+        ids = np.asarray(masked_site_ids, dtype=np.int64)
+        flat[ids[(ids >= 0) & (ids < flat.size)]] = 2.0
+        kind = flat.reshape(kind.shape)
+    kind[np.isfinite(image)] = np.nan
+    ax.set_facecolor(NO_STATE_COLOUR)
+    ax.imshow(kind, origin="lower", extent=extent, interpolation="nearest", vmin=0, vmax=2,
+              cmap=ListedColormap([NO_STATE_COLOUR, WALL_COLOUR, MASKED_COLOUR]))
     top = vmax if vmax is not None else max(float(np.nanmax(image)) if np.isfinite(
         image).any() else 1.0, 1e-12)
-    shown = ax.imshow(image, origin="lower", extent=extent, cmap=cmap, vmin=0.0, vmax=top,
-                      interpolation="nearest")
-    ax.imshow(walls, origin="lower", extent=extent, cmap="binary", vmin=0, vmax=1,
-              interpolation="nearest")
+    shown = ax.imshow(image, origin="lower", extent=extent,
+                      cmap=plt.get_cmap(U_N_CMAP).with_extremes(bad=(0, 0, 0, 0)),
+                      vmin=0.0, vmax=top, interpolation="nearest")
+    size = max(12.0, min(40.0, 2000.0 / max(raster.cols, 1)))
     if existing_xy is not None and len(existing_xy):
-        ax.scatter(existing_xy[:, 0], existing_xy[:, 1], s=28, marker="s",
-                   facecolor="none", edgecolor="#1f77b4", linewidth=1.5, label="existing")
+        ax.scatter(existing_xy[:, 0], existing_xy[:, 1], s=size, marker="s",
+                   facecolor="none", edgecolor=EXISTING_COLOUR, linewidth=1.5,
+                   label="existing landmarks")
     if landmark_xy is not None and len(landmark_xy):
-        ax.scatter(landmark_xy[:, 0], landmark_xy[:, 1], s=22, marker="s", color="#ff7f0e",
-                   edgecolor="black", linewidth=0.5, label="landmarks")
+        landmark_xy = np.asarray(landmark_xy, dtype=np.float64).reshape(-1, 2)
+        ax.scatter(landmark_xy[:, 0], landmark_xy[:, 1], s=size, marker="s",
+                   color=LANDMARK_COLOUR, edgecolor="black", linewidth=0.5, label="landmarks",
+                   zorder=3)
+        if number:
+            offset = 0.6 * raster.resolution_m
+            for k, (x, y) in enumerate(landmark_xy, start=1):
+                ax.annotate(str(k), (x, y), xytext=(x + offset, y + offset), fontsize=6,
+                            color="black", zorder=4,
+                            bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none",
+                                  "alpha": 0.75})
     ax.set_aspect("equal")
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     if title:
-        ax.set_title(title, fontsize=10)
+        ax.set_title(title, fontsize=9, loc="left")
     return shown
+
+
+def uniqueness_colorbar(fig, shown, axes, reduce: str = "mean", *, masked: bool = False):
+    """The U_n colour bar with the reduction named, and below the panels a legend of the
+    colours that are not U_n (walls, cells without states, masked sites) and the markers."""
+    from matplotlib.patches import Patch
+
+    what = "mean" if reduce == "mean" else "minimum"
+    bar = fig.colorbar(shown, ax=axes, fraction=0.025, pad=0.01,
+                       label=f"U_n, {what} over headings")
+    handles = [Patch(color=WALL_COLOUR, label="wall"),
+               Patch(fc=NO_STATE_COLOUR, ec="#999999", label="no state")]
+    if masked:
+        handles.append(Patch(color=MASKED_COLOUR, label="mask: not mountable"))
+    seen = set()
+    for ax in np.atleast_1d(axes):
+        for h, name in zip(*ax.get_legend_handles_labels(), strict=True):
+            if name not in seen:
+                seen.add(name)
+                handles.append(h)
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8,
+               frameon=False)
+    return bar
 
 
 def write_uniqueness_csv(problem: UniquenessProblem, result: UniquenessResult,
@@ -85,7 +191,7 @@ def write_uniqueness_csv(problem: UniquenessProblem, result: UniquenessResult,
 
 def plot_uniqueness(problem: UniquenessProblem, u_n: np.ndarray, path: str | Path, *,
                     landmark_ids: Sequence[int] = (), title: str | None = None,
-                    dpi: int = 150) -> Path:
+                    dpi: int = 130, reduce: str = "mean") -> Path:
     """Write a PNG of the uniqueness map (paper Fig. 3 style, :func:`draw_uniqueness`)."""
     import matplotlib
 
@@ -97,17 +203,17 @@ def plot_uniqueness(problem: UniquenessProblem, u_n: np.ndarray, path: str | Pat
     sites = problem.map.candidates()
     at = {int(i): k for k, i in enumerate(sites.ids)}
     landmark_xy = sites.positions[[at[int(i)] for i in landmark_ids]].reshape(-1, 2)
+    what = "mean" if reduce == "mean" else "minimum"
     if title is None:
-        title = (f"normalized uniqueness (min over headings), {len(landmark_ids)} landmarks, "
-                 f"mean {float(np.mean(u_n)):.3f}")
+        title = f"{len(landmark_ids)} landmarks"
+    title += f"; cells: U_n {what} over headings; average U_n {float(np.mean(u_n)):.3f}"
     if raster.yaw_rad:
         title += f"  (raster frame, yaw {np.degrees(raster.yaw_rad):.1f}°)"
-    aspect = raster.rows / max(raster.cols, 1)
-    fig, ax = plt.subplots(figsize=(8.0, max(2.0, min(12.0, 8.0 * aspect)) + 0.6))
-    shown = draw_uniqueness(ax, problem.map, problem.states, u_n, landmark_xy, vmax=1.0)
-    ax.set_title(title, fontsize=9)
-    fig.colorbar(shown, ax=ax, fraction=0.03, pad=0.02, label="U_n")
-    fig.tight_layout()
+    fig, ax = plt.subplots(figsize=figure_size(problem.map.bounds), layout="constrained")
+    shown = draw_uniqueness(ax, problem.map, problem.states, u_n, landmark_xy, vmax=1.0,
+                            reduce=reduce)
+    ax.set_title(title, fontsize=9, loc="left")
+    uniqueness_colorbar(fig, shown, ax, reduce)
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
