@@ -38,8 +38,9 @@ demo: setup
 	$(BIN)/lmplace place $(DEMO_OUT)/symmetric/map.yaml --placer greedy --extend-to 150 \
 	  --out $(DEMO_OUT)/place
 	$(BIN)/lmplace study run examples/quick.toml --out $(DEMO_OUT)/quick
-	$(BIN)/lmplace study report $(DEMO_OUT)/quick
 	@echo "demo: layout in $(DEMO_OUT)/place/, study report in $(DEMO_OUT)/quick/report/report.md"
+	@# the report's last lines are the headline: greedy's fraction at the last step, the tests' p
+	$(BIN)/lmplace study report $(DEMO_OUT)/quick
 
 bench: setup
 	$(BIN)/python benchmarks/run.py

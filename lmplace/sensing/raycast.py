@@ -10,11 +10,14 @@ A ray ``o + t d`` (``d`` a unit vector, ``t >= 0``) *traverses* a cell when its 
 cell is longer than :data:`EPS_CELLS`. The result for a ray is the first occupied (``1``) cell it
 traverses *or whose corner it crosses*; free (``0``) and unknown (``-1``) cells are transparent.
 A ray through a grid vertex (within :data:`EPS_CELLS`) goes from one cell to the diagonally
-opposite one and touches the two *side* cells only at that point; it is blocked there when
-either side cell is occupied, so a diagonal wall of cells joined at their corners is sealed
-(with states on cell centres and headings a multiple of 90°, every ±45° beam runs through
-vertices; docs/maps.md, "Ray casting"). For such a *corner hit* the hit cell is the occupied side
-cell (the one beside the ray's x step first) and ``t_in = t_out`` = the distance to the vertex.
+opposite one and touches the two *side* cells only at that point; it is blocked there when both
+side cells are occupied, so a diagonal wall of cells joined at their corners is sealed (with
+states on cell centres and headings a multiple of 90°, every ±45° beam runs through vertices;
+docs/maps.md, "Ray casting"). A ray grazing the corner of a single occupied cell passes, as a
+beam of any small width beside it would on the free side. When the diagonal cell is occupied,
+the ray enters it at the same distance and that ordinary hit wins. Otherwise, for a *corner
+hit*, the hit cell is the side cell the ray's x step reaches first and ``t_in = t_out`` = the
+distance to the vertex.
 Rays that leave the grid stop; rays starting outside the grid are clipped to it first. A cell
 counts as hit when its entry distance is at most ``max_t``.
 
@@ -131,17 +134,18 @@ def cast_ray(cells, ox, oy, dx, dy, max_t):
                 return iy * cols + ix, t_in, t_in
         if abs(tx - ty) <= EPS_CELLS:
             # The ray crosses the corner shared with the diagonal neighbour: the two side cells
-            # touch it only at that point, and a wall through either seals the corner.
+            # touch it only at that point, and when both are walls the corner is sealed.
             t_c = max(t_in, min(tx, ty))
             if t_c > max_t:
                 return -1, _INF, _INF
             jx = ix + sx
             jy = iy + sy
-            if t_c > EPS_CELLS:
-                if 0 <= jx < cols and cells[iy, jx] == 1:
+            # An occupied diagonal cell is entered at the same distance and wins the tie (its
+            # hit is an ordinary one).
+            entered = 0 <= jx < cols and 0 <= jy < rows and cells[jy, jx] == 1
+            if t_c > EPS_CELLS and not entered:
+                if 0 <= jx < cols and cells[iy, jx] == 1 and 0 <= jy < rows and cells[jy, ix] == 1:
                     return iy * cols + jx, t_c, t_c
-                if 0 <= jy < rows and cells[jy, ix] == 1:
-                    return jy * cols + ix, t_c, t_c
             ix = jx
             iy = jy
             t_in = t_c
@@ -197,13 +201,16 @@ def cast_ray_reference(cells: np.ndarray, ox: float, oy: float, dx: float, dy: f
     For each occupied cell the ray's parametric interval inside the cell's box is computed (slab
     test); cells whose interval (clipped to ``t >= 0``) is longer than :data:`EPS_CELLS`, or that
     a non-axis-aligned ray touches at a corner (an interval of length 0 within
-    :data:`EPS_CELLS`) beyond ``t = EPS_CELLS``, and that start at most at ``max_t`` are
-    candidates; the one entered first wins. O(rows * cols) per ray.
+    :data:`EPS_CELLS`) beyond ``t = EPS_CELLS`` while the cell across that vertex is occupied
+    too (a sealed corner), and that start at most at ``max_t`` are candidates; the one entered
+    first wins, and at a vertex a traversed cell beats a touched one, then the touched cell in
+    the ray's current row. O(rows * cols) per ray.
     """
     cells = np.asarray(cells)
     rows, cols = cells.shape
     ox, oy, dx, dy = float(ox), float(oy), float(dx), float(dy)
     best = (-1, np.inf, np.inf)
+    found = []
     for r, c in zip(*np.nonzero(cells == 1), strict=True):
         lo, hi = 0.0, np.inf
         ok = True
@@ -218,31 +225,48 @@ def cast_ray_reference(cells: np.ndarray, ox: float, oy: float, dx: float, dy: f
                 lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
         if not ok or lo > max_t:
             continue
-        if hi - lo <= EPS_CELLS:
+        touch = hi - lo <= EPS_CELLS
+        if touch:
             if not (hi - lo >= -EPS_CELLS and lo > EPS_CELLS and dx != 0.0 and dy != 0.0):
                 continue
-            hi = lo  # a corner touch
-        if lo < best[1]:
-            best = (int(r * cols + c), float(lo), float(hi))
-    return best
+            # the other side cell at this vertex must be a wall too
+            vx, vy = round(ox + lo * dx), round(oy + lo * dy)
+            r2, c2 = r + (1 if vy == r + 1 else -1), c + (1 if vx == c + 1 else -1)
+            if not (0 <= r2 < rows and 0 <= c2 < cols and cells[r2, c2] == 1):
+                continue
+            hi = lo
+        # ties at a vertex: a traversed cell first, then the side cell in the ray's row
+        y_along = (r + 0.5 - oy) * dy
+        found.append((lo, touch, y_along, int(r * cols + c), hi))
+    if not found:
+        return best
+    first = min(f[0] for f in found)
+    lo, _, _, cell, hi = min((f for f in found if f[0] <= first + EPS_CELLS),
+                             key=lambda f: (f[1], f[2], f[0]))
+    return cell, float(lo), float(hi)
 
 
 def cast_beam_supersampled(cells: np.ndarray, ox: float, oy: float, dx: float, dy: float,
-                           max_t: float, width: float = 1e-6, n_rays: int = 5) -> float:
-    """Entry distance of a thin beam: the earliest hit of ``n_rays`` parallel rays.
+                           max_t: float, width: float = 1e-6, n_rays: int = 4) -> float:
+    """How far a thin beam gets: the largest first-hit distance of ``n_rays`` parallel rays.
 
-    The rays are spread evenly across ``width`` cells perpendicular to the direction and each
+    The rays are spread evenly across ``width`` cells perpendicular to the direction (an even
+    ``n_rays``, so none runs exactly on the centre line through a vertex) and each
     is traced with the plain slab test (a cell counts only when a ray's segment in it is longer
-    than :data:`EPS_CELLS`, no corner rule), so a beam through a vertex sees the cells on both
-    sides of it. An independent, slow reference for the corner rule of :func:`cast_ray`:
-    their distances agree within ``width`` unless a vertex lies within ``width`` of the ray.
-    Returns ``inf`` when no ray hits.
+    than :data:`EPS_CELLS`, no corner rule). A beam through a vertex gets past it when any of
+    its rays does, i.e. when a side cell is free, and stops there when both are walls. An
+    independent, slow reference for the corner rule of :func:`cast_ray`: their distances agree
+    within ``width`` unless a vertex lies within ``width`` of the ray (but not on it). Returns
+    ``inf`` when some ray hits nothing.
     """
     cells = np.asarray(cells)
     rows, cols = cells.shape
+    if n_rays < 2 or n_rays % 2:
+        raise ValueError(f"n_rays must be even and >= 2, got {n_rays}")
     px, py = -dy, dx
-    best = np.inf
+    farthest = 0.0
     for off in np.linspace(-width / 2, width / 2, n_rays):
+        best = np.inf
         sx, sy = ox + off * px, oy + off * py
         for r, c in zip(*np.nonzero(cells == 1), strict=True):
             lo, hi, ok = 0.0, np.inf, True
@@ -257,7 +281,8 @@ def cast_beam_supersampled(cells: np.ndarray, ox: float, oy: float, dx: float, d
                     lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
             if ok and hi - lo > EPS_CELLS and lo <= max_t:
                 best = min(best, lo)
-    return float(best)
+        farthest = max(farthest, best)
+    return float(farthest)
 
 
 def march_ray(cells: np.ndarray, ox: float, oy: float, dx: float, dy: float, max_t: float,

@@ -106,15 +106,38 @@ def test_diagonal_exact():
     cells = np.zeros((4, 4), np.int8)
     cells[3, 3] = 1
     assert cast_ray(cells, 0.5, 0.5, c, s, 20.0)[0] == 15
+    # grazing one wall cell's corner passes (a side cell is free)...
     for side in ((1, 2), (2, 1)):
         cells[:] = 0
         cells[side] = 1
-        hit, t_in, t_out = cast_ray(cells, 0.5, 0.5, c, s, 20.0)
-        assert hit == side[0] * 4 + side[1]
-        assert t_in == t_out == pytest.approx(1.5 * math.sqrt(2), abs=1e-12)
-        # the range limit applies to the vertex distance
-        assert cast_ray(cells, 0.5, 0.5, c, s, 1.5 * math.sqrt(2) - 1e-6)[0] == -1
-        assert cast_ray_reference(cells, 0.5, 0.5, c, s, 20.0)[0] == hit
+        assert cast_ray(cells, 0.5, 0.5, c, s, 20.0)[0] == -1
+        assert cast_ray_reference(cells, 0.5, 0.5, c, s, 20.0)[0] == -1
+    # ...two wall cells joined at the corner seal it: a corner hit on the x-side cell (1, 2)
+    cells[1, 2] = cells[2, 1] = 1
+    hit, t_in, t_out = cast_ray(cells, 0.5, 0.5, c, s, 20.0)
+    assert hit == 1 * 4 + 2
+    assert t_in == t_out == pytest.approx(1.5 * math.sqrt(2), abs=1e-12)
+    assert cast_ray_reference(cells, 0.5, 0.5, c, s, 20.0)[:2] == pytest.approx((hit, t_in))
+    # the range limit applies to the vertex distance
+    assert cast_ray(cells, 0.5, 0.5, c, s, 1.5 * math.sqrt(2) - 1e-6)[0] == -1
+    # an occupied diagonal cell behind the vertex is an ordinary hit instead
+    cells[2, 2] = 1
+    assert cast_ray(cells, 0.5, 0.5, c, s, 20.0)[0] == 2 * 4 + 2
+
+
+def test_45_degree_beam_into_a_straight_wall_is_an_ordinary_hit():
+    """At the vertex where a 45° beam meets a straight wall, the side cell in the wall and the
+    diagonal cell it enters tie; the entered cell wins, so the endpoint (midpoint of the
+    segment) lies inside a wall cell, as the likelihood model needs (docs/uniqueness.md)."""
+    cells = np.zeros((6, 8), np.int8)
+    cells[4, :] = 1  # a horizontal wall
+    c = math.cos(math.pi / 4)
+    hit, t_in, t_out = cast_ray(cells, 1.5, 0.5, c, c, 20.0)
+    # from (1.5, 0.5) the beam reaches y = 4 at x = 5: vertex (5, 4); it enters cell (4, 5)
+    assert hit == 4 * 8 + 5
+    assert t_in == pytest.approx(3.5 * math.sqrt(2))
+    assert t_out == pytest.approx(4.5 * math.sqrt(2))
+    assert cast_ray_reference(cells, 1.5, 0.5, c, c, 20.0)[0] == hit
 
 
 def _diagonal_wall(n: int = 40) -> np.ndarray:
@@ -189,7 +212,8 @@ def _vertex_gap(ox, oy, dx, dy, rows, cols, t_max):
        octant=st.integers(0, 7), jitter_deg=st.sampled_from([0.0, 0.0, 1.0, -1.0, 17.0]))
 def test_no_ray_passes_a_sealing_cell(cells, cx, cy, octant, jitter_deg):
     """From cell centres at multiples of 45° (and off them), the caster stops where a thin
-    supersampled beam (no corner rule, independent code) first touches an occupied cell."""
+    supersampled beam (no corner rule, independent code) is stopped: no ray gets past a cell
+    it should have been stopped by, and none stops short."""
     rows, cols = cells.shape
     ox, oy = cx % cols + 0.5, cy % rows + 0.5
     a = math.radians(45.0 * octant + jitter_deg)
@@ -203,6 +227,7 @@ def test_no_ray_passes_a_sealing_cell(cells, cx, cy, octant, jitter_deg):
     if want == math.inf:
         assert hit == -1 and ref[0] == -1
         return
+    assert math.isfinite(t_in), "the ray got past a sealing cell"
     assert hit >= 0 and cells.flat[hit] == 1
     assert t_in == pytest.approx(want, abs=10 * width)
     assert t_in == pytest.approx(ref[1], abs=1e-9)
