@@ -10,8 +10,10 @@ its working grid (resampled to ``working_resolution_m``, same origin and yaw). C
   (``row * cols + col`` of :attr:`OccupancyGridMap.working`'s raster).
 - ``raycast(working=True)`` traverses the working grid; the range is the midpoint of the ray's
   segment inside the hit cell, so the endpoint lies strictly inside its hit cell (the obstacle
-  distance there is 0 at the true pose). It may exceed ``max_range_m`` by up to half a cell
-  diagonal; a cell is hit when the ray *enters* it within ``max_range_m``.
+  distance there is 0 at the true pose); a ray stopped at a sealed corner between two wall cells
+  returns no hit (:func:`lmplace.sensing.raycast.working_ranges`). It may exceed
+  ``max_range_m`` by up to half a cell diagonal; a cell is hit when the ray *enters* it within
+  ``max_range_m``.
 - ``raycast(working=False)`` traverses the native grid; the range is the distance to the hit
   native cell's entry point and the hit id is the working cell holding the hit native cell
   (by its centre, as in resampling).
@@ -32,7 +34,7 @@ from scipy import ndimage
 from lmplace.errors import InputError
 from lmplace.interfaces import MapModel, check_ray_arguments
 from lmplace.maps.resample import resample_cells, source_to_target_index
-from lmplace.sensing.raycast import cast_rays
+from lmplace.sensing.raycast import cast_rays, working_ranges
 from lmplace.types import DistanceGrid, FreeSpace, Raster, Sites
 
 __all__ = ["OCCUPIED", "FREE", "UNKNOWN", "OccupancyGrid", "OccupancyGridMap"]
@@ -228,14 +230,12 @@ class OccupancyGridMap(MapModel):
         hit, t_in, t_out = cast_rays(grid.cells, np.ascontiguousarray(local[:, 0]),
                                      np.ascontiguousarray(local[:, 1]), np.cos(a), np.sin(a),
                                      max_range_m / r.resolution_m)
-        found = hit >= 0
         if working:
-            ranges = 0.5 * (t_in + t_out) * r.resolution_m
-            ids = hit
+            ranges, ids = working_ranges(hit, t_in, t_out, r.resolution_m)
         else:
-            ranges = t_in * r.resolution_m
+            found = hit >= 0
+            ranges = np.where(found, t_in * r.resolution_m, np.inf)
             ids = np.where(found, self.native_to_working.ravel()[np.maximum(hit, 0)], -1)
-        ranges = np.where(found, ranges, np.inf)
         return ranges.reshape(shape), ids.astype(np.int64).reshape(shape)
 
     def distance_grid(self, *, working: bool = False) -> DistanceGrid:

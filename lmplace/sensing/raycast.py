@@ -43,8 +43,8 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["EPS_CELLS", "cast_ray", "cast_rays", "cast_ray_reference", "cast_beam_supersampled",
-           "march_ray", "clip_to_grid"]
+__all__ = ["EPS_CELLS", "cast_ray", "cast_rays", "working_ranges", "cast_ray_reference",
+           "cast_beam_supersampled", "march_ray", "clip_to_grid"]
 
 #: Minimum length (cell units) of a ray's segment inside a cell for the cell to count as traversed.
 EPS_CELLS = 1e-9
@@ -192,6 +192,22 @@ def cast_rays(cells, ox, oy, dx, dy, max_t):
         t_in[i] = a
         t_out[i] = b
     return hit, t_in, t_out
+
+
+def working_ranges(hit: np.ndarray, t_in: np.ndarray, t_out: np.ndarray,
+                   resolution_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The working-grid range convention: ``(ranges_m, ids)`` from :func:`cast_rays` output.
+
+    The range is the midpoint of the ray's segment inside its hit cell, so the endpoint lies
+    strictly inside that cell and the likelihood field scores ``d = 0`` there at the true pose
+    (docs/uniqueness.md, "Range convention"). A corner hit (``t_in == t_out``: stopped at a
+    sealed corner) has no such point; it is returned as no return (``inf``, ``-1``): the beam
+    does not leak through the wall, and like any beam without a return it carries no
+    information in an ideal scan.
+    """
+    found = (hit >= 0) & (t_out > t_in)
+    ranges = np.where(found, 0.5 * (t_in + t_out) * resolution_m, np.inf)
+    return ranges, np.where(found, hit, -1).astype(np.int64)
 
 
 def cast_ray_reference(cells: np.ndarray, ox: float, oy: float, dx: float, dy: float,

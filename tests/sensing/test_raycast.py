@@ -244,3 +244,20 @@ def test_batch_matches_single():
     for i in range(n):
         assert (hit[i], t_in[i], t_out[i]) == cast_ray(cells, ox[i], oy[i], math.cos(a[i]),
                                                        math.sin(a[i]), 15.0)
+
+
+def test_working_ranges_drop_corner_hits():
+    """Ideal scans use the midpoint range; a beam stopped at a sealed corner has no point inside
+    its hit cell and is returned as no return (it still does not leak)."""
+    from lmplace.sensing.raycast import working_ranges
+
+    cells = _diagonal_wall(10)
+    ox, oy, dx, dy = _wall_rays(cells, 45.0)
+    n = len(ox)
+    hit, t_in, t_out = cast_rays(cells, ox, oy, np.full(n, dx), np.full(n, dy), 1e3)
+    ranges, ids = working_ranges(hit, t_in, t_out, 0.5)
+    corner = t_out == t_in
+    assert corner.any() and (~corner).any()
+    assert (ids[corner] == -1).all() and np.isinf(ranges[corner]).all()
+    np.testing.assert_allclose(ranges[~corner], 0.25 * (t_in + t_out)[~corner])
+    assert (ids[~corner] == hit[~corner]).all()

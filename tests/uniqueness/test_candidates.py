@@ -27,8 +27,7 @@ def test_visible_is_the_hit_sites_and_occupied_is_every_site(small_sensor):
     assert occupied.candidates.ids.tolist() == sorted(m.candidates().ids.tolist())
     hidden = 5 * 14 + 6  # the pillar's centre cell (row 5, col 6)
     assert hidden in occupied.candidates.ids and hidden not in visible.candidates.ids
-    # the room's corners are never hit either (a beam from inside cannot reach them)
-    assert len(occupied.candidates) - len(visible.candidates) >= 5
+    assert len(occupied.candidates) - len(visible.candidates) == 1  # only the pillar's centre
     assert occupied.info["n_visible"] == len(visible.candidates)
     assert occupied.candidate_set == "occupied" and visible.candidate_set == "visible"
     np.testing.assert_allclose(

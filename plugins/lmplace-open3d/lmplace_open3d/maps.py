@@ -305,7 +305,7 @@ class PlanarMap(MapModel):
 
     def _raster_cast(self, o: np.ndarray, a: np.ndarray, max_range_m: float):
         """Exact traversal of the site cells (the grid convention: midpoint in the hit cell)."""
-        from lmplace.sensing.raycast import cast_rays
+        from lmplace.sensing.raycast import cast_rays, working_ranges
 
         rw = self.working_raster
         local = rw.to_local(o) / rw.resolution_m
@@ -313,9 +313,7 @@ class PlanarMap(MapModel):
         hit, t_in, t_out = cast_rays(self._site_cells_int8, np.ascontiguousarray(local[:, 0]),
                                      np.ascontiguousarray(local[:, 1]), np.cos(ang), np.sin(ang),
                                      max_range_m / rw.resolution_m)
-        found = hit >= 0
-        ranges = np.where(found, 0.5 * (t_in + t_out) * rw.resolution_m, np.inf)
-        return ranges, np.where(found, hit, -1).astype(np.int64)
+        return working_ranges(hit, t_in, t_out, rw.resolution_m)
 
     def distance_grid(self, *, working: bool = False) -> DistanceGrid:
         """Obstacle distance (m) per cell: between cell centres to the nearest site centre
