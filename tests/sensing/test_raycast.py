@@ -52,6 +52,13 @@ def test_matches_fine_step_marcher(cells, fx, fy, angle):
     rows, cols = cells.shape
     ox, oy, dx, dy = _ray((fx * cols, fy * rows), angle)
     max_t = 40.0
+    # a ray a rounding error off a grid line and almost parallel to it crosses the line where
+    # the marcher's rounding (not the geometry) decides: skip
+    def near_line(o):
+        return abs(o - round(o)) < 1e-9
+
+    assume(not ((0 < abs(dy) < 1e-9 and near_line(oy)) or (0 < abs(dx) < 1e-9
+                                                            and near_line(ox))))
     got = cast_ray(cells, ox, oy, dx, dy, max_t)
     # the marcher can miss cells crossed over less than a few steps: skip such rays
     probe = np.zeros_like(cells)
