@@ -87,6 +87,12 @@ def place_command(
                                 help="dask: scheduler address, e.g. tcp://127.0.0.1:8786."),
     workers: int = typer.Option(None, "--workers",
                                 help="process/dask LocalCluster: worker processes."),
+    cell_value: str = typer.Option(
+        "mean", "--cell-value", help="What a cell of the figure shows: mean (default) or min "
+        "of U_n over its headings."),
+    candidates: str = typer.Option(
+        "visible", "--candidates", help="Candidate sites: visible (hit by an ideal beam; N of "
+        "the stop rule) or occupied (every occupied cell, the paper's set)."),
     map_kind: str = MapKindOption,
     resolution: float = ResolutionOption,
     headings: int = HeadingsOption,
@@ -118,6 +124,9 @@ def place_command(
     check_number(radius, "--radius", positive=True)
     check_number(region, "--region", positive=True)
     output_folder(out)
+    from lmplace.uniqueness.figures import check_reduction
+
+    check_reduction(cell_value, field="--cell-value")
 
     options = {k: v for k, v in {"epsilon": epsilon, "count": count, "max_count": max_count,
                                  "extend_to": extend_to, "radius_m": radius,
@@ -138,7 +147,7 @@ def place_command(
         existing=None if existing is None else str(existing), resume=resume,
         checkpoint_every_s=checkpoint_every, allow_clutter=allow_clutter,
         traffic=None if traffic is None else str(traffic), map_transform=map_transform,
-        traffic_kernel_m=traffic_kernel,
+        traffic_kernel_m=traffic_kernel, candidates=candidates, cell_value=cell_value,
         mounting=asdict(mount_options(mount_height, stripe_hits, detection_range,
                                     laser_resolution_deg, stripe_height)))
     if len(map_paths) == 1:

@@ -28,6 +28,12 @@ def uniqueness(
     max_range: float = typer.Option(10.0, "--max-range", help="Range limit, metres."),
     normalization: str = typer.Option("self", "--normalization", help="self (posterior of "
                                       "the true state) or bound (the paper's)."),
+    candidates: str = typer.Option(
+        "visible", "--candidates", help="Candidate sites: visible (hit by an ideal beam; N of "
+        "the stop rule) or occupied (every occupied cell, the paper's set)."),
+    cell_value: str = typer.Option(
+        "mean", "--cell-value", help="What a cell of the figure shows: mean (default) or min "
+        "of U_n over its headings."),
     tau: float = typer.Option(None, "--tau", help="Fast engine: pairs below this relative "
                               "likelihood are dropped (default 1e-12)."),
     memory_limit_mb: float = typer.Option(None, "--memory-limit-mb", help="Refuse runs "
@@ -40,7 +46,11 @@ def uniqueness(
     from lmplace.cli._common import check_plugin_options, make_sensor, progress_bar
     from lmplace.maps import load_map
     from lmplace.resources import set_memory_limit_mb
-    from lmplace.uniqueness.figures import plot_uniqueness, write_uniqueness_csv
+    from lmplace.uniqueness.figures import (
+        check_reduction,
+        plot_uniqueness,
+        write_uniqueness_csv,
+    )
     from lmplace.uniqueness.run import uniqueness_map
     from lmplace.validation import check_common_options
 
@@ -50,6 +60,7 @@ def uniqueness(
     engine_options = {"tau": tau} if tau is not None else {}
     check_plugin_options("engine", engine, engine_options, {"tau": "--tau"})
     sensor_model = make_sensor(fov_deg, beams, max_range, sensor=sensor)
+    check_reduction(cell_value, field="--cell-value")
     m = load_map(map_path, map_kind, working_resolution_m=resolution)
     ids = ()
     if landmarks:
@@ -60,14 +71,14 @@ def uniqueness(
         run = uniqueness_map(m, sensor_model, n_theta=headings, normalization=normalization,
                              engine=engine, landmark_ids=ids, landmarks_source=landmarks,
                              engine_options=engine_options, memory_limit_mb=memory_limit_mb,
-                             progress=progress)
+                             progress=progress, candidates=candidates)
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     res, prob = run.result, run.problem
     csv_path = write_uniqueness_csv(prob, res, out_dir / "uniqueness.csv")
     png_path = plot_uniqueness(prob, res.u_n, out_dir / "uniqueness.png", landmark_ids=ids,
-                               title=f"{Path(map_path).name}: U_n (min over headings), "
-                                     f"{len(ids)} landmarks")
+                               title=f"{Path(map_path).name}: {len(ids)} landmarks",
+                               reduce=cell_value)
     con = console
     pairs = getattr(run.engine, "n_pairs", None)
     con.print(f"states M = {len(prob.states):,}  candidates N = {len(prob.candidates):,}  "

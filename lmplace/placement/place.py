@@ -92,7 +92,7 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
           sensor: SensorModel | None = None, engine: str = "fast", n_theta: int = 4,
           normalization: str = "self", forbidden=None, mountable=None, existing_ids=(),
           weights=None, seed: int | None = 0, placer_options: dict[str, Any] | None = None,
-          registry=None, allow_clutter: bool = False,
+          registry=None, allow_clutter: bool = False, candidates: str = "visible",
           initial_picks: Sequence[tuple[int, float]] = (),
           on_pick: Callable[..., None] | None = None,
           progress: Callable[[PickProgress], None] | None = None) -> PlacementResult:
@@ -120,6 +120,8 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
         Seeds the placer's random choices (baselines).
     placer_options : dict
         Passed to the placer's factory (``epsilon``, ``count``, ``max_count``, ...).
+    candidates : {"visible", "occupied"}
+        The candidate set (:data:`lmplace.uniqueness.problem.CANDIDATE_SETS`).
     initial_picks : sequence of (site_id, objective_value)
         Picks of an interrupted run with the same inputs, to continue from (placers whose
         ``place`` takes ``initial_picks``, e.g. greedy; see :mod:`lmplace.placement.checkpoint`).
@@ -148,7 +150,8 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
     problem = build_placement_problem(map, sensor, objective=objective_obj, engine=engine,
                                       n_theta=n_theta, normalization=normalization,
                                       allowed_site_ids=allowed, existing_ids=existing_ids,
-                                      weights=weights, allow_clutter=allow_clutter)
+                                      weights=weights, allow_clutter=allow_clutter,
+                                      candidates=candidates)
     hook = _pick_hook(placer_obj, problem.n_candidates, on_pick, progress)
     had_hook = hasattr(placer_obj, "on_pick")
     old_hook = getattr(placer_obj, "on_pick", None)
@@ -218,6 +221,10 @@ class PlaceJob:
         from a log's frame to the map's).
     traffic_kernel_m : float
         Std of the traffic kernel around each logged pose, metres.
+    candidates : {"visible", "occupied"}
+        The candidate set (:data:`lmplace.uniqueness.problem.CANDIDATE_SETS`).
+    cell_value : {"mean", "min"}
+        What a cell of ``placement.png`` shows: U_n over its headings.
     mounting : dict
         Keyword arguments of :class:`lmplace.placement.mounts.MountOptions` (how the mount
         points written with the layout are sized).
@@ -246,6 +253,8 @@ class PlaceJob:
     traffic: str | None = None
     map_transform: str | None = None
     traffic_kernel_m: float = 0.5
+    candidates: str = "visible"
+    cell_value: str = "mean"
     mounting: dict[str, Any] = field(default_factory=dict)
     resume: bool = False
     checkpoint_every_s: float = 1.0
@@ -259,7 +268,8 @@ class PlaceJob:
                    "normalization": self.normalization, "map_kind": self.map_kind,
                    "resolution_m": self.resolution_m, "n_theta": self.n_theta,
                    **{f"sensor.{k}": self.sensor_options[k] for k in sorted(self.sensor_options)},
-                   "seed": self.seed, "allow_clutter": self.allow_clutter}
+                   "seed": self.seed, "allow_clutter": self.allow_clutter,
+                   "candidates": self.candidates}
         if self.traffic is not None:
             options.update(traffic_transform=self.map_transform,
                            traffic_kernel_m=self.traffic_kernel_m)
@@ -375,12 +385,13 @@ def run_place_job(job: PlaceJob,
                        engine=job.engine, n_theta=job.n_theta, normalization=job.normalization,
                        forbidden=forbidden, mountable=mountable, existing_ids=existing_ids,
                        seed=job.seed, weights=weights, allow_clutter=job.allow_clutter,
+                       candidates=job.candidates,
                        initial_picks=start, on_pick=writer, progress=progress)
     finally:
         writer.flush()  # also on Ctrl-C: keep every pick made
     write_outputs(result, out, map_path=job.map_path, resolution_m=job.resolution_m,
                   placer=job.placer, objective=job.objective, traffic=job.traffic,
-                  mounting=job.mounting)
+                  mounting=job.mounting, cell_value=job.cell_value)
     placement = result.placement
     summary = PlaceSummary(
         map=str(job.map_path), out=str(out), placer=job.placer,
@@ -397,7 +408,7 @@ def run_place_job(job: PlaceJob,
 
 def write_outputs(result: PlacementResult, out: Path | str, *, map_path, resolution_m: float,
                   placer: str, objective: str, traffic: str | None = None,
-                  mounting: dict[str, Any] | None = None) -> None:
+                  mounting: dict[str, Any] | None = None, cell_value: str = "mean") -> None:
     """Write a placement's layout (``landmarks.yaml``/``.csv`` with mount points),
     ``trace.csv``, ``placement.png`` and ``trace.png`` into ``out``."""
     from lmplace.placement.figures import placement_figure, trace_figure
@@ -423,7 +434,7 @@ def write_outputs(result: PlacementResult, out: Path | str, *, map_path, resolut
         "objective_after": float(result.after.average if objective == "avg"
                                  else result.after.minimum)})
     write_trace(placement, out / "trace.csv")
-    placement_figure(result, out / "placement.png")
+    placement_figure(result, out / "placement.png", reduce=cell_value)
     trace_figure(placement, out / "trace.png",
                  objective_label="minimum U_n" if placement.info.get("objective") == "min"
                  else "average U_n")

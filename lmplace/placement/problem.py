@@ -74,7 +74,8 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
                             normalization: str = "self", allowed_site_ids=None,
                             existing_ids=(), weights=None,
                             engine_options: dict | None = None, allow_clutter: bool = False,
-                            min_wall_px: int = 3) -> PlacementProblem:
+                            min_wall_px: int = 3,
+                            candidates: str = "visible") -> PlacementProblem:
     """Build states, ideal scans and the engine, then restrict candidates.
 
     Existing landmarks are kept in the map (they shape every scan) but are not candidates.
@@ -83,6 +84,7 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
     :func:`lmplace.placement.mounts.wall_site_mask`) are not candidates either. ``weights`` is
     an array ``(M,)`` or a callable ``weights(states) -> (M,)`` (e.g. traffic weights, which need
     the state space).
+    ``candidates`` picks the candidate set (:data:`lmplace.uniqueness.problem.CANDIDATE_SETS`).
     """
     import dataclasses
 
@@ -101,7 +103,7 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
         allowed = np.union1d(np.asarray(allowed_site_ids, dtype=np.int64),
                              np.asarray(existing, dtype=np.int64))
     uniqueness = build_problem(map, sensor, n_theta=n_theta, normalization=normalization,
-                               allowed_site_ids=allowed)
+                               allowed_site_ids=allowed, candidates=candidates)
     if not allow_clutter:
         cand = uniqueness.candidates
         keep = wall_site_mask(uniqueness, cand.ids, min_wall_px=min_wall_px)
@@ -120,4 +122,8 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
                              f"{weights.shape}", field="weights")
     pick = ~np.isin(uniqueness.candidates.ids, np.asarray(existing, dtype=np.int64))
     candidates = Sites(uniqueness.candidates.ids[pick], uniqueness.candidates.positions[pick])
-    return PlacementProblem(uniqueness, eng, objective, candidates, existing, weights)
+    info = {}
+    if allowed is not None:
+        # for figures: the sites a mask keeps a landmark off
+        info["masked_site_ids"] = sites.ids[~np.isin(sites.ids, allowed)]
+    return PlacementProblem(uniqueness, eng, objective, candidates, existing, weights, info)

@@ -92,6 +92,9 @@ def _traffic_fields(e, base: Path | None, log: str | None) -> dict[str, Any]:
         MapTransform.parse(transform, field=e.key("traffic_transform"))
     return {"traffic": traffic, "traffic_transform": transform,
             "allow_clutter": e.bool("allow_clutter", False)}
+#: Spec fields added after studies were first run, with their defaults: left out of
+#: ``spec.json`` at these values.
+NEWER_DEFAULTS = {"baseline_seeds": 1, "candidates": "visible"}
 
 
 @dataclass(frozen=True)
@@ -113,6 +116,8 @@ class StudySpec:
     epsilon: float = 1.0
     placer_options: dict[str, dict[str, Any]] = field(default_factory=dict)
     curve_landmarks: int = 0
+    baseline_seeds: int = 1
+    candidates: str = "visible"
     localizer: str = "mcl"
     localizer_options: dict[str, Any] = field(default_factory=dict)
     particles: int = 10000
@@ -135,6 +140,10 @@ class StudySpec:
             for key, default in TRAFFIC_DEFAULTS.items():
                 if env.get(key) == default:
                     env.pop(key, None)
+        # Keys at their defaults are left out, so folders of earlier studies still resume.
+        for key, default in NEWER_DEFAULTS.items():
+            if data.get(key) == default:
+                data.pop(key)
         return data
 
     @property
@@ -331,6 +340,10 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
         counts = p.int_list("counts", counts_value)
     epsilon = p.float("epsilon", 1.0, positive=False)
     curve = p.int("curve_landmarks", 0)
+    n_baseline_seeds = p.int("baseline_seeds", 1, minimum=1)
+    from lmplace.uniqueness.problem import CANDIDATE_SETS
+
+    candidates = p.str("candidates", "visible", choices=CANDIDATE_SETS)
     options = p.options("options")
     for pl, opts in options.items():
         if pl not in placers_value:
@@ -381,7 +394,8 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
         sensor_options=sensor_options, resolution_m=resolution_m, n_theta=n_theta,
         engine=engine, normalization=normalization, objective=objective,
         placers=tuple(placers_value), counts=counts, epsilon=epsilon, placer_options=options,
-        curve_landmarks=curve, localizer=localizer, localizer_options=localizer_options,
+        curve_landmarks=curve, baseline_seeds=n_baseline_seeds, candidates=candidates,
+        localizer=localizer, localizer_options=localizer_options,
         particles=particles, trajectories=trajectories, runs=runs, steps=steps,
         report_steps=tuple(sorted(set(report_steps))), radius_m=radius_m,
         trajectory_options=trajectory_options, executor=executor,
