@@ -11,12 +11,14 @@ shapes given. "Working" means the coarse representation placement runs on (cells
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Iterator
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
+from lmplace.errors import InputError
 from lmplace.types import DistanceGrid, FreeSpace, Placement, Scan, ScanBatch, Sites
 
 
@@ -101,16 +103,89 @@ class MapModel(ABC):
         raise NotImplementedError
 
 
+class GaussianField(NamedTuple):
+    """Parameters of a Gaussian likelihood-field sensor (paper eq. 7-8), metres.
+
+    What :meth:`SensorModel.gaussian_field` declares to engines that exploit the model's
+    structure (the fast uniqueness engine): plain beams score ``log N(min(d, max_dist_m); 0,
+    sigma_range_m)`` of the endpoint's obstacle distance, landmark beams the same with
+    ``sigma_landmark_m`` and the landmark distance.
+    """
+
+    sigma_range_m: float
+    sigma_landmark_m: float
+    max_dist_m: float
+
+
+def _check_weighting(z_hit, z_rand, temperature, combination, combinations) -> None:
+    try:
+        ok = 0.0 <= float(z_hit) and 0.0 <= float(z_rand) and float(z_hit) + float(z_rand) > 0
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise InputError(f"expected z_hit, z_rand >= 0 with z_hit + z_rand > 0, got {z_hit!r}, "
+                         f"{z_rand!r}", field="z_hit")
+    try:
+        t_ok = float(temperature) > 0 and math.isfinite(float(temperature))
+    except (TypeError, ValueError):
+        t_ok = False
+    if not t_ok:
+        raise InputError(f"expected a finite number > 0, got {temperature!r}",
+                         field="temperature")
+    if combination not in combinations:
+        raise InputError(f"expected one of {', '.join(combinations)}, got {combination!r}",
+                         field="combination")
+
+
+class ScanEvaluator(ABC):
+    """A sensor's weighting function for one map and landmark set (as a Beluga sensor model).
+
+    Built by :meth:`SensorModel.evaluator`; scores one scan from many poses. The per-beam
+    mixture (``z_hit``, ``z_rand``, ``max_range_m``), the way beams are combined
+    (``combination``) and the ``temperature`` are fixed at construction, so every caller (the
+    filter, the uniqueness engines) scores exactly the same model.
+
+    Subclasses implement :meth:`log_likelihood`; :meth:`__call__` divides it by the temperature.
+    """
+
+    #: Beam combinations the evaluator supports (first: the default).
+    combinations: ClassVar[tuple[str, ...]] = ("product",)
+
+    def __init__(self, *, z_hit: float = 1.0, z_rand: float = 0.0,
+                 max_range_m: float = 10.0, temperature: float = 1.0,
+                 combination: str = "product"):
+        _check_weighting(z_hit, z_rand, temperature, combination, self.combinations)
+        self.z_hit, self.z_rand = float(z_hit), float(z_rand)
+        self.max_range_m = float(max_range_m)
+        if not self.max_range_m > 0:
+            raise InputError(f"expected > 0, got {max_range_m!r}", field="max_range_m")
+        self.temperature = float(temperature)
+        self.combination = combination
+
+    @abstractmethod
+    def log_likelihood(self, scan: Scan, poses: np.ndarray) -> np.ndarray:
+        """``log p(scan | pose, m)`` ``(P,)`` for poses ``(P, 3)`` (before the temperature).
+
+        Beams with a non-finite range (no return) are skipped.
+        """
+
+    def __call__(self, scan: Scan, poses: np.ndarray) -> np.ndarray:
+        """Log-weights ``(P,)``: :meth:`log_likelihood` divided by the temperature."""
+        ll = self.log_likelihood(scan, poses)
+        return ll if self.temperature == 1.0 else ll / self.temperature
+
+
 class SensorModel(ABC):
     """A laser with landmark detection, and its observation model.
 
-    ``likelihood_field`` is True when :meth:`log_likelihood` is a sum of per-beam terms
-    ``log N(min(d, max_dist_m); 0, sigma)`` of the endpoint's distance ``d`` (to obstacles, or
-    to landmarks for landmark beams); fast kernels then use ``sigma_range_m``,
-    ``sigma_landmark_m`` and ``max_dist_m`` directly.
+    The model is :meth:`evaluator` (a :class:`ScanEvaluator` for a map and landmark set): the
+    filter and the uniqueness engines score scans only through it. A sensor whose model is the
+    Gaussian likelihood field of eq. 7-8 says so with :meth:`gaussian_field`, which lets the fast
+    uniqueness engine use its structure; every other sensor works with the reference engine.
     """
 
-    likelihood_field: ClassVar[bool] = False
+    #: Registered sensor name (messages name it).
+    name: ClassVar[str] = ""
     bearings_rad: np.ndarray
     max_range_m: float
 
@@ -120,14 +195,35 @@ class SensorModel(ABC):
         """Most likely scans z^{x*} at poses ``(S, 3)`` on the working representation."""
 
     @abstractmethod
-    def log_likelihood(self, map: MapModel, landmark_ids: np.ndarray, scan: Scan,
-                       poses: np.ndarray, *, working: bool = False) -> np.ndarray:
-        """``log p(scan | pose, m)`` ``(P,)`` for poses ``(P, 3)``."""
+    def evaluator(self, map: MapModel, landmark_ids: np.ndarray, *, working: bool = False,
+                  z_hit: float = 1.0, z_rand: float = 0.0, max_range_m: float | None = None,
+                  temperature: float = 1.0, combination: str = "product") -> ScanEvaluator:
+        """The weighting function on ``map`` with landmarks ``landmark_ids``.
+
+        ``working`` selects the map's working representation (uniqueness) or its full
+        fidelity (localization); ``max_range_m`` defaults to the sensor's. An option the model
+        cannot honour raises :class:`~lmplace.errors.InputError` naming it.
+        """
 
     @abstractmethod
     def simulate(self, map: MapModel, landmark_ids: np.ndarray, pose: np.ndarray,
                  rng: np.random.Generator) -> Scan:
         """A noisy scan from a continuous pose ``(3,)`` (full fidelity)."""
+
+    def log_likelihood(self, map: MapModel, landmark_ids: np.ndarray, scan: Scan,
+                       poses: np.ndarray, *, working: bool = False) -> np.ndarray:
+        """``log p(scan | pose, m)`` ``(P,)`` for poses ``(P, 3)`` of the plain model (one call;
+        build an :meth:`evaluator` once to score many scans)."""
+        return self.evaluator(map, landmark_ids, working=working).log_likelihood(scan, poses)
+
+    def gaussian_field(self) -> GaussianField | None:
+        """The Gaussian likelihood-field parameters when the model is eq. 7-8, else None."""
+        return None
+
+    @property
+    def label(self) -> str:
+        """How messages name the sensor."""
+        return self.name or type(self).__name__
 
 
 class Objective(ABC):
@@ -184,6 +280,10 @@ class Localizer(ABC):
     @abstractmethod
     def weights(self) -> np.ndarray:
         """Normalized particle weights ``(P,)``."""
+
+    def diagnostics(self) -> dict[str, float]:
+        """Numbers about the last step for the run's trace (e.g. ``n_eff``); may be empty."""
+        return {}
 
 
 class Executor(ABC):

@@ -15,18 +15,12 @@ from lmplace.cli._common import (
     ResolutionOption,
     console,
     load_map,
-    make_sensor,
     progress_bar,
 )
 from lmplace.errors import InputError
+from lmplace.localization.presets import DEFAULT_PRESET, LOG_PRESETS, PRESETS  # noqa: F401
 
 app = typer.Typer()
-
-#: Filter options used on real logs unless given (docs/localization.md, "Real data").
-LOG_PRESETS = {
-    "tracking": dict(max_beams=60, z_hit=0.9, z_rand=0.1, temperature=1.0),
-    "global": dict(max_beams=30, z_hit=0.9, z_rand=0.1, temperature=2.0),
-}
 
 
 def _alphas(text: str | None):
@@ -72,29 +66,47 @@ def localize(
     map_transform: str = typer.Option(None, "--map-transform",
                                       help="x,y,yaw_deg from the log's frame to the map's."),
     mode: str = typer.Option("tracking", "--mode", help="With --log: tracking or global."),
+    source: str = typer.Option("real", "--source", help="With --log: real scans (landmark "
+                               "detections simulated on them) or sim (scans simulated at the "
+                               "log's poses)."),
+    update_min_m: float = typer.Option(0.5, "--update-min-m", help="With --log: integrate a "
+                                       "scan after this much travel, metres."),
+    update_min_deg: float = typer.Option(30.0, "--update-min-deg", help="With --log: ... or "
+                                         "this much turn, degrees."),
+    landmark_radius: float = typer.Option(0.4, "--landmark-radius", help="With --log: a real "
+                                          "beam ending this close to a landmark is a landmark "
+                                          "beam, metres."),
+    sensor_name: str = typer.Option("likelihood-field", "--sensor", help="Sensor plugin "
+                                    "(see `lmplace plugins --kind sensor`)."),
+    preset: str = typer.Option(DEFAULT_PRESET, "--preset", help="Filter settings: "
+                               + ", ".join(PRESETS) + " (docs/localization.md)."),
     fov_deg: float = FovOption,
     beams: int = typer.Option(61, "--beams", help="Simulated beams per scan (logs: the log's)."),
     max_range: float = typer.Option(None, "--max-range", help="Laser range limit, metres "
-                                    "(default 10 simulated, 30 on logs)."),
+                                    "(default: the sensor's, 10)."),
     range_noise: float = typer.Option(0.05, "--range-noise", help="Simulated range noise std, m."),
-    fn_rate: float = typer.Option(0.05, "--fn-rate", help="Simulated landmark false negatives."),
-    fp_rate: float = typer.Option(0.01, "--fp-rate", help="Simulated landmark false positives."),
+    fn_rate: float = typer.Option(0.05, "--fn-rate", help="Landmark false negatives (simulated "
+                                  "detections)."),
+    fp_rate: float = typer.Option(0.01, "--fp-rate", help="Landmark false positives (simulated "
+                                  "detections)."),
     alphas: str = typer.Option(None, "--alphas", help="Odometry noise a1,a2,a3,a4."),
     resampler: str = typer.Option("systematic", "--resampler",
                                   help="systematic, stratified, residual or multinomial."),
     resample_neff: float = typer.Option(None, "--resample-neff", help="Resample only when "
                                         "N_eff < this fraction of the particles."),
     beam_step: int = typer.Option(1, "--beam-step", help="Use every n-th beam."),
-    max_beams: int = typer.Option(None, "--max-beams", help="At most this many beams."),
+    max_beams: int = typer.Option(None, "--max-beams", help="At most this many beams "
+                                  "(default: the preset's)."),
     temperature: float = typer.Option(None, "--temperature", help="Divide the scan "
-                                      "log-likelihood by this."),
+                                      "log-likelihood by this (default: the preset's)."),
     z_rand: float = typer.Option(None, "--z-rand", help="Weight of the uniform beam component "
-                                 "(z_hit = 1 - z_rand)."),
+                                 "(z_hit = 1 - z_rand; default: the preset's)."),
     converged: float = typer.Option(1.0, "--converged", help="Error (m) the mean pose must "
                                     "stay below to count as converged."),
 ) -> None:
     """Localize along random trajectories (paper Fig. 4) or a real log (--log, Fig. 8)."""
     from lmplace.localization.figures import error_figure, fraction_figure
+    from lmplace.localization.presets import preset_options
 
     m = load_map(map_path, map_kind, resolution)
     ids = ()
@@ -102,26 +114,40 @@ def localize(
         from lmplace.placement.landmarks import read_landmarks
 
         ids = tuple(int(i) for i in read_landmarks(landmarks, m))
-    opts: dict = dict(resampler=resampler, resample_neff_ratio=resample_neff,
-                      beam_step=beam_step)
+    given: dict = dict(resampler=resampler, resample_neff_ratio=resample_neff,
+                       beam_step=beam_step)
     if _alphas(alphas) is not None:
-        opts["alphas"] = _alphas(alphas)
-    given = {k: v for k, v in (("max_beams", max_beams), ("temperature", temperature))
-             if v is not None}
+        given["alphas"] = _alphas(alphas)
+    given.update({k: v for k, v in (("max_beams", max_beams), ("temperature", temperature))
+                  if v is not None})
     if z_rand is not None:
         given.update(z_hit=1.0 - z_rand, z_rand=z_rand)
-    out.mkdir(parents=True, exist_ok=True)
+    sensor_options = dict(range_noise_m=range_noise, false_negative_rate=fn_rate,
+                          false_positive_rate=fp_rate)
     if log is None:
-        sensor = make_sensor(fov_deg, beams, 10.0 if max_range is None else max_range,
-                             range_noise_m=range_noise, false_negative_rate=fn_rate,
-                             false_positive_rate=fp_rate)
+        opts = preset_options(preset, "simulated", **given)
+        sensor = _sensor(sensor_name, dict(sensor_options, fov_deg=fov_deg, n_beams=beams,
+                                           **({} if max_range is None
+                                              else {"max_range_m": max_range})))
+        out.mkdir(parents=True, exist_ok=True)
         _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, radius,
-                   {**opts, **given}, fraction_figure)
+                   opts, fraction_figure)
     else:
         if mode not in LOG_PRESETS:
             raise InputError(f"expected tracking or global, got {mode!r}", field="--mode")
+        if source not in ("real", "sim"):
+            raise InputError(f"expected real or sim, got {source!r}", field="--source")
+        opts = preset_options(preset, mode, **given)
+        trial = dict(source=source, update_min_m=update_min_m, update_min_deg=update_min_deg,
+                     landmark_radius_m=landmark_radius)
         _on_log(m, ids, log, map_transform, mode, particles, seed, radius, converged,
-                max_range, fov_deg, out, {**opts, **LOG_PRESETS[mode], **given}, error_figure)
+                max_range, fov_deg, out, opts, trial, sensor_name, sensor_options, error_figure)
+
+
+def _sensor(name: str, options: dict):
+    from lmplace.registry import get_registry
+
+    return get_registry().create("sensor", name, **options)
 
 
 def _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, radius, opts,
@@ -145,36 +171,34 @@ def _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, 
 
 
 def _on_log(m, ids, log_path, map_transform, mode, particles, seed, radius, converged,
-            max_range, fov_deg, out, opts, error_figure):
+            max_range, fov_deg, out, opts, trial, sensor_name, sensor_options, error_figure):
     import numpy as np
 
     from lmplace.localization.runs import log_run
+    from lmplace.localization.trials import log_sensor_options
     from lmplace.maps.carmen import MapTransform, read_carmen_log
 
     log = read_carmen_log(log_path)
     if map_transform:
         log = log.transformed(MapTransform.parse(map_transform))
-    sensor = make_sensor(math.degrees(log.bearings_rad[-1] - log.bearings_rad[0]) or fov_deg,
-                         log.n_beams, 30.0 if max_range is None else max_range)
-    with progress_bar(f"{mode} on {Path(log_path).name}", len(log)) as advance:
-        trace = log_run(m, sensor, log, mode=mode, n_particles=particles,
-                        rng=np.random.default_rng(seed), landmark_ids=ids, radius_m=radius,
-                        progress=lambda t: advance(t + 1), **opts)
-    rows = [{"step": t + 1, "time_s": float(log.timestamps[t] - log.timestamps[0]),
-             "mean_error_m": float(trace.error_m[t]),
-             "heading_error_deg": math.degrees(float(trace.heading_error_rad[t])),
-             "fraction_within": float(trace.fraction[t]), "n_eff": float(trace.n_eff[t]),
-             "x": float(trace.estimates[t, 0]), "y": float(trace.estimates[t, 1]),
-             "theta": float(trace.estimates[t, 2])} for t in range(len(trace))]
-    _write_csv(out / "localization.csv", rows)
+    log_fov = math.degrees(float(log.bearings_rad[-1] - log.bearings_rad[0])) or fov_deg
+    sensor = _sensor(sensor_name, log_sensor_options(sensor_options, log.n_beams, log_fov,
+                                                     max_range))
+    out.mkdir(parents=True, exist_ok=True)
+    with progress_bar(f"{mode} on {Path(log_path).name}", None) as advance:
+        trace = log_run(m, sensor, log, mode=mode, n_particles=particles, seed=seed,
+                        landmark_ids=ids, radius_m=radius,
+                        progress=lambda t: advance(t + 1), **trial, **opts)
+    _write_csv(out / "localization.csv", trace.rows())
     conv = trace.convergence(converged)
     fig = error_figure({mode: trace.error_m}, converged_at={mode: conv},
                        title=f"{Path(log_path).name}: {mode}, {particles} particles")
     fig.savefig(out / "error.png", dpi=120)
     after = trace.error_m[conv - 1:] if conv else trace.error_m[:0]
-    console.print(f"{len(log)} scans, {particles} particles, {mode}: RMSE "
-                  f"{trace.rmse_m:.3f} m, max error {trace.max_error_m:.3f} m, "
-                  f"converged after {conv if conv else 'never'} updates"
+    verdict = (f"converged after {conv} update{'s' if conv != 1 else ''}" if conv
+               else f"did not converge (error below {converged:g} m to the end)")
+    console.print(f"{len(trace)} updates of {len(log)} scans, {particles} particles, {mode}: "
+                  f"RMSE {trace.rmse_m:.3f} m, max error {trace.max_error_m:.3f} m, {verdict}"
                   + (f" (RMSE after convergence {np.sqrt(np.mean(after**2)):.3f} m)"
                      if len(after) else ""))
     console.print(f"wrote {out / 'localization.csv'} and {out / 'error.png'}")

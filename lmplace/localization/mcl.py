@@ -4,10 +4,12 @@ One :meth:`MonteCarloLocalizer.step` is the textbook particle filter update:
 
 1. **predict**: every particle is moved by a sample of the odometry motion model
    (:func:`lmplace.localization.motion.sample_motion_model_odometry`, alphas ``a1..a4``);
-2. **correct**: log-weights gain ``log p(z | x, m) / temperature`` from the likelihood field
-   with landmark beams, evaluated by a compiled kernel parallel over particles on the map's
-   native-resolution distance rasters (``map.distance_grid(working=False)`` and
-   ``map.landmark_distance_grid(ids, working=False)``);
+2. **correct**: log-weights gain ``log p(z | x, m) / temperature`` from the sensor's weighting
+   function (:meth:`lmplace.interfaces.SensorModel.evaluator`, built once per map and landmark
+   set at full fidelity, with the filter's ``z_hit``, ``z_rand``, ``max_range_m``,
+   ``temperature`` and ``combination``). For the likelihood-field sensor that is the compiled
+   gather kernel over the map's native distance rasters, or point queries on maps without
+   rasters; the filter does not know which;
 3. **resample** with one of filterpy's resamplers (systematic by default) -- always, or only when
    the effective sample size ``N_eff = 1 / sum(w²)`` falls below ``resample_neff_ratio · N``.
 
@@ -31,6 +33,9 @@ studies):
     Per-beam mixture ``z_hit·N(d; 0, sigma) + z_rand/max_range`` (Thrun table 6.3) so that one
     unexplained beam (a person, glass, a map error) cannot kill a particle. ``z_hit=1, z_rand=0``
     is the plain model.
+``combination``
+    How the sensor combines beams: ``product`` (the model's likelihood) or ``amcl`` (AMCL's
+    ``1 + Σ p³``); passed to the sensor's evaluator.
 ``resample_neff_ratio``
     ``None``: resample after every correction (plain MCL). A ratio in (0, 1]: resample only
     when ``N_eff < ratio·N`` (weights carry over otherwise).
@@ -61,7 +66,6 @@ from scipy.special import logsumexp
 
 from lmplace.errors import InputError
 from lmplace.interfaces import Localizer, MapModel, SensorModel
-from lmplace.localization import _kernels
 from lmplace.localization.motion import (
     DEFAULT_ALPHAS,
     sample_motion_model_odometry,
@@ -117,11 +121,9 @@ class MonteCarloLocalizer(Localizer):
     Parameters
     ----------
     map : MapModel
-        The environment; its native distance rasters drive the fast kernel.
+        The environment (full fidelity).
     sensor : SensorModel
-        Supplies ``sigma_range_m``, ``sigma_landmark_m``, ``max_dist_m`` and ``max_range_m``
-        (likelihood-field sensors); any other sensor is scored through its own
-        ``log_likelihood(..., working=False)``.
+        Scores scans through ``sensor.evaluator(map, landmark_ids, working=False, ...)``.
     landmark_ids : sequence of int
         Installed landmark site ids of ``map``.
     alphas : 4 floats
@@ -130,12 +132,9 @@ class MonteCarloLocalizer(Localizer):
     resampler : {"systematic", "stratified", "residual", "multinomial"}
         filterpy resampler.
     resample_neff_ratio, beam_step, max_beams, max_range_m, temperature, z_hit, z_rand, \
-random_particle_ratio
-        Real-data options (module docstring); the defaults are the plain model.
-    kernel : {"auto", "numba", "numpy", "sensor"}
-        ``auto``: the compiled kernel when the sensor is a likelihood field and the map has a
-        native distance raster, else the sensor's ``log_likelihood``. ``numpy``: the plain
-        vectorized reference (slow; for tests and benchmarks).
+combination, random_particle_ratio
+        Real-data options (module docstring); the defaults are the plain model. Named sets of
+        them: :data:`lmplace.localization.presets.PRESETS`.
     """
 
     name = "mcl"
@@ -145,7 +144,7 @@ random_particle_ratio
                  resample_neff_ratio: float | None = None, beam_step: int = 1,
                  max_beams: int | None = None, max_range_m: float | None = None,
                  temperature: float = 1.0, z_hit: float = 1.0, z_rand: float = 0.0,
-                 random_particle_ratio: float = 0.0, kernel: str = "auto"):
+                 combination: str = "product", random_particle_ratio: float = 0.0):
         self.map = map
         self.sensor = sensor
         self.alphas = validate_alphas(alphas)
@@ -167,31 +166,17 @@ random_particle_ratio
         self.max_range_m = float(sensor.max_range_m if max_range_m is None else max_range_m)
         if not self.max_range_m > 0:
             raise InputError(f"expected > 0, got {max_range_m}", field="max_range_m")
-        if not (temperature > 0 and math.isfinite(temperature)):
-            raise InputError(f"expected a finite number > 0, got {temperature}",
-                             field="temperature")
-        self.temperature = float(temperature)
-        if not (0.0 <= z_hit and 0.0 <= z_rand and z_hit + z_rand > 0):
-            raise InputError(f"expected z_hit, z_rand >= 0 with z_hit + z_rand > 0, got "
-                             f"{z_hit}, {z_rand}", field="z_hit")
-        self.z_hit, self.z_rand = float(z_hit), float(z_rand)
         if not (0.0 <= random_particle_ratio < 1.0):
             raise InputError(f"expected a ratio in [0, 1), got {random_particle_ratio}",
                              field="random_particle_ratio")
         self.random_particle_ratio = float(random_particle_ratio)
         self.landmark_ids = self._check_landmarks(landmark_ids)
-        if kernel not in ("auto", "numba", "numpy", "sensor"):
-            raise InputError(f"unknown kernel {kernel!r} (known: auto, numba, numpy, sensor)",
-                             field="kernel")
-        grid = map.distance_grid(working=False) if kernel != "sensor" else None
-        if kernel == "auto":
-            kernel = "numba" if (grid is not None and sensor.likelihood_field) else "sensor"
-        if kernel in ("numba", "numpy") and (grid is None or not sensor.likelihood_field):
-            raise InputError(f"kernel {kernel!r} needs a likelihood-field sensor and a map with "
-                             "a native distance raster", field="kernel")
-        self.kernel = kernel
-        if kernel in ("numba", "numpy"):
-            self._setup_tables(grid)
+        #: The sensor's weighting function (mixture, combination and temperature included).
+        self.evaluator = sensor.evaluator(map, self.landmark_ids, working=False, z_hit=z_hit,
+                                          z_rand=z_rand, max_range_m=self.max_range_m,
+                                          temperature=temperature, combination=combination)
+        self.temperature = self.evaluator.temperature
+        self.z_hit, self.z_rand = self.evaluator.z_hit, self.evaluator.z_rand
         self._particles = np.zeros((0, 3))
         self._log_w = np.zeros(0)
         self._rng: np.random.Generator | None = None
@@ -211,22 +196,6 @@ random_particle_ratio
                 raise InputError(f"landmark id {int(bad[0])} is not a site of the map "
                                  f"({len(bad)} of {len(ids)} unknown)", field="landmark_ids")
         return np.unique(ids)
-
-    def _setup_tables(self, grid) -> None:
-        s = self.sensor
-        self.raster = grid.raster
-        self.obstacle_m = np.asarray(grid.obstacle_m, dtype=np.float64)
-        if len(self.landmark_ids):
-            lm = self.map.landmark_distance_grid(self.landmark_ids, working=False)
-            self.landmark_m = np.asarray(lm, dtype=np.float64)
-        else:
-            self.landmark_m = np.full(self.obstacle_m.shape, np.inf)
-        self._model = dict(sigma_range_m=float(s.sigma_range_m),
-                           sigma_landmark_m=float(s.sigma_landmark_m),
-                           max_dist_m=float(s.max_dist_m), z_hit=self.z_hit, z_rand=self.z_rand,
-                           max_range_m=self.max_range_m)
-        self.table, self.off = _kernels.term_tables(self.obstacle_m, self.landmark_m,
-                                                    **self._model)
 
     # -- initialization ---------------------------------------------------------------------
     def init_global(self, n_particles: int, rng: np.random.Generator) -> None:
@@ -297,24 +266,21 @@ random_particle_ratio
         self.last_beams = len(idx)
         if len(idx) == 0:
             return np.zeros(len(poses))
-        r = np.asarray(scan.ranges, dtype=np.float64)[idx]
-        b = np.asarray(scan.bearings_rad, dtype=np.float64)[idx]
-        lm = np.asarray(scan.landmark, dtype=bool)[idx]
-        if self.kernel == "numba":
-            return _kernels.log_likelihood(self.raster, self.table, self.off, poses, r, b, lm)
-        if self.kernel == "numpy":
-            return _kernels.log_likelihood_numpy(self.raster, self.obstacle_m, self.landmark_m,
-                                                 poses, r, b, lm, **self._model)
-        sub = Scan(r, lm, b, None if scan.hit_ids is None else np.asarray(scan.hit_ids)[idx])
-        return np.asarray(self.sensor.log_likelihood(self.map, self.landmark_ids, sub, poses,
-                                                     working=False), dtype=np.float64)
+        return self.evaluator.log_likelihood(self._selected(scan, idx), poses)
+
+    @staticmethod
+    def _selected(scan: Scan, idx: np.ndarray) -> Scan:
+        return Scan(np.asarray(scan.ranges, dtype=np.float64)[idx],
+                    np.asarray(scan.landmark, dtype=bool)[idx],
+                    np.asarray(scan.bearings_rad, dtype=np.float64)[idx],
+                    None if scan.hit_ids is None else np.asarray(scan.hit_ids)[idx])
 
     def correct(self, scan: Scan) -> None:
         """Weight the particles by the scan (log space), then resample per the policy."""
         self._require_init()
         ll = self.scan_log_likelihood(scan)
         if self.temperature != 1.0:
-            ll = ll / self.temperature
+            ll = ll / self.temperature  # what self.evaluator(...) returns, without a 2nd pass
         log_w = self._log_w + ll
         total = logsumexp(log_w)
         if not np.isfinite(total):  # every particle impossible: keep the prior weights
@@ -370,6 +336,11 @@ random_particle_ratio
     @property
     def weights(self) -> np.ndarray:
         return np.exp(self._log_w)
+
+    def diagnostics(self) -> dict[str, float]:
+        """``n_eff`` after the last correction (before resampling), beams used, resamplings."""
+        return {"n_eff": self.last_n_eff, "beams": float(self.last_beams),
+                "resamples": float(self.n_resamples)}
 
     @property
     def log_weights(self) -> np.ndarray:

@@ -1,43 +1,224 @@
-"""Compiled kernels of the likelihood-field observation model (paper eq. 7-8).
+"""The one implementation of the likelihood-field beam term (paper eq. 7-8) and its compiled scorer.
 
 The model scores a laser scan ``z = {(r_k, phi_k, delta_k)}`` seen from a pose
-``(x, y, theta)`` as a sum of per-beam terms::
+``(x, y, theta)`` through per-beam terms of the endpoint's distance::
 
     e_k   = (x, y) + r_k * (cos(theta + phi_k), sin(theta + phi_k))      # beam endpoint
     d_k   = D_obst(e_k) if delta_k == 0 else D_lm(e_k)                   # distance raster lookup
-    term  = log N(min(d_k, max_dist); 0, sigma_k)
-          = -0.5 * log(2 pi sigma_k^2) - min(d_k, max_dist)^2 / (2 sigma_k^2)
+    p_k   = z_hit * N(min(d_k, max_dist); 0, sigma_k) + z_rand / max_range
+    term  = log p_k                                   # z_hit = 1, z_rand = 0: eq. 7 exactly
 
-with ``sigma_k = sigma_range`` for plain beams and ``sigma_landmark`` for landmark beams. Beams
-with a non-finite range (no return) are skipped. ``D_obst`` / ``D_lm`` are rasters (metres,
-distance between cell centres) placed in the map frame by a :class:`lmplace.types.Raster`
-(``origin_x``, ``origin_y``, ``yaw``, ``resolution``); an endpoint is looked up in the cell that
-contains it, and an endpoint off the raster scores ``max_dist``.
+with ``sigma_k = sigma_range`` for plain beams and ``sigma_landmark`` for landmark beams (eq. 8).
+:func:`beam_term` is that term, and the only place it is written. Since the term depends only on
+the cell holding the endpoint, :func:`term_tables` tabulates it once per raster and landmark set,
+and the compiled :func:`gather_sum` costs one endpoint, one bounds check and one gather per
+pose x beam. Beams are combined by a sum of their tabulated values: the log-terms (the product
+of the beam likelihoods, eq. 7) or, for AMCL's ad-hoc weighting, ``p_k³`` (the total weight is
+then ``1 + Σ p_k³``; see docs/design.md, "The observation model").
 
-The endpoint-to-cell arithmetic is exactly :meth:`lmplace.types.Raster.cell_of` (same operations
-in the same order), so numpy code using the raster and these kernels pick the same cells.
+Rasters (metres, distance between cell centres) are placed in the map frame by a
+:class:`lmplace.types.Raster`; an endpoint off the raster scores ``d = max_dist``.
 
 References
 ----------
-S. Thrun, W. Burgard, D. Fox, *Probabilistic Robotics*, MIT Press 2005, section 6.4 (likelihood
-field). D. Meyer-Delius et al., ICRA 2011, eq. (7)-(8).
+S. Thrun, W. Burgard, D. Fox, *Probabilistic Robotics*, MIT Press 2005, section 6.4 and table 6.3
+(likelihood field). D. Meyer-Delius et al., ICRA 2011, eq. (7)-(8). nav2_amcl,
+``LikelihoodFieldModel::sensorFunction`` (the ``1 + Σ p³`` combination).
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
-__all__ = ["beam_constant", "endpoint_cell", "log_likelihood_field"]
+from lmplace.types import Raster
 
-_LOG_2PI = math.log(2.0 * math.pi)
+__all__ = ["COMBINATIONS", "LOG_SQRT_2PI", "BeamBatch", "TermTable", "beam_batch",
+           "beam_constant", "beam_term", "beam_value", "combine", "endpoint_cell", "gather_sum",
+           "local_poses", "log_likelihood", "log_likelihood_numpy", "term_tables"]
+
+LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+
+#: How beam terms are combined into a scan score: ``product`` (eq. 7: the sum of log-terms)
+#: or ``amcl`` (``log(1 + Σ p³)`` of unnormalized Gaussians, as nav2/AMCL's likelihood field).
+COMBINATIONS = ("product", "amcl")
+
+
+def beam_term(d_m, sigma_m: float, max_dist_m: float, *, z_hit: float = 1.0,
+              z_rand: float = 0.0, max_range_m: float = 10.0,
+              normalized: bool = True) -> np.ndarray:
+    """Log-likelihood of one beam whose endpoint lies ``d_m`` from the nearest obstacle.
+
+    ``log(z_hit · N(min(d, max_dist); 0, sigma) + z_rand / max_range)``; with the defaults
+    (``z_hit = 1``, ``z_rand = 0``) exactly ``log N(min(d, d_max); 0, sigma)`` of eq. 7.
+    ``normalized=False`` drops the Gaussian's normalizing constant (its peak is 1), as AMCL.
+
+    References
+    ----------
+    Thrun, Burgard, Fox, *Probabilistic Robotics* (2005), table 6.3 (likelihood field).
+    """
+    d = np.minimum(np.asarray(d_m, dtype=np.float64), max_dist_m)
+    log_n = -0.5 * (d / sigma_m) ** 2
+    if normalized:
+        log_n = log_n - math.log(sigma_m) - LOG_SQRT_2PI
+    if z_rand == 0.0:
+        return log_n + (math.log(z_hit) if z_hit != 1.0 else 0.0)
+    return np.logaddexp(math.log(z_hit) + log_n if z_hit > 0 else -np.inf,
+                        math.log(z_rand / max_range_m))
 
 
 def beam_constant(sigma: float) -> float:
-    """``log N(0; 0, sigma) = -0.5 log(2 pi sigma^2)``, the per-beam normalizing constant."""
-    return -0.5 * _LOG_2PI - math.log(sigma)
+    """``log N(0; 0, sigma)``: the best score of a beam of the plain model."""
+    return float(beam_term(0.0, sigma, 1.0))
+
+
+class TermTable(NamedTuple):
+    """Tabulated beam values for :func:`gather_sum` (a named record for the numba kernel).
+
+    ``values`` ``(2 * rows * cols,)``: plain-beam values (``D_obst``, ``sigma_range``) by flat
+    cell id, then landmark-beam values (``D_lm``, ``sigma_landmark``) at offset ``rows * cols``.
+    ``off_range`` / ``off_landmark``: the value of an endpoint off the raster.
+    """
+
+    values: np.ndarray
+    off_range: float
+    off_landmark: float
+    rows: int
+    cols: int
+
+
+class BeamBatch(NamedTuple):
+    """The beams of one scan prepared for :func:`gather_sum` (all finite), shape ``(K,)`` each:
+    ranges in cell units, bearing cosines and sines, table offsets and off-raster values."""
+
+    r_cells: np.ndarray
+    cos_b: np.ndarray
+    sin_b: np.ndarray
+    offset: np.ndarray
+    off_value: np.ndarray
+
+
+def beam_value(d_m, sigma_m: float, max_dist_m: float, *, z_hit: float = 1.0,
+               z_rand: float = 0.0, max_range_m: float = 10.0,
+               combination: str = "product") -> np.ndarray:
+    """What a scan score sums per beam: :func:`beam_term` (``product``), or ``p³`` of the
+    unnormalized mixture ``p`` (``amcl``); :func:`combine` turns the sum into the score."""
+    if combination not in COMBINATIONS:
+        raise ValueError(f"combination must be one of {COMBINATIONS}, got {combination!r}")
+    amcl = combination == "amcl"
+    t = beam_term(d_m, sigma_m, max_dist_m, z_hit=z_hit, z_rand=z_rand, max_range_m=max_range_m,
+                  normalized=not amcl)
+    return np.exp(3.0 * t) if amcl else t
+
+
+def combine(total: np.ndarray, combination: str = "product") -> np.ndarray:
+    """The scan log-likelihood from the sum of :func:`beam_value` over its beams."""
+    return np.log1p(total) if combination == "amcl" else total
+
+
+def term_tables(obstacle_m: np.ndarray, landmark_m: np.ndarray, *, sigma_range_m: float,
+                sigma_landmark_m: float, max_dist_m: float, z_hit: float = 1.0,
+                z_rand: float = 0.0, max_range_m: float = 10.0,
+                combination: str = "product") -> TermTable:
+    """Per-cell :func:`beam_value` of the obstacle and landmark distance rasters."""
+    kw = dict(max_dist_m=max_dist_m, z_hit=z_hit, z_rand=z_rand, max_range_m=max_range_m,
+              combination=combination)
+    obstacle_m = np.asarray(obstacle_m, dtype=np.float64)
+    rows, cols = obstacle_m.shape
+    values = np.concatenate([beam_value(obstacle_m.ravel(), sigma_range_m, **kw),
+                             beam_value(np.asarray(landmark_m, dtype=np.float64).ravel(),
+                                        sigma_landmark_m, **kw)])
+    return TermTable(np.ascontiguousarray(values, dtype=np.float64),
+                     float(beam_value(max_dist_m, sigma_range_m, **kw)),
+                     float(beam_value(max_dist_m, sigma_landmark_m, **kw)), int(rows), int(cols))
+
+
+def local_poses(raster: Raster, poses: np.ndarray) -> np.ndarray:
+    """Poses ``(P, 3)`` in the raster's local frame, positions in cell units."""
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    out = np.empty_like(poses)
+    out[:, :2] = raster.to_local(poses[:, :2]) / raster.resolution_m
+    out[:, 2] = poses[:, 2] - raster.yaw_rad
+    return out
+
+
+def beam_batch(raster: Raster, table: TermTable, ranges_m, bearings_rad, landmark) -> BeamBatch:
+    """:class:`BeamBatch` of finite beams ``(K,)`` for ``table`` on ``raster``."""
+    ranges_m = np.asarray(ranges_m, dtype=np.float64)
+    if not np.all(np.isfinite(ranges_m)):
+        raise ValueError("the compiled scorer needs finite ranges; drop no-return beams first")
+    bearings = np.asarray(bearings_rad, dtype=np.float64)
+    lm = np.asarray(landmark, dtype=bool)
+    return BeamBatch(ranges_m / raster.resolution_m, np.cos(bearings), np.sin(bearings),
+                     np.where(lm, table.rows * table.cols, 0).astype(np.int64),
+                     np.where(lm, table.off_landmark, table.off_range).astype(np.float64))
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True, nogil=True, boundscheck=False)
+def _gather_sum(local, beams, table, out):
+    n = local.shape[0]
+    k_beams = beams.r_cells.shape[0]
+    values = table.values
+    rows = table.rows
+    cols = table.cols
+    for p in numba.prange(n):
+        x = local[p, 0]
+        y = local[p, 1]
+        c = math.cos(local[p, 2])
+        s = math.sin(local[p, 2])
+        acc = 0.0
+        for k in range(k_beams):
+            r = beams.r_cells[k]
+            ex = x + r * (c * beams.cos_b[k] - s * beams.sin_b[k])
+            ey = y + r * (s * beams.cos_b[k] + c * beams.sin_b[k])
+            v = beams.off_value[k]
+            if ex >= 0.0 and ey >= 0.0:
+                col = int(ex)
+                row = int(ey)
+                if col < cols and row < rows:
+                    v = values[beams.offset[k] + row * cols + col]
+            acc += v
+        out[p] = acc
+
+
+def gather_sum(raster: Raster, table: TermTable, poses: np.ndarray, beams: BeamBatch,
+               out: np.ndarray | None = None) -> np.ndarray:
+    """Sum over beams of the tabulated value at each beam's endpoint, ``(P,)`` (compiled,
+    parallel over poses)."""
+    local = local_poses(raster, poses)
+    if out is None:
+        out = np.empty(len(local), dtype=np.float64)
+    _gather_sum(local, beams, table, out)
+    return out
+
+
+def log_likelihood(raster: Raster, table: TermTable, poses: np.ndarray, ranges_m: np.ndarray,
+                   bearings_rad: np.ndarray, landmark: np.ndarray,
+                   out: np.ndarray | None = None) -> np.ndarray:
+    """:func:`gather_sum` of finite beams ``(K,)`` for poses ``(P, 3)``."""
+    return gather_sum(raster, table, poses, beam_batch(raster, table, ranges_m, bearings_rad,
+                                                       landmark), out)
+
+
+def log_likelihood_numpy(raster: Raster, table: TermTable, poses: np.ndarray,
+                         ranges_m: np.ndarray, bearings_rad: np.ndarray,
+                         landmark: np.ndarray) -> np.ndarray:
+    """The same sum in plain vectorized numpy (map-frame endpoints, :meth:`Raster.cell_of`),
+    ``(P,)``: the baseline the compiled scorer is benchmarked against."""
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    ranges_m = np.asarray(ranges_m, dtype=np.float64)
+    lm = np.asarray(landmark, dtype=bool)
+    a = poses[:, 2:3] + np.asarray(bearings_rad, dtype=np.float64)[None, :]
+    ends = np.stack([poses[:, 0:1] + ranges_m * np.cos(a),
+                     poses[:, 1:2] + ranges_m * np.sin(a)], -1)
+    row, col, inside = raster.cell_of(ends)
+    flat = np.where(inside, row * table.cols + col, 0) + np.where(lm, table.rows * table.cols,
+                                                                   0)[None, :]
+    off = np.where(lm, table.off_landmark, table.off_range)[None, :]
+    return np.where(inside, table.values[flat], off).sum(axis=1)
 
 
 @numba.njit(cache=True, inline="always")
@@ -45,7 +226,8 @@ def endpoint_cell(ex, ey, origin_x, origin_y, cos_yaw, sin_yaw, yaw_is_zero, res
                   cols):
     """Flat id of the raster cell holding map-frame point ``(ex, ey)``, ``-1`` when off the raster.
 
-    Same arithmetic as :meth:`lmplace.types.Raster.cell_of`.
+    Same arithmetic as :meth:`lmplace.types.Raster.cell_of` (used by the fast uniqueness
+    engine's kernels).
     """
     dx = ex - origin_x
     dy = ey - origin_y
@@ -60,95 +242,3 @@ def endpoint_cell(ex, ey, origin_x, origin_y, cos_yaw, sin_yaw, yaw_is_zero, res
     if fr < 0.0 or fr >= rows or fc < 0.0 or fc >= cols:
         return -1
     return int(fr) * cols + int(fc)
-
-
-@numba.njit(cache=True, parallel=True)
-def log_likelihood_field(poses, ranges, bearings, landmark, obstacle_m, landmark_m, origin_x,
-                         origin_y, yaw, resolution, sigma_range, sigma_landmark, max_dist):
-    """``log p(z | pose)`` of one scan for many poses (parallel over poses).
-
-    Parameters
-    ----------
-    poses : ndarray of float64, shape (P, 3)
-        ``x, y, theta`` in the map frame (metres, radians).
-    ranges : ndarray of float64, shape (K,)
-        Beam ranges, metres; non-finite entries (no return) are skipped.
-    bearings : ndarray of float64, shape (K,)
-        Beam bearings relative to the heading, radians.
-    landmark : ndarray of bool, shape (K,)
-        True for beams reported as landmark detections (scored against ``landmark_m``).
-    obstacle_m, landmark_m : ndarray of float64, shape (rows, cols)
-        Distance to the nearest obstacle / landmark per raster cell, metres (``inf`` allowed:
-        it is clamped to ``max_dist``).
-    origin_x, origin_y, yaw, resolution : float
-        Placement of the rasters in the map frame (:class:`lmplace.types.Raster`).
-    sigma_range, sigma_landmark : float
-        Standard deviations of plain and landmark beam terms, metres (> 0).
-    max_dist : float
-        Distances are clamped to this value, metres; endpoints off the raster score it.
-
-    Returns
-    -------
-    ndarray of float64, shape (P,)
-        Log-likelihood per pose, including the normalizing constants.
-    """
-    n_poses = poses.shape[0]
-    n_beams = ranges.shape[0]
-    rows, cols = obstacle_m.shape
-    flat_obst = obstacle_m.ravel()
-    flat_lm = landmark_m.ravel()
-    c_r = -0.5 * _LOG_2PI - math.log(sigma_range)
-    c_l = -0.5 * _LOG_2PI - math.log(sigma_landmark)
-    inv_r = 1.0 / (2.0 * sigma_range * sigma_range)
-    inv_l = 1.0 / (2.0 * sigma_landmark * sigma_landmark)
-    cos_yaw = math.cos(yaw)
-    sin_yaw = math.sin(yaw)
-    yaw_zero = yaw == 0.0
-    out = np.empty(n_poses, np.float64)
-    for p in numba.prange(n_poses):
-        px = poses[p, 0]
-        py = poses[p, 1]
-        th = poses[p, 2]
-        acc = 0.0
-        for k in range(n_beams):
-            r = ranges[k]
-            if not math.isfinite(r):
-                continue
-            a = th + bearings[k]
-            ex = px + r * math.cos(a)
-            ey = py + r * math.sin(a)
-            cell = endpoint_cell(ex, ey, origin_x, origin_y, cos_yaw, sin_yaw, yaw_zero,
-                                 resolution, rows, cols)
-            if landmark[k]:
-                d = max_dist if cell < 0 else min(flat_lm[cell], max_dist)
-                acc += c_l - d * d * inv_l
-            else:
-                d = max_dist if cell < 0 else min(flat_obst[cell], max_dist)
-                acc += c_r - d * d * inv_r
-        out[p] = acc
-    return out
-
-
-def log_likelihood_field_direct(poses, ranges, bearings, landmark, obstacle_m, landmark_m, raster,
-                                sigma_range, sigma_landmark, max_dist) -> np.ndarray:
-    """Plain-Python, beam-by-beam evaluation of :func:`log_likelihood_field` (test reference).
-
-    Uses :meth:`lmplace.types.Raster.cell_of` for the lookup and ``scipy.stats.norm.logpdf`` for
-    the term, so it shares no code with the kernel.
-    """
-    from scipy.stats import norm
-
-    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    out = np.zeros(len(poses))
-    for p, (x, y, th) in enumerate(poses):
-        total = 0.0
-        for r, phi, is_lm in zip(ranges, bearings, landmark, strict=True):
-            if not np.isfinite(r):
-                continue
-            e = np.array([x + r * math.cos(th + phi), y + r * math.sin(th + phi)])
-            row, col, inside = raster.cell_of(e)
-            grid = landmark_m if is_lm else obstacle_m
-            d = float(min(grid[row, col], max_dist)) if inside else max_dist
-            total += float(norm.logpdf(d, 0.0, sigma_landmark if is_lm else sigma_range))
-        out[p] = total
-    return out

@@ -1,141 +1,178 @@
 """The likelihood-field laser model with landmark detection (paper section VI, eq. 7-8).
 
-A scan is ``n_beams`` beams spread evenly across ``fov_deg`` centred on the heading. Each beam
-returns a range (``inf``: nothing within ``max_range_m``) and a flag ``delta`` telling whether the
-beam hit a landmark. The log-likelihood of a scan from a pose is the sum over beams with a return
-of ``log N(min(d, max_dist_m); 0, sigma)``, where ``d`` is the distance from the beam's endpoint
+The log-likelihood of a scan from a pose is the sum over beams with a return of
+``log N(min(d, max_dist_m); 0, sigma)``, where ``d`` is the distance from the beam's endpoint
 to the nearest obstacle (plain beams, ``sigma = sigma_range_m``) or to the nearest landmark
 (landmark beams, ``sigma = sigma_landmark_m``). The normalizing constant of each term is included.
+The per-beam term, optionally mixed with a uniform component (``z_hit``, ``z_rand``) and combined
+as AMCL does (``combination="amcl"``), is :func:`lmplace.sensing._kernels.beam_term`; the scan
+score is divided by a ``temperature`` (docs/design.md, "The observation model").
 
-Range convention of ideal scans: the map's working-grid ray caster returns the midpoint of the
-ray's segment inside the hit cell, so the endpoint lies strictly inside the hit cell and scores
-``d = 0`` at the true pose (the hit cell is an obstacle, and a landmark when ``delta = 1``).
+:class:`LikelihoodFieldEvaluator` is the sensor's weighting function: on maps with distance
+rasters it tabulates the per-cell beam values once and scores poses with the compiled gather
+kernel; on maps without rasters (e.g. Open3D meshes) it queries the map's distances at the
+endpoints. Both paths evaluate the same :func:`~lmplace.sensing._kernels.beam_value`.
 
 References
 ----------
 D. Meyer-Delius, M. Beinhofer, A. Kleiner, W. Burgard, ICRA 2011, eq. (7)-(8).
-S. Thrun, W. Burgard, D. Fox, *Probabilistic Robotics*, 2005, section 6.4.
+S. Thrun, W. Burgard, D. Fox, *Probabilistic Robotics*, 2005, section 6.4, table 6.3.
 """
 
 from __future__ import annotations
 
-import math
 from typing import ClassVar
 
 import numpy as np
 
-from lmplace.errors import InputError
-from lmplace.interfaces import MapModel, SensorModel
-from lmplace.sensing._kernels import beam_constant, log_likelihood_field
-from lmplace.types import Scan, ScanBatch
+from lmplace.interfaces import GaussianField, MapModel, ScanEvaluator
+from lmplace.sensing._kernels import (
+    COMBINATIONS,
+    beam_batch,
+    beam_constant,
+    beam_value,
+    combine,
+    gather_sum,
+    term_tables,
+)
+from lmplace.sensing.laser import LaserSensor, _positive, beam_bearings
+from lmplace.types import Scan
 
-__all__ = ["LikelihoodFieldSensor", "beam_bearings"]
-
-
-def _positive(name: str, value) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"expected a number > 0, got {value!r}", field=name) from None
-    if not (math.isfinite(value) and value > 0):
-        raise InputError(f"expected a number > 0, got {value!r}", field=name)
-    return value
+__all__ = ["LikelihoodFieldEvaluator", "LikelihoodFieldSensor", "beam_bearings"]
 
 
-def _rate(name: str, value) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"expected a probability in [0, 1], got {value!r}", field=name) from None
-    if not (0.0 <= value <= 1.0):
-        raise InputError(f"expected a probability in [0, 1], got {value!r}", field=name)
-    return value
+class LikelihoodFieldEvaluator(ScanEvaluator):
+    """Scores one scan from many poses with the Gaussian likelihood field (eq. 7-8).
 
+    Parameters
+    ----------
+    field : GaussianField
+        ``sigma_range_m``, ``sigma_landmark_m``, ``max_dist_m``.
+    map : MapModel
+    landmark_ids : array_like of int
+        Installed landmark sites (the landmark distance field).
+    working : bool
+        Use the map's working representation (uniqueness) or its full fidelity (localization).
+    z_hit, z_rand, max_range_m, temperature, combination
+        See :class:`~lmplace.interfaces.ScanEvaluator`.
+    method : {"auto", "tables", "points"}
+        ``tables``: the compiled gather kernel on the map's distance rasters (``auto`` when the
+        map has them); ``points``: the map's point queries (``auto`` otherwise).
 
-def beam_bearings(fov_deg: float, n_beams: int) -> np.ndarray:
-    """Bearings ``(n_beams,)`` (radians, relative to the heading), evenly spread and centred.
-
-    For ``fov_deg < 360`` the first and last beam lie on the edges ``-fov/2`` and ``+fov/2``
-    (one beam: straight ahead). For a full circle the spacing is ``360° / n_beams`` and the
-    beams are centred on the heading (the duplicate endpoint is not repeated).
+    Attributes
+    ----------
+    method : str
+        The path in use.
     """
-    fov = math.radians(fov_deg)
-    k = np.arange(n_beams, dtype=np.float64) - (n_beams - 1) / 2.0
-    if fov_deg >= 360.0:
-        return k * (2.0 * math.pi / n_beams)
-    if n_beams == 1:
-        return np.zeros(1)
-    return k * (fov / (n_beams - 1))
+
+    combinations: ClassVar[tuple[str, ...]] = COMBINATIONS
+
+    def __init__(self, field: GaussianField, map: MapModel, landmark_ids=(), *,
+                 working: bool = False, z_hit: float = 1.0, z_rand: float = 0.0,
+                 max_range_m: float = 10.0, temperature: float = 1.0,
+                 combination: str = "product", method: str = "auto"):
+        super().__init__(z_hit=z_hit, z_rand=z_rand, max_range_m=max_range_m,
+                         temperature=temperature, combination=combination)
+        self.field = GaussianField(*(float(v) for v in field))
+        self.map = map
+        self.working = bool(working)
+        self.landmark_ids = np.unique(np.asarray(landmark_ids, dtype=np.int64).ravel())
+        self._values = dict(z_hit=self.z_hit, z_rand=self.z_rand, max_range_m=self.max_range_m,
+                            combination=self.combination)
+        grid = map.distance_grid(working=self.working) if method != "points" else None
+        if method not in ("auto", "tables", "points"):
+            raise ValueError(f"method must be auto, tables or points, got {method!r}")
+        if method == "tables" and grid is None:
+            raise ValueError("method 'tables' needs a map with distance rasters")
+        self.method = "tables" if grid is not None else "points"
+        if grid is not None:
+            self.raster = grid.raster
+            lm = None
+            if len(self.landmark_ids):
+                lm = map.landmark_distance_grid(self.landmark_ids, working=self.working)
+            if lm is None:
+                lm = np.full(grid.obstacle_m.shape, np.inf)
+            self.table = term_tables(grid.obstacle_m, lm, **self.field._asdict(),
+                                     **self._values)
+
+    def __repr__(self) -> str:
+        return (f"LikelihoodFieldEvaluator({self.method}, {len(self.landmark_ids)} landmarks, "
+                f"z_hit={self.z_hit:g}, z_rand={self.z_rand:g}, T={self.temperature:g}, "
+                f"{self.combination})")
+
+    def log_likelihood(self, scan: Scan, poses: np.ndarray) -> np.ndarray:
+        """``log p(scan | pose, m)`` ``(P,)`` for poses ``(P, 3)`` (before the temperature)."""
+        poses = np.ascontiguousarray(np.asarray(poses, dtype=np.float64).reshape(-1, 3))
+        ranges = np.asarray(scan.ranges, dtype=np.float64)
+        bearings = np.asarray(scan.bearings_rad, dtype=np.float64)
+        flags = np.asarray(scan.landmark, dtype=bool)
+        if not (ranges.shape == bearings.shape == flags.shape):
+            raise ValueError("scan ranges, bearings and landmark flags must have equal shapes")
+        valid = np.isfinite(ranges)
+        r, b, f = ranges[valid], bearings[valid], flags[valid]
+        if self.method == "tables":
+            total = gather_sum(self.raster, self.table, poses,
+                               beam_batch(self.raster, self.table, r, b, f))
+        else:
+            total = self._point_sum(r, b, f, poses)
+        return combine(total, self.combination)
+
+    def _point_sum(self, r, b, f, poses) -> np.ndarray:
+        """Sum of beam values with the map's point distance queries (maps without rasters)."""
+        if len(r) == 0:
+            return np.zeros(len(poses))
+        ang = poses[:, 2:3] + b[None, :]
+        ends = np.stack([poses[:, 0:1] + r * np.cos(ang), poses[:, 1:2] + r * np.sin(ang)], -1)
+        pts = ends.reshape(-1, 2)
+        shape = ends.shape[:2]
+        d_obst = np.asarray(self.map.obstacle_distance(pts, working=self.working),
+                            dtype=np.float64).reshape(shape)
+        if len(self.landmark_ids) and f.any():
+            d_lm = np.asarray(self.map.landmark_distance(pts, self.landmark_ids,
+                                                         working=self.working),
+                              dtype=np.float64).reshape(shape)
+        else:
+            d_lm = np.full(shape, np.inf)
+        fld = self.field
+        values = np.where(f[None, :],
+                          beam_value(d_lm, fld.sigma_landmark_m, fld.max_dist_m, **self._values),
+                          beam_value(d_obst, fld.sigma_range_m, fld.max_dist_m, **self._values))
+        return values.sum(axis=1)
 
 
-class LikelihoodFieldSensor(SensorModel):
+class LikelihoodFieldSensor(LaserSensor):
     """Laser range finder with landmark (reflectivity) detection, likelihood-field model.
 
     Parameters
     ----------
-    fov_deg : float
-        Field of view, degrees, in ``(0, 360]``.
-    n_beams : int
-        Beams per scan, ``>= 1``.
-    max_range_m : float
-        Range limit, metres; beams with nothing within it return ``inf`` and are skipped.
+    fov_deg, n_beams, max_range_m, range_noise_m, false_negative_rate, false_positive_rate
+        The laser (:class:`lmplace.sensing.laser.LaserSensor`).
     sigma_range_m, sigma_landmark_m : float
         Standard deviations of the plain-beam and landmark-beam terms, metres (> 0).
     max_dist_m : float
         Endpoint distances are clamped to this, metres (> 0).
-    range_noise_m : float
-        Standard deviation of the Gaussian range noise of :meth:`simulate`, metres (>= 0).
-    false_negative_rate : float
-        Probability that :meth:`simulate` reports a landmark beam as a plain one.
-    false_positive_rate : float
-        Probability that :meth:`simulate` reports a plain beam (with a return) as a landmark.
     """
 
-    likelihood_field: ClassVar[bool] = True
     name: ClassVar[str] = "likelihood-field"
+    #: Deprecated (read :meth:`gaussian_field` instead); kept for code written against it.
+    likelihood_field: ClassVar[bool] = True
 
     def __init__(self, fov_deg: float = 180.0, n_beams: int = 61, max_range_m: float = 10.0,
                  sigma_range_m: float = 0.25, sigma_landmark_m: float = 0.25,
                  max_dist_m: float = 2.0, range_noise_m: float = 0.05,
                  false_negative_rate: float = 0.05, false_positive_rate: float = 0.01):
-        try:
-            whole = not isinstance(n_beams, bool) and float(n_beams).is_integer()
-        except (TypeError, ValueError):
-            whole = False
-        if not whole or n_beams < 1:
-            raise InputError(f"expected a whole number >= 1, got {n_beams!r}", field="n_beams")
-        try:
-            fov = float(fov_deg)
-        except (TypeError, ValueError):
-            raise InputError(f"expected degrees in (0, 360], got {fov_deg!r}",
-                             field="fov_deg") from None
-        if not (0.0 < fov <= 360.0):
-            raise InputError(f"expected degrees in (0, 360], got {fov_deg!r}", field="fov_deg")
-        self.fov_deg = fov
-        self.n_beams = int(n_beams)
-        self.max_range_m = _positive("max_range_m", max_range_m)
+        super().__init__(fov_deg=fov_deg, n_beams=n_beams, max_range_m=max_range_m,
+                         range_noise_m=range_noise_m, false_negative_rate=false_negative_rate,
+                         false_positive_rate=false_positive_rate)
         self.sigma_range_m = _positive("sigma_range_m", sigma_range_m)
         self.sigma_landmark_m = _positive("sigma_landmark_m", sigma_landmark_m)
         self.max_dist_m = _positive("max_dist_m", max_dist_m)
-        try:
-            noise = float(range_noise_m)
-        except (TypeError, ValueError):
-            noise = math.nan
-        if not (math.isfinite(noise) and noise >= 0):
-            raise InputError(f"expected a number >= 0, got {range_noise_m!r}",
-                             field="range_noise_m")
-        self.range_noise_m = noise
-        self.false_negative_rate = _rate("false_negative_rate", false_negative_rate)
-        self.false_positive_rate = _rate("false_positive_rate", false_positive_rate)
-        self.bearings_rad = beam_bearings(self.fov_deg, self.n_beams)
-        self.bearings_rad.setflags(write=False)
 
     def __repr__(self) -> str:
         return (f"LikelihoodFieldSensor(fov_deg={self.fov_deg:g}, n_beams={self.n_beams}, "
                 f"max_range_m={self.max_range_m:g}, sigma_range_m={self.sigma_range_m:g}, "
                 f"sigma_landmark_m={self.sigma_landmark_m:g}, max_dist_m={self.max_dist_m:g})")
 
-    # -- per-beam constants -----------------------------------------------------------------
     @property
     def const_range(self) -> float:
         """``log N(0; 0, sigma_range_m)``: the best score of a plain beam."""
@@ -146,104 +183,16 @@ class LikelihoodFieldSensor(SensorModel):
         """``log N(0; 0, sigma_landmark_m)``: the best score of a landmark beam."""
         return beam_constant(self.sigma_landmark_m)
 
-    # -- SensorModel ------------------------------------------------------------------------
-    def _cast(self, map: MapModel, poses: np.ndarray, working: bool):
-        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-        n, k = len(poses), self.n_beams
-        origins = np.repeat(poses[:, :2], k, axis=0)
-        angles = (poses[:, 2:3] + self.bearings_rad[None, :]).ravel()
-        ranges, hits = map.raycast(origins, angles, self.max_range_m, working=working)
-        ranges = np.asarray(ranges, dtype=np.float64).reshape(n, k).copy()
-        hits = np.asarray(hits, dtype=np.int64).reshape(n, k).copy()
-        ranges[hits < 0] = np.inf
-        hits[~np.isfinite(ranges)] = -1
-        return ranges, hits
+    def gaussian_field(self) -> GaussianField:
+        """``(sigma_range_m, sigma_landmark_m, max_dist_m)``: this model is eq. 7-8."""
+        return GaussianField(self.sigma_range_m, self.sigma_landmark_m, self.max_dist_m)
 
-    def ideal_scans(self, map: MapModel, poses: np.ndarray,
-                    landmark_ids: np.ndarray = ()) -> ScanBatch:
-        """Most likely scans z^{x*} at ``poses`` ``(S, 3)`` on the map's working grid.
-
-        ``landmark[s, k]`` is True when beam ``k`` hits a site in ``landmark_ids``.
-        """
-        ranges, hits = self._cast(map, poses, working=True)
-        lm = np.isin(hits, np.asarray(landmark_ids, dtype=np.int64)) & (hits >= 0)
-        return ScanBatch(ranges, hits, lm, self.bearings_rad.copy())
-
-    def log_likelihood(self, map: MapModel, landmark_ids: np.ndarray, scan: Scan,
-                       poses: np.ndarray, *, working: bool = False) -> np.ndarray:
-        """``log p(scan | pose, m)`` ``(P,)`` for poses ``(P, 3)`` (eq. 7-8, with constants).
-
-        Uses the map's distance rasters through the compiled kernel
-        :func:`lmplace.sensing._kernels.log_likelihood_field`; maps without rasters fall back
-        to point queries (:meth:`MapModel.obstacle_distance` / ``landmark_distance``).
-        """
-        poses = np.ascontiguousarray(np.asarray(poses, dtype=np.float64).reshape(-1, 3))
-        ranges = np.ascontiguousarray(scan.ranges, dtype=np.float64)
-        bearings = np.ascontiguousarray(scan.bearings_rad, dtype=np.float64)
-        flags = np.ascontiguousarray(scan.landmark, dtype=np.bool_)
-        if not (ranges.shape == bearings.shape == flags.shape):
-            raise ValueError("scan ranges, bearings and landmark flags must have equal shapes")
-        landmark_ids = np.asarray(landmark_ids, dtype=np.int64).ravel()
-        grid = map.distance_grid(working=working)
-        if grid is not None:
-            lm = None
-            if len(landmark_ids):
-                lm = map.landmark_distance_grid(landmark_ids, working=working)
-            if lm is None:
-                lm = np.full(grid.obstacle_m.shape, np.inf)
-            r = grid.raster
-            return log_likelihood_field(
-                poses, ranges, bearings, flags,
-                np.ascontiguousarray(grid.obstacle_m, dtype=np.float64),
-                np.ascontiguousarray(lm, dtype=np.float64),
-                float(r.origin_x_m), float(r.origin_y_m), float(r.yaw_rad),
-                float(r.resolution_m), self.sigma_range_m, self.sigma_landmark_m,
-                self.max_dist_m)
-        return self._log_likelihood_points(map, landmark_ids, ranges, bearings, flags, poses,
-                                           working)
-
-    def _log_likelihood_points(self, map, landmark_ids, ranges, bearings, flags, poses,
-                               working) -> np.ndarray:
-        valid = np.isfinite(ranges)
-        r, b, f = ranges[valid], bearings[valid], flags[valid]
-        ang = poses[:, 2:3] + b[None, :]
-        ends = np.stack([poses[:, 0:1] + r * np.cos(ang), poses[:, 1:2] + r * np.sin(ang)], -1)
-        pts = ends.reshape(-1, 2)
-        d_obst = np.asarray(map.obstacle_distance(pts, working=working)).reshape(ends.shape[:2])
-        if len(landmark_ids):
-            d_lm = np.asarray(map.landmark_distance(pts, landmark_ids, working=working))
-            d_lm = d_lm.reshape(ends.shape[:2])
-        else:
-            d_lm = np.full(ends.shape[:2], np.inf)
-        d = np.minimum(np.where(f[None, :], d_lm, d_obst), self.max_dist_m)
-        sig = np.where(f, self.sigma_landmark_m, self.sigma_range_m)
-        const = np.where(f, self.const_landmark, self.const_range)
-        return (const[None, :] - d * d / (2.0 * sig[None, :] ** 2)).sum(axis=1)
-
-    def simulate(self, map: MapModel, landmark_ids: np.ndarray, pose: np.ndarray,
-                 rng: np.random.Generator) -> Scan:
-        """A noisy scan from a continuous pose ``(3,)`` at the map's full fidelity.
-
-        Ranges get Gaussian noise (``range_noise_m``, clipped at 0); beams whose noisy range
-        exceeds ``max_range_m`` or that hit nothing return ``inf``. A landmark beam is reported
-        as plain with probability ``false_negative_rate``; a plain beam with a return is
-        reported as a landmark with probability ``false_positive_rate``.
-        """
-        if not isinstance(rng, np.random.Generator):
-            raise TypeError("rng must be a numpy.random.Generator")
-        pose = np.asarray(pose, dtype=np.float64).reshape(1, 3)
-        ranges, hits = self._cast(map, pose, working=False)
-        ranges, hits = ranges[0], hits[0]
-        ids = np.asarray(landmark_ids, dtype=np.int64)
-        truth = np.isin(hits, ids) & (hits >= 0)
-        hit = np.isfinite(ranges)
-        noisy = ranges.copy()
-        if self.range_noise_m > 0:
-            noisy[hit] = np.maximum(ranges[hit] + rng.normal(0.0, self.range_noise_m,
-                                                            int(hit.sum())), 0.0)
-        noisy[noisy > self.max_range_m] = np.inf
-        u = rng.random(len(ranges))
-        reported = np.where(truth, u >= self.false_negative_rate,
-                            hit & (u < self.false_positive_rate))
-        reported &= np.isfinite(noisy)
-        return Scan(noisy, reported, self.bearings_rad.copy(), hits)
+    def evaluator(self, map: MapModel, landmark_ids=(), *, working: bool = False,
+                  z_hit: float = 1.0, z_rand: float = 0.0, max_range_m: float | None = None,
+                  temperature: float = 1.0, combination: str = "product",
+                  method: str = "auto") -> LikelihoodFieldEvaluator:
+        """The weighting function on ``map`` (:class:`LikelihoodFieldEvaluator`)."""
+        return LikelihoodFieldEvaluator(
+            self.gaussian_field(), map, landmark_ids, working=working, z_hit=z_hit,
+            z_rand=z_rand, max_range_m=self.max_range_m if max_range_m is None else max_range_m,
+            temperature=temperature, combination=combination, method=method)

@@ -1,21 +1,9 @@
 """Study trials on recorded CARMEN logs (paper VI-C): real scans with simulated landmark detections.
 
-The Radish logs carry no reflectivity, so landmarks are *simulated on the real scans*
-(:func:`detect_landmarks`): a real beam whose endpoint, computed from the log's corrected pose
-(the ground truth), falls within ``landmark_radius_m`` of a placed landmark's position (the centre
-of its working cell) is a landmark beam; every other beam is a plain range. The detections then get
-false negatives and false positives at the sensor's ``false_negative_rate`` /
-``false_positive_rate``, drawn from the trial's own generator. The ranges themselves are the real
-ones: only the landmark flag is simulated. The alternative, deciding from the beam's hit cell by
-ray casting in the built map, would let map errors decide what a real beam hit; the endpoint rule
-uses what the laser actually measured.
-
-Updates
--------
-The filter integrates a scan when odometry says the robot moved ``update_min_m`` or turned
-``update_min_deg`` since the last integrated scan (as AMCL's ``update_min_d``/``update_min_a``);
-the odometry increments in between are composed. Consecutive scans of a log are a few
-centimetres apart, so without this rule ten "time steps" would cover almost no motion.
+The trial itself (detections simulated on the real scans, the odometry update rule, the global
+parts and the tracking run, the seeds) is :func:`lmplace.localization.trials.log_trial`, the
+same function ``lmplace localize --log`` runs; this module expands a spec's log environments
+into trials, builds their maps and caches the logs per worker process.
 
 Trials
 ------
@@ -28,7 +16,9 @@ replaces them by scans simulated with the sensor model at the same true poses on
 the log, with the same odometry: the paper's *sim* curve on a paired design (only the scans differ).
 
 Every random draw derives from (study seed, environment, mode, part, run) and not from the layout:
-layouts are compared on the same filter seeds and the same false-positive/negative draws.
+layouts are compared on the same filter seeds and the same false-positive/negative draws. Filter
+settings: the spec's preset for the mode (:mod:`lmplace.localization.presets`), updated by the
+environment's ``global_options`` / ``tracking_options``.
 """
 
 from __future__ import annotations
@@ -42,95 +32,25 @@ from typing import Any
 
 import numpy as np
 
-from lmplace.types import Scan
+from lmplace.localization.presets import LOG_PRESETS, preset_options  # noqa: F401
+from lmplace.localization.trials import (  # noqa: F401 - re-exported (earlier home)
+    LOG_MODES,
+    LOG_SOURCES,
+    composed_odometry,
+    detect_landmarks,
+    log_sensor_options,
+    log_trial,
+    part_starts,
+    update_indices,
+)
+from lmplace.study.loading import create_sensor, load_map_cached, localizer_factory
 
 #: Extra result columns of log trials (appended to the runner's columns).
 LOG_COLUMNS = ["mode", "source", "part", "time_s", "landmark_beams"]
 
-MODES = ("global", "tracking")
-SOURCES = ("real", "sim")
+MODES = LOG_MODES
+SOURCES = LOG_SOURCES
 
-#: Filter options on logs unless the environment gives its own (lmplace.cli.localize.LOG_PRESETS).
-LOG_PRESETS = {
-    "tracking": dict(max_beams=60, z_hit=0.9, z_rand=0.1, temperature=1.0),
-    "global": dict(max_beams=30, z_hit=0.9, z_rand=0.1, temperature=2.0),
-}
-
-
-def detect_landmarks(scan: Scan, pose, landmark_xy: np.ndarray, radius_m: float,
-                     rng: np.random.Generator, *, false_negative_rate: float = 0.0,
-                     false_positive_rate: float = 0.0,
-                     max_range_m: float = math.inf) -> Scan:
-    """Landmark flags for a real scan (module docstring).
-
-    Parameters
-    ----------
-    scan : Scan
-        The real scan (ranges ``inf`` for no return; its landmark flags are ignored).
-    pose : array_like, shape (3,)
-        The true pose the scan was taken from (map frame).
-    landmark_xy : ndarray, shape (L, 2)
-        Positions of the installed landmarks.
-    radius_m : float
-        A beam whose endpoint lies within this distance of a landmark is a landmark beam.
-    rng : numpy.random.Generator
-        One uniform draw per beam (always, so layouts share the draws).
-    false_negative_rate, false_positive_rate : float
-        A landmark beam is reported plain with the first probability, a plain beam with a return
-        within ``max_range_m`` as a landmark with the second.
-    max_range_m : float
-        Beams longer than this are never flagged.
-
-    Returns
-    -------
-    Scan
-        The same ranges and bearings with the simulated detections.
-    """
-    r = np.asarray(scan.ranges, dtype=np.float64)
-    b = np.asarray(scan.bearings_rad, dtype=np.float64)
-    x, y, th = (float(v) for v in np.asarray(pose, dtype=np.float64)[:3])
-    returned = np.isfinite(r) & (r > 0) & (r <= max_range_m)
-    u = rng.random(len(r))
-    truth = np.zeros(len(r), dtype=bool)
-    lm = np.asarray(landmark_xy, dtype=np.float64).reshape(-1, 2)
-    if len(lm) and returned.any():
-        rr = np.where(returned, r, 0.0)
-        ex = x + rr * np.cos(th + b)
-        ey = y + rr * np.sin(th + b)
-        d2 = (ex[:, None] - lm[None, :, 0]) ** 2 + (ey[:, None] - lm[None, :, 1]) ** 2
-        truth = returned & (d2.min(axis=1) <= radius_m * radius_m)
-    reported = np.where(truth, u >= false_negative_rate,
-                        returned & (u < false_positive_rate))
-    return Scan(r, reported, b, scan.hit_ids)
-
-
-def update_indices(odometry: np.ndarray, min_m: float, min_deg: float) -> np.ndarray:
-    """Scans to integrate: 0, then each scan at which the odometry composed since the last
-    integrated one reaches ``min_m`` metres or ``min_deg`` degrees."""
-    from lmplace.localization.motion import compose_pose
-
-    keep = [0]
-    acc = np.zeros(3)
-    min_rad = math.radians(min_deg)
-    for k in range(1, len(odometry)):
-        acc = compose_pose(acc, odometry[k])
-        if math.hypot(acc[0], acc[1]) >= min_m or abs(acc[2]) >= min_rad:
-            keep.append(k)
-            acc = np.zeros(3)
-    return np.asarray(keep, dtype=np.int64)
-
-
-def composed_odometry(odometry: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    """Increments between consecutive integrated scans ``idx`` (row 0 is zero)."""
-    from lmplace.localization.motion import compose_pose
-
-    out = np.zeros((len(idx), 3))
-    for i in range(1, len(idx)):
-        acc = np.zeros(3)
-        for k in range(int(idx[i - 1]) + 1, int(idx[i]) + 1):
-            acc = compose_pose(acc, odometry[k])
-        out[i] = acc
-    return out
 
 
 @functools.lru_cache(maxsize=2)
@@ -152,21 +72,6 @@ def read_log(path: str, scans: tuple[int, int] | None = None):
 def log_updates(path: str, scans, min_m: float, min_deg: float) -> np.ndarray:
     log = read_log(path, scans)
     return update_indices(log.odometry, min_m, min_deg)
-
-
-def part_starts(n_updates: int, parts: int, steps: int) -> list[int]:
-    """First update of each global-localization part (equal parts of the update list)."""
-    starts = [int(p * n_updates // parts) for p in range(parts)]
-    return [min(s, max(n_updates - steps, 0)) for s in starts]
-
-
-def log_sensor_options(sensor_options: dict[str, Any], n_beams: int, fov_deg: float,
-                       max_range_m: float | None) -> dict[str, Any]:
-    """The sensor of a log's scans: the log's beams and field of view, the study's model."""
-    out = {**sensor_options, "n_beams": int(n_beams), "fov_deg": float(fov_deg)}
-    if max_range_m is not None:
-        out["max_range_m"] = float(max_range_m)
-    return out
 
 
 @dataclass(frozen=True)
@@ -203,77 +108,42 @@ class LogTrialTask:
     tracking_std: tuple[float, float, float] = (0.2, 0.2, 0.175)
     extra: dict[str, Any] = field(default_factory=dict)
 
+    def run_trial(self) -> dict[str, Any]:
+        """Run the trial (:func:`lmplace.localization.trials.log_trial`); one row per update."""
+        from lmplace.study.runner import COLUMNS
+
+        start = time.perf_counter()
+        log = read_log(self.log_path, self.scans)
+        map_ = load_map_cached(self.map_path, None, self.resolution_m)
+        fov_deg = math.degrees(float(log.bearings_rad[-1] - log.bearings_rad[0]))
+        sensor = create_sensor(self.sensor, log_sensor_options(
+            self.sensor_options, log.n_beams, fov_deg, self.max_range_m))
+        trace = log_trial(
+            map_, sensor, log, landmark_ids=self.site_ids, mode=self.mode, source=self.source,
+            seed=self.seed, env_index=self.env_index, part=self.part, run=self.run,
+            parts=self.parts, steps=self.steps, particles=self.particles,
+            options=self.localizer_options,
+            updates=log_updates(self.log_path, self.scans, self.update_min_m,
+                                self.update_min_deg),
+            landmark_radius_m=self.landmark_radius_m, tracking_std=self.tracking_std,
+            radius_m=self.radius_m, make_localizer=localizer_factory(self.localizer))
+        rows = trace.rows(environment=self.environment, placer=self.placer, count=self.count,
+                          trajectory=self.part, run=self.run, n_landmarks=len(self.site_ids),
+                          particles=self.particles, mode=self.mode, source=self.source,
+                          part=self.part)
+        keep = COLUMNS + LOG_COLUMNS
+        return {"key": self.key, "rows": [{k: r[k] for k in keep if k in r} for r in rows],
+                "seconds": time.perf_counter() - start}
+
 
 def log_trial_key(environment: str, layout: str, mode: str, source: str, part: int,
                   run: int) -> str:
     return f"{environment}/{layout}/{mode}-{source}/p{part}/r{run}"
 
 
-def _rng(*words: int) -> np.random.Generator:
-    return np.random.default_rng(np.random.SeedSequence(list(words)))
-
-
 def run_log_trial(task: LogTrialTask) -> dict[str, Any]:
     """One global-localization part or one tracking run on a log; one row per update."""
-    from lmplace.localization.metrics import fraction_within, pose_error
-    from lmplace.registry import get_registry
-    from lmplace.study.runner import _load
-
-    start = time.perf_counter()
-    log = read_log(task.log_path, task.scans)
-    updates = log_updates(task.log_path, task.scans, task.update_min_m, task.update_min_deg)
-    if task.mode == "global":
-        first = part_starts(len(updates), task.parts, task.steps)[task.part]
-        idx = updates[first:first + task.steps]
-    else:
-        idx = updates
-    map_ = _load(task.map_path, None, task.resolution_m, "{}")
-    fov_deg = math.degrees(float(log.bearings_rad[-1] - log.bearings_rad[0]))
-    sensor = get_registry().create("sensor", task.sensor, **log_sensor_options(
-        task.sensor_options, log.n_beams, fov_deg, task.max_range_m))
-    ids = np.asarray(task.site_ids, dtype=np.int64)
-    if len(ids):
-        sites = map_.candidates()
-        order = np.argsort(sites.ids)
-        lm_xy = np.asarray(sites.positions)[order[np.searchsorted(sites.ids[order], ids)]]
-    else:
-        lm_xy = np.zeros((0, 2))
-    mode_code = MODES.index(task.mode)
-    words = (task.seed, task.env_index, mode_code, task.part, task.run)
-    scan_rng = _rng(*words, 100 + SOURCES.index(task.source))
-    filter_rng = _rng(*words, 300)
-    poses = log.poses[idx]
-    odometry = composed_odometry(log.odometry, idx)
-    localizer = get_registry().create("localizer", task.localizer, map_, sensor, ids,
-                                      **task.localizer_options)
-    if task.mode == "global":
-        localizer.init_global(task.particles, filter_rng)
-    else:
-        localizer.init_tracking(poses[0], np.asarray(task.tracking_std), task.particles,
-                                filter_rng)
-    max_range = sensor.max_range_m
-    rows = []
-    for t, k in enumerate(idx):
-        if task.source == "real":
-            scan = detect_landmarks(log.scan(int(k)), poses[t], lm_xy, task.landmark_radius_m,
-                                    scan_rng, false_negative_rate=sensor.false_negative_rate,
-                                    false_positive_rate=sensor.false_positive_rate,
-                                    max_range_m=max_range)
-        else:
-            scan = sensor.simulate(map_, ids, poses[t], scan_rng)
-        localizer.step(odometry[t] if t > 0 else None, scan)
-        err, herr = pose_error(localizer.estimate(), poses[t])
-        rows.append({
-            "environment": task.environment, "placer": task.placer, "count": task.count,
-            "trajectory": task.part, "run": task.run, "step": t + 1,
-            "fraction_within": fraction_within(localizer.particles, poses[t], task.radius_m,
-                                               localizer.weights),
-            "error_m": err, "heading_error_rad": herr, "n_landmarks": len(ids),
-            "particles": task.particles, "mode": task.mode, "source": task.source,
-            "part": task.part, "time_s": float(log.timestamps[k] - log.timestamps[0]),
-            "landmark_beams": int(np.count_nonzero(scan.landmark)),
-        })
-    return {"key": task.key, "rows": rows, "seconds": time.perf_counter() - start}
+    return task.run_trial()
 
 
 def build_log_map(env, out: Path) -> str:
@@ -309,8 +179,8 @@ def expand_log_trials(spec, layouts, out: Path) -> list[LogTrialTask]:
         map_path = build_log_map(env, out)
         sources = ("real", "sim") if env.simulate else ("real",)
         for mode in env.modes:
-            options = {**LOG_PRESETS[mode],
-                       **(env.global_options if mode == "global" else env.tracking_options)}
+            options = preset_options(spec.preset, mode, **(
+                env.global_options if mode == "global" else env.tracking_options))
             parts = range(env.parts) if mode == "global" else range(1)
             for source in sources:
                 if mode == "tracking" and source == "sim" and not env.simulate_tracking:

@@ -74,7 +74,7 @@ def _read_rows(out: Path) -> list[dict]:
     for r in rows:
         for k in ("count", "trajectory", "run", "step", "n_landmarks", "particles"):
             r[k] = int(r[k])
-        for k in ("fraction_within", "error_m", "heading_error_rad"):
+        for k in ("fraction_within", "error_m", "heading_error_deg"):
             r[k] = float(r[k])
         r["mode"] = r.get("mode") or ""  # log trials only (lmplace.study.real)
         for k in ("part", "landmark_beams"):

@@ -12,10 +12,14 @@ Phases
    reused when the study is resumed. The greedy curve for Fig. 2 goes to
    ``OUT/layouts/<env>/curve.json``.
 3. **Trials**: one trial is one localization run: (environment, layout, trajectory ``i``,
-   run ``j``). The trajectory's path and odometry come from a seed of (study seed,
-   environment, ``i``) only, so every layout is tested on the same paths (a paired design);
-   the simulated scans then see each layout's landmarks. The filter's seed adds ``j``. Trials
-   run through the executor plugin; each finished trial is appended to the result store
+   run ``j``), or a run on a recorded log (:mod:`lmplace.study.real`). Both are sources of
+   (odometry, scan, truth) steps run by the one pipeline of :mod:`lmplace.localization.trials`
+   (which ``lmplace localize`` uses too), with the filter settings of the spec's ``preset``
+   (:mod:`lmplace.localization.presets`) updated by ``[localization.options]``. The
+   trajectory's path and odometry come from a seed of (study seed, environment, ``i``) only, so
+   every layout is tested on the same paths (a paired design); the simulated scans then see
+   each layout's landmarks. The filter's seed adds ``j``. Trials run through the executor
+   plugin; each finished trial is appended to the result store
    (:mod:`lmplace.study.store`), and a re-run skips finished trials.
 
 Results do not depend on the executor: every random draw comes from the trial's own seed.
@@ -23,7 +27,6 @@ Results do not depend on the executor: every random draw comes from the trial's 
 
 from __future__ import annotations
 
-import functools
 import json
 import platform
 import time
@@ -37,11 +40,15 @@ import numpy as np
 import yaml
 
 from lmplace.errors import InputError
+from lmplace.localization.presets import preset_options
+from lmplace.localization.trials import trial_rng
+from lmplace.study.loading import _load as _load_cached
+from lmplace.study.loading import create_sensor, load_map_cached, localizer_factory
 from lmplace.study.spec import NO_LANDMARKS, StudySpec
 from lmplace.study.store import ResultStore
 
 COLUMNS = ["environment", "placer", "count", "trajectory", "run", "step", "fraction_within",
-           "error_m", "heading_error_rad", "n_landmarks", "particles"]
+           "error_m", "heading_error_deg", "n_eff", "n_landmarks", "particles"]
 
 #: How reports name placers: the paper's labels.
 LABELS = {"greedy": "avg-u", "none": "none"}
@@ -69,7 +76,10 @@ class Layout:
 
 @dataclass(frozen=True)
 class TrialTask:
-    """Everything a worker needs for one trial (plain values: cheap to pickle)."""
+    """Everything a worker needs for one simulated-path trial (plain values: cheap to pickle).
+
+    ``localizer_options`` are resolved (preset and spec options merged) when the task is made.
+    """
 
     key: str
     environment: str
@@ -93,74 +103,54 @@ class TrialTask:
     steps: int
     radius_m: float
 
+    def run_trial(self) -> dict[str, Any]:
+        """Global localization from uniform particles along a random path
+        (:func:`lmplace.localization.trials.path_trial`); one row per step."""
+        from lmplace.localization.trials import path_trial
+
+        start = time.perf_counter()
+        map_ = load_map_cached(self.map_path, self.map_kind, self.resolution_m,
+                               self.map_options)
+        trace = path_trial(map_, create_sensor(self.sensor, self.sensor_options),
+                           self.site_ids, seed=self.seed, env_index=self.env_index,
+                           trajectory=self.trajectory, run=self.run, steps=self.steps,
+                           particles=self.particles, options=self.localizer_options,
+                           trajectory_options=self.trajectory_options, radius_m=self.radius_m,
+                           make_localizer=localizer_factory(self.localizer))
+        rows = trace.rows(environment=self.environment, placer=self.placer, count=self.count,
+                          trajectory=self.trajectory, run=self.run,
+                          n_landmarks=len(self.site_ids), particles=self.particles)
+        return {"key": self.key, "rows": [_columns(r, COLUMNS) for r in rows],
+                "seconds": time.perf_counter() - start}
+
+
+def _columns(row: dict[str, Any], columns) -> dict[str, Any]:
+    return {k: row[k] for k in columns if k in row}
+
 
 def trial_key(environment: str, layout: str, trajectory: int, run: int) -> str:
     return f"{environment}/{layout}/t{trajectory}/r{run}"
 
 
 def _seed(*words: int) -> np.random.Generator:
-    return np.random.default_rng(np.random.SeedSequence(list(words)))
+    return trial_rng(*words)
 
 
-@functools.lru_cache(maxsize=8)
-def _load(map_path: str, kind: str | None, resolution_m: float, options_json: str):
-    from lmplace.maps import load_map
-
-    return load_map(map_path, kind=kind, working_resolution_m=resolution_m,
-                    **json.loads(options_json))
+#: Former private name of :func:`lmplace.study.loading.load_map_cached` (kept for callers).
+_load = _load_cached
+_sensor = create_sensor
 
 
-def _sensor(name: str, options: dict[str, Any]):
-    from lmplace.registry import get_registry
-
-    return get_registry().create("sensor", name, **options)
-
-
-def run_trial(task: TrialTask) -> dict[str, Any]:
-    """One localization run: global localization from uniform particles along a random path.
+def run_trial(task) -> dict[str, Any]:
+    """Run one trial of any kind (the function the executor maps): ``task.run_trial()``.
 
     Returns ``{"key": ..., "rows": [...], "seconds": ...}`` with one row per step.
     """
-    from lmplace.localization.metrics import fraction_within, pose_error
-    from lmplace.localization.trajectories import random_trajectory
-    from lmplace.registry import get_registry
-
-    start = time.perf_counter()
-    map_ = _load(task.map_path, task.map_kind, task.resolution_m,
-                 json.dumps(task.map_options, sort_keys=True))
-    sensor = _sensor(task.sensor, task.sensor_options)
-    ids = np.asarray(task.site_ids, dtype=np.int64)
-    # The path and odometry are drawn before the scans, so every layout gets the same ones.
-    trajectory = random_trajectory(map_, sensor, ids, task.steps,
-                                   _seed(task.seed, task.env_index, task.trajectory),
-                                   **task.trajectory_options)
-    filter_rng = _seed(task.seed, task.env_index, task.trajectory, 1 + task.run)
-    localizer = get_registry().create("localizer", task.localizer, map_, sensor, ids,
-                                      **task.localizer_options)
-    localizer.init_global(task.particles, filter_rng)
-    rows = []
-    for t in range(len(trajectory)):
-        odometry = trajectory.odometry[t] if t > 0 else None
-        localizer.step(odometry, trajectory.scans[t])
-        err, herr = pose_error(localizer.estimate(), trajectory.poses[t])
-        rows.append({
-            "environment": task.environment, "placer": task.placer, "count": task.count,
-            "trajectory": task.trajectory, "run": task.run, "step": t + 1,
-            "fraction_within": fraction_within(localizer.particles, trajectory.poses[t],
-                                               task.radius_m, localizer.weights),
-            "error_m": err, "heading_error_rad": herr, "n_landmarks": len(ids),
-            "particles": task.particles,
-        })
-    return {"key": task.key, "rows": rows, "seconds": time.perf_counter() - start}
+    return task.run_trial()
 
 
-def run_task(task) -> dict[str, Any]:
-    """Run one trial of either kind (the function the executor maps)."""
-    if isinstance(task, TrialTask):
-        return run_trial(task)
-    from lmplace.study.real import run_log_trial
-
-    return run_log_trial(task)
+#: The executor's function (same as :func:`run_trial`).
+run_task = run_trial
 
 
 # -- layouts -----------------------------------------------------------------------------------
@@ -169,7 +159,7 @@ def environment_map_path(spec: StudySpec, env, out: Path) -> str:
     """The map file of an environment (synthetic ones are written under ``out/maps``)."""
     if env.map is not None:
         return env.map
-    if getattr(env, "log", None) is not None:
+    if env.log is not None:
         from lmplace.study.real import build_log_map
 
         return build_log_map(env, out)
@@ -185,7 +175,7 @@ def environment_map_path(spec: StudySpec, env, out: Path) -> str:
 def env_sensor_options(spec: StudySpec, env) -> dict[str, Any]:
     """The sensor options of an environment: a log environment's ``max_range_m`` overrides."""
     options = dict(spec.sensor_options)
-    if getattr(env, "max_range_m", None) is not None:
+    if env.max_range_m is not None:
         options["max_range_m"] = env.max_range_m
     return options
 
@@ -315,7 +305,7 @@ def expand_trials(spec: StudySpec, layouts: list[Layout], out: Path) -> list[Tri
     tasks = []
     for layout in layouts:
         env_index, env = envs[layout.environment]
-        if getattr(env, "log", None) is not None:
+        if env.log is not None:
             continue
         map_path = environment_map_path(spec, env, out)
         for i in range(spec.trajectories):
@@ -325,7 +315,8 @@ def expand_trials(spec: StudySpec, layouts: list[Layout], out: Path) -> list[Tri
                     env_index=env_index, map_path=map_path, map_kind=env.kind,
                     map_options=dict(env.options), resolution_m=spec.resolution_m,
                     sensor=spec.sensor, sensor_options=dict(spec.sensor_options),
-                    localizer=spec.localizer, localizer_options=dict(spec.localizer_options),
+                    localizer=spec.localizer, localizer_options=preset_options(
+                        spec.preset, "simulated", **spec.localizer_options),
                     trajectory_options=dict(spec.trajectory_options), placer=layout.placer,
                     count=layout.count, site_ids=layout.site_ids, trajectory=i, run=j,
                     seed=spec.seed, particles=spec.particles, steps=spec.steps,

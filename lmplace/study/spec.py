@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from lmplace.errors import InputError, UnknownPluginError
+from lmplace.localization.presets import DEFAULT_PRESET, PRESETS
 
 NO_LANDMARKS = "none"
 
@@ -77,6 +78,7 @@ class StudySpec:
     placer_options: dict[str, dict[str, Any]] = field(default_factory=dict)
     curve_landmarks: int = 0
     localizer: str = "mcl"
+    preset: str = "paper"
     localizer_options: dict[str, Any] = field(default_factory=dict)
     particles: int = 10000
     trajectories: int = 10
@@ -277,6 +279,7 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
     loc = r.table_("localization")
     localizer = loc.str("plugin", "mcl")
     _check_plugin(registry, "localizer", localizer, source, loc.key("plugin"))
+    preset = loc.str("preset", DEFAULT_PRESET, choices=tuple(PRESETS))
     particles = loc.int("particles", 10000, minimum=1)
     trajectories = loc.int("trajectories", 10, minimum=1)
     runs = loc.int("runs", 1, minimum=1)
@@ -301,7 +304,8 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
         sensor_options=sensor_options, resolution_m=resolution_m, n_theta=n_theta,
         engine=engine, normalization=normalization, objective=objective,
         placers=tuple(placers_value), counts=counts, epsilon=epsilon, placer_options=options,
-        curve_landmarks=curve, localizer=localizer, localizer_options=localizer_options,
+        curve_landmarks=curve, localizer=localizer, preset=preset,
+        localizer_options=localizer_options,
         particles=particles, trajectories=trajectories, runs=runs, steps=steps,
         report_steps=tuple(sorted(set(report_steps))), radius_m=radius_m,
         trajectory_options=trajectory_options, executor=executor,

@@ -131,7 +131,7 @@ class FastEngine:
     Parameters
     ----------
     problem : UniquenessProblem
-        Needs a likelihood-field sensor (``sensor.likelihood_field``) and a map with distance
+        Needs a sensor declaring ``gaussian_field()`` (eq. 7-8) and a map with distance
         rasters (``distance_grid(working=True)``).
     tau : float
         Pairs with ``p(z^x | x~) < tau · p(z^x | x)`` are dropped (default 1e-12).
@@ -165,9 +165,10 @@ class FastEngine:
         self.problem = problem
         self.tau = tau
         sensor = problem.sensor
-        if not getattr(sensor, "likelihood_field", False):
-            raise InputError("the fast engine needs a likelihood-field sensor; use the "
-                             "reference engine for other sensor models", field="engine")
+        field = sensor.gaussian_field()  # the declared eq. 7-8 parameters, or None
+        if field is None:
+            raise InputError(f"the fast engine needs a Gaussian likelihood-field sensor, not "
+                             f"{sensor.label!r}; use --engine reference", field="engine")
         grid = problem.map.distance_grid(working=True)
         if grid is None:
             raise InputError("the fast engine needs a map with distance rasters; use the "
@@ -187,7 +188,7 @@ class FastEngine:
         check_memory(dense + m * PAIR_BYTES, limit,
                      f"the fast engine's arrays ({m:,} states x {k} beams)")
         self.raster = r
-        sr, sl, dmax = sensor.sigma_range_m, sensor.sigma_landmark_m, sensor.max_dist_m
+        sr, sl, dmax = field.sigma_range_m, field.sigma_landmark_m, field.max_dist_m
         res = float(r.resolution_m)
         xy = np.ascontiguousarray(st.xy, dtype=np.float64)
         heading = np.ascontiguousarray(st.heading_index, dtype=np.int64)

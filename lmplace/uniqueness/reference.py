@@ -1,15 +1,15 @@
 """The reference uniqueness engine: paper eq. (5) literally, over all pairs of states.
 
-For every state ``x`` it scores x's ideal scan from every state ``x~`` with the sensor model and
-takes ``log U(x) = -logsumexp_x~ log p(z^{x*} | x~, m)``. Plain numpy, ``O(M² K)`` per
-evaluation; its session (:class:`ReferenceSession`) re-evaluates everything for each candidate,
-which is the paper's Algorithm 1 done literally. It is the ground truth the fast engine is
-tested against.
+For every state ``x`` it scores x's ideal scan from every state ``x~`` with the sensor's own
+weighting function (:meth:`lmplace.interfaces.SensorModel.evaluator` on the working map, so any
+sensor plugin works here) and takes ``log U(x) = -logsumexp_x~ log p(z^{x*} | x~, m)``.
+``O(M² K)`` per evaluation; its session (:class:`ReferenceSession`) re-evaluates everything for
+each candidate, which is the paper's Algorithm 1 done literally. It is the ground truth the fast
+engine is tested against.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Iterable
 
@@ -38,84 +38,45 @@ class ReferenceEngine:
         self.problem = problem
         st, sc = problem.states, problem.scans
         m, k = len(st), sc.ranges.shape[1]
-        # per-row temporaries: endpoints, cells, distances, terms: ~10 (M, K) float arrays
+        # per row: endpoints, cells and terms of (M, K) float arrays inside the evaluator
         check_memory(m * k * 8 * 12 + m * k * 17, problem.memory_limit_bytes,
                      f"the reference engine ({m:,} states x {k} beams)")
-        self._lf = bool(getattr(problem.sensor, "likelihood_field", False))
         self._bound_const: float | None = None
-        if self._lf:
-            grid = problem.map.distance_grid(working=True)
-            self._raster = grid.raster
-            self._obst = np.asarray(grid.obstacle_m, dtype=np.float64)
-            ucos, usin = problem.directions
-            self._ucos = ucos[st.heading_index]  # (M, K): cos(theta~ + phi_k) per state x~
-            self._usin = usin[st.heading_index]
+        self._evaluators: dict[tuple[int, ...], object] = {}
 
     # -- literal log-likelihoods ------------------------------------------------------------
-    def _landmark_field(self, landmarks: tuple[int, ...]) -> np.ndarray:
-        if not landmarks:
-            return np.full(self._obst.shape, np.inf)
-        lm = self.problem.map.landmark_distance_grid(np.asarray(landmarks, dtype=np.int64),
-                                                     working=True)
-        return np.asarray(lm, dtype=np.float64)
+    def evaluator(self, landmarks: tuple[int, ...] = ()):
+        """The sensor's weighting function on the working map with ``landmarks`` (cached for
+        the last few landmark sets: a session re-evaluates one set per candidate)."""
+        key = tuple(sorted(int(i) for i in landmarks))
+        ev = self._evaluators.get(key)
+        if ev is None:
+            p = self.problem
+            ev = p.sensor.evaluator(p.map, np.asarray(key, dtype=np.int64), working=True)
+            if len(self._evaluators) >= 4:
+                self._evaluators.pop(next(iter(self._evaluators)))
+            self._evaluators[key] = ev
+        return ev
 
-    def _terms(self, r, flags, ex, ey, lm_field) -> np.ndarray:
-        """Per-beam log N(min(d, d_max); 0, sigma) for endpoints ``(..., Kv)``; summed."""
-        s = self.problem.sensor
-        rows, cols, inside = self._raster.cell_of(np.stack([ex, ey], -1))
-        rr = np.where(inside, rows, 0)
-        cc = np.where(inside, cols, 0)
-        d_obst = np.where(inside, self._obst[rr, cc], np.inf)
-        d_lm = np.where(inside, lm_field[rr, cc], np.inf)
-        d = np.minimum(np.where(flags, d_lm, d_obst), s.max_dist_m)
-        sigma = np.where(flags, s.sigma_landmark_m, s.sigma_range_m)
-        term = -0.5 * math.log(2 * math.pi) - np.log(sigma) - d * d / (2.0 * sigma * sigma)
-        return term.sum(axis=-1)
-
-    def loglik_row(self, x: int, landmarks: tuple[int, ...] = (),
-                   lm_field: np.ndarray | None = None) -> np.ndarray:
-        """``log p(z^{x*} | x~, m)`` for every state ``x~`` ``(M,)``."""
-        p = self.problem
-        sc = p.scans
+    def _scan(self, x: int, landmarks: tuple[int, ...]) -> Scan:
+        sc = self.problem.scans
         flags = np.isin(sc.hit_ids[x], np.asarray(landmarks, dtype=np.int64)) & (
             sc.hit_ids[x] >= 0)
-        if not self._lf:
-            scan = Scan(sc.ranges[x], flags, sc.bearings_rad, sc.hit_ids[x])
-            return np.asarray(p.sensor.log_likelihood(p.map, np.asarray(landmarks, np.int64),
-                                                      scan, p.states.poses, working=True))
-        if lm_field is None:
-            lm_field = self._landmark_field(landmarks)
-        r = sc.ranges[x]
-        valid = np.isfinite(r)
-        rv = r[valid]
-        xy = p.states.xy
-        ex = xy[:, 0:1] + rv[None, :] * self._ucos[:, valid]
-        ey = xy[:, 1:2] + rv[None, :] * self._usin[:, valid]
-        return self._terms(rv, flags[valid][None, :], ex, ey, lm_field)
+        return Scan(sc.ranges[x], flags, sc.bearings_rad, sc.hit_ids[x])
+
+    def loglik_row(self, x: int, landmarks: tuple[int, ...] = (),
+                   evaluator=None) -> np.ndarray:
+        """``log p(z^{x*} | x~, m)`` for every state ``x~`` ``(M,)``."""
+        ev = self.evaluator(landmarks) if evaluator is None else evaluator
+        return np.asarray(ev.log_likelihood(self._scan(x, landmarks), self.problem.states.poses),
+                          dtype=np.float64)
 
     def self_loglik(self, landmarks: tuple[int, ...] = ()) -> np.ndarray:
         """``log p(z^{x*} | x, m)`` ``(M,)`` (the diagonal)."""
-        p = self.problem
-        sc = p.scans
-        m = len(p.states)
-        if not self._lf:
-            return np.array([self.loglik_row(x, landmarks)[x] for x in range(m)])
-        lm_field = self._landmark_field(landmarks)
-        flags = np.isin(sc.hit_ids, np.asarray(landmarks, dtype=np.int64)) & (sc.hit_ids >= 0)
-        valid = np.isfinite(sc.ranges)
-        r = np.where(valid, sc.ranges, 0.0)
-        xy = p.states.xy
-        ex = xy[:, 0:1] + r * self._ucos
-        ey = xy[:, 1:2] + r * self._usin
-        s = p.sensor
-        rows, cols, inside = self._raster.cell_of(np.stack([ex, ey], -1))
-        rr, cc = np.where(inside, rows, 0), np.where(inside, cols, 0)
-        d = np.where(flags, np.where(inside, lm_field[rr, cc], np.inf),
-                     np.where(inside, self._obst[rr, cc], np.inf))
-        d = np.minimum(d, s.max_dist_m)
-        sigma = np.where(flags, s.sigma_landmark_m, s.sigma_range_m)
-        term = -0.5 * math.log(2 * math.pi) - np.log(sigma) - d * d / (2.0 * sigma * sigma)
-        return np.where(valid, term, 0.0).sum(axis=1)
+        ev = self.evaluator(landmarks)
+        poses = self.problem.states.poses
+        return np.array([float(ev.log_likelihood(self._scan(x, landmarks), poses[x:x + 1])[0])
+                         for x in range(len(poses))])
 
     @property
     def bound_constant(self) -> float:
@@ -130,12 +91,12 @@ class ReferenceEngine:
         """``(log_u, log_un)`` for the given state indices only (for timing subsets)."""
         landmarks = self.problem.check_landmarks(landmark_ids)
         rows = np.asarray(list(rows), dtype=np.int64)
-        lm_field = self._landmark_field(landmarks) if self._lf else None
+        ev = self.evaluator(landmarks)
         log_u = np.empty(len(rows))
         log_un = np.empty(len(rows))
         bound = self.bound_constant if self.problem.normalization == "bound" else 0.0
         for i, x in enumerate(rows):
-            ll = self.loglik_row(int(x), landmarks, lm_field)
+            ll = self.loglik_row(int(x), landmarks, ev)
             lse = float(logsumexp(ll))
             log_u[i] = -lse
             log_un[i] = ll[x] - lse if self.problem.normalization == "self" else bound - lse

@@ -1,4 +1,5 @@
-"""The compiled MCL weight kernel against the plain numpy evaluation and the sensor model."""
+"""The compiled gather kernel (now :mod:`lmplace.sensing._kernels`, re-exported from its old home)
+against plain numpy, the beam term, and the filter scoring through the sensor's evaluator."""
 
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ MODEL = dict(sigma_range_m=0.25, sigma_landmark_m=0.4, max_dist_m=2.0)
 
 
 @pytest.mark.parametrize("yaw", [0.0, 0.4])
-@pytest.mark.parametrize("mixture", [(1.0, 0.0), (0.8, 0.2)])
+@pytest.mark.parametrize("mixture", [(1.0, 0.0, "product"), (0.8, 0.2, "product"),
+                                     (0.5, 0.5, "amcl")])
 def test_kernel_equals_numpy(yaw, mixture):
     rng = np.random.default_rng(0)
     raster = Raster(-1.0, 2.0, yaw, 0.1, 37, 53)
@@ -26,10 +28,10 @@ def test_kernel_equals_numpy(yaw, mixture):
     r = rng.uniform(0.1, 6, 41)
     b = np.linspace(-np.pi / 2, np.pi / 2, 41)
     flags = rng.random(41) < 0.3
-    kw = dict(MODEL, z_hit=mixture[0], z_rand=mixture[1], max_range_m=10.0)
-    table, off = K.term_tables(obst, lm, **kw)
-    fast = K.log_likelihood(raster, table, off, poses, r, b, flags)
-    ref = K.log_likelihood_numpy(raster, obst, lm, poses, r, b, flags, **kw)
+    table = K.term_tables(obst, lm, **MODEL, z_hit=mixture[0], z_rand=mixture[1],
+                          max_range_m=10.0, combination=mixture[2])
+    fast = K.log_likelihood(raster, table, poses, r, b, flags)
+    ref = K.log_likelihood_numpy(raster, table, poses, r, b, flags)
     np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-9)
 
 
@@ -41,17 +43,19 @@ def test_beam_term_is_the_gaussian_log_density():
     np.testing.assert_allclose(t, np.log(gauss))
     mix = K.beam_term(d, 0.25, 2.0, z_hit=0.7, z_rand=0.3, max_range_m=10.0)
     np.testing.assert_allclose(mix, np.log(0.7 * np.exp(t) + 0.3 / 10.0))
+    amcl = K.beam_term(d, 0.25, 2.0, z_hit=0.5, z_rand=0.5, max_range_m=10.0, normalized=False)
+    np.testing.assert_allclose(amcl, np.log(0.5 * np.exp(-dd**2 / 0.125) + 0.05))
 
 
 def test_kernel_needs_finite_ranges():
     raster = Raster(0, 0, 0, 1.0, 2, 2)
-    table, off = K.term_tables(np.zeros((2, 2)), np.zeros((2, 2)), **MODEL)
+    table = K.term_tables(np.zeros((2, 2)), np.zeros((2, 2)), **MODEL)
     with pytest.raises(ValueError, match="finite"):
-        K.log_likelihood(raster, table, off, np.zeros((1, 3)), np.array([np.inf]),
-                         np.zeros(1), np.zeros(1, bool))
+        K.log_likelihood(raster, table, np.zeros((1, 3)), np.array([np.inf]), np.zeros(1),
+                         np.zeros(1, bool))
 
 
-def test_localizer_kernels_equal_the_sensor_log_likelihood(symmetric_room):
+def test_localizer_equals_the_sensor_log_likelihood(symmetric_room):
     sensor = LikelihoodFieldSensor(sigma_landmark_m=0.35, range_noise_m=0.03,
                                    false_negative_rate=0.1, false_positive_rate=0.05)
     rng = np.random.default_rng(2)
@@ -61,9 +65,9 @@ def test_localizer_kernels_equal_the_sensor_log_likelihood(symmetric_room):
     poses = np.column_stack([rng.uniform(0.5, 6.5, 300), rng.uniform(0.5, 3.5, 300),
                              rng.uniform(-np.pi, np.pi, 300)])
     ref = sensor.log_likelihood(symmetric_room, np.asarray(ids), scan, poses, working=False)
-    for kernel in ("numba", "numpy", "sensor"):
-        mcl = MonteCarloLocalizer(symmetric_room, sensor, ids, kernel=kernel)
-        np.testing.assert_allclose(mcl.scan_log_likelihood(scan, poses), ref, atol=1e-8)
+    mcl = MonteCarloLocalizer(symmetric_room, sensor, ids)
+    assert mcl.evaluator.method == "tables"
+    np.testing.assert_allclose(mcl.scan_log_likelihood(scan, poses), ref, atol=1e-8)
 
 
 def test_no_return_beams_are_skipped(symmetric_room):

@@ -160,7 +160,7 @@ def test_particles_must_be_at_least_one(unique_room, sensor, n):
     ({"temperature": 0.0}, "temperature"),
     ({"z_hit": 0.0, "z_rand": 0.0}, "z_hit"),
     ({"random_particle_ratio": 1.0}, "random_particle_ratio"),
-    ({"kernel": "gpu"}, "kernel"),
+    ({"combination": "max"}, "combination"),
 ])
 def test_bad_options(unique_room, sensor, opts, field):
     with pytest.raises(InputError, match=field):

@@ -11,7 +11,6 @@ from hypothesis import strategies as hst
 
 from lmplace.errors import InputError
 from lmplace.maps.grid import OccupancyGrid, OccupancyGridMap
-from lmplace.sensing._kernels import log_likelihood_field, log_likelihood_field_direct
 from lmplace.sensing.likelihood_field import LikelihoodFieldSensor, beam_bearings
 from lmplace.types import Raster, Scan
 
@@ -53,25 +52,23 @@ def test_bearings_even_and_centred():
 @settings(max_examples=40, deadline=None)
 @given(seed=hst.integers(0, 2**31 - 1), yaw=hst.sampled_from([0.0, 0.3, -1.1]),
        n_beams=hst.integers(1, 9))
-def test_kernel_matches_per_beam_evaluation(seed, yaw, n_beams):
+def test_compiled_tables_match_point_queries(seed, yaw, n_beams):
+    """Random beams and poses (many endpoints off the raster): the compiled gather over the
+    tables equals the map's point queries through the same beam term (tests/sensing/
+    test_evaluator.py checks both against a direct per-beam formula)."""
     rng = np.random.default_rng(seed)
     m = _map(yaw=yaw, origin=(1.0, -2.0))
-    dg = m.distance_grid(working=True)
-    lm = m.landmark_distance_grid(m.candidates().ids[rng.choice(len(m.candidates()), 3)],
-                                  working=True)
+    ids = m.candidates().ids[rng.choice(len(m.candidates()), 3)]
     poses = np.column_stack([rng.uniform(-2, 8, 20), rng.uniform(-4, 5, 20),
                              rng.uniform(-np.pi, np.pi, 20)])
     ranges = rng.uniform(0, 6, n_beams)
     ranges[rng.random(n_beams) < 0.2] = np.inf
-    bearings = rng.uniform(-np.pi, np.pi, n_beams)
-    flags = rng.random(n_beams) < 0.4
-    args = (0.2, 0.35, 1.5)
-    r = dg.raster
-    fast = log_likelihood_field(poses, ranges, bearings, flags, dg.obstacle_m, lm, r.origin_x_m,
-                                r.origin_y_m, r.yaw_rad, r.resolution_m, *args)
-    slow = log_likelihood_field_direct(poses, ranges, bearings, flags, dg.obstacle_m, lm, r,
-                                       *args)
-    np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-9)
+    scan = Scan(ranges, rng.random(n_beams) < 0.4, rng.uniform(-np.pi, np.pi, n_beams))
+    s = LikelihoodFieldSensor(sigma_range_m=0.2, sigma_landmark_m=0.35, max_dist_m=1.5)
+    for working in (True, False):
+        fast = s.evaluator(m, ids, working=working, method="tables").log_likelihood(scan, poses)
+        slow = s.evaluator(m, ids, working=working, method="points").log_likelihood(scan, poses)
+        np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-9)
 
 
 def test_log_likelihood_best_at_true_pose_and_point_fallback():
@@ -91,8 +88,7 @@ def test_log_likelihood_best_at_true_pose_and_point_fallback():
         assert ll[i] == pytest.approx(best, abs=1e-12)
         assert np.argmax(ll) == i
         # maps without rasters use point queries: same numbers
-        fallback = s._log_likelihood_points(m, ids, scan.ranges, scan.bearings_rad,
-                                            scan.landmark, poses, True)
+        fallback = s.evaluator(m, ids, working=True, method="points").log_likelihood(scan, poses)
         np.testing.assert_allclose(fallback, ll, atol=1e-9)
 
 
