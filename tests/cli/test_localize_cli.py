@@ -34,7 +34,8 @@ def test_simulated_global_localization(tmp_path, capsys):
     assert main(args) == 0
     rows = _rows(out / "localization.csv")
     assert len(rows) == 2 * 2 * 4
-    assert {"trajectory", "run", "step", "fraction_within", "mean_error_m"} <= set(rows[0])
+    assert {"trajectory", "run", "step", "fraction_within", "error_m",
+            "heading_error_deg", "n_eff", "landmark_beams"} <= set(rows[0])
     assert (out / "fraction.png").stat().st_size > 1000
     assert "fraction within 1.5 m" in capsys.readouterr().out
     # reproducible by seed
@@ -96,8 +97,16 @@ def test_tracking_on_a_log(tmp_path, capsys):
                  "--mode", "tracking", "--particles", "300", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "RMSE" in text and "max error" in text
+    assert "converged after" in text or "did not converge" in text
+    assert "never updates" not in text
     rows = _rows(out / "localization.csv")
-    assert len(rows) == 15 and max(float(r["mean_error_m"]) for r in rows) < 0.5
+    # the robot drives 0.3 m per scan: the 0.5 m update rule integrates every other scan
+    assert len(rows) == 8 and max(float(r["error_m"]) for r in rows) < 0.5
+    assert {"time_s", "heading_error_deg", "x", "y", "theta"} <= set(rows[0])
+    every = tmp_path / "every"
+    assert main(["localize", str(_room_yaml(tmp_path)), "--log", str(_synthetic_log(tmp_path)),
+                 "--particles", "300", "--update-min-m", "0", "--out", str(every)]) == 0
+    assert len(_rows(every / "localization.csv")) == 15
     assert (out / "error.png").is_file()
 
 
@@ -132,6 +141,32 @@ def test_tracking_on_the_intel_log_start(shared_data, tmp_path, capsys):
     log = read_carmen_log(shared_data / "logs" / "intel-corrected.log.gz").transformed(
         MapTransform(10.86, 23.16, -2.9)).slice(0, 60)
     trace = log_run(m, LikelihoodFieldSensor(n_beams=180, max_range_m=30.0), log,
-                    n_particles=1000, rng=np.random.default_rng(0), max_beams=60, z_hit=0.9,
-                    z_rand=0.1)
+                    n_particles=1000, seed=0, max_beams=60, z_hit=0.9, z_rand=0.1,
+                    update_min_m=0.0)
     assert trace.rmse_m < 0.15 and trace.max_error_m < 0.5
+
+
+def test_presets_change_the_filter(tmp_path):
+    base = ["localize", str(_room_yaml(tmp_path)), "--trajectories", "1", "--steps", "3",
+            "--particles", "300", "--seed", "1"]
+    outs = {}
+    for preset in ("paper", "plain", "amcl"):
+        outs[preset] = tmp_path / preset
+        assert main([*base, "--preset", preset, "--out", str(outs[preset])]) == 0
+    fractions = {p: [r["fraction_within"] for r in _rows(o / "localization.csv")]
+                 for p, o in outs.items()}
+    assert fractions["paper"] != fractions["plain"] != fractions["amcl"]
+    # explicit options override the preset: plain + the paper's options = paper
+    assert main([*base, "--preset", "plain", "--temperature", "10", "--z-rand", "0.1",
+                 "--out", str(tmp_path / "again")]) == 0
+    assert [r["fraction_within"] for r in _rows(tmp_path / "again" / "localization.csv")] \
+        == fractions["paper"]
+
+
+def test_unknown_preset_and_sensor(tmp_path, capsys):
+    base = ["localize", str(_room_yaml(tmp_path)), "--trajectories", "1", "--steps", "2",
+            "--out", str(tmp_path / "o")]
+    assert main([*base, "--preset", "fastest"]) == 2
+    assert "preset" in capsys.readouterr().err
+    assert main([*base, "--sensor", "sonar"]) == 2
+    assert "sonar" in capsys.readouterr().err

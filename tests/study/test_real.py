@@ -180,3 +180,59 @@ def test_missing_log_names_the_key(tmp_path):
     with pytest.raises(InputError, match=r"environments\[0\]\.log"):
         parse_spec({"environments": [{"log": "nope.log.gz"}]}, source="spec.toml",
                    base=tmp_path)
+
+
+def test_localize_on_a_log_is_the_study_log_trial(tmp_path, tiny_map):
+    """``lmplace localize --log LOG --landmarks L`` simulates detections on the real scans as the
+    study does: it differs from the run without landmarks and equals the study's log trial of
+    the same seed (layout greedy-2, and the layout without landmarks)."""
+    from lmplace.cli import main
+
+    (tmp_path / "data").mkdir()
+    log = _write_log(tmp_path / "data" / "rooms.log", tiny_map)
+    spec_path = tmp_path / "real.toml"
+    spec_path.write_text(textwrap.dedent(f"""
+        seed = 5
+        [[environments]]
+        log = "{log}"
+        name = "rooms-log"
+        resolution_m = 0.1
+        map_range_m = 8.0
+        max_range_m = 6.0
+        update_min_m = 0.3
+        modes = ["tracking"]
+        simulate = false
+        tracking_particles = 200
+        [placement]
+        placers = ["none", "greedy"]
+        counts = [2]
+        [executor]
+        plugin = "serial"
+    """))
+    out = tmp_path / "study"
+    run_study(load_spec(spec_path), out)
+    with (out / "results.csv").open() as fh:
+        study = list(csv.DictReader(fh))
+
+    def localize(name, *extra):
+        folder = tmp_path / name
+        assert main(["localize", str(out / "maps" / "rooms-log" / "map.yaml"), "--log",
+                     str(log), "--mode", "tracking", "--particles", "200", "--seed", "5",
+                     "--max-range", "6.0", "--update-min-m", "0.3", *extra,
+                     "--out", str(folder)]) == 0
+        with (folder / "localization.csv").open() as fh:
+            return list(csv.DictReader(fh))
+
+    with_lm = localize("with", "--landmarks",
+                       str(out / "layouts" / "rooms-log" / "greedy-2" / "landmarks.yaml"))
+    without = localize("without")
+    assert sum(int(r["landmark_beams"]) for r in with_lm) > sum(
+        int(r["landmark_beams"]) for r in without)
+    assert [r["error_m"] for r in with_lm] != [r["error_m"] for r in without]
+    for placer, rows in (("greedy", with_lm), ("none", without)):
+        trial = [r for r in study if r["placer"] == placer]
+        assert len(trial) == len(rows) > 3
+        for a, b in zip(trial, rows, strict=True):
+            assert a["step"] == b["step"] and a["landmark_beams"] == b["landmark_beams"]
+            for key in ("error_m", "heading_error_deg", "fraction_within"):
+                assert float(a[key]) == pytest.approx(float(b[key]), rel=1e-5, abs=1e-9)
