@@ -30,6 +30,9 @@ def uniqueness(
                               "likelihood are dropped."),
     memory_limit_mb: float = typer.Option(None, "--memory-limit-mb", help="Refuse runs "
                                           "needing more (default: half the free RAM)."),
+    sensor_name: str = typer.Option("likelihood-field", "--sensor", help="Sensor plugin (see "
+                                    "`lmplace plugins --kind sensor`; the fast engine needs a "
+                                    "likelihood field)."),
 ) -> None:
     """Per-state uniqueness: uniqueness.csv (x, y, theta, U, U_n) and uniqueness.png."""
     from pathlib import Path
@@ -38,11 +41,12 @@ def uniqueness(
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     from lmplace.maps import load_map
-    from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
+    from lmplace.registry import get_registry
     from lmplace.uniqueness.figures import plot_uniqueness, write_uniqueness_csv
     from lmplace.uniqueness.run import uniqueness_map
 
-    sensor = LikelihoodFieldSensor(fov_deg=fov_deg, n_beams=beams, max_range_m=max_range)
+    sensor = get_registry().create("sensor", sensor_name, fov_deg=fov_deg, n_beams=beams,
+                                   max_range_m=max_range)
     m = load_map(map_path, map_kind, working_resolution_m=resolution)
     ids = ()
     if landmarks:

@@ -11,3 +11,11 @@ def lmplace_register_placers(register):
 
     register("farthest-point", FarthestPointPlacer,
              summary="farthest-point sampling over candidates (example plugin)")
+
+
+@hookimpl
+def lmplace_register_sensors(register):
+    from lmplace_example.beam_sensor import BeamModelSensor
+
+    register("ray-beam", BeamModelSensor,
+             summary="ray-cast beam model with landmark detection (example plugin)")
