@@ -55,10 +55,10 @@ def run(quick: bool) -> list[dict]:
     r, b, lm = scan.ranges[idx], scan.bearings_rad[idx], scan.landmark[idx]
     parts = mcl.particles.copy()
     out = np.empty(n)
-    fast = _best(lambda: K.log_likelihood(mcl.raster, mcl.table, mcl.off, parts, r, b, lm,
-                                          out), 20)
-    slow = _best(lambda: K.log_likelihood_numpy(mcl.raster, mcl.obstacle_m, mcl.landmark_m,
-                                                parts, r, b, lm, **mcl._model), 3)
+    ev = mcl.evaluator  # the sensor's evaluator: tables + compiled gather kernel
+    table = ev.table
+    fast = _best(lambda: K.log_likelihood(ev.raster, table, parts, r, b, lm, out), 20)
+    slow = _best(lambda: K.log_likelihood_numpy(ev.raster, table, parts, r, b, lm), 3)
     pb = n * len(idx)
     rows = [
         {"what": f"weight update numba ({name})", "particles": n, "beams": len(idx),
