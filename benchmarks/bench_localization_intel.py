@@ -2,8 +2,9 @@
 
 Position tracking with 5000 particles (target: RMSE < 0.15 m, max error < 1 m) and global
 localization from 10 seeds (success = the mean-pose error stays below 1 m from some update to
-the end of the log; median updates to converge). Filter settings: ``LOG_PRESETS`` of
-``lmplace localize`` (see docs/localization.md). Skipped when ../shared/data is absent.
+the end of the log; median updates to converge). The trial and its defaults are the ones of
+``lmplace localize --log`` (``paper`` preset, 0.5 m / 30 deg update rule, the sensor's 10 m
+range; see docs/localization.md). Skipped when ../shared/data is absent.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ TRANSFORM = (10.86, 23.16, -2.9)
 
 
 def run(quick: bool) -> list[dict]:
-    from lmplace.cli.localize import LOG_PRESETS
+    from lmplace.localization.presets import preset_options
     from lmplace.localization.runs import log_run
     from lmplace.maps.carmen import MapTransform, read_carmen_log
     from lmplace.maps.grid import OccupancyGridMap
@@ -30,11 +31,11 @@ def run(quick: bool) -> list[dict]:
     m = OccupancyGridMap.from_yaml(yaml)
     log = read_carmen_log(DATA / "logs" / "intel-corrected.log.gz").transformed(
         MapTransform(*TRANSFORM))
-    sensor = LikelihoodFieldSensor(n_beams=log.n_beams, max_range_m=30.0)
+    sensor = LikelihoodFieldSensor(n_beams=log.n_beams, fov_deg=180.0)
     rows = []
     for seed in range(1 if quick else 3):
         tr = log_run(m, sensor, log, mode="tracking", n_particles=5000,
-                     rng=np.random.default_rng(seed), **LOG_PRESETS["tracking"])
+                     seed=seed, **preset_options("paper", "tracking"))
         rows.append({"mode": "tracking", "seed": seed, "particles": 5000,
                      "rmse_m": tr.rmse_m, "max_error_m": tr.max_error_m,
                      "converged_after": tr.convergence(1.0) or -1, "seconds": tr.seconds})
@@ -42,7 +43,7 @@ def run(quick: bool) -> list[dict]:
     conv = []
     for seed in seeds:
         tr = log_run(m, sensor, log, mode="global", n_particles=20000,
-                     rng=np.random.default_rng(seed), **LOG_PRESETS["global"])
+                     seed=seed, **preset_options("paper", "global"))
         c = tr.convergence(1.0)
         conv.append(c)
         after = tr.error_m[c - 1:] if c else np.array([np.nan])

@@ -19,6 +19,7 @@ from lmplace.cli._common import (
 )
 from lmplace.errors import InputError
 from lmplace.localization.presets import DEFAULT_PRESET, LOG_PRESETS, PRESETS  # noqa: F401
+from lmplace.localization.trials import LOG_MODES, LOG_SOURCES
 
 app = typer.Typer()
 
@@ -90,11 +91,11 @@ def localize(
     fp_rate: float = typer.Option(0.01, "--fp-rate", help="Landmark false positives (simulated "
                                   "detections)."),
     alphas: str = typer.Option(None, "--alphas", help="Odometry noise a1,a2,a3,a4."),
-    resampler: str = typer.Option("systematic", "--resampler",
-                                  help="systematic, stratified, residual or multinomial."),
+    resampler: str = typer.Option(None, "--resampler", help="systematic (default), "
+                                  "stratified, residual or multinomial."),
     resample_neff: float = typer.Option(None, "--resample-neff", help="Resample only when "
                                         "N_eff < this fraction of the particles."),
-    beam_step: int = typer.Option(1, "--beam-step", help="Use every n-th beam."),
+    beam_step: int = typer.Option(None, "--beam-step", help="Use every n-th beam (default 1)."),
     max_beams: int = typer.Option(None, "--max-beams", help="At most this many beams "
                                   "(default: the preset's)."),
     temperature: float = typer.Option(None, "--temperature", help="Divide the scan "
@@ -114,12 +115,10 @@ def localize(
         from lmplace.placement.landmarks import read_landmarks
 
         ids = tuple(int(i) for i in read_landmarks(landmarks, m))
-    given: dict = dict(resampler=resampler, resample_neff_ratio=resample_neff,
-                       beam_step=beam_step)
-    if _alphas(alphas) is not None:
-        given["alphas"] = _alphas(alphas)
-    given.update({k: v for k, v in (("max_beams", max_beams), ("temperature", temperature))
-                  if v is not None})
+    given: dict = {k: v for k, v in (("resampler", resampler), ("beam_step", beam_step),
+                                     ("resample_neff_ratio", resample_neff),
+                                     ("max_beams", max_beams), ("temperature", temperature),
+                                     ("alphas", _alphas(alphas))) if v is not None}
     if z_rand is not None:
         given.update(z_hit=1.0 - z_rand, z_rand=z_rand)
     sensor_options = dict(range_noise_m=range_noise, false_negative_rate=fn_rate,
@@ -133,9 +132,9 @@ def localize(
         _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, radius,
                    opts, fraction_figure)
     else:
-        if mode not in LOG_PRESETS:
+        if mode not in LOG_MODES:
             raise InputError(f"expected tracking or global, got {mode!r}", field="--mode")
-        if source not in ("real", "sim"):
+        if source not in LOG_SOURCES:
             raise InputError(f"expected real or sim, got {source!r}", field="--source")
         opts = preset_options(preset, mode, **given)
         trial = dict(source=source, update_min_m=update_min_m, update_min_deg=update_min_deg,
