@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from lmplace.errors import InputError, UnknownPluginError
+from lmplace.localization.presets import DEFAULT_PRESET, PRESETS
 
 NO_LANDMARKS = "none"
 
@@ -119,6 +120,7 @@ class StudySpec:
     baseline_seeds: int = 1
     candidates: str = "visible"
     localizer: str = "mcl"
+    preset: str = "paper"
     localizer_options: dict[str, Any] = field(default_factory=dict)
     particles: int = 10000
     trajectories: int = 10
@@ -358,6 +360,7 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
     loc = r.table_("localization")
     localizer = loc.str("plugin", "mcl")
     _check_plugin(registry, "localizer", localizer, source, loc.key("plugin"))
+    preset = loc.str("preset", DEFAULT_PRESET, choices=tuple(PRESETS))
     particles = loc.int("particles", 10000, minimum=1)
     trajectories = loc.int("trajectories", 10, minimum=1)
     runs = loc.int("runs", 1, minimum=1)
@@ -395,7 +398,7 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
         engine=engine, normalization=normalization, objective=objective,
         placers=tuple(placers_value), counts=counts, epsilon=epsilon, placer_options=options,
         curve_landmarks=curve, baseline_seeds=n_baseline_seeds, candidates=candidates,
-        localizer=localizer, localizer_options=localizer_options,
+        localizer=localizer, preset=preset, localizer_options=localizer_options,
         particles=particles, trajectories=trajectories, runs=runs, steps=steps,
         report_steps=tuple(sorted(set(report_steps))), radius_m=radius_m,
         trajectory_options=trajectory_options, executor=executor,
