@@ -21,6 +21,11 @@ Kinds (see ``docs/maps.md``; sizes are outer dimensions, states at 0.5 m with 4 
 ``irregular``
     24 x 17 m L-shaped floor: rooms of different sizes around a bent corridor, a hall with
     scattered obstacles: already fairly unique. 952 free cells, 3,808 states.
+``KIND-tiled-T`` (e.g. ``office-tiled-4``)
+    ``T`` copies of ``KIND`` on a grid of tiles (:func:`tiled_design`), sharing walls, with
+    the corridor ends opened between neighbours in a row of tiles and a door between rows;
+    every tile but the first gets two pillars at seeded positions, so the copies are alike
+    but not identical (a building of one type, for scaling benchmarks).
 ``corridor``
     80 x 3.5 m (outer faces of the walls): a long featureless 2.5 m wide corridor with closed
     ends and two shallow door niches, like the paper's building 103. 796 free cells, 3,184
@@ -29,6 +34,7 @@ Kinds (see ``docs/maps.md``; sizes are outer dimensions, states at 0.5 m with 4 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -38,7 +44,7 @@ from lmplace.maps.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from lmplace.types import Raster
 
 __all__ = ["ENVIRONMENTS", "DESIGNS", "make_environment", "design_grid", "render_design",
-           "DESIGN_RESOLUTION_M", "NATIVE_RESOLUTION_M"]
+           "tiled_design", "DESIGN_RESOLUTION_M", "NATIVE_RESOLUTION_M"]
 
 DESIGN_RESOLUTION_M = 0.5
 NATIVE_RESOLUTION_M = 0.05
@@ -164,6 +170,69 @@ DESIGNS: dict[str, Callable[[], np.ndarray]] = {
 }
 
 
+def _tile_grid(tiles: int) -> tuple[int, int]:
+    """Rows x columns of tiles: the most square factorization (8 -> 2 x 4)."""
+    rows = max(r for r in range(1, int(math.isqrt(tiles)) + 1) if tiles % r == 0)
+    return rows, tiles // rows
+
+
+def tiled_design(kind: str, tiles: int, *, pillars: int = 2) -> np.ndarray:
+    """Design codes of ``tiles`` copies of ``kind`` on a grid of tiles (deterministic).
+
+    Neighbouring tiles share their outer wall. Within a row of tiles the shared wall is opened
+    over the rows where both sides are free (the corridor ends join); between rows of tiles a
+    3-cell door is opened at the first place where the cells on both sides are free. Tile
+    ``i >= 1`` gets ``pillars`` single wall cells at free cells whose 5 x 5 neighbourhood is
+    free, chosen by ``numpy.random.default_rng(i)``, so the copies are alike but not
+    identical. ``tiles = 1`` is ``kind`` itself.
+
+    Raises
+    ------
+    InputError
+        For an unknown kind or ``tiles < 1``.
+    """
+    if isinstance(tiles, bool) or int(tiles) != tiles or tiles < 1:
+        raise InputError(f"expected a whole number of tiles >= 1, got {tiles!r}", field="tiles")
+    base = _design(kind)
+    th, tw = base.shape
+    n_rows, n_cols = _tile_grid(int(tiles))
+    out = np.full((n_rows * (th - 1) + 1, n_cols * (tw - 1) + 1), _EXT, np.int8)
+    for i in range(int(tiles)):
+        tr, tc = divmod(i, n_cols)
+        tile = base.copy()
+        if i:
+            free = tile == _FREE
+            open5 = np.ones_like(free)
+            for dr in range(-2, 3):
+                for dc in range(-2, 3):
+                    open5 &= np.roll(np.roll(free, dr, 0), dc, 1)
+            spots = np.flatnonzero(open5)
+            rng = np.random.default_rng(i)
+            for s in rng.choice(spots, size=min(pillars, len(spots)), replace=False):
+                tile.flat[s] = _WALL
+        r0, c0 = tr * (th - 1), tc * (tw - 1)
+        view = out[r0:r0 + th, c0:c0 + tw]
+        np.copyto(view, tile, where=view != _WALL)  # shared walls stay walls
+    for tr in range(n_rows):  # join corridor ends within a row of tiles
+        r0 = tr * (th - 1)
+        for tc in range(1, n_cols):
+            c = tc * (tw - 1)
+            rows = np.arange(r0 + 1, r0 + th - 1)
+            both = (out[rows, c - 1] == _FREE) & (out[rows, c + 1] == _FREE)
+            out[rows[both], c] = _FREE
+    for tr in range(1, n_rows):  # a door between rows of tiles, in each column of tiles
+        r = tr * (th - 1)
+        for tc in range(n_cols):
+            c0 = tc * (tw - 1)
+            for c in range(c0 + 1, c0 + tw - 4):
+                span = slice(c, c + 3)
+                if (np.all(out[r - 1, span] == _FREE) and np.all(out[r + 1, span] == _FREE)
+                        and np.all(out[r - 1, c - 1:c + 4] != _EXT)):
+                    out[r, span] = _FREE
+                    break
+    return out
+
+
 def design_grid(kind: str) -> OccupancyGrid:
     """The environment's 0.5 m design as an :class:`OccupancyGrid` (what resampling gives)."""
     a = _design(kind)
@@ -172,6 +241,9 @@ def design_grid(kind: str) -> OccupancyGrid:
 
 
 def _design(kind: str) -> np.ndarray:
+    base, sep, count = kind.rpartition("-tiled-")
+    if sep and base in DESIGNS and count.isdigit():
+        return tiled_design(base, int(count))
     try:
         return DESIGNS[kind]()
     except KeyError:

@@ -770,3 +770,188 @@ def screen_tiles(r0, r1, base, delta, order, nvalid, pen_s, pen_min, log_tau, he
         buf_val[i, :cnt] = tmp_v
         counts[i] = cnt
     return counts
+
+
+# -- hierarchical (quadtree) screening -------------------------------------------------------
+
+
+def _morton(row: np.ndarray, col: np.ndarray) -> np.ndarray:
+    """Z-order code of non-negative cell coordinates (< 2**21): bits of ``col`` at even and of
+    ``row`` at odd positions, so every aligned ``2^L x 2^L`` block of cells is one contiguous
+    range of codes (the codes shifted right by ``2L`` are equal)."""
+    code = np.zeros(len(row), dtype=np.int64)
+    row = np.asarray(row, dtype=np.int64)
+    col = np.asarray(col, dtype=np.int64)
+    for b in range(21):
+        code |= ((col >> b) & 1) << (2 * b)
+        code |= ((row >> b) & 1) << (2 * b + 1)
+    return code
+
+
+def state_quadtree(heading: np.ndarray, base: np.ndarray, n_theta: int, cols_p: int):
+    """Quadtree of the states of each heading over aligned blocks of ``2^L x 2^L`` cells.
+
+    States are sorted by heading, then Z-order of their padded cell (:func:`_morton`), so a
+    block at any level is a contiguous range of the sorted states. Returns ``(tree, n_levels)``
+    with ``tree = (roots, level, lo, hi, anchor, key, child_lo, child_hi, states, code)``:
+    ``roots[j]`` the root block of heading ``j`` (-1: no state), per block its level ``L``,
+    state range ``states[lo:hi]``, lower-left padded cell ``anchor``, Z-order prefix
+    ``key = code >> 2L`` and children ``child_lo:child_hi`` (blocks of level ``L - 1``; none at
+    level 0, which is one cell); ``code`` is the Z-order code of every state (by state index),
+    to tell whether a block holds a given state.
+    """
+    heading = np.asarray(heading, dtype=np.int64)
+    row, col = np.divmod(np.asarray(base, dtype=np.int64), cols_p)
+    code = _morton(row, col)
+    n_levels = max(1, int(max(int(row.max()), int(col.max())) + 1).bit_length()) + 1
+    states = np.lexsort((np.arange(len(code)), code, heading))
+    h_s, c_s = heading[states], code[states]
+    starts, keys, heads = [], [], []
+    for lev in range(n_levels):
+        k = c_s >> (2 * lev)
+        new = np.r_[True, (k[1:] != k[:-1]) | (h_s[1:] != h_s[:-1])]
+        s = np.flatnonzero(new)
+        starts.append(s)
+        keys.append(k[s])
+        heads.append(h_s[s])
+    offsets = np.cumsum([0] + [len(s) for s in starts])
+    n_blocks = int(offsets[-1])
+    level = np.empty(n_blocks, np.int64)
+    lo = np.empty(n_blocks, np.int64)
+    hi = np.empty(n_blocks, np.int64)
+    anchor = np.empty(n_blocks, np.int64)
+    key = np.empty(n_blocks, np.int64)
+    child_lo = np.zeros(n_blocks, np.int64)
+    child_hi = np.zeros(n_blocks, np.int64)
+    n = len(states)
+    for lev, s in enumerate(starts):
+        a, b = offsets[lev], offsets[lev + 1]
+        level[a:b] = lev
+        lo[a:b] = s
+        hi[a:b] = np.r_[s[1:], n]
+        first = states[s]
+        anchor[a:b] = ((row[first] >> lev) << lev) * cols_p + ((col[first] >> lev) << lev)
+        key[a:b] = keys[lev]
+        if lev:
+            below = starts[lev - 1]  # children: the level-(lev-1) blocks starting inside
+            child_lo[a:b] = offsets[lev - 1] + np.searchsorted(below, lo[a:b])
+            child_hi[a:b] = offsets[lev - 1] + np.searchsorted(below, hi[a:b])
+    top = offsets[n_levels - 1]
+    roots = np.full(n_theta, -1, np.int64)
+    roots[heads[-1]] = top + np.arange(len(starts[-1]))
+    tree = (roots, level, lo, hi, anchor, key, child_lo, child_hi, states.astype(np.int64),
+            code)
+    return tree, n_levels
+
+
+def level_min_penalty(pen_s: np.ndarray, cols_p: int, n_levels: int) -> np.ndarray:
+    """``out[L, c] = min`` of ``pen_s`` over the ``2^L x 2^L`` cells whose lower-left is ``c``
+    (indices past the array end count as +inf): per level a lower bound of the penalty of every
+    state of a block at that level (:func:`state_quadtree`), shifted by a beam offset."""
+    n = len(pen_s)
+    out = np.empty((n_levels, n))
+    out[0] = pen_s
+    for lev in range(1, n_levels):
+        h = 1 << (lev - 1)
+        prev = np.concatenate([out[lev - 1], np.full(h * cols_p + h, np.inf)])
+        cur = out[lev]
+        cur[:] = prev[:n]
+        for off in (h, h * cols_p, h * cols_p + h):
+            np.minimum(cur, prev[off:off + n], out=cur)
+    return out
+
+
+@numba.njit(cache=True, inline="always")
+def _bound_sum(tab, b, row, n, log_tau):
+    """Like :func:`_screen_sum` on a level table, where an index off the table adds 0 (a valid
+    lower bound of any penalty): True when the bound stays at or above ``log_tau``."""
+    size = tab.shape[0]
+    acc = 0.0
+    for q in range(n):
+        c = b + row[q]
+        if 0 <= c < size:
+            acc -= tab[c]
+            if acc < log_tau:
+                return False
+    return True
+
+
+@numba.njit(cache=True, parallel=True)
+def screen_quadtree(r0, r1, base, delta, order, nvalid, heading, pen_s, tabs, log_tau, tree,
+                    test_level, buf, buf_val):
+    """Pair screening like :func:`screen_block`, descending a quadtree of state blocks.
+
+    Per row ``x`` and heading ``j`` of ``x~``, a block of states at level ``L`` (aligned
+    ``2^L x 2^L`` cells, :func:`state_quadtree`) is dropped when the sum of the level's block
+    minimum of the penalty (:func:`level_min_penalty`) over the beams, a lower bound of every
+    member's penalty per beam, is already below ``log_tau``: then no member can survive
+    (exact); otherwise its children are visited. Only levels with ``test_level[L]`` are
+    bounded; blocks of the other levels are descended without a test (never dropping a block
+    is always exact). At level 0 (one cell) every state is screened
+    pair by pair, as in :func:`screen_block`. Blocks holding ``x`` itself are always visited
+    (the self pair is kept). The cost follows the surviving pairs (plus up to three dropped
+    siblings per visited block) instead of ``M``. Survivors are written in ascending ``x~``.
+    """
+    roots, level, lo, hi, anchor, key, child_lo, child_hi, states, code = tree
+    n_theta = delta.shape[1]
+    n_levels = tabs.shape[0]
+    counts = np.zeros(r1 - r0, np.int64)
+    for i in numba.prange(r1 - r0):
+        x = r0 + i
+        sd, ns = _screen_offsets(x, delta, order, nvalid)
+        stack = np.empty(4 * n_levels + 4, np.int64)
+        cnt = 0
+        for j in range(n_theta):
+            if roots[j] < 0:
+                continue
+            n = ns[j]
+            row = sd[j]
+            same = heading[x] == j
+            top = 0
+            stack[0] = roots[j]
+            top = 1
+            while top:
+                top -= 1
+                b = stack[top]
+                lev = level[b]
+                if lev == 0:
+                    for s in range(lo[b], hi[b]):
+                        t = states[s]
+                        q, acc = _screen_sum(pen_s, base[t], row, n, log_tau)
+                        if q == n or t == x:
+                            buf[i, cnt] = t
+                            buf_val[i, cnt] = acc
+                            cnt += 1
+                    continue
+                has_self = same and (code[x] >> (2 * lev)) == key[b]
+                if (test_level[lev] and not has_self
+                        and not _bound_sum(tabs[lev], anchor[b], row, n, log_tau)):
+                    continue  # the whole block is below tau
+                for c in range(child_hi[b] - 1, child_lo[b] - 1, -1):
+                    stack[top] = c
+                    top += 1
+        srt = np.argsort(buf[i, :cnt], kind="mergesort")
+        tmp_t = buf[i, :cnt][srt].copy()
+        tmp_v = buf_val[i, :cnt][srt].copy()
+        buf[i, :cnt] = tmp_t
+        buf_val[i, :cnt] = tmp_v
+        counts[i] = cnt
+    return counts
+
+
+@numba.njit(cache=True)
+def compact_rows(buf, buf_val, counts):
+    """The first ``counts[i]`` entries of each row of ``buf``/``buf_val``, concatenated (the
+    screening chunks' survivors, without an ``(rows, M)`` mask)."""
+    total = 0
+    for i in range(counts.shape[0]):
+        total += counts[i]
+    out_t = np.empty(total, np.int32)
+    out_v = np.empty(total)
+    k = 0
+    for i in range(counts.shape[0]):
+        for q in range(counts[i]):
+            out_t[k] = buf[i, q]
+            out_v[k] = buf_val[i, q]
+            k += 1
+    return out_t, out_v

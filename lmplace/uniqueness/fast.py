@@ -94,6 +94,13 @@ __all__ = ["FastEngine", "FastSession", "pruning_bound"]
 PAIR_BYTES = 16
 #: Commits whose new endpoint-index entries stay in separate layers before a merge.
 MERGE_LAYERS = 8
+#: Pair screening schemes of :class:`FastEngine` (all keep exactly the same pairs).
+SCREENINGS = ("quadtree", "tiles", "pairs")
+#: Widest quadtree block (metres) whose bound is tested. The block minimum of the penalty
+#: over a wider square of a building is about 0 for nearly every beam (some wall is always
+#: that near), so testing it costs beams and drops almost nothing (measured on Intel and the
+#: tiled office, docs/uniqueness.md "Speed"); wider blocks are only descended.
+QUADTREE_MAX_BLOCK_M = 2.0
 #: Endpoint-index entries whose pair could reach at least this relative likelihood (the row
 #: maximum is 1) through their landmark beam form the *important* index of the bound ``ub2``.
 IMPORTANT_THRESHOLD = 1e-9
@@ -139,11 +146,14 @@ class FastEngine:
         ``progress(rows_done, rows_total)`` during screening (the CLI draws a bar with it).
     n_sample : int
         States sampled per row to order beams for screening.
-    screening : {"tiles", "pairs"}
-        ``tiles`` (default) first bounds whole 2x2-cell blocks of states with one heading by
-        the block minimum of the penalty and drops the block when even that bound is below
-        ``log tau``; survivors are then screened pair by pair. ``pairs`` screens every pair.
-        Both keep exactly the same pairs.
+    screening : {"quadtree", "tiles", "pairs"}
+        ``quadtree`` (default) descends, per row and heading of ``x~``, a quadtree of aligned
+        ``2^L x 2^L``-cell blocks of states, dropping a block when the sum of the level's block
+        minimum of the penalty, a lower bound of every member's, is already below
+        ``log tau`` (:func:`~lmplace.uniqueness._kernels.screen_quadtree`): its cost follows
+        the surviving pairs. ``tiles`` (the previous scheme, kept for comparison) bounds
+        every 2x2-cell block and so still visits ``O(M^2 / 4)`` blocks; ``pairs`` screens
+        every pair (the check). All keep exactly the same pairs.
 
     Attributes
     ----------
@@ -151,13 +161,15 @@ class FastEngine:
         Surviving pairs.
     build_seconds : float
         Time of the ordering + screening + first evaluation.
+    screening_seconds : float
+        Time of the pair screening alone.
     """
 
     name = "fast"
 
     def __init__(self, problem: UniquenessProblem, *, tau: float = 1e-12,
                  progress: Callable[[int, int], None] | None = None, n_sample: int = 16,
-                 screening: str = "tiles"):
+                 screening: str = "quadtree"):
         start = time.perf_counter()
         tau = float(tau)
         if not (0.0 < tau < 1.0):
@@ -251,29 +263,39 @@ class FastEngine:
         validk[vr, np.arange(len(vr)) - np.repeat(np.cumsum(nvalid) - nvalid, nvalid)] = vk
         order = K.beam_order(heading, base, delta, validk, nvalid, pen_s, int(n_sample))
 
-        # 2. pair screening (by 2x2 blocks of states first: an exact block lower bound)
+        # 2. pair screening (exact block lower bounds first, see the class docstring)
         log_tau = math.log(tau)
-        tiles = pen_min = None
+        if screening not in SCREENINGS:
+            raise InputError(f"expected one of {', '.join(map(repr, SCREENINGS))}, got "
+                             f"{screening!r}", field="screening")
         if screening == "tiles":
             tiles = K.state_blocks(heading, base, n_theta, cols_p)
             pen_min = K.block_min_penalty(pen_s, cols_p)
-        elif screening != "pairs":
-            raise InputError(f"expected 'tiles' or 'pairs', got {screening!r}",
-                             field="screening")
+        elif screening == "quadtree":
+            tree, n_levels = K.state_quadtree(heading, base, n_theta, cols_p)
+            tabs = K.level_min_penalty(pen_s, cols_p, n_levels)
+            # bound blocks up to QUADTREE_MAX_BLOCK_M wide; larger ones are only descended
+            side_m = res * 2.0 ** np.arange(n_levels)
+            test_level = (side_m <= max(QUADTREE_MAX_BLOCK_M, 2 * res)) & (np.arange(n_levels) > 0)
         buf = np.empty((block, m), dtype=np.int32)
         buf_val = np.empty((block, m), dtype=np.float64)
         chunks, val_chunks, counts_all = [], [], np.zeros(m, dtype=np.int64)
         total = 0
         previous_chunk = numba.set_parallel_chunksize(8)  # rows differ in cost: balance
+        screen_start = time.perf_counter()
         try:
             for r0 in range(0, m, block):
                 r1 = min(m, r0 + block)
-                if tiles is None:
+                if screening == "pairs":
                     counts = K.screen_block(r0, r1, heading, base, delta, order, nvalid,
                                             pen_s, log_tau, buf, buf_val)
-                else:
+                elif screening == "tiles":
                     counts = K.screen_tiles(r0, r1, base, delta, order, nvalid, pen_s,
                                             pen_min, log_tau, *tiles, buf, buf_val)
+                else:
+                    counts = K.screen_quadtree(r0, r1, base, delta, order, nvalid, heading,
+                                               pen_s, tabs, log_tau, tree, test_level,
+                                               buf, buf_val)
                 counts_all[r0:r1] = counts
                 total += int(counts.sum())
                 projected = total / r1 * m
@@ -284,13 +306,14 @@ class FastEngine:
                         f"{r1:,} of {m:,} rows), more than the memory limit "
                         f"{format_bytes(limit)}; use a coarser working resolution, fewer "
                         "headings, fewer beams, a smaller max range or a larger tau")
-                mask = np.arange(m)[None, :] < counts[:, None]
-                chunks.append(buf[: r1 - r0][mask])
-                val_chunks.append(buf_val[: r1 - r0][mask])
+                kept_t, kept_v = K.compact_rows(buf, buf_val, counts)
+                chunks.append(kept_t)
+                val_chunks.append(kept_v)
                 if progress is not None:
                     progress(r1, m)
         finally:
             numba.set_parallel_chunksize(previous_chunk)
+        self.screening_seconds = time.perf_counter() - screen_start
         del buf, buf_val
         row_ptr = np.zeros(m + 1, dtype=np.int64)
         np.cumsum(counts_all, out=row_ptr[1:])
@@ -373,6 +396,7 @@ class FastEngine:
         self.build_seconds = time.perf_counter() - start
         self.info = {"pairs": self.n_pairs, "pairs_per_state": self.n_pairs / m, "tau": tau,
                      "build_seconds": self.build_seconds,
+                     "screening_seconds": self.screening_seconds, "screening": screening,
                      "pruning_bound": pruning_bound(m, tau),
                      "threads": numba.get_num_threads()}
 
