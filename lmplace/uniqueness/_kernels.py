@@ -432,13 +432,16 @@ def _new_log_un(x, site, st, par, dyn, acc, mark, rds):
 
 @numba.njit(cache=True)
 def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode, acc, mark,
-                   fac, rds, rmark):
+                   fac, rds, rmark, keys, i):
     """Objective change of a landmark at padded cell ``site``.
 
     ``mode_min = False``: ``sum_x w_x (U_n'(x) - U_n(x))`` over the rows it changes (add it to
     the weighted sum, divide by the weight total for the new mean). ``mode_min = True``: the
     new minimum of ``U_n`` over rows with ``w > 0`` (``order_rows``: those rows by current
-    ``U_n`` ascending). ``bmode = B_NONE`` leaves out effect (b) of :func:`_gather` and
+    ``U_n`` ascending); then, if ``keys`` has rows, also the *min u* tie keys in ``keys[i]``:
+    the number of rows with ``w > 0`` and ``U_n' <= min (1 + rtol)`` (``rtol = keys[i, 0]``
+    on entry, :data:`~lmplace.uniqueness.result.MIN_COUNT_RTOL`) and the weighted sum change
+    as for the mean. ``bmode = B_NONE`` leaves out effect (b) of :func:`_gather` and
     ``B_IMPORTANT`` keeps only part of it; effect (b) only raises non-self pairs, so it can
     only lower ``U_n`` (see :func:`candidate_bounds`), and both give upper bounds, cheaper to
     compute than the exact ``B_FULL``.
@@ -451,6 +454,7 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
     rlist, nr = _touched_rows(plist, npair, st[12], dyn[3], dyn[11], acc, mark, fac, rds,
                               rmark)
     out = 0.0
+    with_keys = mode_min and keys.shape[0] > 0
     if mode_min:
         out = np.inf
         for o in range(order_rows.shape[0]):  # the lowest U_n among the unchanged rows
@@ -458,15 +462,35 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
             if not rmark[x]:
                 out = math.exp(log_un[x])
                 break
+    change = 0.0
     for j in range(nr):
         x = rlist[j]
         v = _new_log_un(x, site, st, par, dyn, acc, mark, rds)
         if mode_min:
             if weights[x] > 0:
                 out = min(out, math.exp(v))
+            if with_keys:
+                change += weights[x] * (math.exp(v) - math.exp(log_un[x]))
+                rds[x] = v  # scratch: no longer needed for this row
         else:
             out += weights[x] * (math.exp(v) - math.exp(log_un[x]))
-        rmark[x] = False
+    if with_keys:
+        thr = out * (1.0 + keys[i, 0])
+        count = 0
+        for o in range(order_rows.shape[0]):  # unchanged rows at the minimum
+            x = order_rows[o]
+            if math.exp(log_un[x]) > thr:
+                break
+            if not rmark[x]:
+                count += 1
+        for j in range(nr):
+            x = rlist[j]
+            if weights[x] > 0 and math.exp(rds[x]) <= thr:
+                count += 1
+        keys[i, 0] = count
+        keys[i, 1] = change
+    for j in range(nr):
+        rmark[rlist[j]] = False
     for j in range(npair):
         mark[plist[j]] = 0
     return out
@@ -480,10 +504,30 @@ def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, bm
     n = sites.shape[0]
     slots = acc.shape[0]
     out = np.empty(n)
+    keys = np.empty((0, 2))
     for s in numba.prange(slots):
         for i in range(s, n, slots):
             out[i] = _candidate_one(sites[i], st, par, geo, dyn, weights, mode_min, order_rows,
-                                    bmode, acc[s], mark[s], fac[s], rds[s], rmark[s])
+                                    bmode, acc[s], mark[s], fac[s], rds[s], rmark[s], keys, i)
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def candidate_min_keys(sites, st, par, geo, dyn, weights, order_rows, rtol, acc, mark, fac,
+                       rds, rmark):
+    """The *min u* tie keys per candidate (:func:`_candidate_one`, exact): ``(n, 3)`` with the
+    new minimum, the rows at it (within ``rtol``) and the weighted sum change of ``U_n``."""
+    n = sites.shape[0]
+    slots = acc.shape[0]
+    out = np.empty((n, 3))
+    keys = np.full((n, 2), rtol)
+    for s in numba.prange(slots):
+        for i in range(s, n, slots):
+            out[i, 0] = _candidate_one(sites[i], st, par, geo, dyn, weights, True, order_rows,
+                                       B_FULL, acc[s], mark[s], fac[s], rds[s], rmark[s], keys,
+                                       i)
+    out[:, 1] = keys[:, 0]
+    out[:, 2] = keys[:, 1]
     return out
 
 

@@ -81,10 +81,12 @@ from lmplace.interfaces import Objective
 from lmplace.uniqueness import _kernels as K
 from lmplace.uniqueness.problem import UniquenessProblem, check_memory, format_bytes
 from lmplace.uniqueness.result import (
+    MIN_COUNT_RTOL,
     TIE_TOL,
     Session,
     UniquenessResult,
     argmax_lowest_id,
+    argmax_min_ties,
     check_weights,
 )
 
@@ -463,6 +465,30 @@ class FastEngine:
         state.erel = K.exp_of(state.rel)
         return state
 
+    def _rebuilt(self, landmarks: list[int]) -> _State:
+        """A session state with ``landmarks`` (in this order) built at once: the fresh state of
+        :meth:`_state_with` plus the endpoint index of all their landmark beams (one CSR by
+        cell, as after a merge) and its important subset."""
+        state = self._state_with(tuple(landmarks))
+        state.landmarks = list(landmarks)
+        n_cells = len(state.dlm)
+        parts = [K.landmark_entries(int(c), self._st, self._geo, state.dlm)
+                 for c in self._cells(landmarks)] if landmarks else []
+        pairs = np.concatenate([p for p, _ in parts]) if parts else np.zeros(0, np.int32)
+        cells = np.concatenate([c for _, c in parts]) if parts else np.zeros(0, np.int64)
+        srt = np.argsort(cells, kind="stable")
+        state.ent_ptr = np.zeros(n_cells + 1, dtype=np.int64)
+        np.cumsum(np.bincount(cells, minlength=n_cells), out=state.ent_ptr[1:])
+        state.ent_pair = pairs[srt].astype(np.int32)
+        state.rec_ptr = np.zeros((0, n_cells + 1), dtype=np.int64)
+        state.rec_pair = np.zeros(0, dtype=np.int32)
+        state.imp_ptr, state.imp_pair = K.filter_entries(
+            state.ent_ptr, state.ent_pair, state.rel, state.pen_l, state.dlm,
+            math.log(IMPORTANT_THRESHOLD))
+        state.irec_ptr = state.rec_ptr.copy()
+        state.irec_pair = state.rec_pair.copy()
+        return state
+
     def _scratch(self, slots: int) -> tuple:
         """Scratch arrays of the candidate kernels: per slot two floats and a flag per pair,
         a float and a flag per row, all zero between calls."""
@@ -625,6 +651,24 @@ class FastSession(Session):
             out[i] = objective(u, w)
         return out
 
+    def _min_keys(self, idx: np.ndarray, w: np.ndarray | None) -> np.ndarray:
+        """:func:`~lmplace.uniqueness.result.min_tie_keys` ``(len(idx), 3)`` of candidates."""
+        e = self.engine
+        weights = np.ones(e.n_states) if w is None else w
+        keys = K.candidate_min_keys(self._cand_cells[idx], e._st, e._par, e._geo,
+                                    self._state.dyn(), weights, self._order_rows(weights),
+                                    MIN_COUNT_RTOL, *self._slots())
+        keys[:, 2] = np.dot(weights, self.u_n) / weights.sum() + keys[:, 2] / weights.sum()
+        return keys
+
+    def candidate_min_keys(self, weights=None) -> np.ndarray:
+        w = check_weights(weights, self.engine.n_states)
+        out = np.full((len(self._cand_ids), 3), np.nan)
+        idx = self._remaining()
+        if len(idx):
+            out[idx] = self._min_keys(idx, w)
+        return out
+
     def candidate_values(self, objective: Objective, weights=None) -> np.ndarray:
         """Objective after adding each candidate (NaN for placed ones), every one evaluated."""
         w = check_weights(weights, self.engine.n_states)
@@ -674,7 +718,7 @@ class FastSession(Session):
         idx, ub0 = idx[srt], ub0[srt]
         scratch = self._slots()
         chunk = 4 * len(scratch[0])
-        ev_ids, ev_vals = [], []
+        ev_ids, ev_vals, ev_keys = [], [], []
         best = -np.inf
 
         def below(bound):
@@ -682,9 +726,14 @@ class FastSession(Session):
 
         def exact(take):
             nonlocal best
-            vals = value(K.candidate_values(self._cand_cells[take], e._st, e._par, e._geo, dyn,
-                                            weights_arr, mode_min, order, K.B_FULL,
-                                            *scratch))
+            if mode_min:  # the tie keys of the min-u rule come with the exact value
+                keys = self._min_keys(take, w)
+                ev_keys.append(keys)
+                vals = keys[:, 0]
+            else:
+                vals = value(K.candidate_values(self._cand_cells[take], e._st, e._par, e._geo,
+                                                dyn, weights_arr, mode_min, order, K.B_FULL,
+                                                *scratch))
             ev_ids.append(take)
             ev_vals.append(vals)
             best = max(best, float(np.max(vals)))
@@ -720,17 +769,31 @@ class FastSession(Session):
             rest, ub = rest[srt], ub[srt]
         pos = 0
         while pos < len(rest) and not below(ub[pos]):
-            take = rest[pos:pos + chunk]
+            # every candidate whose bound reaches the best value, in chunks that double while
+            # the bounds keep reaching it (near-ties: one parallel call, not hundreds)
+            n_take = max(1, int(np.sum(~below(ub[pos:pos + chunk]))))  # ub is descending
+            take = rest[pos:pos + n_take]
             pos += len(take)
             exact(take)
+            chunk *= 2
         ev = np.concatenate(ev_ids)
         vals = np.concatenate(ev_vals)
         self.last_evaluated = len(ev)
         self.last_bounded = tuple(counts)
         self._hint = np.full(len(self._cand_ids), -np.inf)
         self._hint[ev] = vals - base
+        if mode_min:
+            return argmax_min_ties(np.concatenate(ev_keys), self._cand_ids[ev])
         return argmax_lowest_id(vals, self._cand_ids[ev])
 
     def add(self, site_id: int) -> None:
         s = self._check_new(site_id)
         self.engine._commit(self._state, s, self._slots())
+
+    def remove(self, site_id: int) -> None:
+        """Take away a landmark: the state is rebuilt for the remaining ones
+        (:meth:`FastEngine._rebuilt`: the rows with landmark beams re-scored, the endpoint
+        index rebuilt in one layer), equal to a fresh session up to rounding."""
+        s = self._check_placed(site_id)
+        remaining = [x for x in self._state.landmarks if x != s]
+        self._state = self.engine._rebuilt(remaining)

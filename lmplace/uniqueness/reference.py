@@ -19,7 +19,7 @@ from scipy.special import logsumexp
 from lmplace.interfaces import Objective
 from lmplace.types import Scan
 from lmplace.uniqueness.problem import UniquenessProblem, check_memory
-from lmplace.uniqueness.result import Session, UniquenessResult
+from lmplace.uniqueness.result import Session, UniquenessResult, check_weights, min_tie_keys
 
 __all__ = ["ReferenceEngine", "ReferenceSession"]
 
@@ -186,7 +186,21 @@ class ReferenceSession(Session):
             out[i] = objective(res.u_n, weights)
         return out
 
+    def candidate_min_keys(self, weights=None) -> np.ndarray:
+        w = check_weights(weights, len(self.problem.states))
+        placed = set(self._landmarks)
+        out = np.full((len(self._cand_ids), 3), np.nan)
+        for i, site in enumerate(self._cand_ids):
+            if int(site) not in placed:
+                out[i] = min_tie_keys(self.engine.evaluate([*self._landmarks, int(site)]).u_n, w)
+        return out
+
     def add(self, site_id: int) -> None:
         s = self._check_new(site_id)
         self._landmarks.append(s)
+        self._result = self.engine.evaluate(self._landmarks)
+
+    def remove(self, site_id: int) -> None:
+        s = self._check_placed(site_id)
+        self._landmarks.remove(s)
         self._result = self.engine.evaluate(self._landmarks)

@@ -9,7 +9,7 @@ import pytest
 from lmplace.errors import InputError
 from lmplace.placement import GreedyPlacer, MinUniquenessPlacer, build_placement_problem
 from lmplace.uniqueness.objectives import AverageUniqueness, MinimumUniqueness
-from lmplace.uniqueness.result import argmax_lowest_id
+from lmplace.uniqueness.result import argmax_lowest_id, argmax_min_ties, min_tie_keys
 
 
 def literal_algorithm_1(problem, objective, epsilon, limit):
@@ -22,10 +22,15 @@ def literal_algorithm_1(problem, objective, epsilon, limit):
     picks = []
     n = len(remaining)
     while remaining and len(picks) < limit:
-        values = [objective(engine.evaluate(np.array(chosen + [c], dtype=np.int64)).u_n)
-                  for c in remaining]
+        u_ns = [engine.evaluate(np.array(chosen + [c], dtype=np.int64)).u_n for c in remaining]
+        values = [objective(u) for u in u_ns]
         # Ties (within the engines' tie tolerance) go to the lowest id; remaining is sorted.
-        site, _ = argmax_lowest_id(np.array(values), np.array(remaining))
+        # min u: ties of the minimum by fewest states at it, then the mean (docs/placement.md)
+        if objective.reduction == "min":
+            site, _ = argmax_min_ties(np.array([min_tie_keys(u) for u in u_ns]),
+                                      np.array(remaining))
+        else:
+            site, _ = argmax_lowest_id(np.array(values), np.array(remaining))
         best = remaining.index(site)
         if stop is None and (values[best] - trace[-1]) * n < epsilon:
             stop = len(picks)

@@ -13,7 +13,7 @@ from lmplace.uniqueness import FastEngine, build_problem, fast
 from lmplace.uniqueness import _kernels as K
 from lmplace.uniqueness.fast import MERGE_LAYERS
 from lmplace.uniqueness.objectives import AverageUniqueness, MinimumUniqueness
-from lmplace.uniqueness.result import argmax_lowest_id
+from lmplace.uniqueness.result import argmax_lowest_id, argmax_min_ties
 
 
 def pillared_hall() -> np.ndarray:
@@ -44,7 +44,12 @@ def test_pruned_best_candidate_equals_full_argmax(small_sensor, name, normalizat
         for objective in (AverageUniqueness(), MinimumUniqueness()):
             for w in (None, weights):
                 values = session.candidate_values(objective, w)
-                expected = argmax_lowest_id(values, p.candidates.ids)
+                if objective.reduction == "min":  # the min-u tie rule over every candidate
+                    keys = session.candidate_min_keys(w)
+                    np.testing.assert_array_equal(keys[:, 0], values)
+                    expected = argmax_min_ties(keys, p.candidates.ids)
+                else:
+                    expected = argmax_lowest_id(values, p.candidates.ids)
                 site, value = session.best_candidate(objective, w)
                 assert site == expected[0]
                 assert value == pytest.approx(expected[1], rel=1e-12, abs=1e-15)
