@@ -660,6 +660,15 @@ def exp_of(rel):
     return out
 
 
+@numba.njit(cache=True, parallel=True)
+def exp_rows(rows, row_ptr, rel, erel):
+    """``erel = exp(rel)`` for the pairs of ``rows``, in place."""
+    for i in numba.prange(rows.shape[0]):
+        x = rows[i]
+        for p in range(row_ptr[x], row_ptr[x + 1]):
+            erel[p] = math.exp(rel[p])
+
+
 @numba.njit(cache=True)
 def entries_in(cells, ent_ptr, ent_pair, rec_ptr, rec_pair):
     """Pairs of the endpoint index in ``cells`` (main CSR, then each recent layer)."""
@@ -999,3 +1008,14 @@ def compact_rows(buf, buf_val, counts):
             out_v[k] = buf_val[i, q]
             k += 1
     return out_t, out_v
+
+
+@numba.njit(cache=True, parallel=True)
+def self_pairs(row_ptr, tilde):
+    """Position of the self pair ``x~ = x`` in each row (rows hold ``x~`` ascending)."""
+    m = row_ptr.shape[0] - 1
+    out = np.empty(m, np.int64)
+    for x in numba.prange(m):
+        lo, hi = row_ptr[x], row_ptr[x + 1]
+        out[x] = lo + np.searchsorted(tilde[lo:hi], x)
+    return out

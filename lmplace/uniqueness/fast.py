@@ -92,12 +92,19 @@ from lmplace.uniqueness.result import (
 
 __all__ = ["FastEngine", "FastSession", "pruning_bound"]
 
-#: Bytes per surviving pair: tilde (4) + rel (8) + pair_row (4) (+ row sums, amortized).
-PAIR_BYTES = 16
+#: Peak bytes per surviving pair of building the engine and one evaluation: tilde (4), rel
+#: (8), pair_row (4), erel (8), the screening chunks while they are joined (12) and the
+#: evaluated state's rel + erel (16). Checked against the measured peak in
+#: ``benchmarks/bench_scale.py``.
+PAIR_BYTES = 52
+#: More bytes per pair while a session runs: its state's rel + erel (16) and, per scratch slot
+#: (parallel worker), the candidate kernels' two floats and a flag (17).
+SESSION_PAIR_BYTES = 16
+SLOT_PAIR_BYTES = 17
 #: Commits whose new endpoint-index entries stay in separate layers before a merge.
 MERGE_LAYERS = 8
 #: Pair screening schemes of :class:`FastEngine` (all keep exactly the same pairs).
-SCREENINGS = ("quadtree", "tiles", "pairs")
+SCREENINGS = ("tiles", "quadtree", "pairs")
 #: Widest quadtree block (metres) whose bound is tested. The block minimum of the penalty
 #: over a wider square of a building is about 0 for nearly every beam (some wall is always
 #: that near), so testing it costs beams and drops almost nothing (measured on Intel and the
@@ -106,6 +113,11 @@ QUADTREE_MAX_BLOCK_M = 2.0
 #: Endpoint-index entries whose pair could reach at least this relative likelihood (the row
 #: maximum is 1) through their landmark beam form the *important* index of the bound ``ub2``.
 IMPORTANT_THRESHOLD = 1e-9
+
+
+def _levels(cells: float) -> int:
+    """Levels of a quadtree over a square raster of ``cells`` cells (an upper bound)."""
+    return int(math.ceil(math.log2(max(2.0, math.sqrt(cells))))) + 2
 
 
 def pruning_bound(n_states: int, tau: float) -> float:
@@ -148,14 +160,16 @@ class FastEngine:
         ``progress(rows_done, rows_total)`` during screening (the CLI draws a bar with it).
     n_sample : int
         States sampled per row to order beams for screening.
-    screening : {"quadtree", "tiles", "pairs"}
-        ``quadtree`` (default) descends, per row and heading of ``x~``, a quadtree of aligned
-        ``2^L x 2^L``-cell blocks of states, dropping a block when the sum of the level's block
-        minimum of the penalty, a lower bound of every member's, is already below
-        ``log tau`` (:func:`~lmplace.uniqueness._kernels.screen_quadtree`): its cost follows
-        the surviving pairs. ``tiles`` (the previous scheme, kept for comparison) bounds
-        every 2x2-cell block and so still visits ``O(M^2 / 4)`` blocks; ``pairs`` screens
-        every pair (the check). All keep exactly the same pairs.
+    screening : {"tiles", "quadtree", "pairs"}
+        ``tiles`` (default) first bounds whole 2x2-cell blocks of states with one heading by
+        the block minimum of the penalty and drops the block when even that bound is below
+        ``log tau``; survivors are then screened pair by pair. ``quadtree`` descends, per row
+        and heading of ``x~``, a quadtree of aligned ``2^L x 2^L``-cell blocks of states with
+        the same kind of bound per level (:func:`~lmplace.uniqueness._kernels.screen_quadtree`);
+        in buildings the bound of a block wider than about 1-2 m is about 0 (some wall is
+        always near), so it prunes no more than ``tiles`` and measured no faster
+        (docs/uniqueness.md, "Speed"). ``pairs`` screens every pair (the check). All keep
+        exactly the same pairs.
 
     Attributes
     ----------
@@ -171,7 +185,7 @@ class FastEngine:
 
     def __init__(self, problem: UniquenessProblem, *, tau: float = 1e-12,
                  progress: Callable[[int, int], None] | None = None, n_sample: int = 16,
-                 screening: str = "quadtree"):
+                 screening: str = "tiles"):
         start = time.perf_counter()
         tau = float(tau)
         if not (0.0 < tau < 1.0):
@@ -195,9 +209,9 @@ class FastEngine:
         limit = problem.memory_limit_bytes
         block = int(max(64, min(m, (8 << 20) // max(1, 4 * m))))
         # ranges, hits, valid beams, inverted index; offsets + screening order; per row;
-        # per padded cell; screening buffer
+        # per padded cell (8 arrays + the quadtree's level tables); screening buffer
         dense = (m * k * (8 + 8 + 2 + 16) + m * n_theta * k * (4 + 2) + m * 64
-                 + pad_cells * 8 * 8 + block * m * 4)
+                 + pad_cells * 8 * (8 + _levels(pad_cells)) + block * m * 12)
         check_memory(dense + m * PAIR_BYTES, limit,
                      f"the fast engine's arrays ({m:,} states x {k} beams)")
         self.raster = r
@@ -331,9 +345,7 @@ class FastEngine:
             del amb
         pair_row = np.repeat(np.arange(m, dtype=np.int32), counts_all)
         # position of the self pair x~ = x in each row (rows are sorted by x~)
-        key = pair_row.astype(np.int64) * m + tilde
-        selfp = np.searchsorted(key, np.arange(m, dtype=np.int64) * (m + 1)).astype(np.int64)
-        del key
+        selfp = K.self_pairs(row_ptr, tilde)
 
         # inverted index: padded cell -> (row, beam) of ideal beams hitting it
         vc = hit[vr, vk]
@@ -395,12 +407,25 @@ class FastEngine:
         self._update_log_un(base, all_rows)
         base.erel = K.exp_of(base.rel)
         self._base = base
+        self._dense_bytes = dense
         self.build_seconds = time.perf_counter() - start
         self.info = {"pairs": self.n_pairs, "pairs_per_state": self.n_pairs / m, "tau": tau,
                      "build_seconds": self.build_seconds,
                      "screening_seconds": self.screening_seconds, "screening": screening,
                      "pruning_bound": pruning_bound(m, tau),
+                     "memory_estimate_bytes": self.memory_estimate_bytes(),
                      "threads": numba.get_num_threads()}
+
+    def memory_estimate_bytes(self, session: bool = False) -> int:
+        """Estimated peak memory of this engine (its arrays, :data:`PAIR_BYTES` per surviving
+        pair), with ``session`` also of one incremental session (:data:`SESSION_PAIR_BYTES`
+        and :data:`SLOT_PAIR_BYTES` per scratch slot, per pair). The constructor checks the
+        same figure, projected from the rows screened so far, against the memory limit."""
+        per_pair = PAIR_BYTES
+        if session:
+            slots = max(1, min(FastSession.max_slots, numba.get_num_threads()))
+            per_pair += SESSION_PAIR_BYTES + slots * SLOT_PAIR_BYTES
+        return int(self._dense_bytes + self.n_pairs * per_pair)
 
     # -- helpers --------------------------------------------------------------------------
     def _make_par(self):
@@ -462,7 +487,7 @@ class FastEngine:
         K.row_values(rows, self._st, self._par, self._geo, state.is_lm, state.pen_l, state.rel,
                      state.S, state.C)
         self._update_log_un(state, rows)
-        state.erel = K.exp_of(state.rel)
+        K.exp_rows(rows, self._row_ptr, state.rel, state.erel)  # the other rows keep base's
         return state
 
     def _rebuilt(self, landmarks: list[int]) -> _State:

@@ -1,0 +1,179 @@
+"""Scaling of the fast engine: a tiled building (1x, 2x, 4x, 8x) and Intel at finer grids.
+
+One subprocess per case (so memory is measured per case; sizes as in docs/uniqueness.md,
+"Speed"): states M, candidates N, surviving pairs, screening and engine time (build + one
+evaluation) with the default 2x2-block screening (``tiles``), the same with the quadtree
+screening in the same process and the ratio of their screening times, the engine time per
+surviving pair, the measured peak memory growth of building the engine and one evaluation
+(the process's peak resident set, ``ru_maxrss``, minus its resident set before; the warm-up
+compiles on a tiny room so its peak is lower) next to the engine's own estimate
+(``FastEngine.memory_estimate_bytes``), and for some cases the automatic
+greedy (Algorithm 1, gradient stop, ``avg``: seconds, picks, mean seconds of the first and the
+last five picks) and the latency of adding / removing one landmark in a session holding ten.
+The whole Infinite Corridor map is built from the shared log with the ``maps from-log``
+builder (0.1 m), then resampled to 0.5 m. ``--quick``: three small cases.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+TITLE = "scale (fast engine: 2x2-block vs quadtree screening, memory, greedy)"
+
+HERE = Path(__file__).resolve().parent
+DATA = HERE.parents[1] / "shared" / "data"
+INTEL = DATA / "maps" / "intel" / "intel_res0.05.yaml"
+CORRIDOR_LOG = DATA / "logs" / "infinite-corridor-corrected.log.gz"
+
+# case: (map, resolution_m, headings, greedy, latency)
+CASES = {
+    "office-tiled-1": ("office-tiled-1", 0.5, 4, False, False),
+    "office-tiled-2": ("office-tiled-2", 0.5, 4, False, False),
+    "office-tiled-4": ("office-tiled-4", 0.5, 4, True, False),
+    "office-tiled-8": ("office-tiled-8", 0.5, 4, False, False),
+    "intel 0.5 m x4": ("intel", 0.5, 4, True, True),
+    "intel 0.5 m x8": ("intel", 0.5, 8, False, False),
+    "intel 0.35 m x4": ("intel", 0.35, 4, False, False),
+    "intel 0.35 m x8": ("intel", 0.35, 8, False, False),
+    "intel 0.25 m x4": ("intel", 0.25, 4, False, False),
+    "intel 0.25 m x8": ("intel", 0.25, 8, False, False),
+    "infinite corridor 0.5 m x4": ("corridor-log", 0.5, 4, True, False),
+}
+QUICK = ("office-tiled-1", "office-tiled-2", "intel 0.5 m x4")
+
+
+def _map(name: str, resolution: float):
+    from lmplace.maps.grid import OccupancyGridMap
+    from lmplace.maps.synthetic import make_environment
+
+    if name == "intel":
+        return OccupancyGridMap.from_yaml(INTEL, resolution)
+    if name == "corridor-log":
+        from lmplace.maps.carmen import build_map_from_log, read_carmen_log
+
+        grid = build_map_from_log(read_carmen_log(CORRIDOR_LOG), 0.1, max_range_m=10.0)
+        return OccupancyGridMap(grid, resolution)
+    return OccupancyGridMap(make_environment(name), resolution)
+
+
+def _rss_bytes() -> int:
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+def _case(label: str, quick: bool) -> dict:
+    """One case, in this process (called in a subprocess by :func:`run`)."""
+    from lmplace.maps.grid import OccupancyGrid, OccupancyGridMap
+    from lmplace.placement import GreedyPlacer, build_placement_problem
+    from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
+    from lmplace.types import Raster
+    from lmplace.uniqueness import FastEngine, build_problem
+    from lmplace.uniqueness.objectives import AverageUniqueness
+
+    name, res, n_theta, greedy, latency = CASES[label]
+    sensor = LikelihoodFieldSensor(fov_deg=180, n_beams=61, max_range_m=10.0)
+    cells = np.zeros((10, 14), np.int8)
+    cells[0, :] = cells[-1, :] = cells[:, 0] = cells[:, -1] = 1
+    cells[4:6, 5] = 1
+    tiny = OccupancyGridMap(OccupancyGrid(cells, Raster(0.0, 0.0, 0.0, 0.5, 10, 14)), 0.5)
+    warm = build_problem(tiny, sensor)
+    for screening in ("quadtree", "tiles"):  # numba compilation / cache load
+        FastEngine(warm, screening=screening).evaluate()
+    m = _map(name, res)
+    problem = build_problem(m, sensor, n_theta=n_theta)
+    before = _rss_bytes()
+    t = time.perf_counter()
+    engine = FastEngine(problem)
+    engine.evaluate()
+    engine_s = time.perf_counter() - t
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - before
+    row = {"case": label, "M": len(problem.states), "N": len(problem.candidates),
+           "pairs": engine.n_pairs, "screen_s": engine.screening_seconds,
+           "engine_s": engine_s, "ns_per_pair": 1e9 * engine_s / engine.n_pairs,
+           "peak_MB": peak / 1e6, "estimate_MB": engine.memory_estimate_bytes() / 1e6}
+    del engine
+    t = time.perf_counter()
+    tree = FastEngine(problem, screening="quadtree")
+    tree.evaluate()
+    row.update({"quadtree_screen_s": tree.screening_seconds,
+                "quadtree_engine_s": time.perf_counter() - t,
+                "tiles/quadtree": row["screen_s"] / tree.screening_seconds})
+    del tree
+    if greedy and not quick:
+        pp = build_placement_problem(m, sensor, objective=AverageUniqueness(),
+                                     n_theta=n_theta)
+        stamps = []
+        placer = GreedyPlacer(epsilon=1.0)
+        placer.on_pick = lambda k, value: stamps.append(time.perf_counter())
+        t = time.perf_counter()
+        placement = placer.place(pp, None)
+        row["greedy_s"] = time.perf_counter() - t
+        row["picks"] = placement.stop_count
+        steps = np.diff([t] + stamps)
+        if len(steps) >= 10:
+            row["pick_s_first5"] = float(np.mean(steps[:5]))
+            row["pick_s_last5"] = float(np.mean(steps[-5:]))
+    if latency:
+        engine = FastEngine(problem)
+        rng = np.random.default_rng(0)
+        ids = [int(i) for i in rng.choice(problem.candidates.ids, size=11, replace=False)]
+        session = engine.session(ids[:10])
+        adds, removes = [], []
+        for _ in range(5):
+            t = time.perf_counter()
+            session.add(ids[10])
+            _ = session.u_n
+            adds.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            session.remove(ids[10])
+            _ = session.u_n
+            removes.append(time.perf_counter() - t)
+        row["add_ms"] = 1e3 * statistics.median(adds)
+        row["remove_ms"] = 1e3 * statistics.median(removes)
+    return row
+
+
+def run(quick: bool = False) -> list[dict]:
+    rows = []
+    for label in (QUICK if quick else CASES):
+        if CASES[label][0] == "intel" and not INTEL.is_file():
+            continue
+        if CASES[label][0] == "corridor-log" and not CORRIDOR_LOG.is_file():
+            continue
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--case", label]
+        if quick:
+            cmd.append("--quick")
+        out = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if out.returncode:
+            rows.append({"case": label, "note": f"{label} failed: "
+                         f"{out.stderr.strip().splitlines()[-1:]}"})
+            continue
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)  # progress while it runs
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    for r in rows:
+        for k in keys:
+            r.setdefault(k, "")
+    if rows:
+        rows[0]["note"] = ("2-core machine shared with other jobs: compare the ratios (same "
+                           "process), not absolute seconds across rows")
+    return rows
+
+
+if __name__ == "__main__":  # pragma: no cover
+    if "--case" in sys.argv:
+        sys.path.insert(0, str(HERE))
+        label = sys.argv[sys.argv.index("--case") + 1]
+        print(json.dumps(_case(label, "--quick" in sys.argv)))
+    else:
+        for r in run("--quick" in sys.argv):
+            print(r)
