@@ -176,7 +176,12 @@ def test_best_candidate_is_argmax_with_ties_to_lowest_id(small_sensor):
         for objective in (AverageUniqueness(), MinimumUniqueness()):
             values = session.candidate_values(objective)
             site, value = session.best_candidate(objective)
-            assert site == _argmax_lowest(values, p.candidates.ids)
+            if objective.reduction == "min":  # min u breaks ties of the minimum (result.py)
+                from lmplace.uniqueness.result import argmax_min_ties
+
+                assert site == argmax_min_ties(session.candidate_min_keys(), p.candidates.ids)[0]
+            else:
+                assert site == _argmax_lowest(values, p.candidates.ids)
             assert value == pytest.approx(np.nanmax(values), rel=1e-12, abs=1e-14)
         # the symmetric room has mirror candidates with equal values: ties do occur
         session.add(session.best_candidate(AverageUniqueness())[0])
