@@ -81,22 +81,43 @@ from lmplace.interfaces import Objective, objective_value
 from lmplace.uniqueness import _kernels as K
 from lmplace.uniqueness.problem import UniquenessProblem, check_memory, format_bytes
 from lmplace.uniqueness.result import (
+    MIN_COUNT_RTOL,
     TIE_TOL,
     Session,
     UniquenessResult,
     argmax_lowest_id,
+    argmax_min_ties,
     check_weights,
 )
 
 __all__ = ["FastEngine", "FastSession", "pruning_bound"]
 
-#: Bytes per surviving pair: tilde (4) + rel (8) + pair_row (4) (+ row sums, amortized).
-PAIR_BYTES = 16
+#: Peak bytes per surviving pair of building the engine and one evaluation: tilde (4), rel
+#: (8), pair_row (4), erel (8), the screening chunks while they are joined (12) and the
+#: evaluated state's rel + erel (16). Checked against the measured peak in
+#: ``benchmarks/bench_scale.py``.
+PAIR_BYTES = 52
+#: More bytes per pair while a session runs: its state's rel + erel (16) and, per scratch slot
+#: (parallel worker), the candidate kernels' two floats and a flag (17).
+SESSION_PAIR_BYTES = 16
+SLOT_PAIR_BYTES = 17
 #: Commits whose new endpoint-index entries stay in separate layers before a merge.
 MERGE_LAYERS = 8
+#: Pair screening schemes of :class:`FastEngine` (all keep exactly the same pairs).
+SCREENINGS = ("tiles", "quadtree", "pairs")
+#: Widest quadtree block (metres) whose bound is tested. The block minimum of the penalty
+#: over a wider square of a building is about 0 for nearly every beam (some wall is always
+#: that near), so testing it costs beams and drops almost nothing (measured on Intel and the
+#: tiled office, docs/uniqueness.md "Speed"); wider blocks are only descended.
+QUADTREE_MAX_BLOCK_M = 2.0
 #: Endpoint-index entries whose pair could reach at least this relative likelihood (the row
 #: maximum is 1) through their landmark beam form the *important* index of the bound ``ub2``.
 IMPORTANT_THRESHOLD = 1e-9
+
+
+def _levels(cells: float) -> int:
+    """Levels of a quadtree over a square raster of ``cells`` cells (an upper bound)."""
+    return int(math.ceil(math.log2(max(2.0, math.sqrt(cells))))) + 2
 
 
 def pruning_bound(n_states: int, tau: float) -> float:
@@ -139,11 +160,16 @@ class FastEngine:
         ``progress(rows_done, rows_total)`` during screening (the CLI draws a bar with it).
     n_sample : int
         States sampled per row to order beams for screening.
-    screening : {"tiles", "pairs"}
+    screening : {"tiles", "quadtree", "pairs"}
         ``tiles`` (default) first bounds whole 2x2-cell blocks of states with one heading by
         the block minimum of the penalty and drops the block when even that bound is below
-        ``log tau``; survivors are then screened pair by pair. ``pairs`` screens every pair.
-        Both keep exactly the same pairs.
+        ``log tau``; survivors are then screened pair by pair. ``quadtree`` descends, per row
+        and heading of ``x~``, a quadtree of aligned ``2^L x 2^L``-cell blocks of states with
+        the same kind of bound per level (:func:`~lmplace.uniqueness._kernels.screen_quadtree`);
+        in buildings the bound of a block wider than about 1-2 m is about 0 (some wall is
+        always near), so it prunes no more than ``tiles`` and measured no faster
+        (docs/uniqueness.md, "Speed"). ``pairs`` screens every pair (the check). All keep
+        exactly the same pairs.
 
     Attributes
     ----------
@@ -151,6 +177,8 @@ class FastEngine:
         Surviving pairs.
     build_seconds : float
         Time of the ordering + screening + first evaluation.
+    screening_seconds : float
+        Time of the pair screening alone.
     """
 
     name = "fast"
@@ -182,9 +210,9 @@ class FastEngine:
         limit = problem.memory_limit_bytes
         block = int(max(64, min(m, (8 << 20) // max(1, 4 * m))))
         # ranges, hits, valid beams, inverted index; offsets + screening order; per row;
-        # per padded cell; screening buffer
+        # per padded cell (8 arrays + the quadtree's level tables); screening buffer
         dense = (m * k * (8 + 8 + 2 + 16) + m * n_theta * k * (4 + 2) + m * 64
-                 + pad_cells * 8 * 8 + block * m * 4)
+                 + pad_cells * 8 * (8 + _levels(pad_cells)) + block * m * 12)
         check_memory(dense + m * PAIR_BYTES, limit,
                      f"the fast engine's arrays ({m:,} states x {k} beams)")
         self.raster = r
@@ -252,29 +280,39 @@ class FastEngine:
         validk[vr, np.arange(len(vr)) - np.repeat(np.cumsum(nvalid) - nvalid, nvalid)] = vk
         order = K.beam_order(heading, base, delta, validk, nvalid, pen_s, int(n_sample))
 
-        # 2. pair screening (by 2x2 blocks of states first: an exact block lower bound)
+        # 2. pair screening (exact block lower bounds first, see the class docstring)
         log_tau = math.log(tau)
-        tiles = pen_min = None
+        if screening not in SCREENINGS:
+            raise InputError(f"expected one of {', '.join(map(repr, SCREENINGS))}, got "
+                             f"{screening!r}", field="screening")
         if screening == "tiles":
             tiles = K.state_blocks(heading, base, n_theta, cols_p)
             pen_min = K.block_min_penalty(pen_s, cols_p)
-        elif screening != "pairs":
-            raise InputError(f"expected 'tiles' or 'pairs', got {screening!r}",
-                             field="screening")
+        elif screening == "quadtree":
+            tree, n_levels = K.state_quadtree(heading, base, n_theta, cols_p)
+            tabs = K.level_min_penalty(pen_s, cols_p, n_levels)
+            # bound blocks up to QUADTREE_MAX_BLOCK_M wide; larger ones are only descended
+            side_m = res * 2.0 ** np.arange(n_levels)
+            test_level = (side_m <= max(QUADTREE_MAX_BLOCK_M, 2 * res)) & (np.arange(n_levels) > 0)
         buf = np.empty((block, m), dtype=np.int32)
         buf_val = np.empty((block, m), dtype=np.float64)
         chunks, val_chunks, counts_all = [], [], np.zeros(m, dtype=np.int64)
         total = 0
         previous_chunk = numba.set_parallel_chunksize(8)  # rows differ in cost: balance
+        screen_start = time.perf_counter()
         try:
             for r0 in range(0, m, block):
                 r1 = min(m, r0 + block)
-                if tiles is None:
+                if screening == "pairs":
                     counts = K.screen_block(r0, r1, heading, base, delta, order, nvalid,
                                             pen_s, log_tau, buf, buf_val)
-                else:
+                elif screening == "tiles":
                     counts = K.screen_tiles(r0, r1, base, delta, order, nvalid, pen_s,
                                             pen_min, log_tau, *tiles, buf, buf_val)
+                else:
+                    counts = K.screen_quadtree(r0, r1, base, delta, order, nvalid, heading,
+                                               pen_s, tabs, log_tau, tree, test_level,
+                                               buf, buf_val)
                 counts_all[r0:r1] = counts
                 total += int(counts.sum())
                 projected = total / r1 * m
@@ -285,13 +323,14 @@ class FastEngine:
                         f"{r1:,} of {m:,} rows), more than the memory limit "
                         f"{format_bytes(limit)}; use a coarser working resolution, fewer "
                         "headings, fewer beams, a smaller max range or a larger tau")
-                mask = np.arange(m)[None, :] < counts[:, None]
-                chunks.append(buf[: r1 - r0][mask])
-                val_chunks.append(buf_val[: r1 - r0][mask])
+                kept_t, kept_v = K.compact_rows(buf, buf_val, counts)
+                chunks.append(kept_t)
+                val_chunks.append(kept_v)
                 if progress is not None:
                     progress(r1, m)
         finally:
             numba.set_parallel_chunksize(previous_chunk)
+        self.screening_seconds = time.perf_counter() - screen_start
         del buf, buf_val
         row_ptr = np.zeros(m + 1, dtype=np.int64)
         np.cumsum(counts_all, out=row_ptr[1:])
@@ -307,9 +346,7 @@ class FastEngine:
             del amb
         pair_row = np.repeat(np.arange(m, dtype=np.int32), counts_all)
         # position of the self pair x~ = x in each row (rows are sorted by x~)
-        key = pair_row.astype(np.int64) * m + tilde
-        selfp = np.searchsorted(key, np.arange(m, dtype=np.int64) * (m + 1)).astype(np.int64)
-        del key
+        selfp = K.self_pairs(row_ptr, tilde)
 
         # inverted index: padded cell -> (row, beam) of ideal beams hitting it
         vc = hit[vr, vk]
@@ -372,11 +409,25 @@ class FastEngine:
         self._update_log_un(base, all_rows)
         base.erel = K.exp_of(base.rel)
         self._base = base
+        self._dense_bytes = dense
         self.build_seconds = time.perf_counter() - start
         self.info = {"pairs": self.n_pairs, "pairs_per_state": self.n_pairs / m, "tau": tau,
                      "build_seconds": self.build_seconds,
+                     "screening_seconds": self.screening_seconds, "screening": screening,
                      "pruning_bound": pruning_bound(m, tau),
+                     "memory_estimate_bytes": self.memory_estimate_bytes(),
                      "threads": numba.get_num_threads()}
+
+    def memory_estimate_bytes(self, session: bool = False) -> int:
+        """Estimated peak memory of this engine (its arrays, :data:`PAIR_BYTES` per surviving
+        pair), with ``session`` also of one incremental session (:data:`SESSION_PAIR_BYTES`
+        and :data:`SLOT_PAIR_BYTES` per scratch slot, per pair). The constructor checks the
+        same figure, projected from the rows screened so far, against the memory limit."""
+        per_pair = PAIR_BYTES
+        if session:
+            slots = max(1, min(FastSession.max_slots, numba.get_num_threads()))
+            per_pair += SESSION_PAIR_BYTES + slots * SLOT_PAIR_BYTES
+        return int(self._dense_bytes + self.n_pairs * per_pair)
 
     # -- helpers --------------------------------------------------------------------------
     def _make_par(self):
@@ -438,7 +489,31 @@ class FastEngine:
         K.row_values(rows, self._st, self._par, self._geo, state.is_lm, state.pen_l, state.rel,
                      state.S, state.C)
         self._update_log_un(state, rows)
-        state.erel = K.exp_of(state.rel)
+        K.exp_rows(rows, self._row_ptr, state.rel, state.erel)  # the other rows keep base's
+        return state
+
+    def _rebuilt(self, landmarks: list[int]) -> _State:
+        """A session state with ``landmarks`` (in this order) built at once: the fresh state of
+        :meth:`_state_with` plus the endpoint index of all their landmark beams (one CSR by
+        cell, as after a merge) and its important subset."""
+        state = self._state_with(tuple(landmarks))
+        state.landmarks = list(landmarks)
+        n_cells = len(state.dlm)
+        parts = [K.landmark_entries(int(c), self._st, self._geo, state.dlm)
+                 for c in self._cells(landmarks)] if landmarks else []
+        pairs = np.concatenate([p for p, _ in parts]) if parts else np.zeros(0, np.int32)
+        cells = np.concatenate([c for _, c in parts]) if parts else np.zeros(0, np.int64)
+        srt = np.argsort(cells, kind="stable")
+        state.ent_ptr = np.zeros(n_cells + 1, dtype=np.int64)
+        np.cumsum(np.bincount(cells, minlength=n_cells), out=state.ent_ptr[1:])
+        state.ent_pair = pairs[srt].astype(np.int32)
+        state.rec_ptr = np.zeros((0, n_cells + 1), dtype=np.int64)
+        state.rec_pair = np.zeros(0, dtype=np.int32)
+        state.imp_ptr, state.imp_pair = K.filter_entries(
+            state.ent_ptr, state.ent_pair, state.rel, state.pen_l, state.dlm,
+            math.log(IMPORTANT_THRESHOLD))
+        state.irec_ptr = state.rec_ptr.copy()
+        state.irec_pair = state.rec_pair.copy()
         return state
 
     def _scratch(self, slots: int) -> tuple:
@@ -614,6 +689,24 @@ class FastSession(Session):
                 *self._state.landmarks, int(self._cand_ids[idx[i]])))
         return out
 
+    def _min_keys(self, idx: np.ndarray, w: np.ndarray | None) -> np.ndarray:
+        """:func:`~lmplace.uniqueness.result.min_tie_keys` ``(len(idx), 3)`` of candidates."""
+        e = self.engine
+        weights = np.ones(e.n_states) if w is None else w
+        keys = K.candidate_min_keys(self._cand_cells[idx], e._st, e._par, e._geo,
+                                    self._state.dyn(), weights, self._order_rows(weights),
+                                    MIN_COUNT_RTOL, *self._slots())
+        keys[:, 2] = np.dot(weights, self.u_n) / weights.sum() + keys[:, 2] / weights.sum()
+        return keys
+
+    def candidate_min_keys(self, weights=None) -> np.ndarray:
+        w = check_weights(weights, self.engine.n_states)
+        out = np.full((len(self._cand_ids), 3), np.nan)
+        idx = self._remaining()
+        if len(idx):
+            out[idx] = self._min_keys(idx, w)
+        return out
+
     def candidate_values(self, objective: Objective, weights=None) -> np.ndarray:
         """Objective after adding each candidate (NaN for placed ones), every one evaluated."""
         w = check_weights(weights, self.engine.n_states)
@@ -663,7 +756,7 @@ class FastSession(Session):
         idx, ub0 = idx[srt], ub0[srt]
         scratch = self._slots()
         chunk = 4 * len(scratch[0])
-        ev_ids, ev_vals = [], []
+        ev_ids, ev_vals, ev_keys = [], [], []
         best = -np.inf
 
         def below(bound):
@@ -671,9 +764,14 @@ class FastSession(Session):
 
         def exact(take):
             nonlocal best
-            vals = value(K.candidate_values(self._cand_cells[take], e._st, e._par, e._geo, dyn,
-                                            weights_arr, mode_min, order, K.B_FULL,
-                                            *scratch))
+            if mode_min:  # the tie keys of the min-u rule come with the exact value
+                keys = self._min_keys(take, w)
+                ev_keys.append(keys)
+                vals = keys[:, 0]
+            else:
+                vals = value(K.candidate_values(self._cand_cells[take], e._st, e._par, e._geo,
+                                                dyn, weights_arr, mode_min, order, K.B_FULL,
+                                                *scratch))
             ev_ids.append(take)
             ev_vals.append(vals)
             best = max(best, float(np.max(vals)))
@@ -709,17 +807,31 @@ class FastSession(Session):
             rest, ub = rest[srt], ub[srt]
         pos = 0
         while pos < len(rest) and not below(ub[pos]):
-            take = rest[pos:pos + chunk]
+            # every candidate whose bound reaches the best value, in chunks that double while
+            # the bounds keep reaching it (near-ties: one parallel call, not hundreds)
+            n_take = max(1, int(np.sum(~below(ub[pos:pos + chunk]))))  # ub is descending
+            take = rest[pos:pos + n_take]
             pos += len(take)
             exact(take)
+            chunk *= 2
         ev = np.concatenate(ev_ids)
         vals = np.concatenate(ev_vals)
         self.last_evaluated = len(ev)
         self.last_bounded = tuple(counts)
         self._hint = np.full(len(self._cand_ids), -np.inf)
         self._hint[ev] = vals - base
+        if mode_min:
+            return argmax_min_ties(np.concatenate(ev_keys), self._cand_ids[ev])
         return argmax_lowest_id(vals, self._cand_ids[ev])
 
     def add(self, site_id: int) -> None:
         s = self._check_new(site_id)
         self.engine._commit(self._state, s, self._slots())
+
+    def remove(self, site_id: int) -> None:
+        """Take away a landmark: the state is rebuilt for the remaining ones
+        (:meth:`FastEngine._rebuilt`: the rows with landmark beams re-scored, the endpoint
+        index rebuilt in one layer), equal to a fresh session up to rounding."""
+        s = self._check_placed(site_id)
+        remaining = [x for x in self._state.landmarks if x != s]
+        self._state = self.engine._rebuilt(remaining)
