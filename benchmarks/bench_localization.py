@@ -1,5 +1,5 @@
-"""MCL speed: the compiled weight update against plain vectorized numpy, a whole filter step,
-and filterpy's resamplers.
+"""MCL speed: the compiled weight update against plain vectorized numpy, a whole filter step
+with filterpy's and with the compiled resampler, and the resamplers alone.
 
 Weight update: ns per particle x beam at 10,000 particles x 61 beams on the Intel map at its
 native 0.05 m (synthetic "office" map when the shared data is absent).
@@ -38,7 +38,8 @@ def _setup():
 
 def run(quick: bool) -> list[dict]:
     from lmplace.localization import _kernels as K
-    from lmplace.localization.mcl import RESAMPLERS, MonteCarloLocalizer
+    from lmplace.localization.mcl import MonteCarloLocalizer
+    from lmplace.localization.resample import RESAMPLERS
     from lmplace.localization.trajectories import random_trajectories
     from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
 
@@ -67,25 +68,39 @@ def run(quick: bool) -> list[dict]:
          "ms": slow * 1e3, "ns/(particle*beam)": slow / pb * 1e9, "speedup": 1.0},
     ]
 
-    def step():
-        mcl.init_particles(parts, np.random.default_rng(1))
-        mcl.step(tr.odometry[1], scan)
+    def step_with(filt):
+        def step():
+            filt.init_particles(parts, np.random.default_rng(1))
+            filt.step(tr.odometry[1], scan)
+        return step
 
-    t_step = _best(step, 5)
+    # the whole step before (filterpy's loop) and after (compiled) in the same process
+    before = MonteCarloLocalizer(m, sensor, resampler="filterpy-systematic")
+    before.init_global(n, rng)
+    t_before = _best(step_with(before), 5)
+    t_step = _best(step_with(mcl), 5)
     t_pred = _best(lambda: mcl.predict(tr.odometry[1]), 5)
-    rows.append({"what": "filter step (predict+correct+resample)", "particles": n, "beams": k,
-                 "ms": t_step * 1e3, "ns/(particle*beam)": t_step / (n * k) * 1e9,
-                 "speedup": float("nan")})
+    for what, t, speedup in (
+            ("filter step, filterpy systematic resampler (before)", t_before, 1.0),
+            ("filter step, compiled systematic resampler", t_step, t_before / t_step)):
+        rows.append({"what": what, "particles": n, "beams": k, "ms": t * 1e3,
+                     "ns/(particle*beam)": t / (n * k) * 1e9, "speedup": speedup})
     rows.append({"what": "  of which predict (motion model)", "particles": n, "beams": k,
                  "ms": t_pred * 1e3, "ns/(particle*beam)": float("nan"),
                  "speedup": float("nan")})
     w = rng.random(n)
     w /= w.sum()
-    for name_r, fn in RESAMPLERS.items():
-        t = _best(lambda fn=fn: fn(w), 3)
+    for name_r in ("systematic", "stratified", "residual", "multinomial"):
+        ref = RESAMPLERS[f"filterpy-{name_r}"]
+        t_ref = _best(lambda fn=ref: fn(w, np.random.default_rng(2)), 3)
         rows.append({"what": f"  resample {name_r} (filterpy)", "particles": n, "beams": 0,
-                     "ms": t * 1e3, "ns/(particle*beam)": float("nan"),
-                     "speedup": float("nan")})
+                     "ms": t_ref * 1e3, "ns/(particle*beam)": float("nan"), "speedup": 1.0})
+        if name_r in ("systematic", "stratified"):
+            fast_r = RESAMPLERS[name_r]
+            t = _best(lambda fn=fast_r: fn(w, np.random.default_rng(2)), 3)
+            rows.append({"what": f"  resample {name_r} (compiled, same indices)",
+                         "particles": n, "beams": 0, "ms": t * 1e3,
+                         "ns/(particle*beam)": float("nan"), "speedup": t_ref / t})
     rows[0]["note"] = ("numba kernel parallel over particles with per-cell tabulated beam "
                        "terms; numpy = map-frame endpoints, Raster.cell_of, eq. 7 terms")
     return rows

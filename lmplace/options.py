@@ -291,37 +291,55 @@ _PARAM_LINE = re.compile(r"^(\*{0,2}\w+(?:\s*,\s*\w+)*)\s*:\s*(.*)$")
 
 
 def _docstring_help(fn: Callable[..., Any]) -> dict[str, str]:
-    """First description line of each entry of the numpydoc ``Parameters`` sections."""
-    out: dict[str, str] = {}
+    """First description line of each entry of the numpydoc ``Parameters`` sections.
+
+    A class's base classes are read too (a subclass often documents inherited parameters as a
+    group pointing at its base); an entry that documents one parameter alone wins over a
+    grouped one, and the most derived class over its bases.
+    """
     docs = [inspect.getdoc(fn) or ""]
     if isinstance(fn, type):
-        docs.append(inspect.getdoc(fn.__init__) or "")
+        docs = []
+        for cls in fn.__mro__[:-1]:
+            docs += [cls.__doc__ or "", cls.__dict__.get("__init__", object).__doc__ or ""]
+        docs = [inspect.cleandoc(d) for d in docs]
+    best: dict[str, tuple[int, str]] = {}
     for doc in docs:
-        lines = doc.splitlines()
-        in_params = False
-        current = None
-        for i, line in enumerate(lines):
-            if line.strip() == "Parameters" and i + 1 < len(lines) and \
-                    set(lines[i + 1].strip()) == {"-"}:
-                in_params = True
-                continue
-            if not in_params:
-                continue
-            if i + 1 < len(lines) and set(lines[i + 1].strip()) == {"-"} and line.strip():
-                in_params = False  # the next section starts
-                continue
-            m = _PARAM_LINE.match(line)
-            names = [n.strip() for n in line.split(":")[0].split(",")]
-            if m and not line.startswith(" "):
-                current = names
-                for name in names:
-                    out.setdefault(name, "")
-            elif current and line.strip():
-                for name in current:
-                    out[name] = f"{out[name]} {line.strip()}".strip()
-            elif not line.strip():
-                current = None
-    return {name: _first_sentence(text) for name, text in out.items()}
+        for name, (group, text) in _parameter_entries(doc).items():
+            if name not in best or group < best[name][0]:
+                best[name] = (group, text)
+    return {name: _first_sentence(text) for name, (_, text) in best.items()}
+
+
+def _parameter_entries(doc: str) -> dict[str, tuple[int, str]]:
+    """``name -> (names in its entry, description)`` of one docstring's Parameters section."""
+    out: dict[str, tuple[int, str]] = {}
+    lines = doc.splitlines()
+    in_params = False
+    current: list[str] | None = None
+    for i, line in enumerate(lines):
+        if line.strip() == "Parameters" and i + 1 < len(lines) and \
+                set(lines[i + 1].strip()) == {"-"}:
+            in_params = True
+            continue
+        if not in_params:
+            continue
+        if i + 1 < len(lines) and set(lines[i + 1].strip()) == {"-"} and line.strip():
+            in_params = False  # the next section starts
+            continue
+        m = _PARAM_LINE.match(line)
+        names = [n.strip() for n in line.split(":")[0].split(",")]
+        if m and not line.startswith(" "):
+            current = names
+            for name in names:
+                out.setdefault(name, (len(names), ""))
+        elif current and line.strip():
+            for name in current:
+                group, text = out[name]
+                out[name] = (group, f"{text} {line.strip()}".strip())
+        elif not line.strip():
+            current = None
+    return out
 
 
 def _first_sentence(text: str, limit: int = 160) -> str:

@@ -10,12 +10,15 @@ One :meth:`MonteCarloLocalizer.step` is the textbook particle filter update:
    ``temperature`` and ``combination``). For the likelihood-field sensor that is the compiled
    gather kernel over the map's native distance rasters, or point queries on maps without
    rasters; the filter does not know which;
-3. **resample** with one of filterpy's resamplers (systematic by default) -- always, or only when
-   the effective sample size ``N_eff = 1 / sum(w²)`` falls below ``resample_neff_ratio · N``.
+3. **resample** (compiled systematic by default, :mod:`lmplace.localization.resample`; filterpy's
+   loops are the references) -- after every correction, every ``resample_interval``-th one, or
+   only when the effective sample size ``N_eff = 1 / sum(w²)`` falls below
+   ``resample_neff_ratio · N``; with ``kld`` the particle count adapts (AMCL's KLD sampling,
+   :mod:`lmplace.localization.amcl`).
 
-filterpy's resamplers draw from numpy's global random state; the localizer seeds it from its own
-Generator right before each resampling (docs/design.md, section 7), so a run is reproducible by
-its seed.
+Every draw comes from the localizer's own Generator (docs/design.md, section 7), so a run is
+reproducible by its seed; the compiled resamplers take the draws filterpy would make, so runs
+equal those made with filterpy bit for bit.
 
 Robustness options for real data (the defaults keep the plain model of the paper, for simulation
 studies):
@@ -37,9 +40,18 @@ studies):
 ``combination``
     How the sensor combines beams: ``product`` (the model's likelihood) or ``amcl`` (AMCL's
     ``1 + Σ p³``); passed to the sensor's evaluator.
+``min_range_m``
+    Beams shorter than this are dropped (AMCL's ``laser_min_range``; default none).
 ``resample_neff_ratio``
     ``None``: resample after every correction (plain MCL). A ratio in (0, 1]: resample only
     when ``N_eff < ratio·N`` (weights carry over otherwise).
+``resample_interval``
+    Resample only every n-th correction (AMCL's ``resample_interval``; 1: every one).
+``kld``
+    ``{"min_particles", "max_particles", "pf_err", "pf_z"}``: KLD-adaptive resampling as AMCL
+    does it -- draw up to ``max_particles`` samples i.i.d. from the weights and stop once their
+    count exceeds Fox's bound for the occupied 0.5 m × 0.5 m × 10° bins
+    (:func:`lmplace.localization.amcl.kld_resample_count`). ``None``: a fixed count.
 ``random_particle_ratio``
     Replace this fraction of particles by uniform samples from free space at each resampling
     (a crude recovery from a wrong convergence in global localization); 0 by default.
@@ -57,31 +69,21 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from filterpy.monte_carlo import (
-    multinomial_resample,
-    residual_resample,
-    stratified_resample,
-    systematic_resample,
-)
 from scipy.special import logsumexp
 
 from lmplace.errors import InputError
 from lmplace.interfaces import Localizer, MapModel, SensorModel
+from lmplace.localization.amcl import kld_resample_count
 from lmplace.localization.motion import (
     DEFAULT_ALPHAS,
     sample_motion_model_odometry,
     validate_alphas,
     wrap_angle,
 )
+from lmplace.localization.resample import RESAMPLERS
 from lmplace.types import Scan
 
-#: filterpy resamplers by name.
-RESAMPLERS = {
-    "systematic": systematic_resample,
-    "stratified": stratified_resample,
-    "residual": residual_resample,
-    "multinomial": multinomial_resample,
-}
+_KLD_KEYS = ("min_particles", "max_particles", "pf_err", "pf_z")
 
 
 def sample_free_poses(map: MapModel, n: int, rng: np.random.Generator, *,
@@ -130,10 +132,11 @@ class MonteCarloLocalizer(Localizer):
     alphas : 4 floats
         Odometry noise ``a1..a4`` (:mod:`lmplace.localization.motion`; default
         :data:`~lmplace.localization.motion.DEFAULT_ALPHAS`).
-    resampler : {"systematic", "stratified", "residual", "multinomial"}
-        filterpy resampler.
-    resample_neff_ratio, beam_step, max_beams, max_range_m, temperature, z_hit, z_rand, \
-combination, random_particle_ratio
+    resampler : str
+        A name of :data:`lmplace.localization.resample.RESAMPLERS` (``systematic``, compiled,
+        by default; ``filterpy-systematic`` ... are filterpy's loops).
+    resample_neff_ratio, resample_interval, kld, beam_step, max_beams, min_range_m, \
+max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
         Real-data options (module docstring); the defaults are the plain model. Named sets of
         them: :data:`lmplace.localization.presets.PRESETS`.
     """
@@ -145,7 +148,9 @@ combination, random_particle_ratio
                  resample_neff_ratio: float | None = None, beam_step: int = 1,
                  max_beams: int | None = None, max_range_m: float | None = None,
                  temperature: float = 1.0, z_hit: float = 1.0, z_rand: float = 0.0,
-                 combination: str = "product", random_particle_ratio: float = 0.0):
+                 combination: str = "product", random_particle_ratio: float = 0.0,
+                 min_range_m: float | None = None, resample_interval: int = 1,
+                 kld: dict | None = None):
         self.map = map
         self.sensor = sensor
         self.alphas = validate_alphas(alphas)
@@ -157,6 +162,15 @@ combination, random_particle_ratio
             raise InputError(f"expected a ratio in (0, 1] or None, got {resample_neff_ratio}",
                              field="resample_neff_ratio")
         self.resample_neff_ratio = resample_neff_ratio
+        if isinstance(resample_interval, bool) or int(resample_interval) != resample_interval \
+                or resample_interval < 1:
+            raise InputError(f"expected an integer >= 1, got {resample_interval!r}",
+                             field="resample_interval")
+        self.resample_interval = int(resample_interval)
+        self.kld = self._check_kld(kld)
+        self.min_range_m = 0.0 if min_range_m is None else float(min_range_m)
+        if not (math.isfinite(self.min_range_m) and self.min_range_m >= 0):
+            raise InputError(f"expected a number >= 0, got {min_range_m!r}", field="min_range_m")
         if int(beam_step) != beam_step or beam_step < 1:
             raise InputError(f"expected an integer >= 1, got {beam_step!r}", field="beam_step")
         self.beam_step = int(beam_step)
@@ -183,11 +197,28 @@ combination, random_particle_ratio
         self._rng: np.random.Generator | None = None
         self.n_updates = 0
         self.n_resamples = 0
+        self._since_resample = 0
         self.last_beams = 0
         #: N_eff after the last correction, before resampling.
         self.last_n_eff = math.nan
 
     # -- setup -------------------------------------------------------------------------------
+    @staticmethod
+    def _check_kld(kld) -> dict | None:
+        if kld is None:
+            return None
+        if not isinstance(kld, dict) or set(kld) != set(_KLD_KEYS):
+            raise InputError(f"expected a table with {', '.join(_KLD_KEYS)}, got {kld!r}",
+                             field="kld")
+        lo, hi = kld["min_particles"], kld["max_particles"]
+        if any(isinstance(v, bool) or int(v) != v or v < 1 for v in (lo, hi)) or lo > hi:
+            raise InputError(f"expected 1 <= min_particles <= max_particles, got {lo}, {hi}",
+                             field="kld")
+        if not (0 < float(kld["pf_err"]) <= 1 and math.isfinite(float(kld["pf_z"]))):
+            raise InputError("expected 0 < pf_err <= 1 and a finite pf_z", field="kld")
+        return {"min_particles": int(lo), "max_particles": int(hi),
+                "pf_err": float(kld["pf_err"]), "pf_z": float(kld["pf_z"])}
+
     def _check_landmarks(self, landmark_ids) -> np.ndarray:
         ids = np.asarray(list(landmark_ids), dtype=np.int64).ravel()
         if len(ids):
@@ -237,6 +268,7 @@ combination, random_particle_ratio
         self._log_w = np.full(len(particles), -math.log(len(particles)))
         self.n_updates = 0
         self.n_resamples = 0
+        self._since_resample = 0
 
     # -- filter ------------------------------------------------------------------------------
     def _require_init(self) -> None:
@@ -250,11 +282,12 @@ combination, random_particle_ratio
                                                        self.alphas)
 
     def select_beams(self, scan: Scan) -> np.ndarray:
-        """Indices of the beams used: finite, within ``max_range_m``, every ``beam_step``-th,
-        at most ``max_beams`` evenly spaced."""
+        """Indices of the beams used: finite, within ``[min_range_m, max_range_m]``, every
+        ``beam_step``-th, at most ``max_beams`` evenly spaced."""
         r = np.asarray(scan.ranges, dtype=np.float64)
         idx = np.arange(0, len(r), self.beam_step)
-        idx = idx[np.isfinite(r[idx]) & (r[idx] <= self.max_range_m) & (r[idx] > 0)]
+        idx = idx[np.isfinite(r[idx]) & (r[idx] <= self.max_range_m) & (r[idx] > 0)
+                  & (r[idx] >= self.min_range_m)]
         if self.max_beams is not None and len(idx) > self.max_beams:
             pick = np.round(np.linspace(0, len(idx) - 1, self.max_beams)).astype(np.int64)
             idx = idx[np.unique(pick)]
@@ -290,22 +323,30 @@ combination, random_particle_ratio
         self._log_w = log_w - total
         self.n_updates += 1
         self.last_n_eff = self.n_eff
+        self._since_resample += 1
+        if self._since_resample < self.resample_interval:
+            return
         if self.resample_neff_ratio is None or self.n_eff < self.resample_neff_ratio * len(
                 self._log_w):
             self.resample()
 
     def resample(self) -> None:
-        """Draw a new equally weighted particle set with the chosen filterpy resampler."""
+        """Draw a new equally weighted particle set: the chosen resampler, or KLD sampling."""
         self._require_init()
-        n = len(self._particles)
         w = np.exp(self._log_w)
         w /= w.sum()
-        # filterpy draws from numpy's global state: seed it from our Generator
-        # (docs/design.md, section 7)
-        np.random.seed(int(self._rng.integers(2**32)))  # noqa: NPY002
-        idx = np.asarray(RESAMPLERS[self.resampler](w), dtype=np.int64)
-        idx = np.minimum(idx, n - 1)
+        if self.kld is None:
+            idx = RESAMPLERS[self.resampler](w, self._rng)
+        else:  # AMCL: i.i.d. draws until their count exceeds the KLD bound of their bins
+            k = self.kld
+            cumulative = np.cumsum(w)
+            draws = np.searchsorted(cumulative, self._rng.random(k["max_particles"])
+                                    * cumulative[-1], side="right")
+            order = np.minimum(draws, len(w) - 1)
+            idx = order[:kld_resample_count(self._particles, order, k["pf_err"], k["pf_z"],
+                                            k["min_particles"], k["max_particles"])]
         new = self._particles[idx]
+        n = len(new)
         n_rand = int(round(self.random_particle_ratio * n))
         if n_rand:
             slots = self._rng.choice(n, n_rand, replace=False)
@@ -313,6 +354,7 @@ combination, random_particle_ratio
         self._particles = new
         self._log_w = np.full(n, -math.log(n))
         self.n_resamples += 1
+        self._since_resample = 0
 
     def step(self, odometry: np.ndarray | None, scan: Scan | None) -> None:
         """Predict with ``odometry`` (if given), then correct with ``scan`` (if given)."""
@@ -340,9 +382,11 @@ combination, random_particle_ratio
         return np.exp(self._log_w)
 
     def diagnostics(self) -> dict[str, float]:
-        """``n_eff`` after the last correction (before resampling), beams used, resamplings."""
+        """``n_eff`` after the last correction (before resampling), beams used, resamplings and
+        the particle count (it changes with ``kld``)."""
         return {"n_eff": self.last_n_eff, "beams": float(self.last_beams),
-                "resamples": float(self.n_resamples)}
+                "resamples": float(self.n_resamples),
+                "n_particles": float(len(self._particles))}
 
     @property
     def log_weights(self) -> np.ndarray:

@@ -1,11 +1,12 @@
 """Compiled particle resamplers (numba), drawing from a numpy ``Generator``.
 
 filterpy's resamplers are Python loops (2.5-4.6 ms at 10,000 particles, more than the whole
-weight update) and draw from numpy's global random state. The compiled systematic resampler
-here performs filterpy's exact arithmetic (positions ``(u + i) / N`` against ``cumsum(w)``), so
-for the same uniform draw ``u`` it returns exactly filterpy's indices; the draw comes from the
-filter's own Generator. filterpy's four resamplers stay selectable as references
-(:data:`RESAMPLERS`, names ``filterpy-*``).
+weight update) and draw from numpy's global random state. The compiled systematic and
+stratified resamplers here perform filterpy's exact arithmetic (positions ``(u + i) / N``
+against ``cumsum(w)``), and they take the very draws filterpy would make after the filter seeds
+it from its Generator (a ``RandomState`` seeded with the same word), without touching numpy's
+global state: a filter run gives bit for bit the particles it gave with filterpy. filterpy's
+resamplers stay selectable as references (:data:`RESAMPLERS`, names ``filterpy-*``).
 
 References
 ----------
@@ -81,19 +82,27 @@ def _filterpy(name: str) -> Callable[[np.ndarray, np.random.Generator], np.ndarr
     return resample
 
 
+def _filterpy_draws(rng: np.random.Generator, size: int | None = None):
+    """The uniform draw(s) filterpy makes once numpy's global state is seeded from ``rng``."""
+    return np.random.RandomState(int(rng.integers(2**32))).random_sample(size)
+
+
 def _compiled_systematic(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    return systematic_indices(weights, rng.random())
+    return systematic_indices(weights, _filterpy_draws(rng))
 
 
 def _compiled_stratified(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    return stratified_indices(weights, rng.random(len(weights)))
+    return stratified_indices(weights, _filterpy_draws(rng, len(weights)))
 
 
 #: Resamplers by name: ``(weights, rng) -> indices``. ``systematic`` and ``stratified`` are
-#: compiled; ``filterpy-*`` are filterpy's loops (references).
+#: compiled; ``residual`` and ``multinomial`` are filterpy's (no compiled form); ``filterpy-*``
+#: are filterpy's loops (the references of the compiled ones).
 RESAMPLERS: dict[str, Callable[[np.ndarray, np.random.Generator], np.ndarray]] = {
     "systematic": _compiled_systematic,
     "stratified": _compiled_stratified,
+    "residual": _filterpy("residual"),
+    "multinomial": _filterpy("multinomial"),
     "filterpy-systematic": _filterpy("systematic"),
     "filterpy-stratified": _filterpy("stratified"),
     "filterpy-residual": _filterpy("residual"),

@@ -50,6 +50,15 @@ def test_indices_follow_the_weights():
     assert np.all(np.abs(counts - big * len(big)) < 1.0 + 1e-9)
 
 
+@pytest.mark.parametrize("name", ["systematic", "stratified"])
+def test_compiled_resamplers_give_filterpys_indices_for_the_same_generator(name):
+    w = np.random.default_rng(3).random(2000)
+    w /= w.sum()
+    a = resample_indices(name, w, np.random.default_rng(11))
+    b = resample_indices(f"filterpy-{name}", w, np.random.default_rng(11))
+    assert np.array_equal(a, b)
+
+
 @pytest.mark.parametrize("name", sorted(RESAMPLERS))
 def test_every_resampler_is_seeded_by_the_generator(name):
     w = np.random.default_rng(1).random(500)
