@@ -9,6 +9,10 @@ from pathlib import Path
 import typer
 
 from lmplace.cli._common import (
+    BaseFrameOption,
+    OdomTopicOption,
+    ScanTopicOption,
+    TruthTopicOption,
     FovOption,
     MapArgument,
     MapKindOption,
@@ -62,8 +66,17 @@ def localize(
     seed: int = typer.Option(0, "--seed", help="Seed of trajectories and filter."),
     radius: float = typer.Option(1.5, "--radius", help="Radius of the 'near the truth' "
                                  "fraction, metres."),
-    log: Path = typer.Option(None, "--log", help="Run on a CARMEN log (corrected poses are "
-                             "the truth) instead of simulated trajectories."),
+    log: Path = typer.Option(None, "--log", help="Run on a recorded log instead of simulated "
+                             "trajectories: a CARMEN log (corrected poses are the truth), a ROS "
+                             "1 .bag or a ROS 2 bag folder."),
+    scan_topic: str = ScanTopicOption,
+    odom_topic: str = OdomTopicOption,
+    truth_topic: str = TruthTopicOption,
+    base_frame: str = BaseFrameOption,
+    amcl_params: Path = typer.Option(None, "--amcl-params", help="Your AMCL parameters (nav2 "
+                                     "params YAML or ROS 1 amcl YAML): weighting, sigma_hit, "
+                                     "z_hit/z_rand, beams, alphas, KLD particle counts, update "
+                                     "thresholds (docs/localization.md)."),
     map_transform: str = typer.Option(None, "--map-transform",
                                       help="x,y,yaw_deg from the log's frame to the map's."),
     mode: str = typer.Option(None, "--mode", help="With --log: tracking (default) or global."),
@@ -145,6 +158,9 @@ def localize(
         given.update(z_hit=1.0 - z_rand, z_rand=z_rand)
     sensor_options = dict(range_noise_m=range_noise, false_negative_rate=fn_rate,
                           false_positive_rate=fp_rate)
+    if amcl_params is not None:
+        given, particles, max_range, (update_min_m, update_min_deg) = _amcl(
+            amcl_params, given, sensor_options, max_range)
     if log is None:
         opts = preset_options(preset, "simulated", **given)
         sensor = _sensor(sensor_name, dict(sensor_options, fov_deg=fov_deg, n_beams=beams,
@@ -161,8 +177,29 @@ def localize(
         opts = preset_options(preset, mode, **given)
         trial = dict(source=source, update_min_m=update_min_m, update_min_deg=update_min_deg,
                      landmark_radius_m=landmark_radius)
+        topics = dict(scan_topic=scan_topic, odom_topic=odom_topic, truth_topic=truth_topic,
+                      base_frame=base_frame)
         _on_log(m, ids, log, map_transform, mode, particles, seed, radius, converged,
-                max_range, fov_deg, out, opts, trial, sensor_name, sensor_options, error_figure)
+                max_range, fov_deg, out, opts, trial, sensor_name, sensor_options, error_figure,
+                topics)
+
+
+def _amcl(path: Path, given: dict, sensor_options: dict, max_range):
+    """AMCL's parameters under the flags given explicitly: ``(filter options, particles,
+    max range, update thresholds)``; prints what is used and the unused keys (one line each)."""
+    from lmplace.cli._common import say
+    from lmplace.localization.amcl import read_amcl_params
+
+    params = read_amcl_params(path)
+    say(params.summary())
+    if params.unused_line():
+        typer.echo(f"warning: {params.unused_line()}", err=True)
+    sensor = params.sensor_options()
+    sensor_options.update({k: v for k, v in sensor.items() if k != "max_range_m"})
+    if max_range is None:
+        max_range = sensor.get("max_range_m")
+    return ({**params.filter_options(), **given}, params.max_particles, max_range,
+            params.update_thresholds())
 
 
 def _sensor(name: str, options: dict):
@@ -192,14 +229,16 @@ def _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, 
 
 
 def _on_log(m, ids, log_path, map_transform, mode, particles, seed, radius, converged,
-            max_range, fov_deg, out, opts, trial, sensor_name, sensor_options, error_figure):
+            max_range, fov_deg, out, opts, trial, sensor_name, sensor_options, error_figure,
+            topics):
     import numpy as np
 
     from lmplace.localization.runs import log_run
     from lmplace.localization.trials import log_sensor_options
-    from lmplace.maps.carmen import MapTransform, read_carmen_log
+    from lmplace.cli._common import read_recorded_log
+    from lmplace.maps.carmen import MapTransform
 
-    log = read_carmen_log(log_path)
+    log = read_recorded_log(log_path, **topics)
     if map_transform:
         log = log.transformed(MapTransform.parse(map_transform))
     log_fov = math.degrees(float(log.bearings_rad[-1] - log.bearings_rad[0])) or fov_deg

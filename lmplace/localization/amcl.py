@@ -8,9 +8,9 @@
 ============================== ==================================================
 AMCL                           lmplace
 ============================== ==================================================
-``laser_model_type``           weighting: ``likelihood_field`` → ``amcl`` (1 + Σ p³),
-                               ``likelihood_field_prob`` → product of the beam
-                               mixtures; ``beam`` is refused (no beam model)
+``laser_model_type``           ``combination``: ``likelihood_field`` → ``amcl``
+                               (1 + Σ p³), ``likelihood_field_prob`` → ``product``
+                               of the beam mixtures; ``beam`` is refused
 ``sigma_hit``                  ``sigma_range_m`` (and ``sigma_landmark_m``)
 ``z_hit``, ``z_rand``          mixture weights of each beam
 ``laser_likelihood_max_dist``  ``max_dist_m``
@@ -18,11 +18,11 @@ AMCL                           lmplace
 ``laser_min_range``            ``min_range_m`` (``-1``: none)
 ``max_beams``                  ``max_beams``
 ``alpha1`` … ``alpha4``        ``alphas`` (the same variance form, Thrun table 5.6)
-``min_particles``,             KLD-adaptive particle count (:func:`kld_sample_limit`)
-``max_particles``, ``pf_err``,
-``pf_z``
-``update_min_d``,              filter updates only after this much motion (m, rad)
-``update_min_a``
+``min_particles``,             ``kld``: KLD-adaptive particle count
+``max_particles``, ``pf_err``, (:func:`kld_sample_limit`); runs start with
+``pf_z``                       ``max_particles``
+``update_min_d``,              a log scan is integrated after this much motion
+``update_min_a``               (``update_min_m``, ``update_min_deg``)
 ``resample_interval``          resample every n-th update
 ============================== ==================================================
 
@@ -86,8 +86,8 @@ class AmclParams:
 
     @property
     def weighting(self) -> str:
-        """``"amcl"`` (1 + Σ p³, ``likelihood_field``) or ``"product"``
-        (``likelihood_field_prob``)."""
+        """The evaluator's ``combination``: ``"amcl"`` (1 + Σ p³, ``likelihood_field``) or
+        ``"product"`` (``likelihood_field_prob``)."""
         return _MODELS[self.values["laser_model_type"]]
 
     def sensor_options(self) -> dict[str, Any]:
@@ -100,14 +100,14 @@ class AmclParams:
         return out
 
     def filter_options(self) -> dict[str, Any]:
-        """Options of the ``mcl`` localizer (AMCL's weighting, motion noise, updates, KLD)."""
+        """Options of the ``mcl`` localizer: AMCL's weighting (``combination``), mixture, beams,
+        motion noise, resampling and KLD bounds; no temperature (AMCL has none)."""
         v = self.values
         out = {
-            "weighting": self.weighting, "z_hit": float(v["z_hit"]),
+            "combination": self.weighting, "z_hit": float(v["z_hit"]),
             "z_rand": float(v["z_rand"]), "max_beams": int(v["max_beams"]),
+            "temperature": 1.0,
             "alphas": tuple(float(v[f"alpha{i}"]) for i in range(1, 5)),
-            "update_min_d_m": float(v["update_min_d"]),
-            "update_min_a_rad": float(v["update_min_a"]),
             "resample_interval": int(v["resample_interval"]),
             "kld": {"min_particles": int(v["min_particles"]),
                     "max_particles": int(v["max_particles"]),
@@ -116,6 +116,23 @@ class AmclParams:
         if float(v["laser_min_range"]) > 0:
             out["min_range_m"] = float(v["laser_min_range"])
         return out
+
+    def update_thresholds(self) -> tuple[float, float]:
+        """``(update_min_m, update_min_deg)``: a log scan is integrated after this much motion
+        (AMCL's ``update_min_d`` and ``update_min_a``)."""
+        return (float(self.values["update_min_d"]),
+                math.degrees(float(self.values["update_min_a"])))
+
+    @property
+    def max_particles(self) -> int:
+        """AMCL starts with this many particles (``pf_init``)."""
+        return int(self.values["max_particles"])
+
+    def unused_line(self) -> str | None:
+        """One warning line listing the file's keys lmplace does not use (or None)."""
+        if not self.unused:
+            return None
+        return (f"{self.source}: AMCL keys not used by lmplace: {', '.join(self.unused)}")
 
     def summary(self) -> str:
         """One line: what is used, in AMCL's names."""

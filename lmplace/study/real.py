@@ -55,9 +55,11 @@ SOURCES = LOG_SOURCES
 
 @functools.lru_cache(maxsize=2)
 def _read_full(path: str):
-    from lmplace.maps.carmen import read_carmen_log
+    """The whole log: a CARMEN file or a ROS bag (its topics found as ``maps from-log`` finds
+    them by default)."""
+    from lmplace.maps.logs import read_log
 
-    return read_carmen_log(path, skip_malformed=True)
+    return read_log(path, skip_malformed=True)
 
 
 @functools.lru_cache(maxsize=4)

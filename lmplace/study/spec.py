@@ -372,6 +372,17 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
     localizer_options = loc.options("options")
     registry.check_options("localizer", localizer, localizer_options, source=source,
                            prefix=loc.key("options."))
+    amcl_path = loc.str("amcl_params")
+    if amcl_path is not None:  # the user's AMCL under what the spec sets explicitly
+        from lmplace.localization.amcl import read_amcl_params
+
+        amcl = read_amcl_params(Path(amcl_path) if base is None else base / amcl_path)
+        localizer_options = {**amcl.filter_options(), **localizer_options}
+        sensor_options = {**amcl.sensor_options(), **sensor_options}
+        registry.check_options("sensor", sensor, sensor_options, source=source,
+                               prefix="sensor.")
+        if "particles" not in loc.table:
+            particles = amcl.max_particles
     trajectory_options = loc.options("trajectory")
     trajectory_option_set().check(trajectory_options, owner="random trajectories",
                                   source=source, prefix=loc.key("trajectory."))
@@ -409,8 +420,9 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
 def _log_environment(e: _Reader, log_path: str, base: Path | None) -> Environment:
     """A ``log = "..."`` environment (paper VI-C; keys in docs/studies.md)."""
     resolved = Path(log_path) if base is None else (base / log_path)
-    if not resolved.is_file():
-        raise e.fail("log", "an existing CARMEN log file", str(resolved))
+    if not (resolved.is_file() or resolved.is_dir()):
+        raise e.fail("log", "an existing CARMEN log file, ROS 1 .bag or ROS 2 bag folder",
+                     str(resolved))
     stem = resolved.name
     for suffix in (".gz", ".log", ".txt"):
         stem = stem.removesuffix(suffix)

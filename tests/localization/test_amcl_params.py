@@ -28,7 +28,10 @@ def test_stock_nav2_params_are_read():
     assert f["z_hit"] == 0.5 and f["z_rand"] == 0.5 and f["max_beams"] == 60
     assert f["kld"] == {"min_particles": 500, "max_particles": 2000, "pf_err": 0.05,
                         "pf_z": 0.99}
-    assert f["update_min_d_m"] == 0.25 and f["update_min_a_rad"] == 0.2
+    assert f["combination"] == "amcl" and f["temperature"] == 1.0
+    assert p.update_thresholds() == pytest.approx((0.25, math.degrees(0.2)))
+    assert p.max_particles == 2000
+    assert "do_beamskip" in p.unused_line()
     assert "min_range_m" not in f  # -1: none
     assert "base_frame_id" in p.unused and "do_beamskip" in p.unused
     assert "sigma_hit" not in p.unused
@@ -40,7 +43,7 @@ def test_ros1_flat_file_and_prob_model(tmp_path):
     path.write_text("laser_model_type: likelihood_field_prob\nsigma_hit: 0.1\n"
                     "laser_min_range: 0.3\nmin_particles: 100\nmax_particles: 5000\n")
     p = read_amcl_params(path)
-    assert p.weighting == "product"
+    assert p.weighting == "product" and p.filter_options()["combination"] == "product"
     assert p.sensor_options()["sigma_range_m"] == 0.1
     assert p.filter_options()["min_range_m"] == 0.3
     assert p.given == ("laser_model_type", "sigma_hit", "laser_min_range", "min_particles",

@@ -234,3 +234,33 @@ def test_a_bag_without_truth_warns_and_uses_odometry(tmp_path, intel_log):
     assert np.allclose(log.poses[:, 0], 0.5 * np.arange(5))
     assert np.allclose(log.odometry[1:, 0], 0.5)
     assert np.isinf(log.ranges[:, 2]).all()  # at/above range_max: no return
+
+
+def test_localize_on_a_bag_equals_the_carmen_log(tmp_path, shared_data, intel_log):
+    """The same tracking run from a ROS 2 bag and from the CARMEN file (same seed)."""
+    import csv
+
+    from lmplace.cli import main
+
+    bag = tmp_path / "intel_bag"
+    odom_chain = write_bag(bag, intel_log, ros1=False)
+    carmen = tmp_path / "intel.log"
+    with carmen.open("w") as fh:  # the same scans, truth and odometry chain as the bag
+        for k in range(len(intel_log)):
+            r = np.where(np.isfinite(intel_log.ranges[k]), intel_log.ranges[k], 81.83)
+            pose = " ".join(repr(float(v)) for v in intel_log.poses[k])
+            odom = " ".join(repr(float(v)) for v in odom_chain[k])
+            fh.write(f"FLASER {len(r)} {' '.join(f'{v:.9g}' for v in r)} {pose} {odom} "
+                     f"{k} host {k}\n")
+    map_yaml = shared_data / "maps" / "intel" / "intel_res0.05.yaml"
+    rmse = {}
+    for name, log in (("bag", bag), ("carmen", carmen)):
+        out = tmp_path / name
+        assert main(["localize", str(map_yaml), "--log", str(log), "--map-transform",
+                     "10.86,23.16,-2.9", "--mode", "tracking", "--particles", "500",
+                     "--seed", "3", "-o", str(out), "-q"]) == 0
+        with (out / "localization.csv").open() as fh:
+            rows = list(csv.DictReader(fh))
+        rmse[name] = float(np.sqrt(np.mean([float(r["error_m"]) ** 2 for r in rows])))
+    assert rmse["bag"] < 0.3
+    assert abs(rmse["bag"] - rmse["carmen"]) < 0.005

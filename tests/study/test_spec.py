@@ -123,3 +123,28 @@ def test_valid_plugin_tables_pass(tiny_spec):
     assert spec.localizer_options == {"temperature": 2, "z_hit": 0.9, "z_rand": 0.1}
     assert spec.trajectory_options == {"step_range_m": [0.4, 0.8], "clearance_m": 0.2}
     assert spec.placer_options == {"random": {"radius_m": 1.0}}
+
+
+def test_amcl_params_set_the_filter_under_the_specs_own_keys(tiny_spec):
+    import shutil
+    from pathlib import Path
+
+    nav2 = Path(__file__).resolve().parents[2] / "examples" / "nav2_params.yaml"
+    shutil.copy(nav2, tiny_spec.parent / "nav2_params.yaml")
+    text = tiny_spec.read_text().replace(
+        "particles = 300\n", 'amcl_params = "nav2_params.yaml"\n'
+        "[localization.options]\nz_rand = 0.2\n")
+    text = text.replace("[localization]\n", "[localization]\n", 1)
+    # the options table must come after the scalar keys of [localization]
+    head, rest = text.split('amcl_params = "nav2_params.yaml"\n')
+    opts, tail = rest.split("z_rand = 0.2\n")
+    tiny_spec.write_text(head + 'amcl_params = "nav2_params.yaml"\n' + tail.lstrip("\n")
+                         + "\n" + opts + "z_rand = 0.2\n")
+    spec = load_spec(tiny_spec)
+    assert spec.particles == 2000  # AMCL starts at max_particles
+    opts = spec.localizer_options
+    assert opts["combination"] == "amcl" and opts["z_hit"] == 0.5 and opts["max_beams"] == 60
+    assert opts["z_rand"] == 0.2  # the spec's own key wins
+    assert opts["kld"]["min_particles"] == 500
+    assert spec.sensor_options["sigma_range_m"] == 0.2
+    assert spec.sensor_options["max_range_m"] == 6.0  # the spec's [sensor] wins

@@ -1,0 +1,37 @@
+"""lmplace localize --amcl-params: a nav2 params file drives the filter."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+from lmplace.cli import main
+from lmplace.maps.ros import write_ros_map
+from lmplace.maps.synthetic import make_environment
+
+NAV2 = Path(__file__).resolve().parents[2] / "examples" / "nav2_params.yaml"
+
+
+def test_nav2_params_drive_localize(tmp_path, capsys):
+    map_yaml = write_ros_map(make_environment("office"), tmp_path / "office" / "map.yaml")
+    status = main(["localize", str(map_yaml), "--amcl-params", str(NAV2), "--trajectories",
+                   "1", "--steps", "3", "-o", str(tmp_path / "out")])
+    out, err = capsys.readouterr()
+    assert status == 0, err
+    assert "amcl: laser_model_type=likelihood_field, sigma_hit=0.2" in out
+    warnings = [line for line in err.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1 and "do_beamskip" in warnings[0]
+    with (tmp_path / "out" / "localization.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 3
+
+
+def test_a_beam_model_is_refused_in_one_line(tmp_path, capsys):
+    params = tmp_path / "amcl.yaml"
+    params.write_text("amcl:\n  ros__parameters:\n    laser_model_type: beam\n")
+    map_yaml = write_ros_map(make_environment("office"), tmp_path / "office" / "map.yaml")
+    status = main(["localize", str(map_yaml), "--amcl-params", str(params), "-o",
+                   str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and len(err.splitlines()) == 1
+    assert "amcl.yaml" in err and "laser_model_type" in err
