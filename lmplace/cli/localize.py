@@ -10,13 +10,13 @@ import typer
 
 from lmplace.cli._common import (
     BaseFrameOption,
-    OdomTopicOption,
-    ScanTopicOption,
-    TruthTopicOption,
     FovOption,
     MapArgument,
     MapKindOption,
+    OdomTopicOption,
     ResolutionOption,
+    ScanTopicOption,
+    TruthTopicOption,
     console,
     load_map,
     progress_bar,
@@ -233,9 +233,9 @@ def _on_log(m, ids, log_path, map_transform, mode, particles, seed, radius, conv
             topics):
     import numpy as np
 
+    from lmplace.cli._common import read_recorded_log
     from lmplace.localization.runs import log_run
     from lmplace.localization.trials import log_sensor_options
-    from lmplace.cli._common import read_recorded_log
     from lmplace.maps.carmen import MapTransform
 
     log = read_recorded_log(log_path, **topics)
