@@ -165,16 +165,10 @@ class ExplorerState:
 
     # -- layout changes (all through _apply_layout) ---------------------------------------
     def _remove_landmarks(self, sites: Sequence[int]) -> None:
-        """Take ``sites`` out of the live session (the one place removal happens).
-
-        On this branch the session is rebuilt from the remaining landmarks in their order
-        (correct, and bit for bit the session that added them; slower than an incremental
-        update). It switches to ``for s in sites: self._session.remove(s)`` once the sessions
-        have ``Session.remove``.
-        """
-        gone = set(sites)
-        keep = [s for s in self._session.landmark_ids if s not in gone]
-        self._session = self.problem.engine.session(keep)
+        """Take ``sites`` out of the live session (the one place removal happens), through
+        the engine's :meth:`~lmplace.uniqueness.result.Session.remove`."""
+        for site in sites:
+            self._session.remove(int(site))
 
     def _apply_layout(self, target: tuple[int, ...]) -> None:
         """Make the session hold ``existing + target`` (in that order)."""
