@@ -99,7 +99,10 @@ class GreedyPlacer(Placer):
             if len(picks) < len(replay):
                 site, value = replay[len(picks)]
             else:
-                site, value = session.best_candidate(objective, problem.weights)
+                # objectives that score all candidates at once themselves (robust ones)
+                chooser = getattr(objective, "best_candidate", None)
+                site, value = (chooser(session, problem.weights) if chooser is not None
+                               else session.best_candidate(objective, problem.weights))
             if site is None or site < 0:
                 break
             if stop_count is None and self.count is None \

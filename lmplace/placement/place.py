@@ -95,7 +95,8 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
           registry=None, allow_clutter: bool = False,
           initial_picks: Sequence[tuple[int, float]] = (),
           on_pick: Callable[..., None] | None = None,
-          progress: Callable[[PickProgress], None] | None = None) -> PlacementResult:
+          progress: Callable[[PickProgress], None] | None = None,
+          objective_options: dict[str, Any] | None = None) -> PlacementResult:
     """Place landmarks on ``map``.
 
     Parameters
@@ -104,7 +105,8 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
     placer : str or Placer
         A registered placer name (built with ``placer_options``) or a placer object.
     objective : str
-        A registered objective name.
+        A registered objective name (built with ``objective_options``, e.g.
+        ``{"miss_rate": 0.1}`` for ``robust-avg``).
     sensor : SensorModel, optional
         Default: ``likelihood-field`` with its defaults.
     engine : {"fast", "reference"}
@@ -135,7 +137,7 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
     registry = registry or get_registry()
     start_time = time.perf_counter()
     sensor = sensor or registry.create("sensor", "likelihood-field")
-    objective_obj = registry.create("objective", objective)
+    objective_obj = registry.create("objective", objective, **(objective_options or {}))
     placer_obj = placer if isinstance(placer, Placer) else registry.create(
         "placer", placer, **(placer_options or {}))
     resumable = "initial_picks" in inspect.signature(placer_obj.place).parameters
@@ -232,6 +234,7 @@ class PlaceJob:
     placer: str = "greedy"
     placer_options: dict[str, Any] = field(default_factory=dict)
     objective: str = "avg"
+    objective_options: dict[str, Any] = field(default_factory=dict)
     sensor_options: dict[str, Any] = field(default_factory=dict)
     map_kind: str | None = None
     resolution_m: float = 0.5
@@ -249,13 +252,18 @@ class PlaceJob:
     mounting: dict[str, Any] = field(default_factory=dict)
     resume: bool = False
     checkpoint_every_s: float = 1.0
+    #: Compute each landmark's tolerance along its wall (:mod:`lmplace.placement.tolerance`).
+    tolerance: bool = False
 
     def inputs(self) -> dict[str, Any]:
         """What a checkpoint must match: input file hashes and the options that shape the
         result (not the output folder, ``resume`` or the checkpoint interval)."""
         options = {"placer": self.placer, **{k: self.placer_options[k]
                                              for k in sorted(self.placer_options)},
-                   "objective": self.objective, "engine": self.engine,
+                   "objective": self.objective,
+                   **{f"objective.{k}": self.objective_options[k]
+                      for k in sorted(self.objective_options)},
+                   "engine": self.engine,
                    "normalization": self.normalization, "map_kind": self.map_kind,
                    "resolution_m": self.resolution_m, "n_theta": self.n_theta,
                    **{f"sensor.{k}": self.sensor_options[k] for k in sorted(self.sensor_options)},
@@ -375,12 +383,13 @@ def run_place_job(job: PlaceJob,
                        engine=job.engine, n_theta=job.n_theta, normalization=job.normalization,
                        forbidden=forbidden, mountable=mountable, existing_ids=existing_ids,
                        seed=job.seed, weights=weights, allow_clutter=job.allow_clutter,
-                       initial_picks=start, on_pick=writer, progress=progress)
+                       initial_picks=start, on_pick=writer, progress=progress,
+                       objective_options=job.objective_options)
     finally:
         writer.flush()  # also on Ctrl-C: keep every pick made
     write_outputs(result, out, map_path=job.map_path, resolution_m=job.resolution_m,
                   placer=job.placer, objective=job.objective, traffic=job.traffic,
-                  mounting=job.mounting)
+                  mounting=job.mounting, tolerance=job.tolerance)
     placement = result.placement
     summary = PlaceSummary(
         map=str(job.map_path), out=str(out), placer=job.placer,
@@ -397,9 +406,10 @@ def run_place_job(job: PlaceJob,
 
 def write_outputs(result: PlacementResult, out: Path | str, *, map_path, resolution_m: float,
                   placer: str, objective: str, traffic: str | None = None,
-                  mounting: dict[str, Any] | None = None) -> None:
-    """Write a placement's layout (``landmarks.yaml``/``.csv`` with mount points),
-    ``trace.csv``, ``placement.png`` and ``trace.png`` into ``out``."""
+                  mounting: dict[str, Any] | None = None, tolerance: bool = False) -> None:
+    """Write a placement's layout (``landmarks.yaml``/``.csv`` with mount points, and with
+    ``tolerance`` each landmark's ``tolerance_m`` along its wall), ``trace.csv``,
+    ``placement.png`` and ``trace.png`` into ``out``."""
     from lmplace.placement.figures import placement_figure, trace_figure
     from lmplace.placement.landmarks import layout_records, write_landmarks
     from lmplace.placement.mounts import MountOptions, mount_points
@@ -414,19 +424,32 @@ def write_outputs(result: PlacementResult, out: Path | str, *, map_path, resolut
                              gains=placement.gains[: placement.stop_count],
                              mounts=mount_points(result.problem.uniqueness, ids,
                                                  MountOptions(**(mounting or {})), strict=False))
+    meta_tolerance = {}
+    if tolerance:
+        from lmplace.placement.tolerance import TOLERANCE_DROP, with_tolerances
+
+        records = with_tolerances(records, result.problem)
+        meta_tolerance = {"tolerance_drop": TOLERANCE_DROP}
     write_landmarks(records, out, meta={
         "map": str(map_path), "working_resolution_m": resolution_m, "placer": placer,
         **({"traffic": str(traffic)} if traffic is not None else {}),
         "objective": placement.info.get("objective", objective),
-        "objective_before": float(result.before.average if objective == "avg"
-                                  else result.before.minimum),
-        "objective_after": float(result.after.average if objective == "avg"
-                                 else result.after.minimum)})
+        "objective_before": _objective_of(result, result.before),
+        "objective_after": _objective_of(result, result.after), **meta_tolerance})
     write_trace(placement, out / "trace.csv")
     placement_figure(result, out / "placement.png")
     trace_figure(placement, out / "trace.png",
                  objective_label="minimum U_n" if placement.info.get("objective") == "min"
                  else "average U_n")
+
+
+def _objective_of(result: PlacementResult, uniqueness) -> float:
+    """The placement's objective for one :class:`UniquenessResult` (before / after)."""
+    from lmplace.interfaces import objective_value
+
+    problem = result.problem
+    return float(objective_value(problem.objective, uniqueness.u_n, problem.weights,
+                                 engine=problem.engine, landmark_ids=uniqueness.landmark_ids))
 
 
 def write_trace(placement: Placement, path: Path | str) -> None:

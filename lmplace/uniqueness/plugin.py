@@ -1,4 +1,5 @@
-"""Built-in plugin: the ``reference`` and ``fast`` engines and the ``avg`` and ``min`` objectives.
+"""Built-in plugin: the ``reference`` and ``fast`` engines and the ``avg``, ``min``, ``robust-avg``
+and ``worst-one`` objectives.
 
 Engines are a plugin kind like any other (docs/design.md, section 5): a third-party engine
 registers ``(problem, **options) -> Engine`` under ``lmplace_register_engines``.
@@ -8,6 +9,7 @@ from __future__ import annotations
 
 from lmplace.hookspecs import hookimpl
 from lmplace.uniqueness.objectives import AverageUniqueness, MinimumUniqueness
+from lmplace.uniqueness.robust import RobustAverage, WorstOneUniqueness
 
 
 def _reference(problem, **options):
@@ -39,3 +41,9 @@ def lmplace_register_objectives(register):
              summary="mean normalized uniqueness over states (paper eq. 6), optional weights")
     register("min", MinimumUniqueness,
              summary="minimum normalized uniqueness over states (the paper's min u)")
+    register("robust-avg", RobustAverage, options="lmplace.uniqueness.robust:RobustAverage",
+             summary="expected mean U_n when each landmark is missing with probability "
+                     "miss_rate (exact per-state enumeration)")
+    register("worst-one", WorstOneUniqueness,
+             options="lmplace.uniqueness.robust:WorstOneUniqueness",
+             summary="mean U_n after losing the single most important landmark")
