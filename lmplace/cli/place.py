@@ -39,7 +39,18 @@ def place_command(
     map_paths: list[Path] = MapsArgument,
     out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
     placer: str = typer.Option("greedy", "--placer", help="Placer plugin (lmplace plugins)."),
-    objective: str = typer.Option("avg", "--objective", help="Objective plugin (avg, min)."),
+    objective: str = typer.Option("avg", "--objective",
+                                  help="Objective plugin (avg, min, robust-avg, worst-one)."),
+    miss_rate: float = typer.Option(None, "--miss-rate",
+                                    help="robust-avg: probability that a landmark is missing "
+                                         "(0 < P < 1)."),
+    miss_samples: int = typer.Option(None, "--miss-samples",
+                                     help="robust-avg: estimate from this many seeded draws of "
+                                          "missing landmarks instead of the exact expectation "
+                                          "(for large layouts; --seed seeds them)."),
+    tolerance: bool = typer.Option(False, "--tolerance",
+                                   help="Write each landmark's tolerance_m: how far it may "
+                                        "move along its wall before the objective drops 1 %."),
     epsilon: float = typer.Option(None, "--epsilon",
                                   help="Gradient stop threshold (greedy; default 1)."),
     count: int = typer.Option(None, "--count", help="Place exactly this many (a budget)."),
@@ -117,6 +128,7 @@ def place_command(
     check_at_most(count, "--count", max_count, "--max-count")
     check_number(radius, "--radius", positive=True)
     check_number(region, "--region", positive=True)
+    objective_options = _objective_options(objective, miss_rate, miss_samples, seed, count)
     output_folder(out)
 
     options = {k: v for k, v in {"epsilon": epsilon, "count": count, "max_count": max_count,
@@ -130,6 +142,7 @@ def place_command(
                          field="executor")
     job_options = dict(
         placer=placer, placer_options=placer_options, objective=objective,
+        objective_options=objective_options, tolerance=tolerance,
         sensor_options={"fov_deg": fov_deg, "n_beams": beams, "max_range_m": max_range},
         map_kind=map_kind, resolution_m=resolution, n_theta=headings, engine=engine,
         normalization=normalization,
@@ -216,6 +229,36 @@ def _summary_table(summaries):
                       f"{row['min_u_n_before']:.3g}→{row['min_u_n_after']:.3g}",
                       f"{row['seconds']:.1f}")
     return table
+
+
+def _objective_options(objective: str, miss_rate, miss_samples, seed: int,
+                       count: int | None) -> dict:
+    """Options of the objective plugin from ``--miss-rate`` / ``--miss-samples``; refused,
+    in one line, with another objective or out of range."""
+    from lmplace.validation import check_number, check_whole
+
+    if objective == "worst-one" and count is None:
+        raise InputError("--objective worst-one needs --count N: its first pick never gains "
+                         "(losing the only landmark leaves none), so the stop rule would "
+                         "place nothing", field="--count")
+    if objective != "robust-avg":
+        for flag, value in (("--miss-rate", miss_rate), ("--miss-samples", miss_samples)):
+            if value is not None:
+                raise InputError(f"{flag} applies only to --objective robust-avg (got "
+                                 f"--objective {objective})", field=flag)
+        return {}
+    if miss_rate is None:
+        raise InputError("--objective robust-avg needs --miss-rate P (0 < P < 1), the "
+                         "probability that a landmark is missing", field="--miss-rate")
+    p = check_number(miss_rate, "--miss-rate")
+    if not 0.0 < p < 1.0:
+        raise InputError(f"expected a probability 0 < P < 1, got {miss_rate:g}",
+                         field="--miss-rate")
+    options = {"miss_rate": p}
+    if miss_samples is not None:
+        options.update(samples=check_whole(miss_samples, "--miss-samples", minimum=1),
+                       seed=seed)
+    return options
 
 
 #: The flags of placer options, for messages naming what the user typed.

@@ -38,6 +38,8 @@ from lmplace.placement.mounts import MountPoint
 COLUMNS = ("id", "x", "y", "order", "gain")
 MOUNT_COLUMNS = ("mount_x", "mount_y", "normal_x", "normal_y", "height_m", "width_m",
                  "stripe_height_m", "beams", "range_min_m", "range_max_m", "beams_behind")
+#: Per-landmark tolerance along the wall (:mod:`lmplace.placement.tolerance`), when computed.
+TOLERANCE_COLUMNS = ("tolerance_m", "tolerance_left_m", "tolerance_right_m")
 _KNOWN_KEYS = {*COLUMNS, "mount", *MOUNT_COLUMNS}
 #: Size bound of a layout file (about 60 bytes a landmark: over 100,000 landmarks).
 MAX_LAYOUT_BYTES = 8_000_000
@@ -97,6 +99,10 @@ def _entry(r: LandmarkRecord) -> dict:
     return {**entry, **{k: v for k, v in r.extra.items() if k not in entry}}
 
 
+def _tolerance_cell(value) -> str:
+    return "" if value is None else f"{float(value):.6g}"
+
+
 def _mount_row(m: MountPoint | None) -> list[str]:
     if m is None:
         return [""] * len(MOUNT_COLUMNS)
@@ -119,11 +125,15 @@ def write_landmarks(records: Sequence[LandmarkRecord], out_dir: Path | str, *,
     with atomic_write(csv_path, newline="") as fh:
         writer = csv.writer(fh)
         with_mounts = any(r.mount is not None for r in records)
-        writer.writerow(COLUMNS + (MOUNT_COLUMNS if with_mounts else ()))
+        with_tolerance = any("tolerance_m" in r.extra for r in records)
+        writer.writerow(COLUMNS + (MOUNT_COLUMNS if with_mounts else ())
+                        + (TOLERANCE_COLUMNS if with_tolerance else ()))
         for r in records:
             writer.writerow([r.id, f"{r.x:.6f}", f"{r.y:.6f}", r.order,
                              "" if math.isnan(r.gain) else f"{r.gain:.9g}",
-                             *(_mount_row(r.mount) if with_mounts else ())])
+                             *(_mount_row(r.mount) if with_mounts else ()),
+                             *([_tolerance_cell(r.extra.get(k)) for k in TOLERANCE_COLUMNS]
+                               if with_tolerance else ())])
     return yaml_path, csv_path
 
 

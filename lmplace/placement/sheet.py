@@ -70,6 +70,11 @@ def tolerance_of(record: LandmarkRecord) -> str | None:
     for key in ("tolerance_m", "tolerance"):
         if key in record.extra and record.extra[key] is not None:
             value = record.extra[key]
+            if isinstance(value, str):  # from landmarks.csv
+                try:
+                    value = float(value)
+                except ValueError:
+                    pass
             if isinstance(value, (int, float)) and math.isfinite(value):
                 return f"± {value:.2f} m along the wall"
             if isinstance(value, dict):
