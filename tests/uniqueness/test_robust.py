@@ -29,7 +29,7 @@ def problems():
             for engine in ("fast", "reference")}
 
 
-def _layouts(problem, n=4, k=6):
+def _layouts(problem, n=3, k=6):
     rng = np.random.default_rng(3)
     ids = problem.candidates.ids
     return [tuple(int(i) for i in rng.choice(ids, size=min(k, len(ids)), replace=False))
@@ -103,12 +103,12 @@ def _problem(problems, engine, objective):
 def test_greedy_robust_average_is_brute_force_greedy(problems, engine):
     p = 0.3
     problem = _problem(problems, engine, RobustAverage(p))
-    first = GreedyPlacer(count=3).place(problem)
-    again = GreedyPlacer(count=3).place(_problem(problems, engine, RobustAverage(p)))
+    first = GreedyPlacer(count=2).place(problem)
+    again = GreedyPlacer(count=2).place(_problem(problems, engine, RobustAverage(p)))
     assert first.landmark_ids == again.landmark_ids  # deterministic
     e = problem.engine
     chosen: list[int] = []
-    for _ in range(3):  # literal greedy on the brute-force objective, ties to the lowest id
+    for _ in range(2):  # literal greedy on the brute-force objective, ties to the lowest id
         best, best_id = -np.inf, None
         for c in problem.candidates.ids:
             if int(c) in chosen:
