@@ -9,7 +9,8 @@ numbers for every layout, so differences are paired), and the average U_n is eva
 fast engine; plus the exact average after losing the most important landmark.
 
 Run: ``.venv/bin/python benchmarks/robust_layouts.py --out /tmp/robust-layouts``
-(about 15 minutes on one core); prints the markdown table.
+(about 10 minutes on one core); prints the markdown table. ``--samples J`` sets
+``--miss-samples`` (layout folder ``robust-avg-sJ``); ``--reuse`` keeps layouts already made.
 """
 
 from __future__ import annotations
@@ -33,6 +34,18 @@ def lmplace(*args: str) -> None:
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
 
 
+def place(folder: Path, reuse: bool, *args: str) -> float:
+    """``lmplace place ... --out folder`` (skipped with ``reuse`` when done); its seconds."""
+    done = folder / "seconds.txt"
+    if reuse and done.exists() and (folder / "landmarks.yaml").exists():
+        return float(done.read_text())
+    start = time.perf_counter()
+    lmplace("place", *args, "--out", str(folder))
+    seconds = time.perf_counter() - start
+    done.write_text(f"{seconds:.3f}")
+    return seconds
+
+
 def layout_ids(folder: Path, map_) -> list[int]:
     from lmplace.placement.landmarks import read_landmarks
 
@@ -45,6 +58,8 @@ def main() -> None:
     parser.add_argument("--draws", type=int, default=200)
     parser.add_argument("--samples", type=int, default=8, help="robust-avg --miss-samples")
     parser.add_argument("--maps", nargs="*", default=list(MAPS))
+    parser.add_argument("--reuse", action="store_true",
+                        help="keep layouts an earlier run wrote into --out")
     args = parser.parse_args()
     from lmplace.maps import load_map
     from lmplace.placement.problem import build_placement_problem
@@ -57,27 +72,21 @@ def main() -> None:
         map_path = folder / "map" / "map.yaml"
         if not map_path.exists():
             lmplace("maps", "make", name, "--out", str(folder / "map"))
-        seconds = {}
-        start = time.perf_counter()
-        lmplace("place", str(map_path), "--out", str(folder / "avg"))
-        seconds["avg"] = time.perf_counter() - start
+        robust = f"robust-avg-s{args.samples}"
+        seconds = {"avg": place(folder / "avg", args.reuse, str(map_path))}
         map_ = load_map(str(map_path), working_resolution_m=0.5)
         n = len(layout_ids(folder / "avg", map_))
-        start = time.perf_counter()
-        lmplace("place", str(map_path), "--out", str(folder / "robust-avg"), "--objective",
-                "robust-avg", "--miss-rate", str(MISS_RATE), "--miss-samples",
-                str(args.samples), "--count", str(n))
-        seconds["robust-avg"] = time.perf_counter() - start
-        start = time.perf_counter()
-        lmplace("place", str(map_path), "--out", str(folder / "worst-one"), "--objective",
-                "worst-one", "--count", str(n))
-        seconds["worst-one"] = time.perf_counter() - start
+        seconds[robust] = place(folder / robust, args.reuse, str(map_path), "--objective",
+                                "robust-avg", "--miss-rate", str(MISS_RATE), "--miss-samples",
+                                str(args.samples), "--count", str(n))
+        seconds["worst-one"] = place(folder / "worst-one", args.reuse, str(map_path),
+                                     "--objective", "worst-one", "--count", str(n))
         sensor = get_registry().create("sensor", "likelihood-field")
         engine = build_placement_problem(map_, sensor, objective=AverageUniqueness(),
                                          engine="fast").engine
         u = np.random.default_rng(2026).random((args.draws, n))
         results = {}
-        for layout in ("avg", "robust-avg", "worst-one"):
+        for layout in seconds:
             ids = layout_ids(folder / layout, map_)
             intact = engine.evaluate(ids).average
             sims = np.array([engine.evaluate([i for i, x in zip(ids, u[j], strict=True)
