@@ -63,6 +63,9 @@ DISTANCE_SLACK_M = 1e-6
 NEGLIGIBLE_PAIR = 1e-12
 #: Largest ``|D(x)|`` enumerated (``2^16`` landmark subsets of one row); more raises.
 MAX_DEPENDENCIES = 16
+#: Memoized row values kept (per evaluator and per objective); past this the memo starts
+#: over (values are recomputed, never approximated), so a long greedy run stays in memory.
+MAX_MEMO = 1_000_000
 
 
 def _mean(u_n: np.ndarray, weights: np.ndarray | None) -> float:
@@ -248,6 +251,8 @@ class RowEvaluator:
             value = math.exp(total[self_index] - lse)
         else:
             value = math.exp(self.engine.bound_constant - lse)
+        if len(self._values) >= MAX_MEMO:
+            self._values.clear()
         self._values[key] = value
         return value
 
@@ -354,6 +359,8 @@ class RobustAverage(Objective):
                     prob = q ** size * p ** (len(members) - size)
                     for subset in combinations(members, size):
                         value += prob * ev.u_n(x, frozenset(subset))
+                if len(self._expected) >= MAX_MEMO:
+                    self._expected.clear()
                 self._expected[key] = value
             out[x] = value
         self.last_bound = bound
