@@ -113,14 +113,7 @@ def test_no_upward_imports():
 
 #: Cycles closed by a lazy import (inside a function), harmless at run time, left to the
 #: branches that own the modules; any other cycle fails. Remove an entry when it is gone.
-KNOWN_LAZY_CYCLES = {
-    # OccupancyGridMap.from_yaml reads with maps.ros, which builds an OccupancyGrid
-    frozenset({"lmplace.maps.grid", "lmplace.maps.ros"}),
-    # the log tables share report's Welch tests (a statistics module is planned, issue #12)
-    frozenset({"lmplace.study.report", "lmplace.study.report_real"}),
-    # real.py reuses runner._load (one trial pipeline, issue #12 part 2)
-    frozenset({"lmplace.study.runner", "lmplace.study.real"}),
-}
+KNOWN_LAZY_CYCLES: set[frozenset[str]] = set()  # none left; keep it that way
 
 
 def _cycles(lazy: bool) -> list[list[str]]:

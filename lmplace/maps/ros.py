@@ -56,7 +56,7 @@ from lmplace._io import (
     write_text_atomic,
 )
 from lmplace.errors import InputError, LmplaceWarning, ResourceError
-from lmplace.maps.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from lmplace.maps.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from lmplace.types import Raster
 
 __all__ = ["read_ros_map", "write_ros_map", "read_image", "MODES"]

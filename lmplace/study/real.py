@@ -112,7 +112,7 @@ class LogTrialTask:
 
     def run_trial(self) -> dict[str, Any]:
         """Run the trial (:func:`lmplace.localization.trials.log_trial`); one row per update."""
-        from lmplace.study.runner import COLUMNS
+        from lmplace.study.store import COLUMNS
 
         start = time.perf_counter()
         log = read_log(self.log_path, self.scans)

@@ -32,7 +32,7 @@ def tables(rows: list[dict], report_steps, seed: int = 0) -> dict[str, list[dict
     """``summary`` (global: fraction per env, source, placer, step), ``tests`` (greedy against
     each other placer per source and reported step, paired) and ``tracking`` (RMSE / max error,
     greedy's per-run RMSE paired with each other placer's)."""
-    from lmplace.study.report import paired_comparisons, paired_values, summarize
+    from lmplace.study.comparisons import paired_comparisons, paired_values, summarize
 
     global_rows = [r for r in rows if r["mode"] == "global"]
     summary = []

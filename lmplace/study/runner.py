@@ -56,10 +56,7 @@ from lmplace.localization.trials import trial_rng
 from lmplace.study.loading import _load as _load_cached
 from lmplace.study.loading import create_sensor, load_map_cached, localizer_factory
 from lmplace.study.spec import NO_LANDMARKS, StudySpec
-from lmplace.study.store import ResultStore, StudyLock
-
-COLUMNS = ["environment", "placer", "count", "trajectory", "run", "step", "fraction_within",
-           "error_m", "heading_error_deg", "n_eff", "n_landmarks", "particles", "layout"]
+from lmplace.study.store import COLUMNS, ResultStore, StudyLock
 
 #: Placers whose layout does not depend on the random generator: placed once, whatever
 #: ``baseline_seeds`` says (every other placer is placed once per baseline seed).

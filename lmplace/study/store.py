@@ -32,6 +32,11 @@ from typing import Any
 from lmplace._io import atomic_write
 from lmplace.errors import LmplaceWarning, StudyLockedError
 
+#: The columns of ``results.csv`` for simulated trials (log trials add
+#: :data:`lmplace.study.real.LOG_COLUMNS`): one tidy row per trial and step.
+COLUMNS = ["environment", "placer", "count", "trajectory", "run", "step", "fraction_within",
+           "error_m", "heading_error_deg", "n_eff", "n_landmarks", "particles", "layout"]
+
 JOURNAL = "trials.jsonl"
 TABLE = "results.csv"
 LOCK = ".lock"

@@ -78,6 +78,7 @@ import numpy as np
 
 from lmplace.errors import InputError, ResourceError
 from lmplace.interfaces import Objective, objective_value
+from lmplace.sensing._kernels import beam_constant
 from lmplace.uniqueness import _kernels as K
 from lmplace.uniqueness.problem import UniquenessProblem, check_memory, format_bytes
 from lmplace.uniqueness.result import (
@@ -261,8 +262,8 @@ class FastEngine:
         d_obst = d_obst.ravel()
         pen_r = d_obst * d_obst * inv_r
         pen_s = d_obst * d_obst * inv_s
-        c_r = -0.5 * math.log(2 * math.pi) - math.log(sr)
-        c_l = -0.5 * math.log(2 * math.pi) - math.log(sl)
+        # the model's own per-beam constants (the one eq. 7-8 lives in lmplace.sensing)
+        c_r, c_l = beam_constant(sr), beam_constant(sl)
         self._inv_l = inv_l
         self._dmax = dmax
         ucos, usin = (np.ascontiguousarray(a) for a in problem.directions)
