@@ -49,8 +49,9 @@ def test_an_unseen_candidate_changes_nothing_and_n_scales_the_stop_rule(small_se
     reg = get_registry()
     n = {}
     for cand in ("visible", "occupied"):
+        # clutter exclusion (no wall face) would drop the unseen site from both sets
         pp = build_placement_problem(m, small_sensor, objective=reg.create("objective", "avg"),
-                                     candidates=cand)
+                                     candidates=cand, allow_clutter=True)
         placement = reg.create("placer", "greedy", epsilon=1.0).place(
             pp, np.random.default_rng(0))
         n[cand] = placement.n_candidates
