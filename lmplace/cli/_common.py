@@ -105,6 +105,25 @@ def make_sensor(fov_deg: float, n_beams: int, max_range_m: float, *,
     return get_registry().create("sensor", sensor, **options)
 
 
+AmclParamsOption = typer.Option(None, "--amcl-params", help="Your AMCL parameters (nav2 params "
+                                "YAML or ROS 1 amcl YAML): the sensor model's sigma_hit and "
+                                "laser_likelihood_max_dist (docs/localization.md).")
+
+
+def amcl_sensor_options(path, max_range_m: float) -> dict:
+    """The sensor part of an AMCL parameter file (``sigma_hit`` -> ``sigma_range_m`` and
+    ``sigma_landmark_m``, ``laser_likelihood_max_dist`` -> ``max_dist_m``; AMCL's
+    ``laser_max_range`` only where it is shorter than ``max_range_m``, the planning range);
+    prints what is used in one line."""
+    from lmplace.localization.amcl import read_amcl_params
+
+    params = read_amcl_params(path)
+    say(params.summary())
+    options = params.sensor_options()
+    options["max_range_m"] = min(max_range_m, options.get("max_range_m", max_range_m))
+    return options
+
+
 class ProgressReporter:
     """``advance(done, total=None)`` and ``describe(text)`` for a long step.
 

@@ -8,12 +8,14 @@ from pathlib import Path
 import typer
 
 from lmplace.cli._common import (
+    AmclParamsOption,
     BeamsOption,
     FovOption,
     HeadingsOption,
     MapKindOption,
     MaxRangeOption,
     ResolutionOption,
+    amcl_sensor_options,
     console,
     progress_bar,
 )
@@ -110,6 +112,7 @@ def place_command(
     fov_deg: float = FovOption,
     beams: int = BeamsOption,
     max_range: float = MaxRangeOption,
+    amcl_params: Path = AmclParamsOption,
 ) -> None:
     """Place landmarks; write landmarks.yaml/.csv, placement.png, trace.csv and trace.png.
 
@@ -152,7 +155,8 @@ def place_command(
     job_options = dict(
         placer=placer, placer_options=placer_options, objective=objective,
         objective_options=objective_options, tolerance=tolerance,
-        sensor_options={"fov_deg": fov_deg, "n_beams": beams, "max_range_m": max_range},
+        sensor_options={"fov_deg": fov_deg, "n_beams": beams, "max_range_m": max_range,
+                        **(amcl_sensor_options(amcl_params, max_range) if amcl_params else {})},
         map_kind=map_kind, resolution_m=resolution, n_theta=headings, engine=engine,
         normalization=normalization,
         mask_forbidden=None if mask_forbidden is None else str(mask_forbidden),

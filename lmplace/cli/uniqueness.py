@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import typer
 
-from lmplace.cli._common import EngineOption, SensorOption, console
+from lmplace.cli._common import (
+    AmclParamsOption,
+    EngineOption,
+    SensorOption,
+    amcl_sensor_options,
+    console,
+)
 
 app = typer.Typer()
 
@@ -38,6 +44,7 @@ def uniqueness(
                               "likelihood are dropped (default 1e-12)."),
     memory_limit_mb: float = typer.Option(None, "--memory-limit-mb", help="Refuse runs "
                                           "needing more (default: half the free RAM)."),
+    amcl_params: str = AmclParamsOption,
 ) -> None:
     """Per-state uniqueness: uniqueness.csv (x, y, theta, U, U_n) and uniqueness.png."""
     from pathlib import Path
@@ -59,7 +66,9 @@ def uniqueness(
     output_folder(out)
     engine_options = {"tau": tau} if tau is not None else {}
     check_plugin_options("engine", engine, engine_options, {"tau": "--tau"})
-    sensor_model = make_sensor(fov_deg, beams, max_range, sensor=sensor)
+    extra = amcl_sensor_options(amcl_params, max_range) if amcl_params else {}
+    sensor_model = make_sensor(fov_deg, beams, extra.pop("max_range_m", max_range),
+                               sensor=sensor, **extra)
     check_reduction(cell_value, field="--cell-value")
     m = load_map(map_path, map_kind, working_resolution_m=resolution)
     ids = ()

@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from lmplace._io import save_figure  # noqa: E402
 from lmplace.uniqueness.figures import (  # noqa: E402
     draw_uniqueness,
     figure_size,
@@ -44,7 +45,7 @@ def placement_figure(result, path: Path | str, *, reduce: str = "mean") -> Path:
     uniqueness_colorbar(fig, shown, list(axes), reduce,
                         masked=masked is not None and len(masked) > 0)
     path = Path(path)
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path, dpi=130)
     plt.close(fig)
     return path
 
@@ -71,6 +72,6 @@ def trace_figure(placement, path: Path | str, *, objective_label: str = "average
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=9)
     path = Path(path)
-    fig.savefig(path, dpi=130, bbox_inches="tight")
+    save_figure(fig, path, dpi=130, bbox_inches="tight")
     plt.close(fig)
     return path

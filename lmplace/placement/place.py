@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from lmplace._io import atomic_write
 from lmplace.errors import InputError
 from lmplace.interfaces import MapModel, Placer, SensorModel
 from lmplace.placement.checkpoint import (
@@ -467,7 +468,7 @@ def _objective_of(result: PlacementResult, uniqueness) -> float:
 def write_trace(placement: Placement, path: Path | str) -> None:
     """``trace.csv``: the objective after 0, 1, 2, ... picks (paper Fig. 2)."""
     n = max(placement.n_candidates, 1)
-    with Path(path).open("w", newline="") as fh:
+    with atomic_write(path, "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(["landmarks", "percent_of_candidates", "objective", "gain",
                          "site_id", "kept"])
@@ -553,7 +554,7 @@ def summary_rows(summaries: Sequence[PlaceSummary]) -> list[dict[str, Any]]:
 
 def write_summary(summaries: Sequence[PlaceSummary], path: Path | str) -> None:
     """``summary.csv`` of a several-maps run."""
-    with Path(path).open("w", newline="") as fh:
+    with atomic_write(path, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=SUMMARY_COLUMNS)
         writer.writeheader()
         for row in summary_rows(summaries):

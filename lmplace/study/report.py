@@ -48,6 +48,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from lmplace._io import atomic_write, save_figure
 from lmplace.errors import InputError, LmplaceWarning  # noqa: E402
 from lmplace.study.comparisons import (  # noqa: E402, F401 - re-exported
     REFERENCE,
@@ -145,7 +146,7 @@ def headlines(tests: list[dict], radius_m: float) -> list[str]:
 def _save(fig, folder: Path, stem: str) -> list[Path]:
     paths = [folder / f"{stem}.png", folder / f"{stem}.svg"]
     for p in paths:
-        fig.savefig(p, dpi=130, bbox_inches="tight")
+        save_figure(fig, p, dpi=130, bbox_inches="tight")
     plt.close(fig)
     return paths
 
@@ -316,7 +317,7 @@ def make_report(out: Path | str) -> Report:
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
-    with path.open("w", newline="") as fh:
+    with atomic_write(path, "w", newline="") as fh:
         if not rows:
             fh.write("")
             return

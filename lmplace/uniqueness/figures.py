@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lmplace._io import atomic_write, save_figure
 from lmplace.errors import InputError
 from lmplace.types import Raster, StateSpace
 from lmplace.uniqueness.problem import UniquenessProblem
@@ -180,7 +181,7 @@ def write_uniqueness_csv(problem: UniquenessProblem, result: UniquenessResult,
     path = Path(path)
     st = problem.states
     u, u_n = result.u, result.u_n
-    with path.open("w", newline="") as fh:
+    with atomic_write(path, "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(["x", "y", "theta", "U", "U_n"])
         for i in range(len(st)):
@@ -214,6 +215,6 @@ def plot_uniqueness(problem: UniquenessProblem, u_n: np.ndarray, path: str | Pat
                             reduce=reduce)
     ax.set_title(title, fontsize=9, loc="left")
     uniqueness_colorbar(fig, shown, ax, reduce)
-    fig.savefig(path, dpi=dpi)
+    save_figure(fig, path, dpi=dpi)
     plt.close(fig)
     return path

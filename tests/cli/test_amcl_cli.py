@@ -35,3 +35,28 @@ def test_a_beam_model_is_refused_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert status == 2 and len(err.splitlines()) == 1
     assert "amcl.yaml" in err and "laser_model_type" in err
+
+
+def test_nav2_params_set_the_sensor_of_uniqueness_and_place(tmp_path, capsys, monkeypatch):
+    from lmplace.registry import get_registry
+
+    map_yaml = write_ros_map(make_environment("office"), tmp_path / "office" / "map.yaml")
+    made = []
+    real_create = get_registry().create
+
+    def spy(kind, name, *args, **options):
+        if kind == "sensor":
+            made.append(options)
+        return real_create(kind, name, *args, **options)
+
+    monkeypatch.setattr(get_registry(), "create", spy)
+    assert main(["uniqueness", str(map_yaml), "--amcl-params", str(NAV2), "-o",
+                 str(tmp_path / "u")]) == 0
+    assert "amcl: laser_model_type" in capsys.readouterr().out
+    assert made[-1]["sigma_range_m"] == 0.2 and made[-1]["max_dist_m"] == 2.0
+    assert made[-1]["max_range_m"] == 10.0  # the planning range stays (AMCL's is 100 m)
+    assert (tmp_path / "u" / "uniqueness.csv").exists()
+    assert main(["place", str(map_yaml), "--amcl-params", str(NAV2), "--count", "2", "-o",
+                 str(tmp_path / "p")]) == 0
+    assert made[-1]["sigma_range_m"] == 0.2
+    assert (tmp_path / "p" / "landmarks.yaml").exists()
