@@ -26,27 +26,16 @@ __all__ = ["RESAMPLERS", "resample_indices", "systematic_indices", "stratified_i
 
 
 @nb.njit(cache=True, nogil=True)
-def _systematic(cumulative, u):
-    n = cumulative.shape[0]
-    out = np.empty(n, np.int64)
-    j = 0
-    for i in range(n):
-        pos = (u + i) / n
-        # filterpy's loop: advance j until the position falls below the cumulative weight;
-        # the guard keeps float round-off in the last cumulative weight from running off.
-        while j < n - 1 and not pos < cumulative[j]:
-            j += 1
-        out[i] = j
-    return out
-
-
-@nb.njit(cache=True, nogil=True)
-def _stratified(cumulative, u):
+def _resample(cumulative, u):
+    """Sample ``i`` takes the particle whose cumulative-weight interval holds ``(u[i] + i) / N``
+    (stratified; systematic is the case of one ``u`` for every stratum)."""
     n = cumulative.shape[0]
     out = np.empty(n, np.int64)
     j = 0
     for i in range(n):
         pos = (u[i] + i) / n
+        # filterpy's loop: advance j until the position falls below the cumulative weight;
+        # the guard keeps float round-off in the last cumulative weight from running off.
         while j < n - 1 and not pos < cumulative[j]:
             j += 1
         out[i] = j
@@ -60,13 +49,13 @@ def systematic_indices(weights: np.ndarray, u: float) -> np.ndarray:
     interval holds ``(u + i) / N``.
     """
     w = np.ascontiguousarray(weights, dtype=np.float64)
-    return _systematic(np.cumsum(w), float(u))
+    return _resample(np.cumsum(w), np.full(len(w), float(u)))
 
 
 def stratified_indices(weights: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Stratified resampling: one uniform draw per stratum, ``u`` ``(N,)`` in ``[0, 1)``."""
     w = np.ascontiguousarray(weights, dtype=np.float64)
-    return _stratified(np.cumsum(w), np.ascontiguousarray(u, dtype=np.float64))
+    return _resample(np.cumsum(w), np.ascontiguousarray(u, dtype=np.float64))
 
 
 def _filterpy(name: str) -> Callable[[np.ndarray, np.random.Generator], np.ndarray]:

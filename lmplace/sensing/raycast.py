@@ -210,6 +210,21 @@ def working_ranges(hit: np.ndarray, t_in: np.ndarray, t_out: np.ndarray,
     return ranges, np.where(found, hit, -1).astype(np.int64)
 
 
+def _slab(ox: float, oy: float, dx: float, dy: float, r: int, c: int):
+    """``(t_in, t_out, meets)``: where the ray ``o + t·d`` (cell units) is inside cell
+    ``(r, c)`` by the slab test; ``meets`` is False when an axis-parallel ray misses it."""
+    lo, hi = 0.0, np.inf
+    for o, d, a in ((ox, dx, c), (oy, dy, r)):
+        if d == 0.0:
+            if not (a <= o < a + 1):
+                return lo, hi, False
+        else:
+            with np.errstate(over="ignore"):
+                t1, t2 = (a - o) / d, (a + 1 - o) / d
+            lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
+    return lo, hi, True
+
+
 def cast_ray_reference(cells: np.ndarray, ox: float, oy: float, dx: float, dy: float,
                        max_t: float) -> tuple[int, float, float]:
     """Brute-force exact reference for :func:`cast_ray`: intersect the ray with every cell.
@@ -228,17 +243,7 @@ def cast_ray_reference(cells: np.ndarray, ox: float, oy: float, dx: float, dy: f
     best = (-1, np.inf, np.inf)
     found = []
     for r, c in zip(*np.nonzero(cells == 1), strict=True):
-        lo, hi = 0.0, np.inf
-        ok = True
-        for o, d, a in ((ox, dx, c), (oy, dy, r)):
-            if d == 0.0:
-                if not (a <= o < a + 1):
-                    ok = False
-                    break
-            else:
-                with np.errstate(over="ignore"):
-                    t1, t2 = (a - o) / d, (a + 1 - o) / d
-                lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
+        lo, hi, ok = _slab(ox, oy, dx, dy, r, c)
         if not ok or lo > max_t:
             continue
         touch = hi - lo <= EPS_CELLS
@@ -285,16 +290,7 @@ def cast_beam_supersampled(cells: np.ndarray, ox: float, oy: float, dx: float, d
         best = np.inf
         sx, sy = ox + off * px, oy + off * py
         for r, c in zip(*np.nonzero(cells == 1), strict=True):
-            lo, hi, ok = 0.0, np.inf, True
-            for o, d, a in ((sx, dx, c), (sy, dy, r)):
-                if d == 0.0:
-                    if not (a <= o < a + 1):
-                        ok = False
-                        break
-                else:
-                    with np.errstate(over="ignore"):
-                        t1, t2 = (a - o) / d, (a + 1 - o) / d
-                    lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
+            lo, hi, ok = _slab(sx, sy, dx, dy, r, c)
             if ok and hi - lo > EPS_CELLS and lo <= max_t:
                 best = min(best, lo)
         farthest = max(farthest, best)
