@@ -113,6 +113,8 @@ def cast_ray(cells, ox, oy, dx, dy, max_t):
     sx = 1 if dx > 0.0 else -1
     sy = 1 if dy > 0.0 else -1
     diagonal = dx != 0.0 and dy != 0.0
+    grazed_a = False  # a wall corner touched on either side of the ray so far
+    grazed_b = False
     t_in = t_lo
     while True:
         if dx != 0.0:
@@ -144,8 +146,14 @@ def cast_ray(cells, ox, oy, dx, dy, max_t):
             # hit is an ordinary one).
             entered = 0 <= jx < cols and 0 <= jy < rows and cells[jy, jx] == 1
             if t_c > EPS_CELLS and not entered:
-                if 0 <= jx < cols and cells[iy, jx] == 1 and 0 <= jy < rows and cells[jy, ix] == 1:
-                    return iy * cols + jx, t_c, t_c
+                wall_a = 0 <= jx < cols and cells[iy, jx] == 1  # one side of the ray ...
+                wall_b = 0 <= jy < rows and cells[jy, ix] == 1  # ... and the other
+                # A beam of any width grazing walls on both of its sides cannot get through,
+                # whether at this corner (sealed) or at corners passed before.
+                grazed_a = grazed_a or wall_a
+                grazed_b = grazed_b or wall_b
+                if grazed_a and grazed_b:
+                    return (iy * cols + jx if wall_a else jy * cols + ix), t_c, t_c
             ix = jx
             iy = jy
             t_in = t_c
@@ -232,8 +240,9 @@ def cast_ray_reference(cells: np.ndarray, ox: float, oy: float, dx: float, dy: f
     For each occupied cell the ray's parametric interval inside the cell's box is computed (slab
     test); cells whose interval (clipped to ``t >= 0``) is longer than :data:`EPS_CELLS`, or that
     a non-axis-aligned ray touches at a corner (an interval of length 0 within
-    :data:`EPS_CELLS`) beyond ``t = EPS_CELLS`` while the cell across that vertex is occupied
-    too (a sealed corner), and that start at most at ``max_t`` are candidates; the one entered
+    :data:`EPS_CELLS`) beyond ``t = EPS_CELLS`` once a wall corner has been touched on the other
+    side of the ray too (at that vertex -- a sealed corner -- or before), and that start at most
+    at ``max_t`` are candidates; the one entered
     first wins, and at a vertex a traversed cell beats a touched one, then the touched cell in
     the ray's current row. O(rows * cols) per ray.
     """
@@ -242,6 +251,7 @@ def cast_ray_reference(cells: np.ndarray, ox: float, oy: float, dx: float, dy: f
     ox, oy, dx, dy = float(ox), float(oy), float(dx), float(dy)
     best = (-1, np.inf, np.inf)
     found = []
+    touches = []
     for r, c in zip(*np.nonzero(cells == 1), strict=True):
         lo, hi, ok = _slab(ox, oy, dx, dy, r, c)
         if not ok or lo > max_t:
@@ -250,15 +260,22 @@ def cast_ray_reference(cells: np.ndarray, ox: float, oy: float, dx: float, dy: f
         if touch:
             if not (hi - lo >= -EPS_CELLS and lo > EPS_CELLS and dx != 0.0 and dy != 0.0):
                 continue
-            # the other side cell at this vertex must be a wall too
+            # a corner touch: which side of the ray the cell lies on (sign of the cross product)
             vx, vy = round(ox + lo * dx), round(oy + lo * dy)
-            r2, c2 = r + (1 if vy == r + 1 else -1), c + (1 if vx == c + 1 else -1)
-            if not (0 <= r2 < rows and 0 <= c2 < cols and cells[r2, c2] == 1):
-                continue
-            hi = lo
+            side = (dx * (r + 0.5 - vy) - dy * (c + 0.5 - vx)) > 0
+            touches.append((lo, side, r, c))
+            continue
         # ties at a vertex: a traversed cell first, then the side cell in the ray's row
         y_along = (r + 0.5 - oy) * dy
         found.append((lo, touch, y_along, int(r * cols + c), hi))
+    # a corner touch stops the ray once both of its sides have touched a wall (here or before:
+    # a beam of any width cannot pass)
+    first_side = {}
+    for t, side, _, _ in sorted(touches):
+        first_side.setdefault(side, t)
+    for t, side, r, c in touches:
+        if (not side) in first_side and first_side[not side] <= t + EPS_CELLS:
+            found.append((t, True, (r + 0.5 - oy) * dy, int(r * cols + c), t))
     if not found:
         return best
     first = min(f[0] for f in found)

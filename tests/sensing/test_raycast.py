@@ -241,6 +241,20 @@ def test_no_ray_passes_a_sealing_cell(cells, cx, cy, octant, jitter_deg):
     assert t_out >= t_in
 
 
+def test_corners_grazed_on_both_sides_stop_the_ray():
+    """A 45° ray touching a wall corner on its left and, later, one on its right: a beam of any
+    width is stopped at the second (found by the property test above)."""
+    cells = np.full((5, 12), -1, np.int8)
+    cells[3, 6] = cells[4, 9] = 1
+    ox, oy, d = 4.5, 0.5, math.sqrt(0.5)
+    hit, t_in, t_out = cast_ray(cells, ox, oy, d, d, 30.0)
+    want = cast_beam_supersampled(cells, ox, oy, d, d, 30.0, width=1e-6)
+    assert hit == 4 * 12 + 9 and t_in == pytest.approx(want, abs=1e-5) and t_out == t_in
+    assert cast_ray_reference(cells, ox, oy, d, d, 30.0)[0] == hit
+    cells[4, 9] = -1  # one side only: the ray passes
+    assert cast_ray(cells, ox, oy, d, d, 30.0)[0] == -1
+
+
 def test_batch_matches_single():
     rng = np.random.default_rng(3)
     cells = rng.choice(np.array([-1, 0, 0, 1], np.int8), size=(20, 30))
