@@ -7,8 +7,7 @@ Rows, each over the same seeded random candidates (numba compiled, one warm-up f
 - ``state add``: :meth:`ExplorerState.add`, what a click costs in the server (the add plus the
   snapshot the page gets: averages and base64 ``U_n``);
 - ``state remove``: :meth:`ExplorerState.remove` of each of those landmarks from the layout
-  of all of them: on this branch a rebuild of the session from the remaining landmarks (about
-  one ``add`` per remaining landmark; ``Session.remove`` replaces it when it lands);
+  of all of them, through the engine's ``Session.remove``;
 - ``page click (in page)`` / ``page click (playwright)``: click on a candidate (add) or a
   landmark (remove) to the page's "redrawn" marker in headless Chromium, measured inside the
   page (``performance.now()`` from the click handler to the frame after the redraw) and from
@@ -100,7 +99,7 @@ def _browser(state, sites, out_dir):
             outside.clear()
             for cell in cells:  # adds
                 click(cell)
-            for cell in cells:  # removes (rebuilds on this branch)
+            for cell in cells:  # removes (Session.remove)
                 click(cell)
             browser.close()
     finally:
@@ -155,7 +154,7 @@ def run(quick: bool = False) -> list[dict]:
         explorer.add(s)
         state_add.append(time.perf_counter() - t)
 
-    # removal of each of those landmarks from the layout of all of them (a rebuild here)
+    # removal of each of those landmarks from the layout of all of them (Session.remove)
     explorer = ExplorerState(problem, probe)
     removes = []
     for s in probe:
@@ -170,8 +169,8 @@ def run(quick: bool = False) -> list[dict]:
     rows = [
         _stats("engine add", engine_add, 50, baseline, map_name, note),
         _stats("state add", state_add, None, baseline, map_name),
-        _stats("state remove (rebuild)", removes, 50, baseline, map_name,
-               "removal rebuilds the session on this branch (Session.remove will replace it)"),
+        _stats("state remove (Session.remove)", removes, 50, baseline, map_name,
+               "Session.remove rebuilds the fast session's state for the remaining landmarks"),
     ]
     with tempfile.TemporaryDirectory() as tmp:
         clicks = _browser(ExplorerState(problem), probe, tmp)
