@@ -259,8 +259,10 @@ def completeness_warnings(folder: Path | str) -> list[str]:
         if not rows:
             continue
         r = rows[0]
-        key = (str(r.get("environment")), f"{r.get('placer')}-{r.get('count')}",
-               str(r.get("mode") or ""), str(r.get("source") or ""))
+        # a layout per baseline seed (random-29-s1, ...): each is a group of its own
+        layout = r.get("layout") or f"{r.get('placer')}-{r.get('count')}"
+        key = (str(r.get("environment")), str(layout), str(r.get("mode") or ""),
+               str(r.get("source") or ""))
         groups[key] = groups.get(key, 0) + 1
     try:
         spec = json.loads((folder / "spec.json").read_text())

@@ -175,3 +175,22 @@ def test_an_unreadable_saved_layout_or_curve_is_recomputed(finished, tiny_spec):
     again = json.loads((finished / "layouts" / "rooms" / "greedy-2.json").read_text())
     assert again["site_ids"] == json.loads(before)["site_ids"]
     assert "stop_count" in json.loads((finished / "layouts" / "rooms" / "curve.json").read_text())
+
+
+def test_baseline_seeds_are_groups_of_their_own(tmp_path):
+    """Two seeds of a random baseline double its trials, not a partial study."""
+    store = ResultStore(tmp_path, runner.COLUMNS)
+    for layout, placer, runs in (("greedy-2", "greedy", 2), ("random-2-s0", "random", 2),
+                                 ("random-2-s1", "random", 2)):
+        for run in range(runs):
+            store.add(f"rooms/{layout}/t0/r{run}", [{
+                "environment": "rooms", "placer": placer, "count": 2, "trajectory": 0,
+                "run": run, "step": 1, "fraction_within": 0.5, "error_m": 1.0,
+                "heading_error_deg": 1.0, "n_eff": 1.0, "n_landmarks": 2, "particles": 10,
+                "layout": layout}])
+    assert not [w for w in completeness_warnings(tmp_path) if "unequal" in w]
+    store.add("rooms/random-2-s1/t0/r2", [{
+        "environment": "rooms", "placer": "random", "count": 2, "trajectory": 0, "run": 2,
+        "step": 1, "fraction_within": 0.5, "error_m": 1.0, "heading_error_deg": 1.0,
+        "n_eff": 1.0, "n_landmarks": 2, "particles": 10, "layout": "random-2-s1"}])
+    assert [w for w in completeness_warnings(tmp_path) if "unequal" in w]
