@@ -15,6 +15,7 @@ from lmplace.cli._common import (
     MapKindOption,
     MaxRangeOption,
     ResolutionOption,
+    SensorOption,
     amcl_sensor_options,
     console,
     progress_bar,
@@ -86,6 +87,7 @@ def place_command(
     stripe_height: float = StripeHeightOption,
     seed: int = typer.Option(0, "--seed", help="Seed of random choices (baselines)."),
     engine: str = typer.Option("fast", "--engine", help="Uniqueness engine: fast, reference."),
+    sensor: str = SensorOption,
     normalization: str = typer.Option("self", "--normalization", help="self or bound."),
     resume: bool = typer.Option(False, "--resume",
                                 help="Continue from the checkpoint in --out (same inputs); "
@@ -155,6 +157,7 @@ def place_command(
     job_options = dict(
         placer=placer, placer_options=placer_options, objective=objective,
         objective_options=objective_options, tolerance=tolerance,
+        sensor=sensor,
         sensor_options={"fov_deg": fov_deg, "n_beams": beams, "max_range_m": max_range,
                         **(amcl_sensor_options(amcl_params, max_range) if amcl_params else {})},
         map_kind=map_kind, resolution_m=resolution, n_theta=headings, engine=engine,
@@ -167,6 +170,9 @@ def place_command(
         traffic_kernel_m=traffic_kernel, candidates=candidates, cell_value=cell_value,
         mounting=asdict(mount_options(mount_height, stripe_hits, detection_range,
                                     laser_resolution_deg, stripe_height)))
+    from lmplace.cli._common import SENSOR_FLAGS, check_plugin_options
+
+    check_plugin_options("sensor", sensor, job_options["sensor_options"], SENSOR_FLAGS)
     if len(map_paths) == 1:
         jobs = [PlaceJob(map_path=str(map_paths[0]), out=str(out), seed=seed, **job_options)]
     else:

@@ -205,7 +205,9 @@ class PlaceJob:
     placer_options : dict
         The placer factory's keyword arguments.
     sensor_options : dict
-        Keyword arguments of the ``likelihood-field`` sensor.
+        Keyword arguments of the sensor plugin ``sensor``.
+    sensor : str
+        The sensor plugin (default ``likelihood-field``).
     map_kind : str, optional
         Map plugin; default by file type.
     resolution_m : float
@@ -244,6 +246,7 @@ class PlaceJob:
     objective: str = "avg"
     objective_options: dict[str, Any] = field(default_factory=dict)
     sensor_options: dict[str, Any] = field(default_factory=dict)
+    sensor: str = "likelihood-field"
     map_kind: str | None = None
     resolution_m: float = 0.5
     n_theta: int = 4
@@ -276,6 +279,7 @@ class PlaceJob:
                    "engine": self.engine,
                    "normalization": self.normalization, "map_kind": self.map_kind,
                    "resolution_m": self.resolution_m, "n_theta": self.n_theta,
+                   "sensor": self.sensor,
                    **{f"sensor.{k}": self.sensor_options[k] for k in sorted(self.sensor_options)},
                    "seed": self.seed, "allow_clutter": self.allow_clutter,
                    "candidates": self.candidates}
@@ -366,7 +370,7 @@ def run_place_job(job: PlaceJob,
     registry = get_registry()
     out = Path(job.out)
     map_ = load_map(job.map_path, kind=job.map_kind, working_resolution_m=job.resolution_m)
-    sensor = registry.create("sensor", "likelihood-field", **job.sensor_options)
+    sensor = registry.create("sensor", job.sensor, **job.sensor_options)
     forbidden = read_mask(job.mask_forbidden, map_) if job.mask_forbidden else None
     mountable = read_mask(job.mask_mountable, map_) if job.mask_mountable else None
     existing_ids = read_landmarks(job.existing, map_) if job.existing else ()

@@ -60,3 +60,15 @@ def test_nav2_params_set_the_sensor_of_uniqueness_and_place(tmp_path, capsys, mo
                  str(tmp_path / "p")]) == 0
     assert made[-1]["sigma_range_m"] == 0.2
     assert (tmp_path / "p" / "landmarks.yaml").exists()
+
+
+def test_place_takes_a_sensor_plugin(tmp_path, capsys):
+    map_yaml = write_ros_map(make_environment("office"), tmp_path / "office" / "map.yaml")
+    assert main(["place", str(map_yaml), "--sensor", "nope", "-o", str(tmp_path / "x")]) == 2
+    assert "unknown sensor 'nope'" in capsys.readouterr().err
+    assert main(["place", str(map_yaml), "--sensor", "likelihood-field", "--count", "1",
+                 "-o", str(tmp_path / "p")]) == 0
+    import yaml
+
+    meta = yaml.safe_load((tmp_path / "p" / "checkpoint.json").read_text())
+    assert meta["inputs"]["options"]["sensor"] == "likelihood-field"
