@@ -45,6 +45,12 @@ EngineOption = typer.Option("fast", "--engine",
                             help="Uniqueness engine plugin: fast, reference (eq. 5 over all "
                                  "pairs; slow) or an installed one (`lmplace plugins --kind "
                                  "engine`).")
+CandidatesOption = typer.Option(
+    "visible", "--candidates", help="Candidate sites: visible (hit by an ideal beam; N of the "
+    "stop rule) or occupied (every occupied cell, the paper's set).")
+CellValueOption = typer.Option(
+    "mean", "--cell-value", help="What a cell of the figure shows: mean (default) or min of "
+    "U_n over its headings.")
 
 #: CLI flags of sensor options, for messages naming what the user typed.
 SENSOR_FLAGS = {"fov_deg": "--fov-deg", "n_beams": "--beams", "max_range_m": "--max-range",

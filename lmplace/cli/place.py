@@ -10,6 +10,8 @@ import typer
 from lmplace.cli._common import (
     AmclParamsOption,
     BeamsOption,
+    CandidatesOption,
+    CellValueOption,
     FovOption,
     HeadingsOption,
     MapKindOption,
@@ -102,12 +104,8 @@ def place_command(
                                 help="dask: scheduler address, e.g. tcp://127.0.0.1:8786."),
     workers: int = typer.Option(None, "--workers",
                                 help="process/dask LocalCluster: worker processes."),
-    cell_value: str = typer.Option(
-        "mean", "--cell-value", help="What a cell of the figure shows: mean (default) or min "
-        "of U_n over its headings."),
-    candidates: str = typer.Option(
-        "visible", "--candidates", help="Candidate sites: visible (hit by an ideal beam; N of "
-        "the stop rule) or occupied (every occupied cell, the paper's set)."),
+    cell_value: str = CellValueOption,
+    candidates: str = CandidatesOption,
     map_kind: str = MapKindOption,
     resolution: float = ResolutionOption,
     headings: int = HeadingsOption,

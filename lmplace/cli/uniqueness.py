@@ -6,6 +6,8 @@ import typer
 
 from lmplace.cli._common import (
     AmclParamsOption,
+    CandidatesOption,
+    CellValueOption,
     EngineOption,
     SensorOption,
     amcl_sensor_options,
@@ -34,12 +36,8 @@ def uniqueness(
     max_range: float = typer.Option(10.0, "--max-range", help="Range limit, metres."),
     normalization: str = typer.Option("self", "--normalization", help="self (posterior of "
                                       "the true state) or bound (the paper's)."),
-    candidates: str = typer.Option(
-        "visible", "--candidates", help="Candidate sites: visible (hit by an ideal beam; N of "
-        "the stop rule) or occupied (every occupied cell, the paper's set)."),
-    cell_value: str = typer.Option(
-        "mean", "--cell-value", help="What a cell of the figure shows: mean (default) or min "
-        "of U_n over its headings."),
+    candidates: str = CandidatesOption,
+    cell_value: str = CellValueOption,
     tau: float = typer.Option(None, "--tau", help="Fast engine: pairs below this relative "
                               "likelihood are dropped (default 1e-12)."),
     memory_limit_mb: float = typer.Option(None, "--memory-limit-mb", help="Refuse runs "
