@@ -173,6 +173,16 @@ def _screen_offsets(x, delta, order, nvalid):
 
 
 @numba.njit(cache=True, inline="always")
+def _sort_survivors(buf, buf_val, i, cnt):
+    """Row ``i``'s ``cnt`` surviving pairs in ascending x~, their values alongside."""
+    srt = np.argsort(buf[i, :cnt], kind="mergesort")
+    tmp_t = buf[i, :cnt][srt].copy()
+    tmp_v = buf_val[i, :cnt][srt].copy()
+    buf[i, :cnt] = tmp_t
+    buf_val[i, :cnt] = tmp_v
+
+
+@numba.njit(cache=True, inline="always")
 def _screen_sum(pen, b, row, n, log_tau):
     """``(q, acc)``: ``acc = -sum(pen[b + row[:q]])`` stopped once below ``log_tau``
     (``q == n``: the pair survives)."""
@@ -815,12 +825,7 @@ def screen_tiles(r0, r1, base, delta, order, nvalid, pen_s, pen_min, log_tau, he
                         buf[i, cnt] = t
                         buf_val[i, cnt] = acc
                         cnt += 1
-        # ascending x~ (blocks visit states out of order)
-        srt = np.argsort(buf[i, :cnt], kind="mergesort")
-        tmp_t = buf[i, :cnt][srt].copy()
-        tmp_v = buf_val[i, :cnt][srt].copy()
-        buf[i, :cnt] = tmp_t
-        buf_val[i, :cnt] = tmp_v
+        _sort_survivors(buf, buf_val, i, cnt)  # blocks visit states out of order
         counts[i] = cnt
     return counts
 
@@ -983,11 +988,7 @@ def screen_quadtree(r0, r1, base, delta, order, nvalid, heading, pen_s, tabs, lo
                 for c in range(child_hi[b] - 1, child_lo[b] - 1, -1):
                     stack[top] = c
                     top += 1
-        srt = np.argsort(buf[i, :cnt], kind="mergesort")
-        tmp_t = buf[i, :cnt][srt].copy()
-        tmp_v = buf_val[i, :cnt][srt].copy()
-        buf[i, :cnt] = tmp_t
-        buf_val[i, :cnt] = tmp_v
+        _sort_survivors(buf, buf_val, i, cnt)
         counts[i] = cnt
     return counts
 
