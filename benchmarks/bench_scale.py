@@ -113,7 +113,7 @@ def _case(label: str, quick: bool) -> dict:
                                      n_theta=n_theta)
         stamps = []
         placer = GreedyPlacer(epsilon=1.0)
-        placer.on_pick = lambda k, value: stamps.append(time.perf_counter())
+        placer.on_pick = lambda *_: stamps.append(time.perf_counter())
         t = time.perf_counter()
         placement = placer.place(pp, None)
         row["greedy_s"] = time.perf_counter() - t
