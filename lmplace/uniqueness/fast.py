@@ -80,6 +80,7 @@ from lmplace.errors import InputError, ResourceError
 from lmplace.interfaces import Objective, objective_value
 from lmplace.sensing._kernels import beam_constant
 from lmplace.uniqueness import _kernels as K
+from lmplace.uniqueness._screening import SweepScreening
 from lmplace.uniqueness.problem import UniquenessProblem, check_memory, format_bytes
 from lmplace.uniqueness.result import (
     MIN_COUNT_RTOL,
@@ -105,20 +106,10 @@ SLOT_PAIR_BYTES = 17
 #: Commits whose new endpoint-index entries stay in separate layers before a merge.
 MERGE_LAYERS = 8
 #: Pair screening schemes of :class:`FastEngine` (all keep exactly the same pairs).
-SCREENINGS = ("tiles", "quadtree", "pairs")
-#: Widest quadtree block (metres) whose bound is tested. The block minimum of the penalty
-#: over a wider square of a building is about 0 for nearly every beam (some wall is always
-#: that near), so testing it costs beams and drops almost nothing (measured on Intel and the
-#: tiled office, docs/uniqueness.md "Speed"); wider blocks are only descended.
-QUADTREE_MAX_BLOCK_M = 2.0
+SCREENINGS = ("sweep", "tiles", "pairs")
 #: Endpoint-index entries whose pair could reach at least this relative likelihood (the row
 #: maximum is 1) through their landmark beam form the *important* index of the bound ``ub2``.
 IMPORTANT_THRESHOLD = 1e-9
-
-
-def _levels(cells: float) -> int:
-    """Levels of a quadtree over a square raster of ``cells`` cells (an upper bound)."""
-    return int(math.ceil(math.log2(max(2.0, math.sqrt(cells))))) + 2
 
 
 def pruning_bound(n_states: int, tau: float) -> float:
@@ -161,16 +152,15 @@ class FastEngine:
         ``progress(rows_done, rows_total)`` during screening (the CLI draws a bar with it).
     n_sample : int
         States sampled per row to order beams for screening.
-    screening : {"tiles", "quadtree", "pairs"}
-        ``tiles`` (default) first bounds whole 2x2-cell blocks of states with one heading by
-        the block minimum of the penalty and drops the block when even that bound is below
-        ``log tau``; survivors are then screened pair by pair. ``quadtree`` descends, per row
-        and heading of ``x~``, a quadtree of aligned ``2^L x 2^L``-cell blocks of states with
-        the same kind of bound per level (:func:`~lmplace.uniqueness._kernels.screen_quadtree`);
-        in buildings the bound of a block wider than about 1-2 m is about 0 (some wall is
-        always near), so it prunes no more than ``tiles`` and measured no faster
-        (docs/uniqueness.md, "Speed"). ``pairs`` screens every pair (the check). All keep
-        exactly the same pairs.
+    screening : {"sweep", "tiles", "pairs"}
+        ``sweep`` (default) screens tiles of 64 nearby states of one heading at once with
+        vector arithmetic in ``float32`` (a conservative filter) and screens the pairs it
+        keeps again exactly (:mod:`lmplace.uniqueness._screening`). ``tiles`` first bounds
+        whole 2x2-cell blocks of states with one heading by the block minimum of the penalty
+        and drops the block when even that bound is below ``log tau``; survivors are then
+        screened pair by pair (the engine before the sweep, kept for the ratio in
+        ``benchmarks/bench_scale.py``). ``pairs`` screens every pair (the check). All keep
+        exactly the same pairs with bit-identical values.
 
     Attributes
     ----------
@@ -186,7 +176,7 @@ class FastEngine:
 
     def __init__(self, problem: UniquenessProblem, *, tau: float = 1e-12,
                  progress: Callable[[int, int], None] | None = None, n_sample: int = 16,
-                 screening: str = "tiles"):
+                 screening: str = "sweep"):
         start = time.perf_counter()
         tau = float(tau)
         if not (0.0 < tau < 1.0):
@@ -210,10 +200,12 @@ class FastEngine:
             r.cols + 2 * (sensor.max_range_m / r.resolution_m + 4))
         limit = problem.memory_limit_bytes
         block = int(max(64, min(m, (8 << 20) // max(1, 4 * m))))
-        # ranges, hits, valid beams, inverted index; offsets + screening order; per row;
-        # per padded cell (8 arrays + the quadtree's level tables); screening buffer
-        dense = (m * k * (8 + 8 + 2 + 16) + m * n_theta * k * (4 + 2) + m * 64
-                 + pad_cells * 8 * (8 + _levels(pad_cells)) + block * m * 12)
+        # ranges, hits, valid beams, inverted index; offsets + screening order + the sweep's
+        # offset ids; per row; per padded cell (8 arrays); the screening buffer (the 2x2 and
+        # pair screenings) or the sweep's survivor masks
+        dense = (m * k * (8 + 8 + 2 + 16) + m * n_theta * k * (4 + 2 + 4) + m * 64
+                 + pad_cells * 8 * 9
+                 + (SweepScreening.mask_budget_bytes if screening == "sweep" else block * m * 12))
         check_memory(dense + m * PAIR_BYTES, limit,
                      f"the fast engine's arrays ({m:,} states x {k} beams)")
         self.raster = r
@@ -281,39 +273,36 @@ class FastEngine:
         validk[vr, np.arange(len(vr)) - np.repeat(np.cumsum(nvalid) - nvalid, nvalid)] = vk
         order = K.beam_order(heading, base, delta, validk, nvalid, pen_s, int(n_sample))
 
-        # 2. pair screening (exact block lower bounds first, see the class docstring)
+        # 2. pair screening (see the class docstring)
         log_tau = math.log(tau)
         if screening not in SCREENINGS:
             raise InputError(f"expected one of {', '.join(map(repr, SCREENINGS))}, got "
                              f"{screening!r}", field="screening")
-        if screening == "tiles":
+        screen_start = time.perf_counter()
+        if screening == "sweep":
+            sweep = SweepScreening(heading, base, delta, order, nvalid, pen_s, n_theta, cols_p,
+                                   log_tau)
+            block = sweep.rows_per_call(m)
+        elif screening == "tiles":
             tiles = K.state_blocks(heading, base, n_theta, cols_p)
             pen_min = K.block_min_penalty(pen_s, cols_p)
-        elif screening == "quadtree":
-            tree, n_levels = K.state_quadtree(heading, base, n_theta, cols_p)
-            tabs = K.level_min_penalty(pen_s, cols_p, n_levels)
-            # bound blocks up to QUADTREE_MAX_BLOCK_M wide; larger ones are only descended
-            side_m = res * 2.0 ** np.arange(n_levels)
-            test_level = (side_m <= max(QUADTREE_MAX_BLOCK_M, 2 * res)) & (np.arange(n_levels) > 0)
-        buf = np.empty((block, m), dtype=np.int32)
-        buf_val = np.empty((block, m), dtype=np.float64)
+        if screening != "sweep":
+            buf = np.empty((block, m), dtype=np.int32)
+            buf_val = np.empty((block, m), dtype=np.float64)
         chunks, val_chunks, counts_all = [], [], np.zeros(m, dtype=np.int64)
         total = 0
         previous_chunk = numba.set_parallel_chunksize(8)  # rows differ in cost: balance
-        screen_start = time.perf_counter()
         try:
             for r0 in range(0, m, block):
                 r1 = min(m, r0 + block)
-                if screening == "pairs":
+                if screening == "sweep":
+                    counts, kept_t, kept_v = sweep.screen(r0, r1)
+                elif screening == "pairs":
                     counts = K.screen_block(r0, r1, heading, base, delta, order, nvalid,
                                             pen_s, log_tau, buf, buf_val)
-                elif screening == "tiles":
+                else:
                     counts = K.screen_tiles(r0, r1, base, delta, order, nvalid, pen_s,
                                             pen_min, log_tau, *tiles, buf, buf_val)
-                else:
-                    counts = K.screen_quadtree(r0, r1, base, delta, order, nvalid, heading,
-                                               pen_s, tabs, log_tau, tree, test_level,
-                                               buf, buf_val)
                 counts_all[r0:r1] = counts
                 total += int(counts.sum())
                 projected = total / r1 * m
@@ -324,7 +313,8 @@ class FastEngine:
                         f"{r1:,} of {m:,} rows), more than the memory limit "
                         f"{format_bytes(limit)}; use a coarser working resolution, fewer "
                         "headings, fewer beams, a smaller max range or a larger tau")
-                kept_t, kept_v = K.compact_rows(buf, buf_val, counts)
+                if screening != "sweep":
+                    kept_t, kept_v = K.compact_rows(buf, buf_val, counts)
                 chunks.append(kept_t)
                 val_chunks.append(kept_v)
                 if progress is not None:
@@ -332,7 +322,7 @@ class FastEngine:
         finally:
             numba.set_parallel_chunksize(previous_chunk)
         self.screening_seconds = time.perf_counter() - screen_start
-        del buf, buf_val
+        buf = buf_val = None
         row_ptr = np.zeros(m + 1, dtype=np.int64)
         np.cumsum(counts_all, out=row_ptr[1:])
         tilde = np.concatenate(chunks) if chunks else np.zeros(0, np.int32)
