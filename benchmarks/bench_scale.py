@@ -2,16 +2,17 @@
 
 One subprocess per case (so memory is measured per case; sizes as in docs/uniqueness.md,
 "Speed"): states M, candidates N, surviving pairs, screening and engine time (build + one
-evaluation) with the default 2x2-block screening (``tiles``), the same with the quadtree
-screening in the same process and the ratio of their screening times, the engine time per
-surviving pair, the measured peak memory growth of building the engine and one evaluation
-(the process's peak resident set, ``ru_maxrss``, minus its resident set before; the warm-up
-compiles on a tiny room so its peak is lower) next to the engine's own estimate
-(``FastEngine.memory_estimate_bytes``), and for some cases the automatic
-greedy (Algorithm 1, gradient stop, ``avg``: seconds, picks, mean seconds of the first and the
-last five picks) and the latency of adding / removing one landmark in a session holding ten.
-The whole Infinite Corridor map is built from the shared log with the ``maps from-log``
-builder (0.1 m), then resampled to 0.5 m. ``--quick``: three small cases.
+evaluation) with the default vectorized screening (``sweep``), the same with the old 2x2-block
+screening (``tiles``, the engine before the sweep) in the same process and the ratio of their
+screening and engine times, the engine time per surviving pair, the measured peak memory
+growth of building the engine and one evaluation (the process's peak resident set,
+``ru_maxrss``, minus its resident set before; the warm-up compiles on a tiny room so its peak
+is lower) next to the engine's own estimate (``FastEngine.memory_estimate_bytes``), and for
+some cases the automatic greedy (Algorithm 1, gradient stop, ``avg``: seconds, picks, mean
+seconds of the first and the last five picks) and the latency of adding / removing one
+landmark in a session holding ten. The whole Infinite Corridor map is built from the shared
+log with the ``maps from-log`` builder (0.1 m), then resampled to 0.5 m. ``--quick``: three
+small cases.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-TITLE = "scale (fast engine: 2x2-block vs quadtree screening, memory, greedy)"
+TITLE = "scale (fast engine: sweep vs 2x2-block screening, memory, greedy)"
 
 HERE = Path(__file__).resolve().parent
 DATA = HERE.parents[1] / "shared" / "data"
@@ -86,7 +87,7 @@ def _case(label: str, quick: bool) -> dict:
     cells[4:6, 5] = 1
     tiny = OccupancyGridMap(OccupancyGrid(cells, Raster(0.0, 0.0, 0.0, 0.5, 10, 14)), 0.5)
     warm = build_problem(tiny, sensor)
-    for screening in ("quadtree", "tiles"):  # numba compilation / cache load
+    for screening in ("sweep", "tiles"):  # numba compilation / cache load
         FastEngine(warm, screening=screening).evaluate()
     m = _map(name, res)
     problem = build_problem(m, sensor, n_theta=n_theta)
@@ -102,12 +103,13 @@ def _case(label: str, quick: bool) -> dict:
            "peak_MB": peak / 1e6, "estimate_MB": engine.memory_estimate_bytes() / 1e6}
     del engine
     t = time.perf_counter()
-    tree = FastEngine(problem, screening="quadtree")
-    tree.evaluate()
-    row.update({"quadtree_screen_s": tree.screening_seconds,
-                "quadtree_engine_s": time.perf_counter() - t,
-                "tiles/quadtree": row["screen_s"] / tree.screening_seconds})
-    del tree
+    old = FastEngine(problem, screening="tiles")
+    old.evaluate()
+    old_s = time.perf_counter() - t
+    row.update({"tiles_screen_s": old.screening_seconds, "tiles_engine_s": old_s,
+                "screen tiles/sweep": old.screening_seconds / row["screen_s"],
+                "engine tiles/sweep": old_s / engine_s})
+    del old
     if greedy and not quick:
         pp = build_placement_problem(m, sensor, objective=AverageUniqueness(),
                                      n_theta=n_theta)

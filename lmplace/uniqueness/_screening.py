@@ -333,10 +333,23 @@ class SweepScreening:
                                     delta.shape[2])
 
     def rows_per_call(self, m: int) -> int:
-        """Rows per :meth:`screen` call: the masks within :attr:`mask_budget_bytes`, and at
-        least four calls for a progress bar on large maps."""
-        by_memory = self.mask_budget_bytes // max(1, 8 * len(self.tile_state))
+        """Rows per :meth:`screen` call (:meth:`rows_for`)."""
+        return self.rows_for(m, len(self.tile_state))
+
+    @classmethod
+    def rows_for(cls, m: int, n_tiles: int) -> int:
+        """Rows per call for ``m`` states in ``n_tiles`` tiles: the survivor masks within
+        :attr:`mask_budget_bytes`, and at least four calls for a progress bar on large maps
+        (each call gathers the tiles' tables again, which is cheap next to the sums)."""
+        by_memory = cls.mask_budget_bytes // max(1, 8 * n_tiles)
         return int(max(256, min(m, by_memory, max(1024, -(-m // 4)))))
+
+    @classmethod
+    def mask_bytes(cls, m: int, n_theta: int) -> int:
+        """Bytes of the survivor masks of one call (at most one part-filled tile per
+        heading)."""
+        n_tiles = -(-m // TILE) + n_theta
+        return 8 * n_tiles * min(m, cls.rows_for(m, n_tiles))
 
     def screen(self, r0: int, r1: int):
         """``(counts, x~, values)`` of rows ``r0..r1-1`` (:func:`rows_of_tile_pairs`)."""

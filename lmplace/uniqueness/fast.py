@@ -205,7 +205,8 @@ class FastEngine:
         # pair screenings) or the sweep's survivor masks
         dense = (m * k * (8 + 8 + 2 + 16) + m * n_theta * k * (4 + 2 + 4) + m * 64
                  + pad_cells * 8 * 9
-                 + (SweepScreening.mask_budget_bytes if screening == "sweep" else block * m * 12))
+                 + (SweepScreening.mask_bytes(m, n_theta) if screening == "sweep"
+                    else block * m * 12))
         check_memory(dense + m * PAIR_BYTES, limit,
                      f"the fast engine's arrays ({m:,} states x {k} beams)")
         self.raster = r
