@@ -196,7 +196,8 @@ def exact_tile_pairs(r0, mask, ids, count, tile_state, tile_head, base, pen_s, o
     over tiles): the ``float64`` sums of the same penalties in the same beam order as
     :func:`~lmplace.uniqueness._kernels._screen_sum` for the members the filter kept. A partial
     sum only decreases, so "the sum over every beam is at least ``log tau``" is "never dropped".
-    Returns ``(row, x~, value)`` of the kept pairs, grouped by tile."""
+    Returns ``(start, x~, value)``: the kept pairs grouped by tile, then by row; those of row
+    ``r0 + i`` in tile ``b`` are ``start[b, i]:start[b, i + 1]``."""
     n_tiles, rows = mask.shape
     cap = np.zeros(n_tiles + 1, np.int64)
     for tile in numba.prange(n_tiles):
@@ -208,12 +209,12 @@ def exact_tile_pairs(r0, mask, ids, count, tile_state, tile_head, base, pen_s, o
                 c += 1
         cap[tile + 1] = c
     ptr = np.cumsum(cap)
-    out_row = np.empty(ptr[-1], np.int64)
+    start = np.empty((n_tiles, rows + 1), np.int64)
     out_t = np.empty(ptr[-1], np.int32)
     out_v = np.empty(ptr[-1])
-    used = np.zeros(n_tiles, np.int64)
     for tile in numba.prange(n_tiles):
         if cap[tile + 1] == 0:
+            start[tile, :] = ptr[tile]
             continue
         j = tile_head[tile]
         tab = np.empty((offsets.shape[0], TILE))
@@ -221,6 +222,7 @@ def exact_tile_pairs(r0, mask, ids, count, tile_state, tile_head, base, pen_s, o
         lanes = np.empty(TILE + 3, np.int64)
         k = ptr[tile]
         for i in range(rows):
+            start[tile, i] = k
             bits = mask[tile, i]
             if bits == 0:
                 continue
@@ -248,55 +250,52 @@ def exact_tile_pairs(r0, mask, ids, count, tile_state, tile_head, base, pen_s, o
                     a3 -= line[s3]
                 for h, a in ((0, a0), (1, a1), (2, a2), (3, a3)):
                     if g + h < n_lanes and a >= log_tau:
-                        out_row[k] = i
                         out_t[k] = tile_state[tile, lanes[g + h]]
                         out_v[k] = a
                         k += 1
-        used[tile] = k - ptr[tile]
-    return ptr, used, out_row, out_t, out_v
+        start[tile, rows] = k
+    return start, out_t, out_v
 
 
 @numba.njit(cache=True, parallel=True)
-def rows_of_tile_pairs(r0, rows, ptr, used, out_row, out_t, out_v, heading, base, delta,
-                       order, nvalid, pen_s, log_tau):
-    """Tile-grouped kept pairs (:func:`exact_tile_pairs`) to rows: ``(counts (rows,), x~
-    int32, value)`` row by row with ``x~`` ascending, each row's self pair added when the
-    screening dropped it (with its partial sum, as
+def rows_of_tile_pairs(r0, start, out_t, out_v, heading, base, delta, order, nvalid, pen_s,
+                       log_tau):
+    """Tile-grouped kept pairs (:func:`exact_tile_pairs`) to rows (parallel over rows):
+    ``(counts (rows,), x~ int32, value)`` row by row with ``x~`` ascending, each row's self
+    pair added when the screening dropped it (with its partial sum, as
     :func:`~lmplace.uniqueness._kernels.screen_block` keeps it)."""
+    n_tiles = start.shape[0]
+    rows = start.shape[1] - 1
     counts = np.zeros(rows, np.int64)
-    for tile in range(used.shape[0]):
-        for k in range(ptr[tile], ptr[tile] + used[tile]):
-            counts[out_row[k]] += 1
     has_self = np.zeros(rows, np.bool_)
-    for tile in range(used.shape[0]):
-        for k in range(ptr[tile], ptr[tile] + used[tile]):
-            if out_t[k] == r0 + out_row[k]:
-                has_self[out_row[k]] = True
-    for i in range(rows):
-        if not has_self[i]:
-            counts[i] += 1
+    for i in numba.prange(rows):
+        c = 0
+        for tile in range(n_tiles):
+            for k in range(start[tile, i], start[tile, i + 1]):
+                c += 1
+                if out_t[k] == r0 + i:
+                    has_self[i] = True
+        counts[i] = c + (0 if has_self[i] else 1)
     row_ptr = np.zeros(rows + 1, np.int64)
     for i in range(rows):
         row_ptr[i + 1] = row_ptr[i] + counts[i]
     kept_t = np.empty(row_ptr[rows], np.int32)
     kept_v = np.empty(row_ptr[rows])
-    fill = row_ptr[:rows].copy()
-    for tile in range(used.shape[0]):
-        for k in range(ptr[tile], ptr[tile] + used[tile]):
-            i = out_row[k]
-            kept_t[fill[i]] = out_t[k]
-            kept_v[fill[i]] = out_v[k]
-            fill[i] += 1
-    for i in range(rows):
+    for i in numba.prange(rows):
+        lo, hi = row_ptr[i], row_ptr[i + 1]
+        f = lo
+        for tile in range(n_tiles):
+            for k in range(start[tile, i], start[tile, i + 1]):
+                kept_t[f] = out_t[k]
+                kept_v[f] = out_v[k]
+                f += 1
         if not has_self[i]:
             x = r0 + i
             sd, ns = _screen_offsets(x, delta, order, nvalid)
             j = heading[x]
             q, a = _screen_sum(pen_s, base[x], sd[j], ns[j], log_tau)
-            kept_t[fill[i]] = x
-            kept_v[fill[i]] = a
-    for i in numba.prange(rows):
-        lo, hi = row_ptr[i], row_ptr[i + 1]
+            kept_t[f] = x
+            kept_v[f] = a
         srt = np.argsort(kept_t[lo:hi], kind="mergesort")
         tmp_t = kept_t[lo:hi][srt].copy()
         tmp_v = kept_v[lo:hi][srt].copy()
@@ -318,7 +317,7 @@ class SweepScreening:
         Screening threshold.
     """
 
-    #: Survivor masks held at once (bytes): sets how many rows one call screens.
+    #: Survivor masks and row starts held at once (bytes): sets how many rows one call screens.
     mask_budget_bytes = 64 << 20
 
     def __init__(self, heading, base, delta, order, nvalid, pen_s, n_theta, cols_p, log_tau):
@@ -341,15 +340,15 @@ class SweepScreening:
         """Rows per call for ``m`` states in ``n_tiles`` tiles: the survivor masks within
         :attr:`mask_budget_bytes`, and at least four calls for a progress bar on large maps
         (each call gathers the tiles' tables again, which is cheap next to the sums)."""
-        by_memory = cls.mask_budget_bytes // max(1, 8 * n_tiles)
+        by_memory = cls.mask_budget_bytes // max(1, 16 * n_tiles)
         return int(max(256, min(m, by_memory, max(1024, -(-m // 4)))))
 
     @classmethod
     def mask_bytes(cls, m: int, n_theta: int) -> int:
-        """Bytes of the survivor masks of one call (at most one part-filled tile per
-        heading)."""
+        """Bytes of the survivor masks and the per-tile row starts of one call (at most one
+        part-filled tile per heading)."""
         n_tiles = -(-m // TILE) + n_theta
-        return 8 * n_tiles * min(m, cls.rows_for(m, n_tiles))
+        return 16 * n_tiles * min(m, cls.rows_for(m, n_tiles))  # masks + row starts
 
     def screen(self, r0: int, r1: int):
         """``(counts, x~, values)`` of rows ``r0..r1-1`` (:func:`rows_of_tile_pairs`)."""
@@ -358,5 +357,5 @@ class SweepScreening:
         pairs = exact_tile_pairs(r0, mask, self.ids, self.count, self.tile_state,
                                  self.tile_head, self.base, self.pen_s, self.offsets,
                                  self.log_tau)
-        return rows_of_tile_pairs(r0, r1 - r0, *pairs, self.heading, self.base, self.delta,
-                                  self.order, self.nvalid, self.pen_s, self.log_tau)
+        return rows_of_tile_pairs(r0, *pairs, self.heading, self.base, self.delta, self.order,
+                                  self.nvalid, self.pen_s, self.log_tau)

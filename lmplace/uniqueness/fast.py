@@ -572,7 +572,9 @@ class FastEngine:
         """Uniqueness of every state with landmarks at ``landmark_ids``."""
         start = time.perf_counter()
         landmarks = self.problem.check_landmarks(landmark_ids)
-        state = self._state_with(landmarks)
+        # no landmarks: the landmark-free state itself (it is never changed; copying its
+        # per-pair arrays would cost more than the evaluation on a large map)
+        state = self._state_with(landmarks) if landmarks else self._base
         return self._result(state, time.perf_counter() - start)
 
     def session(self, landmark_ids: Iterable[int] = ()) -> FastSession:
