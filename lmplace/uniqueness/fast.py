@@ -392,14 +392,15 @@ class FastEngine:
         self._par = self._make_par()
         all_rows = np.arange(m, dtype=np.int64)
         base.C[:] = nvalid * c_r
-        base.S[:] = np.add.reduceat(np.exp(rel0), row_ptr[:-1])  # every row holds its self pair
+        base.erel = K.exp_of(rel0)
+        base.S[:] = np.add.reduceat(base.erel, row_ptr[:-1])  # every row holds its self pair
         K.row_values(recompute, self._st, self._par, geo, base.is_lm, base.pen_l, base.rel,
                      base.S, base.C)
         self.exact_self = bool(np.all(base.rel[selfp] == 0.0))
         self._bound_const = float(np.min(base.C + base.rel[selfp]))
         self._par = self._make_par()
         self._update_log_un(base, all_rows)
-        base.erel = K.exp_of(base.rel)
+        K.exp_rows(recompute, row_ptr, base.rel, base.erel)  # the rows row_values changed
         self._base = base
         self._dense_bytes = dense
         self.build_seconds = time.perf_counter() - start
