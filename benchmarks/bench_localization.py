@@ -1,5 +1,6 @@
 """MCL speed: the compiled weight update against plain vectorized numpy, a whole filter step
-with filterpy's and with the compiled resampler, and the resamplers alone.
+(compiled, against the plain numpy step of ReferenceMonteCarloLocalizer and filterpy's
+resampler loop, measured interleaved in the same process), its parts, and the resamplers alone.
 
 Weight update: ns per particle x beam at 10,000 particles x 61 beams on the Intel map at its
 native 0.05 m (synthetic "office" map when the shared data is absent).
@@ -26,6 +27,19 @@ def _best(fn, repeat: int) -> float:
     return min(times)
 
 
+def _best_interleaved(fns: dict, repeat: int) -> dict:
+    """Best time of each function, the functions taking turns (the same machine load)."""
+    for fn in fns.values():
+        fn()
+    times = {k: [] for k in fns}
+    for _ in range(repeat):
+        for k, fn in fns.items():
+            t = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t)
+    return {k: min(v) for k, v in times.items()}
+
+
 def _setup():
     from lmplace.maps.grid import OccupancyGridMap
     from lmplace.maps.synthetic import make_environment
@@ -38,7 +52,7 @@ def _setup():
 
 def run(quick: bool) -> list[dict]:
     from lmplace.localization import _kernels as K
-    from lmplace.localization.mcl import MonteCarloLocalizer
+    from lmplace.localization.mcl import MonteCarloLocalizer, ReferenceMonteCarloLocalizer
     from lmplace.localization.resample import RESAMPLERS
     from lmplace.localization.trajectories import random_trajectories
     from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
@@ -74,20 +88,41 @@ def run(quick: bool) -> list[dict]:
             filt.step(tr.odometry[1], scan)
         return step
 
-    # the whole step before (filterpy's loop) and after (compiled) in the same process
-    before = MonteCarloLocalizer(m, sensor, resampler="filterpy-systematic")
-    before.init_global(n, rng)
-    t_before = _best(step_with(before), 5)
-    t_step = _best(step_with(mcl), 5)
-    t_pred = _best(lambda: mcl.predict(tr.odometry[1]), 5)
-    for what, t, speedup in (
-            ("filter step, filterpy systematic resampler (before)", t_before, 1.0),
-            ("filter step, compiled systematic resampler", t_step, t_before / t_step)):
-        rows.append({"what": what, "particles": n, "beams": k, "ms": t * 1e3,
-                     "ns/(particle*beam)": t / (n * k) * 1e9, "speedup": speedup})
-    rows.append({"what": "  of which predict (motion model)", "particles": n, "beams": k,
-                 "ms": t_pred * 1e3, "ns/(particle*beam)": float("nan"),
-                 "speedup": float("nan")})
+    # The step before (plain numpy: ReferenceMonteCarloLocalizer; and with filterpy's loop)
+    # and now, taking turns in the same process; the results must be equal bit for bit.
+    before = ReferenceMonteCarloLocalizer(m, sensor)
+    loop = MonteCarloLocalizer(m, sensor, resampler="filterpy-systematic")
+    for filt in (before, loop):
+        filt.init_global(n, rng)
+    for filt in (before, mcl):
+        step_with(filt)()
+    if not (np.array_equal(before.particles, mcl.particles)
+            and np.array_equal(before.estimate(), mcl.estimate())):
+        raise AssertionError("the compiled step differs from the reference step")
+    t = _best_interleaved({"loop": step_with(loop), "before": step_with(before),
+                           "after": step_with(mcl)}, 3 if quick else 15)
+    parts_t = _best_interleaved({
+        "predict before": lambda: before.predict(tr.odometry[1]),
+        "predict after": lambda: mcl.predict(tr.odometry[1]),
+        "estimate before": before.estimate, "estimate after": mcl.estimate,
+        "weights": lambda: K.log_likelihood(ev.raster, table, parts, r, b, lm, out)},
+        3 if quick else 15)
+    for what, key in (("filter step, filterpy systematic loop", "loop"),
+                      ("filter step, plain numpy step (before)", "before"),
+                      ("filter step, compiled (after)", "after")):
+        rows.append({"what": what, "particles": n, "beams": k, "ms": t[key] * 1e3,
+                     "ns/(particle*beam)": t[key] / (n * k) * 1e9,
+                     "speedup": t["before"] / t[key]})
+    for what, key, ref in (("  of which weights (compiled kernel)", "weights", None),
+                           ("  of which predict before (numpy motion model)", "predict before",
+                            None),
+                           ("  of which predict after (compiled)", "predict after",
+                            "predict before"),
+                           ("mean pose (estimate) before (numpy)", "estimate before", None),
+                           ("mean pose (estimate) after", "estimate after", "estimate before")):
+        rows.append({"what": what, "particles": n, "beams": k, "ms": parts_t[key] * 1e3,
+                     "ns/(particle*beam)": float("nan"),
+                     "speedup": parts_t[ref] / parts_t[key] if ref else float("nan")})
     w = rng.random(n)
     w /= w.sum()
     for name_r in ("systematic", "stratified", "residual", "multinomial"):

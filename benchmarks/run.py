@@ -2,7 +2,8 @@
 
 Each ``benchmarks/bench_*.py`` module defines ``TITLE`` (str) and ``run(quick: bool) ->
 list[dict]`` (one dict per table row, same keys; a ``note`` key is printed under the table).
-``--only NAME`` runs sections whose module name contains NAME; ``--quick`` shrinks sizes.
+``--only NAME`` runs the section of that module name, or else the sections whose module name
+contains NAME; ``--quick`` shrinks sizes.
 """
 
 from __future__ import annotations
@@ -35,12 +36,15 @@ def _fmt(value) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", default="", help="run sections whose file name contains this")
+    parser.add_argument("--only", default="", help="run the section of this file name, or else "
+                        "the sections whose file name contains it")
     parser.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
     args = parser.parse_args(argv)
     console = Console(width=200)
     sys.path.insert(0, str(HERE))
-    for path in sorted(HERE.glob("bench_*.py")):
+    paths = sorted(HERE.glob("bench_*.py"))
+    exact = [p for p in paths if p.stem == args.only]
+    for path in exact or paths:
         if args.only and args.only not in path.stem:
             continue
         module = _load(path)

@@ -69,7 +69,6 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.special import logsumexp
 
 from lmplace.errors import InputError
 from lmplace.interfaces import Localizer, MapModel, SensorModel
@@ -77,13 +76,36 @@ from lmplace.localization.amcl import kld_resample_count
 from lmplace.localization.motion import (
     DEFAULT_ALPHAS,
     sample_motion_model_odometry,
+    sample_motion_model_odometry_numpy,
     validate_alphas,
     wrap_angle,
 )
-from lmplace.localization.resample import RESAMPLERS
+from lmplace.localization.resample import RESAMPLERS, reference_resample_indices
 from lmplace.types import Scan
 
 _KLD_KEYS = ("min_particles", "max_particles", "pf_err", "pf_z")
+
+
+def logsumexp(a: np.ndarray) -> float:
+    """``log(sum(exp(a)))`` of a 1-D float64 array, exactly as ``scipy.special.logsumexp``
+    (1.15-1.17) computes it for such an array -- the largest terms are counted apart and the
+    rest summed shifted, ``log1p(s / m) + log(m) + max`` -- without its array-API overhead
+    (about 4x faster at 10,000 particles; tested equal to scipy's, bit for bit, with ties,
+    ``-inf``, ``inf`` and NaN in ``tests/localization/test_mcl.py``).
+    """
+    a_max = a.max()
+    at_max = a == a_max
+    m = float(np.count_nonzero(at_max))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        shifted = a - a_max
+        shifted[at_max] = -np.inf
+        s = np.sum(np.exp(shifted))
+        if s != 0:
+            s = s / m
+        out = np.log1p(s) + np.log(m) + a_max
+        if not np.isfinite(out):  # scipy's fallback: the direct sum
+            out = np.log(np.sum(np.exp(a)))
+    return float(out)
 
 
 def sample_free_poses(map: MapModel, n: int, rng: np.random.Generator, *,
@@ -194,6 +216,7 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
         self.z_hit, self.z_rand = self.evaluator.z_hit, self.evaluator.z_rand
         self._particles = np.zeros((0, 3))
         self._log_w = np.zeros(0)
+        self._w: np.ndarray | None = None  # exp(self._log_w), computed once per change
         self._rng: np.random.Generator | None = None
         self.n_updates = 0
         self.n_resamples = 0
@@ -261,11 +284,11 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
         if weights is not None:
             w = np.asarray(weights, dtype=np.float64)
             with np.errstate(divide="ignore"):
-                self._log_w = np.log(w / w.sum())
+                self._set_log_weights(np.log(w / w.sum()))
 
     def _set(self, particles: np.ndarray) -> None:
         self._particles = particles
-        self._log_w = np.full(len(particles), -math.log(len(particles)))
+        self._set_log_weights(np.full(len(particles), -math.log(len(particles))))
         self.n_updates = 0
         self.n_resamples = 0
         self._since_resample = 0
@@ -275,11 +298,18 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
         if self._rng is None:
             raise RuntimeError("call init_global or init_tracking first")
 
+    # The compiled parts of a step; ReferenceMonteCarloLocalizer swaps in the plain numpy ones.
+    _sample_motion = staticmethod(sample_motion_model_odometry)
+    _logsumexp = staticmethod(logsumexp)
+
+    def _resample_indices(self, w: np.ndarray) -> np.ndarray:
+        return RESAMPLERS[self.resampler](w, self._rng)
+
     def predict(self, odometry: np.ndarray) -> None:
         """Move every particle by a motion-model sample given ``odometry`` ``(3,)``."""
         self._require_init()
-        self._particles = sample_motion_model_odometry(self._particles, odometry, self._rng,
-                                                       self.alphas)
+        self._particles = self._sample_motion(self._particles, odometry, self._rng,
+                                              self.alphas)
 
     def select_beams(self, scan: Scan) -> np.ndarray:
         """Indices of the beams used: finite, within ``[min_range_m, max_range_m]``, every
@@ -316,27 +346,27 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
         if self.temperature != 1.0:
             ll = ll / self.temperature  # what self.evaluator(...) returns, without a 2nd pass
         log_w = self._log_w + ll
-        total = logsumexp(log_w)
+        total = self._logsumexp(log_w)
         if not np.isfinite(total):  # every particle impossible: keep the prior weights
             log_w = self._log_w
-            total = logsumexp(log_w)
-        self._log_w = log_w - total
+            total = self._logsumexp(log_w)
+        self._set_log_weights(log_w - total)
         self.n_updates += 1
         self.last_n_eff = self.n_eff
         self._since_resample += 1
         if self._since_resample < self.resample_interval:
             return
-        if self.resample_neff_ratio is None or self.n_eff < self.resample_neff_ratio * len(
+        if self.resample_neff_ratio is None or self.last_n_eff < self.resample_neff_ratio * len(
                 self._log_w):
             self.resample()
 
     def resample(self) -> None:
         """Draw a new equally weighted particle set: the chosen resampler, or KLD sampling."""
         self._require_init()
-        w = np.exp(self._log_w)
-        w /= w.sum()
+        w = self.weights
+        w = w / w.sum()
         if self.kld is None:
-            idx = RESAMPLERS[self.resampler](w, self._rng)
+            idx = self._resample_indices(w)
         else:  # AMCL: i.i.d. draws until their count exceeds the KLD bound of their bins
             k = self.kld
             cumulative = np.cumsum(w)
@@ -345,14 +375,14 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
             order = np.minimum(draws, len(w) - 1)
             idx = order[:kld_resample_count(self._particles, order, k["pf_err"], k["pf_z"],
                                             k["min_particles"], k["max_particles"])]
-        new = self._particles[idx]
+        new = np.take(self._particles, idx, axis=0)  # = particles[idx], several times faster
         n = len(new)
         n_rand = int(round(self.random_particle_ratio * n))
         if n_rand:
             slots = self._rng.choice(n, n_rand, replace=False)
             new[slots] = sample_free_poses(self.map, n_rand, self._rng)
         self._particles = new
-        self._log_w = np.full(n, -math.log(n))
+        self._set_log_weights(np.full(n, -math.log(n)))
         self.n_resamples += 1
         self._since_resample = 0
 
@@ -379,7 +409,17 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
 
     @property
     def weights(self) -> np.ndarray:
-        return np.exp(self._log_w)
+        """Normalized weights ``exp(log_weights)`` ``(P,)`` (read-only; computed once after
+        each change of the weights, as the correction, the resampler, the estimate and the
+        trial metrics all read them)."""
+        if self._w is None:
+            self._w = np.exp(self._log_w)
+            self._w.flags.writeable = False
+        return self._w
+
+    def _set_log_weights(self, log_w: np.ndarray) -> None:
+        self._log_w = log_w
+        self._w = None
 
     def diagnostics(self) -> dict[str, float]:
         """``n_eff`` after the last correction (before resampling), beams used, resamplings and
@@ -398,6 +438,31 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
         """Effective sample size ``1 / sum(w²)``."""
         w = self.weights
         return float(1.0 / np.dot(w, w))
+
+
+class ReferenceMonteCarloLocalizer(MonteCarloLocalizer):
+    """:class:`MonteCarloLocalizer` with the plain numpy step: the numpy motion model
+    (:func:`~lmplace.localization.motion.sample_motion_model_odometry_numpy`), scipy's
+    ``logsumexp``, the resamplers' uniforms from a fresh ``numpy.random.RandomState``
+    (:func:`~lmplace.localization.resample.reference_resample_indices`) and the weights
+    recomputed at every use. The reference the compiled step is tested against (bit for bit,
+    ``tests/localization/test_mcl.py``) and the benchmark's "before"; same arguments.
+    """
+
+    _sample_motion = staticmethod(sample_motion_model_odometry_numpy)
+
+    @staticmethod
+    def _logsumexp(a: np.ndarray) -> float:
+        from scipy.special import logsumexp as scipy_logsumexp
+
+        return float(scipy_logsumexp(a))
+
+    def _resample_indices(self, w: np.ndarray) -> np.ndarray:
+        return reference_resample_indices(self.resampler, w, self._rng)
+
+    @property
+    def weights(self) -> np.ndarray:
+        return np.exp(self._log_w)
 
 
 def make_mcl(map: MapModel, sensor: SensorModel, landmark_ids: Sequence[int] = (),

@@ -29,6 +29,9 @@ S. Thrun, W. Burgard, D. Fox, *Probabilistic Robotics*, MIT Press 2005, table 5.
 
 from __future__ import annotations
 
+import math
+
+import numba as nb
 import numpy as np
 
 # Pose maths lives in lmplace.geometry (below maps in the layer order, docs/design.md
@@ -39,7 +42,6 @@ from lmplace.geometry import compose_pose, relative_pose, wrap_angle  # noqa: F4
 DEFAULT_ALPHAS: tuple[float, float, float, float] = (0.05, 0.05, 0.05, 0.05)
 #: Below this translation (metres) the first rotation is taken as 0 (its direction is noise).
 MIN_TRANS_M = 1e-6
-
 
 
 def validate_alphas(alphas) -> np.ndarray:
@@ -77,10 +79,25 @@ def motion_std(rot1, trans, rot2, alphas=DEFAULT_ALPHAS):
     return s_rot1, s_trans, s_rot2
 
 
+def _increment_parts(odometry, alphas) -> tuple[float, ...]:
+    """``(rot1, trans, rot2, s_rot1, s_trans, s_rot2)`` of one increment, or ValueError."""
+    u = np.asarray(odometry, dtype=np.float64)
+    if u.shape != (3,) or not np.all(np.isfinite(u)):
+        raise ValueError(f"odometry must be three finite numbers, got {odometry!r}")
+    rot1, trans, rot2 = (float(v) for v in decompose(u))
+    return (rot1, trans, rot2) + tuple(float(v) for v in motion_std(rot1, trans, rot2, alphas))
+
+
 def sample_motion_model_odometry(poses: np.ndarray, odometry: np.ndarray,
                                  rng: np.random.Generator,
                                  alphas=DEFAULT_ALPHAS) -> np.ndarray:
     """Sample successor poses ``(P, 3)`` of ``poses`` ``(P, 3)`` given one odometry increment.
+
+    The compiled form of :func:`sample_motion_model_odometry_numpy` (the reference): the same
+    normal draws from ``rng`` (one ``(3, P)`` block) and the same floating-point operations in
+    the same order (the draws by :func:`standard_normal`), so the poses are bit for bit those
+    of the reference
+    (``tests/localization/test_motion.py``).
 
     Parameters
     ----------
@@ -102,12 +119,35 @@ def sample_motion_model_odometry(poses: np.ndarray, odometry: np.ndarray,
     ----------
     Thrun, Burgard, Fox, *Probabilistic Robotics* (2005), table 5.6.
     """
+    poses = np.ascontiguousarray(poses, dtype=np.float64)
+    if poses.ndim != 2 or poses.shape[1] != 3:
+        raise ValueError(f"poses must have shape (P, 3), got {poses.shape}")
+    parts = _increment_parts(odometry, alphas)
+    noise = standard_normal(rng, (3, len(poses)))
+    out = np.empty_like(poses)
+    _move(poses, noise, *parts, out)
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _standard_normal(rng, rows, cols):
+    return rng.standard_normal((rows, cols))
+
+
+def standard_normal(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
+    """``rng.standard_normal(shape)`` drawn by numba's port of numpy's ziggurat: the same
+    values from the same bit-generator words, leaving ``rng`` in the same state, about three
+    times faster (tested equal to numpy's in ``tests/localization/test_motion.py``)."""
+    rows, cols = shape
+    return _standard_normal(rng, int(rows), int(cols))
+
+
+def sample_motion_model_odometry_numpy(poses: np.ndarray, odometry: np.ndarray,
+                                       rng: np.random.Generator,
+                                       alphas=DEFAULT_ALPHAS) -> np.ndarray:
+    """Vectorized numpy reference of :func:`sample_motion_model_odometry` (same arguments)."""
     poses = np.asarray(poses, dtype=np.float64)
-    u = np.asarray(odometry, dtype=np.float64)
-    if u.shape != (3,) or not np.all(np.isfinite(u)):
-        raise ValueError(f"odometry must be three finite numbers, got {odometry!r}")
-    rot1, trans, rot2 = (float(v) for v in decompose(u))
-    s1, st, s2 = (float(v) for v in motion_std(rot1, trans, rot2, alphas))
+    rot1, trans, rot2, s1, st, s2 = _increment_parts(odometry, alphas)
     n = len(poses)
     noise = rng.standard_normal((3, n))
     r1 = rot1 - s1 * noise[0]
@@ -119,6 +159,24 @@ def sample_motion_model_odometry(poses: np.ndarray, odometry: np.ndarray,
     out[:, 1] = poses[:, 1] + t * np.sin(heading)
     out[:, 2] = wrap_angle(heading + r2)
     return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _move(poses, noise, rot1, trans, rot2, s1, st, s2, out):
+    """Per particle, the reference's operations in its order (no fused multiply-add: numba
+    compiles without fastmath; ``math.cos``/``sin`` are the C library's, as numpy's are here,
+    and ``%`` is Python's floored modulo, as ``np.remainder``)."""
+    two_pi = 2.0 * np.pi
+    for i in range(poses.shape[0]):
+        r1 = rot1 - s1 * noise[0, i]
+        t = trans - st * noise[1, i]
+        r2 = rot2 - s2 * noise[2, i]
+        heading = poses[i, 2] + r1
+        out[i, 0] = poses[i, 0] + t * math.cos(heading)
+        out[i, 1] = poses[i, 1] + t * math.sin(heading)
+        shifted = heading + r2 + np.pi
+        # the floored modulo returns a value already in (0, 2 pi) unchanged (fmod is exact)
+        out[i, 2] = (shifted if 0.0 < shifted < two_pi else shifted % two_pi) - np.pi
 
 
 def perturb_odometry(true_increment: np.ndarray, rng: np.random.Generator,

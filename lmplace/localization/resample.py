@@ -8,8 +8,14 @@ it from its Generator (a ``RandomState`` seeded with the same word), without tou
 global state: a filter run gives bit for bit the particles it gave with filterpy. filterpy's
 resamplers stay selectable as references (:data:`RESAMPLERS`, names ``filterpy-*``).
 
+Those draws (``RandomState(seed).random_sample(n)``, legacy MT19937 seeding) are computed by a
+compiled MT19937 (:func:`legacy_uniforms`, tested equal to ``RandomState``): building a
+``RandomState`` costs about 90 µs, more than the resampling itself.
+
 References
 ----------
+M. Matsumoto, T. Nishimura, "Mersenne Twister: a 623-dimensionally equidistributed uniform
+pseudo-random number generator", ACM TOMACS 8(1), 1998 (``init_genrand``, ``genrand_int32``).
 G. Kitagawa, "Monte Carlo filter and smoother for non-Gaussian nonlinear state space models",
 J. Comput. Graph. Stat. 5(1), 1996 (systematic resampling). R. Douc, O. Cappé, E. Moulines,
 "Comparison of resampling schemes for particle filtering", ISPA 2005.
@@ -22,7 +28,8 @@ from collections.abc import Callable
 import numba as nb
 import numpy as np
 
-__all__ = ["RESAMPLERS", "resample_indices", "systematic_indices", "stratified_indices"]
+__all__ = ["RESAMPLERS", "legacy_uniforms", "reference_resample_indices", "resample_indices",
+           "stratified_indices", "systematic_indices"]
 
 
 @nb.njit(cache=True, nogil=True)
@@ -40,6 +47,61 @@ def _resample(cumulative, u):
             j += 1
         out[i] = j
     return out
+
+
+_MT_N, _MT_M = 624, 397
+_U32 = np.uint64(0xFFFFFFFF)
+
+
+@nb.njit(cache=True, nogil=True)
+def _mt_twist(key):
+    upper, lower, matrix_a = np.uint64(0x80000000), np.uint64(0x7FFFFFFF), np.uint64(0x9908B0DF)
+    one, zero = np.uint64(1), np.uint64(0)
+    for i in range(_MT_N):
+        y = (key[i] & upper) | (key[(i + 1) % _MT_N] & lower)
+        key[i] = key[(i + _MT_M) % _MT_N] ^ (y >> one) ^ (matrix_a if y & one else zero)
+
+
+@nb.njit(cache=True, nogil=True)
+def _legacy_uniforms(seed, n):
+    """MT19937 seeded by ``init_genrand(seed)``; ``n`` doubles ``(a >> 5, b >> 6)`` as numpy's
+    legacy ``random_sample`` makes them."""
+    key = np.empty(_MT_N, np.uint64)
+    s = np.uint64(seed) & _U32
+    for pos in range(_MT_N):
+        key[pos] = s
+        s = (np.uint64(1812433253) * (s ^ (s >> np.uint64(30))) + np.uint64(pos + 1)) & _U32
+    out = np.empty(n, np.float64)
+    pos = _MT_N
+    for i in range(n):
+        words = np.empty(2, np.uint64)
+        for k in range(2):
+            if pos == _MT_N:
+                _mt_twist(key)
+                pos = 0
+            y = key[pos]
+            pos += 1
+            y ^= y >> np.uint64(11)
+            y ^= (y << np.uint64(7)) & np.uint64(0x9D2C5680)
+            y ^= (y << np.uint64(15)) & np.uint64(0xEFC60000)
+            y ^= y >> np.uint64(18)
+            words[k] = y & _U32
+        a = words[0] >> np.uint64(5)
+        b = words[1] >> np.uint64(6)
+        out[i] = (a * 67108864.0 + b) / 9007199254740992.0
+    return out
+
+
+def legacy_uniforms(seed: int, n: int | None = None):
+    """``np.random.RandomState(seed).random_sample(n)`` without building a ``RandomState``.
+
+    ``seed`` in ``[0, 2**32)`` (numpy's legacy integer seeding, ``init_genrand``); a float
+    when ``n`` is None, else an array ``(n,)``.
+    """
+    if not 0 <= int(seed) < 2**32:
+        raise ValueError(f"seed must be in [0, 2**32), got {seed}")
+    out = _legacy_uniforms(np.uint64(seed), 1 if n is None else int(n))
+    return float(out[0]) if n is None else out
 
 
 def systematic_indices(weights: np.ndarray, u: float) -> np.ndarray:
@@ -73,15 +135,22 @@ def _filterpy(name: str) -> Callable[[np.ndarray, np.random.Generator], np.ndarr
 
 def _filterpy_draws(rng: np.random.Generator, size: int | None = None):
     """The uniform draw(s) filterpy makes once numpy's global state is seeded from ``rng``."""
+    return legacy_uniforms(int(rng.integers(2**32)), size)
+
+
+def _randomstate_draws(rng: np.random.Generator, size: int | None = None):
+    """:func:`_filterpy_draws` from a freshly built ``RandomState`` (the reference)."""
     return np.random.RandomState(int(rng.integers(2**32))).random_sample(size)
 
 
-def _compiled_systematic(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    return systematic_indices(weights, _filterpy_draws(rng))
+def _compiled_systematic(weights: np.ndarray, rng: np.random.Generator,
+                         draws=_filterpy_draws) -> np.ndarray:
+    return systematic_indices(weights, draws(rng))
 
 
-def _compiled_stratified(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    return stratified_indices(weights, _filterpy_draws(rng, len(weights)))
+def _compiled_stratified(weights: np.ndarray, rng: np.random.Generator,
+                         draws=_filterpy_draws) -> np.ndarray:
+    return stratified_indices(weights, draws(rng, len(weights)))
 
 
 #: Resamplers by name: ``(weights, rng) -> indices``. ``systematic`` and ``stratified`` are
@@ -101,4 +170,14 @@ RESAMPLERS: dict[str, Callable[[np.ndarray, np.random.Generator], np.ndarray]] =
 
 def resample_indices(name: str, weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Indices ``(N,)`` drawn by the resampler ``name`` (:data:`RESAMPLERS`)."""
+    return RESAMPLERS[name](weights, rng)
+
+
+def reference_resample_indices(name: str, weights: np.ndarray,
+                               rng: np.random.Generator) -> np.ndarray:
+    """:func:`resample_indices` with the compiled resamplers' uniforms drawn by a fresh
+    ``numpy.random.RandomState`` instead of :func:`legacy_uniforms` (the reference path)."""
+    compiled = {"systematic": _compiled_systematic, "stratified": _compiled_stratified}
+    if name in compiled:
+        return compiled[name](weights, rng, draws=_randomstate_draws)
     return RESAMPLERS[name](weights, rng)

@@ -1,0 +1,154 @@
+"""The compiled filter step against its plain numpy reference, bit for bit.
+
+A study started before the step was compiled must give the same trial results after it, so
+every compiled part -- motion model, normal draws, logsumexp, resampler uniforms, weights --
+is compared with ``np.testing.assert_array_equal`` (not a tolerance) on random inputs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import pytest
+from scipy.special import logsumexp as scipy_logsumexp
+
+from lmplace.localization.mcl import (
+    MonteCarloLocalizer,
+    ReferenceMonteCarloLocalizer,
+    logsumexp,
+)
+from lmplace.localization.motion import (
+    sample_motion_model_odometry,
+    sample_motion_model_odometry_numpy,
+    standard_normal,
+)
+from lmplace.localization.resample import legacy_uniforms, reference_resample_indices
+from lmplace.localization.trajectories import random_trajectories
+
+
+@numba.njit
+def _numba_trig(a):
+    out = np.empty((3, a.shape[0]))
+    for i in range(a.shape[0]):
+        out[0, i] = math.cos(a[i])
+        out[1, i] = math.sin(a[i])
+        out[2, i] = (a[i] + math.pi) % (2.0 * math.pi) - math.pi
+    return out
+
+
+def test_numba_trig_and_modulo_equal_numpys_on_this_machine():
+    # The compiled motion model relies on this: numba's cos/sin (the C library's) and float
+    # modulo give numpy's values exactly, also far from [-pi, pi) and at multiples of pi/2.
+    rng = np.random.default_rng(0)
+    a = np.concatenate([rng.uniform(-1e3, 1e3, 200_000), rng.uniform(-7, 7, 200_000),
+                        np.arange(-40, 41) * (np.pi / 2), [0.0, -0.0, np.pi, -np.pi, 1e-300]])
+    got = _numba_trig(a)
+    np.testing.assert_array_equal(got[0], np.cos(a))
+    np.testing.assert_array_equal(got[1], np.sin(a))
+    np.testing.assert_array_equal(got[2], (a + np.pi) % (2.0 * np.pi) - np.pi)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 12345])
+def test_compiled_normals_equal_numpys_and_leave_the_same_state(seed):
+    a_rng, b_rng = np.random.default_rng(seed), np.random.default_rng(seed)
+    # 600,000 draws reach the ziggurat's wedge and tail branches many times
+    np.testing.assert_array_equal(standard_normal(a_rng, (3, 200_000)),
+                                  b_rng.standard_normal((3, 200_000)))
+    assert a_rng.bit_generator.state == b_rng.bit_generator.state
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_compiled_motion_model_equals_the_numpy_reference(seed):
+    g = np.random.default_rng(seed)
+    n = int(g.integers(1, 3000))
+    poses = g.uniform(-50, 50, (n, 3))
+    # headings far outside [-pi, pi) and odometry turning by more than pi: wrapping
+    poses[:, 2] = g.uniform(-4 * np.pi, 4 * np.pi, n)
+    u = g.normal(size=3) * (1.0, 1.0, 4.0)
+    if seed % 4 == 0:
+        u[:2] = 0.0  # a turn in place (rot1 = 0)
+    alphas = g.uniform(0, 1, 4)
+    a_rng, b_rng = np.random.default_rng(seed + 100), np.random.default_rng(seed + 100)
+    a = sample_motion_model_odometry(poses, u, a_rng, alphas)
+    b = sample_motion_model_odometry_numpy(poses, u, b_rng, alphas)
+    np.testing.assert_array_equal(a, b)
+    assert np.all((-np.pi <= a[:, 2]) & (a[:, 2] < np.pi))
+    assert a_rng.bit_generator.state == b_rng.bit_generator.state
+
+
+def test_logsumexp_equals_scipys():
+    g = np.random.default_rng(0)
+    for case in range(400):
+        a = g.normal(size=int(g.integers(1, 2000))) * g.choice([1.0, 30.0, 1000.0])
+        kind = case % 6
+        if kind == 1:
+            a[g.random(len(a)) < 0.5] = -np.inf
+        elif kind == 2:
+            a[:] = -np.inf
+        elif kind == 3:
+            a = np.round(a)  # ties at the maximum
+        elif kind == 4:
+            a[g.integers(len(a))] = np.inf
+        elif kind == 5:
+            a[g.integers(len(a))] = np.nan
+        with np.errstate(all="ignore"):
+            expected = float(scipy_logsumexp(a))
+        np.testing.assert_array_equal(logsumexp(a.copy()), expected)
+
+
+def test_legacy_uniforms_equal_randomstate():
+    seeds = [0, 1, 2**32 - 1, *np.random.default_rng(0).integers(0, 2**32, 500).tolist()]
+    for seed in seeds:
+        assert legacy_uniforms(seed) == np.random.RandomState(seed).random_sample()
+    for seed, n in ((5, 1), (6, 311), (7, 312), (8, 313), (9, 2000)):  # twists of the state
+        np.testing.assert_array_equal(legacy_uniforms(seed, n),
+                                      np.random.RandomState(seed).random_sample(n))
+    with pytest.raises(ValueError, match="seed"):
+        legacy_uniforms(2**32)
+
+
+@pytest.mark.parametrize("name", ["systematic", "stratified", "residual"])
+def test_reference_resample_indices_equal_the_resamplers(name):
+    from lmplace.localization.resample import resample_indices
+
+    w = np.random.default_rng(4).random(3000)
+    w /= w.sum()
+    np.testing.assert_array_equal(resample_indices(name, w, np.random.default_rng(2)),
+                                  reference_resample_indices(name, w, np.random.default_rng(2)))
+
+
+@pytest.mark.parametrize("options", [
+    {}, {"resampler": "stratified"}, {"resample_neff_ratio": 0.5},
+    {"temperature": 3.0, "z_hit": 0.8, "z_rand": 0.2, "combination": "amcl"},
+    {"kld": {"min_particles": 200, "max_particles": 1500, "pf_err": 0.05, "pf_z": 0.99}},
+    {"random_particle_ratio": 0.05},
+])
+def test_compiled_step_equals_the_reference_step(unique_room, sensor, options):
+    traj = random_trajectories(unique_room, sensor, (), 1, 6, seed=5)[0]
+    runs = []
+    for cls in (MonteCarloLocalizer, ReferenceMonteCarloLocalizer):
+        filt = cls(unique_room, sensor, alphas=(0.05, 0.05, 0.05, 0.05), **options)
+        filt.init_global(1500, np.random.default_rng(9))
+        trace = []
+        for t in range(len(traj)):
+            filt.step(traj.odometry[t] if t else None, traj.scans[t])
+            trace.append((filt.particles.copy(), filt.log_weights.copy(),
+                          np.array(filt.weights), filt.estimate(), filt.last_n_eff))
+        runs.append(trace)
+    for fast, ref in zip(*runs, strict=True):
+        for a, b in zip(fast, ref, strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_weights_are_cached_read_only_and_follow_the_log_weights(unique_room, sensor):
+    filt = MonteCarloLocalizer(unique_room, sensor)
+    filt.init_global(100, np.random.default_rng(0))
+    w = filt.weights
+    assert w is filt.weights and not w.flags.writeable
+    np.testing.assert_array_equal(w, np.exp(filt.log_weights))
+    traj = random_trajectories(unique_room, sensor, (), 1, 2, seed=1)[0]
+    filt.step(None, traj.scans[0])
+    assert filt.weights is not w
+    np.testing.assert_array_equal(filt.weights, np.exp(filt.log_weights))
