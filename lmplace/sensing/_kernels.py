@@ -38,7 +38,8 @@ from lmplace.types import Raster
 
 __all__ = ["COMBINATIONS", "LOG_SQRT_2PI", "BeamBatch", "TermTable", "beam_batch",
            "beam_constant", "beam_term", "beam_value", "combine", "endpoint_cell", "gather_sum",
-           "local_poses", "log_likelihood", "log_likelihood_numpy", "term_tables"]
+           "local_poses", "local_poses_numpy", "log_likelihood", "log_likelihood_numpy",
+           "term_tables"]
 
 LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -137,12 +138,41 @@ def term_tables(obstacle_m: np.ndarray, landmark_m: np.ndarray, *, sigma_range_m
 
 
 def local_poses(raster: Raster, poses: np.ndarray) -> np.ndarray:
-    """Poses ``(P, 3)`` in the raster's local frame, positions in cell units."""
+    """Poses ``(P, 3)`` in the raster's local frame, positions in cell units.
+
+    Compiled; the same operations as :func:`local_poses_numpy` (``Raster.to_local``, then the
+    division by the resolution), so the values are equal bit for bit.
+    """
+    poses = np.ascontiguousarray(poses, dtype=np.float64).reshape(-1, 3)
+    out = np.empty_like(poses)
+    yaw = raster.yaw_rad
+    c, s = (float(np.cos(yaw)), float(np.sin(yaw))) if yaw != 0.0 else (1.0, 0.0)
+    _local_poses(poses, float(raster.origin_x_m), float(raster.origin_y_m), float(yaw), c, s,
+                 yaw != 0.0, float(raster.resolution_m), out)
+    return out
+
+
+def local_poses_numpy(raster: Raster, poses: np.ndarray) -> np.ndarray:
+    """:func:`local_poses` in plain numpy (the reference)."""
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
     out = np.empty_like(poses)
     out[:, :2] = raster.to_local(poses[:, :2]) / raster.resolution_m
     out[:, 2] = poses[:, 2] - raster.yaw_rad
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _local_poses(poses, ox, oy, yaw, c, s, rotate, resolution, out):
+    for i in range(poses.shape[0]):
+        dx = poses[i, 0] - ox
+        dy = poses[i, 1] - oy
+        if rotate:  # Raster.to_local: (c dx + s dy, -s dx + c dy)
+            out[i, 0] = (c * dx + s * dy) / resolution
+            out[i, 1] = (-s * dx + c * dy) / resolution
+        else:
+            out[i, 0] = dx / resolution
+            out[i, 1] = dy / resolution
+        out[i, 2] = poses[i, 2] - yaw
 
 
 def beam_batch(raster: Raster, table: TermTable, ranges_m, bearings_rad, landmark) -> BeamBatch:

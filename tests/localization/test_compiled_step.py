@@ -152,3 +152,15 @@ def test_weights_are_cached_read_only_and_follow_the_log_weights(unique_room, se
     filt.step(None, traj.scans[0])
     assert filt.weights is not w
     np.testing.assert_array_equal(filt.weights, np.exp(filt.log_weights))
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.3, -2.9])
+def test_compiled_local_poses_equal_the_numpy_reference(yaw):
+    from lmplace.sensing._kernels import local_poses, local_poses_numpy
+    from lmplace.types import Raster
+
+    raster = Raster(-12.3, 4.56, yaw, 0.05, 400, 300)
+    poses = np.random.default_rng(1).uniform(-30, 30, (5000, 3))
+    np.testing.assert_array_equal(local_poses(raster, poses), local_poses_numpy(raster, poses))
+    np.testing.assert_array_equal(local_poses(raster, poses[::2]),
+                                  local_poses_numpy(raster, poses[::2]))
