@@ -16,6 +16,7 @@ dict of options for a (kind, name) before the factory is called (docs/design.md,
 
 from __future__ import annotations
 
+import difflib
 import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -122,14 +123,17 @@ class Registry:
         Raises
         ------
         UnknownPluginError
-            With the known names, when none matches.
+            With the known names (and a close one, "did you mean"), when none matches.
         """
         table = self._table(kind)
         try:
             return table[name]
         except KeyError:
             known = ", ".join(sorted(table)) or "none installed"
-            raise UnknownPluginError(f"unknown {kind} {name!r} (known: {known})") from None
+            close = difflib.get_close_matches(name, sorted(table), n=1, cutoff=0.6) \
+                if isinstance(name, str) else []
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise UnknownPluginError(f"unknown {kind} {name!r}{hint} (known: {known})") from None
 
     def create(self, kind: str, name: str, /, *args: Any, **options: Any) -> Any:
         """Call the factory registered as ``name`` for ``kind``."""

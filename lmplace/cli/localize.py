@@ -93,6 +93,9 @@ def localize(
                                           "beam, metres."),
     sensor_name: str = typer.Option("likelihood-field", "--sensor", help="Sensor plugin "
                                     "(see `lmplace plugins --kind sensor`)."),
+    localizer_name: str = typer.Option("mcl", "--localizer", help="Localizer plugin (see "
+                                       "`lmplace plugins --kind localizer`); it gets the "
+                                       "preset's options and the filter flags."),
     preset: str = typer.Option(DEFAULT_PRESET, "--preset", help="Filter settings: "
                                + ", ".join(PRESETS) + " (docs/localization.md)."),
     fov_deg: float = FovOption,
@@ -145,44 +148,68 @@ def localize(
     from lmplace.localization.figures import error_figure, fraction_figure
     from lmplace.localization.presets import preset_options
 
-    m = load_map(map_path, map_kind, resolution)
-    ids = ()
-    if landmarks is not None:
-        from lmplace.placement.landmarks import read_landmarks
-
-        ids = tuple(int(i) for i in read_landmarks(landmarks, m))
+    if log is not None:
+        if mode not in LOG_MODES:
+            raise InputError(f"expected tracking or global, got {mode!r}", field="--mode")
+        if source not in LOG_SOURCES:
+            raise InputError(f"expected real or sim, got {source!r}", field="--source")
     given: dict = {k: v for k, v in (("resampler", resampler), ("beam_step", beam_step),
                                      ("resample_neff_ratio", resample_neff),
                                      ("max_beams", max_beams), ("temperature", temperature),
                                      ("alphas", _alphas(alphas))) if v is not None}
     if z_rand is not None:
         given.update(z_hit=1.0 - z_rand, z_rand=z_rand)
+    labels = {k: FILTER_FLAGS[k] for k in given}
     sensor_options = dict(range_noise_m=range_noise, false_negative_rate=fn_rate,
                           false_positive_rate=fp_rate)
     if amcl_params is not None:
         given, particles, max_range, (update_min_m, update_min_deg) = _amcl(
             amcl_params, given, sensor_options, max_range)
+        labels = {k: labels.get(k, f"{k} (from --amcl-params)") for k in given}
+    opts = preset_options(preset, "simulated" if log is None else mode, **given)
+    labels = {k: labels.get(k, f"{k} (from --preset {preset}; --preset plain sets none)")
+              for k in opts}
+    make_localizer = _localizer(localizer_name, opts, labels)
+
+    m = load_map(map_path, map_kind, resolution)
+    ids = ()
+    if landmarks is not None:
+        from lmplace.placement.landmarks import read_landmarks
+
+        ids = tuple(int(i) for i in read_landmarks(landmarks, m))
     if log is None:
-        opts = preset_options(preset, "simulated", **given)
         sensor = _sensor(sensor_name, dict(sensor_options, fov_deg=fov_deg, n_beams=beams,
                                            **({} if max_range is None
                                               else {"max_range_m": max_range})))
         out.mkdir(parents=True, exist_ok=True)
         _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, radius,
-                   opts, fraction_figure)
+                   opts, fraction_figure, make_localizer)
     else:
-        if mode not in LOG_MODES:
-            raise InputError(f"expected tracking or global, got {mode!r}", field="--mode")
-        if source not in LOG_SOURCES:
-            raise InputError(f"expected real or sim, got {source!r}", field="--source")
-        opts = preset_options(preset, mode, **given)
         trial = dict(source=source, update_min_m=update_min_m, update_min_deg=update_min_deg,
-                     landmark_radius_m=landmark_radius)
+                     landmark_radius_m=landmark_radius, make_localizer=make_localizer)
         topics = dict(scan_topic=scan_topic, odom_topic=odom_topic, truth_topic=truth_topic,
                       base_frame=base_frame)
         _on_log(m, ids, log, map_transform, mode, particles, seed, radius, converged,
                 max_range, fov_deg, out, opts, trial, sensor_name, sensor_options, error_figure,
                 topics)
+
+
+#: CLI flags of localizer options, for messages naming what the user typed.
+FILTER_FLAGS = {"resampler": "--resampler", "beam_step": "--beam-step",
+                "resample_neff_ratio": "--resample-neff", "max_beams": "--max-beams",
+                "temperature": "--temperature", "z_hit": "--z-rand", "z_rand": "--z-rand",
+                "alphas": "--alphas"}
+
+
+def _localizer(name: str, options: dict, labels: dict):
+    """The factory ``make(map, sensor, ids, **options)`` of the localizer plugin ``name``,
+    after its options are checked (before any map is read): an unknown name or an option it
+    does not take is one line naming the flag (or the preset) it came from."""
+    from lmplace.cli._common import check_plugin_options
+    from lmplace.registry import get_registry
+
+    check_plugin_options("localizer", name, options, labels)
+    return get_registry().get("localizer", name).factory
 
 
 def _amcl(path: Path, given: dict, sensor_options: dict, max_range):
@@ -210,13 +237,14 @@ def _sensor(name: str, options: dict):
 
 
 def _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, radius, opts,
-               fraction_figure):
+               fraction_figure, make_localizer):
     from lmplace.localization.runs import simulate_global, summarize_fraction
 
     with progress_bar("global localization", trajectories * runs) as advance:
         rows = simulate_global(m, sensor, ids, n_trajectories=trajectories, n_steps=steps,
                                n_particles=particles, runs=runs, seed=seed, radius_m=radius,
-                               progress=lambda done, total: advance(done), **opts)
+                               progress=lambda done, total: advance(done),
+                               make_localizer=make_localizer, **opts)
     _write_csv(out / "localization.csv", rows)
     steps_, mean, std = summarize_fraction(rows)
     label = f"{len(ids)} landmarks" if ids else "no landmarks"

@@ -102,12 +102,16 @@ def simulate_global(map: MapModel, sensor: SensorModel, landmark_ids: Sequence[i
                     runs: int = 1, seed: int = 0, radius_m: float = DEFAULT_RADIUS_M,
                     trajectory_options: dict | None = None,
                     progress: Callable[[int, int], None] | None = None,
+                    make_localizer: Callable[..., Localizer] | None = None,
                     **mcl_options) -> list[dict]:
     """Global localization along random trajectories (paper VI-A, Fig. 4).
 
     Trajectory ``i``, run ``j`` is the study's path trial of environment 0 with the same seed
     (:func:`lmplace.localization.trials.path_trial`). Returns tidy rows
     (:func:`simulation_rows`); ``progress(done, total)`` is called after each run.
+    ``make_localizer(map, sensor, ids, **options)`` builds the filter (default
+    :class:`~lmplace.localization.mcl.MonteCarloLocalizer`; the CLI passes the factory of the
+    ``--localizer`` plugin).
     """
     if runs < 1:
         raise InputError(f"expected an integer >= 1, got {runs}", field="runs")
@@ -118,7 +122,8 @@ def simulate_global(map: MapModel, sensor: SensorModel, landmark_ids: Sequence[i
             traces.append((i, j, path_trial(
                 map, sensor, landmark_ids, seed=seed, trajectory=i, run=j, steps=n_steps,
                 particles=n_particles, options=mcl_options,
-                trajectory_options=trajectory_options, radius_m=radius_m)))
+                trajectory_options=trajectory_options, radius_m=radius_m,
+                make_localizer=make_localizer)))
             if progress is not None:
                 progress(len(traces), total)
     return simulation_rows(traces)

@@ -170,3 +170,94 @@ def test_unknown_preset_and_sensor(tmp_path, capsys):
     assert "preset" in capsys.readouterr().err
     assert main([*base, "--sensor", "sonar"]) == 2
     assert "sonar" in capsys.readouterr().err
+
+
+class _OdometryOnly:
+    """A runtime-registered localizer: MCL without the correction (particles follow the
+    odometry only), recording what it was built with."""
+
+    made: list = []
+
+    @staticmethod
+    def make(map, sensor, landmark_ids=(), *, temperature: float = 1.0):
+        """Dead reckoning.
+
+        Parameters
+        ----------
+        temperature : float
+            Recorded (the correction is skipped).
+        """
+        from lmplace.localization.mcl import MonteCarloLocalizer
+
+        class OdometryOnly(MonteCarloLocalizer):
+            def correct(self, scan):
+                self.last_n_eff = float("nan")
+
+        _OdometryOnly.made.append({"temperature": temperature, "landmarks": tuple(landmark_ids)})
+        return OdometryOnly(map, sensor, landmark_ids)
+
+    @__import__("lmplace").hookimpl
+    def lmplace_register_localizers(self, register):
+        register("odometry-only", self.make, summary="dead reckoning (a test)")
+
+
+def _fractions(out):
+    return [r["fraction_within"] for r in _rows(out / "localization.csv")]
+
+
+def test_localizer_plugin_builtin_and_runtime_registered(tmp_path, lmplace_registry):
+    from typer.testing import CliRunner
+
+    from lmplace.cli import get_app
+
+    base = ["localize", str(_room_yaml(tmp_path)), "--trajectories", "2", "--steps", "4",
+            "--particles", "300", "--seed", "2", "--preset", "plain", "--temperature", "3"]
+    runner = CliRunner()
+    default = runner.invoke(get_app(), [*base, "--out", str(tmp_path / "default")])
+    named = runner.invoke(get_app(), [*base, "--localizer", "mcl", "--out",
+                                      str(tmp_path / "mcl")])
+    assert default.exit_code == 0 and named.exit_code == 0, (default.output, named.output)
+    assert _fractions(tmp_path / "mcl") == _fractions(tmp_path / "default")
+
+    lmplace_registry.add_plugin(_OdometryOnly(), name="odometry-only-plugin")
+    _OdometryOnly.made.clear()
+    probe = runner.invoke(get_app(), [*base, "--localizer", "odometry-only", "--out",
+                                      str(tmp_path / "probe")])
+    assert probe.exit_code == 0, probe.output
+    # one filter per trajectory, built with the flag's option; its (uncorrected) particles
+    # are what the CSV reports
+    assert _OdometryOnly.made == [{"temperature": 3.0, "landmarks": ()}] * 2
+    fractions = [float(f) for f in _fractions(tmp_path / "probe")]
+    assert fractions != [float(f) for f in _fractions(tmp_path / "mcl")]
+    assert max(fractions) < 0.5  # no correction: never converges on the room
+    assert "nan" in {r["n_eff"] for r in _rows(tmp_path / "probe" / "localization.csv")}
+    # and on a log
+    _OdometryOnly.made.clear()
+    on_log = runner.invoke(get_app(), ["localize", str(_room_yaml(tmp_path)), "--log",
+                                       str(_synthetic_log(tmp_path)), "--particles", "100",
+                                       "--preset", "plain", "--localizer", "odometry-only",
+                                       "--out", str(tmp_path / "log")])
+    assert on_log.exit_code == 0, on_log.output
+    assert _OdometryOnly.made == [{"temperature": 1.0, "landmarks": ()}]
+
+
+def test_localizer_options_and_unknown_names_are_one_line(tmp_path, capsys, lmplace_registry):
+    lmplace_registry.add_plugin(_OdometryOnly(), name="odometry-only-plugin")
+    room = str(_room_yaml(tmp_path))
+    base = ["localize", room, "--trajectories", "1", "--steps", "2", "--particles", "100",
+            "--out", str(tmp_path / "o")]
+    assert main([*base, "--localizer", "mlc"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0
+    assert "unknown localizer 'mlc'; did you mean 'mcl'?" in err and "odometry-only" in err
+    # the preset's options go to the plugin too: it does not take them
+    assert main([*base, "--localizer", "odometry-only"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "localizer 'odometry-only' takes no option" in err
+    assert "--preset paper" in err
+    # a flag it does not take is named as typed, before the map is read
+    assert main(["localize", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "o"),
+                 "--localizer", "odometry-only", "--preset", "plain", "--max-beams", "5"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "takes no option '--max-beams'" in err and "missing.yaml" not in err
+    assert not (tmp_path / "o" / "localization.csv").exists()
