@@ -23,8 +23,11 @@ else unknown):
 
 - Image row 0 is the top; grid row 0 is the bottom, so rows are flipped.
 
-PGM (``P5`` binary and ``P2`` ASCII, max value up to 65535) is parsed here so that truncated
-files are detected exactly; other images (PNG, ...) are read with Pillow.
+Images are read with Pillow: PGM (``P5`` binary and ``P2`` ASCII, 8 or 16 bit, any maximum
+value up to 65535, as ``value / maxval``), PNG, BMP, TIFF, JPEG, GIF, PPM and the other formats
+Pillow reads (map_server reads images with SDL_image or GraphicsMagick, which cover the same).
+A PGM is checked against its header before decoding (size against the memory budget, pixel
+bytes against the size), so a truncated or malformed file is one line naming the defect.
 
 Writing produces a trinary PGM (0 occupied, 254 free, 205 unknown) with ``occupied_thresh 0.65``,
 ``free_thresh 0.196``, ``negate 0``, ``mode trinary``; ``read_ros_map(write_ros_map(g, p)) == g``
@@ -76,71 +79,103 @@ MAX_COORDINATE_M = 1e7
 
 
 # -- images ------------------------------------------------------------------------------
-def _parse_pgm(data: bytes, path: Path) -> tuple[np.ndarray, int]:
-    """Parse a P5/P2 PGM; ``(values (h, w) uint16, maxval)``. InputError on any defect."""
-    magic = data[:2]
-    pos = 2
-    tokens: list[int] = []
-    # header: width, height, maxval, with whitespace and # comments
-    while len(tokens) < 3:
-        while pos < len(data) and (data[pos:pos + 1] in (b" ", b"\t", b"\n", b"\r", b"\v",
-                                                         b"\f") or data[pos:pos + 1] == b"#"):
-            if data[pos:pos + 1] == b"#":
-                end = data.find(b"\n", pos)
-                pos = len(data) if end < 0 else end + 1
-            else:
-                pos += 1
-        start = pos
-        while pos < len(data) and data[pos:pos + 1].isdigit():
-            pos += 1
-        what = ("width", "height", "maximum value")[len(tokens)]
-        if start == pos:
-            raise InputError(f"bad PGM header: expected the {what}", source=path, field="image")
-        if pos - start > 9:
-            raise InputError(f"bad PGM header: the {what} has {pos - start} digits",
-                             source=path, field="image")
-        tokens.append(int(data[start:pos]))
-    width, height, maxval = tokens
+_PGM_FIELDS = ("width", "height", "maximum value")
+
+
+def _pgm_header_problem(path: Path, exc: Exception) -> str:
+    """What is wrong with a PGM header Pillow refused, naming the field (Pillow's messages do
+    not say which number is bad); read only on that error path."""
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 16)
+    if len(head) > 2 and head[2] not in _PNM_WS:
+        return f"expected whitespace after the magic number {head[:2].decode()}"
+    tokens = re.sub(rb"#[^\r\n]*", b" ", head[2:]).split()
+    numbers = []
+    for i, what in enumerate(_PGM_FIELDS):
+        if i >= len(tokens) or not tokens[i].isdigit():
+            return f"expected the {what}"
+        if len(tokens[i]) > 9:
+            return f"the {what} has {len(tokens[i])} digits"
+        numbers.append(int(tokens[i]))
+    width, height, maxval = numbers
     if width < 1 or height < 1:
-        raise InputError(f"bad PGM header: size {width}x{height}", source=path, field="image")
+        return f"size {width}x{height}"
     if not 1 <= maxval <= 65535:
-        raise InputError(f"bad PGM header: maximum value {maxval} not in 1..65535",
-                         source=path, field="image")
-    n = width * height
-    _check_pixels(width, height, path)
-    if magic == b"P5":
-        if pos >= len(data) or data[pos:pos + 1] not in (b" ", b"\t", b"\n", b"\r", b"\v",
-                                                         b"\f"):
-            raise InputError("truncated PGM: no pixel data after the header", source=path,
-                             field="image")
-        pos += 1
-        bps = 1 if maxval < 256 else 2
-        need = n * bps
-        have = len(data) - pos
-        if have < need:
-            raise InputError(f"truncated PGM: {width}x{height} pixels need {need} bytes of "
-                             f"pixel data, found {have}", source=path, field="image")
-        dtype = np.uint8 if bps == 1 else np.dtype(">u2")
-        values = np.frombuffer(data, dtype=dtype, count=n, offset=pos).astype(np.uint16)
-    else:  # P2
-        parts = re.sub(rb"#[^\n]*", b" ", data[pos:])
+        return f"maximum value {maxval} not in 1..65535"
+    return str(exc)[:120]
+
+
+def _read_pgm(path: Path) -> np.ndarray:
+    """Grey values ``value / maxval`` ``(h, w)`` of a P5 (binary) or P2 (ASCII) PGM, read with
+    Pillow; InputError naming the defect for a malformed or truncated file.
+
+    Pillow parses the header (no pixel is decoded before :func:`_check_pixels` has seen the
+    size). Binary data is checked against the size the header claims, then decoded by Pillow's
+    raw decoder as the samples are (8 bit, or 16 bit big-endian): for a maximum value other than
+    255 or 65535 Pillow's own PGM decoder rescales every sample to 8 or 16 bits with rounding (a
+    Python loop) and clips values above the maximum, where map_server's reading is
+    ``value / maxval`` and such a file is malformed. ASCII values, which Pillow rescales the same
+    way, are recovered exactly (the rescaling is one-to-one, see the comment below).
+    """
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        im = Image.open(path, formats=["PPM"])
+    except Image.DecompressionBombError as exc:
+        raise ResourceError(f"{path}: image refused by Pillow's decompression-bomb guard "
+                            f"({str(exc)[:120]})") from None
+    except (UnidentifiedImageError, ValueError, SyntaxError, OSError) as exc:
+        raise InputError(f"bad PGM header: {_pgm_header_problem(path, exc)}", source=path,
+                         field="image") from None
+    with im:
+        width, height = im.size
+        _check_pixels(width, height, path)
+        tile = im.tile[0]
+        codec, offset, args = tile[0], tile[2], tile[3]
+        maxval = int(args[-1]) if isinstance(args, tuple) else (255 if im.mode == "L" else 65535)
+        plain = codec == "ppm_plain"
+        if not plain:
+            need = width * height * (1 if maxval < 256 else 2)
+            have = path.stat().st_size - offset
+            if have <= 0:
+                raise InputError("truncated PGM: no pixel data after the header", source=path,
+                                 field="image")
+            if have < need:
+                raise InputError(f"truncated PGM: {width}x{height} pixels need {need} bytes of "
+                                 f"pixel data, found {have}", source=path, field="image")
+            rawmode = "L" if maxval < 256 else "I;16B"
+            im.tile = [tile._replace(codec_name="raw", args=rawmode) if hasattr(tile, "_replace")
+                       else ("raw", tile[1], offset, rawmode)]
         try:
-            nums = np.array([int(t) for t in parts.split()], dtype=np.int64)
-        except ValueError:
-            raise InputError("bad ASCII PGM: pixel values must be integers", source=path,
-                             field="image") from None
-        if len(nums) < n:
-            raise InputError(f"truncated PGM: {width}x{height} pixels, found {len(nums)} "
-                             "values", source=path, field="image")
-        nums = nums[:n]
-        if nums.min() < 0 or nums.max() > maxval:
-            raise InputError(f"bad ASCII PGM: pixel values must be in 0..{maxval}",
-                             source=path, field="image")
-        values = nums.astype(np.uint16)
+            im.load()
+            values = np.asarray(im)
+        except (ValueError, OSError, SyntaxError) as exc:
+            raise InputError(_plain_pgm_problem(path, offset, width, height, maxval, exc),
+                             source=path, field="image") from None
+    if plain:
+        # Pillow stored v' = round(v / maxval * top), top = 255 (maxval < 256) or 65535;
+        # |v' maxval / top - v| <= maxval / (2 top) < 1/2, so rounding gives back v exactly.
+        top = 255 if maxval < 256 else 65535
+        values = np.rint(values.astype(np.float64) * maxval / top)
     if values.max(initial=0) > maxval:
         raise InputError(f"bad PGM: pixel values exceed the maximum value {maxval}",
                          source=path, field="image")
-    return values.reshape(height, width), maxval
+    return values.astype(np.float64) / maxval
+
+
+def _plain_pgm_problem(path: Path, offset: int, width: int, height: int, maxval: int,
+                       exc: Exception) -> str:
+    """The one-line message of an ASCII PGM whose pixel data Pillow refused."""
+    text = str(exc)
+    if "invalid literal" in text:
+        return "bad ASCII PGM: pixel values must be integers"
+    if "negative" in text or "too large" in text or "too long" in text:
+        return f"bad ASCII PGM: pixel values must be in 0..{maxval}"
+    data = read_bytes(path, max_bytes=MAX_IMAGE_BYTES, what="image file", field="image")
+    found = len(re.sub(rb"#[^\r\n]*", b" ", data[offset:]).split())
+    if found < width * height:
+        return f"truncated PGM: {width}x{height} pixels, found {found} values"
+    return f"bad ASCII PGM: {text[:120]}"
 
 
 def _check_pixels(width: int, height: int, path: Path) -> None:
@@ -165,14 +200,9 @@ def read_image(path: str | PathLike) -> tuple[np.ndarray, np.ndarray | None]:
     path = Path(path)
     check_input_file(path, what="image file", field="image", max_bytes=MAX_IMAGE_BYTES)
     with open(path, "rb") as fh:
-        head = fh.read(3)
-    if head[:2] in (b"P5", b"P2") and len(head) > 2 and head[2:3] in _PNM_WS + b"#":
-        data = read_bytes(path, max_bytes=MAX_IMAGE_BYTES, what="image file", field="image")
-    else:
-        data = b""
-    if data[:2] in (b"P5", b"P2") and len(data) > 2 and data[2:3] in _PNM_WS + b"#":
-        values, maxval = _parse_pgm(data, path)
-        grey = values.astype(np.float64) / maxval
+        magic = fh.read(2)
+    if magic in (b"P5", b"P2"):
+        grey = _read_pgm(path)
         return np.repeat(grey[:, :, None], 3, axis=2), None
     from PIL import Image, UnidentifiedImageError
 
@@ -188,11 +218,13 @@ def read_image(path: str | PathLike) -> tuple[np.ndarray, np.ndarray | None]:
                 im = im.convert("L")
             elif mode == "PA":
                 im = im.convert("RGBA")
+            elif mode in ("CMYK", "YCbCr", "LAB", "HSV"):  # JPEG, TIFF colour spaces
+                im = im.convert("RGB")
             mode = im.mode
             arr = np.asarray(im)
     except UnidentifiedImageError:
-        raise InputError("not an image Pillow can read (expected PGM or PNG)", source=path,
-                         field="image") from None
+        raise InputError("not an image Pillow can read (expected PGM, PNG, BMP, TIFF, JPEG, "
+                         "GIF, ...)", source=path, field="image") from None
     except Image.DecompressionBombError as exc:
         raise ResourceError(f"{path}: image refused by Pillow's decompression-bomb guard "
                             f"({str(exc)[:120]})") from None

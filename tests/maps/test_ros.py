@@ -283,3 +283,94 @@ def test_bad_pgm_header(tmp_path):
                                     "origin": [0, 0, 0]}))
     e = _error(path)
     assert "header" in e.detail and "height" in e.detail
+
+
+# -- PGM through Pillow -----------------------------------------------------------------------
+def _pgm_bytes(values: np.ndarray, maxval: int, ascii: bool, comment: bool) -> bytes:
+    """A PGM written the obvious way (the reference the reader is checked against)."""
+    h, w = values.shape
+    note = b"# a comment\n" if comment else b""
+    header = b"P2\n" if ascii else b"P5\n"
+    header += note + f"{w} {h}\n".encode() + note + f"{maxval}\n".encode()
+    if ascii:
+        rows = [" ".join(str(int(v)) for v in row) for row in values]
+        return header + ("\n".join(rows) + "\n").encode()
+    dtype = np.uint8 if maxval < 256 else np.dtype(">u2")
+    return header + values.astype(dtype).tobytes()
+
+
+@st.composite
+def pgm_images(draw):
+    maxval = draw(st.sampled_from([1, 2, 15, 100, 254, 255, 256, 1000, 4095, 65534, 65535]))
+    h, w = draw(st.integers(1, 6)), draw(st.integers(1, 6))
+    values = draw(arrays(np.int64, (h, w), elements=st.integers(0, maxval)))
+    return values, maxval, draw(st.booleans()), draw(st.booleans())
+
+
+@settings(max_examples=120, deadline=None)
+@given(pgm_images())
+def test_pgm_values_are_value_over_maxval_exactly(image):
+    from lmplace.maps.ros import read_image
+
+    values, maxval, ascii, comment = image
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "img.pgm"
+        path.write_bytes(_pgm_bytes(values, maxval, ascii, comment))
+        rgb, alpha = read_image(path)
+    assert alpha is None and rgb.shape == (*values.shape, 3)
+    for channel in range(3):
+        np.testing.assert_array_equal(rgb[:, :, channel], values / maxval)
+
+
+@pytest.mark.parametrize("ascii", [False, True])
+def test_pgm_values_above_the_maximum_are_refused(tmp_path, ascii):
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump({"image": "img.pgm", "resolution": 0.1,
+                                    "origin": [0, 0, 0]}))
+    # the reference writer checks nothing: 101 > maxval 100
+    (tmp_path / "img.pgm").write_bytes(_pgm_bytes(np.array([[0, 101, 3]]), 100, ascii, False))
+    e = _error(path)
+    assert e.source == str(tmp_path / "img.pgm") and e.field == "image"
+    assert ("0..100" in e.detail) if ascii else ("exceed the maximum value 100" in e.detail)
+
+
+def test_truncated_sixteen_bit_pgm_and_bad_ascii_tokens(tmp_path):
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump({"image": "img.pgm", "resolution": 0.1,
+                                    "origin": [0, 0, 0]}))
+    image = tmp_path / "img.pgm"
+    image.write_bytes(_pgm_bytes(np.array([[0, 40000, 7]]), 65535, False, False)[:-1])
+    e = _error(path)
+    assert "truncated PGM" in e.detail and "6 bytes" in e.detail and "found 5" in e.detail
+    image.write_bytes(b"P5 3 1 255")
+    assert "no pixel data after the header" in _error(path).detail
+    image.write_text("P2\n2 1\n255\n0 x\n")
+    assert "must be integers" in _error(path).detail
+    image.write_text("P2\n2 1\n255\n0 -3\n")
+    assert "0..255" in _error(path).detail
+    image.write_bytes(b"P5#no space\n2 1 255\n\0\0")
+    assert "whitespace after the magic number P5" in _error(path).detail
+    image.write_bytes(b"P5\n0 1 255\n")
+    assert "size 0x1" in _error(path).detail
+    image.write_bytes(b"P5\n2 1 0\n\0\0")
+    assert "maximum value 0" in _error(path).detail
+
+
+@pytest.mark.parametrize("suffix", [".png", ".bmp", ".tif", ".ppm", ".gif"])
+def test_other_image_formats_give_the_pgm_map(tmp_path, suffix):
+    pixels = np.array([[0, 254, 205, 100], [254, 254, 0, 250]])
+    expected = read_ros_map(_write(tmp_path, pixels)).cells
+    mode = "RGB" if suffix == ".ppm" else "L"
+    data = np.repeat(pixels[:, :, None], 3, axis=2) if mode == "RGB" else pixels
+    got = read_ros_map(_write(tmp_path, data, suffix=suffix, pil_mode=mode)).cells
+    np.testing.assert_array_equal(got, expected)
+
+
+def test_sixteen_bit_png_equals_the_sixteen_bit_pgm(tmp_path):
+    from lmplace.maps.ros import read_image
+
+    values = np.array([[0, 65535, 40000, 12345]], dtype=np.uint16)
+    Image.fromarray(values).save(tmp_path / "img.png")
+    (tmp_path / "img.pgm").write_bytes(_pgm_bytes(values.astype(np.int64), 65535, False, False))
+    np.testing.assert_array_equal(read_image(tmp_path / "img.png")[0],
+                                  read_image(tmp_path / "img.pgm")[0])
