@@ -72,7 +72,7 @@ def run(quick: bool) -> list[dict]:
     out = np.empty(n)
     ev = mcl.evaluator  # the sensor's evaluator: tables + compiled gather kernel
     table = ev.table
-    fast = _best(lambda: K.log_likelihood(ev.raster, table, parts, r, b, lm, out), 20)
+    fast = _best(lambda: K.log_likelihood(ev.raster, table, parts, r, b, lm, out), 60)
     slow = _best(lambda: K.log_likelihood_numpy(ev.raster, table, parts, r, b, lm), 3)
     pb = n * len(idx)
     rows = [
@@ -99,20 +99,33 @@ def run(quick: bool) -> list[dict]:
     if not (np.array_equal(before.particles, mcl.particles)
             and np.array_equal(before.estimate(), mcl.estimate())):
         raise AssertionError("the compiled step differs from the reference step")
-    t = _best_interleaved({"loop": step_with(loop), "before": step_with(before),
-                           "after": step_with(mcl)}, 3 if quick else 15)
+    steps = {"loop": step_with(loop), "before": step_with(before), "after": step_with(mcl)}
+    t = _best_interleaved(steps, 3 if quick else 60)
+    # the same on one thread: the parallel scorer waits for both cores, so on a loaded
+    # machine this ratio is the steadier one
+    import numba
+
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        t1 = _best_interleaved({k: steps[k] for k in ("before", "after")}, 3 if quick else 30)
+    finally:
+        numba.set_num_threads(threads)
     parts_t = _best_interleaved({
         "predict before": lambda: before.predict(tr.odometry[1]),
         "predict after": lambda: mcl.predict(tr.odometry[1]),
         "estimate before": before.estimate, "estimate after": mcl.estimate,
         "weights": lambda: K.log_likelihood(ev.raster, table, parts, r, b, lm, out)},
-        3 if quick else 15)
-    for what, key in (("filter step, filterpy systematic loop", "loop"),
-                      ("filter step, plain numpy step (before)", "before"),
-                      ("filter step, compiled (after)", "after")):
-        rows.append({"what": what, "particles": n, "beams": k, "ms": t[key] * 1e3,
-                     "ns/(particle*beam)": t[key] / (n * k) * 1e9,
-                     "speedup": t["before"] / t[key]})
+        3 if quick else 40)
+    for what, key, times in (
+            ("filter step, filterpy systematic loop", "loop", t),
+            ("filter step, plain numpy step (before)", "before", t),
+            ("filter step, compiled (after)", "after", t),
+            ("filter step, plain numpy step (before), 1 thread", "before", t1),
+            ("filter step, compiled (after), 1 thread", "after", t1)):
+        rows.append({"what": what, "particles": n, "beams": k, "ms": times[key] * 1e3,
+                     "ns/(particle*beam)": times[key] / (n * k) * 1e9,
+                     "speedup": times["before"] / times[key]})
     for what, key, ref in (("  of which weights (compiled kernel)", "weights", None),
                            ("  of which predict before (numpy motion model)", "predict before",
                             None),
