@@ -18,7 +18,11 @@ One :meth:`MonteCarloLocalizer.step` is the textbook particle filter update:
 
 Every draw comes from the localizer's own Generator (docs/design.md, section 7), so a run is
 reproducible by its seed; the compiled resamplers take the draws filterpy would make, so runs
-equal those made with filterpy bit for bit.
+equal those made with filterpy bit for bit. The step is compiled where numpy's overhead showed
+(motion model, ``logsumexp``, the resampler's uniforms, the weights computed once per change);
+each part performs the plain numpy step's operations, so :class:`ReferenceMonteCarloLocalizer`
+(that plain step) gives the same particles and weights bit for bit (docs/localization.md,
+"Speed").
 
 Robustness options for real data (the defaults keep the plain model of the paper, for simulation
 studies):
@@ -88,10 +92,16 @@ _KLD_KEYS = ("min_particles", "max_particles", "pf_err", "pf_z")
 
 def logsumexp(a: np.ndarray) -> float:
     """``log(sum(exp(a)))`` of a 1-D float64 array, exactly as ``scipy.special.logsumexp``
-    (1.15-1.17) computes it for such an array -- the largest terms are counted apart and the
-    rest summed shifted, ``log1p(s / m) + log(m) + max`` -- without its array-API overhead
-    (about 4x faster at 10,000 particles; tested equal to scipy's, bit for bit, with ties,
-    ``-inf``, ``inf`` and NaN in ``tests/localization/test_mcl.py``).
+    (scipy 1.17, the version the filter was written against) computes it for such an array --
+    the largest terms are counted apart and the rest summed shifted, ``log1p(s / m) + log(m) +
+    max`` -- without its array-API overhead (about 4x faster at 10,000 particles; tested equal
+    to scipy's, bit for bit, with ties, ``-inf``, ``inf`` and NaN in
+    ``tests/localization/test_compiled_step.py``).
+
+    References
+    ----------
+    P. Blanchard, D. J. Higham, N. J. Higham, "Accurately computing the log-sum-exp and softmax
+    functions", IMA J. Numer. Anal. 41(4), 2021.
     """
     a_max = a.max()
     at_max = a == a_max
@@ -446,7 +456,7 @@ class ReferenceMonteCarloLocalizer(MonteCarloLocalizer):
     ``logsumexp``, the resamplers' uniforms from a fresh ``numpy.random.RandomState``
     (:func:`~lmplace.localization.resample.reference_resample_indices`) and the weights
     recomputed at every use. The reference the compiled step is tested against (bit for bit,
-    ``tests/localization/test_mcl.py``) and the benchmark's "before"; same arguments.
+    ``tests/localization/test_compiled_step.py``) and the benchmark's "before"; same arguments.
     """
 
     _sample_motion = staticmethod(sample_motion_model_odometry_numpy)

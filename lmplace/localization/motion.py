@@ -22,6 +22,9 @@ enough to cover the drift of the Radish logs (3-9 cm per scan) and the simulated
 of :mod:`lmplace.localization.trajectories` (which uses the same model) without making position
 tracking sloppy.
 
+:func:`sample_motion_model_odometry` is compiled; :func:`sample_motion_model_odometry_numpy` is
+its vectorized reference, equal bit for bit for the same generator state.
+
 References
 ----------
 S. Thrun, W. Burgard, D. Fox, *Probabilistic Robotics*, MIT Press 2005, table 5.6.
@@ -96,8 +99,7 @@ def sample_motion_model_odometry(poses: np.ndarray, odometry: np.ndarray,
     The compiled form of :func:`sample_motion_model_odometry_numpy` (the reference): the same
     normal draws from ``rng`` (one ``(3, P)`` block) and the same floating-point operations in
     the same order (the draws by :func:`standard_normal`), so the poses are bit for bit those
-    of the reference
-    (``tests/localization/test_motion.py``).
+    of the reference (``tests/localization/test_compiled_step.py``).
 
     Parameters
     ----------
@@ -137,7 +139,7 @@ def _standard_normal(rng, rows, cols):
 def standard_normal(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
     """``rng.standard_normal(shape)`` drawn by numba's port of numpy's ziggurat: the same
     values from the same bit-generator words, leaving ``rng`` in the same state, about three
-    times faster (tested equal to numpy's in ``tests/localization/test_motion.py``)."""
+    times faster (tested equal to numpy's in ``tests/localization/test_compiled_step.py``)."""
     rows, cols = shape
     return _standard_normal(rng, int(rows), int(cols))
 
