@@ -316,7 +316,7 @@ def _push(p, dl, f, acc, mark, fac, plist, npair):
 
 
 @numba.njit(cache=True)
-def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, tmark, tgeo):
+def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac):
     """Per-pair change of ``rel`` if a landmark is added at padded cell ``site``.
 
     Two effects: (a) beams of rows hitting ``site`` turn into landmark beams, scored against
@@ -329,12 +329,6 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, tmark, tgeo):
     pair ``p`` (scratch: all zero on entry): 2 if the pair got a single effect-(b) delta, whose
     ``expm1`` is then in ``fac[p]``, else 1. Returns ``(plist, npair)``, the touched pairs in
     first-touch order: (a) row by row, then (b) cell by cell.
-
-    ``tmark`` (per tile of ``tgeo = (shift, tile_cols)``: padded cell ``(r, c)`` is in tile
-    ``(r >> shift) * tile_cols + (c >> shift)``; empty: no marks) gets True for the tile of
-    every effect-(a) endpoint whose delta a later landmark could change: on the raster and at
-    a distance ``min(|c - site|, D_lm(c), d_max) > 0`` (the footprint of a cached gain, see
-    :func:`candidate_gains_recorded`).
     """
     (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
      pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
@@ -346,8 +340,6 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, tmark, tgeo):
         ent_ptr, ent_pair, rec_ptr, rec_pair = dyn[7], dyn[8], dyn[9], dyn[10]
     res = geo[5]
     cols_p = geo[9]
-    record = tmark.shape[0] > 0
-    tshift, tcols = tgeo[0], tgeo[1]
     lr = site // cols_p
     lc = site - lr * cols_p
     a0 = inv_ptr[site]
@@ -390,8 +382,6 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, tmark, tgeo):
                         dd = dlm[c]
                     if dd > dmax:
                         dd = dmax
-                    if record and dd > 0.0:
-                        tmark[(cr >> tshift) * tcols + ((c - cr * cols_p) >> tshift)] = True
                     dl += pen_r[c] - dd * dd * inv_l
             acc[p] = dl
             mark[p] = 1
@@ -452,7 +442,7 @@ def _new_log_un(x, site, st, par, dyn, acc, mark, rds):
 
 @numba.njit(cache=True)
 def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode, acc, mark,
-                   fac, rds, rmark, keys, i, tmark, tgeo):
+                   fac, rds, rmark, keys, i):
     """Objective change of a landmark at padded cell ``site``.
 
     ``mode_min = False``: ``sum_x w_x (U_n'(x) - U_n(x))`` over the rows it changes (add it to
@@ -467,11 +457,10 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
     compute than the exact ``B_FULL``.
     ``acc``/``mark``/``fac`` (per pair) and ``rds``/``rmark`` (per row) are scratch arrays that
     enter and leave all-zero/False, so no sort is needed to gather the deltas of a pair or the
-    pairs of a row. ``tmark``/``tgeo``: the tile marks of :func:`_gather` (empty: none).
-    Returns ``(value, rlist, nr)``: ``rlist[:nr]`` are the rows whose ``U_n`` changes.
+    pairs of a row.
     """
     log_un = dyn[6]
-    plist, npair = _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, tmark, tgeo)
+    plist, npair = _gather(site, st, par, geo, dyn, bmode, acc, mark, fac)
     rlist, nr = _touched_rows(plist, npair, st[12], dyn[3], dyn[11], acc, mark, fac, rds,
                               rmark)
     out = 0.0
@@ -514,7 +503,7 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
         rmark[rlist[j]] = False
     for j in range(npair):
         mark[plist[j]] = 0
-    return out, rlist, nr
+    return out
 
 
 @numba.njit(cache=True, parallel=True)
@@ -526,109 +515,10 @@ def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, bm
     slots = acc.shape[0]
     out = np.empty(n)
     keys = np.empty((0, 2))
-    no_tiles = np.zeros(0, np.bool_)
     for s in numba.prange(slots):
         for i in range(s, n, slots):
             out[i] = _candidate_one(sites[i], st, par, geo, dyn, weights, mode_min, order_rows,
-                                    bmode, acc[s], mark[s], fac[s], rds[s], rmark[s], keys, i,
-                                    no_tiles, (0, 1))[0]
-    return out
-
-
-@numba.njit(cache=True, parallel=True)
-def candidate_gains_recorded(sites, st, par, geo, dyn, weights, acc, mark, fac, rds, rmark,
-                             tmark, tgeo, row_buf, tile_buf):
-    """Exact mean gains (:func:`candidate_values`, ``mode_min = False``, :data:`B_FULL`) and
-    the *footprint* of each: everything its gain was computed from (docs/design.md, section 4,
-    "Greedy step"), so that the gain can be reused, unchanged, until a landmark changes it.
-
-    The footprint of a candidate is (1) the rows whose ``U_n`` it changes (the gain is a sum
-    over them, each from that row's pairs, ``S``, ``C`` and self pair), (2) the tiles of its
-    effect-(a) endpoints (``tmark`` of :func:`_gather`: their deltas read the landmark field)
-    and, implicitly, (3) the cells within ``d_max`` of the site (effect (b) reads the field
-    and the endpoint index there). ``tmark`` ``(slots, n_tiles)`` is scratch (all False on
-    entry and exit). Slot ``s`` writes the rows and tiles of its candidates one after the
-    other into ``row_buf[s]`` and ``tile_buf[s]``; returns ``(gains, foot)`` where ``foot[i]``
-    is ``(slot, row start, row count, tile start, tile count)``, or ``slot = -1`` when the
-    buffers were full (the gain is still exact, but not reusable; the counts are still given,
-    to size the buffers).
-    """
-    n = sites.shape[0]
-    slots = acc.shape[0]
-    out = np.empty(n)
-    foot = np.full((n, 5), -1, np.int64)
-    keys = np.empty((0, 2))
-    no_rows = np.zeros(0, np.int64)
-    cap_r = row_buf.shape[1]
-    cap_t = tile_buf.shape[1]
-    for s in numba.prange(slots):
-        rpos = 0
-        tpos = 0
-        tm = tmark[s]
-        for i in range(s, n, slots):
-            gain, rlist, nr = _candidate_one(sites[i], st, par, geo, dyn, weights, False,
-                                             no_rows, B_FULL, acc[s], mark[s], fac[s], rds[s],
-                                             rmark[s], keys, i, tm, tgeo)
-            out[i] = gain
-            fits = rpos + nr <= cap_r
-            if fits:
-                for j in range(nr):
-                    row_buf[s, rpos + j] = rlist[j]
-            nt = 0
-            for t in range(tm.shape[0]):
-                if tm[t]:
-                    tm[t] = False
-                    if fits and tpos + nt < cap_t:
-                        tile_buf[s, tpos + nt] = t
-                    nt += 1
-            foot[i, 2] = nr
-            foot[i, 4] = nt
-            if fits and tpos + nt <= cap_t:
-                foot[i, 0] = s
-                foot[i, 1] = rpos
-                foot[i, 3] = tpos
-                rpos += nr
-                tpos += nt
-    return out, foot
-
-
-@numba.njit(cache=True, parallel=True)
-def cached_gains_valid(idx, sites, version, foot, pool_rows, pool_tiles, row_version,
-                       tile_version, cell_version, st, geo):
-    """Whether the cached gain of each candidate ``idx[j]`` (computed after ``version[i]``
-    commits, ``-1``: none) is still its exact gain: no commit since then changed a row of its
-    footprint (``row_version``), the landmark field in a tile of its effect-(a) endpoints
-    (``tile_version``), or the field or the endpoint index in a cell within ``d_max`` of its
-    site (``cell_version``; a new landmark-beam endpoint there can join effect (b)).
-    ``foot[i] = (row start, row count, tile start, tile count)`` into the pools."""
-    disc_dr, disc_dc, real = st[17], st[18], st[21]
-    cols_p = geo[9]
-    out = np.zeros(idx.shape[0], np.bool_)
-    for j in numba.prange(idx.shape[0]):
-        i = idx[j]
-        v = version[i]
-        if v < 0:
-            continue
-        ok = True
-        for q in range(foot[i, 0], foot[i, 0] + foot[i, 1]):
-            if row_version[pool_rows[q]] > v:
-                ok = False
-                break
-        if ok:
-            for q in range(foot[i, 2], foot[i, 2] + foot[i, 3]):
-                if tile_version[pool_tiles[q]] > v:
-                    ok = False
-                    break
-        if ok:
-            site = sites[i]
-            lr = site // cols_p
-            lc = site - lr * cols_p
-            for d in range(disc_dr.shape[0]):
-                c = (lr + disc_dr[d]) * cols_p + lc + disc_dc[d]
-                if real[c] and cell_version[c] > v:
-                    ok = False
-                    break
-        out[j] = ok
+                                    bmode, acc[s], mark[s], fac[s], rds[s], rmark[s], keys, i)
     return out
 
 
@@ -641,12 +531,11 @@ def candidate_min_keys(sites, st, par, geo, dyn, weights, order_rows, rtol, acc,
     slots = acc.shape[0]
     out = np.empty((n, 3))
     keys = np.full((n, 2), rtol)
-    no_tiles = np.zeros(0, np.bool_)
     for s in numba.prange(slots):
         for i in range(s, n, slots):
             out[i, 0] = _candidate_one(sites[i], st, par, geo, dyn, weights, True, order_rows,
                                        B_FULL, acc[s], mark[s], fac[s], rds[s], rmark[s], keys,
-                                       i, no_tiles, (0, 1))[0]
+                                       i)
     out[:, 1] = keys[:, 0]
     out[:, 2] = keys[:, 1]
     return out
@@ -663,8 +552,7 @@ def candidate_effect(site, st, par, geo, dyn):
     fac = np.zeros(n_pairs)
     rds = np.zeros(m)
     rmark = np.zeros(m, np.bool_)
-    plist, npair = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac,
-                           np.zeros(0, np.bool_), (0, 1))
+    plist, npair = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac)
     rlist, nr = _touched_rows(plist, npair, st[12], dyn[3], dyn[11], acc, mark, fac, rds,
                               rmark)
     rows = np.sort(rlist[:nr])
@@ -735,8 +623,7 @@ def commit_deltas(site, st, par, geo, dyn, acc, mark, fac, rmark):
     :func:`_candidate_one`."""
     rel, erel = dyn[3], dyn[11]
     pair_row = st[12]
-    plist, npair = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac,
-                           np.zeros(0, np.bool_), (0, 1))
+    plist, npair = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac)
     rows = np.empty(npair, np.int64)
     nr = 0
     for j in range(npair):

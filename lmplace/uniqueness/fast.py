@@ -114,10 +114,6 @@ QUADTREE_MAX_BLOCK_M = 2.0
 #: Endpoint-index entries whose pair could reach at least this relative likelihood (the row
 #: maximum is 1) through their landmark beam form the *important* index of the bound ``ub2``.
 IMPORTANT_THRESHOLD = 1e-9
-#: Tiles of ``2**TILE_SHIFT`` x ``2**TILE_SHIFT`` padded cells record where the effect-(a)
-#: endpoints of a cached gain lie (:func:`~lmplace.uniqueness._kernels.candidate_gains_recorded`):
-#: coarser tiles cost less to record and check, finer ones invalidate fewer gains.
-TILE_SHIFT = 2
 
 
 def _levels(cells: float) -> int:
@@ -234,9 +230,6 @@ class FastEngine:
         rows_p, cols_p = r.rows + 2 * border, r.cols + 2 * border
         n_cells = rows_p * cols_p
         self._border, self._cols_p = border, cols_p
-        tile_cols = -(-cols_p >> TILE_SHIFT)
-        self._tile_geo = (TILE_SHIFT, tile_cols)
-        self._n_tiles = tile_cols * -(-rows_p >> TILE_SHIFT)
         geo = (float(r.origin_x_m), float(r.origin_y_m), math.cos(r.yaw_rad),
                math.sin(r.yaw_rad), bool(r.yaw_rad == 0.0), res, int(r.rows), int(r.cols),
                border, cols_p)
@@ -531,8 +524,7 @@ class FastEngine:
                 np.zeros((slots, self.n_pairs)), np.zeros((slots, self.n_states)),
                 np.zeros((slots, self.n_states), np.bool_))
 
-    def _commit(self, state: _State, site: int,
-                scratch: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _commit(self, state: _State, site: int, scratch: tuple) -> None:
         """Add a landmark to a session state: pair values, field, row sums, endpoint index.
 
         The pairs' ``rel`` are updated by the same deltas a candidate evaluation computes
@@ -541,16 +533,12 @@ class FastEngine:
         and those of them that are important (:data:`IMPORTANT_THRESHOLD`, with the values after
         the commit) a new layer of the important index. A merge rebuilds the important index
         from the merged index with the current values.
-
-        Returns ``(rows, field_cells, entry_cells)``: the rows whose pairs or sums changed, the
-        cells whose landmark distance fell and the cells of the new index entries (what a
-        cached gain depends on, :class:`FastSession`).
         """
         cell = int(self._cells([site])[0])
         acc, mark, fac, _, rmark = scratch
         rows = K.commit_deltas(cell, self._st, self._par, self._geo, state.dyn(), acc[0],
                                mark[0], fac[0], rmark[0])
-        field_cells, _ = self._disc_update(state, cell)
+        self._disc_update(state, cell)
         state.is_lm[cell] = True
         state.landmarks.append(int(site))
         rows = np.union1d(rows, self._rows_hitting(cell)).astype(np.int64)
@@ -582,7 +570,6 @@ class FastEngine:
                                                              log_thr)
             state.irec_ptr = state.irec_ptr[:0].copy()
             state.irec_pair = state.irec_pair[:0].copy()
-        return rows, field_cells, new_cells
 
     def _result(self, state: _State, seconds: float) -> UniquenessResult:
         log_u = -state.C - np.log(state.S)
@@ -602,98 +589,6 @@ class FastEngine:
         return FastSession(self, landmark_ids)
 
 
-class _GainCache:
-    """Exact ``mean`` gains of candidates with their footprints, for one weight vector
-    (docs/design.md, section 4, "Greedy step").
-
-    A gain computed after ``version[i]`` commits stays exact while no later commit touched
-    its footprint (:func:`~lmplace.uniqueness._kernels.cached_gains_valid`): each commit stamps
-    its changed rows, the tiles and cells where it lowered the landmark field and the cells of
-    its new endpoint-index entries with its number. The rows and tiles of the footprints live
-    in two append-only pools, compacted when mostly garbage.
-    """
-
-    def __init__(self, engine: FastEngine, n_candidates: int, weights: np.ndarray,
-                 slots: int):
-        self.weights = weights.copy()
-        self.commits = 0
-        self.row_version = np.zeros(engine.n_states, np.int64)
-        self.tile_version = np.zeros(engine._n_tiles, np.int64)
-        self.cell_version = np.zeros(len(engine._real), np.int64)
-        self.version = np.full(n_candidates, -1, np.int64)
-        self.gain = np.zeros(n_candidates)
-        self.foot = np.zeros((n_candidates, 4), np.int64)
-        self.rows = np.zeros(0, np.int32)
-        self.tiles = np.zeros(0, np.int32)
-        self.live = 0
-        self.tmark = np.zeros((slots, engine._n_tiles), np.bool_)
-        self.row_buf = np.zeros((slots, max(4 * engine.n_states, 1 << 16)), np.int32)
-        self.tile_buf = np.zeros((slots, max(engine._n_tiles, 1 << 12)), np.int32)
-
-    def note_commit(self, engine: FastEngine, changes) -> None:
-        """Stamp what a commit changed (the return value of :meth:`FastEngine._commit`)."""
-        rows, field_cells, entry_cells = changes
-        self.commits += 1
-        n = self.commits
-        self.row_version[rows] = n
-        self.cell_version[field_cells] = n
-        self.cell_version[entry_cells] = n
-        shift, tile_cols = engine._tile_geo
-        tr, tc = np.divmod(np.asarray(field_cells, np.int64), engine._cols_p)
-        self.tile_version[(tr >> shift) * tile_cols + (tc >> shift)] = n
-
-    def valid(self, engine: FastEngine, idx: np.ndarray, cells: np.ndarray) -> np.ndarray:
-        """Which of the candidates ``idx`` have a gain that is still exact; the others are
-        dropped."""
-        ok = K.cached_gains_valid(idx, cells, self.version, self.foot, self.rows, self.tiles,
-                                  self.row_version, self.tile_version, self.cell_version,
-                                  engine._st, engine._geo)
-        stale = idx[~ok & (self.version[idx] >= 0)]
-        self.version[stale] = -1
-        self.live -= int(self.foot[stale, 1].sum() + self.foot[stale, 3].sum())
-        return ok
-
-    def store(self, idx: np.ndarray, gains: np.ndarray, foot: np.ndarray) -> None:
-        """Keep the gains of candidates ``idx`` whose footprint fitted in the buffers
-        (``foot`` of :func:`~lmplace.uniqueness._kernels.candidate_gains_recorded`)."""
-        kept = np.flatnonzero(foot[:, 0] >= 0)
-        if len(kept) < len(idx):  # a buffer was full: large enough for this call next time
-            slots = self.row_buf.shape[0]
-            slot_of = np.arange(len(idx)) % slots
-            need_r = np.bincount(slot_of, foot[:, 2], minlength=slots).max()
-            need_t = np.bincount(slot_of, foot[:, 4], minlength=slots).max()
-            if need_r > self.row_buf.shape[1]:
-                self.row_buf = np.zeros((slots, int(need_r)), np.int32)
-            if need_t > self.tile_buf.shape[1]:
-                self.tile_buf = np.zeros((slots, int(need_t)), np.int32)
-        old = idx[kept][self.version[idx[kept]] >= 0]
-        self.live -= int(self.foot[old, 1].sum() + self.foot[old, 3].sum())
-        if len(self.rows) + len(self.tiles) > 2 * self.live + (1 << 20):
-            self._compact()
-        rows = [self.row_buf[s, a:a + n] for s, a, n in foot[kept, :3]]
-        tiles = [self.tile_buf[s, a:a + n] for s, _, _, a, n in foot[kept]]
-        ci = idx[kept]
-        self.foot[ci, 1] = [len(r) for r in rows]
-        self.foot[ci, 3] = [len(t) for t in tiles]
-        self.foot[ci, 0] = len(self.rows) + np.cumsum(self.foot[ci, 1]) - self.foot[ci, 1]
-        self.foot[ci, 2] = len(self.tiles) + np.cumsum(self.foot[ci, 3]) - self.foot[ci, 3]
-        self.rows = np.concatenate([self.rows, *rows])
-        self.tiles = np.concatenate([self.tiles, *tiles])
-        self.live += int(self.foot[ci, 1].sum() + self.foot[ci, 3].sum())
-        self.gain[ci] = gains[kept]
-        self.version[ci] = self.commits
-
-    def _compact(self) -> None:
-        keep = np.flatnonzero(self.version >= 0)
-        rows = [self.rows[a:a + n] for a, n in self.foot[keep, :2]]
-        tiles = [self.tiles[a:a + n] for a, n in self.foot[keep, 2:]]
-        self.foot[keep, 0] = np.cumsum(self.foot[keep, 1]) - self.foot[keep, 1]
-        self.foot[keep, 2] = np.cumsum(self.foot[keep, 3]) - self.foot[keep, 3]
-        self.rows = np.concatenate([np.zeros(0, np.int32), *rows])
-        self.tiles = np.concatenate([np.zeros(0, np.int32), *tiles])
-        self.live = len(self.rows) + len(self.tiles)
-
-
 class FastSession(Session):
     """Incremental uniqueness for greedy placement on a :class:`FastEngine`.
 
@@ -705,9 +600,6 @@ class FastSession(Session):
     last_bounded : tuple of int
         Candidates for which the last :meth:`best_candidate` computed each bound of
         :attr:`bound_modes`.
-    last_reused : int
-        Candidates whose exact gain the last :meth:`best_candidate` took from an earlier step
-        (:attr:`reuse_gains`).
     """
 
     #: Most scratch slots (= parallel workers) of the candidate kernels.
@@ -716,10 +608,6 @@ class FastSession(Session):
     #: :func:`~lmplace.uniqueness._kernels.candidate_values`): ``ub2``, the value with only
     #: the important entries of effect (b).
     bound_modes: tuple[int, ...] = (K.B_IMPORTANT,)
-    #: Reuse, for ``mean`` objectives, the exact gains of earlier steps that no commit since
-    #: can have changed (:class:`_GainCache`); False computes every step from scratch (the
-    #: tests compare both: same picks, same values).
-    reuse_gains = True
 
     def __init__(self, engine: FastEngine, landmark_ids: Iterable[int] = ()):
         super().__init__(engine.problem)
@@ -731,8 +619,6 @@ class FastSession(Session):
         self.last_evaluated = 0
         self.last_bounded: tuple[int, ...] = ()
         self._hint = None  # gains of the candidates the last step evaluated exactly
-        self.last_reused = 0
-        self._gains: _GainCache | None = None
         for s in engine.problem.check_landmarks(landmark_ids):
             engine._commit(self._state, s, self._slots())
 
@@ -831,56 +717,6 @@ class FastSession(Session):
             out[idx] = self._values(idx, objective, w, getattr(objective, "reduction", None))
         return out
 
-    def _search(self, idx, exact, below, value, weights_arr, mode_min, order, dyn) -> None:
-        """The bound-pruned search of :meth:`best_candidate` over candidates ``idx``:
-        ``exact(take)`` evaluates (and raises the best value ``below`` compares to)."""
-        e = self.engine
-        ub0 = value(K.candidate_bounds(self._cand_cells[idx], e._st, e._par, e._geo, dyn,
-                                       weights_arr, mode_min, order, e.exact_self))
-        srt = np.lexsort((self._cand_ids[idx], -ub0))
-        idx, ub0 = idx[srt], ub0[srt]
-        scratch = self._slots()
-        chunk = 4 * len(scratch[0])
-        # 1. the most promising candidates exactly, for a first best value: the top of ub0
-        #    and the best gains of the previous step (a heuristic: the order of the exact
-        #    evaluations only affects how many there are, never the result)
-        first = idx[:chunk]
-        if self._hint is not None and len(self._hint) == len(self._cand_ids):
-            hint = self._hint[idx]
-            top = idx[np.argsort(-hint, kind="stable")[:chunk]]
-            first = np.union1d(first, top[np.isfinite(self._hint[top])])
-        in_first = np.isin(idx, first)
-        exact(idx[in_first & ~below(ub0)])
-        idx, ub0 = idx[~in_first], ub0[~in_first]
-        # 2. the tighter bounds (bound_modes) for the candidates the previous ones do not
-        #    rule out, then exact values in decreasing order of the last bound while it can
-        #    reach the best value
-        rest = idx[~below(ub0)]
-        ub = np.full(len(rest), np.inf)
-        counts = []
-        if e.exact_self:
-            for mode in self.bound_modes:
-                if not len(rest):
-                    break
-                counts.append(len(rest))
-                ub = value(K.candidate_values(self._cand_cells[rest], e._st, e._par, e._geo,
-                                              dyn, weights_arr, mode_min, order, mode,
-                                              *scratch))
-                keep = ~below(ub)
-                rest, ub = rest[keep], ub[keep]
-            srt = np.lexsort((self._cand_ids[rest], -ub))
-            rest, ub = rest[srt], ub[srt]
-        pos = 0
-        while pos < len(rest) and not below(ub[pos]):
-            # every candidate whose bound reaches the best value, in chunks that double while
-            # the bounds keep reaching it (near-ties: one parallel call, not hundreds)
-            n_take = max(1, int(np.sum(~below(ub[pos:pos + chunk]))))  # ub is descending
-            take = rest[pos:pos + n_take]
-            pos += len(take)
-            exact(take)
-            chunk *= 2
-        self.last_bounded = tuple(counts)
-
     def best_candidate(self, objective: Objective, weights=None) -> tuple[int | None, float]:
         """Argmax over candidates (ties: lowest id), skipping candidates by exact bounds.
 
@@ -911,82 +747,87 @@ class FastSession(Session):
         dyn = self._state.dyn()
         base = 0.0 if mode_min else objective(self.u_n, w)
         wsum = weights_arr.sum()
-        scratch = self._slots()
-        ev_ids, ev_vals, ev_keys = [], [], []
-        best = -np.inf
-        self.last_reused = 0
-        self.last_bounded = ()
 
         def value(raw):  # as in _values
             return raw if mode_min else base + raw / wsum
 
+        ub0 = value(K.candidate_bounds(self._cand_cells[idx], e._st, e._par, e._geo, dyn,
+                                       weights_arr, mode_min, order, e.exact_self))
+        srt = np.lexsort((self._cand_ids[idx], -ub0))
+        idx, ub0 = idx[srt], ub0[srt]
+        scratch = self._slots()
+        chunk = 4 * len(scratch[0])
+        ev_ids, ev_vals, ev_keys = [], [], []
+        best = -np.inf
+
         def below(bound):
             return bound < best - TIE_TOL * max(1.0, abs(best))
 
-        # 0. exact gains of earlier steps that no commit since can have changed: values as
-        #    exact as a new evaluation (the same kernel on the same inputs), a first best value
-        cache = self._gain_cache(weights_arr) if self.reuse_gains and not mode_min else None
-        n_exact = 0
-        if cache is not None:
-            ok = cache.valid(e, idx, self._cand_cells)
-            if ok.any():
-                ev_ids.append(idx[ok])
-                ev_vals.append(value(cache.gain[idx[ok]]))
-                best = float(np.max(ev_vals[-1]))
-                self.last_reused = int(ok.sum())
-                idx = idx[~ok]
-
         def exact(take):
-            nonlocal best, n_exact
-            if not len(take):
-                return
-            n_exact += len(take)
-            cells = self._cand_cells[take]
+            nonlocal best
             if mode_min:  # the tie keys of the min-u rule come with the exact value
                 keys = self._min_keys(take, w)
                 ev_keys.append(keys)
                 vals = keys[:, 0]
-            elif cache is not None:
-                raw, foot = K.candidate_gains_recorded(
-                    cells, e._st, e._par, e._geo, dyn, weights_arr, *scratch, cache.tmark,
-                    e._tile_geo, cache.row_buf, cache.tile_buf)
-                cache.store(take, raw, foot)
-                vals = value(raw)
             else:
-                vals = value(K.candidate_values(cells, e._st, e._par, e._geo, dyn, weights_arr,
-                                                mode_min, order, K.B_FULL, *scratch))
+                vals = value(K.candidate_values(self._cand_cells[take], e._st, e._par, e._geo,
+                                                dyn, weights_arr, mode_min, order, K.B_FULL,
+                                                *scratch))
             ev_ids.append(take)
             ev_vals.append(vals)
             best = max(best, float(np.max(vals)))
 
-        if len(idx):
-            self._search(idx, exact, below, value, weights_arr, mode_min, order, dyn)
+        # 1. the most promising candidates exactly, for a first best value: the top of ub0
+        #    and the best gains of the previous step (a heuristic: the order of the exact
+        #    evaluations only affects how many there are, never the result)
+        first = idx[:chunk]
+        if self._hint is not None and len(self._hint) == len(self._cand_ids):
+            hint = self._hint[idx]
+            top = idx[np.argsort(-hint, kind="stable")[:chunk]]
+            first = np.union1d(first, top[np.isfinite(self._hint[top])])
+        exact(first)
+        keep = ~np.isin(idx, first)
+        idx, ub0 = idx[keep], ub0[keep]
+        # 2. the tighter bounds (bound_modes) for the candidates the previous ones do not
+        #    rule out, then exact values in decreasing order of the last bound while it can
+        #    reach the best value
+        rest = idx[~below(ub0)]
+        ub = np.full(len(rest), np.inf)
+        counts = []
+        if e.exact_self:
+            for mode in self.bound_modes:
+                if not len(rest):
+                    break
+                counts.append(len(rest))
+                ub = value(K.candidate_values(self._cand_cells[rest], e._st, e._par, e._geo,
+                                              dyn, weights_arr, mode_min, order, mode,
+                                              *scratch))
+                keep = ~below(ub)
+                rest, ub = rest[keep], ub[keep]
+            srt = np.lexsort((self._cand_ids[rest], -ub))
+            rest, ub = rest[srt], ub[srt]
+        pos = 0
+        while pos < len(rest) and not below(ub[pos]):
+            # every candidate whose bound reaches the best value, in chunks that double while
+            # the bounds keep reaching it (near-ties: one parallel call, not hundreds)
+            n_take = max(1, int(np.sum(~below(ub[pos:pos + chunk]))))  # ub is descending
+            take = rest[pos:pos + n_take]
+            pos += len(take)
+            exact(take)
+            chunk *= 2
         ev = np.concatenate(ev_ids)
         vals = np.concatenate(ev_vals)
-        self.last_evaluated = n_exact
+        self.last_evaluated = len(ev)
+        self.last_bounded = tuple(counts)
         self._hint = np.full(len(self._cand_ids), -np.inf)
         self._hint[ev] = vals - base
         if mode_min:
             return argmax_min_ties(np.concatenate(ev_keys), self._cand_ids[ev])
         return argmax_lowest_id(vals, self._cand_ids[ev])
 
-    def _gain_cache(self, weights: np.ndarray) -> _GainCache:
-        """The cache of exact gains for ``weights`` (a new, empty one for new weights)."""
-        cache = self._gains
-        if cache is None or not np.array_equal(cache.weights, weights):
-            cache = _GainCache(self.engine, len(self._cand_ids), weights, len(self._slots()[0]))
-            self._gains = cache
-        return cache
-
-    def _invalidate_gains(self) -> None:
-        """Forget every cached gain (after a change that is not a commit, e.g. :meth:`remove`)."""
-        self._gains = None
-
     def add(self, site_id: int) -> None:
         s = self._check_new(site_id)
-        changes = self.engine._commit(self._state, s, self._slots())
-        if self._gains is not None:
-            self._gains.note_commit(self.engine, changes)
+        self.engine._commit(self._state, s, self._slots())
 
     def remove(self, site_id: int) -> None:
         """Take away a landmark: the state is rebuilt for the remaining ones
@@ -995,4 +836,3 @@ class FastSession(Session):
         s = self._check_placed(site_id)
         remaining = [x for x in self._state.landmarks if x != s]
         self._state = self.engine._rebuilt(remaining)
-        self._invalidate_gains()
