@@ -68,6 +68,8 @@ BOUNDARY_EPS = 1e-9
 #: Effect (b) modes of :func:`_gather` (``bmode``): left out (upper bound ``ub1``), every
 #: entry of the endpoint index (exact), only the important entries (upper bound ``ub2``).
 B_NONE, B_FULL, B_IMPORTANT = 0, 1, 2
+#: The ``live`` argument of :func:`candidate_values` that visits every pair.
+NO_LIVE = (np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0))
 
 
 @numba.njit(cache=True, parallel=True)
@@ -316,7 +318,7 @@ def _push(p, dl, f, acc, mark, fac, plist, npair):
 
 
 @numba.njit(cache=True)
-def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac):
+def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live):
     """Per-pair change of ``rel`` if a landmark is added at padded cell ``site``.
 
     Two effects: (a) beams of rows hitting ``site`` turn into landmark beams, scored against
@@ -327,8 +329,14 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac):
     ``B_IMPORTANT``).
     Writes ``acc[p]`` (the sum of the pair's deltas) and sets ``mark[p]`` for every touched
     pair ``p`` (scratch: all zero on entry): 2 if the pair got a single effect-(b) delta, whose
-    ``expm1`` is then in ``fac[p]``, else 1. Returns ``(plist, npair)``, the touched pairs in
-    first-touch order: (a) row by row, then (b) cell by cell.
+    ``expm1`` is then in ``fac[p]``, else 1. Returns ``(plist, npair, na)``, the touched pairs
+    in first-touch order: (a) row by row (the first ``na``), then (b) cell by cell.
+
+    ``live = (live_pair, n_live, dead)`` (:func:`live_rows`; empty arrays: not used) restricts
+    an upper bound (``bmode != B_FULL``) to the *live* pairs of the rows hitting ``site``:
+    effect (a) visits only those, and effect (b) leaves out the other pairs of those rows
+    (:func:`_touched_rows` then drops their current terms, ``dead``, from the row sums: a
+    lower bound of the new sum, whatever their deltas).
     """
     (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
      pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
@@ -340,6 +348,8 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac):
         ent_ptr, ent_pair, rec_ptr, rec_pair = dyn[7], dyn[8], dyn[9], dyn[10]
     res = geo[5]
     cols_p = geo[9]
+    live_pair, n_live = live[0], live[1]
+    use_live = bmode != B_FULL and n_live.shape[0] > 0
     lr = site // cols_p
     lc = site - lr * cols_p
     a0 = inv_ptr[site]
@@ -348,7 +358,7 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac):
     i = a0
     while i < a1:
         x = inv_row[i]
-        n += row_ptr[x + 1] - row_ptr[x]
+        n += n_live[x] if use_live else row_ptr[x + 1] - row_ptr[x]
         while i < a1 and inv_row[i] == x:
             i += 1
     n_disc = disc_dr.shape[0] if bmode != B_NONE else 0
@@ -366,7 +376,9 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac):
         i0 = i
         while i < a1 and inv_row[i] == x:
             i += 1
-        for p in range(row_ptr[x], row_ptr[x + 1]):
+        n_x = n_live[x] if use_live else row_ptr[x + 1] - row_ptr[x]
+        for j in range(n_x):
+            p = live_pair[row_ptr[x] + j] if use_live else row_ptr[x] + j
             t = tilde[p]
             dl = 0.0
             for q in range(i0, i):
@@ -387,6 +399,7 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac):
             mark[p] = 1
             plist[npair] = p
             npair += 1
+    na = npair
     for d in range(n_disc):
         c = (lr + disc_dr[d]) * cols_p + lc + disc_dc[d]
         nd = disc_dist[d]
@@ -394,28 +407,35 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac):
             dl = pen_l[c] - nd * nd * inv_l
             f = math.expm1(dl)
             for e in range(ent_ptr[c], ent_ptr[c + 1]):
-                npair = _push(ent_pair[e], dl, f, acc, mark, fac, plist, npair)
+                p = ent_pair[e]
+                if not use_live or mark[p] or _count_in(inv_row, a0, a1, pair_row[p]) == 0:
+                    npair = _push(p, dl, f, acc, mark, fac, plist, npair)
             for layer in range(rec_ptr.shape[0]):
                 for e in range(rec_ptr[layer, c], rec_ptr[layer, c + 1]):
-                    npair = _push(rec_pair[e], dl, f, acc, mark, fac, plist, npair)
-    return plist, npair
+                    p = rec_pair[e]
+                    if not use_live or mark[p] or _count_in(inv_row, a0, a1, pair_row[p]) == 0:
+                        npair = _push(p, dl, f, acc, mark, fac, plist, npair)
+    return plist, npair, na
 
 
 @numba.njit(cache=True)
-def _touched_rows(plist, npair, pair_row, rel, erel, acc, mark, fac, rds, rmark):
+def _touched_rows(plist, npair, na, pair_row, rel, erel, acc, mark, fac, rds, rmark, dead):
     """Rows of the touched pairs (first-touch order; ``rmark`` set) and, in ``rds``, the
     change of their row sums ``sum_p exp(rel + acc) - exp(rel)``: ``erel * fac`` for a pair
     with a single effect-(b) delta (no ``exp`` per pair; ``fac <= expm1(d_max^2 / 2σ_l^2)``
     is finite), else ``exp(rel + acc) - erel`` (``rel + acc <= 0``: no overflow, where
-    ``erel * expm1(acc)`` could meet ``0 * inf``)."""
+    ``erel * expm1(acc)`` could meet ``0 * inf``). With ``dead`` (not empty: the live pairs
+    of :func:`_gather`), a row first touched by effect (a) (``j < na``) also loses the terms
+    of its other pairs, ``dead[x]``."""
     rlist = np.empty(npair, np.int64)
     nr = 0
+    with_dead = dead.shape[0] > 0
     for j in range(npair):
         p = plist[j]
         x = pair_row[p]
         if not rmark[x]:
             rmark[x] = True
-            rds[x] = 0.0
+            rds[x] = -dead[x] if with_dead and j < na else 0.0
             rlist[nr] = x
             nr += 1
         if mark[p] == 2:
@@ -441,8 +461,8 @@ def _new_log_un(x, site, st, par, dyn, acc, mark, rds):
 
 
 @numba.njit(cache=True)
-def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode, acc, mark,
-                   fac, rds, rmark, keys, i):
+def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode, live, acc,
+                   mark, fac, rds, rmark, keys, i):
     """Objective change of a landmark at padded cell ``site``.
 
     ``mode_min = False``: ``sum_x w_x (U_n'(x) - U_n(x))`` over the rows it changes (add it to
@@ -454,15 +474,17 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
     as for the mean. ``bmode = B_NONE`` leaves out effect (b) of :func:`_gather` and
     ``B_IMPORTANT`` keeps only part of it; effect (b) only raises non-self pairs, so it can
     only lower ``U_n`` (see :func:`candidate_bounds`), and both give upper bounds, cheaper to
-    compute than the exact ``B_FULL``.
+    compute than the exact ``B_FULL``; with ``live`` (:func:`_gather`) they visit only the
+    live pairs of the rows hitting the site, cheaper again and still upper bounds.
     ``acc``/``mark``/``fac`` (per pair) and ``rds``/``rmark`` (per row) are scratch arrays that
     enter and leave all-zero/False, so no sort is needed to gather the deltas of a pair or the
     pairs of a row.
     """
     log_un = dyn[6]
-    plist, npair = _gather(site, st, par, geo, dyn, bmode, acc, mark, fac)
-    rlist, nr = _touched_rows(plist, npair, st[12], dyn[3], dyn[11], acc, mark, fac, rds,
-                              rmark)
+    plist, npair, na = _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live)
+    dead = live[2] if bmode != B_FULL else live[2][:0]
+    rlist, nr = _touched_rows(plist, npair, na, st[12], dyn[3], dyn[11], acc, mark, fac, rds,
+                              rmark, dead)
     out = 0.0
     with_keys = mode_min and keys.shape[0] > 0
     if mode_min:
@@ -507,10 +529,11 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
 
 
 @numba.njit(cache=True, parallel=True)
-def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, bmode, acc, mark,
-                     fac, rds, rmark):
+def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, bmode, live, acc,
+                     mark, fac, rds, rmark):
     """:func:`_candidate_one` per candidate, parallel over the ``acc.shape[0]`` scratch slots
-    (candidates ``i, i + slots, ...`` use slot ``i``)."""
+    (candidates ``i, i + slots, ...`` use slot ``i``). ``live``: see :func:`_gather`
+    (:data:`NO_LIVE`: every pair)."""
     n = sites.shape[0]
     slots = acc.shape[0]
     out = np.empty(n)
@@ -518,7 +541,8 @@ def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, bm
     for s in numba.prange(slots):
         for i in range(s, n, slots):
             out[i] = _candidate_one(sites[i], st, par, geo, dyn, weights, mode_min, order_rows,
-                                    bmode, acc[s], mark[s], fac[s], rds[s], rmark[s], keys, i)
+                                    bmode, live, acc[s], mark[s], fac[s], rds[s], rmark[s],
+                                    keys, i)
     return out
 
 
@@ -531,11 +555,12 @@ def candidate_min_keys(sites, st, par, geo, dyn, weights, order_rows, rtol, acc,
     slots = acc.shape[0]
     out = np.empty((n, 3))
     keys = np.full((n, 2), rtol)
+    live = (np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0))
     for s in numba.prange(slots):
         for i in range(s, n, slots):
             out[i, 0] = _candidate_one(sites[i], st, par, geo, dyn, weights, True, order_rows,
-                                       B_FULL, acc[s], mark[s], fac[s], rds[s], rmark[s], keys,
-                                       i)
+                                       B_FULL, live, acc[s], mark[s], fac[s], rds[s], rmark[s],
+                                       keys, i)
     out[:, 1] = keys[:, 0]
     out[:, 2] = keys[:, 1]
     return out
@@ -552,9 +577,10 @@ def candidate_effect(site, st, par, geo, dyn):
     fac = np.zeros(n_pairs)
     rds = np.zeros(m)
     rmark = np.zeros(m, np.bool_)
-    plist, npair = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac)
-    rlist, nr = _touched_rows(plist, npair, st[12], dyn[3], dyn[11], acc, mark, fac, rds,
-                              rmark)
+    live = (np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0))
+    plist, npair, na = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac, live)
+    rlist, nr = _touched_rows(plist, npair, na, st[12], dyn[3], dyn[11], acc, mark, fac, rds,
+                              rmark, live[2])
     rows = np.sort(rlist[:nr])
     vals = np.empty(nr)
     for j in range(nr):
@@ -623,7 +649,8 @@ def commit_deltas(site, st, par, geo, dyn, acc, mark, fac, rmark):
     :func:`_candidate_one`."""
     rel, erel = dyn[3], dyn[11]
     pair_row = st[12]
-    plist, npair = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac)
+    live = (np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0))
+    plist, npair, _ = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac, live)
     rows = np.empty(npair, np.int64)
     nr = 0
     for j in range(npair):
@@ -677,6 +704,30 @@ def exp_rows(rows, row_ptr, rel, erel):
         x = rows[i]
         for p in range(row_ptr[x], row_ptr[x + 1]):
             erel[p] = math.exp(rel[p])
+
+
+@numba.njit(cache=True, parallel=True)
+def live_rows(rows, row_ptr, selfp, erel, threshold, live_pair, n_live, dead):
+    """Rebuild the *live* pairs of ``rows`` in place: per row ``x``, ``live_pair[row_ptr[x]:
+    row_ptr[x] + n_live[x]]`` are its pairs with ``exp(rel) >= threshold`` and its self pair
+    (ascending), and ``dead[x]`` is the sum of ``exp(rel)`` over its other pairs.
+
+    Most pairs of a row end far below its maximum once landmarks are placed (on Intel at 0.5
+    m, three quarters below ``1e-9`` after 75 picks), so a bound over the live pairs only
+    (:func:`_gather`) costs a fraction of one over every pair.
+    """
+    for i in numba.prange(rows.shape[0]):
+        x = rows[i]
+        k = row_ptr[x]
+        d = 0.0
+        for p in range(row_ptr[x], row_ptr[x + 1]):
+            if erel[p] >= threshold or p == selfp[x]:
+                live_pair[k] = p
+                k += 1
+            else:
+                d += erel[p]
+        n_live[x] = k - row_ptr[x]
+        dead[x] = d
 
 
 @numba.njit(cache=True)

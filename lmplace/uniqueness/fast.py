@@ -22,11 +22,11 @@ Algorithm (docs/design.md, section 4; :mod:`lmplace.uniqueness._kernels` has the
    lowers the landmark distance field in a disc of radius ``d_max``, recomputes the changed
    rows' sums, and adds the new landmark beams' endpoints to the index as a layer (merged into
    the main index every :data:`MERGE_LAYERS` commits). The entries of the layer whose pair
-   could reach :data:`IMPORTANT_THRESHOLD` through that beam (``rel[p] + pen_l[c]`` after the
-   commit, the pair's value if the beam scored ``d = 0``) also form a layer of the *important
-   index*; a merge rebuilds the important index from the merged index with the current
-   values (:func:`~lmplace.uniqueness._kernels.filter_entries`). It is a sub-multiset of the
-   endpoint index, and that is all the bound ``ub2`` below needs.
+   could reach :data:`IMPORTANT_THRESHOLD` through all its beams of this landmark at once
+   (``rel[p] + sum_c pen_l[c]`` after the commit, the pair's value if those beams scored
+   ``d = 0``; :meth:`FastEngine._important`) also form a layer of the *important index*,
+   merged like the endpoint index. It is a sub-multiset of the endpoint index, and that is
+   all the bound ``ub2`` below needs.
 
 Greedy step (:meth:`FastSession.best_candidate`): the objective is not submodular, so stale
 gains are no bounds and lazy greedy is not used. Instead every step prunes with exact upper
@@ -41,20 +41,26 @@ hit cell, so landmark beams of the self pair end on their landmark and never ent
   depend on (a) only and are the same; a row that ``E'`` misses keeps its current ``U_n``,
   which is at least its exact new value (its ``S`` can only grow). So every row's ``U_n`` is
   at least its exact new value, and so are the mean and the min: an upper bound of the
-  candidate's value. ``E' = ∅`` is ``ub1`` (``bmode = B_NONE``, about a third of the cost of
-  an exact evaluation); ``E'`` = the entries of the important index is ``ub2``
-  (``B_IMPORTANT``): nearly as cheap, and nearly tight, since a left-out entry changes its
-  row's ``S`` by at most ``exp(rel[p] + pen_l[c])``, below the threshold unless the pair's
-  ``rel`` rose since it was filtered;
+  candidate's value. ``E' = ∅`` is ``ub1`` (``bmode = B_NONE``); ``E'`` = the entries of the
+  important index is ``ub2`` (``B_IMPORTANT``): nearly tight, since the left-out entries of a
+  pair from one landmark could not bring it above the threshold together (unless the pair's
+  ``rel`` rose since its landmark was placed);
+- both bounds visit only the *live* pairs of the rows hitting the candidate
+  (:data:`LIVE_THRESHOLD`, :meth:`FastSession._live_pairs`, kept up to date per commit) and
+  leave the others' current terms out of those rows' sums (and their effect-(b) entries out
+  of ``E'``): each new term is ``>= 0``, so the bounded sum stays below the exact new ``S``.
+  Most pairs fall far below their row's maximum once landmarks are placed (on Intel three
+  quarters below ``1e-9`` after 75 picks), so this costs a fraction of a pass over every
+  pair and prunes the same candidates;
 - only rows hitting ``l`` can gain, and at best reach ``U_n = 1`` (``"self"``) or
   ``exp(B - C')`` (``"bound"``): ``ub0``, a pass over the inverted index (``ub0 >= ub1``).
 
 Candidates are ranked by ``ub0``; the top chunk and the candidates with the best exact gains
 of the previous step (a heuristic for a good first best value: which candidates are evaluated
 first changes how many are evaluated, never the result) are evaluated exactly; the bounds of
-:attr:`FastSession.bound_modes` (default: ``ub2``) are computed in turn for the candidates
-whose previous bound can reach the best value, and the exact value only for those whose last
-bound can, in decreasing order of that bound. A candidate is skipped only when a bound is
+:attr:`FastSession.bound_modes` (default: ``ub1`` then ``ub2``) are computed in turn for the
+candidates whose previous bound can reach the best value, and the exact value only for those
+whose last bound can, in decreasing order of that bound. A candidate is skipped only when a bound is
 below the best exact value minus the tie tolerance (:data:`~lmplace.uniqueness.result.TIE_TOL`),
 so it can neither win nor tie: the pick is the argmax of :meth:`FastSession.candidate_values`,
 ties to the lowest id, exactly as in literal Algorithm 1. (The bounds and the exact values are
@@ -98,9 +104,9 @@ __all__ = ["FastEngine", "FastSession", "pruning_bound"]
 #: evaluated state's rel + erel (16). Checked against the measured peak in
 #: ``benchmarks/bench_scale.py``.
 PAIR_BYTES = 52
-#: More bytes per pair while a session runs: its state's rel + erel (16) and, per scratch slot
-#: (parallel worker), the candidate kernels' two floats and a flag (17).
-SESSION_PAIR_BYTES = 16
+#: More bytes per pair while a session runs: its state's rel + erel (16), its live pairs (4)
+#: and, per scratch slot (parallel worker), the candidate kernels' two floats and a flag (17).
+SESSION_PAIR_BYTES = 20
 SLOT_PAIR_BYTES = 17
 #: Commits whose new endpoint-index entries stay in separate layers before a merge.
 MERGE_LAYERS = 8
@@ -113,7 +119,11 @@ SCREENINGS = ("tiles", "quadtree", "pairs")
 QUADTREE_MAX_BLOCK_M = 2.0
 #: Endpoint-index entries whose pair could reach at least this relative likelihood (the row
 #: maximum is 1) through their landmark beam form the *important* index of the bound ``ub2``.
-IMPORTANT_THRESHOLD = 1e-9
+IMPORTANT_THRESHOLD = 1e-3
+#: Pairs with ``exp(rel)`` at least this (and the self pair) are the *live* pairs the upper
+#: bounds visit (:func:`~lmplace.uniqueness._kernels.live_rows`); the others' terms are left
+#: out of the bounded row sums, a lower bound of the new sum whatever their deltas.
+LIVE_THRESHOLD = 1e-6
 
 
 def _levels(cells: float) -> int:
@@ -510,12 +520,35 @@ class FastEngine:
         state.ent_pair = pairs[srt].astype(np.int32)
         state.rec_ptr = np.zeros((0, n_cells + 1), dtype=np.int64)
         state.rec_pair = np.zeros(0, dtype=np.int32)
-        state.imp_ptr, state.imp_pair = K.filter_entries(
-            state.ent_ptr, state.ent_pair, state.rel, state.pen_l, state.dlm,
-            math.log(IMPORTANT_THRESHOLD))
+        important = np.concatenate([self._important(state, p, c) for p, c in parts] or
+                                   [np.zeros(0, np.bool_)])
+        state.imp_ptr, state.imp_pair = self._by_cell(pairs[important], cells[important],
+                                                      n_cells)
         state.irec_ptr = state.rec_ptr.copy()
         state.irec_pair = state.rec_pair.copy()
         return state
+
+    @staticmethod
+    def _by_cell(pairs: np.ndarray, cells: np.ndarray, n_cells: int):
+        """``(ptr, pairs)``: entries as one CSR by cell (stable within a cell)."""
+        srt = np.argsort(cells, kind="stable")
+        ptr = np.zeros(n_cells + 1, dtype=np.int64)
+        np.cumsum(np.bincount(cells, minlength=n_cells), out=ptr[1:])
+        return ptr, pairs[srt].astype(np.int32)
+
+    def _important(self, state: _State, pairs: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """Which entries of one landmark's beams (``landmark_entries``) are *important*: those
+        of the pairs that could reach :data:`IMPORTANT_THRESHOLD` if all their beams of this
+        landmark scored ``d = 0`` at once, ``rel[p] + sum pen_l[c] >= log(threshold)``.
+
+        Per pair and landmark, not per entry: the beams of one landmark that a row sees end
+        next to each other when replayed, so one candidate near them raises them together,
+        and a pair far below the threshold through each beam alone can come near the row's
+        maximum through all of them (on Intel, a per-entry rule left ``ub2`` loose for about
+        150 candidates per step after 75 picks, this rule for 1 or 2).
+        """
+        reach = np.bincount(pairs, weights=state.pen_l[cells], minlength=self.n_pairs)
+        return state.rel[pairs] + reach[pairs] >= math.log(IMPORTANT_THRESHOLD)
 
     def _scratch(self, slots: int) -> tuple:
         """Scratch arrays of the candidate kernels: per slot two floats and a flag per pair,
@@ -524,8 +557,9 @@ class FastEngine:
                 np.zeros((slots, self.n_pairs)), np.zeros((slots, self.n_states)),
                 np.zeros((slots, self.n_states), np.bool_))
 
-    def _commit(self, state: _State, site: int, scratch: tuple) -> None:
-        """Add a landmark to a session state: pair values, field, row sums, endpoint index.
+    def _commit(self, state: _State, site: int, scratch: tuple) -> np.ndarray:
+        """Add a landmark to a session state: pair values, field, row sums, endpoint index;
+        returns the rows whose pairs or sums changed (ascending).
 
         The pairs' ``rel`` are updated by the same deltas a candidate evaluation computes
         (:func:`~lmplace.uniqueness._kernels.commit_deltas`), then the changed rows' sums are
@@ -547,29 +581,27 @@ class FastEngine:
         # endpoint index: the new landmark beams form a layer (CSR by cell)
         new_pairs, new_cells = K.landmark_entries(cell, self._st, self._geo, state.dlm)
         n_cells = len(state.dlm)
-        log_thr = math.log(IMPORTANT_THRESHOLD)
-        important = state.rel[new_pairs] + state.pen_l[new_cells] >= log_thr
+        important = self._important(state, new_pairs, new_cells)
         for pairs, cells, ptr_name, pair_name in (
                 (new_pairs, new_cells, "rec_ptr", "rec_pair"),
                 (new_pairs[important], new_cells[important], "irec_ptr", "irec_pair")):
-            srt = np.argsort(cells, kind="stable")
-            layer = np.zeros(n_cells + 1, dtype=np.int64)
-            np.cumsum(np.bincount(cells, minlength=n_cells), out=layer[1:])
+            layer, sorted_pairs = self._by_cell(pairs, cells, n_cells)
             old_pairs = getattr(state, pair_name)
             setattr(state, ptr_name,
                     np.vstack([getattr(state, ptr_name), layer + len(old_pairs)]))
-            setattr(state, pair_name, np.concatenate([old_pairs, pairs[srt]]))
+            setattr(state, pair_name, np.concatenate([old_pairs, sorted_pairs]))
         if len(state.rec_ptr) >= MERGE_LAYERS:
             state.ent_ptr, state.ent_pair = K.merge_layers(state.ent_ptr, state.ent_pair,
                                                            state.rec_ptr, state.rec_pair,
                                                            state.dlm)
             state.rec_ptr = state.rec_ptr[:0].copy()
             state.rec_pair = state.rec_pair[:0].copy()
-            state.imp_ptr, state.imp_pair = K.filter_entries(state.ent_ptr, state.ent_pair,
-                                                             state.rel, state.pen_l, state.dlm,
-                                                             log_thr)
+            state.imp_ptr, state.imp_pair = K.merge_layers(state.imp_ptr, state.imp_pair,
+                                                           state.irec_ptr, state.irec_pair,
+                                                           state.dlm)
             state.irec_ptr = state.irec_ptr[:0].copy()
             state.irec_pair = state.irec_pair[:0].copy()
+        return rows
 
     def _result(self, state: _State, seconds: float) -> UniquenessResult:
         log_u = -state.C - np.log(state.S)
@@ -607,7 +639,10 @@ class FastSession(Session):
     #: Upper bounds applied after ``ub0``, in order (effect-(b) modes of
     #: :func:`~lmplace.uniqueness._kernels.candidate_values`): ``ub2``, the value with only
     #: the important entries of effect (b).
-    bound_modes: tuple[int, ...] = (K.B_IMPORTANT,)
+    bound_modes: tuple[int, ...] = (K.B_NONE, K.B_IMPORTANT)
+    #: The bounds visit only the live pairs of the rows hitting a candidate
+    #: (:data:`LIVE_THRESHOLD`); False visits every pair (the tests compare both).
+    live_bounds = True
 
     def __init__(self, engine: FastEngine, landmark_ids: Iterable[int] = ()):
         super().__init__(engine.problem)
@@ -619,6 +654,7 @@ class FastSession(Session):
         self.last_evaluated = 0
         self.last_bounded: tuple[int, ...] = ()
         self._hint = None  # gains of the candidates the last step evaluated exactly
+        self._live = None  # live pairs of the bounds (_live_pairs), built on first use
         for s in engine.problem.check_landmarks(landmark_ids):
             engine._commit(self._state, s, self._slots())
 
@@ -675,7 +711,7 @@ class FastSession(Session):
             mode_min = reduction == "min"
             order = self._order_rows(weights) if mode_min else np.zeros(0, np.int64)
             out = K.candidate_values(sites, e._st, e._par, e._geo, dyn, weights, mode_min,
-                                     order, K.B_FULL, *self._slots())
+                                     order, K.B_FULL, K.NO_LIVE, *self._slots())
             if mode_min:
                 return out
             return objective(self.u_n, w) + out / weights.sum()
@@ -772,7 +808,7 @@ class FastSession(Session):
             else:
                 vals = value(K.candidate_values(self._cand_cells[take], e._st, e._par, e._geo,
                                                 dyn, weights_arr, mode_min, order, K.B_FULL,
-                                                *scratch))
+                                                K.NO_LIVE, *scratch))
             ev_ids.append(take)
             ev_vals.append(vals)
             best = max(best, float(np.max(vals)))
@@ -794,13 +830,14 @@ class FastSession(Session):
         rest = idx[~below(ub0)]
         ub = np.full(len(rest), np.inf)
         counts = []
+        live = self._live_pairs() if self.live_bounds else K.NO_LIVE
         if e.exact_self:
             for mode in self.bound_modes:
                 if not len(rest):
                     break
                 counts.append(len(rest))
                 ub = value(K.candidate_values(self._cand_cells[rest], e._st, e._par, e._geo,
-                                              dyn, weights_arr, mode_min, order, mode,
+                                              dyn, weights_arr, mode_min, order, mode, live,
                                               *scratch))
                 keep = ~below(ub)
                 rest, ub = rest[keep], ub[keep]
@@ -827,7 +864,28 @@ class FastSession(Session):
 
     def add(self, site_id: int) -> None:
         s = self._check_new(site_id)
-        self.engine._commit(self._state, s, self._slots())
+        rows = self.engine._commit(self._state, s, self._slots())
+        if self._live is not None:
+            self._live_update(rows)
+
+    def _live_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(live_pair, n_live, dead)`` of every row (:func:`~lmplace.uniqueness._kernels.
+        live_rows`, :data:`LIVE_THRESHOLD`), kept up to date by :meth:`add`."""
+        if self._live is None:
+            e = self.engine
+            self._live = (np.empty(e.n_pairs, np.int32), np.empty(e.n_states, np.int64),
+                          np.empty(e.n_states))
+            self._live_update(np.arange(e.n_states, dtype=np.int64))
+        return self._live
+
+    def _live_update(self, rows: np.ndarray) -> None:
+        K.live_rows(rows, self.engine._row_ptr, self.engine._selfp, self._state.erel,
+                    LIVE_THRESHOLD, *self._live)
+
+    def _invalidate_candidate_cache(self) -> None:
+        """Forget what the greedy step keeps between steps (the live pairs): call after any
+        change of the state that is not :meth:`add` (e.g. :meth:`remove`)."""
+        self._live = None
 
     def remove(self, site_id: int) -> None:
         """Take away a landmark: the state is rebuilt for the remaining ones
@@ -836,3 +894,4 @@ class FastSession(Session):
         s = self._check_placed(site_id)
         remaining = [x for x in self._state.landmarks if x != s]
         self._state = self.engine._rebuilt(remaining)
+        self._invalidate_candidate_cache()

@@ -75,9 +75,9 @@ def test_bounds_are_upper_bounds(small_sensor, normalization, threshold, monkeyp
             for mode_min in (False, True):
                 order = session._order_rows(w) if mode_min else np.zeros(0, np.int64)
                 args = (cells, engine._st, engine._par, engine._geo, dyn, w, mode_min, order)
-                exact = K.candidate_values(*args, K.B_FULL, *session._slots())
-                ub1 = K.candidate_values(*args, K.B_NONE, *session._slots())
-                ub2 = K.candidate_values(*args, K.B_IMPORTANT, *session._slots())
+                exact = K.candidate_values(*args, K.B_FULL, K.NO_LIVE, *session._slots())
+                ub1 = K.candidate_values(*args, K.B_NONE, K.NO_LIVE, *session._slots())
+                ub2 = K.candidate_values(*args, K.B_IMPORTANT, K.NO_LIVE, *session._slots())
                 ub0 = K.candidate_bounds(*args, engine.exact_self)
                 tol = 1e-12 * np.maximum(1.0, np.abs(exact))
                 assert np.all(ub1 >= exact - tol)
@@ -102,3 +102,90 @@ def test_session_equals_fresh_evaluate_across_merges(small_sensor):
         for i in np.flatnonzero(~np.isnan(values))[::9]:
             ref = engine.evaluate(picks[:k + 1] + [int(p.candidates.ids[i])]).average
             assert values[i] == pytest.approx(ref, rel=1e-10, abs=1e-12)
+
+
+def _greedy_run(session, objective, weights, steps, **switches):
+    """``steps`` greedy picks on ``session`` with the class switches of FastSession set."""
+    saved = {k: getattr(fast.FastSession, k) for k in switches}
+    try:
+        for k, v in switches.items():
+            setattr(fast.FastSession, k, v)
+        out = []
+        for _ in range(steps):
+            site, value = session.best_candidate(objective, weights)
+            out.append((site, value))
+            session.add(site)
+        return out
+    finally:
+        for k, v in saved.items():
+            setattr(fast.FastSession, k, v)
+
+
+SYNTHETIC = ("symmetric", "office", "irregular")
+
+
+@pytest.mark.parametrize("name", list(MAPS) + list(SYNTHETIC))
+def test_live_bounds_change_no_pick_and_no_value(small_sensor, name):
+    # the greedy with the live-pair bounds, with bounds over every pair, and with ub0 only
+    # (every candidate ub0 does not rule out evaluated exactly): the same picks, the same
+    # values bit for bit (the values are exact evaluations in every case)
+    from lmplace.maps.grid import OccupancyGridMap
+    from lmplace.maps.synthetic import make_environment
+
+    grid = (OccupancyGridMap(make_environment(name), 0.5) if name in SYNTHETIC
+            else grid_map(MAPS[name]()))
+    p = build_problem(grid, small_sensor)
+    engine = FastEngine(p)
+    weights = np.random.default_rng(3).random(len(p.states))
+    weights[::5] = 0.0
+    # past a merge of the index layers on the tiny maps; a few picks on the larger ones
+    steps = min(MERGE_LAYERS + 3 if name in MAPS else 4, len(p.candidates) - 1)
+    for objective in (AverageUniqueness(), MinimumUniqueness()):
+        for w in (None, weights):
+            runs = [_greedy_run(engine.session(), objective, w, steps, **sw) for sw in (
+                {"live_bounds": True}, {"live_bounds": False}, {"bound_modes": ()})]
+            assert runs[0] == runs[1] == runs[2]
+
+
+@pytest.mark.parametrize("normalization", ["self", "bound"])
+def test_live_bounds_are_upper_bounds_and_remove_rebuilds_them(small_sensor, normalization):
+    p = build_problem(grid_map(pillared_hall()), small_sensor, normalization=normalization)
+    engine = FastEngine(p)
+    session = engine.session()
+    rng = np.random.default_rng(8)
+    weights = rng.random(len(p.states))
+
+    def check():
+        idx = session._remaining()
+        cells = session._cand_cells[idx]
+        live = session._live_pairs()
+        for w in (np.ones(len(p.states)), weights):
+            for mode_min in (False, True):
+                order = session._order_rows(w) if mode_min else np.zeros(0, np.int64)
+                args = (cells, engine._st, engine._par, engine._geo, session._state.dyn(), w,
+                        mode_min, order)
+                exact = K.candidate_values(*args, K.B_FULL, K.NO_LIVE, *session._slots())
+                tol = 1e-12 * np.maximum(1.0, np.abs(exact))
+                for mode in (K.B_NONE, K.B_IMPORTANT):
+                    bound = K.candidate_values(*args, mode, live, *session._slots())
+                    assert np.all(bound >= exact - tol)
+
+    for _ in range(MERGE_LAYERS + 2):
+        check()
+        session.add(int(rng.choice(p.candidates.ids[session._remaining()])))
+    # the live pairs follow the commits, and remove() rebuilds them: always those of a fresh
+    # session with the same landmarks
+    for gone in session.landmark_ids[:3]:
+        session._live_pairs()
+        session.remove(gone)
+        fresh = engine.session(session.landmark_ids)
+        (pairs, n_live, dead), (fpairs, fn_live, fdead) = (session._live_pairs(),
+                                                           fresh._live_pairs())
+        np.testing.assert_array_equal(n_live, fn_live)
+        row = engine._pair_row
+        used = np.arange(engine.n_pairs) - engine._row_ptr[row] < n_live[row]
+        np.testing.assert_array_equal(pairs[used], fpairs[used])
+        np.testing.assert_allclose(dead, fdead, rtol=1e-9, atol=1e-300)
+        check()
+        session.add(session.best_candidate(AverageUniqueness())[0])
+        check()
