@@ -46,9 +46,9 @@ pointers of the ``L`` most recent commits' entries into ``rec_pair`` (merged int
 every few commits, so a commit does not rewrite the whole index). Entries on landmark cells
 are never read (``dlm = 0``). ``imp_*``/``irec_*`` are the same layout for the *important*
 subset of the entries (:data:`B_IMPORTANT`): only entries whose pair could reach a
-non-negligible value through that beam when they were filtered (see
-:func:`filter_entries`). Any subset of the entries gives an upper bound, so how it is chosen
-only affects how tight the bound is.
+non-negligible value through all its beams of that landmark when the landmark was placed
+(``FastEngine._important`` in :mod:`lmplace.uniqueness.fast`). Any subset of the entries gives
+an upper bound, so how it is chosen only affects how tight the bound is.
 """
 
 from __future__ import annotations
@@ -787,7 +787,9 @@ def filter_entries(ptr, pairs, rel, pen_l, dlm, log_thr):
     ``rel[p] + pen_l[c]`` is what the pair would score if the landmark beam ending in ``c``
     scored perfectly (``d = 0``): with the current ``rel``, no effect (b) through that entry
     alone can take the pair above it. Which entries are kept does not matter for the validity
-    of the bound ``ub2`` (any subset gives an upper bound), only for its tightness.
+    of the bound ``ub2`` (any subset gives an upper bound), only for its tightness. (The
+    engine now chooses them per pair and landmark, ``FastEngine._important``, which is much
+    tighter; this per-entry rule is kept for callers that have no landmark of an entry.)
     """
     n_cells = ptr.shape[0] - 1
     out_ptr = np.zeros(n_cells + 1, np.int64)

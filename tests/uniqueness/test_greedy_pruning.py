@@ -121,10 +121,8 @@ def _greedy_run(session, objective, weights, steps, **switches):
             setattr(fast.FastSession, k, v)
 
 
-SYNTHETIC = ("symmetric", "office", "irregular")
-
-
-@pytest.mark.parametrize("name", list(MAPS) + list(SYNTHETIC))
+@pytest.mark.parametrize("name", [*MAPS, "synthetic symmetric", "synthetic office",
+                                  "synthetic irregular"])
 def test_live_bounds_change_no_pick_and_no_value(small_sensor, name):
     # the greedy with the live-pair bounds, with bounds over every pair, and with ub0 only
     # (every candidate ub0 does not rule out evaluated exactly): the same picks, the same
@@ -132,8 +130,8 @@ def test_live_bounds_change_no_pick_and_no_value(small_sensor, name):
     from lmplace.maps.grid import OccupancyGridMap
     from lmplace.maps.synthetic import make_environment
 
-    grid = (OccupancyGridMap(make_environment(name), 0.5) if name in SYNTHETIC
-            else grid_map(MAPS[name]()))
+    grid = (grid_map(MAPS[name]()) if name in MAPS
+            else OccupancyGridMap(make_environment(name.split()[1]), 0.5))
     p = build_problem(grid, small_sensor)
     engine = FastEngine(p)
     weights = np.random.default_rng(3).random(len(p.states))
