@@ -564,9 +564,9 @@ class FastEngine:
         The pairs' ``rel`` are updated by the same deltas a candidate evaluation computes
         (:func:`~lmplace.uniqueness._kernels.commit_deltas`), then the changed rows' sums are
         recomputed from them; the new landmark beams' endpoints form a new layer of the index,
-        and those of them that are important (:data:`IMPORTANT_THRESHOLD`, with the values after
-        the commit) a new layer of the important index. A merge rebuilds the important index
-        from the merged index with the current values.
+        and those of them that are important (:meth:`_important`, with the values after the
+        commit) a new layer of the important index; both are merged into their main CSR every
+        :data:`MERGE_LAYERS` commits.
         """
         cell = int(self._cells([site])[0])
         acc, mark, fac, _, rmark = scratch
