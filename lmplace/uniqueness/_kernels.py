@@ -643,6 +643,218 @@ def commit_deltas(site, st, par, geo, dyn, acc, mark, fac, rmark):
     return rows
 
 
+# -- removing a landmark: undo only what it changed (FastEngine._uncommit) -------------------
+
+
+@numba.njit(cache=True)
+def removal_rows(site, rows, st, geo, is_lm, pen_l_old, pen_l, dlm, base_rel, base_erel, rel,
+                 erel):
+    """Take the landmark at padded cell ``site`` out of the pairs of ``rows`` (the rows
+    hitting it), in place: their beams hitting ``site`` score against the obstacles again
+    (``pen_l_old[c] - pen_r[c]`` per endpoint) and their other landmark beams against the
+    raised field (``pen_l_old[c] - pen_l[c]``; ``is_lm``, ``pen_l`` and ``dlm`` are already
+    without the landmark). A row left without landmark beams gets the landmark-free
+    ``base_rel``/``base_erel`` back exactly.
+
+    Returns ``(pairs, cells, free)``: the endpoint-index entries of the rows' remaining
+    landmark beams (on the raster, off landmark cells, as :func:`landmark_entries`) and per
+    row whether it is landmark-free now.
+    """
+    (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
+     pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
+    n = 0
+    for i in range(rows.shape[0]):
+        x = rows[i]
+        nb = 0
+        for q in range(nvalid[x]):
+            if is_lm[hit[x, validk[x, q]]]:
+                nb += 1
+        n += nb * (row_ptr[x + 1] - row_ptr[x])
+    pairs = np.empty(n, np.int32)
+    cells = np.empty(n, np.int64)
+    free = np.zeros(rows.shape[0], np.bool_)
+    beams = np.empty(validk.shape[1], np.int64)
+    gone = np.empty(validk.shape[1], np.bool_)
+    n = 0
+    for i in range(rows.shape[0]):
+        x = rows[i]
+        na = 0  # landmark beams before the removal
+        nb = 0  # ... after it
+        for q in range(nvalid[x]):
+            k = validk[x, q]
+            h = hit[x, k]
+            if h == site or is_lm[h]:
+                beams[na] = k
+                gone[na] = h == site
+                nb += 0 if h == site else 1
+                na += 1
+        lo, hi = row_ptr[x], row_ptr[x + 1]
+        if nb == 0:
+            free[i] = True
+            for p in range(lo, hi):
+                rel[p] = base_rel[p]
+                erel[p] = base_erel[p]
+            continue
+        for p in range(lo, hi):
+            t = tilde[p]
+            dl = 0.0
+            for a in range(na):
+                c = _pc(x, t, beams[a], heading, base, delta, xy, ranges, ucos, usin, geo)
+                if gone[a]:
+                    dl += pen_l_old[c] - pen_r[c]
+                else:
+                    dl += pen_l_old[c] - pen_l[c]
+                    if real[c] and dlm[c] > 0.0:
+                        pairs[n] = p
+                        cells[n] = c
+                        n += 1
+            rel[p] += dl
+            erel[p] = math.exp(rel[p])
+    return pairs[:n], cells[:n], free
+
+
+@numba.njit(cache=True)
+def _append(buf, n, value):
+    """``buf[n] = value``, doubling ``buf`` when full; returns ``buf``."""
+    if n == buf.shape[0]:
+        bigger = np.empty(2 * n + 16, buf.dtype)
+        bigger[:n] = buf
+        buf = bigger
+    buf[n] = value
+    return buf
+
+
+@numba.njit(cache=True)
+def pairs_ending_at(cell, lm_cells, st, geo, state_keys, key_states, skip_row):
+    """Pairs whose landmark beams (of the landmarks at padded cells ``lm_cells``) end in
+    ``cell``, one per beam, for rows without ``skip_row``: the endpoint-index entries of a cell
+    that held a landmark (the index leaves out entries on landmark cells).
+
+    The endpoint of beam ``k`` of ``x`` from a state of heading ``j`` is ``base + delta[x,j,k]``,
+    so the state it must be seen from sits at ``cell - delta[x,j,k]``: found by binary search
+    in ``state_keys`` (``base * n_theta + heading``, sorted, unique; ``key_states`` the states)
+    and then in row ``x``'s pairs. Ambiguous offsets scan the row's pairs of that heading with
+    the floating-point endpoint of :func:`_pc`. An empty ``state_keys`` scans every pair.
+    """
+    (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
+     pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
+    n_theta = delta.shape[1]
+    lookup = state_keys.shape[0] > 0
+    out = np.empty(16, np.int64)
+    n = 0
+    for s in lm_cells:
+        for q in range(inv_ptr[s], inv_ptr[s + 1]):
+            x = inv_row[q]
+            if skip_row[x]:
+                continue
+            k = inv_beam[q]
+            lo, hi = row_ptr[x], row_ptr[x + 1]
+            for j in range(n_theta):
+                d = delta[x, j, k]
+                if d == _AMB or not lookup:
+                    for p in range(lo, hi):
+                        t = tilde[p]
+                        if heading[t] == j and _pc(x, t, k, heading, base, delta, xy, ranges,
+                                                    ucos, usin, geo) == cell:
+                            out = _append(out, n, p)
+                            n += 1
+                    continue
+                key = (cell - d) * n_theta + j
+                a = np.searchsorted(state_keys, key)
+                if a == state_keys.shape[0] or state_keys[a] != key:
+                    continue
+                t = key_states[a]
+                b = lo + np.searchsorted(tilde[lo:hi], t)
+                if b < hi and tilde[b] == t:
+                    out = _append(out, n, b)
+                    n += 1
+    return out[:n]
+
+
+@numba.njit(cache=True)
+def raise_field(cells, dls, ent_ptr, ent_pair, rec_ptr, rec_pair, pair_row, skip_row,
+                extra_pairs, extra_dl, rel, erel):
+    """Add ``dls[i]`` (``pen_l`` before minus after the removal, <= 0) to ``rel`` of every
+    endpoint-index entry in ``cells[i]`` (main CSR and recent layers) whose row has no
+    ``skip_row``, and ``extra_dl`` to ``extra_pairs`` (the entries of the removed landmark's
+    cell, :func:`pairs_ending_at`); ``erel`` follows. Returns the changed rows, ascending."""
+    out = np.empty(16, np.int64)
+    n = 0
+    for i in range(cells.shape[0]):
+        c = cells[i]
+        dl = dls[i]
+        if dl == 0.0:
+            continue
+        for e in range(ent_ptr[c], ent_ptr[c + 1]):
+            p = ent_pair[e]
+            if not skip_row[pair_row[p]]:
+                rel[p] += dl
+                out = _append(out, n, p)
+                n += 1
+        for layer in range(rec_ptr.shape[0]):
+            for e in range(rec_ptr[layer, c], rec_ptr[layer, c + 1]):
+                p = rec_pair[e]
+                if not skip_row[pair_row[p]]:
+                    rel[p] += dl
+                    out = _append(out, n, p)
+                    n += 1
+    if extra_dl != 0.0:
+        for p in extra_pairs:
+            rel[p] += extra_dl
+            out = _append(out, n, p)
+            n += 1
+    rows = np.empty(n, np.int64)
+    for j in range(n):
+        p = out[j]
+        erel[p] = math.exp(rel[p])
+        rows[j] = pair_row[p]
+    return np.unique(rows)
+
+
+@numba.njit(cache=True)
+def merge_removal(ent_ptr, ent_pair, rec_ptr, rec_pair, dlm, pair_row, skip_row, drop_cell,
+                  add_ptr, add_pair):
+    """Like :func:`merge_layers` (one CSR by cell from the main index and the recent layers,
+    no entries on landmark cells), also dropping the entries of rows with ``skip_row`` and
+    every entry in ``drop_cell``, and appending the entries ``add_ptr``/``add_pair`` (a CSR by
+    cell) last within each cell. Returns ``(ptr, pairs)``."""
+    n_cells = ent_ptr.shape[0] - 1
+    ptr = np.zeros(n_cells + 1, np.int64)
+    for c in range(n_cells):
+        k = 0
+        if dlm[c] > 0.0:
+            k = add_ptr[c + 1] - add_ptr[c]
+            if c != drop_cell:
+                for e in range(ent_ptr[c], ent_ptr[c + 1]):
+                    if not skip_row[pair_row[ent_pair[e]]]:
+                        k += 1
+                for layer in range(rec_ptr.shape[0]):
+                    for e in range(rec_ptr[layer, c], rec_ptr[layer, c + 1]):
+                        if not skip_row[pair_row[rec_pair[e]]]:
+                            k += 1
+        ptr[c + 1] = ptr[c] + k
+    out = np.empty(ptr[n_cells], np.int32)
+    for c in range(n_cells):
+        if dlm[c] > 0.0:
+            k = ptr[c]
+            if c != drop_cell:
+                for e in range(ent_ptr[c], ent_ptr[c + 1]):
+                    p = ent_pair[e]
+                    if not skip_row[pair_row[p]]:
+                        out[k] = p
+                        k += 1
+                for layer in range(rec_ptr.shape[0]):
+                    for e in range(rec_ptr[layer, c], rec_ptr[layer, c + 1]):
+                        p = rec_pair[e]
+                        if not skip_row[pair_row[p]]:
+                            out[k] = p
+                            k += 1
+            for e in range(add_ptr[c], add_ptr[c + 1]):
+                out[k] = add_pair[e]
+                k += 1
+    return ptr, out
+
+
 @numba.njit(cache=True, parallel=True)
 def row_sums(rows, st, par, is_lm, erel, S, C):
     """``S`` (from the current ``erel = exp(rel)``) and ``C`` (from ``is_lm``) of ``rows``, in

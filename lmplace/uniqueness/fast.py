@@ -378,6 +378,7 @@ class FastEngine:
         self._tilde = tilde
         self._inv = (inv_ptr, inv_row)
         self._selfp = selfp
+        self._lookup = None  # states by (cell, heading), built at the first removal
 
         # 3. landmark-free state
         base = _State()
@@ -494,7 +495,8 @@ class FastEngine:
         return state
 
     def _rebuilt(self, landmarks: list[int]) -> _State:
-        """A session state with ``landmarks`` (in this order) built at once: the fresh state of
+        """A session state with ``landmarks`` (in this order) built at once (the slow, obvious
+        counterpart of :meth:`_uncommit`, which the tests compare with it): the fresh state of
         :meth:`_state_with` plus the endpoint index of all their landmark beams (one CSR by
         cell, as after a merge) and its important subset."""
         state = self._state_with(tuple(landmarks))
@@ -570,6 +572,101 @@ class FastEngine:
                                                              log_thr)
             state.irec_ptr = state.irec_ptr[:0].copy()
             state.irec_pair = state.irec_pair[:0].copy()
+
+    def _state_lookup(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(keys, states)``: ``base * n_theta + heading`` of every state, sorted, and the
+        states in that order, for :func:`~lmplace.uniqueness._kernels.pairs_ending_at`
+        (empty when two states share a cell and heading: the kernel then scans pairs)."""
+        if self._lookup is None:
+            heading, base = self._st[0], self._st[1]
+            keys = base * self._st[2].shape[1] + heading
+            order = np.argsort(keys, kind="stable")
+            keys = keys[order]
+            if np.any(keys[1:] == keys[:-1]):
+                keys, order = keys[:0], order[:0]
+            self._lookup = (np.ascontiguousarray(keys), order.astype(np.int64))
+        return self._lookup
+
+    def _uncommit(self, state: _State, site: int) -> None:
+        """Take a landmark out of a session state, undoing only what it changed.
+
+        With ``l`` at cell ``c_l`` (docs/design.md, section 4): the rows hitting ``c_l`` lose
+        its landmark beams (scored against the obstacles again; a row left without landmark
+        beams gets its landmark-free values back exactly), the landmark field is raised in the
+        disc of radius ``d_max`` around ``c_l`` where ``l`` was the nearest (to the nearest
+        remaining landmark), the pairs whose landmark beams end in those cells are re-scored by
+        the change of ``pen_l`` (the endpoint index; for ``c_l`` itself, which the index leaves
+        out while it holds a landmark,
+        :func:`~lmplace.uniqueness._kernels.pairs_ending_at`), and the changed rows' sums and
+        ``log U_n`` are recomputed. The endpoint index is merged into one CSR without the
+        entries of the rows hitting ``c_l`` and with those of their remaining landmark beams
+        and of ``c_l``; the important index likewise. Equal to :meth:`_rebuilt` of the
+        remaining landmarks up to rounding (the tests check it). Sites are their own cells
+        (``site_cells`` of every map), so no other landmark shares ``c_l``.
+        """
+        remaining = [s for s in state.landmarks if s != site]
+        cell = int(self._cells([site])[0])
+        others = np.ascontiguousarray(self._cells(remaining), dtype=np.int64).reshape(-1)
+        st, base = self._st, self._base
+        # the landmark field without l: raised where l was the nearest
+        cols, (dr, dc, dist) = self._cols_p, self._disc
+        lr, lc = divmod(cell, cols)
+        disc = (lr + dr) * cols + lc + dc
+        ok = self._real[disc]
+        disc, nd = disc[ok], dist[ok]
+        raised = disc[state.dlm[disc] == nd]
+        pen_old = state.pen_l.copy()
+        state.is_lm[cell] = False
+        state.dlm[raised] = np.inf
+        state.pen_l[raised] = self._pen_l_off
+        reach = 2 * int(math.ceil(self._dmax / self.raster.resolution_m))
+        orow, ocol = np.divmod(others, cols)
+        for c in others[(np.abs(orow - lr) <= reach) & (np.abs(ocol - lc) <= reach)]:
+            self._disc_update(state, int(c))
+        state.landmarks = remaining
+        # the rows hitting l, then the pairs with landmark-beam endpoints in raised cells
+        rows = self._rows_hitting(cell).astype(np.int64)
+        hitting = np.zeros(self.n_states, dtype=np.bool_)
+        hitting[rows] = True
+        add_pairs, add_cells, free = K.removal_rows(cell, rows, st, self._geo, state.is_lm,
+                                                    pen_old, state.pen_l, state.dlm,
+                                                    base.rel, base.erel, state.rel,
+                                                    state.erel)
+        keys, key_states = self._state_lookup()
+        at_cell = K.pairs_ending_at(cell, others, st, self._geo, keys, key_states, hitting)
+        others_raised = raised[raised != cell]
+        touched = K.raise_field(others_raised, pen_old[others_raised] - state.pen_l[
+            others_raised], state.ent_ptr, state.ent_pair, state.rec_ptr, state.rec_pair,
+            self._pair_row, hitting, at_cell, float(pen_old[cell] - state.pen_l[cell]),
+            state.rel, state.erel)
+        # row sums: the freed rows get the landmark-free ones back, the others are summed
+        back = rows[free]
+        state.S[back], state.C[back] = base.S[back], base.C[back]
+        state.log_un[back] = base.log_un[back]
+        changed = np.union1d(rows[~free], touched).astype(np.int64)
+        K.row_sums(changed, st, self._par, state.is_lm, state.erel, state.S, state.C)
+        self._update_log_un(state, changed)
+        # endpoint index (and its important subset): one CSR without l's entries
+        new_pairs = np.concatenate([add_pairs, at_cell.astype(np.int32)])
+        new_cells = np.concatenate([add_cells, np.full(len(at_cell), cell, np.int64)])
+        log_thr = math.log(IMPORTANT_THRESHOLD)
+        important = state.rel[new_pairs] + state.pen_l[new_cells] >= log_thr
+        n_cells = len(state.dlm)
+        for pairs, cells, ptr_name, pair_name, rec_ptr_name, rec_pair_name in (
+                (new_pairs, new_cells, "ent_ptr", "ent_pair", "rec_ptr", "rec_pair"),
+                (new_pairs[important], new_cells[important], "imp_ptr", "imp_pair",
+                 "irec_ptr", "irec_pair")):
+            srt = np.argsort(cells, kind="stable")
+            add_ptr = np.zeros(n_cells + 1, dtype=np.int64)
+            np.cumsum(np.bincount(cells, minlength=n_cells), out=add_ptr[1:])
+            ptr, merged = K.merge_removal(
+                getattr(state, ptr_name), getattr(state, pair_name),
+                getattr(state, rec_ptr_name), getattr(state, rec_pair_name), state.dlm,
+                self._pair_row, hitting, cell, add_ptr, pairs[srt].astype(np.int32))
+            setattr(state, ptr_name, ptr)
+            setattr(state, pair_name, merged)
+            setattr(state, rec_ptr_name, np.zeros((0, n_cells + 1), dtype=np.int64))
+            setattr(state, rec_pair_name, np.zeros(0, dtype=np.int32))
 
     def _result(self, state: _State, seconds: float) -> UniquenessResult:
         log_u = -state.C - np.log(state.S)
@@ -830,9 +927,9 @@ class FastSession(Session):
         self.engine._commit(self._state, s, self._slots())
 
     def remove(self, site_id: int) -> None:
-        """Take away a landmark: the state is rebuilt for the remaining ones
-        (:meth:`FastEngine._rebuilt`: the rows with landmark beams re-scored, the endpoint
-        index rebuilt in one layer), equal to a fresh session up to rounding."""
+        """Take away a landmark, undoing only what it changed (:meth:`FastEngine._uncommit`:
+        the rows hitting it, the pairs whose landmark beams end where it was the nearest
+        landmark, the endpoint index), equal to a fresh session of the remaining landmarks up
+        to rounding."""
         s = self._check_placed(site_id)
-        remaining = [x for x in self._state.landmarks if x != s]
-        self._state = self.engine._rebuilt(remaining)
+        self.engine._uncommit(self._state, s)
