@@ -772,11 +772,11 @@ def pairs_ending_at(cell, lm_cells, st, geo, state_keys, key_states, skip_row):
 
 
 @numba.njit(cache=True)
-def raise_field(cells, dls, ent_ptr, ent_pair, rec_ptr, rec_pair, pair_row, skip_row,
+def raise_field(cells, dls, ent_ptr, ent_pair, rec_ptr, rec_pair, pair_row, skip_pair,
                 extra_pairs, extra_dl, rel, erel):
     """Add ``dls[i]`` (``pen_l`` before minus after the removal, <= 0) to ``rel`` of every
-    endpoint-index entry in ``cells[i]`` (main CSR and recent layers) whose row has no
-    ``skip_row``, and ``extra_dl`` to ``extra_pairs`` (the entries of the removed landmark's
+    endpoint-index entry in ``cells[i]`` (main CSR and recent layers) of a pair without
+    ``skip_pair``, and ``extra_dl`` to ``extra_pairs`` (the entries of the removed landmark's
     cell, :func:`pairs_ending_at`); ``erel`` follows. Returns the changed rows, ascending."""
     out = np.empty(16, np.int64)
     n = 0
@@ -787,14 +787,14 @@ def raise_field(cells, dls, ent_ptr, ent_pair, rec_ptr, rec_pair, pair_row, skip
             continue
         for e in range(ent_ptr[c], ent_ptr[c + 1]):
             p = ent_pair[e]
-            if not skip_row[pair_row[p]]:
+            if not skip_pair[p]:
                 rel[p] += dl
                 out = _append(out, n, p)
                 n += 1
         for layer in range(rec_ptr.shape[0]):
             for e in range(rec_ptr[layer, c], rec_ptr[layer, c + 1]):
                 p = rec_pair[e]
-                if not skip_row[pair_row[p]]:
+                if not skip_pair[p]:
                     rel[p] += dl
                     out = _append(out, n, p)
                     n += 1
@@ -812,65 +812,66 @@ def raise_field(cells, dls, ent_ptr, ent_pair, rec_ptr, rec_pair, pair_row, skip
 
 
 @numba.njit(cache=True)
-def merge_removal(ent_ptr, ent_pair, rec_ptr, rec_pair, dlm, pair_row, skip_row, drop_cell,
-                  add_ptr, add_pair):
+def merge_removal(ent_ptr, ent_pair, rec_ptr, rec_pair, dlm, skip_pair, drop_cell, add_ptr,
+                  add_pair):
     """Like :func:`merge_layers` (one CSR by cell from the main index and the recent layers,
-    no entries on landmark cells), also dropping the entries of rows with ``skip_row`` and
+    no entries on landmark cells), also dropping the entries of pairs with ``skip_pair`` and
     every entry in ``drop_cell``, and appending the entries ``add_ptr``/``add_pair`` (a CSR by
-    cell) last within each cell. Returns ``(ptr, pairs)``."""
+    cell) last within each cell. One pass. Returns ``(ptr, pairs)``."""
     n_cells = ent_ptr.shape[0] - 1
     ptr = np.zeros(n_cells + 1, np.int64)
-    for c in range(n_cells):
-        k = 0
-        if dlm[c] > 0.0:
-            k = add_ptr[c + 1] - add_ptr[c]
-            if c != drop_cell:
-                for e in range(ent_ptr[c], ent_ptr[c + 1]):
-                    if not skip_row[pair_row[ent_pair[e]]]:
-                        k += 1
-                for layer in range(rec_ptr.shape[0]):
-                    for e in range(rec_ptr[layer, c], rec_ptr[layer, c + 1]):
-                        if not skip_row[pair_row[rec_pair[e]]]:
-                            k += 1
-        ptr[c + 1] = ptr[c] + k
-    out = np.empty(ptr[n_cells], np.int32)
+    out = np.empty(ent_pair.shape[0] + rec_pair.shape[0] + add_pair.shape[0], np.int32)
+    k = 0
     for c in range(n_cells):
         if dlm[c] > 0.0:
-            k = ptr[c]
             if c != drop_cell:
                 for e in range(ent_ptr[c], ent_ptr[c + 1]):
                     p = ent_pair[e]
-                    if not skip_row[pair_row[p]]:
+                    if not skip_pair[p]:
                         out[k] = p
                         k += 1
                 for layer in range(rec_ptr.shape[0]):
                     for e in range(rec_ptr[layer, c], rec_ptr[layer, c + 1]):
                         p = rec_pair[e]
-                        if not skip_row[pair_row[p]]:
+                        if not skip_pair[p]:
                             out[k] = p
                             k += 1
             for e in range(add_ptr[c], add_ptr[c + 1]):
                 out[k] = add_pair[e]
                 k += 1
-    return ptr, out
+        ptr[c + 1] = k
+    return ptr, out[:k]
+
+
+@numba.njit(cache=True, inline="always")
+def _row_sum(x, st, par, is_lm, erel, S, C):
+    """``S[x]`` (from ``erel``) and ``C[x]`` (from ``is_lm``), in place."""
+    validk, nvalid, hit, row_ptr = st[7], st[8], st[9], st[10]
+    c_r, c_l = par[2], par[3]
+    cx = 0.0
+    for q in range(nvalid[x]):
+        cx += c_l if is_lm[hit[x, validk[x, q]]] else c_r
+    C[x] = cx
+    s = 0.0
+    for p in range(row_ptr[x], row_ptr[x + 1]):
+        s += erel[p]
+    S[x] = s
+
+
+@numba.njit(cache=True)
+def row_sums_serial(rows, st, par, is_lm, erel, S, C):
+    """:func:`row_sums` in the calling thread: for the few rows of a removal, where waking
+    the parallel workers costs more than the sums (milliseconds on a busy machine)."""
+    for i in range(rows.shape[0]):
+        _row_sum(rows[i], st, par, is_lm, erel, S, C)
 
 
 @numba.njit(cache=True, parallel=True)
 def row_sums(rows, st, par, is_lm, erel, S, C):
     """``S`` (from the current ``erel = exp(rel)``) and ``C`` (from ``is_lm``) of ``rows``, in
     place."""
-    validk, nvalid, hit, row_ptr = st[7], st[8], st[9], st[10]
-    c_r, c_l = par[2], par[3]
     for i in numba.prange(rows.shape[0]):
-        x = rows[i]
-        cx = 0.0
-        for q in range(nvalid[x]):
-            cx += c_l if is_lm[hit[x, validk[x, q]]] else c_r
-        C[x] = cx
-        s = 0.0
-        for p in range(row_ptr[x], row_ptr[x + 1]):
-            s += erel[p]
-        S[x] = s
+        _row_sum(rows[i], st, par, is_lm, erel, S, C)
 
 
 @numba.njit(cache=True, parallel=True)

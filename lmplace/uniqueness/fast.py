@@ -587,7 +587,7 @@ class FastEngine:
             self._lookup = (np.ascontiguousarray(keys), order.astype(np.int64))
         return self._lookup
 
-    def _uncommit(self, state: _State, site: int) -> None:
+    def _uncommit(self, state: _State, site: int, scratch: tuple) -> None:
         """Take a landmark out of a session state, undoing only what it changed.
 
         With ``l`` at cell ``c_l`` (docs/design.md, section 4): the rows hitting ``c_l`` lose
@@ -602,7 +602,8 @@ class FastEngine:
         entries of the rows hitting ``c_l`` and with those of their remaining landmark beams
         and of ``c_l``; the important index likewise. Equal to :meth:`_rebuilt` of the
         remaining landmarks up to rounding (the tests check it). Sites are their own cells
-        (``site_cells`` of every map), so no other landmark shares ``c_l``.
+        (``site_cells`` of every map), so no other landmark shares ``c_l``. ``scratch`` as in
+        :meth:`_commit` (its first per-pair flags mark the pairs of the rows hitting ``c_l``).
         """
         remaining = [s for s in state.landmarks if s != site]
         cell = int(self._cells([site])[0])
@@ -634,39 +635,50 @@ class FastEngine:
                                                     state.erel)
         keys, key_states = self._state_lookup()
         at_cell = K.pairs_ending_at(cell, others, st, self._geo, keys, key_states, hitting)
-        others_raised = raised[raised != cell]
-        touched = K.raise_field(others_raised, pen_old[others_raised] - state.pen_l[
-            others_raised], state.ent_ptr, state.ent_pair, state.rec_ptr, state.rec_pair,
-            self._pair_row, hitting, at_cell, float(pen_old[cell] - state.pen_l[cell]),
-            state.rel, state.erel)
+        skip_pair = scratch[1][0]  # per-pair flags, all zero between calls
+        ranges = [slice(self._row_ptr[x], self._row_ptr[x + 1]) for x in rows]
+        try:
+            for r in ranges:
+                skip_pair[r] = 1
+            others_raised = raised[raised != cell]
+            touched = K.raise_field(
+                others_raised, pen_old[others_raised] - state.pen_l[others_raised],
+                state.ent_ptr, state.ent_pair, state.rec_ptr, state.rec_pair, self._pair_row,
+                skip_pair, at_cell, float(pen_old[cell] - state.pen_l[cell]), state.rel,
+                state.erel)
+            # the endpoint index (and its important subset) in one CSR without the rows
+            # hitting l, with the entries of their remaining landmark beams and of c_l
+            new_pairs = np.concatenate([add_pairs, at_cell.astype(np.int32)])
+            new_cells = np.concatenate([add_cells, np.full(len(at_cell), cell, np.int64)])
+            important = (state.rel[new_pairs] + state.pen_l[new_cells]
+                         >= math.log(IMPORTANT_THRESHOLD))
+            n_cells = len(state.dlm)
+            empty_ptr = np.zeros((0, n_cells + 1), dtype=np.int64)
+            for sel, ptr_name, pair_name, rec_ptr_name, rec_pair_name in (
+                    (slice(None), "ent_ptr", "ent_pair", "rec_ptr", "rec_pair"),
+                    (important, "imp_ptr", "imp_pair", "irec_ptr", "irec_pair")):
+                pairs, cells = new_pairs[sel], new_cells[sel]
+                srt = np.argsort(cells, kind="stable")
+                add_ptr = np.zeros(n_cells + 1, dtype=np.int64)
+                np.cumsum(np.bincount(cells, minlength=n_cells), out=add_ptr[1:])
+                ptr, merged = K.merge_removal(
+                    getattr(state, ptr_name), getattr(state, pair_name),
+                    getattr(state, rec_ptr_name), getattr(state, rec_pair_name), state.dlm,
+                    skip_pair, cell, add_ptr, pairs[srt])
+                setattr(state, ptr_name, ptr)
+                setattr(state, pair_name, merged)
+                setattr(state, rec_ptr_name, empty_ptr)
+                setattr(state, rec_pair_name, np.zeros(0, dtype=np.int32))
+        finally:
+            for r in ranges:
+                skip_pair[r] = 0
         # row sums: the freed rows get the landmark-free ones back, the others are summed
         back = rows[free]
         state.S[back], state.C[back] = base.S[back], base.C[back]
         state.log_un[back] = base.log_un[back]
         changed = np.union1d(rows[~free], touched).astype(np.int64)
-        K.row_sums(changed, st, self._par, state.is_lm, state.erel, state.S, state.C)
+        K.row_sums_serial(changed, st, self._par, state.is_lm, state.erel, state.S, state.C)
         self._update_log_un(state, changed)
-        # endpoint index (and its important subset): one CSR without l's entries
-        new_pairs = np.concatenate([add_pairs, at_cell.astype(np.int32)])
-        new_cells = np.concatenate([add_cells, np.full(len(at_cell), cell, np.int64)])
-        log_thr = math.log(IMPORTANT_THRESHOLD)
-        important = state.rel[new_pairs] + state.pen_l[new_cells] >= log_thr
-        n_cells = len(state.dlm)
-        for pairs, cells, ptr_name, pair_name, rec_ptr_name, rec_pair_name in (
-                (new_pairs, new_cells, "ent_ptr", "ent_pair", "rec_ptr", "rec_pair"),
-                (new_pairs[important], new_cells[important], "imp_ptr", "imp_pair",
-                 "irec_ptr", "irec_pair")):
-            srt = np.argsort(cells, kind="stable")
-            add_ptr = np.zeros(n_cells + 1, dtype=np.int64)
-            np.cumsum(np.bincount(cells, minlength=n_cells), out=add_ptr[1:])
-            ptr, merged = K.merge_removal(
-                getattr(state, ptr_name), getattr(state, pair_name),
-                getattr(state, rec_ptr_name), getattr(state, rec_pair_name), state.dlm,
-                self._pair_row, hitting, cell, add_ptr, pairs[srt].astype(np.int32))
-            setattr(state, ptr_name, ptr)
-            setattr(state, pair_name, merged)
-            setattr(state, rec_ptr_name, np.zeros((0, n_cells + 1), dtype=np.int64))
-            setattr(state, rec_pair_name, np.zeros(0, dtype=np.int32))
 
     def _result(self, state: _State, seconds: float) -> UniquenessResult:
         log_u = -state.C - np.log(state.S)
@@ -932,4 +944,4 @@ class FastSession(Session):
         landmark, the endpoint index), equal to a fresh session of the remaining landmarks up
         to rounding."""
         s = self._check_placed(site_id)
-        self.engine._uncommit(self._state, s)
+        self.engine._uncommit(self._state, s, self._slots())
