@@ -6,6 +6,9 @@ Rows, each over the same seeded random candidates (numba compiled, one warm-up f
   <= 50 ms);
 - ``state add``: :meth:`ExplorerState.add`, what a click costs in the server (the add plus the
   snapshot the page gets: averages and base64 ``U_n``);
+- ``engine remove``: ``FastSession.remove(site)`` of each of those landmarks from a session
+  holding all of them (incremental: only what the landmark changed is undone) and reading the
+  new per-state ``U_n`` (target <= 50 ms);
 - ``state remove``: :meth:`ExplorerState.remove` of each of those landmarks from the layout
   of all of them, through the engine's ``Session.remove``;
 - ``page click (in page)`` / ``page click (playwright)``: click on a candidate (add) or a
@@ -124,6 +127,7 @@ def run(quick: bool = False) -> list[dict]:
     n = 8 if quick else 20
     probe = [int(s) for s in rng.choice(problem.candidates.ids, size=n, replace=False)]
 
+    load_start = os.getloadavg()[0]
     # warm-up (numba caches, first commit)
     warm = engine.session()
     warm.add(probe[0])
@@ -154,6 +158,15 @@ def run(quick: bool = False) -> list[dict]:
         explorer.add(s)
         state_add.append(time.perf_counter() - t)
 
+    # engine remove: each landmark from a session holding all of them, new per-state U_n
+    engine_remove = []
+    for s in probe:
+        session = engine.session(probe)
+        t = time.perf_counter()
+        session.remove(s)
+        _ = session.u_n
+        engine_remove.append(time.perf_counter() - t)
+
     # removal of each of those landmarks from the layout of all of them (Session.remove)
     explorer = ExplorerState(problem, probe)
     removes = []
@@ -165,12 +178,14 @@ def run(quick: bool = False) -> list[dict]:
 
     note = (f"{map_name}: M = {problem.uniqueness.n_states:,} states, "
             f"N = {problem.n_candidates:,} candidates, {engine.n_pairs:,} pairs; engine build "
-            f"{build_s:.1f} s; full evaluate median {1000 * baseline:.1f} ms")
+            f"{build_s:.1f} s; full evaluate median {1000 * baseline:.1f} ms; 1-minute load "
+            f"average {load_start:.1f} before the engine timings, {os.getloadavg()[0]:.1f} "
+            "after them")
     rows = [
         _stats("engine add", engine_add, 50, baseline, map_name, note),
         _stats("state add", state_add, None, baseline, map_name),
-        _stats("state remove (Session.remove)", removes, 50, baseline, map_name,
-               "Session.remove rebuilds the fast session's state for the remaining landmarks"),
+        _stats("engine remove", engine_remove, 50, baseline, map_name),
+        _stats("state remove (Session.remove)", removes, 50, baseline, map_name),
     ]
     with tempfile.TemporaryDirectory() as tmp:
         clicks = _browser(ExplorerState(problem), probe, tmp)
