@@ -674,8 +674,8 @@ class FastEngine:
             # hitting l, with the entries of their remaining landmark beams and of c_l
             new_pairs = np.concatenate([add_pairs, at_cell.astype(np.int32)])
             new_cells = np.concatenate([add_cells, np.full(len(at_cell), cell, np.int64)])
-            important = (state.rel[new_pairs] + state.pen_l[new_cells]
-                         >= math.log(IMPORTANT_THRESHOLD))
+            # (the per-pair rule of _important over these entries: any subset is a valid bound)
+            important = self._important(state, new_pairs, new_cells)
             n_cells = len(state.dlm)
             empty_ptr = np.zeros((0, n_cells + 1), dtype=np.int64)
             for sel, ptr_name, pair_name, rec_ptr_name, rec_pair_name in (
