@@ -841,11 +841,13 @@ def raise_field(cells, dls, ent_ptr, ent_pair, rec_ptr, rec_pair, pair_row, skip
 @numba.njit(cache=True)
 def merge_removal(ent_ptr, ent_pair, rec_ptr, rec_pair, dlm, skip_pair, drop_cell, add_ptr,
                   add_pair):
-    """Like :func:`merge_layers` (one CSR by cell from the main index and the recent layers,
-    no entries on landmark cells), also dropping the entries of pairs with ``skip_pair`` and
-    every entry in ``drop_cell``, and appending the entries ``add_ptr``/``add_pair`` (a CSR by
-    cell) last within each cell. One pass. Returns ``(ptr, pairs)``."""
+    """One CSR by cell from the main index and the recent layers (main first, then layers in
+    order, within a cell; no entries on landmark cells), dropping the entries of pairs with
+    ``skip_pair`` (empty: none) and every entry in ``drop_cell``, and appending the entries
+    ``add_ptr``/``add_pair`` (a CSR by cell) last within each cell. One pass. Returns
+    ``(ptr, pairs)``."""
     n_cells = ent_ptr.shape[0] - 1
+    skip = skip_pair.shape[0] > 0
     ptr = np.zeros(n_cells + 1, np.int64)
     out = np.empty(ent_pair.shape[0] + rec_pair.shape[0] + add_pair.shape[0], np.int32)
     k = 0
@@ -854,13 +856,13 @@ def merge_removal(ent_ptr, ent_pair, rec_ptr, rec_pair, dlm, skip_pair, drop_cel
             if c != drop_cell:
                 for e in range(ent_ptr[c], ent_ptr[c + 1]):
                     p = ent_pair[e]
-                    if not skip_pair[p]:
+                    if not (skip and skip_pair[p]):
                         out[k] = p
                         k += 1
                 for layer in range(rec_ptr.shape[0]):
                     for e in range(rec_ptr[layer, c], rec_ptr[layer, c + 1]):
                         p = rec_pair[e]
-                        if not skip_pair[p]:
+                        if not (skip and skip_pair[p]):
                             out[k] = p
                             k += 1
             for e in range(add_ptr[c], add_ptr[c + 1]):
@@ -968,56 +970,10 @@ def entries_in(cells, ent_ptr, ent_pair, rec_ptr, rec_pair):
 def merge_layers(ent_ptr, ent_pair, rec_ptr, rec_pair, dlm):
     """One CSR by cell from the main index and the recent layers (main first, then layers
     in order, within a cell), dropping entries on landmark cells (``dlm == 0``: no landmark
-    can bring them nearer). Returns ``(ptr, pairs)``."""
-    n_cells = ent_ptr.shape[0] - 1
-    ptr = np.zeros(n_cells + 1, np.int64)
-    for c in range(n_cells):
-        k = 0
-        if dlm[c] > 0.0:
-            k = ent_ptr[c + 1] - ent_ptr[c]
-            for layer in range(rec_ptr.shape[0]):
-                k += rec_ptr[layer, c + 1] - rec_ptr[layer, c]
-        ptr[c + 1] = ptr[c] + k
-    out = np.empty(ptr[n_cells], np.int32)
-    for c in range(n_cells):
-        if dlm[c] > 0.0:
-            k = ptr[c]
-            for e in range(ent_ptr[c], ent_ptr[c + 1]):
-                out[k] = ent_pair[e]
-                k += 1
-            for layer in range(rec_ptr.shape[0]):
-                for e in range(rec_ptr[layer, c], rec_ptr[layer, c + 1]):
-                    out[k] = rec_pair[e]
-                    k += 1
-    return ptr, out
-
-
-@numba.njit(cache=True)
-def filter_entries(ptr, pairs, rel, pen_l, dlm, log_thr):
-    """The important entries of one CSR by cell of the endpoint index: ``(ptr, pairs)`` of the
-    entries ``(p, c)`` with ``rel[p] + pen_l[c] >= log_thr`` on cells without a landmark.
-
-    ``rel[p] + pen_l[c]`` is what the pair would score if the landmark beam ending in ``c``
-    scored perfectly (``d = 0``): with the current ``rel``, no effect (b) through that entry
-    alone can take the pair above it. Which entries are kept does not matter for the validity
-    of the bound ``ub2`` (any subset gives an upper bound), only for its tightness. (The
-    engine now chooses them per pair and landmark, ``FastEngine._important``, which is much
-    tighter; this per-entry rule is kept for callers that have no landmark of an entry.)
-    """
-    n_cells = ptr.shape[0] - 1
-    out_ptr = np.zeros(n_cells + 1, np.int64)
-    out = np.empty(pairs.shape[0], np.int32)
-    k = 0
-    for c in range(n_cells):
-        if dlm[c] > 0.0:
-            pc = pen_l[c]
-            for e in range(ptr[c], ptr[c + 1]):
-                p = pairs[e]
-                if rel[p] + pc >= log_thr:
-                    out[k] = p
-                    k += 1
-        out_ptr[c + 1] = k
-    return out_ptr, out[:k].copy()
+    can bring them nearer): :func:`merge_removal` with nothing removed or added. Returns
+    ``(ptr, pairs)``."""
+    return merge_removal(ent_ptr, ent_pair, rec_ptr, rec_pair, dlm, np.zeros(0, np.int8), -1,
+                         np.zeros(ent_ptr.shape[0], np.int64), np.zeros(0, np.int32))
 
 
 def state_blocks(heading: np.ndarray, base: np.ndarray, n_theta: int, cols_p: int,

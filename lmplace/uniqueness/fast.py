@@ -681,14 +681,11 @@ class FastEngine:
             for sel, ptr_name, pair_name, rec_ptr_name, rec_pair_name in (
                     (slice(None), "ent_ptr", "ent_pair", "rec_ptr", "rec_pair"),
                     (important, "imp_ptr", "imp_pair", "irec_ptr", "irec_pair")):
-                pairs, cells = new_pairs[sel], new_cells[sel]
-                srt = np.argsort(cells, kind="stable")
-                add_ptr = np.zeros(n_cells + 1, dtype=np.int64)
-                np.cumsum(np.bincount(cells, minlength=n_cells), out=add_ptr[1:])
+                add_ptr, add_sorted = self._by_cell(new_pairs[sel], new_cells[sel], n_cells)
                 ptr, merged = K.merge_removal(
                     getattr(state, ptr_name), getattr(state, pair_name),
                     getattr(state, rec_ptr_name), getattr(state, rec_pair_name), state.dlm,
-                    skip_pair, cell, add_ptr, pairs[srt])
+                    skip_pair, cell, add_ptr, add_sorted)
                 setattr(state, ptr_name, ptr)
                 setattr(state, pair_name, merged)
                 setattr(state, rec_ptr_name, empty_ptr)
