@@ -62,6 +62,21 @@ def _mt_twist(key):
         key[i] = key[(i + _MT_M) % _MT_N] ^ (y >> one) ^ (matrix_a if y & one else zero)
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _mt_next(key, pos):
+    """``(word, pos)``: the next tempered 32-bit output of the MT19937 state ``key`` at
+    ``pos``, twisting the state first when it is used up."""
+    if pos == _MT_N:
+        _mt_twist(key)
+        pos = 0
+    y = key[pos]
+    y ^= y >> np.uint64(11)
+    y ^= (y << np.uint64(7)) & np.uint64(0x9D2C5680)
+    y ^= (y << np.uint64(15)) & np.uint64(0xEFC60000)
+    y ^= y >> np.uint64(18)
+    return y & _U32, pos + 1
+
+
 @nb.njit(cache=True, nogil=True)
 def _legacy_uniforms(seed, n):
     """MT19937 seeded by ``init_genrand(seed)``; ``n`` doubles ``(a >> 5, b >> 6)`` as numpy's
@@ -74,21 +89,9 @@ def _legacy_uniforms(seed, n):
     out = np.empty(n, np.float64)
     pos = _MT_N
     for i in range(n):
-        words = np.empty(2, np.uint64)
-        for k in range(2):
-            if pos == _MT_N:
-                _mt_twist(key)
-                pos = 0
-            y = key[pos]
-            pos += 1
-            y ^= y >> np.uint64(11)
-            y ^= (y << np.uint64(7)) & np.uint64(0x9D2C5680)
-            y ^= (y << np.uint64(15)) & np.uint64(0xEFC60000)
-            y ^= y >> np.uint64(18)
-            words[k] = y & _U32
-        a = words[0] >> np.uint64(5)
-        b = words[1] >> np.uint64(6)
-        out[i] = (a * 67108864.0 + b) / 9007199254740992.0
+        a, pos = _mt_next(key, pos)
+        b, pos = _mt_next(key, pos)
+        out[i] = ((a >> np.uint64(5)) * 67108864.0 + (b >> np.uint64(6))) / 9007199254740992.0
     return out
 
 
