@@ -122,40 +122,103 @@ def _pc(x, t, k, heading, base, delta, xy, ranges, ucos, usin, geo):
     return (rr + geo[8]) * geo[9] + cc + geo[8]
 
 
+@numba.njit(cache=True)
+def distinct_offsets(delta):
+    """The sorted distinct non-ambiguous cell offsets of ``delta`` and a lookup table from an
+    offset ``d`` to its index, ``lut[d - lo]`` (offsets span a few beam lengths of cells, so
+    the table is small)."""
+    lo, hi = np.int64(2**62), np.int64(-(2**62))
+    flat = delta.ravel()
+    for d in flat:
+        if d != _AMB:
+            lo = min(lo, np.int64(d))
+            hi = max(hi, np.int64(d))
+    if hi < lo:
+        return np.zeros(1, np.int64), np.zeros(1, np.int32), np.int64(0)
+    lut = np.full(hi - lo + 1, -1, np.int32)
+    for d in flat:
+        if d != _AMB:
+            lut[d - lo] = 0
+    n = 0
+    for i in range(lut.shape[0]):
+        if lut[i] == 0:
+            lut[i] = n
+            n += 1
+    offsets = np.empty(n, np.int64)
+    for i in range(lut.shape[0]):
+        if lut[i] >= 0:
+            offsets[lut[i]] = lo + i
+    return offsets, lut, lo
+
+
 @numba.njit(cache=True, parallel=True)
-def beam_order(heading, base, delta, validk, nvalid, pen_s, n_sample):
+def beam_order(heading, base, delta, validk, nvalid, pen_s, n_sample, offsets, lut, lo):
     """Screening order ``(M, n_theta, K)`` int16: per row and heading of ``x~``, beams by
     decreasing mean screening penalty over ``n_sample`` evenly spread states of that heading
-    (a beam that lands far from walls for most poses prunes most pairs). Ambiguous offsets go
-    last (screening skips them)."""
+    (a beam that lands far from walls for most poses prunes most pairs), ties in beam order.
+    Ambiguous offsets go last (screening skips them).
+
+    The mean depends only on the heading and the cell offset, so it is computed once per
+    heading and distinct offset (``offsets``, ``lut``, ``lo``: :func:`distinct_offsets`), and
+    each row sorts the ranks of its beams' means (equal means, equal ranks; beam position as
+    the tie-break, as a stable sort of the means)."""
     m = heading.shape[0]
     n_theta, k_beams = delta.shape[1], delta.shape[2]
-    order = np.zeros((m, n_theta, k_beams), np.int16)
+    n_off = offsets.shape[0]
     n_cells = m // n_theta
     step = max(1, n_cells // max(1, n_sample))
+    score = np.empty((n_theta, n_off))
+    for jo in numba.prange(n_theta * n_off):
+        j, o = jo // n_off, jo % n_off
+        d = offsets[o]
+        s = 0.0
+        cnt = 0
+        for c in range(0, n_cells, step):
+            t = c * n_theta + j
+            if t >= m or heading[t] != j:
+                continue
+            s += pen_s[base[t] + d]
+            cnt += 1
+        score[j, o] = -s / max(cnt, 1)
+    rank = np.empty((n_theta, n_off), np.int64)
+    for j in numba.prange(n_theta):
+        srt = np.argsort(score[j])
+        r = 0
+        for i in range(n_off):
+            if i > 0 and score[j, srt[i]] != score[j, srt[i - 1]]:
+                r += 1
+            rank[j, srt[i]] = r
+    order = np.zeros((m, n_theta, k_beams), np.int16)
     for x in numba.prange(m):
         nv = nvalid[x]
-        score = np.empty(nv)
+        key = np.empty(nv, np.int64)
         for j in range(n_theta):
             for q in range(nv):
-                k = validk[x, q]
-                d = delta[x, j, k]
-                if d == _AMB:
-                    score[q] = np.inf
-                    continue
-                s = 0.0
-                cnt = 0
-                for c in range(0, n_cells, step):
-                    t = c * n_theta + j
-                    if t >= m or heading[t] != j:
-                        continue
-                    s += pen_s[base[t] + d]
-                    cnt += 1
-                score[q] = -s / max(cnt, 1)
-            srt = np.argsort(score, kind="mergesort")
+                d = delta[x, j, validk[x, q]]
+                rk = n_off if d == _AMB else rank[j, lut[d - lo]]
+                key[q] = rk * k_beams + q
+            key.sort()
             for q in range(nv):
-                order[x, j, q] = validk[x, srt[q]]
+                order[x, j, q] = validk[x, key[q] % k_beams]
     return order
+
+
+@numba.njit(cache=True)
+def counting_sort(keys, n_keys):
+    """``(ptr (n_keys + 1,), perm)``: the stable order of ``keys`` in ``0..n_keys-1`` (a
+    counting sort), and where each key's run starts in it."""
+    ptr = np.zeros(n_keys + 1, np.int64)
+    for i in range(keys.shape[0]):
+        ptr[keys[i] + 1] += 1
+    for c in range(n_keys):
+        ptr[c + 1] += ptr[c]
+    fill = ptr[:-1].copy()
+    perm = np.empty(keys.shape[0], np.int64)
+    for i in range(keys.shape[0]):
+        c = keys[i]
+        perm[fill[c]] = i
+        fill[c] += 1
+    return ptr, perm
 
 
 @numba.njit(cache=True, inline="always")

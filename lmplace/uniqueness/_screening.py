@@ -29,15 +29,20 @@ The work is ``M^2 K / (vector width)`` subtractions from tables that fit the cac
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
+from numba.cpython.unsafe.numbers import trailing_zeros
 
-from lmplace.uniqueness._kernels import _AMB, _screen_offsets, _screen_sum
+from lmplace.uniqueness._kernels import _AMB, _screen_offsets, _screen_sum, distinct_offsets
 
 #: States per tile: one 64-bit survivor mask per (tile, row).
 TILE = 64
 #: Beams added between two "is any member of the tile still alive" tests.
 BEAMS_PER_CHECK = 8
+#: Rows of one parallel task of :func:`emit_rows` (its bitmap and value scratch are per task).
+ROW_BLOCK = 8
 #: Filter value of a tile slot without a state (never survives).
 _NO_STATE = np.float32(1e30)
 
@@ -85,35 +90,6 @@ def state_tiles(heading: np.ndarray, base: np.ndarray, n_theta: int, cols_p: int
     return np.concatenate(tiles), np.concatenate(heads)
 
 
-@numba.njit(cache=True)
-def distinct_offsets(delta):
-    """The sorted distinct non-ambiguous cell offsets of ``delta`` and a lookup table from an
-    offset ``d`` to its index, ``lut[d - lo]`` (offsets span a few beam lengths of cells, so
-    the table is small)."""
-    lo, hi = np.int64(2**62), np.int64(-(2**62))
-    flat = delta.ravel()
-    for d in flat:
-        if d != _AMB:
-            lo = min(lo, np.int64(d))
-            hi = max(hi, np.int64(d))
-    if hi < lo:
-        return np.zeros(1, np.int64), np.zeros(1, np.int32), np.int64(0)
-    lut = np.full(hi - lo + 1, -1, np.int32)
-    for d in flat:
-        if d != _AMB:
-            lut[d - lo] = 0
-    n = 0
-    for i in range(lut.shape[0]):
-        if lut[i] == 0:
-            lut[i] = n
-            n += 1
-    offsets = np.empty(n, np.int64)
-    for i in range(lut.shape[0]):
-        if lut[i] >= 0:
-            offsets[lut[i]] = lo + i
-    return offsets, lut, lo
-
-
 @numba.njit(cache=True, parallel=True)
 def screen_offset_ids(delta, order, nvalid, lut, lo):
     """Per row and heading of ``x~``: the ids (:func:`distinct_offsets`) of the row's
@@ -135,37 +111,58 @@ def screen_offset_ids(delta, order, nvalid, lut, lo):
 
 
 @numba.njit(cache=True, parallel=True)
-def filter_masks(r0, r1, ids, count, tile_state, tile_head, base, pen32, offsets, thr):
+def filter_masks(r0, r1, ids, count, tile_state, tile_head, base, pen32, offsets, thr,
+                 n_slots):
     """``mask[tile, x - r0]``: bit ``s`` set when state ``s`` of the tile passes the ``float32``
-    filter for row ``x`` (parallel over tiles)."""
+    filter for row ``x`` (parallel over tiles; ``n_slots`` at least the worker threads, each
+    with its own table, so that no table is allocated per tile).
+
+    Four beams are added to the members' sums in one vector pass (one load and store of the
+    sums per four beams); every :data:`BEAMS_PER_CHECK` beams the tile is abandoned for the
+    row when no member is above the threshold."""
     n_tiles = tile_state.shape[0]
     n_off = offsets.shape[0]
     mask = np.zeros((n_tiles, r1 - r0), np.uint64)
-    for tile in numba.prange(n_tiles):
+    tabs = np.empty((n_slots, n_off, TILE), np.float32)
+    accs = np.empty((n_slots, TILE), np.float32)
+    half = (n_tiles + 1) // 2
+    for k in numba.prange(n_tiles):
+        # even tiles first, then odd ones: the static halves of two workers hold tiles from
+        # every part of the map (neighbouring tiles cost about the same)
+        tile = 2 * k if k < half else 2 * (k - half) + 1
+        tab = tabs[numba.get_thread_id()]
+        acc = accs[numba.get_thread_id()]
         j = tile_head[tile]
-        tab = np.empty((n_off, TILE), np.float32)
         _tile_table(tab, tile, tile_state, base, pen32, offsets, _NO_STATE)
-        acc = np.empty(TILE, np.float32)
         for x in range(r0, r1):
             n = count[x, j]
+            row = ids[x, j]
             for s in range(TILE):
                 acc[s] = 0.0
-            alive = True
-            for q0 in range(0, n, BEAMS_PER_CHECK):
-                for q in range(q0, min(n, q0 + BEAMS_PER_CHECK)):
-                    line = tab[ids[x, j, q]]
+            q0 = 0
+            live = 1
+            while q0 < n:
+                q1 = min(n, q0 + BEAMS_PER_CHECK)
+                while q0 + 4 <= q1:
+                    l0, l1 = tab[row[q0]], tab[row[q0 + 1]]
+                    l2, l3 = tab[row[q0 + 2]], tab[row[q0 + 3]]
+                    for s in range(TILE):
+                        acc[s] = acc[s] - l0[s] - l1[s] - l2[s] - l3[s]
+                    q0 += 4
+                for q in range(q0, q1):
+                    line = tab[row[q]]
                     for s in range(TILE):
                         acc[s] -= line[s]
+                q0 = q1
                 live = 0
                 for s in range(TILE):
                     live += acc[s] >= thr
                 if live == 0:
-                    alive = False
                     break
-            if alive:
+            if live:
                 bits = np.uint64(0)
                 for s in range(TILE):
-                    if acc[s] >= thr:
+                    if acc[s] >= thr and tile_state[tile, s] >= 0:  # (no beam: n == 0)
                         bits |= np.uint64(1) << np.uint64(s)
                 mask[tile, x - r0] = bits
     return mask
@@ -190,122 +187,132 @@ def _tile_table(tab, tile, tile_state, base, pen, offsets, empty):
 
 
 @numba.njit(cache=True, parallel=True)
-def exact_tile_pairs(r0, mask, ids, count, tile_state, tile_head, base, pen_s, offsets,
-                     log_tau):
-    """The exact screening of the pairs the filter's ``mask`` keeps, tile by tile (parallel
-    over tiles): the ``float64`` sums of the same penalties in the same beam order as
-    :func:`~lmplace.uniqueness._kernels._screen_sum` for the members the filter kept. A partial
-    sum only decreases, so "the sum over every beam is at least ``log tau``" is "never dropped".
-    Returns ``(start, x~, value)``: the kept pairs grouped by tile, then by row; those of row
-    ``r0 + i`` in tile ``b`` are ``start[b, i]:start[b, i + 1]``."""
+def row_capacity(mask):
+    """Per row of ``mask`` (:func:`filter_masks`): the pairs the filter kept in every tile,
+    plus one for the self pair (an upper bound of the row's pairs; parallel over rows)."""
     n_tiles, rows = mask.shape
-    cap = np.zeros(n_tiles + 1, np.int64)
-    for tile in numba.prange(n_tiles):
-        c = 0
-        for i in range(rows):
+    cap = np.empty(rows, np.int64)
+    for i in numba.prange(rows):
+        c = 1
+        for tile in range(n_tiles):
             bits = mask[tile, i]
             while bits:
                 bits &= bits - np.uint64(1)
                 c += 1
-        cap[tile + 1] = c
-    ptr = np.cumsum(cap)
-    start = np.empty((n_tiles, rows + 1), np.int64)
-    out_t = np.empty(ptr[-1], np.int32)
-    out_v = np.empty(ptr[-1])
-    for tile in numba.prange(n_tiles):
-        if cap[tile + 1] == 0:
-            start[tile, :] = ptr[tile]
-            continue
-        j = tile_head[tile]
-        tab = np.empty((offsets.shape[0], TILE))
-        _tile_table(tab, tile, tile_state, base, pen_s, offsets, np.inf)
-        lanes = np.empty(TILE + 3, np.int64)
-        k = ptr[tile]
-        for i in range(rows):
-            start[tile, i] = k
-            bits = mask[tile, i]
-            if bits == 0:
-                continue
-            x = r0 + i
-            n_lanes = 0
-            s = 0
-            while bits:
-                if bits & np.uint64(1):
-                    lanes[n_lanes] = s
-                    n_lanes += 1
-                bits >>= np.uint64(1)
-                s += 1
-            for g in range(n_lanes, n_lanes + 3):
-                lanes[g] = lanes[0]  # padding of the last group of four
-            n = count[x, j]
-            # four members at a time: four independent sums hide the subtraction latency
-            for g in range(0, n_lanes, 4):
-                s0, s1, s2, s3 = lanes[g], lanes[g + 1], lanes[g + 2], lanes[g + 3]
-                a0 = a1 = a2 = a3 = 0.0
-                for q in range(n):
-                    line = tab[ids[x, j, q]]
-                    a0 -= line[s0]
-                    a1 -= line[s1]
-                    a2 -= line[s2]
-                    a3 -= line[s3]
-                for h, a in ((0, a0), (1, a1), (2, a2), (3, a3)):
-                    if g + h < n_lanes and a >= log_tau:
-                        out_t[k] = tile_state[tile, lanes[g + h]]
-                        out_v[k] = a
-                        k += 1
-        start[tile, rows] = k
-    return start, out_t, out_v
+        cap[i] = c
+    return cap
 
 
 @numba.njit(cache=True, parallel=True)
-def rows_of_tile_pairs(r0, start, out_t, out_v, heading, base, delta, order, nvalid, pen_s,
-                       log_tau):
-    """Tile-grouped kept pairs (:func:`exact_tile_pairs`) to rows (parallel over rows):
-    ``(counts (rows,), x~ int32, value)`` row by row with ``x~`` ascending, each row's self
-    pair added when the screening dropped it (with its partial sum, as
-    :func:`~lmplace.uniqueness._kernels.screen_block` keeps it)."""
-    n_tiles = start.shape[0]
-    rows = start.shape[1] - 1
+def emit_rows(r0, mask, slot, tile_state, tile_head, heading, base, delta, order, nvalid,
+              pen_s, log_tau, out_t, out_v, out_e, out_row):
+    """The exact screening of the pairs the filter's ``mask`` keeps, row by row (parallel over
+    blocks of :data:`ROW_BLOCK` rows), written in place: row ``r0 + i`` goes to
+    ``slot[i]:slot[i] + counts[i]`` of ``out_t`` (``x~`` ascending), ``out_v`` (value),
+    ``out_e`` (``exp`` of the value) and ``out_row`` (the row). Returns ``counts``.
+
+    Per kept member the ``float64`` sum of the same penalties in the same beam order as
+    :func:`~lmplace.uniqueness._kernels._screen_sum` (four members at a time: four
+    independent sums hide the subtraction latency); a partial sum only decreases, so "the sum
+    over every beam is at least ``log tau``" is "never dropped". The self pair is added when
+    the screening dropped it, with its partial sum (as
+    :func:`~lmplace.uniqueness._kernels.screen_block` keeps it). The row's pairs are ordered
+    by a bitmap over the states (a scan of the words between the lowest and the highest kept
+    ``x~``), not by a sort.
+    """
+    n_tiles, rows = mask.shape
+    m = heading.shape[0]
+    n_words = (m + 63) // 64
     counts = np.zeros(rows, np.int64)
-    has_self = np.zeros(rows, np.bool_)
-    for i in numba.prange(rows):
-        c = 0
-        for tile in range(n_tiles):
-            for k in range(start[tile, i], start[tile, i + 1]):
-                c += 1
-                if out_t[k] == r0 + i:
-                    has_self[i] = True
-        counts[i] = c + (0 if has_self[i] else 1)
-    row_ptr = np.zeros(rows + 1, np.int64)
-    for i in range(rows):
-        row_ptr[i + 1] = row_ptr[i] + counts[i]
-    kept_t = np.empty(row_ptr[rows], np.int32)
-    kept_v = np.empty(row_ptr[rows])
-    for i in numba.prange(rows):
-        lo, hi = row_ptr[i], row_ptr[i + 1]
-        f = lo
-        for tile in range(n_tiles):
-            for k in range(start[tile, i], start[tile, i + 1]):
-                kept_t[f] = out_t[k]
-                kept_v[f] = out_v[k]
-                f += 1
-        if not has_self[i]:
+    for blk in numba.prange((rows + ROW_BLOCK - 1) // ROW_BLOCK):
+        seen = np.zeros(n_words, np.uint64)
+        value = np.empty(m)
+        cells = np.empty(TILE + 3, np.int64)
+        states = np.empty(TILE + 3, np.int64)
+        for i in range(blk * ROW_BLOCK, min(rows, (blk + 1) * ROW_BLOCK)):
             x = r0 + i
             sd, ns = _screen_offsets(x, delta, order, nvalid)
-            j = heading[x]
-            q, a = _screen_sum(pen_s, base[x], sd[j], ns[j], log_tau)
-            kept_t[f] = x
-            kept_v[f] = a
-        srt = np.argsort(kept_t[lo:hi], kind="mergesort")
-        tmp_t = kept_t[lo:hi][srt].copy()
-        tmp_v = kept_v[lo:hi][srt].copy()
-        kept_t[lo:hi] = tmp_t
-        kept_v[lo:hi] = tmp_v
-    return counts, kept_t, kept_v
+            w_lo, w_hi = n_words, -1
+            for tile in range(n_tiles):
+                bits = mask[tile, i]
+                if bits == 0:
+                    continue
+                j = tile_head[tile]
+                n = ns[j]
+                n_lanes = 0
+                while bits:
+                    s = trailing_zeros(bits)
+                    bits &= bits - np.uint64(1)
+                    t = tile_state[tile, s]
+                    states[n_lanes] = t
+                    cells[n_lanes] = base[t]
+                    n_lanes += 1
+                for g in range(n_lanes, n_lanes + 3):  # padding of the last group of four
+                    states[g] = states[0]
+                    cells[g] = cells[0]
+                for g in range(0, n_lanes, 4):
+                    c0, c1, c2, c3 = cells[g], cells[g + 1], cells[g + 2], cells[g + 3]
+                    a0 = a1 = a2 = a3 = 0.0
+                    for q in range(n):
+                        o = sd[j, q]
+                        a0 -= pen_s[c0 + o]
+                        a1 -= pen_s[c1 + o]
+                        a2 -= pen_s[c2 + o]
+                        a3 -= pen_s[c3 + o]
+                    for h, a in ((0, a0), (1, a1), (2, a2), (3, a3)):
+                        if g + h < n_lanes and a >= log_tau:
+                            t = states[g + h]
+                            w = t >> 6
+                            seen[w] |= np.uint64(1) << np.uint64(t & 63)
+                            value[t] = a
+                            w_lo = min(w_lo, w)
+                            w_hi = max(w_hi, w)
+            w = x >> 6
+            bit = np.uint64(1) << np.uint64(x & 63)
+            if not seen[w] & bit:  # the self pair, dropped by the screening
+                jx = heading[x]
+                q, a = _screen_sum(pen_s, base[x], sd[jx], ns[jx], log_tau)
+                seen[w] |= bit
+                value[x] = a
+                w_lo = min(w_lo, w)
+                w_hi = max(w_hi, w)
+            f = slot[i]
+            for w in range(w_lo, w_hi + 1):
+                bits = seen[w]
+                seen[w] = 0
+                while bits:
+                    t = (w << 6) + trailing_zeros(bits)
+                    bits &= bits - np.uint64(1)
+                    a = value[t]
+                    out_t[f] = t
+                    out_v[f] = a
+                    out_e[f] = math.exp(a)
+                    out_row[f] = x
+                    f += 1
+            counts[i] = f - slot[i]
+    return counts
+
+
+@numba.njit(cache=True)
+def close_gaps(slot, counts, out_t, out_v, out_e, out_row):
+    """Move rows written at ``slot[i]`` (``counts[i]`` pairs each) left so that they follow
+    each other from ``slot[0]`` on, in place; returns the end."""
+    f = slot[0]
+    for i in range(slot.shape[0]):
+        src = slot[i]
+        if src != f:
+            for k in range(counts[i]):
+                out_t[f + k] = out_t[src + k]
+                out_v[f + k] = out_v[src + k]
+                out_e[f + k] = out_e[src + k]
+                out_row[f + k] = out_row[src + k]
+        f += counts[i]
+    return f
 
 
 class SweepScreening:
-    """The sweep screening's tables for one engine build (see the module docstring).
+    """The sweep screening's tables and its output for one engine build (see the module
+    docstring).
 
     Parameters
     ----------
@@ -315,21 +322,36 @@ class SweepScreening:
         Headings and padded raster width.
     log_tau : float
         Screening threshold.
+    offsets : tuple, optional
+        ``distinct_offsets(delta)`` when already computed
+        (:func:`~lmplace.uniqueness._kernels.distinct_offsets`).
+
+    Notes
+    -----
+    Each :meth:`screen` call writes its rows' pairs straight into the engine's per-pair
+    arrays (``x~``, value, ``exp`` of the value, row), grown in place for the call
+    (``ndarray.resize``: ``realloc``, which moves the pages of a large block instead of
+    copying them), so the pairs are never held twice (no joining of per-call chunks).
     """
 
-    #: Survivor masks and row starts held at once (bytes): sets how many rows one call screens.
+    #: Survivor masks held at once (bytes): sets how many rows one call screens.
     mask_budget_bytes = 64 << 20
+    #: Below this many states one call screens every row (the tables are gathered once).
+    single_call_states = 16384
 
-    def __init__(self, heading, base, delta, order, nvalid, pen_s, n_theta, cols_p, log_tau):
+    def __init__(self, heading, base, delta, order, nvalid, pen_s, n_theta, cols_p, log_tau,
+                 offsets=None):
         self.heading, self.base, self.delta = heading, base, delta
         self.order, self.nvalid, self.pen_s = order, nvalid, pen_s
         self.log_tau = float(log_tau)
-        self.offsets, lut, lo = distinct_offsets(delta)
+        self.offsets, lut, lo = distinct_offsets(delta) if offsets is None else offsets
         self.ids, self.count = screen_offset_ids(delta, order, nvalid, lut, lo)
         self.tile_state, self.tile_head = state_tiles(heading, base, n_theta, cols_p)
         self.pen32 = pen_s.astype(np.float32)
         self.thr = filter_threshold(log_tau, float(pen_s.max()) if pen_s.size else 0.0,
                                     delta.shape[2])
+        self._out = (np.empty(0, np.int32), np.empty(0), np.empty(0), np.empty(0, np.int32))
+        self._end = 0
 
     def rows_per_call(self, m: int) -> int:
         """Rows per :meth:`screen` call (:meth:`rows_for`)."""
@@ -338,24 +360,52 @@ class SweepScreening:
     @classmethod
     def rows_for(cls, m: int, n_tiles: int) -> int:
         """Rows per call for ``m`` states in ``n_tiles`` tiles: the survivor masks within
-        :attr:`mask_budget_bytes`, and at least four calls for a progress bar on large maps
-        (each call gathers the tiles' tables again, which is cheap next to the sums)."""
-        by_memory = cls.mask_budget_bytes // max(1, 16 * n_tiles)
-        return int(max(256, min(m, by_memory, max(1024, -(-m // 4)))))
+        :attr:`mask_budget_bytes`, and from :attr:`single_call_states` states on at least
+        four calls for a progress bar (each call gathers the tiles' tables again, which is
+        cheap next to the sums)."""
+        by_memory = cls.mask_budget_bytes // max(1, 8 * n_tiles)
+        by_progress = m if m < cls.single_call_states else -(-m // 4)
+        return int(max(256, min(m, by_memory, by_progress)))
 
     @classmethod
     def mask_bytes(cls, m: int, n_theta: int) -> int:
-        """Bytes of the survivor masks and the per-tile row starts of one call (at most one
+        """Bytes of the survivor masks and the per-row slots of one call (at most one
         part-filled tile per heading)."""
         n_tiles = -(-m // TILE) + n_theta
-        return 16 * n_tiles * min(m, cls.rows_for(m, n_tiles))  # masks + row starts
+        rows = min(m, cls.rows_for(m, n_tiles))
+        return 8 * n_tiles * rows + 32 * rows
 
-    def screen(self, r0: int, r1: int):
-        """``(counts, x~, values)`` of rows ``r0..r1-1`` (:func:`rows_of_tile_pairs`)."""
-        mask = filter_masks(r0, r1, self.ids, self.count, self.tile_state, self.tile_head,
-                            self.base, self.pen32, self.offsets, self.thr)
-        pairs = exact_tile_pairs(r0, mask, self.ids, self.count, self.tile_state,
-                                 self.tile_head, self.base, self.pen_s, self.offsets,
-                                 self.log_tau)
-        return rows_of_tile_pairs(r0, *pairs, self.heading, self.base, self.delta, self.order,
-                                  self.nvalid, self.pen_s, self.log_tau)
+    def screen(self, r0: int, r1: int) -> np.ndarray:
+        """Screen rows ``r0..r1-1``, append their pairs to the output (:meth:`pairs`) and
+        return their counts."""
+        # static scheduling: dynamic chunks of tiles ran the sums markedly slower (numba 0.6x)
+        previous = numba.set_parallel_chunksize(0)
+        try:
+            mask = filter_masks(r0, r1, self.ids, self.count, self.tile_state,
+                                self.tile_head, self.base, self.pen32, self.offsets, self.thr,
+                                numba.config.NUMBA_NUM_THREADS)
+        finally:
+            numba.set_parallel_chunksize(previous)
+        cap = row_capacity(mask)
+        slot = np.empty(r1 - r0, np.int64)
+        slot[0] = self._end
+        np.cumsum(cap[:-1], out=slot[1:])
+        slot[1:] += self._end
+        need = int(slot[-1] + cap[-1])
+        for a in self._out:
+            a.resize(need, refcheck=False)  # no view of them exists yet
+        counts = emit_rows(r0, mask, slot, self.tile_state, self.tile_head, self.heading,
+                           self.base, self.delta, self.order, self.nvalid, self.pen_s,
+                           self.log_tau, *self._out)
+        del mask
+        self._end = int(close_gaps(slot, counts, *self._out)) if np.any(counts != cap) \
+            else need
+        return counts
+
+    def pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(x~ int32, value, exp(value), row int32)`` of every pair screened so far, row by
+        row with ``x~`` ascending (the arrays are handed over, not copied)."""
+        for a in self._out:
+            a.resize(self._end, refcheck=False)
+        out, self._out = self._out, None
+        return out

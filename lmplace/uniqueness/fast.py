@@ -282,7 +282,9 @@ class FastEngine:
         validk = np.zeros((m, k), dtype=np.int16)
         vr, vk = np.nonzero(ok)
         validk[vr, np.arange(len(vr)) - np.repeat(np.cumsum(nvalid) - nvalid, nvalid)] = vk
-        order = K.beam_order(heading, base, delta, validk, nvalid, pen_s, int(n_sample))
+        offsets = K.distinct_offsets(delta)
+        order = K.beam_order(heading, base, delta, validk, nvalid, pen_s, int(n_sample),
+                             *offsets)
 
         # 2. pair screening (see the class docstring)
         log_tau = math.log(tau)
@@ -292,7 +294,7 @@ class FastEngine:
         screen_start = time.perf_counter()
         if screening == "sweep":
             sweep = SweepScreening(heading, base, delta, order, nvalid, pen_s, n_theta, cols_p,
-                                   log_tau)
+                                   log_tau, offsets)
             block = sweep.rows_per_call(m)
         elif screening == "tiles":
             tiles = K.state_blocks(heading, base, n_theta, cols_p)
@@ -307,7 +309,7 @@ class FastEngine:
             for r0 in range(0, m, block):
                 r1 = min(m, r0 + block)
                 if screening == "sweep":
-                    counts, kept_t, kept_v = sweep.screen(r0, r1)
+                    counts = sweep.screen(r0, r1)
                 elif screening == "pairs":
                     counts = K.screen_block(r0, r1, heading, base, delta, order, nvalid,
                                             pen_s, log_tau, buf, buf_val)
@@ -324,10 +326,10 @@ class FastEngine:
                         f"{r1:,} of {m:,} rows), more than the memory limit "
                         f"{format_bytes(limit)}; use a coarser working resolution, fewer "
                         "headings, fewer beams, a smaller max range or a larger tau")
-                if screening != "sweep":
+                if screening != "sweep":  # the sweep writes into its output in place
                     kept_t, kept_v = K.compact_rows(buf, buf_val, counts)
-                chunks.append(kept_t)
-                val_chunks.append(kept_v)
+                    chunks.append(kept_t)
+                    val_chunks.append(kept_v)
                 if progress is not None:
                     progress(r1, m)
         finally:
@@ -336,9 +338,15 @@ class FastEngine:
         buf = buf_val = None
         row_ptr = np.zeros(m + 1, dtype=np.int64)
         np.cumsum(counts_all, out=row_ptr[1:])
-        tilde = np.concatenate(chunks) if chunks else np.zeros(0, np.int32)
-        rel0 = np.concatenate(val_chunks) if val_chunks else np.zeros(0)
-        del chunks, val_chunks
+        if screening == "sweep":
+            tilde, rel0, erel0, pair_row = sweep.pairs()
+            del sweep
+        else:
+            tilde = np.concatenate(chunks) if chunks else np.zeros(0, np.int32)
+            rel0 = np.concatenate(val_chunks) if val_chunks else np.zeros(0)
+            del chunks, val_chunks
+            pair_row = np.repeat(np.arange(m, dtype=np.int32), counts_all)
+            erel0 = K.exp_of(rel0)
         # rows whose screening value is not their exact landmark-free rel
         if sl > sr:
             recompute = np.arange(m, dtype=np.int64)
@@ -346,17 +354,14 @@ class FastEngine:
             amb = (delta == K.AMBIGUOUS) & ok[:, None, :]
             recompute = np.flatnonzero(amb.any(axis=(1, 2))).astype(np.int64)
             del amb
-        pair_row = np.repeat(np.arange(m, dtype=np.int32), counts_all)
         # position of the self pair x~ = x in each row (rows are sorted by x~)
         selfp = K.self_pairs(row_ptr, tilde)
 
         # inverted index: padded cell -> (row, beam) of ideal beams hitting it
-        vc = hit[vr, vk]
-        srt = np.lexsort((vk, vr, vc))
+        # (np.nonzero lists (row, beam) in order: a stable sort by cell keeps it in each cell)
+        inv_ptr, srt = K.counting_sort(hit[vr, vk], n_cells)
         inv_row = vr[srt].astype(np.int64)
         inv_beam = vk[srt].astype(np.int64)
-        inv_ptr = np.zeros(n_cells + 1, dtype=np.int64)
-        np.cumsum(np.bincount(vc, minlength=n_cells), out=inv_ptr[1:])
 
         # disc of radius d_max (cell offsets and centre distances, EDT arithmetic)
         rad = int(math.ceil(dmax / res))
@@ -403,7 +408,7 @@ class FastEngine:
         self._par = self._make_par()
         all_rows = np.arange(m, dtype=np.int64)
         base.C[:] = nvalid * c_r
-        base.erel = K.exp_of(rel0)
+        base.erel = erel0
         base.S[:] = np.add.reduceat(base.erel, row_ptr[:-1])  # every row holds its self pair
         K.row_values(recompute, self._st, self._par, geo, base.is_lm, base.pen_l, base.rel,
                      base.S, base.C)

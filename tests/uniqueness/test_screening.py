@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from tiny_maps import grid_map, odd_room
+from tiny_maps import grid_map, odd_room, symmetric_room
 
 from lmplace.maps.grid import OccupancyGridMap
 from lmplace.maps.synthetic import make_environment
 from lmplace.uniqueness import ENGINES, build_problem
+from lmplace.uniqueness import _kernels as K
 from lmplace.uniqueness import _screening as S
 from lmplace.uniqueness._screening import SweepScreening
 
@@ -86,6 +87,80 @@ def test_state_tiles_partition_the_states_by_heading():
         assert np.all(heading[t[t >= 0]] == j)
     # at most one partly filled tile per heading
     assert np.sum((tile_state < 0).any(axis=1)) <= 3
+
+
+def test_sweep_with_a_loose_filter_equals_pairs(small_sensor, monkeypatch):
+    # a filter keeping far more than the exact screening: rows end short of the slots the
+    # filter reserved and are moved together (close_gaps), in one call and in several
+    problem = build_problem(OccupancyGridMap(make_environment("office"), 0.5), small_sensor)
+    pairs = ENGINES["fast"](problem, screening="pairs")
+    monkeypatch.setattr(S, "filter_threshold", lambda log_tau, pen_max, n_beams:
+                        np.float32(log_tau - 15.0))
+    moved = []
+    close_gaps = S.close_gaps
+
+    def counted(*args):
+        moved.append(1)
+        return close_gaps(*args)
+
+    monkeypatch.setattr(S, "close_gaps", counted)
+    _same_pairs(ENGINES["fast"](problem, screening="sweep"), pairs)
+    monkeypatch.setattr(SweepScreening, "rows_per_call", lambda self, m: 300)
+    _same_pairs(ENGINES["fast"](problem, screening="sweep"), pairs)
+    assert len(moved) > 1
+
+
+def _reference_beam_order(heading, base, delta, validk, nvalid, pen_s, n_sample):
+    """Per row and heading: a stable sort of the beams by minus the mean penalty over the
+    sampled states of the heading (ambiguous offsets last), one sum per beam in sample order."""
+    m, n_theta, k_beams = delta.shape
+    n_cells = m // n_theta
+    step = max(1, n_cells // max(1, n_sample))
+    order = np.zeros((m, n_theta, k_beams), np.int16)
+    for j in range(n_theta):
+        samples = np.array([t for t in range(j, n_cells * n_theta, step * n_theta)
+                            if t < m and heading[t] == j], dtype=np.int64)
+        for x in range(m):
+            ks = validk[x, :nvalid[x]].astype(np.int64)
+            d = delta[x, j, ks].astype(np.int64)
+            score = np.full(len(ks), np.inf)
+            ok = d != K.AMBIGUOUS
+            if len(samples):
+                sums = np.cumsum(pen_s[base[samples][None, :] + d[ok][:, None]], axis=1)[:, -1]
+                score[ok] = -sums / len(samples)
+            else:
+                score[ok] = -0.0
+            order[x, j, :len(ks)] = ks[np.argsort(score, kind="stable")]
+    return order
+
+
+@pytest.mark.parametrize("kind, n_theta", [("odd", 4), ("symmetric", 8), ("office", 4)])
+def test_beam_order_equals_reference(small_sensor, monkeypatch, kind, n_theta):
+    # the per-(heading, offset) table of mean penalties gives the very order of scoring every
+    # beam of every row (ties, e.g. beams ending off the map for every sample, in beam order)
+    m = (OccupancyGridMap(make_environment(kind), 0.5) if kind == "office"
+         else grid_map(odd_room() if kind == "odd" else symmetric_room()))
+    calls = []
+    beam_order = K.beam_order
+
+    def captured(*args):
+        calls.append((args, beam_order(*args)))
+        return calls[-1][1]
+
+    monkeypatch.setattr(K, "beam_order", captured)
+    ENGINES["fast"](build_problem(m, small_sensor, n_theta=n_theta))
+    (args, order), = calls
+    np.testing.assert_array_equal(order, _reference_beam_order(*args[:7]))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.integers(0, 40), max_size=300), st.integers(0, 5))
+def test_counting_sort_is_a_stable_sort(keys, extra):
+    keys = np.array(keys, dtype=np.int64)
+    n_keys = int(keys.max() + 1 + extra) if len(keys) else extra
+    ptr, perm = K.counting_sort(keys, n_keys)
+    np.testing.assert_array_equal(perm, np.argsort(keys, kind="stable"))
+    np.testing.assert_array_equal(np.diff(ptr), np.bincount(keys, minlength=n_keys))
 
 
 def test_unknown_screening_is_refused(small_map, small_sensor):
