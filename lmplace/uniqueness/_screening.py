@@ -187,18 +187,22 @@ def _tile_table(tab, tile, tile_state, base, pen, offsets, empty):
 
 
 @numba.njit(cache=True, parallel=True)
-def row_capacity(mask):
+def row_capacity(r0, mask, state_slot):
     """Per row of ``mask`` (:func:`filter_masks`): the pairs the filter kept in every tile,
-    plus one for the self pair (an upper bound of the row's pairs; parallel over rows)."""
+    plus one for the self pair when the filter dropped it (an upper bound of the row's pairs;
+    ``state_slot[x] = TILE * tile + member``; parallel over rows)."""
     n_tiles, rows = mask.shape
     cap = np.empty(rows, np.int64)
     for i in numba.prange(rows):
-        c = 1
+        c = 0
         for tile in range(n_tiles):
             bits = mask[tile, i]
             while bits:
                 bits &= bits - np.uint64(1)
                 c += 1
+        slot = state_slot[r0 + i]
+        if not (mask[slot // TILE, i] >> np.uint64(slot % TILE)) & np.uint64(1):
+            c += 1
         cap[i] = c
     return cap
 
@@ -347,6 +351,9 @@ class SweepScreening:
         self.offsets, lut, lo = distinct_offsets(delta) if offsets is None else offsets
         self.ids, self.count = screen_offset_ids(delta, order, nvalid, lut, lo)
         self.tile_state, self.tile_head = state_tiles(heading, base, n_theta, cols_p)
+        self.state_slot = np.empty(len(heading), np.int64)  # tile and member of each state
+        filled = self.tile_state.ravel() >= 0
+        self.state_slot[self.tile_state.ravel()[filled]] = np.flatnonzero(filled)
         self.pen32 = pen_s.astype(np.float32)
         self.thr = filter_threshold(log_tau, float(pen_s.max()) if pen_s.size else 0.0,
                                     delta.shape[2])
@@ -386,7 +393,7 @@ class SweepScreening:
                                 numba.config.NUMBA_NUM_THREADS)
         finally:
             numba.set_parallel_chunksize(previous)
-        cap = row_capacity(mask)
+        cap = row_capacity(r0, mask, self.state_slot)
         slot = np.empty(r1 - r0, np.int64)
         slot[0] = self._end
         np.cumsum(cap[:-1], out=slot[1:])
