@@ -382,6 +382,11 @@ class SweepScreening:
         rows = min(m, cls.rows_for(m, n_tiles))
         return 8 * n_tiles * rows + 32 * rows
 
+    @staticmethod
+    def table_bytes(n_offsets: float, n_threads: int) -> int:
+        """Bytes of the filter's per-thread tables for ``n_offsets`` distinct cell offsets."""
+        return int(n_threads * (n_offsets + 1) * TILE * 4)
+
     def screen(self, r0: int, r1: int) -> np.ndarray:
         """Screen rows ``r0..r1-1``, append their pairs to the output (:meth:`pairs`) and
         return their counts."""
@@ -390,7 +395,7 @@ class SweepScreening:
         try:
             mask = filter_masks(r0, r1, self.ids, self.count, self.tile_state,
                                 self.tile_head, self.base, self.pen32, self.offsets, self.thr,
-                                numba.config.NUMBA_NUM_THREADS)
+                                numba.config.NUMBA_NUM_THREADS)  # (table_bytes)
         finally:
             numba.set_parallel_chunksize(previous)
         cap = row_capacity(r0, mask, self.state_slot)

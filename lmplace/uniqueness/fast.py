@@ -100,11 +100,12 @@ from lmplace.uniqueness.result import (
 
 __all__ = ["FastEngine", "FastSession", "pruning_bound"]
 
-#: Peak bytes per surviving pair of building the engine and one evaluation: tilde (4), rel
-#: (8), pair_row (4), erel (8), the screening chunks while they are joined (12) and the
-#: evaluated state's rel + erel (16). Checked against the measured peak in
+#: Peak bytes per surviving pair of building the engine and one evaluation, per screening:
+#: tilde (4), rel (8), pair_row (4), erel (8) and the evaluated state's rel + erel (16); the
+#: pair and 2x2-block screenings also hold their per-call chunks while they are joined (12),
+#: the sweep writes into the pair arrays in place. Checked against the measured peak in
 #: ``benchmarks/bench_scale.py``.
-PAIR_BYTES = 52
+PAIR_BYTES = {"sweep": 40, "tiles": 52, "pairs": 52}
 #: More bytes per pair while a session runs: its state's rel + erel (16), its live pairs (4)
 #: and, per scratch slot (parallel worker), the candidate kernels' two floats and a flag (17).
 SESSION_PAIR_BYTES = 20
@@ -209,15 +210,22 @@ class FastEngine:
         pad_cells = (r.rows + 2 * (sensor.max_range_m / r.resolution_m + 4)) * (
             r.cols + 2 * (sensor.max_range_m / r.resolution_m + 4))
         limit = problem.memory_limit_bytes
+        if screening not in SCREENINGS:
+            raise InputError(f"expected one of {', '.join(map(repr, SCREENINGS))}, got "
+                             f"{screening!r}", field="screening")
+        pair_bytes = self._pair_bytes = PAIR_BYTES[screening]
         block = int(max(64, min(m, (8 << 20) // max(1, 4 * m))))
         # ranges, hits, valid beams, inverted index; offsets + screening order + the sweep's
         # offset ids; per row; per padded cell (8 arrays); the screening buffer (the 2x2 and
-        # pair screenings) or the sweep's survivor masks
+        # pair screenings) or the sweep's survivor masks and per-thread tables (a row per
+        # cell offset within the maximum range)
+        offsets_bound = math.pi * (sensor.max_range_m / r.resolution_m + 2) ** 2
         dense = (m * k * (8 + 8 + 2 + 16) + m * n_theta * k * (4 + 2 + 4) + m * 64
                  + pad_cells * 8 * 9
-                 + (SweepScreening.mask_bytes(m, n_theta) if screening == "sweep"
-                    else block * m * 12))
-        check_memory(dense + m * PAIR_BYTES, limit,
+                 + (SweepScreening.mask_bytes(m, n_theta)
+                    + SweepScreening.table_bytes(offsets_bound, numba.config.NUMBA_NUM_THREADS)
+                    if screening == "sweep" else block * m * 12))
+        check_memory(dense + m * pair_bytes, limit,
                      f"the fast engine's arrays ({m:,} states x {k} beams)")
         self.raster = r
         sr, sl, dmax = field.sigma_range_m, field.sigma_landmark_m, field.max_dist_m
@@ -288,9 +296,6 @@ class FastEngine:
 
         # 2. pair screening (see the class docstring)
         log_tau = math.log(tau)
-        if screening not in SCREENINGS:
-            raise InputError(f"expected one of {', '.join(map(repr, SCREENINGS))}, got "
-                             f"{screening!r}", field="screening")
         screen_start = time.perf_counter()
         if screening == "sweep":
             sweep = SweepScreening(heading, base, delta, order, nvalid, pen_s, n_theta, cols_p,
@@ -319,10 +324,10 @@ class FastEngine:
                 counts_all[r0:r1] = counts
                 total += int(counts.sum())
                 projected = total / r1 * m
-                if dense + total * PAIR_BYTES > limit:
+                if dense + total * pair_bytes > limit:
                     raise ResourceError(
                         f"the fast engine's surviving pairs need about "
-                        f"{format_bytes(dense + projected * PAIR_BYTES)} (projected from "
+                        f"{format_bytes(dense + projected * pair_bytes)} (projected from "
                         f"{r1:,} of {m:,} rows), more than the memory limit "
                         f"{format_bytes(limit)}; use a coarser working resolution, fewer "
                         "headings, fewer beams, a smaller max range or a larger tau")
@@ -428,11 +433,12 @@ class FastEngine:
                      "threads": numba.get_num_threads()}
 
     def memory_estimate_bytes(self, session: bool = False) -> int:
-        """Estimated peak memory of this engine (its arrays, :data:`PAIR_BYTES` per surviving
-        pair), with ``session`` also of one incremental session (:data:`SESSION_PAIR_BYTES`
-        and :data:`SLOT_PAIR_BYTES` per scratch slot, per pair). The constructor checks the
+        """Estimated peak memory of this engine (its arrays, and per surviving pair the
+        :data:`PAIR_BYTES` of its screening), with ``session`` also of one incremental
+        session (:data:`SESSION_PAIR_BYTES` and :data:`SLOT_PAIR_BYTES` per scratch slot, per
+        pair). The constructor checks the
         same figure, projected from the rows screened so far, against the memory limit."""
-        per_pair = PAIR_BYTES
+        per_pair = self._pair_bytes
         if session:
             slots = max(1, min(FastSession.max_slots, numba.get_num_threads()))
             per_pair += SESSION_PAIR_BYTES + slots * SLOT_PAIR_BYTES
