@@ -216,8 +216,8 @@ def emit_rows(r0, mask, slot, tile_state, tile_head, heading, base, delta, order
     ``out_e`` (``exp`` of the value) and ``out_row`` (the row). Returns ``counts``.
 
     Per kept member the ``float64`` sum of the same penalties in the same beam order as
-    :func:`~lmplace.uniqueness._kernels._screen_sum` (four members at a time: four
-    independent sums hide the subtraction latency); a partial sum only decreases, so "the sum
+    :func:`~lmplace.uniqueness._kernels._screen_sum` (eight members of one heading at a
+    time, from every tile of the heading); a partial sum only decreases, so "the sum
     over every beam is at least ``log tau``" is "never dropped". The self pair is added when
     the screening dropped it, with its partial sum (as
     :func:`~lmplace.uniqueness._kernels.screen_block` keeps it). The row's pairs are ordered
@@ -231,41 +231,48 @@ def emit_rows(r0, mask, slot, tile_state, tile_head, heading, base, delta, order
     for blk in numba.prange((rows + ROW_BLOCK - 1) // ROW_BLOCK):
         seen = np.zeros(n_words, np.uint64)
         value = np.empty(m)
-        cells = np.empty(TILE + 3, np.int64)
-        states = np.empty(TILE + 3, np.int64)
+        members = np.empty(m, np.int64)
+        cs = np.empty(8, np.int64)
         for i in range(blk * ROW_BLOCK, min(rows, (blk + 1) * ROW_BLOCK)):
             x = r0 + i
             sd, ns = _screen_offsets(x, delta, order, nvalid)
             w_lo, w_hi = n_words, -1
+            n_kept = 0  # the filter's survivors of the row, by heading (tiles are)
             for tile in range(n_tiles):
                 bits = mask[tile, i]
-                if bits == 0:
-                    continue
-                j = tile_head[tile]
-                n = ns[j]
-                n_lanes = 0
                 while bits:
-                    s = trailing_zeros(bits)
+                    members[n_kept] = tile_state[tile, trailing_zeros(bits)]
                     bits &= bits - np.uint64(1)
-                    t = tile_state[tile, s]
-                    states[n_lanes] = t
-                    cells[n_lanes] = base[t]
-                    n_lanes += 1
-                for g in range(n_lanes, n_lanes + 3):  # padding of the last group of four
-                    states[g] = states[0]
-                    cells[g] = cells[0]
-                for g in range(0, n_lanes, 4):
-                    c0, c1, c2, c3 = cells[g], cells[g + 1], cells[g + 2], cells[g + 3]
-                    a0 = a1 = a2 = a3 = 0.0
+                    n_kept += 1
+            g1 = 0
+            while g1 < n_kept:
+                g0 = g1
+                j = heading[members[g0]]
+                while g1 < n_kept and heading[members[g1]] == j:
+                    g1 += 1
+                n = ns[j]
+                # eight members at a time: eight independent sums hide the add latency (the
+                # last group repeats the heading's first member)
+                for g in range(g0, g1, 8):
+                    for h in range(8):
+                        cs[h] = base[members[g + h] if g + h < g1 else members[g0]]
+                    c0, c1, c2, c3, c4, c5, c6, c7 = (cs[0], cs[1], cs[2], cs[3], cs[4],
+                                                      cs[5], cs[6], cs[7])
+                    a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = 0.0
                     for q in range(n):
                         o = sd[j, q]
                         a0 -= pen_s[c0 + o]
                         a1 -= pen_s[c1 + o]
                         a2 -= pen_s[c2 + o]
                         a3 -= pen_s[c3 + o]
-                    for h, a in ((0, a0), (1, a1), (2, a2), (3, a3)):
-                        if g + h < n_lanes and a >= log_tau:
-                            t = states[g + h]
+                        a4 -= pen_s[c4 + o]
+                        a5 -= pen_s[c5 + o]
+                        a6 -= pen_s[c6 + o]
+                        a7 -= pen_s[c7 + o]
+                    for h, a in ((0, a0), (1, a1), (2, a2), (3, a3), (4, a4), (5, a5), (6, a6),
+                                 (7, a7)):
+                        if g + h < g1 and a >= log_tau:
+                            t = members[g + h]
                             w = t >> 6
                             seen[w] |= np.uint64(1) << np.uint64(t & 63)
                             value[t] = a
