@@ -18,13 +18,17 @@ The *sweep* screening does the same sums as wide vector arithmetic instead:
    with no gather. Every :data:`BEAMS_PER_CHECK` beams the tile is abandoned for this row when
    no member is still above the threshold.
 3. The filter runs in ``float32`` against ``log tau`` minus a margin that covers its rounding
-   (:func:`filter_threshold`), so it keeps every pair the exact screening keeps, and a few more.
-   The pairs it keeps are screened again exactly (``float64``, beam order, early stop: the very
-   sum of the pair-by-pair screening), so the result is the same pairs with bit-identical
-   values, sorted by ``x~``.
+   (:func:`filter_threshold`), so it keeps every pair the exact screening keeps, and a few more
+   (:func:`filter_masks`: one bit per tile member and row).
+4. Row by row, the members the filter kept in every tile are screened again exactly
+   (``float64``, beam order: the very sum of the pair-by-pair screening, eight members of one
+   heading at a time), so the result is the same pairs with bit-identical values; a bitmap over
+   the states orders each row by ``x~`` without a sort, and the row is written straight into
+   the engine's per-pair arrays at a slot the filter's counts reserve (:func:`emit_rows`,
+   :class:`SweepScreening`).
 
 The work is ``M^2 K / (vector width)`` subtractions from tables that fit the cache, instead of
-``M^2`` times ~30 scalar random reads.
+``M^2`` times ~30 scalar random reads, plus one ``float64`` sum per kept pair.
 """
 
 from __future__ import annotations
