@@ -95,23 +95,24 @@ def state_tiles(heading: np.ndarray, base: np.ndarray, n_theta: int, cols_p: int
 
 
 @numba.njit(cache=True, parallel=True)
-def screen_offset_ids(delta, order, nvalid, lut, lo):
-    """Per row and heading of ``x~``: the ids (:func:`distinct_offsets`) of the row's
-    non-ambiguous cell offsets in screening order, and their count (as
+def screen_offset_ids(delta, order, nvalid, lut, lo, ids):
+    """Per heading of ``x~`` and row: the ids (:func:`distinct_offsets`) of the row's
+    non-ambiguous cell offsets in screening order into ``ids`` ``(n_theta, M, K)`` (heading
+    first: the filter reads the rows of one heading one after the other; ``int16`` when the
+    ids fit), and their count ``(n_theta, M)`` (as
     :func:`~lmplace.uniqueness._kernels._screen_offsets`)."""
     m, n_theta, k_beams = delta.shape
-    ids = np.zeros((m, n_theta, k_beams), np.int32)
-    count = np.zeros((m, n_theta), np.int64)
+    count = np.zeros((n_theta, m), np.int64)
     for x in numba.prange(m):
         for j in range(n_theta):
             c = 0
             for q in range(nvalid[x]):
                 d = delta[x, j, order[x, j, q]]
                 if d != _AMB:
-                    ids[x, j, c] = lut[d - lo]
+                    ids[j, x, c] = lut[d - lo]
                     c += 1
-            count[x, j] = c
-    return ids, count
+            count[j, x] = c
+    return count
 
 
 @numba.njit(cache=True, parallel=True)
@@ -139,8 +140,8 @@ def filter_masks(r0, r1, ids, count, tile_state, tile_head, base, pen32, offsets
         j = tile_head[tile]
         _tile_table(tab, tile, tile_state, base, pen32, offsets, _NO_STATE)
         for x in range(r0, r1):
-            n = count[x, j]
-            row = ids[x, j]
+            n = count[j, x]
+            row = ids[j, x]
             for s in range(TILE):
                 acc[s] = 0.0
             q0 = 0
@@ -360,7 +361,10 @@ class SweepScreening:
         self.order, self.nvalid, self.pen_s = order, nvalid, pen_s
         self.log_tau = float(log_tau)
         self.offsets, lut, lo = distinct_offsets(delta) if offsets is None else offsets
-        self.ids, self.count = screen_offset_ids(delta, order, nvalid, lut, lo)
+        m, n_theta_, k_beams = delta.shape
+        id_type = np.int16 if len(self.offsets) <= np.iinfo(np.int16).max else np.int32
+        self.ids = np.zeros((n_theta_, m, k_beams), id_type)
+        self.count = screen_offset_ids(delta, order, nvalid, lut, lo, self.ids)
         self.tile_state, self.tile_head = state_tiles(heading, base, n_theta, cols_p)
         self.state_slot = np.empty(len(heading), np.int64)  # tile and member of each state
         filled = self.tile_state.ravel() >= 0
