@@ -362,8 +362,7 @@ class SweepScreening:
         self.log_tau = float(log_tau)
         self.offsets, lut, lo = distinct_offsets(delta) if offsets is None else offsets
         m, n_theta_, k_beams = delta.shape
-        id_type = np.int16 if len(self.offsets) <= np.iinfo(np.int16).max else np.int32
-        self.ids = np.zeros((n_theta_, m, k_beams), id_type)
+        self.ids = np.zeros((n_theta_, m, k_beams), self.id_dtype(len(self.offsets)))
         self.count = screen_offset_ids(delta, order, nvalid, lut, lo, self.ids)
         self.tile_state, self.tile_head = state_tiles(heading, base, n_theta, cols_p)
         self.state_slot = np.empty(len(heading), np.int64)  # tile and member of each state
@@ -374,6 +373,12 @@ class SweepScreening:
                                     delta.shape[2])
         self._out = (np.empty(0, np.int32), np.empty(0), np.empty(0), np.empty(0, np.int32))
         self._end = 0
+
+    @staticmethod
+    def id_dtype(n_offsets: int) -> type:
+        """Integer type of the offset ids: ``int16`` when they fit (half the bytes the filter
+        reads per row), else ``int32``."""
+        return np.int16 if n_offsets <= np.iinfo(np.int16).max else np.int32
 
     def rows_per_call(self, m: int) -> int:
         """Rows per :meth:`screen` call (:meth:`rows_for`)."""

@@ -47,6 +47,15 @@ def test_sweep_equals_pairs_rotated_raster_and_eight_headings(small_sensor):
                 ENGINES["fast"](problem, screening="pairs"))
 
 
+def test_sweep_with_int32_offset_ids_equals_pairs(small_sensor, monkeypatch):
+    # maps with more than 32767 distinct cell offsets (fine grids, long beams) use int32 ids
+    problem = build_problem(OccupancyGridMap(make_environment("office"), 0.5), small_sensor)
+    assert SweepScreening.id_dtype(40000) is np.int32
+    monkeypatch.setattr(SweepScreening, "id_dtype", staticmethod(lambda n: np.int32))
+    _same_pairs(ENGINES["fast"](problem, screening="sweep"),
+                ENGINES["fast"](problem, screening="pairs"))
+
+
 def test_sweep_in_several_calls_equals_one(small_sensor, monkeypatch):
     # the survivor masks of a few rows at a time (a large map) give the same pairs
     problem = build_problem(OccupancyGridMap(make_environment("office"), 0.5), small_sensor)
