@@ -361,8 +361,8 @@ class SweepScreening:
         self.order, self.nvalid, self.pen_s = order, nvalid, pen_s
         self.log_tau = float(log_tau)
         self.offsets, lut, lo = distinct_offsets(delta) if offsets is None else offsets
-        m, n_theta_, k_beams = delta.shape
-        self.ids = np.zeros((n_theta_, m, k_beams), self.id_dtype(len(self.offsets)))
+        self.ids = np.zeros((n_theta, len(heading), delta.shape[2]),
+                            self.id_dtype(len(self.offsets)))
         self.count = screen_offset_ids(delta, order, nvalid, lut, lo, self.ids)
         self.tile_state, self.tile_head = state_tiles(heading, base, n_theta, cols_p)
         self.state_slot = np.empty(len(heading), np.int64)  # tile and member of each state

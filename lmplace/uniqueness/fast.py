@@ -436,8 +436,8 @@ class FastEngine:
         """Estimated peak memory of this engine (its arrays, and per surviving pair the
         :data:`PAIR_BYTES` of its screening), with ``session`` also of one incremental
         session (:data:`SESSION_PAIR_BYTES` and :data:`SLOT_PAIR_BYTES` per scratch slot, per
-        pair). The constructor checks the
-        same figure, projected from the rows screened so far, against the memory limit."""
+        pair). The constructor checks the same figure, projected from the rows screened so
+        far, against the memory limit."""
         per_pair = self._pair_bytes
         if session:
             slots = max(1, min(FastSession.max_slots, numba.get_num_threads()))
