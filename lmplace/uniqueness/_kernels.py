@@ -66,10 +66,18 @@ _AMB = -(2**31)
 #: Margin (cells) below which an endpoint counts as on a boundary.
 BOUNDARY_EPS = 1e-9
 #: Effect (b) modes of :func:`_gather` (``bmode``): left out (upper bound ``ub1``), every
-#: entry of the endpoint index (exact), only the important entries (upper bound ``ub2``).
-B_NONE, B_FULL, B_IMPORTANT = 0, 1, 2
+#: entry of the endpoint index (exact), only the important entries (upper bound ``ub2``),
+#: only the important entries of the pairs of rows not hitting the site and no effect (a)
+#: (the outside part of ``ub2``, added to a bound of the rows hitting the site).
+B_NONE, B_FULL, B_IMPORTANT, B_OUTSIDE = 0, 1, 2, 3
 #: The ``live`` argument of :func:`candidate_values` that visits every pair.
 NO_LIVE = (np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0))
+#: The ``store`` argument of :func:`candidate_values` that keeps no per-row values.
+NO_STORE = (np.zeros(0), np.zeros((1, 0), np.int32), np.zeros((1, 0)), np.zeros((0, 2), np.int64))
+#: The ``cache`` argument of :func:`candidate_bounds` without kept per-row values (``ub0``).
+NO_CACHE = (np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64),
+            np.zeros(0, np.int32), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64),
+            np.zeros(0, np.int64))
 
 
 @numba.njit(cache=True, parallel=True)
@@ -317,6 +325,16 @@ def _push(p, dl, f, acc, mark, fac, plist, npair):
     return npair + 1
 
 
+@numba.njit(cache=True, inline="always")
+def _reads(p, outside, use_live, mark, inv_row, a0, a1, pair_row):
+    """Effect (b) of :func:`_gather` reads pair ``p``: for ``outside``, only when its row does
+    not hit the site; with live pairs, when its row does not hit the site or ``p`` is live
+    (marked by effect (a)); else always."""
+    if outside:
+        return _count_in(inv_row, a0, a1, pair_row[p]) == 0
+    return not use_live or mark[p] or _count_in(inv_row, a0, a1, pair_row[p]) == 0
+
+
 @numba.njit(cache=True)
 def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live):
     """Per-pair change of ``rel`` if a landmark is added at padded cell ``site``.
@@ -326,7 +344,8 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live):
     ``bmode == B_NONE``, existing landmark beams ending in cells within ``d_max`` of ``site``
     where it is nearer than the current nearest landmark score better (the pairs of the
     endpoint index there: every entry for ``B_FULL``, only the important ones for
-    ``B_IMPORTANT``).
+    ``B_IMPORTANT``; for ``B_OUTSIDE`` only the important entries of the pairs of rows not
+    hitting ``site``, and no effect (a)).
     Writes ``acc[p]`` (the sum of the pair's deltas) and sets ``mark[p]`` for every touched
     pair ``p`` (scratch: all zero on entry): 2 if the pair got a single effect-(b) delta, whose
     ``expm1`` is then in ``fac[p]``, else 1. Returns ``(plist, npair, na)``, the touched pairs
@@ -342,7 +361,7 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live):
      pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
     pen_r_off, pen_l_off, inv_l, dmax = par[0], par[1], par[4], par[5]
     dlm, pen_l = dyn[1], dyn[2]
-    if bmode == B_IMPORTANT:
+    if bmode == B_IMPORTANT or bmode == B_OUTSIDE:
         ent_ptr, ent_pair, rec_ptr, rec_pair = dyn[12], dyn[13], dyn[14], dyn[15]
     else:
         ent_ptr, ent_pair, rec_ptr, rec_pair = dyn[7], dyn[8], dyn[9], dyn[10]
@@ -350,16 +369,18 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live):
     cols_p = geo[9]
     live_pair, n_live = live[0], live[1]
     use_live = bmode != B_FULL and n_live.shape[0] > 0
+    outside = bmode == B_OUTSIDE
     lr = site // cols_p
     lc = site - lr * cols_p
     a0 = inv_ptr[site]
     a1 = inv_ptr[site + 1]
+    a_end = a0 if outside else a1  # the rows of effect (a): inv_row[a0:a_end]
     n = 0
     i = a0
-    while i < a1:
+    while i < a_end:
         x = inv_row[i]
         n += n_live[x] if use_live else row_ptr[x + 1] - row_ptr[x]
-        while i < a1 and inv_row[i] == x:
+        while i < a_end and inv_row[i] == x:
             i += 1
     n_disc = disc_dr.shape[0] if bmode != B_NONE else 0
     for d in range(n_disc):
@@ -371,10 +392,10 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live):
     plist = np.empty(n, np.int64)
     npair = 0
     i = a0
-    while i < a1:
+    while i < a_end:
         x = inv_row[i]
         i0 = i
-        while i < a1 and inv_row[i] == x:
+        while i < a_end and inv_row[i] == x:
             i += 1
         n_x = n_live[x] if use_live else row_ptr[x + 1] - row_ptr[x]
         for j in range(n_x):
@@ -408,12 +429,12 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live):
             f = math.expm1(dl)
             for e in range(ent_ptr[c], ent_ptr[c + 1]):
                 p = ent_pair[e]
-                if not use_live or mark[p] or _count_in(inv_row, a0, a1, pair_row[p]) == 0:
+                if _reads(p, outside, use_live, mark, inv_row, a0, a1, pair_row):
                     npair = _push(p, dl, f, acc, mark, fac, plist, npair)
             for layer in range(rec_ptr.shape[0]):
                 for e in range(rec_ptr[layer, c], rec_ptr[layer, c + 1]):
                     p = rec_pair[e]
-                    if not use_live or mark[p] or _count_in(inv_row, a0, a1, pair_row[p]) == 0:
+                    if _reads(p, outside, use_live, mark, inv_row, a0, a1, pair_row):
                         npair = _push(p, dl, f, acc, mark, fac, plist, npair)
     return plist, npair, na
 
@@ -460,9 +481,40 @@ def _new_log_un(x, site, st, par, dyn, acc, mark, rds):
     return bconst - (C[x] + nb * (c_l - c_r)) - math.log(S[x] + rds[x])
 
 
+#: A record keeps the rows outside ``H`` whose change is at least this share of the record's
+#: total change outside ``H`` (the rows left out change the bound by at most this share each).
+NEGLIGIBLE_SHARE = 1e-6
+
+
 @numba.njit(cache=True)
-def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode, live, acc,
-                   mark, fac, rds, rmark, keys, i):
+def _drop_negligible(site, st, dyn, rec_r, rec_v, n):
+    """Compact a record of :func:`_candidate_one` in place: keep the rows hitting the site,
+    and of the others only those whose change ``U_n D / (S + D)`` is at least
+    :data:`NEGLIGIBLE_SHARE` of their total (any subset of them gives a bound, and most of the
+    total sits in few rows: on Intel after 60 picks, 99.9 % in 90 of 940); returns the rows
+    kept."""
+    inv_ptr, inv_row = st[14], st[15]
+    S, log_un = dyn[4], dyn[6]
+    a0, a1 = inv_ptr[site], inv_ptr[site + 1]
+    total = 0.0
+    for j in range(n):
+        x = rec_r[j]
+        if _count_in(inv_row, a0, a1, x) == 0:
+            total += math.exp(log_un[x]) * rec_v[j] / (S[x] + rec_v[j])
+    kept = 0
+    for j in range(n):
+        x = rec_r[j]
+        if (_count_in(inv_row, a0, a1, x) > 0 or
+                math.exp(log_un[x]) * rec_v[j] / (S[x] + rec_v[j]) >= NEGLIGIBLE_SHARE * total):
+            rec_r[kept] = x
+            rec_v[kept] = rec_v[j]
+            kept += 1
+    return kept
+
+
+@numba.njit(cache=True)
+def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode, live, row_ub,
+                   rec_r, rec_v, acc, mark, fac, rds, rmark, keys, i):
     """Objective change of a landmark at padded cell ``site``.
 
     ``mode_min = False``: ``sum_x w_x (U_n'(x) - U_n(x))`` over the rows it changes (add it to
@@ -478,9 +530,19 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
     live pairs of the rows hitting the site, cheaper again and still upper bounds.
     ``acc``/``mark``/``fac`` (per pair) and ``rds``/``rmark`` (per row) are scratch arrays that
     enter and leave all-zero/False, so no sort is needed to gather the deltas of a pair or the
-    pairs of a row.
+    pairs of a row. ``bmode = B_OUTSIDE`` (mean only) returns the part of ``ub2`` of the rows
+    not hitting the site (at most 0: add it to a bound of the rows hitting it).
+
+    Per-row values for :func:`candidate_bounds` to reuse: with ``row_ub`` not empty (one float
+    per entry of the inverted index) the new ``log U_n`` of every row hitting the site is
+    written to the site's entries (rows untouched: ``inf``); with ``rec_r`` not shorter than
+    the rows changed, those rows go to ``rec_r`` in first-touch order (the rows hitting the
+    site first, ascending) and to ``rec_v`` the new ``log U_n`` of those hitting the site and
+    the rise of the row sum ``S`` of the others, leaving out the others whose change is
+    negligible (:func:`_drop_negligible`). Returns ``(value, rows recorded or -1)``.
     """
     log_un = dyn[6]
+    store = row_ub.shape[0] > 0
     plist, npair, na = _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live)
     dead = live[2] if bmode != B_FULL else live[2][:0]
     rlist, nr = _touched_rows(plist, npair, na, st[12], dyn[3], dyn[11], acc, mark, fac, rds,
@@ -495,17 +557,29 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
                 out = math.exp(log_un[x])
                 break
     change = 0.0
+    n_rec = nr if rec_r.shape[0] >= nr and rec_r.shape[0] > 0 else -1
+    inv_ptr, inv_row = st[14], st[15]
     for j in range(nr):
         x = rlist[j]
         v = _new_log_un(x, site, st, par, dyn, acc, mark, rds)
+        if n_rec >= 0:
+            rec_r[j] = x
+            hits = _count_in(inv_row, inv_ptr[site], inv_ptr[site + 1], x) > 0
+            rec_v[j] = v if hits else rds[x]
         if mode_min:
             if weights[x] > 0:
                 out = min(out, math.exp(v))
             if with_keys:
                 change += weights[x] * (math.exp(v) - math.exp(log_un[x]))
-                rds[x] = v  # scratch: no longer needed for this row
         else:
             out += weights[x] * (math.exp(v) - math.exp(log_un[x]))
+        if with_keys or store:
+            rds[x] = v  # scratch: no longer needed for this row
+    if n_rec > 0:
+        n_rec = _drop_negligible(site, st, dyn, rec_r, rec_v, n_rec)
+    if store:
+        for q in range(inv_ptr[site], inv_ptr[site + 1]):
+            row_ub[q] = rds[inv_row[q]] if rmark[inv_row[q]] else np.inf
     if with_keys:
         thr = out * (1.0 + keys[i, 0])
         count = 0
@@ -525,24 +599,37 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
         rmark[rlist[j]] = False
     for j in range(npair):
         mark[plist[j]] = 0
-    return out
+    return out, n_rec
 
 
 @numba.njit(cache=True, parallel=True)
-def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, bmode, live, acc,
-                     mark, fac, rds, rmark):
+def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, bmode, live,
+                     store, acc, mark, fac, rds, rmark):
     """:func:`_candidate_one` per candidate, parallel over the ``acc.shape[0]`` scratch slots
     (candidates ``i, i + slots, ...`` use slot ``i``). ``live``: see :func:`_gather`
-    (:data:`NO_LIVE`: every pair)."""
+    (:data:`NO_LIVE`: every pair). ``store = (row_ub, rec_rows, rec_vals, rec_pos)``
+    (:data:`NO_STORE`: nothing kept) keeps per-row values (:func:`_candidate_one`): ``row_ub``
+    per inverted-index entry, and the rows each candidate changes with their values, those of
+    slot ``s`` one after another in ``rec_rows[s]``/``rec_vals[s]`` (``(slots, capacity)``;
+    one row and no capacity: none), candidate ``i``'s at ``rec_pos[i] = (start, count)``
+    (count -1: the slot had no room)."""
+    row_ub, rec_rows, rec_vals, rec_pos = store
     n = sites.shape[0]
     slots = acc.shape[0]
     out = np.empty(n)
     keys = np.empty((0, 2))
     for s in numba.prange(slots):
+        r = min(np.int64(s), np.int64(rec_rows.shape[0] - 1))
+        off = 0
         for i in range(s, n, slots):
-            out[i] = _candidate_one(sites[i], st, par, geo, dyn, weights, mode_min, order_rows,
-                                    bmode, live, acc[s], mark[s], fac[s], rds[s], rmark[s],
-                                    keys, i)
+            out[i], n_rec = _candidate_one(
+                sites[i], st, par, geo, dyn, weights, mode_min, order_rows, bmode, live, row_ub,
+                rec_rows[r, off:], rec_vals[r, off:], acc[s], mark[s], fac[s], rds[s],
+                rmark[s], keys, i)
+            if rec_pos.shape[0] > 0:
+                rec_pos[i, 0] = off
+                rec_pos[i, 1] = n_rec
+            off += max(n_rec, 0)
     return out
 
 
@@ -556,11 +643,12 @@ def candidate_min_keys(sites, st, par, geo, dyn, weights, order_rows, rtol, acc,
     out = np.empty((n, 3))
     keys = np.full((n, 2), rtol)
     live = (np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0))
+    no_rec = np.zeros(0, np.int32)
     for s in numba.prange(slots):
         for i in range(s, n, slots):
             out[i, 0] = _candidate_one(sites[i], st, par, geo, dyn, weights, True, order_rows,
-                                       B_FULL, live, acc[s], mark[s], fac[s], rds[s], rmark[s],
-                                       keys, i)
+                                       B_FULL, live, live[2], no_rec, live[2], acc[s], mark[s],
+                                       fac[s], rds[s], rmark[s], keys, i)[0]
     out[:, 1] = keys[:, 0]
     out[:, 2] = keys[:, 1]
     return out
@@ -589,7 +677,7 @@ def candidate_effect(site, st, par, geo, dyn):
 
 
 @numba.njit(cache=True, parallel=True)
-def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, exact_self):
+def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, exact_self, cache):
     """Exact upper bound per candidate of what :func:`candidate_values` returns.
 
     Only the rows hitting the site (set ``H``) can gain. A row that only has landmark-beam
@@ -597,18 +685,57 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
     beams end on their landmark cells, ``d = 0``, when ``exact_self``) while other pairs score
     better, so its ``S`` grows and ``U_n`` cannot rise (``C`` is unchanged too, for
     ``"bound"``). A row of ``H`` reaches at best ``U_n = 1`` (``"self"``) or ``exp(B - C'[x])``
-    (``"bound"``: ``S >= 1`` because the self pair scores 0). Hence mean:
-    ``sum_{x in H} w_x (cap_x - U_n(x))``; min: the smaller of the lowest ``U_n`` outside
-    ``H`` and the lowest cap in ``H``. Without ``exact_self`` the bound is infinite. A pass
+    (``"bound"``: ``S >= 1`` because the self pair scores 0), its *cap*. Hence mean:
+    ``sum_{x in H} w_x (b_x - U_n(x))``; min: the smaller of the lowest ``U_n`` outside
+    ``H`` and the lowest ``b_x`` in ``H``. Without ``exact_self`` the bound is infinite. A pass
     over the inverted index only.
+
+    ``b_x`` is the cap, or smaller where ``cache`` keeps per-row values of earlier steps that
+    are still upper bounds (:data:`NO_CACHE`: none, the bound ``ub0``; docs/design.md,
+    section 4). ``cache = (row_ub, ub_step, near, row_hit_step, rec_rows, rec_vals,
+    rec_start, rec_len, rec_step)``: ``row_ub`` the new ``log U_n`` per inverted-index entry
+    from the last ``ub1`` of the site (effect (a) only), computed after ``ub_step[i]``
+    commits; ``rec_*`` a record of the rows a richer evaluation (the outside part of ``ub2``
+    or the exact value) changed (:func:`_candidate_one`: the new ``log U_n`` of the rows of
+    ``H``, the rise ``D`` of the row sum of the others), after ``rec_step[i]`` commits
+    (``rec_len[i]`` -1: none); ``row_hit_step[x]`` the last commit whose landmark row ``x``
+    hits and ``near[i]`` the last commit within ``2 d_max`` of the site.
+
+    Why they stay bounds: every kept value of a row of ``H`` is ``K_x / S'_x``, the row's
+    self term over a lower bound of its row sum with the candidate (``ub1`` drops terms, the
+    exact value has them all). A commit whose landmark row ``x`` does not hit changes the row
+    only through its effect (b): it raises some of the row's pairs and lowers none, and keeps
+    ``K_x`` (the self pair; ``C[x]`` for ``"bound"``); it also lowers the landmark field, which
+    can only raise the candidate's effect (a) on the row's pairs. Every term of ``S'_x`` is
+    then at least as large as before, so ``K_x / S'_x`` stays an upper bound of the new
+    ``U_n'(x)`` while ``row_hit_step[x] <= ub_step[i]``. The candidate's effect (b) also reads
+    the field within ``d_max`` of the site and the row's entries there; a commit changes the
+    field only within ``d_max`` of itself and adds entries only to the rows hitting it: a
+    recorded value needs also ``near[i] <= rec_step[i]``. A row outside ``H`` changes by
+    ``U_n' - U_n = -U_n D / (S + D) <= 0``; under such commits ``D`` can only grow (the same
+    entries and deltas, larger ``exp(rel)``), so this change with the recorded ``D`` and the
+    current ``S`` and ``U_n`` is at least the current one: the recorded rows outside ``H`` add
+    it (for the mean; each is at most 0, so any subset of them gives a bound).
+
+    Returns ``(bound, fresh, inside)``: ``inside`` is the mean bound's part of the rows of
+    ``H`` (the min bound for the min); ``fresh[i, 0]``, every row of ``H`` has a valid kept value (so
+    ``ub1`` computed again could not be lower); ``fresh[i, 1]`` (mean only), also the record
+    is valid in every row (so the bound is as tight as the evaluation that made
+    it, computed again, except through rows it did not change then).
     """
     inv_ptr, inv_row = st[14], st[15]
     c_r, c_l, norm_self, bconst = par[2], par[3], par[6], par[7]
     C, log_un = dyn[5], dyn[6]
-    out = np.empty(sites.shape[0])
-    for i in numba.prange(sites.shape[0]):
+    row_ub, ub_step, near, row_hit_step, rec_rows, rec_vals, rec_start, rec_len, rec_step = cache
+    S = dyn[4]
+    cached = row_ub.shape[0] > 0
+    n = sites.shape[0]
+    out = np.empty(n)
+    fresh = np.zeros((n, 2), np.bool_)
+    inside = np.empty(n)
+    for i in numba.prange(n):
         if not exact_self:
-            out[i] = np.inf
+            out[i] = inside[i] = np.inf
             continue
         site = sites[i]
         a0 = inv_ptr[site]
@@ -620,10 +747,16 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
                 if _count_in(inv_row, a0, a1, x) == 0:
                     mn = math.exp(log_un[x])
                     break
+        rec = cached and rec_len[i] >= 0 and near[i] <= rec_step[i]
+        k = rec_start[i] if rec else 0
+        k_end = k + rec_len[i] if rec else 0
+        every = cached
+        stale = False  # a recorded row changed since the record
         s = 0.0
         q = a0
         while q < a1:
             x = inv_row[q]
+            q0 = q
             nb = 0
             while q < a1 and inv_row[q] == x:
                 nb += 1
@@ -632,13 +765,36 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
                 cap = 1.0
             else:
                 cap = math.exp(bconst - (C[x] + nb * (c_l - c_r)))
+            if cached:
+                ok = row_hit_step[x] <= ub_step[i]
+                if ok:
+                    cap = min(cap, math.exp(row_ub[q0]))
+                if k < k_end and rec_rows[k] == x:  # the record lists H first, ascending
+                    if row_hit_step[x] <= rec_step[i]:
+                        cap = min(cap, math.exp(rec_vals[k]))
+                        ok = True
+                    else:
+                        stale = True
+                    k += 1
+                every = every and ok
             if mode_min:
                 if weights[x] > 0:
                     mn = min(mn, cap)
             else:
                 s += weights[x] * (cap - math.exp(log_un[x]))
+        inside[i] = mn if mode_min else s
+        if rec and not mode_min:
+            for k2 in range(k, k_end):  # recorded rows outside H (still valid ones only)
+                x = rec_rows[k2]
+                if row_hit_step[x] <= rec_step[i]:
+                    u = math.exp(log_un[x])
+                    s += weights[x] * min(0.0, u * (S[x] / (S[x] + rec_vals[k2]) - 1.0))
+                else:
+                    stale = True
         out[i] = mn if mode_min else s
-    return out
+        fresh[i, 0] = every
+        fresh[i, 1] = rec and every and not stale and not mode_min
+    return out, fresh, inside
 
 
 @numba.njit(cache=True)

@@ -86,6 +86,7 @@ from lmplace.errors import InputError, ResourceError
 from lmplace.interfaces import Objective, objective_value
 from lmplace.sensing._kernels import beam_constant
 from lmplace.uniqueness import _kernels as K
+from lmplace.uniqueness._bound_store import BoundStore
 from lmplace.uniqueness._screening import SweepScreening
 from lmplace.uniqueness.problem import UniquenessProblem, check_memory, format_bytes
 from lmplace.uniqueness.result import (
@@ -541,8 +542,11 @@ class FastEngine:
         maximum through all of them (on Intel, a per-entry rule left ``ub2`` loose for about
         150 candidates per step after 75 picks, this rule for 1 or 2).
         """
-        reach = np.bincount(pairs, weights=state.pen_l[cells], minlength=self.n_pairs)
-        return state.rel[pairs] + reach[pairs] >= math.log(IMPORTANT_THRESHOLD)
+        # per pair of these entries (not a bincount over every pair: a large map has tens
+        # of millions of pairs and a commit a few thousand entries)
+        uniq, which = np.unique(pairs, return_inverse=True)
+        reach = np.bincount(which, weights=state.pen_l[cells], minlength=len(uniq))
+        return state.rel[pairs] + reach[which] >= math.log(IMPORTANT_THRESHOLD)
 
     def _scratch(self, slots: int) -> tuple:
         """Scratch arrays of the candidate kernels: per slot two floats and a flag per pair,
@@ -731,7 +735,8 @@ class FastSession(Session):
         their upper bound).
     last_bounded : tuple of int
         Candidates for which the last :meth:`best_candidate` computed each bound of
-        :attr:`bound_modes`.
+        :attr:`bound_modes` (the others were ruled out before, or had every per-row value of
+        that bound stored and still valid, :attr:`reuse_bounds`).
     """
 
     #: Most scratch slots (= parallel workers) of the candidate kernels.
@@ -743,6 +748,10 @@ class FastSession(Session):
     #: The bounds visit only the live pairs of the rows hitting a candidate
     #: (:data:`LIVE_THRESHOLD`); False visits every pair (the tests compare both).
     live_bounds = True
+    #: Keep the per-row values of the bounds between steps and reuse those a commit cannot
+    #: have changed (:func:`~lmplace.uniqueness._kernels.candidate_bounds`); False computes
+    #: every bound afresh (the tests compare both).
+    reuse_bounds = True
 
     def __init__(self, engine: FastEngine, landmark_ids: Iterable[int] = ()):
         super().__init__(engine.problem)
@@ -755,6 +764,8 @@ class FastSession(Session):
         self.last_bounded: tuple[int, ...] = ()
         self._hint = None  # gains of the candidates the last step evaluated exactly
         self._live = None  # live pairs of the bounds (_live_pairs), built on first use
+        self._bounds = None  # per-row bound values kept between steps (_bound_store)
+        self._commits = 0  # commits since the session started (the bound store's clock)
         for s in engine.problem.check_landmarks(landmark_ids):
             engine._commit(self._state, s, self._slots())
 
@@ -811,7 +822,7 @@ class FastSession(Session):
             mode_min = reduction == "min"
             order = self._order_rows(weights) if mode_min else np.zeros(0, np.int64)
             out = K.candidate_values(sites, e._st, e._par, e._geo, dyn, weights, mode_min,
-                                     order, K.B_FULL, K.NO_LIVE, *self._slots())
+                                     order, K.B_FULL, K.NO_LIVE, K.NO_STORE, *self._slots())
             if mode_min:
                 return out
             return objective(self.u_n, w) + out / weights.sum()
@@ -887,12 +898,43 @@ class FastSession(Session):
         def value(raw):  # as in _values
             return raw if mode_min else base + raw / wsum
 
-        ub0 = value(K.candidate_bounds(self._cand_cells[idx], e._st, e._par, e._geo, dyn,
-                                       weights_arr, mode_min, order, e.exact_self))
+        kept = self._bound_store() if e.exact_self and self.reuse_bounds else None
+
+        def kept_bounds(take):  # ub0, tightened by the kept per-row values still valid
+            cache = K.NO_CACHE if kept is None else kept.cache(take)
+            ub, fresh, inside = K.candidate_bounds(self._cand_cells[take], e._st, e._par,
+                                                   e._geo, dyn, weights_arr, mode_min, order,
+                                                   e.exact_self, cache)
+            return value(ub), fresh, value(inside)
+
+        def evaluate(take, mode, live):  # candidate_values, keeping what the store keeps
+            if kept is None or mode_min and mode != K.B_NONE:
+                return value(K.candidate_values(self._cand_cells[take], e._st, e._par, e._geo,
+                                                dyn, weights_arr, mode_min, order, mode, live,
+                                                K.NO_STORE, *scratch))
+            if mode == K.B_NONE:
+                raw = K.candidate_values(self._cand_cells[take], e._st, e._par, e._geo, dyn,
+                                         weights_arr, mode_min, order, mode, live,
+                                         kept.level_one(), *scratch)
+                kept.computed_level_one(take, self._commits)
+                return value(raw)
+            raw = np.empty(len(take))
+            step = kept.chunk()
+            for a in range(0, len(take), step):
+                part = take[a:a + step]
+                store = kept.recording(len(part))
+                raw[a:a + step] = K.candidate_values(
+                    self._cand_cells[part], e._st, e._par, e._geo, dyn, weights_arr, mode_min,
+                    order, mode, live, store, *scratch)
+                kept.keep(part, store, self._commits)
+            return value(raw)
+
+        ub0, fresh, _ = kept_bounds(idx)
         srt = np.lexsort((self._cand_ids[idx], -ub0))
-        idx, ub0 = idx[srt], ub0[srt]
+        idx, ub0, fresh = idx[srt], ub0[srt], fresh[srt]
         scratch = self._slots()
-        chunk = 4 * len(scratch[0])
+        # the first exact evaluations: one per slot where the kept bounds are tight
+        chunk = len(scratch[0]) * (1 if kept is not None else 4)
         ev_ids, ev_vals, ev_keys = [], [], []
         best = -np.inf
 
@@ -906,9 +948,7 @@ class FastSession(Session):
                 ev_keys.append(keys)
                 vals = keys[:, 0]
             else:
-                vals = value(K.candidate_values(self._cand_cells[take], e._st, e._par, e._geo,
-                                                dyn, weights_arr, mode_min, order, K.B_FULL,
-                                                K.NO_LIVE, *scratch))
+                vals = evaluate(take, K.B_FULL, K.NO_LIVE)
             ev_ids.append(take)
             ev_vals.append(vals)
             best = max(best, float(np.max(vals)))
@@ -922,25 +962,34 @@ class FastSession(Session):
             top = idx[np.argsort(-hint, kind="stable")[:chunk]]
             first = np.union1d(first, top[np.isfinite(self._hint[top])])
         exact(first)
-        keep = ~np.isin(idx, first)
-        idx, ub0 = idx[keep], ub0[keep]
+        keep = ~np.isin(idx, first) & ~below(ub0)
         # 2. the tighter bounds (bound_modes) for the candidates the previous ones do not
         #    rule out, then exact values in decreasing order of the last bound while it can
         #    reach the best value
-        rest = idx[~below(ub0)]
-        ub = np.full(len(rest), np.inf)
+        rest, ub, fresh = idx[keep], ub0[keep], fresh[keep]
         counts = []
         live = self._live_pairs() if self.live_bounds else K.NO_LIVE
         if e.exact_self:
             for mode in self.bound_modes:
                 if not len(rest):
                     break
-                counts.append(len(rest))
-                ub = value(K.candidate_values(self._cand_cells[rest], e._st, e._par, e._geo,
-                                              dyn, weights_arr, mode_min, order, mode, live,
-                                              *scratch))
+                # a bound whose kept values are all valid is the kept bound already; for the
+                # mean with kept values, ub2 is the kept bound of the rows hitting the
+                # candidate plus its outside part (B_OUTSIDE, recorded)
+                need = np.flatnonzero(~fresh[:, 0 if mode == K.B_NONE else 1])
+                counts.append(len(need))
+                computed = np.full(len(rest), np.inf)
+                if len(need):
+                    if mode == K.B_IMPORTANT and kept is not None and not mode_min:
+                        inside = kept_bounds(rest[need])[2]  # before the record is replaced
+                        computed[need] = inside + evaluate(rest[need], K.B_OUTSIDE, live) - base
+                    else:
+                        computed[need] = evaluate(rest[need], mode, live)
+                if kept is not None:
+                    ub, fresh, _ = kept_bounds(rest)
+                ub = np.minimum(ub, computed)
                 keep = ~below(ub)
-                rest, ub = rest[keep], ub[keep]
+                rest, ub, fresh = rest[keep], ub[keep], fresh[keep]
             srt = np.lexsort((self._cand_ids[rest], -ub))
             rest, ub = rest[srt], ub[srt]
         pos = 0
@@ -967,6 +1016,30 @@ class FastSession(Session):
         rows = self.engine._commit(self._state, s, self._slots())
         if self._live is not None:
             self._live_update(rows)
+        self._commits += 1
+        if self._bounds is not None:
+            cell = int(self.engine._cells([s])[0])
+            self._bounds.committed(self.engine._rows_hitting(cell), self._near(cell),
+                                   self._commits)
+
+    def _near(self, cell: int) -> np.ndarray:
+        """Candidates within ``2 d_max`` (plus a cell) of padded cell ``cell``: those whose
+        effect (b) reads landmark-field cells a landmark at ``cell`` changes."""
+        e = self.engine
+        cols = e._cols_p
+        dr = self._cand_cells // cols - cell // cols
+        dc = self._cand_cells % cols - cell % cols
+        reach = 2.0 * e._dmax / e.raster.resolution_m + 1.0
+        return np.flatnonzero(dr * dr + dc * dc <= reach * reach)
+
+    def _bound_store(self) -> BoundStore:
+        """The per-row bound values kept between steps (:mod:`lmplace.uniqueness._bound_store`),
+        made on first use."""
+        if self._bounds is None:
+            e = self.engine
+            self._bounds = BoundStore(len(e._inv[1]), len(self._cand_ids), e.n_states,
+                                      len(self._slots()[0]))
+        return self._bounds
 
     def _live_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(live_pair, n_live, dead)`` of every row (:func:`~lmplace.uniqueness._kernels.
@@ -983,9 +1056,11 @@ class FastSession(Session):
                     LIVE_THRESHOLD, *self._live)
 
     def _invalidate_candidate_cache(self) -> None:
-        """Forget what the greedy step keeps between steps (the live pairs): call after any
-        change of the state that is not :meth:`add` (e.g. :meth:`remove`)."""
+        """Forget what the greedy step keeps between steps (the live pairs, the stored
+        bounds): call after any change of the state that is not :meth:`add` (e.g.
+        :meth:`remove`)."""
         self._live = None
+        self._bounds = None
 
     def remove(self, site_id: int) -> None:
         """Take away a landmark, undoing only what it changed (:meth:`FastEngine._uncommit`:

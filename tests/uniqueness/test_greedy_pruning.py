@@ -75,10 +75,11 @@ def test_bounds_are_upper_bounds(small_sensor, normalization, threshold, monkeyp
             for mode_min in (False, True):
                 order = session._order_rows(w) if mode_min else np.zeros(0, np.int64)
                 args = (cells, engine._st, engine._par, engine._geo, dyn, w, mode_min, order)
-                exact = K.candidate_values(*args, K.B_FULL, K.NO_LIVE, *session._slots())
-                ub1 = K.candidate_values(*args, K.B_NONE, K.NO_LIVE, *session._slots())
-                ub2 = K.candidate_values(*args, K.B_IMPORTANT, K.NO_LIVE, *session._slots())
-                ub0 = K.candidate_bounds(*args, engine.exact_self)
+                slots = session._slots()
+                exact = K.candidate_values(*args, K.B_FULL, K.NO_LIVE, K.NO_STORE, *slots)
+                ub1 = K.candidate_values(*args, K.B_NONE, K.NO_LIVE, K.NO_STORE, *slots)
+                ub2 = K.candidate_values(*args, K.B_IMPORTANT, K.NO_LIVE, K.NO_STORE, *slots)
+                ub0 = K.candidate_bounds(*args, engine.exact_self, K.NO_CACHE)[0]
                 tol = 1e-12 * np.maximum(1.0, np.abs(exact))
                 assert np.all(ub1 >= exact - tol)
                 assert np.all(ub2 >= exact - tol)
@@ -124,9 +125,10 @@ def _greedy_run(session, objective, weights, steps, **switches):
 @pytest.mark.parametrize("name", [*MAPS, "synthetic symmetric", "synthetic office",
                                   "synthetic irregular"])
 def test_live_bounds_change_no_pick_and_no_value(small_sensor, name):
-    # the greedy with the live-pair bounds, with bounds over every pair, and with ub0 only
-    # (every candidate ub0 does not rule out evaluated exactly): the same picks, the same
-    # values bit for bit (the values are exact evaluations in every case)
+    # the greedy with the live-pair bounds, with bounds over every pair, with ub0 only
+    # (every candidate ub0 does not rule out evaluated exactly) and without the stored
+    # per-row bounds: the same picks, the same values bit for bit (the values are exact
+    # evaluations in every case)
     from lmplace.maps.grid import OccupancyGridMap
     from lmplace.maps.synthetic import make_environment
 
@@ -141,8 +143,9 @@ def test_live_bounds_change_no_pick_and_no_value(small_sensor, name):
     for objective in (AverageUniqueness(), MinimumUniqueness()):
         for w in (None, weights):
             runs = [_greedy_run(engine.session(), objective, w, steps, **sw) for sw in (
-                {"live_bounds": True}, {"live_bounds": False}, {"bound_modes": ()})]
-            assert runs[0] == runs[1] == runs[2]
+                {"live_bounds": True}, {"live_bounds": False}, {"bound_modes": ()},
+                {"reuse_bounds": False})]
+            assert runs[0] == runs[1] == runs[2] == runs[3]
 
 
 @pytest.mark.parametrize("normalization", ["self", "bound"])
@@ -162,10 +165,11 @@ def test_live_bounds_are_upper_bounds_and_remove_rebuilds_them(small_sensor, nor
                 order = session._order_rows(w) if mode_min else np.zeros(0, np.int64)
                 args = (cells, engine._st, engine._par, engine._geo, session._state.dyn(), w,
                         mode_min, order)
-                exact = K.candidate_values(*args, K.B_FULL, K.NO_LIVE, *session._slots())
+                exact = K.candidate_values(*args, K.B_FULL, K.NO_LIVE, K.NO_STORE,
+                                           *session._slots())
                 tol = 1e-12 * np.maximum(1.0, np.abs(exact))
                 for mode in (K.B_NONE, K.B_IMPORTANT):
-                    bound = K.candidate_values(*args, mode, live, *session._slots())
+                    bound = K.candidate_values(*args, mode, live, K.NO_STORE, *session._slots())
                     assert np.all(bound >= exact - tol)
 
     for _ in range(MERGE_LAYERS + 2):
@@ -187,3 +191,53 @@ def test_live_bounds_are_upper_bounds_and_remove_rebuilds_them(small_sensor, nor
         check()
         session.add(session.best_candidate(AverageUniqueness())[0])
         check()
+
+
+@pytest.mark.parametrize("normalization", ["self", "bound"])
+def test_kept_bounds_stay_upper_bounds_across_commits(small_sensor, normalization):
+    # the per-row values a greedy step keeps (docs/design.md, section 4, "Greedy step") bound
+    # every candidate's exact value at every later step, also for candidates whose kept values
+    # are many commits old, with weights, for the mean and the min, across index merges
+    p = build_problem(grid_map(pillared_hall()), small_sensor, normalization=normalization)
+    engine = FastEngine(p)
+    session = engine.session()
+    rng = np.random.default_rng(21)
+    weights = rng.random(len(p.states))
+    weights[::6] = 0.0
+    checked_fresh = 0
+    for step in range(MERGE_LAYERS + 4):
+        if step % 3 == 0:  # a greedy step fills the store (its exact values and bounds)
+            session.best_candidate(AverageUniqueness(), weights if step % 2 else None)
+        kept = session._bound_store()
+        idx = session._remaining()
+        cells = session._cand_cells[idx]
+        dyn = session._state.dyn()
+        for w in (np.ones(len(p.states)), weights):
+            for mode_min in (False, True):
+                order = session._order_rows(w) if mode_min else np.zeros(0, np.int64)
+                args = (cells, engine._st, engine._par, engine._geo, dyn, w, mode_min, order)
+                exact = K.candidate_values(*args, K.B_FULL, K.NO_LIVE, K.NO_STORE,
+                                           *session._slots())
+                plain, _, _ = K.candidate_bounds(*args, True, K.NO_CACHE)
+                bound, fresh, inside = K.candidate_bounds(*args, True, kept.cache(idx))
+                tol = 1e-12 * np.maximum(1.0, np.abs(exact))
+                assert np.all(bound >= exact - tol)
+                assert np.all(bound <= plain + tol)  # never looser than ub0
+                if not mode_min:
+                    assert np.all(bound <= inside + tol)  # the outside part is at most 0
+                    checked_fresh += int(np.sum(fresh[:, 1]))
+        session.add(int(rng.choice(p.candidates.ids[idx])))
+    assert checked_fresh > 0  # some candidates had a whole valid record
+
+
+def test_kept_bounds_are_forgotten_on_remove(small_sensor):
+    p = build_problem(grid_map(pillared_hall()), small_sensor)
+    session = FastEngine(p).session()
+    for _ in range(3):
+        session.add(session.best_candidate(AverageUniqueness())[0])
+    assert session._bounds is not None
+    session.remove(session.landmark_ids[0])
+    assert session._bounds is None
+    fresh = FastEngine(p).session(session.landmark_ids)
+    assert session.best_candidate(AverageUniqueness()) == fresh.best_candidate(
+        AverageUniqueness())
