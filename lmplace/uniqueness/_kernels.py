@@ -718,10 +718,10 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
     it (for the mean; each is at most 0, so any subset of them gives a bound).
 
     Returns ``(bound, fresh, inside)``: ``inside`` is the mean bound's part of the rows of
-    ``H`` (the min bound for the min); ``fresh[i, 0]``, every row of ``H`` has a valid kept value (so
-    ``ub1`` computed again could not be lower); ``fresh[i, 1]`` (mean only), also the record
-    is valid in every row (so the bound is as tight as the evaluation that made
-    it, computed again, except through rows it did not change then).
+    ``H`` (the min bound for the min); ``fresh[i, 0]``, every row of ``H`` has a valid kept
+    value (so ``ub1`` computed again could not be lower); ``fresh[i, 1]`` (mean only), also the
+    record is valid in every row (so the bound is as tight as the evaluation that made it,
+    computed again, except through rows it did not change then).
     """
     inv_ptr, inv_row = st[14], st[15]
     c_r, c_l, norm_self, bconst = par[2], par[3], par[6], par[7]
