@@ -9,10 +9,11 @@ growth of building the engine and one evaluation (the process's peak resident se
 ``ru_maxrss``, minus its resident set before; the warm-up compiles on a tiny room so its peak
 is lower) next to the engine's own estimate (``FastEngine.memory_estimate_bytes``), and for
 some cases the automatic greedy (Algorithm 1, gradient stop, ``avg``: seconds, picks, mean
-seconds of the first and the last five picks) and the latency of adding / removing one
+seconds of the first and the last five picks; on Intel also with every bound computed afresh,
+``FastSession.reuse_bounds = False``, for the ratio) and the latency of adding / removing one
 landmark in a session holding ten. The whole Infinite Corridor map is built from the shared
 log with the ``maps from-log`` builder (0.1 m), then resampled to 0.5 m. ``--quick``: three
-small cases.
+small cases; ``--case LABEL --no-tiles``: one case without the 2x2-block engine.
 """
 
 from __future__ import annotations
@@ -71,13 +72,14 @@ def _rss_bytes() -> int:
         return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
-def _case(label: str, quick: bool) -> dict:
-    """One case, in this process (called in a subprocess by :func:`run`)."""
+def _case(label: str, quick: bool, tiles: bool = True) -> dict:
+    """One case, in this process (called in a subprocess by :func:`run`); ``tiles=False``
+    leaves out the 2x2-block engine (minutes on the largest cases)."""
     from lmplace.maps.grid import OccupancyGrid, OccupancyGridMap
     from lmplace.placement import GreedyPlacer, build_placement_problem
     from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
     from lmplace.types import Raster
-    from lmplace.uniqueness import FastEngine, build_problem
+    from lmplace.uniqueness import FastEngine, FastSession, build_problem
     from lmplace.uniqueness.objectives import AverageUniqueness
 
     name, res, n_theta, greedy, latency = CASES[label]
@@ -102,28 +104,37 @@ def _case(label: str, quick: bool) -> dict:
            "engine_s": engine_s, "ns_per_pair": 1e9 * engine_s / engine.n_pairs,
            "peak_MB": peak / 1e6, "estimate_MB": engine.memory_estimate_bytes() / 1e6}
     del engine
-    t = time.perf_counter()
-    old = FastEngine(problem, screening="tiles")
-    old.evaluate()
-    old_s = time.perf_counter() - t
-    row.update({"tiles_screen_s": old.screening_seconds, "tiles_engine_s": old_s,
-                "screen tiles/sweep": old.screening_seconds / row["screen_s"],
-                "engine tiles/sweep": old_s / engine_s})
-    del old
+    if tiles:
+        t = time.perf_counter()
+        old = FastEngine(problem, screening="tiles")
+        old.evaluate()
+        old_s = time.perf_counter() - t
+        row.update({"tiles_screen_s": old.screening_seconds, "tiles_engine_s": old_s,
+                    "screen tiles/sweep": old.screening_seconds / row["screen_s"],
+                    "engine tiles/sweep": old_s / engine_s})
+        del old
     if greedy and not quick:
         pp = build_placement_problem(m, sensor, objective=AverageUniqueness(),
                                      n_theta=n_theta)
-        stamps = []
-        placer = GreedyPlacer(epsilon=1.0)
-        placer.on_pick = lambda *_: stamps.append(time.perf_counter())
-        t = time.perf_counter()
-        placement = placer.place(pp, None)
-        row["greedy_s"] = time.perf_counter() - t
-        row["picks"] = placement.stop_count
-        steps = np.diff([t] + stamps)
-        if len(steps) >= 10:
-            row["pick_s_first5"] = float(np.mean(steps[:5]))
-            row["pick_s_last5"] = float(np.mean(steps[-5:]))
+        # with the bound values kept between steps (the default), and on the smaller maps
+        # also with every bound computed afresh, for the ratio in the same process
+        for reuse in (True, False) if latency else (True,):
+            FastSession.reuse_bounds = reuse
+            stamps = []
+            placer = GreedyPlacer(epsilon=1.0)
+            placer.on_pick = lambda *_: stamps.append(time.perf_counter())
+            t = time.perf_counter()
+            placement = placer.place(pp, None)
+            if not reuse:
+                row["greedy_s fresh bounds"] = time.perf_counter() - t
+                continue
+            row["greedy_s"] = time.perf_counter() - t
+            row["picks"] = placement.stop_count
+            steps = np.diff([t] + stamps)
+            if len(steps) >= 10:
+                row["pick_s_first5"] = float(np.mean(steps[:5]))
+                row["pick_s_last5"] = float(np.mean(steps[-5:]))
+        FastSession.reuse_bounds = True
     if latency:
         engine = FastEngine(problem)
         rng = np.random.default_rng(0)
@@ -175,7 +186,7 @@ if __name__ == "__main__":  # pragma: no cover
     if "--case" in sys.argv:
         sys.path.insert(0, str(HERE))
         label = sys.argv[sys.argv.index("--case") + 1]
-        print(json.dumps(_case(label, "--quick" in sys.argv)))
+        print(json.dumps(_case(label, "--quick" in sys.argv, "--no-tiles" not in sys.argv)))
     else:
         for r in run("--quick" in sys.argv):
             print(r)
