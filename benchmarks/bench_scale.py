@@ -122,7 +122,7 @@ def _case(label: str, quick: bool, tiles: bool = True) -> dict:
             FastSession.reuse_bounds = reuse
             stamps = []
             placer = GreedyPlacer(epsilon=1.0)
-            placer.on_pick = lambda *_: stamps.append(time.perf_counter())
+            placer.on_pick = lambda *_, stamps=stamps: stamps.append(time.perf_counter())
             t = time.perf_counter()
             placement = placer.place(pp, None)
             if not reuse:
