@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from tiny_maps import grid_map, odd_room, symmetric_room
+from tiny_maps import grid_map, odd_room, room, symmetric_room
 
 from lmplace.maps.grid import OccupancyGridMap
 from lmplace.maps.synthetic import make_environment
@@ -30,6 +30,22 @@ def test_screenings_equal_pairs(small_map, small_sensor, tau, screening):
     pairs = ENGINES["fast"](problem, tau=tau, screening="pairs")
     _same_pairs(screened, pairs)
     np.testing.assert_array_equal(screened.evaluate(()).log_un, pairs.evaluate(()).log_un)
+
+
+def test_sweep_equals_pairs_with_states_that_see_nothing():
+    # a hall wider than twice the range: the middle states' scans have no return, so every
+    # state explains them and their rows keep all M pairs (the sweep once also kept the empty
+    # slots of part-filled tiles there, more than M pairs per row)
+    from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
+
+    sensor = LikelihoodFieldSensor(fov_deg=180, n_beams=7, max_range_m=1.5)
+    problem = build_problem(grid_map(room(17, 19)), sensor)
+    sweep = ENGINES["fast"](problem, screening="sweep")
+    pairs = ENGINES["fast"](problem, screening="pairs")
+    _same_pairs(sweep, pairs)
+    m = len(problem.states)
+    assert m % 64 and np.max(np.diff(sweep._row_ptr)) == m  # part-filled tiles, full rows
+    np.testing.assert_array_equal(sweep.evaluate(()).log_un, pairs.evaluate(()).log_un)
 
 
 @pytest.mark.parametrize("kind", ["symmetric", "office", "irregular", "office-tiled-2"])
