@@ -3,7 +3,7 @@
 
 A greedy step bounds every candidate's gain before it evaluates the few that can win. The
 bounds are sums over rows: the new ``U_n'`` of each row a candidate changes. A commit changes
-the rows hitting its landmark (on the Infinite Corridor map a few hundred of 45,720) and, much
+the rows hitting its landmark (on the Infinite Corridor map about 140 of 45,720) and, much
 more widely, raises pairs of other rows (5-17 % of the rows there), and it changes the landmark
 field only within ``d_max`` of itself. The raises keep every kept value an upper bound
 (:func:`~lmplace.uniqueness._kernels.candidate_bounds` says why). So the values a step computes
