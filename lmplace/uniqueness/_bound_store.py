@@ -62,6 +62,14 @@ class BoundStore:
         self._slot_rows = np.zeros((slots, cap), np.int32)
         self._slot_vals = np.zeros((slots, cap))
 
+    @staticmethod
+    def estimate_bytes(n_entries: int, n_candidates: int, n_states: int, slots: int) -> int:
+        """Bytes of a store before it holds records: the ``ub1`` values, the clocks and the
+        slots' record buffers (records themselves stay small: a few hundred rows per
+        candidate once the negligible ones are left out)."""
+        cap = int(min(SLOT_CAPACITY, max(1 << 16, PER_SLOT * n_states)))
+        return 8 * n_entries + 8 * (5 * n_candidates + n_states) + 12 * (slots * cap + (1 << 16))
+
     @property
     def nbytes(self) -> int:
         """Bytes held (for the memory estimate)."""

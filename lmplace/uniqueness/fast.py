@@ -437,13 +437,17 @@ class FastEngine:
         """Estimated peak memory of this engine (its arrays, and per surviving pair the
         :data:`PAIR_BYTES` of its screening), with ``session`` also of one incremental
         session (:data:`SESSION_PAIR_BYTES` and :data:`SLOT_PAIR_BYTES` per scratch slot, per
-        pair). The constructor checks the same figure, projected from the rows screened so
-        far, against the memory limit."""
+        pair, and its kept bound values, :class:`~lmplace.uniqueness._bound_store.
+        BoundStore`). The constructor checks the same figure, projected from the rows screened
+        so far, against the memory limit."""
         per_pair = self._pair_bytes
+        extra = 0
         if session:
             slots = max(1, min(FastSession.max_slots, numba.get_num_threads()))
             per_pair += SESSION_PAIR_BYTES + slots * SLOT_PAIR_BYTES
-        return int(self._dense_bytes + self.n_pairs * per_pair)
+            extra = BoundStore.estimate_bytes(len(self._inv[1]), len(self.problem.candidates),
+                                              self.n_states, slots)
+        return int(self._dense_bytes + self.n_pairs * per_pair + extra)
 
     # -- helpers --------------------------------------------------------------------------
     def _make_par(self):

@@ -241,3 +241,20 @@ def test_kept_bounds_are_forgotten_on_remove(small_sensor):
     fresh = FastEngine(p).session(session.landmark_ids)
     assert session.best_candidate(AverageUniqueness()) == fresh.best_candidate(
         AverageUniqueness())
+
+
+def test_bound_store_estimate_is_its_size_and_in_the_session_estimate(small_sensor):
+    from lmplace.uniqueness._bound_store import BoundStore
+
+    p = build_problem(grid_map(pillared_hall()), small_sensor)
+    engine = FastEngine(p)
+    session = engine.session()
+    store = session._bound_store()
+    slots = len(session._slots()[0])
+    n_entries = len(engine._inv[1])
+    expected = BoundStore.estimate_bytes(n_entries, len(p.candidates), engine.n_states, slots)
+    assert store.nbytes == expected
+    assert engine.memory_estimate_bytes(session=True) >= (
+        engine.memory_estimate_bytes() + expected)
+    with pytest.raises(ValueError):
+        BoundStore(n_entries, len(p.candidates), engine.n_states, 0)
