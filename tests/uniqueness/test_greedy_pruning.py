@@ -57,6 +57,18 @@ def test_pruned_best_candidate_equals_full_argmax(small_sensor, name, normalizat
         session.add(session.best_candidate(AverageUniqueness())[0])
 
 
+def _kernel_args(session, idx, weights):
+    """``(mode_min, args)`` for the candidate kernels on candidates ``idx``: unit and given
+    weights, mean and min; ``args`` up to the bound mode."""
+    e = session.engine
+    cells = session._cand_cells[idx]
+    dyn = session._state.dyn()
+    for w in (np.ones(e.n_states), weights):
+        for mode_min in (False, True):
+            order = session._order_rows(w) if mode_min else np.zeros(0, np.int64)
+            yield mode_min, (cells, e._st, e._par, e._geo, dyn, w, mode_min, order)
+
+
 @pytest.mark.parametrize("threshold", [1e-9, 1e-2])
 @pytest.mark.parametrize("normalization", ["self", "bound"])
 def test_bounds_are_upper_bounds(small_sensor, normalization, threshold, monkeypatch):
@@ -69,22 +81,17 @@ def test_bounds_are_upper_bounds(small_sensor, normalization, threshold, monkeyp
     weights = rng.random(len(p.states))
     for _ in range(MERGE_LAYERS + 2):
         idx = session._remaining()
-        cells = session._cand_cells[idx]
-        dyn = session._state.dyn()
-        for w in (np.ones(len(p.states)), weights):
-            for mode_min in (False, True):
-                order = session._order_rows(w) if mode_min else np.zeros(0, np.int64)
-                args = (cells, engine._st, engine._par, engine._geo, dyn, w, mode_min, order)
-                slots = session._slots()
-                exact = K.candidate_values(*args, K.B_FULL, K.NO_LIVE, K.NO_STORE, *slots)
-                ub1 = K.candidate_values(*args, K.B_NONE, K.NO_LIVE, K.NO_STORE, *slots)
-                ub2 = K.candidate_values(*args, K.B_IMPORTANT, K.NO_LIVE, K.NO_STORE, *slots)
-                ub0 = K.candidate_bounds(*args, engine.exact_self, K.NO_CACHE)[0]
-                tol = 1e-12 * np.maximum(1.0, np.abs(exact))
-                assert np.all(ub1 >= exact - tol)
-                assert np.all(ub2 >= exact - tol)
-                assert np.all(ub1 >= ub2 - tol)
-                assert np.all(ub0 >= ub1 - tol)
+        for _, args in _kernel_args(session, idx, weights):
+            slots = session._slots()
+            exact = K.candidate_values(*args, K.B_FULL, K.NO_LIVE, K.NO_STORE, *slots)
+            ub1 = K.candidate_values(*args, K.B_NONE, K.NO_LIVE, K.NO_STORE, *slots)
+            ub2 = K.candidate_values(*args, K.B_IMPORTANT, K.NO_LIVE, K.NO_STORE, *slots)
+            ub0 = K.candidate_bounds(*args, engine.exact_self, K.NO_CACHE)[0]
+            tol = 1e-12 * np.maximum(1.0, np.abs(exact))
+            assert np.all(ub1 >= exact - tol)
+            assert np.all(ub2 >= exact - tol)
+            assert np.all(ub1 >= ub2 - tol)
+            assert np.all(ub0 >= ub1 - tol)
         session.add(int(rng.choice(p.candidates.ids[idx])))
 
 
@@ -148,29 +155,28 @@ def test_live_bounds_change_no_pick_and_no_value(small_sensor, name):
             assert runs[0] == runs[1] == runs[2] == runs[3]
 
 
+def _hall_session(sensor, normalization, seed):
+    """``(problem, engine, session, rng, weights)`` on the pillared hall."""
+    p = build_problem(grid_map(pillared_hall()), sensor, normalization=normalization)
+    engine = FastEngine(p)
+    rng = np.random.default_rng(seed)
+    return p, engine, engine.session(), rng, rng.random(len(p.states))
+
+
 @pytest.mark.parametrize("normalization", ["self", "bound"])
 def test_live_bounds_are_upper_bounds_and_remove_rebuilds_them(small_sensor, normalization):
-    p = build_problem(grid_map(pillared_hall()), small_sensor, normalization=normalization)
-    engine = FastEngine(p)
-    session = engine.session()
-    rng = np.random.default_rng(8)
-    weights = rng.random(len(p.states))
+    p, engine, session, rng, weights = _hall_session(small_sensor, normalization, 8)
 
     def check():
         idx = session._remaining()
-        cells = session._cand_cells[idx]
         live = session._live_pairs()
-        for w in (np.ones(len(p.states)), weights):
-            for mode_min in (False, True):
-                order = session._order_rows(w) if mode_min else np.zeros(0, np.int64)
-                args = (cells, engine._st, engine._par, engine._geo, session._state.dyn(), w,
-                        mode_min, order)
-                exact = K.candidate_values(*args, K.B_FULL, K.NO_LIVE, K.NO_STORE,
-                                           *session._slots())
-                tol = 1e-12 * np.maximum(1.0, np.abs(exact))
-                for mode in (K.B_NONE, K.B_IMPORTANT):
-                    bound = K.candidate_values(*args, mode, live, K.NO_STORE, *session._slots())
-                    assert np.all(bound >= exact - tol)
+        for _, args in _kernel_args(session, idx, weights):
+            exact = K.candidate_values(*args, K.B_FULL, K.NO_LIVE, K.NO_STORE,
+                                       *session._slots())
+            tol = 1e-12 * np.maximum(1.0, np.abs(exact))
+            for mode in (K.B_NONE, K.B_IMPORTANT):
+                bound = K.candidate_values(*args, mode, live, K.NO_STORE, *session._slots())
+                assert np.all(bound >= exact - tol)
 
     for _ in range(MERGE_LAYERS + 2):
         check()
@@ -198,11 +204,7 @@ def test_kept_bounds_stay_upper_bounds_across_commits(small_sensor, normalizatio
     # the per-row values a greedy step keeps (docs/design.md, section 4, "Greedy step") bound
     # every candidate's exact value at every later step, also for candidates whose kept values
     # are many commits old, with weights, for the mean and the min, across index merges
-    p = build_problem(grid_map(pillared_hall()), small_sensor, normalization=normalization)
-    engine = FastEngine(p)
-    session = engine.session()
-    rng = np.random.default_rng(21)
-    weights = rng.random(len(p.states))
+    p, engine, session, rng, weights = _hall_session(small_sensor, normalization, 21)
     weights[::6] = 0.0
     checked_fresh = 0
     for step in range(MERGE_LAYERS + 4):
@@ -210,22 +212,17 @@ def test_kept_bounds_stay_upper_bounds_across_commits(small_sensor, normalizatio
             session.best_candidate(AverageUniqueness(), weights if step % 2 else None)
         kept = session._bound_store()
         idx = session._remaining()
-        cells = session._cand_cells[idx]
-        dyn = session._state.dyn()
-        for w in (np.ones(len(p.states)), weights):
-            for mode_min in (False, True):
-                order = session._order_rows(w) if mode_min else np.zeros(0, np.int64)
-                args = (cells, engine._st, engine._par, engine._geo, dyn, w, mode_min, order)
-                exact = K.candidate_values(*args, K.B_FULL, K.NO_LIVE, K.NO_STORE,
-                                           *session._slots())
-                plain, _, _ = K.candidate_bounds(*args, True, K.NO_CACHE)
-                bound, fresh, inside = K.candidate_bounds(*args, True, kept.cache(idx))
-                tol = 1e-12 * np.maximum(1.0, np.abs(exact))
-                assert np.all(bound >= exact - tol)
-                assert np.all(bound <= plain + tol)  # never looser than ub0
-                if not mode_min:
-                    assert np.all(bound <= inside + tol)  # the outside part is at most 0
-                    checked_fresh += int(np.sum(fresh[:, 1]))
+        for mode_min, args in _kernel_args(session, idx, weights):
+            exact = K.candidate_values(*args, K.B_FULL, K.NO_LIVE, K.NO_STORE,
+                                       *session._slots())
+            plain, _, _ = K.candidate_bounds(*args, True, K.NO_CACHE)
+            bound, fresh, inside = K.candidate_bounds(*args, True, kept.cache(idx))
+            tol = 1e-12 * np.maximum(1.0, np.abs(exact))
+            assert np.all(bound >= exact - tol)
+            assert np.all(bound <= plain + tol)  # never looser than ub0
+            if not mode_min:
+                assert np.all(bound <= inside + tol)  # the outside part is at most 0
+                checked_fresh += int(np.sum(fresh[:, 1]))
         session.add(int(rng.choice(p.candidates.ids[idx])))
     assert checked_fresh > 0  # some candidates had a whole valid record
 
