@@ -280,8 +280,11 @@ def make_report(out: Path | str) -> Report:
     seed = int(spec.get("seed", 0))
     summary = summarize(rows, seed)
     tests = paired_comparisons(rows, set(spec["report_steps"]), seed)
-    _write_csv(folder / "summary.csv", summary)
-    _write_csv(folder / "tests.csv", tests)
+    for name, table in (("summary.csv", summary), ("tests.csv", tests)):
+        if rows:
+            _write_csv(folder / name, table)
+        else:  # a study of logs only has no simulated trials to tabulate: no empty tables
+            (folder / name).unlink(missing_ok=True)
     figures: list[Path] = []
     envs = [e["name"] for e in spec["environments"]]
     log_envs = {e["name"] for e in spec["environments"] if e.get("log")}

@@ -152,6 +152,9 @@ def test_log_study_runs_resumes_and_reports(tmp_path, log_spec):
     assert {"fig6-rooms-log.png", "fig7-rooms-log.png", "fig8-rooms-log.png"} <= names
     assert (report.folder / "real_summary.csv").exists()
     assert (report.folder / "real_tracking.csv").exists()
+    # logs only: no tables of simulated trials, not even empty ones
+    assert not (report.folder / "summary.csv").exists()
+    assert not (report.folder / "tests.csv").exists()
 
 
 @pytest.mark.parametrize("extra, field", [
