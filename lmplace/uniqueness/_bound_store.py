@@ -32,6 +32,12 @@ SLOT_CAPACITY = 1 << 21
 PER_SLOT = 128
 
 
+def _slot_capacity(n_states: int) -> int:
+    """Rows each slot's record buffer holds: :data:`PER_SLOT` candidates of up to every row,
+    within :data:`SLOT_CAPACITY`."""
+    return int(min(SLOT_CAPACITY, max(1 << 16, PER_SLOT * n_states)))
+
+
 class BoundStore:
     """The kept per-row bound values of one :class:`~lmplace.uniqueness.fast.FastSession`.
 
@@ -58,7 +64,7 @@ class BoundStore:
         self.rec_rows = np.zeros(1 << 16, np.int32)
         self.rec_vals = np.zeros(1 << 16)
         self.used = 0
-        cap = int(min(SLOT_CAPACITY, max(1 << 16, PER_SLOT * n_states)))
+        cap = _slot_capacity(n_states)
         self._slot_rows = np.zeros((slots, cap), np.int32)
         self._slot_vals = np.zeros((slots, cap))
 
@@ -67,7 +73,7 @@ class BoundStore:
         """Bytes of a store before it holds records: the ``ub1`` values, the clocks and the
         slots' record buffers (records themselves stay small: a few hundred rows per
         candidate once the negligible ones are left out)."""
-        cap = int(min(SLOT_CAPACITY, max(1 << 16, PER_SLOT * n_states)))
+        cap = _slot_capacity(n_states)
         return 8 * n_entries + 8 * (5 * n_candidates + n_states) + 12 * (slots * cap + (1 << 16))
 
     @property
@@ -97,6 +103,7 @@ class BoundStore:
                 np.zeros((0, 2), np.int64))
 
     def computed_level_one(self, take: np.ndarray, commits: int) -> None:
+        """The ``ub1`` values of candidate indices ``take`` were written after ``commits``."""
         self.ub_step[take] = commits
 
     def recording(self, n: int) -> tuple:
@@ -134,9 +141,10 @@ class BoundStore:
         rows, vals = np.zeros(size, np.int32), np.zeros(size)
         if len(live):
             starts, lens = self.rec_start[live], self.rec_len[live]
-            src = np.repeat(starts - np.cumsum(lens) + lens, lens) + np.arange(total)
+            new_starts = np.cumsum(lens) - lens
+            src = np.repeat(starts - new_starts, lens) + np.arange(total)
             rows[:total], vals[:total] = self.rec_rows[src], self.rec_vals[src]
-            self.rec_start[live] = np.cumsum(lens) - lens
+            self.rec_start[live] = new_starts
         self.rec_rows, self.rec_vals, self.used = rows, vals, total
 
     def committed(self, hit_rows: np.ndarray, near: np.ndarray, commits: int) -> None:

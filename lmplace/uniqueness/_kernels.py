@@ -70,7 +70,8 @@ BOUNDARY_EPS = 1e-9
 #: only the important entries of the pairs of rows not hitting the site and no effect (a)
 #: (the outside part of ``ub2``, added to a bound of the rows hitting the site).
 B_NONE, B_FULL, B_IMPORTANT, B_OUTSIDE = 0, 1, 2, 3
-#: The ``live`` argument of :func:`candidate_values` that visits every pair.
+#: The ``live`` argument of :func:`candidate_values` that visits every pair (inside kernels:
+#: :func:`_no_live`).
 NO_LIVE = (np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0))
 #: The ``store`` argument of :func:`candidate_values` that keeps no per-row values.
 NO_STORE = (np.zeros(0), np.zeros((1, 0), np.int32), np.zeros((1, 0)), np.zeros((0, 2), np.int64))
@@ -389,6 +390,12 @@ def _push(p, dl, f, acc, mark, fac, plist, npair):
 
 
 @numba.njit(cache=True, inline="always")
+def _no_live():
+    """:data:`NO_LIVE` inside a kernel: every pair."""
+    return np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0)
+
+
+@numba.njit(cache=True, inline="always")
 def _reads(p, outside, use_live, mark, inv_row, a0, a1, pair_row):
     """Effect (b) of :func:`_gather` reads pair ``p``: for ``outside``, only when its row does
     not hit the site; with live pairs, when its row does not hit the site or ``p`` is live
@@ -549,27 +556,25 @@ def _new_log_un(x, site, st, par, dyn, acc, mark, rds):
 NEGLIGIBLE_SHARE = 1e-6
 
 
-@numba.njit(cache=True)
-def _drop_negligible(site, st, dyn, rec_r, rec_v, n):
-    """Compact a record of :func:`_candidate_one` in place: keep the rows hitting the site,
-    and of the others only those whose change ``U_n D / (S + D)`` is at least
-    :data:`NEGLIGIBLE_SHARE` of their total (any subset of them gives a bound, and most of the
-    total sits in few rows: on Intel after 60 picks, 99.9 % in 90 of 940); returns the rows
-    kept."""
-    inv_ptr, inv_row = st[14], st[15]
+@numba.njit(cache=True, inline="always")
+def _outside_change(x, d, dyn):
+    """How much a row outside ``H`` loses, ``U_n D / (S + D)``, when its row sum rises by
+    ``d``."""
     S, log_un = dyn[4], dyn[6]
-    a0, a1 = inv_ptr[site], inv_ptr[site + 1]
-    total = 0.0
-    for j in range(n):
-        x = rec_r[j]
-        if _count_in(inv_row, a0, a1, x) == 0:
-            total += math.exp(log_un[x]) * rec_v[j] / (S[x] + rec_v[j])
-    kept = 0
-    for j in range(n):
-        x = rec_r[j]
-        if (_count_in(inv_row, a0, a1, x) > 0 or
-                math.exp(log_un[x]) * rec_v[j] / (S[x] + rec_v[j]) >= NEGLIGIBLE_SHARE * total):
-            rec_r[kept] = x
+    return math.exp(log_un[x]) * d / (S[x] + d)
+
+
+@numba.njit(cache=True)
+def _drop_negligible(dyn, rec_r, rec_v, n, n_hit, total):
+    """Compact a record of :func:`_candidate_one` in place: keep its first ``n_hit`` rows (the
+    rows hitting the site), and of the others only those whose change
+    (:func:`_outside_change`) is at least :data:`NEGLIGIBLE_SHARE` of their ``total`` (any
+    subset of them gives a bound, and most of the total sits in few rows: on Intel after 60
+    picks, 99.9 % in 90 of 940); returns the rows kept."""
+    kept = n_hit
+    for j in range(n_hit, n):
+        if _outside_change(rec_r[j], rec_v[j], dyn) >= NEGLIGIBLE_SHARE * total:
+            rec_r[kept] = rec_r[j]
             rec_v[kept] = rec_v[j]
             kept += 1
     return kept
@@ -621,14 +626,20 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
                 break
     change = 0.0
     n_rec = nr if rec_r.shape[0] >= nr and rec_r.shape[0] > 0 else -1
+    n_hit = 0  # recorded rows hitting the site (they come first)
+    outside_total = 0.0
     inv_ptr, inv_row = st[14], st[15]
     for j in range(nr):
         x = rlist[j]
         v = _new_log_un(x, site, st, par, dyn, acc, mark, rds)
         if n_rec >= 0:
             rec_r[j] = x
-            hits = _count_in(inv_row, inv_ptr[site], inv_ptr[site + 1], x) > 0
-            rec_v[j] = v if hits else rds[x]
+            if _count_in(inv_row, inv_ptr[site], inv_ptr[site + 1], x) > 0:
+                rec_v[j] = v
+                n_hit += 1
+            else:
+                rec_v[j] = rds[x]
+                outside_total += _outside_change(x, rds[x], dyn)
         if mode_min:
             if weights[x] > 0:
                 out = min(out, math.exp(v))
@@ -639,7 +650,7 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
         if with_keys or store:
             rds[x] = v  # scratch: no longer needed for this row
     if n_rec > 0:
-        n_rec = _drop_negligible(site, st, dyn, rec_r, rec_v, n_rec)
+        n_rec = _drop_negligible(dyn, rec_r, rec_v, n_rec, n_hit, outside_total)
     if store:
         for q in range(inv_ptr[site], inv_ptr[site + 1]):
             row_ub[q] = rds[inv_row[q]] if rmark[inv_row[q]] else np.inf
@@ -705,7 +716,7 @@ def candidate_min_keys(sites, st, par, geo, dyn, weights, order_rows, rtol, acc,
     slots = acc.shape[0]
     out = np.empty((n, 3))
     keys = np.full((n, 2), rtol)
-    live = (np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0))
+    live = _no_live()
     no_rec = np.zeros(0, np.int32)
     for s in numba.prange(slots):
         for i in range(s, n, slots):
@@ -728,7 +739,7 @@ def candidate_effect(site, st, par, geo, dyn):
     fac = np.zeros(n_pairs)
     rds = np.zeros(m)
     rmark = np.zeros(m, np.bool_)
-    live = (np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0))
+    live = _no_live()
     plist, npair, na = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac, live)
     rlist, nr = _touched_rows(plist, npair, na, st[12], dyn[3], dyn[11], acc, mark, fac, rds,
                               rmark, live[2])
@@ -790,7 +801,6 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
     c_r, c_l, norm_self, bconst = par[2], par[3], par[6], par[7]
     C, log_un = dyn[5], dyn[6]
     row_ub, ub_step, near, row_hit_step, rec_rows, rec_vals, rec_start, rec_len, rec_step = cache
-    S = dyn[4]
     cached = row_ub.shape[0] > 0
     n = sites.shape[0]
     out = np.empty(n)
@@ -850,8 +860,7 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
             for k2 in range(k, k_end):  # recorded rows outside H (still valid ones only)
                 x = rec_rows[k2]
                 if row_hit_step[x] <= rec_step[i]:
-                    u = math.exp(log_un[x])
-                    s += weights[x] * min(0.0, u * (S[x] / (S[x] + rec_vals[k2]) - 1.0))
+                    s -= weights[x] * max(0.0, _outside_change(x, rec_vals[k2], dyn))
                 else:
                     stale = True
         out[i] = mn if mode_min else s
@@ -868,7 +877,7 @@ def commit_deltas(site, st, par, geo, dyn, acc, mark, fac, rmark):
     :func:`_candidate_one`."""
     rel, erel = dyn[3], dyn[11]
     pair_row = st[12]
-    live = (np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0))
+    live = _no_live()
     plist, npair, _ = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac, live)
     rows = np.empty(npair, np.int64)
     nr = 0

@@ -55,7 +55,14 @@ hit cell, so landmark beams of the self pair end on their landmark and never ent
 - only rows hitting ``l`` can gain, and at best reach ``U_n = 1`` (``"self"``) or
   ``exp(B - C')`` (``"bound"``): ``ub0``, a pass over the inverted index (``ub0 >= ub1``).
 
-Candidates are ranked by ``ub0``; the top chunk and the candidates with the best exact gains
+Between steps the session keeps the per-row values of these bounds and of its exact
+evaluations (:mod:`lmplace.uniqueness._bound_store`); they stay upper bounds until a commit
+hits their row (:func:`~lmplace.uniqueness._kernels.candidate_bounds` says why), so ``ub0`` is
+tightened with them, ``ub1`` is computed only where a row has no valid value, and for the mean
+``ub2`` is their bound of the rows hitting the candidate plus ``ub2``'s part of the other rows
+(``B_OUTSIDE``).
+
+Candidates are ranked by that bound; the top chunk and the candidates with the best exact gains
 of the previous step (a heuristic for a good first best value: which candidates are evaluated
 first changes how many are evaluated, never the result) are evaluated exactly; the bounds of
 :attr:`FastSession.bound_modes` (default: ``ub1`` then ``ub2``) are computed in turn for the
@@ -524,10 +531,7 @@ class FastEngine:
                  for c in self._cells(landmarks)] if landmarks else []
         pairs = np.concatenate([p for p, _ in parts]) if parts else np.zeros(0, np.int32)
         cells = np.concatenate([c for _, c in parts]) if parts else np.zeros(0, np.int64)
-        srt = np.argsort(cells, kind="stable")
-        state.ent_ptr = np.zeros(n_cells + 1, dtype=np.int64)
-        np.cumsum(np.bincount(cells, minlength=n_cells), out=state.ent_ptr[1:])
-        state.ent_pair = pairs[srt].astype(np.int32)
+        state.ent_ptr, state.ent_pair = self._by_cell(pairs, cells, n_cells)
         state.rec_ptr = np.zeros((0, n_cells + 1), dtype=np.int64)
         state.rec_pair = np.zeros(0, dtype=np.int32)
         important = np.concatenate([self._important(state, p, c) for p, c in parts] or
