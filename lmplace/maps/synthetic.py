@@ -43,10 +43,10 @@ from lmplace.errors import InputError
 from lmplace.maps.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from lmplace.types import Raster
 
-__all__ = ["ENVIRONMENTS", "DESIGNS", "make_environment", "design_grid", "render_design",
-           "tiled_design", "DESIGN_RESOLUTION_M", "NATIVE_RESOLUTION_M"]
+__all__ = ["ENVIRONMENTS", "LAYOUTS", "make_environment", "design_grid", "render_design",
+           "tiled_design", "LAYOUT_RESOLUTION_M", "NATIVE_RESOLUTION_M"]
 
-DESIGN_RESOLUTION_M = 0.5
+LAYOUT_RESOLUTION_M = 0.5
 NATIVE_RESOLUTION_M = 0.05
 _K = 10  # native cells per design cell
 _CORE = (3, 7)  # wall core: native cells 3..6 of 0..9 (0.2 m, centred)
@@ -162,7 +162,7 @@ def _corridor() -> np.ndarray:
     return d.a
 
 
-DESIGNS: dict[str, Callable[[], np.ndarray]] = {
+LAYOUTS: dict[str, Callable[[], np.ndarray]] = {
     "symmetric": _symmetric,
     "office": _office,
     "irregular": _irregular,
@@ -237,17 +237,17 @@ def design_grid(kind: str) -> OccupancyGrid:
     """The environment's 0.5 m design as an :class:`OccupancyGrid` (what resampling gives)."""
     a = _design(kind)
     cells = np.select([a == _WALL, a == _FREE], [OCCUPIED, FREE], UNKNOWN).astype(np.int8)
-    return OccupancyGrid(cells, Raster(0.0, 0.0, 0.0, DESIGN_RESOLUTION_M, *a.shape))
+    return OccupancyGrid(cells, Raster(0.0, 0.0, 0.0, LAYOUT_RESOLUTION_M, *a.shape))
 
 
 def _design(kind: str) -> np.ndarray:
     base, sep, count = kind.rpartition("-tiled-")
-    if sep and base in DESIGNS and count.isdigit():
+    if sep and base in LAYOUTS and count.isdigit():
         return tiled_design(base, int(count))
     try:
-        return DESIGNS[kind]()
+        return LAYOUTS[kind]()
     except KeyError:
-        raise InputError(f"unknown environment {kind!r} (known: {', '.join(DESIGNS)})",
+        raise InputError(f"unknown environment {kind!r} (known: {', '.join(LAYOUTS)})",
                          field="kind") from None
 
 
@@ -300,5 +300,5 @@ def make_environment(kind: str) -> OccupancyGrid:
 
 
 ENVIRONMENTS: dict[str, Callable[[], OccupancyGrid]] = {
-    kind: (lambda kind=kind: make_environment(kind)) for kind in DESIGNS
+    kind: (lambda kind=kind: make_environment(kind)) for kind in LAYOUTS
 }
