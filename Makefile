@@ -38,6 +38,16 @@ system-deps:
 	    echo "browser tests need Chromium: run 'sudo apt-get install chromium'"; \
 	  fi; \
 	fi
+	@# poppler's pdftoppm/pdftotext: the sheet tests render sheet.pdf to PNG and read its text
+	@if ! command -v pdftoppm >/dev/null; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "installing poppler-utils (the installer sheet's PDF tests)"; \
+	    (apt-get install -y -q poppler-utils >/dev/null 2>&1 || \
+	     (apt-get update -q >/dev/null && apt-get install -y -q poppler-utils >/dev/null)); \
+	  else \
+	    echo "the sheet's PDF tests need poppler-utils: run 'sudo apt-get install poppler-utils'"; \
+	  fi; \
+	fi
 
 test: setup
 	$(BIN)/ruff check .

@@ -1,4 +1,4 @@
-"""``lmplace sheet``: the installer's sheet of a layout (HTML, PNG figures, exports)."""
+"""``lmplace sheet``: the installer's sheet of a layout (PDF, HTML, figures, exports)."""
 
 from __future__ import annotations
 
@@ -54,8 +54,9 @@ def sheet_command(
                                       help="Also mark mask pixels within this distance of "
                                            "each mount point, metres."),
     frame_id: str = typer.Option("map", "--frame-id", help="frame_id of the RViz markers."),
-    pdf: bool = typer.Option(False, "--pdf", help="Also print sheet.pdf with headless "
-                             "Chromium (when installed)."),
+    pdf: bool = typer.Option(True, "--pdf/--no-pdf", help="Write sheet.pdf (vector overview, "
+                             "table, four cards per page)."),
+    paper: str = typer.Option("a4", "--paper", help="Paper size of sheet.pdf: a4 or letter."),
     mount_height: float = MountHeightOption,
     stripe_hits: int = StripeHitsOption,
     detection_range: float = DetectionRangeOption,
@@ -66,9 +67,16 @@ def sheet_command(
     beams: int = BeamsOption,
     max_range: float = MaxRangeOption,
 ) -> None:
-    """Write the installer's sheet (sheet.html), RViz markers, a mount mask and GeoJSON."""
+    """Write the installer's sheet (sheet.pdf, sheet.html), RViz markers, a mount mask and
+    GeoJSON."""
+    from lmplace.errors import InputError
     from lmplace.placement.landmarks import matched_layout, read_layout
-    from lmplace.placement.sheet import build_sheet, print_pdf, write_sheet
+    from lmplace.placement.sheet import PAPER_IN, build_sheet, write_sheet
+
+    paper = paper.lower()
+    if paper not in PAPER_IN:
+        raise InputError(f"expected one of {', '.join(PAPER_IN)}, got {paper!r}",
+                         field="--paper")
 
     if resolution is None:
         wres = read_layout(layout).meta.get("working_resolution_m")
@@ -78,12 +86,11 @@ def sheet_command(
                         sensor=make_sensor(fov_deg, beams, max_range), n_theta=headings,
                         options=mount_options(mount_height, stripe_hits, detection_range,
                                               laser_resolution_deg, stripe_height))
-    paths = write_sheet(sheet, out, mask_radius_m=mask_radius, frame_id=frame_id)
-    if pdf:
-        paths["pdf"] = print_pdf(paths["html"], out / "sheet.pdf")
+    paths = write_sheet(sheet, out, mask_radius_m=mask_radius, frame_id=frame_id,
+                        paper=paper if pdf else None)
     n_mounts = sum(e.mount is not None for e in sheet.entries)
     console.print(f"sheet: {len(sheet.entries)} landmarks ({n_mounts} with a mount point); wrote "
-                  f"{paths['html']}, markers.yaml/.json, mount_mask.yaml, landmarks.geojson"
-                  + (", sheet.pdf" if pdf else ""))
+                  + (f"{paths['pdf']} ({paper}), " if pdf else "")
+                  + f"{paths['html']}, markers.yaml/.json, mount_mask.yaml, landmarks.geojson")
     for note in sheet.notes:
         console.print(f"note: {note}")

@@ -1,9 +1,17 @@
-"""The installer's sheet: a printable HTML page from a layout and its map (docs/installing.md).
+"""The installer's sheet: a printable PDF and an HTML page from a layout and its map
+(docs/installing.md).
 
 :func:`build_sheet` computes everything (mount points for layouts that lack them, the wall's ends
 to the left and right of each mount on the native map) and returns a :class:`Sheet`;
-:func:`write_sheet` writes ``sheet.html`` (self-contained: figures embedded as PNG data URIs),
-the figures beside it, and the exports (:mod:`lmplace.placement.exports`).
+:func:`write_sheet` writes ``sheet.pdf`` (:func:`sheet_pages`: a one-page vector overview plan,
+a table of every landmark, four cards per A4/Letter page), ``sheet.html`` (self-contained: the
+overview an embedded SVG, the crops PNG), the figures beside them, and the exports
+(:mod:`lmplace.placement.exports`).
+
+Every figure is drawn in the **map frame** (x right, y up) whatever the raster's yaw: the native
+cells become polygons through :meth:`Raster.to_map` (:func:`cell_rectangles` merges each wall
+into few rectangles), so mount points, normals and the "faces yaw" of the text all agree with
+the picture.
 """
 
 from __future__ import annotations
@@ -21,7 +29,9 @@ from lmplace.errors import InputError
 from lmplace.placement.landmarks import LandmarkRecord, Layout
 from lmplace.placement.mounts import MountOptions, MountPoint, WallEnd, mount_points, wall_ends
 
-__all__ = ["Sheet", "SheetEntry", "build_sheet", "render_html", "write_sheet", "tolerance_of"]
+__all__ = ["Sheet", "SheetEntry", "build_sheet", "render_html", "write_sheet", "tolerance_of",
+           "write_pdf", "sheet_pages", "sheet_images", "cell_rectangles", "PAPER_IN",
+           "PAGE_MARGIN_IN"]
 
 CROP_HALF_M = 2.0
 
@@ -119,13 +129,142 @@ def build_sheet(map_, layout: Layout, *, sensor=None, n_theta: int = 4,
     return Sheet(map_, layout, entries, notes=notes)
 
 
-# -- figures ---------------------------------------------------------------------------------
+# -- vector walls ----------------------------------------------------------------------------
 
-def _plot_frame(raster):
-    """``to_plot(xy)``: map frame when the raster has no yaw, else the raster's frame."""
-    if raster.yaw_rad == 0:
-        return lambda xy: np.asarray(xy, dtype=float)
-    return lambda xy: raster.to_local(xy)
+def cell_rectangles(mask: np.ndarray) -> np.ndarray:
+    """Cover the true cells of a boolean ``(rows, cols)`` mask with disjoint rectangles.
+
+    Each row's runs of true cells are merged with the identical runs of the rows above them, so
+    a straight wall of any length is one rectangle. Returns ``(n, 4)`` int64 rows
+    ``(row0, row1, col0, col1)``, half-open (cells ``row0 <= r < row1``, ``col0 <= c < col1``).
+    """
+    mask = np.asarray(mask, dtype=bool)
+    if mask.ndim != 2:
+        raise ValueError(f"mask must be 2-D, got shape {mask.shape}")
+    rows = mask.shape[0]
+    padded = np.zeros((rows, mask.shape[1] + 2), dtype=np.int8)
+    padded[:, 1:-1] = mask
+    steps = np.diff(padded, axis=1)
+    open_runs: dict[tuple[int, int], int] = {}  # (col0, col1) -> first row
+    out: list[tuple[int, int, int, int]] = []
+    for r in range(rows + 1):
+        if r < rows:
+            starts = np.flatnonzero(steps[r] == 1)
+            stops = np.flatnonzero(steps[r] == -1)
+            runs = set(zip(starts.tolist(), stops.tolist(), strict=True))
+        else:
+            runs = set()
+        for run in [k for k in open_runs if k not in runs]:
+            out.append((open_runs.pop(run), r, run[0], run[1]))
+        for run in runs:
+            open_runs.setdefault(run, r)
+    return np.array(sorted(out), dtype=np.int64).reshape(-1, 4)
+
+
+def _cell_polygons(raster, rects: np.ndarray, row_off: int = 0, col_off: int = 0) -> np.ndarray:
+    """Map-frame corner polygons ``(n, 4, 2)`` of raster-cell rectangles (yaw respected)."""
+    res = raster.resolution_m
+    r0, r1 = (rects[:, 0] + row_off) * res, (rects[:, 1] + row_off) * res
+    c0, c1 = (rects[:, 2] + col_off) * res, (rects[:, 3] + col_off) * res
+    local = np.stack([np.stack([c0, r0], -1), np.stack([c1, r0], -1),
+                      np.stack([c1, r1], -1), np.stack([c0, r1], -1)], axis=1)
+    return raster.to_map(local)
+
+
+_FREE_COLOUR = "#eef2f6"
+_UNKNOWN_COLOUR = "#d4d4d4"
+_WALL_COLOUR = "#111111"
+
+
+def _draw_walls(ax, grid, window=None, *, free: bool = True, unknown: bool = False) -> None:
+    """The native map as vector polygons in the map frame (walls black, free space pale).
+
+    ``window`` ``((x0, y0), (x1, y1))`` (map frame) limits it to the raster cells that can
+    appear in that box, whatever the raster's yaw.
+    """
+    from matplotlib.collections import PolyCollection
+
+    from lmplace.maps.grid import FREE as FREE_CELL
+    from lmplace.maps.grid import OCCUPIED as OCC_CELL
+
+    r = grid.raster
+    r0, r1, c0, c1 = 0, r.rows, 0, r.cols
+    if window is not None:
+        (wx0, wy0), (wx1, wy1) = window
+        corners = r.to_local(np.array([[wx0, wy0], [wx1, wy0], [wx0, wy1], [wx1, wy1]]))
+        lo, hi = corners.min(0) / r.resolution_m, corners.max(0) / r.resolution_m
+        c0, c1 = max(0, int(math.floor(lo[0])) - 1), min(r.cols, int(math.ceil(hi[0])) + 1)
+        r0, r1 = max(0, int(math.floor(lo[1])) - 1), min(r.rows, int(math.ceil(hi[1])) + 1)
+        if c1 <= c0 or r1 <= r0:
+            return
+    cells = grid.cells[r0:r1, c0:c1]
+    layers = []
+    if unknown:
+        layers.append((~np.isin(cells, (FREE_CELL, OCC_CELL)), _UNKNOWN_COLOUR))
+    if free:
+        layers.append((cells == FREE_CELL, _FREE_COLOUR))
+    layers.append((cells == OCC_CELL, _WALL_COLOUR))
+    for mask, colour in layers:
+        rects = cell_rectangles(mask)
+        if len(rects):
+            # an edge of the face colour closes the hairline seams between touching rectangles
+            ax.add_collection(PolyCollection(_cell_polygons(r, rects, r0, c0), facecolors=colour,
+                                             edgecolors=colour, linewidths=0.25,
+                                             rasterized=False))
+
+
+def _known_bounds(grid) -> tuple[float, float, float, float]:
+    """Map-frame ``(xmin, ymin, xmax, ymax)`` of the mapped (free or occupied) native cells."""
+    from lmplace.maps.grid import FREE as FREE_CELL
+    from lmplace.maps.grid import OCCUPIED as OCC_CELL
+
+    r = grid.raster
+    known = np.isin(grid.cells, (FREE_CELL, OCC_CELL))
+    if not known.any():
+        return r.bounds()
+    rows, cols = np.flatnonzero(known.any(1)), np.flatnonzero(known.any(0))
+    res = r.resolution_m
+    local = np.array([[cols[0], rows[0]], [cols[-1] + 1, rows[0]], [cols[0], rows[-1] + 1],
+                      [cols[-1] + 1, rows[-1] + 1]], dtype=float) * res
+    xy = r.to_map(local)
+    lo, hi = xy.min(0), xy.max(0)
+    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+
+def nice_length_m(span_m: float) -> float:
+    """A 1, 2 or 5 × 10^k length near a fifth of ``span_m`` (a scale bar's)."""
+    target = max(span_m, 1e-9) / 5
+    k = math.floor(math.log10(target))
+    for m in (5, 2, 1):
+        if m * 10 ** k <= target:
+            return m * 10 ** k
+    return 10 ** k
+
+
+def _scale_bar(ax, length_m: float, *, fontsize: float = 7) -> None:
+    """A black-and-white bar of ``length_m`` (two halves) at the lower left of ``ax``."""
+    from matplotlib.patches import Rectangle
+
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    h = 0.012 * (y1 - y0) if (y1 - y0) > 0 else 0.1
+    bx, by = x0 + 0.03 * (x1 - x0), y0 + 0.035 * (y1 - y0)
+    half = 0.5 * length_m
+    ax.add_patch(Rectangle((bx, by), half, h, fc="black", ec="black", lw=0.6, zorder=6))
+    ax.add_patch(Rectangle((bx + half, by), half, h, fc="white", ec="black", lw=0.6, zorder=6))
+    label = f"{length_m:g} m"
+    ax.text(bx + length_m / 2, by + 1.6 * h, label, ha="center", va="bottom",
+            fontsize=fontsize, zorder=6, bbox={"fc": "white", "ec": "none", "pad": 0.5,
+                                               "alpha": 0.8})
+
+
+def _north_arrow(ax, *, size: float = 0.07, fontsize: float = 7) -> None:
+    """An arrow along the map frame's +y axis (the plan's up) at the upper right of ``ax``."""
+    x, y = 0.95, 0.97 - size - 0.035
+    ax.annotate("", xy=(x, y + size), xytext=(x, y), xycoords="axes fraction",
+                arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 1.2}, zorder=6)
+    ax.text(x, y - 0.01, "map +y", transform=ax.transAxes, ha="center", va="top",
+            fontsize=fontsize, zorder=6, bbox={"fc": "white", "ec": "none", "pad": 0.5,
+                                               "alpha": 0.8})
 
 
 def _figure(width_in: float, height_in: float):
@@ -134,105 +273,119 @@ def _figure(width_in: float, height_in: float):
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
 
-    return Figure(figsize=(width_in, height_in), constrained_layout=True)
+    return Figure(figsize=(width_in, height_in))
 
 
-def _png(fig, dpi: int = 110) -> bytes:
+def _save(fig, fmt: str, dpi: int = 110) -> bytes:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
+    fig.savefig(buf, format=fmt, dpi=dpi)
     return buf.getvalue()
 
 
-def _draw_map(ax, grid, window=None):
-    from lmplace.maps.figures import _rgb
-
-    r = grid.raster
-    x0, y0 = (r.origin_x_m, r.origin_y_m) if r.yaw_rad == 0 else (0.0, 0.0)
-    rgb = _rgb(grid)
-    r0, r1, c0, c1 = 0, r.rows, 0, r.cols
-    if window is not None:
-        (wx0, wy0), (wx1, wy1) = window
-        c0 = max(0, int(math.floor((wx0 - x0) / r.resolution_m)))
-        c1 = min(r.cols, int(math.ceil((wx1 - x0) / r.resolution_m)))
-        r0 = max(0, int(math.floor((wy0 - y0) / r.resolution_m)))
-        r1 = min(r.rows, int(math.ceil((wy1 - y0) / r.resolution_m)))
-        if c1 <= c0 or r1 <= r0:
-            return
-    res = r.resolution_m
-    ax.imshow(rgb[r0:r1, c0:c1], origin="lower", interpolation="nearest",
-              extent=(x0 + c0 * res, x0 + c1 * res, y0 + r0 * res, y0 + r1 * res))
-
-
-def overview_png(sheet: Sheet) -> bytes:
-    """The whole native map with each mount numbered, an arrow along its normal."""
+def _plan_axes(ax, sheet: Sheet, *, fontsize: float = 8) -> None:
+    """The overview plan on ``ax``: vector walls, numbered mounts with their normals, scale bar
+    and north arrow, all in the map frame."""
     grid = sheet.map.grid
-    r = grid.raster
-    to_plot = _plot_frame(r)
-    w, h = r.cols * r.resolution_m, r.rows * r.resolution_m
-    aspect = h / w
-    fig = _figure(10, max(3.0, min(14.0, 10 * aspect)) + 0.6)
-    ax = fig.add_subplot()
-    _draw_map(ax, grid)
-    arrow = max(w, h) / 40
+    xmin, ymin, xmax, ymax = _known_bounds(grid)
+    points = [[e.mount.x_m, e.mount.y_m] if e.mount is not None else [e.record.x, e.record.y]
+              for e in sheet.entries]
+    if points:
+        pts = np.array(points)
+        xmin, ymin = min(xmin, pts[:, 0].min()), min(ymin, pts[:, 1].min())
+        xmax, ymax = max(xmax, pts[:, 0].max()), max(ymax, pts[:, 1].max())
+    span = max(xmax - xmin, ymax - ymin, 1e-6)
+    pad = 0.06 * span
+    ax.set_xlim(xmin - pad, xmax + pad)
+    ax.set_ylim(ymin - 2 * pad, ymax + 2 * pad)  # room for the scale bar and the arrow
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    _draw_walls(ax, grid)
+    arrow = span / 40
     for e in sheet.entries:
         if e.mount is None:
-            xy = to_plot([e.record.x, e.record.y])
-            ax.plot(*xy, "x", color="tab:red", ms=8)
+            xy = np.array([e.record.x, e.record.y])
+            ax.plot(*xy, "x", color="tab:red", ms=6, zorder=4)
+            label_at = xy + np.array([0.0, 1.5 * arrow])
         else:
-            xy = to_plot([e.mount.x_m, e.mount.y_m])
-            n = to_plot([e.mount.x_m + e.mount.normal_x, e.mount.y_m + e.mount.normal_y]) - xy
-            ax.annotate("", xy=xy + arrow * n, xytext=xy,
-                        arrowprops={"arrowstyle": "->", "color": "tab:blue", "lw": 1.5})
-            ax.plot(*xy, "o", color="tab:orange" if not e.installed else "tab:green", ms=7,
-                    mec="black", mew=0.6)
-        label_at = xy if e.mount is None else xy + 1.8 * arrow * n
-        ax.text(*label_at, str(e.number), fontsize=9, weight="bold", ha="center",
-                va="center", bbox={"boxstyle": "circle,pad=0.2", "fc": "white", "ec": "black",
-                                   "lw": 0.6})
-    frame = "map frame" if r.yaw_rad == 0 else f"raster frame (yaw {r.yaw_rad:.3g} rad)"
-    ax.set_xlabel(f"x [m], {frame}")
-    ax.set_ylabel("y [m]")
-    ax.set_title(f"{len(sheet.entries)} landmarks (orange: to install, green: installed; "
-                 "arrow: the face's outward normal)", fontsize=10)
-    return _png(fig)
+            xy = np.array([e.mount.x_m, e.mount.y_m])
+            n = np.array([e.mount.normal_x, e.mount.normal_y])
+            ax.annotate("", xy=xy + arrow * n, xytext=xy, zorder=4,
+                        arrowprops={"arrowstyle": "->", "color": "tab:blue", "lw": 1.0})
+            ax.plot(*xy, "o", color="tab:green" if e.installed else "tab:orange", ms=4,
+                    mec="black", mew=0.4, zorder=4)
+            label_at = xy + 2.0 * arrow * n
+        ax.text(*label_at, str(e.number), fontsize=fontsize, weight="bold", ha="center",
+                va="center", zorder=5, bbox={"boxstyle": "circle,pad=0.15", "fc": "white",
+                                             "ec": "black", "lw": 0.5})
+    _scale_bar(ax, nice_length_m(xmax - xmin), fontsize=fontsize)
+    _north_arrow(ax, fontsize=fontsize)
+
+
+def overview_figure(sheet: Sheet, width_in: float = 10.0):
+    """The whole native map as vectors, each mount numbered with its normal (map frame)."""
+    xmin, ymin, xmax, ymax = _known_bounds(sheet.map.grid)
+    aspect = (ymax - ymin + 1e-6) / (xmax - xmin + 1e-6)
+    fig = _figure(width_in, max(3.0, min(1.4 * width_in, width_in * aspect)) + 0.5)
+    ax = fig.add_axes((0.01, 0.01, 0.98, 0.98 - 0.4 / fig.get_figheight()))
+    _plan_axes(ax, sheet)
+    ax.set_title(f"{len(sheet.entries)} landmarks, map frame (orange: to install, green: "
+                 "installed; arrow: the face's outward normal)", fontsize=9)
+    return fig
+
+
+def overview_svg(sheet: Sheet) -> bytes:
+    return _save(overview_figure(sheet), "svg")
+
+
+def _crop_axes(ax, sheet: Sheet, entry: SheetEntry, half_m: float, *,
+               fontsize: float = 7) -> None:
+    """The map around one mount (map frame): stripe, normal, the wall's ends, a 1 m bar."""
+    grid = sheet.map.grid
+    m = entry.mount
+    centre = np.array([m.x_m, m.y_m] if m is not None else [entry.record.x, entry.record.y])
+    ax.set_xlim(centre[0] - half_m, centre[0] + half_m)
+    ax.set_ylim(centre[1] - half_m, centre[1] + half_m)
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    _draw_walls(ax, grid, (centre - half_m, centre + half_m), unknown=True)
+    if m is not None:
+        n = np.array([m.normal_x, m.normal_y])
+        t = np.array([-n[1], n[0]])  # the installer's right, facing the wall
+        c = centre + entry.stripe_offset_m * t
+        stripe = np.array([c - 0.5 * m.width_m * t, c + 0.5 * m.width_m * t]) + 0.03 * n
+        ax.plot(stripe[:, 0], stripe[:, 1], "-", color="tab:orange", lw=4, alpha=0.9,
+                solid_capstyle="butt", zorder=3, label=f"stripe {m.width_m:.2f} m")
+        ax.annotate("", xy=centre + 0.6 * n, xytext=centre, zorder=4,
+                    arrowprops={"arrowstyle": "-|>", "color": "tab:blue", "lw": 1.5})
+        ax.plot(*centre, "o", color="tab:red", ms=4, mec="black", mew=0.5, zorder=5)
+        if entry.ends is not None:
+            for side, end in zip(("L", "R"), entry.ends, strict=True):
+                xy = np.array([end.x_m, end.y_m])
+                ax.plot(*xy, "D", color="tab:purple", ms=3.5, zorder=5, clip_on=True)
+                ax.text(*(xy + 0.12 * n), f"{side} {end.distance_m:.2f} m", fontsize=fontsize,
+                        color="tab:purple", clip_on=True, zorder=5, ha="center",
+                        va="bottom", bbox={"fc": "white", "ec": "none", "pad": 0.3,
+                                           "alpha": 0.7})
+    else:
+        ax.plot(*centre, "x", color="tab:red", ms=7, zorder=5)
+    from matplotlib.patches import Rectangle
+
+    bx, by = centre[0] - 0.92 * half_m, centre[1] - 0.92 * half_m
+    ax.add_patch(Rectangle((bx, by), 1.0, 0.05 * half_m, fc="black", ec="black", lw=0.5,
+                           zorder=6))
+    ax.text(bx + 0.5, by + 0.07 * half_m, "1 m", fontsize=fontsize, ha="center", va="bottom",
+            zorder=6, bbox={"fc": "white", "ec": "none", "pad": 0.3, "alpha": 0.8})
 
 
 def crop_png(sheet: Sheet, entry: SheetEntry, half_m: float = CROP_HALF_M) -> bytes:
-    """The map around one mount: the stripe (orange), the normal (blue), the wall's ends."""
-    grid = sheet.map.grid
-    to_plot = _plot_frame(grid.raster)
-    m = entry.mount
-    centre = to_plot([m.x_m, m.y_m]) if m is not None else to_plot([entry.record.x,
-                                                                    entry.record.y])
-    fig = _figure(4.2, 4.2)
-    ax = fig.add_subplot()
-    _draw_map(ax, grid, (centre - half_m, centre + half_m))
-    if m is not None:
-        t = np.array([-m.normal_y, m.normal_x])  # the installer's right, facing the wall
-        p = np.array([m.x_m, m.y_m])
-        c = p + entry.stripe_offset_m * t
-        stripe = to_plot(np.array([c - 0.5 * m.width_m * t, c + 0.5 * m.width_m * t]))
-        ax.plot(stripe[:, 0], stripe[:, 1], "-", color="tab:orange", lw=5, alpha=0.85,
-                solid_capstyle="butt", label=f"stripe {m.width_m:.2f} m")
-        tip = to_plot(p + 0.6 * np.array([m.normal_x, m.normal_y]))
-        ax.annotate("", xy=tip, xytext=centre,
-                    arrowprops={"arrowstyle": "-|>", "color": "tab:blue", "lw": 2})
-        ax.plot(*centre, "o", color="tab:red", ms=6, mec="black", label="mount point")
-        if entry.ends is not None:
-            for side, end in zip(("L", "R"), entry.ends, strict=True):
-                xy = to_plot([end.x_m, end.y_m])
-                ax.plot(*xy, "D", color="tab:purple", ms=5)
-                ax.text(*xy, f" {side} {end.distance_m:.2f} m", fontsize=8, color="tab:purple",
-                        clip_on=True)
-    ax.set_xlim(centre[0] - half_m, centre[0] + half_m)
-    ax.set_ylim(centre[1] - half_m, centre[1] + half_m)
-    ax.set_aspect("equal")
-    ax.grid(alpha=0.3)
-    ax.tick_params(labelsize=7)
-    ax.set_title(f"landmark {entry.number}", fontsize=10)
-    if m is not None:
-        ax.legend(loc="lower left", fontsize=7, framealpha=0.8)
-    return _png(fig, dpi=100)
+    """The map around one mount as a PNG (the HTML cards)."""
+    fig = _figure(4.0, 4.0)
+    ax = fig.add_axes((0.02, 0.02, 0.96, 0.9))
+    _crop_axes(ax, sheet, entry, half_m, fontsize=8)
+    ax.set_title(f"landmark {entry.number} (map frame, map +y up)", fontsize=10)
+    return _save(fig, "png", dpi=100)
 
 
 # -- HTML ------------------------------------------------------------------------------------
@@ -245,18 +398,19 @@ table { border-collapse: collapse; font-size: 0.9em; }
 th, td { border: 1px solid #999; padding: 0.2em 0.5em; text-align: left; }
 th { background: #eee; }
 img { max-width: 100%; }
-.overview img { width: 100%; }
+.overview img { width: 100%; max-height: 95vh; object-fit: contain; }
 .landmark { border: 1px solid #333; padding: 0.6em; margin: 1em 0; page-break-inside: avoid;
             break-inside: avoid; display: flex; gap: 1em; align-items: flex-start; }
 .landmark img { width: 26em; }
 .landmark h2 { margin-top: 0; }
 .warn { color: #a00; }
-@media print { .landmark { page-break-inside: avoid; } .overview { page-break-after: always; } }
+@media print { .landmark { page-break-inside: avoid; } .overview img { max-height: 24cm; } }
 """
 
 
-def _data_uri(png: bytes) -> str:
-    return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
+def _data_uri(name: str, data: bytes) -> str:
+    mime = "image/svg+xml" if name.endswith(".svg") else "image/png"
+    return f"data:{mime};base64," + base64.b64encode(data).decode("ascii")
 
 
 def _fmt_end(end: WallEnd) -> str:
@@ -312,7 +466,8 @@ def _facts(sheet: Sheet, e: SheetEntry) -> list[tuple[str, str]]:
 
 
 def render_html(sheet: Sheet, *, images: dict[str, bytes] | None = None) -> str:
-    """The sheet as one HTML page; ``images`` (name → PNG) are made when not given."""
+    """The sheet as one HTML page; ``images`` (file name → bytes, :func:`sheet_images`) are
+    made when not given."""
     from lmplace import __version__
 
     images = images if images is not None else sheet_images(sheet)
@@ -333,8 +488,8 @@ def render_html(sheet: Sheet, *, images: dict[str, bytes] | None = None) -> str:
     for note in sheet.notes:
         parts.append(f'<p class="warn">{esc(note)}</p>')
     parts += ['<section class="overview">', "<h2>Overview</h2>",
-              f'<img src="{_data_uri(images["overview"])}" alt="overview plan with numbered '
-              'landmarks">', "</section>",
+              f'<img src="{_data_uri("overview.svg", images["overview.svg"])}" '
+              'alt="overview plan with numbered landmarks">', "</section>",
               '<section class="summary">', "<h2>Summary</h2>", "<table>",
               "<thead><tr><th>#</th><th>x [m]</th><th>y [m]</th><th>faces (yaw)</th>"
               "<th>height [m]</th><th>size [m]</th><th>left</th><th>right</th></tr></thead>",
@@ -353,7 +508,7 @@ def render_html(sheet: Sheet, *, images: dict[str, bytes] | None = None) -> str:
     parts += ["</tbody>", "</table>", "</section>"]
     for e in sheet.entries:
         parts += [f'<section class="landmark" id="landmark-{e.number}">',
-                  f'<img src="{_data_uri(images[f"landmark-{e.number}"])}" '
+                  f'<img src="{_data_uri("x.png", images[f"landmark-{e.number}.png"])}" '
                   f'alt="map around landmark {e.number}">',
                   "<div>", f"<h2>Landmark {e.number}</h2>", '<table class="facts">', "<tbody>"]
         for key, value in _facts(sheet, e):
@@ -365,16 +520,19 @@ def render_html(sheet: Sheet, *, images: dict[str, bytes] | None = None) -> str:
 
 
 def sheet_images(sheet: Sheet) -> dict[str, bytes]:
-    images = {"overview": overview_png(sheet)}
+    """The HTML's figures by file name: ``overview.svg`` (vector) and ``landmark-N.png``."""
+    images = {"overview.svg": overview_svg(sheet)}
     for e in sheet.entries:
-        images[f"landmark-{e.number}"] = crop_png(sheet, e)
+        images[f"landmark-{e.number}.png"] = crop_png(sheet, e)
     return images
 
 
 def write_sheet(sheet: Sheet, out_dir: Path | str, *, mask_radius_m: float = 0.0,
-                frame_id: str = "map") -> dict[str, Path]:
-    """Write ``sheet.html``, ``figures/*.png``, ``markers.yaml``/``.json``,
+                frame_id: str = "map", paper: str | None = "a4") -> dict[str, Path]:
+    """Write ``sheet.html``, ``sheet.pdf`` (on ``paper``; ``None``: no PDF),
+    ``figures/overview.svg`` and ``figures/landmark-N.png``, ``markers.yaml``/``.json``,
     ``mount_mask.yaml``/``.pgm`` and ``landmarks.geojson`` into ``out_dir``."""
+    from lmplace._io import write_bytes_atomic, write_text_atomic
     from lmplace.maps.ros import write_ros_map
     from lmplace.placement.exports import (
         geojson,
@@ -388,11 +546,11 @@ def write_sheet(sheet: Sheet, out_dir: Path | str, *, mask_radius_m: float = 0.0
     (out / "figures").mkdir(parents=True, exist_ok=True)
     images = sheet_images(sheet)
     paths = {}
-    for name, png in images.items():
-        paths[name] = out / "figures" / f"{name}.png"
-        paths[name].write_bytes(png)
-    paths["html"] = out / "sheet.html"
-    paths["html"].write_text(render_html(sheet, images=images), encoding="utf-8")
+    for name, data in images.items():
+        paths[name] = write_bytes_atomic(out / "figures" / name, data)
+    paths["html"] = write_text_atomic(out / "sheet.html", render_html(sheet, images=images))
+    if paper is not None:
+        paths["pdf"] = write_pdf(sheet, out / "sheet.pdf", paper=paper)
     mounts = [e.mount for e in sheet.entries]
     numbers = [e.number for e in sheet.entries]
     offsets = [e.stripe_offset_m for e in sheet.entries]
@@ -409,25 +567,204 @@ def write_sheet(sheet: Sheet, out_dir: Path | str, *, mask_radius_m: float = 0.0
     return paths
 
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--no-first-run")
+# -- the printable PDF -----------------------------------------------------------------------
+
+#: Paper sizes, inches (portrait).
+PAPER_IN = {"a4": (8.27, 11.69), "letter": (8.5, 11.0)}
+#: Nothing is drawn nearer the paper's edge than this (printers' unprintable border).
+PAGE_MARGIN_IN = 0.5
+CARDS_PER_PAGE = 4
+_TABLE_COLUMNS = (("#", 0.35), ("x [m]", 0.7), ("y [m]", 0.7), ("faces", 0.6),
+                  ("height", 0.55), ("size [m]", 0.85), ("left", 1.3), ("right", 1.3),
+                  ("status", 0.9))
+_CHAR_EM = 0.6  # a generous mean glyph width of DejaVu Sans, in ems, for wrapping
 
 
-def print_pdf(html_path: Path | str, pdf_path: Path | str, *, chromium: str = CHROMIUM) -> Path:
-    """Print the sheet to PDF with headless Chromium (``--print-to-pdf``)."""
-    import shutil
-    import subprocess
+def _wrap(text: str, width_in: float, fontsize: float) -> list[str]:
+    import textwrap
 
-    exe = shutil.which(chromium) or shutil.which("chromium")
-    if exe is None:
-        raise InputError("--pdf needs Chromium (apt-get install chromium); the HTML sheet "
-                         "prints from any browser", field="--pdf")
-    pdf_path = Path(pdf_path).resolve()
-    cmd = [exe, *CHROMIUM_ARGS, "--no-pdf-header-footer", f"--print-to-pdf={pdf_path}",
-           Path(html_path).resolve().as_uri()]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    if done.returncode != 0 or not pdf_path.is_file():
-        raise InputError(f"chromium could not print the sheet: {done.stderr.strip()[-200:]}",
-                         field="--pdf")
-    return pdf_path
+    chars = max(8, int(width_in * 72 / (_CHAR_EM * fontsize)))
+    return textwrap.wrap(text, chars, break_long_words=True, break_on_hyphens=False) or [""]
+
+
+def _table_rows(sheet: Sheet) -> list[tuple[str, ...]]:
+    rows = []
+    for e in sheet.entries:
+        m = e.mount
+        status = "installed" if e.installed else "to install"
+        if m is None:
+            rows.append((str(e.number), f"{e.record.x:.2f}", f"{e.record.y:.2f}", "-", "-", "-",
+                         "no mount", "(clutter)", status))
+            continue
+        left, right = (_fmt_end(x) for x in e.ends) if e.ends else ("-", "-")
+        rows.append((str(e.number), f"{m.x_m:.3f}", f"{m.y_m:.3f}",
+                     f"{math.degrees(m.yaw_rad):.1f}°", f"{m.height_m:.2f}",
+                     f"{m.width_m:.2f} × {m.stripe_height_m:.2f}", left, right, status))
+    return rows
+
+
+def _page(paper: str, landscape: bool = False):
+    w, h = PAPER_IN[paper]
+    return _figure(*((h, w) if landscape else (w, h)))
+
+
+def _header(fig, title: str, lines: list[tuple[str, str]], *, fontsize: float = 8) -> float:
+    """Title and wrapped lines at the top of a page; returns the inches used from the top."""
+    w_in, h_in = fig.get_size_inches()
+    m = PAGE_MARGIN_IN
+    y = m
+    fig.text(m / w_in, 1 - y / h_in, title, fontsize=14, weight="bold", va="top")
+    y += 0.32
+    for text, colour in lines:
+        for line in _wrap(text, w_in - 2 * m, fontsize):
+            fig.text(m / w_in, 1 - y / h_in, line, fontsize=fontsize, color=colour, va="top")
+            y += 1.35 * fontsize / 72
+    return y + 0.08
+
+
+def _overview_page(sheet: Sheet, paper: str, meta_line: str):
+    xmin, ymin, xmax, ymax = _known_bounds(sheet.map.grid)
+    fig = _page(paper, landscape=(xmax - xmin) > 1.15 * (ymax - ymin))
+    w_in, h_in = fig.get_size_inches()
+    m = PAGE_MARGIN_IN
+    lines = [(meta_line, "#333333")] + [(note, "#aa0000") for note in sheet.notes]
+    top = _header(fig, sheet.title, lines)
+    fig.text(m / w_in, 1 - top / h_in, "Overview (map frame; orange: to install, green: "
+             "installed; blue arrow: the face's outward normal)", fontsize=9, weight="bold",
+             va="top")
+    top += 0.25
+    ax = fig.add_axes((m / w_in, m / h_in, 1 - 2 * m / w_in, 1 - (top + m) / h_in))
+    _plan_axes(ax, sheet, fontsize=7)
+    return fig
+
+
+def _table_pages(sheet: Sheet, paper: str) -> list:
+    fontsize = 7.5
+    row_in = 1.45 * fontsize / 72
+    w_in, h_in = PAPER_IN[paper]
+    m = PAGE_MARGIN_IN
+    avail = h_in - 2 * m - 0.5 - row_in  # title and the column heads
+    per_page = max(1, int(avail // row_in))
+    rows = _table_rows(sheet)
+    n_pages = max(1, -(-len(rows) // per_page))
+    scale = min(1.0, (w_in - 2 * m - 0.06) / sum(wd for _, wd in _TABLE_COLUMNS))
+    pages = []
+    for p in range(n_pages):
+        fig = _page(paper)
+        title = "All landmarks" + (f" ({p + 1} of {n_pages})" if n_pages > 1 else "")
+        fig.text(m / w_in, 1 - m / h_in, title, fontsize=12, weight="bold", va="top")
+        y = m + 0.45
+        x = m + 0.03
+        for head, wd in _TABLE_COLUMNS:
+            fig.text(x / w_in, 1 - y / h_in, head, fontsize=fontsize, weight="bold", va="top")
+            x += wd * scale
+        y += row_in
+        for k, row in enumerate(rows[p * per_page:(p + 1) * per_page]):
+            if k % 2 == 0:
+                from matplotlib.patches import Rectangle
+
+                fig.patches.append(Rectangle((m / w_in, 1 - (y + row_in - 0.02) / h_in),
+                                             (w_in - 2 * m) / w_in, row_in / h_in,
+                                             transform=fig.transFigure, fc="#eeeeee",
+                                             ec="none", zorder=0))
+            x = m + 0.03
+            for value, (_, wd) in zip(row, _TABLE_COLUMNS, strict=True):
+                fig.text(x / w_in, 1 - y / h_in, value, fontsize=fontsize, va="top")
+                x += wd * scale
+            y += row_in
+        pages.append(fig)
+    return pages
+
+
+def _card(fig, sheet: Sheet, entry: SheetEntry, top_in: float, height_in: float) -> None:
+    """One landmark's card in the band ``top_in .. top_in + height_in`` (inches from the top)."""
+    from matplotlib.patches import Rectangle
+
+    w_in, h_in = fig.get_size_inches()
+    m = PAGE_MARGIN_IN
+    pad = 0.1
+    fig.patches.append(Rectangle((m / w_in, 1 - (top_in + height_in) / h_in),
+                                 (w_in - 2 * m) / w_in, height_in / h_in,
+                                 transform=fig.transFigure, fc="none", ec="#333333", lw=0.8))
+    side = min(height_in - 2 * pad, 0.42 * (w_in - 2 * m))
+    ax = fig.add_axes(((m + pad) / w_in, 1 - (top_in + pad + side) / h_in, side / w_in,
+                       side / h_in))
+    _crop_axes(ax, sheet, entry, CROP_HALF_M, fontsize=6)
+    x_key = m + 2 * pad + side + 0.05
+    x_val = x_key + 1.55
+    val_w = w_in - m - pad - x_val
+    facts = _facts(sheet, entry)
+    fontsize = 7.5
+    while True:  # the largest font whose wrapped facts fit the card
+        wrapped = [(k, _wrap(v, val_w, fontsize)) for k, v in facts]
+        line = 1.3 * fontsize / 72
+        need = 0.3 + line * sum(len(v) for _, v in wrapped)
+        if need <= height_in - 2 * pad or fontsize <= 5:
+            break
+        fontsize -= 0.5
+    y = top_in + pad
+    fig.text(x_key / w_in, 1 - y / h_in, f"Landmark {entry.number}", fontsize=11,
+             weight="bold", va="top")
+    y += 0.3
+    for key, values in wrapped:
+        colour = "#aa0000" if key == "warning" else "black"
+        fig.text(x_key / w_in, 1 - y / h_in, key, fontsize=fontsize, weight="bold", va="top",
+                 color=colour)
+        for v in values:
+            fig.text(x_val / w_in, 1 - y / h_in, v, fontsize=fontsize, va="top", color=colour)
+            y += line
+
+
+def _card_pages(sheet: Sheet, paper: str) -> list:
+    w_in, h_in = PAPER_IN[paper]
+    m = PAGE_MARGIN_IN
+    gap = 0.15
+    head = 0.35
+    height = (h_in - 2 * m - head - (CARDS_PER_PAGE - 1) * gap) / CARDS_PER_PAGE
+    pages = []
+    entries = sheet.entries
+    n_pages = -(-len(entries) // CARDS_PER_PAGE)
+    for p in range(n_pages):
+        fig = _page(paper)
+        chunk = entries[p * CARDS_PER_PAGE:(p + 1) * CARDS_PER_PAGE]
+        fig.text(m / w_in, 1 - m / h_in, f"Landmarks {chunk[0].number}–{chunk[-1].number} "
+                 f"(page {p + 1} of {n_pages}; facing the wall: left and right)",
+                 fontsize=9, weight="bold", va="top")
+        for k, e in enumerate(chunk):
+            _card(fig, sheet, e, m + head + k * (height + gap), height)
+        pages.append(fig)
+    return pages
+
+
+def _meta_line(sheet: Sheet) -> str:
+    from lmplace import __version__
+
+    grid = sheet.map.grid
+    src = getattr(sheet.map, "source", None) or sheet.layout.meta.get("map", "")
+    return (f"layout: {sheet.layout.source}; map: {src} ({grid.raster.cols}×{grid.raster.rows} "
+            f"px at {grid.resolution_m:g} m); coordinates in the map frame, metres; "
+            f"{len(sheet.entries)} landmarks; lmplace {__version__}")
+
+
+def sheet_pages(sheet: Sheet, paper: str = "a4") -> list:
+    """The PDF's pages as matplotlib Figures: the overview plan (one page), the table of all
+    landmarks (as few pages as needed), then :data:`CARDS_PER_PAGE` cards per page."""
+    if paper not in PAPER_IN:
+        raise InputError(f"expected one of {', '.join(PAPER_IN)}, got {paper!r}",
+                         field="--paper")
+    return [_overview_page(sheet, paper, _meta_line(sheet)), *_table_pages(sheet, paper),
+            *_card_pages(sheet, paper)]
+
+
+def write_pdf(sheet: Sheet, path: Path | str, *, paper: str = "a4") -> Path:
+    """Write the printable sheet (:func:`sheet_pages`) as one vector PDF."""
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    from lmplace._io import atomic_write
+
+    path = Path(path)
+    with atomic_write(path, "wb") as fh, PdfPages(fh, metadata={"Title": sheet.title,
+                                                               "Creator": "lmplace sheet"}) as pdf:
+        for fig in sheet_pages(sheet, paper):
+            pdf.savefig(fig)
+    return path

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import base64
+import re
 import shutil
+import subprocess
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -114,7 +116,11 @@ def test_sheet_html_validates_and_lists_every_landmark(placed):
     assert [h for h in html.headings if h.split()[-1].isdigit()] == \
         [f"Landmark {i}" for i in range(1, n + 1)]
     assert len(html.images) == n + 1
-    for img in html.images:  # self-contained: every figure is an embedded PNG
+    overview, *crops = html.images  # self-contained: the plan an SVG, the crops PNG
+    assert overview["src"].startswith("data:image/svg+xml;base64,") and overview.get("alt")
+    svg = base64.b64decode(overview["src"].split(",", 1)[1])
+    assert b"<svg" in svg[:400] and b"<image" not in svg  # vectors, no embedded raster
+    for img in crops:
         assert img["src"].startswith("data:image/png;base64,") and img.get("alt")
         assert base64.b64decode(img["src"].split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
     for entry in layout["landmarks"]:
@@ -123,7 +129,8 @@ def test_sheet_html_validates_and_lists_every_landmark(placed):
     assert "tolerance" not in html.rows  # the layout has none: the row is left out
     assert sum(r.startswith("along the wall, ") for r in html.rows) == 2 * n
     for name in ("markers.yaml", "markers.json", "mount_mask.yaml", "mount_mask.pgm",
-                 "landmarks.geojson", "figures/overview.png", "figures/landmark-1.png"):
+                 "landmarks.geojson", "figures/overview.svg", "figures/landmark-1.png",
+                 "sheet.pdf"):
         assert (out / name).is_file(), name
 
 
@@ -192,9 +199,27 @@ def test_sheet_renders_in_headless_chromium(placed):
         shutil.copy(shot, out_shot)  # for a person to look at
 
 
-def test_sheet_pdf_with_headless_chromium(placed):
-    if not Path(CHROMIUM).is_file():
-        pytest.skip(f"{CHROMIUM} is absent (make system-deps installs Debian's chromium)")
+def pdf_size_pts(path: Path) -> tuple[float, float]:
+    if shutil.which("pdfinfo") is None:
+        pytest.skip("pdfinfo is absent: apt-get install poppler-utils (make system-deps)")
+    info = subprocess.run(["pdfinfo", str(path)], check=True, capture_output=True,
+                          text=True).stdout
+    w, h = re.search(r"Page size:\s+([\d.]+) x ([\d.]+) pts", info).groups()
+    return tuple(sorted((float(w), float(h))))  # the plan may be a landscape page
+
+
+def test_sheet_pdf_paper_sizes_and_no_pdf(placed, capsys):
     tmp, map_yaml = placed
-    out = run_sheet(tmp, map_yaml, tmp / "place" / "landmarks.yaml", "sheet-pdf", "--pdf")
-    assert (out / "sheet.pdf").read_bytes()[:5] == b"%PDF-"
+    layout = tmp / "place" / "landmarks.yaml"
+    a4 = run_sheet(tmp, map_yaml, layout, "sheet-a4")
+    assert (a4 / "sheet.pdf").read_bytes()[:5] == b"%PDF-"
+    assert pdf_size_pts(a4 / "sheet.pdf") == pytest.approx((595.4, 841.7), abs=1)
+    letter = run_sheet(tmp, map_yaml, layout, "sheet-letter", "--paper", "Letter")
+    assert pdf_size_pts(letter / "sheet.pdf") == pytest.approx((612, 792), abs=1)
+    none = run_sheet(tmp, map_yaml, layout, "sheet-none", "--no-pdf")
+    assert (none / "sheet.html").is_file() and not (none / "sheet.pdf").exists()
+    capsys.readouterr()
+    assert main(["sheet", str(layout), "--map", str(map_yaml), "--out", str(tmp / "bad"),
+                 "--paper", "a3"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--paper" in err[0] and "a4" in err[0]
