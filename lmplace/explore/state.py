@@ -36,6 +36,31 @@ SUGGESTIONS = 5
 MAX_CONFUSERS = 8
 #: Confusers whose posterior share is below this are not listed.
 MIN_SHARE = 1e-4
+#: The native map is sent whole up to this many pixels; larger maps at a stride (each block
+#: occupied if any pixel is, else free if any is), so a page never decodes more than this.
+MAX_NATIVE_PX = 4_000_000
+
+
+def native_payload(grid) -> dict[str, Any] | None:
+    """The native occupancy grid for the page: raster pose and base64 int8 cells (-1 unknown,
+    0 free, 1 occupied; row 0 at the bottom), at a stride when it has more than
+    :data:`MAX_NATIVE_PX` pixels. ``None`` for maps without one (point clouds, meshes)."""
+    if grid is None:
+        return None
+    cells = np.asarray(grid.cells, dtype=np.int8)
+    r = grid.raster
+    stride = max(1, math.ceil(math.sqrt(cells.size / MAX_NATIVE_PX)))
+    if stride > 1:
+        rows, cols = -(-cells.shape[0] // stride), -(-cells.shape[1] // stride)
+        padded = np.full((rows * stride, cols * stride), -1, dtype=np.int8)
+        padded[:cells.shape[0], :cells.shape[1]] = cells
+        blocks = padded.reshape(rows, stride, cols, stride)
+        occupied, free = (blocks == 1).any((1, 3)), (blocks == 0).any((1, 3))
+        cells = np.where(occupied, 1, np.where(free, 0, -1)).astype(np.int8)
+    return {"rows": int(cells.shape[0]), "cols": int(cells.shape[1]),
+            "resolution_m": float(r.resolution_m * stride), "stride": int(stride),
+            "origin_x_m": float(r.origin_x_m), "origin_y_m": float(r.origin_y_m),
+            "yaw_rad": float(r.yaw_rad), "cells": _b64(cells, "<i1")}
 
 
 class BusyError(LmplaceError):
@@ -113,6 +138,7 @@ class ExplorerState:
         self._lock = threading.Lock()
         self._job = _AutoJob()
         self._thread: threading.Thread | None = None
+        self._mounts: dict[int, dict[str, Any]] = {}
         self.version = 0
         self.last_change_seconds = 0.0
         start = self._check_layout(landmark_ids)
@@ -218,7 +244,8 @@ class ExplorerState:
         """What does not change: the working raster, walls, states and candidate sites.
 
         Cells are flat ids ``row * cols + col`` of the working raster (row 0 at the bottom);
-        the page draws in the raster's own frame (exact when its yaw is 0).
+        ``native`` is the native map (:func:`native_payload`). The page draws both rasters in
+        the map frame through their pose (origin and yaw).
         """
         p = self.problem
         grid = p.map.distance_grid(working=True)
@@ -244,7 +271,43 @@ class ExplorerState:
             "objective": p.objective.name, "normalization": p.uniqueness.normalization,
             "epsilon": self.epsilon,
             "pairs": int(p.engine.n_pairs),
+            "native": native_payload(getattr(p.map, "grid", None)),
         }
+
+    def mount(self, site) -> dict[str, Any]:
+        """Where the tape of a landmark at ``site`` goes: its mount point and stripe (as
+        ``Export`` and ``lmplace sheet`` compute them, default mount options), the wall's ends.
+
+        ``mount`` is ``None`` for a site without a wall face on the native map (clutter) or
+        a map without a native grid. Cached per site (a mount depends on the site only).
+        """
+        s = check_site(site)
+        if s not in self._candidates and s not in self._existing:
+            raise InputError(f"site {s} is not a candidate site", field="site")
+        if s in self._mounts:
+            return self._mounts[s]
+        from lmplace.placement.mounts import wall_ends
+        from lmplace.placement.sheet import stripe_offset_m
+
+        grid = getattr(self.problem.map, "grid", None)
+        m = None
+        if grid is not None and hasattr(self.problem.map, "native_to_working"):
+            m = mount_points(self.problem.uniqueness, [s], strict=False)[0]
+        doc: dict[str, Any] = {"site": s, "mount": None, "ends": None, "stripe": None}
+        if m is not None:
+            ends = wall_ends(grid, m)
+            n = np.array([m.normal_x, m.normal_y])
+            t = np.array([-n[1], n[0]])  # the installer's right, facing the wall
+            c = np.array([m.x_m, m.y_m]) + stripe_offset_m(m, ends) * t
+            doc["mount"] = m.as_dict()
+            doc["stripe"] = [[float(v) for v in c - 0.5 * m.width_m * t],
+                             [float(v) for v in c + 0.5 * m.width_m * t]]
+            if ends is not None:
+                doc["ends"] = [{"side": side, "distance_m": float(e.distance_m),
+                                "kind": e.kind, "x": float(e.x_m), "y": float(e.y_m)}
+                               for side, e in zip(("left", "right"), ends, strict=True)]
+        self._mounts[s] = doc
+        return doc
 
     def _snapshot(self) -> dict[str, Any]:
         """The current snapshot (engine lock held); also kept for readers during Auto."""

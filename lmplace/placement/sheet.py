@@ -31,7 +31,7 @@ from lmplace.placement.mounts import MountOptions, MountPoint, WallEnd, mount_po
 
 __all__ = ["Sheet", "SheetEntry", "build_sheet", "render_html", "write_sheet", "tolerance_of",
            "write_pdf", "sheet_pages", "sheet_images", "cell_rectangles", "PAPER_IN",
-           "PAGE_MARGIN_IN"]
+           "PAGE_MARGIN_IN", "stripe_offset_m"]
 
 CROP_HALF_M = 2.0
 
@@ -55,13 +55,19 @@ class SheetEntry:
         """Where the stripe's centre goes, metres to the installer's right of the mount point:
         0 unless a wall end is nearer than half the stripe; then slid to fit, or centred on the
         straight wall when the wall is shorter than the stripe."""
-        if self.mount is None or self.ends is None:
-            return 0.0
-        half = 0.5 * self.mount.width_m
-        left, right = self.ends[0].distance_m, self.ends[1].distance_m
-        if left + right < 2 * half:
-            return 0.5 * (right - left)
-        return max(0.0, half - left) - max(0.0, half - right)
+        return stripe_offset_m(self.mount, self.ends)
+
+
+def stripe_offset_m(mount: MountPoint | None, ends: tuple[WallEnd, WallEnd] | None) -> float:
+    """Where the stripe's centre goes, metres to the installer's right of the mount point
+    (:attr:`SheetEntry.stripe_offset_m`)."""
+    if mount is None or ends is None:
+        return 0.0
+    half = 0.5 * mount.width_m
+    left, right = ends[0].distance_m, ends[1].distance_m
+    if left + right < 2 * half:
+        return 0.5 * (right - left)
+    return max(0.0, half - left) - max(0.0, half - right)
 
 
 @dataclass

@@ -155,3 +155,12 @@ def test_busy_while_auto_runs(client, explorer):
     status, job = client.json("GET", "/api/auto")
     assert not job["running"] and job["stopped_by"] == "user" and job["picks"] >= 1
     assert len(client.json("GET", "/api/state")[1]["landmarks"]) == job["picks"]
+
+
+def test_mount_route(client, explorer):
+    site = int(explorer.problem.candidates.ids[5])
+    status, doc = client.json("GET", f"/api/mount?site={site}")
+    assert status == 200 and doc["site"] == site and doc["mount"]["width_m"] > 0
+    assert doc == explorer.mount(site)
+    status, raw_doc = client.json("GET", "/api/mount?site=abc")
+    assert status == 400 and "site" in raw_doc["error"]

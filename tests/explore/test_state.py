@@ -4,6 +4,7 @@ reference engine, export against ``lmplace place``."""
 
 from __future__ import annotations
 
+import math
 import threading
 
 import numpy as np
@@ -244,3 +245,44 @@ def test_readers_follow_auto_pick_by_pick(explorer_problem):
     final = explorer.snapshot()
     assert final["average"] == float(np.mean(explorer.session.u_n))
     assert final["can_undo"] and len(final["landmarks"]) == picks
+
+
+def test_native_map_and_mounts_for_the_page(explorer, tmp_path):
+    """The page gets the native grid whole (or at a stride for huge maps) and a landmark's
+    mount as Export / ``lmplace sheet`` compute it."""
+    import base64
+
+    from lmplace.explore.state import native_payload
+    from lmplace.maps.grid import OccupancyGrid
+    from lmplace.placement.landmarks import read_layout
+    from lmplace.types import Raster
+
+    grid = explorer.problem.map.grid
+    doc = explorer.map_payload()["native"]
+    cells = np.frombuffer(base64.b64decode(doc["cells"]), dtype=np.int8)
+    assert (doc["rows"], doc["cols"], doc["stride"]) == (*grid.cells.shape, 1)
+    assert np.array_equal(cells.reshape(grid.cells.shape), grid.cells)
+    # a huge map: blocks, occupied where any pixel is, free where any is and none occupied
+    big = np.zeros((2100, 2100), dtype=np.int8)
+    big[0, 0] = 1
+    big[4:, 4:] = -1
+    strided = native_payload(OccupancyGrid(big, Raster(0.0, 0.0, 0.3, 0.05, *big.shape)))
+    assert strided["stride"] == 2 and strided["resolution_m"] == pytest.approx(0.1)
+    small = np.frombuffer(base64.b64decode(strided["cells"]), dtype=np.int8).reshape(1050, 1050)
+    assert small[0, 0] == 1 and small[0, 1] == 0 and small[2, 2] == -1
+    assert strided["yaw_rad"] == pytest.approx(0.3)
+    # mounts: the same as the exported layout's
+    sites = [int(s) for s in explorer.problem.candidates.ids[[5, 40]]]
+    for s in sites:
+        explorer.add(s)
+    explorer.export(tmp_path)
+    exported = {r.id: r.mount for r in read_layout(tmp_path / "landmarks.yaml").records}
+    for s in sites:
+        m = explorer.mount(s)
+        assert m["mount"]["x"] == pytest.approx(exported[s].x_m, abs=1e-6)
+        assert m["mount"]["width_m"] == pytest.approx(exported[s].width_m, abs=1e-6)
+        (x0, y0), (x1, y1) = m["stripe"]
+        assert math.hypot(x1 - x0, y1 - y0) == pytest.approx(exported[s].width_m)
+        assert [e["side"] for e in m["ends"]] == ["left", "right"]
+    with pytest.raises(InputError, match="not a candidate"):
+        explorer.mount(-5)
