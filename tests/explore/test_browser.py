@@ -34,6 +34,13 @@ ARM = """() => { window.__settled = new Promise((resolve) => {
   document.addEventListener('lmplace:updated', on); }); }"""
 
 
+#: Resolves with the detail of the ``n``-th ``lmplace:updated`` event of a click from now.
+ARM_CLICKS = """(n) => { let seen = 0; window.__clicks = new Promise((resolve) => {
+  const on = (e) => { if (e.detail.reason === 'click' && ++seen === n) {
+    document.removeEventListener('lmplace:updated', on); resolve(e.detail); } };
+  document.addEventListener('lmplace:updated', on); }); }"""
+
+
 def settled(page, action):
     """Run ``action`` and wait for the page's ``updated`` event with nothing left queued."""
     page.evaluate(ARM)
@@ -125,19 +132,19 @@ def test_add_remove_export_in_the_browser(page, explorer, server, place_output, 
 def test_clicks_are_queued_never_dropped(page, explorer):
     a, b = (int(s) for s in explorer.problem.candidates.ids[[3, 30]])
     ca, cb = _cell(explorer, a), _cell(explorer, b)
-    seen = []
-    page.expose_function("recordUpdate", lambda d: seen.append(d))
-    page.evaluate("document.addEventListener('lmplace:updated', (e) => recordUpdate(e.detail))")
+    page.evaluate("window.__seen = []; document.addEventListener('lmplace:updated', "
+                  "(e) => window.__seen.push(e.detail))")
 
-    def burst():  # four clicks, none waiting for the one before: add a, add b, remove a, add a
-        for cell in (ca, cb, ca, ca):
-            page.mouse.click(*_screen(page, cell))
-
-    detail = settled(page, burst)
+    # four clicks, none waiting for the one before: add a, add b, remove a, add a (on a busy
+    # machine the page may finish one before the next arrives: wait for the fourth's update)
+    page.evaluate(ARM_CLICKS, 4)
+    for cell in (ca, cb, ca, ca):
+        page.mouse.click(*_screen(page, cell))
+    detail = page.evaluate("window.__clicks")
     assert explorer.layout == (b, a)
     assert detail["landmarks"] == [b, a]
-    clicks = [d for d in seen if d["reason"] == "click"]
-    assert len(clicks) == 4 and [d["pending"] for d in clicks][-1] == 0
+    clicks = [d for d in page.evaluate("window.__seen") if d["reason"] == "click"]
+    assert len(clicks) == 4 and clicks[-1]["pending"] == 0
     assert page.text_content("#count") == "2"
 
 
