@@ -697,7 +697,7 @@ def _card(fig, sheet: Sheet, entry: SheetEntry, top_in: float, height_in: float)
                        side / h_in))
     _crop_axes(ax, sheet, entry, CROP_HALF_M, fontsize=6)
     x_key = m + 2 * pad + side + 0.05
-    x_val = x_key + 1.55
+    x_val = x_key + 1.7
     val_w = w_in - m - pad - x_val
     facts = _facts(sheet, entry)
     fontsize = 7.5
