@@ -261,3 +261,41 @@ def test_the_plan_of_a_yawed_map_is_drawn_in_the_map_frame():
         behind, ahead = p - 0.3 * NATIVE_M * n, p + 0.3 * NATIVE_M * n
         assert any(path.contains_point(behind) for path in paths)
         assert not any(path.contains_point(ahead) for path in paths)
+
+
+def _yawed_copy(path, yaw_rad, tmp_path):
+    import yaml
+
+    doc = yaml.safe_load(path.read_text())
+    doc["origin"] = [doc["origin"][0], doc["origin"][1], float(doc["origin"][2]) + yaw_rad]
+    doc["image"] = str(path.parent / doc["image"])
+    out = tmp_path / f"yawed-{path.stem}.yaml"
+    out.write_text(yaml.safe_dump(doc))
+    return out
+
+
+@pytest.mark.parametrize("name", ["intel/intel_res0.05.yaml", "tb3-world/map.yaml",
+                                  "nav2-depot/depot.yaml"])
+def test_a_yawed_copy_of_each_shared_map_sheets_identically(shared_data, tmp_path, name):
+    """The same wall faces on a copy of the map whose YAML origin yaw is turned by 3.14 rad:
+    every card's wall ends (kind and distance) and stripe offset are the unyawed ones, and the
+    plan's walls are the unyawed ones turned about the origin."""
+    from lmplace.maps import load_map
+
+    path = shared_data / "maps" / name
+    plain = load_map(path, working_resolution_m=0.5)
+    yawed = load_map(_yawed_copy(path, 3.14, tmp_path), working_resolution_m=0.5)
+    assert yawed.grid.raster.yaw_rad == pytest.approx(plain.grid.raster.yaw_rad + 3.14)
+    a = build_sheet(plain, layout_of(mounts_on(plain, 25)))
+    b = build_sheet(yawed, layout_of(mounts_on(yawed, 25)))
+    assert sum(e.ends is not None for e in a.entries) == 25
+    for ea, eb in zip(a.entries, b.entries, strict=True):
+        assert eb.ends is not None
+        for x, y in zip(ea.ends, eb.ends, strict=True):
+            assert y.kind == x.kind
+            assert y.distance_m == pytest.approx(x.distance_m, abs=1e-6)
+        assert eb.stripe_offset_m == pytest.approx(ea.stripe_offset_m, abs=1e-6)
+        # the mount turned about the origin with the raster
+        ra, rb = plain.grid.raster, yawed.grid.raster
+        assert np.allclose(rb.to_local([eb.mount.x_m, eb.mount.y_m]),
+                           ra.to_local([ea.mount.x_m, ea.mount.y_m]), atol=1e-9)
