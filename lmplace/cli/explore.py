@@ -18,6 +18,14 @@ from lmplace.cli._common import (
     make_sensor,
     progress_bar,
 )
+from lmplace.cli.sheet import (
+    DetectionRangeOption,
+    LaserResolutionOption,
+    MountHeightOption,
+    StripeHeightOption,
+    StripeHitsOption,
+    mount_options,
+)
 
 app = typer.Typer()
 
@@ -38,6 +46,11 @@ def explore_command(
     normalization: str = typer.Option("self", "--normalization", help="self or bound."),
     tau: float = typer.Option(1e-12, "--tau", help="Fast engine pruning threshold."),
     verbose: bool = typer.Option(False, "--verbose", help="Log every request to stderr."),
+    mount_height: float = MountHeightOption,
+    stripe_hits: int = StripeHitsOption,
+    detection_range: float = DetectionRangeOption,
+    laser_resolution_deg: float = LaserResolutionOption,
+    stripe_height: float = StripeHeightOption,
     map_kind: str = MapKindOption,
     resolution: float = ResolutionOption,
     headings: int = HeadingsOption,
@@ -62,7 +75,9 @@ def explore_command(
                     map_, sensor, objective=objective, n_theta=headings,
                     normalization=normalization, existing_ids=existing_ids, landmark_ids=start,
                     epsilon=epsilon, tau=tau, progress=lambda done, total: advance(done, total),
-                    meta={"map": str(map_path), "working_resolution_m": resolution})
+                    meta={"map": str(map_path), "working_resolution_m": resolution},
+                    mount_options=mount_options(mount_height, stripe_hits, detection_range,
+                                                laser_resolution_deg, stripe_height))
             except InputError as exc:  # name the layout file a bad starting site came from
                 if exc.field != "landmarks" or landmarks is None:
                     raise

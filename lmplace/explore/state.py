@@ -124,15 +124,19 @@ class ExplorerState:
     meta : dict
         ``map`` and ``working_resolution_m`` written into exported layouts, as ``lmplace place``
         does.
+    mount_options : MountOptions, optional
+        How mount points and stripes are sized (:meth:`mount`, :meth:`export`); default
+        :class:`~lmplace.placement.mounts.MountOptions`.
     """
 
     def __init__(self, problem: PlacementProblem, landmark_ids: Sequence[int] = (), *,
-                 epsilon: float = 1.0, meta: dict | None = None):
+                 epsilon: float = 1.0, meta: dict | None = None, mount_options=None):
         if not hasattr(problem.engine, "n_pairs"):
             raise InputError("the explorer needs the fast engine", field="engine")
         self.problem = problem
         self.epsilon = float(GreedyPlacer(epsilon=epsilon).epsilon)
         self.meta = dict(meta or {})
+        self.mount_options = mount_options
         self._existing = tuple(int(s) for s in problem.existing_ids)
         self._candidates = {int(s) for s in problem.candidates.ids}
         self._lock = threading.Lock()
@@ -276,10 +280,12 @@ class ExplorerState:
 
     def mount(self, site) -> dict[str, Any]:
         """Where the tape of a landmark at ``site`` goes: its mount point and stripe (as
-        ``Export`` and ``lmplace sheet`` compute them, default mount options), the wall's ends.
+        ``Export`` and ``lmplace sheet`` compute them, with :attr:`mount_options`), the wall's
+        ends.
 
         ``mount`` is ``None`` for a site without a wall face on the native map (clutter) or
-        a map without a native grid. Cached per site (a mount depends on the site only).
+        a map without a native grid. Cached per site (a mount depends on the site and the
+        fixed :attr:`mount_options` only).
         """
         s = check_site(site)
         if s not in self._candidates and s not in self._existing:
@@ -292,7 +298,8 @@ class ExplorerState:
         grid = getattr(self.problem.map, "grid", None)
         m = None
         if grid is not None and hasattr(self.problem.map, "native_to_working"):
-            m = mount_points(self.problem.uniqueness, [s], strict=False)[0]
+            m = mount_points(self.problem.uniqueness, [s], self.mount_options,
+                             strict=False)[0]
         doc: dict[str, Any] = {"site": s, "mount": None, "ends": None, "stripe": None}
         if m is not None:
             ends = wall_ends(grid, m)
@@ -523,7 +530,7 @@ class ExplorerState:
         """Write ``landmarks.yaml`` and ``landmarks.csv`` as ``lmplace place`` does.
 
         Same writer (:func:`~lmplace.placement.landmarks.write_landmarks`) and fields (mount
-        points with the default :class:`~lmplace.placement.mounts.MountOptions`):
+        points with :attr:`mount_options`):
         existing landmarks (order 0) then the picks in order, each with its objective gain
         in that order (:meth:`~lmplace.placement.problem.PlacementProblem.trace`).
         """
@@ -534,7 +541,8 @@ class ExplorerState:
         ids = (*self._existing, *layout)
         records = layout_records(layout, p.positions(ids), existing_ids=self._existing,
                                  gains=np.diff(trace),
-                                 mounts=mount_points(p.uniqueness, ids, strict=False))
+                                 mounts=mount_points(p.uniqueness, ids, self.mount_options,
+                                                     strict=False))
         meta = {"map": self.meta.get("map"),
                 "working_resolution_m": self.meta.get("working_resolution_m"),
                 "placer": "explore", "objective": p.objective.name,
@@ -549,7 +557,8 @@ def build_explorer(map, sensor=None, *, objective: str = "avg", n_theta: int = 4
                    landmark_ids: Sequence[int] = (), epsilon: float = 1.0,
                    tau: float = 1e-12, weights=None,
                    progress: Callable[[int, int], None] | None = None,
-                   meta: dict | None = None, registry=None) -> ExplorerState:
+                   meta: dict | None = None, registry=None,
+                   mount_options=None) -> ExplorerState:
     """Build the problem and the fast engine for ``map`` and wrap them in an explorer state.
 
     Parameters
@@ -569,6 +578,8 @@ def build_explorer(map, sensor=None, *, objective: str = "avg", n_theta: int = 4
         Fast-engine pruning threshold.
     progress : callable, optional
         ``progress(rows_done, rows_total)`` while the engine screens pairs.
+    mount_options : MountOptions, optional
+        Mount point and stripe sizing of the page's mounts and of Export.
     """
     from lmplace.registry import get_registry
 
@@ -578,4 +589,5 @@ def build_explorer(map, sensor=None, *, objective: str = "avg", n_theta: int = 4
         map, sensor, objective=registry.create("objective", objective), engine="fast",
         n_theta=n_theta, normalization=normalization, existing_ids=existing_ids,
         weights=weights, engine_options={"tau": tau, "progress": progress})
-    return ExplorerState(problem, landmark_ids, epsilon=epsilon, meta=meta)
+    return ExplorerState(problem, landmark_ids, epsilon=epsilon, meta=meta,
+                         mount_options=mount_options)

@@ -4,6 +4,7 @@ server process on an ephemeral port that answers and stops cleanly on Ctrl-C."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import socket
@@ -11,6 +12,7 @@ import subprocess
 import sys
 import urllib.request
 
+import pytest
 from explore_helpers import SENSOR_ARGS
 
 from lmplace.cli import main
@@ -19,7 +21,8 @@ from lmplace.cli import main
 def test_help_lists_the_options(capsys):
     assert main(["explore", "--help"]) == 0
     out = capsys.readouterr().out
-    for option in ("--landmarks", "--port", "--existing", "--out", "--objective", "--epsilon"):
+    for option in ("--landmarks", "--port", "--existing", "--out", "--objective", "--epsilon",
+                   "--laser-resolution-deg", "--mount-height"):
         assert option in out
 
 
@@ -72,3 +75,16 @@ def test_serves_until_ctrl_c(symmetric_file, tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_mount_options_reach_the_page_and_export(symmetric_map, explorer_problem):
+    """``--laser-resolution-deg`` and friends size the explorer's mounts as ``place``'s."""
+    from lmplace.explore import ExplorerState
+    from lmplace.placement.mounts import MountOptions, stripe_width_m
+
+    problem, meta = explorer_problem
+    options = MountOptions(angular_resolution_deg=0.5, detection_range_m=4.0)
+    state = ExplorerState(problem, meta=meta, mount_options=options)
+    site = int(problem.candidates.ids[5])
+    width = state.mount(site)["mount"]["width_m"]
+    assert width == pytest.approx(stripe_width_m(3, 4.0, math.radians(0.5)), rel=1e-5)
