@@ -614,17 +614,25 @@ def _page(paper: str, landscape: bool = False):
     return _figure(*((h, w) if landscape else (w, h)))
 
 
-def _header(fig, title: str, lines: list[tuple[str, str]], *, fontsize: float = 8) -> float:
-    """Title and wrapped lines at the top of a page; returns the inches used from the top."""
+def _header(fig, title: str, lines: list[tuple[str, str]], *, fontsize: float = 8,
+            max_in: float = 2.5) -> float:
+    """Title and wrapped lines at the top of a page, at most ``max_in`` inches of them (the
+    rest is elided: the cards carry every note); returns the inches used from the top."""
     w_in, h_in = fig.get_size_inches()
     m = PAGE_MARGIN_IN
     y = m
     fig.text(m / w_in, 1 - y / h_in, title, fontsize=14, weight="bold", va="top")
     y += 0.32
-    for text, colour in lines:
-        for line in _wrap(text, w_in - 2 * m, fontsize):
-            fig.text(m / w_in, 1 - y / h_in, line, fontsize=fontsize, color=colour, va="top")
-            y += 1.35 * fontsize / 72
+    step = 1.35 * fontsize / 72
+    wrapped = [(line, colour) for text, colour in lines
+               for line in _wrap(text, w_in - 2 * m, fontsize)]
+    room = max(1, int((max_in - 0.32) / step))
+    if len(wrapped) > room:
+        wrapped = wrapped[:room - 1] + [(f"… and {len(wrapped) - room + 1} more lines of notes "
+                                         "(see the cards)", "#aa0000")]
+    for line, colour in wrapped:
+        fig.text(m / w_in, 1 - y / h_in, line, fontsize=fontsize, color=colour, va="top")
+        y += step
     return y + 0.08
 
 

@@ -299,3 +299,15 @@ def test_a_yawed_copy_of_each_shared_map_sheets_identically(shared_data, tmp_pat
         ra, rb = plain.grid.raster, yawed.grid.raster
         assert np.allclose(rb.to_local([eb.mount.x_m, eb.mount.y_m]),
                            ra.to_local([ea.mount.x_m, ea.mount.y_m]), atol=1e-9)
+
+
+def test_many_notes_never_push_the_plan_off_the_page(sheet13):
+    noisy = type(sheet13)(sheet13.map, sheet13.layout, sheet13.entries,
+                          notes=[f"landmark {k}: a long note about this landmark's mount, "
+                                 "repeated to fill the page" for k in range(200)])
+    fig = sheet_pages(noisy, "letter")[0]
+    x0, y0, x1, y1 = content_bbox_in(fig)
+    w, h = fig.get_size_inches()
+    assert y0 >= PAGE_MARGIN_IN - 0.02 and y1 <= h - PAGE_MARGIN_IN + 0.02
+    assert fig.axes[0].get_position().height * h > 0.4 * h  # the plan keeps most of the page
+    assert any("more lines of notes" in t.get_text() for t in fig.texts)
