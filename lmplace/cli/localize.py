@@ -97,7 +97,15 @@ def localize(
                                        "`lmplace plugins --kind localizer`); it gets the "
                                        "preset's options and the filter flags."),
     preset: str = typer.Option(DEFAULT_PRESET, "--preset", help="Filter settings: "
-                               + ", ".join(PRESETS) + " (docs/localization.md)."),
+                               + ", ".join(PRESETS) + " (docs/localization.md). amcl: nav2's "
+                               "likelihood_field weighting (1 + sum p^3, z_hit = z_rand = "
+                               "0.5), nav2's beam rule (every floor((n-1)/59)-th beam, invalid "
+                               "ones skipped), nav2's differential motion model (alphas 0.2), "
+                               "nav2's estimate (mean of the heaviest cluster) and on logs "
+                               "nav2's update trigger (|dx| or |dy| or |dtheta|); lmplace's: "
+                               "the fixed --particles count and the --update-min-m/-deg "
+                               "thresholds (--amcl-params adds nav2's KLD counts, thresholds "
+                               "and recovery)."),
     fov_deg: float = FovOption,
     beams: int = typer.Option(61, "--beams", help="Simulated beams per scan (logs: the log's)."),
     max_range: float = typer.Option(None, "--max-range", help="Laser range limit, metres "
@@ -121,6 +129,11 @@ def localize(
                                  "(z_hit = 1 - z_rand; default: the preset's)."),
     converged: float = typer.Option(1.0, "--converged", help="Error (m) the mean pose must "
                                     "stay below to count as converged."),
+    odometry_sign_from_truth: bool = typer.Option(
+        False, "--odometry-sign-from-truth", help="With --log: a CORRECTION of the log, not "
+        "its reading: where the truth steps backward and the odometry forward (or the other "
+        "way), negate the odometry's translation (for logs whose odometry never reverses, "
+        "e.g. Freiburg 079; `lmplace maps check-log`)."),
 ) -> None:
     """Localize along random trajectories (paper Fig. 4) or a real log (--log, Fig. 8)."""
     from lmplace._io import output_folder
@@ -141,7 +154,9 @@ def localize(
         check_whole(value, option)
     check_number(radius, "--radius", positive=True)
     check_number(converged, "--converged", positive=True)
-    requires({"--mode": mode, "--map-transform": map_transform}, "--log", log is not None)
+    requires({"--mode": mode, "--map-transform": map_transform,
+              "--odometry-sign-from-truth": odometry_sign_from_truth or None}, "--log",
+             log is not None)
     mode = mode or "tracking"
     check_filter_memory(particles)
     output_folder(out)
@@ -188,7 +203,7 @@ def localize(
         trial = dict(source=source, update_min_m=update_min_m, update_min_deg=update_min_deg,
                      landmark_radius_m=landmark_radius, make_localizer=make_localizer)
         topics = dict(scan_topic=scan_topic, odom_topic=odom_topic, truth_topic=truth_topic,
-                      base_frame=base_frame)
+                      base_frame=base_frame, sign_from_truth=odometry_sign_from_truth)
         _on_log(m, ids, log, map_transform, mode, particles, seed, radius, converged,
                 max_range, fov_deg, out, opts, trial, sensor_name, sensor_options, error_figure,
                 topics)
@@ -267,7 +282,15 @@ def _on_log(m, ids, log_path, map_transform, mode, particles, seed, radius, conv
     from lmplace.localization.trials import log_sensor_options
     from lmplace.maps.carmen import MapTransform
 
+    sign_from_truth = topics.pop("sign_from_truth", False)
     log = read_recorded_log(log_path, **topics)
+    if sign_from_truth:
+        from lmplace.cli._common import say
+        from lmplace.maps.logs import odometry_sign_from_truth
+
+        log = odometry_sign_from_truth(log)
+        say(f"correction: the sign of {log.info['odometry_sign_from_truth']:,} odometry "
+            "translations taken from the truth (--odometry-sign-from-truth)")
     if map_transform:
         log = log.transformed(MapTransform.parse(map_transform))
     log_fov = math.degrees(float(log.bearings_rad[-1] - log.bearings_rad[0])) or fov_deg

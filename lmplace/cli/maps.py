@@ -104,3 +104,25 @@ def from_log(
     say(f"read {len(log)} scans from {log_path}{skipped}")
     say(f"wrote {path} ({grid.shape[1]} x {grid.shape[0]} cells at {resolution:g} m: "
                f"{int(grid.occupied.sum())} occupied, {int(grid.free.sum())} free)")
+
+
+@app.command("check-log")
+def check_log(
+    log_path: str = typer.Argument(..., metavar="LOG", help="CARMEN log with corrected poses "
+                                   "(plain or .gz), or a ROS 1 .bag / ROS 2 bag folder with "
+                                   "truth."),
+    scan_topic: str = ScanTopicOption,
+    odom_topic: str = OdomTopicOption,
+    truth_topic: str = TruthTopicOption,
+    base_frame: str = BaseFrameOption,
+) -> None:
+    """Check a log's odometry against its truth: backward steps, increments far off the truth
+    (docs/localization.md, "Odometry against the truth")."""
+    from lmplace.maps.bags import BagTopics
+    from lmplace.maps.logs import check_log as check
+
+    result = check(log_path, topics=BagTopics(scan_topic=scan_topic, odom_topic=odom_topic,
+                                              truth_topic=truth_topic, base_frame=base_frame))
+    typer.echo(f"{log_path}:")
+    for line in result.report().splitlines():
+        typer.echo(f"  {line}")

@@ -48,7 +48,8 @@ import numpy as np
 
 from lmplace.errors import InputError
 
-__all__ = ["AmclParams", "KLD_BIN_SIZES", "kld_sample_limit", "kld_resample_count",
+__all__ = ["AmclParams", "KLD_BIN_SIZES", "NAV2_OMNI_MODELS", "cluster_estimate",
+           "kld_sample_limit", "kld_resample_count", "nav2_update_indices", "particle_clusters",
            "read_amcl_params"]
 
 #: AMCL's kd-tree bin sizes for KLD sampling: x, y (metres), heading (radians).
@@ -63,12 +64,16 @@ NAV2_DEFAULTS: dict[str, Any] = {
     "min_particles": 500, "max_particles": 2000, "pf_err": 0.05, "pf_z": 0.99,
     "update_min_d": 0.25, "update_min_a": 0.2, "resample_interval": 1,
     "robot_model_type": "nav2_amcl::DifferentialMotionModel",
+    "recovery_alpha_slow": 0.0, "recovery_alpha_fast": 0.0,
 }
-_MODELS = {"likelihood_field": "amcl", "likelihood_field_prob": "product"}
+_MODELS = {"likelihood_field": "amcl", "likelihood_field_prob": "amcl-prob"}
 _DIFF_MODELS = ("nav2_amcl::DifferentialMotionModel", "differential", "diff",
                 "diff-corrected")
+#: ``robot_model_type`` values of the omni model (nav2's plugin name; ROS 1 ``odom_model_type``
+#: names are read the same way).
+NAV2_OMNI_MODELS = ("nav2_amcl::OmniMotionModel", "omni", "omni-corrected")
 #: AMCL keys that lmplace reads but that do not change what it computes.
-_KNOWN_IGNORED = {"z_short", "z_max", "alpha5", "robot_model_type"}
+_KNOWN_IGNORED = {"z_short", "z_max"}
 
 
 @dataclass(frozen=True)
@@ -87,7 +92,7 @@ class AmclParams:
     @property
     def weighting(self) -> str:
         """The evaluator's ``combination``: ``"amcl"`` (1 + Σ p³, ``likelihood_field``) or
-        ``"product"`` (``likelihood_field_prob``)."""
+        ``"amcl-prob"`` (Σ log p of the unnormalized mixtures, ``likelihood_field_prob``)."""
         return _MODELS[self.values["laser_model_type"]]
 
     def sensor_options(self) -> dict[str, Any]:
@@ -115,6 +120,10 @@ class AmclParams:
         }
         if float(v["laser_min_range"]) > 0:
             out["min_range_m"] = float(v["laser_min_range"])
+        out.update(nav2_filter_semantics(v["laser_model_type"], v["robot_model_type"]))
+        out["alpha5"] = float(v["alpha5"])
+        out["recovery_alpha_slow"] = float(v["recovery_alpha_slow"])
+        out["recovery_alpha_fast"] = float(v["recovery_alpha_fast"])
         return out
 
     def update_thresholds(self) -> tuple[float, float]:
@@ -137,10 +146,11 @@ class AmclParams:
     def summary(self) -> str:
         """One line: what is used, in AMCL's names."""
         v = self.values
-        keys = ["laser_model_type", "sigma_hit", "z_hit", "z_rand", "laser_likelihood_max_dist",
-                "laser_max_range", "max_beams", "alpha1", "alpha2", "alpha3", "alpha4",
-                "min_particles", "max_particles", "pf_err", "pf_z", "update_min_d",
-                "update_min_a", "resample_interval"]
+        keys = ["laser_model_type", "robot_model_type", "sigma_hit", "z_hit", "z_rand",
+                "laser_likelihood_max_dist", "laser_max_range", "max_beams", "alpha1", "alpha2",
+                "alpha3", "alpha4", "alpha5", "min_particles", "max_particles", "pf_err", "pf_z",
+                "update_min_d", "update_min_a", "resample_interval", "recovery_alpha_slow",
+                "recovery_alpha_fast"]
         return "amcl: " + ", ".join(f"{k}={v[k]}" for k in keys)
 
 
@@ -216,10 +226,12 @@ def read_amcl_params(path) -> AmclParams:
     if model not in _MODELS:
         raise InputError(f"expected likelihood_field or likelihood_field_prob, got {model!r}",
                          source=path, field="amcl.laser_model_type")
-    if str(values["robot_model_type"]) not in _DIFF_MODELS:
-        raise InputError(f"only the differential motion model is supported, got "
-                         f"{values['robot_model_type']!r}", source=path,
-                         field="amcl.robot_model_type")
+    if str(values["robot_model_type"]) not in _DIFF_MODELS + NAV2_OMNI_MODELS:
+        raise InputError(f"expected nav2_amcl::DifferentialMotionModel or "
+                         f"nav2_amcl::OmniMotionModel, got {values['robot_model_type']!r}",
+                         source=path, field="amcl.robot_model_type")
+    for key in ("recovery_alpha_slow", "recovery_alpha_fast"):
+        values[key] = _number(key, values[key], path, low=0.0, high=1.0)
     for key in ("sigma_hit", "laser_likelihood_max_dist"):
         values[key] = _number(key, values[key], path, low=1e-9)
     for key in ("z_hit", "z_rand", "z_short", "z_max"):
@@ -283,3 +295,119 @@ def kld_resample_count(particles: np.ndarray, order: np.ndarray, pf_err: float, 
     j = np.arange(1, len(keys) + 1)
     over = np.flatnonzero(j > kld_sample_limit(k, pf_err, pf_z, min_particles, max_particles))
     return int(j[over[0]]) if len(over) else len(keys)
+
+
+# -- nav2's filter semantics: motion model, beams, update trigger, estimate --------------------
+# Written from nav2_amcl (amcl_node.cpp, pf/pf.c, pf/pf_kdtree.c, sensors/laser/*.cpp): read,
+# not copied.
+
+def nav2_filter_semantics(laser_model_type: str = "likelihood_field",
+                          robot_model_type: str = "nav2_amcl::DifferentialMotionModel"
+                          ) -> dict[str, Any]:
+    """The :class:`~lmplace.localization.mcl.MonteCarloLocalizer` options that make it compute
+    what nav2_amcl computes (besides the numbers of the params file):
+
+    - ``motion_model``: ``nav2-differential`` (rotation noise of a backward step folded onto
+      the forward one, no first rotation below 1 cm) or ``nav2-omni``;
+    - ``beam_rule``: ``nav2`` (every ``⌊(n−1)/(max_beams−1)⌋``-th beam of the scan, then the
+      invalid ones skipped; ``likelihood_field``) or ``nav2-prob`` (every ``⌈n/max_beams⌉``-th;
+      ``likelihood_field_prob``);
+    - ``combination``: ``amcl`` (``1 + Σ p³``) or ``amcl-prob`` (``Σ log p`` of the
+      unnormalized mixtures);
+    - ``estimate``: ``cluster`` (mean of the heaviest particle cluster, :func:`cluster_estimate`).
+    """
+    prob = laser_model_type == "likelihood_field_prob"
+    omni = str(robot_model_type) in NAV2_OMNI_MODELS
+    return {"motion_model": "nav2-omni" if omni else "nav2-differential",
+            "beam_rule": "nav2-prob" if prob else "nav2",
+            "combination": "amcl-prob" if prob else "amcl", "estimate": "cluster"}
+
+
+def nav2_update_indices(odometry: np.ndarray, min_d_m: float, min_a_rad: float,
+                        start_heading_rad: float = 0.0) -> np.ndarray:
+    """Scans nav2's AMCL integrates (``AmclNode::shouldUpdateFilter``): 0, then each scan whose
+    odometry pose differs from the one at the last integrated scan by more than ``min_d_m`` in
+    x **or** in y (the odometry frame's axes) or by more than ``min_a_rad`` in heading.
+
+    ``odometry`` are the log's increments ``(S, 3)`` (robot frame of the previous scan); they
+    are chained into odometry-frame poses from heading ``start_heading_rad`` (the odometry
+    frame's heading of the first scan: the trigger depends on the frame's orientation).
+    """
+    from lmplace.geometry import compose_pose, wrap_angle
+
+    keep = [0]
+    pose = np.array([0.0, 0.0, float(start_heading_rad)])
+    last = pose
+    for k in range(1, len(odometry)):
+        pose = compose_pose(pose, np.asarray(odometry[k], dtype=np.float64))
+        dth = float(wrap_angle(pose[2] - last[2]))
+        if (abs(pose[0] - last[0]) > min_d_m or abs(pose[1] - last[1]) > min_d_m
+                or abs(dth) > min_a_rad):
+            keep.append(k)
+            last = pose
+    return np.asarray(keep, dtype=np.int64)
+
+
+def particle_clusters(particles: np.ndarray, bin_sizes=KLD_BIN_SIZES, *,
+                      cyclic_heading: bool = True) -> np.ndarray:
+    """Cluster label ``(P,)`` of every particle, as nav2's ``pf_kdtree_cluster``: particles
+    share a cluster when their 0.5 m × 0.5 m × 10° bins are connected through occupied bins
+    that touch (the 26 neighbours of a bin).
+
+    lmplace wraps headings to ``[-pi, pi)`` where nav2 lets them run on, so a cloud around
+    ±pi would be cut in two; ``cyclic_heading`` (when the heading bins divide the circle) makes
+    the first and last heading bins neighbours, which is what nav2's unwrapped headings give.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    p = np.asarray(particles, dtype=np.float64).reshape(-1, 3)
+    sizes = np.asarray(bin_sizes, dtype=np.float64)
+    keys = np.floor(p / sizes).astype(np.int64)
+    n_heading = 2.0 * math.pi / sizes[2]
+    cyclic = cyclic_heading and abs(n_heading - round(n_heading)) < 1e-9
+    if cyclic:
+        keys[:, 2] %= int(round(n_heading))
+    bins, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = np.asarray(inverse).ravel()
+    lo = bins.min(axis=0) - 1
+    span = bins.max(axis=0) - lo + 2
+    if cyclic:
+        lo[2], span[2] = 0, int(round(n_heading))
+
+    def code(k):
+        return ((k[:, 0] - lo[0]) * span[1] + (k[:, 1] - lo[1])) * span[2] + (k[:, 2] - lo[2])
+
+    codes = code(bins)  # sorted: np.unique sorts the bins lexicographically
+    rows, cols = [], []
+    for off in np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1])).reshape(3, -1).T:
+        if not off.any():
+            continue
+        nb = bins + off
+        if cyclic:
+            nb[:, 2] %= span[2]
+        at = np.searchsorted(codes, code(nb))
+        hit = at < len(codes)
+        hit[hit] = codes[at[hit]] == code(nb)[hit]
+        rows.append(np.flatnonzero(hit))
+        cols.append(at[hit])
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    graph = coo_matrix((np.ones(len(r)), (r, c)), shape=(len(bins), len(bins)))
+    _, labels = connected_components(graph, directed=False)
+    return labels[inverse]
+
+
+def cluster_estimate(particles: np.ndarray, weights: np.ndarray, bin_sizes=KLD_BIN_SIZES
+                     ) -> np.ndarray:
+    """nav2's pose estimate ``(3,)``: the weighted mean of the particles of the heaviest
+    cluster (:func:`particle_clusters`; ``pf_cluster_stats`` and ``getMaxWeightHyp``), the
+    heading by the circular mean."""
+    p = np.asarray(particles, dtype=np.float64).reshape(-1, 3)
+    w = np.asarray(weights, dtype=np.float64)
+    labels = particle_clusters(p, bin_sizes)
+    best = int(np.argmax(np.bincount(labels, weights=w)))
+    m = labels == best
+    wm, pm = w[m], p[m]
+    total = wm.sum()
+    return np.array([float(wm @ pm[:, 0]) / total, float(wm @ pm[:, 1]) / total,
+                     math.atan2(float(wm @ np.sin(pm[:, 2])), float(wm @ np.cos(pm[:, 2])))])

@@ -60,6 +60,27 @@ studies):
     Replace this fraction of particles by uniform samples from free space at each resampling
     (a crude recovery from a wrong convergence in global localization); 0 by default.
 
+nav2_amcl's semantics (what ``--amcl-params`` and ``--preset amcl`` select,
+:func:`lmplace.localization.amcl.nav2_filter_semantics`; the defaults keep lmplace's own):
+
+``motion_model``
+    ``thrun`` (default, table 5.6), ``nav2-differential`` (nav2's
+    ``DifferentialMotionModel``: rotation noise from ``min(|rot|, |rot − π|)``, no first
+    rotation below 1 cm; :func:`lmplace.localization.motion.sample_nav2_differential`) or
+    ``nav2-omni`` (``OmniMotionModel``, with ``alpha5`` for the strafe noise).
+``beam_rule``
+    ``spread`` (default: at most ``max_beams`` of the usable beams, evenly spaced), ``nav2``
+    (every ``⌊(n−1)/(max_beams−1)⌋``-th beam of the scan, then the ones without a valid return
+    skipped: nav2's ``likelihood_field``) or ``nav2-prob`` (every ``⌈n/max_beams⌉``-th:
+    ``likelihood_field_prob``). The nav2 rules take readings in ``(min_range_m, max_range_m)``.
+``estimate``
+    ``mean`` (default: weighted mean of all particles) or ``cluster`` (nav2: the mean of the
+    heaviest particle cluster, :func:`lmplace.localization.amcl.cluster_estimate`).
+``recovery_alpha_slow``, ``recovery_alpha_fast``
+    nav2's recovery (Thrun table 8.3, ``pf.c``): running averages of the mean particle weight
+    ``w_slow``, ``w_fast``; each resampled particle is a uniform free-space pose with
+    probability ``max(0, 1 − w_fast/w_slow)``. 0 and 0 (nav2's defaults): never.
+
 References
 ----------
 F. Dellaert, D. Fox, W. Burgard, S. Thrun, "Monte Carlo localization for mobile robots",
@@ -76,11 +97,14 @@ import numpy as np
 
 from lmplace.errors import InputError
 from lmplace.interfaces import Localizer, MapModel, SensorModel
-from lmplace.localization.amcl import kld_resample_count
+from lmplace.localization.amcl import cluster_estimate, kld_resample_count
 from lmplace.localization.motion import (
     DEFAULT_ALPHAS,
+    MOTION_MODELS,
     sample_motion_model_odometry,
     sample_motion_model_odometry_numpy,
+    sample_nav2_differential,
+    sample_nav2_omni,
     validate_alphas,
     wrap_angle,
 )
@@ -88,6 +112,9 @@ from lmplace.localization.resample import RESAMPLERS, reference_resample_indices
 from lmplace.types import Scan
 
 _KLD_KEYS = ("min_particles", "max_particles", "pf_err", "pf_z")
+#: Beam selection rules (``beam_rule``) and pose estimates (``estimate``).
+BEAM_RULES = ("spread", "nav2", "nav2-prob")
+ESTIMATES = ("mean", "cluster")
 
 
 def logsumexp(a: np.ndarray) -> float:
@@ -182,10 +209,30 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
                  temperature: float = 1.0, z_hit: float = 1.0, z_rand: float = 0.0,
                  combination: str = "product", random_particle_ratio: float = 0.0,
                  min_range_m: float | None = None, resample_interval: int = 1,
-                 kld: dict | None = None):
+                 kld: dict | None = None, motion_model: str = "thrun", alpha5: float = 0.2,
+                 beam_rule: str = "spread", estimate: str = "mean",
+                 recovery_alpha_slow: float = 0.0, recovery_alpha_fast: float = 0.0):
         self.map = map
         self.sensor = sensor
         self.alphas = validate_alphas(alphas)
+        for value, known, name in ((motion_model, MOTION_MODELS, "motion_model"),
+                                   (beam_rule, BEAM_RULES, "beam_rule"),
+                                   (estimate, ESTIMATES, "estimate")):
+            if value not in known:
+                raise InputError(f"expected one of {', '.join(known)}, got {value!r}",
+                                 field=name)
+        self.motion_model, self.beam_rule, self.estimate_kind = motion_model, beam_rule, estimate
+        if not (math.isfinite(alpha5) and alpha5 >= 0):
+            raise InputError(f"expected a number >= 0, got {alpha5!r}", field="alpha5")
+        self.alpha5 = float(alpha5)
+        for name, a in (("recovery_alpha_slow", recovery_alpha_slow),
+                        ("recovery_alpha_fast", recovery_alpha_fast)):
+            if not (0.0 <= a <= 1.0):
+                raise InputError(f"expected a number in [0, 1], got {a!r}", field=name)
+        self.recovery_alphas = (float(recovery_alpha_slow), float(recovery_alpha_fast))
+        #: log of nav2's running averages w_slow, w_fast of the mean weight (None: unset).
+        self._log_w_slow: float | None = None
+        self._log_w_fast: float | None = None
         if resampler not in RESAMPLERS:
             raise InputError(f"unknown resampler {resampler!r} (known: {', '.join(RESAMPLERS)})",
                              field="resampler")
@@ -210,6 +257,10 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
             raise InputError(f"expected an integer >= 1 or None, got {max_beams!r}",
                              field="max_beams")
         self.max_beams = None if max_beams is None else int(max_beams)
+        if beam_rule != "spread" and (self.beam_step != 1 or (
+                beam_rule == "nav2" and self.max_beams is not None and self.max_beams < 2)):
+            raise InputError(f"beam_rule {beam_rule!r} takes max_beams >= 2 (or None: every "
+                             "beam) and beam_step 1", field="beam_rule")
         self.max_range_m = float(sensor.max_range_m if max_range_m is None else max_range_m)
         if not self.max_range_m > 0:
             raise InputError(f"expected > 0, got {max_range_m}", field="max_range_m")
@@ -302,6 +353,7 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
         self.n_updates = 0
         self.n_resamples = 0
         self._since_resample = 0
+        self._log_w_slow = self._log_w_fast = None
 
     # -- filter ------------------------------------------------------------------------------
     def _require_init(self) -> None:
@@ -318,13 +370,36 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
     def predict(self, odometry: np.ndarray) -> None:
         """Move every particle by a motion-model sample given ``odometry`` ``(3,)``."""
         self._require_init()
-        self._particles = self._sample_motion(self._particles, odometry, self._rng,
-                                              self.alphas)
+        if self.motion_model == "thrun":
+            self._particles = self._sample_motion(self._particles, odometry, self._rng,
+                                                  self.alphas)
+        elif self.motion_model == "nav2-differential":
+            self._particles = sample_nav2_differential(self._particles, odometry, self._rng,
+                                                       self.alphas)
+        else:
+            self._particles = sample_nav2_omni(self._particles, odometry, self._rng,
+                                               self.alphas, self.alpha5)
 
     def select_beams(self, scan: Scan) -> np.ndarray:
-        """Indices of the beams used: finite, within ``[min_range_m, max_range_m]``, every
-        ``beam_step``-th, at most ``max_beams`` evenly spaced."""
+        """Indices of the beams used. ``beam_rule="spread"``: finite, within
+        ``[min_range_m, max_range_m]``, every ``beam_step``-th, at most ``max_beams`` evenly
+        spaced. ``"nav2"`` / ``"nav2-prob"``: every ``⌊(n−1)/(max_beams−1)⌋``-th /
+        ``⌈n/max_beams⌉``-th beam of the ``n`` (at least every one), then those without a
+        reading in ``(min_range_m, max_range_m)`` skipped (nav2's ``sensorFunction``s, which
+        map readings at or below the minimum to the maximum and ignore those)."""
         r = np.asarray(scan.ranges, dtype=np.float64)
+        if self.beam_rule != "spread":
+            n, mb = len(r), self.max_beams
+            if mb is None:
+                step = 1
+            elif self.beam_rule == "nav2":
+                step = max((n - 1) // (mb - 1), 1)
+            else:
+                step = max(math.ceil(n / mb), 1)
+            idx = np.arange(0, n, step)
+            with np.errstate(invalid="ignore"):
+                ok = (r[idx] < self.max_range_m) & (r[idx] > self.min_range_m)
+            return idx[ok]
         idx = np.arange(0, len(r), self.beam_step)
         idx = idx[np.isfinite(r[idx]) & (r[idx] <= self.max_range_m) & (r[idx] > 0)
                   & (r[idx] >= self.min_range_m)]
@@ -360,6 +435,8 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
         if not np.isfinite(total):  # every particle impossible: keep the prior weights
             log_w = self._log_w
             total = self._logsumexp(log_w)
+        elif self.recovery_alphas != (0.0, 0.0):
+            self._track_mean_weight(total - math.log(len(log_w)))
         self._set_log_weights(log_w - total)
         self.n_updates += 1
         self.last_n_eff = self.n_eff
@@ -370,11 +447,42 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
                 self._log_w):
             self.resample()
 
+    def _track_mean_weight(self, log_w_avg: float) -> None:
+        """nav2's ``pf_update_sensor``: ``w ← w + alpha·(w_avg − w)`` for ``w_slow`` and
+        ``w_fast`` (set to ``w_avg`` when unset), in log space so that the product model's
+        tiny likelihoods do not underflow. ``w_avg`` is the mean over the particles of prior
+        weight × likelihood (nav2 sums the updated unnormalized weights and divides by N)."""
+        out = []
+        for log_w, alpha in zip((self._log_w_slow, self._log_w_fast), self.recovery_alphas,
+                                strict=True):
+            if log_w is None:
+                out.append(log_w_avg)
+            elif alpha == 0.0:
+                out.append(log_w)
+            elif alpha == 1.0:
+                out.append(log_w_avg)
+            else:
+                out.append(float(np.logaddexp(math.log1p(-alpha) + log_w,
+                                              math.log(alpha) + log_w_avg)))
+        self._log_w_slow, self._log_w_fast = out
+
+    @property
+    def recovery_probability(self) -> float:
+        """``max(0, 1 − w_fast / w_slow)``: the chance that a resampled particle is a uniform
+        free-space pose (nav2's ``w_diff``; 0 without recovery)."""
+        if self._log_w_slow is None or self._log_w_fast is None:
+            return 0.0
+        return max(0.0, 1.0 - math.exp(self._log_w_fast - self._log_w_slow))
+
     def resample(self) -> None:
         """Draw a new equally weighted particle set: the chosen resampler, or KLD sampling."""
         self._require_init()
         w = self.weights
         w = w / w.sum()
+        w_diff = self.recovery_probability
+        if w_diff > 0.0:
+            self._resample_with_recovery(w, w_diff)
+            return
         if self.kld is None:
             idx = self._resample_indices(w)
         else:  # AMCL: i.i.d. draws until their count exceeds the KLD bound of their bins
@@ -385,7 +493,34 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
             order = np.minimum(draws, len(w) - 1)
             idx = order[:kld_resample_count(self._particles, order, k["pf_err"], k["pf_z"],
                                             k["min_particles"], k["max_particles"])]
-        new = np.take(self._particles, idx, axis=0)  # = particles[idx], several times faster
+        self._finish_resample(np.take(self._particles, idx, axis=0))
+
+    def _resample_with_recovery(self, w: np.ndarray, w_diff: float) -> None:
+        """nav2's ``pf_update_resample`` with recovery: each new particle is a uniform
+        free-space pose with probability ``w_diff``, else a draw from the weights (the chosen
+        resampler, or with ``kld`` i.i.d. draws until their count exceeds the KLD bound of the
+        bins of all new particles, random ones included); afterwards ``w_slow`` and ``w_fast``
+        are reset, as nav2 does."""
+        n_max = len(w) if self.kld is None else self.kld["max_particles"]
+        is_random = self._rng.random(n_max) < w_diff
+        if self.kld is None:
+            new = np.take(self._particles, self._resample_indices(w), axis=0)
+        else:
+            cumulative = np.cumsum(w)
+            draws = np.searchsorted(cumulative, self._rng.random(n_max) * cumulative[-1],
+                                    side="right")
+            new = np.take(self._particles, np.minimum(draws, len(w) - 1), axis=0)
+        n_rand = int(np.count_nonzero(is_random))
+        if n_rand:
+            new[is_random] = sample_free_poses(self.map, n_rand, self._rng)
+        if self.kld is not None:
+            k = self.kld
+            new = new[:kld_resample_count(new, np.arange(len(new)), k["pf_err"], k["pf_z"],
+                                          k["min_particles"], k["max_particles"])]
+        self._log_w_slow = self._log_w_fast = None
+        self._finish_resample(new)
+
+    def _finish_resample(self, new: np.ndarray) -> None:
         n = len(new)
         n_rand = int(round(self.random_particle_ratio * n))
         if n_rand:
@@ -406,9 +541,12 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
 
     # -- results -----------------------------------------------------------------------------
     def estimate(self) -> np.ndarray:
-        """Weighted mean pose ``(3,)``; heading by circular mean."""
+        """Weighted mean pose ``(3,)``, heading by circular mean: of all particles
+        (``estimate="mean"``) or of the heaviest cluster (``"cluster"``, nav2's)."""
         self._require_init()
         w = self.weights
+        if self.estimate_kind == "cluster":
+            return cluster_estimate(self._particles, w)
         p = self._particles
         th = math.atan2(float(w @ np.sin(p[:, 2])), float(w @ np.cos(p[:, 2])))
         return np.array([float(w @ p[:, 0]), float(w @ p[:, 1]), th])

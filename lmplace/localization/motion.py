@@ -45,6 +45,11 @@ from lmplace.geometry import compose_pose, relative_pose, wrap_angle  # noqa: F4
 DEFAULT_ALPHAS: tuple[float, float, float, float] = (0.05, 0.05, 0.05, 0.05)
 #: Below this translation (metres) the first rotation is taken as 0 (its direction is noise).
 MIN_TRANS_M = 1e-6
+#: nav2's threshold for the same (``DifferentialMotionModel::odometryUpdate``: in-place turns).
+NAV2_MIN_TRANS_M = 0.01
+#: Motion models of :class:`~lmplace.localization.mcl.MonteCarloLocalizer` (``motion_model``):
+#: Thrun's table 5.6 as above, or nav2_amcl's differential and omni models.
+MOTION_MODELS = ("thrun", "nav2-differential", "nav2-omni")
 
 
 def validate_alphas(alphas) -> np.ndarray:
@@ -193,3 +198,124 @@ def perturb_odometry(true_increment: np.ndarray, rng: np.random.Generator,
     s1, st, s2 = (float(v) for v in motion_std(rot1, trans, rot2, alphas))
     e = rng.standard_normal(3)
     return compose(rot1 + s1 * e[0], max(trans + st * e[1], 0.0), rot2 + s2 * e[2])
+
+
+# -- nav2_amcl's motion models -----------------------------------------------------------------
+# Written from nav2_amcl's DifferentialMotionModel / OmniMotionModel::odometryUpdate (read, not
+# copied). nav2 takes its delta in the odometry frame and subtracts the previous odometry heading
+# from the bearing; that equals the bearing of the robot-frame increment used here.
+
+def angle_diff(a, b):
+    """nav2's ``angleutils::angle_diff(a, b)``: ``a - b`` wrapped to ``[-pi, pi]``."""
+    return wrap_angle(np.asarray(a, dtype=np.float64) - b)
+
+
+def folded(angle):
+    """``min(|angle|, |angle - pi|)`` (both wrapped): the rotation noise nav2's differential
+    model uses, so that driving backwards (a first rotation near ±pi) is as certain as
+    driving forwards."""
+    return np.minimum(np.abs(angle_diff(angle, 0.0)), np.abs(angle_diff(angle, np.pi)))
+
+
+def nav2_differential_parts(odometry, alphas) -> tuple[float, ...]:
+    """``(rot1, trans, rot2, s_rot1, s_trans, s_rot2)`` of nav2's differential model for one
+    increment ``(dx, dy, dtheta)`` (robot frame), or ValueError.
+
+    ``rot1 = atan2(dy, dx)`` (0 below :data:`NAV2_MIN_TRANS_M` of translation),
+    ``rot2 = dtheta - rot1``; the standard deviations use the folded rotations
+    ``r̃ = min(|rot|, |rot - pi|)``: ``sqrt(a1 r̃1² + a2 t²)``, ``sqrt(a3 t² + a4 r̃1² + a4 r̃2²)``,
+    ``sqrt(a1 r̃2² + a2 t²)``.
+    """
+    u = np.asarray(odometry, dtype=np.float64)
+    if u.shape != (3,) or not np.all(np.isfinite(u)):
+        raise ValueError(f"odometry must be three finite numbers, got {odometry!r}")
+    a1, a2, a3, a4 = validate_alphas(alphas)
+    dx, dy, dth = (float(v) for v in u)
+    trans = math.hypot(dx, dy)
+    rot1 = 0.0 if trans < NAV2_MIN_TRANS_M else math.atan2(dy, dx)
+    rot2 = float(angle_diff(dth, rot1))
+    n1, n2 = float(folded(rot1)), float(folded(rot2))
+    return (rot1, trans, rot2, math.sqrt(a1 * n1 * n1 + a2 * trans * trans),
+            math.sqrt(a3 * trans * trans + a4 * n1 * n1 + a4 * n2 * n2),
+            math.sqrt(a1 * n2 * n2 + a2 * trans * trans))
+
+
+def sample_nav2_differential(poses: np.ndarray, odometry: np.ndarray, rng: np.random.Generator,
+                             alphas=DEFAULT_ALPHAS) -> np.ndarray:
+    """Successor poses ``(P, 3)`` under nav2_amcl's ``DifferentialMotionModel``.
+
+    The parts and noise of :func:`nav2_differential_parts`; per particle
+    ``r1 = rot1 - s_rot1·n0``, ``t = trans - s_trans·n1``, ``r2 = rot2 - s_rot2·n2`` (nav2
+    subtracts its draws too) with ``n`` one ``(3, P)`` block of standard normals from ``rng``,
+    then ``x += t cos(theta + r1)``, ``y += t sin(theta + r1)``, ``theta += r1 + r2`` (wrapped).
+
+    References
+    ----------
+    nav2_amcl, ``DifferentialMotionModel::odometryUpdate``; Thrun, Burgard, Fox (2005), table 5.6.
+    """
+    poses = np.ascontiguousarray(poses, dtype=np.float64)
+    if poses.ndim != 2 or poses.shape[1] != 3:
+        raise ValueError(f"poses must have shape (P, 3), got {poses.shape}")
+    parts = nav2_differential_parts(odometry, alphas)
+    noise = standard_normal(rng, (3, len(poses)))
+    out = np.empty_like(poses)
+    _move(poses, noise, *parts, out)
+    return out
+
+
+def nav2_omni_std(odometry, alphas, alpha5: float) -> tuple[float, float, float]:
+    """``(s_trans, s_rot, s_strafe)`` of nav2's omni model: ``sqrt(a3 t² + a4 r²)``,
+    ``sqrt(a1 r² + a2 t²)``, ``sqrt(a4 r² + a5 t²)`` with ``t = hypot(dx, dy)``,
+    ``r = dtheta``."""
+    a1, a2, a3, a4 = validate_alphas(alphas)
+    u = np.asarray(odometry, dtype=np.float64)
+    if u.shape != (3,) or not np.all(np.isfinite(u)):
+        raise ValueError(f"odometry must be three finite numbers, got {odometry!r}")
+    if not (math.isfinite(alpha5) and alpha5 >= 0):
+        raise ValueError(f"alpha5 must be a finite number >= 0, got {alpha5!r}")
+    t = math.hypot(float(u[0]), float(u[1]))
+    r = float(angle_diff(float(u[2]), 0.0))
+    return (math.sqrt(a3 * t * t + a4 * r * r), math.sqrt(a1 * r * r + a2 * t * t),
+            math.sqrt(a4 * r * r + alpha5 * t * t))
+
+
+def sample_nav2_omni(poses: np.ndarray, odometry: np.ndarray, rng: np.random.Generator,
+                     alphas=DEFAULT_ALPHAS, alpha5: float = 0.2) -> np.ndarray:
+    """Successor poses ``(P, 3)`` under nav2_amcl's ``OmniMotionModel``.
+
+    Per particle: bearing ``b = atan2(dy, dx) + theta``, ``t = trans + s_trans·n0``,
+    ``r = dtheta + s_rot·n1``, strafe ``s = s_strafe·n2`` (:func:`nav2_omni_std`, ``n`` one
+    ``(3, P)`` block of standard normals), then ``x += t cos b + s sin b``,
+    ``y += t sin b - s cos b``, ``theta += r`` (wrapped).
+
+    References
+    ----------
+    nav2_amcl, ``OmniMotionModel::odometryUpdate``.
+    """
+    poses = np.ascontiguousarray(poses, dtype=np.float64)
+    if poses.ndim != 2 or poses.shape[1] != 3:
+        raise ValueError(f"poses must have shape (P, 3), got {poses.shape}")
+    st, sr, ss = nav2_omni_std(odometry, alphas, alpha5)
+    u = np.asarray(odometry, dtype=np.float64)
+    trans = math.hypot(float(u[0]), float(u[1]))
+    bearing = math.atan2(float(u[1]), float(u[0]))
+    rot = float(angle_diff(float(u[2]), 0.0))
+    noise = standard_normal(rng, (3, len(poses)))
+    out = np.empty_like(poses)
+    _move_omni(poses, noise, trans, bearing, rot, st, sr, ss, out)
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _move_omni(poses, noise, trans, bearing, rot, st, sr, ss, out):
+    two_pi = 2.0 * np.pi
+    for i in range(poses.shape[0]):
+        b = bearing + poses[i, 2]
+        cb = math.cos(b)
+        sb = math.sin(b)
+        t = trans + st * noise[0, i]
+        r = rot + sr * noise[1, i]
+        s = ss * noise[2, i]
+        out[i, 0] = poses[i, 0] + (t * cb + s * sb)
+        out[i, 1] = poses[i, 1] + (t * sb - s * cb)
+        out[i, 2] = (poses[i, 2] + r + np.pi) % two_pi - np.pi

@@ -14,10 +14,18 @@ environment's ``global_options`` / ``tracking_options``) override the preset's.
     The plain model: every beam, ``z_hit = 1``, no temperature. Degenerates on global
     localization with many particles (docs/studies.md, "Filter settings").
 ``amcl``
-    AMCL's likelihood field as nav2 ships it: per beam ``p = z_hit·exp(-d²/2σ²) + z_rand /
-    max_range`` with ``z_hit = z_rand = 0.5``, combined as ``1 + Σ p³`` (``combination =
-    "amcl"``), 60 beams, odometry noise ``alpha1..4 = 0.2``. AMCL's ``sigma_hit`` (0.2 m) and
-    ``laser_likelihood_max_dist`` (2 m) are the sensor's ``sigma_range_m`` / ``max_dist_m``.
+    nav2_amcl as nav2 ships it. nav2's parts: the likelihood field per beam ``p = z_hit·
+    exp(-d²/2σ²) + z_rand / max_range`` with ``z_hit = z_rand = 0.5``, combined as
+    ``1 + Σ p³`` (``combination = "amcl"``); nav2's beam rule (every ``⌊(n−1)/59⌋``-th beam,
+    then the invalid ones skipped; ``beam_rule = "nav2"``, ``max_beams = 60``); nav2's
+    differential motion model with ``alpha1..4 = 0.2`` (``motion_model =
+    "nav2-differential"``); the mean of the heaviest particle cluster as the estimate
+    (``estimate = "cluster"``); on logs nav2's update trigger (|Δx| or |Δy| on the odometry
+    axes, or |Δθ|). lmplace's parts: a fixed particle count (``--particles``; nav2's KLD
+    bounds come with ``--amcl-params``), the update thresholds of ``--update-min-m/-deg``,
+    no recovery particles (nav2's default ``recovery_alpha_* = 0``). AMCL's ``sigma_hit``
+    (0.2 m) and ``laser_likelihood_max_dist`` (2 m) are the sensor's ``sigma_range_m`` /
+    ``max_dist_m``.
 
 References
 ----------
@@ -30,6 +38,7 @@ from __future__ import annotations
 from typing import Any
 
 from lmplace.errors import InputError
+from lmplace.localization.amcl import nav2_filter_semantics
 
 __all__ = ["DEFAULT_PRESET", "LOG_PRESETS", "PRESETS", "TRIAL_KINDS", "preset_options"]
 
@@ -37,8 +46,8 @@ __all__ = ["DEFAULT_PRESET", "LOG_PRESETS", "PRESETS", "TRIAL_KINDS", "preset_op
 TRIAL_KINDS = ("simulated", "global", "tracking")
 
 _MIXTURE = dict(z_hit=0.9, z_rand=0.1)
-_AMCL = dict(z_hit=0.5, z_rand=0.5, combination="amcl", max_beams=60,
-             alphas=(0.2, 0.2, 0.2, 0.2))
+_AMCL = dict(z_hit=0.5, z_rand=0.5, max_beams=60, alphas=(0.2, 0.2, 0.2, 0.2),
+             **nav2_filter_semantics("likelihood_field", "nav2_amcl::DifferentialMotionModel"))
 
 #: Options per preset and trial kind.
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {

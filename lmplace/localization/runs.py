@@ -87,10 +87,10 @@ def log_run(map: MapModel, sensor: SensorModel, log, *, mode: str = "tracking",
     log trial (:func:`lmplace.localization.trials.log_trial`, environment 0, part 0, run 0).
 
     ``options`` are localizer options plus the trial's ``source``, ``update_min_m``,
-    ``update_min_deg``, ``landmark_radius_m``, ``make_localizer``.
+    ``update_min_deg``, ``landmark_radius_m``, ``make_localizer``, ``update_rule``.
     """
     trial_keys = ("source", "update_min_m", "update_min_deg", "landmark_radius_m",
-                  "make_localizer", "updates")
+                  "make_localizer", "updates", "update_rule")
     trial = {k: options.pop(k) for k in trial_keys if k in options}
     return log_trial(map, sensor, log, landmark_ids=landmark_ids, mode=mode, seed=seed,
                      particles=n_particles, options=options, tracking_std=init_std,

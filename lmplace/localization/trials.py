@@ -50,7 +50,8 @@ from lmplace.localization.motion import compose_pose
 from lmplace.types import Scan
 
 __all__ = ["DEFAULT_CONVERGED_M", "LOG_MODES", "LOG_SOURCES", "TRACKING_STD", "RunTrace", "Step",
-           "composed_odometry", "detect_landmarks", "landmark_positions", "log_steps",
+           "UPDATE_RULES", "composed_odometry", "detect_landmarks", "landmark_positions",
+           "log_steps", "log_update_indices",
            "log_sensor_options", "log_trial", "part_starts", "path_steps", "path_trial",
            "run_localizer", "trial_rng", "update_indices"]
 
@@ -261,6 +262,23 @@ def update_indices(odometry: np.ndarray, min_m: float, min_deg: float) -> np.nda
     return np.asarray(keep, dtype=np.int64)
 
 
+#: Update triggers of log trials: lmplace's distance rule or nav2's per-axis rule.
+UPDATE_RULES = ("distance", "nav2")
+
+
+def log_update_indices(log, min_m: float, min_deg: float, rule: str = "distance"
+                       ) -> np.ndarray:
+    """The scans of ``log`` a trial integrates: :func:`update_indices` (``"distance"``) or
+    nav2's trigger (``"nav2"``, :func:`lmplace.localization.amcl.nav2_update_indices`) on the
+    odometry chained from the first scan's heading in the odometry frame."""
+    if rule == "distance":
+        return update_indices(log.odometry, min_m, min_deg)
+    from lmplace.localization.amcl import nav2_update_indices
+
+    heading = float(log.odom_poses[0, 2]) - float(getattr(log, "odom_yaw_rad", 0.0))
+    return nav2_update_indices(log.odometry, min_m, math.radians(min_deg), heading)
+
+
 def composed_odometry(odometry: np.ndarray, idx: np.ndarray) -> np.ndarray:
     """Increments between consecutive integrated scans ``idx`` (row 0 is zero)."""
     out = np.zeros((len(idx), 3))
@@ -332,23 +350,34 @@ def log_trial(map: MapModel, sensor: SensorModel, log, *, landmark_ids: Sequence
               update_min_deg: float = 30.0, landmark_radius_m: float = 0.4,
               tracking_std=TRACKING_STD, radius_m: float = DEFAULT_RADIUS_M,
               make_localizer: Callable[..., Localizer] | None = None,
-              progress: Callable[[int], None] | None = None) -> RunTrace:
+              progress: Callable[[int], None] | None = None,
+              update_rule: str | None = None) -> RunTrace:
     """One filter run on a log (paper VI-C, Fig. 6-8); the log's corrected poses are the truth.
 
     ``mode="tracking"``: one run over the whole log from Gaussian particles (``tracking_std``)
     around the first true pose. ``mode="global"``: the updates are cut into ``parts`` equal
     parts; part ``part`` starts from uniform particles at its first update and runs ``steps``
     updates (all the rest when None). ``updates``: the integrated scans (default
-    :func:`update_indices` of ``update_min_m`` / ``update_min_deg``). ``trace.info`` gets
-    ``updates`` (the scan indices used).
+    :func:`update_indices` of ``update_min_m`` / ``update_min_deg``, or with ``update_rule
+    = "nav2"`` nav2's trigger, :func:`lmplace.localization.amcl.nav2_update_indices`: more than
+    the distance along the odometry frame's x or y, or more than the turn). ``update_rule=None``
+    picks ``"nav2"`` when the filter runs one of nav2's motion models (``--amcl-params``,
+    ``--preset amcl``), else ``"distance"``. ``trace.info`` gets ``updates`` (the scan indices
+    used) and ``update_rule``.
     """
     if mode not in LOG_MODES:
         raise InputError(f"expected one of {', '.join(LOG_MODES)}, got {mode!r}", field="mode")
     if source not in LOG_SOURCES:
         raise InputError(f"expected one of {', '.join(LOG_SOURCES)}, got {source!r}",
                          field="source")
+    if update_rule is None:
+        nav2 = str((options or {}).get("motion_model", "thrun")).startswith("nav2")
+        update_rule = "nav2" if nav2 else "distance"
+    if update_rule not in UPDATE_RULES:
+        raise InputError(f"expected one of {', '.join(UPDATE_RULES)}, got {update_rule!r}",
+                         field="update_rule")
     if updates is None:
-        updates = update_indices(log.odometry, update_min_m, update_min_deg)
+        updates = log_update_indices(log, update_min_m, update_min_deg, update_rule)
     if mode == "global":
         n = len(updates) if steps is None else steps
         first = part_starts(len(updates), parts, n)[part]
@@ -369,6 +398,6 @@ def log_trial(map: MapModel, sensor: SensorModel, log, *, landmark_ids: Sequence
                                                landmark_ids=ids, rng=scan_rng, source=source,
                                                landmark_radius_m=landmark_radius_m),
                           radius_m=radius_m, progress=progress)
-    trace.info.update(mode=mode, source=source, particles=particles,
+    trace.info.update(mode=mode, source=source, particles=particles, update_rule=update_rule,
                       updates=np.asarray(idx, dtype=np.int64), **localizer.diagnostics())
     return trace

@@ -39,7 +39,7 @@ import numpy as np
 
 from lmplace.errors import InputError, LmplaceWarning
 from lmplace.geometry import compose_pose, relative_pose, wrap_angle
-from lmplace.maps.carmen import CarmenLog
+from lmplace.maps.carmen import CarmenLog, warn_on_odometry
 
 __all__ = ["BagTopics", "TRUTH_TOPICS", "is_bag", "read_bag_log"]
 
@@ -305,7 +305,7 @@ def _read(reader, path: Path, topics: BagTopics) -> CarmenLog:
     increments = np.zeros_like(odom_poses)
     increments[1:] = relative_pose(odom_poses[:-1], odom_poses[1:])
     finite = ranges[np.isfinite(ranges)]
-    return CarmenLog(
+    log = CarmenLog(
         ranges=ranges, bearings_rad=np.asarray(bearings, dtype=np.float64), poses=poses,
         odometry=increments, odom_poses=odom_poses, timestamps=t_scan,
         max_reading_m=float(finite.max()) if finite.size else math.inf,
@@ -314,6 +314,9 @@ def _read(reader, path: Path, topics: BagTopics) -> CarmenLog:
         info={"scan_topic": scan_topic, "odometry": odom_source, "truth": truth_source,
               "laser_offset": laser},
     )
+    if truth_at is not None:  # the odometry against the truth (one warning line)
+        warn_on_odometry(log, stacklevel=4)
+    return log
 
 
 def _within(t: np.ndarray, span: tuple[float, float]) -> np.ndarray:

@@ -106,6 +106,10 @@ class CarmenLog:
         Malformed lines skipped (``skip_malformed=True``).
     source : str
         The file read.
+    odom_yaw_rad : float
+        Rotation of the frame ``odom_poses`` are given in against the odometry's own frame
+        (:meth:`transformed` adds the map transform's yaw; nav2's update trigger works on the
+        odometry frame's axes).
     """
 
     ranges: np.ndarray
@@ -119,6 +123,7 @@ class CarmenLog:
     skipped: int = 0
     source: str = ""
     info: dict = field(default_factory=dict)
+    odom_yaw_rad: float = 0.0
 
     def __len__(self) -> int:
         return self.ranges.shape[0]
@@ -131,7 +136,8 @@ class CarmenLog:
         """The log with ``poses`` and ``odom_poses`` mapped by ``transform`` (increments,
         being relative, are unchanged)."""
         return replace(self, poses=transform.apply(self.poses),
-                       odom_poses=transform.apply(self.odom_poses))
+                       odom_poses=transform.apply(self.odom_poses),
+                       odom_yaw_rad=self.odom_yaw_rad + math.radians(transform.yaw_deg))
 
     def slice(self, start: int = 0, stop: int | None = None) -> CarmenLog:
         """Scans ``start:stop``; the first kept scan's odometry becomes zero."""
@@ -178,7 +184,7 @@ def _floats(tokens, what: str) -> list[float]:
 
 
 def read_carmen_log(path, *, skip_malformed: bool = False,
-                    max_reading_m: float | None = None) -> CarmenLog:
+                    max_reading_m: float | None = None, check_truth: bool = True) -> CarmenLog:
     """Read FLASER scans and ODOM odometry from a CARMEN log (plain or gzip).
 
     Parameters
@@ -192,6 +198,9 @@ def read_carmen_log(path, *, skip_malformed: bool = False,
         Readings ``>=`` this mean no return (``inf``). By default the largest reading of the
         log is taken when it occurs more than once (the laser's maximum value: 81.83 m in
         Intel, 81.91 m in Freiburg 079, 50 m in ACES); readings ``<= 0`` are always no return.
+    check_truth : bool
+        Compare the odometry with the corrected poses (:func:`check_odometry`) and warn in one
+        line when they disagree (an odometry that never reverses, or often far off).
 
     Returns
     -------
@@ -304,7 +313,7 @@ def read_carmen_log(path, *, skip_malformed: bool = False,
         else:
             increments[k] = relative_pose(odom_a[k - 1], odom_a[k])
     n = rng.shape[1]
-    return CarmenLog(
+    log = CarmenLog(
         ranges=rng,
         bearings_rad=np.linspace(-np.pi / 2, np.pi / 2, n),
         poses=poses_a,
@@ -316,6 +325,9 @@ def read_carmen_log(path, *, skip_malformed: bool = False,
         skipped=skipped,
         source=str(path),
     )
+    if check_truth:
+        warn_on_odometry(log)
+    return log
 
 
 # -- building a map from a corrected log ----------------------------------------------------
@@ -472,3 +484,165 @@ def build_map_from_log(log: CarmenLog, resolution_m: float, *, max_range_m: floa
     cells[p < free_thresh] = FREE
     cells[p > occupied_thresh] = OCCUPIED
     return OccupancyGrid(cells, raster)
+
+
+# -- odometry against the truth ------------------------------------------------------------------
+
+#: An increment going back more than this (metres along the heading) counts as backward.
+BACKWARD_M = 0.03
+#: An increment is "off" when its translation differs from the truth's by more than this...
+OFF_M = 0.25
+#: ... or its turn by more than this (degrees).
+OFF_DEG = 20.0
+#: A log warns when more than this share of its increments is off.
+OFF_SHARE = 0.05
+#: ... or when its odometry never goes backward while the truth does at least this often.
+MIN_REVERSALS = 5
+
+
+@dataclass(frozen=True)
+class OdometryCheck:
+    """How a log's odometry increments compare with the increments of its truth poses.
+
+    Attributes (scan indices ``k``: the increment from scan ``k-1`` to ``k``)
+    ----------
+    n_increments : int
+    truth_backward : ndarray of int
+        Where the truth goes back more than :data:`BACKWARD_M` along its heading.
+    odometry_backward : ndarray of int
+        Where the odometry does.
+    reversed_as_forward : ndarray of int
+        Where the truth goes back (as above) and the odometry forward.
+    off : ndarray of int
+        Where the odometry's translation differs from the truth's by more than ``off_m`` or its
+        turn by more than ``off_deg``.
+    error_m, error_deg : ndarray, shape (S - 1,)
+        Per increment: translation and turn difference.
+    """
+
+    n_increments: int
+    truth_backward: np.ndarray
+    odometry_backward: np.ndarray
+    reversed_as_forward: np.ndarray
+    off: np.ndarray
+    error_m: np.ndarray
+    error_deg: np.ndarray
+    off_m: float = OFF_M
+    off_deg: float = OFF_DEG
+
+    @property
+    def never_reverses(self) -> bool:
+        """The odometry never goes backward while the truth does (:data:`MIN_REVERSALS` times or
+        more): its translation has no sign."""
+        return len(self.odometry_backward) == 0 and len(self.truth_backward) >= MIN_REVERSALS
+
+    @property
+    def too_often_off(self) -> bool:
+        return len(self.off) > OFF_SHARE * max(self.n_increments, 1)
+
+    @property
+    def ok(self) -> bool:
+        return not (self.never_reverses or self.too_often_off)
+
+    def warning(self, source: str = "") -> str | None:
+        """One line for a log whose odometry disagrees with its truth, or None."""
+        if self.ok:
+            return None
+        parts = []
+        if self.never_reverses:
+            parts.append(f"its odometry never goes backward while the truth does "
+                         f"{len(self.truth_backward):,} times (first scans "
+                         f"{_first(self.truth_backward)})")
+        if self.too_often_off:
+            parts.append(f"{len(self.off):,} of {self.n_increments:,} increments are off the "
+                         f"truth by more than {self.off_m:g} m or {self.off_deg:g} deg (first "
+                         f"scans {_first(self.off)})")
+        prefix = f"{source}: " if source else ""
+        return (prefix + "; ".join(parts) + "; see `lmplace maps check-log`, "
+                "`localize --odometry-sign-from-truth`")
+
+    def report(self) -> str:
+        """The full diagnosis, several lines."""
+        e, d = self.error_m, self.error_deg
+        lines = [
+            f"increments: {self.n_increments:,}",
+            f"truth goes back > {BACKWARD_M * 100:g} cm: {len(self.truth_backward):,} "
+            f"(first scans {_first(self.truth_backward)})",
+            f"odometry goes back > {BACKWARD_M * 100:g} cm: {len(self.odometry_backward):,} "
+            f"(first scans {_first(self.odometry_backward)})",
+            f"truth back, odometry forward: {len(self.reversed_as_forward):,} (first scans "
+            f"{_first(self.reversed_as_forward)})",
+            f"off by > {self.off_m:g} m or > {self.off_deg:g} deg: {len(self.off):,} (first "
+            f"scans {_first(self.off)})",
+        ]
+        if len(e):
+            lines.append(f"translation error per increment: median {np.median(e):.3f} m, 95th "
+                         f"percentile {np.percentile(e, 95):.3f} m, max {e.max():.3f} m")
+            lines.append(f"turn error per increment: median {np.median(d):.2f} deg, 95th "
+                         f"percentile {np.percentile(d, 95):.2f} deg, max {d.max():.2f} deg")
+        if self.never_reverses:
+            lines.append("verdict: the odometry's translation has no sign (it never reverses); "
+                         "`localize --odometry-sign-from-truth` restores it from the truth")
+        elif self.too_often_off:
+            lines.append("verdict: the odometry is often far off the truth")
+        else:
+            lines.append("verdict: odometry consistent with the truth")
+        return "\n".join(lines)
+
+
+def _first(idx: np.ndarray, n: int = 5) -> str:
+    if not len(idx):
+        return "none"
+    head = ", ".join(str(int(k)) for k in idx[:n])
+    return head + (", ..." if len(idx) > n else "")
+
+
+def truth_increments(log: CarmenLog) -> np.ndarray:
+    """Increments ``(S, 3)`` of the truth poses (robot frame of the previous scan; row 0 zero)."""
+    out = np.zeros_like(log.poses)
+    if len(log) > 1:
+        out[1:] = relative_pose(log.poses[:-1], log.poses[1:])
+    return out
+
+
+def check_odometry(log: CarmenLog, *, off_m: float = OFF_M,
+                   off_deg: float = OFF_DEG) -> OdometryCheck:
+    """Compare a log's odometry increments with those of its truth poses
+    (:class:`OdometryCheck`)."""
+    t = truth_increments(log)[1:]
+    o = np.asarray(log.odometry, dtype=np.float64)[1:]
+    error_m = np.hypot(o[:, 0] - t[:, 0], o[:, 1] - t[:, 1])
+    error_deg = np.degrees(np.abs(wrap_angle(o[:, 2] - t[:, 2])))
+    truth_back = t[:, 0] < -BACKWARD_M
+    odo_back = o[:, 0] < -BACKWARD_M
+    off = (error_m > off_m) | (error_deg > off_deg)
+    k = np.arange(1, len(o) + 1)
+    return OdometryCheck(len(o), k[truth_back], k[odo_back], k[truth_back & (o[:, 0] > 0)],
+                         k[off], error_m, error_deg, float(off_m), float(off_deg))
+
+
+def warn_on_odometry(log: CarmenLog, *, stacklevel: int = 3) -> OdometryCheck:
+    """:func:`check_odometry`, with its one warning line (:class:`LmplaceWarning`) when the
+    odometry disagrees with the truth."""
+    result = check_odometry(log)
+    line = result.warning(log.source)
+    if line:
+        warnings.warn(line, LmplaceWarning, stacklevel=stacklevel)
+    return result
+
+
+def odometry_sign_from_truth(log: CarmenLog) -> CarmenLog:
+    """A CORRECTION, not a reading: the log with the sign of each odometry increment's
+    translation taken from the truth. Where the truth's increment goes backward along the
+    heading (``dx < 0``) and the odometry's forward, or the other way round, the odometry's
+    ``(dx, dy)`` is negated; its turn is kept. For logs whose odometry has lost the sign of its
+    translation (Freiburg 079: :func:`check_odometry`). It uses the truth, so results on a
+    corrected log are not what the filter would do with the robot's own odometry.
+    """
+    t = truth_increments(log)
+    o = np.array(log.odometry, dtype=np.float64)
+    flip = (t[:, 0] * o[:, 0]) < 0
+    flip[0] = False
+    o[flip, :2] *= -1.0
+    return replace(log, odometry=o, info={**log.info, "odometry_sign_from_truth":
+                                          int(np.count_nonzero(flip))})

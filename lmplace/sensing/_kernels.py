@@ -43,9 +43,11 @@ __all__ = ["COMBINATIONS", "LOG_SQRT_2PI", "BeamBatch", "TermTable", "beam_batch
 
 LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
-#: How beam terms are combined into a scan score: ``product`` (eq. 7: the sum of log-terms)
-#: or ``amcl`` (``log(1 + Σ p³)`` of unnormalized Gaussians, as nav2/AMCL's likelihood field).
-COMBINATIONS = ("product", "amcl")
+#: How beam terms are combined into a scan score: ``product`` (eq. 7: the sum of log-terms),
+#: ``amcl`` (``log(1 + Σ p³)`` of unnormalized Gaussians, as nav2/AMCL's likelihood field) or
+#: ``amcl-prob`` (``Σ log p`` of the same unnormalized mixtures, as nav2's
+#: ``likelihood_field_prob`` without beam skipping).
+COMBINATIONS = ("product", "amcl", "amcl-prob")
 
 
 def beam_term(d_m, sigma_m: float, max_dist_m: float, *, z_hit: float = 1.0,
@@ -105,13 +107,14 @@ class BeamBatch(NamedTuple):
 def beam_value(d_m, sigma_m: float, max_dist_m: float, *, z_hit: float = 1.0,
                z_rand: float = 0.0, max_range_m: float = 10.0,
                combination: str = "product") -> np.ndarray:
-    """What a scan score sums per beam: :func:`beam_term` (``product``), or ``p³`` of the
-    unnormalized mixture ``p`` (``amcl``); :func:`combine` turns the sum into the score."""
+    """What a scan score sums per beam: :func:`beam_term` (``product``; without the Gaussian's
+    normalizer for ``amcl-prob``), or ``p³`` of the unnormalized mixture ``p`` (``amcl``);
+    :func:`combine` turns the sum into the score."""
     if combination not in COMBINATIONS:
         raise ValueError(f"combination must be one of {COMBINATIONS}, got {combination!r}")
     amcl = combination == "amcl"
     t = beam_term(d_m, sigma_m, max_dist_m, z_hit=z_hit, z_rand=z_rand, max_range_m=max_range_m,
-                  normalized=not amcl)
+                  normalized=combination == "product")
     return np.exp(3.0 * t) if amcl else t
 
 

@@ -43,7 +43,8 @@ def test_ros1_flat_file_and_prob_model(tmp_path):
     path.write_text("laser_model_type: likelihood_field_prob\nsigma_hit: 0.1\n"
                     "laser_min_range: 0.3\nmin_particles: 100\nmax_particles: 5000\n")
     p = read_amcl_params(path)
-    assert p.weighting == "product" and p.filter_options()["combination"] == "product"
+    assert p.weighting == "amcl-prob" and p.filter_options()["combination"] == "amcl-prob"
+    assert p.filter_options()["beam_rule"] == "nav2-prob"
     assert p.sensor_options()["sigma_range_m"] == 0.1
     assert p.filter_options()["min_range_m"] == 0.3
     assert p.given == ("laser_model_type", "sigma_hit", "laser_min_range", "min_particles",
@@ -59,7 +60,8 @@ def test_ros1_flat_file_and_prob_model(tmp_path):
     ("max_beams: 2.5\n", r"amcl\.max_beams.*whole"),
     ("min_particles: 900\nmax_particles: 100\n", "exceeds max_particles"),
     ("z_hit: 0\nz_rand: 0\n", "z_hit \\+ z_rand"),
-    ("robot_model_type: nav2_amcl::OmniMotionModel\n", "differential"),
+    ("robot_model_type: nav2_amcl::Magic\n", "OmniMotionModel"),
+    ("recovery_alpha_fast: 2\n", r"amcl\.recovery_alpha_fast"),
     ("amcl: [1, 2]\n", "ros__parameters"),
     ("a: [1\n", "malformed YAML"),
 ])
