@@ -189,3 +189,84 @@ def test_log_map_beam_through_vertices_clears_no_side_cell():
           np.array([True]), 5, 5, hits, passes)
     assert np.argwhere(passes).tolist() == [[0, 0], [0, 1], [0, 2], [1, 2], [1, 3]]
     assert hits[1, 4] == 1
+
+
+# -- odometry against the truth --------------------------------------------------------------
+
+
+def _log_with(odometry, poses):
+    from lmplace.maps.carmen import CarmenLog
+
+    n = len(poses)
+    return CarmenLog(ranges=np.ones((n, 3)), bearings_rad=np.array([-1.0, 0.0, 1.0]),
+                     poses=np.asarray(poses, float), odometry=np.asarray(odometry, float),
+                     odom_poses=np.asarray(poses, float), timestamps=np.arange(n, dtype=float),
+                     max_reading_m=math.inf, line_numbers=np.arange(n), source="synthetic.log")
+
+
+def _shuttle(n=40):
+    """A robot driving 0.1 m per scan forward, then back, then forward, then back."""
+    x = np.concatenate([np.arange(10), np.arange(10, 0, -1), np.arange(0, 10), np.arange(10, 0, -1)])
+    poses = np.column_stack([0.1 * x[:n], np.zeros(n), np.zeros(n)])
+    truth = np.zeros_like(poses)
+    truth[1:] = relative_pose(poses[:-1], poses[1:])
+    return poses, truth
+
+
+def test_odometry_that_never_reverses_gets_one_warning_line():
+    from lmplace.maps.carmen import check_odometry, odometry_sign_from_truth, warn_on_odometry
+
+    poses, truth = _shuttle()
+    unsigned = truth.copy()
+    unsigned[:, 0] = np.abs(unsigned[:, 0])  # Freiburg 079's defect
+    log = _log_with(unsigned, poses)
+    result = check_odometry(log)
+    assert result.never_reverses and not result.ok
+    assert result.truth_backward.tolist()[:3] == [11, 12, 13]
+    assert len(result.reversed_as_forward) == len(result.truth_backward) == 19
+    with pytest.warns(Warning) as record:
+        warn_on_odometry(log)
+    (w,) = record
+    line = str(w.message)
+    assert "\n" not in line and "synthetic.log" in line and "19 times" in line
+    assert "first scans 11, 12, 13" in line
+    fixed = odometry_sign_from_truth(log)
+    assert np.allclose(fixed.odometry, truth) and fixed.info["odometry_sign_from_truth"] == 19
+    assert check_odometry(fixed).ok and check_odometry(_log_with(truth, poses)).ok
+    assert "verdict: the odometry's translation has no sign" in result.report()
+
+
+def test_odometry_often_off_the_truth_warns():
+    from lmplace.maps.carmen import check_odometry
+
+    poses, truth = _shuttle()
+    bad = truth.copy()
+    bad[5:10, 1] += 0.4  # five increments 40 cm off
+    result = check_odometry(_log_with(bad, poses))
+    assert result.off.tolist() == [5, 6, 7, 8, 9] and result.too_often_off
+    assert "5 of 39 increments are off the truth" in result.warning("x")
+
+
+def test_freiburg_warns_and_intel_does_not(shared_data, recwarn):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        read_carmen_log(shared_data / "logs" / "intel-corrected.log.gz")
+        assert not [w for w in recwarn if "odometry" in str(w.message)]
+        log = read_carmen_log(shared_data / "logs" / "freiburg-079-corrected.log.gz")
+    lines = [str(w.message) for w in recwarn if "odometry never goes backward" in str(w.message)]
+    assert len(lines) == 1 and "168 times" in lines[0]
+    from lmplace.maps.carmen import check_odometry, odometry_sign_from_truth
+
+    assert check_odometry(odometry_sign_from_truth(log)).ok
+
+
+def test_check_log_command(shared_data, capsys):
+    from lmplace.cli import main
+
+    assert main(["maps", "check-log",
+                 str(shared_data / "logs" / "freiburg-079-corrected.log.gz")]) == 0
+    out = capsys.readouterr().out
+    assert "truth goes back > 3 cm: 168" in out and "odometry goes back > 3 cm: 0" in out
+    assert "has no sign" in out
