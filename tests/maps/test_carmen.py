@@ -206,7 +206,8 @@ def _log_with(odometry, poses):
 
 def _shuttle(n=40):
     """A robot driving 0.1 m per scan forward, then back, then forward, then back."""
-    x = np.concatenate([np.arange(10), np.arange(10, 0, -1), np.arange(0, 10), np.arange(10, 0, -1)])
+    legs = [np.arange(10), np.arange(10, 0, -1)]
+    x = np.concatenate(legs + legs)
     poses = np.column_stack([0.1 * x[:n], np.zeros(n), np.zeros(n)])
     truth = np.zeros_like(poses)
     truth[1:] = relative_pose(poses[:-1], poses[1:])
