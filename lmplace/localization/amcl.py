@@ -8,33 +8,41 @@
 ============================== ==================================================
 AMCL                           lmplace
 ============================== ==================================================
-``laser_model_type``           ``combination``: ``likelihood_field`` → ``amcl``
-                               (1 + Σ p³), ``likelihood_field_prob`` → ``product``
-                               of the beam mixtures; ``beam`` is refused
+``laser_model_type``           ``likelihood_field`` → ``combination = "amcl"``
+                               (1 + Σ p³) with ``beam_rule = "nav2"``;
+                               ``likelihood_field_prob`` → ``"amcl-prob"`` (Σ log p
+                               of the unnormalized mixtures) with ``"nav2-prob"``;
+                               ``beam`` is refused
+``robot_model_type``           ``motion_model``: ``nav2-differential`` or
+                               ``nav2-omni`` (nav2's motion models)
 ``sigma_hit``                  ``sigma_range_m`` (and ``sigma_landmark_m``)
 ``z_hit``, ``z_rand``          mixture weights of each beam
 ``laser_likelihood_max_dist``  ``max_dist_m``
 ``laser_max_range``            ``max_range_m`` (``-1``: the scan's own maximum)
 ``laser_min_range``            ``min_range_m`` (``-1``: none)
 ``max_beams``                  ``max_beams``
-``alpha1`` … ``alpha4``        ``alphas`` (the same variance form, Thrun table 5.6)
+``alpha1`` … ``alpha5``        ``alphas`` (``alpha5``: the omni model's strafe)
 ``min_particles``,             ``kld``: KLD-adaptive particle count
 ``max_particles``, ``pf_err``, (:func:`kld_sample_limit`); runs start with
 ``pf_z``                       ``max_particles``
-``update_min_d``,              a log scan is integrated after this much motion
-``update_min_a``               (``update_min_m``, ``update_min_deg``)
+``update_min_d``,              a log scan is integrated after this much motion,
+``update_min_a``               by nav2's rule (:func:`nav2_update_indices`)
 ``resample_interval``          resample every n-th update
+``recovery_alpha_slow/fast``   random particles (``recovery_alpha_*``)
 ============================== ==================================================
 
-Keys AMCL has that lmplace does not use (frames, topics, recovery ``recovery_alpha_*``,
-``beam_skip_*``, ``alpha5`` of the omni model, ...) are listed in
-:attr:`AmclParams.unused`; the CLI prints them in one warning line.
+Besides these numbers, :func:`nav2_filter_semantics` gives the filter nav2's estimate (the
+mean of the heaviest particle cluster, :func:`cluster_estimate`). Keys AMCL has that lmplace
+does not use (frames, topics, ``beam_skip_*``, ``z_short``/``z_max`` of the beam model, ...)
+are listed in :attr:`AmclParams.unused`; the CLI prints them in one warning line.
 
 References
 ----------
 D. Fox, "Adapting the sample size in particle filters through KLD-sampling", IJRR 22(12), 2003.
-ROS ``amcl`` / nav2 ``nav2_amcl`` (``pf.c``: ``pf_resample_limit``; ``pf_kdtree.c``: bins of
-0.5 m × 0.5 m × 10°; ``likelihood_field_model.cpp``).
+ROS ``amcl`` / nav2 ``nav2_amcl`` (``pf.c``: ``pf_resample_limit``, ``pf_update_sensor``,
+``pf_update_resample``, ``pf_cluster_stats``; ``pf_kdtree.c``: bins of 0.5 m × 0.5 m × 10° and
+their clusters; ``likelihood_field_model*.cpp``; ``amcl_node.cpp``: ``shouldUpdateFilter``,
+``getMaxWeightHyp``).
 """
 
 from __future__ import annotations

@@ -25,9 +25,17 @@ tracking sloppy.
 :func:`sample_motion_model_odometry` is compiled; :func:`sample_motion_model_odometry_numpy` is
 its vectorized reference, equal bit for bit for the same generator state.
 
+nav2_amcl's models (``motion_model`` of the filter; ``--amcl-params``, ``--preset amcl``):
+:func:`sample_nav2_differential` (the same decomposition, but ``rot1 = 0`` below
+:data:`NAV2_MIN_TRANS_M` and the rotation noise from ``min(|rot|, |rot − π|)``, so that a
+backward step is as certain as a forward one) and :func:`sample_nav2_omni` (translation along the
+increment's bearing, a turn and a sideways strafe, with ``alpha5``). Both are tested against
+transcriptions of nav2's ``odometryUpdate`` (``tests/localization/test_nav2_parity.py``).
+
 References
 ----------
 S. Thrun, W. Burgard, D. Fox, *Probabilistic Robotics*, MIT Press 2005, table 5.6.
+nav2_amcl, ``DifferentialMotionModel`` and ``OmniMotionModel`` (``odometryUpdate``).
 """
 
 from __future__ import annotations
