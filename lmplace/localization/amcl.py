@@ -154,11 +154,11 @@ class AmclParams:
     def summary(self) -> str:
         """One line: what is used, in AMCL's names."""
         v = self.values
-        keys = ["laser_model_type", "robot_model_type", "sigma_hit", "z_hit", "z_rand",
-                "laser_likelihood_max_dist", "laser_max_range", "max_beams", "alpha1", "alpha2",
-                "alpha3", "alpha4", "alpha5", "min_particles", "max_particles", "pf_err", "pf_z",
-                "update_min_d", "update_min_a", "resample_interval", "recovery_alpha_slow",
-                "recovery_alpha_fast"]
+        keys = ["laser_model_type", "sigma_hit", "z_hit", "z_rand", "laser_likelihood_max_dist",
+                "laser_max_range", "max_beams", "alpha1", "alpha2", "alpha3", "alpha4",
+                "min_particles", "max_particles", "pf_err", "pf_z", "update_min_d",
+                "update_min_a", "resample_interval", "robot_model_type", "alpha5",
+                "recovery_alpha_slow", "recovery_alpha_fast"]
         return "amcl: " + ", ".join(f"{k}={v[k]}" for k in keys)
 
 
