@@ -14,7 +14,7 @@ Usage (from the project root; the maps of Freiburg 079 and the Infinite Corridor
 ``lmplace maps from-log LOG --resolution 0.05 --out DIR``)::
 
     python benchmarks/nav2_tracking.py --out runs/nav2-tracking --seeds 20 \\
-        [--log intel] [--log freiburg --freiburg-map DIR/map.yaml] [--scans 300] \\
+        [--log intel] [--log freiburg --freiburg-map DIR/map.yaml] [--scans 800:1400] \\
         [--landmarks intel=layout/landmarks.yaml]
 """
 
@@ -94,7 +94,8 @@ def run(args) -> None:
         if spec["transform"]:
             log = log.transformed(MapTransform(*spec["transform"]))
         if args.scans:
-            log = log.slice(0, args.scans)
+            start, _, stop = args.scans.rpartition(":")
+            log = log.slice(int(start or 0), int(stop))
         variants = [("as shipped", log)]
         if name in args.restore_sign:
             variants.append(("sign from truth", odometry_sign_from_truth(log)))
@@ -138,14 +139,16 @@ def summarize(runs_csv: Path, out: Path) -> None:
     for r in rows:
         groups.setdefault((r["log"], r["odometry"], r["config"], r["landmarks"]), []).append(r)
     lines = ["| log | odometry | filter | landmarks | runs | lost | RMSE of the runs not lost "
-             "(median, min-max) | updates |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "(median, min-max) | RMSE of all runs (median) | updates |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for (log, odo, cfg, lm), rs in groups.items():
         lost = sum(int(r["lost"]) for r in rs)
         ok = np.array([float(r["rmse_m"]) for r in rs if r["lost"] == "0"])
         rmse = (f"{np.median(ok):.3f} m ({ok.min():.3f}-{ok.max():.3f})" if len(ok)
                 else "-")
+        every = np.median([float(r["rmse_m"]) for r in rs])
         lines.append(f"| {log} | {odo} | {cfg} | {lm} | {len(rs)} | {lost} of {len(rs)} | "
-                     f"{rmse} | {rs[0]['updates']} |")
+                     f"{rmse} | {every:.3f} m | {rs[0]['updates']} |")
     out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
@@ -156,7 +159,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--particles", type=int, default=2000,
                     help="particles of the default preset (nav2: its KLD 500-2000)")
-    ap.add_argument("--scans", type=int, default=None, help="only the log's first scans")
+    ap.add_argument("--scans", default=None, help="only scans START:STOP of the log (or the "
+                    "first STOP)")
     ap.add_argument("--log", action="append", choices=sorted(LOGS), default=None)
     ap.add_argument("--freiburg-map", default=None)
     ap.add_argument("--corridor-map", default=None)
