@@ -48,17 +48,23 @@ FIELDS = ["log", "config", "landmarks", "odometry", "seed", "particles", "update
           "max_error_m", "lost", "seconds"]
 
 
-def configs(particles: int):
+def configs(particles: int, which=("paper", "nav2")):
     """(name, filter options, sensor options, particles, update rule and thresholds)."""
     from lmplace.localization.amcl import read_amcl_params
     from lmplace.localization.presets import preset_options
 
     p = read_amcl_params(NAV2_PARAMS)
     d, a = p.update_thresholds()
-    yield ("default preset (paper)", preset_options("paper", "tracking"), {}, particles,
-           dict(update_min_m=0.5, update_min_deg=30.0))
-    yield ("stock nav2 params", p.filter_options(), p.sensor_options(), p.max_particles,
-           dict(update_min_m=d, update_min_deg=a))
+    if "paper" in which:
+        yield ("default preset (paper)", preset_options("paper", "tracking"), {}, particles,
+               dict(update_min_m=0.5, update_min_deg=30.0))
+    if "nav2" in which:
+        yield ("stock nav2 params", p.filter_options(), p.sensor_options(), p.max_particles,
+               dict(update_min_m=d, update_min_deg=a))
+    if "nav2-prob" in which:  # the same file with laser_model_type: likelihood_field_prob
+        prob = {**p.filter_options(), "combination": "amcl-prob", "beam_rule": "nav2-prob"}
+        yield ("stock nav2 params, likelihood_field_prob", prob, p.sensor_options(),
+               p.max_particles, dict(update_min_m=d, update_min_deg=a))
 
 
 def run(args) -> None:
@@ -104,7 +110,8 @@ def run(args) -> None:
             lm_sets.append(("greedy", tuple(int(i) for i in read_landmarks(layouts[name], m))))
         fov = math.degrees(float(log.bearings_rad[-1] - log.bearings_rad[0]))
         for odo_name, lg in variants:
-            for cfg, opts, sensor_opts, n_particles, upd in configs(args.particles):
+            for cfg, opts, sensor_opts, n_particles, upd in configs(args.particles,
+                                                                    args.config):
                 so = dict(range_noise_m=0.05, false_negative_rate=0.05,
                           false_positive_rate=0.01, **sensor_opts)
                 # the default preset's range limit is the sensor's 10 m; nav2's is
@@ -167,12 +174,15 @@ def main() -> None:
     ap.add_argument("--restore-sign", action="append", default=[],
                     help="also run LOG with --odometry-sign-from-truth's correction")
     ap.add_argument("--landmarks", action="append", default=[], help="LOG=landmarks.yaml")
+    ap.add_argument("--config", action="append", choices=("paper", "nav2", "nav2-prob"),
+                    default=None, help="filter settings to run (default: paper and nav2)")
     ap.add_argument("--summary-only", action="store_true")
     args = ap.parse_args()
     if args.summary_only:
         summarize(Path(args.out) / "runs.csv", Path(args.out) / "summary.md")
         return
     args.log = args.log or ["intel"]
+    args.config = args.config or ["paper", "nav2"]
     run(args)
 
 
