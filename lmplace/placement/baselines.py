@@ -183,6 +183,9 @@ class SpacePlacer(_BaselinePlacer):
 
     name = "space"
     parameter = "region_m"
+    #: The regions are a fixed grid: the layout never draws from the generator, so a study
+    #: places it once (:func:`lmplace.study.runner.is_deterministic`).
+    deterministic = True
 
     def _sampler(self, positions, rng, bounds):
         return lambda s: space_sampling(positions, s, bounds)

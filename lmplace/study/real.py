@@ -176,7 +176,7 @@ def expand_log_trials(spec, layouts, out: Path) -> list[LogTrialTask]:
     tasks = []
     for layout in layouts:
         env_index, env = envs[layout.environment]
-        if env.log is None:
+        if env.log is None or layout.same_as is not None:
             continue
         map_path = build_log_map(env, out)
         sources = ("real", "sim") if env.simulate else ("real",)

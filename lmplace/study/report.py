@@ -22,13 +22,20 @@ with ``real_summary.csv``, ``real_tests.csv`` (paired tests, greedy against each
 per source) and ``real_tracking.csv`` (RMSE and maximum error per placer, paired tests on
 per-run RMSE).
 
-Tables: ``summary.csv`` (per environment, placer, count and step: mean over the paired trials
-with a bootstrap interval, the share of converged runs, n) and ``tests.csv`` (greedy against
-each other placer at each reported step: paired t and Wilcoxon signed-rank tests, Holm-adjusted
-over each environment; :mod:`lmplace.study.statistics`), put together with the figures in
-``report.md``. Trials are paired by (trajectory, run): the same path, odometry and filter seed
-for every layout. A random baseline placed from several seeds (``baseline_seeds``) is first
-averaged over its seeds per trajectory and run.
+Tables: ``summary.csv`` (per environment, placer, count and step: mean over the trajectories
+with a cluster-bootstrap interval, the share of converged runs, the number of trajectories and
+of runs per trajectory) and ``tests.csv`` (greedy against each other placer at each reported
+step: Wilcoxon signed-rank, t and sign-flip tests of the trajectory means of the paired
+differences, Holm-adjusted over each environment; :mod:`lmplace.study.comparisons`), put
+together with the figures in ``report.md``. Trials are paired by (trajectory, run): the same
+path, odometry and filter seed for every layout; the trajectory is the unit of every test and
+interval (the runs of a trajectory share its path and scans). A random baseline placed from
+several seeds (``baseline_seeds``) is first averaged over its seeds per trajectory and run.
+
+Older study folders are read as they are: extra "seeds" of a deterministic placer (``space``
+was placed three times before it was known to ignore its seed) are copies of its first layout
+and are left out, and a deterministic layout equal to an earlier one (``min-u`` = ``greedy``)
+is shown once and not tested (:func:`layout_duplicates`); ``report.md`` says which.
 """
 
 from __future__ import annotations
@@ -56,7 +63,7 @@ from lmplace.study.comparisons import (  # noqa: E402, F401 - re-exported
     paired_values,
     summarize,
 )
-from lmplace.study.runner import label  # noqa: E402
+from lmplace.study.runner import is_deterministic, label  # noqa: E402
 from lmplace.study.statistics import (  # noqa: E402
     ALPHA,
     CONVERGED_FRACTION,
@@ -122,6 +129,51 @@ def _parse_rows(path: Path) -> list[dict]:
     return rows
 
 
+def layout_duplicates(layouts: list[dict]) -> dict[tuple, str]:
+    """``(environment, placer, count) -> layout`` it repeats, for deterministic layouts that
+    equal an earlier deterministic layout (``same_as`` in ``layouts.json``; folders written
+    before that field are checked by their site ids)."""
+    first: dict[tuple, str] = {}
+    same: dict[tuple, str] = {}
+    for lay in layouts:
+        placer, count = lay["placer"], lay["count"]
+        if placer == "none" or lay.get("seed_index", 0) or not is_deterministic(placer):
+            continue
+        name = f"{placer}-{count}"
+        if lay.get("same_as"):
+            same[(lay["environment"], placer, count)] = lay["same_as"]
+            continue
+        if "site_ids" not in lay:
+            continue
+        key = (lay["environment"], count, tuple(sorted(lay["site_ids"])))
+        if key in first:
+            same[(lay["environment"], placer, count)] = first[key]
+        else:
+            first[key] = name
+    return same
+
+
+def _migrate(rows: list[dict], layouts: list[dict]) -> tuple[list[dict], list[str]]:
+    """Rows the report uses, and notes on what older folders had and is left out."""
+    notes = []
+    extra = defaultdict(set)
+    for r in rows:
+        if r["seed_index"] and is_deterministic(r["placer"]):
+            extra[(r["environment"], r["placer"])].add(r["layout"])
+    for (env, placer), names in sorted(extra.items()):
+        notes.append(f"{env}: {placer} is deterministic; its further 'seeds' "
+                     f"({', '.join(sorted(names))}) repeat its first layout and are left out "
+                     "(an older study placed it once per baseline seed).")
+    same = layout_duplicates(layouts)
+    for (env, placer, count), other in sorted(same.items()):
+        notes.append(f"{env}: {placer} places the same {count} landmarks as {other}: one "
+                     f"layout, shown as {other} (its trials would be identical); not tested.")
+    kept = [r for r in rows
+            if not (r["seed_index"] and is_deterministic(r["placer"]))
+            and (r["environment"], r["placer"], r["count"]) not in same]
+    return kept, notes
+
+
 def headlines(tests: list[dict], radius_m: float) -> list[str]:
     """Per environment, at its last reported step: greedy's mean fraction within the radius
     and, per other placer, its mean and the Holm-adjusted Wilcoxon p."""
@@ -137,9 +189,10 @@ def headlines(tests: list[dict], radius_m: float) -> list[str]:
             f"{', greedy better' if t['better'] else ', worse' if t['worse'] else ''})"
             for t in at)
         lines.append(f"{env}, step {last}: greedy {at[0]['mean']:.2f} of the particle weight "
-                     f"within {radius_m:g} m ({at[0]['pairs']} paired runs); better than "
-                     f"{better} of {len(at)} placers (paired Wilcoxon, Holm, p < {ALPHA}): "
-                     f"{others}")
+                     f"within {radius_m:g} m ({at[0]['units']} {at[0]['unit']}s x "
+                     f"{at[0]['runs_per_unit']} runs); better than {better} of {len(at)} "
+                     f"placers (Wilcoxon on {at[0]['unit']} means, Holm over "
+                     f"{at[0]['family']}, p < {ALPHA}): {others}")
     return lines
 
 
@@ -272,7 +325,9 @@ def make_report(out: Path | str) -> Report:
     if not spec_path.exists():
         raise InputError("not a study folder (no spec.json)", source=out)
     spec = json.loads(spec_path.read_text())
-    all_rows = _read_rows(out)
+    layouts_path = out / "layouts.json"
+    layouts = json.loads(layouts_path.read_text()) if layouts_path.exists() else []
+    all_rows, notes = _migrate(_read_rows(out), layouts)
     rows = [r for r in all_rows if not r["mode"]]
     log_rows = [r for r in all_rows if r["mode"]]
     folder = out / "report"
@@ -311,7 +366,7 @@ def make_report(out: Path | str) -> Report:
         figures += _fig5(summary, folder, env)
     markdown = folder / "report.md"
     heads = headlines(tests, spec["radius_m"]) if tests else []
-    text = _markdown(spec, summary, tests, heads, figures, folder, out)
+    text = _markdown(spec, summary, tests, heads, figures, folder, layouts, notes)
     if real is not None:
         text += report_real.markdown(spec, real)
     markdown.write_text(text)
@@ -335,7 +390,8 @@ def _fmt_ci(r: dict) -> str:
     return f"{r['mean']:.3f} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]"
 
 
-def _markdown(spec, summary, tests, heads, figures, folder: Path, out: Path) -> str:
+def _markdown(spec, summary, tests, heads, figures, folder: Path, layouts: list[dict],
+              notes: list[str]) -> str:
     steps = spec["report_steps"]
     seeds = spec.get("baseline_seeds", 1)
     lines = [f"# Study report: {spec['name']}", "",
@@ -343,26 +399,40 @@ def _markdown(spec, summary, tests, heads, figures, folder: Path, out: Path) -> 
              f"{spec['particles']} particles, {spec['steps']} steps; radius "
              f"{spec['radius_m']} m; working resolution {spec['resolution_m']} m, "
              f"{spec['n_theta']} headings; random baselines from {seeds} seed"
-             f"{'s' if seeds > 1 else ''} each.", ""]
+             f"{'s' if seeds > 1 else ''} each.", "",
+             "**Unit: the trajectory.** The runs of one trajectory share its path, odometry and "
+             "scans (only the filter seed differs), so they are not independent: every test and "
+             "interval below has the trajectory as its unit (the runs' paired differences "
+             "averaged per trajectory; the cluster bootstrap resamples trajectories), and each "
+             "row says how many trajectories it rests on.", ""]
     if heads:
         lines += ["## Headline", ""] + [f"- {h}" for h in heads] + [""]
-    layouts_path = out / "layouts.json"
-    if layouts_path.exists():
+    if notes:
+        lines += ["## Layouts shown once", ""] + [f"- {n}" for n in notes] + [""]
+    if layouts:
+        same = layout_duplicates(layouts)
         lines += ["## Layouts", "", "| environment | placer | landmarks | seeds | avg U_n |",
                   "|---|---|---:|---:|---:|"]
         grouped: dict[tuple, list] = defaultdict(list)
-        for lay in json.loads(layouts_path.read_text()):
+        for lay in layouts:
+            if lay.get("seed_index", 0) and is_deterministic(lay["placer"]):
+                continue
             grouped[(lay["environment"], lay["placer"], lay["count"])].append(lay["avg_u_n"])
         for (env, placer, count), values in grouped.items():
             vals = [v for v in values if v is not None]
             obj = "" if not vals else f"{np.mean(vals):.4f}" + (
                 f" ({min(vals):.4f}-{max(vals):.4f})" if len(vals) > 1 else "")
-            lines.append(f"| {env} | {label(placer)} | {count} | {len(values)} | {obj} |")
+            if (env, placer, count) in same:
+                obj += f" (same layout as {same[(env, placer, count)]})"
+            kind = "deterministic" if is_deterministic(placer) else str(len(values))
+            lines.append(f"| {env} | {label(placer)} | {count} | {kind} | {obj} |")
         lines.append("")
     lines += ["## Fraction of particles within the radius", "",
-              "Mean over the paired runs (a random baseline first averaged over its seeds) and "
-              "its 95 % bootstrap interval; below, the share of runs converged (at least "
-              f"{CONVERGED_FRACTION:g} of the particle weight within the radius).", ""]
+              "Mean over the trajectories (each the mean of its runs; a random baseline first "
+              "averaged over its seeds) and its 95 % cluster-bootstrap interval; below, the "
+              f"share of runs converged (at least {CONVERGED_FRACTION:g} of the particle "
+              "weight within the radius; per run, averaged over seeds, runs, trajectories: the "
+              "same definition as the tests' converged columns).", ""]
     for env in sorted({r["environment"] for r in summary}):
         keys = sorted({(r["placer"], r["count"]) for r in summary if r["environment"] == env})
         for what in ("fraction", "converged"):
@@ -383,22 +453,30 @@ def _markdown(spec, summary, tests, heads, figures, folder: Path, out: Path) -> 
                         cells.append(f"{100 * match[0]['converged']:.0f} %")
                 lines.append(f"| {placer} | {count} | " + " | ".join(cells) + " |")
             lines.append("")
+    families = sorted({(t["environment"], t["family"]) for t in tests})
     lines += ["## Paired tests: greedy against each other placer", "",
-              "Pairs are runs on the same trajectory with the same filter seed. Paired t-test "
-              "and Wilcoxon signed-rank test, two-sided, p adjusted with Holm's method over each "
-              f"environment's comparisons; 'better' / 'worse': the adjusted Wilcoxon p < {ALPHA} "
-              "and greedy's mean is higher / lower. A large p means these trials did not show a "
-              "difference, not that the placers are equal.", "",
-              "| environment | landmarks | step | versus | pairs | greedy | other | difference "
-              "[95 % CI] | p (t, Holm) | p (Wilcoxon, Holm) | verdict |",
-              "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---|"]
+              "Pairs are runs on the same trajectory with the same filter seed; the paired "
+              "differences are averaged per trajectory and the **trajectory means** are tested "
+              "(n = trajectories): Wilcoxon signed-rank test, t-test and sign-flip permutation "
+              "test, two-sided, p adjusted with Holm's method over each environment's "
+              "comparisons (" + ", ".join(f"{e}: {m}" for e, m in families) + " tests); "
+              f"'better' / 'worse': the adjusted Wilcoxon p < {ALPHA} and greedy's mean is "
+              "higher / lower. The interval is a cluster bootstrap over trajectories; ICC is "
+              "the intra-trajectory correlation of the paired differences. A large p means "
+              "these trials did not show a difference, not that the placers are equal.", "",
+              "| environment | landmarks | step | versus | trajectories x runs | ICC | greedy | "
+              "other | difference [95 % CI] | p (t, Holm) | p (sign-flip, Holm) | "
+              "p (Wilcoxon, Holm) | verdict |",
+              "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for t in tests:
         verdict = "better" if t["better"] else "worse" if t["worse"] else "not shown"
+        icc = "" if not math.isfinite(t["icc"]) else f"{t['icc']:.2f}"
         lines.append(f"| {t['environment']} | {t['count']} | {t['step']} | {t['versus']} | "
-                     f"{t['pairs']} | {t['mean']:.3f} | {t['versus_mean']:.3f} | "
+                     f"{t['units']} x {t['runs_per_unit']} | {icc} | {t['mean']:.3f} | "
+                     f"{t['versus_mean']:.3f} | "
                      f"{t['difference']:+.3f} [{t['difference_ci_low']:+.2f}, "
                      f"{t['difference_ci_high']:+.2f}] | {t['p_t_holm']:.3g} | "
-                     f"{t['p_w_holm']:.3g} | {verdict} |")
+                     f"{t['p_signflip_holm']:.3g} | {t['p_w_holm']:.3g} | {verdict} |")
     lines += ["", "## Figures", ""]
     for f in figures:
         if f.suffix == ".png":

@@ -4,6 +4,12 @@ Used by :func:`lmplace.study.report.make_report` for studies with log environmen
 is localized on the same parts of the log with the same filter seeds and detection draws, so
 placers are compared with paired tests (:mod:`lmplace.study.statistics`), Holm-adjusted over
 each (environment, source) family.
+
+Units: in global localization the runs of one part share its scans and odometry, so the **part
+of the log** is the unit (the runs' paired differences averaged per part; with ``parts`` = 5
+no two-sided test can reach p < 0.05, which is why ``examples/paper-real.toml`` cuts the logs
+into more parts). Tracking runs the whole log once per filter seed: its unit is the filter run,
+and its tests speak of this one log only (they say nothing about other logs of the building).
 """
 
 from __future__ import annotations
@@ -14,9 +20,12 @@ from collections import defaultdict
 import numpy as np
 
 from lmplace.study.runner import label
-from lmplace.study.statistics import ALPHA, holm, paired_test
+from lmplace.study.statistics import ALPHA, clustered_paired_test, holm
 
 REFERENCE = "greedy"
+#: The unit of the global-localization tests on a log, and of the tracking tests.
+GLOBAL_UNIT = "part of the log"
+TRACKING_UNIT = "filter run (one log)"
 
 
 def _global_groups(rows, source=None):
@@ -40,7 +49,8 @@ def tables(rows: list[dict], report_steps, seed: int = 0) -> dict[str, list[dict
     for src in sorted({r["source"] for r in global_rows}):
         sub = [r for r in global_rows if r["source"] == src]
         summary += [{"source": src, **row} for row in summarize(sub, seed)]
-        tests += [{"source": src, **t} for t in paired_comparisons(sub, report_steps, seed)]
+        tests += [{"source": src, **t}
+                  for t in paired_comparisons(sub, report_steps, seed, unit=GLOBAL_UNIT)]
     per_run = paired_values([r for r in rows if r["mode"] == "tracking"], "error_m",
                             keys=("environment", "source", "placer", "count"))
     stats_by = {}
@@ -54,7 +64,8 @@ def tables(rows: list[dict], report_steps, seed: int = 0) -> dict[str, list[dict
         ref_key = next((k for k in stats_by if k[:3] == (env, src, REFERENCE)), None)
         ref = stats_by.get(ref_key, {})
         common = sorted(set(ref) & set(runs))
-        test = paired_test([ref[k][0] for k in common], [runs[k][0] for k in common]) \
+        test = clustered_paired_test([[ref[k][0] - runs[k][0]] for k in common],
+                                     unit=TRACKING_UNIT) \
             if pl != REFERENCE and common else None
         first = next(iter(runs.values()))
         tracking.append({
@@ -66,7 +77,7 @@ def tables(rows: list[dict], report_steps, seed: int = 0) -> dict[str, list[dict
             "mean_max_error_m": float(np.mean([x[1] for x in runs.values()])),
             "fraction_over_1m": float(np.mean([x[2] for x in runs.values()])),
             "greedy_rmse_m": float(np.mean([x[0] for x in ref.values()])) if ref else math.nan,
-            "pairs": len(common) if test else 0,
+            "unit": TRACKING_UNIT, "pairs": len(common) if test else 0,
             "p_t": test.p_t if test else math.nan, "p_w": test.p_w if test else math.nan,
         })
     for env, src in {(t["environment"], t["source"]) for t in tracking}:
@@ -156,21 +167,27 @@ def markdown(spec: dict, real: dict) -> str:
                 cells.append(f"{m[0]['mean']:.3f} [{m[0]['ci_low']:.2f}, "
                              f"{m[0]['ci_high']:.2f}]" if m else "")
             lines.append(f"| {src} | {pl} | {c} | " + " | ".join(cells) + " |")
-        lines += ["", "Paired tests, greedy against each other placer (same parts and seeds; "
-                  f"Wilcoxon signed-rank, Holm over each source, alpha = {ALPHA}; 'not shown' "
-                  "is not equality):", "",
-                  "| source | step | versus | pairs | greedy | other | p (t, Holm) | "
-                  "p (Wilcoxon, Holm) | verdict |",
-                  "|---|---:|---|---:|---:|---:|---:|---:|---|"]
-        for t in real["tests"]:
-            if t["environment"] == env:
-                verdict = "better" if t["better"] else "worse" if t["worse"] else "not shown"
-                lines.append(f"| {t['source']} | {t['step']} | {t['versus']} | {t['pairs']} | "
-                             f"{t['mean']:.3f} | {t['versus_mean']:.3f} | {t['p_t_holm']:.3g} "
-                             f"| {t['p_w_holm']:.3g} | {verdict} |")
+        mine = [t for t in real["tests"] if t["environment"] == env]
+        family = max((t["family"] for t in mine), default=0)
+        lines += ["", "Paired tests, greedy against each other placer (same parts and seeds). "
+                  f"**Unit: the {GLOBAL_UNIT}** (its runs share scans and odometry): the runs' "
+                  "paired differences are averaged per part and the part means tested, Wilcoxon "
+                  f"signed-rank, Holm over each source ({family} tests), alpha = {ALPHA}; "
+                  "'not shown' is not equality:", "",
+                  "| source | step | versus | parts x runs | greedy | other | p (t, Holm) | "
+                  "p (sign-flip, Holm) | p (Wilcoxon, Holm) | verdict |",
+                  "|---|---:|---|---:|---:|---:|---:|---:|---:|---|"]
+        for t in mine:
+            verdict = "better" if t["better"] else "worse" if t["worse"] else "not shown"
+            lines.append(f"| {t['source']} | {t['step']} | {t['versus']} | {t['units']} x "
+                         f"{t['runs_per_unit']} | {t['mean']:.3f} | {t['versus_mean']:.3f} | "
+                         f"{t['p_t_holm']:.3g} | {t['p_signflip_holm']:.3g} | "
+                         f"{t['p_w_holm']:.3g} | {verdict} |")
         track = [r for r in real["tracking"] if r["environment"] == env]
         if track:
             lines += ["", f"### {env}: position tracking", "",
+                      f"Unit: the {TRACKING_UNIT}: each run tracks the whole log with its own "
+                      "filter seed, so the tests compare the placers on this log only.", "",
                       "| source | placer | landmarks | runs | updates | RMSE m | max error m | "
                       "updates > 1 m | p (greedy's RMSE vs this, paired Wilcoxon, Holm) |",
                       "|---|---|---:|---:|---:|---:|---:|---:|---:|"]

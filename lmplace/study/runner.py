@@ -10,10 +10,13 @@ Phases
    ``OUT/layouts/<env>/<placer>-<count>/landmarks.yaml`` (plus ``<placer>-<count>.json`` with
    the objective trace and the average uniqueness, written last as the done mark) and
    reused when the study is resumed. The greedy curve for Fig. 2 goes to
-   ``OUT/layouts/<env>/curve.json``. Random baselines (every placer but
-   :data:`DETERMINISTIC_PLACERS`) are placed ``baseline_seeds`` times from independent seeds
+   ``OUT/layouts/<env>/curve.json``. Random baselines (every placer but the deterministic
+   ones, :func:`is_deterministic`) are placed ``baseline_seeds`` times from independent seeds
    (``<placer>-<count>-s<k>`` for ``k >= 1``); each draw is a layout with its own trials, and
-   the report averages over the draws per trajectory and run before pairing.
+   the report averages over the draws per trajectory and run before pairing. A deterministic
+   placer is placed once; when its layout equals an earlier deterministic placer's at the same
+   count (min-u often equals greedy), it is marked ``same_as`` that layout and gets no trials
+   of its own: its trials would repeat the other's bit for bit (same paths, same seeds).
 3. **Trials**: one trial is one localization run: (environment, layout, trajectory ``i``,
    run ``j``), or a run on a recorded log (:mod:`lmplace.study.real`). Both are sources of
    (odometry, scan, truth) steps run by the one pipeline of :mod:`lmplace.localization.trials`
@@ -50,7 +53,7 @@ import numpy as np
 import yaml
 
 from lmplace._io import atomic_write, file_digest, write_text_atomic
-from lmplace.errors import InputError, Interrupted, caused_by_interrupt
+from lmplace.errors import InputError, Interrupted, UnknownPluginError, caused_by_interrupt
 from lmplace.localization.presets import preset_options
 from lmplace.localization.trials import trial_rng
 from lmplace.study.loading import _load as _load_cached
@@ -59,8 +62,10 @@ from lmplace.study.spec import NO_LANDMARKS, StudySpec
 from lmplace.study.store import COLUMNS, ResultStore, StudyLock
 
 #: Placers whose layout does not depend on the random generator: placed once, whatever
-#: ``baseline_seeds`` says (every other placer is placed once per baseline seed).
-DETERMINISTIC_PLACERS = (NO_LANDMARKS, "greedy", "min-u")
+#: ``baseline_seeds`` says (every other placer is placed once per baseline seed). ``space``
+#: samples fixed square regions and never draws from its generator. A plugin placer declares
+#: the same with a class attribute ``deterministic = True`` (:func:`is_deterministic`).
+DETERMINISTIC_PLACERS = (NO_LANDMARKS, "greedy", "min-u", "space")
 
 #: How reports name placers. Empty: reports, figures, the CLI and specs all use the plugin
 #: names (``greedy`` is the paper's "avg-u" placer; #16).
@@ -94,6 +99,8 @@ class Layout:
     info: dict[str, Any] = field(default_factory=dict)
     #: Which draw of a random baseline this is (``0 .. baseline_seeds - 1``).
     seed_index: int = 0
+    #: The name of an earlier deterministic layout with the same sites (no trials of its own).
+    same_as: str | None = None
 
     @property
     def name(self) -> str:
@@ -252,6 +259,7 @@ def compute_layouts(spec: StudySpec, out: Path, *,
                        for placer in spec.placers
                        for count in ([0] if placer == NO_LANDMARKS else counts)
                        for seed_index in range(baseline_seeds(spec, placer))]
+        env_layouts = mark_duplicates(env_layouts)
         _save_uniqueness(problem, env_layouts, folder)
         layouts += env_layouts
     return layouts
@@ -319,10 +327,43 @@ def _read_saved(path: Path, keys: tuple[str, ...]) -> dict[str, Any] | None:
     return None
 
 
+def is_deterministic(placer: str) -> bool:
+    """Whether ``placer``'s layout ignores its random generator: one of
+    :data:`DETERMINISTIC_PLACERS`, or a plugin placer class with ``deterministic = True``."""
+    if placer in DETERMINISTIC_PLACERS:
+        return True
+    from lmplace.registry import get_registry
+
+    try:
+        factory = get_registry().get("placer", placer).factory
+    except UnknownPluginError:  # reported where the placer is created
+        return False
+    return getattr(factory, "deterministic", False) is True
+
+
 def baseline_seeds(spec: StudySpec, placer: str) -> int:
     """How many layouts ``placer`` gets per count: ``spec.baseline_seeds`` for random
-    baselines, 1 for :data:`DETERMINISTIC_PLACERS`."""
-    return 1 if placer in DETERMINISTIC_PLACERS else spec.baseline_seeds
+    baselines, 1 for deterministic placers (:func:`is_deterministic`)."""
+    return 1 if is_deterministic(placer) else spec.baseline_seeds
+
+
+def mark_duplicates(layouts: list[Layout]) -> list[Layout]:
+    """Mark a deterministic layout whose sites equal an earlier deterministic layout's of the
+    same environment and count as ``same_as`` it (placed once, shown and run as one layout)."""
+    from dataclasses import replace
+
+    first: dict[tuple, str] = {}
+    out = []
+    for lay in layouts:
+        key = (lay.environment, lay.count, tuple(sorted(lay.site_ids)))
+        if lay.placer == NO_LANDMARKS or not is_deterministic(lay.placer):
+            out.append(lay)
+        elif key in first:
+            out.append(replace(lay, same_as=first[key]))
+        else:
+            first[key] = lay.name
+            out.append(lay)
+    return out
 
 
 def _layout(spec, env, env_index, placer, count, problem, folder: Path, registry,
@@ -382,7 +423,7 @@ def expand_trials(spec: StudySpec, layouts: list[Layout], out: Path) -> list[Tri
     tasks = []
     for layout in layouts:
         env_index, env = envs[layout.environment]
-        if env.log is not None:
+        if env.log is not None or layout.same_as is not None:
             continue
         map_path = environment_map_path(spec, env, out)
         for i in range(spec.trajectories):
@@ -617,5 +658,5 @@ def check_trial_memory(spec: StudySpec, executor=None) -> None:
 def _write_layout_table(layouts: list[Layout], out: Path) -> None:
     rows = [{"environment": lay.environment, "placer": lay.placer, "count": lay.count,
              "seed_index": lay.seed_index, "avg_u_n": lay.avg_u_n,
-             "site_ids": list(lay.site_ids)} for lay in layouts]
+             "site_ids": list(lay.site_ids), "same_as": lay.same_as} for lay in layouts]
     write_text_atomic(out / "layouts.json", json.dumps(rows))

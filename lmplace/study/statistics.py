@@ -1,14 +1,22 @@
 """The statistics of study reports: paired and unpaired tests, Holm's correction, bootstrap
-intervals and the share of converged runs (docs/studies.md, "Report").
+intervals and the share of converged runs (docs/studies.md, "Statistics").
 
 A study is a paired design: every layout of an environment is localized along the same
 trajectories with the same filter seeds (:mod:`lmplace.study.runner`), so two placers are
-compared on matched trials with :func:`paired_test` (paired t-test and Wilcoxon signed-rank
-test). :func:`welch_test` is the unpaired test for samples that are not matched. Each report
-family (the comparisons of one environment, or of one log source) is corrected with
-:func:`holm`; "better" means the Holm-adjusted p of the Wilcoxon test is below :data:`ALPHA` and
-the mean paired difference is positive. Not rejecting is not equality: a large p says only that
-the trials did not show a difference.
+compared on matched trials. The runs of one trajectory are *not* independent: they share its
+path, odometry and scans, only the filter seed differs, so their paired differences are
+correlated (intra-trajectory correlation 0.2-0.4 in ``paper-global``). The unit of every
+study test is therefore the trajectory (or, on a log, the part of the log):
+:func:`clustered_paired_test` averages the paired differences of each unit's runs and tests the
+unit means (Wilcoxon signed-rank test, t-test and an exact or seeded Monte-Carlo sign-flip
+permutation test, :func:`signflip_p`); :func:`cluster_bootstrap_ci` resamples units, not runs.
+Treating the runs as independent (:func:`paired_test` on all runs) is pseudo-replication: its
+false-positive rate exceeds α (``tests/study/test_test_of_the_test.py`` shows both).
+:func:`welch_test` is the unpaired test for samples that are not matched. Each report family
+(the comparisons of one environment, or of one log source) is corrected with :func:`holm`;
+"better" means the Holm-adjusted p of the Wilcoxon test on the unit means is below
+:data:`ALPHA` and the mean paired difference is positive. Not rejecting is not equality: a large
+p says only that the trials did not show a difference.
 
 References
 ----------
@@ -17,6 +25,11 @@ Statistics 6(2), 1979.
 F. Wilcoxon, "Individual Comparisons by Ranking Methods", Biometrics Bulletin 1(6), 1945.
 B. Efron and R. Tibshirani, *An Introduction to the Bootstrap*, Chapman & Hall 1993, ch. 13
 (percentile intervals).
+S. H. Hurlbert, "Pseudoreplication and the Design of Ecological Field Experiments", Ecological
+Monographs 54(2), 1984.
+R. A. Fisher, *The Design of Experiments*, 1935, sec. 21 (the sign-flip randomization test).
+A. C. Davison and D. V. Hinkley, *Bootstrap Methods and their Application*, Cambridge 1997,
+sec. 3.8 (resampling clusters).
 """
 
 from __future__ import annotations
@@ -28,8 +41,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy import stats
 
-__all__ = ["ALPHA", "CONVERGED_FRACTION", "BOOTSTRAP_RESAMPLES", "PairedTest", "welch_test",
-           "paired_test", "holm", "bootstrap_ci", "converged_share"]
+__all__ = ["ALPHA", "CONVERGED_FRACTION", "BOOTSTRAP_RESAMPLES", "SIGNFLIP_RESAMPLES",
+           "EXACT_SIGNFLIP_UNITS", "PairedTest", "ClusteredTest", "welch_test", "paired_test",
+           "clustered_paired_test", "unit_means", "signflip_p", "intraclass_correlation",
+           "holm", "bootstrap_ci", "cluster_bootstrap_ci", "converged_share"]
 
 #: Significance level of every test in the reports (family-wise, after Holm's correction).
 ALPHA = 0.05
@@ -38,6 +53,10 @@ ALPHA = 0.05
 CONVERGED_FRACTION = 0.5
 #: Bootstrap resamples of :func:`bootstrap_ci` (percentile interval).
 BOOTSTRAP_RESAMPLES = 2000
+#: Random sign vectors of the Monte-Carlo sign-flip test (:func:`signflip_p`).
+SIGNFLIP_RESAMPLES = 20000
+#: Up to this many units the sign-flip test enumerates all ``2^n`` sign vectors (exact p).
+EXACT_SIGNFLIP_UNITS = 16
 
 
 @dataclass(frozen=True)
@@ -155,3 +174,165 @@ def converged_share(fractions: Sequence[float], threshold: float = CONVERGED_FRA
     """Share of runs whose fraction of particles within the radius is at least ``threshold``."""
     f = np.asarray(fractions, dtype=np.float64).ravel()
     return float(np.mean(f >= threshold)) if len(f) else math.nan
+
+
+# -- the trajectory as the unit ------------------------------------------------------------------
+
+def unit_means(groups: Sequence[Sequence[float]]) -> np.ndarray:
+    """The mean of each unit's values (one entry per unit; a unit with no values is an error)."""
+    means = []
+    for g in groups:
+        g = np.asarray(g, dtype=np.float64).ravel()
+        if not len(g):
+            raise ValueError("a unit without values")
+        means.append(g.mean())
+    return np.asarray(means, dtype=np.float64)
+
+
+def intraclass_correlation(groups: Sequence[Sequence[float]]) -> float:
+    """One-way ANOVA estimate ICC(1) of the correlation between two values of one unit.
+
+    ``(MSB - MSW) / (MSB + (k0 - 1) MSW)`` with ``k0`` the ANOVA's average group size for
+    unequal groups; ``nan`` with fewer than two units, no unit of two or more values, or no
+    variance at all. The design effect of treating the values as independent is about
+    ``1 + (k - 1) ICC`` (Kish 1965).
+    """
+    gs = [np.asarray(g, dtype=np.float64).ravel() for g in groups]
+    gs = [g for g in gs if len(g)]
+    sizes = np.array([len(g) for g in gs])
+    n, a = int(sizes.sum()), len(gs)
+    if a < 2 or n <= a:
+        return math.nan
+    grand = np.concatenate(gs).mean()
+    ssb = float(sum(len(g) * (g.mean() - grand) ** 2 for g in gs))
+    ssw = float(sum(((g - g.mean()) ** 2).sum() for g in gs))
+    msb, msw = ssb / (a - 1), ssw / (n - a)
+    k0 = (n - (sizes ** 2).sum() / n) / (a - 1)
+    denominator = msb + (k0 - 1) * msw
+    return float((msb - msw) / denominator) if denominator > 0 else math.nan
+
+
+def signflip_p(means, *, seed: int = 0, n_resamples: int = SIGNFLIP_RESAMPLES) -> np.ndarray:
+    """Two-sided sign-flip permutation p of ``mean(d) = 0`` along the last axis.
+
+    Under the null hypothesis each unit's mean difference is symmetric about 0, so flipping
+    its sign leaves the distribution unchanged (Fisher 1935). With at most
+    :data:`EXACT_SIGNFLIP_UNITS` units all ``2^n`` sign vectors are enumerated (exact p, the
+    observed one included); beyond, ``n_resamples`` random sign vectors from
+    ``numpy.random.default_rng(seed)`` give ``(1 + #{|T*| >= |T|}) / (1 + n_resamples)``, a
+    valid p. ``T`` is the sum of the unit means. Leading axes are independent problems
+    (vectorized, one set of sign vectors for all). Fewer than one unit gives ``nan``.
+    """
+    d = np.asarray(means, dtype=np.float64)
+    n = d.shape[-1]
+    if n == 0:
+        return np.full(d.shape[:-1], np.nan)
+    observed = np.abs(d.sum(axis=-1))
+    # ties of |T*| with |T| differ by rounding only: compare with a relative tolerance
+    tol = 1e-9 * np.maximum(np.abs(d).sum(axis=-1), 1e-300)
+    if n <= EXACT_SIGNFLIP_UNITS:
+        codes = np.arange(2 ** n, dtype=np.int64)[:, None]
+        signs = 1.0 - 2.0 * ((codes >> np.arange(n)) & 1)
+        flipped = np.abs(d @ signs.T)
+        return (flipped >= (observed - tol)[..., None]).mean(axis=-1)
+    rng = np.random.default_rng(seed)
+    signs = rng.choice(np.array([-1.0, 1.0]), size=(int(n_resamples), n))
+    flipped = np.abs(d @ signs.T)
+    count = (flipped >= (observed - tol)[..., None]).sum(axis=-1)
+    return (1.0 + count) / (1.0 + n_resamples)
+
+
+@dataclass(frozen=True)
+class ClusteredTest:
+    """Paired comparison with the unit (a trajectory) as the independent observation.
+
+    Attributes
+    ----------
+    unit : str
+        What a unit is (``"trajectory"``, ``"part of the log"``, ``"filter run"``).
+    units : int
+        Number of units with a paired difference.
+    runs_min, runs_max : int
+        Fewest and most paired runs of a unit (equal in a complete study).
+    pairs : int
+        All paired runs.
+    mean_difference : float
+        Mean of the unit means of ``a - b`` (every unit weighs the same).
+    t, p_t : float
+        One-sample t-test of the unit means.
+    w, p_w : float
+        Wilcoxon signed-rank test of the unit means (zero means dropped, two-sided).
+    p_signflip : float
+        Sign-flip permutation test of the unit means (:func:`signflip_p`).
+    icc : float
+        Intra-unit correlation of the paired differences (:func:`intraclass_correlation`;
+        ``nan`` with one run per unit).
+
+    All differences zero gives ``p = 1``; fewer than two units give ``nan`` p-values.
+    """
+
+    unit: str
+    units: int
+    runs_min: int
+    runs_max: int
+    pairs: int
+    mean_difference: float
+    t: float
+    p_t: float
+    w: float
+    p_w: float
+    p_signflip: float
+    icc: float
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def clustered_paired_test(differences: Sequence[Sequence[float]], *, seed: int = 0,
+                          unit: str = "trajectory") -> ClusteredTest:
+    """Test the paired differences ``a - b`` grouped by unit (one sequence per unit).
+
+    The runs of a unit are averaged first; the unit means are the independent observations of
+    the t-test, the Wilcoxon signed-rank test and the sign-flip test (two-sided, ``seed`` for
+    the Monte-Carlo sign flips). See the module docstring for why.
+    """
+    groups = [np.asarray(g, dtype=np.float64).ravel() for g in differences]
+    groups = [g for g in groups if len(g)]
+    sizes = [len(g) for g in groups]
+    k = len(groups)
+    common = dict(unit=unit, units=k, runs_min=min(sizes, default=0),
+                  runs_max=max(sizes, default=0), pairs=int(sum(sizes)))
+    icc = intraclass_correlation(groups)
+    if k == 0:
+        return ClusteredTest(**common, mean_difference=math.nan, t=math.nan, p_t=math.nan,
+                             w=math.nan, p_w=math.nan, p_signflip=math.nan, icc=icc)
+    m = unit_means(groups)
+    mean = float(m.mean())
+    if k < 2:
+        return ClusteredTest(**common, mean_difference=mean, t=math.nan, p_t=math.nan,
+                             w=math.nan, p_w=math.nan, p_signflip=math.nan, icc=icc)
+    if np.all(m == 0):
+        return ClusteredTest(**common, mean_difference=0.0, t=0.0, p_t=1.0, w=0.0, p_w=1.0,
+                             p_signflip=1.0, icc=icc)
+    if np.ptp(m) == 0:
+        t, p_t = math.nan, math.nan
+    else:
+        res = stats.ttest_1samp(m, 0.0)
+        t, p_t = float(res.statistic), float(res.pvalue)
+    res = stats.wilcoxon(m, zero_method="wilcox", alternative="two-sided")
+    return ClusteredTest(**common, mean_difference=mean, t=t, p_t=p_t, w=float(res.statistic),
+                         p_w=float(res.pvalue), p_signflip=float(signflip_p(m, seed=seed)),
+                         icc=icc)
+
+
+def cluster_bootstrap_ci(groups: Sequence[Sequence[float]], *, seed: int, level: float = 0.95,
+                         n_resamples: int = BOOTSTRAP_RESAMPLES) -> tuple[float, float]:
+    """Percentile cluster-bootstrap interval of the mean of the unit means.
+
+    Whole units are resampled with replacement (Davison and Hinkley 1997, sec. 3.8): the
+    runs of a unit stay together, so their correlation is kept. The statistic weighs every
+    unit the same, so resampling units and averaging their runs equals the ordinary bootstrap
+    of the unit means (:func:`bootstrap_ci`). Fewer than two units give ``(nan, nan)``.
+    """
+    groups = [g for g in groups if len(np.asarray(g).ravel())]
+    return bootstrap_ci(unit_means(groups), seed=seed, level=level, n_resamples=n_resamples)

@@ -84,6 +84,9 @@ def test_report_writes_figures_tables_and_markdown(tmp_path, tiny_spec, capsys):
     assert {t["versus"] for t in tests} == {"none", "random"}
     assert {int(t["step"]) for t in tests} == {2, 3}
     assert {int(t["pairs"]) for t in tests} == {3 * 2}
+    assert {(t["unit"], int(t["units"]), int(t["runs_per_unit"])) for t in tests} == {
+        ("trajectory", 3, 2)}
+    assert "Unit: the trajectory" in text
     assert all(float(t["p_w_holm"]) >= float(t["p_w"]) or t["p_w"] == "nan" for t in tests)
     printed = capsys.readouterr().out
     assert "headline: rooms, step 3: greedy" in printed
@@ -126,7 +129,8 @@ def test_baseline_seeds_are_layouts_averaged_before_pairing(tmp_path, tiny_spec,
     assert t["pairs"] == 6
     assert t["versus_mean"] == pytest.approx(sum(sum(v) / 3 for v in want.values()) / 6)
     summary = {(r["placer"], r["step"]): r for r in report.summary}
-    assert summary[("random", 3)]["seeds"] == 3 and summary[("random", 3)]["n"] == 6
+    assert summary[("random", 3)]["seeds"] == 3 and summary[("random", 3)]["n"] == 3
+    assert summary[("random", 3)]["runs_per_unit"] == 2 and t["units"] == 3
     assert summary[("greedy", 3)]["seeds"] == 1
 
 
