@@ -233,13 +233,19 @@ def signflip_p(means, *, seed: int = 0, n_resamples: int = SIGNFLIP_RESAMPLES) -
     if n <= EXACT_SIGNFLIP_UNITS:
         codes = np.arange(2 ** n, dtype=np.int64)[:, None]
         signs = 1.0 - 2.0 * ((codes >> np.arange(n)) & 1)
-        flipped = np.abs(d @ signs.T)
-        return (flipped >= (observed - tol)[..., None]).mean(axis=-1)
-    rng = np.random.default_rng(seed)
-    signs = rng.choice(np.array([-1.0, 1.0]), size=(int(n_resamples), n))
-    flipped = np.abs(d @ signs.T)
-    count = (flipped >= (observed - tol)[..., None]).sum(axis=-1)
-    return (1.0 + count) / (1.0 + n_resamples)
+    else:
+        rng = np.random.default_rng(seed)
+        signs = 1.0 - 2.0 * rng.integers(0, 2, size=(int(n_resamples), n))
+    flat = d.reshape(-1, n)
+    limit, cut = observed.reshape(-1) - tol.reshape(-1), np.empty(len(flat))
+    chunk = max(1, 2 ** 22 // len(signs))  # bound the (chunk, signs) matrix to 32 MB
+    for i in range(0, len(flat), chunk):
+        flipped = np.abs(flat[i:i + chunk] @ signs.T)
+        cut[i:i + chunk] = (flipped >= limit[i:i + chunk, None]).sum(axis=-1)
+    cut = cut.reshape(d.shape[:-1])
+    if n <= EXACT_SIGNFLIP_UNITS:
+        return cut / len(signs)
+    return (1.0 + cut) / (1.0 + n_resamples)
 
 
 @dataclass(frozen=True)
