@@ -189,10 +189,11 @@ def headlines(tests: list[dict], radius_m: float) -> list[str]:
             f"{', greedy better' if t['better'] else ', worse' if t['worse'] else ''})"
             for t in at)
         lines.append(f"{env}, step {last}: greedy {at[0]['mean']:.2f} of the particle weight "
-                     f"within {radius_m:g} m ({at[0]['units']} {at[0]['unit']}s x "
-                     f"{at[0]['runs_per_unit']} runs); better than {better} of {len(at)} "
-                     f"placers (Wilcoxon on {at[0]['unit']} means, Holm over "
-                     f"{at[0]['family']}, p < {ALPHA}): {others}")
+                     f"within {radius_m:g} m (unit: {at[0]['unit']}, n = {at[0]['units']}, "
+                     f"{at[0]['runs_per_unit']} run{'s' if at[0]['runs_per_unit'] > 1 else ''}"
+                     f" each); better than {better} of {len(at)} placers (Wilcoxon on the "
+                     f"{at[0]['unit']} means, Holm over {at[0]['family']} tests, p < {ALPHA}): "
+                     f"{others}")
     return lines
 
 
