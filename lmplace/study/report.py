@@ -396,16 +396,18 @@ def _markdown(spec, summary, tests, heads, figures, folder: Path, layouts: list[
     steps = spec["report_steps"]
     seeds = spec.get("baseline_seeds", 1)
     lines = [f"# Study report: {spec['name']}", "",
-             f"Seed {spec['seed']}; {spec['trajectories']} trajectories x {spec['runs']} runs, "
+             f"Seed {spec['seed']}; {spec['trajectories']} trajectories x {spec['runs']} "
+             f"run{'s' if spec['runs'] > 1 else ''}, "
              f"{spec['particles']} particles, {spec['steps']} steps; radius "
              f"{spec['radius_m']} m; working resolution {spec['resolution_m']} m, "
              f"{spec['n_theta']} headings; random baselines from {seeds} seed"
-             f"{'s' if seeds > 1 else ''} each.", "",
-             "**Unit: the trajectory.** The runs of one trajectory share its path, odometry and "
-             "scans (only the filter seed differs), so they are not independent: every test and "
-             "interval below has the trajectory as its unit (the runs' paired differences "
-             "averaged per trajectory; the cluster bootstrap resamples trajectories), and each "
-             "row says how many trajectories it rests on.", ""]
+             f"{'s' if seeds > 1 else ''} each.", ""]
+    if summary:
+        lines += ["**Unit: the trajectory.** The runs of one trajectory share its path, odometry "
+                  "and scans (only the filter seed differs), so they are not independent: every "
+                  "test and interval below has the trajectory as its unit (the runs' paired "
+                  "differences averaged per trajectory; the cluster bootstrap resamples "
+                  "trajectories), and each row says how many trajectories it rests on.", ""]
     if heads:
         lines += ["## Headline", ""] + [f"- {h}" for h in heads] + [""]
     if notes:
@@ -428,6 +430,8 @@ def _markdown(spec, summary, tests, heads, figures, folder: Path, layouts: list[
             kind = "deterministic" if is_deterministic(placer) else str(len(values))
             lines.append(f"| {env} | {label(placer)} | {count} | {kind} | {obj} |")
         lines.append("")
+    if not summary:  # a study of logs only: its tables follow (report_real.markdown)
+        return "\n".join(lines + _figure_lines(figures, folder)) + "\n"
     lines += ["## Fraction of particles within the radius", "",
               "Mean over the trajectories (each the mean of its runs; a random baseline first "
               "averaged over its seeds) and its 95 % cluster-bootstrap interval; below, the "
@@ -478,8 +482,10 @@ def _markdown(spec, summary, tests, heads, figures, folder: Path, layouts: list[
                      f"{t['difference']:+.3f} [{t['difference_ci_low']:+.2f}, "
                      f"{t['difference_ci_high']:+.2f}] | {t['p_t_holm']:.3g} | "
                      f"{t['p_signflip_holm']:.3g} | {t['p_w_holm']:.3g} | {verdict} |")
-    lines += ["", "## Figures", ""]
-    for f in figures:
-        if f.suffix == ".png":
-            lines.append(f"![{f.stem}]({f.relative_to(folder)})")
-    return "\n".join(lines) + "\n"
+    lines.append("")
+    return "\n".join(lines + _figure_lines(figures, folder)) + "\n"
+
+
+def _figure_lines(figures: list[Path], folder: Path) -> list[str]:
+    return ["## Figures", ""] + [f"![{f.stem}]({f.relative_to(folder)})" for f in figures
+                                 if f.suffix == ".png"]

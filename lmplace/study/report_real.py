@@ -153,8 +153,8 @@ def markdown(spec: dict, real: dict) -> str:
     envs = sorted({r["environment"] for r in real["summary"]} |
                   {r["environment"] for r in real["tracking"]})
     for env in envs:
-        lines += [f"### {env}: fraction within {spec['radius_m']} m (mean [95 % bootstrap "
-                  "interval])", "",
+        lines += [f"### {env}: fraction within {spec['radius_m']} m (mean over parts [95 % "
+                  "cluster-bootstrap interval])", "",
                   "| source | placer | landmarks | " + " | ".join(f"t={s}" for s in steps)
                   + " |", "|---|---|---:|" + "---:|" * len(steps)]
         keys = sorted({(r["source"], r["placer"], r["count"]) for r in real["summary"]
