@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import stat
 import tempfile
 from collections.abc import Iterator
@@ -38,7 +39,8 @@ from lmplace.resources import format_bytes
 
 __all__ = ["MAX_YAML_ALIASES", "MAX_YAML_BYTES", "atomic_write", "check_input_file",
            "file_digest", "load_yaml", "output_file", "output_folder", "read_bytes",
-           "read_text", "read_yaml", "save_figure", "write_bytes_atomic", "write_text_atomic"]
+           "read_text", "read_yaml", "safe_file_name", "save_figure", "unique_file_names",
+           "write_bytes_atomic", "write_text_atomic"]
 
 #: Aliases (``*name``) a YAML document may use.
 MAX_YAML_ALIASES = 32
@@ -191,6 +193,41 @@ def read_yaml(path: str | PathLike, *, max_bytes: int = MAX_YAML_BYTES,
 
 
 # -- writing ---------------------------------------------------------------------------------
+
+_UNSAFE_CHARS = re.compile(r"[^A-Za-z0-9_.-]+")
+#: Longest output name derived from an input (file systems allow 255 bytes).
+MAX_NAME_CHARS = 100
+
+
+def safe_file_name(name: str, *, fallback: str = "map") -> str:
+    """The one rule for an output name derived from an input (a map's stem, an environment's
+    default name): letters, digits, ``_``, ``.`` and ``-`` only (every other run of
+    characters becomes ``_``), each leading dot or dash also ``_`` (so never ``.``, ``..``,
+    a hidden file or an option: ``..`` gives ``__``), at most :data:`MAX_NAME_CHARS`
+    characters; ``fallback`` when nothing is left.
+
+    The result is a single path component: joined to an output folder it stays inside it.
+    """
+    reduced = _UNSAFE_CHARS.sub("_", str(name))[:MAX_NAME_CHARS]
+    lead = len(reduced) - len(reduced.lstrip(".-"))
+    return "_" * lead + reduced[lead:] if reduced else fallback
+
+
+def unique_file_names(names: list[str], sources: list[str], *, field: str,
+                      reserved: tuple[str, ...] = ()) -> None:
+    """Refuse, in one line, two derived output names that are equal (``a b.yaml`` and
+    ``a_b.yaml`` both give ``a_b``) or one that is a ``reserved`` name of the output folder."""
+    seen: dict[str, str] = {}
+    for name, source in zip(names, sources, strict=True):
+        if name.lower() in (r.lower() for r in reserved):
+            raise InputError(f"the output name {name!r} derived from it is reserved for "
+                             f"another output ({', '.join(reserved)}); rename the file",
+                             source=source[:200], field=field)
+        if name in seen:
+            raise InputError(f"it and {seen[name][:120]} give the same output name {name!r} "
+                             "(rename one)", source=source[:200], field=field)
+        seen[name] = source
+
 
 def output_folder(path: str | PathLike, *, field: str = "--out") -> Path:
     """Create the output folder ``path`` (and its parents); refuse a path that is a file."""

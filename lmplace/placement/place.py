@@ -486,21 +486,27 @@ def write_trace(placement: Placement, path: Path | str) -> None:
 
 # -- several maps -----------------------------------------------------------------------------
 def map_folder_names(map_paths: Sequence[Path | str]) -> list[str]:
-    """One output subfolder name per map: the file stem; stems shared by several maps get
-    their parent folder's name in front, then ``-2``, ``-3`` ... in argument order."""
+    """One output subfolder name per map: the file stem reduced to a safe file name
+    (:func:`lmplace._io.safe_file_name`: never ``.``/``..``, never outside ``--out``); stems
+    shared by several maps get their parent folder's name in front, then ``-2``, ``-3`` ... in
+    argument order. Different stems that reduce to the same name, or a name of the folder's
+    own outputs (``summary.csv``), are refused (InputError)."""
+    from lmplace._io import safe_file_name, unique_file_names
+
     paths = [Path(p) for p in map_paths]
     stems = [p.stem for p in paths]
-    names = [f"{p.parent.name}-{p.stem}" if stems.count(p.stem) > 1 and p.parent.name
-             else p.stem for p in paths]
+    names = [safe_file_name(f"{p.parent.name}-{p.stem}" if stems.count(p.stem) > 1
+                            and p.parent.name else p.stem) for p in paths]
     taken: set[str] = set()
     out = []
-    for name in names:
+    for name, stem in zip(names, stems, strict=True):
         unique, k = name, 1
-        while unique in taken:
+        while unique in taken and stems.count(stem) > 1:
             k += 1
             unique = f"{name}-{k}"
         taken.add(unique)
         out.append(unique)
+    unique_file_names(out, [str(p) for p in paths], field="MAP", reserved=("summary.csv",))
     return out
 
 

@@ -295,7 +295,11 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
         kind = e.str("kind")
         if kind is not None:
             _check_plugin(registry, "map", kind, source, e.key("kind"))
-        env_name = e.str("name", synthetic or Path(map_path).stem)
+        env_name = e.str("name", None)
+        if env_name is None:  # derived from the map file: reduced by the one path rule
+            from lmplace._io import safe_file_name
+
+            env_name = synthetic or safe_file_name(Path(map_path).stem)
         map_options = e.options("options")
         _check_map_options(registry, kind, map_path, map_options, source, e.key("options."))
         environments.append(Environment(env_name, map_path, synthetic, kind, map_options,
@@ -426,7 +430,11 @@ def _log_environment(e: _Reader, log_path: str, base: Path | None) -> Environmen
     stem = resolved.name
     for suffix in (".gz", ".log", ".txt"):
         stem = stem.removesuffix(suffix)
-    name = e.str("name", stem)
+    name = e.str("name", None)
+    if name is None:  # derived from the log's file name: reduced by the one path rule
+        from lmplace._io import safe_file_name
+
+        name = safe_file_name(stem, fallback="log")
     for key in ("kind", "options"):
         if key in e.table:
             raise e.fail(key, "no map 'kind'/'options' with 'log' (the map is built from it)")
