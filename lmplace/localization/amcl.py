@@ -161,18 +161,47 @@ def _amcl_section(doc: Any, path: Path) -> dict[str, Any]:
 def _number(key: str, value: Any, path: Path, *, integer: bool = False, low: float | None = None,
             high: float | None = None, allow_negative_one: bool = False) -> float | int:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(f"expected a number, got {value!r}", source=path, field=f"amcl.{key}")
-    if integer and float(value) != int(value):
-        raise InputError(f"expected a whole number, got {value!r}", source=path,
+        raise InputError(f"expected a number, got {_excerpt(value)}", source=path,
                          field=f"amcl.{key}")
-    if allow_negative_one and value == -1:
-        return int(value) if integer else float(value)
+    try:
+        number = float(value)
+    except OverflowError:  # a whole number of hundreds of digits
+        number = math.inf
+    if allow_negative_one and number == -1:
+        return -1 if integer else -1.0
+    if not math.isfinite(number):
+        raise InputError(f"expected a finite number, got {_excerpt(value)}", source=path,
+                         field=f"amcl.{key}")
+    if integer and (number != int(number) or abs(number) > MAX_AMCL_WHOLE):
+        raise InputError(f"expected a whole number up to {MAX_AMCL_WHOLE}, got "
+                         f"{_excerpt(value)}", source=path, field=f"amcl.{key}")
+    if (low is not None and number < low) or (high is not None and number > high):
+        bounds = f"in [{low}, {high}]" if high is not None else f">= {low}"
+        raise InputError(f"expected a number {bounds}, got {_excerpt(value)}", source=path,
+                         field=f"amcl.{key}")
+    return int(number) if integer else number
     if not math.isfinite(value) or (low is not None and value < low) or (
             high is not None and value > high):
         bounds = f"in [{low}, {high}]" if high is not None else f">= {low}"
         raise InputError(f"expected a number {bounds}, got {value!r}", source=path,
                          field=f"amcl.{key}")
     return int(value) if integer else float(value)
+
+
+#: Size bound of an AMCL parameter file (a whole nav2 stack's params file is some 20 kB).
+MAX_AMCL_BYTES = 1_000_000
+#: Largest whole number an AMCL count (beams, particles, interval) may have.
+MAX_AMCL_WHOLE = 2**31 - 1
+
+
+def _excerpt(value: Any) -> str:
+    """A short repr of a YAML value for a message (never the expanded value of aliases)."""
+    import reprlib
+
+    short = reprlib.Repr()
+    short.maxlevel, short.maxlist, short.maxdict, short.maxstring, short.maxother = 2, 4, 4, 40, 40
+    short.maxlong = 40
+    return short.repr(value)
 
 
 def read_amcl_params(path) -> AmclParams:
@@ -185,20 +214,13 @@ def read_amcl_params(path) -> AmclParams:
         ``laser_model_type: beam`` (lmplace has no beam model), or a non-differential motion
         model.
     """
-    import yaml
+    from lmplace._io import load_yaml, read_text
 
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read: {exc}", source=path) from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark is not None else None
-        raise InputError(f"malformed YAML ({getattr(exc, 'problem', exc)})", source=path,
-                         field=where) from None
+    # the project's bounded reader: no devices/FIFOs, a size bound, no tags, no duplicate
+    # keys, at most 32 aliases (docs/reliability.md)
+    doc = load_yaml(read_text(path, max_bytes=MAX_AMCL_BYTES, what="AMCL parameter file"),
+                    source=path)
     section = _amcl_section(doc, path)
     values = dict(NAV2_DEFAULTS)
     given, unused = [], []
@@ -209,16 +231,23 @@ def read_amcl_params(path) -> AmclParams:
         else:
             unused.append(str(key))
     model = values["laser_model_type"]
+    if not isinstance(model, str):
+        raise InputError(f"expected a string (likelihood_field or likelihood_field_prob), got "
+                         f"{_excerpt(model)}", source=path, field="amcl.laser_model_type")
+    if not isinstance(values["robot_model_type"], str):
+        raise InputError(f"expected a string, got {_excerpt(values['robot_model_type'])}",
+                         source=path, field="amcl.robot_model_type")
     if model == "beam":
         raise InputError("laser_model_type 'beam' needs a beam (ray-cast) sensor model, which "
                          "is not installed; use likelihood_field or likelihood_field_prob",
                          source=path, field="amcl.laser_model_type")
     if model not in _MODELS:
-        raise InputError(f"expected likelihood_field or likelihood_field_prob, got {model!r}",
+        raise InputError("expected likelihood_field or likelihood_field_prob, got "
+                         f"{_excerpt(model)}",
                          source=path, field="amcl.laser_model_type")
     if str(values["robot_model_type"]) not in _DIFF_MODELS:
         raise InputError(f"only the differential motion model is supported, got "
-                         f"{values['robot_model_type']!r}", source=path,
+                         f"{_excerpt(values['robot_model_type'])}", source=path,
                          field="amcl.robot_model_type")
     for key in ("sigma_hit", "laser_likelihood_max_dist"):
         values[key] = _number(key, values[key], path, low=1e-9)

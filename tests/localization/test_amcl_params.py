@@ -61,7 +61,7 @@ def test_ros1_flat_file_and_prob_model(tmp_path):
     ("z_hit: 0\nz_rand: 0\n", "z_hit \\+ z_rand"),
     ("robot_model_type: nav2_amcl::OmniMotionModel\n", "differential"),
     ("amcl: [1, 2]\n", "ros__parameters"),
-    ("a: [1\n", "malformed YAML"),
+    ("a: [1\n", "not valid YAML"),
 ])
 def test_bad_files_name_the_key(tmp_path, text, match):
     path = tmp_path / "bad.yaml"

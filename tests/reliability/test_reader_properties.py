@@ -3,7 +3,8 @@ result or an InputError / ResourceError, never another exception, within a time 
 
 Readers: map YAML (:func:`read_ros_map`), PGM / PNG images (:func:`read_image`), masks
 (:func:`read_mask`), landmark files (:func:`read_landmarks`, YAML and CSV), CARMEN logs
-(:func:`read_carmen_log`) and study specs (:func:`load_spec`).
+(:func:`read_carmen_log`), study specs (:func:`load_spec`) and AMCL parameter files
+(:func:`read_amcl_params`).
 """
 
 from __future__ import annotations
@@ -206,6 +207,19 @@ def test_study_specs(folder, choice):
     path = folder / "fuzz.toml"
     path.write_bytes(_content(SPEC, choice))
     _result_or_refusal(load_spec, path)
+
+
+AMCL = (Path(__file__).resolve().parents[2] / "examples" / "nav2_params.yaml").read_bytes()
+
+
+@PROPERTY
+@given(choice=inputs)
+def test_amcl_parameter_files(folder, choice):
+    from lmplace.localization.amcl import read_amcl_params
+
+    path = folder / "fuzz-amcl.yaml"
+    path.write_bytes(_content(AMCL, choice))
+    _result_or_refusal(read_amcl_params, path)
 
 
 def test_the_unmutated_inputs_are_read(folder):
