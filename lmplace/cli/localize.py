@@ -165,6 +165,9 @@ def localize(
     if amcl_params is not None:
         given, particles, max_range, (update_min_m, update_min_deg) = _amcl(
             amcl_params, given, sensor_options, max_range)
+        # AMCL allocates max_particles at start: estimate it before any filter exists
+        check_filter_memory(particles, what=f"a filter of {particles:,} particles "
+                            f"(max_particles of {amcl_params})")
         labels = {k: labels.get(k, f"{k} (from --amcl-params)") for k in given}
     opts = preset_options(preset, "simulated" if log is None else mode, **given)
     labels = {k: labels.get(k, f"{k} (from --preset {preset}; --preset plain sets none)")

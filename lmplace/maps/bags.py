@@ -53,6 +53,10 @@ TRUTH_TOPICS = ("/ground_truth", "/base_pose_ground_truth", "/groundtruth", "/gt
 #: A scan may lie this far (seconds) outside a pose source's time span and still be kept.
 TIME_SLACK_S = 0.05
 
+#: Peak bytes per range reading while a bag is read (the scans' list, the stacked, sorted and
+#: kept copies and the no-return mask; as CARMEN logs' BYTES_PER_READING).
+BAG_BYTES_PER_READING = 48
+
 _INSTALL = "reading ROS bags needs the optional package rosbags: pip install 'lmplace[bags]'"
 
 
@@ -105,6 +109,15 @@ def _pose_of(msg) -> tuple[float, float, float]:
     return float(pose.position.x), float(pose.position.y), _yaw(pose.orientation)
 
 
+def _finite_pose(pose: tuple[float, float, float], path: Path, topic: str, index: int):
+    """``pose`` if its position and heading are finite, else one InputError line."""
+    if not all(math.isfinite(v) for v in pose):
+        raise InputError(f"message {index + 1} has a non-finite pose (x, y, yaw) = "
+                         f"({pose[0]:g}, {pose[1]:g}, {pose[2]:g}); expected finite numbers",
+                         source=path, field=topic)
+    return pose
+
+
 def interpolate_poses(t: np.ndarray, poses: np.ndarray, at: np.ndarray) -> np.ndarray:
     """Poses ``(len(at), 3)`` at times ``at``: linear in x, y and the unwrapped heading."""
     th = np.unwrap(poses[:, 2])
@@ -121,11 +134,13 @@ class _TfSeries:
         self.dynamic: dict[tuple[str, str], _Series] = {}
         self.static: dict[tuple[str, str], tuple[float, float, float]] = {}
 
-    def add(self, msg, fallback_ns: int, *, static: bool) -> None:
+    def add(self, msg, fallback_ns: int, *, static: bool, path: Path, index: int) -> None:
         for tf in msg.transforms:
             key = (tf.header.frame_id.lstrip("/"), tf.child_frame_id.lstrip("/"))
             tr = tf.transform
-            pose = (float(tr.translation.x), float(tr.translation.y), _yaw(tr.rotation))
+            pose = _finite_pose((float(tr.translation.x), float(tr.translation.y),
+                                 _yaw(tr.rotation)), path,
+                                "/tf_static" if static else "/tf", index)
             if static:
                 self.static[key] = pose
             else:
@@ -208,15 +223,88 @@ def read_bag_log(path, topics: BagTopics | None = None) -> CarmenLog:
     topics = topics or BagTopics()
     if not path.exists():
         raise InputError("no such bag file or folder", source=path)
+    _check_bag_files(path)
     try:
         reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
     except Exception as exc:  # rosbags raises its own error classes per format
-        raise InputError(f"cannot read the bag: {exc}", source=path) from None
+        raise InputError(f"cannot read the bag: {_why(exc)}", source=path) from None
     try:
         return _read(reader, path, topics)
     finally:
-        reader.close()
+        try:
+            reader.close()
+        except Exception:  # noqa: S110 - closing a corrupt bag may fail again; reported above
+            pass
+
+
+def _check_bag_files(path: Path) -> None:
+    """Refuse devices, pipes and sockets before the library opens them (a FIFO would block):
+    a bag file, or a ROS 2 bag folder's ``metadata.yaml`` and storage files."""
+    from lmplace._io import check_input_file
+
+    if not path.is_dir():
+        check_input_file(path, what="bag file")
+        return
+    for child in sorted(path.iterdir()):
+        if child.name == "metadata.yaml" or child.suffix in (".db3", ".mcap", ".zstd"):
+            check_input_file(child, what="bag file")
+
+
+def _why(exc: BaseException) -> str:
+    """The library's error in a few words (its class and the start of its message)."""
+    text = " ".join(str(exc).split())[:120]
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _messages(reader, connections, path: Path):
+    """``(connection, ns, message)`` of a bag, turning the library's errors on a corrupt
+    file (sqlite's ``CorruptError``, "Could not deserialize", a truncated chunk) into one
+    InputError line naming the file."""
+    stream = reader.messages(connections=connections)
+    index = 0
+    while True:
+        try:
+            conn, ns, raw = next(stream)
+        except StopIteration:
+            return
+        except MemoryError:
+            raise
+        except Exception as exc:  # rosbags, sqlite and mcap raise their own classes
+            raise InputError(f"corrupt bag: cannot read message {index + 1} ({_why(exc)})",
+                             source=path) from None
+        try:
+            msg = reader.deserialize(raw, conn.msgtype)
+        except MemoryError:
+            raise
+        except Exception as exc:
+            raise InputError(f"corrupt bag: cannot decode message {index + 1} on "
+                             f"{conn.topic} ({_why(exc)})", source=path) from None
+        yield conn, ns, msg
+        index += 1
+
+
+BAG_SHRINK = ("read a part of the bag (ros2 bag convert / rosbag filter by time), or fewer "
+              "beams")
+
+
+def _checked_scan(msg, ranges: np.ndarray, path: Path, topic: str, index: int) -> np.ndarray:
+    """The ranges of a LaserScan whose geometry is usable, else one InputError line: at least
+    one beam, finite ``angle_min``/``angle_increment``, ``range_min``/``range_max`` not NaN."""
+    where = f"{topic} message {index}"
+    if len(ranges) == 0:
+        raise InputError(f"{where} has no ranges (a zero-length scan); expected at least one "
+                         "beam", source=path, field="--scan-topic")
+    for name in ("angle_min", "angle_increment"):
+        value = float(getattr(msg, name))
+        if not math.isfinite(value):
+            raise InputError(f"{where}: {name} is {value}; expected a finite angle (rad)",
+                             source=path, field="--scan-topic")
+    for name in ("range_min", "range_max"):
+        if math.isnan(float(getattr(msg, name))):
+            raise InputError(f"{where}: {name} is NaN; expected a range (m)", source=path,
+                             field="--scan-topic")
+    return ranges
 
 
 def _read(reader, path: Path, topics: BagTopics) -> CarmenLog:
@@ -235,24 +323,44 @@ def _read(reader, path: Path, topics: BagTopics) -> CarmenLog:
     bearings = None
     scan_frame = ""
     odom, truth, tf = _Series(), _Series(), _TfSeries()
-    for conn, ns, raw in reader.messages(connections=[c for c in conns if c.topic in wanted]):
-        msg = reader.deserialize(raw, conn.msgtype)
+    from lmplace.resources import check_memory, default_memory_limit_bytes
+
+    limit = default_memory_limit_bytes()
+    budget = limit // BAG_BYTES_PER_READING
+    n_scan_msgs = sum(int(getattr(c, "msgcount", 0) or 0) for c in conns
+                      if c.topic == scan_topic)
+    readings = 0
+    counts: dict[str, int] = {}
+    wanted_conns = [c for c in conns if c.topic in wanted]
+    for conn, ns, msg in _messages(reader, wanted_conns, path):
+        index = counts[conn.topic] = counts.get(conn.topic, 0) + 1
         if conn.topic == scan_topic:
             r = np.asarray(msg.ranges, dtype=np.float64)
+            r = _checked_scan(msg, r, path, scan_topic, index)
+            if bearings is None:
+                # the bag's own message count times the beams: refused before reading them
+                check_memory(float(max(n_scan_msgs, 1)) * len(r) * BAG_BYTES_PER_READING,
+                             limit, f"reading the bag {path} ({n_scan_msgs:,} scans of "
+                             f"{len(r):,} beams)", shrink=BAG_SHRINK)
             b = float(msg.angle_min) + float(msg.angle_increment) * np.arange(len(r))
             if bearings is None:
                 bearings, scan_frame = b, msg.header.frame_id.lstrip("/")
             elif len(b) != len(bearings):
                 raise InputError(f"scans of {len(b)} and {len(bearings)} beams on "
                                  f"{scan_topic}", source=path, field="--scan-topic")
+            readings += len(r)
+            if readings > budget:  # a bag whose index undercounts: checked as scans arrive
+                check_memory(float(readings) * BAG_BYTES_PER_READING, limit,
+                             f"reading the bag {path} ({len(scans) + 1:,} scans so far)",
+                             shrink=BAG_SHRINK)
             bad = ~np.isfinite(r) | (r < float(msg.range_min)) | (r >= float(msg.range_max))
             scans.append((_stamp(msg.header, ns), np.where(bad, np.inf, r)))
         elif conn.topic == odom_topic or conn.topic == truth_topic:
             series = odom if conn.topic == odom_topic else truth
             series.t.append(_stamp(msg.header, ns))
-            series.pose.append(_pose_of(msg))
+            series.pose.append(_finite_pose(_pose_of(msg), path, conn.topic, index - 1))
         elif conn.msgtype == TF_TYPE:
-            tf.add(msg, ns, static=conn.topic == "/tf_static")
+            tf.add(msg, ns, static=conn.topic == "/tf_static", path=path, index=index - 1)
     if not scans:
         raise InputError(f"no messages on {scan_topic}", source=path, field="--scan-topic")
     t_scan = np.array([s[0] for s in scans])

@@ -211,9 +211,12 @@ def read_carmen_log(path, *, skip_malformed: bool = False,
     skipped = 0
     n_beams = None
     lineno = 0
-    from lmplace.resources import check_memory
+    from lmplace.resources import check_memory, default_memory_limit_bytes
 
     check_input_file(path, what="CARMEN log", max_bytes=MAX_LOG_BYTES)
+    limit = default_memory_limit_bytes()  # once: reading /proc per scan would be slow
+    reading_budget = limit // (BYTES_PER_READING * 2)
+    readings = 0
     n_negative = 0
     try:
         fh = _open_text(path)
@@ -232,10 +235,6 @@ def read_carmen_log(path, *, skip_malformed: bool = False,
             if len(line) > MAX_LINE_CHARS:
                 raise InputError(f"line longer than {MAX_LINE_CHARS:,} characters (not a "
                                  "CARMEN log?)", source=path, field=f"line {lineno}")
-            if len(ranges) % 4096 == 4095 and n_beams:
-                check_memory(len(ranges) * n_beams * BYTES_PER_READING * 2, None,
-                             f"reading the log {path}",
-                             shrink="cut the log into parts (a study's scans = [start, stop])")
             tokens = line.split()
             if not tokens:
                 continue
@@ -272,6 +271,11 @@ def read_carmen_log(path, *, skip_malformed: bool = False,
                     continue
                 raise InputError(str(exc), source=path, field=f"line {lineno}") from None
             n_beams = n
+            readings += n
+            if readings > reading_budget:  # checked as each scan is read, not every few
+                check_memory(readings * BYTES_PER_READING * 2, limit,
+                             f"reading the log {path} ({len(ranges) + 1:,} scans so far)",
+                             shrink="cut the log into parts (a study's scans = [start, stop])")
             n_negative += sum(1 for v in r if v < 0)
             ranges.append(r)
             poses.append(pose)
