@@ -38,9 +38,9 @@ from lmplace.errors import InputError
 from lmplace.resources import format_bytes
 
 __all__ = ["MAX_YAML_ALIASES", "MAX_YAML_BYTES", "atomic_write", "check_input_file",
-           "file_digest", "load_yaml", "output_file", "output_folder", "read_bytes",
-           "read_text", "read_yaml", "safe_file_name", "save_figure", "unique_file_names",
-           "write_bytes_atomic", "write_text_atomic"]
+           "current_umask", "file_digest", "load_yaml", "output_file", "output_folder",
+           "read_bytes", "read_text", "read_yaml", "safe_file_name", "save_figure",
+           "unique_file_names", "write_bytes_atomic", "write_text_atomic"]
 
 #: Aliases (``*name``) a YAML document may use.
 MAX_YAML_ALIASES = 32
@@ -255,15 +255,38 @@ def output_file(path: str | PathLike, *, field: str = "--out") -> Path:
     return path
 
 
+def current_umask() -> int:
+    """The process's umask, read without changing it (``/proc/self/status`` on Linux; else
+    set and restored at once)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
+
+
 @contextmanager
 def atomic_write(path: str | PathLike, mode: str = "w", **open_args) -> Iterator[IO]:
     """Open a temporary file beside ``path``; on success flush, fsync and rename it to
     ``path``; on any exception (including an interrupt) remove it and leave ``path`` as it
-    was."""
+    was. The file gets the mode a plain ``open`` would give (``0666`` less the umask: 0644
+    under umask 022), not ``mkstemp``'s private 0600, so a map_server running as another
+    user can read a map or mask."""
     path = Path(path)
     if "b" not in mode:
         open_args.setdefault("encoding", "utf-8")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.fchmod(fd, 0o666 & ~current_umask())
+    except BaseException:
+        os.close(fd)
+        os.unlink(tmp)
+        raise
     try:
         with os.fdopen(fd, mode, **open_args) as fh:
             yield fh
