@@ -37,10 +37,10 @@ import yaml
 from lmplace.errors import InputError
 from lmplace.resources import format_bytes
 
-__all__ = ["MAX_YAML_ALIASES", "MAX_YAML_BYTES", "atomic_write", "check_input_file",
-           "current_umask", "file_digest", "load_yaml", "output_file", "output_folder",
-           "read_bytes", "read_text", "read_yaml", "safe_file_name", "save_figure",
-           "unique_file_names", "write_bytes_atomic", "write_text_atomic"]
+__all__ = ["LOCK_NAME", "MAX_YAML_ALIASES", "MAX_YAML_BYTES", "FolderLock", "atomic_write",
+           "check_input_file", "current_umask", "file_digest", "load_yaml", "output_file",
+           "output_folder", "read_bytes", "read_text", "read_yaml", "safe_file_name",
+           "save_figure", "unique_file_names", "write_bytes_atomic", "write_text_atomic"]
 
 #: Aliases (``*name``) a YAML document may use.
 MAX_YAML_ALIASES = 32
@@ -331,6 +331,68 @@ def save_figure(fig, path: str | PathLike, **savefig_args) -> Path:
     with atomic_write(path, "wb") as fh:
         fig.savefig(fh, format=fmt, **savefig_args)
     return path
+
+
+#: File name of a folder's lock (:class:`FolderLock`).
+LOCK_NAME = ".lock"
+
+
+class FolderLock:
+    """Exclusive lock of an output folder: ``DIR/.lock`` held with ``flock`` by one process
+    (study folders, ``place`` folders; docs/reliability.md).
+
+    The kernel releases the lock when its holder dies (even by SIGKILL), so a lock file left
+    by a dead process is simply taken over; the file records the holder's pid and host for the
+    message a second process gets.
+
+    Raises
+    ------
+    StudyLockedError
+        From :meth:`acquire` when another live process holds the folder.
+    """
+
+    def __init__(self, folder: str | PathLike, *, kind: str, command: str):
+        self.path = Path(folder) / LOCK_NAME
+        self.kind, self.command = kind, command
+        self._fd: int | None = None
+
+    def acquire(self) -> FolderLock:
+        import fcntl
+        import socket
+
+        from lmplace.errors import StudyLockedError
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.read(fd, 200).decode("utf-8", "replace").split()
+            os.close(fd)
+            who = f"pid {holder[0]}" if holder else "another process"
+            if len(holder) > 1 and holder[1] != socket.gethostname():
+                who += f" on {holder[1]}"
+            raise StudyLockedError(
+                f"{self.path.parent}: the {self.kind} folder is in use by {who} (another "
+                f"`{self.command}`); wait for it to finish or stop it, then run again") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()} {socket.gethostname()}\n".encode())
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is not None:
+            try:
+                os.ftruncate(self._fd, 0)
+            finally:
+                os.close(self._fd)  # closing drops the flock
+                self._fd = None
+
+    def __enter__(self) -> FolderLock:
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
 
 
 def file_digest(path: str | PathLike) -> str:

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,14 +37,21 @@ from typing import Any
 
 from lmplace.errors import InputError
 
+#: Size bound of a checkpoint (a pick is some 30 bytes).
+MAX_CHECKPOINT_BYTES = 64_000_000
 #: File name of the checkpoint inside an output folder.
 CHECKPOINT = "checkpoint.json"
 FORMAT = "lmplace-place-checkpoint"
 VERSION = 1
 
 
-def file_sha256(path: Path | str) -> str:
-    """SHA-256 of a file's bytes (hex)."""
+def file_sha256(path: Path | str, what: str = "input file") -> str:
+    """SHA-256 of a file's bytes (hex), after the reader's checks: a missing path, a folder, a
+    device or a pipe is refused in one line before it is opened (hashing ``/dev/zero`` or a
+    FIFO would never end)."""
+    from lmplace._io import check_input_file
+
+    check_input_file(path, what=what)
     digest = hashlib.sha256()
     with Path(path).open("rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
@@ -51,26 +59,27 @@ def file_sha256(path: Path | str) -> str:
     return digest.hexdigest()
 
 
-def map_sha256(path: Path | str) -> str:
-    """Content hash of a map: the file, plus the image a ROS map YAML names (``image:``).
+def map_sha256(path: Path | str, what: str = "map") -> str:
+    """Content hash of a map, mask or traffic raster: the file, plus the image a ROS YAML
+    names (``image:``).
 
     Editing either the YAML (resolution, origin, thresholds) or the image changes the hash.
     """
     path = Path(path)
-    digest = hashlib.sha256(file_sha256(path).encode())
+    digest = hashlib.sha256(file_sha256(path, what).encode())
     if path.suffix.lower() in (".yaml", ".yml"):
         image = _ros_image(path)
-        if image is not None and image.is_file():
-            digest.update(file_sha256(image).encode())
+        if image is not None:
+            digest.update(file_sha256(image, f"image of {path.name}").encode())
     return digest.hexdigest()
 
 
 def _ros_image(yaml_path: Path) -> Path | None:
-    import yaml
+    from lmplace._io import read_yaml
 
     try:
-        doc = yaml.safe_load(yaml_path.read_text())
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        doc = read_yaml(yaml_path)
+    except InputError:
         return None  # loading the map reports what is wrong with it
     image = doc.get("image") if isinstance(doc, dict) else None
     if not isinstance(image, str):
@@ -79,9 +88,34 @@ def _ros_image(yaml_path: Path) -> Path | None:
     return image if image.is_absolute() else yaml_path.parent / image
 
 
-def optional_sha256(path: Path | str | None) -> str | None:
+def optional_sha256(path: Path | str | None, what: str = "input file") -> str | None:
     """:func:`file_sha256`, or None without a file."""
-    return None if path is None else file_sha256(path)
+    return None if path is None else file_sha256(path, what)
+
+
+def optional_raster_sha256(path: Path | str | None, what: str) -> str | None:
+    """:func:`map_sha256` of a mask or traffic raster (YAML and its image), or None."""
+    return None if path is None else map_sha256(path, what)
+
+
+#: Largest site id a checkpoint may name (ids index int32 arrays).
+MAX_SITE_ID = 2**31 - 1
+
+
+def check_picks(picks, candidate_ids, source: Path | str | None) -> None:
+    """Refuse, in one line, checkpointed picks that are not distinct candidates of this
+    placement problem (an edited or foreign checkpoint would give a wrong layout)."""
+    allowed = {int(i) for i in candidate_ids}
+    seen: set[int] = set()
+    for k, (site, _value) in enumerate(picks):
+        if site not in allowed:
+            raise InputError(f"pick {k + 1} names site {site}, which is not a candidate of "
+                             "this map and options (run without --resume to start over)",
+                             source=source, field="picks")
+        if site in seen:
+            raise InputError(f"pick {k + 1} repeats site {site} (run without --resume to "
+                             "start over)", source=source, field="picks")
+        seen.add(site)
 
 
 @dataclass
@@ -127,13 +161,18 @@ def read_checkpoint(path: Path | str) -> Checkpoint | None:
     InputError
         The file is not a checkpoint of this format.
     """
+    from lmplace._io import read_text
+
     path = Path(path)
-    if not path.exists():
+    if not path.exists() and not path.is_symlink():
         return None
     try:
-        doc = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise InputError(f"not a placement checkpoint ({exc})", source=path) from None
+        doc = json.loads(read_text(path, max_bytes=MAX_CHECKPOINT_BYTES,
+                                   what="placement checkpoint"))
+    except (ValueError, RecursionError) as exc:
+        if isinstance(exc, InputError):
+            raise
+        raise InputError(f"not a placement checkpoint ({str(exc)[:80]})", source=path) from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise InputError(f"not a placement checkpoint (expected format {FORMAT!r})",
                          source=path, field="format")
@@ -141,12 +180,27 @@ def read_checkpoint(path: Path | str) -> Checkpoint | None:
         raise InputError(f"expected checkpoint version {VERSION}, got {doc.get('version')!r}",
                          source=path, field="version")
     try:
-        picks = [(int(s), float(v)) for s, v in doc["picks"]]
+        raw = doc["picks"]
         inputs = dict(doc["inputs"])
+        if not isinstance(raw, list):
+            raise TypeError
+        picks = []
+        for s, v in raw:
+            if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s <= MAX_SITE_ID \
+                    or isinstance(v, bool) or not isinstance(v, (int, float)) \
+                    or math.isnan(v):
+                raise ValueError
+            picks.append((int(s), float(v)))
     except (KeyError, TypeError, ValueError):
-        raise InputError("expected a list of [site_id, objective] pairs and the inputs",
-                         source=path, field="picks") from None
-    return Checkpoint(inputs, picks, bool(doc.get("done")), doc.get("summary"))
+        raise InputError("expected a list of [site_id, objective] pairs (whole site ids in "
+                         f"0..{MAX_SITE_ID}, objectives not NaN) and the inputs", source=path,
+                         field="picks") from None
+    summary = doc.get("summary")
+    done = doc.get("done") is True
+    if done and not isinstance(summary, dict):
+        raise InputError("a finished checkpoint needs its summary", source=path,
+                         field="summary")
+    return Checkpoint(inputs, picks, done, summary)
 
 
 def _flatten(value: Any, prefix: str = "") -> dict[str, Any]:
@@ -181,6 +235,22 @@ def _shown(value: Any) -> str:
     return "unset" if value is None else repr(value)
 
 
+#: The group of ``inputs`` holding options that shape the written files but not the picks
+#: (mount sizes, tolerances, the figure's cell value): a finished folder with other values is
+#: redone from its picks, not refused.
+OUTPUT_OPTIONS = "outputs"
+
+
+def _without_outputs(inputs: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in inputs.items() if k != OUTPUT_OPTIONS}
+
+
+def changed_outputs(checkpoint: Checkpoint, inputs: dict[str, Any]) -> list[str]:
+    """The output options that differ from the checkpoint's (one phrase each)."""
+    return changed_inputs({OUTPUT_OPTIONS: checkpoint.inputs.get(OUTPUT_OPTIONS)},
+                          {OUTPUT_OPTIONS: inputs.get(OUTPUT_OPTIONS)})
+
+
 def check_resumable(checkpoint: Checkpoint, inputs: dict[str, Any], source: Path | str) -> None:
     """Raise unless ``checkpoint`` was made from ``inputs``.
 
@@ -189,7 +259,7 @@ def check_resumable(checkpoint: Checkpoint, inputs: dict[str, Any], source: Path
     InputError
         One line naming every input that changed.
     """
-    changes = changed_inputs(checkpoint.inputs, inputs)
+    changes = changed_inputs(_without_outputs(checkpoint.inputs), _without_outputs(inputs))
     if changes:
         raise InputError(f"cannot resume, the inputs differ from the checkpoint's: "
                          f"{'; '.join(changes)} (run without --resume to start over)",

@@ -26,8 +26,11 @@ from lmplace.placement.checkpoint import (
     CHECKPOINT,
     Checkpoint,
     CheckpointWriter,
+    changed_outputs,
+    check_picks,
     check_resumable,
     map_sha256,
+    optional_raster_sha256,
     optional_sha256,
     read_checkpoint,
     write_checkpoint,
@@ -97,7 +100,8 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
           initial_picks: Sequence[tuple[int, float]] = (),
           on_pick: Callable[..., None] | None = None,
           progress: Callable[[PickProgress], None] | None = None,
-          objective_options: dict[str, Any] | None = None) -> PlacementResult:
+          objective_options: dict[str, Any] | None = None,
+          initial_picks_source: str | None = None) -> PlacementResult:
     """Place landmarks on ``map``.
 
     Parameters
@@ -134,6 +138,8 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
         :class:`~lmplace.placement.checkpoint.CheckpointWriter`.
     progress : callable, optional
         ``progress(PickProgress)`` after each pick of such a placer.
+    initial_picks_source : str, optional
+        The checkpoint ``initial_picks`` came from, named when a pick is not a candidate.
     """
     from lmplace.registry import get_registry
 
@@ -155,6 +161,8 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
                                       allowed_site_ids=allowed, existing_ids=existing_ids,
                                       weights=weights, allow_clutter=allow_clutter,
                                       candidates=candidates)
+    if initial_picks:  # an edited or foreign checkpoint: refuse rather than a wrong layout
+        check_picks(initial_picks, problem.candidates.ids, initial_picks_source)
     hook = _pick_hook(placer_obj, problem.n_candidates, on_pick, progress)
     had_hook = hasattr(placer_obj, "on_pick")
     old_hook = getattr(placer_obj, "on_pick", None)
@@ -286,13 +294,23 @@ class PlaceJob:
         if self.traffic is not None:
             options.update(traffic_transform=self.map_transform,
                            traffic_kernel_m=self.traffic_kernel_m)
+        # every file's content, ROS rasters with the image their YAML names (masks, traffic)
+        traffic = (None if self.traffic is None else
+                   optional_raster_sha256(self.traffic, "--traffic raster")
+                   if Path(self.traffic).suffix.lower() in (".yaml", ".yml")
+                   else optional_sha256(self.traffic, "--traffic log"))
         return {"map": {"file": Path(self.map_path).name, "sha256": map_sha256(self.map_path)},
-                "mask_forbidden": {"sha256": optional_sha256(self.mask_forbidden)},
-                "mask_mountable": {"sha256": optional_sha256(self.mask_mountable)},
-                "existing": {"sha256": optional_sha256(self.existing)},
-                **({"traffic": {"sha256": optional_sha256(self.traffic)}}
-                   if self.traffic is not None else {}),
-                "options": options}
+                "mask_forbidden": {"sha256": optional_raster_sha256(self.mask_forbidden,
+                                                                    "--mask-forbidden")},
+                "mask_mountable": {"sha256": optional_raster_sha256(self.mask_mountable,
+                                                                    "--mask-mountable")},
+                "existing": {"sha256": optional_sha256(self.existing, "--existing")},
+                **({"traffic": {"sha256": traffic}} if self.traffic is not None else {}),
+                "options": options,
+                # what shapes the written files but not the picks: a finished folder with
+                # other values is redone from its picks (finished_summary)
+                "outputs": {"mounting": {k: self.mounting[k] for k in sorted(self.mounting)},
+                            "tolerance": self.tolerance, "cell_value": self.cell_value}}
 
 
 @dataclass(frozen=True)
@@ -331,10 +349,13 @@ class PlaceSummary:
 def finished_summary(job: PlaceJob) -> PlaceSummary | None:
     """With ``job.resume``: the summary of the job's finished folder, else None.
 
+    A finished folder whose output options (mounts, ``--tolerance``, ``--cell-value``) differ
+    is not finished for this job: it is redone from its checkpointed picks, with a warning.
+
     Raises
     ------
     InputError
-        The folder's checkpoint was made from other inputs.
+        The folder's checkpoint was made from other inputs, or an input is a device or pipe.
     """
     path = Path(job.out) / CHECKPOINT
     if not job.resume or not path.exists():
@@ -342,12 +363,27 @@ def finished_summary(job: PlaceJob) -> PlaceSummary | None:
     checkpoint = read_checkpoint(path)
     try:
         inputs = job.inputs()
-    except OSError:
-        return None  # a missing input file: running the job reports it
+    except InputError:
+        return None  # a missing or unreadable input file: running the job reports it
     check_resumable(checkpoint, inputs, path)
     if checkpoint.done and checkpoint.summary is not None \
             and all((Path(job.out) / name).exists() for name in OUTPUT_FILES):
-        return replace(PlaceSummary(**checkpoint.summary), already_done=True)
+        changed = changed_outputs(checkpoint, inputs)
+        if changed:
+            import warnings
+
+            from lmplace.errors import LmplaceWarning
+
+            warnings.warn(f"{job.out}: finished earlier with other output options "
+                          f"({'; '.join(changed)}); rewriting its layout and figures from the "
+                          "checkpointed picks", LmplaceWarning, stacklevel=2)
+            return None
+        try:
+            return replace(PlaceSummary(**checkpoint.summary), already_done=True)
+        except TypeError:
+            raise InputError("the finished checkpoint's summary is not one lmplace wrote "
+                             "(run without --resume to start over)", source=path,
+                             field="summary") from None
     return None
 
 
@@ -358,7 +394,17 @@ def run_place_job(job: PlaceJob,
     Writes ``landmarks.yaml``/``.csv``, ``trace.csv``, ``placement.png``, ``trace.png`` and
     ``checkpoint.json`` (the picks as they are made; marked done last). With ``job.resume``
     the run continues from the checkpoint, or returns at once if the folder is finished.
+    The folder is locked (``OUT/.lock``, as a study folder) for the whole run: a second run
+    into it is refused in one line.
     """
+    from lmplace._io import FolderLock
+
+    Path(job.out).mkdir(parents=True, exist_ok=True)
+    with FolderLock(job.out, kind="placement", command="lmplace place"):
+        return _run_place_job_locked(job, progress)
+
+
+def _run_place_job_locked(job: PlaceJob, progress) -> PlaceSummary:
     from lmplace.maps import load_map
     from lmplace.placement.landmarks import read_landmarks
     from lmplace.placement.masks import read_mask
@@ -382,8 +428,7 @@ def run_place_job(job: PlaceJob,
 
         weights = traffic_weights(job.traffic, kernel_m=job.traffic_kernel_m, map_transform=(
             MapTransform.parse(job.map_transform) if job.map_transform else None))
-    inputs = job.inputs()
-    out.mkdir(parents=True, exist_ok=True)
+    inputs = job.inputs()  # after the readers checked every file (no hashing of a device)
     path = out / CHECKPOINT
     start: list[tuple[int, float]] = []
     if job.resume:
@@ -400,7 +445,8 @@ def run_place_job(job: PlaceJob,
                        seed=job.seed, weights=weights, allow_clutter=job.allow_clutter,
                        candidates=job.candidates,
                        initial_picks=start, on_pick=writer, progress=progress,
-                       objective_options=job.objective_options)
+                       objective_options=job.objective_options,
+                       initial_picks_source=str(path))
     finally:
         writer.flush()  # also on Ctrl-C: keep every pick made
     write_outputs(result, out, map_path=job.map_path, resolution_m=job.resolution_m,

@@ -540,8 +540,9 @@ INPUTS = "inputs.json"
 
 
 def input_files(spec: StudySpec) -> list[Path]:
-    """Every input file a study reads: map files and the images their YAML names, logs, and
-    existing files named by string options (masks, layouts)."""
+    """Every input file a study reads: map files and the images their YAML names, logs,
+    traffic files (a log, or a raster and its image), and existing files named by string
+    options (masks, layouts)."""
     from lmplace._io import read_yaml
 
     found: dict[str, None] = {}
@@ -552,16 +553,22 @@ def input_files(spec: StudySpec) -> list[Path]:
             if p.is_file():
                 found[str(p.resolve())] = None
 
-    for env in spec.environments:
-        add(env.map)
-        add(getattr(env, "log", None))
-        if env.map and Path(env.map).suffix.lower() in (".yaml", ".yml"):
+    def add_raster(value) -> None:
+        """A file, and the image a ROS YAML names (maps, traffic rasters)."""
+        add(value)
+        if isinstance(value, str) and Path(value).suffix.lower() in (".yaml", ".yml") \
+                and Path(value).is_file():
             try:
-                doc = read_yaml(env.map)
+                doc = read_yaml(value)
             except InputError:
                 doc = None  # the map reader reports it
             if isinstance(doc, dict) and isinstance(doc.get("image"), str):
-                add(str(Path(env.map).parent / doc["image"]))
+                add(str(Path(value).parent / doc["image"]))
+
+    for env in spec.environments:
+        add_raster(env.map)
+        add(getattr(env, "log", None))
+        add_raster(getattr(env, "traffic", None))  # a CARMEN log or a ROS raster
         for value in (env.options or {}).values():
             add(value)
     for options in (spec.placer_options or {}).values():

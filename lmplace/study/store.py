@@ -23,14 +23,13 @@ from __future__ import annotations
 import csv
 import json
 import os
-import socket
 import warnings
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from lmplace._io import atomic_write
-from lmplace.errors import LmplaceWarning, StudyLockedError
+from lmplace._io import LOCK_NAME, FolderLock, atomic_write
+from lmplace.errors import LmplaceWarning
 
 #: The columns of ``results.csv`` for simulated trials (log trials add
 #: :data:`lmplace.study.real.LOG_COLUMNS`): one tidy row per trial and step.
@@ -39,7 +38,7 @@ COLUMNS = ["environment", "placer", "count", "trajectory", "run", "step", "fract
 
 JOURNAL = "trials.jsonl"
 TABLE = "results.csv"
-LOCK = ".lock"
+LOCK = LOCK_NAME
 
 
 def _parse_record(raw: bytes) -> dict[str, Any] | None:
@@ -104,12 +103,9 @@ def rebuild_table(folder: Path | str, columns: Sequence[str] | None = None) -> i
     return sum(len(r["rows"]) for r in records.values())
 
 
-class StudyLock:
-    """Exclusive lock of a study folder: ``OUT/.lock`` held with ``flock`` by one process.
-
-    The kernel releases the lock when its holder dies (even by SIGKILL), so a lock file left
-    by a dead process is simply taken over; the file records the holder's pid and host for the
-    message a second process gets.
+class StudyLock(FolderLock):
+    """Exclusive lock of a study folder: ``OUT/.lock`` held with ``flock`` by one process
+    (:class:`lmplace._io.FolderLock`; a lock left by a dead process is taken over).
 
     Raises
     ------
@@ -118,43 +114,7 @@ class StudyLock:
     """
 
     def __init__(self, folder: Path | str):
-        self.path = Path(folder) / LOCK
-        self._fd: int | None = None
-
-    def acquire(self) -> StudyLock:
-        import fcntl
-
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            holder = os.read(fd, 200).decode("utf-8", "replace").split()
-            os.close(fd)
-            who = f"pid {holder[0]}" if holder else "another process"
-            if len(holder) > 1 and holder[1] != socket.gethostname():
-                who += f" on {holder[1]}"
-            raise StudyLockedError(
-                f"{self.path.parent}: the study folder is in use by {who} (another `lmplace "
-                "study run`); wait for it to finish or stop it, then run again") from None
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()} {socket.gethostname()}\n".encode())
-        self._fd = fd
-        return self
-
-    def release(self) -> None:
-        if self._fd is not None:
-            try:
-                os.ftruncate(self._fd, 0)
-            finally:
-                os.close(self._fd)  # closing drops the flock
-                self._fd = None
-
-    def __enter__(self) -> StudyLock:
-        return self.acquire()
-
-    def __exit__(self, *exc) -> None:
-        self.release()
+        super().__init__(folder, kind="study", command="lmplace study run")
 
 
 class ResultStore:

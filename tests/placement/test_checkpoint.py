@@ -32,7 +32,7 @@ INPUTS = {"map": {"file": "floor.yaml", "sha256": "ab"}, "existing": {"sha256": 
 
 
 @settings(max_examples=30, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 2**40), st.floats(allow_nan=False)), max_size=20),
+@given(st.lists(st.tuples(st.integers(0, 2**31 - 1), st.floats(allow_nan=False)), max_size=20),
        st.booleans())
 def test_checkpoint_round_trip_is_exact(tmp_path_factory, picks, done):
     path = tmp_path_factory.mktemp("cp") / "checkpoint.json"

@@ -3,8 +3,9 @@ result or an InputError / ResourceError, never another exception, within a time 
 
 Readers: map YAML (:func:`read_ros_map`), PGM / PNG images (:func:`read_image`), masks
 (:func:`read_mask`), landmark files (:func:`read_landmarks`, YAML and CSV), CARMEN logs
-(:func:`read_carmen_log`), study specs (:func:`load_spec`) and AMCL parameter files
-(:func:`read_amcl_params`).
+(:func:`read_carmen_log`), study specs (:func:`load_spec`), AMCL parameter files
+(:func:`read_amcl_params`) and placement checkpoints (:func:`read_checkpoint`). Bags:
+``test_bags.py``.
 """
 
 from __future__ import annotations
@@ -222,6 +223,23 @@ def test_amcl_parameter_files(folder, choice):
     _result_or_refusal(read_amcl_params, path)
 
 
+CHECKPOINT = (b'{"format":"lmplace-place-checkpoint","version":1,"inputs":{"map":{"file":'
+              b'"m.yaml","sha256":"ab"},"options":{"placer":"greedy","epsilon":1.0}},'
+              b'"picks":[[3,0.25],[7,0.5]],"done":false,"summary":null}')
+
+
+@PROPERTY
+@given(choice=inputs)
+def test_placement_checkpoints(folder, choice):
+    from lmplace.placement.checkpoint import read_checkpoint
+
+    path = folder / "checkpoint.json"
+    path.write_bytes(_content(CHECKPOINT, choice))
+    back = _result_or_refusal(read_checkpoint, path)
+    if not isinstance(back, Exception):  # what is read is usable: ids and objectives checked
+        assert all(isinstance(s, int) and s >= 0 and v == v for s, v in back.picks)
+
+
 def test_the_unmutated_inputs_are_read(folder):
     """The bases of the mutations are valid, so the properties exercise the readers."""
     from lmplace.study.spec import load_spec
@@ -233,7 +251,7 @@ def test_the_unmutated_inputs_are_read(folder):
 
 def test_the_properties_saw_both_outcomes():
     """Mutations are mild enough that some inputs still read and some are refused."""
-    if len(OUTCOMES) < 6:
+    if len(OUTCOMES) < 8:
         pytest.skip("run with the property tests above")
     for name, seen in OUTCOMES.items():
         assert seen == {"read", "refused"}, name
