@@ -72,7 +72,10 @@ def explore_command(
         typer.echo(f"explorer at {server.url} (Ctrl-C to stop); {len(snap['landmarks'])} "
                    f"landmarks, average U_n {snap['average']:.4f}; Export writes to {out}/")
         server.serve_forever(poll_interval=0.2)
-    except KeyboardInterrupt:
-        typer.echo("stopped", err=True)
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: one line, status 130 (docs/reliability.md)
+        from lmplace.errors import Interrupted
+
+        raise Interrupted(f"stopped; the layout was exported only when you clicked Export "
+                          f"(into {out}/)") from None
     finally:
         server.server_close()

@@ -19,9 +19,13 @@ POST     ``/api/export``             write landmarks.yaml/.csv into the export f
 =======  ==========================  =====================================================
 
 A bad request gets a 4xx status and one line of JSON ``{"error": "..."}``: unknown path (404),
-wrong method (405), a foreign ``Host`` header (403, against DNS rebinding), a body without
-``Content-Length`` (411), larger than :data:`MAX_BODY_BYTES` (413), not JSON (415/400), invalid
-values (400), Auto running (409). The server never dies of a request.
+wrong method (405), a foreign ``Host`` header (403, against DNS rebinding), a chunked body
+(411: send ``Content-Length``; a body without either is empty, as HTTP/1.1 says), larger than
+:data:`MAX_BODY_BYTES` (413), not JSON (415/400), JSON nested deeper than
+:data:`MAX_JSON_DEPTH` (400), invalid values (400), an export the folder refuses (403 for
+permissions, 422 otherwise), Auto running (409). The server never dies of a request; a client
+that disconnects is dropped quietly, and a connection idle for :data:`CONNECTION_TIMEOUT_S`
+is closed (a socket cannot hold a thread for ever).
 """
 
 from __future__ import annotations
@@ -39,10 +43,15 @@ from urllib.parse import parse_qs, urlsplit
 from lmplace.errors import InputError, LmplaceError
 from lmplace.explore.state import BusyError, ExplorerState
 
-__all__ = ["MAX_BODY_BYTES", "ExplorerServer", "make_server"]
+__all__ = ["CONNECTION_TIMEOUT_S", "MAX_BODY_BYTES", "MAX_JSON_DEPTH", "ExplorerServer",
+           "make_server"]
 
 #: Largest request body accepted (bytes); the page never sends more than a few dozen.
 MAX_BODY_BYTES = 16 * 1024
+#: Deepest nesting of arrays and objects a JSON body may have (the page sends depth 1).
+MAX_JSON_DEPTH = 32
+#: Seconds a connection may stay silent (between or inside requests) before it is closed.
+CONNECTION_TIMEOUT_S = 30.0
 HOST = "127.0.0.1"
 
 _STATIC = {"/": ("index.html", "text/html; charset=utf-8"),
@@ -59,6 +68,29 @@ class _HTTPError(Exception):
         self.headers = headers or {}
 
 
+def _json_depth(raw: str) -> int:
+    """Deepest nesting of ``[``/``{`` outside strings, counted before parsing (a body nested
+    10,000 deep would exhaust the parser's recursion)."""
+    depth = deepest = 0
+    in_string = escaped = False
+    for ch in raw:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif ch == "\\":
+                escaped = True
+            elif ch == '"':
+                in_string = False
+        elif ch == '"':
+            in_string = True
+        elif ch in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in "]}":
+            depth -= 1
+    return deepest
+
+
 def _static(name: str) -> bytes:
     return (resources.files("lmplace.explore") / "static" / name).read_bytes()
 
@@ -70,6 +102,10 @@ class _Handler(BaseHTTPRequestHandler):
     sys_version = ""
 
     # -- plumbing -------------------------------------------------------------------------
+    def setup(self):
+        self.timeout = self.server.connection_timeout_s  # socket timeout of this connection
+        super().setup()
+
     def log_message(self, format, *args):  # noqa: A002 - the base class's name
         if self.server.verbose:
             sys.stderr.write(f"explore: {self.address_string()} {format % args}\n")
@@ -136,9 +172,20 @@ class _Handler(BaseHTTPRequestHandler):
             raise _HTTPError(HTTPStatus.UNSUPPORTED_MEDIA_TYPE,
                              f"expected Content-Type application/json, got {ctype or 'none'!r}")
         try:
-            doc = json.loads(raw.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
             raise _HTTPError(HTTPStatus.BAD_REQUEST, f"malformed JSON body: {exc}") from None
+        if _json_depth(text) > MAX_JSON_DEPTH:
+            raise _HTTPError(HTTPStatus.BAD_REQUEST, f"JSON body nested deeper than "
+                             f"{MAX_JSON_DEPTH} levels")
+        try:
+            doc = json.loads(text)
+        except (json.JSONDecodeError, RecursionError) as exc:
+            raise _HTTPError(HTTPStatus.BAD_REQUEST,
+                             f"malformed JSON body: {str(exc)[:120]}") from None
+        except ValueError as exc:  # e.g. an integer of more than 4300 digits
+            raise _HTTPError(HTTPStatus.BAD_REQUEST,
+                             f"bad value in the JSON body: {str(exc)[:120]}") from None
         if not isinstance(doc, dict):
             raise _HTTPError(HTTPStatus.BAD_REQUEST,
                              f"expected a JSON object, got {type(doc).__name__}")
@@ -173,12 +220,24 @@ class _Handler(BaseHTTPRequestHandler):
             "/api/auto": {"GET": lambda: self._json(200, st.auto_status()),
                           "POST": lambda: (body(), self._json(202, st.start_auto()))},
             "/api/auto/stop": {"POST": lambda: (body(), self._json(200, st.stop_auto()))},
-            "/api/export": {"POST": lambda: (body(), self._json(200, st.export(
-                self.server.out_dir)))},
+            "/api/export": {"POST": lambda: (body(), self._json(200, self._export()))},
         }
         if path not in routes:
             raise _HTTPError(HTTPStatus.NOT_FOUND, f"no such path {path!r}")
         return routes[path]
+
+    def _export(self):
+        """Export into the server's folder; a folder that refuses the files is the user's
+        error (4xx naming it), not the server's."""
+        try:
+            return self.server.state.export(self.server.out_dir)
+        except PermissionError as exc:
+            raise _HTTPError(HTTPStatus.FORBIDDEN, f"cannot write into the export folder "
+                             f"{self.server.out_dir}: {exc.strerror or 'permission denied'} "
+                             "(make it writable, or restart with another --out)") from None
+        except OSError as exc:
+            raise _HTTPError(HTTPStatus.UNPROCESSABLE_ENTITY, f"cannot write into the export "
+                             f"folder {self.server.out_dir}: {exc.strerror or exc}") from None
 
     def _query_int(self, name: str) -> int:
         values = parse_qs(urlsplit(self.path).query).get(name)
@@ -218,7 +277,7 @@ class _Handler(BaseHTTPRequestHandler):
             self._error(HTTPStatus.BAD_REQUEST, str(exc))
         except LmplaceError as exc:
             self._error(HTTPStatus.UNPROCESSABLE_ENTITY, str(exc))
-        except (BrokenPipeError, ConnectionResetError):
+        except (ConnectionError, TimeoutError):  # the client went away: nothing to answer
             self.close_connection = True
         except Exception as exc:  # a bug: report it, keep serving
             traceback.print_exc(file=sys.stderr)
@@ -274,11 +333,21 @@ class ExplorerServer(ThreadingHTTPServer):
     allow_reuse_address = False
 
     def __init__(self, state: ExplorerState | None, out_dir: Path | str, *, port: int = 0,
-                 verbose: bool = False):
+                 verbose: bool = False, connection_timeout_s: float = CONNECTION_TIMEOUT_S):
         self.state = state
         self.out_dir = Path(out_dir)
         self.verbose = verbose
+        self.connection_timeout_s = float(connection_timeout_s)
         super().__init__((HOST, port), _Handler)
+
+    def handle_error(self, request, client_address) -> None:
+        """A client that disconnects or times out is dropped quietly (socketserver would print
+        a traceback per request); anything else is one line on stderr."""
+        exc = sys.exc_info()[1]
+        if isinstance(exc, (ConnectionError, TimeoutError)):
+            return
+        sys.stderr.write(f"explore: error serving {client_address[0]}: "
+                         f"{type(exc).__name__}: {' '.join(str(exc).split())[:200]}\n")
 
     @property
     def url(self) -> str:
@@ -292,7 +361,8 @@ class ExplorerServer(ThreadingHTTPServer):
 
 
 def make_server(state: ExplorerState | None, out_dir: Path | str, *, port: int = 0,
-                verbose: bool = False) -> ExplorerServer:
+                verbose: bool = False,
+                connection_timeout_s: float = CONNECTION_TIMEOUT_S) -> ExplorerServer:
     """An :class:`ExplorerServer` bound to 127.0.0.1:``port`` (0: any free port).
 
     Raises
@@ -303,7 +373,8 @@ def make_server(state: ExplorerState | None, out_dir: Path | str, *, port: int =
     if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
         raise InputError(f"expected a port number in 0..65535, got {port!r}", field="port")
     try:
-        return ExplorerServer(state, out_dir, port=port, verbose=verbose)
+        return ExplorerServer(state, out_dir, port=port, verbose=verbose,
+                              connection_timeout_s=connection_timeout_s)
     except OSError as exc:
         raise InputError(f"cannot listen on {HOST}:{port} ({exc.strerror or exc}); choose "
                          "another port with --port, or 0 for any free one",

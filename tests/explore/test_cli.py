@@ -66,7 +66,7 @@ def test_serves_until_ctrl_c(symmetric_file, tmp_path):
         with urllib.request.urlopen(req, timeout=60) as res:
             assert json.loads(res.read())["files"][0] == str(tmp_path / "out" / "landmarks.yaml")
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(30) == 0
+        assert proc.wait(30) == 130
         assert "stopped" in proc.stderr.read()
     finally:
         if proc.poll() is None:
