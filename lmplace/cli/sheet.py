@@ -69,6 +69,9 @@ def sheet_command(
     """Write the installer's sheet (sheet.html), RViz markers, a mount mask and GeoJSON."""
     from lmplace.placement.landmarks import matched_layout, read_layout
     from lmplace.placement.sheet import build_sheet, print_pdf, write_sheet
+    from lmplace.validation import check_number
+
+    check_number(mask_radius, "--mask-radius", minimum=0.0, maximum=1000.0, optional=False)
 
     if resolution is None:
         wres = read_layout(layout).meta.get("working_resolution_m")

@@ -32,7 +32,7 @@ import yaml
 from lmplace.maps.grid import FREE, OCCUPIED, OccupancyGrid
 from lmplace.placement.mounts import MountPoint
 
-__all__ = ["MARKER", "geojson", "marker_array", "mount_mask", "mount_pixels",
+__all__ = ["MARKER", "finite_json", "geojson", "marker_array", "mount_mask", "mount_pixels",
            "quaternion_from_yaw", "write_geojson", "write_marker_array"]
 
 #: ``visualization_msgs/Marker`` type and action constants used here.
@@ -100,13 +100,36 @@ def marker_array(mounts: Sequence[MountPoint | None], *, frame_id: str = "map",
     return {"markers": markers}
 
 
+def finite_json(value):
+    """``value`` with every non-finite float replaced by ``None`` (JSON ``null``), so the
+    strict encoder never writes bare ``NaN``/``Infinity`` (invalid JSON, docs/reliability.md);
+    a GeoJSON property such as an unknown ``range_m`` becomes null."""
+    if isinstance(value, dict):
+        return {k: finite_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [finite_json(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def _dump_json(doc: dict) -> str:
+    return json.dumps(finite_json(doc), indent=1, allow_nan=False) + "\n"
+
+
 def write_marker_array(array: dict, path: Path | str) -> Path:
-    """Write a MarkerArray mapping as JSON (``.json``) or YAML (anything else)."""
+    """Write a MarkerArray mapping as JSON (``.json``) or YAML (anything else), atomically;
+    only finite numbers are written."""
+    from lmplace._io import write_text_atomic
+
     path = Path(path)
     if path.suffix.lower() == ".json":
-        path.write_text(json.dumps(array, indent=1) + "\n")
+        write_text_atomic(path, _dump_json(array))
     else:
-        path.write_text(yaml.safe_dump(array, sort_keys=False, default_flow_style=None))
+        write_text_atomic(path, yaml.safe_dump(finite_json(array), sort_keys=False,
+                                               default_flow_style=None))
     return path
 
 
@@ -175,6 +198,9 @@ def geojson(mounts: Sequence[MountPoint | None], *, numbers: Sequence[int] | Non
 
 
 def write_geojson(collection: dict, path: Path | str) -> Path:
+    """Write a FeatureCollection as strict JSON (non-finite properties as null), atomically."""
+    from lmplace._io import write_text_atomic
+
     path = Path(path)
-    path.write_text(json.dumps(collection, indent=1) + "\n")
+    write_text_atomic(path, _dump_json(collection))
     return path

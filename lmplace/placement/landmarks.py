@@ -253,16 +253,58 @@ def _mount_from(entry: dict, site: int, path, field_name: str) -> MountPoint | N
     if not norm > 0:
         raise InputError("expected a non-zero normal [nx, ny]", source=path,
                          field=f"{where}.normal")
-    lo, hi = (m.get("range_m") or [None, None])[:2]
+    rng = m.get("range_m")
+    lo, hi = (rng if isinstance(rng, (list, tuple)) and len(rng) == 2 else [None, None])
+    if rng is not None and not (isinstance(rng, (list, tuple)) and len(rng) == 2):
+        raise InputError("expected [min, max] metres", source=path, field=f"{where}.range_m")
     return MountPoint(
         site, x, y, nx / norm, ny / norm,
-        _number(m.get("height_m"), path, f"{where}.height_m"),
-        _number(m.get("width_m"), path, f"{where}.width_m"),
-        _number(m.get("stripe_height_m"), path, f"{where}.stripe_height_m"),
-        _number(m.get("beams"), path, f"{where}.beams", whole=True, default=0),
-        _number(lo, path, f"{where}.range_m", default=math.nan),
-        _number(hi, path, f"{where}.range_m", default=math.nan),
-        _number(m.get("beams_behind"), path, f"{where}.beams_behind", whole=True, default=0))
+        _size(m.get("height_m"), path, f"{where}.height_m", MAX_MOUNT_HEIGHT_M),
+        _size(m.get("width_m"), path, f"{where}.width_m", MAX_STRIPE_M),
+        _size(m.get("stripe_height_m"), path, f"{where}.stripe_height_m", MAX_STRIPE_M),
+        _count(m.get("beams"), path, f"{where}.beams"),
+        _range(lo, path, f"{where}.range_m"),
+        _range(hi, path, f"{where}.range_m"),
+        _count(m.get("beams_behind"), path, f"{where}.beams_behind"))
+
+
+#: Bounds of a mount read from a layout file (metres): no building has a laser plane higher or
+#: a stripe longer; a larger value is a typo or a hostile file and would break the sheet's
+#: drawings and exports.
+MAX_MOUNT_HEIGHT_M = 100.0
+MAX_STRIPE_M = 100.0
+#: Farthest a mount point may lie from its landmark's position (metres; a mount is on the
+#: wall face of the landmark's working cell, well within this).
+MAX_MOUNT_OFFSET_M = 10.0
+#: Largest beam count a mount may state (a count of ideal beams; fits int32).
+MAX_MOUNT_BEAMS = 2**31 - 1
+
+
+def _size(value, path, field_name: str, maximum: float) -> float:
+    """A finite length in ``(0, maximum]`` metres (NaN or inf width/height refused)."""
+    out = _number(value, path, field_name)
+    if not (math.isfinite(out) and 0 < out <= maximum):
+        raise InputError(f"expected metres in (0, {maximum:g}], got {str(value)[:40]}",
+                         source=path, field=field_name)
+    return out
+
+
+def _count(value, path, field_name: str) -> int:
+    """A whole number in ``0..MAX_MOUNT_BEAMS`` (``beams: 1e300`` refused), 0 when absent."""
+    out = _number(value, path, field_name, default=0.0)
+    if not (math.isfinite(out) and out.is_integer() and 0 <= out <= MAX_MOUNT_BEAMS):
+        raise InputError(f"expected a whole number in 0..{MAX_MOUNT_BEAMS}, got "
+                         f"{str(value)[:40]}", source=path, field=field_name)
+    return int(out)
+
+
+def _range(value, path, field_name: str) -> float:
+    """A range in metres (finite, >= 0), or NaN when the optional range is absent."""
+    out = _number(value, path, field_name, default=math.nan)
+    if value not in (None, "") and not (math.isfinite(out) and out >= 0):
+        raise InputError(f"expected metres >= 0, got {str(value)[:40]}", source=path,
+                         field=field_name)
+    return out
 
 
 def read_layout(path: Path | str) -> Layout:
@@ -272,9 +314,10 @@ def read_layout(path: Path | str) -> Layout:
     ``order`` by position in the file and ``gain`` NaN; match them to a map with
     :func:`match_sites`.
     """
+    from lmplace._io import check_input_file
+
     path = Path(path)
-    if not path.is_file():
-        raise InputError("file not found", source=path)
+    check_input_file(path, what="layout file")  # a folder or a device is not "not found"
     meta: dict = {}
     if path.suffix.lower() == ".csv":
         xy = _read_csv(path)
@@ -310,6 +353,13 @@ def matched_layout(path: Path | str, map: MapModel) -> Layout:
     out = []
     for i, r in enumerate(layout.records):
         site = int(sites.ids[idx[i]])
+        if r.mount is not None and not (
+                math.hypot(r.mount.x_m - r.x, r.mount.y_m - r.y) <= MAX_MOUNT_OFFSET_M):
+            # a mount far from its landmark (x: 1e300) would break every drawing and export
+            raise InputError(f"the mount point ({r.mount.x_m:.6g}, {r.mount.y_m:.6g}) is "
+                             f"more than {MAX_MOUNT_OFFSET_M:g} m from its landmark "
+                             f"({r.x:.6g}, {r.y:.6g})", source=path,
+                             field=f"landmarks[{i}].mount")
         mount = None if r.mount is None else replace(r.mount, site_id=site)
         out.append(replace(r, id=site, mount=mount))
     return Layout(out, layout.meta, layout.source)
