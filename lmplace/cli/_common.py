@@ -67,6 +67,10 @@ def set_quiet(*, root: bool | None = None, command: bool | None = None) -> None:
     if command is not None:
         _quiet["command"] = bool(command)
     console.quiet = is_quiet()
+    import logging
+
+    # -q also silences the libraries' loggers routed through "lmplace" (dask's: executors.py)
+    logging.getLogger("lmplace").setLevel(logging.CRITICAL + 1 if is_quiet() else logging.NOTSET)
 
 
 def is_quiet() -> bool:

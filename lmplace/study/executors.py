@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
-from lmplace.errors import InputError
+from lmplace.errors import InputError, LmplaceError
 from lmplace.interfaces import Executor
 
 #: Seconds a Dask scheduler address may take to answer before it is reported unreachable.
@@ -177,6 +177,12 @@ class DaskExecutor(Executor):
                                  "dask.distributed: pip install 'lmplace[dask]'",
                                  field="executor") from None
 
+            # after the import (distributed sets its loggers' levels when imported): dask's
+            # log lines (a lost scheduler logs dozens of ERROR and traceback lines) never
+            # precede lmplace's one-line messages; -q silences CRITICAL ones too
+            import logging
+
+            set_dask_log_level(max(logging.CRITICAL, logging.getLogger("lmplace").level))
             if self.address:
                 self._client = _connect(Client, self.address)
             else:
@@ -194,22 +200,91 @@ class DaskExecutor(Executor):
         futures = client.map(fn, items, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         try:
-            for future in as_completed(futures):
-                yield index[future.key], future.result()
+            completed = iter(as_completed(futures))
+            while True:
+                try:
+                    future = next(completed)
+                except StopIteration:
+                    break
+                except Exception as exc:  # the connection itself broke
+                    raise self._lost(exc) from None
+                try:
+                    result = future.result()
+                except Exception as exc:
+                    if getattr(future, "status", None) == "error":
+                        raise  # the trial's own error (bad input): as on other executors
+                    raise self._lost(exc) from None
+                yield index[future.key], result
         finally:
-            client.cancel(futures)
+            with _quiet_dask():
+                try:
+                    client.cancel(futures)
+                except Exception:  # noqa: S110 - the scheduler is gone; nothing to cancel
+                    pass
+
+    def _lost(self, exc: BaseException) -> LmplaceError:
+        """One line for a scheduler (or every worker) lost mid-run: finished trials are in
+        the journal, so the same command resumes."""
+        where = f"at {self.address}" if self.address else "of the local cluster"
+        why = " ".join(str(exc).split())[:100] or type(exc).__name__
+        self.close()
+        return LmplaceError(f"the Dask scheduler {where} was lost ({type(exc).__name__}: "
+                            f"{why}); finished trials are kept, run the same command again "
+                            "to resume")
 
     def terminate(self) -> None:
         """Cancel what is running (after an interrupt); :meth:`close` then stops the rest."""
         self.close()
 
     def close(self) -> None:
-        if self._client is not None:
-            self._client.close()
-            self._client = None
-        if self._cluster is not None:
-            self._cluster.close()
-            self._cluster = None
+        with _quiet_dask():  # dask logs WARNINGs while it shuts down mid-task
+            if self._client is not None:
+                try:
+                    self._client.close(timeout=DASK_CONNECT_TIMEOUT_S)
+                except Exception:  # noqa: S110 - a lost scheduler: the client is gone anyway
+                    pass
+                self._client = None
+            if self._cluster is not None:
+                try:
+                    self._cluster.close(timeout=DASK_CONNECT_TIMEOUT_S)
+                except Exception:  # noqa: S110
+                    pass
+                self._cluster = None
+
+
+#: Loggers of dask and distributed (docs/reliability.md: only CRITICAL lines are shown, so
+#: they never precede lmplace's own one-line message; ``-q`` silences those too).
+DASK_LOGGERS = ("distributed", "dask")
+
+
+def set_dask_log_level(level: int) -> None:
+    """Level of dask's own loggers, children included (CRITICAL; above it under ``-q``)."""
+    import logging
+
+    # distributed's config gives child loggers (distributed.client, ...) their own levels
+    names = [n for n in list(logging.root.manager.loggerDict)
+             if n.split(".")[0] in DASK_LOGGERS]
+    for name in {*DASK_LOGGERS, *names}:
+        logging.getLogger(name).setLevel(level)
+
+
+class _quiet_dask:  # noqa: N801 - used as a context manager, reads like contextlib's
+    """Silence dask's loggers while it tears down (restoring their levels after)."""
+
+    def __enter__(self):
+        import logging
+
+        self._levels = {n: logging.getLogger(n).level
+                        for n in [*DASK_LOGGERS, *list(logging.root.manager.loggerDict)]
+                        if n.split(".")[0] in DASK_LOGGERS}
+        set_dask_log_level(logging.CRITICAL + 1)
+        return self
+
+    def __exit__(self, *exc):
+        import logging
+
+        for name, level in self._levels.items():
+            logging.getLogger(name).setLevel(level)
 
 
 def _connect(client_class, address: str):
