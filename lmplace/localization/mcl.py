@@ -410,8 +410,8 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
         self._require_init()
         w = self.weights
         p = self._particles
-        th = math.atan2(float(w @ np.sin(p[:, 2])), float(w @ np.cos(p[:, 2])))
-        return np.array([float(w @ p[:, 0]), float(w @ p[:, 1]), th])
+        th = math.atan2(_weighted_sum(w, np.sin(p[:, 2])), _weighted_sum(w, np.cos(p[:, 2])))
+        return np.array([_weighted_sum(w, p[:, 0]), _weighted_sum(w, p[:, 1]), th])
 
     @property
     def particles(self) -> np.ndarray:
@@ -447,7 +447,7 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
     def n_eff(self) -> float:
         """Effective sample size ``1 / sum(w²)``."""
         w = self.weights
-        return float(1.0 / np.dot(w, w))
+        return float(1.0 / _weighted_sum(w, w))
 
 
 class ReferenceMonteCarloLocalizer(MonteCarloLocalizer):
@@ -479,3 +479,11 @@ def make_mcl(map: MapModel, sensor: SensorModel, landmark_ids: Sequence[int] = (
              **options) -> MonteCarloLocalizer:
     """Factory of the ``"mcl"`` localizer plugin: ``(map, sensor, landmark_ids=(), **options)``."""
     return MonteCarloLocalizer(map, sensor, landmark_ids, **options)
+
+
+def _weighted_sum(w: np.ndarray, x: np.ndarray) -> float:
+    """``sum(w * x)`` in numpy's own (pairwise) order, not BLAS ``ddot``: OpenBLAS splits a long
+    dot product across its threads, and dask's workers run it with one thread
+    (``OPENBLAS_NUM_THREADS=1``), so ``w @ x`` differed by ~1e-13 between executors
+    (docs/reliability.md, "Dask")."""
+    return float(np.add.reduce(w * x))

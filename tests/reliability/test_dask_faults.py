@@ -123,3 +123,24 @@ def test_a_lost_scheduler_is_one_line_exit_2_and_the_study_resumes(tmp_path, spe
                            capture_output=True, text=True, timeout=600)
     assert fresh.returncode == 0, fresh.stderr
     assert _rows(out) == _rows(reference)
+
+
+def test_dask_results_equal_serial_bit_for_bit(tmp_path):
+    """30,000 particles: long enough that BLAS would split a dot product across threads in
+    this process but not in dask's single-threaded workers (the ~1e-13 of the old estimate)."""
+    spec = tmp_path / "big.toml"
+    spec.write_text('name = "bits"\nseed = 1\n[[environments]]\nsynthetic = "symmetric"\n'
+                    '[sensor]\nn_beams = 11\nmax_range_m = 4.0\n[placement]\nplacers = ["none"]\n'
+                    '[localization]\nparticles = 30000\ntrajectories = 1\nsteps = 3\n'
+                    'report_steps = [3]\n')
+    rows = {}
+    for executor, extra in (("serial", []), ("dask", ["--workers", "1"])):
+        proc = subprocess.run([sys.executable, "-m", "lmplace", "-q", "study", "run", str(spec),
+                               "--out", str(tmp_path / executor), "--executor", executor,
+                               *extra], env=_env(), capture_output=True, text=True,
+                              timeout=900)
+        assert proc.returncode == 0, proc.stderr
+        with (tmp_path / executor / "results.csv").open() as fh:
+            rows[executor] = sorted(tuple(v for k, v in r.items() if k != "seconds")
+                                    for r in csv.DictReader(fh))
+    assert rows["serial"] == rows["dask"]  # every digit of error_m, heading error, n_eff
