@@ -1,6 +1,6 @@
 """Sizes a file sets are estimated before they are allocated (docs/reliability.md, "Memory"):
 AMCL's max_particles, a CARMEN log's scans (checked as each is read). Bags:
-tests/reliability/test_bags.py."""
+tests/reliability/test_bag_files.py."""
 
 from __future__ import annotations
 

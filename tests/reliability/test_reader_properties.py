@@ -5,7 +5,7 @@ Readers: map YAML (:func:`read_ros_map`), PGM / PNG images (:func:`read_image`),
 (:func:`read_mask`), landmark files (:func:`read_landmarks`, YAML and CSV), CARMEN logs
 (:func:`read_carmen_log`), study specs (:func:`load_spec`), AMCL parameter files
 (:func:`read_amcl_params`) and placement checkpoints (:func:`read_checkpoint`). Bags:
-``test_bags.py``.
+``test_bag_files.py``.
 """
 
 from __future__ import annotations
