@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import stat
 import tempfile
 from collections.abc import Iterator
@@ -36,9 +37,10 @@ import yaml
 from lmplace.errors import InputError
 from lmplace.resources import format_bytes
 
-__all__ = ["MAX_YAML_ALIASES", "MAX_YAML_BYTES", "atomic_write", "check_input_file",
-           "file_digest", "load_yaml", "output_file", "output_folder", "read_bytes",
-           "read_text", "read_yaml", "save_figure", "write_bytes_atomic", "write_text_atomic"]
+__all__ = ["LOCK_NAME", "MAX_YAML_ALIASES", "MAX_YAML_BYTES", "FolderLock", "atomic_write",
+           "check_input_file", "current_umask", "file_digest", "load_yaml", "output_file",
+           "output_folder", "read_bytes", "read_text", "read_yaml", "safe_file_name",
+           "save_figure", "unique_file_names", "write_bytes_atomic", "write_text_atomic"]
 
 #: Aliases (``*name``) a YAML document may use.
 MAX_YAML_ALIASES = 32
@@ -192,6 +194,41 @@ def read_yaml(path: str | PathLike, *, max_bytes: int = MAX_YAML_BYTES,
 
 # -- writing ---------------------------------------------------------------------------------
 
+_UNSAFE_CHARS = re.compile(r"[^A-Za-z0-9_.-]+")
+#: Longest output name derived from an input (file systems allow 255 bytes).
+MAX_NAME_CHARS = 100
+
+
+def safe_file_name(name: str, *, fallback: str = "map") -> str:
+    """The one rule for an output name derived from an input (a map's stem, an environment's
+    default name): letters, digits, ``_``, ``.`` and ``-`` only (every other run of
+    characters becomes ``_``), each leading dot or dash also ``_`` (so never ``.``, ``..``,
+    a hidden file or an option: ``..`` gives ``__``), at most :data:`MAX_NAME_CHARS`
+    characters; ``fallback`` when nothing is left.
+
+    The result is a single path component: joined to an output folder it stays inside it.
+    """
+    reduced = _UNSAFE_CHARS.sub("_", str(name))[:MAX_NAME_CHARS]
+    lead = len(reduced) - len(reduced.lstrip(".-"))
+    return "_" * lead + reduced[lead:] if reduced else fallback
+
+
+def unique_file_names(names: list[str], sources: list[str], *, field: str,
+                      reserved: tuple[str, ...] = ()) -> None:
+    """Refuse, in one line, two derived output names that are equal (``a b.yaml`` and
+    ``a_b.yaml`` both give ``a_b``) or one that is a ``reserved`` name of the output folder."""
+    seen: dict[str, str] = {}
+    for name, source in zip(names, sources, strict=True):
+        if name.lower() in (r.lower() for r in reserved):
+            raise InputError(f"the output name {name!r} derived from it is reserved for "
+                             f"another output ({', '.join(reserved)}); rename the file",
+                             source=source[:200], field=field)
+        if name in seen:
+            raise InputError(f"it and {seen[name][:120]} give the same output name {name!r} "
+                             "(rename one)", source=source[:200], field=field)
+        seen[name] = source
+
+
 def output_folder(path: str | PathLike, *, field: str = "--out") -> Path:
     """Create the output folder ``path`` (and its parents); refuse a path that is a file."""
     path = Path(path)
@@ -218,15 +255,38 @@ def output_file(path: str | PathLike, *, field: str = "--out") -> Path:
     return path
 
 
+def current_umask() -> int:
+    """The process's umask, read without changing it (``/proc/self/status`` on Linux; else
+    set and restored at once)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
+
+
 @contextmanager
 def atomic_write(path: str | PathLike, mode: str = "w", **open_args) -> Iterator[IO]:
     """Open a temporary file beside ``path``; on success flush, fsync and rename it to
     ``path``; on any exception (including an interrupt) remove it and leave ``path`` as it
-    was."""
+    was. The file gets the mode a plain ``open`` would give (``0666`` less the umask: 0644
+    under umask 022), not ``mkstemp``'s private 0600, so a map_server running as another
+    user can read a map or mask."""
     path = Path(path)
     if "b" not in mode:
         open_args.setdefault("encoding", "utf-8")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.fchmod(fd, 0o666 & ~current_umask())
+    except BaseException:
+        os.close(fd)
+        os.unlink(tmp)
+        raise
     try:
         with os.fdopen(fd, mode, **open_args) as fh:
             yield fh
@@ -271,6 +331,68 @@ def save_figure(fig, path: str | PathLike, **savefig_args) -> Path:
     with atomic_write(path, "wb") as fh:
         fig.savefig(fh, format=fmt, **savefig_args)
     return path
+
+
+#: File name of a folder's lock (:class:`FolderLock`).
+LOCK_NAME = ".lock"
+
+
+class FolderLock:
+    """Exclusive lock of an output folder: ``DIR/.lock`` held with ``flock`` by one process
+    (study folders, ``place`` folders; docs/reliability.md).
+
+    The kernel releases the lock when its holder dies (even by SIGKILL), so a lock file left
+    by a dead process is simply taken over; the file records the holder's pid and host for the
+    message a second process gets.
+
+    Raises
+    ------
+    StudyLockedError
+        From :meth:`acquire` when another live process holds the folder.
+    """
+
+    def __init__(self, folder: str | PathLike, *, kind: str, command: str):
+        self.path = Path(folder) / LOCK_NAME
+        self.kind, self.command = kind, command
+        self._fd: int | None = None
+
+    def acquire(self) -> FolderLock:
+        import fcntl
+        import socket
+
+        from lmplace.errors import StudyLockedError
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.read(fd, 200).decode("utf-8", "replace").split()
+            os.close(fd)
+            who = f"pid {holder[0]}" if holder else "another process"
+            if len(holder) > 1 and holder[1] != socket.gethostname():
+                who += f" on {holder[1]}"
+            raise StudyLockedError(
+                f"{self.path.parent}: the {self.kind} folder is in use by {who} (another "
+                f"`{self.command}`); wait for it to finish or stop it, then run again") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()} {socket.gethostname()}\n".encode())
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is not None:
+            try:
+                os.ftruncate(self._fd, 0)
+            finally:
+                os.close(self._fd)  # closing drops the flock
+                self._fd = None
+
+    def __enter__(self) -> FolderLock:
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
 
 
 def file_digest(path: str | PathLike) -> str:

@@ -72,7 +72,9 @@ def sheet_command(
     from lmplace.errors import InputError
     from lmplace.placement.landmarks import matched_layout, read_layout
     from lmplace.placement.sheet import PAPER_IN, build_sheet, write_sheet
+    from lmplace.validation import check_number
 
+    check_number(mask_radius, "--mask-radius", minimum=0.0, maximum=1000.0, optional=False)
     paper = paper.lower()
     if paper not in PAPER_IN:
         raise InputError(f"expected one of {', '.join(PAPER_IN)}, got {paper!r}",

@@ -63,7 +63,7 @@ def test_ros1_flat_file_and_prob_model(tmp_path):
     ("robot_model_type: nav2_amcl::Magic\n", "OmniMotionModel"),
     ("recovery_alpha_fast: 2\n", r"amcl\.recovery_alpha_fast"),
     ("amcl: [1, 2]\n", "ros__parameters"),
-    ("a: [1\n", "malformed YAML"),
+    ("a: [1\n", "not valid YAML"),
 ])
 def test_bad_files_name_the_key(tmp_path, text, match):
     path = tmp_path / "bad.yaml"
