@@ -8,20 +8,35 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
+from typing import TYPE_CHECKING  # noqa: E402
+
+from lmplace._lazy import lazy_exports  # noqa: E402
 from lmplace.errors import InputError, LmplaceError, UnknownPluginError  # noqa: E402
-from lmplace.hookspecs import hookimpl  # noqa: E402
-from lmplace.options import Option  # noqa: E402
-from lmplace.registry import get_registry, reset_registry  # noqa: E402
-from lmplace.types import (  # noqa: E402
-    DistanceGrid,
-    FreeSpace,
-    Placement,
-    Raster,
-    Scan,
-    ScanBatch,
-    Sites,
-    StateSpace,
-)
+
+if TYPE_CHECKING:
+    from lmplace.hookspecs import hookimpl
+    from lmplace.options import Option
+    from lmplace.registry import get_registry, reset_registry
+    from lmplace.types import (
+        DistanceGrid,
+        FreeSpace,
+        Placement,
+        Raster,
+        Scan,
+        ScanBatch,
+        Sites,
+        StateSpace,
+    )
+
+# Imported on first access, so that `import lmplace` (and `lmplace --version`) does not pay
+# for numpy and pluggy.
+__getattr__, __dir__ = lazy_exports(__name__, {
+    "lmplace.hookspecs": ["hookimpl"],
+    "lmplace.options": ["Option"],
+    "lmplace.registry": ["get_registry", "reset_registry"],
+    "lmplace.types": ["DistanceGrid", "FreeSpace", "Placement", "Raster", "Scan", "ScanBatch",
+                      "Sites", "StateSpace"],
+}, globals())
 
 __all__ = [
     "DistanceGrid",

@@ -84,8 +84,9 @@ def _disabled_names() -> list[str]:
 class Registry:
     """Implementations by kind and name, gathered from a plugin manager.
 
-    Tables are rebuilt lazily whenever plugins are added or removed, so tests can register a
-    plugin at runtime (:meth:`add_plugin`) and remove it afterwards (:meth:`remove_plugin`).
+    Tables are built lazily, one kind on its first use, and again whenever plugins are added
+    or removed, so tests can register a plugin at runtime (:meth:`add_plugin`) and remove it
+    afterwards (:meth:`remove_plugin`).
     """
 
     def __init__(self, pm: pluggy.PluginManager):
@@ -170,25 +171,27 @@ class Registry:
             known = ", ".join(hookspecs.KINDS)
             raise UnknownPluginError(f"unknown plugin kind {kind!r} (known: {known})")
         if self._tables is None:
-            self._tables = self._collect()
+            self._tables = {}
+        if kind not in self._tables:
+            # One kind at a time: `lmplace -h` collects the commands only, so the factories
+            # of the other kinds (and the libraries they import) stay unloaded.
+            self._tables[kind] = self._collect(kind)
         return self._tables[kind]
 
-    def _collect(self) -> dict[str, dict[str, Entry]]:
+    def _collect(self, kind: str) -> dict[str, Entry]:
         dists = {id(plugin): dist for plugin, dist in self.pm.list_plugin_distinfo()}
-        tables: dict[str, dict[str, Entry]] = {kind: {} for kind in hookspecs.KINDS}
-        for kind, hook_name in hookspecs.KINDS.items():
-            caller = getattr(self.pm.hook, hook_name)
-            # pluggy calls the last registered first; reverse for registration order.
-            for impl in reversed(caller.get_hookimpls()):
-                plugin_name = self.pm.get_name(impl.plugin) or repr(impl.plugin)
-                dist = dists.get(id(impl.plugin))
-                dist_name = dist.project_name if dist is not None else RUNTIME_DISTRIBUTION
-                version = dist.version if dist is not None else ""
-                register = self._register_callable(tables[kind], kind, plugin_name,
-                                                   dist_name, version)
-                kwargs = {"register": register} if "register" in impl.argnames else {}
-                impl.function(**kwargs)
-        return tables
+        table: dict[str, Entry] = {}
+        caller = getattr(self.pm.hook, hookspecs.KINDS[kind])
+        # pluggy calls the last registered first; reverse for registration order.
+        for impl in reversed(caller.get_hookimpls()):
+            plugin_name = self.pm.get_name(impl.plugin) or repr(impl.plugin)
+            dist = dists.get(id(impl.plugin))
+            dist_name = dist.project_name if dist is not None else RUNTIME_DISTRIBUTION
+            version = dist.version if dist is not None else ""
+            register = self._register_callable(table, kind, plugin_name, dist_name, version)
+            kwargs = {"register": register} if "register" in impl.argnames else {}
+            impl.function(**kwargs)
+        return table
 
     @staticmethod
     def _register_callable(table: dict[str, Entry], kind: str, plugin: str,

@@ -24,7 +24,6 @@ from lmplace.cli._common import (
 )
 from lmplace.errors import InputError
 from lmplace.localization.presets import DEFAULT_PRESET, LOG_PRESETS, PRESETS  # noqa: F401
-from lmplace.localization.trials import LOG_MODES, LOG_SOURCES
 
 app = typer.Typer()
 
@@ -147,6 +146,7 @@ def localize(
     output_folder(out)
     from lmplace.localization.figures import error_figure, fraction_figure
     from lmplace.localization.presets import preset_options
+    from lmplace.localization.trials import LOG_MODES, LOG_SOURCES
 
     if log is not None:
         if mode not in LOG_MODES:

@@ -8,12 +8,23 @@ from __future__ import annotations
 
 from os import PathLike
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from lmplace._lazy import lazy_exports
 from lmplace.errors import InputError, UnknownPluginError
-from lmplace.interfaces import MapModel
-from lmplace.maps.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, OccupancyGridMap
-from lmplace.maps.ros import read_ros_map, write_ros_map
-from lmplace.maps.synthetic import ENVIRONMENTS, make_environment
+
+if TYPE_CHECKING:
+    from lmplace.interfaces import MapModel
+    from lmplace.maps.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, OccupancyGridMap
+    from lmplace.maps.ros import read_ros_map, write_ros_map
+    from lmplace.maps.synthetic import ENVIRONMENTS, make_environment
+
+# Imported on first access: the plugin loader imports this package at every start-up.
+__getattr__, __dir__ = lazy_exports(__name__, {
+    "lmplace.maps.grid": ["FREE", "OCCUPIED", "UNKNOWN", "OccupancyGrid", "OccupancyGridMap"],
+    "lmplace.maps.ros": ["read_ros_map", "write_ros_map"],
+    "lmplace.maps.synthetic": ["ENVIRONMENTS", "make_environment"],
+}, globals())
 
 __all__ = [
     "ENVIRONMENTS",

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 from lmplace.hookspecs import hookimpl
-from lmplace.options import options_from
-from lmplace.placement.baselines import ContourPlacer, RandomPlacer, SpacePlacer
-from lmplace.placement.greedy import GreedyPlacer, MinUniquenessPlacer
 
 
 @hookimpl
 def lmplace_register_placers(register):
+    # imported here, not at module level: loading the plugin must stay cheap (`lmplace -h`)
+    from lmplace.options import options_from
+    from lmplace.placement.baselines import ContourPlacer, RandomPlacer, SpacePlacer
+    from lmplace.placement.greedy import GreedyPlacer, MinUniquenessPlacer
+
     register("greedy", GreedyPlacer,
              summary="Algorithm 1: add the best candidate until the normalized gradient < epsilon")
     # min-u forwards **options to GreedyPlacer and sets the objective itself

@@ -10,13 +10,25 @@ incremental sessions for greedy placement (``session``). ``reference`` is eq. 5 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from lmplace._lazy import lazy_exports
 from lmplace.errors import InputError, UnknownPluginError
-from lmplace.uniqueness.fast import FastEngine, FastSession, pruning_bound
-from lmplace.uniqueness.problem import NORMALIZATIONS, UniquenessProblem, build_problem
-from lmplace.uniqueness.reference import ReferenceEngine, ReferenceSession
-from lmplace.uniqueness.result import Session, UniquenessResult, argmax_lowest_id
+
+if TYPE_CHECKING:
+    from lmplace.uniqueness.fast import FastEngine, FastSession, pruning_bound
+    from lmplace.uniqueness.problem import NORMALIZATIONS, UniquenessProblem, build_problem
+    from lmplace.uniqueness.reference import ReferenceEngine, ReferenceSession
+    from lmplace.uniqueness.result import Session, UniquenessResult, argmax_lowest_id
+
+# Imported on first access: the plugin loader imports this package at every start-up, and the
+# engines import numba and scipy.
+__getattr__, __dir__ = lazy_exports(__name__, {
+    "lmplace.uniqueness.fast": ["FastEngine", "FastSession", "pruning_bound"],
+    "lmplace.uniqueness.problem": ["NORMALIZATIONS", "UniquenessProblem", "build_problem"],
+    "lmplace.uniqueness.reference": ["ReferenceEngine", "ReferenceSession"],
+    "lmplace.uniqueness.result": ["Session", "UniquenessResult", "argmax_lowest_id"],
+}, globals())
 
 
 class EngineTable(Mapping):

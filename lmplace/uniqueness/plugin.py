@@ -8,8 +8,6 @@ registers ``(problem, **options) -> Engine`` under ``lmplace_register_engines``.
 from __future__ import annotations
 
 from lmplace.hookspecs import hookimpl
-from lmplace.uniqueness.objectives import AverageUniqueness, MinimumUniqueness
-from lmplace.uniqueness.robust import RobustAverage, WorstOneUniqueness
 
 
 def _reference(problem, **options):
@@ -37,6 +35,10 @@ def lmplace_register_engines(register):
 
 @hookimpl
 def lmplace_register_objectives(register):
+    # imported here, not at module level: loading the plugin must stay cheap (`lmplace -h`)
+    from lmplace.uniqueness.objectives import AverageUniqueness, MinimumUniqueness
+    from lmplace.uniqueness.robust import RobustAverage, WorstOneUniqueness
+
     register("avg", AverageUniqueness,
              summary="mean normalized uniqueness over states (paper eq. 6), optional weights")
     register("min", MinimumUniqueness,
