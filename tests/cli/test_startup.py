@@ -1,0 +1,61 @@
+"""Start-up stays cheap: the CLI's import, ``--version`` and ``-h`` load no heavy library.
+
+Checked in a fresh interpreter through ``sys.modules`` (deterministic, not timed): the
+libraries below are imported by the commands that use them, never at start-up
+(docs/design.md, section 7; the times are in ``benchmarks/run.py --only cli``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+#: Imported only by the commands that need them (numba kernels, figures, scipy's trees and
+#: special functions, the dask executor, ROS bags, Open3D maps).
+HEAVY = ("numba", "matplotlib", "scipy", "dask", "distributed", "rosbags", "open3d")
+
+PROBE = """
+import contextlib, io, json, sys
+import lmplace.cli
+args = json.loads(sys.argv[1])
+if args is not None:
+    with contextlib.redirect_stdout(io.StringIO()) as out:
+        status = lmplace.cli.main(args)
+    assert status == 0, (status, out.getvalue())
+    assert out.getvalue(), "nothing printed"
+print(json.dumps(sorted({name.partition(".")[0] for name in sys.modules})))
+"""
+
+
+def _top_level_modules(args: list[str] | None) -> set[str]:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.run([sys.executable, "-c", PROBE, json.dumps(args)], env=env,
+                          capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    return set(json.loads(proc.stdout.strip().splitlines()[-1]))
+
+
+@pytest.mark.parametrize("args", [None, ["--version"], ["-h"], ["uniqueness", "-h"],
+                                  ["place", "-h"], ["localize", "-h"], ["study", "-h"],
+                                  ["maps", "-h"]],
+                         ids=lambda a: "import" if a is None else " ".join(a))
+def test_start_up_imports_no_heavy_library(args):
+    loaded = _top_level_modules(args)
+    assert "lmplace" in loaded
+    heavy = sorted(set(HEAVY) & loaded)
+    assert not heavy, f"`lmplace {' '.join(args or [])}` imported {heavy} at start-up"
+
+
+def test_the_probe_sees_a_heavy_import():
+    # the check above can fail: a command that computes imports numba
+    loaded = _top_level_modules(None)
+    assert "numba" not in loaded
+    env_probe = PROBE.replace("import lmplace.cli", "import lmplace.cli, lmplace.sensing._kernels")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.run([sys.executable, "-c", env_probe, "null"], env=env,
+                          capture_output=True, text=True, check=True)
+    assert "numba" in json.loads(proc.stdout.strip().splitlines()[-1])
