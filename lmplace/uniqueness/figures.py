@@ -136,11 +136,7 @@ def draw_uniqueness(ax, map, states: StateSpace, u_n: np.ndarray, landmark_xy=No
                    zorder=3)
         if number:
             offset = 0.6 * raster.resolution_m
-            for k, (x, y) in enumerate(landmark_xy, start=1):
-                ax.annotate(str(k), (x, y), xytext=(x + offset, y + offset), fontsize=6,
-                            color="black", zorder=4,
-                            bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none",
-                                  "alpha": 0.75})
+            _draw_numbers(ax, landmark_xy + offset)
     ax.set_aspect("equal")
     ax.set_xlim(extent[0], extent[1])
     ax.set_ylim(extent[2], extent[3])
@@ -149,6 +145,59 @@ def draw_uniqueness(ax, map, states: StateSpace, u_n: np.ndarray, landmark_xy=No
     if title:
         ax.set_title(title, fontsize=9, loc="left")
     return shown
+
+
+def _draw_numbers(ax, xy, *, fontsize: float = 6.0, colour: str = "black",
+                 background: str = "white", zorder: float = 4.0):
+    """Write 1, 2, ... at the points ``xy`` (data units, the text's lower left), each on a
+    rounded box of ``background`` (alpha 0.75), as two collections.
+
+    The look of one ``ax.annotate(str(k), ..., bbox=round)`` per point, at the cost of two
+    artists: hundreds of annotations take seconds to lay out and draw (each is a text and a
+    patch measured by the constrained layout), two collections of glyph paths milliseconds.
+    The glyphs are in points (:class:`matplotlib.textpath.TextPath`) placed at data offsets,
+    like scatter markers. Returns ``(boxes, glyphs)``; ``glyphs`` has the gid
+    ``"landmark numbers"`` and its strings in ``glyphs.numbers``.
+    """
+    from matplotlib.collections import PathCollection
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.patches import BoxStyle
+    from matplotlib.path import get_path_collection_extents
+    from matplotlib.textpath import TextPath
+    from matplotlib.transforms import Affine2D
+
+    class PointPaths(PathCollection):
+        # matplotlib's extent of a collection counts only paths in data units: this one counts
+        # paths in points at data offsets, so the constrained layout makes room for a number
+        # beside a border wall (as it did for the text) and the colour bar does not cover it
+        def get_window_extent(self, renderer=None):
+            return get_path_collection_extents(self.get_transform(), self.get_paths(), [],
+                                               self.get_offsets(), self.get_offset_transform())
+
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    font = FontProperties(size=fontsize)
+    box_style = BoxStyle("round", pad=0.1)
+    glyphs, boxes = [], []
+    for k in range(1, len(xy) + 1):
+        path = TextPath((0.0, 0.0), str(k), prop=font)
+        # the control points' hull, not Path.get_extents (Bezier extrema in Python: 20 ms)
+        x0, x1 = float(path.vertices[:, 0].min()), float(path.vertices[:, 0].max())
+        top = max(float(path.vertices[:, 1].max()), fontsize * 0.75)
+        glyphs.append(path)
+        boxes.append(box_style(x0, 0.0, x1 - x0, top, fontsize))
+    points = Affine2D().scale(1.0 / 72.0) + ax.figure.dpi_scale_trans  # points -> pixels
+    made = []
+    for paths, style, z in ((boxes, {"facecolors": background, "alpha": 0.75}, zorder),
+                            (glyphs, {"facecolors": colour}, zorder + 0.01)):
+        collection = PointPaths(paths, offsets=xy, offset_transform=ax.transData,
+                                edgecolors="none", linewidths=0, zorder=z, **style)
+        collection.set_transform(points)
+        ax.add_collection(collection, autolim=False)
+        collection.set_clip_on(False)  # as text: a number beside a border wall stays whole
+        made.append(collection)
+    made[1].set_gid("landmark numbers")
+    made[1].numbers = [str(k) for k in range(1, len(xy) + 1)]
+    return tuple(made)
 
 
 def uniqueness_colorbar(fig, shown, axes, reduce: str = "mean", *, masked: bool = False):

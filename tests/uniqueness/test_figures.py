@@ -61,7 +61,8 @@ def test_walls_masks_and_zero_uniqueness_look_different(small_sensor):
     assert state[:3] == pytest.approx(plt.get_cmap("viridis")(0.0)[:3], abs=0.02)
     assert np.abs(wall[:3] - state[:3]).max() > 0.2
     # landmarks are numbered in order
-    assert [t.get_text() for t in ax.texts] == ["1", "2"]
+    numbers = [c for c in ax.collections if c.get_gid() == "landmark numbers"]
+    assert [n for c in numbers for n in c.numbers] == ["1", "2"]
     plt.close(fig)
 
 

@@ -1,0 +1,246 @@
+"""The command line: start-up, numba's cache, and the outputs on a 20,000-state floor.
+
+* start-up: ``lmplace --version`` and ``-h`` (and two commands' ``-h``) in fresh processes,
+  best and median of several runs, with ``python -c pass`` and ``import typer`` for scale
+  (targets: under 0.3 s); the heavy libraries each one imported (none expected).
+* numba cache: a tiny ``lmplace uniqueness``, ``place`` and ``localize`` run twice in fresh
+  processes against an empty ``NUMBA_CACHE_DIR``; the kernels compiled by each run (the second
+  must compile nothing: every kernel has ``cache=True``).
+* outputs: ``uniqueness.csv``, ``uniqueness.png`` (235 numbered landmarks) and the two-panel
+  ``placement.png`` on ``office-tiled-4`` at 0.5 m x 4 headings (18,256 states; the values are
+  random: drawing and writing do not depend on them), in this process after matplotlib's
+  import (reported on its own); and the wall time of the whole ``lmplace uniqueness`` command
+  on that floor (start-up, map, problem, engine, files).
+
+``python benchmarks/run.py --only cli`` (``--quick``: fewer repetitions, no whole command).
+The machine may be shared: compare rows of one run, and prefer the best of the repetitions;
+``cpu_s`` (user + system of the process) is what a busy machine inflates least.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+TITLE = "CLI: start-up, numba cache, outputs on a 20k-state floor"
+
+ROOT = Path(__file__).resolve().parents[1]
+HEAVY = ("numba", "matplotlib", "scipy", "dask", "distributed", "rosbags", "open3d", "numpy")
+
+MODULES_PROBE = """
+import contextlib, io, json, sys
+from lmplace.cli import main
+with contextlib.redirect_stdout(io.StringIO()):
+    main(json.loads(sys.argv[1]))
+print(json.dumps(sorted({m.partition(".")[0] for m in sys.modules})))
+"""
+
+COMPILE_PROBE = """
+import contextlib, io, json, sys
+from numba.core import event
+from lmplace.cli import main
+with event.install_recorder("numba:compile") as rec:
+    for args in json.loads(sys.argv[1]):
+        with contextlib.redirect_stdout(io.StringIO()):
+            status = main(args)
+        assert status == 0, (args, status)
+funcs = [e.data["dispatcher"].py_func for _, e in rec.buffer if e.is_start]
+names = sorted({f"{f.__module__}.{f.__name__}" for f in funcs})
+print(json.dumps(names))
+"""
+
+
+def _env(**extra) -> dict:
+    path = os.pathsep.join([str(ROOT), str(ROOT / "plugins" / "lmplace-open3d"),
+                            str(ROOT / "plugins" / "lmplace-example"),
+                            os.environ.get("PYTHONPATH", "")])
+    return {**os.environ, "PYTHONPATH": path, **extra}
+
+
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _wall(argv: list[str], repeat: int) -> tuple[list[float], list[float]]:
+    """Wall and CPU seconds (user + system) of ``repeat`` runs of ``argv``."""
+    times, cpu = [], []
+    for _ in range(repeat):
+        c, t = _children_cpu_s(), time.perf_counter()
+        subprocess.run(argv, env=_env(), stdout=subprocess.DEVNULL, check=True)
+        times.append(time.perf_counter() - t)
+        cpu.append(_children_cpu_s() - c)
+    return times, cpu
+
+
+def _start_up(repeat: int) -> list[dict]:
+    py = sys.executable
+    cases = [("python -c pass", [py, "-c", "pass"], None),
+             ("import typer", [py, "-c", "import typer"], None),
+             ("lmplace --version", [py, "-m", "lmplace", "--version"], ["--version"]),
+             ("lmplace -h", [py, "-m", "lmplace", "-h"], ["-h"]),
+             ("lmplace uniqueness -h", [py, "-m", "lmplace", "uniqueness", "-h"],
+              ["uniqueness", "-h"]),
+             ("lmplace place -h", [py, "-m", "lmplace", "place", "-h"], ["place", "-h"])]
+    rows = []
+    for label, argv, args in cases:
+        times, cpu = _wall(argv, repeat)
+        heavy = ""
+        if args is not None:
+            out = subprocess.run([py, "-c", MODULES_PROBE, json.dumps(args)], env=_env(),
+                                 capture_output=True, text=True, check=True).stdout
+            heavy = ", ".join(sorted(set(HEAVY) & set(json.loads(out.splitlines()[-1])))) \
+                or "none"
+        rows.append({"what": f"start-up: {label}", "best_s": min(times),
+                     "median_s": statistics.median(times), "cpu_s": min(cpu), "runs": repeat,
+                     "detail": f"heavy imports: {heavy}" if heavy else "",
+                     "note": "start-up target: lmplace --version and -h under 0.3 s"})
+    return rows
+
+
+def _tiny_map(folder: Path) -> Path:
+    import numpy as np
+
+    from lmplace.maps.grid import OccupancyGrid
+    from lmplace.maps.ros import write_ros_map
+    from lmplace.types import Raster
+
+    c = np.zeros((14, 20), np.int8)
+    c[0, :] = c[-1, :] = c[:, 0] = c[:, -1] = 1
+    c[5:9, 9:11] = 1
+    return write_ros_map(OccupancyGrid(c, Raster(0.0, 0.0, 0.0, 0.25, 14, 20)),
+                         folder / "map.yaml")
+
+
+def _numba_cache() -> list[dict]:
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        map_yaml = str(_tiny_map(folder))
+        small = ["--beams", "13", "--max-range", "4"]
+        commands = [
+            ["uniqueness", map_yaml, "-o", str(folder / "u"), *small],
+            ["place", map_yaml, "--count", "3", "-o", str(folder / "p"), *small],
+            ["localize", map_yaml, "-o", str(folder / "l"), "--trajectories", "2", "--steps",
+             "3", "--particles", "200", "--beams", "13"],
+        ]
+        env = _env(NUMBA_CACHE_DIR=str(folder / "numba-cache"))
+        rows = []
+        for run in ("first (empty cache)", "second"):
+            c, t = _children_cpu_s(), time.perf_counter()
+            proc = subprocess.run([sys.executable, "-c", COMPILE_PROBE, json.dumps(commands)],
+                                  env=env, capture_output=True, text=True)
+            if proc.returncode:
+                raise RuntimeError(proc.stderr[-2000:])
+            names = json.loads(proc.stdout.strip().splitlines()[-1])
+            rows.append({"what": f"numba: uniqueness + place + localize, {run} run",
+                         "best_s": time.perf_counter() - t, "median_s": "",
+                         "cpu_s": _children_cpu_s() - c, "runs": 1,
+                         "detail": f"{len(names)} kernels compiled"
+                                   + (f" ({', '.join(names)})" if run == "second" and names
+                                      else ""),
+                         "note": "numba cache: the second run must compile 0 kernels"})
+        return rows
+
+
+def _outputs(repeat: int) -> list[dict]:
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from lmplace.maps.grid import OccupancyGridMap
+    from lmplace.maps.synthetic import make_environment
+    from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
+    from lmplace.uniqueness import build_problem
+    from lmplace.uniqueness.result import UniquenessResult
+
+    m = OccupancyGridMap(make_environment("office-tiled-4"), 0.5)
+    sensor = LikelihoodFieldSensor(fov_deg=180, n_beams=61, max_range_m=10.0)
+    problem = build_problem(m, sensor, n_theta=4)
+    rng = np.random.default_rng(0)
+    log_un = np.log(rng.uniform(0.01, 1.0, len(problem.states)))
+    result = UniquenessResult(log_un - 1.0, log_un, (), "fast", 0.0)
+    n_landmarks = min(235, len(problem.candidates))
+    ids = problem.candidates.ids[rng.choice(len(problem.candidates), n_landmarks,
+                                            replace=False)]
+    sites = m.candidates()
+    at = {int(i): k for k, i in enumerate(sites.ids)}
+    placement_problem = SimpleNamespace(
+        uniqueness=problem, map=m, info={},
+        positions=lambda s: sites.positions[[at[int(i)] for i in s]].reshape(-1, 2))
+    placed = SimpleNamespace(problem=placement_problem, before=result, after=result,
+                             placement=SimpleNamespace(existing_ids=(), stop_count=n_landmarks,
+                                                       landmark_ids=tuple(ids.tolist()),
+                                                       placer="greedy"))
+    t, c = time.perf_counter(), time.process_time()
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401
+
+    from lmplace.placement.figures import placement_figure
+    from lmplace.uniqueness.figures import plot_uniqueness, write_uniqueness_csv
+
+    import_s, import_cpu = time.perf_counter() - t, time.process_time() - c
+    size = f"M = {len(problem.states):,}, {n_landmarks} numbered landmarks"
+    rows = [{"what": "outputs: import matplotlib and the figure modules", "best_s": import_s,
+             "median_s": "", "cpu_s": import_cpu, "runs": 1,
+             "detail": "once per command that draws"}]
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        for label, write in (
+                ("uniqueness.csv", lambda: write_uniqueness_csv(problem, result,
+                                                                out / "uniqueness.csv")),
+                ("uniqueness.png", lambda: plot_uniqueness(problem, result.u_n,
+                                                           out / "uniqueness.png",
+                                                           landmark_ids=ids)),
+                ("placement.png (2 panels)", lambda: placement_figure(placed,
+                                                                      out / "placement.png"))):
+            times, cpu = [], []
+            for _ in range(repeat):
+                t, c = time.perf_counter(), time.process_time()
+                write()
+                times.append(time.perf_counter() - t)
+                cpu.append(time.process_time() - c)
+            rows.append({"what": f"outputs: {label}", "best_s": min(times),
+                         "median_s": statistics.median(times), "cpu_s": min(cpu),
+                         "runs": repeat, "detail": size,
+                         "note": "outputs target: CSV and figures well under 1 s on a "
+                                 "20k-state floor"})
+    return rows
+
+
+def _uniqueness_command() -> list[dict]:
+    from lmplace.maps.ros import write_ros_map
+    from lmplace.maps.synthetic import make_environment
+
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        map_yaml = write_ros_map(make_environment("office-tiled-4"), folder / "map.yaml")
+        argv = [sys.executable, "-m", "lmplace", "-q", "uniqueness", str(map_yaml), "-o",
+                str(folder / "out")]
+        _wall(argv, 1)  # numba cache and page cache warm
+        times, cpu = _wall(argv, 2)
+    return [{"what": "lmplace uniqueness office-tiled-4 (whole command)", "best_s": min(times),
+             "median_s": statistics.median(times), "cpu_s": min(cpu), "runs": len(times),
+             "detail": "start-up, map, problem, engine, CSV and PNG"}]
+
+
+def run(quick: bool = False) -> list[dict]:
+    rows = _start_up(3 if quick else 9)
+    rows += _numba_cache()
+    rows += _outputs(1 if quick else 3)
+    if not quick:
+        rows += _uniqueness_command()
+    return rows
+
+
+if __name__ == "__main__":
+    for row in run("--quick" in sys.argv):
+        print(row)
