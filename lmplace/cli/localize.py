@@ -8,7 +8,6 @@ from pathlib import Path
 
 import typer
 
-from lmplace._io import atomic_write, save_figure
 from lmplace.cli._common import (
     BaseFrameOption,
     FovOption,
@@ -42,6 +41,8 @@ def _alphas(text: str | None):
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
+    from lmplace._io import atomic_write
+
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_write(path, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -250,6 +251,8 @@ def _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, 
     label = f"{len(ids)} landmarks" if ids else "no landmarks"
     fig = fraction_figure({label: (steps_, mean, std)}, radius_m=radius,
                           title=f"global localization, {particles} particles")
+    from lmplace._io import save_figure
+
     save_figure(fig, out / "fraction.png", dpi=120)
     for s, mu, sd in zip(steps_, mean, std, strict=True):
         if s in (1, 2, 3, 4, 5, 10) or s == steps_[-1]:
@@ -282,6 +285,8 @@ def _on_log(m, ids, log_path, map_transform, mode, particles, seed, radius, conv
     conv = trace.convergence(converged)
     fig = error_figure({mode: trace.error_m}, converged_at={mode: conv},
                        title=f"{Path(log_path).name}: {mode}, {particles} particles")
+    from lmplace._io import save_figure
+
     save_figure(fig, out / "error.png", dpi=120)
     after = trace.error_m[conv - 1:] if conv else trace.error_m[:0]
     verdict = (f"converged after {conv} update{'s' if conv != 1 else ''}" if conv
