@@ -41,7 +41,7 @@ system-deps:
 
 test: setup
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q -n 2 tests $(foreach p,$(PLUGINS),$(dir $(p))tests)
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup tests $(foreach p,$(PLUGINS),$(dir $(p))tests)
 
 demo: setup
 	$(BIN)/lmplace maps make symmetric --out $(DEMO_OUT)/symmetric

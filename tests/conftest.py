@@ -16,3 +16,19 @@ def shared_data() -> Path:
     if not (SHARED_DATA / "maps").is_dir():
         pytest.skip(f"real data not found at {SHARED_DATA} (see ../shared/data/README.md)")
     return SHARED_DATA
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests that share a module- or class-scoped fixture go to one xdist worker
+    (``xdist_group``, honoured by ``make test``'s ``--dist loadgroup``), so that fixture (a
+    placement run, a dask cluster, a problem with the reference engine) is built once rather
+    than once per worker; every other test is spread freely."""
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None:
+            continue
+        for name in info.names_closure:
+            defs = info.name2fixturedefs.get(name)
+            if defs and defs[-1].scope in ("module", "class"):
+                item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+                break
