@@ -69,12 +69,13 @@ def _children_cpu_s() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def _wall(argv: list[str], repeat: int) -> tuple[list[float], list[float]]:
+def _wall(argv: list[str], repeat: int, env: dict | None = None
+          ) -> tuple[list[float], list[float]]:
     """Wall and CPU seconds (user + system) of ``repeat`` runs of ``argv``."""
     times, cpu = [], []
     for _ in range(repeat):
         c, t = _children_cpu_s(), time.perf_counter()
-        subprocess.run(argv, env=_env(), stdout=subprocess.DEVNULL, check=True)
+        subprocess.run(argv, env=env or _env(), stdout=subprocess.DEVNULL, check=True)
         times.append(time.perf_counter() - t)
         cpu.append(_children_cpu_s() - c)
     return times, cpu
@@ -89,9 +90,14 @@ def _start_up(repeat: int) -> list[dict]:
              ("lmplace uniqueness -h", [py, "-m", "lmplace", "uniqueness", "-h"],
               ["uniqueness", "-h"]),
              ("lmplace place -h", [py, "-m", "lmplace", "place", "-h"], ["place", "-h"])]
+    # as installed: bytecode cached (in a temporary prefix, even under PYTHONDONTWRITEBYTECODE)
+    cache = tempfile.TemporaryDirectory()
+    env = {k: v for k, v in _env(PYTHONPYCACHEPREFIX=cache.name).items()
+           if k != "PYTHONDONTWRITEBYTECODE"}
     rows = []
     for label, argv, args in cases:
-        times, cpu = _wall(argv, repeat)
+        _wall(argv, 1, env)  # writes the bytecode
+        times, cpu = _wall(argv, repeat, env)
         heavy = ""
         if args is not None:
             out = subprocess.run([py, "-c", MODULES_PROBE, json.dumps(args)], env=_env(),
@@ -101,7 +107,9 @@ def _start_up(repeat: int) -> list[dict]:
         rows.append({"what": f"start-up: {label}", "best_s": min(times),
                      "median_s": statistics.median(times), "cpu_s": min(cpu), "runs": repeat,
                      "detail": f"heavy imports: {heavy}" if heavy else "",
-                     "note": "start-up target: lmplace --version and -h under 0.3 s"})
+                     "note": "start-up target: lmplace --version and -h under 0.3 s (bytecode "
+                             "cached, as after an install)"})
+    cache.cleanup()
     return rows
 
 
