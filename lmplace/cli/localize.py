@@ -8,7 +8,6 @@ from pathlib import Path
 
 import typer
 
-from lmplace._io import atomic_write, save_figure
 from lmplace.cli._common import (
     BaseFrameOption,
     FovOption,
@@ -24,7 +23,6 @@ from lmplace.cli._common import (
 )
 from lmplace.errors import InputError
 from lmplace.localization.presets import DEFAULT_PRESET, LOG_PRESETS, PRESETS  # noqa: F401
-from lmplace.localization.trials import LOG_MODES, LOG_SOURCES
 
 app = typer.Typer()
 
@@ -43,6 +41,8 @@ def _alphas(text: str | None):
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
+    from lmplace._io import atomic_write
+
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_write(path, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -162,6 +162,7 @@ def localize(
     output_folder(out)
     from lmplace.localization.figures import error_figure, fraction_figure
     from lmplace.localization.presets import preset_options
+    from lmplace.localization.trials import LOG_MODES, LOG_SOURCES
 
     if log is not None:
         if mode not in LOG_MODES:
@@ -268,6 +269,8 @@ def _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, 
     label = f"{len(ids)} landmarks" if ids else "no landmarks"
     fig = fraction_figure({label: (steps_, mean, std)}, radius_m=radius,
                           title=f"global localization, {particles} particles")
+    from lmplace._io import save_figure
+
     save_figure(fig, out / "fraction.png", dpi=120)
     for s, mu, sd in zip(steps_, mean, std, strict=True):
         if s in (1, 2, 3, 4, 5, 10) or s == steps_[-1]:
@@ -308,6 +311,8 @@ def _on_log(m, ids, log_path, map_transform, mode, particles, seed, radius, conv
     conv = trace.convergence(converged)
     fig = error_figure({mode: trace.error_m}, converged_at={mode: conv},
                        title=f"{Path(log_path).name}: {mode}, {particles} particles")
+    from lmplace._io import save_figure
+
     save_figure(fig, out / "error.png", dpi=120)
     after = trace.error_m[conv - 1:] if conv else trace.error_m[:0]
     verdict = (f"converged after {conv} update{'s' if conv != 1 else ''}" if conv
