@@ -245,6 +245,14 @@ def check_sensor_model(sensor, map, *, n_states: int = 20, seed: int = 0) -> Non
     Ideal scans have the documented shapes; on the working representation the true pose scores
     at least as well as any other pose (the ideal scan is the most likely one there);
     ``simulate`` is reproducible for a seed.
+
+    A sensor declaring ``observes = "landmarks"`` (detections of landmarks only, such as the
+    reflector scanner) has no fixed number of entries per scan and no beams on plain walls, so
+    two laser checks change (:func:`_check_landmark_sensor`): its simulated scan holds any
+    number of detections (not ``len(bearings_rad)`` beams), and the true pose must score best
+    on its ideal *detections* with landmarks installed (a landmark-free scan is empty and scores
+    every pose alike). Its probe-beam ``ideal_scans`` (which sites are in sight) are checked
+    like a laser's.
     """
     import numpy as np
 
@@ -264,6 +272,9 @@ def check_sensor_model(sensor, map, *, n_states: int = 20, seed: int = 0) -> Non
     lm = np.unique(scans.hit_ids[scans.hit_ids >= 0])[:2]
     with_lm = sensor.ideal_scans(map, poses, lm)
     assert np.array_equal(with_lm.landmark, np.isin(with_lm.hit_ids, lm) & (with_lm.hit_ids >= 0))
+    if getattr(sensor, "observes", "beams") == "landmarks":
+        _check_landmark_sensor(sensor, map, poses, lm, seed)
+        return
     for i in range(min(5, len(poses))):
         scan = scans.scan(i)
         ll = np.asarray(sensor.log_likelihood(map, np.zeros(0, np.int64), scan, poses,
@@ -276,6 +287,39 @@ def check_sensor_model(sensor, map, *, n_states: int = 20, seed: int = 0) -> Non
     assert np.array_equal(a.ranges, b2.ranges) and np.array_equal(a.landmark, b2.landmark), \
         "simulate must be reproducible for a seed"
     assert ((a.ranges >= 0) | np.isinf(a.ranges)).all()
+
+
+def _check_landmark_sensor(sensor, map, poses, lm, seed: int) -> None:
+    """The parts of :func:`check_sensor_model` for ``observes = "landmarks"`` sensors."""
+    import numpy as np
+
+    from lmplace.types import Scan
+
+    assert hasattr(sensor, "ideal_detections"), \
+        "a landmark sensor needs ideal_detections(map, poses, landmark_ids)"
+    sites = np.asarray(map.candidates().ids)
+    lm = np.unique(np.concatenate([lm, sites[:: max(1, len(sites) // 12)]]))
+    ideal = sensor.ideal_detections(map, poses, lm)
+    assert len(ideal) == len(poses) and all(isinstance(s, Scan) for s in ideal)
+    assert any(len(s) for s in ideal), "no pose detects any of the landmarks"
+    ev = sensor.evaluator(map, lm, working=True)
+    for i in range(min(5, len(poses))):
+        scan = ideal[i]
+        assert np.asarray(scan.landmark).all(), "landmark scans hold detections only"
+        ll = np.asarray(ev.log_likelihood(scan, poses), float)
+        assert ll.shape == (len(poses),) and np.isfinite(ll).all()
+        assert ll[i] >= ll.max() - 1e-9, "the true pose must score best on its ideal detections"
+    empty = np.asarray(sensor.log_likelihood(map, np.zeros(0, np.int64), ideal[0], poses,
+                                             working=True), float)
+    assert np.isfinite(empty).all() and np.ptp(empty) == 0, \
+        "without landmarks every pose explains the detections alike (all clutter)"
+    a = sensor.simulate(map, lm, poses[0], np.random.default_rng(seed))
+    b2 = sensor.simulate(map, lm, poses[0], np.random.default_rng(seed))
+    assert isinstance(a, Scan) and np.asarray(a.landmark).all()
+    assert np.array_equal(a.ranges, b2.ranges) and np.array_equal(a.bearings_rad,
+                                                                    b2.bearings_rad), \
+        "simulate must be reproducible for a seed"
+    assert (np.asarray(a.ranges) >= 0).all() and np.isfinite(a.ranges).all()
 
 
 def check_objective(objective, *, seed: int = 0, problem=None) -> None:
