@@ -46,6 +46,12 @@ def place_command(
     placer: str = typer.Option("greedy", "--placer", help="Placer plugin (lmplace plugins)."),
     objective: str = typer.Option("avg", "--objective",
                                   help="Objective plugin (avg, min, robust-avg, worst-one)."),
+    min_visible: int = typer.Option(None, "--min-visible",
+                                    help="coverage: landmarks every place must see (default "
+                                         "3; docs/reflectors.md)."),
+    max_gdop: float = typer.Option(None, "--max-gdop",
+                                   help="coverage: a covered place also needs the position "
+                                        "DOP of what it sees at most this."),
     miss_rate: float = typer.Option(None, "--miss-rate",
                                     help="robust-avg: probability that a landmark is missing "
                                          "(0 < P < 1)."),
@@ -131,6 +137,11 @@ def place_command(
 
     check_common_options(headings=headings, beams=beams)
     check_seed(seed)
+    if objective == "coverage" or min_visible is not None or max_gdop is not None:
+        from lmplace.cli.coverage import place_for_coverage
+
+        return place_for_coverage(**{k: v for k, v in locals().items()
+                                     if k != "place_for_coverage"})
     for option, value in (("--count", count), ("--max-count", max_count),
                           ("--extend-to", extend_to)):
         check_whole(value, option, minimum=0)

@@ -9,10 +9,10 @@ every retro-reflector they detect; the reflectors all look alike. This module is
   file may give both explicitly).
 * **Detection.** A reflector is detected from a pose when it is within ``max_range_m``, inside
   the field of view ``fov_deg``, seen from the side its normal faces within
-  ``incidence_limit_deg`` of the normal, in line of sight (the ray to it reaches its wall), and
-  at least ``min_separation_deg`` in bearing from every other such reflector (closer ones merge
-  into one blob and are not resolved, so neither is reported). :func:`visibility` gives the
-  reason for every (pose, reflector) pair.
+  ``incidence_limit_deg`` of the normal, in line of sight (the ray to it reaches its wall on
+  the map's full fidelity), and at least ``min_separation_deg`` in bearing from every other
+  such reflector (closer ones merge into one blob and are not resolved, so neither is
+  reported). :func:`visibility` gives the reason for every (pose, reflector) pair.
 * **Noise.** :meth:`ReflectorSensor.simulate` adds Gaussian range and bearing noise, drops a
   detected reflector with probability ``false_negative_rate`` (detection probability
   ``p_D = 1 - false_negative_rate``) and reports false reflectors (shiny surfaces): each probe
@@ -54,7 +54,8 @@ from lmplace.types import Scan, ScanBatch
 
 __all__ = ["REASONS", "Reflectors", "ReflectorEvaluator", "ReflectorSensor", "Visibility",
            "detections_from_scan", "site_reflectors", "visibility", "VISIBLE", "OUT_OF_RANGE",
-           "OUTSIDE_FOV", "INCIDENCE", "OCCLUDED", "UNRESOLVED"]
+           "OUTSIDE_FOV", "INCIDENCE", "OCCLUDED", "UNRESOLVED",
+           "LOS_TOLERANCE_M"]
 
 #: Reason codes of :func:`visibility` (0: detected).
 VISIBLE, OUT_OF_RANGE, OUTSIDE_FOV, INCIDENCE, OCCLUDED, UNRESOLVED = range(6)
@@ -63,6 +64,8 @@ REASONS = ("visible", "out of range", "outside fov", "incidence", "occluded", "u
 
 #: Fewest false reflectors per scan the likelihood assumes (keeps every scan's score finite).
 MIN_CLUTTER_PER_SCAN = 1e-3
+#: A native ray ending this much short of a reflector still reaches its wall, metres.
+LOS_TOLERANCE_M = 0.1
 _LOG_2PI = math.log(2.0 * math.pi)
 
 
@@ -143,7 +146,8 @@ def site_reflectors(map: MapModel, site_ids) -> Reflectors:
         r, _ = map.raycast(outside, np.arctan2(-normals[:, 1], -normals[:, 0]), 1.5 * res,
                            working=False)
         r = np.asarray(r, dtype=np.float64)
-        pts = np.where(np.isfinite(r)[:, None], outside - r[:, None] * normals,
+        pts = np.where(np.isfinite(r)[:, None],
+                       outside - np.where(np.isfinite(r), r, 0.0)[:, None] * normals,
                        centres + 0.5 * res * normals)
         for i, s in enumerate(missing):
             cache[s] = (pts[i], normals[i])
@@ -187,9 +191,14 @@ def visibility(map: MapModel, poses, reflectors: Reflectors, *, max_range_m: flo
 
     The tests in order (the first that fails is the reason): range, field of view, incidence
     (the pose must be on the side the normal faces, within ``incidence_limit_deg`` of it), line
-    of sight (a ray on the working or native map reaches the reflector's wall: it hits the
-    reflector's site or ends no nearer than the reflector minus ``0.75`` working cells),
-    angular separation from the other reflectors passing the first four tests.
+    of sight (a ray on the native map, or the working one with ``working=True``, reaches the
+    reflector's wall: it hits the reflector's site or ends no nearer than the reflector minus
+    :data:`LOS_TOLERANCE_M`, or ``0.75`` cells on the working map), angular separation from
+    the other reflectors passing the first four tests.
+
+    The sensor tests line of sight on the native map even for planning: the working grid's
+    cells fatten thin walls and would hide reflectors in plain view (on the Intel lab, 2.9 % of
+    the free places could see no 3 reflectors that way).
     """
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
     p, n = len(poses), len(reflectors)
@@ -213,7 +222,8 @@ def visibility(map: MapModel, poses, reflectors: Reflectors, *, max_range_m: flo
         angles = np.arctan2(d[pi, ji, 1], d[pi, ji, 0])
         r, hit = map.raycast(poses[pi, :2], angles, max_range_m + res, working=working)
         r, hit = np.asarray(r, dtype=np.float64), np.asarray(hit)
-        seen = (hit == reflectors.ids[ji]) | (r >= rng[pi, ji] - 0.75 * res)
+        tol = 0.75 * res if working else min(LOS_TOLERANCE_M, 0.75 * res)
+        seen = (hit == reflectors.ids[ji]) | (r >= rng[pi, ji] - tol)
         reason[pi[~seen], ji[~seen]] = OCCLUDED
     if min_separation_deg > 0 and n > 1:
         _unresolved(reason, bearing, math.radians(min_separation_deg))
@@ -328,7 +338,8 @@ class ReflectorEvaluator(ScanEvaluator):
     reflectors : Reflectors
         The installed reflectors.
     working : bool
-        Line of sight on the working (uniqueness) or native (localization) map.
+        Kept for the interface: line of sight is always tested on the native map
+        (:func:`visibility`), so uniqueness and localization score the same model.
     max_range_m, temperature
         See :class:`~lmplace.interfaces.ScanEvaluator` (``z_hit``/``z_rand`` must stay 1/0 and
         ``combination`` ``"product"``: the model has its own clutter term).
@@ -358,7 +369,7 @@ class ReflectorEvaluator(ScanEvaluator):
         s = self.sensor
         return visibility(self.map, poses, self.reflectors, max_range_m=self.max_range_m,
                           fov_deg=s.fov_deg, incidence_limit_deg=s.incidence_limit_deg,
-                          min_separation_deg=s.min_separation_deg, working=self.working)
+                          min_separation_deg=s.min_separation_deg, working=False)
 
     def log_likelihood(self, scan: Scan, poses: np.ndarray) -> np.ndarray:
         """``log p(scan | pose, m)`` ``(P,)`` for poses ``(P, 3)`` (before the temperature)."""
@@ -471,14 +482,15 @@ class ReflectorSensor(SensorModel):
         return site_reflectors(map, landmark_ids)
 
     def landmark_visibility(self, map: MapModel, poses, reflectors: Reflectors, *,
-                            working: bool = True) -> Visibility:
-        """:func:`visibility` with this sensor's settings (what coverage objectives read)."""
+                            working: bool = False) -> Visibility:
+        """:func:`visibility` with this sensor's settings (what coverage objectives read;
+        line of sight on the native map unless ``working``)."""
         return visibility(map, poses, reflectors, max_range_m=self.max_range_m,
                           fov_deg=self.fov_deg, incidence_limit_deg=self.incidence_limit_deg,
                           min_separation_deg=self.min_separation_deg, working=working)
 
     def ideal_detections(self, map: MapModel, poses, landmark_ids, *,
-                         working: bool = True) -> list[Scan]:
+                         working: bool = False) -> list[Scan]:
         """The noise-free reflector scan of every pose ``(P, 3)``."""
         refl = landmark_ids if isinstance(landmark_ids, Reflectors) else \
             self.reflectors(map, landmark_ids)

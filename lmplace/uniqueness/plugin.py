@@ -1,5 +1,5 @@
 """Built-in plugin: the ``reference`` and ``fast`` engines and the ``avg``, ``min``, ``robust-avg``
-and ``worst-one`` objectives.
+``worst-one`` and ``coverage`` objectives.
 
 Engines are a plugin kind like any other (docs/design.md, section 5): a third-party engine
 registers ``(problem, **options) -> Engine`` under ``lmplace_register_engines``.
@@ -47,3 +47,13 @@ def lmplace_register_objectives(register):
     register("worst-one", WorstOneUniqueness,
              options="lmplace.uniqueness.robust:WorstOneUniqueness",
              summary="mean U_n after losing the single most important landmark")
+    register("coverage", _coverage, options="lmplace.uniqueness.coverage:CoverageObjective",
+             summary="share of places seeing at least min_visible landmarks (optionally with "
+                     "GDOP <= max_gdop); place --objective coverage uses its own greedy")
+
+
+def _coverage(**options):
+    """Factory of the ``coverage`` objective (the integrator's rule, docs/reflectors.md)."""
+    from lmplace.uniqueness.coverage import CoverageObjective
+
+    return CoverageObjective(**options)

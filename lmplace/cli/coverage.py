@@ -1,0 +1,97 @@
+"""``lmplace place --objective coverage``: the coverage-first placement of
+:mod:`lmplace.placement.coverage` behind the ``place`` command (docs/reflectors.md)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+
+from lmplace.errors import InputError
+
+#: ``place`` flags that mean nothing to the coverage greedy, with their defaults.
+_NOT_FOR_COVERAGE = {"miss_rate": ("--miss-rate", None), "miss_samples": ("--miss-samples", None),
+                     "tolerance": ("--tolerance", False), "epsilon": ("--epsilon", None),
+                     "extend_to": ("--extend-to", None), "radius": ("--radius", None),
+                     "region": ("--region", None), "resume": ("--resume", False),
+                     "executor": ("--executor", None), "address": ("--address", None),
+                     "workers": ("--workers", None), "amcl_params": ("--amcl-params", None)}
+
+
+def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, placer: str,
+                       min_visible: int | None, max_gdop: float | None, count, max_count,
+                       sensor: str, fov_deg, beams, max_range, map_kind, resolution, headings,
+                       engine: str, existing, mask_forbidden, mask_mountable, allow_clutter,
+                       traffic, map_transform, traffic_kernel, mount_height, stripe_hits,
+                       detection_range, laser_resolution_deg, stripe_height, **others) -> None:
+    """Check the flags, run :func:`lmplace.placement.coverage.run_coverage_job` and print the
+    coverage share and the worst places."""
+    from lmplace.cli._common import SENSOR_FLAGS, check_plugin_options, console
+    from lmplace.cli.sheet import mount_options
+    from lmplace.placement.coverage import run_coverage_job
+    from lmplace.validation import (
+        check_at_most,
+        check_common_options,
+        check_number,
+        check_whole,
+    )
+
+    if objective != "coverage":
+        raise InputError(f"--min-visible and --max-gdop apply only to --objective coverage "
+                         f"(got --objective {objective})",
+                         field="--min-visible" if min_visible is not None else "--max-gdop")
+    if placer != "greedy":
+        raise InputError(f"--objective coverage places with its own greedy (got --placer "
+                         f"{placer})", field="--placer")
+    for key, (flag, default) in _NOT_FOR_COVERAGE.items():
+        if others.get(key, default) != default:
+            raise InputError(f"{flag} does not apply to --objective coverage", field=flag)
+    if len(map_paths) != 1:
+        raise InputError("--objective coverage places one map at a time", field="MAP")
+    check_common_options(headings=headings, beams=beams)
+    k = 3 if min_visible is None else check_whole(min_visible, "--min-visible", minimum=1)
+    check_number(max_gdop, "--max-gdop", positive=True)
+    for option, value in (("--count", count), ("--max-count", max_count)):
+        check_whole(value, option, minimum=0)
+    check_at_most(count, "--count", max_count, "--max-count")
+    # only the sensor flags given on the command line: place's defaults are the laser's
+    # (180°, 61 beams, 10 m), not every sensor's
+    given = _given_flags()
+    sensor_options = {key: v for key, flag, v in (("fov_deg", "fov_deg", fov_deg),
+                                                  ("n_beams", "beams", beams),
+                                                  ("max_range_m", "max_range", max_range))
+                      if flag in given or sensor == "likelihood-field"}
+    check_plugin_options("sensor", sensor, sensor_options, SENSOR_FLAGS)
+    result, report = run_coverage_job(
+        str(map_paths[0]), out, sensor=sensor, sensor_options=sensor_options,
+        map_kind=map_kind, resolution_m=resolution, n_theta=headings, min_visible=k,
+        max_gdop=max_gdop, traffic=None if traffic is None else str(traffic),
+        map_transform=map_transform, traffic_kernel_m=traffic_kernel,
+        existing=None if existing is None else str(existing),
+        mask_forbidden=None if mask_forbidden is None else str(mask_forbidden),
+        mask_mountable=None if mask_mountable is None else str(mask_mountable),
+        allow_clutter=allow_clutter, count=count, max_count=max_count, engine=engine,
+        mounting=asdict(mount_options(mount_height, stripe_hits, detection_range,
+                                      laser_resolution_deg, stripe_height)))
+    console.print(f"placed {len(result.landmark_ids)} landmarks ({len(result.existing_ids)} "
+                  f"kept) for coverage with sensor {sensor}: stop: {result.stop_reason}; "
+                  f"coverable {100 * result.coverable_share:.2f} %; ties by "
+                  f"{result.info.get('tie_break')}")
+    for line in report.lines():
+        console.print(line)
+    console.print(f"wrote {out}/landmarks.yaml, landmarks.csv, coverage.csv, coverage.png")
+
+
+def _given_flags() -> set[str]:
+    """Parameter names given on the command line of the running command (all the sensor flags
+    when called outside a command)."""
+    try:  # newer typer bundles its own click
+        from typer._click.core import ParameterSource
+        from typer._click.globals import get_current_context
+    except ImportError:  # pragma: no cover - typer on the click package
+        from click import get_current_context
+        from click.core import ParameterSource
+    ctx = get_current_context(silent=True)
+    if ctx is None:
+        return {"fov_deg", "beams", "max_range"}
+    return {name for name in ctx.params
+            if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None)}

@@ -1,0 +1,124 @@
+"""Coverage objectives and the coverage greedy: GDOP, the multi-cover greedy on hand-made
+visibility, laser and reflector visibility, the objective's contract and the CLI."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from lmplace.cli import main
+from lmplace.maps.ros import write_ros_map
+from lmplace.placement.coverage import coverage_greedy, coverage_report
+from lmplace.testing import check_objective, make_tiny_grid
+from lmplace.uniqueness.coverage import (
+    CoverageObjective,
+    LandmarkVisibility,
+    gdop,
+    landmark_visibility,
+)
+
+
+def _vis(seen: np.ndarray, landmark_xy=None, place_xy=None) -> LandmarkVisibility:
+    p, n = seen.shape
+    place_xy = np.zeros((p, 2)) if place_xy is None else np.asarray(place_xy, float)
+    if landmark_xy is None:  # spread around every place so any two span the plane
+        a = np.linspace(0, 2 * np.pi, n, endpoint=False) + 0.3
+        landmark_xy = 5 * np.column_stack([np.cos(a), np.sin(a)])
+    reason = np.where(seen, 0, 1).astype(np.int8)
+    return LandmarkVisibility(np.arange(n) * 10, np.asarray(landmark_xy, float), place_xy,
+                              reason, np.arange(p), True)
+
+
+def test_gdop_of_even_and_collinear_sets():
+    ring = [[np.cos(a), np.sin(a)] for a in np.linspace(0, 2 * np.pi, 4, endpoint=False)]
+    assert gdop([0, 0], ring) == pytest.approx(math.sqrt(4 / 4))
+    assert gdop([0, 0], [[1, 0], [-2, 0], [5, 0]]) == math.inf  # on one line through the place
+    assert gdop([0, 0], [[1, 0]]) == math.inf
+    assert gdop([0, 0], [[1, 0], [0, 1]]) == pytest.approx(math.sqrt(2))
+
+
+def test_greedy_meets_every_demand_with_the_fewest_on_a_known_instance():
+    # 4 places need 2 each; landmark 0 and 1 are seen by all, 2 and 3 by two places each
+    seen = np.array([[1, 1, 1, 0], [1, 1, 1, 0], [1, 1, 0, 1], [1, 1, 0, 1]], bool)
+    r = coverage_greedy(_vis(seen), min_visible=2)
+    assert r.landmark_ids == (0, 10) and r.stop_reason == "covered"
+    np.testing.assert_allclose(r.share_trace, [0, 0, 1])
+
+
+def test_greedy_stops_at_what_can_be_covered_and_reports_it():
+    seen = np.array([[1, 1, 1], [1, 0, 0], [0, 1, 1]], bool)
+    r = coverage_greedy(_vis(seen), min_visible=2)
+    assert r.coverable_share == pytest.approx(2 / 3)
+    assert r.share_trace[-1] == pytest.approx(2 / 3) and r.stop_reason == "covered"
+    rep = coverage_report(_vis(seen), r.selected_ids, min_visible=2)
+    assert rep.worst(5) == [1] and "sees 0 of 2" in rep.why(1)
+
+
+def test_ties_go_to_the_tie_break_then_the_lowest_id():
+    seen = np.array([[1, 1, 1]], bool)
+    assert coverage_greedy(_vis(seen), min_visible=1).landmark_ids == (0,)
+    r = coverage_greedy(_vis(seen), min_visible=1,
+                        tie_break=lambda ids, picks: np.asarray(ids, float))
+    assert r.landmark_ids == (20,)
+
+
+def test_traffic_weights_and_existing_landmarks():
+    seen = np.array([[1, 0], [0, 1]], bool)
+    r = coverage_greedy(_vis(seen), min_visible=1, weights=np.array([1.0, 3.0]))
+    assert r.landmark_ids[0] == 10 and r.share_trace[1] == pytest.approx(0.75)
+    kept = coverage_greedy(_vis(seen), min_visible=1, existing_ids=(10,))
+    assert kept.landmark_ids == (0,) and kept.share_trace[0] == pytest.approx(0.5)
+
+
+def test_max_gdop_asks_for_a_better_spread():
+    place = np.zeros((1, 2))
+    lm = np.array([[5.0, 0.0], [5.0, 0.3], [0.0, 5.0], [-5.0, 0.0]])
+    seen = np.ones((1, 4), bool)
+    plain = coverage_greedy(_vis(seen, lm, place), min_visible=2)
+    geo = coverage_greedy(_vis(seen, lm, place), min_visible=2, max_gdop=1.5)
+    assert len(plain.landmark_ids) == 2
+    picked = lm[[i // 10 for i in geo.selected_ids]]
+    assert gdop(place[0], picked) <= 1.5
+
+
+def test_laser_visibility_follows_the_ideal_beams(tiny_problem):
+    problem = tiny_problem.uniqueness
+    vis = landmark_visibility(problem)
+    h = problem.scans.hit_ids
+    x = 5
+    hit = set(h[x][h[x] >= 0].tolist())
+    seen = set(vis.site_ids[vis.visible[x]].tolist())
+    assert seen == hit & set(vis.site_ids.tolist())
+    assert vis.per_state and len(vis.place_xy) == len(problem.states)
+
+
+def test_coverage_objective_contract():
+    check_objective(CoverageObjective(min_visible=2))
+
+
+def test_place_coverage_from_the_cli(tmp_path, capsys):
+    grid = write_ros_map(make_tiny_grid(), tmp_path / "map" / "map.yaml")
+    out = tmp_path / "out"
+    assert main(["place", str(grid), "--sensor", "reflector", "--objective", "coverage",
+                 "--min-visible", "3", "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "coverage: 100.00 % of places see >= 3 landmarks" in text
+    doc = yaml.safe_load((out / "landmarks.yaml").read_text())
+    assert doc["objective"] == "coverage" and doc["objective_after"] == 1.0
+    first = doc["landmarks"][0]["mount"]
+    assert abs(math.hypot(*first["normal"]) - 1) < 1e-5
+    rows = (out / "coverage.csv").read_text().splitlines()
+    assert rows[0].startswith("x,y,seen,gdop,covered") and len(rows) > 40
+    assert (out / "coverage.png").is_file()
+
+
+def test_place_coverage_refuses_flags_that_do_not_apply(tmp_path, capsys):
+    grid = write_ros_map(make_tiny_grid(), tmp_path / "map" / "map.yaml")
+    assert main(["place", str(grid), "--objective", "coverage", "--epsilon", "2",
+                 "-o", str(tmp_path / "o")]) == 2
+    assert "--epsilon does not apply to --objective coverage" in capsys.readouterr().err
+    assert main(["place", str(grid), "--min-visible", "2", "-o", str(tmp_path / "o")]) == 2
+    assert "apply only to --objective coverage" in capsys.readouterr().err
