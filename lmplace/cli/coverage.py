@@ -55,7 +55,7 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
     check_at_most(count, "--count", max_count, "--max-count")
     # only the sensor flags given on the command line: place's defaults are the laser's
     # (180°, 61 beams, 10 m), not every sensor's
-    given = _given_flags()
+    given = given_flags()
     sensor_options = {key: v for key, flag, v in (("fov_deg", "fov_deg", fov_deg),
                                                   ("n_beams", "beams", beams),
                                                   ("max_range_m", "max_range", max_range))
@@ -81,7 +81,7 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
     console.print(f"wrote {out}/landmarks.yaml, landmarks.csv, coverage.csv, coverage.png")
 
 
-def _given_flags() -> set[str]:
+def given_flags() -> set[str]:
     """Parameter names given on the command line of the running command (all the sensor flags
     when called outside a command)."""
     try:  # newer typer bundles its own click
@@ -92,6 +92,6 @@ def _given_flags() -> set[str]:
         from click.core import ParameterSource
     ctx = get_current_context(silent=True)
     if ctx is None:
-        return {"fov_deg", "beams", "max_range"}
+        return {"fov_deg", "beams", "max_range", "range_noise", "fn_rate", "fp_rate"}
     return {name for name in ctx.params
             if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None)}

@@ -167,6 +167,7 @@ def localize(
             amcl_params, given, sensor_options, max_range)
         labels = {k: labels.get(k, f"{k} (from --amcl-params)") for k in given}
     opts = preset_options(preset, "simulated" if log is None else mode, **given)
+    opts = _for_localizer(localizer_name, opts, given)
     labels = {k: labels.get(k, f"{k} (from --preset {preset}; --preset plain sets none)")
               for k in opts}
     make_localizer = _localizer(localizer_name, opts, labels)
@@ -178,9 +179,9 @@ def localize(
 
         ids = tuple(int(i) for i in read_landmarks(landmarks, m))
     if log is None:
-        sensor = _sensor(sensor_name, dict(sensor_options, fov_deg=fov_deg, n_beams=beams,
-                                           **({} if max_range is None
-                                              else {"max_range_m": max_range})))
+        sensor = _sensor(sensor_name, _explicit_for(sensor_name, dict(
+            sensor_options, fov_deg=fov_deg, n_beams=beams,
+            **({} if max_range is None else {"max_range_m": max_range}))))
         out.mkdir(parents=True, exist_ok=True)
         _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, radius,
                    opts, fraction_figure, make_localizer)
@@ -210,6 +211,40 @@ def _localizer(name: str, options: dict, labels: dict):
 
     check_plugin_options("localizer", name, options, labels)
     return get_registry().get("localizer", name).factory
+
+
+#: The sensor options of the flags of this command.
+_SENSOR_PARAMETERS = {"fov_deg": "fov_deg", "n_beams": "beams", "max_range_m": "max_range",
+                      "range_noise_m": "range_noise", "false_negative_rate": "fn_rate",
+                      "false_positive_rate": "fp_rate"}
+
+
+def _explicit_for(sensor_name: str, options: dict) -> dict:
+    """The flags' defaults are the laser's (180°, 61 beams, its noise): another sensor gets
+    only the sensor flags given on the command line and keeps its own defaults (a reflector
+    scanner's 360°, 30 m, 2 cm)."""
+    if sensor_name == "likelihood-field":
+        return options
+    from lmplace.cli.coverage import given_flags
+
+    given = given_flags()
+    return {k: v for k, v in options.items() if _SENSOR_PARAMETERS.get(k, k) in given}
+
+
+def _for_localizer(name: str, opts: dict, given: dict) -> dict:
+    """The preset's options the localizer ``name`` takes, and every option given explicitly
+    (a preset's MCL settings mean nothing to a localizer without particles weights, such as
+    ``reflector``; an explicit flag it does not take is still refused)."""
+    from lmplace.errors import UnknownPluginError
+    from lmplace.registry import get_registry
+
+    try:
+        declared = get_registry().options("localizer", name)
+    except UnknownPluginError:
+        return opts  # refused with the known names by _localizer
+    if declared.open:
+        return opts
+    return {k: v for k, v in opts.items() if k in given or k in declared.names}
 
 
 def _amcl(path: Path, given: dict, sensor_options: dict, max_range):

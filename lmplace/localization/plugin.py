@@ -1,4 +1,4 @@
-"""Built-in plugin: the mcl localizer."""
+"""Built-in plugin: the mcl and reflector localizers."""
 
 from __future__ import annotations
 
@@ -12,9 +12,20 @@ def _mcl(map, sensor, landmark_ids=(), **options):
     return make_mcl(map, sensor, landmark_ids, **options)
 
 
+def _reflector(map, sensor, landmark_ids=(), **options):
+    """Factory of the ``reflector`` localizer (constellation matching, then an EKF)."""
+    from lmplace.localization.reflector import ReflectorLocalizer
+
+    return ReflectorLocalizer(map, sensor, landmark_ids, **options)
+
+
 @hookimpl
 def lmplace_register_localizers(register):
     # options from MonteCarloLocalizer's signature (after map, sensor, landmark_ids), imported
     # only when they are first checked
     register("mcl", _mcl, options="lmplace.localization.mcl:MonteCarloLocalizer",
              summary="Monte Carlo localization, likelihood field with landmark beams")
+    register("reflector", _reflector,
+             options="lmplace.localization.reflector:ReflectorLocalizer",
+             summary="reflector navigation: global fix by constellation matching (every "
+                     "hypothesis, ambiguity reported), EKF tracking, re-localization")
