@@ -380,6 +380,17 @@ def _check_context_objective(objective, problem) -> None:
                                err_msg="fast and reference sessions disagree")
 
 
+def _landmark_problem():
+    """A uniqueness problem on :func:`make_tiny_grid` at 1 m with the reflector scanner
+    (8 m range) and 2 headings: for engines of landmark-only sensors."""
+    from lmplace.maps.grid import OccupancyGridMap
+    from lmplace.sensing.reflector import ReflectorSensor
+    from lmplace.uniqueness import build_problem
+
+    return build_problem(OccupancyGridMap(make_tiny_grid(), 1.0),
+                         ReflectorSensor(max_range_m=8.0, n_beams=36), n_theta=2)
+
+
 def _coarse_problem():
     """A uniqueness problem on :func:`make_tiny_grid` at 1 m with a 9-beam sensor."""
     from lmplace.maps.grid import OccupancyGridMap
@@ -390,8 +401,37 @@ def _coarse_problem():
                          LikelihoodFieldSensor(fov_deg=180.0, n_beams=9, max_range_m=4.0))
 
 
+class LiteralLandmarkEngine:
+    """Eq. 5 through a landmark-only sensor's public methods alone, pair by pair: the ground
+    truth :func:`check_engine` holds a landmark engine to (``ideal_detections`` of each state,
+    scored from every state by its ``evaluator``)."""
+
+    name = "literal-landmark"
+
+    def __init__(self, problem):
+        self.problem = problem
+
+    def evaluate(self, landmark_ids=()):
+        import numpy as np
+        from scipy.special import logsumexp
+
+        from lmplace.uniqueness.result import UniquenessResult
+
+        p = self.problem
+        ids = p.check_landmarks(landmark_ids)
+        poses = p.states.poses
+        ev = p.sensor.evaluator(p.map, np.asarray(ids, dtype=np.int64), working=True)
+        scans = p.sensor.ideal_detections(p.map, poses, np.asarray(ids, dtype=np.int64))
+        log_u, log_un = np.empty(len(poses)), np.empty(len(poses))
+        for x, scan in enumerate(scans):
+            ll = np.array([ev.log_likelihood(scan, poses[y:y + 1])[0] for y in range(len(poses))])
+            lse = float(logsumexp(ll))
+            log_u[x], log_un[x] = -lse, ll[x] - lse
+        return UniquenessResult(log_u, log_un, ids, self.name, 0.0, p.normalization, {})
+
+
 def check_engine(factory, problem, *, atol_log: float = 1e-6, n_picks: int = 2,
-                 seed: int = 0) -> None:
+                 seed: int = 0, reference=None) -> None:
     """Contract test of a uniqueness engine factory ``(problem, **options) -> engine``.
 
     ``evaluate`` gives a :class:`~lmplace.uniqueness.result.UniquenessResult` of the right
@@ -399,6 +439,8 @@ def check_engine(factory, problem, *, atol_log: float = 1e-6, n_picks: int = 2,
     ``atol_log``, with and without landmarks; a session that adds landmarks one at a time
     matches a fresh ``evaluate``; ``candidate_values`` (``avg``) is NaN for placed
     candidates and equals fresh evaluations for the others; ``best_candidate`` is their argmax.
+    ``reference`` is the ground truth's factory (default the reference engine; for a
+    landmark-only sensor's problem :class:`LiteralLandmarkEngine`).
     """
     import numpy as np
 
@@ -407,7 +449,10 @@ def check_engine(factory, problem, *, atol_log: float = 1e-6, n_picks: int = 2,
     from lmplace.uniqueness.result import UniquenessResult, argmax_lowest_id
 
     engine = factory(problem)
-    reference = ReferenceEngine(problem)
+    if reference is None:
+        landmark_only = getattr(problem.sensor, "observes", "beams") == "landmarks"
+        reference = LiteralLandmarkEngine if landmark_only else ReferenceEngine
+    reference = reference(problem)
     m = len(problem.states)
     rng = np.random.default_rng(seed)
     cand = np.asarray(problem.candidates.ids, dtype=np.int64)
@@ -563,7 +608,9 @@ class PluginCheck:
         if self.kind == "sensor":
             check_sensor_model(entry.factory(**opts), tiny.map)
         elif self.kind == "engine":
-            check_engine(lambda problem: entry.factory(problem, **opts), tiny.coarse)
+            landmark_only = getattr(entry.factory, "observes", "beams") == "landmarks"
+            check_engine(lambda problem: entry.factory(problem, **opts),
+                         _landmark_problem() if landmark_only else tiny.coarse)
         elif self.kind == "placer":
             check_placer(entry.factory(**opts), tiny.problem)
         elif self.kind == "localizer":

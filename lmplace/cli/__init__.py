@@ -52,7 +52,7 @@ CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"]}
 
 
 def _assemble() -> None:
-    from lmplace.cli import localize, maps, place, plugins, sheet, study, uniqueness
+    from lmplace.cli import check, localize, maps, place, plugins, sheet, study, uniqueness
 
     app.info.context_settings = {**(app.info.context_settings or {}), **CONTEXT_SETTINGS}
     groups = {"maps": maps.app, "study": study.app}
@@ -62,6 +62,7 @@ def _assemble() -> None:
     app.add_typer(place.app)
     app.add_typer(localize.app)
     app.add_typer(sheet.app)
+    app.add_typer(check.app)
     app.add_typer(study.app, name="study")
     app.add_typer(__import__("lmplace.cli.explore", fromlist=["app"]).app)
     _add_plugin_commands(groups)

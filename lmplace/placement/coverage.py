@@ -475,8 +475,7 @@ def write_coverage_layout(problem, result: CoverageResult, vis: LandmarkVisibili
     out.mkdir(parents=True, exist_ok=True)
     ids = result.selected_ids
     mounts = reflector_mounts(problem, vis, ids, mounting)
-    pos = np.array([[m.x_m, m.y_m] for m in mounts]).reshape(-1, 2) if mounts and \
-        all(m is not None for m in mounts) else _site_xy(problem, ids)
+    pos = _site_xy(problem, ids)  # the site's centre, as every layout; the face is the mount
     gains = np.diff(result.share_trace)
     records = layout_records(result.landmark_ids, pos, existing_ids=result.existing_ids,
                              gains=gains, mounts=mounts)
@@ -498,7 +497,9 @@ def write_coverage_layout(problem, result: CoverageResult, vis: LandmarkVisibili
         for k, s in enumerate(result.landmark_ids):
             writer.writerow([len(result.existing_ids) + k + 1, s,
                              f"{result.share_trace[k + 1]:.6f}"])
-    coverage_figure(problem, report, pos, mounts, out / "coverage.png")
+    face = np.array([[m.x_m, m.y_m] if m is not None else pos[k] for k, m in
+                     enumerate(mounts)]).reshape(-1, 2) if mounts is not None else pos
+    coverage_figure(problem, report, face, mounts, out / "coverage.png")
 
 
 def _site_xy(problem, ids) -> np.ndarray:

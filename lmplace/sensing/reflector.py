@@ -53,8 +53,8 @@ from lmplace.sensing.laser import _positive, _rate, beam_bearings
 from lmplace.types import Scan, ScanBatch
 
 __all__ = ["REASONS", "Reflectors", "ReflectorEvaluator", "ReflectorSensor", "Visibility",
-           "detections_from_scan", "site_reflectors", "visibility", "VISIBLE", "OUT_OF_RANGE",
-           "OUTSIDE_FOV", "INCIDENCE", "OCCLUDED", "UNRESOLVED",
+           "detections_from_scan", "set_reflector_geometry", "site_reflectors", "visibility",
+           "VISIBLE", "OUT_OF_RANGE", "OUTSIDE_FOV", "INCIDENCE", "OCCLUDED", "UNRESOLVED",
            "LOS_TOLERANCE_M"]
 
 #: Reason codes of :func:`visibility` (0: detected).
@@ -156,6 +156,14 @@ def site_reflectors(map: MapModel, site_ids) -> Reflectors:
     xy = np.array([cache[int(i)][0] for i in ids])
     n = np.array([cache[int(i)][1] for i in ids])
     return Reflectors(ids, xy, n)
+
+
+def set_reflector_geometry(map: MapModel, reflectors: Reflectors) -> None:
+    """Use known reflector points and normals (a layout file's mounts) for these sites on this
+    map object instead of the ones :func:`site_reflectors` derives."""
+    cache = _cache(map)
+    for i, s in enumerate(reflectors.ids):
+        cache[int(s)] = (reflectors.xy[i].copy(), reflectors.normals[i].copy())
 
 
 def _cache(map: MapModel) -> dict:

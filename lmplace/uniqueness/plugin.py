@@ -26,6 +26,17 @@ def _fast(problem, **options):
     return FastEngine(problem, **options)
 
 
+def _landmark(problem, **options):
+    """Factory of the ``landmark`` engine (eq. 5 with a landmark-only sensor's detections)."""
+    from lmplace.uniqueness.landmark import LandmarkEngine
+
+    return LandmarkEngine(problem, **options)
+
+
+#: The problems the landmark engine takes: a landmark-only sensor's (contract checks read it).
+_landmark.observes = "landmarks"
+
+
 @hookimpl
 def lmplace_register_engines(register):
     register("reference", _reference, options="lmplace.uniqueness.reference:ReferenceEngine",
@@ -33,6 +44,9 @@ def lmplace_register_engines(register):
     register("fast", _fast, options="lmplace.uniqueness.fast:FastEngine",
              summary="screened pairs (relative likelihood >= tau), incremental greedy sessions "
                      "with exact bounds (likelihood-field sensors)")
+    register("landmark", _landmark, options="lmplace.uniqueness.landmark:LandmarkEngine",
+             summary="eq. 5 literally for landmark-only sensors (reflector): each state's "
+                     "ideal detections scored from every state; small maps")
 
 
 @hookimpl

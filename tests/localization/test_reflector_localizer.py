@@ -159,3 +159,33 @@ def test_localize_cli_with_the_reflector(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "step   3: fraction within 1.5 m = 1.000" in text
     assert (out / "localization.csv").is_file()
+
+
+def test_check_reports_coverage_gdop_and_ambiguous_places(tmp_path, capsys):
+    m, _ = _hall()
+    path = write_ros_map(m.grid, tmp_path / "map" / "hall.yaml")
+    # four reflectors at the corners of the hall's rectangle, facing in: symmetric
+    layout = tmp_path / "corners.csv"
+    layout.write_text("x,y,normal_x,normal_y,height_m\n"
+                      "2.1,0.1,0,1,0.5\n17.9,9.9,0,-1,0.5\n17.9,0.1,0,1,0.5\n2.1,9.9,0,-1,0.5\n")
+    assert main(["check", str(layout), "--map", str(path), "-o", str(tmp_path / "c")]) == 0
+    text = capsys.readouterr().out
+    assert "4 reflectors, mounted 0.50-0.50 m high" in text
+    assert "coverage:" in text and "ambiguous places:" in text
+    amb = int(text.split("ambiguous places: ")[1].split(" of")[0])
+    assert amb > 0  # the rectangle looks the same turned by 180°
+    assert (tmp_path / "c" / "coverage.csv").is_file()
+    layout.write_text("x,y,normal_x,normal_y\n2.1,0.1,0,1\n17.9,9.9,0,-1\n17.9,0.1,0,1\n"
+                      "2.1,9.9,0,-1\n6.0,9.9,0,-1\n")
+    assert main(["check", str(layout), "--map", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert int(text.split("ambiguous places: ")[1].split(" of")[0]) < amb
+
+
+def test_check_refuses_a_bad_normal(tmp_path, capsys):
+    m, _ = _hall()
+    path = write_ros_map(m.grid, tmp_path / "map" / "hall.yaml")
+    layout = tmp_path / "bad.csv"
+    layout.write_text("x,y,normal_x,normal_y\n2.1,0.1,0,0\n")
+    assert main(["check", str(layout), "--map", str(path)]) == 2
+    assert "normal" in capsys.readouterr().err
