@@ -232,19 +232,19 @@ def _explicit_for(sensor_name: str, options: dict) -> dict:
 
 
 def _for_localizer(name: str, opts: dict, given: dict) -> dict:
-    """The preset's options the localizer ``name`` takes, and every option given explicitly
-    (a preset's MCL settings mean nothing to a localizer without particles weights, such as
-    ``reflector``; an explicit flag it does not take is still refused)."""
+    """The options for the localizer ``name``: all of them, unless its factory says it takes
+    no preset (``factory.uses_presets = False``, as ``reflector``, which has no MCL settings):
+    then only the options given explicitly (a flag it does not take is still refused)."""
     from lmplace.errors import UnknownPluginError
     from lmplace.registry import get_registry
 
     try:
-        declared = get_registry().options("localizer", name)
+        factory = get_registry().get("localizer", name).factory
     except UnknownPluginError:
         return opts  # refused with the known names by _localizer
-    if declared.open:
+    if getattr(factory, "uses_presets", True):
         return opts
-    return {k: v for k, v in opts.items() if k in given or k in declared.names}
+    return {k: v for k, v in opts.items() if k in given}
 
 
 def _amcl(path: Path, given: dict, sensor_options: dict, max_range):

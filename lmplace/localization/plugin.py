@@ -19,6 +19,10 @@ def _reflector(map, sensor, landmark_ids=(), **options):
     return ReflectorLocalizer(map, sensor, landmark_ids, **options)
 
 
+#: ``lmplace localize`` gives it no preset options (the presets are MCL's settings).
+_reflector.uses_presets = False
+
+
 @hookimpl
 def lmplace_register_localizers(register):
     # options from MonteCarloLocalizer's signature (after map, sensor, landmark_ids), imported

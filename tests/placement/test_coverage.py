@@ -122,3 +122,18 @@ def test_place_coverage_refuses_flags_that_do_not_apply(tmp_path, capsys):
     assert "--epsilon does not apply to --objective coverage" in capsys.readouterr().err
     assert main(["place", str(grid), "--min-visible", "2", "-o", str(tmp_path / "o")]) == 2
     assert "apply only to --objective coverage" in capsys.readouterr().err
+
+
+def test_laser_coverage_breaks_ties_by_uniqueness(tiny_map, tiny_sensor):
+    from lmplace.placement.coverage import place_coverage
+    from lmplace.uniqueness import make_engine
+
+    problem, r, vis = place_coverage(tiny_map, tiny_sensor, min_visible=2, count=3)
+    assert r.info["tie_break"] == "uniqueness (fast)" and len(r.landmark_ids) == 3
+    plain = place_coverage(tiny_map, tiny_sensor, min_visible=2, count=3, tie_break=None)[1]
+    eng = make_engine("fast", problem)
+    # the first pick: among the candidates of the highest demand, the one of best avg U_n
+    gains = vis.visible[:, vis.columns(problem.candidates.ids)].sum(0)
+    tied = problem.candidates.ids[gains == gains.max()]
+    best = max(tied, key=lambda s: (eng.evaluate([s]).average, -s))
+    assert r.landmark_ids[0] == best and plain.landmark_ids[0] == tied.min()
