@@ -345,7 +345,7 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     if callable(weights):
         weights = weights(problem.states)
     used = np.union1d(problem.candidates.ids, np.asarray(existing, dtype=np.int64))
-    vis = landmark_visibility(problem, used)
+    vis = landmark_visibility(problem, used, resolve=False)
     scorer, how = None, "lowest site id"
     if tie_break == "uniqueness" and sensor.gaussian_field() is not None:
         scorer, how = _uniqueness_tie_break(problem, engine, weights), f"uniqueness ({engine})"
@@ -423,7 +423,10 @@ def run_coverage_job(map_path, out, *, sensor: str = "reflector",
     seconds = time.perf_counter() - start
     state_w = weights(problem.states) if callable(weights) else weights
     coverable = _coverable(vis, problem.candidates.ids, existing_ids, min_visible, max_gdop)
-    report = coverage_report(vis, result.selected_ids, min_visible=min_visible,
+    # the layout as installed: with the angular-separation test among its own landmarks
+    layout_vis = landmark_visibility(problem, result.selected_ids) if result.selected_ids \
+        else vis
+    report = coverage_report(layout_vis, result.selected_ids, min_visible=min_visible,
                              max_gdop=max_gdop, weights=state_w, coverable=coverable)
     write_coverage_layout(problem, result, vis, out, map_path=map_path,
                           resolution_m=resolution_m, placer=placer, report=report,

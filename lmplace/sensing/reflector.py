@@ -490,12 +490,15 @@ class ReflectorSensor(SensorModel):
         return site_reflectors(map, landmark_ids)
 
     def landmark_visibility(self, map: MapModel, poses, reflectors: Reflectors, *,
-                            working: bool = False) -> Visibility:
+                            working: bool = False, resolve: bool = True) -> Visibility:
         """:func:`visibility` with this sensor's settings (what coverage objectives read;
-        line of sight on the native map unless ``working``)."""
+        line of sight on the native map unless ``working``). ``resolve=False`` skips the
+        angular-separation test, which depends on the whole installed set: a planner scoring
+        candidates applies it to the layout it ends with."""
         return visibility(map, poses, reflectors, max_range_m=self.max_range_m,
                           fov_deg=self.fov_deg, incidence_limit_deg=self.incidence_limit_deg,
-                          min_separation_deg=self.min_separation_deg, working=working)
+                          min_separation_deg=self.min_separation_deg if resolve else 0.0,
+                          working=working)
 
     def ideal_detections(self, map: MapModel, poses, landmark_ids, *,
                          working: bool = False) -> list[Scan]:

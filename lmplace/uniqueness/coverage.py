@@ -126,9 +126,13 @@ def gdop(place_xy, landmark_xy) -> float:
     return float(gdop_from_sums(sums))
 
 
-def landmark_visibility(problem, site_ids=None) -> LandmarkVisibility:
+def landmark_visibility(problem, site_ids=None, *, resolve: bool = True) -> LandmarkVisibility:
     """:class:`LandmarkVisibility` of ``site_ids`` (default: the problem's candidates) on a
-    :class:`~lmplace.uniqueness.problem.UniquenessProblem` (module docstring)."""
+    :class:`~lmplace.uniqueness.problem.UniquenessProblem` (module docstring).
+
+    ``resolve=False`` leaves out a sensor's angular-separation test: two *candidates* close in
+    bearing hide each other only if both are installed, so planners score candidates without it
+    and check the layout they end with (with it)."""
     sensor, map_ = problem.sensor, problem.map
     ids = np.asarray(problem.candidates.ids if site_ids is None else site_ids,
                      dtype=np.int64).reshape(-1)
@@ -143,7 +147,7 @@ def landmark_visibility(problem, site_ids=None) -> LandmarkVisibility:
             places = np.column_stack([states.xy[first], np.zeros(len(first))])
         else:
             places, state_place = states.poses, np.arange(len(states))
-        vis = sensor.landmark_visibility(map_, places, refl)
+        vis = sensor.landmark_visibility(map_, places, refl, resolve=resolve)
         return LandmarkVisibility(ids, refl.xy, places[:, :2].copy(), vis.reason,
                                   np.asarray(state_place, dtype=np.int64).reshape(-1),
                                   not full_circle)
@@ -203,14 +207,17 @@ class CoverageObjective(Objective):
             raise ValueError(f"max_gdop must be a number > 0, got {max_gdop!r}")
         self.min_visible = int(min_visible)
         self.max_gdop = None if max_gdop is None else float(max_gdop)
-        self._visibility: dict[int, tuple[object, LandmarkVisibility]] = {}
+        self._visibility: dict[tuple, tuple[object, LandmarkVisibility]] = {}
 
-    def visibility(self, problem) -> LandmarkVisibility:
-        """The problem's :class:`LandmarkVisibility` of every site (kept per problem)."""
-        got = self._visibility.get(id(problem))
+    def visibility(self, problem, landmark_ids) -> LandmarkVisibility:
+        """:class:`LandmarkVisibility` of a landmark set on the problem (the last few kept)."""
+        key = (id(problem), tuple(sorted(int(i) for i in landmark_ids)))
+        got = self._visibility.get(key)
         if got is None or got[0] is not problem:
-            got = (problem, landmark_visibility(problem, problem.site_ids))
-            self._visibility = {id(problem): got}
+            got = (problem, landmark_visibility(problem, key[1]))
+            if len(self._visibility) >= 8:
+                self._visibility.pop(next(iter(self._visibility)))
+            self._visibility[key] = got
         return got[1]
 
     def covered(self, vis: LandmarkVisibility, landmark_ids) -> np.ndarray:
@@ -226,7 +233,8 @@ class CoverageObjective(Objective):
         if context is None:
             raise ValueError("the coverage objective needs the context (the problem and the "
                              "landmark set), not only U_n")
-        vis = self.visibility(context.problem)
+        vis = self.visibility(context.problem, context.landmark_ids)
         w = vis.place_weights(weights if weights is not None else context.weights)
-        ok = self.covered(vis, context.landmark_ids)
+        ok = self.covered(vis, vis.site_ids) if len(vis.site_ids) else \
+            np.zeros(len(w), bool)
         return float(np.dot(w, ok) / w.sum())
