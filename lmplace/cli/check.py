@@ -29,6 +29,8 @@ def check_command(
     fov_deg: float = typer.Option(None, "--fov-deg", help="Field of view, degrees (default: "
                                   "the sensor's, 360)."),
     out: Path = typer.Option(None, "--out", "-o", help="Also write coverage.csv here."),
+    dxf: Path = typer.Option(None, "--dxf", help="Also write the layout as a DXF drawing over "
+                             "the map's walls (needs ezdxf: pip install 'lmplace[dxf]')."),
     map_kind: str = MapKindOption,
     resolution: float = ResolutionOption,
 ) -> None:
@@ -54,3 +56,13 @@ def check_command(
         out.mkdir(parents=True, exist_ok=True)
         write_coverage_csv(result.coverage, out / "coverage.csv")
         console.print(f"wrote {out / 'coverage.csv'}")
+    if dxf is not None:
+        from lmplace.placement.dxf import write_layout_dxf
+
+        grid = getattr(m, "grid", None)
+        if grid is None:
+            from lmplace.errors import InputError
+
+            raise InputError("DXF export needs an occupancy-grid map", field="--dxf")
+        written = write_layout_dxf(dxf, grid, result.reflectors, report=result.coverage)
+        console.print(f"wrote {written}")

@@ -45,6 +45,8 @@ class LayoutCheck:
     ambiguous: list[AmbiguousPlace]
     n_checked: int
     heights_m: np.ndarray
+    #: The layout's reflectors (points and normals) as checked.
+    reflectors: object = None
 
     @property
     def false_fixes(self) -> int:
@@ -175,7 +177,7 @@ def check_layout(map, sensor, layout_path, *, min_visible: int = 3,
                 ambiguous.append(AmbiguousPlace(pose[:2].copy(), h.pose.copy(),
                                                 true_score - h.score, int(seen.sum())))
                 break
-    return LayoutCheck(len(refl), report, ambiguous, checked, heights)
+    return LayoutCheck(len(refl), report, ambiguous, checked, heights, refl)
 
 
 def vis_range(vis, k, cols, seen, refl, pose):

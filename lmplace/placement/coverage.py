@@ -7,7 +7,10 @@ that has its ``K`` but too poor a geometry gains 1 from a landmark that brings i
 DOP within the limit and the relative DOP drop otherwise. Ties (gains within ``1e-9``) go to
 the best ``tie_break`` score (the uniqueness gain, when an engine is given) and then the lowest
 site id. It stops when every *coverable* place is covered (one that meets the rule with every
-candidate), when no candidate gains, or at ``count`` / ``max_count``.
+candidate), when no candidate gains, or at ``count`` / ``max_count``. Candidates are scored
+without the sensor's angular-separation test (two candidates hide each other only if both are
+installed); :func:`place_coverage` then repairs: it continues the greedy with the placed
+landmarks as the layout itself sees them, a few rounds.
 
 :func:`coverage_report` says how well a layout meets the rule and why the worst places fail;
 :func:`run_coverage_job` is ``lmplace place --objective coverage`` for one map
@@ -44,6 +47,9 @@ __all__ = ["CoverageResult", "CoverageReport", "coverage_greedy", "coverage_repo
            "place_coverage", "run_coverage_job", "write_coverage_csv"]
 
 _TIE = 1e-9
+#: Rounds of :func:`_repair` after the greedy (each adds what the layout's own angular
+#: separation test took away).
+REPAIR_ROUNDS = 3
 
 
 @dataclass(frozen=True)
@@ -349,11 +355,51 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     scorer, how = None, "lowest site id"
     if tie_break == "uniqueness" and sensor.gaussian_field() is not None:
         scorer, how = _uniqueness_tie_break(problem, engine, weights), f"uniqueness ({engine})"
-    result = coverage_greedy(vis, min_visible=min_visible, max_gdop=max_gdop, weights=weights,
-                             existing_ids=existing, candidate_ids=problem.candidates.ids,
-                             count=count, max_count=max_count, tie_break=scorer)
+    options = dict(min_visible=min_visible, max_gdop=max_gdop, weights=weights,
+                   candidate_ids=problem.candidates.ids, tie_break=scorer)
+    result = coverage_greedy(vis, existing_ids=existing, count=count, max_count=max_count,
+                             **options)
+    if count is None:
+        result = _repair(problem, vis, result, max_count, options)
     result.info["tie_break"] = how
     return problem, result, vis
+
+
+def _repair(problem, vis: LandmarkVisibility, result: CoverageResult, max_count, options,
+            rounds: int = REPAIR_ROUNDS) -> CoverageResult:
+    """Continue the greedy where the layout's own angular-separation test uncovers places:
+    the placed landmarks count as the installed layout sees them (two within the separation
+    hide each other), the candidates as before; at most ``rounds`` times."""
+    picks = list(result.landmark_ids)
+    trace = list(result.share_trace)
+    stop = result.stop_reason
+    for _ in range(rounds):
+        chosen = (*result.existing_ids, *picks)
+        if not chosen:
+            break
+        lay = landmark_visibility(problem, chosen)
+        merged = LandmarkVisibility(vis.site_ids, vis.landmark_xy, vis.place_xy,
+                                    vis.reason.copy(), vis.state_place, vis.per_state)
+        merged.reason[:, vis.columns(chosen)] = lay.reason[:, lay.columns(chosen)]
+        left = None if max_count is None else max_count - len(picks)
+        if left is not None and left <= 0:
+            break
+        more = coverage_greedy(merged, existing_ids=chosen, max_count=left, **options)
+        trace[-1] = float(more.share_trace[0])  # the share as the layout sees it
+        if not more.landmark_ids:
+            break
+        picks += list(more.landmark_ids)
+        trace += list(more.share_trace[1:])
+        stop = more.stop_reason
+    final = (*result.existing_ids, *picks)
+    if final:  # the last value as the installed layout sees it
+        lay = landmark_visibility(problem, final)
+        cov = _coverable(lay, final, (), options["min_visible"], options["max_gdop"])
+        w = lay.place_weights(options["weights"])
+        trace[-1] = float(np.dot(w, cov) / w.sum())
+    return CoverageResult(tuple(picks), result.existing_ids, np.asarray(trace),
+                          result.coverable_share, stop,
+                          {**result.info, "repair_picks": len(picks) - len(result.landmark_ids)})
 
 
 def _uniqueness_tie_break(problem, engine: str, weights):

@@ -189,3 +189,21 @@ def test_check_refuses_a_bad_normal(tmp_path, capsys):
     layout.write_text("x,y,normal_x,normal_y\n2.1,0.1,0,0\n")
     assert main(["check", str(layout), "--map", str(path)]) == 2
     assert "normal" in capsys.readouterr().err
+
+
+def test_check_writes_the_layout_as_dxf(tmp_path, capsys):
+    ezdxf = pytest.importorskip("ezdxf")
+    m, _ = _hall()
+    path = write_ros_map(m.grid, tmp_path / "map" / "hall.yaml")
+    layout = tmp_path / "l.csv"
+    layout.write_text("x,y,normal_x,normal_y\n2.1,0.1,0,1\n17.9,9.9,0,-1\n17.9,0.1,0,1\n")
+    assert main(["check", str(layout), "--map", str(path), "--dxf", str(tmp_path / "l.dxf")]) == 0
+    doc = ezdxf.readfile(tmp_path / "l.dxf")
+    msp = doc.modelspace()
+    circles = msp.query('CIRCLE[layer=="REFLECTORS"]')
+    assert len(circles) == 3
+    centres = sorted((round(c.dxf.center.x, 2), round(c.dxf.center.y, 2)) for c in circles)
+    assert centres[0] == (2.1, 0.1)
+    walls = msp.query('LINE[layer=="WALLS"]')
+    xs = [p for w in walls for p in (w.dxf.start.x, w.dxf.end.x)]
+    assert len(walls) >= 8 and min(xs) == pytest.approx(0.0) and max(xs) == pytest.approx(20.0)

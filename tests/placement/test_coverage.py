@@ -137,3 +137,20 @@ def test_laser_coverage_breaks_ties_by_uniqueness(tiny_map, tiny_sensor):
     tied = problem.candidates.ids[gains == gains.max()]
     best = max(tied, key=lambda s: (eng.evaluate([s]).average, -s))
     assert r.landmark_ids[0] == best and plain.landmark_ids[0] == tied.min()
+
+
+def test_the_layout_meets_the_rule_with_its_own_angular_separation(tiny_map):
+    from lmplace.placement.coverage import place_coverage
+    from lmplace.sensing.reflector import ReflectorSensor
+
+    # a coarse resolving power makes installed reflectors hide each other
+    sensor = ReflectorSensor(min_separation_deg=12.0)
+    problem, r, vis = place_coverage(tiny_map, sensor, min_visible=3)
+    layout = landmark_visibility(problem, r.selected_ids)
+    rep = coverage_report(layout, r.selected_ids, min_visible=3)
+    assert rep.share == pytest.approx(r.share_trace[-1])
+    assert (layout.reason == 5).any()  # the test did bite
+    plain = coverage_greedy(vis, min_visible=3, candidate_ids=problem.candidates.ids)
+    unrepaired = coverage_report(landmark_visibility(problem, plain.selected_ids),
+                                 plain.selected_ids, min_visible=3)
+    assert r.info["repair_picks"] > 0 and rep.share > unrepaired.share
