@@ -104,7 +104,7 @@ def test_disable_env_blocks_entry_point(monkeypatch):
 
 def test_unknown_kind_and_name_list_known():
     registry = Registry(make_plugin_manager())
-    with pytest.raises(UnknownPluginError, match="known: avg, min"):
+    with pytest.raises(UnknownPluginError, match="known: avg, coverage, min"):
         registry.get("objective", "median")
     with pytest.raises(UnknownPluginError, match="unknown plugin kind 'gadget'"):
         registry.entries("gadget")

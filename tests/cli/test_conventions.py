@@ -67,7 +67,8 @@ def _one_error_line(capsys) -> str:
      ["placer 'contour' takes no option '--region'", "known: --count, --radius"]),
     (["uniqueness", "--engine", "reference", "--tau", "1e-9"],
      ["engine 'reference' takes no option '--tau'"]),
-    (["uniqueness", "--engine", "quick"], ["unknown engine 'quick' (known: fast, reference)"]),
+    (["uniqueness", "--engine", "quick"],
+     ["unknown engine 'quick' (known: fast, landmark, reference)"]),
     (["uniqueness", "--sensor", "sonar"], ["unknown sensor 'sonar' (known: likelihood-field"]),
     (["place", "--engine", "quick"], ["unknown engine 'quick'"]),
 ])
