@@ -154,3 +154,36 @@ def test_the_layout_meets_the_rule_with_its_own_angular_separation(tiny_map):
     unrepaired = coverage_report(landmark_visibility(problem, plain.selected_ids),
                                  plain.selected_ids, min_visible=3)
     assert r.info["repair_picks"] > 0 and rep.share > unrepaired.share
+
+
+def test_coverage_with_traffic_counts_where_robots_drive(tmp_path, capsys):
+    """Two rooms joined by a door; robots drive only in the left one: with --traffic the
+    layout covers the left room (share 100 %) with fewer reflectors than both rooms need."""
+    from lmplace.maps.grid import OccupancyGrid
+    from lmplace.types import Raster
+
+    def write_log(path, poses):  # a CARMEN log of these poses (as tests/placement/test_traffic)
+        path.write_text("".join(f"FLASER 3 1.0 1.0 1.0 {x} {y} {t} {x} {y} {t} {k}.0 host "
+                                f"{k}.0\n" for k, (x, y, t) in enumerate(poses)))
+        return path
+
+    rows = ["#################",
+            "#.......#.......#",
+            "#...............#",
+            "#.......#.......#",
+            "#.......#.......#",
+            "#################"]
+    cells = np.array([[1 if c == "#" else 0 for c in r] for r in reversed(rows)], np.int8)
+    cells = np.kron(cells, np.ones((5, 5), np.int8))
+    map_yaml = write_ros_map(OccupancyGrid(cells, Raster(0, 0, 0, 0.1, *cells.shape)),
+                             tmp_path / "map.yaml")
+    log = write_log(tmp_path / "left.log", [(x, y, t) for x in (1.0, 1.8, 2.6, 3.4)
+                                            for y in (1.2, 2.0) for t in (0.0, 3.14)])
+    base = ["place", str(map_yaml), "--sensor", "reflector", "--objective", "coverage"]
+    assert main([*base, "--traffic", str(log), "-o", str(tmp_path / "w")]) == 0
+    assert "coverage: 100.00 %" in capsys.readouterr().out
+    weighted = yaml.safe_load((tmp_path / "w" / "landmarks.yaml").read_text())
+    assert main([*base, "-o", str(tmp_path / "u")]) == 0
+    plain = yaml.safe_load((tmp_path / "u" / "landmarks.yaml").read_text())
+    assert weighted["traffic"] == str(log)
+    assert len(weighted["landmarks"]) < len(plain["landmarks"])
