@@ -245,6 +245,14 @@ def check_sensor_model(sensor, map, *, n_states: int = 20, seed: int = 0) -> Non
     Ideal scans have the documented shapes; on the working representation the true pose scores
     at least as well as any other pose (the ideal scan is the most likely one there);
     ``simulate`` is reproducible for a seed.
+
+    A sensor declaring ``observes = "landmarks"`` (detections of landmarks only, such as the
+    reflector scanner) has no fixed number of entries per scan and no beams on plain walls, so
+    two laser checks change (:func:`_check_landmark_sensor`): its simulated scan holds any
+    number of detections (not ``len(bearings_rad)`` beams), and the true pose must score best
+    on its ideal *detections* with landmarks installed (a landmark-free scan is empty and scores
+    every pose alike). Its probe-beam ``ideal_scans`` (which sites are in sight) are checked
+    like a laser's.
     """
     import numpy as np
 
@@ -264,6 +272,9 @@ def check_sensor_model(sensor, map, *, n_states: int = 20, seed: int = 0) -> Non
     lm = np.unique(scans.hit_ids[scans.hit_ids >= 0])[:2]
     with_lm = sensor.ideal_scans(map, poses, lm)
     assert np.array_equal(with_lm.landmark, np.isin(with_lm.hit_ids, lm) & (with_lm.hit_ids >= 0))
+    if getattr(sensor, "observes", "beams") == "landmarks":
+        _check_landmark_sensor(sensor, map, poses, lm, seed)
+        return
     for i in range(min(5, len(poses))):
         scan = scans.scan(i)
         ll = np.asarray(sensor.log_likelihood(map, np.zeros(0, np.int64), scan, poses,
@@ -276,6 +287,39 @@ def check_sensor_model(sensor, map, *, n_states: int = 20, seed: int = 0) -> Non
     assert np.array_equal(a.ranges, b2.ranges) and np.array_equal(a.landmark, b2.landmark), \
         "simulate must be reproducible for a seed"
     assert ((a.ranges >= 0) | np.isinf(a.ranges)).all()
+
+
+def _check_landmark_sensor(sensor, map, poses, lm, seed: int) -> None:
+    """The parts of :func:`check_sensor_model` for ``observes = "landmarks"`` sensors."""
+    import numpy as np
+
+    from lmplace.types import Scan
+
+    assert hasattr(sensor, "ideal_detections"), \
+        "a landmark sensor needs ideal_detections(map, poses, landmark_ids)"
+    sites = np.asarray(map.candidates().ids)
+    lm = np.unique(np.concatenate([lm, sites[:: max(1, len(sites) // 12)]]))
+    ideal = sensor.ideal_detections(map, poses, lm)
+    assert len(ideal) == len(poses) and all(isinstance(s, Scan) for s in ideal)
+    assert any(len(s) for s in ideal), "no pose detects any of the landmarks"
+    ev = sensor.evaluator(map, lm, working=True)
+    for i in range(min(5, len(poses))):
+        scan = ideal[i]
+        assert np.asarray(scan.landmark).all(), "landmark scans hold detections only"
+        ll = np.asarray(ev.log_likelihood(scan, poses), float)
+        assert ll.shape == (len(poses),) and np.isfinite(ll).all()
+        assert ll[i] >= ll.max() - 1e-9, "the true pose must score best on its ideal detections"
+    empty = np.asarray(sensor.log_likelihood(map, np.zeros(0, np.int64), ideal[0], poses,
+                                             working=True), float)
+    assert np.isfinite(empty).all() and np.ptp(empty) == 0, \
+        "without landmarks every pose explains the detections alike (all clutter)"
+    a = sensor.simulate(map, lm, poses[0], np.random.default_rng(seed))
+    b2 = sensor.simulate(map, lm, poses[0], np.random.default_rng(seed))
+    assert isinstance(a, Scan) and np.asarray(a.landmark).all()
+    assert np.array_equal(a.ranges, b2.ranges) and np.array_equal(a.bearings_rad,
+                                                                    b2.bearings_rad), \
+        "simulate must be reproducible for a seed"
+    assert (np.asarray(a.ranges) >= 0).all() and np.isfinite(a.ranges).all()
 
 
 def check_objective(objective, *, seed: int = 0, problem=None) -> None:
@@ -336,6 +380,17 @@ def _check_context_objective(objective, problem) -> None:
                                err_msg="fast and reference sessions disagree")
 
 
+def _landmark_problem():
+    """A uniqueness problem on :func:`make_tiny_grid` at 1 m with the reflector scanner
+    (8 m range) and 2 headings: for engines of landmark-only sensors."""
+    from lmplace.maps.grid import OccupancyGridMap
+    from lmplace.sensing.reflector import ReflectorSensor
+    from lmplace.uniqueness import build_problem
+
+    return build_problem(OccupancyGridMap(make_tiny_grid(), 1.0),
+                         ReflectorSensor(max_range_m=8.0, n_beams=36), n_theta=2)
+
+
 def _coarse_problem():
     """A uniqueness problem on :func:`make_tiny_grid` at 1 m with a 9-beam sensor."""
     from lmplace.maps.grid import OccupancyGridMap
@@ -346,8 +401,37 @@ def _coarse_problem():
                          LikelihoodFieldSensor(fov_deg=180.0, n_beams=9, max_range_m=4.0))
 
 
+class LiteralLandmarkEngine:
+    """Eq. 5 through a landmark-only sensor's public methods alone, pair by pair: the ground
+    truth :func:`check_engine` holds a landmark engine to (``ideal_detections`` of each state,
+    scored from every state by its ``evaluator``)."""
+
+    name = "literal-landmark"
+
+    def __init__(self, problem):
+        self.problem = problem
+
+    def evaluate(self, landmark_ids=()):
+        import numpy as np
+        from scipy.special import logsumexp
+
+        from lmplace.uniqueness.result import UniquenessResult
+
+        p = self.problem
+        ids = p.check_landmarks(landmark_ids)
+        poses = p.states.poses
+        ev = p.sensor.evaluator(p.map, np.asarray(ids, dtype=np.int64), working=True)
+        scans = p.sensor.ideal_detections(p.map, poses, np.asarray(ids, dtype=np.int64))
+        log_u, log_un = np.empty(len(poses)), np.empty(len(poses))
+        for x, scan in enumerate(scans):
+            ll = np.array([ev.log_likelihood(scan, poses[y:y + 1])[0] for y in range(len(poses))])
+            lse = float(logsumexp(ll))
+            log_u[x], log_un[x] = -lse, ll[x] - lse
+        return UniquenessResult(log_u, log_un, ids, self.name, 0.0, p.normalization, {})
+
+
 def check_engine(factory, problem, *, atol_log: float = 1e-6, n_picks: int = 2,
-                 seed: int = 0) -> None:
+                 seed: int = 0, reference=None) -> None:
     """Contract test of a uniqueness engine factory ``(problem, **options) -> engine``.
 
     ``evaluate`` gives a :class:`~lmplace.uniqueness.result.UniquenessResult` of the right
@@ -355,6 +439,8 @@ def check_engine(factory, problem, *, atol_log: float = 1e-6, n_picks: int = 2,
     ``atol_log``, with and without landmarks; a session that adds landmarks one at a time
     matches a fresh ``evaluate``; ``candidate_values`` (``avg``) is NaN for placed
     candidates and equals fresh evaluations for the others; ``best_candidate`` is their argmax.
+    ``reference`` is the ground truth's factory (default the reference engine; for a
+    landmark-only sensor's problem :class:`LiteralLandmarkEngine`).
     """
     import numpy as np
 
@@ -363,7 +449,10 @@ def check_engine(factory, problem, *, atol_log: float = 1e-6, n_picks: int = 2,
     from lmplace.uniqueness.result import UniquenessResult, argmax_lowest_id
 
     engine = factory(problem)
-    reference = ReferenceEngine(problem)
+    if reference is None:
+        landmark_only = getattr(problem.sensor, "observes", "beams") == "landmarks"
+        reference = LiteralLandmarkEngine if landmark_only else ReferenceEngine
+    reference = reference(problem)
     m = len(problem.states)
     rng = np.random.default_rng(seed)
     cand = np.asarray(problem.candidates.ids, dtype=np.int64)
@@ -519,7 +608,9 @@ class PluginCheck:
         if self.kind == "sensor":
             check_sensor_model(entry.factory(**opts), tiny.map)
         elif self.kind == "engine":
-            check_engine(lambda problem: entry.factory(problem, **opts), tiny.coarse)
+            landmark_only = getattr(entry.factory, "observes", "beams") == "landmarks"
+            check_engine(lambda problem: entry.factory(problem, **opts),
+                         _landmark_problem() if landmark_only else tiny.coarse)
         elif self.kind == "placer":
             check_placer(entry.factory(**opts), tiny.problem)
         elif self.kind == "localizer":

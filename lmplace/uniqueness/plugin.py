@@ -1,5 +1,5 @@
 """Built-in plugin: the ``reference`` and ``fast`` engines and the ``avg``, ``min``, ``robust-avg``
-and ``worst-one`` objectives.
+``worst-one`` and ``coverage`` objectives.
 
 Engines are a plugin kind like any other (docs/design.md, section 5): a third-party engine
 registers ``(problem, **options) -> Engine`` under ``lmplace_register_engines``.
@@ -24,6 +24,17 @@ def _fast(problem, **options):
     return FastEngine(problem, **options)
 
 
+def _landmark(problem, **options):
+    """Factory of the ``landmark`` engine (eq. 5 with a landmark-only sensor's detections)."""
+    from lmplace.uniqueness.landmark import LandmarkEngine
+
+    return LandmarkEngine(problem, **options)
+
+
+#: The problems the landmark engine takes: a landmark-only sensor's (contract checks read it).
+_landmark.observes = "landmarks"
+
+
 @hookimpl
 def lmplace_register_engines(register):
     register("reference", _reference, options="lmplace.uniqueness.reference:ReferenceEngine",
@@ -31,6 +42,9 @@ def lmplace_register_engines(register):
     register("fast", _fast, options="lmplace.uniqueness.fast:FastEngine",
              summary="screened pairs (relative likelihood >= tau), incremental greedy sessions "
                      "with exact bounds (likelihood-field sensors)")
+    register("landmark", _landmark, options="lmplace.uniqueness.landmark:LandmarkEngine",
+             summary="eq. 5 literally for landmark-only sensors (reflector): each state's "
+                     "ideal detections scored from every state; small maps")
 
 
 @hookimpl
@@ -49,3 +63,13 @@ def lmplace_register_objectives(register):
     register("worst-one", WorstOneUniqueness,
              options="lmplace.uniqueness.robust:WorstOneUniqueness",
              summary="mean U_n after losing the single most important landmark")
+    register("coverage", _coverage, options="lmplace.uniqueness.coverage:CoverageObjective",
+             summary="share of places seeing at least min_visible landmarks (optionally with "
+                     "GDOP <= max_gdop); place --objective coverage uses its own greedy")
+
+
+def _coverage(**options):
+    """Factory of the ``coverage`` objective (the integrator's rule, docs/reflectors.md)."""
+    from lmplace.uniqueness.coverage import CoverageObjective
+
+    return CoverageObjective(**options)
