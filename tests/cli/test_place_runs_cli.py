@@ -179,8 +179,10 @@ def test_several_maps_same_layouts_on_every_executor(tmp_path, dask_address, cap
 
 def test_several_maps_bad_input_is_one_line(tmp_path, capsys):
     good = write_map(TWIN, tmp_path / "twin.yaml")
+    # -q: on a busy machine the first map's placement may outlast the progress interval, and
+    # its plain progress line is not the error line this test is about
     assert main(["place", str(good), str(tmp_path / "missing.yaml"), "--beams", "21",
-                 "--count", "1", "--out", str(tmp_path / "o")]) == 2
+                 "--count", "1", "-q", "--out", str(tmp_path / "o")]) == 2
     assert "missing.yaml" in _one_error_line(capsys)
     assert main(["place", str(good), "--workers", "2", "--out", str(tmp_path / "o")]) == 2
     assert "executor" in _one_error_line(capsys)
