@@ -80,10 +80,29 @@ def say(message: str) -> None:
         typer.echo(message)
 
 
-def load_map(path: Path, kind: str | None, resolution_m: float):
+OccupiedThreshOption = typer.Option(
+    None, "--occupied-thresh", help="Override the map YAML's occupied_thresh (0..1): pixels "
+    "darker than this are walls; lower it for a map scanned with grey walls.")
+FreeThreshOption = typer.Option(
+    None, "--free-thresh", help="Override the map YAML's free_thresh (0..1, below "
+    "--occupied-thresh): pixels lighter than this are free.")
+
+
+def map_options(occupied_thresh: float | None, free_thresh: float | None) -> dict[str, float]:
+    """The map plugin options of ``--occupied-thresh`` / ``--free-thresh`` (only those given),
+    validated: ``0 <= free < occupied <= 1`` (one-line InputError naming the flag)."""
+    from lmplace.maps.ros import check_threshold_overrides
+
+    check_threshold_overrides(occupied_thresh, free_thresh)
+    return {k: float(v) for k, v in (("occupied_thresh", occupied_thresh),
+                                     ("free_thresh", free_thresh)) if v is not None}
+
+
+def load_map(path: Path, kind: str | None, resolution_m: float, **options):
+    """The map at ``path`` (``options``: e.g. :func:`map_options`)."""
     from lmplace.maps import load_map as _load
 
-    return _load(path, kind=kind, working_resolution_m=resolution_m)
+    return _load(path, kind=kind, working_resolution_m=resolution_m, **options)
 
 
 def check_plugin_options(kind: str, name: str, options: dict[str, Any],

@@ -13,9 +13,11 @@ from lmplace.cli._common import (
     CandidatesOption,
     CellValueOption,
     FovOption,
+    FreeThreshOption,
     HeadingsOption,
     MapKindOption,
     MaxRangeOption,
+    OccupiedThreshOption,
     ResolutionOption,
     SensorOption,
     amcl_sensor_options,
@@ -113,12 +115,15 @@ def place_command(
     beams: int = BeamsOption,
     max_range: float = MaxRangeOption,
     amcl_params: Path = AmclParamsOption,
+    occupied_thresh: float = OccupiedThreshOption,
+    free_thresh: float = FreeThreshOption,
 ) -> None:
     """Place landmarks; write landmarks.yaml/.csv, placement.png, trace.csv and trace.png.
 
     Several maps are placed independently, each into OUT/<map name>/, with summary.csv.
     """
     from lmplace._io import output_folder
+    from lmplace.cli._common import map_options
     from lmplace.placement.place import PlaceJob, map_jobs, run_place_job
     from lmplace.registry import get_registry
     from lmplace.validation import (
@@ -131,6 +136,7 @@ def place_command(
 
     check_common_options(headings=headings, beams=beams)
     check_seed(seed)
+    thresholds = map_options(occupied_thresh, free_thresh)
     for option, value in (("--count", count), ("--max-count", max_count),
                           ("--extend-to", extend_to)):
         check_whole(value, option, minimum=0)
@@ -158,7 +164,8 @@ def place_command(
         sensor=sensor,
         sensor_options={"fov_deg": fov_deg, "n_beams": beams, "max_range_m": max_range,
                         **(amcl_sensor_options(amcl_params, max_range) if amcl_params else {})},
-        map_kind=map_kind, resolution_m=resolution, n_theta=headings, engine=engine,
+        map_kind=map_kind, map_options=thresholds, resolution_m=resolution, n_theta=headings,
+        engine=engine,
         normalization=normalization,
         mask_forbidden=None if mask_forbidden is None else str(mask_forbidden),
         mask_mountable=None if mask_mountable is None else str(mask_mountable),
@@ -167,7 +174,8 @@ def place_command(
         traffic=None if traffic is None else str(traffic), map_transform=map_transform,
         traffic_kernel_m=traffic_kernel, candidates=candidates, cell_value=cell_value,
         mounting=asdict(mount_options(mount_height, stripe_hits, detection_range,
-                                    laser_resolution_deg, stripe_height)))
+                                      _laser_resolution(laser_resolution_deg, traffic),
+                                      stripe_height)))
     from lmplace.cli._common import SENSOR_FLAGS, check_plugin_options
 
     check_plugin_options("sensor", sensor, job_options["sensor_options"], SENSOR_FLAGS)
@@ -189,10 +197,36 @@ def place_command(
 
     write_summary(summaries, out / "summary.csv")
     console.print(_summary_table(summaries))
+    for summary in summaries:
+        if summary.note:
+            console.print(f"{Path(summary.out).name}: nothing placed: {summary.note}")
     earlier = sum(s.already_done for s in summaries)
     console.print(f"{len(summaries)} maps" + (f" (* {earlier} finished earlier, not redone)"
                                               if earlier else "")
                   + f"; wrote {out}/summary.csv")
+
+
+def _laser_resolution(given: float | None, traffic: Path | None) -> float | None:
+    """The real laser's beam spacing (degrees) that sizes the stripes: ``--laser-resolution-deg``,
+    else a ``--traffic`` log's or bag's (``angle_increment``), else None (the default of
+    :class:`~lmplace.placement.mounts.MountOptions`); says which in one line."""
+    from lmplace.cli._common import say
+    from lmplace.placement.mounts import (
+        DEFAULT_LASER_RESOLUTION_DEG,
+        laser_resolution_deg_of_log,
+    )
+    from lmplace.validation import check_number
+
+    if given is not None:
+        check_number(given, "--laser-resolution-deg", positive=True)
+        return float(given)
+    if traffic is not None and traffic.suffix.lower() not in (".yaml", ".yml"):
+        deg = laser_resolution_deg_of_log(traffic)
+        say(f"stripes sized for the laser of {traffic.name}: beams {deg:.3g}° apart")
+        return deg
+    say(f"stripes sized for a laser with beams {DEFAULT_LASER_RESOLUTION_DEG:g}° apart "
+        "(--laser-resolution-deg for yours)")
+    return None
 
 
 def pick_status(event) -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import typer
@@ -27,8 +28,9 @@ StripeHitsOption = typer.Option(3, "--stripe-hits",
 DetectionRangeOption = typer.Option(None, "--detection-range",
                                     help="Range for --stripe-hits, metres (default: max range).")
 LaserResolutionOption = typer.Option(None, "--laser-resolution-deg",
-                                     help="Angle between beams of the real laser (default: the "
-                                          "planning sensor's fov / (beams - 1)).")
+                                     help="Angle between beams of the real laser, degrees; "
+                                          "sizes the stripe (default 0.5, or a --traffic "
+                                          "log's).")
 StripeHeightOption = typer.Option(0.1, "--stripe-height",
                                   help="Vertical extent of the stripe, metres.")
 
@@ -74,10 +76,14 @@ def sheet_command(
         wres = read_layout(layout).meta.get("working_resolution_m")
         resolution = float(wres) if isinstance(wres, (int, float)) else 0.5
     map_ = load_map(map_path, map_kind, resolution)
-    sheet = build_sheet(map_, matched_layout(layout, map_),
+    options = mount_options(mount_height, stripe_hits, detection_range, laser_resolution_deg,
+                            stripe_height)
+    matched = matched_layout(layout, map_)
+    if laser_resolution_deg is not None or detection_range is not None:
+        matched = _resize_stripes(matched, options, max_range)
+    sheet = build_sheet(map_, matched,
                         sensor=make_sensor(fov_deg, beams, max_range), n_theta=headings,
-                        options=mount_options(mount_height, stripe_hits, detection_range,
-                                              laser_resolution_deg, stripe_height))
+                        options=options)
     paths = write_sheet(sheet, out, mask_radius_m=mask_radius, frame_id=frame_id)
     if pdf:
         paths["pdf"] = print_pdf(paths["html"], out / "sheet.pdf")
@@ -87,3 +93,22 @@ def sheet_command(
                   + (", sheet.pdf" if pdf else ""))
     for note in sheet.notes:
         console.print(f"note: {note}")
+
+
+def _resize_stripes(layout, options, max_range_m: float):
+    """The layout's mounts with the stripe of another laser (:func:`resized_stripes`), saying
+    so in one line."""
+    import dataclasses
+
+    from lmplace.placement.mounts import resized_stripes
+
+    mounts = [r.mount for r in layout.records]
+    if all(m is None for m in mounts):
+        return layout
+    old = sorted({round(m.width_m, 3) for m in mounts if m is not None})
+    new = resized_stripes(mounts, options, max_range_m)
+    records = [dataclasses.replace(r, mount=m) for r, m in zip(layout.records, new, strict=True)]
+    console.print(f"stripes resized for beams {math.degrees(options.laser_resolution_rad):g}° "
+                  f"apart: {options.stripe_width_m(max_range_m):.2f} m (the layout's: "
+                  f"{', '.join(f'{w:g}' for w in old)} m); mount points kept")
+    return dataclasses.replace(layout, records=records)

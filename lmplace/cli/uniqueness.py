@@ -9,6 +9,8 @@ from lmplace.cli._common import (
     CandidatesOption,
     CellValueOption,
     EngineOption,
+    FreeThreshOption,
+    OccupiedThreshOption,
     SensorOption,
     amcl_sensor_options,
     console,
@@ -43,12 +45,14 @@ def uniqueness(
     memory_limit_mb: float = typer.Option(None, "--memory-limit-mb", help="Refuse runs "
                                           "needing more (default: half the free RAM)."),
     amcl_params: str = AmclParamsOption,
+    occupied_thresh: float = OccupiedThreshOption,
+    free_thresh: float = FreeThreshOption,
 ) -> None:
     """Per-state uniqueness: uniqueness.csv (x, y, theta, U, U_n) and uniqueness.png."""
     from pathlib import Path
 
     from lmplace._io import output_folder
-    from lmplace.cli._common import check_plugin_options, make_sensor, progress_bar
+    from lmplace.cli._common import check_plugin_options, make_sensor, map_options, progress_bar
     from lmplace.maps import load_map
     from lmplace.resources import set_memory_limit_mb
     from lmplace.uniqueness.figures import (
@@ -60,6 +64,7 @@ def uniqueness(
     from lmplace.validation import check_common_options
 
     check_common_options(headings=headings, beams=beams)
+    thresholds = map_options(occupied_thresh, free_thresh)
     set_memory_limit_mb(memory_limit_mb)  # the map loading checks it too
     output_folder(out)
     engine_options = {"tau": tau} if tau is not None else {}
@@ -68,7 +73,7 @@ def uniqueness(
     sensor_model = make_sensor(fov_deg, beams, extra.pop("max_range_m", max_range),
                                sensor=sensor, **extra)
     check_reduction(cell_value, field="--cell-value")
-    m = load_map(map_path, map_kind, working_resolution_m=resolution)
+    m = load_map(map_path, map_kind, working_resolution_m=resolution, **thresholds)
     ids = ()
     if landmarks:
         from lmplace.placement.landmarks import read_landmarks
@@ -90,6 +95,8 @@ def uniqueness(
     pairs = getattr(run.engine, "n_pairs", None)
     con.print(f"states M = {len(prob.states):,}  candidates N = {len(prob.candidates):,}  "
               f"landmarks = {len(ids)}")
+    con.print("(candidates: every site an ideal beam sees; `lmplace place` also drops clutter "
+              "sites, which have no wall face to tape, unless --allow-clutter)")
     con.print(f"U_n average = {res.average:.4f}  minimum = {res.minimum:.4g}  "
               f"(normalization {prob.normalization})")
     extra = f", {pairs:,} pairs kept" if pairs is not None else ""

@@ -37,7 +37,32 @@ from lmplace.maps.resample import source_to_target_index
 from lmplace.sensing.raycast import cast_rays, working_ranges
 from lmplace.types import DistanceGrid, FreeSpace, Sites
 
-__all__ = ["OCCUPIED", "FREE", "UNKNOWN", "OccupancyGrid", "OccupancyGridMap"]
+__all__ = ["OCCUPIED", "FREE", "UNKNOWN", "OccupancyGrid", "OccupancyGridMap", "rotate_xy",
+           "yawed_grid"]
+
+
+def rotate_xy(xy: np.ndarray, yaw_rad: float) -> np.ndarray:
+    """Map-frame points ``(..., 2)`` rotated by ``yaw_rad`` about the map origin."""
+    p = np.asarray(xy, dtype=np.float64)
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    return np.stack([c * p[..., 0] - s * p[..., 1], s * p[..., 0] + c * p[..., 1]], -1)
+
+
+def yawed_grid(grid: OccupancyGrid, yaw_rad: float) -> OccupancyGrid:
+    """The same cells, the whole map turned by ``yaw_rad`` about the map origin.
+
+    The origin ``(x, y, yaw)`` becomes ``(R(yaw_rad) (x, y), yaw + yaw_rad)``, so a point ``p``
+    of ``grid`` is the point :func:`rotate_xy` ``(p, yaw_rad)`` of the copy and a heading ``h``
+    is ``h + yaw_rad``: what a user's map whose origin has a yaw looks like (the same image
+    with another ``origin``). Used to check that every output is invariant up to the transform.
+    """
+    from lmplace.types import Raster
+
+    r = grid.raster
+    ox, oy = rotate_xy([r.origin_x_m, r.origin_y_m], yaw_rad)
+    yaw = float(np.arctan2(np.sin(r.yaw_rad + yaw_rad), np.cos(r.yaw_rad + yaw_rad)))
+    return OccupancyGrid(grid.cells, Raster(float(ox), float(oy), yaw, r.resolution_m,
+                                            r.rows, r.cols))
 
 
 def _edt_m(obstacle: np.ndarray, resolution_m: float) -> np.ndarray:
@@ -112,16 +137,25 @@ class OccupancyGridMap(MapModel):
         ci = source_to_target_index(r.cols, r.resolution_m, wres, wr.cols)
         #: Working cell id holding each native cell, ``(rows, cols)``.
         self.native_to_working = ri[:, None] * wr.cols + ci[None, :]
+        #: Thresholds that overrode the map file's (``from_yaml``), for messages.
+        self.thresholds: dict[str, float] = {}
         self._dist: dict[bool, DistanceGrid] = {}
         self._lm_cache: dict[tuple[bool, tuple[int, ...]], np.ndarray] = {}
 
     @classmethod
-    def from_yaml(cls, path: str | PathLike, working_resolution_m: float = 0.5
-                  ) -> OccupancyGridMap:
-        """Read a ROS map_server YAML + image (:func:`lmplace.maps.ros.read_ros_map`)."""
+    def from_yaml(cls, path: str | PathLike, working_resolution_m: float = 0.5, *,
+                  occupied_thresh: float | None = None,
+                  free_thresh: float | None = None) -> OccupancyGridMap:
+        """Read a ROS map_server YAML + image (:func:`lmplace.maps.ros.read_ros_map`),
+        ``occupied_thresh`` / ``free_thresh`` overriding the YAML's when given (kept in
+        :attr:`thresholds` for messages)."""
         from lmplace.maps.ros import read_ros_map
 
-        return cls(read_ros_map(path), working_resolution_m, source=path)
+        out = cls(read_ros_map(path, occupied_thresh=occupied_thresh, free_thresh=free_thresh),
+                  working_resolution_m, source=path)
+        out.thresholds = {k: v for k, v in (("occupied_thresh", occupied_thresh),
+                                            ("free_thresh", free_thresh)) if v is not None}
+        return out
 
     def __repr__(self) -> str:
         return (f"OccupancyGridMap(native={self.grid.shape} @ {self.grid.resolution_m} m, "

@@ -5,11 +5,24 @@ from __future__ import annotations
 from lmplace.hookspecs import hookimpl
 
 
-def _occupancy_grid(path, working_resolution_m: float = 0.5):
-    """Factory ``(path, working_resolution_m=0.5) -> OccupancyGridMap`` (ROS map_server YAML)."""
+def _occupancy_grid(path, working_resolution_m: float = 0.5,
+                    occupied_thresh: float | None = None, free_thresh: float | None = None):
+    """Factory ``(path, working_resolution_m=0.5, ...) -> OccupancyGridMap`` (ROS map_server
+    YAML).
+
+    Parameters
+    ----------
+    working_resolution_m : float
+        Cell size of the working grid, metres.
+    occupied_thresh : float, optional
+        Overrides the YAML's ``occupied_thresh`` (0..1; a map with grey walls needs a lower one).
+    free_thresh : float, optional
+        Overrides the YAML's ``free_thresh`` (0..1, below ``occupied_thresh``).
+    """
     from lmplace.maps.grid import OccupancyGridMap
 
-    return OccupancyGridMap.from_yaml(path, working_resolution_m=working_resolution_m)
+    return OccupancyGridMap.from_yaml(path, working_resolution_m=working_resolution_m,
+                                      occupied_thresh=occupied_thresh, free_thresh=free_thresh)
 
 
 def _example_file(folder):

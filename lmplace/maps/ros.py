@@ -62,7 +62,8 @@ from lmplace.errors import InputError, LmplaceWarning, ResourceError
 from lmplace.maps.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from lmplace.types import Raster
 
-__all__ = ["read_ros_map", "write_ros_map", "read_image", "MODES"]
+__all__ = ["read_ros_map", "write_ros_map", "write_yawed_ros_map", "read_image", "MODES",
+           "check_threshold_overrides", "diagnose_thresholds", "threshold_problem"]
 
 MODES = ("trinary", "scale", "raw")
 DEFAULT_OCCUPIED_THRESH = 0.65
@@ -317,7 +318,9 @@ def _read_yaml(path: Path) -> dict:
     return doc
 
 
-def read_ros_map(yaml_path: str | PathLike, *, check_thresholds: bool = True) -> OccupancyGrid:
+def read_ros_map(yaml_path: str | PathLike, *, check_thresholds: bool = True,
+                 occupied_thresh: float | None = None,
+                 free_thresh: float | None = None) -> OccupancyGrid:
     """Read a ROS map_server map (YAML + PGM/PNG) as an :class:`OccupancyGrid`.
 
     Parameters
@@ -328,6 +331,9 @@ def read_ros_map(yaml_path: str | PathLike, *, check_thresholds: bool = True) ->
         Warn (:class:`~lmplace.errors.LmplaceWarning`) when the map looks mis-thresholded:
         under 1 % of its known cells occupied, or more dark-grey pixels between the thresholds
         than occupied ones (masks, which mark small areas, turn this off).
+    occupied_thresh, free_thresh : float, optional
+        Override the YAML's thresholds (``--occupied-thresh`` / ``--free-thresh``): a map
+        scanned with grey walls reads them as walls with a lower ``occupied_thresh``.
 
     Returns
     -------
@@ -340,6 +346,45 @@ def read_ros_map(yaml_path: str | PathLike, *, check_thresholds: bool = True) ->
         One line naming the file and the field for any bad input (see the module docstring).
     """
     path = Path(yaml_path)
+    doc, image_path, mode, negate, occupied_thresh, free_thresh = _header(
+        path, occupied_thresh, free_thresh)
+    resolution = _number(doc, "resolution", path)
+    ox, oy, yaw = (float(v) for v in doc["origin"])
+    rgb, alpha = read_image(image_path)
+    cells = classify(rgb, alpha, mode=mode, negate=negate, occupied_thresh=occupied_thresh,
+                     free_thresh=free_thresh)[::-1]
+    rows, cols = cells.shape
+    far = max(abs(ox), abs(oy)) + resolution * max(rows, cols) * math.sqrt(2)
+    if far > MAX_COORDINATE_M:
+        raise InputError(f"the map extends to {far:.3g} m from the frame's origin (at most "
+                         f"{MAX_COORDINATE_M:g} m): check resolution and origin", source=path,
+                         field="resolution")
+    if check_thresholds and mode != "raw":
+        _warn_thresholds(rgb, alpha, cells, path, mode=mode, negate=negate,
+                         occupied_thresh=occupied_thresh, free_thresh=free_thresh)
+    return OccupancyGrid(cells, Raster(ox, oy, yaw, resolution, rows, cols))
+
+
+def check_threshold_overrides(occupied_thresh: float | None, free_thresh: float | None) -> None:
+    """``--occupied-thresh`` / ``--free-thresh`` (either may be None): each in ``[0, 1]`` and
+    ``free < occupied`` when both are given; one-line InputError naming the flag otherwise."""
+    for flag, value in (("--occupied-thresh", occupied_thresh),
+                        ("--free-thresh", free_thresh)):
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
+                or not (0.0 <= float(value) <= 1.0):
+            raise InputError(f"expected a number in [0, 1], got {value!r}", field=flag)
+    if occupied_thresh is not None and free_thresh is not None \
+            and not float(free_thresh) < float(occupied_thresh):
+        raise InputError(f"expected 0 <= free < occupied <= 1, got --free-thresh "
+                         f"{free_thresh:g} and --occupied-thresh {occupied_thresh:g}",
+                         field="--free-thresh")
+
+
+def _header(path: Path, occupied_override: float | None, free_override: float | None):
+    """The YAML's fields, checked: ``(doc, image_path, mode, negate, occupied_thresh,
+    free_thresh)``, thresholds given here overriding the YAML's."""
     doc = _read_yaml(path)
 
     image = doc.get("image")
@@ -383,15 +428,25 @@ def read_ros_map(yaml_path: str | PathLike, *, check_thresholds: bool = True) ->
         raise InputError(f"expected 0 or 1, got {_excerpt(negate)}", source=path,
                          field="negate")
 
-    occupied_thresh = _number(doc, "occupied_thresh", path, DEFAULT_OCCUPIED_THRESH)
-    free_thresh = _number(doc, "free_thresh", path, DEFAULT_FREE_THRESH)
-    for key, value in (("occupied_thresh", occupied_thresh), ("free_thresh", free_thresh)):
-        if not 0.0 <= value <= 1.0:
+    given = {"occupied_thresh": occupied_override, "free_thresh": free_override}
+    check_threshold_overrides(occupied_override, free_override)
+    values = {}
+    for key, default in (("occupied_thresh", DEFAULT_OCCUPIED_THRESH),
+                         ("free_thresh", DEFAULT_FREE_THRESH)):
+        if given[key] is not None:
+            values[key] = float(given[key])
+            continue
+        values[key] = _number(doc, key, path, default)
+        if not 0.0 <= values[key] <= 1.0:
             raise InputError(f"expected a number in [0, 1], got {_excerpt(doc[key])}",
                              source=path, field=key)
+    occupied_thresh, free_thresh = values["occupied_thresh"], values["free_thresh"]
     if free_thresh >= occupied_thresh:
+        what = " and ".join(f"--{k.replace('_', '-')} {v:g}" for k, v in given.items()
+                            if v is not None)
         raise InputError(f"must be less than occupied_thresh ({occupied_thresh}), got "
-                         f"{free_thresh}", source=path, field="free_thresh")
+                         f"{free_thresh}" + (f" (with {what})" if what else ""),
+                         source=path, field="free_thresh")
 
     mode = doc.get("mode", "trinary")
     if mode is None:
@@ -401,19 +456,7 @@ def read_ros_map(yaml_path: str | PathLike, *, check_thresholds: bool = True) ->
                          source=path, field="mode")
     mode = mode.strip().lower()
 
-    rgb, alpha = read_image(image_path)
-    cells = classify(rgb, alpha, mode=mode, negate=negate, occupied_thresh=occupied_thresh,
-                     free_thresh=free_thresh)[::-1]
-    rows, cols = cells.shape
-    far = max(abs(ox), abs(oy)) + resolution * max(rows, cols) * math.sqrt(2)
-    if far > MAX_COORDINATE_M:
-        raise InputError(f"the map extends to {far:.3g} m from the frame's origin (at most "
-                         f"{MAX_COORDINATE_M:g} m): check resolution and origin", source=path,
-                         field="resolution")
-    if check_thresholds and mode != "raw":
-        _warn_thresholds(rgb, alpha, cells, path, mode=mode, negate=negate,
-                         occupied_thresh=occupied_thresh, free_thresh=free_thresh)
-    return OccupancyGrid(cells, Raster(ox, oy, yaw, resolution, rows, cols))
+    return doc, image_path, mode, negate, occupied_thresh, free_thresh
 
 
 #: A map with fewer occupied cells among its known (free or occupied) cells looks
@@ -423,14 +466,16 @@ MIN_OCCUPIED_FRACTION = 0.01
 MIN_KNOWN_CELLS = 1000
 
 
-def _warn_thresholds(rgb, alpha, cells, path: Path, *, mode: str, negate: bool,
-                     occupied_thresh: float, free_thresh: float) -> None:
-    """Warn in one line when the thresholds seem not to match the image's walls."""
+def threshold_problem(rgb, alpha, cells, *, mode: str, negate: bool, occupied_thresh: float,
+                      free_thresh: float, short: bool = False) -> str | None:
+    """What looks wrong with the thresholds given the image's histogram, with the
+    ``--occupied-thresh`` to try, or None when they look right (``short``: the few words of a
+    summary line)."""
     n_occ = int(np.count_nonzero(cells == OCCUPIED))
     n_free = int(np.count_nonzero(cells == FREE))
     n_known = n_occ + n_free
-    if n_known == 0:
-        return
+    if n_known == 0 or mode == "raw":
+        return None
     _, occ = _shade_and_occupancy(rgb, alpha, mode=mode, negate=negate)
     between = (occ >= free_thresh) & (occ <= occupied_thresh)
     # Pixels that are clearly not free but not occupied either: grey "walls" under the
@@ -439,12 +484,44 @@ def _warn_thresholds(rgb, alpha, cells, path: Path, *, mode: str, negate: bool,
     n_grey = int(np.count_nonzero(grey))
     few_walls = n_known >= MIN_KNOWN_CELLS and n_occ < MIN_OCCUPIED_FRACTION * n_known
     grey_walls = n_grey >= MIN_KNOWN_CELLS // 10 and n_grey > n_occ
-    if few_walls or grey_walls:
-        warnings.warn(
-            f"{path}: the map may be mis-thresholded: {n_occ:,} occupied of {n_known:,} known "
-            f"cells, {n_grey:,} dark pixels between the thresholds read as unknown; check "
+    if not (few_walls or grey_walls):
+        return None
+    advice = ""
+    if n_grey:
+        # just under most of the grey pixels, above free_thresh: they become walls
+        suggest = max(float(np.percentile(occ[grey], 10)) - 0.01, free_thresh + 0.01)
+        advice = f"; try --occupied-thresh {math.floor(suggest * 100) / 100:g}"
+    if short:
+        return (f"thresholds look wrong: {n_grey:,} dark pixels read as unknown, {n_occ:,} "
+                f"occupied (occupied_thresh {occupied_thresh:g}){advice}")
+    return (f"the map may be mis-thresholded: {n_occ:,} occupied of {n_known:,} known cells, "
+            f"{n_grey:,} dark pixels between the thresholds read as unknown; check "
             f"occupied_thresh ({occupied_thresh:g}), free_thresh ({free_thresh:g}) and negate "
-            f"({int(negate)})", LmplaceWarning, stacklevel=3)
+            f"({int(negate)}){advice}")
+
+
+def _warn_thresholds(rgb, alpha, cells, path: Path, *, mode: str, negate: bool,
+                     occupied_thresh: float, free_thresh: float) -> None:
+    """Warn in one line when the thresholds seem not to match the image's walls."""
+    problem = threshold_problem(rgb, alpha, cells, mode=mode, negate=negate,
+                                occupied_thresh=occupied_thresh, free_thresh=free_thresh)
+    if problem:
+        warnings.warn(f"{path}: {problem}", LmplaceWarning, stacklevel=3)
+
+
+def diagnose_thresholds(yaml_path: str | PathLike, *, occupied_thresh: float | None = None,
+                     free_thresh: float | None = None) -> str | None:
+    """:func:`threshold_problem` of a map file (read again; for the message of a placement
+    that found nothing to do), or None."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LmplaceWarning)
+        doc, image_path, mode, negate, occ_t, free_t = _header(
+            Path(yaml_path), occupied_thresh, free_thresh)
+    rgb, alpha = read_image(image_path)
+    cells = classify(rgb, alpha, mode=mode, negate=negate, occupied_thresh=occ_t,
+                     free_thresh=free_t)
+    return threshold_problem(rgb, alpha, cells, mode=mode, negate=negate,
+                             occupied_thresh=occ_t, free_thresh=free_t, short=True)
 
 
 def write_ros_map(grid: OccupancyGrid, yaml_path: str | PathLike, *,
@@ -494,3 +571,35 @@ def write_ros_map(grid: OccupancyGrid, yaml_path: str | PathLike, *,
     text = yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
     write_text_atomic(yaml_path, text)
     return yaml_path
+
+
+def write_yawed_ros_map(yaml_path: str | PathLike, out_yaml: str | PathLike,
+                        yaw_rad: float) -> Path:
+    """A copy of a map_server YAML whose map is turned by ``yaw_rad`` about the map origin.
+
+    Same image (referenced by its absolute path, not copied) and the same other keys; the
+    ``origin`` ``[x, y, yaw]`` becomes ``[R(yaw_rad) (x, y), yaw + yaw_rad]``, as
+    :func:`lmplace.maps.grid.yawed_grid` does to a grid. A map read from the copy equals the
+    original's grid yawed.
+    """
+    import copy
+
+    yaml_path, out_yaml = Path(yaml_path), Path(out_yaml)
+    doc = copy.deepcopy(_read_yaml(yaml_path))
+    image = Path(str(doc.get("image", "")))
+    if not image.is_absolute():
+        image = (yaml_path.parent / image).resolve()
+    origin = doc.get("origin")
+    if not (isinstance(origin, list) and len(origin) == 3):
+        raise InputError(f"expected [x, y, yaw], got {_excerpt(origin)}", source=yaml_path,
+                         field="origin")
+    x, y, yaw = (float(v) for v in origin)
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    new_yaw = math.atan2(math.sin(yaw + yaw_rad), math.cos(yaw + yaw_rad))
+    doc["image"] = str(image)
+    doc["origin"] = [c * x - s * y, s * x + c * y, new_yaw]
+    from lmplace._io import output_folder
+
+    output_folder(out_yaml.parent)
+    write_text_atomic(out_yaml, yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
+    return out_yaml

@@ -37,15 +37,24 @@ from lmplace.errors import InputError
 from lmplace.maps.grid import FREE, OCCUPIED
 
 __all__ = ["MountOptions", "MountPoint", "NativeBeamHits", "NORMAL_RADIUS_PX", "SIDE_NORMALS",
-           "mount_points", "native_beam_hits", "stripe_width_m", "wall_site_mask",
-           "angular_resolution_rad", "clutter_threshold_px", "WallEnd", "face_at", "wall_ends"]
+           "RAY_NUDGE_PX", "mount_points", "native_beam_hits", "stripe_width_m", "wall_site_mask",
+           "angular_resolution_rad", "clutter_threshold_px", "DEFAULT_LASER_RESOLUTION_DEG",
+           "laser_resolution_deg_of_log", "resized_stripes", "WallEnd", "face_at", "wall_ends"]
 
 #: Outward unit normals (raster frame) of the four pixel faces: left, right, bottom, top.
 SIDE_NORMALS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
+#: Distances (native pixels) closer than this count as a tie when choosing the mount face.
+_TIE_PX = 1e-6
 #: ``(drow, dcol)`` of the neighbour beyond each face.
 _SIDE_STEP = np.array([[0, -1], [0, 1], [-1, 0], [1, 0]], dtype=np.int64)
+#: Angle between beams of the real laser when none is given (degrees): common 2-D safety and
+#: navigation lidars scan at 0.25-0.5 degrees; at 0.5, 3 hits at 10 m need a 0.26 m stripe.
+DEFAULT_LASER_RESOLUTION_DEG = 0.5
 #: Radius (native pixels) of the neighbourhood whose exposed faces give the normal.
 NORMAL_RADIUS_PX = 2.0
+#: Sideways shift (native pixels) of a re-cast ray to its left, so that a ray along a pixel line
+#: passes the same side of it whatever the map's yaw (:func:`native_beam_hits`).
+RAY_NUDGE_PX = 1e-7
 
 
 @dataclass(frozen=True)
@@ -61,7 +70,9 @@ class MountOptions:
     detection_range_m : float, optional
         Range at which ``k_hits`` are wanted (default: the sensor's ``max_range_m``).
     angular_resolution_deg : float, optional
-        Angle between neighbouring beams of the real laser (default: the planning sensor's).
+        Angle between neighbouring beams of the real laser (default
+        :data:`DEFAULT_LASER_RESOLUTION_DEG`; the planning sensor's few beams are a model of
+        the scan, not the laser the tape must be seen by).
     stripe_height_m : float
         Vertical extent of the stripe, metres (covers tilt and floor unevenness).
     min_wall_px : int
@@ -89,6 +100,19 @@ class MountOptions:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise InputError(f"expected a whole number >= 1, got {value!r}", field=name)
+
+    @property
+    def laser_resolution_rad(self) -> float:
+        """The real laser's beam spacing (radians), :data:`DEFAULT_LASER_RESOLUTION_DEG` when
+        not given."""
+        deg = self.angular_resolution_deg
+        return math.radians(DEFAULT_LASER_RESOLUTION_DEG if deg is None else deg)
+
+    def stripe_width_m(self, max_range_m: float) -> float:
+        """The stripe length along the wall (:func:`stripe_width_m`) for a sensor whose range
+        is ``max_range_m`` (the detection range when none is given)."""
+        return stripe_width_m(self.k_hits, self.detection_range_m or max_range_m,
+                              self.laser_resolution_rad)
 
 
 @dataclass(frozen=True)
@@ -232,6 +256,11 @@ def native_beam_hits(problem, site_ids) -> NativeBeamHits:
     origin = r.to_local(problem.states.xy[s_idx]) / res
     angle = problem.states.theta[s_idx] + np.asarray(problem.scans.bearings_rad)[k_idx] - r.yaw_rad
     dx, dy = np.cos(angle), np.sin(angle)
+    # A state at a working cell centre often sits on a native pixel line (an even number of
+    # pixels per cell), so an axis-parallel beam would run along the line and floating point
+    # would pick the pixel row on one side or the other, differently for every origin yaw. The
+    # ray is moved RAY_NUDGE_PX to its own left: the same physical side in any frame.
+    origin = origin + RAY_NUDGE_PX * np.column_stack([-dy, dx])
     # A working hit counts when the ray enters the cell within max range; its native pixel may
     # lie up to a cell diagonal farther.
     max_t = (problem.sensor.max_range_m + math.sqrt(2.0) * map_.working_resolution_m) / res
@@ -343,11 +372,7 @@ def mount_points(problem, site_ids, options: MountOptions | None = None, *,
     beams = native_beam_hits(problem, site_ids)
     r = grid.raster
     res = r.resolution_m
-    dtheta = (math.radians(options.angular_resolution_deg)
-              if options.angular_resolution_deg is not None
-              else angular_resolution_rad(problem.scans.bearings_rad))
-    detection = options.detection_range_m or problem.sensor.max_range_m
-    width = stripe_width_m(options.k_hits, detection, dtheta)
+    width = options.stripe_width_m(problem.sensor.max_range_m)
     yaw_c, yaw_s = math.cos(r.yaw_rad), math.sin(r.yaw_rad)
     out = []
     for site in site_ids:
@@ -368,9 +393,17 @@ def mount_points(problem, site_ids, options: MountOptions | None = None, *,
         centres = _face_centre(faces[:, 0], faces[:, 1], np.full(len(faces), side))
         mean_hit = beams.point[on].mean(axis=0)
         d = np.hypot(*(centres - mean_hit).T)
-        best = int(np.lexsort((faces[:, 1], faces[:, 0], d))[0])  # ties: lowest row, col
-        point_px = centres[best]
-        n_local = face_normal(grid.cells, point_px, side)
+        # Ties (a mean hit halfway between faces) by rules that turn with the map (lowest row
+        # and column would not): the face on the straighter wall (normal nearest the side's),
+        # then the leftmost for a person facing the wall.
+        tied = np.flatnonzero(d <= d.min() + _TIE_PX)
+        normals = [face_normal(grid.cells, centres[i], side) for i in tied]
+        right = centres[tied] @ np.array([-SIDE_NORMALS[side, 1], SIDE_NORMALS[side, 0]])
+        straight = np.array([n @ SIDE_NORMALS[side] for n in normals])
+        pick = int(np.lexsort((faces[tied, 1], faces[tied, 0], np.round(right / _TIE_PX),
+                               -np.round(straight / _TIE_PX)))[0])
+        point_px = centres[tied[pick]]
+        n_local = normals[pick]
         xy = r.to_map(point_px * res)
         normal = (yaw_c * n_local[0] - yaw_s * n_local[1], yaw_s * n_local[0] + yaw_c * n_local[1])
         ranges = beams.range_m[mine]
@@ -397,8 +430,15 @@ class WallEnd:
     y_m: float
 
 
+#: How far (native pixels) a map point may be from a face centre and still name that face: the
+#: layout file rounds coordinates to 1e-6 m, which on a map whose origin has a yaw moves a mount
+#: point off the exact face centre (faces are half a pixel apart, so this is unambiguous).
+FACE_TOLERANCE_PX = 1e-3
+
+
 def face_at(grid, x_m: float, y_m: float) -> tuple[int, int, int] | None:
-    """``(row, col, side)`` of the exposed face whose centre is the map point, if any."""
+    """``(row, col, side)`` of the exposed face whose centre is the map point (within
+    :data:`FACE_TOLERANCE_PX`), if any."""
     r = grid.raster
     p = r.to_local([x_m, y_m]) / r.resolution_m
     for side in range(4):
@@ -408,7 +448,7 @@ def face_at(grid, x_m: float, y_m: float) -> tuple[int, int, int] | None:
         row, col = int(math.floor(behind[1])), int(math.floor(behind[0]))
         frow, fcol = int(math.floor(front[1])), int(math.floor(front[0]))
         centre = _face_centre(row, col, side)
-        if np.abs(centre - p).max() > 1e-6:
+        if np.abs(centre - p).max() > FACE_TOLERANCE_PX:
             continue
         if not (0 <= row < r.rows and 0 <= col < r.cols and 0 <= frow < r.rows
                 and 0 <= fcol < r.cols):
@@ -486,3 +526,24 @@ def wall_ends(grid, mount: MountPoint, *, max_m: float = 30.0,
         ends.append(WallEnd(float(np.hypot(xy[0] - mount.x_m, xy[1] - mount.y_m)), kind,
                             float(xy[0]), float(xy[1])))
     return ends[0], ends[1]
+
+
+def laser_resolution_deg_of_log(path) -> float:
+    """The beam spacing (degrees) of a recorded log's laser: a ROS bag's ``angle_increment``
+    or a CARMEN log's bearings (:func:`lmplace.maps.logs.read_log`)."""
+    from lmplace.maps.logs import read_log
+
+    spacing = angular_resolution_rad(read_log(path).bearings_rad)
+    if not (math.isfinite(spacing) and spacing > 0):
+        raise InputError("the log's scans have fewer than two distinct bearings", source=path,
+                         field="angle_increment")
+    return math.degrees(spacing)
+
+
+def resized_stripes(mounts, options: MountOptions, max_range_m: float) -> list:
+    """``mounts`` with the stripe width of ``options`` (another laser): the mount point and
+    the normal do not depend on the laser, only the width does; ``None`` entries stay."""
+    import dataclasses
+
+    width = options.stripe_width_m(max_range_m)
+    return [None if m is None else dataclasses.replace(m, width_m=width) for m in mounts]

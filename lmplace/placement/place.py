@@ -210,6 +210,9 @@ class PlaceJob:
         The sensor plugin (default ``likelihood-field``).
     map_kind : str, optional
         Map plugin; default by file type.
+    map_options : dict
+        Options of the map plugin (``occupied_thresh`` / ``free_thresh`` overriding a ROS
+        map's YAML).
     resolution_m : float
         Working resolution.
     n_theta : int
@@ -248,6 +251,7 @@ class PlaceJob:
     sensor_options: dict[str, Any] = field(default_factory=dict)
     sensor: str = "likelihood-field"
     map_kind: str | None = None
+    map_options: dict[str, Any] = field(default_factory=dict)
     resolution_m: float = 0.5
     n_theta: int = 4
     engine: str = "fast"
@@ -278,6 +282,7 @@ class PlaceJob:
                       for k in sorted(self.objective_options)},
                    "engine": self.engine,
                    "normalization": self.normalization, "map_kind": self.map_kind,
+                   **{f"map.{k}": self.map_options[k] for k in sorted(self.map_options)},
                    "resolution_m": self.resolution_m, "n_theta": self.n_theta,
                    "sensor": self.sensor,
                    **{f"sensor.{k}": self.sensor_options[k] for k in sorted(self.sensor_options)},
@@ -313,6 +318,10 @@ class PlaceSummary:
     resumed_picks: int = 0
     #: True when ``--resume`` found the folder finished and did nothing.
     already_done: bool = False
+    #: Why nothing was placed and what to try (:func:`nothing_placed_reason`), or "".
+    note: str = ""
+    #: Visible sites left out as clutter (``lmplace uniqueness`` counts them as candidates).
+    n_clutter: int = 0
 
     @property
     def percent_of_candidates(self) -> float:
@@ -321,11 +330,53 @@ class PlaceSummary:
     def line(self) -> str:
         """The one-line summary ``lmplace place`` prints."""
         existing = f", {self.n_existing} existing kept" if self.n_existing else ""
+        if self.n_clutter:
+            existing += f"; {self.n_clutter} clutter sites left out"
         return (f"{self.placer}: {self.landmarks} landmarks ({self.percent_of_candidates:.1f} "
                 f"% of {self.n_candidates} candidates{existing}), avg U_n "
                 f"{self.avg_u_n_before:.4f} -> {self.avg_u_n_after:.4f}, min U_n "
                 f"{self.min_u_n_before:.3g} -> {self.min_u_n_after:.3g}, {self.seconds:.1f} s;"
-                f" wrote {self.out}/landmarks.yaml")
+                f" wrote {self.out}/landmarks.yaml"
+                + (f"\nnothing placed: {self.note}" if self.note else ""))
+
+
+def nothing_placed_reason(result: PlacementResult, job: PlaceJob | None = None) -> str:
+    """One line: why a placement placed no landmark, and what to try.
+
+    In order: no site any ideal beam sees (walls read as unknown or free), every candidate
+    clutter, thresholds that do not fit the image's histogram (a ROS map;
+    :func:`lmplace.maps.ros.threshold_problem`), or the first pick's gain below the stop rule.
+    """
+    problem = result.problem
+    info = problem.uniqueness.info
+    n_clutter = int(info.get("n_clutter", 0))
+    n_candidates = int(problem.n_candidates)
+    thresholds = None
+    map_ = problem.map
+    source = getattr(map_, "source", None)
+    if getattr(map_, "grid", None) is not None and source and \
+            str(source).lower().endswith((".yaml", ".yml")):
+        from lmplace.maps.ros import diagnose_thresholds
+
+        try:
+            thresholds = diagnose_thresholds(source, **getattr(map_, "thresholds", {}))
+        except (InputError, OSError):
+            thresholds = None
+    if n_candidates + n_clutter == 0:
+        reason = ("no wall faces seen (no ideal beam hits an occupied cell); "
+                  + (thresholds if thresholds else
+                     "check that the walls read as occupied (lmplace maps show), or lower "
+                     "--occupied-thresh"))
+    elif thresholds:
+        reason = thresholds
+    elif n_candidates == 0:
+        reason = (f"all {n_clutter} candidates are clutter (no straight wall face long enough "
+                  "for the stripe); try --allow-clutter, a finer laser (--laser-resolution-deg) "
+                  "or check the thresholds (--occupied-thresh)")
+    else:
+        reason = (f"the first pick's gain does not pass the stop rule ({n_candidates} "
+                  "candidates); try --count N for a budget or a smaller --epsilon")
+    return reason
 
 
 def finished_summary(job: PlaceJob) -> PlaceSummary | None:
@@ -369,7 +420,8 @@ def run_place_job(job: PlaceJob,
         return done
     registry = get_registry()
     out = Path(job.out)
-    map_ = load_map(job.map_path, kind=job.map_kind, working_resolution_m=job.resolution_m)
+    map_ = load_map(job.map_path, kind=job.map_kind, working_resolution_m=job.resolution_m,
+                    **job.map_options)
     sensor = registry.create("sensor", job.sensor, **job.sensor_options)
     forbidden = read_mask(job.mask_forbidden, map_) if job.mask_forbidden else None
     mountable = read_mask(job.mask_mountable, map_) if job.mask_mountable else None
@@ -413,7 +465,10 @@ def run_place_job(job: PlaceJob,
         n_candidates=placement.n_candidates, n_existing=len(placement.existing_ids),
         avg_u_n_before=float(result.before.average), avg_u_n_after=float(result.after.average),
         min_u_n_before=float(result.before.minimum), min_u_n_after=float(result.after.minimum),
-        seconds=result.seconds, resumed_picks=len(start))
+        seconds=result.seconds, resumed_picks=len(start),
+        n_clutter=int(result.problem.uniqueness.info.get("n_clutter", 0)))
+    if summary.landmarks == 0 and not job.placer_options.get("count") == 0:
+        summary = replace(summary, note=nothing_placed_reason(result, job))
     writer.checkpoint.done = True
     writer.checkpoint.summary = asdict(summary)
     write_checkpoint(path, writer.checkpoint)

@@ -98,17 +98,18 @@ def draw_uniqueness(ax, map, states: StateSpace, u_n: np.ndarray, landmark_xy=No
     headings on the viridis scale (dark = ambiguous, yellow = unique); walls grey, cells that
     hold no state near-white, sites excluded by a mask (``masked_site_ids``) red, so none of
     them reads as a U_n value. Landmarks are red squares numbered in placement order
-    (``number``), existing ones cyan. Drawn in the working raster's own axes shifted to its
-    origin (exact when its yaw is 0). Returns the U_n image (for a colour bar).
+    (``number``), existing ones cyan. Axes are the map frame: a raster whose origin has a yaw
+    is drawn rotated (:func:`lmplace.maps.figures.raster_imshow`), so landmarks and poses (map
+    frame) land on their cells. Returns the U_n image (for a colour bar).
     """
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
 
+    from lmplace.maps.figures import raster_imshow, set_raster_limits
+
     grid = map.distance_grid(working=True)
     raster = grid.raster
     image = cell_reduce(states, u_n, raster, reduce)
-    extent = (raster.origin_x_m, raster.origin_x_m + raster.cols * raster.resolution_m,
-              raster.origin_y_m, raster.origin_y_m + raster.rows * raster.resolution_m)
     # 0: no state, 1: wall, 2: masked site; NaN where U_n is drawn
     kind = np.where(grid.obstacle_m == 0, 1.0, 0.0)
     if masked_site_ids is not None and len(masked_site_ids):
@@ -118,13 +119,13 @@ def draw_uniqueness(ax, map, states: StateSpace, u_n: np.ndarray, landmark_xy=No
         kind = flat.reshape(kind.shape)
     kind[np.isfinite(image)] = np.nan
     ax.set_facecolor(NO_STATE_COLOUR)
-    ax.imshow(kind, origin="lower", extent=extent, interpolation="nearest", vmin=0, vmax=2,
-              cmap=ListedColormap([NO_STATE_COLOUR, WALL_COLOUR, MASKED_COLOUR]))
+    raster_imshow(ax, kind, raster, vmin=0, vmax=2,
+                  cmap=ListedColormap([NO_STATE_COLOUR, WALL_COLOUR, MASKED_COLOUR]))
     top = vmax if vmax is not None else max(float(np.nanmax(image)) if np.isfinite(
         image).any() else 1.0, 1e-12)
-    shown = ax.imshow(image, origin="lower", extent=extent,
-                      cmap=plt.get_cmap(U_N_CMAP).with_extremes(bad=(0, 0, 0, 0)),
-                      vmin=0.0, vmax=top, interpolation="nearest")
+    shown = raster_imshow(ax, image, raster,
+                          cmap=plt.get_cmap(U_N_CMAP).with_extremes(bad=(0, 0, 0, 0)),
+                          vmin=0.0, vmax=top)
     size = max(12.0, min(40.0, 2000.0 / max(raster.cols, 1)))
     if existing_xy is not None and len(existing_xy):
         ax.scatter(existing_xy[:, 0], existing_xy[:, 1], s=size, marker="s",
@@ -142,9 +143,7 @@ def draw_uniqueness(ax, map, states: StateSpace, u_n: np.ndarray, landmark_xy=No
                             color="black", zorder=4,
                             bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none",
                                   "alpha": 0.75})
-    ax.set_aspect("equal")
-    ax.set_xlim(extent[0], extent[1])
-    ax.set_ylim(extent[2], extent[3])
+    set_raster_limits(ax, raster)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     if title:
@@ -209,7 +208,7 @@ def plot_uniqueness(problem: UniquenessProblem, u_n: np.ndarray, path: str | Pat
         title = f"{len(landmark_ids)} landmarks"
     title += f"; cells: U_n {what} over headings; average U_n {float(np.mean(u_n)):.3f}"
     if raster.yaw_rad:
-        title += f"  (raster frame, yaw {np.degrees(raster.yaw_rad):.1f}°)"
+        title += f"  (map frame, origin yaw {np.degrees(raster.yaw_rad):.1f}°)"
     fig, ax = plt.subplots(figsize=figure_size(problem.map.bounds), layout="constrained")
     shown = draw_uniqueness(ax, problem.map, problem.states, u_n, landmark_xy, vmax=1.0,
                             reduce=reduce)

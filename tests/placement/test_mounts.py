@@ -13,6 +13,7 @@ from wall_maps import NATIVE, room, sensor
 from lmplace.errors import InputError
 from lmplace.maps.grid import FREE, OCCUPIED, OccupancyGrid, OccupancyGridMap
 from lmplace.placement.mounts import (
+    RAY_NUDGE_PX,
     SIDE_NORMALS,
     MountOptions,
     mount_points,
@@ -41,6 +42,7 @@ def native_hits_reference(problem, site_ids):
             o = r.to_local(problem.states.xy[s]) / res
             a = problem.states.theta[s] + problem.scans.bearings_rad[k] - r.yaw_rad
             d = (math.cos(a), math.sin(a))
+            o = (o[0] - RAY_NUDGE_PX * d[1], o[1] + RAY_NUDGE_PX * d[0])  # to the ray's left
             hit, t_in, _ = cast_ray_reference(np.asarray(m.grid.cells), o[0], o[1], d[0], d[1],
                                               max_t)
             if hit < 0 or m.native_to_working.ravel()[hit] != site:

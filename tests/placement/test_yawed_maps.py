@@ -1,0 +1,169 @@
+"""Maps whose origin has a yaw: a yawed copy of a map places, mounts, draws and exports the same
+as the map itself, up to the rotation (docs/maps.md, "Origins with a yaw")."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from wall_maps import room_grid, sensor  # noqa: E402
+
+from lmplace.maps.grid import OccupancyGridMap, rotate_xy, yawed_grid  # noqa: E402
+from lmplace.maps.ros import read_ros_map, write_ros_map, write_yawed_ros_map  # noqa: E402
+from lmplace.maps.synthetic import make_environment  # noqa: E402
+from lmplace.placement.exports import geojson, marker_array, mount_mask  # noqa: E402
+from lmplace.placement.landmarks import read_layout  # noqa: E402
+from lmplace.placement.mounts import mount_points, wall_ends  # noqa: E402
+from lmplace.placement.place import PlaceJob, run_place_job  # noqa: E402
+from lmplace.uniqueness import build_problem  # noqa: E402
+from lmplace.uniqueness.figures import draw_uniqueness  # noqa: E402
+
+SHARED_MAPS = ["tb3-world/map.yaml", "nav2-depot/depot.yaml", "intel/intel_res0.05.yaml"]
+#: With 4 headings a quarter turn maps the state set onto itself, so the layout is the same
+#: site for site; other yaws change which headings are sampled (tested for mounts below).
+YAWS = [math.pi, math.pi / 2]
+
+
+def _wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def test_yawed_grid_and_yaml_copy_agree(tmp_path):
+    grid = make_environment("symmetric")
+    write_ros_map(grid, tmp_path / "m.yaml")
+    out = write_yawed_ros_map(tmp_path / "m.yaml", tmp_path / "yawed" / "m.yaml", 0.7)
+    assert read_ros_map(out) == yawed_grid(grid, 0.7)
+    # a map point of the original is the rotated point of the copy, cell for cell
+    r0, r1 = grid.raster, yawed_grid(grid, 0.7).raster
+    centres = r0.centres(np.arange(r0.size))
+    assert np.allclose(r1.centres(np.arange(r1.size)), rotate_xy(centres, 0.7), atol=1e-9)
+
+
+def _check_same_layout(job0: PlaceJob, job1: PlaceJob, yaw: float, map1) -> None:
+    """Same sites, positions and mounts rotated by ``yaw``, same wall ends and exports."""
+    a, b = read_layout(job0.out + "/landmarks.yaml"), read_layout(job1.out + "/landmarks.yaml")
+    assert [r.id for r in a.records] == [r.id for r in b.records]
+    assert len(a.records) > 0
+    assert np.allclose(rotate_xy(a.positions, yaw), b.positions, atol=1e-5)
+    map0 = OccupancyGridMap.from_yaml(job0.map_path)
+    for ra, rb in zip(a.records, b.records, strict=True):
+        assert (ra.mount is None) == (rb.mount is None)
+        if ra.mount is None:
+            continue
+        ma, mb = ra.mount, rb.mount
+        assert np.allclose(rotate_xy([ma.x_m, ma.y_m], yaw), [mb.x_m, mb.y_m], atol=1e-5)
+        assert np.allclose(rotate_xy([ma.normal_x, ma.normal_y], yaw),
+                           [mb.normal_x, mb.normal_y], atol=1e-5)
+        assert abs(_wrap(ma.yaw_rad + yaw - mb.yaw_rad)) < 1e-4  # faces yaw, map frame
+        assert ma.width_m == mb.width_m
+        # beams through a pixel corner may go either way once the ray is rotated in floating
+        # point: the counts agree closely, not exactly
+        assert mb.beams == pytest.approx(ma.beams, rel=0.2)
+        # the sheet's distances to the wall ends, from the rounded coordinates of the file
+        ea, eb = wall_ends(map0.grid, ma), wall_ends(map1.grid, mb)
+        assert ea is not None and eb is not None, "a mount read back is not on a wall face"
+        for end_a, end_b in zip(ea, eb, strict=True):
+            assert end_a.kind == end_b.kind
+            assert end_a.distance_m == pytest.approx(end_b.distance_m, abs=1e-4)
+    mounts_a = [r.mount for r in a.records]
+    mounts_b = [r.mount for r in b.records]
+    # exports: RViz markers and GeoJSON rotate with the map, the mask marks the same pixels
+    for ma_, mb_ in zip(marker_array(mounts_a)["markers"], marker_array(mounts_b)["markers"],
+                        strict=True):
+        pa, pb = ma_["pose"]["position"], mb_["pose"]["position"]
+        assert np.allclose(rotate_xy([pa["x"], pa["y"]], yaw), [pb["x"], pb["y"]], atol=1e-5)
+        qa, qb = ma_["pose"]["orientation"], mb_["pose"]["orientation"]
+        if ma_["type"] != 9:  # labels face the viewer
+            assert abs(_wrap(2 * math.atan2(qa["z"], qa["w"]) + yaw
+                             - 2 * math.atan2(qb["z"], qb["w"]))) < 1e-4
+    for fa, fb in zip(geojson(mounts_a)["features"], geojson(mounts_b)["features"], strict=True):
+        ca = np.asarray(fa["geometry"]["coordinates"], dtype=float)
+        cb = np.asarray(fb["geometry"]["coordinates"], dtype=float)
+        assert np.allclose(rotate_xy(ca, yaw), cb, atol=1e-5)
+    assert np.array_equal(mount_mask(map0.grid, mounts_a).cells,
+                          mount_mask(map1.grid, mounts_b).cells)
+    assert mount_mask(map0.grid, mounts_a).occupied.sum() == sum(m is not None for m in mounts_a)
+
+
+def _place_both(tmp_path, yaml_path, yaw):
+    yawed = write_yawed_ros_map(yaml_path, tmp_path / "yawed.yaml", yaw)
+    options = dict(placer_options={"count": 3}, sensor_options={"n_beams": 31})
+    jobs = [PlaceJob(map_path=str(p), out=str(tmp_path / name), **options)
+            for p, name in ((yaml_path, "plain"), (yawed, "yawed"))]
+    for job in jobs:
+        run_place_job(job)
+        assert (tmp_path / job.out / "placement.png").stat().st_size > 0
+    return jobs, OccupancyGridMap.from_yaml(yawed)
+
+
+@pytest.mark.parametrize("yaw", YAWS)
+def test_yawed_synthetic_map_places_the_same(tmp_path, yaw):
+    write_ros_map(make_environment("office"), tmp_path / "office.yaml")
+    jobs, map1 = _place_both(tmp_path, tmp_path / "office.yaml", yaw)
+    _check_same_layout(*jobs, yaw, map1)
+
+
+@pytest.mark.parametrize("name", SHARED_MAPS)
+def test_yawed_shared_maps_place_the_same(tmp_path, shared_data, name):
+    jobs, map1 = _place_both(tmp_path, shared_data / "maps" / name, math.pi)
+    _check_same_layout(*jobs, math.pi, map1)
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(yaw=st.floats(-math.pi, math.pi))
+def test_mounts_of_the_same_beams_rotate_with_the_map(yaw):
+    """Any yaw: with the headings turned with the map (the same beams in the raster frame),
+    every mount point, normal and wall end turns with it."""
+    grid = room_grid(blobs=[(12, 14), (12, 15), (13, 14), (13, 15)])
+    m0, m1 = (OccupancyGridMap(g, 0.5) for g in (grid, yawed_grid(grid, yaw)))
+    p0 = build_problem(m0, sensor())
+    # the same beams on the yawed copy: states turned with the map (positions and headings)
+    p1 = SimpleNamespace(map=m1, sensor=p0.sensor, scans=p0.scans,
+                         states=SimpleNamespace(xy=rotate_xy(p0.states.xy, yaw),
+                                                theta=p0.states.theta + yaw))
+    sites = [int(s) for s in np.unique(p0.scans.hit_ids[p0.scans.hit_ids >= 0])[::7]]
+    for a, b in zip(mount_points(p0, sites, strict=False), mount_points(p1, sites, strict=False),
+                    strict=True):
+        assert (a is None) == (b is None)
+        if a is None:
+            continue
+        assert np.allclose(rotate_xy([a.x_m, a.y_m], yaw), [b.x_m, b.y_m], atol=1e-9)
+        assert np.allclose(rotate_xy([a.normal_x, a.normal_y], yaw), [b.normal_x, b.normal_y],
+                           atol=1e-9)
+        ea, eb = wall_ends(m0.grid, a), wall_ends(m1.grid, b)
+        assert [e.kind for e in ea] == [e.kind for e in eb]
+        assert np.allclose([e.distance_m for e in ea], [e.distance_m for e in eb], atol=1e-9)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.6, math.pi, -2.0])
+def test_uniqueness_figure_draws_landmarks_on_their_walls(yaw):
+    """The axes hold every landmark and the drawn cell under each one is its wall cell
+    (checked through the image's own transform, not pixels)."""
+    m = OccupancyGridMap(yawed_grid(make_environment("symmetric"), yaw), 0.5)
+    problem = build_problem(m, sensor())
+    sites = m.candidates()
+    xy = sites.positions[:: max(1, len(sites) // 6)]
+    fig, ax = plt.subplots()
+    try:
+        draw_uniqueness(ax, m, problem.states, np.full(len(problem.states), 0.5), xy, vmax=1.0)
+        x0, x1 = ax.get_xlim()
+        y0, y1 = ax.get_ylim()
+        assert ((xy[:, 0] > x0) & (xy[:, 0] < x1) & (xy[:, 1] > y0) & (xy[:, 1] < y1)).all()
+        walls = ax.images[0]
+        kind = walls.get_array()
+        to_image = (walls.get_transform() - ax.transData).inverted()
+        local = to_image.transform(xy) / m.working.raster.resolution_m
+        cols, rows = np.floor(local).astype(int).T
+        assert (kind[rows, cols] == 1).all()  # the wall layer, under every landmark
+        scattered = ax.collections[-1].get_offsets()
+        assert np.allclose(scattered, xy)
+    finally:
+        plt.close(fig)
