@@ -23,7 +23,9 @@ map (``OccupancyGridMap.grid``) and the ideal scans of the placement problem:
 
 A site is *clutter* (:func:`wall_site_mask`) when its working cell holds fewer than
 ``min(min_wall_px, working / native resolution)`` occupied native pixels (a wall crossing the cell
-has at least one pixel per native row of it), or when no re-cast beam finds a face in it.
+has at least one pixel per native row of it), when no re-cast beam finds a face in it, or when
+the straight face through its mount point is shorter than the stripe plus a margin
+(:meth:`MountOptions.min_face_m`): a speck or a short piece of furniture holds no stripe.
 """
 
 from __future__ import annotations
@@ -39,7 +41,8 @@ from lmplace.maps.grid import FREE, OCCUPIED
 __all__ = ["MountOptions", "MountPoint", "NativeBeamHits", "NORMAL_RADIUS_PX", "SIDE_NORMALS",
            "RAY_NUDGE_PX", "mount_points", "native_beam_hits", "stripe_width_m", "wall_site_mask",
            "angular_resolution_rad", "clutter_threshold_px", "DEFAULT_LASER_RESOLUTION_DEG",
-           "laser_resolution_deg_of_log", "resized_stripes", "WallEnd", "face_at", "wall_ends"]
+           "laser_resolution_deg_of_log", "resized_stripes", "straight_face_m", "WallEnd",
+           "face_at", "wall_ends"]
 
 #: Outward unit normals (raster frame) of the four pixel faces: left, right, bottom, top.
 SIDE_NORMALS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
@@ -77,6 +80,9 @@ class MountOptions:
         Vertical extent of the stripe, metres (covers tilt and floor unevenness).
     min_wall_px : int
         Sites with fewer occupied native pixels (capped at pixels per cell side) are clutter.
+    wall_margin_m : float
+        A site is a wall only when the straight face through its mount point is at least the
+        stripe plus this long (:meth:`min_face_m`, :func:`wall_site_mask`), metres.
     """
 
     height_m: float = 0.3
@@ -85,8 +91,13 @@ class MountOptions:
     angular_resolution_deg: float | None = None
     stripe_height_m: float = 0.1
     min_wall_px: int = 3
+    wall_margin_m: float = 0.1
 
     def __post_init__(self):
+        if not (isinstance(self.wall_margin_m, (int, float))
+                and math.isfinite(self.wall_margin_m) and self.wall_margin_m >= 0):
+            raise InputError(f"expected metres >= 0, got {self.wall_margin_m!r}",
+                             field="wall_margin_m")
         for name in ("height_m", "stripe_height_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -107,6 +118,10 @@ class MountOptions:
         not given."""
         deg = self.angular_resolution_deg
         return math.radians(DEFAULT_LASER_RESOLUTION_DEG if deg is None else deg)
+
+    def min_face_m(self, max_range_m: float) -> float:
+        """The shortest straight wall face a mount may sit on: stripe plus margin, metres."""
+        return self.stripe_width_m(max_range_m) + self.wall_margin_m
 
     def stripe_width_m(self, max_range_m: float) -> float:
         """The stripe length along the wall (:func:`stripe_width_m`) for a sensor whose range
@@ -286,18 +301,40 @@ def native_beam_hits(problem, site_ids) -> NativeBeamHits:
                           np.column_stack([px[free], py[free]]), t_in[free] * res)
 
 
-def wall_site_mask(problem, site_ids, *, min_wall_px: int = 3) -> np.ndarray:
+def wall_site_mask(problem, site_ids, *, min_wall_px: int | None = None,
+                   options: MountOptions | None = None) -> np.ndarray:
     """Bool ``(N,)``: is each site a wall (not clutter)? See the module docstring.
 
-    Maps without a native occupancy grid have no clutter test: every site passes.
+    A wall site has enough occupied native pixels (``min_wall_px``, default
+    ``options.min_wall_px``), a face some re-cast ideal beam hits, and a straight face through
+    its mount point at least ``options.min_face_m`` long (stripe plus margin, measured with
+    :func:`wall_ends`): specks and short pieces of furniture hold no stripe. Maps without a
+    native occupancy grid have no clutter test: every site passes.
     """
+    options = options or MountOptions()
+    min_wall_px = options.min_wall_px if min_wall_px is None else min_wall_px
     site_ids = np.asarray(site_ids, dtype=np.int64).ravel()
     if getattr(problem.map, "grid", None) is None:
         return np.ones(len(site_ids), dtype=bool)
     enough = occupied_pixels(problem.map, site_ids) >= clutter_threshold_px(problem.map,
                                                                              min_wall_px)
     seen = native_beam_hits(problem, site_ids[enough]).site
-    return enough & np.isin(site_ids, seen)
+    keep = enough & np.isin(site_ids, seen)
+    need = options.min_face_m(problem.sensor.max_range_m)
+    idx = np.flatnonzero(keep)
+    grid = problem.map.grid
+    for i, mount in zip(idx, mount_points(problem, site_ids[idx], options, strict=False),
+                        strict=True):
+        keep[i] = mount is not None and straight_face_m(grid, mount, need) >= need - 1e-9
+    return keep
+
+
+def straight_face_m(grid, mount: MountPoint, up_to_m: float = 30.0) -> float:
+    """Length (m) of the straight wall face through a mount point, from its end on the left to
+    its end on the right (:func:`wall_ends`), each side followed at most ``up_to_m``; 0 when
+    the point is on no face."""
+    ends = wall_ends(grid, mount, max_m=up_to_m + grid.resolution_m)
+    return 0.0 if ends is None else ends[0].distance_m + ends[1].distance_m
 
 
 def _face_centre(row, col, side) -> np.ndarray:

@@ -97,7 +97,8 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
           initial_picks: Sequence[tuple[int, float]] = (),
           on_pick: Callable[..., None] | None = None,
           progress: Callable[[PickProgress], None] | None = None,
-          objective_options: dict[str, Any] | None = None) -> PlacementResult:
+          objective_options: dict[str, Any] | None = None,
+          mount_options=None) -> PlacementResult:
     """Place landmarks on ``map``.
 
     Parameters
@@ -134,6 +135,9 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
         :class:`~lmplace.placement.checkpoint.CheckpointWriter`.
     progress : callable, optional
         ``progress(PickProgress)`` after each pick of such a placer.
+    mount_options : MountOptions, optional
+        How stripes are sized: the clutter test wants a straight face of the stripe plus a
+        margin (:func:`lmplace.placement.mounts.wall_site_mask`).
     """
     from lmplace.registry import get_registry
 
@@ -154,7 +158,7 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
                                       n_theta=n_theta, normalization=normalization,
                                       allowed_site_ids=allowed, existing_ids=existing_ids,
                                       weights=weights, allow_clutter=allow_clutter,
-                                      candidates=candidates)
+                                      candidates=candidates, mount_options=mount_options)
     hook = _pick_hook(placer_obj, problem.n_candidates, on_pick, progress)
     had_hook = hasattr(placer_obj, "on_pick")
     old_hook = getattr(placer_obj, "on_pick", None)
@@ -191,6 +195,11 @@ def _pick_hook(placer_obj, n_candidates: int, on_pick, progress):
 
 
 # -- one map into one folder ------------------------------------------------------------------
+#: Mount options that change the candidate set (the clutter test's straight-face length).
+CANDIDATE_MOUNT_KEYS = ("k_hits", "detection_range_m", "angular_resolution_deg",
+                        "min_wall_px", "wall_margin_m")
+
+
 @dataclass(frozen=True)
 class PlaceJob:
     """One ``lmplace place`` run: a map file into an output folder (plain values, cheap to
@@ -288,6 +297,10 @@ class PlaceJob:
                    **{f"sensor.{k}": self.sensor_options[k] for k in sorted(self.sensor_options)},
                    "seed": self.seed, "allow_clutter": self.allow_clutter,
                    "candidates": self.candidates}
+        if not self.allow_clutter:
+            # the stripe decides which sites hold one (the clutter test)
+            options.update({f"mount.{k}": self.mounting[k] for k in sorted(self.mounting)
+                            if k in CANDIDATE_MOUNT_KEYS})
         if self.traffic is not None:
             options.update(traffic_transform=self.map_transform,
                            traffic_kernel_m=self.traffic_kernel_m)
@@ -370,9 +383,9 @@ def nothing_placed_reason(result: PlacementResult, job: PlaceJob | None = None) 
     elif thresholds:
         reason = thresholds
     elif n_candidates == 0:
-        reason = (f"all {n_clutter} candidates are clutter (no straight wall face long enough "
-                  "for the stripe); try --allow-clutter, a finer laser (--laser-resolution-deg) "
-                  "or check the thresholds (--occupied-thresh)")
+        reason = (f"all {n_clutter} candidates are clutter (specks, or no straight wall face "
+                  "as long as the stripe plus margin); try --allow-clutter, the real laser's "
+                  "--laser-resolution-deg (a shorter stripe) or --occupied-thresh")
     else:
         reason = (f"the first pick's gain does not pass the stop rule ({n_candidates} "
                   "candidates); try --count N for a budget or a smaller --epsilon")
@@ -413,6 +426,7 @@ def run_place_job(job: PlaceJob,
     from lmplace.maps import load_map
     from lmplace.placement.landmarks import read_landmarks
     from lmplace.placement.masks import read_mask
+    from lmplace.placement.mounts import MountOptions
     from lmplace.registry import get_registry
 
     done = finished_summary(job)
@@ -452,7 +466,8 @@ def run_place_job(job: PlaceJob,
                        seed=job.seed, weights=weights, allow_clutter=job.allow_clutter,
                        candidates=job.candidates,
                        initial_picks=start, on_pick=writer, progress=progress,
-                       objective_options=job.objective_options)
+                       objective_options=job.objective_options,
+                       mount_options=MountOptions(**job.mounting))
     finally:
         writer.flush()  # also on Ctrl-C: keep every pick made
     write_outputs(result, out, map_path=job.map_path, resolution_m=job.resolution_m,

@@ -74,14 +74,16 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
                             normalization: str = "self", allowed_site_ids=None,
                             existing_ids=(), weights=None,
                             engine_options: dict | None = None, allow_clutter: bool = False,
-                            min_wall_px: int = 3,
-                            candidates: str = "visible") -> PlacementProblem:
+                            min_wall_px: int | None = None,
+                            candidates: str = "visible",
+                            mount_options=None) -> PlacementProblem:
     """Build states, ideal scans and the engine, then restrict candidates.
 
     Existing landmarks are kept in the map (they shape every scan) but are not candidates.
     Unless ``allow_clutter``, sites that are clutter rather than wall (fewer than
     ``min_wall_px`` occupied native pixels, or no wall face an ideal beam hits on the native map;
-    :func:`lmplace.placement.mounts.wall_site_mask`) are not candidates either. ``weights`` is
+    :func:`lmplace.placement.mounts.wall_site_mask`, with the stripe of ``mount_options``, a
+    :class:`~lmplace.placement.mounts.MountOptions`) are not candidates either. ``weights`` is
     an array ``(M,)`` or a callable ``weights(states) -> (M,)`` (e.g. traffic weights, which need
     the state space).
     ``candidates`` picks the candidate set (:data:`lmplace.uniqueness.problem.CANDIDATE_SETS`).
@@ -106,7 +108,8 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
                                allowed_site_ids=allowed, candidates=candidates)
     if not allow_clutter:
         cand = uniqueness.candidates
-        keep = wall_site_mask(uniqueness, cand.ids, min_wall_px=min_wall_px)
+        keep = wall_site_mask(uniqueness, cand.ids, min_wall_px=min_wall_px,
+                              options=mount_options)
         keep |= np.isin(cand.ids, np.asarray(existing, dtype=np.int64))
         uniqueness = dataclasses.replace(
             uniqueness, candidates=Sites(cand.ids[keep], cand.positions[keep]),

@@ -139,12 +139,16 @@ def test_clutter_sites_are_excluded_unless_allowed():
 
 
 def test_a_blob_big_enough_is_a_wall():
-    blobs = [(15, 20), (15, 21), (16, 20), (16, 21)]
-    m = room(blobs=blobs)
+    """A 0.4 m pillar holds the stripe (0.13 m at 5 m) plus its margin; a 0.2 m one does not."""
+    big = [(r, c) for r in range(13, 17) for c in range(18, 22)]
+    m = room(blobs=big)
     problem = build_problem(m, sensor())
     site = int(m.native_to_working[15, 20])
     assert wall_site_mask(problem, [site])[0]
     check_on_face(m, mount_points(problem, [site])[0])
+    m = room(blobs=[(15, 20), (15, 21), (16, 20), (16, 21)])
+    problem = build_problem(m, sensor())
+    assert not wall_site_mask(problem, [int(m.native_to_working[15, 20])])[0]
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
