@@ -55,8 +55,8 @@ _SIDE_STEP = np.array([[0, -1], [0, 1], [-1, 0], [1, 0]], dtype=np.int64)
 DEFAULT_LASER_RESOLUTION_DEG = 0.5
 #: Radius (native pixels) of the neighbourhood whose exposed faces give the normal.
 NORMAL_RADIUS_PX = 2.0
-#: Sideways shift (native pixels) of a re-cast ray to its left, so that a ray along a pixel line
-#: passes the same side of it whatever the map's yaw (:func:`native_beam_hits`).
+#: Sideways shift (native pixels) of an axis-parallel re-cast ray to its left, so that a ray
+#: along a pixel line passes the same side of it whatever the map's yaw (:func:`native_beam_hits`).
 RAY_NUDGE_PX = 1e-7
 
 
@@ -274,8 +274,10 @@ def native_beam_hits(problem, site_ids) -> NativeBeamHits:
     # A state at a working cell centre often sits on a native pixel line (an even number of
     # pixels per cell), so an axis-parallel beam would run along the line and floating point
     # would pick the pixel row on one side or the other, differently for every origin yaw. The
-    # ray is moved RAY_NUDGE_PX to its own left: the same physical side in any frame.
-    origin = origin + RAY_NUDGE_PX * np.column_stack([-dy, dx])
+    # ray is moved RAY_NUDGE_PX to its own left: the same physical side in any frame. Only
+    # axis-parallel rays: a ray through a pixel corner keeps the corner rule of the traversal.
+    along = (np.abs(dx) < 1e-9) | (np.abs(dy) < 1e-9)
+    origin = origin + RAY_NUDGE_PX * np.column_stack([-dy, dx]) * along[:, None]
     # A working hit counts when the ray enters the cell within max range; its native pixel may
     # lie up to a cell diagonal farther.
     max_t = (problem.sensor.max_range_m + math.sqrt(2.0) * map_.working_resolution_m) / res

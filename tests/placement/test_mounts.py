@@ -42,7 +42,8 @@ def native_hits_reference(problem, site_ids):
             o = r.to_local(problem.states.xy[s]) / res
             a = problem.states.theta[s] + problem.scans.bearings_rad[k] - r.yaw_rad
             d = (math.cos(a), math.sin(a))
-            o = (o[0] - RAY_NUDGE_PX * d[1], o[1] + RAY_NUDGE_PX * d[0])  # to the ray's left
+            if min(abs(d[0]), abs(d[1])) < 1e-9:  # along a pixel line: to the ray's left
+                o = (o[0] - RAY_NUDGE_PX * d[1], o[1] + RAY_NUDGE_PX * d[0])
             hit, t_in, _ = cast_ray_reference(np.asarray(m.grid.cells), o[0], o[1], d[0], d[1],
                                               max_t)
             if hit < 0 or m.native_to_working.ravel()[hit] != site:
