@@ -42,6 +42,7 @@ __all__ = ["MountOptions", "MountPoint", "NativeBeamHits", "NORMAL_RADIUS_PX", "
            "RAY_NUDGE_PX", "mount_points", "native_beam_hits", "stripe_width_m", "wall_site_mask",
            "angular_resolution_rad", "clutter_threshold_px", "DEFAULT_LASER_RESOLUTION_DEG",
            "laser_resolution_deg_of_log", "resized_stripes", "straight_face_m", "WallEnd",
+           "surface_mount_points",
            "face_at", "wall_ends"]
 
 #: Outward unit normals (raster frame) of the four pixel faces: left, right, bottom, top.
@@ -406,6 +407,8 @@ def mount_points(problem, site_ids, options: MountOptions | None = None, *,
     """
     options = options or MountOptions()
     map_ = problem.map
+    if getattr(map_, "grid", None) is None and hasattr(map_, "surface_hits"):
+        return surface_mount_points(problem, site_ids, options, strict=strict)
     grid, _ = _native(map_)
     site_ids = [int(s) for s in site_ids]
     beams = native_beam_hits(problem, site_ids)
@@ -450,6 +453,63 @@ def mount_points(problem, site_ids, options: MountOptions | None = None, *,
                               float(normal[1]), options.height_m, width,
                               options.stripe_height_m, int(mine.sum()), float(ranges.min()),
                               float(ranges.max()), int(side_counts[side ^ 1])))
+    return out
+
+
+def surface_mount_points(problem, site_ids, options: MountOptions | None = None, *,
+                         strict: bool = True) -> list[MountPoint | None]:
+    """Mount points on a map without a native grid (point clouds, meshes): from its surfaces.
+
+    The map gives ``surface_hits(origins, angles, max_range_m) -> (ranges, site ids, normals)``
+    (the Open3D plugin's maps): the ideal beams whose working hit is the site are cast on the
+    exact geometry; of those that hit the site, the dominant face is the surface normal (the
+    mesh's faces, the cloud's fitted surface) most hits share within 30 degrees; the mount
+    point is its hit nearest their mean, the normal their mean, ``beams_behind`` the hits on a
+    face looking the other way. The height is the
+    map's ``sensor_height_m`` (the sensor plane above the floor) when it has one, else
+    ``options.height_m``; the stripe as for grids.
+    """
+    options = options or MountOptions()
+    map_ = problem.map
+    site_ids = [int(s) for s in site_ids]
+    hits = problem.scans.hit_ids
+    s_idx, k_idx = np.nonzero(np.isin(hits, site_ids) & (hits >= 0))
+    target = hits[s_idx, k_idx]
+    origins = problem.states.xy[s_idx]
+    angles = problem.states.theta[s_idx] + np.asarray(problem.scans.bearings_rad)[k_idx]
+    max_t = problem.sensor.max_range_m + math.sqrt(2.0) * map_.working_resolution_m
+    ranges, ids, normals = map_.surface_hits(origins, angles, max_t)
+    ok = (ids == target) & np.isfinite(ranges)
+    points = origins + ranges[:, None] * np.stack([np.cos(angles), np.sin(angles)], -1)
+    width = options.stripe_width_m(problem.sensor.max_range_m)
+    height = getattr(map_, "sensor_height_m", None) or options.height_m
+    out: list[MountPoint | None] = []
+    for site in site_ids:
+        mine = ok & (target == site)
+        if not mine.any():
+            if not strict:
+                out.append(None)
+                continue
+            x, y = problem.map.candidates().positions[
+                list(problem.map.candidates().ids).index(site)]
+            raise InputError(f"site {site} at ({x:.2f}, {y:.2f}) has no surface that an ideal "
+                             "beam hits on the map's geometry", field="landmarks")
+        n = normals[mine]
+        # the dominant face: the normal most hits share (within 30 degrees), as the grid's
+        # dominant side; a corner cell's other face and the far side of a thin wall are left
+        # out of the mean
+        close = (n @ n.T) > math.cos(math.radians(30.0))
+        dominant = n[int(np.argmax(close.sum(1)))]
+        agree = n @ dominant > math.cos(math.radians(30.0))
+        normal = n[agree].sum(0)
+        normal /= np.hypot(*normal)
+        p = points[mine][agree]
+        best = int(np.argmin(np.hypot(*(p - p.mean(0)).T)))
+        r = ranges[mine]
+        behind = int((n @ dominant < -math.cos(math.radians(30.0))).sum())
+        out.append(MountPoint(site, float(p[best, 0]), float(p[best, 1]), float(normal[0]),
+                              float(normal[1]), float(height), width, options.stripe_height_m,
+                              int(mine.sum()), float(r.min()), float(r.max()), behind))
     return out
 
 

@@ -280,6 +280,38 @@ class PlanarMap(MapModel):
             ranges, ids = self._working_ranges(o, a, ranges, ids, hit, max_range_m)
         return ranges.reshape(shape), ids.reshape(shape)
 
+    #: Height of the sensor plane above the floor (metres), when the geometry says where the
+    #: floor is (a mesh's or a 3-D cloud's lowest z); mount points are drawn at this height.
+    sensor_height_m: float | None = None
+
+    def surface_hits(self, origins: np.ndarray, angles: np.ndarray, max_range_m: float
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact hits of rays in the sensor plane, for mount points: ``(ranges (R,), site ids
+        (R,), outward unit normals (R, 2))`` of the surface hit (``inf``, ``-1``, ``nan``
+        without a hit within ``max_range_m``). Normals come from the geometry
+        (:meth:`_surface_normals`), turned to face the ray's origin."""
+        o = np.ascontiguousarray(np.asarray(origins, dtype=np.float64).reshape(-1, 2))
+        a = np.ascontiguousarray(np.asarray(angles, dtype=np.float64).ravel())
+        t, prim, normals = self.scene.cast(o, a)
+        hit = np.isfinite(t) & (t <= max_range_m) & (prim >= 0)
+        ids = np.full(len(a), -1, np.int64)
+        ranges = np.full(len(a), np.inf)
+        out = np.full((len(a), 2), np.nan)
+        if hit.any():
+            ids[hit] = self._hit_sites(o[hit], a[hit], t[hit], prim[hit])
+            ranges[hit] = t[hit]
+            u = np.stack([np.cos(a[hit]), np.sin(a[hit])], -1)
+            n = self._surface_normals(o[hit] + t[hit, None] * u, prim[hit], normals[hit])
+            n /= np.maximum(np.hypot(n[:, 0], n[:, 1]), 1e-12)[:, None]
+            n *= np.where((n * u).sum(1) > 0, -1.0, 1.0)[:, None]  # towards the sensor
+            out[hit] = n
+        return ranges, ids, out
+
+    def _surface_normals(self, points: np.ndarray, prim: np.ndarray,
+                         normals: np.ndarray) -> np.ndarray:
+        """Normals ``(R, 2)`` at hit points: the hit primitive's (a mesh's faces)."""
+        return normals.copy()
+
     def _working_ranges(self, o, a, ranges, ids, hit, max_range_m):
         rw = self.working_raster
         w = self.working_resolution_m
@@ -565,6 +597,9 @@ class PointCloudMap(PlanarMap):
             field, _, msg = str(exc).partition(": ")
             raise InputError(msg, source=src, field=field) from None
         self.slice_thickness_m = thick
+        floor = float(xyz[:, 2].min())
+        self.sensor_height_m = (float(self.slice_height_m - floor)
+                                if self.slice_height_m > floor else None)
         self.n_input_points = len(xyz)
         xy = np.unique(np.round(xy, 9), axis=0)
         spacing = _median_spacing(xy)
@@ -589,6 +624,26 @@ class PointCloudMap(PlanarMap):
                     working_resolution_m=wres, fine_factor=k, anchor_xy_m=anchor,
                     clearance_m=clear, start_xy_m=start, working_rays=working_rays, source=src)
         self._point_cell = self.surface_cell
+
+    def _surface_normals(self, points: np.ndarray, prim: np.ndarray,
+                         normals: np.ndarray) -> np.ndarray:
+        """The cloud's own surface at each hit: the normal of the line fitted (principal axes)
+        to the slice points within three fine cells; the hit prism's facet where fewer than
+        three points are near (a lone point has no surface direction)."""
+        from scipy.spatial import cKDTree
+
+        if not hasattr(self, "_normal_tree"):
+            self._normal_tree = cKDTree(self.surface_xy)
+        out = normals.copy()
+        radius = 3.0 * self.resolution_m
+        for i, near in enumerate(self._normal_tree.query_ball_point(points, radius)):
+            if len(near) < 3:
+                continue
+            q = self.surface_xy[near]
+            q = q - q.mean(0)
+            _, vecs = np.linalg.eigh(q.T @ q)
+            out[i] = vecs[:, 0]  # the smallest spread: across the surface
+        return out
 
     @classmethod
     def from_file(cls, path: str | PathLike, **options) -> PointCloudMap:
@@ -687,6 +742,7 @@ class MeshMap(PlanarMap):
             raise InputError(f"{height:g} m is outside the mesh's z range [{zmin:g}, {zmax:g}] m",
                              source=src, field="slice_height_m")
         self.slice_height_m = float(height)
+        self.sensor_height_m = float(height - zmin) if height > zmin else None
         a, b, normal, closed = cross_section(v, t, height)
         if len(a) == 0:
             raise InputError(f"the mesh does not cross the plane z = {height:g} m (only "
