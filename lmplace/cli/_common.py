@@ -33,6 +33,26 @@ console = Console(stderr=False)
 PLAIN_INTERVAL_S = 5.0
 
 MapArgument = typer.Argument(..., help="Map file (ROS map YAML, or a file of a plugin map kind).")
+def _hide_flag_types() -> None:
+    """Help lists on/off flags (``--resume``) without a ``<bool>`` type, which reads as if the
+    flag took a value: typer's rich help shows every option's type, flags included."""
+    from typer.core import TyperOption
+
+    shown = TyperOption.display_type_rich
+    if getattr(shown, "_lmplace_flags_hidden", False):
+        return
+
+    def display_type_rich(self, ctx):
+        if getattr(self, "is_flag", False) and not getattr(self, "count", False):
+            return None
+        return shown(self, ctx)
+
+    display_type_rich._lmplace_flags_hidden = True
+    TyperOption.display_type_rich = display_type_rich
+
+
+_hide_flag_types()
+
 MapKindOption = typer.Option(None, "--map-kind", help="Map plugin (default: by file type).")
 ResolutionOption = typer.Option(0.5, "--resolution", help="Working resolution, metres.")
 HeadingsOption = typer.Option(4, "--headings", help="Headings per cell (n_theta).")
@@ -143,7 +163,11 @@ def amcl_sensor_options(path, max_range_m: float) -> dict:
     from lmplace.localization.amcl import read_amcl_params
 
     params = read_amcl_params(path)
-    say(params.summary())
+    # only what this command uses: the sensor model (particle counts, motion noise and the
+    # filter's other keys are for `lmplace localize`)
+    v = params.values
+    say("amcl (sensor model): " + ", ".join(
+        f"{k}={v[k]}" for k in ("sigma_hit", "laser_likelihood_max_dist", "laser_max_range")))
     options = params.sensor_options()
     options["max_range_m"] = min(max_range_m, options.get("max_range_m", max_range_m))
     return options

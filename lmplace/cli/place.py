@@ -22,6 +22,7 @@ from lmplace.cli._common import (
     SensorOption,
     amcl_sensor_options,
     console,
+    is_quiet,
     progress_bar,
 )
 from lmplace.cli.sheet import (
@@ -183,8 +184,13 @@ def place_command(
         jobs = [PlaceJob(map_path=str(map_paths[0]), out=str(out), seed=seed, **job_options)]
     else:
         jobs = map_jobs(map_paths, out, seed=seed, **job_options)
+    cold = not kernels_cached()
+    if cold and not is_quiet():
+        typer.echo(COMPILING, err=True)
     if len(jobs) == 1 and executor is None:
         with progress_bar(f"placing ({placer})", options.get("count")) as advance:
+            if cold:
+                advance(0, status=COMPILING)
             summary = run_place_job(jobs[0], progress=lambda e: advance(e.picks,
                                                                         status=pick_status(e)))
         console.print(_summary_line(summary))
@@ -204,6 +210,25 @@ def place_command(
     console.print(f"{len(summaries)} maps" + (f" (* {earlier} finished earlier, not redone)"
                                               if earlier else "")
                   + f"; wrote {out}/summary.csv")
+
+
+#: Said once before the first pick when the compiled kernels are not cached yet.
+COMPILING = ("compiling kernels, once: the first pick on this machine takes a minute or two; "
+             "later runs reuse the compiled code")
+
+
+def kernels_cached() -> bool:
+    """Whether numba's on-disk cache holds the uniqueness kernels (a first run compiles them:
+    about 90 s on a busy 2-core machine before the first pick). Looks for the cache index
+    files beside the module, or under ``NUMBA_CACHE_DIR`` when set."""
+    import numba
+
+    import lmplace.uniqueness._kernels as kernels
+
+    roots = [Path(numba.config.CACHE_DIR)] if numba.config.CACHE_DIR else [
+        Path(kernels.__file__).parent / "__pycache__"]
+    return any(next(root.rglob("_kernels.*.nbi"), None) is not None for root in roots
+               if root.is_dir())
 
 
 def _laser_resolution(given: float | None, traffic: Path | None) -> float | None:

@@ -45,7 +45,9 @@ def placement_figure(result, path: Path | str, *, reduce: str = "mean") -> Path:
     uniqueness_colorbar(fig, shown, list(axes), reduce,
                         masked=masked is not None and len(masked) > 0)
     path = Path(path)
-    save_figure(fig, path, dpi=130)
+    # "tight" keeps the y label: constrained layout sizes equal-aspect panels to the figure and
+    # can leave the label outside it
+    save_figure(fig, path, dpi=130, bbox_inches="tight", pad_inches=0.1)
     plt.close(fig)
     return path
 

@@ -214,6 +214,6 @@ def plot_uniqueness(problem: UniquenessProblem, u_n: np.ndarray, path: str | Pat
                             reduce=reduce)
     ax.set_title(title, fontsize=9, loc="left")
     uniqueness_colorbar(fig, shown, ax, reduce)
-    save_figure(fig, path, dpi=dpi)
+    save_figure(fig, path, dpi=dpi, bbox_inches="tight", pad_inches=0.1)  # keeps the y label
     plt.close(fig)
     return path

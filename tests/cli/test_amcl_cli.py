@@ -52,12 +52,15 @@ def test_nav2_params_set_the_sensor_of_uniqueness_and_place(tmp_path, capsys, mo
     monkeypatch.setattr(get_registry(), "create", spy)
     assert main(["uniqueness", str(map_yaml), "--amcl-params", str(NAV2), "-o",
                  str(tmp_path / "u")]) == 0
-    assert "amcl: laser_model_type" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "amcl (sensor model): sigma_hit=0.2, laser_likelihood_max_dist=2.0" in out
+    assert "particles" not in out  # uniqueness and place use only the sensor model
     assert made[-1]["sigma_range_m"] == 0.2 and made[-1]["max_dist_m"] == 2.0
     assert made[-1]["max_range_m"] == 10.0  # the planning range stays (AMCL's is 100 m)
     assert (tmp_path / "u" / "uniqueness.csv").exists()
     assert main(["place", str(map_yaml), "--amcl-params", str(NAV2), "--count", "2", "-o",
                  str(tmp_path / "p")]) == 0
+    assert "particles" not in capsys.readouterr().out
     assert made[-1]["sigma_range_m"] == 0.2
     assert (tmp_path / "p" / "landmarks.yaml").exists()
 
