@@ -365,21 +365,25 @@ def read_ros_map(yaml_path: str | PathLike, *, check_thresholds: bool = True,
     return OccupancyGrid(cells, Raster(ox, oy, yaw, resolution, rows, cols))
 
 
-def check_threshold_overrides(occupied_thresh: float | None, free_thresh: float | None) -> None:
+def check_threshold_overrides(occupied_thresh: float | None, free_thresh: float | None, *,
+                              fields: tuple[str, str] = ("--occupied-thresh", "--free-thresh"),
+                              source=None) -> None:
     """``--occupied-thresh`` / ``--free-thresh`` (either may be None): each in ``[0, 1]`` and
-    ``free < occupied`` when both are given; one-line InputError naming the flag otherwise."""
-    for flag, value in (("--occupied-thresh", occupied_thresh),
-                        ("--free-thresh", free_thresh)):
+    ``free < occupied`` when both are given; one-line InputError naming the flag (``fields``:
+    how the two are named, e.g. a study spec's keys) otherwise."""
+    occ_field, free_field = fields
+    for flag, value in ((occ_field, occupied_thresh), (free_field, free_thresh)):
         if value is None:
             continue
         if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
                 or not (0.0 <= float(value) <= 1.0):
-            raise InputError(f"expected a number in [0, 1], got {value!r}", field=flag)
+            raise InputError(f"expected a number in [0, 1], got {value!r}", field=flag,
+                             source=source)
     if occupied_thresh is not None and free_thresh is not None \
             and not float(free_thresh) < float(occupied_thresh):
-        raise InputError(f"expected 0 <= free < occupied <= 1, got --free-thresh "
-                         f"{free_thresh:g} and --occupied-thresh {occupied_thresh:g}",
-                         field="--free-thresh")
+        raise InputError(f"expected 0 <= free < occupied <= 1, got {free_field} "
+                         f"{free_thresh:g} and {occ_field} {occupied_thresh:g}",
+                         field=free_field, source=source)
 
 
 def _header(path: Path, occupied_override: float | None, free_override: float | None):

@@ -496,3 +496,9 @@ def _check_map_options(registry, kind: str | None, map_path: str | None, options
     entry = registry.get("map", kind)
     entry.options.without("working_resolution_m").check(options, owner=entry.label,
                                                         source=source, prefix=prefix)
+    if kind == "occupancy-grid":  # thresholds overriding the map YAML's (docs/maps.md)
+        from lmplace.maps.ros import check_threshold_overrides
+
+        check_threshold_overrides(options.get("occupied_thresh"), options.get("free_thresh"),
+                                  fields=(prefix + "occupied_thresh", prefix + "free_thresh"),
+                                  source=source)
