@@ -200,6 +200,9 @@ class ProgressReporter:
         self._task = None
         self._last_line = ""
         self.status = ""
+        #: ``(time, done)`` when the first units finished: the remaining time is estimated
+        #: from the units after them (the first ones include compiling the kernels, once).
+        self._first: tuple[float, int] | None = None
 
     # -- lifecycle --------------------------------------------------------------------------
     def __enter__(self) -> ProgressReporter:
@@ -224,6 +227,8 @@ class ProgressReporter:
         """Set the count of finished units (and the total, once known); ``status`` is text
         shown after the description (where an open-ended loop is)."""
         self.done = int(done)
+        if self._first is None and self.done > 0:
+            self._first = (time.monotonic(), self.done)
         if total:
             self.total = int(total)
         if status is not None:
@@ -252,11 +257,23 @@ class ProgressReporter:
         if self.total:
             parts[0] += f"/{self.total} ({100 * self.done / self.total:.0f} %)"
         parts.append(f"{elapsed:.0f} s elapsed")
-        if self.total and 0 < self.done < self.total:
-            parts.append(f"~{elapsed / self.done * (self.total - self.done):.0f} s left")
+        left = self.seconds_left()
+        if left is not None:
+            parts.append(f"~{left:.0f} s left")
         if self.status:
             parts.append(self.status)
         return ", ".join(parts)
+
+    def seconds_left(self) -> float | None:
+        """Estimated seconds to the total from the rate of the units finished after the first
+        ones (which include one-off compilation), or None before two updates."""
+        if not self.total or self._first is None or not 0 < self.done < self.total:
+            return None
+        t1, d1 = self._first
+        if self.done <= d1:
+            return None
+        rate = (time.monotonic() - t1) / (self.done - d1)
+        return rate * (self.total - self.done)
 
     def _line(self, force: bool = False) -> None:
         now = time.monotonic()
