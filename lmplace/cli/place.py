@@ -231,6 +231,11 @@ def kernels_cached() -> bool:
                if root.is_dir())
 
 
+#: A log whose beams are farther apart than this (degrees) is not taken to size the stripes
+#: (a decimated or simulated scan, not the laser that sees the tape).
+MAX_LOG_LASER_DEG = 5.0
+
+
 def _laser_resolution(given: float | None, traffic: Path | None) -> float | None:
     """The real laser's beam spacing (degrees) that sizes the stripes: ``--laser-resolution-deg``,
     else a ``--traffic`` log's or bag's (``angle_increment``), else None (the default of
@@ -245,10 +250,16 @@ def _laser_resolution(given: float | None, traffic: Path | None) -> float | None
     if given is not None:
         check_number(given, "--laser-resolution-deg", positive=True)
         return float(given)
-    if traffic is not None and traffic.suffix.lower() not in (".yaml", ".yml"):
+    if traffic is not None and traffic.suffix.lower() not in (".yaml", ".yml") \
+            and traffic.exists():  # a missing file: the traffic weights report it
         deg = laser_resolution_deg_of_log(traffic)
-        say(f"stripes sized for the laser of {traffic.name}: beams {deg:.3g}° apart")
-        return deg
+        if deg <= MAX_LOG_LASER_DEG:
+            say(f"stripes sized for the laser of {traffic.name}: beams {deg:.3g}° apart")
+            return deg
+        say(f"the laser of {traffic.name} has beams {deg:.3g}° apart, too coarse to size a "
+            f"stripe; stripes sized for {DEFAULT_LASER_RESOLUTION_DEG:g}° "
+            "(--laser-resolution-deg for yours)")
+        return None
     say(f"stripes sized for a laser with beams {DEFAULT_LASER_RESOLUTION_DEG:g}° apart "
         "(--laser-resolution-deg for yours)")
     return None

@@ -599,7 +599,8 @@ class PointCloudMap(PlanarMap):
         self.slice_thickness_m = thick
         floor = float(xyz[:, 2].min())
         self.sensor_height_m = (float(self.slice_height_m - floor)
-                                if self.slice_height_m > floor else None)
+                                if self.slice_height_m is not None
+                                and self.slice_height_m > floor else None)
         self.n_input_points = len(xyz)
         xy = np.unique(np.round(xy, 9), axis=0)
         spacing = _median_spacing(xy)
