@@ -33,6 +33,26 @@ console = Console(stderr=False)
 PLAIN_INTERVAL_S = 5.0
 
 MapArgument = typer.Argument(..., help="Map file (ROS map YAML, or a file of a plugin map kind).")
+def _hide_flag_types() -> None:
+    """Help lists on/off flags (``--resume``) without a ``<bool>`` type, which reads as if the
+    flag took a value: typer's rich help shows every option's type, flags included."""
+    from typer.core import TyperOption
+
+    shown = TyperOption.display_type_rich
+    if getattr(shown, "_lmplace_flags_hidden", False):
+        return
+
+    def display_type_rich(self, ctx):
+        if getattr(self, "is_flag", False) and not getattr(self, "count", False):
+            return None
+        return shown(self, ctx)
+
+    display_type_rich._lmplace_flags_hidden = True
+    TyperOption.display_type_rich = display_type_rich
+
+
+_hide_flag_types()
+
 MapKindOption = typer.Option(None, "--map-kind", help="Map plugin (default: by file type).")
 ResolutionOption = typer.Option(0.5, "--resolution", help="Working resolution, metres.")
 HeadingsOption = typer.Option(4, "--headings", help="Headings per cell (n_theta).")
@@ -84,10 +104,29 @@ def say(message: str) -> None:
         typer.echo(message)
 
 
-def load_map(path: Path, kind: str | None, resolution_m: float):
+OccupiedThreshOption = typer.Option(
+    None, "--occupied-thresh", help="Override the map YAML's occupied_thresh (0..1): pixels "
+    "darker than this are walls; lower it for a map scanned with grey walls.")
+FreeThreshOption = typer.Option(
+    None, "--free-thresh", help="Override the map YAML's free_thresh (0..1, below "
+    "--occupied-thresh): pixels lighter than this are free.")
+
+
+def map_options(occupied_thresh: float | None, free_thresh: float | None) -> dict[str, float]:
+    """The map plugin options of ``--occupied-thresh`` / ``--free-thresh`` (only those given),
+    validated: ``0 <= free < occupied <= 1`` (one-line InputError naming the flag)."""
+    from lmplace.maps.ros import check_threshold_overrides
+
+    check_threshold_overrides(occupied_thresh, free_thresh)
+    return {k: float(v) for k, v in (("occupied_thresh", occupied_thresh),
+                                     ("free_thresh", free_thresh)) if v is not None}
+
+
+def load_map(path: Path, kind: str | None, resolution_m: float, **options):
+    """The map at ``path`` (``options``: e.g. :func:`map_options`)."""
     from lmplace.maps import load_map as _load
 
-    return _load(path, kind=kind, working_resolution_m=resolution_m)
+    return _load(path, kind=kind, working_resolution_m=resolution_m, **options)
 
 
 def check_plugin_options(kind: str, name: str, options: dict[str, Any],
@@ -128,7 +167,11 @@ def amcl_sensor_options(path, max_range_m: float) -> dict:
     from lmplace.localization.amcl import read_amcl_params
 
     params = read_amcl_params(path)
-    say(params.summary())
+    # only what this command uses: the sensor model (particle counts, motion noise and the
+    # filter's other keys are for `lmplace localize`)
+    v = params.values
+    say("amcl (sensor model): " + ", ".join(
+        f"{k}={v[k]}" for k in ("sigma_hit", "laser_likelihood_max_dist", "laser_max_range")))
     options = params.sensor_options()
     options["max_range_m"] = min(max_range_m, options.get("max_range_m", max_range_m))
     return options
@@ -161,6 +204,9 @@ class ProgressReporter:
         self._task = None
         self._last_line = ""
         self.status = ""
+        #: ``(time, done)`` when the first units finished: the remaining time is estimated
+        #: from the units after them (the first ones include compiling the kernels, once).
+        self._first: tuple[float, int] | None = None
 
     # -- lifecycle --------------------------------------------------------------------------
     def __enter__(self) -> ProgressReporter:
@@ -185,6 +231,8 @@ class ProgressReporter:
         """Set the count of finished units (and the total, once known); ``status`` is text
         shown after the description (where an open-ended loop is)."""
         self.done = int(done)
+        if self._first is None and self.done > 0:
+            self._first = (time.monotonic(), self.done)
         if total:
             self.total = int(total)
         if status is not None:
@@ -213,11 +261,23 @@ class ProgressReporter:
         if self.total:
             parts[0] += f"/{self.total} ({100 * self.done / self.total:.0f} %)"
         parts.append(f"{elapsed:.0f} s elapsed")
-        if self.total and 0 < self.done < self.total:
-            parts.append(f"~{elapsed / self.done * (self.total - self.done):.0f} s left")
+        left = self.seconds_left()
+        if left is not None:
+            parts.append(f"~{left:.0f} s left")
         if self.status:
             parts.append(self.status)
         return ", ".join(parts)
+
+    def seconds_left(self) -> float | None:
+        """Estimated seconds to the total from the rate of the units finished after the first
+        ones (which include one-off compilation), or None before two updates."""
+        if not self.total or self._first is None or not 0 < self.done < self.total:
+            return None
+        t1, d1 = self._first
+        if self.done <= d1:
+            return None
+        rate = (time.monotonic() - t1) / (self.done - d1)
+        return rate * (self.total - self.done)
 
     def _line(self, force: bool = False) -> None:
         now = time.monotonic()

@@ -14,7 +14,9 @@ _NOT_FOR_COVERAGE = {"miss_rate": ("--miss-rate", None), "miss_samples": ("--mis
                      "extend_to": ("--extend-to", None), "radius": ("--radius", None),
                      "region": ("--region", None), "resume": ("--resume", False),
                      "executor": ("--executor", None), "address": ("--address", None),
-                     "workers": ("--workers", None), "amcl_params": ("--amcl-params", None)}
+                     "workers": ("--workers", None), "amcl_params": ("--amcl-params", None),
+                     "occupied_thresh": ("--occupied-thresh", None),
+                     "free_thresh": ("--free-thresh", None)}
 
 
 def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, placer: str,

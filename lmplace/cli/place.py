@@ -13,13 +13,16 @@ from lmplace.cli._common import (
     CandidatesOption,
     CellValueOption,
     FovOption,
+    FreeThreshOption,
     HeadingsOption,
     MapKindOption,
     MaxRangeOption,
+    OccupiedThreshOption,
     ResolutionOption,
     SensorOption,
     amcl_sensor_options,
     console,
+    is_quiet,
     progress_bar,
 )
 from lmplace.cli.sheet import (
@@ -119,12 +122,15 @@ def place_command(
     beams: int = BeamsOption,
     max_range: float = MaxRangeOption,
     amcl_params: Path = AmclParamsOption,
+    occupied_thresh: float = OccupiedThreshOption,
+    free_thresh: float = FreeThreshOption,
 ) -> None:
     """Place landmarks; write landmarks.yaml/.csv, placement.png, trace.csv and trace.png.
 
     Several maps are placed independently, each into OUT/<map name>/, with summary.csv.
     """
     from lmplace._io import output_folder
+    from lmplace.cli._common import map_options
     from lmplace.placement.place import PlaceJob, map_jobs, run_place_job
     from lmplace.registry import get_registry
     from lmplace.validation import (
@@ -142,6 +148,7 @@ def place_command(
 
         return place_for_coverage(**{k: v for k, v in locals().items()
                                      if k != "place_for_coverage"})
+    thresholds = map_options(occupied_thresh, free_thresh)
     for option, value in (("--count", count), ("--max-count", max_count),
                           ("--extend-to", extend_to)):
         check_whole(value, option, minimum=0)
@@ -169,7 +176,8 @@ def place_command(
         sensor=sensor,
         sensor_options={"fov_deg": fov_deg, "n_beams": beams, "max_range_m": max_range,
                         **(amcl_sensor_options(amcl_params, max_range) if amcl_params else {})},
-        map_kind=map_kind, resolution_m=resolution, n_theta=headings, engine=engine,
+        map_kind=map_kind, map_options=thresholds, resolution_m=resolution, n_theta=headings,
+        engine=engine,
         normalization=normalization,
         mask_forbidden=None if mask_forbidden is None else str(mask_forbidden),
         mask_mountable=None if mask_mountable is None else str(mask_mountable),
@@ -178,7 +186,8 @@ def place_command(
         traffic=None if traffic is None else str(traffic), map_transform=map_transform,
         traffic_kernel_m=traffic_kernel, candidates=candidates, cell_value=cell_value,
         mounting=asdict(mount_options(mount_height, stripe_hits, detection_range,
-                                    laser_resolution_deg, stripe_height)))
+                                      _laser_resolution(laser_resolution_deg, traffic),
+                                      stripe_height)))
     from lmplace.cli._common import SENSOR_FLAGS, check_plugin_options
 
     check_plugin_options("sensor", sensor, job_options["sensor_options"], SENSOR_FLAGS)
@@ -186,8 +195,13 @@ def place_command(
         jobs = [PlaceJob(map_path=str(map_paths[0]), out=str(out), seed=seed, **job_options)]
     else:
         jobs = map_jobs(map_paths, out, seed=seed, **job_options)
+    cold = not kernels_cached()
+    if cold and not is_quiet():
+        typer.echo(COMPILING, err=True)
     if len(jobs) == 1 and executor is None:
         with progress_bar(f"placing ({placer})", options.get("count")) as advance:
+            if cold:
+                advance(0, status=COMPILING)
             summary = run_place_job(jobs[0], progress=lambda e: advance(e.picks,
                                                                         status=pick_status(e)))
         console.print(_summary_line(summary))
@@ -200,10 +214,66 @@ def place_command(
 
     write_summary(summaries, out / "summary.csv")
     console.print(_summary_table(summaries))
+    for summary in summaries:
+        if summary.note:
+            console.print(f"{Path(summary.out).name}: nothing placed: {summary.note}")
     earlier = sum(s.already_done for s in summaries)
     console.print(f"{len(summaries)} maps" + (f" (* {earlier} finished earlier, not redone)"
                                               if earlier else "")
                   + f"; wrote {out}/summary.csv")
+
+
+#: Said once before the first pick when the compiled kernels are not cached yet.
+COMPILING = ("compiling kernels, once: the first pick on this machine takes a minute or two; "
+             "later runs reuse the compiled code")
+
+
+def kernels_cached() -> bool:
+    """Whether numba's on-disk cache holds the uniqueness kernels (a first run compiles them:
+    about 90 s on a busy 2-core machine before the first pick). Looks for the cache index
+    files beside the module, or under ``NUMBA_CACHE_DIR`` when set."""
+    import numba
+
+    import lmplace.uniqueness._kernels as kernels
+
+    roots = [Path(numba.config.CACHE_DIR)] if numba.config.CACHE_DIR else [
+        Path(kernels.__file__).parent / "__pycache__"]
+    return any(next(root.rglob("_kernels.*.nbi"), None) is not None for root in roots
+               if root.is_dir())
+
+
+#: A log whose beams are farther apart than this (degrees) is not taken to size the stripes
+#: (a decimated or simulated scan, not the laser that sees the tape).
+MAX_LOG_LASER_DEG = 5.0
+
+
+def _laser_resolution(given: float | None, traffic: Path | None) -> float | None:
+    """The real laser's beam spacing (degrees) that sizes the stripes: ``--laser-resolution-deg``,
+    else a ``--traffic`` log's or bag's (``angle_increment``), else None (the default of
+    :class:`~lmplace.placement.mounts.MountOptions`); says which in one line."""
+    from lmplace.cli._common import say
+    from lmplace.placement.mounts import (
+        DEFAULT_LASER_RESOLUTION_DEG,
+        laser_resolution_deg_of_log,
+    )
+    from lmplace.validation import check_number
+
+    if given is not None:
+        check_number(given, "--laser-resolution-deg", positive=True)
+        return float(given)
+    if traffic is not None and traffic.suffix.lower() not in (".yaml", ".yml") \
+            and traffic.exists():  # a missing file: the traffic weights report it
+        deg = laser_resolution_deg_of_log(traffic)
+        if deg <= MAX_LOG_LASER_DEG:
+            say(f"stripes sized for the laser of {traffic.name}: beams {deg:.3g}° apart")
+            return deg
+        say(f"the laser of {traffic.name} has beams {deg:.3g}° apart, too coarse to size a "
+            f"stripe; stripes sized for {DEFAULT_LASER_RESOLUTION_DEG:g}° "
+            "(--laser-resolution-deg for yours)")
+        return None
+    say(f"stripes sized for a laser with beams {DEFAULT_LASER_RESOLUTION_DEG:g}° apart "
+        "(--laser-resolution-deg for yours)")
+    return None
 
 
 def pick_status(event) -> str:

@@ -23,7 +23,9 @@ map (``OccupancyGridMap.grid``) and the ideal scans of the placement problem:
 
 A site is *clutter* (:func:`wall_site_mask`) when its working cell holds fewer than
 ``min(min_wall_px, working / native resolution)`` occupied native pixels (a wall crossing the cell
-has at least one pixel per native row of it), or when no re-cast beam finds a face in it.
+has at least one pixel per native row of it), when no re-cast beam finds a face in it, or when
+the straight face through its mount point is shorter than the stripe plus a margin
+(:meth:`MountOptions.min_face_m`): a speck or a short piece of furniture holds no stripe.
 """
 
 from __future__ import annotations
@@ -37,15 +39,26 @@ from lmplace.errors import InputError
 from lmplace.maps.grid import FREE, OCCUPIED
 
 __all__ = ["MountOptions", "MountPoint", "NativeBeamHits", "NORMAL_RADIUS_PX", "SIDE_NORMALS",
-           "mount_points", "native_beam_hits", "stripe_width_m", "wall_site_mask",
-           "angular_resolution_rad", "clutter_threshold_px", "WallEnd", "face_at", "wall_ends"]
+           "RAY_NUDGE_PX", "mount_points", "native_beam_hits", "stripe_width_m", "wall_site_mask",
+           "angular_resolution_rad", "clutter_threshold_px", "DEFAULT_LASER_RESOLUTION_DEG",
+           "laser_resolution_deg_of_log", "resized_stripes", "straight_face_m", "WallEnd",
+           "surface_mount_points",
+           "face_at", "wall_ends"]
 
 #: Outward unit normals (raster frame) of the four pixel faces: left, right, bottom, top.
 SIDE_NORMALS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
+#: Distances (native pixels) closer than this count as a tie when choosing the mount face.
+_TIE_PX = 1e-6
 #: ``(drow, dcol)`` of the neighbour beyond each face.
 _SIDE_STEP = np.array([[0, -1], [0, 1], [-1, 0], [1, 0]], dtype=np.int64)
+#: Angle between beams of the real laser when none is given (degrees): common 2-D safety and
+#: navigation lidars scan at 0.25-0.5 degrees; at 0.5, 3 hits at 10 m need a 0.26 m stripe.
+DEFAULT_LASER_RESOLUTION_DEG = 0.5
 #: Radius (native pixels) of the neighbourhood whose exposed faces give the normal.
 NORMAL_RADIUS_PX = 2.0
+#: Sideways shift (native pixels) of an axis-parallel re-cast ray to its left, so that a ray
+#: along a pixel line passes the same side of it whatever the map's yaw (:func:`native_beam_hits`).
+RAY_NUDGE_PX = 1e-7
 
 
 @dataclass(frozen=True)
@@ -61,11 +74,16 @@ class MountOptions:
     detection_range_m : float, optional
         Range at which ``k_hits`` are wanted (default: the sensor's ``max_range_m``).
     angular_resolution_deg : float, optional
-        Angle between neighbouring beams of the real laser (default: the planning sensor's).
+        Angle between neighbouring beams of the real laser (default
+        :data:`DEFAULT_LASER_RESOLUTION_DEG`; the planning sensor's few beams are a model of
+        the scan, not the laser the tape must be seen by).
     stripe_height_m : float
         Vertical extent of the stripe, metres (covers tilt and floor unevenness).
     min_wall_px : int
         Sites with fewer occupied native pixels (capped at pixels per cell side) are clutter.
+    wall_margin_m : float
+        A site is a wall only when the straight face through its mount point is at least the
+        stripe plus this long (:meth:`min_face_m`, :func:`wall_site_mask`), metres.
     """
 
     height_m: float = 0.3
@@ -74,8 +92,13 @@ class MountOptions:
     angular_resolution_deg: float | None = None
     stripe_height_m: float = 0.1
     min_wall_px: int = 3
+    wall_margin_m: float = 0.1
 
     def __post_init__(self):
+        if not (isinstance(self.wall_margin_m, (int, float))
+                and math.isfinite(self.wall_margin_m) and self.wall_margin_m >= 0):
+            raise InputError(f"expected metres >= 0, got {self.wall_margin_m!r}",
+                             field="wall_margin_m")
         for name in ("height_m", "stripe_height_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -89,6 +112,23 @@ class MountOptions:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise InputError(f"expected a whole number >= 1, got {value!r}", field=name)
+
+    @property
+    def laser_resolution_rad(self) -> float:
+        """The real laser's beam spacing (radians), :data:`DEFAULT_LASER_RESOLUTION_DEG` when
+        not given."""
+        deg = self.angular_resolution_deg
+        return math.radians(DEFAULT_LASER_RESOLUTION_DEG if deg is None else deg)
+
+    def min_face_m(self, max_range_m: float) -> float:
+        """The shortest straight wall face a mount may sit on: stripe plus margin, metres."""
+        return self.stripe_width_m(max_range_m) + self.wall_margin_m
+
+    def stripe_width_m(self, max_range_m: float) -> float:
+        """The stripe length along the wall (:func:`stripe_width_m`) for a sensor whose range
+        is ``max_range_m`` (the detection range when none is given)."""
+        return stripe_width_m(self.k_hits, self.detection_range_m or max_range_m,
+                              self.laser_resolution_rad)
 
 
 @dataclass(frozen=True)
@@ -232,6 +272,13 @@ def native_beam_hits(problem, site_ids) -> NativeBeamHits:
     origin = r.to_local(problem.states.xy[s_idx]) / res
     angle = problem.states.theta[s_idx] + np.asarray(problem.scans.bearings_rad)[k_idx] - r.yaw_rad
     dx, dy = np.cos(angle), np.sin(angle)
+    # A state at a working cell centre often sits on a native pixel line (an even number of
+    # pixels per cell), so an axis-parallel beam would run along the line and floating point
+    # would pick the pixel row on one side or the other, differently for every origin yaw. The
+    # ray is moved RAY_NUDGE_PX to its own left: the same physical side in any frame. Only
+    # axis-parallel rays: a ray through a pixel corner keeps the corner rule of the traversal.
+    along = (np.abs(dx) < 1e-9) | (np.abs(dy) < 1e-9)
+    origin = origin + RAY_NUDGE_PX * np.column_stack([-dy, dx]) * along[:, None]
     # A working hit counts when the ray enters the cell within max range; its native pixel may
     # lie up to a cell diagonal farther.
     max_t = (problem.sensor.max_range_m + math.sqrt(2.0) * map_.working_resolution_m) / res
@@ -257,18 +304,40 @@ def native_beam_hits(problem, site_ids) -> NativeBeamHits:
                           np.column_stack([px[free], py[free]]), t_in[free] * res)
 
 
-def wall_site_mask(problem, site_ids, *, min_wall_px: int = 3) -> np.ndarray:
+def wall_site_mask(problem, site_ids, *, min_wall_px: int | None = None,
+                   options: MountOptions | None = None) -> np.ndarray:
     """Bool ``(N,)``: is each site a wall (not clutter)? See the module docstring.
 
-    Maps without a native occupancy grid have no clutter test: every site passes.
+    A wall site has enough occupied native pixels (``min_wall_px``, default
+    ``options.min_wall_px``), a face some re-cast ideal beam hits, and a straight face through
+    its mount point at least ``options.min_face_m`` long (stripe plus margin, measured with
+    :func:`wall_ends`): specks and short pieces of furniture hold no stripe. Maps without a
+    native occupancy grid have no clutter test: every site passes.
     """
+    options = options or MountOptions()
+    min_wall_px = options.min_wall_px if min_wall_px is None else min_wall_px
     site_ids = np.asarray(site_ids, dtype=np.int64).ravel()
     if getattr(problem.map, "grid", None) is None:
         return np.ones(len(site_ids), dtype=bool)
     enough = occupied_pixels(problem.map, site_ids) >= clutter_threshold_px(problem.map,
                                                                              min_wall_px)
     seen = native_beam_hits(problem, site_ids[enough]).site
-    return enough & np.isin(site_ids, seen)
+    keep = enough & np.isin(site_ids, seen)
+    need = options.min_face_m(problem.sensor.max_range_m)
+    idx = np.flatnonzero(keep)
+    grid = problem.map.grid
+    for i, mount in zip(idx, mount_points(problem, site_ids[idx], options, strict=False),
+                        strict=True):
+        keep[i] = mount is not None and straight_face_m(grid, mount, need) >= need - 1e-9
+    return keep
+
+
+def straight_face_m(grid, mount: MountPoint, up_to_m: float = 30.0) -> float:
+    """Length (m) of the straight wall face through a mount point, from its end on the left to
+    its end on the right (:func:`wall_ends`), each side followed at most ``up_to_m``; 0 when
+    the point is on no face."""
+    ends = wall_ends(grid, mount, max_m=up_to_m + grid.resolution_m)
+    return 0.0 if ends is None else ends[0].distance_m + ends[1].distance_m
 
 
 def _face_centre(row, col, side) -> np.ndarray:
@@ -338,16 +407,14 @@ def mount_points(problem, site_ids, options: MountOptions | None = None, *,
     """
     options = options or MountOptions()
     map_ = problem.map
+    if getattr(map_, "grid", None) is None and hasattr(map_, "surface_hits"):
+        return surface_mount_points(problem, site_ids, options, strict=strict)
     grid, _ = _native(map_)
     site_ids = [int(s) for s in site_ids]
     beams = native_beam_hits(problem, site_ids)
     r = grid.raster
     res = r.resolution_m
-    dtheta = (math.radians(options.angular_resolution_deg)
-              if options.angular_resolution_deg is not None
-              else angular_resolution_rad(problem.scans.bearings_rad))
-    detection = options.detection_range_m or problem.sensor.max_range_m
-    width = stripe_width_m(options.k_hits, detection, dtheta)
+    width = options.stripe_width_m(problem.sensor.max_range_m)
     yaw_c, yaw_s = math.cos(r.yaw_rad), math.sin(r.yaw_rad)
     out = []
     for site in site_ids:
@@ -368,9 +435,17 @@ def mount_points(problem, site_ids, options: MountOptions | None = None, *,
         centres = _face_centre(faces[:, 0], faces[:, 1], np.full(len(faces), side))
         mean_hit = beams.point[on].mean(axis=0)
         d = np.hypot(*(centres - mean_hit).T)
-        best = int(np.lexsort((faces[:, 1], faces[:, 0], d))[0])  # ties: lowest row, col
-        point_px = centres[best]
-        n_local = face_normal(grid.cells, point_px, side)
+        # Ties (a mean hit halfway between faces) by rules that turn with the map (lowest row
+        # and column would not): the face on the straighter wall (normal nearest the side's),
+        # then the leftmost for a person facing the wall.
+        tied = np.flatnonzero(d <= d.min() + _TIE_PX)
+        normals = [face_normal(grid.cells, centres[i], side) for i in tied]
+        right = centres[tied] @ np.array([-SIDE_NORMALS[side, 1], SIDE_NORMALS[side, 0]])
+        straight = np.array([n @ SIDE_NORMALS[side] for n in normals])
+        pick = int(np.lexsort((faces[tied, 1], faces[tied, 0], np.round(right / _TIE_PX),
+                               -np.round(straight / _TIE_PX)))[0])
+        point_px = centres[tied[pick]]
+        n_local = normals[pick]
         xy = r.to_map(point_px * res)
         normal = (yaw_c * n_local[0] - yaw_s * n_local[1], yaw_s * n_local[0] + yaw_c * n_local[1])
         ranges = beams.range_m[mine]
@@ -378,6 +453,63 @@ def mount_points(problem, site_ids, options: MountOptions | None = None, *,
                               float(normal[1]), options.height_m, width,
                               options.stripe_height_m, int(mine.sum()), float(ranges.min()),
                               float(ranges.max()), int(side_counts[side ^ 1])))
+    return out
+
+
+def surface_mount_points(problem, site_ids, options: MountOptions | None = None, *,
+                         strict: bool = True) -> list[MountPoint | None]:
+    """Mount points on a map without a native grid (point clouds, meshes): from its surfaces.
+
+    The map gives ``surface_hits(origins, angles, max_range_m) -> (ranges, site ids, normals)``
+    (the Open3D plugin's maps): the ideal beams whose working hit is the site are cast on the
+    exact geometry; of those that hit the site, the dominant face is the surface normal (the
+    mesh's faces, the cloud's fitted surface) most hits share within 30 degrees; the mount
+    point is its hit nearest their mean, the normal their mean, ``beams_behind`` the hits on a
+    face looking the other way. The height is the
+    map's ``sensor_height_m`` (the sensor plane above the floor) when it has one, else
+    ``options.height_m``; the stripe as for grids.
+    """
+    options = options or MountOptions()
+    map_ = problem.map
+    site_ids = [int(s) for s in site_ids]
+    hits = problem.scans.hit_ids
+    s_idx, k_idx = np.nonzero(np.isin(hits, site_ids) & (hits >= 0))
+    target = hits[s_idx, k_idx]
+    origins = problem.states.xy[s_idx]
+    angles = problem.states.theta[s_idx] + np.asarray(problem.scans.bearings_rad)[k_idx]
+    max_t = problem.sensor.max_range_m + math.sqrt(2.0) * map_.working_resolution_m
+    ranges, ids, normals = map_.surface_hits(origins, angles, max_t)
+    ok = (ids == target) & np.isfinite(ranges)
+    points = origins + ranges[:, None] * np.stack([np.cos(angles), np.sin(angles)], -1)
+    width = options.stripe_width_m(problem.sensor.max_range_m)
+    height = getattr(map_, "sensor_height_m", None) or options.height_m
+    out: list[MountPoint | None] = []
+    for site in site_ids:
+        mine = ok & (target == site)
+        if not mine.any():
+            if not strict:
+                out.append(None)
+                continue
+            x, y = problem.map.candidates().positions[
+                list(problem.map.candidates().ids).index(site)]
+            raise InputError(f"site {site} at ({x:.2f}, {y:.2f}) has no surface that an ideal "
+                             "beam hits on the map's geometry", field="landmarks")
+        n = normals[mine]
+        # the dominant face: the normal most hits share (within 30 degrees), as the grid's
+        # dominant side; a corner cell's other face and the far side of a thin wall are left
+        # out of the mean
+        close = (n @ n.T) > math.cos(math.radians(30.0))
+        dominant = n[int(np.argmax(close.sum(1)))]
+        agree = n @ dominant > math.cos(math.radians(30.0))
+        normal = n[agree].sum(0)
+        normal /= np.hypot(*normal)
+        p = points[mine][agree]
+        best = int(np.argmin(np.hypot(*(p - p.mean(0)).T)))
+        r = ranges[mine]
+        behind = int((n @ dominant < -math.cos(math.radians(30.0))).sum())
+        out.append(MountPoint(site, float(p[best, 0]), float(p[best, 1]), float(normal[0]),
+                              float(normal[1]), float(height), width, options.stripe_height_m,
+                              int(mine.sum()), float(r.min()), float(r.max()), behind))
     return out
 
 
@@ -397,8 +529,15 @@ class WallEnd:
     y_m: float
 
 
+#: How far (native pixels) a map point may be from a face centre and still name that face: the
+#: layout file rounds coordinates to 1e-6 m, which on a map whose origin has a yaw moves a mount
+#: point off the exact face centre (faces are half a pixel apart, so this is unambiguous).
+FACE_TOLERANCE_PX = 1e-3
+
+
 def face_at(grid, x_m: float, y_m: float) -> tuple[int, int, int] | None:
-    """``(row, col, side)`` of the exposed face whose centre is the map point, if any."""
+    """``(row, col, side)`` of the exposed face whose centre is the map point (within
+    :data:`FACE_TOLERANCE_PX`), if any."""
     r = grid.raster
     p = r.to_local([x_m, y_m]) / r.resolution_m
     for side in range(4):
@@ -408,7 +547,7 @@ def face_at(grid, x_m: float, y_m: float) -> tuple[int, int, int] | None:
         row, col = int(math.floor(behind[1])), int(math.floor(behind[0]))
         frow, fcol = int(math.floor(front[1])), int(math.floor(front[0]))
         centre = _face_centre(row, col, side)
-        if np.abs(centre - p).max() > 1e-6:
+        if np.abs(centre - p).max() > FACE_TOLERANCE_PX:
             continue
         if not (0 <= row < r.rows and 0 <= col < r.cols and 0 <= frow < r.rows
                 and 0 <= fcol < r.cols):
@@ -486,3 +625,24 @@ def wall_ends(grid, mount: MountPoint, *, max_m: float = 30.0,
         ends.append(WallEnd(float(np.hypot(xy[0] - mount.x_m, xy[1] - mount.y_m)), kind,
                             float(xy[0]), float(xy[1])))
     return ends[0], ends[1]
+
+
+def laser_resolution_deg_of_log(path) -> float:
+    """The beam spacing (degrees) of a recorded log's laser: a ROS bag's ``angle_increment``
+    or a CARMEN log's bearings (:func:`lmplace.maps.logs.read_log`)."""
+    from lmplace.maps.logs import read_log
+
+    spacing = angular_resolution_rad(read_log(path).bearings_rad)
+    if not (math.isfinite(spacing) and spacing > 0):
+        raise InputError("the log's scans have fewer than two distinct bearings", source=path,
+                         field="angle_increment")
+    return math.degrees(spacing)
+
+
+def resized_stripes(mounts, options: MountOptions, max_range_m: float) -> list:
+    """``mounts`` with the stripe width of ``options`` (another laser): the mount point and
+    the normal do not depend on the laser, only the width does; ``None`` entries stay."""
+    import dataclasses
+
+    width = options.stripe_width_m(max_range_m)
+    return [None if m is None else dataclasses.replace(m, width_m=width) for m in mounts]

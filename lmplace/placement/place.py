@@ -101,7 +101,8 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
           on_pick: Callable[..., None] | None = None,
           progress: Callable[[PickProgress], None] | None = None,
           objective_options: dict[str, Any] | None = None,
-          initial_picks_source: str | None = None) -> PlacementResult:
+          initial_picks_source: str | None = None,
+          mount_options=None) -> PlacementResult:
     """Place landmarks on ``map``.
 
     Parameters
@@ -140,6 +141,9 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
         ``progress(PickProgress)`` after each pick of such a placer.
     initial_picks_source : str, optional
         The checkpoint ``initial_picks`` came from, named when a pick is not a candidate.
+    mount_options : MountOptions, optional
+        How stripes are sized: the clutter test wants a straight face of the stripe plus a
+        margin (:func:`lmplace.placement.mounts.wall_site_mask`).
     """
     from lmplace.registry import get_registry
 
@@ -160,7 +164,7 @@ def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "a
                                       n_theta=n_theta, normalization=normalization,
                                       allowed_site_ids=allowed, existing_ids=existing_ids,
                                       weights=weights, allow_clutter=allow_clutter,
-                                      candidates=candidates)
+                                      candidates=candidates, mount_options=mount_options)
     if initial_picks:  # an edited or foreign checkpoint: refuse rather than a wrong layout
         check_picks(initial_picks, problem.candidates.ids, initial_picks_source)
     hook = _pick_hook(placer_obj, problem.n_candidates, on_pick, progress)
@@ -199,6 +203,11 @@ def _pick_hook(placer_obj, n_candidates: int, on_pick, progress):
 
 
 # -- one map into one folder ------------------------------------------------------------------
+#: Mount options that change the candidate set (the clutter test's straight-face length).
+CANDIDATE_MOUNT_KEYS = ("k_hits", "detection_range_m", "angular_resolution_deg",
+                        "min_wall_px", "wall_margin_m")
+
+
 @dataclass(frozen=True)
 class PlaceJob:
     """One ``lmplace place`` run: a map file into an output folder (plain values, cheap to
@@ -218,6 +227,9 @@ class PlaceJob:
         The sensor plugin (default ``likelihood-field``).
     map_kind : str, optional
         Map plugin; default by file type.
+    map_options : dict
+        Options of the map plugin (``occupied_thresh`` / ``free_thresh`` overriding a ROS
+        map's YAML).
     resolution_m : float
         Working resolution.
     n_theta : int
@@ -256,6 +268,7 @@ class PlaceJob:
     sensor_options: dict[str, Any] = field(default_factory=dict)
     sensor: str = "likelihood-field"
     map_kind: str | None = None
+    map_options: dict[str, Any] = field(default_factory=dict)
     resolution_m: float = 0.5
     n_theta: int = 4
     engine: str = "fast"
@@ -286,11 +299,16 @@ class PlaceJob:
                       for k in sorted(self.objective_options)},
                    "engine": self.engine,
                    "normalization": self.normalization, "map_kind": self.map_kind,
+                   **{f"map.{k}": self.map_options[k] for k in sorted(self.map_options)},
                    "resolution_m": self.resolution_m, "n_theta": self.n_theta,
                    "sensor": self.sensor,
                    **{f"sensor.{k}": self.sensor_options[k] for k in sorted(self.sensor_options)},
                    "seed": self.seed, "allow_clutter": self.allow_clutter,
                    "candidates": self.candidates}
+        if not self.allow_clutter:
+            # the stripe decides which sites hold one (the clutter test)
+            options.update({f"mount.{k}": self.mounting[k] for k in sorted(self.mounting)
+                            if k in CANDIDATE_MOUNT_KEYS})
         if self.traffic is not None:
             options.update(traffic_transform=self.map_transform,
                            traffic_kernel_m=self.traffic_kernel_m)
@@ -331,6 +349,10 @@ class PlaceSummary:
     resumed_picks: int = 0
     #: True when ``--resume`` found the folder finished and did nothing.
     already_done: bool = False
+    #: Why nothing was placed and what to try (:func:`nothing_placed_reason`), or "".
+    note: str = ""
+    #: Visible sites left out as clutter (``lmplace uniqueness`` counts them as candidates).
+    n_clutter: int = 0
 
     @property
     def percent_of_candidates(self) -> float:
@@ -339,11 +361,53 @@ class PlaceSummary:
     def line(self) -> str:
         """The one-line summary ``lmplace place`` prints."""
         existing = f", {self.n_existing} existing kept" if self.n_existing else ""
+        if self.n_clutter:
+            existing += f"; {self.n_clutter} clutter sites left out"
         return (f"{self.placer}: {self.landmarks} landmarks ({self.percent_of_candidates:.1f} "
                 f"% of {self.n_candidates} candidates{existing}), avg U_n "
                 f"{self.avg_u_n_before:.4f} -> {self.avg_u_n_after:.4f}, min U_n "
                 f"{self.min_u_n_before:.3g} -> {self.min_u_n_after:.3g}, {self.seconds:.1f} s;"
-                f" wrote {self.out}/landmarks.yaml")
+                f" wrote {self.out}/landmarks.yaml"
+                + (f"\nnothing placed: {self.note}" if self.note else ""))
+
+
+def nothing_placed_reason(result: PlacementResult, job: PlaceJob | None = None) -> str:
+    """One line: why a placement placed no landmark, and what to try.
+
+    In order: no site any ideal beam sees (walls read as unknown or free), every candidate
+    clutter, thresholds that do not fit the image's histogram (a ROS map;
+    :func:`lmplace.maps.ros.threshold_problem`), or the first pick's gain below the stop rule.
+    """
+    problem = result.problem
+    info = problem.uniqueness.info
+    n_clutter = int(info.get("n_clutter", 0))
+    n_candidates = int(problem.n_candidates)
+    thresholds = None
+    map_ = problem.map
+    source = getattr(map_, "source", None)
+    if getattr(map_, "grid", None) is not None and source and \
+            str(source).lower().endswith((".yaml", ".yml")):
+        from lmplace.maps.ros import diagnose_thresholds
+
+        try:
+            thresholds = diagnose_thresholds(source, **getattr(map_, "thresholds", {}))
+        except (InputError, OSError):
+            thresholds = None
+    if n_candidates + n_clutter == 0:
+        reason = ("no wall faces seen (no ideal beam hits an occupied cell); "
+                  + (thresholds if thresholds else
+                     "check that the walls read as occupied (lmplace maps show), or lower "
+                     "--occupied-thresh"))
+    elif thresholds:
+        reason = thresholds
+    elif n_candidates == 0:
+        reason = (f"all {n_clutter} candidates are clutter (specks, or no straight wall face "
+                  "as long as the stripe plus margin); try --allow-clutter, the real laser's "
+                  "--laser-resolution-deg (a shorter stripe) or --occupied-thresh")
+    else:
+        reason = (f"the first pick's gain does not pass the stop rule ({n_candidates} "
+                  "candidates); try --count N for a budget or a smaller --epsilon")
+    return reason
 
 
 def finished_summary(job: PlaceJob) -> PlaceSummary | None:
@@ -408,6 +472,7 @@ def _run_place_job_locked(job: PlaceJob, progress) -> PlaceSummary:
     from lmplace.maps import load_map
     from lmplace.placement.landmarks import read_landmarks
     from lmplace.placement.masks import read_mask
+    from lmplace.placement.mounts import MountOptions
     from lmplace.registry import get_registry
 
     done = finished_summary(job)
@@ -415,7 +480,8 @@ def _run_place_job_locked(job: PlaceJob, progress) -> PlaceSummary:
         return done
     registry = get_registry()
     out = Path(job.out)
-    map_ = load_map(job.map_path, kind=job.map_kind, working_resolution_m=job.resolution_m)
+    map_ = load_map(job.map_path, kind=job.map_kind, working_resolution_m=job.resolution_m,
+                    **job.map_options)
     sensor = registry.create("sensor", job.sensor, **job.sensor_options)
     forbidden = read_mask(job.mask_forbidden, map_) if job.mask_forbidden else None
     mountable = read_mask(job.mask_mountable, map_) if job.mask_mountable else None
@@ -446,7 +512,8 @@ def _run_place_job_locked(job: PlaceJob, progress) -> PlaceSummary:
                        candidates=job.candidates,
                        initial_picks=start, on_pick=writer, progress=progress,
                        objective_options=job.objective_options,
-                       initial_picks_source=str(path))
+                       initial_picks_source=str(path),
+                       mount_options=MountOptions(**job.mounting))
     finally:
         writer.flush()  # also on Ctrl-C: keep every pick made
     write_outputs(result, out, map_path=job.map_path, resolution_m=job.resolution_m,
@@ -459,7 +526,10 @@ def _run_place_job_locked(job: PlaceJob, progress) -> PlaceSummary:
         n_candidates=placement.n_candidates, n_existing=len(placement.existing_ids),
         avg_u_n_before=float(result.before.average), avg_u_n_after=float(result.after.average),
         min_u_n_before=float(result.before.minimum), min_u_n_after=float(result.after.minimum),
-        seconds=result.seconds, resumed_picks=len(start))
+        seconds=result.seconds, resumed_picks=len(start),
+        n_clutter=int(result.problem.uniqueness.info.get("n_clutter", 0)))
+    if summary.landmarks == 0 and not job.placer_options.get("count") == 0:
+        summary = replace(summary, note=nothing_placed_reason(result, job))
     writer.checkpoint.done = True
     writer.checkpoint.summary = asdict(summary)
     write_checkpoint(path, writer.checkpoint)

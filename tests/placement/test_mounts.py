@@ -13,6 +13,7 @@ from wall_maps import NATIVE, room, sensor
 from lmplace.errors import InputError
 from lmplace.maps.grid import FREE, OCCUPIED, OccupancyGrid, OccupancyGridMap
 from lmplace.placement.mounts import (
+    RAY_NUDGE_PX,
     SIDE_NORMALS,
     MountOptions,
     mount_points,
@@ -41,6 +42,8 @@ def native_hits_reference(problem, site_ids):
             o = r.to_local(problem.states.xy[s]) / res
             a = problem.states.theta[s] + problem.scans.bearings_rad[k] - r.yaw_rad
             d = (math.cos(a), math.sin(a))
+            if min(abs(d[0]), abs(d[1])) < 1e-9:  # along a pixel line: to the ray's left
+                o = (o[0] - RAY_NUDGE_PX * d[1], o[1] + RAY_NUDGE_PX * d[0])
             hit, t_in, _ = cast_ray_reference(np.asarray(m.grid.cells), o[0], o[1], d[0], d[1],
                                               max_t)
             if hit < 0 or m.native_to_working.ravel()[hit] != site:
@@ -137,12 +140,16 @@ def test_clutter_sites_are_excluded_unless_allowed():
 
 
 def test_a_blob_big_enough_is_a_wall():
-    blobs = [(15, 20), (15, 21), (16, 20), (16, 21)]
-    m = room(blobs=blobs)
+    """A 0.4 m pillar holds the stripe (0.13 m at 5 m) plus its margin; a 0.2 m one does not."""
+    big = [(r, c) for r in range(13, 17) for c in range(18, 22)]
+    m = room(blobs=big)
     problem = build_problem(m, sensor())
     site = int(m.native_to_working[15, 20])
     assert wall_site_mask(problem, [site])[0]
     check_on_face(m, mount_points(problem, [site])[0])
+    m = room(blobs=[(15, 20), (15, 21), (16, 20), (16, 21)])
+    problem = build_problem(m, sensor())
+    assert not wall_site_mask(problem, [int(m.native_to_working[15, 20])])[0]
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
