@@ -2,9 +2,8 @@
 
 One subprocess per case (so memory is measured per case; sizes as in docs/uniqueness.md,
 "Speed"): states M, candidates N, surviving pairs, screening and engine time (build + one
-evaluation) with the default vectorized screening (``sweep``), the same with the old 2x2-block
-screening (``tiles``, the engine before the sweep) in the same process and the ratio of their
-screening and engine times, the engine time per surviving pair, the measured peak memory
+evaluation) with the default vectorized screening (``sweep``), the engine time per surviving
+pair, the measured peak memory
 growth of building the engine and one evaluation (the process's peak resident set,
 ``ru_maxrss``, minus its resident set before; the warm-up compiles on a tiny room so its peak
 is lower) next to the engine's own estimate (``FastEngine.memory_estimate_bytes``), and for
@@ -13,7 +12,8 @@ seconds of the first and the last five picks; on Intel also with every bound com
 ``FastSession.reuse_bounds = False``, for the ratio) and the latency of adding / removing one
 landmark in a session holding ten. The whole Infinite Corridor map is built from the shared
 log with the ``maps from-log`` builder (0.1 m), then resampled to 0.5 m. ``--quick``: three
-small cases; ``--case LABEL --no-tiles``: one case without the 2x2-block engine.
+small cases; ``--case LABEL``: one case. (The 2x2-block screening the engine used before the
+sweep is gone; its ratio to the sweep is a figure in docs/uniqueness.md, "Scale".)
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-TITLE = "scale (fast engine: sweep vs 2x2-block screening, memory, greedy)"
+TITLE = "scale (fast engine: screening, memory, greedy)"
 
 HERE = Path(__file__).resolve().parent
 DATA = HERE.parents[1] / "shared" / "data"
@@ -72,9 +72,8 @@ def _rss_bytes() -> int:
         return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
-def _case(label: str, quick: bool, tiles: bool = True) -> dict:
-    """One case, in this process (called in a subprocess by :func:`run`); ``tiles=False``
-    leaves out the 2x2-block engine (minutes on the largest cases)."""
+def _case(label: str, quick: bool) -> dict:
+    """One case, in this process (called in a subprocess by :func:`run`)."""
     from lmplace.maps.grid import OccupancyGrid, OccupancyGridMap
     from lmplace.placement import GreedyPlacer, build_placement_problem
     from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
@@ -89,8 +88,7 @@ def _case(label: str, quick: bool, tiles: bool = True) -> dict:
     cells[4:6, 5] = 1
     tiny = OccupancyGridMap(OccupancyGrid(cells, Raster(0.0, 0.0, 0.0, 0.5, 10, 14)), 0.5)
     warm = build_problem(tiny, sensor)
-    for screening in ("sweep", "tiles"):  # numba compilation / cache load
-        FastEngine(warm, screening=screening).evaluate()
+    FastEngine(warm).evaluate()  # numba compilation / cache load
     m = _map(name, res)
     problem = build_problem(m, sensor, n_theta=n_theta)
     before = _rss_bytes()
@@ -104,15 +102,6 @@ def _case(label: str, quick: bool, tiles: bool = True) -> dict:
            "engine_s": engine_s, "ns_per_pair": 1e9 * engine_s / engine.n_pairs,
            "peak_MB": peak / 1e6, "estimate_MB": engine.memory_estimate_bytes() / 1e6}
     del engine
-    if tiles:
-        t = time.perf_counter()
-        old = FastEngine(problem, screening="tiles")
-        old.evaluate()
-        old_s = time.perf_counter() - t
-        row.update({"tiles_screen_s": old.screening_seconds, "tiles_engine_s": old_s,
-                    "screen tiles/sweep": old.screening_seconds / row["screen_s"],
-                    "engine tiles/sweep": old_s / engine_s})
-        del old
     if greedy and not quick:
         pp = build_placement_problem(m, sensor, objective=AverageUniqueness(),
                                      n_theta=n_theta)
@@ -186,7 +175,7 @@ if __name__ == "__main__":  # pragma: no cover
     if "--case" in sys.argv:
         sys.path.insert(0, str(HERE))
         label = sys.argv[sys.argv.index("--case") + 1]
-        print(json.dumps(_case(label, "--quick" in sys.argv, "--no-tiles" not in sys.argv)))
+        print(json.dumps(_case(label, "--quick" in sys.argv)))
     else:
         for r in run("--quick" in sys.argv):
             print(r)

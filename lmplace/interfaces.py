@@ -227,6 +227,53 @@ class SensorModel(ABC):
         return self.name or type(self).__name__
 
 
+class Engine(ABC):
+    """A uniqueness engine: normalized uniqueness ``U_n`` of every state of one problem for
+    landmark sets (docs/design.md, section 4; docs/plugins.md, "Engines").
+
+    What sessions, placers and objectives use. An engine sums, per state ``x``, the
+    likelihoods ``p(z^{x*} | x~, m)`` over the states ``x~`` of its *pairs*
+    (:meth:`pair_states`: every state, or the ones a pruning engine keeps); nothing here
+    assumes a laser or a likelihood field, so an engine for another sensor (e.g. landmarks
+    only) implements the same surface.
+
+    Attributes
+    ----------
+    problem : UniquenessProblem
+        States, ideal scans, map, sensor, candidates and normalization
+        (:class:`~lmplace.uniqueness.problem.UniquenessProblem`).
+    """
+
+    #: Registered engine name (``UniquenessResult.engine`` and messages name it).
+    name: ClassVar[str] = ""
+    problem: Any
+
+    @abstractmethod
+    def evaluate(self, landmark_ids: Iterable[int] = ()) -> Any:
+        """The :class:`~lmplace.uniqueness.result.UniquenessResult` of every state with
+        landmarks at ``landmark_ids``."""
+
+    @abstractmethod
+    def session(self, landmark_ids: Iterable[int] = ()) -> Any:
+        """An incremental :class:`~lmplace.uniqueness.result.Session` starting from
+        ``landmark_ids`` (greedy placement adds and removes landmarks through it)."""
+
+    @property
+    @abstractmethod
+    def bound_constant(self) -> float:
+        """``B = min_x log p(z^{x*} | x, ∅)``: the paper's normalizer (``"bound"``)."""
+
+    @property
+    def n_states(self) -> int:
+        """States ``M`` of the problem."""
+        return len(self.problem.states)
+
+    def pair_states(self, row: int) -> np.ndarray:
+        """The states ``x~`` (ascending, ``row`` itself included) whose likelihood enters the
+        uniqueness of state ``row``: every state, unless the engine prunes pairs."""
+        return np.arange(self.n_states, dtype=np.int64)
+
+
 @dataclass(frozen=True, eq=False)
 class ObjectiveContext:
     """What an objective without an incremental reduction sees besides ``U_n``.
@@ -238,8 +285,9 @@ class ObjectiveContext:
 
     Attributes
     ----------
-    engine : object
-        The uniqueness engine (``evaluate(landmark_ids) -> UniquenessResult``).
+    engine : Engine
+        The uniqueness engine (``evaluate(landmark_ids) -> UniquenessResult``,
+        :meth:`Engine.pair_states`, ...).
     landmark_ids : tuple of int
         The landmark set ``u_n`` belongs to (installed ones first, then picks, then the
         candidate being scored).
@@ -247,7 +295,7 @@ class ObjectiveContext:
         Per-state weights ``(M,)``.
     """
 
-    engine: Any
+    engine: Engine
     landmark_ids: tuple[int, ...]
     weights: np.ndarray | None = None
 
@@ -287,7 +335,7 @@ class Objective(ABC):
 
 
 def objective_value(objective: Objective, u_n: np.ndarray, weights: np.ndarray | None = None,
-                    *, engine: Any = None, landmark_ids: Iterable[int] = ()) -> float:
+                    *, engine: Engine | None = None, landmark_ids: Iterable[int] = ()) -> float:
     """``objective(u_n, weights)``, with an :class:`ObjectiveContext` when its ``reduction`` is
     None (what engines and placers call, so ``mean``/``min`` objectives need no context)."""
     if getattr(objective, "reduction", None) in ("mean", "min") or engine is None:

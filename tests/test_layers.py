@@ -19,9 +19,7 @@ ROOT = Path(__file__).resolve().parents[1] / "lmplace"
 #: Layers, lowest first; a module belongs to the longest prefix listed (docs/design.md, sec. 6).
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("core", ("lmplace", "lmplace.errors", "lmplace.types", "lmplace.geometry",
-              "lmplace.options", "lmplace.hookspecs", "lmplace.registry", "lmplace.interfaces",
-              # ray casting on rasters is geometry (maps use it to answer raycast queries)
-              "lmplace.sensing.raycast")),
+              "lmplace.options", "lmplace.hookspecs", "lmplace.registry", "lmplace.interfaces")),
     ("maps", ("lmplace.maps",)),
     ("sensing", ("lmplace.sensing",)),
     ("uniqueness", ("lmplace.uniqueness",)),

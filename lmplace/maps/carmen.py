@@ -330,7 +330,7 @@ def _traverse_kernel():
 
         A beam through a grid vertex steps diagonally: the two cells touching the vertex get no
         pass (the beam only grazed them, so it proves neither free; as in
-        :mod:`lmplace.sensing.raycast`, a corner between two cells is not an opening)."""
+        :mod:`lmplace.maps.raycast`, a corner between two cells is not an opening)."""
         for i in range(x0.shape[0]):
             cx = int(math.floor(x0[i]))
             cy = int(math.floor(y0[i]))

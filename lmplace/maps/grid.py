@@ -11,7 +11,7 @@ its working grid (resampled to ``working_resolution_m``, same origin and yaw). C
 - ``raycast(working=True)`` traverses the working grid; the range is the midpoint of the ray's
   segment inside the hit cell, so the endpoint lies strictly inside its hit cell (the obstacle
   distance there is 0 at the true pose); a ray stopped at a sealed corner between two wall cells
-  returns no hit (:func:`lmplace.sensing.raycast.working_ranges`). It may exceed
+  returns no hit (:func:`lmplace.maps.raycast.working_ranges`). It may exceed
   ``max_range_m`` by up to half a cell diagonal; a cell is hit when the ray *enters* it within
   ``max_range_m``.
 - ``raycast(working=False)`` traverses the native grid; the range is the distance to the hit
@@ -34,7 +34,7 @@ from lmplace.errors import InputError
 from lmplace.interfaces import MapModel, check_ray_arguments
 from lmplace.maps.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from lmplace.maps.resample import source_to_target_index
-from lmplace.sensing.raycast import cast_rays, working_ranges
+from lmplace.maps.raycast import cast_rays, working_ranges
 from lmplace.types import DistanceGrid, FreeSpace, Sites
 
 __all__ = ["OCCUPIED", "FREE", "UNKNOWN", "OccupancyGrid", "OccupancyGridMap"]

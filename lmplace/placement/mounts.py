@@ -219,7 +219,7 @@ def native_beam_hits(problem, site_ids) -> NativeBeamHits:
         Its ideal scans (``hit_ids``) say which beams see a site.
     site_ids : array_like of int
     """
-    from lmplace.sensing.raycast import cast_rays
+    from lmplace.maps.raycast import cast_rays
 
     map_ = problem.map
     grid, lookup = _native(map_)

@@ -9,7 +9,8 @@ The model scores a laser scan ``z = {(r_k, phi_k, delta_k)}`` seen from a pose
     term  = log p_k                                   # z_hit = 1, z_rand = 0: eq. 7 exactly
 
 with ``sigma_k = sigma_range`` for plain beams and ``sigma_landmark`` for landmark beams (eq. 8).
-:func:`beam_term` is that term, and the only place it is written. Since the term depends only on
+:func:`beam_term` is that term, and the only place it is written (with its relative form
+:func:`beam_penalty`, which the uniqueness engines sum). Since the term depends only on
 the cell holding the endpoint, :func:`term_tables` tabulates it once per raster and landmark set,
 and the compiled :func:`gather_sum` costs one endpoint, one bounds check and one gather per
 pose x beam. Beams are combined by a sum of their tabulated values: the log-terms (the product
@@ -37,9 +38,10 @@ import numpy as np
 from lmplace.types import Raster
 
 __all__ = ["COMBINATIONS", "LOG_SQRT_2PI", "BeamBatch", "TermTable", "beam_batch",
-           "beam_constant", "beam_term", "beam_value", "combine", "endpoint_cell", "gather_sum",
+           "beam_constant", "beam_penalty", "beam_term", "beam_value", "combine",
+           "endpoint_cell", "gather_sum",
            "local_poses", "local_poses_numpy", "log_likelihood", "log_likelihood_numpy",
-           "term_tables"]
+           "penalty_scale", "term_tables"]
 
 LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -74,6 +76,23 @@ def beam_term(d_m, sigma_m: float, max_dist_m: float, *, z_hit: float = 1.0,
 def beam_constant(sigma: float) -> float:
     """``log N(0; 0, sigma)``: the best score of a beam of the plain model."""
     return float(beam_term(0.0, sigma, 1.0))
+
+
+def penalty_scale(sigma_m: float) -> float:
+    """``1 / (2 sigma²)``: the factor of :func:`beam_penalty`."""
+    return 1.0 / (2 * sigma_m * sigma_m)
+
+
+def beam_penalty(d_m, sigma_m: float, max_dist_m: float) -> np.ndarray:
+    """``min(d, max_dist)² / (2 sigma²)``: how far a beam of the plain model (eq. 7) scores
+    below its best, ``beam_term(d) = beam_constant(sigma) - beam_penalty(d)`` (up to rounding).
+
+    The uniqueness engines work with these *relative* terms: the fast engine tabulates them
+    per cell (``pen_r``, ``pen_l``), the robust objectives per endpoint; this is the one place
+    they are written.
+    """
+    d = np.minimum(np.asarray(d_m, dtype=np.float64), max_dist_m)
+    return d * d * penalty_scale(sigma_m)
 
 
 class TermTable(NamedTuple):

@@ -154,8 +154,6 @@ class LikelihoodFieldSensor(LaserSensor):
     """
 
     name: ClassVar[str] = "likelihood-field"
-    #: Deprecated (read :meth:`gaussian_field` instead); kept for code written against it.
-    likelihood_field: ClassVar[bool] = True
 
     def __init__(self, fov_deg: float = 180.0, n_beams: int = 61, max_range_m: float = 10.0,
                  sigma_range_m: float = 0.25, sigma_landmark_m: float = 0.25,

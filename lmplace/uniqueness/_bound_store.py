@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from lmplace.uniqueness._kernels import KeptBounds, RowRecords
+
 #: Rows one candidate-kernel slot can record per call at most (int32 + float64 each).
 SLOT_CAPACITY = 1 << 21
 #: Candidates per slot and recording call.
@@ -89,31 +91,32 @@ class BoundStore:
         no room in its slot is not recorded, and is computed again next time)."""
         return len(self._slot_rows) * PER_SLOT
 
-    def cache(self, take: np.ndarray) -> tuple:
+    def cache(self, take: np.ndarray) -> KeptBounds:
         """The ``cache`` argument of :func:`~lmplace.uniqueness._kernels.candidate_bounds`
         for candidate indices ``take``."""
-        return (self.row_ub, self.ub_step[take], self.near[take], self.row_hit_step,
+        return KeptBounds(self.row_ub, self.ub_step[take], self.near[take], self.row_hit_step,
                 self.rec_rows, self.rec_vals, self.rec_start[take], self.rec_len[take],
                 self.rec_step[take])
 
-    def level_one(self) -> tuple:
+    def level_one(self) -> RowRecords:
         """The ``store`` argument of :func:`~lmplace.uniqueness._kernels.candidate_values`
         that writes ``ub1`` values (:meth:`computed_level_one` afterwards)."""
-        return (self.row_ub, self._slot_rows[:1, :0], self._slot_vals[:1, :0],
-                np.zeros((0, 2), np.int64))
+        return RowRecords(self.row_ub, self._slot_rows[:1, :0], self._slot_vals[:1, :0],
+                          np.zeros((0, 2), np.int64))
 
     def computed_level_one(self, take: np.ndarray, commits: int) -> None:
         """The ``ub1`` values of candidate indices ``take`` were written after ``commits``."""
         self.ub_step[take] = commits
 
-    def recording(self, n: int) -> tuple:
+    def recording(self, n: int) -> RowRecords:
         """The ``store`` argument that records the rows of ``n`` candidates (at most
         :meth:`chunk`; :meth:`keep` afterwards)."""
-        return (np.zeros(0), self._slot_rows, self._slot_vals, np.full((n, 2), -1, np.int64))
+        return RowRecords(np.zeros(0), self._slot_rows, self._slot_vals,
+                          np.full((n, 2), -1, np.int64))
 
-    def keep(self, take: np.ndarray, store: tuple, commits: int) -> None:
+    def keep(self, take: np.ndarray, store: RowRecords, commits: int) -> None:
         """Keep the records a :meth:`recording` call made for candidate indices ``take``."""
-        slot_rows, slot_vals, pos = store[1], store[2], store[3]
+        slot_rows, slot_vals, pos = store.rec_rows, store.rec_vals, store.rec_pos
         slots = len(slot_rows)
         ok = pos[:, 1] >= 0
         slot = np.arange(len(take)) % slots

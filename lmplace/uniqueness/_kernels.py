@@ -25,35 +25,29 @@ Per pair the engine keeps the *relative* log-likelihood
 Penalties ``pen = min(d, d_max)^2 / (2 sigma^2)`` are tabulated per padded cell: ``pen_r`` from the
 obstacle distance, ``pen_l`` from the current landmark distance.
 
-Tuples passed to the kernels (built by :class:`lmplace.uniqueness.fast.FastEngine`):
+Kernel arguments are named records (``NamedTuple`` s of arrays and numbers, which numba
+passes like plain tuples), built by :class:`lmplace.uniqueness.fast.FastEngine`:
+:class:`PaddedGrid` (``geo``), :class:`PairArrays` (``st``, static), :class:`ModelParams`
+(``par``), :class:`LandmarkState` (``dyn``, changes with landmarks), :class:`LivePairs`
+(``live``), :class:`RowRecords` (``store``), :class:`KeptBounds` (``cache``) and
+:class:`Scratch`.
 
-``geo = (origin_x, origin_y, cos_yaw, sin_yaw, yaw_is_zero, resolution, rows, cols, border,
-cols_padded)``
-
-``st = (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
-pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real)``
-(static; ``hit`` are padded cells, ``inv_*`` the inverted index padded cell -> (row, beam))
-
-``par = (pen_r_off, pen_l_off, c_r, c_l, inv_2sl2, max_dist, norm_self, bound_const)``
-
-``dyn = (is_lm, dlm, pen_l, rel, S, C, log_un, ent_ptr, ent_pair, rec_ptr, rec_pair, erel,
-imp_ptr, imp_pair, irec_ptr, irec_pair)``
-(changes with landmarks; ``erel = exp(rel)`` per pair). ``ent_*`` and ``rec_*`` form the
-*endpoint index*: pair entries by padded cell, one per landmark-beam endpoint of a pair in that
-cell, to find the pairs whose landmark beams score better when a landmark appears nearby.
-``ent_ptr``/``ent_pair`` is the main CSR; ``rec_ptr`` ``(L, n_cells + 1)`` holds the CSR
-pointers of the ``L`` most recent commits' entries into ``rec_pair`` (merged into the main CSR
-every few commits, so a commit does not rewrite the whole index). Entries on landmark cells
-are never read (``dlm = 0``). ``imp_*``/``irec_*`` are the same layout for the *important*
-subset of the entries (:data:`B_IMPORTANT`): only entries whose pair could reach a
-non-negligible value through all its beams of that landmark when the landmark was placed
-(``FastEngine._important`` in :mod:`lmplace.uniqueness.fast`). Any subset of the entries gives
-an upper bound, so how it is chosen only affects how tight the bound is.
+The *endpoint index* of :class:`LandmarkState` holds pair entries by padded cell, one per
+landmark-beam endpoint of a pair in that cell, to find the pairs whose landmark beams score
+better when a landmark appears nearby. ``ent_ptr``/``ent_pair`` is the main CSR; ``rec_ptr``
+``(L, n_cells + 1)`` holds the CSR pointers of the ``L`` most recent commits' entries into
+``rec_pair`` (merged into the main CSR every few commits, so a commit does not rewrite the
+whole index). Entries on landmark cells are never read (``dlm = 0``). ``imp_*``/``irec_*`` are
+the same layout for the *important* subset of the entries (:data:`B_IMPORTANT`): only entries
+whose pair could reach a non-negligible value through all its beams of that landmark when the
+landmark was placed (``FastEngine._important`` in :mod:`lmplace.uniqueness.fast`). Any subset
+of the entries gives an upper bound, so how it is chosen only affects how tight the bound is.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -70,16 +64,170 @@ BOUNDARY_EPS = 1e-9
 #: only the important entries of the pairs of rows not hitting the site and no effect (a)
 #: (the outside part of ``ub2``, added to a bound of the rows hitting the site).
 B_NONE, B_FULL, B_IMPORTANT, B_OUTSIDE = 0, 1, 2, 3
+
+
+class PaddedGrid(NamedTuple):
+    """``geo``: the working raster in the map frame and its padded layout (cells)."""
+
+    origin_x_m: float
+    origin_y_m: float
+    cos_yaw: float
+    sin_yaw: float
+    yaw_is_zero: bool
+    resolution_m: float
+    rows: int
+    cols: int
+    #: Border cells on every side of the padded raster.
+    border: int
+    #: Columns of the padded raster.
+    cols_padded: int
+
+
+class PairArrays(NamedTuple):
+    """``st``: what does not change with landmarks (``M`` states, ``K`` beams, ``P`` pairs)."""
+
+    #: ``(M,)`` heading index of each state.
+    heading: np.ndarray
+    #: ``(M,)`` padded cell of each state.
+    base: np.ndarray
+    #: ``(M, n_theta, K)`` cell offsets of the endpoints (:func:`cell_offsets`).
+    delta: np.ndarray
+    #: ``(M, 2)`` state positions, metres.
+    xy: np.ndarray
+    #: ``(M, K)`` ideal ranges (``inf``: no return).
+    ranges: np.ndarray
+    #: ``(n_theta, K)`` map-frame beam directions per heading.
+    ucos: np.ndarray
+    usin: np.ndarray
+    #: ``(M, K)`` the beams with a return, first ``nvalid[x]`` of each row.
+    validk: np.ndarray
+    nvalid: np.ndarray
+    #: ``(M, K)`` padded cell each ideal beam hits.
+    hit: np.ndarray
+    #: ``(M + 1,)`` CSR of the pairs by row; ``tilde`` ``(P,)`` their ``x~`` (ascending per
+    #: row), ``pair_row`` ``(P,)`` their row, ``selfp`` ``(M,)`` the self pair of each row.
+    row_ptr: np.ndarray
+    tilde: np.ndarray
+    pair_row: np.ndarray
+    selfp: np.ndarray
+    #: Inverted index: padded cell -> (row, beam) of the ideal beams hitting it (CSR).
+    inv_ptr: np.ndarray
+    inv_row: np.ndarray
+    inv_beam: np.ndarray
+    #: The disc of radius ``d_max``: cell offsets and centre distances (metres).
+    disc_dr: np.ndarray
+    disc_dc: np.ndarray
+    disc_dist: np.ndarray
+    #: ``(n_cells,)`` plain-beam penalty per padded cell.
+    pen_r: np.ndarray
+    #: ``(n_cells,)`` True on the real raster (False on the border).
+    real: np.ndarray
+
+
+class ModelParams(NamedTuple):
+    """``par``: the observation model's numbers (:func:`lmplace.sensing._kernels.
+    penalty_scale`, :func:`~lmplace.sensing._kernels.beam_constant`) and the normalization."""
+
+    #: Penalties of an endpoint off the raster (``d = d_max``): plain and landmark beam.
+    pen_r_off: float
+    pen_l_off: float
+    #: ``log N(0; 0, sigma)`` of a plain and a landmark beam.
+    c_r: float
+    c_l: float
+    #: ``1 / (2 sigma_l^2)``.
+    inv_2sl2: float
+    max_dist: float
+    #: Normalization ``"self"`` (else ``"bound"``).
+    norm_self: bool
+    #: ``B = min_x log p(z^{x*} | x, ∅)`` (``"bound"``).
+    bound_const: float
+
+
+class LandmarkState(NamedTuple):
+    """``dyn``: what changes with the landmarks (see the module docstring on the endpoint
+    index)."""
+
+    #: ``(n_cells,)`` landmark cells, distance to the nearest landmark, its penalty.
+    is_lm: np.ndarray
+    dlm: np.ndarray
+    pen_l: np.ndarray
+    #: ``(P,)`` relative log-likelihood per pair; ``(M,)`` row sums and constants; ``log U_n``.
+    rel: np.ndarray
+    S: np.ndarray
+    C: np.ndarray
+    log_un: np.ndarray
+    ent_ptr: np.ndarray
+    ent_pair: np.ndarray
+    rec_ptr: np.ndarray
+    rec_pair: np.ndarray
+    #: ``(P,)`` ``exp(rel)``.
+    erel: np.ndarray
+    imp_ptr: np.ndarray
+    imp_pair: np.ndarray
+    irec_ptr: np.ndarray
+    irec_pair: np.ndarray
+
+
+class LivePairs(NamedTuple):
+    """``live``: per row ``x`` its live pairs ``live_pair[row_ptr[x]:row_ptr[x] +
+    n_live[x]]`` and the sum of the others' ``exp(rel)``, ``dead[x]`` (:func:`live_rows`;
+    empty arrays: every pair)."""
+
+    live_pair: np.ndarray
+    n_live: np.ndarray
+    dead: np.ndarray
+
+
+class RowRecords(NamedTuple):
+    """``store`` of :func:`candidate_values`: per-row values to keep (:func:`_candidate_one`).
+
+    ``row_ub`` per inverted-index entry; the rows each candidate changes with their values,
+    those of slot ``s`` one after another in ``rec_rows[s]``/``rec_vals[s]`` (``(slots,
+    capacity)``; one row and no capacity: none), candidate ``i``'s at ``rec_pos[i] = (start,
+    count)`` (count -1: the slot had no room)."""
+
+    row_ub: np.ndarray
+    rec_rows: np.ndarray
+    rec_vals: np.ndarray
+    rec_pos: np.ndarray
+
+
+class KeptBounds(NamedTuple):
+    """``cache`` of :func:`candidate_bounds`: the kept per-row values of earlier steps, per
+    candidate of the call (:mod:`lmplace.uniqueness._bound_store`)."""
+
+    row_ub: np.ndarray
+    ub_step: np.ndarray
+    near: np.ndarray
+    row_hit_step: np.ndarray
+    rec_rows: np.ndarray
+    rec_vals: np.ndarray
+    rec_start: np.ndarray
+    rec_len: np.ndarray
+    rec_step: np.ndarray
+
+
+class Scratch(NamedTuple):
+    """Scratch arrays of the candidate kernels, one row per slot (parallel worker): per pair
+    two floats and a flag, per row a float and a flag; all zero/False between calls."""
+
+    acc: np.ndarray
+    mark: np.ndarray
+    fac: np.ndarray
+    rds: np.ndarray
+    rmark: np.ndarray
+
+
 #: The ``live`` argument of :func:`candidate_values` that visits every pair (inside kernels:
 #: :func:`_no_live`).
-NO_LIVE = (np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0))
+NO_LIVE = LivePairs(np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0))
 #: The ``store`` argument of :func:`candidate_values` that keeps no per-row values.
-NO_STORE = (np.zeros(0), np.zeros((1, 0), np.int32), np.zeros((1, 0)), np.zeros((0, 2), np.int64))
+NO_STORE = RowRecords(np.zeros(0), np.zeros((1, 0), np.int32), np.zeros((1, 0)),
+                      np.zeros((0, 2), np.int64))
 #: The ``cache`` argument of :func:`candidate_bounds` without kept per-row values (``ub0``).
-NO_CACHE = (np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64),
-            np.zeros(0, np.int32), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64),
-            np.zeros(0, np.int64))
-
+NO_CACHE = KeptBounds(np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64),
+                      np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0),
+                      np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
 
 @numba.njit(cache=True, parallel=True)
 def cell_offsets(ranges, ucos, usin, cos_yaw, sin_yaw, resolution, cols_p):
@@ -122,13 +270,14 @@ def _pc(x, t, k, heading, base, delta, xy, ranges, ucos, usin, geo):
     if d != _AMB:
         return base[t] + d
     r = ranges[x, k]
-    c = endpoint_cell(xy[t, 0] + r * ucos[j, k], xy[t, 1] + r * usin[j, k], geo[0], geo[1],
-                      geo[2], geo[3], geo[4], geo[5], geo[6], geo[7])
+    c = endpoint_cell(xy[t, 0] + r * ucos[j, k], xy[t, 1] + r * usin[j, k], geo.origin_x_m,
+                      geo.origin_y_m, geo.cos_yaw, geo.sin_yaw, geo.yaw_is_zero,
+                      geo.resolution_m, geo.rows, geo.cols)
     if c < 0:
         return 0
-    rr = c // geo[7]
-    cc = c - rr * geo[7]
-    return (rr + geo[8]) * geo[9] + cc + geo[8]
+    rr = c // geo.cols
+    cc = c - rr * geo.cols
+    return (rr + geo.border) * geo.cols_padded + cc + geo.border
 
 
 @numba.njit(cache=True)
@@ -247,16 +396,6 @@ def _screen_offsets(x, delta, order, nvalid):
 
 
 @numba.njit(cache=True, inline="always")
-def _sort_survivors(buf, buf_val, i, cnt):
-    """Row ``i``'s ``cnt`` surviving pairs in ascending x~, their values alongside."""
-    srt = np.argsort(buf[i, :cnt], kind="mergesort")
-    tmp_t = buf[i, :cnt][srt].copy()
-    tmp_v = buf_val[i, :cnt][srt].copy()
-    buf[i, :cnt] = tmp_t
-    buf_val[i, :cnt] = tmp_v
-
-
-@numba.njit(cache=True, inline="always")
 def _screen_sum(pen, b, row, n, log_tau):
     """``(q, acc)``: ``acc = -sum(pen[b + row[:q]])`` stopped once below ``log_tau``
     (``q == n``: the pair survives)."""
@@ -302,9 +441,11 @@ def screen_block(r0, r1, heading, base, delta, order, nvalid, pen_s, log_tau, bu
 @numba.njit(cache=True, parallel=True)
 def row_values(rows, st, par, geo, is_lm, pen_l, rel, S, C):
     """Recompute ``rel`` of every pair of ``rows``, and ``S``, ``C`` of those rows, in place."""
-    (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
-     pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
-    c_r, c_l = par[2], par[3]
+    heading, base, delta, xy = st.heading, st.base, st.delta, st.xy
+    ranges, ucos, usin = st.ranges, st.ucos, st.usin
+    validk, nvalid, hit, row_ptr, tilde = st.validk, st.nvalid, st.hit, st.row_ptr, st.tilde
+    pen_r = st.pen_r
+    c_r, c_l = par.c_r, par.c_l
     for i in numba.prange(rows.shape[0]):
         x = rows[i]
         nv = nvalid[x]
@@ -342,8 +483,10 @@ def landmark_entries(site, st, geo, dlm):
     the endpoint is on the raster and not on a landmark cell (``dlm > 0``: such entries can
     never change again).
     """
-    (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
-     pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
+    heading, base, delta, xy = st.heading, st.base, st.delta, st.xy
+    ranges, ucos, usin = st.ranges, st.ucos, st.usin
+    row_ptr, tilde, real = st.row_ptr, st.tilde, st.real
+    inv_ptr, inv_row, inv_beam = st.inv_ptr, st.inv_row, st.inv_beam
     a0 = inv_ptr[site]
     a1 = inv_ptr[site + 1]
     n = 0
@@ -392,7 +535,7 @@ def _push(p, dl, f, acc, mark, fac, plist, npair):
 @numba.njit(cache=True, inline="always")
 def _no_live():
     """:data:`NO_LIVE` inside a kernel: every pair."""
-    return np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0)
+    return LivePairs(np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0))
 
 
 @numba.njit(cache=True, inline="always")
@@ -427,17 +570,22 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live):
     (:func:`_touched_rows` then drops their current terms, ``dead``, from the row sums: a
     lower bound of the new sum, whatever their deltas).
     """
-    (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
-     pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
-    pen_r_off, pen_l_off, inv_l, dmax = par[0], par[1], par[4], par[5]
-    dlm, pen_l = dyn[1], dyn[2]
+    heading, base, delta, xy = st.heading, st.base, st.delta, st.xy
+    ranges, ucos, usin = st.ranges, st.ucos, st.usin
+    row_ptr, tilde, pair_row, real, pen_r = st.row_ptr, st.tilde, st.pair_row, st.real, st.pen_r
+    inv_ptr, inv_row, inv_beam = st.inv_ptr, st.inv_row, st.inv_beam
+    disc_dr, disc_dc, disc_dist = st.disc_dr, st.disc_dc, st.disc_dist
+    pen_r_off, pen_l_off, inv_l, dmax = par.pen_r_off, par.pen_l_off, par.inv_2sl2, par.max_dist
+    dlm, pen_l = dyn.dlm, dyn.pen_l
     if bmode == B_IMPORTANT or bmode == B_OUTSIDE:
-        ent_ptr, ent_pair, rec_ptr, rec_pair = dyn[12], dyn[13], dyn[14], dyn[15]
+        ent_ptr, ent_pair = dyn.imp_ptr, dyn.imp_pair
+        rec_ptr, rec_pair = dyn.irec_ptr, dyn.irec_pair
     else:
-        ent_ptr, ent_pair, rec_ptr, rec_pair = dyn[7], dyn[8], dyn[9], dyn[10]
-    res = geo[5]
-    cols_p = geo[9]
-    live_pair, n_live = live[0], live[1]
+        ent_ptr, ent_pair = dyn.ent_ptr, dyn.ent_pair
+        rec_ptr, rec_pair = dyn.rec_ptr, dyn.rec_pair
+    res = geo.resolution_m
+    cols_p = geo.cols_padded
+    live_pair, n_live = live.live_pair, live.n_live
     use_live = bmode != B_FULL and n_live.shape[0] > 0
     outside = bmode == B_OUTSIDE
     lr = site // cols_p
@@ -540,9 +688,9 @@ def _touched_rows(plist, npair, na, pair_row, rel, erel, acc, mark, fac, rds, rm
 def _new_log_un(x, site, st, par, dyn, acc, mark, rds):
     """``log U_n`` of row ``x`` after the landmark (``acc``/``rds`` from :func:`_gather`,
     :func:`_touched_rows`)."""
-    selfp, inv_ptr, inv_row = st[13], st[14], st[15]
-    c_r, c_l, norm_self, bconst = par[2], par[3], par[6], par[7]
-    rel, S, C = dyn[3], dyn[4], dyn[5]
+    selfp, inv_ptr, inv_row = st.selfp, st.inv_ptr, st.inv_row
+    c_r, c_l, norm_self, bconst = par.c_r, par.c_l, par.norm_self, par.bound_const
+    rel, S, C = dyn.rel, dyn.S, dyn.C
     if norm_self:
         sp = selfp[x]
         self_rel = rel[sp] + acc[sp] if mark[sp] else rel[sp]
@@ -560,7 +708,7 @@ NEGLIGIBLE_SHARE = 1e-6
 def _outside_change(x, d, dyn):
     """How much a row outside ``H`` loses, ``U_n D / (S + D)``, when its row sum rises by
     ``d``."""
-    S, log_un = dyn[4], dyn[6]
+    S, log_un = dyn.S, dyn.log_un
     return math.exp(log_un[x]) * d / (S[x] + d)
 
 
@@ -609,12 +757,12 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
     the rise of the row sum ``S`` of the others, leaving out the others whose change is
     negligible (:func:`_drop_negligible`). Returns ``(value, rows recorded or -1)``.
     """
-    log_un = dyn[6]
+    log_un = dyn.log_un
     store = row_ub.shape[0] > 0
     plist, npair, na = _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live)
-    dead = live[2] if bmode != B_FULL else live[2][:0]
-    rlist, nr = _touched_rows(plist, npair, na, st[12], dyn[3], dyn[11], acc, mark, fac, rds,
-                              rmark, dead)
+    dead = live.dead if bmode != B_FULL else live.dead[:0]
+    rlist, nr = _touched_rows(plist, npair, na, st.pair_row, dyn.rel, dyn.erel, acc, mark, fac,
+                              rds, rmark, dead)
     out = 0.0
     with_keys = mode_min and keys.shape[0] > 0
     if mode_min:
@@ -628,7 +776,7 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
     n_rec = nr if rec_r.shape[0] >= nr and rec_r.shape[0] > 0 else -1
     n_hit = 0  # recorded rows hitting the site (they come first)
     outside_total = 0.0
-    inv_ptr, inv_row = st[14], st[15]
+    inv_ptr, inv_row = st.inv_ptr, st.inv_row
     for j in range(nr):
         x = rlist[j]
         v = _new_log_un(x, site, st, par, dyn, acc, mark, rds)
@@ -687,7 +835,8 @@ def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, bm
     slot ``s`` one after another in ``rec_rows[s]``/``rec_vals[s]`` (``(slots, capacity)``;
     one row and no capacity: none), candidate ``i``'s at ``rec_pos[i] = (start, count)``
     (count -1: the slot had no room)."""
-    row_ub, rec_rows, rec_vals, rec_pos = store
+    row_ub, rec_pos = store.row_ub, store.rec_pos
+    rec_rows, rec_vals = store.rec_rows, store.rec_vals
     n = sites.shape[0]
     slots = acc.shape[0]
     out = np.empty(n)
@@ -721,7 +870,7 @@ def candidate_min_keys(sites, st, par, geo, dyn, weights, order_rows, rtol, acc,
     for s in numba.prange(slots):
         for i in range(s, n, slots):
             out[i, 0] = _candidate_one(sites[i], st, par, geo, dyn, weights, True, order_rows,
-                                       B_FULL, live, live[2], no_rec, live[2], acc[s], mark[s],
+                                       B_FULL, live, live.dead, no_rec, live.dead, acc[s], mark[s],
                                        fac[s], rds[s], rmark[s], keys, i)[0]
     out[:, 1] = keys[:, 0]
     out[:, 2] = keys[:, 1]
@@ -732,8 +881,8 @@ def candidate_min_keys(sites, st, par, geo, dyn, weights, order_rows, rtol, acc,
 def candidate_effect(site, st, par, geo, dyn):
     """Rows whose uniqueness changes if a landmark is added at padded cell ``site``, and their
     new ``log U_n``: ``(rows ascending, log_un_new)`` (for objectives without a reduction)."""
-    n_pairs = st[11].shape[0]
-    m = st[0].shape[0]
+    n_pairs = st.tilde.shape[0]
+    m = st.heading.shape[0]
     acc = np.zeros(n_pairs)
     mark = np.zeros(n_pairs, np.int8)
     fac = np.zeros(n_pairs)
@@ -741,8 +890,8 @@ def candidate_effect(site, st, par, geo, dyn):
     rmark = np.zeros(m, np.bool_)
     live = _no_live()
     plist, npair, na = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac, live)
-    rlist, nr = _touched_rows(plist, npair, na, st[12], dyn[3], dyn[11], acc, mark, fac, rds,
-                              rmark, live[2])
+    rlist, nr = _touched_rows(plist, npair, na, st.pair_row, dyn.rel, dyn.erel, acc, mark, fac,
+                              rds, rmark, live.dead)
     rows = np.sort(rlist[:nr])
     vals = np.empty(nr)
     for j in range(nr):
@@ -797,10 +946,13 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
     record is valid in every row (so the bound is as tight as the evaluation that made it,
     computed again, except through rows it did not change then).
     """
-    inv_ptr, inv_row = st[14], st[15]
-    c_r, c_l, norm_self, bconst = par[2], par[3], par[6], par[7]
-    C, log_un = dyn[5], dyn[6]
-    row_ub, ub_step, near, row_hit_step, rec_rows, rec_vals, rec_start, rec_len, rec_step = cache
+    inv_ptr, inv_row = st.inv_ptr, st.inv_row
+    c_r, c_l, norm_self, bconst = par.c_r, par.c_l, par.norm_self, par.bound_const
+    C, log_un = dyn.C, dyn.log_un
+    row_ub, ub_step, near = cache.row_ub, cache.ub_step, cache.near
+    row_hit_step = cache.row_hit_step
+    rec_rows, rec_vals, rec_start = cache.rec_rows, cache.rec_vals, cache.rec_start
+    rec_len, rec_step = cache.rec_len, cache.rec_step
     cached = row_ub.shape[0] > 0
     n = sites.shape[0]
     out = np.empty(n)
@@ -875,8 +1027,8 @@ def commit_deltas(site, st, par, geo, dyn, acc, mark, fac, rmark):
     *before* the commit) to ``rel`` (and ``erel = exp(rel)``) in place; returns the changed
     rows, ascending. The caller then lowers the field and calls :func:`row_sums`. Scratch as in
     :func:`_candidate_one`."""
-    rel, erel = dyn[3], dyn[11]
-    pair_row = st[12]
+    rel, erel = dyn.rel, dyn.erel
+    pair_row = st.pair_row
     live = _no_live()
     plist, npair, _ = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac, live)
     rows = np.empty(npair, np.int64)
@@ -915,8 +1067,10 @@ def removal_rows(site, rows, st, geo, is_lm, pen_l_old, pen_l, dlm, base_rel, ba
     landmark beams (on the raster, off landmark cells, as :func:`landmark_entries`) and per
     row whether it is landmark-free now.
     """
-    (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
-     pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
+    heading, base, delta, xy = st.heading, st.base, st.delta, st.xy
+    ranges, ucos, usin = st.ranges, st.ucos, st.usin
+    validk, nvalid, hit, row_ptr, tilde = st.validk, st.nvalid, st.hit, st.row_ptr, st.tilde
+    pen_r, real = st.pen_r, st.real
     n = 0
     for i in range(rows.shape[0]):
         x = rows[i]
@@ -991,8 +1145,10 @@ def pairs_ending_at(cell, lm_cells, st, geo, state_keys, key_states, skip_row):
     and then in row ``x``'s pairs. Ambiguous offsets scan the row's pairs of that heading with
     the floating-point endpoint of :func:`_pc`. An empty ``state_keys`` scans every pair.
     """
-    (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr, tilde,
-     pair_row, selfp, inv_ptr, inv_row, inv_beam, disc_dr, disc_dc, disc_dist, pen_r, real) = st
+    heading, base, delta, xy = st.heading, st.base, st.delta, st.xy
+    ranges, ucos, usin = st.ranges, st.ucos, st.usin
+    row_ptr, tilde = st.row_ptr, st.tilde
+    inv_ptr, inv_row, inv_beam = st.inv_ptr, st.inv_row, st.inv_beam
     n_theta = delta.shape[1]
     lookup = state_keys.shape[0] > 0
     out = np.empty(16, np.int64)
@@ -1103,8 +1259,8 @@ def merge_removal(ent_ptr, ent_pair, rec_ptr, rec_pair, dlm, skip_pair, drop_cel
 @numba.njit(cache=True, inline="always")
 def _row_sum(x, st, par, is_lm, erel, S, C):
     """``S[x]`` (from ``erel``) and ``C[x]`` (from ``is_lm``), in place."""
-    validk, nvalid, hit, row_ptr = st[7], st[8], st[9], st[10]
-    c_r, c_l = par[2], par[3]
+    validk, nvalid, hit, row_ptr = st.validk, st.nvalid, st.hit, st.row_ptr
+    c_r, c_l = par.c_r, par.c_l
     cx = 0.0
     for q in range(nvalid[x]):
         cx += c_l if is_lm[hit[x, validk[x, q]]] else c_r
@@ -1174,27 +1330,6 @@ def live_rows(rows, row_ptr, selfp, erel, threshold, live_pair, n_live, dead):
 
 
 @numba.njit(cache=True)
-def entries_in(cells, ent_ptr, ent_pair, rec_ptr, rec_pair):
-    """Pairs of the endpoint index in ``cells`` (main CSR, then each recent layer)."""
-    n = 0
-    for c in cells:
-        n += ent_ptr[c + 1] - ent_ptr[c]
-        for layer in range(rec_ptr.shape[0]):
-            n += rec_ptr[layer, c + 1] - rec_ptr[layer, c]
-    out = np.empty(n, np.int64)
-    n = 0
-    for c in cells:
-        for e in range(ent_ptr[c], ent_ptr[c + 1]):
-            out[n] = ent_pair[e]
-            n += 1
-        for layer in range(rec_ptr.shape[0]):
-            for e in range(rec_ptr[layer, c], rec_ptr[layer, c + 1]):
-                out[n] = rec_pair[e]
-                n += 1
-    return out
-
-
-@numba.njit(cache=True)
 def merge_layers(ent_ptr, ent_pair, rec_ptr, rec_pair, dlm):
     """One CSR by cell from the main index and the recent layers (main first, then layers
     in order, within a cell), dropping entries on landmark cells (``dlm == 0``: no landmark
@@ -1202,82 +1337,6 @@ def merge_layers(ent_ptr, ent_pair, rec_ptr, rec_pair, dlm):
     ``(ptr, pairs)``."""
     return merge_removal(ent_ptr, ent_pair, rec_ptr, rec_pair, dlm, np.zeros(0, np.int8), -1,
                          np.zeros(ent_ptr.shape[0], np.int64), np.zeros(0, np.int32))
-
-
-def state_blocks(heading: np.ndarray, base: np.ndarray, n_theta: int, cols_p: int,
-                 side: int = 2):
-    """Group states by heading and by ``side x side`` blocks of cells (for :func:`screen_tiles`).
-
-    Returns ``(head_ptr (n_theta+1,), anchor (B,), blk_ptr (B+1,), blk_states (M,))``: blocks
-    of heading ``j`` are ``head_ptr[j]:head_ptr[j+1]``; block ``b`` has its lower-left padded
-    cell ``anchor[b]`` and states ``blk_states[blk_ptr[b]:blk_ptr[b+1]]`` (ascending).
-    """
-    row, col = np.divmod(np.asarray(base, dtype=np.int64), cols_p)
-    br, bc = row // side, col // side
-    key = (np.asarray(heading, np.int64) * (1 << 40)) + br * (1 << 20) + bc
-    order = np.lexsort((np.arange(len(key)), key))
-    k_sorted = key[order]
-    starts = np.flatnonzero(np.r_[True, k_sorted[1:] != k_sorted[:-1]])
-    blk_ptr = np.r_[starts, len(order)].astype(np.int64)
-    first = order[starts]
-    anchor = (br[first] * side) * cols_p + bc[first] * side
-    head_of_block = np.asarray(heading, np.int64)[first]
-    head_ptr = np.searchsorted(head_of_block, np.arange(n_theta + 1)).astype(np.int64)
-    return head_ptr, anchor.astype(np.int64), blk_ptr, order.astype(np.int64)
-
-
-def block_min_penalty(pen_s: np.ndarray, cols_p: int, side: int = 2) -> np.ndarray:
-    """``out[c] = min`` of ``pen_s`` over the ``side x side`` cells whose lower-left is ``c``
-    (cells past the array end count as +inf): a lower bound of every block state's penalty."""
-    n = len(pen_s)
-    out = pen_s.copy()
-    padded = np.concatenate([pen_s, np.full(side * cols_p + side, np.inf)])
-    for dr in range(side):
-        for dc in range(side):
-            off = dr * cols_p + dc
-            if off:
-                np.minimum(out, padded[off:off + n], out=out)
-    return out
-
-
-@numba.njit(cache=True, parallel=True)
-def screen_tiles(r0, r1, base, delta, order, nvalid, pen_s, pen_min, log_tau, head_ptr,
-                 anchor, blk_ptr, blk_states, buf, buf_val):
-    """Pair screening like :func:`screen_block`, pruning whole blocks of states first.
-
-    For a block of nearby states with one heading, ``pen_min`` (the block minimum of the
-    penalty, :func:`block_min_penalty`) gives a lower bound of every member's penalty per
-    beam, so if the bound's sum already falls below ``log_tau`` no member can survive: exact.
-    Blocks holding ``x`` itself are always screened state by state (the self pair is kept).
-    Survivors are written in ascending ``x~`` like :func:`screen_block`.
-    """
-    n_theta = delta.shape[1]
-    counts = np.zeros(r1 - r0, np.int64)
-    for i in numba.prange(r1 - r0):
-        x = r0 + i
-        sd, ns = _screen_offsets(x, delta, order, nvalid)
-        cnt = 0
-        for j in range(n_theta):
-            n = ns[j]
-            row = sd[j]
-            for b in range(head_ptr[j], head_ptr[j + 1]):
-                lo, hi = blk_ptr[b], blk_ptr[b + 1]
-                has_self = False
-                for s in range(lo, hi):
-                    if blk_states[s] == x:
-                        has_self = True
-                if not has_self and _screen_sum(pen_min, anchor[b], row, n, log_tau)[0] < n:
-                    continue  # the whole block is below tau
-                for s in range(lo, hi):
-                    t = blk_states[s]
-                    q, acc = _screen_sum(pen_s, base[t], row, n, log_tau)
-                    if q == n or t == x:
-                        buf[i, cnt] = t
-                        buf_val[i, cnt] = acc
-                        cnt += 1
-        _sort_survivors(buf, buf_val, i, cnt)  # blocks visit states out of order
-        counts[i] = cnt
-    return counts
 
 
 @numba.njit(cache=True)

@@ -85,13 +85,14 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterable
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
 from lmplace.errors import InputError, ResourceError
-from lmplace.interfaces import Objective, objective_value
-from lmplace.sensing._kernels import beam_constant
+from lmplace.interfaces import Engine, Objective, objective_value
+from lmplace.sensing._kernels import beam_constant, beam_penalty, penalty_scale
 from lmplace.uniqueness import _kernels as K
 from lmplace.uniqueness._bound_store import BoundStore
 from lmplace.uniqueness._screening import SweepScreening
@@ -106,22 +107,23 @@ from lmplace.uniqueness.result import (
     check_weights,
 )
 
-__all__ = ["FastEngine", "FastSession", "pruning_bound"]
+__all__ = ["FastEngine", "FastSession", "base_state", "beam_offsets", "build_raster",
+           "inverted_index", "pruning_bound", "screen_pairs"]
 
 #: Peak bytes per surviving pair of building the engine and one evaluation, per screening:
 #: tilde (4), rel (8), pair_row (4), erel (8) and the evaluated state's rel + erel (16); the
-#: pair and 2x2-block screenings also hold their per-call chunks while they are joined (12),
-#: the sweep writes into the pair arrays in place. Checked against the measured peak in
+#: pair screening also holds its per-call chunks while they are joined (12), the sweep writes
+#: into the pair arrays in place. Checked against the measured peak in
 #: ``benchmarks/bench_scale.py``.
-PAIR_BYTES = {"sweep": 40, "tiles": 52, "pairs": 52}
+PAIR_BYTES = {"sweep": 40, "pairs": 52}
 #: More bytes per pair while a session runs: its state's rel + erel (16), its live pairs (4)
 #: and, per scratch slot (parallel worker), the candidate kernels' two floats and a flag (17).
 SESSION_PAIR_BYTES = 20
 SLOT_PAIR_BYTES = 17
 #: Commits whose new endpoint-index entries stay in separate layers before a merge.
 MERGE_LAYERS = 8
-#: Pair screening schemes of :class:`FastEngine` (all keep exactly the same pairs).
-SCREENINGS = ("sweep", "tiles", "pairs")
+#: Pair screening schemes of :class:`FastEngine` (both keep exactly the same pairs).
+SCREENINGS = ("sweep", "pairs")
 #: Endpoint-index entries whose pair could reach at least this relative likelihood (the row
 #: maximum is 1) through their landmark beam form the *important* index of the bound ``ub2``.
 IMPORTANT_THRESHOLD = 1e-3
@@ -137,11 +139,9 @@ def pruning_bound(n_states: int, tau: float) -> float:
 
 
 class _State:
-    """Mutable per-landmark-set arrays (see :mod:`lmplace.uniqueness._kernels`, ``dyn``)."""
+    """Mutable per-landmark-set arrays (:class:`~lmplace.uniqueness._kernels.LandmarkState`)."""
 
-    __slots__ = ("landmarks", "is_lm", "dlm", "pen_l", "rel", "S", "C", "log_un", "ent_ptr",
-                 "ent_pair", "rec_ptr", "rec_pair", "erel", "imp_ptr", "imp_pair", "irec_ptr",
-                 "irec_pair")
+    __slots__ = ("landmarks", *K.LandmarkState._fields)
 
     def copy(self) -> _State:
         new = _State()
@@ -151,13 +151,312 @@ class _State:
         new.landmarks = list(self.landmarks)
         return new
 
-    def dyn(self):
-        return (self.is_lm, self.dlm, self.pen_l, self.rel, self.S, self.C, self.log_un,
-                self.ent_ptr, self.ent_pair, self.rec_ptr, self.rec_pair, self.erel,
-                self.imp_ptr, self.imp_pair, self.irec_ptr, self.irec_pair)
+    def dyn(self) -> K.LandmarkState:
+        """The arrays as the kernels' record (no copies)."""
+        return K.LandmarkState(*(getattr(self, name) for name in K.LandmarkState._fields))
 
 
-class FastEngine:
+# -- building the engine, step by step (FastEngine.__init__) ---------------------------------
+
+
+class BeamRaster(NamedTuple):
+    """Step 1, the raster: the padded grid, the states' and beams' cells, the penalties."""
+
+    geo: K.PaddedGrid
+    #: ``(M, 2)`` positions, ``(M,)`` heading indices and padded cells of the states.
+    xy: np.ndarray
+    heading: np.ndarray
+    base: np.ndarray
+    #: True when every state sits on its cell centre (integer cell offsets are exact).
+    on_centre: bool
+    #: ``(M, K)`` ideal ranges (``inf``: no return), which beams have one, their hit cells.
+    ranges: np.ndarray
+    ok: np.ndarray
+    hit: np.ndarray
+    #: Per padded cell: on the real raster, plain-beam and screening penalties.
+    real: np.ndarray
+    pen_r: np.ndarray
+    pen_s: np.ndarray
+
+
+def padded_grid(raster, longest_m: float, max_dist_m: float) -> K.PaddedGrid:
+    """The working raster with a border beyond the longest beam and ``d_max`` (``B`` cells,
+    docs/design.md, section 4): every endpoint of every pair falls inside it."""
+    res = float(raster.resolution_m)
+    border = int(math.ceil(max(longest_m, max_dist_m) / res)) + 2
+    return K.PaddedGrid(float(raster.origin_x_m), float(raster.origin_y_m),
+                        math.cos(raster.yaw_rad), math.sin(raster.yaw_rad),
+                        bool(raster.yaw_rad == 0.0), res, int(raster.rows), int(raster.cols),
+                        border, int(raster.cols) + 2 * border)
+
+
+def padded_cells(geo: K.PaddedGrid, real_cells) -> np.ndarray:
+    """Padded cells of flat cell ids of the working raster."""
+    rr, cc = np.divmod(np.asarray(real_cells, dtype=np.int64), geo.cols)
+    return (rr + geo.border) * geo.cols_padded + cc + geo.border
+
+
+def build_raster(problem: UniquenessProblem, grid, field, sigma_screen_m: float) -> BeamRaster:
+    """Step 1: the padded raster, the states' cells (which must lie on the working raster),
+    the beams' hit cells and the penalty rasters (:func:`~lmplace.sensing._kernels.
+    beam_penalty`, off the raster ``d = d_max``)."""
+    st, sc, r = problem.states, problem.scans, grid.raster
+    xy = np.ascontiguousarray(st.xy, dtype=np.float64)
+    heading = np.ascontiguousarray(st.heading_index, dtype=np.int64)
+    ranges = np.asarray(sc.ranges, dtype=np.float64)
+    hit_sites = np.asarray(sc.hit_ids, dtype=np.int64)
+    ok = (hit_sites >= 0) & np.isfinite(ranges)
+    ranges = np.ascontiguousarray(np.where(ok, ranges, np.inf))
+    longest = float(ranges[ok].max()) if ok.any() else 0.0
+    dmax = field.max_dist_m
+    geo = padded_grid(r, longest, dmax)
+    border, cols_p = geo.border, geo.cols_padded
+    hit = np.zeros(hit_sites.shape, dtype=np.int64)  # padded cell 0 is border: never a lm
+    hit[ok] = padded_cells(geo, problem.map.site_cells(hit_sites[ok]))
+    # state cells; the integer offsets need states on cell centres
+    srow, scol, inside = r.cell_of(xy)
+    if not inside.all():
+        raise InputError("states must lie on the working raster", field="states")
+    base = (srow + border) * cols_p + scol + border
+    centre = r.centres(srow * r.cols + scol)
+    on_centre = bool(np.all(np.abs(centre - xy) <= 1e-9 * max(1.0, geo.resolution_m)))
+    rows_p = r.rows + 2 * border
+    real = np.zeros((rows_p, cols_p), dtype=np.bool_)
+    real[border:border + r.rows, border:border + r.cols] = True
+    d_obst = np.full((rows_p, cols_p), dmax)
+    d_obst[border:border + r.rows, border:border + r.cols] = np.minimum(
+        np.asarray(grid.obstacle_m, dtype=np.float64), dmax)
+    d_obst = d_obst.ravel()
+    pen_r = beam_penalty(d_obst, field.sigma_range_m, dmax)
+    # the screening factor as the engine has always rounded it (pow, not a product): the
+    # kept pairs and their values stay bit for bit those of earlier versions
+    pen_s = d_obst * d_obst * (1.0 / (2 * sigma_screen_m ** 2))
+    return BeamRaster(geo, xy, heading, base, on_centre, ranges, ok, hit, real.ravel(), pen_r,
+                      pen_s)
+
+
+class BeamOffsets(NamedTuple):
+    """The cell offsets of every endpoint and the screening order of each row's beams."""
+
+    delta: np.ndarray
+    validk: np.ndarray
+    nvalid: np.ndarray
+    order: np.ndarray
+    #: :func:`~lmplace.uniqueness._kernels.distinct_offsets` of ``delta``.
+    offsets: tuple
+    n_ambiguous: int
+
+
+def beam_offsets(ras: BeamRaster, directions, n_sample: int) -> BeamOffsets:
+    """Step 2a: cell offsets (:func:`~lmplace.uniqueness._kernels.cell_offsets`; all
+    ambiguous when states are off their cell centres), the valid beams of each row and their
+    screening order (:func:`~lmplace.uniqueness._kernels.beam_order`)."""
+    geo, ok = ras.geo, ras.ok
+    m, k = ras.ranges.shape
+    ucos, usin = directions
+    delta = K.cell_offsets(ras.ranges, ucos, usin, geo.cos_yaw, geo.sin_yaw, geo.resolution_m,
+                           geo.cols_padded)
+    if not ras.on_centre:
+        delta[:] = K.AMBIGUOUS
+    n_ambiguous = int(np.sum(delta[np.broadcast_to(ok[:, None, :], delta.shape)]
+                             == K.AMBIGUOUS))
+    nvalid = ok.sum(axis=1).astype(np.int64)
+    validk = np.zeros((m, k), dtype=np.int16)
+    vr, vk = np.nonzero(ok)
+    validk[vr, np.arange(len(vr)) - np.repeat(np.cumsum(nvalid) - nvalid, nvalid)] = vk
+    offsets = K.distinct_offsets(delta)
+    order = K.beam_order(ras.heading, ras.base, delta, validk, nvalid, ras.pen_s, int(n_sample),
+                         *offsets)
+    return BeamOffsets(delta, validk, nvalid, order, offsets, n_ambiguous)
+
+
+class ScreenedPairs(NamedTuple):
+    """Step 2b: the surviving pairs, row by row (CSR), with their landmark-free values."""
+
+    row_ptr: np.ndarray
+    tilde: np.ndarray
+    rel: np.ndarray
+    erel: np.ndarray
+    pair_row: np.ndarray
+    seconds: float
+
+
+class MemoryBudget(NamedTuple):
+    """What screening may hold: the dense arrays' bytes, bytes per pair, the limit."""
+
+    dense: int
+    pair_bytes: int
+    limit: int
+
+    def check(self, total: int, rows_done: int, m: int) -> None:
+        """Refuse (:class:`~lmplace.errors.ResourceError`) once ``total`` pairs after
+        ``rows_done`` of ``m`` rows exceed the limit."""
+        if self.dense + total * self.pair_bytes > self.limit:
+            projected = total / rows_done * m
+            raise ResourceError(
+                f"the fast engine's surviving pairs need about "
+                f"{format_bytes(self.dense + projected * self.pair_bytes)} (projected from "
+                f"{rows_done:,} of {m:,} rows), more than the memory limit "
+                f"{format_bytes(self.limit)}; use a coarser working resolution, fewer "
+                "headings, fewer beams, a smaller max range or a larger tau")
+
+
+def screening_rows(m: int) -> int:
+    """Rows per call of the pair-by-pair screening (its ``(rows, M)`` buffers ~ 8 MB)."""
+    return int(max(64, min(m, (8 << 20) // max(1, 4 * m))))
+
+
+def screen_pairs(ras: BeamRaster, off: BeamOffsets, n_theta: int, log_tau: float,
+                 screening: str, budget: MemoryBudget,
+                 progress: Callable[[int, int], None] | None = None) -> ScreenedPairs:
+    """Step 2b: pair screening (the class docstring of :class:`FastEngine`), in calls of a
+    block of rows, checking the memory budget after each."""
+    start = time.perf_counter()
+    m = len(ras.heading)
+    if screening == "sweep":
+        sweep = SweepScreening(ras.heading, ras.base, off.delta, off.order, off.nvalid,
+                               ras.pen_s, n_theta, ras.geo.cols_padded, log_tau, off.offsets)
+        block = sweep.rows_per_call(m)
+    else:
+        block = screening_rows(m)
+        buf = np.empty((block, m), dtype=np.int32)
+        buf_val = np.empty((block, m), dtype=np.float64)
+    chunks, val_chunks, counts_all = [], [], np.zeros(m, dtype=np.int64)
+    total = 0
+    previous_chunk = numba.set_parallel_chunksize(8)  # rows differ in cost: balance
+    try:
+        for r0 in range(0, m, block):
+            r1 = min(m, r0 + block)
+            if screening == "sweep":
+                counts = sweep.screen(r0, r1)  # writes into its output in place
+            else:
+                counts = K.screen_block(r0, r1, ras.heading, ras.base, off.delta, off.order,
+                                        off.nvalid, ras.pen_s, log_tau, buf, buf_val)
+                kept_t, kept_v = K.compact_rows(buf, buf_val, counts)
+                chunks.append(kept_t)
+                val_chunks.append(kept_v)
+            counts_all[r0:r1] = counts
+            total += int(counts.sum())
+            budget.check(total, r1, m)
+            if progress is not None:
+                progress(r1, m)
+    finally:
+        numba.set_parallel_chunksize(previous_chunk)
+    seconds = time.perf_counter() - start
+    row_ptr = np.zeros(m + 1, dtype=np.int64)
+    np.cumsum(counts_all, out=row_ptr[1:])
+    if screening == "sweep":
+        tilde, rel0, erel0, pair_row = sweep.pairs()
+    else:
+        tilde = np.concatenate(chunks) if chunks else np.zeros(0, np.int32)
+        rel0 = np.concatenate(val_chunks) if val_chunks else np.zeros(0)
+        pair_row = np.repeat(np.arange(m, dtype=np.int32), counts_all)
+        erel0 = K.exp_of(rel0)
+    return ScreenedPairs(row_ptr, tilde, rel0, erel0, pair_row, seconds)
+
+
+def inverted_index(hit: np.ndarray, ok: np.ndarray, n_cells: int
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Step 3: ``(inv_ptr, inv_row, inv_beam)``, padded cell -> (row, beam) of the ideal
+    beams hitting it (CSR; ``np.nonzero`` lists (row, beam) in order and a stable sort by cell
+    keeps that order within a cell)."""
+    vr, vk = np.nonzero(ok)
+    inv_ptr, srt = K.counting_sort(hit[vr, vk], n_cells)
+    return inv_ptr, vr[srt].astype(np.int64), vk[srt].astype(np.int64)
+
+
+def landmark_disc(max_dist_m: float, resolution_m: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(dr, dc, dist)``: the cell offsets within ``d_max`` of a cell and their centre
+    distances, metres (the cells a landmark's distance field can lower; EDT arithmetic)."""
+    rad = int(math.ceil(max_dist_m / resolution_m))
+    dr, dc = np.mgrid[-rad:rad + 1, -rad:rad + 1]
+    dr, dc = dr.ravel(), dc.ravel()
+    dist = np.sqrt((dr * resolution_m) ** 2 + (dc * resolution_m) ** 2)
+    inside = dist < max_dist_m
+    return dr[inside].astype(np.int64), dc[inside].astype(np.int64), dist[inside]
+
+
+def recompute_rows(delta: np.ndarray, ok: np.ndarray, sigma_range_m: float,
+                   sigma_landmark_m: float) -> np.ndarray:
+    """Rows whose screening value is not their exact landmark-free ``rel``: every row when
+    the screening sigma is ``sigma_landmark`` (``> sigma_range``), else those with an
+    ambiguous offset (screening leaves those beams out)."""
+    if sigma_landmark_m > sigma_range_m:
+        return np.arange(len(delta), dtype=np.int64)
+    amb = (delta == K.AMBIGUOUS) & ok[:, None, :]
+    return np.flatnonzero(amb.any(axis=(1, 2))).astype(np.int64)
+
+
+def empty_index(n_cells: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(ent_ptr, ent_pair, rec_ptr, rec_pair)`` of an endpoint index without entries."""
+    return (np.zeros(n_cells + 1, dtype=np.int64), np.zeros(0, dtype=np.int32),
+            np.zeros((0, n_cells + 1), dtype=np.int64), np.zeros(0, dtype=np.int32))
+
+
+def base_state(st: K.PairArrays, par: K.ModelParams, geo: K.PaddedGrid,
+               pairs: ScreenedPairs, recompute: np.ndarray) -> _State:
+    """Step 4: the landmark-free state (``log_un`` is left to the engine, which needs the
+    state's self pairs for the normalizer first): ``rel`` from the screening, recomputed
+    exactly in ``recompute`` (:func:`recompute_rows`), the row sums and constants."""
+    n_cells, m = len(st.real), len(st.heading)
+    base = _State()
+    base.landmarks = []
+    base.is_lm = np.zeros(n_cells, dtype=np.bool_)
+    base.dlm = np.full(n_cells, np.inf)
+    base.pen_l = np.full(n_cells, par.pen_l_off)
+    base.rel = pairs.rel
+    base.S = np.empty(m)
+    base.C = np.empty(m)
+    base.log_un = np.empty(m)
+    base.ent_ptr, base.ent_pair, base.rec_ptr, base.rec_pair = empty_index(n_cells)
+    base.imp_ptr, base.imp_pair, base.irec_ptr, base.irec_pair = empty_index(n_cells)
+    base.C[:] = st.nvalid * par.c_r
+    base.erel = pairs.erel
+    base.S[:] = np.add.reduceat(base.erel, st.row_ptr[:-1])  # every row holds its self pair
+    K.row_values(recompute, st, par, geo, base.is_lm, base.pen_l, base.rel, base.S, base.C)
+    K.exp_rows(recompute, st.row_ptr, base.rel, base.erel)  # the rows row_values changed
+    return base
+
+
+def dense_bytes(m: int, k: int, n_theta: int, max_range_m: float, raster, screening: str
+                ) -> int:
+    """Bytes of the engine's dense arrays (without the pairs): ranges, hits, valid beams,
+    inverted index; offsets + screening order + the sweep's offset ids; per row; per padded
+    cell (8 arrays); the pair screening's buffer or the sweep's survivor masks and per-thread
+    tables (a row per cell offset within the maximum range)."""
+    r = raster
+    pad_cells = (r.rows + 2 * (max_range_m / r.resolution_m + 4)) * (
+        r.cols + 2 * (max_range_m / r.resolution_m + 4))
+    offsets_bound = math.pi * (max_range_m / r.resolution_m + 2) ** 2
+    return (m * k * (8 + 8 + 2 + 16) + m * n_theta * k * (4 + 2 + 4) + m * 64
+            + pad_cells * 8 * 9
+            + (SweepScreening.mask_bytes(m, n_theta)
+               + SweepScreening.table_bytes(offsets_bound, numba.config.NUMBA_NUM_THREADS)
+               if screening == "sweep" else screening_rows(m) * m * 12))
+
+
+def _model(problem: UniquenessProblem, tau: float, screening: str):
+    """The checked inputs: ``(field, grid)`` (:class:`~lmplace.interfaces.GaussianField`, the
+    working distance grid)."""
+    if not (0.0 < tau < 1.0):
+        raise InputError(f"expected a number in (0, 1), got {tau}", field="tau")
+    sensor = problem.sensor
+    field = sensor.gaussian_field()  # the declared eq. 7-8 parameters, or None
+    if field is None:
+        raise InputError(f"the fast engine needs a Gaussian likelihood-field sensor, not "
+                         f"{sensor.label!r}; use --engine reference", field="engine")
+    grid = problem.map.distance_grid(working=True)
+    if grid is None:
+        raise InputError("the fast engine needs a map with distance rasters; use the "
+                         "reference engine", field="engine")
+    if screening not in SCREENINGS:
+        raise InputError(f"expected one of {', '.join(map(repr, SCREENINGS))}, got "
+                         f"{screening!r}", field="screening")
+    return field, grid
+
+
+class FastEngine(Engine):
     """Exact-up-to-τ uniqueness with sparse pairs and incremental landmark updates.
 
     Parameters
@@ -171,15 +470,11 @@ class FastEngine:
         ``progress(rows_done, rows_total)`` during screening (the CLI draws a bar with it).
     n_sample : int
         States sampled per row to order beams for screening.
-    screening : {"sweep", "tiles", "pairs"}
+    screening : {"sweep", "pairs"}
         ``sweep`` (default) screens tiles of 64 nearby states of one heading at once with
         vector arithmetic in ``float32`` (a conservative filter) and screens the pairs it
-        keeps again exactly (:mod:`lmplace.uniqueness._screening`). ``tiles`` first bounds
-        whole 2x2-cell blocks of states with one heading by the block minimum of the penalty
-        and drops the block when even that bound is below ``log tau``; survivors are then
-        screened pair by pair (the engine before the sweep, kept for the ratio in
-        ``benchmarks/bench_scale.py``). ``pairs`` screens every pair (the check). All keep
-        exactly the same pairs with bit-identical values.
+        keeps again exactly (:mod:`lmplace.uniqueness._screening`); ``pairs`` screens every
+        pair (the check). Both keep exactly the same pairs with bit-identical values.
 
     Attributes
     ----------
@@ -189,6 +484,19 @@ class FastEngine:
         Time of the ordering + screening + first evaluation.
     screening_seconds : float
         Time of the pair screening alone.
+    arrays : PairArrays
+        The kernels' static arrays (:class:`~lmplace.uniqueness._kernels.PairArrays`).
+    params : ModelParams
+        The observation model's numbers and the normalization
+        (:class:`~lmplace.uniqueness._kernels.ModelParams`).
+    grid : PaddedGrid
+        The padded working raster (:class:`~lmplace.uniqueness._kernels.PaddedGrid`).
+
+    Notes
+    -----
+    Built in four named steps (docs/design.md, section 4): :func:`build_raster`,
+    :func:`beam_offsets` + :func:`screen_pairs`, :func:`inverted_index` and
+    :func:`base_state`.
     """
 
     name = "fast"
@@ -198,240 +506,49 @@ class FastEngine:
                  screening: str = "sweep"):
         start = time.perf_counter()
         tau = float(tau)
-        if not (0.0 < tau < 1.0):
-            raise InputError(f"expected a number in (0, 1), got {tau}", field="tau")
-        self.problem = problem
-        self.tau = tau
-        sensor = problem.sensor
-        field = sensor.gaussian_field()  # the declared eq. 7-8 parameters, or None
-        if field is None:
-            raise InputError(f"the fast engine needs a Gaussian likelihood-field sensor, not "
-                             f"{sensor.label!r}; use --engine reference", field="engine")
-        grid = problem.map.distance_grid(working=True)
-        if grid is None:
-            raise InputError("the fast engine needs a map with distance rasters; use the "
-                             "reference engine", field="engine")
-        st, sc = problem.states, problem.scans
-        m, k = len(st), sc.ranges.shape[1]
-        r = grid.raster
-        n_theta = st.n_theta
-        pad_cells = (r.rows + 2 * (sensor.max_range_m / r.resolution_m + 4)) * (
-            r.cols + 2 * (sensor.max_range_m / r.resolution_m + 4))
-        limit = problem.memory_limit_bytes
-        if screening not in SCREENINGS:
-            raise InputError(f"expected one of {', '.join(map(repr, SCREENINGS))}, got "
-                             f"{screening!r}", field="screening")
+        field, grid = _model(problem, tau, screening)
+        self.problem, self.tau, self.field = problem, tau, field
+        m, k = problem.scans.ranges.shape
+        n_theta = problem.states.n_theta
         pair_bytes = self._pair_bytes = PAIR_BYTES[screening]
-        block = int(max(64, min(m, (8 << 20) // max(1, 4 * m))))
-        # ranges, hits, valid beams, inverted index; offsets + screening order + the sweep's
-        # offset ids; per row; per padded cell (8 arrays); the screening buffer (the 2x2 and
-        # pair screenings) or the sweep's survivor masks and per-thread tables (a row per
-        # cell offset within the maximum range)
-        offsets_bound = math.pi * (sensor.max_range_m / r.resolution_m + 2) ** 2
-        dense = (m * k * (8 + 8 + 2 + 16) + m * n_theta * k * (4 + 2 + 4) + m * 64
-                 + pad_cells * 8 * 9
-                 + (SweepScreening.mask_bytes(m, n_theta)
-                    + SweepScreening.table_bytes(offsets_bound, numba.config.NUMBA_NUM_THREADS)
-                    if screening == "sweep" else block * m * 12))
+        dense = self._dense_bytes = dense_bytes(m, k, n_theta, problem.sensor.max_range_m,
+                                                grid.raster, screening)
+        limit = problem.memory_limit_bytes
         check_memory(dense + m * pair_bytes, limit,
                      f"the fast engine's arrays ({m:,} states x {k} beams)")
-        self.raster = r
+        self.raster = grid.raster
         sr, sl, dmax = field.sigma_range_m, field.sigma_landmark_m, field.max_dist_m
-        res = float(r.resolution_m)
-        xy = np.ascontiguousarray(st.xy, dtype=np.float64)
-        heading = np.ascontiguousarray(st.heading_index, dtype=np.int64)
-        ranges = np.asarray(sc.ranges, dtype=np.float64)
-        hit_sites = np.asarray(sc.hit_ids, dtype=np.int64)
-        ok = (hit_sites >= 0) & np.isfinite(ranges)
-        ranges = np.ascontiguousarray(np.where(ok, ranges, np.inf))
-        longest = float(ranges[ok].max()) if ok.any() else 0.0
-        border = int(math.ceil(max(longest, dmax) / res)) + 2
-        rows_p, cols_p = r.rows + 2 * border, r.cols + 2 * border
-        n_cells = rows_p * cols_p
-        self._border, self._cols_p = border, cols_p
-        geo = (float(r.origin_x_m), float(r.origin_y_m), math.cos(r.yaw_rad),
-               math.sin(r.yaw_rad), bool(r.yaw_rad == 0.0), res, int(r.rows), int(r.cols),
-               border, cols_p)
-        self._geo = geo
-
-        def padded(real_cells):
-            rr, cc = np.divmod(np.asarray(real_cells, dtype=np.int64), r.cols)
-            return (rr + border) * cols_p + cc + border
-
-        self._padded = padded
-        hit = np.zeros(hit_sites.shape, dtype=np.int64)  # padded cell 0 is border: never a lm
-        hit[ok] = padded(problem.map.site_cells(hit_sites[ok]))
-        # state cells; the integer offsets need states on cell centres
-        srow, scol, sin_ = r.cell_of(xy)
-        if not sin_.all():
-            raise InputError("states must lie on the working raster", field="states")
-        base = (srow + border) * cols_p + scol + border
-        centre = r.centres(srow * r.cols + scol)
-        on_centre = bool(np.all(np.abs(centre - xy) <= 1e-9 * max(1.0, res)))
-
-        inv_r, inv_l = 1.0 / (2 * sr * sr), 1.0 / (2 * sl * sl)
         self.sigma_screen = max(sr, sl)
-        inv_s = 1.0 / (2 * self.sigma_screen ** 2)
-        real = np.zeros((rows_p, cols_p), dtype=np.bool_)
-        real[border:border + r.rows, border:border + r.cols] = True
-        real = real.ravel()
-        d_obst = np.full((rows_p, cols_p), dmax)
-        d_obst[border:border + r.rows, border:border + r.cols] = np.minimum(
-            np.asarray(grid.obstacle_m, dtype=np.float64), dmax)
-        d_obst = d_obst.ravel()
-        pen_r = d_obst * d_obst * inv_r
-        pen_s = d_obst * d_obst * inv_s
-        # the model's own per-beam constants (the one eq. 7-8 lives in lmplace.sensing)
-        c_r, c_l = beam_constant(sr), beam_constant(sl)
-        self._inv_l = inv_l
-        self._dmax = dmax
-        ucos, usin = (np.ascontiguousarray(a) for a in problem.directions)
-
-        # 1. cell offsets and beam order
-        delta = K.cell_offsets(ranges, ucos, usin, math.cos(r.yaw_rad), math.sin(r.yaw_rad),
-                               res, cols_p)
-        if not on_centre:
-            delta[:] = K.AMBIGUOUS
-        self.n_ambiguous = int(np.sum(delta[np.broadcast_to(ok[:, None, :], delta.shape)]
-                                      == K.AMBIGUOUS))
-        nvalid = ok.sum(axis=1).astype(np.int64)
-        validk = np.zeros((m, k), dtype=np.int16)
-        vr, vk = np.nonzero(ok)
-        validk[vr, np.arange(len(vr)) - np.repeat(np.cumsum(nvalid) - nvalid, nvalid)] = vk
-        offsets = K.distinct_offsets(delta)
-        order = K.beam_order(heading, base, delta, validk, nvalid, pen_s, int(n_sample),
-                             *offsets)
-
-        # 2. pair screening (see the class docstring)
-        log_tau = math.log(tau)
-        screen_start = time.perf_counter()
-        if screening == "sweep":
-            sweep = SweepScreening(heading, base, delta, order, nvalid, pen_s, n_theta, cols_p,
-                                   log_tau, offsets)
-            block = sweep.rows_per_call(m)
-        elif screening == "tiles":
-            tiles = K.state_blocks(heading, base, n_theta, cols_p)
-            pen_min = K.block_min_penalty(pen_s, cols_p)
-        if screening != "sweep":
-            buf = np.empty((block, m), dtype=np.int32)
-            buf_val = np.empty((block, m), dtype=np.float64)
-        chunks, val_chunks, counts_all = [], [], np.zeros(m, dtype=np.int64)
-        total = 0
-        previous_chunk = numba.set_parallel_chunksize(8)  # rows differ in cost: balance
-        try:
-            for r0 in range(0, m, block):
-                r1 = min(m, r0 + block)
-                if screening == "sweep":
-                    counts = sweep.screen(r0, r1)
-                elif screening == "pairs":
-                    counts = K.screen_block(r0, r1, heading, base, delta, order, nvalid,
-                                            pen_s, log_tau, buf, buf_val)
-                else:
-                    counts = K.screen_tiles(r0, r1, base, delta, order, nvalid, pen_s,
-                                            pen_min, log_tau, *tiles, buf, buf_val)
-                counts_all[r0:r1] = counts
-                total += int(counts.sum())
-                projected = total / r1 * m
-                if dense + total * pair_bytes > limit:
-                    raise ResourceError(
-                        f"the fast engine's surviving pairs need about "
-                        f"{format_bytes(dense + projected * pair_bytes)} (projected from "
-                        f"{r1:,} of {m:,} rows), more than the memory limit "
-                        f"{format_bytes(limit)}; use a coarser working resolution, fewer "
-                        "headings, fewer beams, a smaller max range or a larger tau")
-                if screening != "sweep":  # the sweep writes into its output in place
-                    kept_t, kept_v = K.compact_rows(buf, buf_val, counts)
-                    chunks.append(kept_t)
-                    val_chunks.append(kept_v)
-                if progress is not None:
-                    progress(r1, m)
-        finally:
-            numba.set_parallel_chunksize(previous_chunk)
-        self.screening_seconds = time.perf_counter() - screen_start
-        buf = buf_val = None
-        row_ptr = np.zeros(m + 1, dtype=np.int64)
-        np.cumsum(counts_all, out=row_ptr[1:])
-        if screening == "sweep":
-            tilde, rel0, erel0, pair_row = sweep.pairs()
-            del sweep
-        else:
-            tilde = np.concatenate(chunks) if chunks else np.zeros(0, np.int32)
-            rel0 = np.concatenate(val_chunks) if val_chunks else np.zeros(0)
-            del chunks, val_chunks
-            pair_row = np.repeat(np.arange(m, dtype=np.int32), counts_all)
-            erel0 = K.exp_of(rel0)
-        # rows whose screening value is not their exact landmark-free rel
-        if sl > sr:
-            recompute = np.arange(m, dtype=np.int64)
-        else:
-            amb = (delta == K.AMBIGUOUS) & ok[:, None, :]
-            recompute = np.flatnonzero(amb.any(axis=(1, 2))).astype(np.int64)
-            del amb
-        # position of the self pair x~ = x in each row (rows are sorted by x~)
-        selfp = K.self_pairs(row_ptr, tilde)
-
-        # inverted index: padded cell -> (row, beam) of ideal beams hitting it
-        # (np.nonzero lists (row, beam) in order: a stable sort by cell keeps it in each cell)
-        inv_ptr, srt = K.counting_sort(hit[vr, vk], n_cells)
-        inv_row = vr[srt].astype(np.int64)
-        inv_beam = vk[srt].astype(np.int64)
-
-        # disc of radius d_max (cell offsets and centre distances, EDT arithmetic)
-        rad = int(math.ceil(dmax / res))
-        dr, dc = np.mgrid[-rad:rad + 1, -rad:rad + 1]
-        dr, dc = dr.ravel(), dc.ravel()
-        dist = np.sqrt((dr * res) ** 2 + (dc * res) ** 2)
-        inside = dist < dmax
-        self._disc = (dr[inside].astype(np.int64), dc[inside].astype(np.int64), dist[inside])
-
-        self._st = (heading, base, delta, xy, ranges, ucos, usin, validk, nvalid, hit, row_ptr,
-                    tilde, pair_row, selfp, inv_ptr, inv_row, inv_beam, *self._disc, pen_r,
-                    real)
-        self._real = real
-        self._pen_r_off, self._pen_l_off = dmax * dmax * inv_r, dmax * dmax * inv_l
-        self._c = (c_r, c_l)
-        self.n_pairs = int(row_ptr[-1])
-        self.n_states = m
-        self._row_ptr = row_ptr
-        self._pair_row = pair_row
-        self._tilde = tilde
-        self._inv = (inv_ptr, inv_row)
-        self._selfp = selfp
+        # 1. the raster; 2. cell offsets, beam order and pair screening
+        ras = build_raster(problem, grid, field, self.sigma_screen)
+        self.grid = geo = ras.geo
+        directions = tuple(np.ascontiguousarray(a) for a in problem.directions)
+        off = beam_offsets(ras, directions, n_sample)
+        self.n_ambiguous = off.n_ambiguous
+        pairs = screen_pairs(ras, off, n_theta, math.log(tau), screening,
+                             MemoryBudget(dense, pair_bytes, limit), progress)
+        self.screening_seconds = pairs.seconds
+        # 3. the inverted index (and the self pairs, the landmark disc)
+        selfp = K.self_pairs(pairs.row_ptr, pairs.tilde)  # rows are sorted by x~
+        n_cells = len(ras.real)
+        self.arrays = K.PairArrays(
+            ras.heading, ras.base, off.delta, ras.xy, ras.ranges, *directions, off.validk,
+            off.nvalid, ras.hit, pairs.row_ptr, pairs.tilde, pairs.pair_row, selfp,
+            *inverted_index(ras.hit, ras.ok, n_cells), *landmark_disc(dmax, geo.resolution_m),
+            ras.pen_r, ras.real)
+        self.n_pairs = int(pairs.row_ptr[-1])
         self._lookup = None  # states by (cell, heading), built at the first removal
-
-        # 3. landmark-free state
-        base = _State()
-        base.landmarks = []
-        base.is_lm = np.zeros(n_cells, dtype=np.bool_)
-        base.dlm = np.full(n_cells, np.inf)
-        base.pen_l = np.full(n_cells, self._pen_l_off)
-        base.rel = rel0
-        base.S = np.empty(m)
-        base.C = np.empty(m)
-        base.log_un = np.empty(m)
-        base.ent_ptr = np.zeros(n_cells + 1, dtype=np.int64)
-        base.ent_pair = np.zeros(0, dtype=np.int32)
-        base.rec_ptr = np.zeros((0, n_cells + 1), dtype=np.int64)
-        base.rec_pair = np.zeros(0, dtype=np.int32)
-        base.imp_ptr = base.ent_ptr.copy()
-        base.imp_pair = base.ent_pair.copy()
-        base.irec_ptr = base.rec_ptr.copy()
-        base.irec_pair = base.rec_pair.copy()
-        self._bound_const = 0.0
-        self._par = self._make_par()
-        all_rows = np.arange(m, dtype=np.int64)
-        base.C[:] = nvalid * c_r
-        base.erel = erel0
-        base.S[:] = np.add.reduceat(base.erel, row_ptr[:-1])  # every row holds its self pair
-        K.row_values(recompute, self._st, self._par, geo, base.is_lm, base.pen_l, base.rel,
-                     base.S, base.C)
+        # 4. the landmark-free state; the normalizer B needs its self pairs
+        self.params = K.ModelParams(
+            float(beam_penalty(dmax, sr, dmax)), float(beam_penalty(dmax, sl, dmax)),
+            beam_constant(sr), beam_constant(sl), penalty_scale(sl), dmax,
+            problem.normalization == "self", 0.0)
+        base = base_state(self.arrays, self.params, geo, pairs,
+                          recompute_rows(off.delta, ras.ok, sr, sl))
         self.exact_self = bool(np.all(base.rel[selfp] == 0.0))
-        self._bound_const = float(np.min(base.C + base.rel[selfp]))
-        self._par = self._make_par()
-        self._update_log_un(base, all_rows)
-        K.exp_rows(recompute, row_ptr, base.rel, base.erel)  # the rows row_values changed
+        self.params = self.params._replace(bound_const=float(np.min(base.C + base.rel[selfp])))
+        self._update_log_un(base, np.arange(m, dtype=np.int64))
         self._base = base
-        self._dense_bytes = dense
         self.build_seconds = time.perf_counter() - start
         self.info = {"pairs": self.n_pairs, "pairs_per_state": self.n_pairs / m, "tau": tau,
                      "build_seconds": self.build_seconds,
@@ -452,88 +569,94 @@ class FastEngine:
         if session:
             slots = max(1, min(FastSession.max_slots, numba.get_num_threads()))
             per_pair += SESSION_PAIR_BYTES + slots * SLOT_PAIR_BYTES
-            extra = BoundStore.estimate_bytes(len(self._inv[1]), len(self.problem.candidates),
-                                              self.n_states, slots)
+            extra = BoundStore.estimate_bytes(len(self.arrays.inv_row),
+                                              len(self.problem.candidates), self.n_states,
+                                              slots)
         return int(self._dense_bytes + self.n_pairs * per_pair + extra)
 
     # -- helpers --------------------------------------------------------------------------
-    def _make_par(self):
-        c_r, c_l = self._c
-        return (self._pen_r_off, self._pen_l_off, c_r, c_l, self._inv_l, self._dmax,
-                self.problem.normalization == "self", self._bound_const)
-
     @property
     def bound_constant(self) -> float:
         """``min_x log p(z^{x*} | x, ∅)``: the paper's normalizer (``"bound"``)."""
-        return self._bound_const
+        return self.params.bound_const
+
+    def pair_states(self, row: int) -> np.ndarray:
+        """The surviving pairs' states ``x~`` of ``row`` (ascending, the self pair included)."""
+        ptr = self.arrays.row_ptr
+        return self.arrays.tilde[int(ptr[row]):int(ptr[row + 1])].astype(np.int64)
 
     def _update_log_un(self, state: _State, rows: np.ndarray) -> None:
-        selfp = self._selfp
+        selfp = self.arrays.selfp
         if self.problem.normalization == "self":
             state.log_un[rows] = state.rel[selfp[rows]] - np.log(state.S[rows])
         else:
-            state.log_un[rows] = self._bound_const - state.C[rows] - np.log(state.S[rows])
+            state.log_un[rows] = self.params.bound_const - state.C[rows] - np.log(state.S[rows])
 
-    def _cells(self, site_ids) -> np.ndarray:
-        """Padded cells of sites."""
+    def cells(self, site_ids) -> np.ndarray:
+        """Padded cells of sites (same shape as ``site_ids``)."""
         ids = np.asarray(site_ids, dtype=np.int64)
         real = np.asarray(self.problem.map.site_cells(ids.ravel()), dtype=np.int64)
-        return self._padded(real).reshape(ids.shape)
+        return padded_cells(self.grid, real).reshape(ids.shape)
+
+    def landmark_free(self) -> _State:
+        """A copy of the landmark-free state (a session's start)."""
+        return self._base.copy()
 
     def _disc_update(self, state: _State, cell: int) -> tuple[np.ndarray, np.ndarray]:
         """Lower the landmark field around ``cell``; returns the cells that changed and their
         previous landmark distances."""
-        cols = self._cols_p
-        dr, dc, dist = self._disc
-        lr, lc = divmod(int(cell), cols)
-        cells = (lr + dr) * cols + lc + dc
-        ok = self._real[cells]
-        cells, nd = cells[ok], dist[ok]
+        cells, nd = self._disc_cells(cell)
         lower = nd < state.dlm[cells]
         cells, nd = cells[lower], nd[lower]
         old = state.dlm[cells]
         state.dlm[cells] = nd
-        dd = np.minimum(nd, self._dmax)
-        state.pen_l[cells] = dd * dd * self._inv_l
+        state.pen_l[cells] = beam_penalty(nd, self.field.sigma_landmark_m, self.params.max_dist)
         return cells, old
 
-    def _rows_hitting(self, cell: int) -> np.ndarray:
-        inv_ptr, inv_row = self._inv
-        return np.unique(inv_row[inv_ptr[cell]:inv_ptr[cell + 1]])
+    def _disc_cells(self, cell: int) -> tuple[np.ndarray, np.ndarray]:
+        """The real cells within ``d_max`` of padded cell ``cell`` and their distances."""
+        st, cols = self.arrays, self.grid.cols_padded
+        lr, lc = divmod(int(cell), cols)
+        cells = (lr + st.disc_dr) * cols + lc + st.disc_dc
+        ok = st.real[cells]
+        return cells[ok], st.disc_dist[ok]
+
+    def rows_hitting(self, cell: int) -> np.ndarray:
+        """Rows with an ideal beam hitting padded cell ``cell`` (ascending)."""
+        st = self.arrays
+        return np.unique(st.inv_row[st.inv_ptr[cell]:st.inv_ptr[cell + 1]])
 
     def _state_with(self, landmarks: tuple[int, ...]) -> _State:
         """A fresh state with ``landmarks`` (no endpoint index; for :meth:`evaluate`)."""
         state = self._base.copy()
         if not landmarks:
             return state
-        cells = self._cells(landmarks)
+        cells = self.cells(landmarks)
         for c in cells:
             self._disc_update(state, int(c))
         state.is_lm[cells] = True
         state.landmarks = list(landmarks)
-        hit = self._st[9]
-        rows = np.flatnonzero(state.is_lm[hit].any(axis=1)).astype(np.int64)
-        K.row_values(rows, self._st, self._par, self._geo, state.is_lm, state.pen_l, state.rel,
-                     state.S, state.C)
+        rows = np.flatnonzero(state.is_lm[self.arrays.hit].any(axis=1)).astype(np.int64)
+        K.row_values(rows, self.arrays, self.params, self.grid, state.is_lm, state.pen_l,
+                     state.rel, state.S, state.C)
         self._update_log_un(state, rows)
-        K.exp_rows(rows, self._row_ptr, state.rel, state.erel)  # the other rows keep base's
+        K.exp_rows(rows, self.arrays.row_ptr, state.rel, state.erel)  # others keep base's
         return state
 
     def _rebuilt(self, landmarks: list[int]) -> _State:
         """A session state with ``landmarks`` (in this order) built at once (the slow, obvious
-        counterpart of :meth:`_uncommit`, which the tests compare with it): the fresh state of
+        counterpart of :meth:`uncommit`, which the tests compare with it): the fresh state of
         :meth:`_state_with` plus the endpoint index of all their landmark beams (one CSR by
         cell, as after a merge) and its important subset."""
         state = self._state_with(tuple(landmarks))
         state.landmarks = list(landmarks)
         n_cells = len(state.dlm)
-        parts = [K.landmark_entries(int(c), self._st, self._geo, state.dlm)
-                 for c in self._cells(landmarks)] if landmarks else []
+        parts = [K.landmark_entries(int(c), self.arrays, self.grid, state.dlm)
+                 for c in self.cells(landmarks)] if landmarks else []
         pairs = np.concatenate([p for p, _ in parts]) if parts else np.zeros(0, np.int32)
         cells = np.concatenate([c for _, c in parts]) if parts else np.zeros(0, np.int64)
         state.ent_ptr, state.ent_pair = self._by_cell(pairs, cells, n_cells)
-        state.rec_ptr = np.zeros((0, n_cells + 1), dtype=np.int64)
-        state.rec_pair = np.zeros(0, dtype=np.int32)
+        state.rec_ptr, state.rec_pair = empty_index(n_cells)[2:]
         important = np.concatenate([self._important(state, p, c) for p, c in parts] or
                                    [np.zeros(0, np.bool_)])
         state.imp_ptr, state.imp_pair = self._by_cell(pairs[important], cells[important],
@@ -567,14 +690,15 @@ class FastEngine:
         reach = np.bincount(which, weights=state.pen_l[cells], minlength=len(uniq))
         return state.rel[pairs] + reach[which] >= math.log(IMPORTANT_THRESHOLD)
 
-    def _scratch(self, slots: int) -> tuple:
+    def scratch(self, slots: int) -> K.Scratch:
         """Scratch arrays of the candidate kernels: per slot two floats and a flag per pair,
         a float and a flag per row, all zero between calls."""
-        return (np.zeros((slots, self.n_pairs)), np.zeros((slots, self.n_pairs), np.int8),
-                np.zeros((slots, self.n_pairs)), np.zeros((slots, self.n_states)),
-                np.zeros((slots, self.n_states), np.bool_))
+        return K.Scratch(np.zeros((slots, self.n_pairs)),
+                         np.zeros((slots, self.n_pairs), np.int8),
+                         np.zeros((slots, self.n_pairs)), np.zeros((slots, self.n_states)),
+                         np.zeros((slots, self.n_states), np.bool_))
 
-    def _commit(self, state: _State, site: int, scratch: tuple) -> np.ndarray:
+    def commit(self, state: _State, site: int, scratch: K.Scratch) -> np.ndarray:
         """Add a landmark to a session state: pair values, field, row sums, endpoint index;
         returns the rows whose pairs or sums changed (ascending).
 
@@ -585,18 +709,19 @@ class FastEngine:
         commit) a new layer of the important index; both are merged into their main CSR every
         :data:`MERGE_LAYERS` commits.
         """
-        cell = int(self._cells([site])[0])
-        acc, mark, fac, _, rmark = scratch
-        rows = K.commit_deltas(cell, self._st, self._par, self._geo, state.dyn(), acc[0],
-                               mark[0], fac[0], rmark[0])
+        cell = int(self.cells(site))
+        slot = 0  # the commit runs in the calling thread: the first slot's scratch
+        rows = K.commit_deltas(cell, self.arrays, self.params, self.grid, state.dyn(),
+                               scratch.acc[slot], scratch.mark[slot], scratch.fac[slot],
+                               scratch.rmark[slot])
         self._disc_update(state, cell)
         state.is_lm[cell] = True
         state.landmarks.append(int(site))
-        rows = np.union1d(rows, self._rows_hitting(cell)).astype(np.int64)
-        K.row_sums(rows, self._st, self._par, state.is_lm, state.erel, state.S, state.C)
+        rows = np.union1d(rows, self.rows_hitting(cell)).astype(np.int64)
+        K.row_sums(rows, self.arrays, self.params, state.is_lm, state.erel, state.S, state.C)
         self._update_log_un(state, rows)
         # endpoint index: the new landmark beams form a layer (CSR by cell)
-        new_pairs, new_cells = K.landmark_entries(cell, self._st, self._geo, state.dlm)
+        new_pairs, new_cells = K.landmark_entries(cell, self.arrays, self.grid, state.dlm)
         n_cells = len(state.dlm)
         important = self._important(state, new_pairs, new_cells)
         for pairs, cells, ptr_name, pair_name in (
@@ -625,8 +750,8 @@ class FastEngine:
         states in that order, for :func:`~lmplace.uniqueness._kernels.pairs_ending_at`
         (empty when two states share a cell and heading: the kernel then scans pairs)."""
         if self._lookup is None:
-            heading, base = self._st[0], self._st[1]
-            keys = base * self._st[2].shape[1] + heading
+            st = self.arrays
+            keys = st.base * st.delta.shape[1] + st.heading
             order = np.argsort(keys, kind="stable")
             keys = keys[order]
             if np.any(keys[1:] == keys[:-1]):
@@ -634,7 +759,7 @@ class FastEngine:
             self._lookup = (np.ascontiguousarray(keys), order.astype(np.int64))
         return self._lookup
 
-    def _uncommit(self, state: _State, site: int, scratch: tuple) -> None:
+    def uncommit(self, state: _State, site: int, scratch: K.Scratch) -> None:
         """Take a landmark out of a session state, undoing only what it changed.
 
         With ``l`` at cell ``c_l`` (docs/design.md, section 4): the rows hitting ``c_l`` lose
@@ -650,69 +775,40 @@ class FastEngine:
         and of ``c_l``; the important index likewise. Equal to :meth:`_rebuilt` of the
         remaining landmarks up to rounding (the tests check it). Sites are their own cells
         (``site_cells`` of every map), so no other landmark shares ``c_l``. ``scratch`` as in
-        :meth:`_commit` (its first per-pair flags mark the pairs of the rows hitting ``c_l``).
+        :meth:`commit` (its first per-pair flags mark the pairs of the rows hitting ``c_l``).
         """
         remaining = [s for s in state.landmarks if s != site]
-        cell = int(self._cells([site])[0])
-        others = np.ascontiguousarray(self._cells(remaining), dtype=np.int64).reshape(-1)
-        st, base = self._st, self._base
-        # the landmark field without l: raised where l was the nearest
-        cols, (dr, dc, dist) = self._cols_p, self._disc
-        lr, lc = divmod(cell, cols)
-        disc = (lr + dr) * cols + lc + dc
-        ok = self._real[disc]
-        disc, nd = disc[ok], dist[ok]
-        raised = disc[state.dlm[disc] == nd]
-        pen_old = state.pen_l.copy()
-        state.is_lm[cell] = False
-        state.dlm[raised] = np.inf
-        state.pen_l[raised] = self._pen_l_off
-        reach = 2 * int(math.ceil(self._dmax / self.raster.resolution_m))
-        orow, ocol = np.divmod(others, cols)
-        for c in others[(np.abs(orow - lr) <= reach) & (np.abs(ocol - lc) <= reach)]:
-            self._disc_update(state, int(c))
+        cell = int(self.cells(site))
+        others = np.ascontiguousarray(self.cells(remaining), dtype=np.int64).reshape(-1)
+        st, base = self.arrays, self._base
+        pen_old, raised = self._raise_field(state, cell, others)
         state.landmarks = remaining
         # the rows hitting l, then the pairs with landmark-beam endpoints in raised cells
-        rows = self._rows_hitting(cell).astype(np.int64)
+        rows = self.rows_hitting(cell).astype(np.int64)
         hitting = np.zeros(self.n_states, dtype=np.bool_)
         hitting[rows] = True
-        add_pairs, add_cells, free = K.removal_rows(cell, rows, st, self._geo, state.is_lm,
+        add_pairs, add_cells, free = K.removal_rows(cell, rows, st, self.grid, state.is_lm,
                                                     pen_old, state.pen_l, state.dlm,
                                                     base.rel, base.erel, state.rel,
                                                     state.erel)
         keys, key_states = self._state_lookup()
-        at_cell = K.pairs_ending_at(cell, others, st, self._geo, keys, key_states, hitting)
-        skip_pair = scratch[1][0]  # per-pair flags, all zero between calls
-        ranges = [slice(self._row_ptr[x], self._row_ptr[x + 1]) for x in rows]
+        at_cell = K.pairs_ending_at(cell, others, st, self.grid, keys, key_states, hitting)
+        skip_pair = scratch.mark[0]  # per-pair flags, all zero between calls
+        ranges = [slice(st.row_ptr[x], st.row_ptr[x + 1]) for x in rows]
         try:
             for r in ranges:
                 skip_pair[r] = 1
             others_raised = raised[raised != cell]
             touched = K.raise_field(
                 others_raised, pen_old[others_raised] - state.pen_l[others_raised],
-                state.ent_ptr, state.ent_pair, state.rec_ptr, state.rec_pair, self._pair_row,
+                state.ent_ptr, state.ent_pair, state.rec_ptr, state.rec_pair, st.pair_row,
                 skip_pair, at_cell, float(pen_old[cell] - state.pen_l[cell]), state.rel,
                 state.erel)
             # the endpoint index (and its important subset) in one CSR without the rows
             # hitting l, with the entries of their remaining landmark beams and of c_l
             new_pairs = np.concatenate([add_pairs, at_cell.astype(np.int32)])
             new_cells = np.concatenate([add_cells, np.full(len(at_cell), cell, np.int64)])
-            # (the per-pair rule of _important over these entries: any subset is a valid bound)
-            important = self._important(state, new_pairs, new_cells)
-            n_cells = len(state.dlm)
-            empty_ptr = np.zeros((0, n_cells + 1), dtype=np.int64)
-            for sel, ptr_name, pair_name, rec_ptr_name, rec_pair_name in (
-                    (slice(None), "ent_ptr", "ent_pair", "rec_ptr", "rec_pair"),
-                    (important, "imp_ptr", "imp_pair", "irec_ptr", "irec_pair")):
-                add_ptr, add_sorted = self._by_cell(new_pairs[sel], new_cells[sel], n_cells)
-                ptr, merged = K.merge_removal(
-                    getattr(state, ptr_name), getattr(state, pair_name),
-                    getattr(state, rec_ptr_name), getattr(state, rec_pair_name), state.dlm,
-                    skip_pair, cell, add_ptr, add_sorted)
-                setattr(state, ptr_name, ptr)
-                setattr(state, pair_name, merged)
-                setattr(state, rec_ptr_name, empty_ptr)
-                setattr(state, rec_pair_name, np.zeros(0, dtype=np.int32))
+            self._reindex_removal(state, cell, new_pairs, new_cells, skip_pair)
         finally:
             for r in ranges:
                 skip_pair[r] = 0
@@ -721,10 +817,51 @@ class FastEngine:
         state.S[back], state.C[back] = base.S[back], base.C[back]
         state.log_un[back] = base.log_un[back]
         changed = np.union1d(rows[~free], touched).astype(np.int64)
-        K.row_sums_serial(changed, st, self._par, state.is_lm, state.erel, state.S, state.C)
+        K.row_sums_serial(changed, st, self.params, state.is_lm, state.erel, state.S, state.C)
         self._update_log_un(state, changed)
 
-    def _result(self, state: _State, seconds: float) -> UniquenessResult:
+    def _raise_field(self, state: _State, cell: int, others: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """The landmark field without the landmark at ``cell``: raised where it was the
+        nearest (to the nearest of the ``others`` within reach). Returns ``(pen_l before,
+        the raised cells)``."""
+        cols = self.grid.cols_padded
+        lr, lc = divmod(cell, cols)
+        disc, nd = self._disc_cells(cell)
+        raised = disc[state.dlm[disc] == nd]
+        pen_old = state.pen_l.copy()
+        state.is_lm[cell] = False
+        state.dlm[raised] = np.inf
+        state.pen_l[raised] = self.params.pen_l_off
+        reach = 2 * int(math.ceil(self.params.max_dist / self.grid.resolution_m))
+        orow, ocol = np.divmod(others, cols)
+        for c in others[(np.abs(orow - lr) <= reach) & (np.abs(ocol - lc) <= reach)]:
+            self._disc_update(state, int(c))
+        return pen_old, raised
+
+    def _reindex_removal(self, state: _State, cell: int, new_pairs: np.ndarray,
+                         new_cells: np.ndarray, skip_pair: np.ndarray) -> None:
+        """The endpoint index and its important subset, each merged into one CSR without the
+        entries of the pairs flagged in ``skip_pair`` (the rows hitting the removed landmark)
+        and of ``cell``, with the entries ``new_pairs``/``new_cells`` (the per-pair rule of
+        :meth:`_important` over these entries: any subset is a valid bound)."""
+        important = self._important(state, new_pairs, new_cells)
+        n_cells = len(state.dlm)
+        empty_ptr = np.zeros((0, n_cells + 1), dtype=np.int64)
+        for sel, ptr_name, pair_name, rec_ptr_name, rec_pair_name in (
+                (slice(None), "ent_ptr", "ent_pair", "rec_ptr", "rec_pair"),
+                (important, "imp_ptr", "imp_pair", "irec_ptr", "irec_pair")):
+            add_ptr, add_sorted = self._by_cell(new_pairs[sel], new_cells[sel], n_cells)
+            ptr, merged = K.merge_removal(
+                getattr(state, ptr_name), getattr(state, pair_name),
+                getattr(state, rec_ptr_name), getattr(state, rec_pair_name), state.dlm,
+                skip_pair, cell, add_ptr, add_sorted)
+            setattr(state, ptr_name, ptr)
+            setattr(state, pair_name, merged)
+            setattr(state, rec_ptr_name, empty_ptr)
+            setattr(state, rec_pair_name, np.zeros(0, dtype=np.int32))
+
+    def result_of(self, state: _State, seconds: float = 0.0) -> UniquenessResult:
         log_u = -state.C - np.log(state.S)
         return UniquenessResult(log_u, state.log_un.copy(), tuple(state.landmarks), self.name,
                                 seconds, self.problem.normalization, dict(self.info))
@@ -737,7 +874,7 @@ class FastEngine:
         # no landmarks: the landmark-free state itself (it is never changed; copying its
         # per-pair arrays would cost more than the evaluation on a large map)
         state = self._state_with(landmarks) if landmarks else self._base
-        return self._result(state, time.perf_counter() - start)
+        return self.result_of(state, time.perf_counter() - start)
 
     def session(self, landmark_ids: Iterable[int] = ()) -> FastSession:
         """An incremental session starting from ``landmark_ids``."""
@@ -775,8 +912,8 @@ class FastSession(Session):
     def __init__(self, engine: FastEngine, landmark_ids: Iterable[int] = ()):
         super().__init__(engine.problem)
         self.engine = engine
-        self._state = engine._base.copy()
-        cand_cells = engine._cells(self._cand_ids)
+        self._state = engine.landmark_free()
+        cand_cells = engine.cells(self._cand_ids)
         self._cand_cells = np.ascontiguousarray(cand_cells, dtype=np.int64)
         self._scratch = None
         self.last_evaluated = 0
@@ -786,7 +923,7 @@ class FastSession(Session):
         self._bounds = None  # per-row bound values kept between steps (_bound_store)
         self._commits = 0  # commits since the session started (the bound store's clock)
         for s in engine.problem.check_landmarks(landmark_ids):
-            engine._commit(self._state, s, self._slots())
+            engine.commit(self._state, s, self._slots())
 
     @property
     def u_n(self) -> np.ndarray:
@@ -802,16 +939,16 @@ class FastSession(Session):
 
     def result(self) -> UniquenessResult:
         """The current state as a :class:`UniquenessResult`."""
-        return self.engine._result(self._state, 0.0)
+        return self.engine.result_of(self._state)
 
     def row_pairs(self, row: int) -> tuple[np.ndarray, np.ndarray]:
         """Surviving pairs of state ``row`` (read-only copies, the self pair included): the
         states ``x~`` and their current relative log-likelihoods ``rel``, so that
         ``exp(rel) / sum(exp(rel))`` is the posterior ``p(x~ | z^{x*}, m)`` (the explorer's
         "confused with" view)."""
-        ptr = self.engine._row_ptr
+        ptr = self.engine.arrays.row_ptr
         lo, hi = int(ptr[row]), int(ptr[row + 1])
-        return self.engine._tilde[lo:hi].astype(np.int64), self._state.rel[lo:hi].copy()
+        return self.engine.pair_states(row), self._state.rel[lo:hi].copy()
 
     # -- candidate evaluation ---------------------------------------------------------------
     def _remaining(self) -> np.ndarray:
@@ -823,12 +960,12 @@ class FastSession(Session):
         rows = np.flatnonzero(w > 0)
         return rows[np.argsort(self._state.log_un[rows], kind="stable")].astype(np.int64)
 
-    def _slots(self) -> tuple:
-        """Scratch arrays of the candidate kernels (:meth:`FastEngine._scratch`), one slot per
+    def _slots(self) -> K.Scratch:
+        """Scratch arrays of the candidate kernels (:meth:`FastEngine.scratch`), one slot per
         parallel worker."""
         if self._scratch is None:
             k = max(1, min(self.max_slots, numba.get_num_threads()))
-            self._scratch = self.engine._scratch(k)
+            self._scratch = self.engine.scratch(k)
         return self._scratch
 
     def _values(self, idx: np.ndarray, objective: Objective, w: np.ndarray | None,
@@ -840,7 +977,7 @@ class FastSession(Session):
         if reduction in ("mean", "min"):
             mode_min = reduction == "min"
             order = self._order_rows(weights) if mode_min else np.zeros(0, np.int64)
-            out = K.candidate_values(sites, e._st, e._par, e._geo, dyn, weights, mode_min,
+            out = K.candidate_values(sites, e.arrays, e.params, e.grid, dyn, weights, mode_min,
                                      order, K.B_FULL, K.NO_LIVE, K.NO_STORE, *self._slots())
             if mode_min:
                 return out
@@ -848,7 +985,7 @@ class FastSession(Session):
         out = np.empty(len(idx))
         u0 = self.u_n
         for i, c in enumerate(sites):
-            rows, vals = K.candidate_effect(int(c), e._st, e._par, e._geo, dyn)
+            rows, vals = K.candidate_effect(int(c), e.arrays, e.params, e.grid, dyn)
             u = u0.copy()
             u[rows] = np.exp(vals)
             # no reduction: the objective gets a context (docs/design.md, section 5)
@@ -860,7 +997,7 @@ class FastSession(Session):
         """:func:`~lmplace.uniqueness.result.min_tie_keys` ``(len(idx), 3)`` of candidates."""
         e = self.engine
         weights = np.ones(e.n_states) if w is None else w
-        keys = K.candidate_min_keys(self._cand_cells[idx], e._st, e._par, e._geo,
+        keys = K.candidate_min_keys(self._cand_cells[idx], e.arrays, e.params, e.grid,
                                     self._state.dyn(), weights, self._order_rows(weights),
                                     MIN_COUNT_RTOL, *self._slots())
         keys[:, 2] = np.dot(weights, self.u_n) / weights.sum() + keys[:, 2] / weights.sum()
@@ -895,7 +1032,8 @@ class FastSession(Session):
         the previous bound can reach the best value, and the exact value, in decreasing order
         of the last bound, only while it can still reach the best value found. A candidate is
         skipped only when a bound is below the best value minus the tie tolerance, so it can
-        neither win nor tie: the result is the argmax of :meth:`candidate_values`.
+        neither win nor tie: the result is the argmax of :meth:`candidate_values`
+        (:class:`_GreedyStep`).
         """
         reduction = getattr(objective, "reduction", None)
         w = check_weights(weights, self.engine.n_states)
@@ -906,149 +1044,27 @@ class FastSession(Session):
         if reduction not in ("mean", "min"):
             self.last_evaluated = len(idx)
             return argmax_lowest_id(self.candidate_values(objective, weights), self._cand_ids)
-        e = self.engine
-        weights_arr = np.ones(e.n_states) if w is None else w
-        mode_min = reduction == "min"
-        order = self._order_rows(weights_arr) if mode_min else np.zeros(0, np.int64)
-        dyn = self._state.dyn()
-        base = 0.0 if mode_min else objective(self.u_n, w)
-        wsum = weights_arr.sum()
-
-        def value(raw):  # as in _values
-            return raw if mode_min else base + raw / wsum
-
-        kept = self._bound_store() if e.exact_self and self.reuse_bounds else None
-
-        def kept_bounds(take):  # ub0, tightened by the kept per-row values still valid
-            cache = K.NO_CACHE if kept is None else kept.cache(take)
-            ub, fresh, inside = K.candidate_bounds(self._cand_cells[take], e._st, e._par,
-                                                   e._geo, dyn, weights_arr, mode_min, order,
-                                                   e.exact_self, cache)
-            return value(ub), fresh, value(inside)
-
-        def evaluate(take, mode, live):  # candidate_values, keeping what the store keeps
-            if kept is None or mode_min and mode != K.B_NONE:
-                return value(K.candidate_values(self._cand_cells[take], e._st, e._par, e._geo,
-                                                dyn, weights_arr, mode_min, order, mode, live,
-                                                K.NO_STORE, *scratch))
-            if mode == K.B_NONE:
-                raw = K.candidate_values(self._cand_cells[take], e._st, e._par, e._geo, dyn,
-                                         weights_arr, mode_min, order, mode, live,
-                                         kept.level_one(), *scratch)
-                kept.computed_level_one(take, self._commits)
-                return value(raw)
-            raw = np.empty(len(take))
-            step = kept.chunk()
-            for a in range(0, len(take), step):
-                part = take[a:a + step]
-                store = kept.recording(len(part))
-                raw[a:a + step] = K.candidate_values(
-                    self._cand_cells[part], e._st, e._par, e._geo, dyn, weights_arr, mode_min,
-                    order, mode, live, store, *scratch)
-                kept.keep(part, store, self._commits)
-            return value(raw)
-
-        ub0, fresh, _ = kept_bounds(idx)
-        srt = np.lexsort((self._cand_ids[idx], -ub0))
-        idx, ub0, fresh = idx[srt], ub0[srt], fresh[srt]
-        scratch = self._slots()
-        # the first exact evaluations: one per slot where the kept bounds are tight
-        chunk = len(scratch[0]) * (1 if kept is not None else 4)
-        ev_ids, ev_vals, ev_keys = [], [], []
-        best = -np.inf
-
-        def below(bound):
-            return bound < best - TIE_TOL * max(1.0, abs(best))
-
-        def exact(take):
-            nonlocal best
-            if mode_min:  # the tie keys of the min-u rule come with the exact value
-                keys = self._min_keys(take, w)
-                ev_keys.append(keys)
-                vals = keys[:, 0]
-            else:
-                vals = evaluate(take, K.B_FULL, K.NO_LIVE)
-            ev_ids.append(take)
-            ev_vals.append(vals)
-            best = max(best, float(np.max(vals)))
-
-        # 1. the most promising candidates exactly, for a first best value: the top of ub0
-        #    and the best gains of the previous step (a heuristic: the order of the exact
-        #    evaluations only affects how many there are, never the result)
-        first = idx[:chunk]
-        if self._hint is not None and len(self._hint) == len(self._cand_ids):
-            hint = self._hint[idx]
-            top = idx[np.argsort(-hint, kind="stable")[:chunk]]
-            first = np.union1d(first, top[np.isfinite(self._hint[top])])
-        exact(first)
-        keep = ~np.isin(idx, first) & ~below(ub0)
-        # 2. the tighter bounds (bound_modes) for the candidates the previous ones do not
-        #    rule out, then exact values in decreasing order of the last bound while it can
-        #    reach the best value
-        rest, ub, fresh = idx[keep], ub0[keep], fresh[keep]
-        counts = []
-        live = self._live_pairs() if self.live_bounds else K.NO_LIVE
-        if e.exact_self:
-            for mode in self.bound_modes:
-                if not len(rest):
-                    break
-                # a bound whose kept values are all valid is the kept bound already; for the
-                # mean with kept values, ub2 is the kept bound of the rows hitting the
-                # candidate plus its outside part (B_OUTSIDE, recorded)
-                need = np.flatnonzero(~fresh[:, 0 if mode == K.B_NONE else 1])
-                counts.append(len(need))
-                computed = np.full(len(rest), np.inf)
-                if len(need):
-                    if mode == K.B_IMPORTANT and kept is not None and not mode_min:
-                        inside = kept_bounds(rest[need])[2]  # before the record is replaced
-                        computed[need] = inside + evaluate(rest[need], K.B_OUTSIDE, live) - base
-                    else:
-                        computed[need] = evaluate(rest[need], mode, live)
-                if kept is not None:
-                    ub, fresh, _ = kept_bounds(rest)
-                ub = np.minimum(ub, computed)
-                keep = ~below(ub)
-                rest, ub, fresh = rest[keep], ub[keep], fresh[keep]
-            srt = np.lexsort((self._cand_ids[rest], -ub))
-            rest, ub = rest[srt], ub[srt]
-        pos = 0
-        while pos < len(rest) and not below(ub[pos]):
-            # every candidate whose bound reaches the best value, in chunks that double while
-            # the bounds keep reaching it (near-ties: one parallel call, not hundreds)
-            n_take = max(1, int(np.sum(~below(ub[pos:pos + chunk]))))  # ub is descending
-            take = rest[pos:pos + n_take]
-            pos += len(take)
-            exact(take)
-            chunk *= 2
-        ev = np.concatenate(ev_ids)
-        vals = np.concatenate(ev_vals)
-        self.last_evaluated = len(ev)
-        self.last_bounded = tuple(counts)
-        self._hint = np.full(len(self._cand_ids), -np.inf)
-        self._hint[ev] = vals - base
-        if mode_min:
-            return argmax_min_ties(np.concatenate(ev_keys), self._cand_ids[ev])
-        return argmax_lowest_id(vals, self._cand_ids[ev])
+        return _GreedyStep(self, objective, w, reduction == "min").run(idx)
 
     def add(self, site_id: int) -> None:
         s = self._check_new(site_id)
-        rows = self.engine._commit(self._state, s, self._slots())
+        rows = self.engine.commit(self._state, s, self._slots())
         if self._live is not None:
             self._live_update(rows)
         self._commits += 1
         if self._bounds is not None:
-            cell = int(self.engine._cells([s])[0])
-            self._bounds.committed(self.engine._rows_hitting(cell), self._near(cell),
+            cell = int(self.engine.cells(s))
+            self._bounds.committed(self.engine.rows_hitting(cell), self._near(cell),
                                    self._commits)
 
     def _near(self, cell: int) -> np.ndarray:
         """Candidates within ``2 d_max`` (plus a cell) of padded cell ``cell``: those whose
         effect (b) reads landmark-field cells a landmark at ``cell`` changes."""
         e = self.engine
-        cols = e._cols_p
+        cols = e.grid.cols_padded
         dr = self._cand_cells // cols - cell // cols
         dc = self._cand_cells % cols - cell % cols
-        reach = 2.0 * e._dmax / e.raster.resolution_m + 1.0
+        reach = 2.0 * e.params.max_dist / e.raster.resolution_m + 1.0
         return np.flatnonzero(dr * dr + dc * dc <= reach * reach)
 
     def _bound_store(self) -> BoundStore:
@@ -1056,22 +1072,22 @@ class FastSession(Session):
         made on first use."""
         if self._bounds is None:
             e = self.engine
-            self._bounds = BoundStore(len(e._inv[1]), len(self._cand_ids), e.n_states,
-                                      len(self._slots()[0]))
+            self._bounds = BoundStore(len(e.arrays.inv_row), len(self._cand_ids), e.n_states,
+                                      len(self._slots().acc))
         return self._bounds
 
-    def _live_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _live_pairs(self) -> K.LivePairs:
         """``(live_pair, n_live, dead)`` of every row (:func:`~lmplace.uniqueness._kernels.
         live_rows`, :data:`LIVE_THRESHOLD`), kept up to date by :meth:`add`."""
         if self._live is None:
             e = self.engine
-            self._live = (np.empty(e.n_pairs, np.int32), np.empty(e.n_states, np.int64),
-                          np.empty(e.n_states))
+            self._live = K.LivePairs(np.empty(e.n_pairs, np.int32),
+                                     np.empty(e.n_states, np.int64), np.empty(e.n_states))
             self._live_update(np.arange(e.n_states, dtype=np.int64))
         return self._live
 
     def _live_update(self, rows: np.ndarray) -> None:
-        K.live_rows(rows, self.engine._row_ptr, self.engine._selfp, self._state.erel,
+        K.live_rows(rows, self.engine.arrays.row_ptr, self.engine.arrays.selfp, self._state.erel,
                     LIVE_THRESHOLD, *self._live)
 
     def _invalidate_candidate_cache(self) -> None:
@@ -1082,10 +1098,171 @@ class FastSession(Session):
         self._bounds = None
 
     def remove(self, site_id: int) -> None:
-        """Take away a landmark, undoing only what it changed (:meth:`FastEngine._uncommit`:
+        """Take away a landmark, undoing only what it changed (:meth:`FastEngine.uncommit`:
         the rows hitting it, the pairs whose landmark beams end where it was the nearest
         landmark, the endpoint index), equal to a fresh session of the remaining landmarks up
         to rounding."""
         s = self._check_placed(site_id)
-        self.engine._uncommit(self._state, s, self._slots())
+        self.engine.uncommit(self._state, s, self._slots())
         self._invalidate_candidate_cache()
+
+
+class _GreedyStep:
+    """One :meth:`FastSession.best_candidate` for a ``mean`` or ``min`` objective.
+
+    The step keeps the best exact value found so far (:attr:`best`) and every exact
+    evaluation; :meth:`run` evaluates the most promising candidates first (:meth:`first`),
+    prunes the others by upper bounds (:meth:`tighter_bounds`), evaluates exactly those whose
+    bound can still reach the best value (:meth:`remaining_exact`) and picks the argmax.
+    """
+
+    def __init__(self, session: FastSession, objective: Objective, w: np.ndarray | None,
+                 mode_min: bool):
+        e = session.engine
+        self.session, self.engine, self.w, self.mode_min = session, e, w, mode_min
+        self.weights = np.ones(e.n_states) if w is None else w
+        self.order = session._order_rows(self.weights) if mode_min else np.zeros(0, np.int64)
+        self.dyn = session._state.dyn()
+        self.base = 0.0 if mode_min else objective(session.u_n, w)
+        self.wsum = self.weights.sum()
+        self.kept = session._bound_store() if e.exact_self and session.reuse_bounds else None
+        self.scratch = session._slots()
+        self.best = -np.inf
+        self.ev_ids: list[np.ndarray] = []
+        self.ev_vals: list[np.ndarray] = []
+        self.ev_keys: list[np.ndarray] = []
+
+    def value(self, raw: np.ndarray) -> np.ndarray:
+        """The objective from a kernel's raw output (as :meth:`FastSession._values`)."""
+        return raw if self.mode_min else self.base + raw / self.wsum
+
+    def below(self, bound):
+        """Bounds that can neither win nor tie with the best value."""
+        return bound < self.best - TIE_TOL * max(1.0, abs(self.best))
+
+    def _values(self, take: np.ndarray, mode: int, live: K.LivePairs,
+                store: K.RowRecords) -> np.ndarray:
+        """Raw :func:`~lmplace.uniqueness._kernels.candidate_values` of candidates ``take``."""
+        e = self.engine
+        return K.candidate_values(self.session._cand_cells[take], e.arrays, e.params, e.grid,
+                                  self.dyn, self.weights, self.mode_min, self.order, mode, live,
+                                  store, *self.scratch)
+
+    def kept_bounds(self, take: np.ndarray):
+        """``(ub0, fresh, inside)``: ``ub0`` tightened by the kept per-row values still valid
+        (:func:`~lmplace.uniqueness._kernels.candidate_bounds`)."""
+        e, kept = self.engine, self.kept
+        cache = K.NO_CACHE if kept is None else kept.cache(take)
+        ub, fresh, inside = K.candidate_bounds(self.session._cand_cells[take], e.arrays,
+                                               e.params, e.grid, self.dyn, self.weights,
+                                               self.mode_min, self.order, e.exact_self, cache)
+        return self.value(ub), fresh, self.value(inside)
+
+    def evaluate(self, take: np.ndarray, mode: int, live: K.LivePairs) -> np.ndarray:
+        """The candidates' values (or bounds, ``mode``), keeping what the store keeps."""
+        kept, commits = self.kept, self.session._commits
+        if kept is None or self.mode_min and mode != K.B_NONE:
+            return self.value(self._values(take, mode, live, K.NO_STORE))
+        if mode == K.B_NONE:
+            raw = self._values(take, mode, live, kept.level_one())
+            kept.computed_level_one(take, commits)
+            return self.value(raw)
+        raw = np.empty(len(take))
+        step = kept.chunk()
+        for a in range(0, len(take), step):
+            part = take[a:a + step]
+            store = kept.recording(len(part))
+            raw[a:a + step] = self._values(part, mode, live, store)
+            kept.keep(part, store, commits)
+        return self.value(raw)
+
+    def exact(self, take: np.ndarray) -> None:
+        """Evaluate ``take`` exactly (with the tie keys of the min-u rule for ``min``)."""
+        if self.mode_min:
+            keys = self.session._min_keys(take, self.w)
+            self.ev_keys.append(keys)
+            vals = keys[:, 0]
+        else:
+            vals = self.evaluate(take, K.B_FULL, K.NO_LIVE)
+        self.ev_ids.append(take)
+        self.ev_vals.append(vals)
+        self.best = max(self.best, float(np.max(vals)))
+
+    def first(self, idx: np.ndarray, chunk: int) -> np.ndarray:
+        """1. The most promising candidates exactly, for a first best value: the top of
+        ``ub0`` and the best gains of the previous step (a heuristic: the order of the exact
+        evaluations only affects how many there are, never the result)."""
+        session = self.session
+        first = idx[:chunk]
+        hint_all = session._hint
+        if hint_all is not None and len(hint_all) == len(session._cand_ids):
+            top = idx[np.argsort(-hint_all[idx], kind="stable")[:chunk]]
+            first = np.union1d(first, top[np.isfinite(hint_all[top])])
+        self.exact(first)
+        return first
+
+    def tighter_bounds(self, rest, ub, fresh) -> tuple[np.ndarray, np.ndarray, list[int]]:
+        """2. The bounds of :attr:`FastSession.bound_modes` for the candidates the previous
+        ones do not rule out; returns the survivors by decreasing bound and the counts."""
+        counts = []
+        session, kept = self.session, self.kept
+        live = session._live_pairs() if session.live_bounds else K.NO_LIVE
+        for mode in session.bound_modes:
+            if not len(rest):
+                break
+            # a bound whose kept values are all valid is the kept bound already; for the
+            # mean with kept values, ub2 is the kept bound of the rows hitting the
+            # candidate plus its outside part (B_OUTSIDE, recorded)
+            need = np.flatnonzero(~fresh[:, 0 if mode == K.B_NONE else 1])
+            counts.append(len(need))
+            computed = np.full(len(rest), np.inf)
+            if len(need):
+                if mode == K.B_IMPORTANT and kept is not None and not self.mode_min:
+                    _, _, inside = self.kept_bounds(rest[need])  # before the record changes
+                    computed[need] = (inside + self.evaluate(rest[need], K.B_OUTSIDE, live)
+                                      - self.base)
+                else:
+                    computed[need] = self.evaluate(rest[need], mode, live)
+            if kept is not None:
+                ub, fresh, _ = self.kept_bounds(rest)
+            ub = np.minimum(ub, computed)
+            keep = ~self.below(ub)
+            rest, ub, fresh = rest[keep], ub[keep], fresh[keep]
+        srt = np.lexsort((session._cand_ids[rest], -ub))
+        return rest[srt], ub[srt], counts
+
+    def remaining_exact(self, rest: np.ndarray, ub: np.ndarray, chunk: int) -> None:
+        """3. Every candidate whose bound reaches the best value, in chunks that double
+        while the bounds keep reaching it (near-ties: one parallel call, not hundreds)."""
+        pos = 0
+        while pos < len(rest) and not self.below(ub[pos]):
+            n_take = max(1, int(np.sum(~self.below(ub[pos:pos + chunk]))))  # ub descending
+            take = rest[pos:pos + n_take]
+            pos += len(take)
+            self.exact(take)
+            chunk *= 2
+
+    def run(self, idx: np.ndarray) -> tuple[int | None, float]:
+        """The step over the remaining candidate indices ``idx``: ``(site_id, value)``."""
+        session = self.session
+        ids = session._cand_ids
+        ub0, fresh, _ = self.kept_bounds(idx)
+        srt = np.lexsort((ids[idx], -ub0))
+        idx, ub0, fresh = idx[srt], ub0[srt], fresh[srt]
+        # the first exact evaluations: one per slot where the kept bounds are tight
+        chunk = len(self.scratch.acc) * (1 if self.kept is not None else 4)
+        first = self.first(idx, chunk)
+        keep = ~np.isin(idx, first) & ~self.below(ub0)
+        rest, ub, counts = idx[keep], ub0[keep], []
+        if self.engine.exact_self:
+            rest, ub, counts = self.tighter_bounds(rest, ub, fresh[keep])
+        self.remaining_exact(rest, ub, chunk)
+        ev = np.concatenate(self.ev_ids)
+        vals = np.concatenate(self.ev_vals)
+        session.last_evaluated = len(ev)
+        session.last_bounded = tuple(counts)
+        session._hint = np.full(len(ids), -np.inf)
+        session._hint[ev] = vals - self.base
+        if self.mode_min:
+            return argmax_min_ties(np.concatenate(self.ev_keys), ids[ev])
+        return argmax_lowest_id(vals, ids[ev])

@@ -16,7 +16,7 @@ from collections.abc import Iterable
 import numpy as np
 from scipy.special import logsumexp
 
-from lmplace.interfaces import Objective, objective_value
+from lmplace.interfaces import Engine, Objective, objective_value
 from lmplace.types import Scan
 from lmplace.uniqueness.problem import UniquenessProblem, check_memory
 from lmplace.uniqueness.result import Session, UniquenessResult, check_weights, min_tie_keys
@@ -24,7 +24,7 @@ from lmplace.uniqueness.result import Session, UniquenessResult, check_weights, 
 __all__ = ["ReferenceEngine", "ReferenceSession"]
 
 
-class ReferenceEngine:
+class ReferenceEngine(Engine):
     """Brute-force uniqueness (eq. 5) over all ``M²`` pairs.
 
     Parameters

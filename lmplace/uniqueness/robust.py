@@ -47,7 +47,8 @@ import numpy as np
 from scipy.special import logsumexp
 
 from lmplace.errors import InputError, ResourceError
-from lmplace.interfaces import Objective, ObjectiveContext
+from lmplace.interfaces import Engine, Objective, ObjectiveContext
+from lmplace.sensing._kernels import beam_constant, beam_penalty
 from lmplace.uniqueness.objectives import _check_weights
 
 __all__ = ["DISTANCE_SLACK_M", "MAX_DEPENDENCIES", "NEGLIGIBLE_PAIR", "RobustAverage",
@@ -79,9 +80,10 @@ class RowEvaluator:
 
     Parameters
     ----------
-    engine : ReferenceEngine or FastEngine
-        Gives the pairs (every state, or the fast engine's surviving pairs), the normalization
-        and the landmark-free ``U_n``. Needs a likelihood-field sensor.
+    engine : Engine
+        Gives the pairs (:meth:`~lmplace.interfaces.Engine.pair_states`: every state, or the
+        fast engine's surviving pairs), the normalization and the landmark-free ``U_n``. Needs
+        a likelihood-field sensor (``gaussian_field()``).
     negligible_pair : float
         ``δ`` of the module doc (0: neglect nothing, exact).
 
@@ -94,10 +96,10 @@ class RowEvaluator:
     (``log N(min(d, d_max); 0, σ)`` per beam), summed over the engine's pairs.
     """
 
-    def __init__(self, engine, negligible_pair: float = NEGLIGIBLE_PAIR):
+    def __init__(self, engine: Engine, negligible_pair: float = NEGLIGIBLE_PAIR):
         problem = engine.problem
-        sensor = problem.sensor
-        if not getattr(sensor, "likelihood_field", False):
+        field = problem.sensor.gaussian_field()  # eq. 7-8 declared, or None
+        if field is None:
             raise InputError("robust objectives need a likelihood-field sensor (its beams "
                              "depend only on nearby landmarks)", field="objective")
         if not 0.0 <= float(negligible_pair) < 1.0:
@@ -105,11 +107,11 @@ class RowEvaluator:
                              field="negligible_pair")
         self.engine = engine
         self.problem = problem
-        self.d_max_m = float(sensor.max_dist_m)
-        self._inv_r = 1.0 / (2.0 * sensor.sigma_range_m ** 2)
-        self._inv_l = 1.0 / (2.0 * sensor.sigma_landmark_m ** 2)
-        self._c_r = -0.5 * math.log(2 * math.pi) - math.log(sensor.sigma_range_m)
-        self._c_l = -0.5 * math.log(2 * math.pi) - math.log(sensor.sigma_landmark_m)
+        self.field = field
+        self.d_max_m = float(field.max_dist_m)
+        # the model's constants from its one home (lmplace.sensing._kernels)
+        self._c_r = beam_constant(field.sigma_range_m)
+        self._c_l = beam_constant(field.sigma_landmark_m)
         self._log_delta = math.log(negligible_pair) if negligible_pair > 0 else -math.inf
         self.negligible_pair = float(negligible_pair)
         grid = problem.map.distance_grid(working=True)
@@ -118,8 +120,6 @@ class RowEvaluator:
         self._hits = np.asarray(problem.scans.hit_ids, dtype=np.int64)
         self._ranges = np.asarray(problem.scans.ranges, dtype=np.float64)
         self._ucos, self._usin = problem.directions
-        self._row_ptr = getattr(engine, "_row_ptr", None)  # fast engine: surviving pairs
-        self._tilde = getattr(engine, "_tilde", None)
         self._pool = np.asarray(problem.candidates.ids, dtype=np.int64)
         self._pool_index = {int(s): i for i, s in enumerate(self._pool)}
         self._pool_fields: np.ndarray | None = None
@@ -132,11 +132,6 @@ class RowEvaluator:
         self.row_evaluations = 0
 
     # -- per-row data ---------------------------------------------------------------------
-    def _pairs(self, row: int) -> np.ndarray:
-        if self._row_ptr is None:
-            return np.arange(self.problem.n_states)
-        return np.asarray(self._tilde[self._row_ptr[row]:self._row_ptr[row + 1]], np.int64)
-
     def _row(self, x: int) -> tuple:
         """``(hits, cells, ll_obst, pen_obst, self_index, exact_self)`` of row ``x``: per
         valid beam its site, and per (pair, beam) the endpoint cell (-1 off the raster), the
@@ -144,16 +139,15 @@ class RowEvaluator:
         if x not in self._rows:
             st = self.problem.states
             beams = np.flatnonzero(np.isfinite(self._ranges[x]))
-            tilde = self._pairs(x)
+            tilde = self.engine.pair_states(x)
             h = st.heading_index[tilde]
             r = self._ranges[x, beams]
             ex = st.xy[tilde, 0:1] + r[None, :] * self._ucos[h][:, beams]
             ey = st.xy[tilde, 1:2] + r[None, :] * self._usin[h][:, beams]
             rr, cc, inside = self._raster.cell_of(np.stack([ex, ey], -1))
             cells = np.where(inside, rr * self._raster.cols + cc, -1)
-            d = np.minimum(np.where(inside, self._obst[np.maximum(cells, 0)], np.inf),
-                           self.d_max_m)
-            pen = d * d * self._inv_r
+            pen = beam_penalty(np.where(inside, self._obst[np.maximum(cells, 0)], np.inf),
+                               self.field.sigma_range_m, self.d_max_m)
             self_index = int(np.flatnonzero(tilde == x)[0])
             self._rows[x] = (self._hits[x, beams], cells, self._c_r - pen, pen, self_index,
                              bool(np.all(pen[self_index] == 0.0)))
@@ -243,8 +237,7 @@ class RowEvaluator:
             d = np.full(sub.shape, np.inf)
             for l in landmarks:
                 np.minimum(d, self._field(l)[sub], out=d)
-            d = np.minimum(d, self.d_max_m)
-            ll[:, on] = self._c_l - d * d * self._inv_l
+            ll[:, on] = self._c_l - beam_penalty(d, self.field.sigma_landmark_m, self.d_max_m)
         total = ll.sum(axis=1)
         lse = float(logsumexp(total))
         if self.problem.normalization == "self":

@@ -169,7 +169,7 @@ def test_intel_endpoints_fall_on_the_map_walls(shared_data):
 
 def test_log_map_beam_through_vertices_clears_no_side_cell():
     """A 45° beam steps diagonally through vertices: the cells it only touches at a corner get
-    no pass (a corner between two cells is not an opening, as in lmplace.sensing.raycast)."""
+    no pass (a corner between two cells is not an opening, as in lmplace.maps.raycast)."""
     from lmplace.maps import carmen
 
     count = carmen._traverse_kernel()

@@ -13,7 +13,7 @@ from scipy.spatial.distance import cdist
 
 from lmplace.errors import InputError
 from lmplace.maps.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, OccupancyGridMap
-from lmplace.sensing.raycast import cast_ray_reference
+from lmplace.maps.raycast import cast_ray_reference
 from lmplace.types import Raster
 
 cells_st = st.tuples(st.integers(1, 23), st.integers(1, 23)).flatmap(

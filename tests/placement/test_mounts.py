@@ -21,7 +21,7 @@ from lmplace.placement.mounts import (
     wall_site_mask,
 )
 from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
-from lmplace.sensing.raycast import cast_ray_reference
+from lmplace.maps.raycast import cast_ray_reference
 from lmplace.types import Raster
 from lmplace.uniqueness import build_problem
 

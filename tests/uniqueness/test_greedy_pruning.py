@@ -66,7 +66,7 @@ def _kernel_args(session, idx, weights):
     for w in (np.ones(e.n_states), weights):
         for mode_min in (False, True):
             order = session._order_rows(w) if mode_min else np.zeros(0, np.int64)
-            yield mode_min, (cells, e._st, e._par, e._geo, dyn, w, mode_min, order)
+            yield mode_min, (cells, e.arrays, e.params, e.grid, dyn, w, mode_min, order)
 
 
 @pytest.mark.parametrize("threshold", [1e-9, 1e-2])
@@ -191,7 +191,7 @@ def test_live_bounds_are_upper_bounds_and_remove_rebuilds_them(small_sensor, nor
                                                            fresh._live_pairs())
         np.testing.assert_array_equal(n_live, fn_live)
         row = engine._pair_row
-        used = np.arange(engine.n_pairs) - engine._row_ptr[row] < n_live[row]
+        used = np.arange(engine.n_pairs) - engine.arrays.row_ptr[row] < n_live[row]
         np.testing.assert_array_equal(pairs[used], fpairs[used])
         np.testing.assert_allclose(dead, fdead, rtol=1e-9, atol=1e-300)
         check()
@@ -248,7 +248,7 @@ def test_bound_store_estimate_is_its_size_and_in_the_session_estimate(small_sens
     session = engine.session()
     store = session._bound_store()
     slots = len(session._slots()[0])
-    n_entries = len(engine._inv[1])
+    n_entries = len(engine.arrays.inv_row)
     expected = BoundStore.estimate_bytes(n_entries, len(p.candidates), engine.n_states, slots)
     assert store.nbytes == expected
     assert engine.memory_estimate_bytes(session=True) >= (

@@ -1,4 +1,4 @@
-"""Incremental landmark removal (``FastEngine._uncommit``) against fresh sessions and the
+"""Incremental landmark removal (``FastEngine.uncommit``) against fresh sessions and the
 rebuilt state: random add/remove sequences on tiny maps (hypothesis), both normalizations,
 sigma_l > sigma_r on a yawed raster, and ambiguous cell offsets (the floating-point endpoint
 path)."""
@@ -51,7 +51,7 @@ def _engine(name: str, normalization: str) -> FastEngine:
                             normalization=normalization)
     engine = FastEngine(problem)
     if cfg.get("ambiguous"):
-        engine._st[2][:] = K.AMBIGUOUS  # the offsets' cells are the formula's cells
+        engine.arrays.delta[:] = K.AMBIGUOUS  # the offsets' cells are the formula's cells
     return engine
 
 

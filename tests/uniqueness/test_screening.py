@@ -17,12 +17,12 @@ from lmplace.uniqueness._screening import SweepScreening
 
 
 def _same_pairs(a, b):
-    assert np.array_equal(a._row_ptr, b._row_ptr)
-    assert np.array_equal(a._st[11], b._st[11])  # x~ of every surviving pair
+    assert np.array_equal(a.arrays.row_ptr, b.arrays.row_ptr)
+    assert np.array_equal(a.arrays.tilde, b.arrays.tilde)  # x~ of every surviving pair
     assert np.array_equal(a._base.rel, b._base.rel)
 
 
-@pytest.mark.parametrize("screening", ["sweep", "tiles"])
+@pytest.mark.parametrize("screening", ["sweep"])
 @pytest.mark.parametrize("tau", [1e-12, 1e-3])
 def test_screenings_equal_pairs(small_map, small_sensor, tau, screening):
     problem = build_problem(small_map, small_sensor)
@@ -44,7 +44,7 @@ def test_sweep_equals_pairs_with_states_that_see_nothing():
     pairs = ENGINES["fast"](problem, screening="pairs")
     _same_pairs(sweep, pairs)
     m = len(problem.states)
-    assert m % 64 and np.max(np.diff(sweep._row_ptr)) == m  # part-filled tiles, full rows
+    assert m % 64 and np.max(np.diff(sweep.arrays.row_ptr)) == m  # part-filled tiles, full rows
     np.testing.assert_array_equal(sweep.evaluate(()).log_un, pairs.evaluate(()).log_un)
 
 

@@ -305,7 +305,7 @@ class PlanarMap(MapModel):
 
     def _raster_cast(self, o: np.ndarray, a: np.ndarray, max_range_m: float):
         """Exact traversal of the site cells (the grid convention: midpoint in the hit cell)."""
-        from lmplace.sensing.raycast import cast_rays, working_ranges
+        from lmplace.maps.raycast import cast_rays, working_ranges
 
         rw = self.working_raster
         local = rw.to_local(o) / rw.resolution_m

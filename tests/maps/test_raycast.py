@@ -10,7 +10,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from lmplace.sensing.raycast import (
+from lmplace.maps.raycast import (
     cast_beam_supersampled,
     cast_ray,
     cast_ray_reference,
@@ -270,7 +270,7 @@ def test_batch_matches_single():
 def test_working_ranges_drop_corner_hits():
     """Ideal scans use the midpoint range; a beam stopped at a sealed corner has no point inside
     its hit cell and is returned as no return (it still does not leak)."""
-    from lmplace.sensing.raycast import working_ranges
+    from lmplace.maps.raycast import working_ranges
 
     cells = _diagonal_wall(10)
     ox, oy, dx, dy = _wall_rays(cells, 45.0)
