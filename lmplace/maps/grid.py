@@ -33,8 +33,8 @@ from scipy import ndimage
 from lmplace.errors import InputError
 from lmplace.interfaces import MapModel, check_ray_arguments
 from lmplace.maps.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
-from lmplace.maps.resample import source_to_target_index
 from lmplace.maps.raycast import cast_rays, working_ranges
+from lmplace.maps.resample import source_to_target_index
 from lmplace.types import DistanceGrid, FreeSpace, Sites
 
 __all__ = ["OCCUPIED", "FREE", "UNKNOWN", "OccupancyGrid", "OccupancyGridMap"]

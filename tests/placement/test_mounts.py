@@ -12,6 +12,7 @@ from wall_maps import NATIVE, room, sensor
 
 from lmplace.errors import InputError
 from lmplace.maps.grid import FREE, OCCUPIED, OccupancyGrid, OccupancyGridMap
+from lmplace.maps.raycast import cast_ray_reference
 from lmplace.placement.mounts import (
     SIDE_NORMALS,
     MountOptions,
@@ -21,7 +22,6 @@ from lmplace.placement.mounts import (
     wall_site_mask,
 )
 from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
-from lmplace.maps.raycast import cast_ray_reference
 from lmplace.types import Raster
 from lmplace.uniqueness import build_problem
 

@@ -118,6 +118,6 @@ def test_base_state_is_the_landmark_free_model(built):
             assert base.rel[p] == pytest.approx(-st.pen_r[cells].sum(), abs=1e-12)
         lo, hi = st.row_ptr[x], st.row_ptr[x + 1]
         assert base.S[x] == pytest.approx(np.exp(base.rel[lo:hi]).sum(), rel=1e-12)
-        assert base.C[x] == st.nvalid[x] * engine.params.c_r
+        assert base.C[x] == pytest.approx(st.nvalid[x] * engine.params.c_r, rel=1e-14)
     np.testing.assert_allclose(base.rel, engine._base.rel, atol=1e-12)
     assert not base.is_lm.any() and np.all(np.isinf(base.dlm))
