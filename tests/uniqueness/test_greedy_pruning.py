@@ -190,7 +190,7 @@ def test_live_bounds_are_upper_bounds_and_remove_rebuilds_them(small_sensor, nor
         (pairs, n_live, dead), (fpairs, fn_live, fdead) = (session._live_pairs(),
                                                            fresh._live_pairs())
         np.testing.assert_array_equal(n_live, fn_live)
-        row = engine._pair_row
+        row = engine.arrays.pair_row
         used = np.arange(engine.n_pairs) - engine.arrays.row_ptr[row] < n_live[row]
         np.testing.assert_array_equal(pairs[used], fpairs[used])
         np.testing.assert_allclose(dead, fdead, rtol=1e-9, atol=1e-300)
