@@ -29,13 +29,14 @@ import numpy as np
 from scipy.special import logsumexp
 
 from lmplace.errors import InputError
+from lmplace.interfaces import Engine
 from lmplace.uniqueness.problem import UniquenessProblem, check_memory
 from lmplace.uniqueness.result import UniquenessResult
 
 __all__ = ["LandmarkEngine"]
 
 
-class LandmarkEngine:
+class LandmarkEngine(Engine):
     """Eq. 5 over all pairs of states for a landmark-only sensor (module docstring).
 
     Parameters
@@ -101,6 +102,13 @@ class LandmarkEngine:
         return UniquenessResult(log_u, log_un, landmarks, self.name,
                                 time.perf_counter() - start, self.problem.normalization,
                                 {"pairs": len(log_u) ** 2})
+
+    @property
+    def bound_constant(self) -> float:
+        """Not defined for a landmark-only sensor: its landmark-free scan is empty."""
+        raise InputError("the landmark engine supports normalization 'self' only (the "
+                         "paper's bound is a laser's landmark-free scan)",
+                         field="normalization")
 
     def session(self, landmark_ids: Iterable[int] = ()):
         """A literal incremental session (full re-evaluation per candidate)."""

@@ -12,6 +12,7 @@ from wall_maps import NATIVE, room, sensor
 
 from lmplace.errors import InputError
 from lmplace.maps.grid import FREE, OCCUPIED, OccupancyGrid, OccupancyGridMap
+from lmplace.maps.raycast import cast_ray_reference
 from lmplace.placement.mounts import (
     RAY_NUDGE_PX,
     SIDE_NORMALS,
@@ -22,7 +23,6 @@ from lmplace.placement.mounts import (
     wall_site_mask,
 )
 from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
-from lmplace.sensing.raycast import cast_ray_reference
 from lmplace.types import Raster
 from lmplace.uniqueness import build_problem
 
