@@ -32,6 +32,16 @@ console = Console(stderr=False)
 #: Seconds between plain-text progress lines when stderr is not a terminal.
 PLAIN_INTERVAL_S = 5.0
 
+#: Help panels of ``-h`` (typer's ``rich_help_panel``): options grouped by what they are about.
+MAP_PANEL = "Map"
+SENSOR_PANEL = "Sensor"
+PLACEMENT_PANEL = "Placement"
+INSTALLER_PANEL = "Installer"
+EXECUTION_PANEL = "Execution"
+#: ``localize`` only: the particle filter, and the options of a recorded log.
+FILTER_PANEL = "Filter"
+LOG_PANEL = "Recorded log"
+
 MapArgument = typer.Argument(..., help="Map file (ROS map YAML, or a file of a plugin map kind).")
 def _hide_flag_types() -> None:
     """Help lists on/off flags (``--resume``) without a ``<bool>`` type, which reads as if the
@@ -53,24 +63,38 @@ def _hide_flag_types() -> None:
 
 _hide_flag_types()
 
-MapKindOption = typer.Option(None, "--map-kind", help="Map plugin (default: by file type).")
-ResolutionOption = typer.Option(0.5, "--resolution", help="Working resolution, metres.")
-HeadingsOption = typer.Option(4, "--headings", help="Headings per cell (n_theta).")
-FovOption = typer.Option(180.0, "--fov-deg", help="Laser field of view, degrees.")
-BeamsOption = typer.Option(61, "--beams", help="Beams per scan.")
-MaxRangeOption = typer.Option(10.0, "--max-range", help="Laser range limit, metres.")
+MapKindOption = typer.Option(None, "--map-kind", help="Map plugin (default: by file type).",
+    rich_help_panel=MAP_PANEL)
+ResolutionOption = typer.Option(0.5, "--resolution", help="Working resolution, metres.",
+    rich_help_panel=MAP_PANEL)
+HeadingsOption = typer.Option(4, "--headings", help="Headings per cell (n_theta).",
+    rich_help_panel=MAP_PANEL)
+FovOption = typer.Option(180.0, "--fov-deg", help="Laser field of view, degrees.",
+    rich_help_panel=SENSOR_PANEL)
+BeamsOption = typer.Option(61, "--beams", help="Beams per scan.",
+    rich_help_panel=SENSOR_PANEL)
+MaxRangeOption = typer.Option(10.0, "--max-range", help="Laser range limit, metres.",
+    rich_help_panel=SENSOR_PANEL)
 SensorOption = typer.Option("likelihood-field", "--sensor",
-                            help="Sensor plugin (`lmplace plugins --kind sensor`).")
+                            help="Sensor plugin (`lmplace plugins --kind sensor`).",
+    rich_help_panel=SENSOR_PANEL)
 EngineOption = typer.Option("fast", "--engine",
                             help="Uniqueness engine plugin: fast, reference (eq. 5 over all "
                                  "pairs; slow) or an installed one (`lmplace plugins --kind "
-                                 "engine`).")
+                                 "engine`).",
+    rich_help_panel=EXECUTION_PANEL)
+NormalizationOption = typer.Option(
+    "self", "--normalization", help="self (posterior of the true state) or bound (the "
+    "paper's).",
+    rich_help_panel=PLACEMENT_PANEL)
 CandidatesOption = typer.Option(
     "visible", "--candidates", help="Candidate sites: visible (hit by an ideal beam; N of the "
-    "stop rule) or occupied (every occupied cell, the paper's set).")
+    "stop rule) or occupied (every occupied cell, the paper's set).",
+    rich_help_panel=PLACEMENT_PANEL)
 CellValueOption = typer.Option(
     "mean", "--cell-value", help="What a cell of the figure shows: mean (default) or min of "
-    "U_n over its headings.")
+    "U_n over its headings.",
+    rich_help_panel=PLACEMENT_PANEL)
 
 #: CLI flags of sensor options, for messages naming what the user typed.
 SENSOR_FLAGS = {"fov_deg": "--fov-deg", "n_beams": "--beams", "max_range_m": "--max-range",
@@ -106,10 +130,12 @@ def say(message: str) -> None:
 
 OccupiedThreshOption = typer.Option(
     None, "--occupied-thresh", help="Override the map YAML's occupied_thresh (0..1): pixels "
-    "darker than this are walls; lower it for a map scanned with grey walls.")
+    "darker than this are walls; lower it for a map scanned with grey walls.",
+    rich_help_panel=MAP_PANEL)
 FreeThreshOption = typer.Option(
     None, "--free-thresh", help="Override the map YAML's free_thresh (0..1, below "
-    "--occupied-thresh): pixels lighter than this are free.")
+    "--occupied-thresh): pixels lighter than this are free.",
+    rich_help_panel=MAP_PANEL)
 
 
 def map_options(occupied_thresh: float | None, free_thresh: float | None) -> dict[str, float]:
@@ -156,25 +182,76 @@ def make_sensor(fov_deg: float, n_beams: int, max_range_m: float, *,
 
 AmclParamsOption = typer.Option(None, "--amcl-params", help="Your AMCL parameters (nav2 params "
                                 "YAML or ROS 1 amcl YAML): the sensor model's sigma_hit and "
-                                "laser_likelihood_max_dist (docs/localization.md).")
+                                "laser_likelihood_max_dist (docs/localization.md).",
+    rich_help_panel=SENSOR_PANEL)
 
 
-def amcl_sensor_options(path, max_range_m: float) -> dict:
-    """The sensor part of an AMCL parameter file (``sigma_hit`` -> ``sigma_range_m`` and
-    ``sigma_landmark_m``, ``laser_likelihood_max_dist`` -> ``max_dist_m``; AMCL's
-    ``laser_max_range`` only where it is shorter than ``max_range_m``, the planning range);
-    prints what is used in one line."""
+#: The sensor option of each sensor flag -> the command's parameter name (``given_flags``).
+SENSOR_PARAMETERS = {"fov_deg": "fov_deg", "n_beams": "beams", "max_range_m": "max_range",
+                     "range_noise_m": "range_noise", "false_negative_rate": "fn_rate",
+                     "false_positive_rate": "fp_rate"}
+
+
+def given_flags() -> set[str]:
+    """Parameter names given on the command line of the running command (all the sensor flags
+    when called outside a command)."""
+    try:  # newer typer bundles its own click
+        from typer._click.core import ParameterSource
+        from typer._click.globals import get_current_context
+    except ImportError:  # pragma: no cover - typer on the click package
+        from click import get_current_context
+        from click.core import ParameterSource
+    ctx = get_current_context(silent=True)
+    if ctx is None:
+        return set(SENSOR_PARAMETERS.values())
+    return {name for name in ctx.params
+            if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None)}
+
+
+def read_amcl(path, *, planning: bool):
+    """The ``amcl`` layers of an AMCL parameter file
+    (:func:`lmplace.localization.option_order.amcl_layers`), printing what is used: for the
+    planning commands (``planning=True``) the sensor model in one line, for ``localize`` the
+    whole summary and a warning line with the keys lmplace does not use."""
     from lmplace.localization.amcl import read_amcl_params
+    from lmplace.localization.option_order import amcl_layers
 
     params = read_amcl_params(path)
-    # only what this command uses: the sensor model (particle counts, motion noise and the
-    # filter's other keys are for `lmplace localize`)
-    v = params.values
-    say("amcl (sensor model): " + ", ".join(
-        f"{k}={v[k]}" for k in ("sigma_hit", "laser_likelihood_max_dist", "laser_max_range")))
-    options = params.sensor_options()
-    options["max_range_m"] = min(max_range_m, options.get("max_range_m", max_range_m))
-    return options
+    if planning:
+        # only what this command uses: the sensor model (particle counts, motion noise and
+        # the filter's other keys are for `lmplace localize`)
+        v = params.values
+        say("amcl (sensor model): " + ", ".join(
+            f"{k}={v[k]}" for k in ("sigma_hit", "laser_likelihood_max_dist",
+                                    "laser_max_range")))
+    else:
+        say(params.summary())
+        if params.unused_line():
+            typer.echo(f"warning: {params.unused_line()}", err=True)
+    return amcl_layers(params, planning=planning)
+
+
+def resolve_sensor_options(flags: dict[str, Any], amcl=None):
+    """The sensor options of the sensor ``flags`` (``option -> the flag's value``, defaults
+    included) and an AMCL file's sensor layer (:func:`read_amcl`), in the one order of
+    :mod:`lmplace.localization.option_order`: a flag given > AMCL > the flag's default."""
+    from lmplace.localization.option_order import resolve_options
+
+    given = given_flags()
+    explicit = {k: v for k, v in flags.items() if SENSOR_PARAMETERS.get(k, k) in given}
+    return resolve_options(explicit=explicit, amcl=None if amcl is None else amcl.sensor,
+                           default=flags)
+
+
+def planning_sensor_options(fov_deg: float, n_beams: int, max_range_m: float,
+                            amcl_params=None) -> dict:
+    """The sensor options of ``place`` and ``uniqueness``: the sensor flags and, with
+    ``--amcl-params``, AMCL's sensor model (``sigma_hit`` -> ``sigma_range_m`` and
+    ``sigma_landmark_m``, ``laser_likelihood_max_dist`` -> ``max_dist_m``); the planning
+    range is ``--max-range`` (AMCL's ``laser_max_range`` is the filter's)."""
+    amcl = read_amcl(amcl_params, planning=True) if amcl_params else None
+    return resolve_sensor_options({"fov_deg": fov_deg, "n_beams": n_beams,
+                                   "max_range_m": max_range_m}, amcl).values
 
 
 class ProgressReporter:
@@ -300,14 +377,18 @@ def progress_bar(description: str, total: int | None = None) -> Iterator[Callabl
 
 # -- recorded logs (CARMEN files and ROS bags) ------------------------------------------------
 ScanTopicOption = typer.Option(None, "--scan-topic", help="ROS bag: sensor_msgs/LaserScan "
-                               "topic (default: the only one).")
+                               "topic (default: the only one).",
+    rich_help_panel=LOG_PANEL)
 OdomTopicOption = typer.Option(None, "--odom-topic", help="ROS bag: nav_msgs/Odometry topic "
-                               "(default: the only one, else /tf odom -> --base-frame).")
+                               "(default: the only one, else /tf odom -> --base-frame).",
+    rich_help_panel=LOG_PANEL)
 TruthTopicOption = typer.Option(None, "--truth-topic", help="ROS bag: ground-truth pose topic "
                                 "(default: /ground_truth-like topics, else /tf map -> "
-                                "--base-frame, else the odometry).")
+                                "--base-frame, else the odometry).",
+    rich_help_panel=LOG_PANEL)
 BaseFrameOption = typer.Option("base_link", "--base-frame", help="ROS bag: the robot's frame "
-                               "in /tf.")
+                               "in /tf.",
+    rich_help_panel=LOG_PANEL)
 
 
 def read_recorded_log(path, *, scan_topic=None, odom_topic=None, truth_topic=None,

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import asdict
 from pathlib import Path
 
+from lmplace.cli._common import given_flags  # noqa: F401 - re-exported (tests, localize)
 from lmplace.errors import InputError
 
 #: ``place`` flags that mean nothing to the coverage greedy, with their defaults.
@@ -83,17 +84,3 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
     console.print(f"wrote {out}/landmarks.yaml, landmarks.csv, coverage.csv, coverage.png")
 
 
-def given_flags() -> set[str]:
-    """Parameter names given on the command line of the running command (all the sensor flags
-    when called outside a command)."""
-    try:  # newer typer bundles its own click
-        from typer._click.core import ParameterSource
-        from typer._click.globals import get_current_context
-    except ImportError:  # pragma: no cover - typer on the click package
-        from click import get_current_context
-        from click.core import ParameterSource
-    ctx = get_current_context(silent=True)
-    if ctx is None:
-        return {"fov_deg", "beams", "max_range", "range_noise", "fn_rate", "fp_rate"}
-    return {name for name in ctx.params
-            if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None)}

@@ -9,6 +9,11 @@ from pathlib import Path
 import typer
 
 from lmplace.cli._common import (
+    EXECUTION_PANEL,
+    FILTER_PANEL,
+    LOG_PANEL,
+    MAP_PANEL,
+    SENSOR_PANEL,
     BaseFrameOption,
     FovOption,
     MapArgument,
@@ -59,17 +64,25 @@ def localize(
     map_kind: str = MapKindOption,
     resolution: float = ResolutionOption,
     landmarks: Path = typer.Option(None, "--landmarks", help="Landmark layout (landmarks.yaml "
-                                   "or .csv) installed in the map."),
-    trajectories: int = typer.Option(10, "--trajectories", help="Random trajectories."),
-    steps: int = typer.Option(10, "--steps", help="Measurement steps per trajectory."),
-    particles: int = typer.Option(10000, "--particles", help="Particles."),
-    runs: int = typer.Option(1, "--runs", help="Filter runs per trajectory."),
-    seed: int = typer.Option(0, "--seed", help="Seed of trajectories and filter."),
+                                   "or .csv) installed in the map.",
+        rich_help_panel=MAP_PANEL),
+    trajectories: int = typer.Option(10, "--trajectories", help="Random trajectories.",
+        rich_help_panel=EXECUTION_PANEL),
+    steps: int = typer.Option(10, "--steps", help="Measurement steps per trajectory.",
+        rich_help_panel=EXECUTION_PANEL),
+    particles: int = typer.Option(10000, "--particles", help="Particles.",
+        rich_help_panel=FILTER_PANEL),
+    runs: int = typer.Option(1, "--runs", help="Filter runs per trajectory.",
+        rich_help_panel=EXECUTION_PANEL),
+    seed: int = typer.Option(0, "--seed", help="Seed of trajectories and filter.",
+        rich_help_panel=EXECUTION_PANEL),
     radius: float = typer.Option(1.5, "--radius", help="Radius of the 'near the truth' "
-                                 "fraction, metres."),
+                                 "fraction, metres.",
+        rich_help_panel=EXECUTION_PANEL),
     log: Path = typer.Option(None, "--log", help="Run on a recorded log instead of simulated "
                              "trajectories: a CARMEN log (corrected poses are the truth), a ROS "
-                             "1 .bag or a ROS 2 bag folder."),
+                             "1 .bag or a ROS 2 bag folder.",
+        rich_help_panel=LOG_PANEL),
     scan_topic: str = ScanTopicOption,
     odom_topic: str = OdomTopicOption,
     truth_topic: str = TruthTopicOption,
@@ -77,25 +90,34 @@ def localize(
     amcl_params: Path = typer.Option(None, "--amcl-params", help="Your AMCL parameters (nav2 "
                                      "params YAML or ROS 1 amcl YAML): weighting, sigma_hit, "
                                      "z_hit/z_rand, beams, alphas, KLD particle counts, update "
-                                     "thresholds (docs/localization.md)."),
+                                     "thresholds (docs/localization.md).",
+        rich_help_panel=FILTER_PANEL),
     map_transform: str = typer.Option(None, "--map-transform",
-                                      help="x,y,yaw_deg from the log's frame to the map's."),
-    mode: str = typer.Option(None, "--mode", help="With --log: tracking (default) or global."),
+                                      help="x,y,yaw_deg from the log's frame to the map's.",
+        rich_help_panel=LOG_PANEL),
+    mode: str = typer.Option(None, "--mode", help="With --log: tracking (default) or global.",
+        rich_help_panel=LOG_PANEL),
     source: str = typer.Option("real", "--source", help="With --log: real scans (landmark "
                                "detections simulated on them) or sim (scans simulated at the "
-                               "log's poses)."),
+                               "log's poses).",
+        rich_help_panel=LOG_PANEL),
     update_min_m: float = typer.Option(0.5, "--update-min-m", help="With --log: integrate a "
-                                       "scan after this much travel, metres."),
+                                       "scan after this much travel, metres.",
+        rich_help_panel=LOG_PANEL),
     update_min_deg: float = typer.Option(30.0, "--update-min-deg", help="With --log: ... or "
-                                         "this much turn, degrees."),
+                                         "this much turn, degrees.",
+        rich_help_panel=LOG_PANEL),
     landmark_radius: float = typer.Option(0.4, "--landmark-radius", help="With --log: a real "
                                           "beam ending this close to a landmark is a landmark "
-                                          "beam, metres."),
+                                          "beam, metres.",
+        rich_help_panel=LOG_PANEL),
     sensor_name: str = typer.Option("likelihood-field", "--sensor", help="Sensor plugin "
-                                    "(see `lmplace plugins --kind sensor`)."),
+                                    "(see `lmplace plugins --kind sensor`).",
+        rich_help_panel=SENSOR_PANEL),
     localizer_name: str = typer.Option("mcl", "--localizer", help="Localizer plugin (see "
                                        "`lmplace plugins --kind localizer`); it gets the "
-                                       "preset's options and the filter flags."),
+                                       "preset's options and the filter flags.",
+        rich_help_panel=FILTER_PANEL),
     preset: str = typer.Option(DEFAULT_PRESET, "--preset", help="Filter settings: "
                                + ", ".join(PRESETS) + " (docs/localization.md). amcl: nav2's "
                                "likelihood_field weighting (1 + sum p^3, z_hit = z_rand = "
@@ -105,35 +127,50 @@ def localize(
                                "nav2's update trigger (|dx| or |dy| or |dtheta|); lmplace's: "
                                "the fixed --particles count and the --update-min-m/-deg "
                                "thresholds (--amcl-params adds nav2's KLD counts, thresholds "
-                               "and recovery)."),
+                               "and recovery).",
+        rich_help_panel=FILTER_PANEL),
     fov_deg: float = FovOption,
-    beams: int = typer.Option(61, "--beams", help="Simulated beams per scan (logs: the log's)."),
+    beams: int = typer.Option(61, "--beams", help="Simulated beams per scan (logs: the log's).",
+        rich_help_panel=SENSOR_PANEL),
     max_range: float = typer.Option(None, "--max-range", help="Laser range limit, metres "
-                                    "(default: the sensor's, 10)."),
-    range_noise: float = typer.Option(0.05, "--range-noise", help="Simulated range noise std, m."),
+                                    "(default: the sensor's, 10).",
+        rich_help_panel=SENSOR_PANEL),
+    range_noise: float = typer.Option(0.05, "--range-noise", help="Simulated range noise std, m.",
+        rich_help_panel=SENSOR_PANEL),
     fn_rate: float = typer.Option(0.05, "--fn-rate", help="Landmark false negatives (simulated "
-                                  "detections)."),
+                                  "detections).",
+        rich_help_panel=SENSOR_PANEL),
     fp_rate: float = typer.Option(0.01, "--fp-rate", help="Landmark false positives (simulated "
-                                  "detections)."),
-    alphas: str = typer.Option(None, "--alphas", help="Odometry noise a1,a2,a3,a4."),
+                                  "detections).",
+        rich_help_panel=SENSOR_PANEL),
+    alphas: str = typer.Option(None, "--alphas", help="Odometry noise a1,a2,a3,a4.",
+        rich_help_panel=FILTER_PANEL),
     resampler: str = typer.Option(None, "--resampler", help="systematic (default), "
-                                  "stratified, residual or multinomial."),
+                                  "stratified, residual or multinomial.",
+        rich_help_panel=FILTER_PANEL),
     resample_neff: float = typer.Option(None, "--resample-neff", help="Resample only when "
-                                        "N_eff < this fraction of the particles."),
-    beam_step: int = typer.Option(None, "--beam-step", help="Use every n-th beam (default 1)."),
+                                        "N_eff < this fraction of the particles.",
+        rich_help_panel=FILTER_PANEL),
+    beam_step: int = typer.Option(None, "--beam-step", help="Use every n-th beam (default 1).",
+        rich_help_panel=FILTER_PANEL),
     max_beams: int = typer.Option(None, "--max-beams", help="At most this many beams "
-                                  "(default: the preset's)."),
+                                  "(default: the preset's).",
+        rich_help_panel=FILTER_PANEL),
     temperature: float = typer.Option(None, "--temperature", help="Divide the scan "
-                                      "log-likelihood by this (default: the preset's)."),
+                                      "log-likelihood by this (default: the preset's).",
+        rich_help_panel=FILTER_PANEL),
     z_rand: float = typer.Option(None, "--z-rand", help="Weight of the uniform beam component "
-                                 "(z_hit = 1 - z_rand; default: the preset's)."),
+                                 "(z_hit = 1 - z_rand; default: the preset's).",
+        rich_help_panel=FILTER_PANEL),
     converged: float = typer.Option(1.0, "--converged", help="Error (m) the mean pose must "
-                                    "stay below to count as converged."),
+                                    "stay below to count as converged.",
+        rich_help_panel=EXECUTION_PANEL),
     odometry_sign_from_truth: bool = typer.Option(
         False, "--odometry-sign-from-truth", help="With --log: a CORRECTION of the log, not "
         "its reading: where the truth steps backward and the odometry forward (or the other "
         "way), negate the odometry's translation (for logs whose odometry never reverses, "
-        "e.g. Freiburg 079; `lmplace maps check-log`)."),
+        "e.g. Freiburg 079; `lmplace maps check-log`).",
+        rich_help_panel=LOG_PANEL),
 ) -> None:
     """Localize along random trajectories (paper Fig. 4) or a real log (--log, Fig. 8)."""
     from lmplace._io import output_folder
@@ -160,7 +197,9 @@ def localize(
     mode = mode or "tracking"
     check_filter_memory(particles)
     output_folder(out)
+    from lmplace.cli._common import resolve_sensor_options
     from lmplace.localization.figures import error_figure, fraction_figure
+    from lmplace.localization.option_order import resolve_options
     from lmplace.localization.presets import preset_options
     from lmplace.localization.trials import LOG_MODES, LOG_SOURCES
 
@@ -175,20 +214,27 @@ def localize(
                                      ("alphas", _alphas(alphas))) if v is not None}
     if z_rand is not None:
         given.update(z_hit=1.0 - z_rand, z_rand=z_rand)
-    labels = {k: FILTER_FLAGS[k] for k in given}
-    sensor_options = dict(range_noise_m=range_noise, false_negative_rate=fn_rate,
-                          false_positive_rate=fp_rate)
+    sensor_flags = dict(range_noise_m=range_noise, false_negative_rate=fn_rate,
+                        false_positive_rate=fp_rate, fov_deg=fov_deg, n_beams=beams,
+                        max_range_m=max_range)
+    amcl = None
     if amcl_params is not None:
-        given, particles, max_range, (update_min_m, update_min_deg) = _amcl(
-            amcl_params, given, sensor_options, max_range)
+        from lmplace.cli._common import read_amcl
+
+        amcl = read_amcl(amcl_params, planning=False)
+    run = _run_options(dict(n_particles=particles, update_min_m=update_min_m,
+                            update_min_deg=update_min_deg), amcl)
+    particles, update_min_m, update_min_deg = (run.values[k] for k in (
+        "n_particles", "update_min_m", "update_min_deg"))
+    if run.sources["n_particles"] == "amcl":
         # AMCL allocates max_particles at start: estimate it before any filter exists
         check_filter_memory(particles, what=f"a filter of {particles:,} particles "
                             f"(max_particles of {amcl_params})")
-        labels = {k: labels.get(k, f"{k} (from --amcl-params)") for k in given}
-    opts = preset_options(preset, "simulated" if log is None else mode, **given)
-    opts = _for_localizer(localizer_name, opts, given)
-    labels = {k: labels.get(k, f"{k} (from --preset {preset}; --preset plain sets none)")
-              for k in opts}
+    filters = resolve_options(explicit=given, amcl=None if amcl is None else amcl.filter,
+                              preset=preset_options(preset, "simulated" if log is None
+                                                    else mode))
+    opts = _for_localizer(localizer_name, filters.values, filters.from_("explicit", "amcl"))
+    labels = {k: _filter_label(k, filters.sources[k], preset) for k in opts}
     make_localizer = _localizer(localizer_name, opts, labels)
 
     m = load_map(map_path, map_kind, resolution)
@@ -197,10 +243,12 @@ def localize(
         from lmplace.placement.landmarks import read_landmarks
 
         ids = tuple(int(i) for i in read_landmarks(landmarks, m))
+    sensor_options = resolve_sensor_options(sensor_flags, amcl)
     if log is None:
-        sensor = _sensor(sensor_name, _explicit_for(sensor_name, dict(
-            sensor_options, fov_deg=fov_deg, n_beams=beams,
-            **({} if max_range is None else {"max_range_m": max_range}))))
+        sensor = _sensor(sensor_name, sensor_options.values if sensor_name == "likelihood-field"
+                         # another sensor keeps its own defaults (a reflector scanner's 360°,
+                         # 30 m, 2 cm): it gets only the sensor flags given
+                         else sensor_options.from_("explicit"))
         out.mkdir(parents=True, exist_ok=True)
         _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, radius,
                    opts, fraction_figure, make_localizer)
@@ -209,9 +257,33 @@ def localize(
                      landmark_radius_m=landmark_radius, make_localizer=make_localizer)
         topics = dict(scan_topic=scan_topic, odom_topic=odom_topic, truth_topic=truth_topic,
                       base_frame=base_frame, sign_from_truth=odometry_sign_from_truth)
+        model = {k: v for k, v in sensor_options.values.items()
+                 if k not in ("fov_deg", "n_beams", "max_range_m")}  # the log's
         _on_log(m, ids, log, map_transform, mode, particles, seed, radius, converged,
-                max_range, fov_deg, out, opts, trial, sensor_name, sensor_options, error_figure,
-                topics)
+                sensor_options.values.get("max_range_m"), fov_deg, out, opts, trial,
+                sensor_name, model, error_figure, topics)
+
+
+def _run_options(flags: dict, amcl):
+    """Particles and update thresholds: a flag given > the AMCL file's > the flag's default
+    (docs/localization.md, "Your AMCL parameters")."""
+    from lmplace.cli._common import given_flags
+    from lmplace.localization.option_order import resolve_options
+
+    parameters = {"n_particles": "particles"}
+    given = given_flags()
+    return resolve_options(
+        explicit={k: v for k, v in flags.items() if parameters.get(k, k) in given},
+        amcl=None if amcl is None else amcl.run, default=flags)
+
+
+def _filter_label(option: str, source: str, preset: str) -> str:
+    """How the user set a localizer option, for a message refusing it."""
+    if source == "explicit":
+        return FILTER_FLAGS[option]
+    if source == "amcl":
+        return f"{option} (from --amcl-params)"
+    return f"{option} (from --preset {preset}; --preset plain sets none)"
 
 
 #: CLI flags of localizer options, for messages naming what the user typed.
@@ -232,24 +304,6 @@ def _localizer(name: str, options: dict, labels: dict):
     return get_registry().get("localizer", name).factory
 
 
-#: The sensor options of the flags of this command.
-_SENSOR_PARAMETERS = {"fov_deg": "fov_deg", "n_beams": "beams", "max_range_m": "max_range",
-                      "range_noise_m": "range_noise", "false_negative_rate": "fn_rate",
-                      "false_positive_rate": "fp_rate"}
-
-
-def _explicit_for(sensor_name: str, options: dict) -> dict:
-    """The flags' defaults are the laser's (180°, 61 beams, its noise): another sensor gets
-    only the sensor flags given on the command line and keeps its own defaults (a reflector
-    scanner's 360°, 30 m, 2 cm)."""
-    if sensor_name == "likelihood-field":
-        return options
-    from lmplace.cli.coverage import given_flags
-
-    given = given_flags()
-    return {k: v for k, v in options.items() if _SENSOR_PARAMETERS.get(k, k) in given}
-
-
 def _for_localizer(name: str, opts: dict, given: dict) -> dict:
     """The options for the localizer ``name``: all of them, unless its factory says it takes
     no preset (``factory.uses_presets = False``, as ``reflector``, which has no MCL settings):
@@ -264,24 +318,6 @@ def _for_localizer(name: str, opts: dict, given: dict) -> dict:
     if getattr(factory, "uses_presets", True):
         return opts
     return {k: v for k, v in opts.items() if k in given}
-
-
-def _amcl(path: Path, given: dict, sensor_options: dict, max_range):
-    """AMCL's parameters under the flags given explicitly: ``(filter options, particles,
-    max range, update thresholds)``; prints what is used and the unused keys (one line each)."""
-    from lmplace.cli._common import say
-    from lmplace.localization.amcl import read_amcl_params
-
-    params = read_amcl_params(path)
-    say(params.summary())
-    if params.unused_line():
-        typer.echo(f"warning: {params.unused_line()}", err=True)
-    sensor = params.sensor_options()
-    sensor_options.update({k: v for k, v in sensor.items() if k != "max_range_m"})
-    if max_range is None:
-        max_range = sensor.get("max_range_m")
-    return ({**params.filter_options(), **given}, params.max_particles, max_range,
-            params.update_thresholds())
 
 
 def _sensor(name: str, options: dict):

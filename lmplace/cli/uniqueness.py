@@ -5,14 +5,22 @@ from __future__ import annotations
 import typer
 
 from lmplace.cli._common import (
+    EXECUTION_PANEL,
+    MAP_PANEL,
     AmclParamsOption,
+    BeamsOption,
     CandidatesOption,
     CellValueOption,
     EngineOption,
+    FovOption,
     FreeThreshOption,
+    HeadingsOption,
+    MapKindOption,
+    MaxRangeOption,
+    NormalizationOption,
     OccupiedThreshOption,
+    ResolutionOption,
     SensorOption,
-    amcl_sensor_options,
     console,
 )
 
@@ -25,25 +33,26 @@ def uniqueness(
                                    "installed map kind)."),
     out: str = typer.Option(..., "--out", "-o", help="Folder for uniqueness.csv and "
                             "uniqueness.png."),
-    map_kind: str = typer.Option(None, "--map-kind", help="Map kind (default: from the "
-                                 "suffix; see `lmplace plugins --kind map`)."),
+    map_kind: str = MapKindOption,
     landmarks: str = typer.Option(None, "--landmarks", help="Landmark layout (landmarks.yaml "
-                                  "or landmarks.csv from `lmplace place`)."),
+                                  "or landmarks.csv from `lmplace place`).",
+        rich_help_panel=MAP_PANEL),
     engine: str = EngineOption,
     sensor: str = SensorOption,
-    resolution: float = typer.Option(0.5, "--resolution", help="Working resolution, metres."),
-    headings: int = typer.Option(4, "--headings", help="Headings per free cell."),
-    fov_deg: float = typer.Option(180.0, "--fov-deg", help="Field of view, degrees."),
-    beams: int = typer.Option(61, "--beams", help="Beams per scan."),
-    max_range: float = typer.Option(10.0, "--max-range", help="Range limit, metres."),
-    normalization: str = typer.Option("self", "--normalization", help="self (posterior of "
-                                      "the true state) or bound (the paper's)."),
+    resolution: float = ResolutionOption,
+    headings: int = HeadingsOption,
+    fov_deg: float = FovOption,
+    beams: int = BeamsOption,
+    max_range: float = MaxRangeOption,
+    normalization: str = NormalizationOption,
     candidates: str = CandidatesOption,
     cell_value: str = CellValueOption,
     tau: float = typer.Option(None, "--tau", help="Fast engine: pairs below this relative "
-                              "likelihood are dropped (default 1e-12)."),
+                              "likelihood are dropped (default 1e-12).",
+        rich_help_panel=EXECUTION_PANEL),
     memory_limit_mb: float = typer.Option(None, "--memory-limit-mb", help="Refuse runs "
-                                          "needing more (default: half the free RAM)."),
+                                          "needing more (default: half the free RAM).",
+        rich_help_panel=EXECUTION_PANEL),
     amcl_params: str = AmclParamsOption,
     occupied_thresh: float = OccupiedThreshOption,
     free_thresh: float = FreeThreshOption,
@@ -52,7 +61,13 @@ def uniqueness(
     from pathlib import Path
 
     from lmplace._io import output_folder
-    from lmplace.cli._common import check_plugin_options, make_sensor, map_options, progress_bar
+    from lmplace.cli._common import (
+        check_plugin_options,
+        make_sensor,
+        map_options,
+        planning_sensor_options,
+        progress_bar,
+    )
     from lmplace.maps import load_map
     from lmplace.resources import set_memory_limit_mb
     from lmplace.uniqueness.figures import (
@@ -69,9 +84,9 @@ def uniqueness(
     output_folder(out)
     engine_options = {"tau": tau} if tau is not None else {}
     check_plugin_options("engine", engine, engine_options, {"tau": "--tau"})
-    extra = amcl_sensor_options(amcl_params, max_range) if amcl_params else {}
-    sensor_model = make_sensor(fov_deg, beams, extra.pop("max_range_m", max_range),
-                               sensor=sensor, **extra)
+    extra = planning_sensor_options(fov_deg, beams, max_range, amcl_params)
+    sensor_model = make_sensor(extra.pop("fov_deg"), extra.pop("n_beams"),
+                               extra.pop("max_range_m"), sensor=sensor, **extra)
     check_reduction(cell_value, field="--cell-value")
     m = load_map(map_path, map_kind, working_resolution_m=resolution, **thresholds)
     ids = ()

@@ -379,14 +379,20 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
     amcl_path = loc.str("amcl_params")
     if amcl_path is not None:  # the user's AMCL under what the spec sets explicitly
         from lmplace.localization.amcl import read_amcl_params
+        from lmplace.localization.option_order import amcl_layers, resolve_options
 
-        amcl = read_amcl_params(Path(amcl_path) if base is None else base / amcl_path)
-        localizer_options = {**amcl.filter_options(), **localizer_options}
-        sensor_options = {**amcl.sensor_options(), **sensor_options}
+        amcl = amcl_layers(read_amcl_params(Path(amcl_path) if base is None
+                                            else base / amcl_path))
+        # explicit (the spec's own keys) > AMCL > preset (applied per trial kind by the
+        # runner) > default: lmplace.localization.option_order
+        localizer_options = resolve_options(explicit=localizer_options,
+                                            amcl=amcl.filter).values
+        sensor_options = resolve_options(explicit=sensor_options, amcl=amcl.sensor).values
         registry.check_options("sensor", sensor, sensor_options, source=source,
                                prefix="sensor.")
-        if "particles" not in loc.table:
-            particles = amcl.max_particles
+        particles = resolve_options(
+            explicit={"n_particles": particles} if "particles" in loc.table else None,
+            amcl=amcl.run).values["n_particles"]
     trajectory_options = loc.options("trajectory")
     trajectory_option_set().check(trajectory_options, owner="random trajectories",
                                   source=source, prefix=loc.key("trajectory."))

@@ -39,3 +39,39 @@ def test_a_cold_kernel_cache_is_announced(tmp_path, capsys, monkeypatch):
     assert main(["place", str(map_yaml), "--count", "1", "--beams", "21",
                  "-o", str(tmp_path / "o")]) == 0
     assert "compiling kernels, once" in capsys.readouterr().err
+
+
+def test_place_help_groups_its_options_in_panels(capsys, monkeypatch):
+    """`lmplace place -h` shows its options in panels, in the order map, sensor, placement,
+    installer, execution; each shared flag sits in its group's panel."""
+    monkeypatch.setenv("COLUMNS", "140")
+    assert main(["place", "-h"]) == 0
+    text = capsys.readouterr().out
+    titles = [line.split("─ ")[1].split(" ─")[0] for line in text.splitlines()
+              if line.startswith("╭─ ")]
+    assert titles == ["Arguments", "Options", "Map", "Sensor", "Placement", "Installer",
+                      "Execution"]
+    panels, current = {}, None
+    for line in text.splitlines():
+        if line.startswith("╭─ "):
+            current = line.split("─ ")[1].split(" ─")[0]
+        elif "--" in line:
+            panels.setdefault(current, []).append(line)
+    where = {flag: title for title, lines in panels.items() for line in lines
+             for flag in line.replace("│", " ").split() if flag.startswith("--")}
+    for flag, title in {"--resolution": "Map", "--occupied-thresh": "Map", "--fov-deg": "Sensor",
+                        "--max-range": "Sensor", "--amcl-params": "Sensor",
+                        "--count": "Placement", "--objective": "Placement",
+                        "--mount-height": "Installer", "--stripe-hits": "Installer",
+                        "--executor": "Execution", "--resume": "Execution"}.items():
+        assert where.get(flag) == title, (flag, where.get(flag))
+    assert len(panels["Options"]) <= 4  # --out, --help (and their wrapped lines)
+
+
+@pytest.mark.parametrize("command", ["uniqueness", "localize"])
+def test_the_map_and_sensor_flags_share_their_panels(command, capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "140")
+    assert main([command, "-h"]) == 0
+    text = capsys.readouterr().out
+    for title in ("Map", "Sensor", "Execution"):
+        assert f"╭─ {title} " in text

@@ -87,7 +87,7 @@ def test_not_toml(tmp_path, capsys):
     ('plugin = "serial"', 'plugin = "process"\nworker = 2', "executor.worker",
      ["did you mean 'workers'?"]),
     ("max_range_m = 6.0", "max_range_m = 6.0\n[uniqueness]\nengine = \"quick\"",
-     "uniqueness.engine", ["unknown engine 'quick'", "fast, reference"]),
+     "uniqueness.engine", ["unknown engine 'quick'", "known: fast", "reference"]),
 ])
 def test_plugin_tables_are_checked_against_declared_options(tiny_spec, old, new, key, words):
     text = tiny_spec.read_text()
