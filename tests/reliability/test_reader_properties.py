@@ -80,28 +80,40 @@ def small_budget(monkeypatch):
         yield
 
 
-OUTCOMES: dict[str, set[str]] = {}
-
-
 def _result_or_refusal(fn, *args):
     """Call a reader; anything but a result or a one-line refusal fails the property."""
-    name = getattr(fn, "__name__", "reader")
     try:
-        result = fn(*args)
+        return fn(*args)
     except (InputError, ResourceError) as exc:
         assert "\n" not in str(exc) and len(str(exc)) < 1000
-        OUTCOMES.setdefault(name, set()).add("refused")
         return exc
-    OUTCOMES.setdefault(name, set()).add("read")
-    return result
 
 
-@PROPERTY
-@given(choice=inputs)
-def test_map_yaml(folder, choice):
-    path = folder / "fuzz.yaml"
-    path.write_bytes(_content((folder / "map.yaml").read_bytes(), choice))
-    _result_or_refusal(read_ros_map, path)
+def saw_both_outcomes(prop, seen: set[str]) -> None:
+    """Run the property ``prop`` (its examples add ``"read"`` or ``"refused"`` to ``seen``)
+    and check that its own examples saw both: mutations mild enough that some inputs still
+    read and some are refused. Each property checks its own coverage, so the check holds
+    whichever tests an xdist worker runs."""
+    prop()
+    assert seen == {"read", "refused"}, f"the examples were all {seen or 'skipped'}"
+
+
+def _outcome(result) -> str:
+    return "refused" if isinstance(result, InputError | ResourceError) else "read"
+
+
+def test_map_yaml(folder):
+    seen: set[str] = set()
+
+    @PROPERTY
+    @given(choice=inputs)
+    def prop(choice):
+        path = folder / "fuzz.yaml"
+        path.write_bytes(_content((folder / "map.yaml").read_bytes(), choice))
+        back = _result_or_refusal(read_ros_map, path)
+        seen.add(_outcome(back))
+
+    saw_both_outcomes(prop, seen)
 
 
 def _png_bytes() -> bytes:
@@ -112,25 +124,37 @@ def _png_bytes() -> bytes:
     return buf.getvalue()
 
 
-@PROPERTY
-@given(choice=inputs, png=st.booleans())
-def test_pgm_and_png_images(folder, choice, png):
-    base = _png_bytes() if png else (folder / "map.pgm").read_bytes()
-    path = folder / ("fuzz.png" if png else "fuzz.pgm")
-    path.write_bytes(_content(base, choice))
-    _result_or_refusal(read_image, path)
+def test_pgm_and_png_images(folder):
+    seen: set[str] = set()
+
+    @PROPERTY
+    @given(choice=inputs, png=st.booleans())
+    def prop(choice, png):
+        base = _png_bytes() if png else (folder / "map.pgm").read_bytes()
+        path = folder / ("fuzz.png" if png else "fuzz.pgm")
+        path.write_bytes(_content(base, choice))
+        back = _result_or_refusal(read_image, path)
+        seen.add(_outcome(back))
+
+    saw_both_outcomes(prop, seen)
 
 
-@PROPERTY
-@given(yaml_choice=inputs, image_choice=inputs)
-def test_masks(folder, yaml_choice, image_choice):
-    from lmplace.placement.masks import read_mask
+def test_masks(folder):
+    seen: set[str] = set()
 
-    map_ = OccupancyGridMap(read_ros_map(folder / "map.yaml"), 0.2)
-    (folder / "mask.pgm").write_bytes(_content((folder / "map.pgm").read_bytes(), image_choice))
-    text = (folder / "map.yaml").read_bytes().replace(b"map.pgm", b"mask.pgm")
-    (folder / "mask.yaml").write_bytes(_content(text, yaml_choice))
-    _result_or_refusal(read_mask, folder / "mask.yaml", map_)
+    @PROPERTY
+    @given(yaml_choice=inputs, image_choice=inputs)
+    def prop(yaml_choice, image_choice):
+        from lmplace.placement.masks import read_mask
+
+        map_ = OccupancyGridMap(read_ros_map(folder / "map.yaml"), 0.2)
+        (folder / "mask.pgm").write_bytes(_content((folder / "map.pgm").read_bytes(), image_choice))
+        text = (folder / "map.yaml").read_bytes().replace(b"map.pgm", b"mask.pgm")
+        (folder / "mask.yaml").write_bytes(_content(text, yaml_choice))
+        back = _result_or_refusal(read_mask, folder / "mask.yaml", map_)
+        seen.add(_outcome(back))
+
+    saw_both_outcomes(prop, seen)
 
 
 LAYOUT_YAML = b"""# layout
@@ -142,15 +166,21 @@ landmarks:
 LAYOUT_CSV = b"id,x,y,order,gain\n3,0.100000,0.100000,1,0.5\n7,1.100000,0.100000,2,\n"
 
 
-@PROPERTY
-@given(choice=inputs, as_csv=st.booleans())
-def test_landmark_files(folder, choice, as_csv):
-    from lmplace.placement.landmarks import read_landmarks
+def test_landmark_files(folder):
+    seen: set[str] = set()
 
-    map_ = OccupancyGridMap(read_ros_map(folder / "map.yaml"), 0.2)
-    path = folder / ("fuzz.csv" if as_csv else "fuzz-landmarks.yaml")
-    path.write_bytes(_content(LAYOUT_CSV if as_csv else LAYOUT_YAML, choice))
-    _result_or_refusal(read_landmarks, path, map_)
+    @PROPERTY
+    @given(choice=inputs, as_csv=st.booleans())
+    def prop(choice, as_csv):
+        from lmplace.placement.landmarks import read_landmarks
+
+        map_ = OccupancyGridMap(read_ros_map(folder / "map.yaml"), 0.2)
+        path = folder / ("fuzz.csv" if as_csv else "fuzz-landmarks.yaml")
+        path.write_bytes(_content(LAYOUT_CSV if as_csv else LAYOUT_YAML, choice))
+        back = _result_or_refusal(read_landmarks, path, map_)
+        seen.add(_outcome(back))
+
+    saw_both_outcomes(prop, seen)
 
 
 CARMEN = b"""# CARMEN log
@@ -162,17 +192,23 @@ FLASER 4 1.1 2.1 3.1 81.9 0.1 0.0 0.1 0.1 0.0 0.1 1.3 host 1.3
 """
 
 
-@PROPERTY
-@given(choice=inputs, skip=st.booleans(), gz=st.booleans())
-def test_carmen_logs(folder, choice, skip, gz):
-    import gzip
+def test_carmen_logs(folder):
+    seen: set[str] = set()
 
-    from lmplace.maps.carmen import read_carmen_log
+    @PROPERTY
+    @given(choice=inputs, skip=st.booleans(), gz=st.booleans())
+    def prop(choice, skip, gz):
+        import gzip
 
-    data = _content(CARMEN, choice)
-    path = folder / ("fuzz.log.gz" if gz else "fuzz.log")
-    path.write_bytes(gzip.compress(data) if gz else data)
-    _result_or_refusal(lambda: read_carmen_log(path, skip_malformed=skip))
+        from lmplace.maps.carmen import read_carmen_log
+
+        data = _content(CARMEN, choice)
+        path = folder / ("fuzz.log.gz" if gz else "fuzz.log")
+        path.write_bytes(gzip.compress(data) if gz else data)
+        back = _result_or_refusal(lambda: read_carmen_log(path, skip_malformed=skip))
+        seen.add(_outcome(back))
+
+    saw_both_outcomes(prop, seen)
 
 
 SPEC = b"""name = "fuzz"
@@ -200,27 +236,39 @@ plugin = "serial"
 """
 
 
-@PROPERTY
-@given(choice=inputs)
-def test_study_specs(folder, choice):
-    from lmplace.study.spec import load_spec
+def test_study_specs(folder):
+    seen: set[str] = set()
 
-    path = folder / "fuzz.toml"
-    path.write_bytes(_content(SPEC, choice))
-    _result_or_refusal(load_spec, path)
+    @PROPERTY
+    @given(choice=inputs)
+    def prop(choice):
+        from lmplace.study.spec import load_spec
+
+        path = folder / "fuzz.toml"
+        path.write_bytes(_content(SPEC, choice))
+        back = _result_or_refusal(load_spec, path)
+        seen.add(_outcome(back))
+
+    saw_both_outcomes(prop, seen)
 
 
 AMCL = (Path(__file__).resolve().parents[2] / "examples" / "nav2_params.yaml").read_bytes()
 
 
-@PROPERTY
-@given(choice=inputs)
-def test_amcl_parameter_files(folder, choice):
-    from lmplace.localization.amcl import read_amcl_params
+def test_amcl_parameter_files(folder):
+    seen: set[str] = set()
 
-    path = folder / "fuzz-amcl.yaml"
-    path.write_bytes(_content(AMCL, choice))
-    _result_or_refusal(read_amcl_params, path)
+    @PROPERTY
+    @given(choice=inputs)
+    def prop(choice):
+        from lmplace.localization.amcl import read_amcl_params
+
+        path = folder / "fuzz-amcl.yaml"
+        path.write_bytes(_content(AMCL, choice))
+        back = _result_or_refusal(read_amcl_params, path)
+        seen.add(_outcome(back))
+
+    saw_both_outcomes(prop, seen)
 
 
 CHECKPOINT = (b'{"format":"lmplace-place-checkpoint","version":1,"inputs":{"map":{"file":'
@@ -228,16 +276,22 @@ CHECKPOINT = (b'{"format":"lmplace-place-checkpoint","version":1,"inputs":{"map"
               b'"picks":[[3,0.25],[7,0.5]],"done":false,"summary":null}')
 
 
-@PROPERTY
-@given(choice=inputs)
-def test_placement_checkpoints(folder, choice):
-    from lmplace.placement.checkpoint import read_checkpoint
+def test_placement_checkpoints(folder):
+    seen: set[str] = set()
 
-    path = folder / "checkpoint.json"
-    path.write_bytes(_content(CHECKPOINT, choice))
-    back = _result_or_refusal(read_checkpoint, path)
-    if not isinstance(back, Exception):  # what is read is usable: ids and objectives checked
-        assert all(isinstance(s, int) and s >= 0 and v == v for s, v in back.picks)
+    @PROPERTY
+    @given(choice=inputs)
+    def prop(choice):
+        from lmplace.placement.checkpoint import read_checkpoint
+
+        path = folder / "checkpoint.json"
+        path.write_bytes(_content(CHECKPOINT, choice))
+        back = _result_or_refusal(read_checkpoint, path)
+        seen.add(_outcome(back))
+        if not isinstance(back, Exception):  # what is read is usable: ids and objectives checked
+            assert all(isinstance(s, int) and s >= 0 and v == v for s, v in back.picks)
+
+    saw_both_outcomes(prop, seen)
 
 
 def test_the_unmutated_inputs_are_read(folder):
@@ -249,9 +303,13 @@ def test_the_unmutated_inputs_are_read(folder):
     assert load_spec(folder / "base.toml").name == "fuzz"
 
 
-def test_the_properties_saw_both_outcomes():
-    """Mutations are mild enough that some inputs still read and some are refused."""
-    if len(OUTCOMES) < 8:
-        pytest.skip("run with the property tests above")
-    for name, seen in OUTCOMES.items():
-        assert seen == {"read", "refused"}, name
+def test_a_property_whose_examples_saw_one_outcome_fails():
+    seen: set[str] = set()
+
+    @PROPERTY
+    @given(choice=inputs)
+    def prop(choice):
+        seen.add("refused")
+
+    with pytest.raises(AssertionError, match="all"):
+        saw_both_outcomes(prop, seen)
