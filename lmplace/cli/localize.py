@@ -174,7 +174,62 @@ def localize(
 ) -> None:
     """Localize along random trajectories (paper Fig. 4) or a real log (--log, Fig. 8)."""
     from lmplace._io import output_folder
+    from lmplace.cli._common import read_amcl, resolve_sensor_options
     from lmplace.resources import check_filter_memory
+
+    _check_flags(seed=seed, beams=beams, radius=radius, converged=converged, log=log,
+                 mode=mode, source=source, map_transform=map_transform,
+                 sign_from_truth=odometry_sign_from_truth,
+                 counts={"--trajectories": trajectories, "--steps": steps,
+                         "--particles": particles, "--runs": runs, "--beam-step": beam_step,
+                         "--max-beams": max_beams})
+    mode = mode or "tracking"
+    check_filter_memory(particles)
+    output_folder(out)
+    amcl = None if amcl_params is None else read_amcl(amcl_params, planning=False)
+    run = _run_options(dict(n_particles=particles, update_min_m=update_min_m,
+                            update_min_deg=update_min_deg), amcl)
+    particles = run.values["n_particles"]
+    if run.sources["n_particles"] == "amcl":
+        # AMCL allocates max_particles at start: estimate it before any filter exists
+        check_filter_memory(particles, what=f"a filter of {particles:,} particles "
+                            f"(max_particles of {amcl_params})")
+    given = _filter_flags(resampler=resampler, beam_step=beam_step,
+                          resample_neff_ratio=resample_neff, max_beams=max_beams,
+                          temperature=temperature, alphas=_alphas(alphas), z_rand=z_rand)
+    opts, make_localizer = _filter(localizer_name, preset, "simulated" if log is None
+                                   else mode, given, amcl)
+    m = load_map(map_path, map_kind, resolution)
+    ids = _landmark_ids(landmarks, m)
+    sensor_options = resolve_sensor_options(dict(
+        range_noise_m=range_noise, false_negative_rate=fn_rate, false_positive_rate=fp_rate,
+        fov_deg=fov_deg, n_beams=beams, max_range_m=max_range), amcl)
+    if log is None:
+        sensor = _sensor(sensor_name, sensor_options.values if sensor_name == "likelihood-field"
+                         # another sensor keeps its own defaults (a reflector scanner's 360°,
+                         # 30 m, 2 cm): it gets only the sensor flags given
+                         else sensor_options.from_("explicit"))
+        out.mkdir(parents=True, exist_ok=True)
+        _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, radius,
+                   opts, make_localizer)
+        return
+    recorded = _read_log(log, map_transform, dict(
+        scan_topic=scan_topic, odom_topic=odom_topic, truth_topic=truth_topic,
+        base_frame=base_frame), odometry_sign_from_truth)
+    sensor = _sensor(sensor_name, _log_sensor_options(sensor_options.values, recorded,
+                                                      fov_deg))
+    out.mkdir(parents=True, exist_ok=True)
+    _on_log(m, sensor, ids, recorded, Path(log).name, out, opts=opts, mode=mode,
+            particles=particles, seed=seed, radius=radius, converged=converged,
+            trial=dict(source=source, update_min_m=run.values["update_min_m"],
+                       update_min_deg=run.values["update_min_deg"],
+                       landmark_radius_m=landmark_radius, make_localizer=make_localizer))
+
+
+def _check_flags(*, seed, beams, radius, converged, log, mode, source, map_transform,
+                 sign_from_truth, counts: dict) -> None:
+    """The flags' values and combinations, each refused in one line naming the flag."""
+    from lmplace.localization.trials import LOG_MODES, LOG_SOURCES
     from lmplace.validation import (
         check_common_options,
         check_number,
@@ -185,83 +240,47 @@ def localize(
 
     check_common_options(beams=beams)
     check_seed(seed)
-    for option, value in (("--trajectories", trajectories), ("--steps", steps),
-                          ("--particles", particles), ("--runs", runs),
-                          ("--beam-step", beam_step), ("--max-beams", max_beams)):
+    for option, value in counts.items():
         check_whole(value, option)
     check_number(radius, "--radius", positive=True)
     check_number(converged, "--converged", positive=True)
     requires({"--mode": mode, "--map-transform": map_transform,
-              "--odometry-sign-from-truth": odometry_sign_from_truth or None}, "--log",
+              "--odometry-sign-from-truth": sign_from_truth or None}, "--log",
              log is not None)
-    mode = mode or "tracking"
-    check_filter_memory(particles)
-    output_folder(out)
-    from lmplace.cli._common import resolve_sensor_options
-    from lmplace.localization.figures import error_figure, fraction_figure
-    from lmplace.localization.option_order import resolve_options
-    from lmplace.localization.presets import preset_options
-    from lmplace.localization.trials import LOG_MODES, LOG_SOURCES
-
     if log is not None:
-        if mode not in LOG_MODES:
+        if (mode or "tracking") not in LOG_MODES:
             raise InputError(f"expected tracking or global, got {mode!r}", field="--mode")
         if source not in LOG_SOURCES:
             raise InputError(f"expected real or sim, got {source!r}", field="--source")
-    given: dict = {k: v for k, v in (("resampler", resampler), ("beam_step", beam_step),
-                                     ("resample_neff_ratio", resample_neff),
-                                     ("max_beams", max_beams), ("temperature", temperature),
-                                     ("alphas", _alphas(alphas))) if v is not None}
+
+
+def _filter_flags(*, z_rand, **flags) -> dict:
+    """The localizer options of the filter flags given (``--z-rand`` sets ``z_hit`` too)."""
+    given = {k: v for k, v in flags.items() if v is not None}
     if z_rand is not None:
         given.update(z_hit=1.0 - z_rand, z_rand=z_rand)
-    sensor_flags = dict(range_noise_m=range_noise, false_negative_rate=fn_rate,
-                        false_positive_rate=fp_rate, fov_deg=fov_deg, n_beams=beams,
-                        max_range_m=max_range)
-    amcl = None
-    if amcl_params is not None:
-        from lmplace.cli._common import read_amcl
+    return given
 
-        amcl = read_amcl(amcl_params, planning=False)
-    run = _run_options(dict(n_particles=particles, update_min_m=update_min_m,
-                            update_min_deg=update_min_deg), amcl)
-    particles, update_min_m, update_min_deg = (run.values[k] for k in (
-        "n_particles", "update_min_m", "update_min_deg"))
-    if run.sources["n_particles"] == "amcl":
-        # AMCL allocates max_particles at start: estimate it before any filter exists
-        check_filter_memory(particles, what=f"a filter of {particles:,} particles "
-                            f"(max_particles of {amcl_params})")
+
+def _filter(localizer_name: str, preset: str, kind: str, given: dict, amcl):
+    """``(options, factory)`` of the localizer: its options in the one order (flags > AMCL
+    file > preset, lmplace.localization.option_order), checked before any map is read."""
+    from lmplace.localization.option_order import resolve_options
+    from lmplace.localization.presets import preset_options
+
     filters = resolve_options(explicit=given, amcl=None if amcl is None else amcl.filter,
-                              preset=preset_options(preset, "simulated" if log is None
-                                                    else mode))
+                              preset=preset_options(preset, kind))
     opts = _for_localizer(localizer_name, filters.values, filters.from_("explicit", "amcl"))
     labels = {k: _filter_label(k, filters.sources[k], preset) for k in opts}
-    make_localizer = _localizer(localizer_name, opts, labels)
+    return opts, _localizer(localizer_name, opts, labels)
 
-    m = load_map(map_path, map_kind, resolution)
-    ids = ()
-    if landmarks is not None:
-        from lmplace.placement.landmarks import read_landmarks
 
-        ids = tuple(int(i) for i in read_landmarks(landmarks, m))
-    sensor_options = resolve_sensor_options(sensor_flags, amcl)
-    if log is None:
-        sensor = _sensor(sensor_name, sensor_options.values if sensor_name == "likelihood-field"
-                         # another sensor keeps its own defaults (a reflector scanner's 360°,
-                         # 30 m, 2 cm): it gets only the sensor flags given
-                         else sensor_options.from_("explicit"))
-        out.mkdir(parents=True, exist_ok=True)
-        _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, radius,
-                   opts, fraction_figure, make_localizer)
-    else:
-        trial = dict(source=source, update_min_m=update_min_m, update_min_deg=update_min_deg,
-                     landmark_radius_m=landmark_radius, make_localizer=make_localizer)
-        topics = dict(scan_topic=scan_topic, odom_topic=odom_topic, truth_topic=truth_topic,
-                      base_frame=base_frame, sign_from_truth=odometry_sign_from_truth)
-        model = {k: v for k, v in sensor_options.values.items()
-                 if k not in ("fov_deg", "n_beams", "max_range_m")}  # the log's
-        _on_log(m, ids, log, map_transform, mode, particles, seed, radius, converged,
-                sensor_options.values.get("max_range_m"), fov_deg, out, opts, trial,
-                sensor_name, model, error_figure, topics)
+def _landmark_ids(landmarks: Path | None, m) -> tuple[int, ...]:
+    if landmarks is None:
+        return ()
+    from lmplace.placement.landmarks import read_landmarks
+
+    return tuple(int(i) for i in read_landmarks(landmarks, m))
 
 
 def _run_options(flags: dict, amcl):
@@ -327,7 +346,8 @@ def _sensor(name: str, options: dict):
 
 
 def _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, radius, opts,
-               fraction_figure, make_localizer):
+               make_localizer):
+    from lmplace.localization.figures import fraction_figure
     from lmplace.localization.runs import simulate_global, summarize_fraction
 
     with progress_bar("global localization", trajectories * runs) as advance:
@@ -349,20 +369,13 @@ def _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, 
     console.print(f"wrote {out / 'localization.csv'} and {out / 'fraction.png'}")
 
 
-def _on_log(m, ids, log_path, map_transform, mode, particles, seed, radius, converged,
-            max_range, fov_deg, out, opts, trial, sensor_name, sensor_options, error_figure,
-            topics):
-    import numpy as np
-
-    from lmplace.cli._common import read_recorded_log
-    from lmplace.localization.runs import log_run
-    from lmplace.localization.trials import log_sensor_options
+def _read_log(path: Path, map_transform: str | None, topics: dict, sign_from_truth: bool):
+    """The recorded log in the map's frame, with the odometry correction if asked for."""
+    from lmplace.cli._common import read_recorded_log, say
     from lmplace.maps.carmen import MapTransform
 
-    sign_from_truth = topics.pop("sign_from_truth", False)
-    log = read_recorded_log(log_path, **topics)
+    log = read_recorded_log(path, **topics)
     if sign_from_truth:
-        from lmplace.cli._common import say
         from lmplace.maps.logs import odometry_sign_from_truth
 
         log = odometry_sign_from_truth(log)
@@ -370,26 +383,33 @@ def _on_log(m, ids, log_path, map_transform, mode, particles, seed, radius, conv
             "translations taken from the truth (--odometry-sign-from-truth)")
     if map_transform:
         log = log.transformed(MapTransform.parse(map_transform))
-    log_fov = math.degrees(float(log.bearings_rad[-1] - log.bearings_rad[0])) or fov_deg
-    sensor = _sensor(sensor_name, log_sensor_options(sensor_options, log.n_beams, log_fov,
-                                                     max_range))
-    out.mkdir(parents=True, exist_ok=True)
-    with progress_bar(f"{mode} on {Path(log_path).name}", None) as advance:
-        trace = log_run(m, sensor, log, mode=mode, n_particles=particles, seed=seed,
-                        landmark_ids=ids, radius_m=radius,
-                        progress=lambda t: advance(t + 1), **trial, **opts)
-    _write_csv(out / "localization.csv", trace.rows())
-    conv = trace.convergence(converged)
-    fig = error_figure({mode: trace.error_m}, converged_at={mode: conv},
-                       title=f"{Path(log_path).name}: {mode}, {particles} particles")
-    from lmplace._io import save_figure
+    return log
 
+
+def _log_sensor_options(options: dict, log, fov_deg: float) -> dict:
+    """The resolved sensor options with the log's beams and field of view (``--fov-deg``
+    where the log's bearings span none)."""
+    from lmplace.localization.trials import log_sensor_options
+
+    model = {k: v for k, v in options.items() if k not in ("fov_deg", "n_beams", "max_range_m")}
+    log_fov = math.degrees(float(log.bearings_rad[-1] - log.bearings_rad[0])) or fov_deg
+    return log_sensor_options(model, log.n_beams, log_fov, options.get("max_range_m"))
+
+
+def _on_log(m, sensor, ids, log, name: str, out: Path, *, opts, mode, particles, seed, radius,
+            converged, trial) -> None:
+    from lmplace._io import save_figure
+    from lmplace.localization.figures import error_figure
+    from lmplace.localization.runs import localize_log
+
+    with progress_bar(f"{mode} on {name}", None) as advance:
+        result = localize_log(m, sensor, log, mode=mode, n_particles=particles, seed=seed,
+                              landmark_ids=ids, radius_m=radius, converged_m=converged,
+                              progress=lambda t: advance(t + 1), **trial, **opts)
+    _write_csv(out / "localization.csv", result.trace.rows())
+    fig = error_figure({mode: result.trace.error_m}, converged_at={mode: result.converged_at},
+                       title=f"{name}: {mode}, {particles} particles")
     save_figure(fig, out / "error.png", dpi=120)
-    after = trace.error_m[conv - 1:] if conv else trace.error_m[:0]
-    verdict = (f"converged after {conv} update{'s' if conv != 1 else ''}" if conv
-               else f"did not converge (error below {converged:g} m to the end)")
-    console.print(f"{len(trace)} updates of {len(log)} scans, {particles} particles, {mode}: "
-                  f"RMSE {trace.rmse_m:.3f} m, max error {trace.max_error_m:.3f} m, {verdict}"
-                  + (f" (RMSE after convergence {np.sqrt(np.mean(after**2)):.3f} m)"
-                     if len(after) else ""))
+    console.print(f"{len(result.trace)} updates of {result.n_scans} scans, {particles} "
+                  f"particles, {mode}: {result.line()}")
     console.print(f"wrote {out / 'localization.csv'} and {out / 'error.png'}")

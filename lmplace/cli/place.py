@@ -163,7 +163,7 @@ def place_command(
     """
     from lmplace._io import output_folder
     from lmplace.cli._common import map_options
-    from lmplace.placement.place import PlaceJob, map_jobs, run_place_job
+    from lmplace.placement.place import PlaceJob, map_jobs
     from lmplace.registry import get_registry
     from lmplace.validation import (
         check_at_most,
@@ -226,11 +226,20 @@ def place_command(
         jobs = [PlaceJob(map_path=str(map_paths[0]), out=str(out), seed=seed, **job_options)]
     else:
         jobs = map_jobs(map_paths, out, seed=seed, **job_options)
+    _run_jobs(jobs, out, placer=placer, count=options.get("count"), executor=executor,
+              address=address, workers=workers)
+
+
+def _run_jobs(jobs, out: Path, *, placer: str, count: int | None, executor: str | None,
+              address: str | None, workers: int | None) -> None:
+    """Run the place jobs (here, or on ``executor``) and print their summaries."""
+    from lmplace.placement.place import run_place_job
+
     cold = not kernels_cached()
     if cold and not is_quiet():
         typer.echo(COMPILING, err=True)
     if len(jobs) == 1 and executor is None:
-        with progress_bar(f"placing ({placer})", options.get("count")) as advance:
+        with progress_bar(f"placing ({placer})", count) as advance:
             if cold:
                 advance(0, status=COMPILING)
             summary = run_place_job(jobs[0], progress=lambda e: advance(e.picks,
@@ -364,12 +373,10 @@ def _objective_options(objective: str, miss_rate, miss_samples, seed: int,
                        count: int | None) -> dict:
     """Options of the objective plugin from ``--miss-rate`` / ``--miss-samples``; refused,
     in one line, with another objective or out of range."""
+    from lmplace.placement.place import check_stop_rule
     from lmplace.validation import check_number, check_whole
 
-    if objective == "worst-one" and count is None:
-        raise InputError("--objective worst-one needs --count N: its first pick never gains "
-                         "(losing the only landmark leaves none), so the stop rule would "
-                         "place nothing", field="--count")
+    check_stop_rule(objective, count, labels={"objective": "--objective", "count": "--count"})
     if objective != "robust-avg":
         for flag, value in (("--miss-rate", miss_rate), ("--miss-samples", miss_samples)):
             if value is not None:

@@ -9,6 +9,7 @@ Each function returns values (arrays, rows); the CLI prints and writes them.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -27,7 +28,8 @@ from lmplace.localization.trials import (
     run_localizer,
 )
 
-__all__ = ["DEFAULT_CONVERGED_M", "RunTrace", "global_localization", "log_run", "run_filter",
+__all__ = ["DEFAULT_CONVERGED_M", "LogLocalization", "RunTrace", "global_localization",
+           "localize_log", "log_run", "run_filter",
            "simulate_global", "simulation_rows", "summarize_fraction"]
 
 
@@ -95,6 +97,56 @@ def log_run(map: MapModel, sensor: SensorModel, log, *, mode: str = "tracking",
     return log_trial(map, sensor, log, landmark_ids=landmark_ids, mode=mode, seed=seed,
                      particles=n_particles, options=options, tracking_std=init_std,
                      radius_m=radius_m, progress=progress, **trial)
+
+
+@dataclass(frozen=True)
+class LogLocalization:
+    """One filter run over a recorded log (:func:`localize_log`) with its convergence.
+
+    Attributes
+    ----------
+    trace : RunTrace
+        Per-update metrics.
+    n_scans : int
+        Scans in the log (``len(trace)`` of them were integrated).
+    converged_m : float
+        The error the mean pose must stay below to count as converged, metres.
+    converged_at : int or None
+        Updates until it stays below (:meth:`RunTrace.convergence`); None if it never does.
+    """
+
+    trace: RunTrace
+    n_scans: int
+    converged_m: float
+    converged_at: int | None
+
+    @property
+    def rmse_after_convergence_m(self) -> float | None:
+        """RMSE of the mean-pose error from the update that converged on (None: never)."""
+        if not self.converged_at:
+            return None
+        after = self.trace.error_m[self.converged_at - 1:]
+        return float(np.sqrt(np.mean(after ** 2))) if len(after) else None
+
+    def line(self) -> str:
+        """``RMSE ... m, max error ... m, converged after n updates (RMSE after convergence
+        ... m)``, or ``did not converge (...)``."""
+        conv = self.converged_at
+        verdict = (f"converged after {conv} update{'s' if conv != 1 else ''}" if conv
+                   else f"did not converge (error below {self.converged_m:g} m to the end)")
+        after = self.rmse_after_convergence_m
+        return (f"RMSE {self.trace.rmse_m:.3f} m, max error {self.trace.max_error_m:.3f} m, "
+                f"{verdict}" + (f" (RMSE after convergence {after:.3f} m)"
+                                if after is not None else ""))
+
+
+def localize_log(map: MapModel, sensor: SensorModel, log, *,
+                 converged_m: float = DEFAULT_CONVERGED_M, **options) -> LogLocalization:
+    """:func:`log_run` over ``log`` and its convergence below ``converged_m`` (what
+    ``lmplace localize --log`` reports); ``options`` are those of :func:`log_run`."""
+    trace = log_run(map, sensor, log, **options)
+    return LogLocalization(trace, len(log), float(converged_m),
+                           trace.convergence(converged_m))
 
 
 def simulate_global(map: MapModel, sensor: SensorModel, landmark_ids: Sequence[int], *,

@@ -92,6 +92,36 @@ class PickProgress:
     n_candidates: int
 
 
+#: Objectives the greedy stop rule cannot stop on its own, with why: they need a count.
+NEEDS_COUNT = {"worst-one": "its first pick never gains (losing the only landmark leaves "
+                            "none), so the stop rule would place nothing"}
+
+
+def check_stop_rule(objective: str, count: int | None, *,
+                    labels: dict[str, str] | None = None) -> None:
+    """Refuse an objective the stop rule cannot end (:data:`NEEDS_COUNT`) without a count.
+
+    Parameters
+    ----------
+    objective : str
+        The objective plugin's name.
+    count : int or None
+        The number of landmarks to place (None: the stop rule decides).
+    labels : dict, optional
+        How the caller spells ``objective`` and ``count`` (the CLI: ``--objective``,
+        ``--count``), for the message and the error's field.
+
+    Raises
+    ------
+    InputError
+        One line naming the count's label.
+    """
+    if objective in NEEDS_COUNT and count is None:
+        labels = {"objective": "objective", "count": "count", **(labels or {})}
+        raise InputError(f"{labels['objective']} {objective} needs {labels['count']} N: "
+                         f"{NEEDS_COUNT[objective]}", field=labels["count"])
+
+
 def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "avg",
           sensor: SensorModel | None = None, engine: str = "fast", n_theta: int = 4,
           normalization: str = "self", forbidden=None, mountable=None, existing_ids=(),
