@@ -64,37 +64,33 @@ def _hide_flag_types() -> None:
 _hide_flag_types()
 
 MapKindOption = typer.Option(None, "--map-kind", help="Map plugin (default: by file type).",
-    rich_help_panel=MAP_PANEL)
+                             rich_help_panel=MAP_PANEL)
 ResolutionOption = typer.Option(0.5, "--resolution", help="Working resolution, metres.",
-    rich_help_panel=MAP_PANEL)
+                                rich_help_panel=MAP_PANEL)
 HeadingsOption = typer.Option(4, "--headings", help="Headings per cell (n_theta).",
-    rich_help_panel=MAP_PANEL)
+                              rich_help_panel=MAP_PANEL)
 FovOption = typer.Option(180.0, "--fov-deg", help="Laser field of view, degrees.",
-    rich_help_panel=SENSOR_PANEL)
-BeamsOption = typer.Option(61, "--beams", help="Beams per scan.",
-    rich_help_panel=SENSOR_PANEL)
+                         rich_help_panel=SENSOR_PANEL)
+BeamsOption = typer.Option(61, "--beams", help="Beams per scan.", rich_help_panel=SENSOR_PANEL)
 MaxRangeOption = typer.Option(10.0, "--max-range", help="Laser range limit, metres.",
-    rich_help_panel=SENSOR_PANEL)
+                              rich_help_panel=SENSOR_PANEL)
 SensorOption = typer.Option("likelihood-field", "--sensor",
                             help="Sensor plugin (`lmplace plugins --kind sensor`).",
-    rich_help_panel=SENSOR_PANEL)
+                            rich_help_panel=SENSOR_PANEL)
 EngineOption = typer.Option("fast", "--engine",
                             help="Uniqueness engine plugin: fast, reference (eq. 5 over all "
                                  "pairs; slow) or an installed one (`lmplace plugins --kind "
-                                 "engine`).",
-    rich_help_panel=EXECUTION_PANEL)
+                                 "engine`).", rich_help_panel=EXECUTION_PANEL)
 NormalizationOption = typer.Option(
     "self", "--normalization", help="self (posterior of the true state) or bound (the "
-    "paper's).",
-    rich_help_panel=PLACEMENT_PANEL)
+    "paper's).", rich_help_panel=PLACEMENT_PANEL)
 CandidatesOption = typer.Option(
     "visible", "--candidates", help="Candidate sites: visible (hit by an ideal beam; N of the "
     "stop rule) or occupied (every occupied cell, the paper's set).",
     rich_help_panel=PLACEMENT_PANEL)
 CellValueOption = typer.Option(
     "mean", "--cell-value", help="What a cell of the figure shows: mean (default) or min of "
-    "U_n over its headings.",
-    rich_help_panel=PLACEMENT_PANEL)
+    "U_n over its headings.", rich_help_panel=PLACEMENT_PANEL)
 
 #: CLI flags of sensor options, for messages naming what the user typed.
 SENSOR_FLAGS = {"fov_deg": "--fov-deg", "n_beams": "--beams", "max_range_m": "--max-range",
@@ -134,8 +130,7 @@ OccupiedThreshOption = typer.Option(
     rich_help_panel=MAP_PANEL)
 FreeThreshOption = typer.Option(
     None, "--free-thresh", help="Override the map YAML's free_thresh (0..1, below "
-    "--occupied-thresh): pixels lighter than this are free.",
-    rich_help_panel=MAP_PANEL)
+    "--occupied-thresh): pixels lighter than this are free.", rich_help_panel=MAP_PANEL)
 
 
 def map_options(occupied_thresh: float | None, free_thresh: float | None) -> dict[str, float]:
@@ -183,7 +178,7 @@ def make_sensor(fov_deg: float, n_beams: int, max_range_m: float, *,
 AmclParamsOption = typer.Option(None, "--amcl-params", help="Your AMCL parameters (nav2 params "
                                 "YAML or ROS 1 amcl YAML): the sensor model's sigma_hit and "
                                 "laser_likelihood_max_dist (docs/localization.md).",
-    rich_help_panel=SENSOR_PANEL)
+                                rich_help_panel=SENSOR_PANEL)
 
 
 #: The sensor option of each sensor flag -> the command's parameter name (``given_flags``).
@@ -377,18 +372,15 @@ def progress_bar(description: str, total: int | None = None) -> Iterator[Callabl
 
 # -- recorded logs (CARMEN files and ROS bags) ------------------------------------------------
 ScanTopicOption = typer.Option(None, "--scan-topic", help="ROS bag: sensor_msgs/LaserScan "
-                               "topic (default: the only one).",
-    rich_help_panel=LOG_PANEL)
+                               "topic (default: the only one).", rich_help_panel=LOG_PANEL)
 OdomTopicOption = typer.Option(None, "--odom-topic", help="ROS bag: nav_msgs/Odometry topic "
                                "(default: the only one, else /tf odom -> --base-frame).",
-    rich_help_panel=LOG_PANEL)
+                               rich_help_panel=LOG_PANEL)
 TruthTopicOption = typer.Option(None, "--truth-topic", help="ROS bag: ground-truth pose topic "
                                 "(default: /ground_truth-like topics, else /tf map -> "
-                                "--base-frame, else the odometry).",
-    rich_help_panel=LOG_PANEL)
+                                "--base-frame, else the odometry).", rich_help_panel=LOG_PANEL)
 BaseFrameOption = typer.Option("base_link", "--base-frame", help="ROS bag: the robot's frame "
-                               "in /tf.",
-    rich_help_panel=LOG_PANEL)
+                               "in /tf.", rich_help_panel=LOG_PANEL)
 
 
 def read_recorded_log(path, *, scan_topic=None, odom_topic=None, truth_topic=None,

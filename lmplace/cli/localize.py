@@ -64,60 +64,32 @@ def localize(
     map_kind: str = MapKindOption,
     resolution: float = ResolutionOption,
     landmarks: Path = typer.Option(None, "--landmarks", help="Landmark layout (landmarks.yaml "
-                                   "or .csv) installed in the map.",
-        rich_help_panel=MAP_PANEL),
-    trajectories: int = typer.Option(10, "--trajectories", help="Random trajectories.",
-        rich_help_panel=EXECUTION_PANEL),
-    steps: int = typer.Option(10, "--steps", help="Measurement steps per trajectory.",
-        rich_help_panel=EXECUTION_PANEL),
+                                   "or .csv) installed in the map.", rich_help_panel=MAP_PANEL),
+    sensor_name: str = typer.Option("likelihood-field", "--sensor", help="Sensor plugin "
+                                    "(see `lmplace plugins --kind sensor`).",
+                                    rich_help_panel=SENSOR_PANEL),
+    fov_deg: float = FovOption,
+    beams: int = typer.Option(61, "--beams", help="Simulated beams per scan (logs: the log's).",
+                              rich_help_panel=SENSOR_PANEL),
+    max_range: float = typer.Option(None, "--max-range", help="Laser range limit, metres "
+                                    "(default: the sensor's, 10).", rich_help_panel=SENSOR_PANEL),
+    range_noise: float = typer.Option(0.05, "--range-noise", help="Simulated range noise std, m.",
+                                      rich_help_panel=SENSOR_PANEL),
+    fn_rate: float = typer.Option(0.05, "--fn-rate", help="Landmark false negatives (simulated "
+                                  "detections).", rich_help_panel=SENSOR_PANEL),
+    fp_rate: float = typer.Option(0.01, "--fp-rate", help="Landmark false positives (simulated "
+                                  "detections).", rich_help_panel=SENSOR_PANEL),
     particles: int = typer.Option(10000, "--particles", help="Particles.",
-        rich_help_panel=FILTER_PANEL),
-    runs: int = typer.Option(1, "--runs", help="Filter runs per trajectory.",
-        rich_help_panel=EXECUTION_PANEL),
-    seed: int = typer.Option(0, "--seed", help="Seed of trajectories and filter.",
-        rich_help_panel=EXECUTION_PANEL),
-    radius: float = typer.Option(1.5, "--radius", help="Radius of the 'near the truth' "
-                                 "fraction, metres.",
-        rich_help_panel=EXECUTION_PANEL),
-    log: Path = typer.Option(None, "--log", help="Run on a recorded log instead of simulated "
-                             "trajectories: a CARMEN log (corrected poses are the truth), a ROS "
-                             "1 .bag or a ROS 2 bag folder.",
-        rich_help_panel=LOG_PANEL),
-    scan_topic: str = ScanTopicOption,
-    odom_topic: str = OdomTopicOption,
-    truth_topic: str = TruthTopicOption,
-    base_frame: str = BaseFrameOption,
+                                  rich_help_panel=FILTER_PANEL),
     amcl_params: Path = typer.Option(None, "--amcl-params", help="Your AMCL parameters (nav2 "
                                      "params YAML or ROS 1 amcl YAML): weighting, sigma_hit, "
                                      "z_hit/z_rand, beams, alphas, KLD particle counts, update "
                                      "thresholds (docs/localization.md).",
-        rich_help_panel=FILTER_PANEL),
-    map_transform: str = typer.Option(None, "--map-transform",
-                                      help="x,y,yaw_deg from the log's frame to the map's.",
-        rich_help_panel=LOG_PANEL),
-    mode: str = typer.Option(None, "--mode", help="With --log: tracking (default) or global.",
-        rich_help_panel=LOG_PANEL),
-    source: str = typer.Option("real", "--source", help="With --log: real scans (landmark "
-                               "detections simulated on them) or sim (scans simulated at the "
-                               "log's poses).",
-        rich_help_panel=LOG_PANEL),
-    update_min_m: float = typer.Option(0.5, "--update-min-m", help="With --log: integrate a "
-                                       "scan after this much travel, metres.",
-        rich_help_panel=LOG_PANEL),
-    update_min_deg: float = typer.Option(30.0, "--update-min-deg", help="With --log: ... or "
-                                         "this much turn, degrees.",
-        rich_help_panel=LOG_PANEL),
-    landmark_radius: float = typer.Option(0.4, "--landmark-radius", help="With --log: a real "
-                                          "beam ending this close to a landmark is a landmark "
-                                          "beam, metres.",
-        rich_help_panel=LOG_PANEL),
-    sensor_name: str = typer.Option("likelihood-field", "--sensor", help="Sensor plugin "
-                                    "(see `lmplace plugins --kind sensor`).",
-        rich_help_panel=SENSOR_PANEL),
+                                     rich_help_panel=FILTER_PANEL),
     localizer_name: str = typer.Option("mcl", "--localizer", help="Localizer plugin (see "
                                        "`lmplace plugins --kind localizer`); it gets the "
                                        "preset's options and the filter flags.",
-        rich_help_panel=FILTER_PANEL),
+                                       rich_help_panel=FILTER_PANEL),
     preset: str = typer.Option(DEFAULT_PRESET, "--preset", help="Filter settings: "
                                + ", ".join(PRESETS) + " (docs/localization.md). amcl: nav2's "
                                "likelihood_field weighting (1 + sum p^3, z_hit = z_rand = "
@@ -127,50 +99,66 @@ def localize(
                                "nav2's update trigger (|dx| or |dy| or |dtheta|); lmplace's: "
                                "the fixed --particles count and the --update-min-m/-deg "
                                "thresholds (--amcl-params adds nav2's KLD counts, thresholds "
-                               "and recovery).",
-        rich_help_panel=FILTER_PANEL),
-    fov_deg: float = FovOption,
-    beams: int = typer.Option(61, "--beams", help="Simulated beams per scan (logs: the log's).",
-        rich_help_panel=SENSOR_PANEL),
-    max_range: float = typer.Option(None, "--max-range", help="Laser range limit, metres "
-                                    "(default: the sensor's, 10).",
-        rich_help_panel=SENSOR_PANEL),
-    range_noise: float = typer.Option(0.05, "--range-noise", help="Simulated range noise std, m.",
-        rich_help_panel=SENSOR_PANEL),
-    fn_rate: float = typer.Option(0.05, "--fn-rate", help="Landmark false negatives (simulated "
-                                  "detections).",
-        rich_help_panel=SENSOR_PANEL),
-    fp_rate: float = typer.Option(0.01, "--fp-rate", help="Landmark false positives (simulated "
-                                  "detections).",
-        rich_help_panel=SENSOR_PANEL),
+                               "and recovery).", rich_help_panel=FILTER_PANEL),
     alphas: str = typer.Option(None, "--alphas", help="Odometry noise a1,a2,a3,a4.",
-        rich_help_panel=FILTER_PANEL),
+                               rich_help_panel=FILTER_PANEL),
     resampler: str = typer.Option(None, "--resampler", help="systematic (default), "
                                   "stratified, residual or multinomial.",
-        rich_help_panel=FILTER_PANEL),
+                                  rich_help_panel=FILTER_PANEL),
     resample_neff: float = typer.Option(None, "--resample-neff", help="Resample only when "
                                         "N_eff < this fraction of the particles.",
-        rich_help_panel=FILTER_PANEL),
+                                        rich_help_panel=FILTER_PANEL),
     beam_step: int = typer.Option(None, "--beam-step", help="Use every n-th beam (default 1).",
-        rich_help_panel=FILTER_PANEL),
+                                  rich_help_panel=FILTER_PANEL),
     max_beams: int = typer.Option(None, "--max-beams", help="At most this many beams "
-                                  "(default: the preset's).",
-        rich_help_panel=FILTER_PANEL),
+                                  "(default: the preset's).", rich_help_panel=FILTER_PANEL),
     temperature: float = typer.Option(None, "--temperature", help="Divide the scan "
                                       "log-likelihood by this (default: the preset's).",
-        rich_help_panel=FILTER_PANEL),
+                                      rich_help_panel=FILTER_PANEL),
     z_rand: float = typer.Option(None, "--z-rand", help="Weight of the uniform beam component "
                                  "(z_hit = 1 - z_rand; default: the preset's).",
-        rich_help_panel=FILTER_PANEL),
-    converged: float = typer.Option(1.0, "--converged", help="Error (m) the mean pose must "
-                                    "stay below to count as converged.",
-        rich_help_panel=EXECUTION_PANEL),
+                                 rich_help_panel=FILTER_PANEL),
+    log: Path = typer.Option(None, "--log", help="Run on a recorded log instead of simulated "
+                             "trajectories: a CARMEN log (corrected poses are the truth), a ROS "
+                             "1 .bag or a ROS 2 bag folder.", rich_help_panel=LOG_PANEL),
+    scan_topic: str = ScanTopicOption,
+    odom_topic: str = OdomTopicOption,
+    truth_topic: str = TruthTopicOption,
+    base_frame: str = BaseFrameOption,
+    map_transform: str = typer.Option(None, "--map-transform",
+                                      help="x,y,yaw_deg from the log's frame to the map's.",
+                                      rich_help_panel=LOG_PANEL),
+    mode: str = typer.Option(None, "--mode", help="With --log: tracking (default) or global.",
+                             rich_help_panel=LOG_PANEL),
+    source: str = typer.Option("real", "--source", help="With --log: real scans (landmark "
+                               "detections simulated on them) or sim (scans simulated at the "
+                               "log's poses).", rich_help_panel=LOG_PANEL),
+    update_min_m: float = typer.Option(0.5, "--update-min-m", help="With --log: integrate a "
+                                       "scan after this much travel, metres.",
+                                       rich_help_panel=LOG_PANEL),
+    update_min_deg: float = typer.Option(30.0, "--update-min-deg", help="With --log: ... or "
+                                         "this much turn, degrees.", rich_help_panel=LOG_PANEL),
+    landmark_radius: float = typer.Option(0.4, "--landmark-radius", help="With --log: a real "
+                                          "beam ending this close to a landmark is a landmark "
+                                          "beam, metres.", rich_help_panel=LOG_PANEL),
     odometry_sign_from_truth: bool = typer.Option(
         False, "--odometry-sign-from-truth", help="With --log: a CORRECTION of the log, not "
         "its reading: where the truth steps backward and the odometry forward (or the other "
         "way), negate the odometry's translation (for logs whose odometry never reverses, "
-        "e.g. Freiburg 079; `lmplace maps check-log`).",
-        rich_help_panel=LOG_PANEL),
+        "e.g. Freiburg 079; `lmplace maps check-log`).", rich_help_panel=LOG_PANEL),
+    trajectories: int = typer.Option(10, "--trajectories", help="Random trajectories.",
+                                     rich_help_panel=EXECUTION_PANEL),
+    steps: int = typer.Option(10, "--steps", help="Measurement steps per trajectory.",
+                              rich_help_panel=EXECUTION_PANEL),
+    runs: int = typer.Option(1, "--runs", help="Filter runs per trajectory.",
+                             rich_help_panel=EXECUTION_PANEL),
+    seed: int = typer.Option(0, "--seed", help="Seed of trajectories and filter.",
+                             rich_help_panel=EXECUTION_PANEL),
+    radius: float = typer.Option(1.5, "--radius", help="Radius of the 'near the truth' "
+                                 "fraction, metres.", rich_help_panel=EXECUTION_PANEL),
+    converged: float = typer.Option(1.0, "--converged", help="Error (m) the mean pose must "
+                                    "stay below to count as converged.",
+                                    rich_help_panel=EXECUTION_PANEL),
 ) -> None:
     """Localize along random trajectories (paper Fig. 4) or a real log (--log, Fig. 8)."""
     from lmplace._io import output_folder

@@ -24,21 +24,20 @@ app = typer.Typer()
 # Mount-point options, shared with ``lmplace place`` (docs/installing.md).
 MountHeightOption = typer.Option(0.3, "--mount-height",
                                  help="Height of the laser plane (stripe centre), metres.",
-    rich_help_panel=INSTALLER_PANEL)
+                                 rich_help_panel=INSTALLER_PANEL)
 StripeHitsOption = typer.Option(3, "--stripe-hits",
                                 help="Beam hits the stripe must give at the detection range.",
-    rich_help_panel=INSTALLER_PANEL)
+                                rich_help_panel=INSTALLER_PANEL)
 DetectionRangeOption = typer.Option(None, "--detection-range",
                                     help="Range for --stripe-hits, metres (default: max range).",
-    rich_help_panel=INSTALLER_PANEL)
+                                    rich_help_panel=INSTALLER_PANEL)
 LaserResolutionOption = typer.Option(None, "--laser-resolution-deg",
                                      help="Angle between beams of the real laser, degrees; "
                                           "sizes the stripe (default 0.5, or a --traffic "
-                                          "log's).",
-    rich_help_panel=INSTALLER_PANEL)
+                                          "log's).", rich_help_panel=INSTALLER_PANEL)
 StripeHeightOption = typer.Option(0.1, "--stripe-height",
                                   help="Vertical extent of the stripe, metres.",
-    rich_help_panel=INSTALLER_PANEL)
+                                  rich_help_panel=INSTALLER_PANEL)
 
 
 def mount_options(height_m, k_hits, detection_range_m, resolution_deg, stripe_height_m):

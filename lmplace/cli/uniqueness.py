@@ -36,26 +36,26 @@ def uniqueness(
     map_kind: str = MapKindOption,
     landmarks: str = typer.Option(None, "--landmarks", help="Landmark layout (landmarks.yaml "
                                   "or landmarks.csv from `lmplace place`).",
-        rich_help_panel=MAP_PANEL),
-    engine: str = EngineOption,
-    sensor: str = SensorOption,
+                                  rich_help_panel=MAP_PANEL),
     resolution: float = ResolutionOption,
     headings: int = HeadingsOption,
+    occupied_thresh: float = OccupiedThreshOption,
+    free_thresh: float = FreeThreshOption,
+    sensor: str = SensorOption,
     fov_deg: float = FovOption,
     beams: int = BeamsOption,
     max_range: float = MaxRangeOption,
+    amcl_params: str = AmclParamsOption,
     normalization: str = NormalizationOption,
     candidates: str = CandidatesOption,
     cell_value: str = CellValueOption,
+    engine: str = EngineOption,
     tau: float = typer.Option(None, "--tau", help="Fast engine: pairs below this relative "
                               "likelihood are dropped (default 1e-12).",
-        rich_help_panel=EXECUTION_PANEL),
+                              rich_help_panel=EXECUTION_PANEL),
     memory_limit_mb: float = typer.Option(None, "--memory-limit-mb", help="Refuse runs "
                                           "needing more (default: half the free RAM).",
-        rich_help_panel=EXECUTION_PANEL),
-    amcl_params: str = AmclParamsOption,
-    occupied_thresh: float = OccupiedThreshOption,
-    free_thresh: float = FreeThreshOption,
+                                          rich_help_panel=EXECUTION_PANEL),
 ) -> None:
     """Per-state uniqueness: uniqueness.csv (x, y, theta, U, U_n) and uniqueness.png."""
     from pathlib import Path
