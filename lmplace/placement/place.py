@@ -98,7 +98,7 @@ NEEDS_COUNT = {"worst-one": "its first pick never gains (losing the only landmar
 
 
 def check_stop_rule(objective: str, count: int | None, *,
-                    labels: dict[str, str] | None = None) -> None:
+                    labels: dict[str, str] | None = None, source=None) -> None:
     """Refuse an objective the stop rule cannot end (:data:`NEEDS_COUNT`) without a count.
 
     Parameters
@@ -109,7 +109,10 @@ def check_stop_rule(objective: str, count: int | None, *,
         The number of landmarks to place (None: the stop rule decides).
     labels : dict, optional
         How the caller spells ``objective`` and ``count`` (the CLI: ``--objective``,
-        ``--count``), for the message and the error's field.
+        ``--count``; a study spec: ``placement.objective``, ``placement.counts``), for the
+        message and the error's field.
+    source : str or path, optional
+        The file the options come from (the error's ``source``).
 
     Raises
     ------
@@ -119,7 +122,7 @@ def check_stop_rule(objective: str, count: int | None, *,
     if objective in NEEDS_COUNT and count is None:
         labels = {"objective": "objective", "count": "count", **(labels or {})}
         raise InputError(f"{labels['objective']} {objective} needs {labels['count']} N: "
-                         f"{NEEDS_COUNT[objective]}", field=labels["count"])
+                         f"{NEEDS_COUNT[objective]}", field=labels["count"], source=source)
 
 
 def place(map: MapModel, *, placer: str | Placer = "greedy", objective: str = "avg",

@@ -341,6 +341,11 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
     counts_value = p.get("counts", "auto")
     counts: tuple[int, ...] | str
     if counts_value == "auto":
+        from lmplace.placement.place import check_stop_rule
+
+        # "auto" is the greedy stop rule's count: an objective it cannot end needs counts
+        check_stop_rule(objective, None, source=source,
+                        labels={"objective": p.key("objective"), "count": p.key("counts")})
         counts = "auto"
     else:
         counts = p.int_list("counts", counts_value)
