@@ -9,6 +9,11 @@ from pathlib import Path
 import typer
 
 from lmplace.cli._common import (
+    EXECUTION_PANEL,
+    FILTER_PANEL,
+    LOG_PANEL,
+    MAP_PANEL,
+    SENSOR_PANEL,
     BaseFrameOption,
     FovOption,
     MapArgument,
@@ -59,43 +64,32 @@ def localize(
     map_kind: str = MapKindOption,
     resolution: float = ResolutionOption,
     landmarks: Path = typer.Option(None, "--landmarks", help="Landmark layout (landmarks.yaml "
-                                   "or .csv) installed in the map."),
-    trajectories: int = typer.Option(10, "--trajectories", help="Random trajectories."),
-    steps: int = typer.Option(10, "--steps", help="Measurement steps per trajectory."),
-    particles: int = typer.Option(10000, "--particles", help="Particles."),
-    runs: int = typer.Option(1, "--runs", help="Filter runs per trajectory."),
-    seed: int = typer.Option(0, "--seed", help="Seed of trajectories and filter."),
-    radius: float = typer.Option(1.5, "--radius", help="Radius of the 'near the truth' "
-                                 "fraction, metres."),
-    log: Path = typer.Option(None, "--log", help="Run on a recorded log instead of simulated "
-                             "trajectories: a CARMEN log (corrected poses are the truth), a ROS "
-                             "1 .bag or a ROS 2 bag folder."),
-    scan_topic: str = ScanTopicOption,
-    odom_topic: str = OdomTopicOption,
-    truth_topic: str = TruthTopicOption,
-    base_frame: str = BaseFrameOption,
+                                   "or .csv) installed in the map.", rich_help_panel=MAP_PANEL),
+    sensor_name: str = typer.Option("likelihood-field", "--sensor", help="Sensor plugin "
+                                    "(see `lmplace plugins --kind sensor`).",
+                                    rich_help_panel=SENSOR_PANEL),
+    fov_deg: float = FovOption,
+    beams: int = typer.Option(61, "--beams", help="Simulated beams per scan (logs: the log's).",
+                              rich_help_panel=SENSOR_PANEL),
+    max_range: float = typer.Option(None, "--max-range", help="Laser range limit, metres "
+                                    "(default: the sensor's, 10).", rich_help_panel=SENSOR_PANEL),
+    range_noise: float = typer.Option(0.05, "--range-noise", help="Simulated range noise std, m.",
+                                      rich_help_panel=SENSOR_PANEL),
+    fn_rate: float = typer.Option(0.05, "--fn-rate", help="Landmark false negatives (simulated "
+                                  "detections).", rich_help_panel=SENSOR_PANEL),
+    fp_rate: float = typer.Option(0.01, "--fp-rate", help="Landmark false positives (simulated "
+                                  "detections).", rich_help_panel=SENSOR_PANEL),
+    particles: int = typer.Option(10000, "--particles", help="Particles.",
+                                  rich_help_panel=FILTER_PANEL),
     amcl_params: Path = typer.Option(None, "--amcl-params", help="Your AMCL parameters (nav2 "
                                      "params YAML or ROS 1 amcl YAML): weighting, sigma_hit, "
                                      "z_hit/z_rand, beams, alphas, KLD particle counts, update "
-                                     "thresholds (docs/localization.md)."),
-    map_transform: str = typer.Option(None, "--map-transform",
-                                      help="x,y,yaw_deg from the log's frame to the map's."),
-    mode: str = typer.Option(None, "--mode", help="With --log: tracking (default) or global."),
-    source: str = typer.Option("real", "--source", help="With --log: real scans (landmark "
-                               "detections simulated on them) or sim (scans simulated at the "
-                               "log's poses)."),
-    update_min_m: float = typer.Option(0.5, "--update-min-m", help="With --log: integrate a "
-                                       "scan after this much travel, metres."),
-    update_min_deg: float = typer.Option(30.0, "--update-min-deg", help="With --log: ... or "
-                                         "this much turn, degrees."),
-    landmark_radius: float = typer.Option(0.4, "--landmark-radius", help="With --log: a real "
-                                          "beam ending this close to a landmark is a landmark "
-                                          "beam, metres."),
-    sensor_name: str = typer.Option("likelihood-field", "--sensor", help="Sensor plugin "
-                                    "(see `lmplace plugins --kind sensor`)."),
+                                     "thresholds (docs/localization.md).",
+                                     rich_help_panel=FILTER_PANEL),
     localizer_name: str = typer.Option("mcl", "--localizer", help="Localizer plugin (see "
                                        "`lmplace plugins --kind localizer`); it gets the "
-                                       "preset's options and the filter flags."),
+                                       "preset's options and the filter flags.",
+                                       rich_help_panel=FILTER_PANEL),
     preset: str = typer.Option(DEFAULT_PRESET, "--preset", help="Filter settings: "
                                + ", ".join(PRESETS) + " (docs/localization.md). amcl: nav2's "
                                "likelihood_field weighting (1 + sum p^3, z_hit = z_rand = "
@@ -105,39 +99,125 @@ def localize(
                                "nav2's update trigger (|dx| or |dy| or |dtheta|); lmplace's: "
                                "the fixed --particles count and the --update-min-m/-deg "
                                "thresholds (--amcl-params adds nav2's KLD counts, thresholds "
-                               "and recovery)."),
-    fov_deg: float = FovOption,
-    beams: int = typer.Option(61, "--beams", help="Simulated beams per scan (logs: the log's)."),
-    max_range: float = typer.Option(None, "--max-range", help="Laser range limit, metres "
-                                    "(default: the sensor's, 10)."),
-    range_noise: float = typer.Option(0.05, "--range-noise", help="Simulated range noise std, m."),
-    fn_rate: float = typer.Option(0.05, "--fn-rate", help="Landmark false negatives (simulated "
-                                  "detections)."),
-    fp_rate: float = typer.Option(0.01, "--fp-rate", help="Landmark false positives (simulated "
-                                  "detections)."),
-    alphas: str = typer.Option(None, "--alphas", help="Odometry noise a1,a2,a3,a4."),
+                               "and recovery).", rich_help_panel=FILTER_PANEL),
+    alphas: str = typer.Option(None, "--alphas", help="Odometry noise a1,a2,a3,a4.",
+                               rich_help_panel=FILTER_PANEL),
     resampler: str = typer.Option(None, "--resampler", help="systematic (default), "
-                                  "stratified, residual or multinomial."),
+                                  "stratified, residual or multinomial.",
+                                  rich_help_panel=FILTER_PANEL),
     resample_neff: float = typer.Option(None, "--resample-neff", help="Resample only when "
-                                        "N_eff < this fraction of the particles."),
-    beam_step: int = typer.Option(None, "--beam-step", help="Use every n-th beam (default 1)."),
+                                        "N_eff < this fraction of the particles.",
+                                        rich_help_panel=FILTER_PANEL),
+    beam_step: int = typer.Option(None, "--beam-step", help="Use every n-th beam (default 1).",
+                                  rich_help_panel=FILTER_PANEL),
     max_beams: int = typer.Option(None, "--max-beams", help="At most this many beams "
-                                  "(default: the preset's)."),
+                                  "(default: the preset's).", rich_help_panel=FILTER_PANEL),
     temperature: float = typer.Option(None, "--temperature", help="Divide the scan "
-                                      "log-likelihood by this (default: the preset's)."),
+                                      "log-likelihood by this (default: the preset's).",
+                                      rich_help_panel=FILTER_PANEL),
     z_rand: float = typer.Option(None, "--z-rand", help="Weight of the uniform beam component "
-                                 "(z_hit = 1 - z_rand; default: the preset's)."),
-    converged: float = typer.Option(1.0, "--converged", help="Error (m) the mean pose must "
-                                    "stay below to count as converged."),
+                                 "(z_hit = 1 - z_rand; default: the preset's).",
+                                 rich_help_panel=FILTER_PANEL),
+    log: Path = typer.Option(None, "--log", help="Run on a recorded log instead of simulated "
+                             "trajectories: a CARMEN log (corrected poses are the truth), a ROS "
+                             "1 .bag or a ROS 2 bag folder.", rich_help_panel=LOG_PANEL),
+    scan_topic: str = ScanTopicOption,
+    odom_topic: str = OdomTopicOption,
+    truth_topic: str = TruthTopicOption,
+    base_frame: str = BaseFrameOption,
+    map_transform: str = typer.Option(None, "--map-transform",
+                                      help="x,y,yaw_deg from the log's frame to the map's.",
+                                      rich_help_panel=LOG_PANEL),
+    mode: str = typer.Option(None, "--mode", help="With --log: tracking (default) or global.",
+                             rich_help_panel=LOG_PANEL),
+    source: str = typer.Option("real", "--source", help="With --log: real scans (landmark "
+                               "detections simulated on them) or sim (scans simulated at the "
+                               "log's poses).", rich_help_panel=LOG_PANEL),
+    update_min_m: float = typer.Option(0.5, "--update-min-m", help="With --log: integrate a "
+                                       "scan after this much travel, metres.",
+                                       rich_help_panel=LOG_PANEL),
+    update_min_deg: float = typer.Option(30.0, "--update-min-deg", help="With --log: ... or "
+                                         "this much turn, degrees.", rich_help_panel=LOG_PANEL),
+    landmark_radius: float = typer.Option(0.4, "--landmark-radius", help="With --log: a real "
+                                          "beam ending this close to a landmark is a landmark "
+                                          "beam, metres.", rich_help_panel=LOG_PANEL),
     odometry_sign_from_truth: bool = typer.Option(
         False, "--odometry-sign-from-truth", help="With --log: a CORRECTION of the log, not "
         "its reading: where the truth steps backward and the odometry forward (or the other "
         "way), negate the odometry's translation (for logs whose odometry never reverses, "
-        "e.g. Freiburg 079; `lmplace maps check-log`)."),
+        "e.g. Freiburg 079; `lmplace maps check-log`).", rich_help_panel=LOG_PANEL),
+    trajectories: int = typer.Option(10, "--trajectories", help="Random trajectories.",
+                                     rich_help_panel=EXECUTION_PANEL),
+    steps: int = typer.Option(10, "--steps", help="Measurement steps per trajectory.",
+                              rich_help_panel=EXECUTION_PANEL),
+    runs: int = typer.Option(1, "--runs", help="Filter runs per trajectory.",
+                             rich_help_panel=EXECUTION_PANEL),
+    seed: int = typer.Option(0, "--seed", help="Seed of trajectories and filter.",
+                             rich_help_panel=EXECUTION_PANEL),
+    radius: float = typer.Option(1.5, "--radius", help="Radius of the 'near the truth' "
+                                 "fraction, metres.", rich_help_panel=EXECUTION_PANEL),
+    converged: float = typer.Option(1.0, "--converged", help="Error (m) the mean pose must "
+                                    "stay below to count as converged.",
+                                    rich_help_panel=EXECUTION_PANEL),
 ) -> None:
     """Localize along random trajectories (paper Fig. 4) or a real log (--log, Fig. 8)."""
     from lmplace._io import output_folder
+    from lmplace.cli._common import read_amcl, resolve_sensor_options
     from lmplace.resources import check_filter_memory
+
+    _check_flags(seed=seed, beams=beams, radius=radius, converged=converged, log=log,
+                 mode=mode, source=source, map_transform=map_transform,
+                 sign_from_truth=odometry_sign_from_truth,
+                 counts={"--trajectories": trajectories, "--steps": steps,
+                         "--particles": particles, "--runs": runs, "--beam-step": beam_step,
+                         "--max-beams": max_beams})
+    mode = mode or "tracking"
+    check_filter_memory(particles)
+    output_folder(out)
+    amcl = None if amcl_params is None else read_amcl(amcl_params, planning=False)
+    run = _run_options(dict(n_particles=particles, update_min_m=update_min_m,
+                            update_min_deg=update_min_deg), amcl)
+    particles = run.values["n_particles"]
+    if run.sources["n_particles"] == "amcl":
+        # AMCL allocates max_particles at start: estimate it before any filter exists
+        check_filter_memory(particles, what=f"a filter of {particles:,} particles "
+                            f"(max_particles of {amcl_params})")
+    given = _filter_flags(resampler=resampler, beam_step=beam_step,
+                          resample_neff_ratio=resample_neff, max_beams=max_beams,
+                          temperature=temperature, alphas=_alphas(alphas), z_rand=z_rand)
+    opts, make_localizer = _filter(localizer_name, preset, "simulated" if log is None
+                                   else mode, given, amcl)
+    m = load_map(map_path, map_kind, resolution)
+    ids = _landmark_ids(landmarks, m)
+    sensor_options = resolve_sensor_options(dict(
+        range_noise_m=range_noise, false_negative_rate=fn_rate, false_positive_rate=fp_rate,
+        fov_deg=fov_deg, n_beams=beams, max_range_m=max_range), amcl)
+    if log is None:
+        sensor = _sensor(sensor_name, sensor_options.values if sensor_name == "likelihood-field"
+                         # another sensor keeps its own defaults (a reflector scanner's 360°,
+                         # 30 m, 2 cm): it gets only the sensor flags given
+                         else sensor_options.from_("explicit"))
+        out.mkdir(parents=True, exist_ok=True)
+        _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, radius,
+                   opts, make_localizer)
+        return
+    recorded = _read_log(log, map_transform, dict(
+        scan_topic=scan_topic, odom_topic=odom_topic, truth_topic=truth_topic,
+        base_frame=base_frame), odometry_sign_from_truth)
+    sensor = _sensor(sensor_name, _log_sensor_options(sensor_options.values, recorded,
+                                                      fov_deg))
+    out.mkdir(parents=True, exist_ok=True)
+    _on_log(m, sensor, ids, recorded, Path(log).name, out, opts=opts, mode=mode,
+            particles=particles, seed=seed, radius=radius, converged=converged,
+            trial=dict(source=source, update_min_m=run.values["update_min_m"],
+                       update_min_deg=run.values["update_min_deg"],
+                       landmark_radius_m=landmark_radius, make_localizer=make_localizer))
+
+
+def _check_flags(*, seed, beams, radius, converged, log, mode, source, map_transform,
+                 sign_from_truth, counts: dict) -> None:
+    """The flags' values and combinations, each refused in one line naming the flag."""
+    from lmplace.localization.trials import LOG_MODES, LOG_SOURCES
     from lmplace.validation import (
         check_common_options,
         check_number,
@@ -148,70 +228,69 @@ def localize(
 
     check_common_options(beams=beams)
     check_seed(seed)
-    for option, value in (("--trajectories", trajectories), ("--steps", steps),
-                          ("--particles", particles), ("--runs", runs),
-                          ("--beam-step", beam_step), ("--max-beams", max_beams)):
+    for option, value in counts.items():
         check_whole(value, option)
     check_number(radius, "--radius", positive=True)
     check_number(converged, "--converged", positive=True)
     requires({"--mode": mode, "--map-transform": map_transform,
-              "--odometry-sign-from-truth": odometry_sign_from_truth or None}, "--log",
+              "--odometry-sign-from-truth": sign_from_truth or None}, "--log",
              log is not None)
-    mode = mode or "tracking"
-    check_filter_memory(particles)
-    output_folder(out)
-    from lmplace.localization.figures import error_figure, fraction_figure
-    from lmplace.localization.presets import preset_options
-    from lmplace.localization.trials import LOG_MODES, LOG_SOURCES
-
     if log is not None:
-        if mode not in LOG_MODES:
+        if (mode or "tracking") not in LOG_MODES:
             raise InputError(f"expected tracking or global, got {mode!r}", field="--mode")
         if source not in LOG_SOURCES:
             raise InputError(f"expected real or sim, got {source!r}", field="--source")
-    given: dict = {k: v for k, v in (("resampler", resampler), ("beam_step", beam_step),
-                                     ("resample_neff_ratio", resample_neff),
-                                     ("max_beams", max_beams), ("temperature", temperature),
-                                     ("alphas", _alphas(alphas))) if v is not None}
+
+
+def _filter_flags(*, z_rand, **flags) -> dict:
+    """The localizer options of the filter flags given (``--z-rand`` sets ``z_hit`` too)."""
+    given = {k: v for k, v in flags.items() if v is not None}
     if z_rand is not None:
         given.update(z_hit=1.0 - z_rand, z_rand=z_rand)
-    labels = {k: FILTER_FLAGS[k] for k in given}
-    sensor_options = dict(range_noise_m=range_noise, false_negative_rate=fn_rate,
-                          false_positive_rate=fp_rate)
-    if amcl_params is not None:
-        given, particles, max_range, (update_min_m, update_min_deg) = _amcl(
-            amcl_params, given, sensor_options, max_range)
-        # AMCL allocates max_particles at start: estimate it before any filter exists
-        check_filter_memory(particles, what=f"a filter of {particles:,} particles "
-                            f"(max_particles of {amcl_params})")
-        labels = {k: labels.get(k, f"{k} (from --amcl-params)") for k in given}
-    opts = preset_options(preset, "simulated" if log is None else mode, **given)
-    opts = _for_localizer(localizer_name, opts, given)
-    labels = {k: labels.get(k, f"{k} (from --preset {preset}; --preset plain sets none)")
-              for k in opts}
-    make_localizer = _localizer(localizer_name, opts, labels)
+    return given
 
-    m = load_map(map_path, map_kind, resolution)
-    ids = ()
-    if landmarks is not None:
-        from lmplace.placement.landmarks import read_landmarks
 
-        ids = tuple(int(i) for i in read_landmarks(landmarks, m))
-    if log is None:
-        sensor = _sensor(sensor_name, _explicit_for(sensor_name, dict(
-            sensor_options, fov_deg=fov_deg, n_beams=beams,
-            **({} if max_range is None else {"max_range_m": max_range}))))
-        out.mkdir(parents=True, exist_ok=True)
-        _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, radius,
-                   opts, fraction_figure, make_localizer)
-    else:
-        trial = dict(source=source, update_min_m=update_min_m, update_min_deg=update_min_deg,
-                     landmark_radius_m=landmark_radius, make_localizer=make_localizer)
-        topics = dict(scan_topic=scan_topic, odom_topic=odom_topic, truth_topic=truth_topic,
-                      base_frame=base_frame, sign_from_truth=odometry_sign_from_truth)
-        _on_log(m, ids, log, map_transform, mode, particles, seed, radius, converged,
-                max_range, fov_deg, out, opts, trial, sensor_name, sensor_options, error_figure,
-                topics)
+def _filter(localizer_name: str, preset: str, kind: str, given: dict, amcl):
+    """``(options, factory)`` of the localizer: its options in the one order (flags > AMCL
+    file > preset, lmplace.localization.option_order), checked before any map is read."""
+    from lmplace.localization.option_order import resolve_options
+    from lmplace.localization.presets import preset_options
+
+    filters = resolve_options(explicit=given, amcl=None if amcl is None else amcl.filter,
+                              preset=preset_options(preset, kind))
+    opts = _for_localizer(localizer_name, filters.values, filters.from_("explicit", "amcl"))
+    labels = {k: _filter_label(k, filters.sources[k], preset) for k in opts}
+    return opts, _localizer(localizer_name, opts, labels)
+
+
+def _landmark_ids(landmarks: Path | None, m) -> tuple[int, ...]:
+    if landmarks is None:
+        return ()
+    from lmplace.placement.landmarks import read_landmarks
+
+    return tuple(int(i) for i in read_landmarks(landmarks, m))
+
+
+def _run_options(flags: dict, amcl):
+    """Particles and update thresholds: a flag given > the AMCL file's > the flag's default
+    (docs/localization.md, "Your AMCL parameters")."""
+    from lmplace.cli._common import given_flags
+    from lmplace.localization.option_order import resolve_options
+
+    parameters = {"n_particles": "particles"}
+    given = given_flags()
+    return resolve_options(
+        explicit={k: v for k, v in flags.items() if parameters.get(k, k) in given},
+        amcl=None if amcl is None else amcl.run, default=flags)
+
+
+def _filter_label(option: str, source: str, preset: str) -> str:
+    """How the user set a localizer option, for a message refusing it."""
+    if source == "explicit":
+        return FILTER_FLAGS[option]
+    if source == "amcl":
+        return f"{option} (from --amcl-params)"
+    return f"{option} (from --preset {preset}; --preset plain sets none)"
 
 
 #: CLI flags of localizer options, for messages naming what the user typed.
@@ -232,24 +311,6 @@ def _localizer(name: str, options: dict, labels: dict):
     return get_registry().get("localizer", name).factory
 
 
-#: The sensor options of the flags of this command.
-_SENSOR_PARAMETERS = {"fov_deg": "fov_deg", "n_beams": "beams", "max_range_m": "max_range",
-                      "range_noise_m": "range_noise", "false_negative_rate": "fn_rate",
-                      "false_positive_rate": "fp_rate"}
-
-
-def _explicit_for(sensor_name: str, options: dict) -> dict:
-    """The flags' defaults are the laser's (180°, 61 beams, its noise): another sensor gets
-    only the sensor flags given on the command line and keeps its own defaults (a reflector
-    scanner's 360°, 30 m, 2 cm)."""
-    if sensor_name == "likelihood-field":
-        return options
-    from lmplace.cli.coverage import given_flags
-
-    given = given_flags()
-    return {k: v for k, v in options.items() if _SENSOR_PARAMETERS.get(k, k) in given}
-
-
 def _for_localizer(name: str, opts: dict, given: dict) -> dict:
     """The options for the localizer ``name``: all of them, unless its factory says it takes
     no preset (``factory.uses_presets = False``, as ``reflector``, which has no MCL settings):
@@ -266,24 +327,6 @@ def _for_localizer(name: str, opts: dict, given: dict) -> dict:
     return {k: v for k, v in opts.items() if k in given}
 
 
-def _amcl(path: Path, given: dict, sensor_options: dict, max_range):
-    """AMCL's parameters under the flags given explicitly: ``(filter options, particles,
-    max range, update thresholds)``; prints what is used and the unused keys (one line each)."""
-    from lmplace.cli._common import say
-    from lmplace.localization.amcl import read_amcl_params
-
-    params = read_amcl_params(path)
-    say(params.summary())
-    if params.unused_line():
-        typer.echo(f"warning: {params.unused_line()}", err=True)
-    sensor = params.sensor_options()
-    sensor_options.update({k: v for k, v in sensor.items() if k != "max_range_m"})
-    if max_range is None:
-        max_range = sensor.get("max_range_m")
-    return ({**params.filter_options(), **given}, params.max_particles, max_range,
-            params.update_thresholds())
-
-
 def _sensor(name: str, options: dict):
     from lmplace.registry import get_registry
 
@@ -291,7 +334,8 @@ def _sensor(name: str, options: dict):
 
 
 def _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, radius, opts,
-               fraction_figure, make_localizer):
+               make_localizer):
+    from lmplace.localization.figures import fraction_figure
     from lmplace.localization.runs import simulate_global, summarize_fraction
 
     with progress_bar("global localization", trajectories * runs) as advance:
@@ -313,20 +357,13 @@ def _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, 
     console.print(f"wrote {out / 'localization.csv'} and {out / 'fraction.png'}")
 
 
-def _on_log(m, ids, log_path, map_transform, mode, particles, seed, radius, converged,
-            max_range, fov_deg, out, opts, trial, sensor_name, sensor_options, error_figure,
-            topics):
-    import numpy as np
-
-    from lmplace.cli._common import read_recorded_log
-    from lmplace.localization.runs import log_run
-    from lmplace.localization.trials import log_sensor_options
+def _read_log(path: Path, map_transform: str | None, topics: dict, sign_from_truth: bool):
+    """The recorded log in the map's frame, with the odometry correction if asked for."""
+    from lmplace.cli._common import read_recorded_log, say
     from lmplace.maps.carmen import MapTransform
 
-    sign_from_truth = topics.pop("sign_from_truth", False)
-    log = read_recorded_log(log_path, **topics)
+    log = read_recorded_log(path, **topics)
     if sign_from_truth:
-        from lmplace.cli._common import say
         from lmplace.maps.logs import odometry_sign_from_truth
 
         log = odometry_sign_from_truth(log)
@@ -334,26 +371,33 @@ def _on_log(m, ids, log_path, map_transform, mode, particles, seed, radius, conv
             "translations taken from the truth (--odometry-sign-from-truth)")
     if map_transform:
         log = log.transformed(MapTransform.parse(map_transform))
-    log_fov = math.degrees(float(log.bearings_rad[-1] - log.bearings_rad[0])) or fov_deg
-    sensor = _sensor(sensor_name, log_sensor_options(sensor_options, log.n_beams, log_fov,
-                                                     max_range))
-    out.mkdir(parents=True, exist_ok=True)
-    with progress_bar(f"{mode} on {Path(log_path).name}", None) as advance:
-        trace = log_run(m, sensor, log, mode=mode, n_particles=particles, seed=seed,
-                        landmark_ids=ids, radius_m=radius,
-                        progress=lambda t: advance(t + 1), **trial, **opts)
-    _write_csv(out / "localization.csv", trace.rows())
-    conv = trace.convergence(converged)
-    fig = error_figure({mode: trace.error_m}, converged_at={mode: conv},
-                       title=f"{Path(log_path).name}: {mode}, {particles} particles")
-    from lmplace._io import save_figure
+    return log
 
+
+def _log_sensor_options(options: dict, log, fov_deg: float) -> dict:
+    """The resolved sensor options with the log's beams and field of view (``--fov-deg``
+    where the log's bearings span none)."""
+    from lmplace.localization.trials import log_sensor_options
+
+    model = {k: v for k, v in options.items() if k not in ("fov_deg", "n_beams", "max_range_m")}
+    log_fov = math.degrees(float(log.bearings_rad[-1] - log.bearings_rad[0])) or fov_deg
+    return log_sensor_options(model, log.n_beams, log_fov, options.get("max_range_m"))
+
+
+def _on_log(m, sensor, ids, log, name: str, out: Path, *, opts, mode, particles, seed, radius,
+            converged, trial) -> None:
+    from lmplace._io import save_figure
+    from lmplace.localization.figures import error_figure
+    from lmplace.localization.runs import localize_log
+
+    with progress_bar(f"{mode} on {name}", None) as advance:
+        result = localize_log(m, sensor, log, mode=mode, n_particles=particles, seed=seed,
+                              landmark_ids=ids, radius_m=radius, converged_m=converged,
+                              progress=lambda t: advance(t + 1), **trial, **opts)
+    _write_csv(out / "localization.csv", result.trace.rows())
+    fig = error_figure({mode: result.trace.error_m}, converged_at={mode: result.converged_at},
+                       title=f"{name}: {mode}, {particles} particles")
     save_figure(fig, out / "error.png", dpi=120)
-    after = trace.error_m[conv - 1:] if conv else trace.error_m[:0]
-    verdict = (f"converged after {conv} update{'s' if conv != 1 else ''}" if conv
-               else f"did not converge (error below {converged:g} m to the end)")
-    console.print(f"{len(trace)} updates of {len(log)} scans, {particles} particles, {mode}: "
-                  f"RMSE {trace.rmse_m:.3f} m, max error {trace.max_error_m:.3f} m, {verdict}"
-                  + (f" (RMSE after convergence {np.sqrt(np.mean(after**2)):.3f} m)"
-                     if len(after) else ""))
+    console.print(f"{len(result.trace)} updates of {result.n_scans} scans, {particles} "
+                  f"particles, {mode}: {result.line()}")
     console.print(f"wrote {out / 'localization.csv'} and {out / 'error.png'}")

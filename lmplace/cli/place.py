@@ -8,21 +8,27 @@ from pathlib import Path
 import typer
 
 from lmplace.cli._common import (
+    EXECUTION_PANEL,
+    INSTALLER_PANEL,
+    MAP_PANEL,
+    PLACEMENT_PANEL,
     AmclParamsOption,
     BeamsOption,
     CandidatesOption,
     CellValueOption,
+    EngineOption,
     FovOption,
     FreeThreshOption,
     HeadingsOption,
     MapKindOption,
     MaxRangeOption,
+    NormalizationOption,
     OccupiedThreshOption,
     ResolutionOption,
     SensorOption,
-    amcl_sensor_options,
     console,
     is_quiet,
+    planning_sensor_options,
     progress_bar,
 )
 from lmplace.cli.sheet import (
@@ -46,84 +52,107 @@ MapsArgument = typer.Argument(..., metavar="MAP",
 def place_command(
     map_paths: list[Path] = MapsArgument,
     out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
-    placer: str = typer.Option("greedy", "--placer", help="Placer plugin (lmplace plugins)."),
+    mask_forbidden: Path = typer.Option(None, "--mask-forbidden",
+                                        help="ROS mask (YAML): occupied pixels forbidden.",
+                                        rich_help_panel=MAP_PANEL),
+    mask_mountable: Path = typer.Option(None, "--mask-mountable",
+                                        help="ROS mask (YAML): only occupied pixels mountable.",
+                                        rich_help_panel=MAP_PANEL),
+    traffic: Path = typer.Option(None, "--traffic", help="Weight states by robot traffic: a "
+                                 "CARMEN log or a ROS raster (YAML, dark = busy).",
+                                 rich_help_panel=MAP_PANEL),
+    map_transform: str = typer.Option(None, "--map-transform",
+                                      help="With a --traffic log: x,y,yaw_deg from the log's "
+                                           "frame to the map's.", rich_help_panel=MAP_PANEL),
+    traffic_kernel: float = typer.Option(0.5, "--traffic-kernel",
+                                         help="Std of the traffic kernel around each logged "
+                                              "pose, metres.", rich_help_panel=MAP_PANEL),
+    map_kind: str = MapKindOption,
+    resolution: float = ResolutionOption,
+    headings: int = HeadingsOption,
+    occupied_thresh: float = OccupiedThreshOption,
+    free_thresh: float = FreeThreshOption,
+    sensor: str = SensorOption,
+    fov_deg: float = FovOption,
+    beams: int = BeamsOption,
+    max_range: float = MaxRangeOption,
+    amcl_params: Path = AmclParamsOption,
+    placer: str = typer.Option("greedy", "--placer", help="Placer plugin (lmplace plugins).",
+                               rich_help_panel=PLACEMENT_PANEL),
     objective: str = typer.Option("avg", "--objective",
-                                  help="Objective plugin (avg, min, robust-avg, worst-one)."),
+                                  help="Objective plugin (avg, min, robust-avg, worst-one).",
+                                  rich_help_panel=PLACEMENT_PANEL),
     min_visible: int = typer.Option(None, "--min-visible",
                                     help="coverage: landmarks every place must see (default "
-                                         "3; docs/reflectors.md)."),
+                                         "3; docs/reflectors.md).",
+                                         rich_help_panel=PLACEMENT_PANEL),
     max_gdop: float = typer.Option(None, "--max-gdop",
                                    help="coverage: a covered place also needs the position "
-                                        "DOP of what it sees at most this."),
+                                        "DOP of what it sees at most this.",
+                                        rich_help_panel=PLACEMENT_PANEL),
     miss_rate: float = typer.Option(None, "--miss-rate",
                                     help="robust-avg: probability that a landmark is missing "
-                                         "(0 < P < 1)."),
+                                         "(0 < P < 1).", rich_help_panel=PLACEMENT_PANEL),
     miss_samples: int = typer.Option(None, "--miss-samples",
                                      help="robust-avg: estimate from this many seeded draws of "
                                           "missing landmarks instead of the exact expectation "
-                                          "(for large layouts; --seed seeds them)."),
-    tolerance: bool = typer.Option(False, "--tolerance",
-                                   help="Write each landmark's tolerance_m: how far it may "
-                                        "move along its wall before the objective drops 1 %."),
+                                          "(for large layouts; --seed seeds them).",
+                                          rich_help_panel=PLACEMENT_PANEL),
     epsilon: float = typer.Option(None, "--epsilon",
-                                  help="Gradient stop threshold (greedy; default 1)."),
-    count: int = typer.Option(None, "--count", help="Place exactly this many (a budget)."),
-    max_count: int = typer.Option(None, "--max-count", help="Place at most this many."),
+                                  help="Gradient stop threshold (greedy; default 1).",
+                                  rich_help_panel=PLACEMENT_PANEL),
+    count: int = typer.Option(None, "--count", help="Place exactly this many (a budget).",
+                              rich_help_panel=PLACEMENT_PANEL),
+    max_count: int = typer.Option(None, "--max-count", help="Place at most this many.",
+                                  rich_help_panel=PLACEMENT_PANEL),
     extend_to: int = typer.Option(None, "--extend-to",
                                   help="Greedy: keep picking past the stop to this many, for "
-                                       "the trace (the layout keeps the stop point)."),
-    radius: float = typer.Option(None, "--radius", help="contour/random: exclusion radius, m."),
-    region: float = typer.Option(None, "--region", help="space: region side, m."),
-    mask_forbidden: Path = typer.Option(None, "--mask-forbidden",
-                                        help="ROS mask (YAML): occupied pixels forbidden."),
-    mask_mountable: Path = typer.Option(None, "--mask-mountable",
-                                        help="ROS mask (YAML): only occupied pixels mountable."),
+                                       "the trace (the layout keeps the stop point).",
+                                       rich_help_panel=PLACEMENT_PANEL),
+    radius: float = typer.Option(None, "--radius", help="contour/random: exclusion radius, m.",
+                                 rich_help_panel=PLACEMENT_PANEL),
+    region: float = typer.Option(None, "--region", help="space: region side, m.",
+                                 rich_help_panel=PLACEMENT_PANEL),
     existing: Path = typer.Option(None, "--existing",
-                                  help="Installed landmarks to keep (landmarks.yaml/.csv)."),
+                                  help="Installed landmarks to keep (landmarks.yaml/.csv).",
+                                  rich_help_panel=PLACEMENT_PANEL),
     allow_clutter: bool = typer.Option(False, "--allow-clutter",
                                        help="Keep sites on clutter (few occupied pixels, no "
-                                            "wall face) as candidates."),
-    traffic: Path = typer.Option(None, "--traffic", help="Weight states by robot traffic: a "
-                                 "CARMEN log or a ROS raster (YAML, dark = busy)."),
-    map_transform: str = typer.Option(None, "--map-transform",
-                                      help="With a --traffic log: x,y,yaw_deg from the log's "
-                                           "frame to the map's."),
-    traffic_kernel: float = typer.Option(0.5, "--traffic-kernel",
-                                         help="Std of the traffic kernel around each logged "
-                                              "pose, metres."),
+                                            "wall face) as candidates.",
+                                            rich_help_panel=PLACEMENT_PANEL),
+    normalization: str = NormalizationOption,
+    cell_value: str = CellValueOption,
+    candidates: str = CandidatesOption,
+    tolerance: bool = typer.Option(False, "--tolerance",
+                                   help="Write each landmark's tolerance_m: how far it may "
+                                        "move along its wall before the objective drops 1 %.",
+                                        rich_help_panel=INSTALLER_PANEL),
     mount_height: float = MountHeightOption,
     stripe_hits: int = StripeHitsOption,
     detection_range: float = DetectionRangeOption,
     laser_resolution_deg: float = LaserResolutionOption,
     stripe_height: float = StripeHeightOption,
-    seed: int = typer.Option(0, "--seed", help="Seed of random choices (baselines)."),
-    engine: str = typer.Option("fast", "--engine", help="Uniqueness engine: fast, reference."),
-    sensor: str = SensorOption,
-    normalization: str = typer.Option("self", "--normalization", help="self or bound."),
+    seed: int = typer.Option(0, "--seed", help="Seed of random choices (baselines).",
+                             rich_help_panel=EXECUTION_PANEL),
+    engine: str = EngineOption,
     resume: bool = typer.Option(False, "--resume",
                                 help="Continue from the checkpoint in --out (same inputs); "
-                                     "finished maps are not redone."),
+                                     "finished maps are not redone.",
+                                     rich_help_panel=EXECUTION_PANEL),
     checkpoint_every: float = typer.Option(1.0, "--checkpoint-every",
                                            help="Rewrite checkpoint.json at most every this "
-                                                "many seconds (0: after every pick)."),
+                                                "many seconds (0: after every pick).",
+                                                rich_help_panel=EXECUTION_PANEL),
     executor: str = typer.Option(None, "--executor",
                                  help="Run the maps on an executor plugin: serial, process, "
-                                      "dask (default: in this process)."),
+                                      "dask (default: in this process).",
+                                      rich_help_panel=EXECUTION_PANEL),
     address: str = typer.Option(None, "--address",
-                                help="dask: scheduler address, e.g. tcp://127.0.0.1:8786."),
+                                help="dask: scheduler address, e.g. tcp://127.0.0.1:8786.",
+                                rich_help_panel=EXECUTION_PANEL),
     workers: int = typer.Option(None, "--workers",
-                                help="process/dask LocalCluster: worker processes."),
-    cell_value: str = CellValueOption,
-    candidates: str = CandidatesOption,
-    map_kind: str = MapKindOption,
-    resolution: float = ResolutionOption,
-    headings: int = HeadingsOption,
-    fov_deg: float = FovOption,
-    beams: int = BeamsOption,
-    max_range: float = MaxRangeOption,
-    amcl_params: Path = AmclParamsOption,
-    occupied_thresh: float = OccupiedThreshOption,
-    free_thresh: float = FreeThreshOption,
+                                help="process/dask LocalCluster: worker processes.",
+                                rich_help_panel=EXECUTION_PANEL),
 ) -> None:
     """Place landmarks; write landmarks.yaml/.csv, placement.png, trace.csv and trace.png.
 
@@ -131,7 +160,7 @@ def place_command(
     """
     from lmplace._io import output_folder
     from lmplace.cli._common import map_options
-    from lmplace.placement.place import PlaceJob, map_jobs, run_place_job
+    from lmplace.placement.place import PlaceJob, map_jobs
     from lmplace.registry import get_registry
     from lmplace.validation import (
         check_at_most,
@@ -174,8 +203,7 @@ def place_command(
         placer=placer, placer_options=placer_options, objective=objective,
         objective_options=objective_options, tolerance=tolerance,
         sensor=sensor,
-        sensor_options={"fov_deg": fov_deg, "n_beams": beams, "max_range_m": max_range,
-                        **(amcl_sensor_options(amcl_params, max_range) if amcl_params else {})},
+        sensor_options=planning_sensor_options(fov_deg, beams, max_range, amcl_params),
         map_kind=map_kind, map_options=thresholds, resolution_m=resolution, n_theta=headings,
         engine=engine,
         normalization=normalization,
@@ -195,11 +223,20 @@ def place_command(
         jobs = [PlaceJob(map_path=str(map_paths[0]), out=str(out), seed=seed, **job_options)]
     else:
         jobs = map_jobs(map_paths, out, seed=seed, **job_options)
+    _run_jobs(jobs, out, placer=placer, count=options.get("count"), executor=executor,
+              address=address, workers=workers)
+
+
+def _run_jobs(jobs, out: Path, *, placer: str, count: int | None, executor: str | None,
+              address: str | None, workers: int | None) -> None:
+    """Run the place jobs (here, or on ``executor``) and print their summaries."""
+    from lmplace.placement.place import run_place_job
+
     cold = not kernels_cached()
     if cold and not is_quiet():
         typer.echo(COMPILING, err=True)
     if len(jobs) == 1 and executor is None:
-        with progress_bar(f"placing ({placer})", options.get("count")) as advance:
+        with progress_bar(f"placing ({placer})", count) as advance:
             if cold:
                 advance(0, status=COMPILING)
             summary = run_place_job(jobs[0], progress=lambda e: advance(e.picks,
@@ -333,12 +370,10 @@ def _objective_options(objective: str, miss_rate, miss_samples, seed: int,
                        count: int | None) -> dict:
     """Options of the objective plugin from ``--miss-rate`` / ``--miss-samples``; refused,
     in one line, with another objective or out of range."""
+    from lmplace.placement.place import check_stop_rule
     from lmplace.validation import check_number, check_whole
 
-    if objective == "worst-one" and count is None:
-        raise InputError("--objective worst-one needs --count N: its first pick never gains "
-                         "(losing the only landmark leaves none), so the stop rule would "
-                         "place nothing", field="--count")
+    check_stop_rule(objective, count, labels={"objective": "--objective", "count": "--count"})
     if objective != "robust-avg":
         for flag, value in (("--miss-rate", miss_rate), ("--miss-samples", miss_samples)):
             if value is not None:
