@@ -32,6 +32,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
 NAV2_PARAMS = ROOT / "examples" / "nav2_params.yaml"
+ROS1_PARAMS = ROOT / "examples" / "amcl_ros1_params.yaml"
 LOST_M = 1.0
 WARMUP = 5
 
@@ -61,6 +62,17 @@ def configs(particles: int, which=("paper", "nav2")):
     if "nav2" in which:
         yield ("stock nav2 params", p.filter_options(), p.sensor_options(), p.max_particles,
                dict(update_min_m=d, update_min_deg=a))
+    if "ros1" in which:  # ROS 1 amcl's defaults (odom_model_type diff, 30 beams, 100-5000)
+        r = read_amcl_params(ROS1_PARAMS)
+        rd, ra = r.update_thresholds()
+        yield ("ROS 1 amcl defaults", r.filter_options(), r.sensor_options(), r.max_particles,
+               dict(update_min_m=rd, update_min_deg=ra))
+    if "ros1-corrected" in which:  # the same file with odom_model_type: diff-corrected
+        r = read_amcl_params(ROS1_PARAMS)
+        rd, ra = r.update_thresholds()
+        yield ("ROS 1 amcl defaults, diff-corrected",
+               {**r.filter_options(), "motion_model": "nav2-differential"}, r.sensor_options(),
+               r.max_particles, dict(update_min_m=rd, update_min_deg=ra))
     if "nav2-prob" in which:  # the same file with laser_model_type: likelihood_field_prob
         prob = {**p.filter_options(), "combination": "amcl-prob", "beam_rule": "nav2-prob"}
         yield ("stock nav2 params, likelihood_field_prob", prob, p.sensor_options(),
@@ -115,8 +127,13 @@ def run(args) -> None:
                 so = dict(range_noise_m=0.05, false_negative_rate=0.05,
                           false_positive_rate=0.01, **sensor_opts)
                 # the default preset's range limit is the sensor's 10 m; nav2's is
-                # laser_max_range (100 m: every return of these logs)
-                max_range = so.pop("max_range_m", 10.0)
+                # laser_max_range (100 m: every return of these logs); ROS 1's -1 is the
+                # scan's own maximum (a CARMEN log has none: its longest finite return)
+                default_range = 10.0
+                if cfg.startswith("ROS 1"):
+                    r = np.asarray(lg.ranges, dtype=np.float64)
+                    default_range = float(np.max(r[np.isfinite(r)]))
+                max_range = so.pop("max_range_m", default_range)
                 sensor = get_registry().create("sensor", "likelihood-field", **log_sensor_options(
                     so, log.n_beams, fov, max_range))
                 for lm_name, ids in lm_sets:
@@ -174,7 +191,8 @@ def main() -> None:
     ap.add_argument("--restore-sign", action="append", default=[],
                     help="also run LOG with --odometry-sign-from-truth's correction")
     ap.add_argument("--landmarks", action="append", default=[], help="LOG=landmarks.yaml")
-    ap.add_argument("--config", action="append", choices=("paper", "nav2", "nav2-prob"),
+    ap.add_argument("--config", action="append", choices=("paper", "nav2", "nav2-prob", "ros1",
+                                              "ros1-corrected"),
                     default=None, help="filter settings to run (default: paper and nav2)")
     ap.add_argument("--summary-only", action="store_true")
     args = ap.parse_args()

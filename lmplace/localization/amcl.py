@@ -6,30 +6,46 @@
 (:meth:`AmclParams.sensor_options`, :meth:`AmclParams.filter_options`):
 
 ============================== ==================================================
-AMCL                           lmplace
+AMCL (nav2 name; ROS 1 name)   lmplace
 ============================== ==================================================
 ``laser_model_type``           ``likelihood_field`` → ``combination = "amcl"``
                                (1 + Σ p³) with ``beam_rule = "nav2"``;
                                ``likelihood_field_prob`` → ``"amcl-prob"`` (Σ log p
                                of the unnormalized mixtures) with ``"nav2-prob"``;
                                ``beam`` is refused
-``robot_model_type``           ``motion_model``: ``nav2-differential`` or
-                               ``nav2-omni`` (nav2's motion models)
-``sigma_hit``                  ``sigma_range_m`` (and ``sigma_landmark_m``)
-``z_hit``, ``z_rand``          mixture weights of each beam
+``robot_model_type``;          ``motion_model``: ``nav2-differential`` or
+``odom_model_type``            ``nav2-omni`` (nav2's motion models; ROS 1's
+                               ``diff-corrected`` / ``omni-corrected``);
+                               ROS 1's ``diff`` / ``omni``: ``ros1-diff`` /
+                               ``ros1-omni`` (its uncorrected models)
+``sigma_hit``;                 ``sigma_range_m`` (and ``sigma_landmark_m``)
+``laser_sigma_hit``
+``z_hit``, ``z_rand``;         mixture weights of each beam
+``laser_z_hit``, ``laser_z_rand``
 ``laser_likelihood_max_dist``  ``max_dist_m``
 ``laser_max_range``            ``max_range_m`` (``-1``: the scan's own maximum)
 ``laser_min_range``            ``min_range_m`` (``-1``: none)
-``max_beams``                  ``max_beams``
-``alpha1`` … ``alpha5``        ``alphas`` (``alpha5``: the omni model's strafe)
+``max_beams``;                 ``max_beams``
+``laser_max_beams``
+``alpha1`` … ``alpha5``;       ``alphas`` (``alpha5``: the omni model's strafe)
+``odom_alpha1`` … ``5``
 ``min_particles``,             ``kld``: KLD-adaptive particle count
 ``max_particles``, ``pf_err``, (:func:`kld_sample_limit`); runs start with
-``pf_z``                       ``max_particles``
+``pf_z``; ``kld_err``,         ``max_particles``
+``kld_z``
 ``update_min_d``,              a log scan is integrated after this much motion,
 ``update_min_a``               by nav2's rule (:func:`nav2_update_indices`)
 ``resample_interval``          resample every n-th update
 ``recovery_alpha_slow/fast``   random particles (``recovery_alpha_*``)
 ============================== ==================================================
+
+A file that uses any of ROS 1's own names (``laser_z_hit``, ``odom_alpha1``, ``kld_err``,
+...) is read as ROS 1 amcl's: the keys it lacks get ROS 1's defaults (:data:`ROS1_DEFAULTS`:
+30 beams, z_hit 0.95, z_rand 0.05, 100–5000 particles, ``kld_err`` 0.01, ``update_min_d`` 0.2 m,
+``update_min_a`` π/6, ``resample_interval`` 2, recovery 0.001 / 0.1, ``odom_model_type diff``);
+otherwise nav2's. A file mixing ROS 1's and nav2's names for the same node is refused.
+ROS 1's update trigger, beam rule, likelihood fields and cluster estimate are nav2's (nav2_amcl
+is a port of them).
 
 Besides these numbers, :func:`nav2_filter_semantics` gives the filter nav2's estimate (the
 mean of the heaviest particle cluster, :func:`cluster_estimate`). Keys AMCL has that lmplace
@@ -74,12 +90,40 @@ NAV2_DEFAULTS: dict[str, Any] = {
     "robot_model_type": "nav2_amcl::DifferentialMotionModel",
     "recovery_alpha_slow": 0.0, "recovery_alpha_fast": 0.0,
 }
+#: ROS 1 amcl's defaults (``amcl_node.cpp``'s ``private_nh_.param`` values, which are what
+#: runs: the node ignores dynamic_reconfigure's first call, so AMCL.cfg's ``recovery_alpha_*``
+#: of 0 do not apply), under nav2's names.
+ROS1_DEFAULTS: dict[str, Any] = {
+    "laser_model_type": "likelihood_field", "sigma_hit": 0.2, "z_hit": 0.95, "z_rand": 0.05,
+    "z_short": 0.1, "z_max": 0.05, "laser_likelihood_max_dist": 2.0,
+    "laser_max_range": -1.0, "laser_min_range": -1.0, "max_beams": 30,
+    "alpha1": 0.2, "alpha2": 0.2, "alpha3": 0.2, "alpha4": 0.2, "alpha5": 0.2,
+    "min_particles": 100, "max_particles": 5000, "pf_err": 0.01, "pf_z": 0.99,
+    "update_min_d": 0.2, "update_min_a": math.pi / 6.0, "resample_interval": 2,
+    "robot_model_type": "diff",
+    "recovery_alpha_slow": 0.001, "recovery_alpha_fast": 0.1,
+}
+#: ROS 1 amcl's key names that differ from nav2's (ROS 1 name → nav2 name).
+ROS1_KEYS: dict[str, str] = {
+    "laser_z_hit": "z_hit", "laser_z_rand": "z_rand", "laser_z_short": "z_short",
+    "laser_z_max": "z_max", "laser_sigma_hit": "sigma_hit", "laser_max_beams": "max_beams",
+    **{f"odom_alpha{i}": f"alpha{i}" for i in range(1, 6)},
+    "odom_model_type": "robot_model_type", "kld_err": "pf_err", "kld_z": "pf_z",
+}
+_NAV2_ONLY = frozenset(ROS1_KEYS.values())
 _MODELS = {"likelihood_field": "amcl", "likelihood_field_prob": "amcl-prob"}
-_DIFF_MODELS = ("nav2_amcl::DifferentialMotionModel", "differential", "diff",
-                "diff-corrected")
-#: ``robot_model_type`` values of the omni model (nav2's plugin name; ROS 1 ``odom_model_type``
-#: names are read the same way).
-NAV2_OMNI_MODELS = ("nav2_amcl::OmniMotionModel", "omni", "omni-corrected")
+#: Motion model names → lmplace's ``motion_model``: nav2's plugin names (and Foxy's
+#: ``differential`` / ``omnidirectional``), ROS 1's ``odom_model_type`` values (``diff`` and
+#: ``omni`` are ROS 1's uncorrected models, the ``-corrected`` ones nav2's).
+_MOTION_MODELS = {
+    "nav2_amcl::DifferentialMotionModel": "nav2-differential", "differential":
+    "nav2-differential", "diff-corrected": "nav2-differential",
+    "nav2_amcl::OmniMotionModel": "nav2-omni", "omnidirectional": "nav2-omni",
+    "omni-corrected": "nav2-omni", "diff": "ros1-diff", "omni": "ros1-omni",
+}
+_DIFF_MODELS = tuple(k for k, v in _MOTION_MODELS.items() if "omni" not in v)
+#: Model names of the omni models (nav2's plugin name and ROS 1's ``odom_model_type`` values).
+NAV2_OMNI_MODELS = tuple(k for k, v in _MOTION_MODELS.items() if "omni" in v)
 #: AMCL keys that lmplace reads but that do not change what it computes.
 _KNOWN_IGNORED = {"z_short", "z_max"}
 
@@ -96,6 +140,9 @@ class AmclParams:
     given: tuple[str, ...] = ()
     unused: tuple[str, ...] = ()
     source: str = ""
+    #: ``"nav2"`` (ROS 2 names and defaults) or ``"ros1"`` (ROS 1 amcl's key names were used:
+    #: ROS 1's defaults fill the keys the file lacks).
+    dialect: str = "nav2"
 
     @property
     def weighting(self) -> str:
@@ -159,7 +206,8 @@ class AmclParams:
                 "min_particles", "max_particles", "pf_err", "pf_z", "update_min_d",
                 "update_min_a", "resample_interval", "robot_model_type", "alpha5",
                 "recovery_alpha_slow", "recovery_alpha_fast"]
-        return "amcl: " + ", ".join(f"{k}={v[k]}" for k in keys)
+        head = "amcl (ROS 1 file, in nav2's names): " if self.dialect == "ros1" else "amcl: "
+        return head + ", ".join(f"{k}={v[k]}" for k in keys)
 
 
 def _amcl_section(doc: Any, path: Path) -> dict[str, Any]:
@@ -177,7 +225,9 @@ def _amcl_section(doc: Any, path: Path) -> dict[str, Any]:
 
 
 def _number(key: str, value: Any, path: Path, *, integer: bool = False, low: float | None = None,
-            high: float | None = None, allow_negative_one: bool = False) -> float | int:
+            high: float | None = None, allow_negative_one: bool = False,
+            names: dict[str, str] | None = None) -> float | int:
+    key = (names or {}).get(key, key)  # the file's name of the key (ROS 1's or nav2's)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise InputError(f"expected a number, got {_excerpt(value)}", source=path,
                          field=f"amcl.{key}")
@@ -234,60 +284,80 @@ def read_amcl_params(path) -> AmclParams:
     doc = load_yaml(read_text(path, max_bytes=MAX_AMCL_BYTES, what="AMCL parameter file"),
                     source=path)
     section = _amcl_section(doc, path)
-    values = dict(NAV2_DEFAULTS)
+    ros2 = isinstance(doc, dict) and isinstance(doc.get("amcl", doc), dict) \
+        and "ros__parameters" in doc.get("amcl", doc)
+    ros1_keys = [str(k) for k in section if k in ROS1_KEYS]
+    nav2_keys = [str(k) for k in section if k in _NAV2_ONLY]
+    if ros1_keys and (nav2_keys or ros2):
+        other = f"nav2's '{nav2_keys[0]}'" if nav2_keys else "'ros__parameters' (ROS 2)"
+        raise InputError(f"mixes ROS 1 amcl's key names ('{ros1_keys[0]}') with {other}; use "
+                         "one node's names", source=path, field=f"amcl.{ros1_keys[0]}")
+    dialect = "ros1" if ros1_keys else "nav2"
+    values = dict(ROS1_DEFAULTS if dialect == "ros1" else NAV2_DEFAULTS)
+    # the file's name of each key, for the error messages
+    names = {ROS1_KEYS.get(str(k), str(k)): str(k) for k in section}
     given, unused = [], []
     for key, value in section.items():
-        if key in NAV2_DEFAULTS:
-            values[key] = value
-            given.append(key)
+        name = ROS1_KEYS.get(key, key) if isinstance(key, str) else key
+        if name in NAV2_DEFAULTS:
+            values[name] = value
+            given.append(name)
         else:
             unused.append(str(key))
+
+    def num(key, value, path, **kw):
+        return _number(key, value, path, names=names, **kw)
+
+    def field(key):
+        return f"amcl.{names.get(key, key)}"
+
     model = values["laser_model_type"]
     if not isinstance(model, str):
         raise InputError(f"expected a string (likelihood_field or likelihood_field_prob), got "
-                         f"{_excerpt(model)}", source=path, field="amcl.laser_model_type")
+                         f"{_excerpt(model)}", source=path, field=field("laser_model_type"))
     if not isinstance(values["robot_model_type"], str):
         raise InputError(f"expected a string, got {_excerpt(values['robot_model_type'])}",
-                         source=path, field="amcl.robot_model_type")
+                         source=path, field=field("robot_model_type"))
     if model == "beam":
         raise InputError("laser_model_type 'beam' needs a beam (ray-cast) sensor model, which "
                          "is not installed; use likelihood_field or likelihood_field_prob",
-                         source=path, field="amcl.laser_model_type")
+                         source=path, field=field("laser_model_type"))
     if model not in _MODELS:
         raise InputError("expected likelihood_field or likelihood_field_prob, got "
                          f"{_excerpt(model)}",
-                         source=path, field="amcl.laser_model_type")
-    if str(values["robot_model_type"]) not in _DIFF_MODELS + NAV2_OMNI_MODELS:
+                         source=path, field=field("laser_model_type"))
+    if str(values["robot_model_type"]) not in _MOTION_MODELS:
         raise InputError("expected nav2_amcl::DifferentialMotionModel or "
-                         f"nav2_amcl::OmniMotionModel, got {_excerpt(values['robot_model_type'])}",
-                         source=path, field="amcl.robot_model_type")
+                         "nav2_amcl::OmniMotionModel (nav2) or diff, omni, diff-corrected, "
+                         f"omni-corrected (ROS 1), got {_excerpt(values['robot_model_type'])}",
+                         source=path, field=field("robot_model_type"))
     for key in ("recovery_alpha_slow", "recovery_alpha_fast"):
-        values[key] = _number(key, values[key], path, low=0.0, high=1.0)
+        values[key] = num(key, values[key], path, low=0.0, high=1.0)
     for key in ("sigma_hit", "laser_likelihood_max_dist"):
-        values[key] = _number(key, values[key], path, low=1e-9)
+        values[key] = num(key, values[key], path, low=1e-9)
     for key in ("z_hit", "z_rand", "z_short", "z_max"):
-        values[key] = _number(key, values[key], path, low=0.0, high=1.0)
+        values[key] = num(key, values[key], path, low=0.0, high=1.0)
     if values["z_hit"] + values["z_rand"] <= 0:
-        raise InputError("z_hit + z_rand must be > 0", source=path, field="amcl.z_hit")
+        raise InputError("z_hit + z_rand must be > 0", source=path, field=field("z_hit"))
     for key in ("laser_max_range", "laser_min_range"):
-        values[key] = _number(key, values[key], path, low=0.0, allow_negative_one=True)
-    values["max_beams"] = _number("max_beams", values["max_beams"], path, integer=True, low=2)
+        values[key] = num(key, values[key], path, low=0.0, allow_negative_one=True)
+    values["max_beams"] = num("max_beams", values["max_beams"], path, integer=True, low=2)
     for i in range(1, 6):
-        values[f"alpha{i}"] = _number(f"alpha{i}", values[f"alpha{i}"], path, low=0.0)
-    values["min_particles"] = _number("min_particles", values["min_particles"], path,
-                                      integer=True, low=1)
-    values["max_particles"] = _number("max_particles", values["max_particles"], path,
-                                      integer=True, low=1)
+        values[f"alpha{i}"] = num(f"alpha{i}", values[f"alpha{i}"], path, low=0.0)
+    values["min_particles"] = num("min_particles", values["min_particles"], path,
+                                  integer=True, low=1)
+    values["max_particles"] = num("max_particles", values["max_particles"], path,
+                                  integer=True, low=1)
     if values["min_particles"] > values["max_particles"]:
         raise InputError(f"min_particles {values['min_particles']} exceeds max_particles "
-                         f"{values['max_particles']}", source=path, field="amcl.min_particles")
-    values["pf_err"] = _number("pf_err", values["pf_err"], path, low=1e-9, high=1.0)
-    values["pf_z"] = _number("pf_z", values["pf_z"], path, low=-10.0, high=10.0)
-    values["update_min_d"] = _number("update_min_d", values["update_min_d"], path, low=0.0)
-    values["update_min_a"] = _number("update_min_a", values["update_min_a"], path, low=0.0)
-    values["resample_interval"] = _number("resample_interval", values["resample_interval"],
-                                          path, integer=True, low=1)
-    return AmclParams(values, tuple(given), tuple(sorted(unused)), str(path))
+                         f"{values['max_particles']}", source=path, field=field("min_particles"))
+    values["pf_err"] = num("pf_err", values["pf_err"], path, low=1e-9, high=1.0)
+    values["pf_z"] = num("pf_z", values["pf_z"], path, low=-10.0, high=10.0)
+    values["update_min_d"] = num("update_min_d", values["update_min_d"], path, low=0.0)
+    values["update_min_a"] = num("update_min_a", values["update_min_a"], path, low=0.0)
+    values["resample_interval"] = num("resample_interval", values["resample_interval"],
+                                      path, integer=True, low=1)
+    return AmclParams(values, tuple(given), tuple(sorted(unused)), str(path), dialect)
 
 
 def kld_sample_limit(k_bins, pf_err: float, pf_z: float, min_particles: int,
@@ -339,7 +409,9 @@ def nav2_filter_semantics(laser_model_type: str = "likelihood_field",
     what nav2_amcl computes (besides the numbers of the params file):
 
     - ``motion_model``: ``nav2-differential`` (rotation noise of a backward step folded onto
-      the forward one, no first rotation below 1 cm) or ``nav2-omni``;
+      the forward one, no first rotation below 1 cm) or ``nav2-omni``; ROS 1's ``diff`` and
+      ``omni`` give ``ros1-diff`` / ``ros1-omni`` (its uncorrected models), ``diff-corrected``
+      and ``omni-corrected`` nav2's;
     - ``beam_rule``: ``nav2`` (every ``⌊(n−1)/(max_beams−1)⌋``-th beam of the scan, then the
       invalid ones skipped; ``likelihood_field``) or ``nav2-prob`` (every ``⌈n/max_beams⌉``-th;
       ``likelihood_field_prob``);
@@ -348,8 +420,7 @@ def nav2_filter_semantics(laser_model_type: str = "likelihood_field",
     - ``estimate``: ``cluster`` (mean of the heaviest particle cluster, :func:`cluster_estimate`).
     """
     prob = laser_model_type == "likelihood_field_prob"
-    omni = str(robot_model_type) in NAV2_OMNI_MODELS
-    return {"motion_model": "nav2-omni" if omni else "nav2-differential",
+    return {"motion_model": _MOTION_MODELS.get(str(robot_model_type), "nav2-differential"),
             "beam_rule": "nav2-prob" if prob else "nav2",
             "combination": "amcl-prob" if prob else "amcl", "estimate": "cluster"}
 

@@ -67,7 +67,9 @@ nav2_amcl's semantics (what ``--amcl-params`` and ``--preset amcl`` select,
     ``thrun`` (default, table 5.6), ``nav2-differential`` (nav2's
     ``DifferentialMotionModel``: rotation noise from ``min(|rot|, |rot − π|)``, no first
     rotation below 1 cm; :func:`lmplace.localization.motion.sample_nav2_differential`) or
-    ``nav2-omni`` (``OmniMotionModel``, with ``alpha5`` for the strafe noise).
+    ``nav2-omni`` (``OmniMotionModel``, with ``alpha5`` for the strafe noise); ``ros1-diff`` /
+    ``ros1-omni``: ROS 1 amcl's uncorrected ``diff`` / ``omni`` (variance expressions used as
+    standard deviations; :func:`lmplace.localization.motion.sample_ros1_diff`).
 ``beam_rule``
     ``spread`` (default: at most ``max_beams`` of the usable beams, evenly spaced), ``nav2``
     (every ``⌊(n−1)/(max_beams−1)⌋``-th beam of the scan, then the ones without a valid return
@@ -105,6 +107,8 @@ from lmplace.localization.motion import (
     sample_motion_model_odometry_numpy,
     sample_nav2_differential,
     sample_nav2_omni,
+    sample_ros1_diff,
+    sample_ros1_omni,
     validate_alphas,
     wrap_angle,
 )
@@ -376,8 +380,14 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
         elif self.motion_model == "nav2-differential":
             self._particles = sample_nav2_differential(self._particles, odometry, self._rng,
                                                        self.alphas)
-        else:
+        elif self.motion_model == "nav2-omni":
             self._particles = sample_nav2_omni(self._particles, odometry, self._rng,
+                                               self.alphas, self.alpha5)
+        elif self.motion_model == "ros1-diff":
+            self._particles = sample_ros1_diff(self._particles, odometry, self._rng,
+                                               self.alphas)
+        else:
+            self._particles = sample_ros1_omni(self._particles, odometry, self._rng,
                                                self.alphas, self.alpha5)
 
     def select_beams(self, scan: Scan) -> np.ndarray:

@@ -32,10 +32,19 @@ backward step is as certain as a forward one) and :func:`sample_nav2_omni` (tran
 increment's bearing, a turn and a sideways strafe, with ``alpha5``). Both are tested against
 transcriptions of nav2's ``odometryUpdate`` (``tests/localization/test_nav2_parity.py``).
 
+ROS 1 amcl's ``odom_model_type`` ``diff-corrected`` and ``omni-corrected`` are these two models;
+its ``diff`` and ``omni`` (ROS 1's default is ``diff``) are the older forms that pass each
+*variance* expression to the Gaussian as its standard deviation (no square root), and ``omni``
+also pairs the alphas differently: :func:`sample_ros1_diff`, :func:`sample_ros1_omni`
+(``ros1-diff``, ``ros1-omni``; tested against transcriptions of ROS 1's ``amcl_odom.cpp`` in
+``tests/localization/test_ros1_amcl.py``). A 1 m step at alpha 0.2 gets 0.2 m of translation
+noise from ``diff`` against 0.45 m from ``diff-corrected``; a 0.2 m step 0.008 m against 0.089 m.
+
 References
 ----------
 S. Thrun, W. Burgard, D. Fox, *Probabilistic Robotics*, MIT Press 2005, table 5.6.
 nav2_amcl, ``DifferentialMotionModel`` and ``OmniMotionModel`` (``odometryUpdate``).
+ROS 1 navigation, ``amcl/src/amcl/sensors/amcl_odom.cpp`` (``AMCLOdom::UpdateAction``).
 """
 
 from __future__ import annotations
@@ -57,7 +66,10 @@ MIN_TRANS_M = 1e-6
 NAV2_MIN_TRANS_M = 0.01
 #: Motion models of :class:`~lmplace.localization.mcl.MonteCarloLocalizer` (``motion_model``):
 #: Thrun's table 5.6 as above, or nav2_amcl's differential and omni models.
-MOTION_MODELS = ("thrun", "nav2-differential", "nav2-omni")
+MOTION_MODELS = ("thrun", "nav2-differential", "nav2-omni", "ros1-diff", "ros1-omni")
+#: The motion models of AMCL (nav2's and ROS 1's): a log trial with one of them integrates scans
+#: by AMCL's update trigger (:func:`lmplace.localization.amcl.nav2_update_indices`).
+AMCL_MOTION_MODELS = ("nav2-differential", "nav2-omni", "ros1-diff", "ros1-omni")
 
 
 def validate_alphas(alphas) -> np.ndarray:
@@ -327,3 +339,72 @@ def _move_omni(poses, noise, trans, bearing, rot, st, sr, ss, out):
         out[i, 0] = poses[i, 0] + (t * cb + s * sb)
         out[i, 1] = poses[i, 1] + (t * sb - s * cb)
         out[i, 2] = (poses[i, 2] + r + np.pi) % two_pi - np.pi
+
+
+# -- ROS 1 amcl's uncorrected models (odom_model_type "diff" and "omni") --------------------------
+# Written from ROS 1 amcl's AMCLOdom::UpdateAction (read, not copied): the same decompositions as
+# the corrected (nav2) models, but pf_ran_gaussian gets the variance expression as its sigma.
+
+def ros1_diff_parts(odometry, alphas) -> tuple[float, ...]:
+    """``(rot1, trans, rot2, s_rot1, s_trans, s_rot2)`` of ROS 1 amcl's ``diff`` model: the
+    parts of :func:`nav2_differential_parts` with the "standard deviations"
+    ``a1 r̃1² + a2 t²``, ``a3 t² + a4 r̃1² + a4 r̃2²``, ``a1 r̃2² + a2 t²`` (no square root)."""
+    a1, a2, a3, a4 = validate_alphas(alphas)
+    rot1, trans, rot2 = nav2_differential_parts(odometry, alphas)[:3]
+    n1, n2 = float(folded(rot1)), float(folded(rot2))
+    return (rot1, trans, rot2, a1 * n1 * n1 + a2 * trans * trans,
+            a3 * trans * trans + a4 * n1 * n1 + a4 * n2 * n2, a1 * n2 * n2 + a2 * trans * trans)
+
+
+def sample_ros1_diff(poses: np.ndarray, odometry: np.ndarray, rng: np.random.Generator,
+                     alphas=DEFAULT_ALPHAS) -> np.ndarray:
+    """Successor poses ``(P, 3)`` under ROS 1 amcl's ``odom_model_type: diff`` (its default):
+    :func:`sample_nav2_differential`'s sampling with the spreads of :func:`ros1_diff_parts`.
+
+    References
+    ----------
+    ROS 1 amcl, ``AMCLOdom::UpdateAction``, case ``ODOM_MODEL_DIFF``.
+    """
+    poses = np.ascontiguousarray(poses, dtype=np.float64)
+    if poses.ndim != 2 or poses.shape[1] != 3:
+        raise ValueError(f"poses must have shape (P, 3), got {poses.shape}")
+    parts = ros1_diff_parts(odometry, alphas)
+    noise = standard_normal(rng, (3, len(poses)))
+    out = np.empty_like(poses)
+    _move(poses, noise, *parts, out)
+    return out
+
+
+def ros1_omni_std(odometry, alphas, alpha5: float) -> tuple[float, float, float]:
+    """``(s_trans, s_rot, s_strafe)`` of ROS 1 amcl's ``omni`` model: ``a3 t² + a1 r²``,
+    ``a4 r² + a2 t²``, ``a1 r² + a5 t²`` (no square root; ``omni-corrected`` is
+    :func:`nav2_omni_std`), ``t = hypot(dx, dy)``, ``r = dtheta``."""
+    a1, a2, a3, a4 = validate_alphas(alphas)
+    nav2_omni_std(odometry, alphas, alpha5)  # validates the increment and alpha5
+    u = np.asarray(odometry, dtype=np.float64)
+    t = math.hypot(float(u[0]), float(u[1]))
+    r = float(angle_diff(float(u[2]), 0.0))
+    return (a3 * t * t + a1 * r * r, a4 * r * r + a2 * t * t, a1 * r * r + alpha5 * t * t)
+
+
+def sample_ros1_omni(poses: np.ndarray, odometry: np.ndarray, rng: np.random.Generator,
+                     alphas=DEFAULT_ALPHAS, alpha5: float = 0.2) -> np.ndarray:
+    """Successor poses ``(P, 3)`` under ROS 1 amcl's ``odom_model_type: omni``:
+    :func:`sample_nav2_omni`'s sampling with the spreads of :func:`ros1_omni_std`.
+
+    References
+    ----------
+    ROS 1 amcl, ``AMCLOdom::UpdateAction``, case ``ODOM_MODEL_OMNI``.
+    """
+    poses = np.ascontiguousarray(poses, dtype=np.float64)
+    if poses.ndim != 2 or poses.shape[1] != 3:
+        raise ValueError(f"poses must have shape (P, 3), got {poses.shape}")
+    st, sr, ss = ros1_omni_std(odometry, alphas, alpha5)
+    u = np.asarray(odometry, dtype=np.float64)
+    trans = math.hypot(float(u[0]), float(u[1]))
+    bearing = math.atan2(float(u[1]), float(u[0]))
+    rot = float(angle_diff(float(u[2]), 0.0))
+    noise = standard_normal(rng, (3, len(poses)))
+    out = np.empty_like(poses)
+    _move_omni(poses, noise, trans, bearing, rot, st, sr, ss, out)
+    return out

@@ -371,7 +371,9 @@ def log_trial(map: MapModel, sensor: SensorModel, log, *, landmark_ids: Sequence
         raise InputError(f"expected one of {', '.join(LOG_SOURCES)}, got {source!r}",
                          field="source")
     if update_rule is None:
-        nav2 = str((options or {}).get("motion_model", "thrun")).startswith("nav2")
+        from lmplace.localization.motion import AMCL_MOTION_MODELS
+
+        nav2 = str((options or {}).get("motion_model", "thrun")) in AMCL_MOTION_MODELS
         update_rule = "nav2" if nav2 else "distance"
     if update_rule not in UPDATE_RULES:
         raise InputError(f"expected one of {', '.join(UPDATE_RULES)}, got {update_rule!r}",
