@@ -18,7 +18,11 @@ the log, with the same odometry: the paper's *sim* curve on a paired design (onl
 Every random draw derives from (study seed, environment, mode, part, run) and not from the layout:
 layouts are compared on the same filter seeds and the same false-positive/negative draws. Filter
 settings: the spec's preset for the mode (:mod:`lmplace.localization.presets`), updated by the
-environment's ``global_options`` / ``tracking_options``.
+filter options of ``amcl_params`` and then by the environment's ``global_options`` /
+``tracking_options`` (:func:`lmplace.study.spec.log_options`). The scans integrated: lmplace's
+distance rule, or AMCL's trigger when the options run an AMCL motion model (``amcl_params``,
+``preset = "amcl"``), as ``lmplace localize --log`` does. ``odometry_sign_from_truth = true``
+applies the explicit correction of a log whose odometry lost its sign.
 """
 
 from __future__ import annotations
@@ -40,10 +44,12 @@ from lmplace.localization.trials import (  # noqa: F401 - re-exported (earlier h
     detect_landmarks,
     log_sensor_options,
     log_trial,
+    log_update_indices,
     part_starts,
     update_indices,
 )
 from lmplace.study.loading import create_sensor, load_map_cached, localizer_factory
+from lmplace.study.spec import log_options, log_update_rule
 
 #: Extra result columns of log trials (appended to the runner's columns).
 LOG_COLUMNS = ["mode", "source", "part", "time_s", "landmark_beams"]
@@ -63,17 +69,28 @@ def _read_full(path: str):
 
 
 @functools.lru_cache(maxsize=4)
-def read_log(path: str, scans: tuple[int, int] | None = None):
+def read_log(path: str, scans: tuple[int, int] | None = None,
+             sign_from_truth: bool = False):
     """The CARMEN log, or its scans ``start:stop`` (cached per process: workers run many
-    trials of one log)."""
+    trials of one log); ``sign_from_truth``: with the explicit odometry correction
+    :func:`lmplace.maps.carmen.odometry_sign_from_truth` (the environment's
+    ``odometry_sign_from_truth``)."""
     log = _read_full(path)
-    return log if scans is None else log.slice(*scans)
+    if scans is not None:
+        log = log.slice(*scans)
+    if sign_from_truth:
+        from lmplace.maps.carmen import odometry_sign_from_truth
+
+        log = odometry_sign_from_truth(log)
+    return log
 
 
 @functools.lru_cache(maxsize=8)
-def log_updates(path: str, scans, min_m: float, min_deg: float) -> np.ndarray:
-    log = read_log(path, scans)
-    return update_indices(log.odometry, min_m, min_deg)
+def log_updates(path: str, scans, min_m: float, min_deg: float, rule: str = "distance",
+                sign_from_truth: bool = False) -> np.ndarray:
+    """The scans a trial integrates (:func:`lmplace.localization.trials.log_update_indices`:
+    lmplace's distance rule or AMCL's trigger)."""
+    return log_update_indices(read_log(path, scans, sign_from_truth), min_m, min_deg, rule)
 
 
 @dataclass(frozen=True)
@@ -109,13 +126,16 @@ class LogTrialTask:
     scans: tuple[int, int] | None = None
     tracking_std: tuple[float, float, float] = (0.2, 0.2, 0.175)
     extra: dict[str, Any] = field(default_factory=dict)
+    #: ``"distance"`` or ``"nav2"`` (:func:`lmplace.study.spec.log_update_rule`)
+    update_rule: str = "distance"
+    sign_from_truth: bool = False
 
     def run_trial(self) -> dict[str, Any]:
         """Run the trial (:func:`lmplace.localization.trials.log_trial`); one row per update."""
         from lmplace.study.store import COLUMNS
 
         start = time.perf_counter()
-        log = read_log(self.log_path, self.scans)
+        log = read_log(self.log_path, self.scans, self.sign_from_truth)
         map_ = load_map_cached(self.map_path, None, self.resolution_m)
         fov_deg = math.degrees(float(log.bearings_rad[-1] - log.bearings_rad[0]))
         sensor = create_sensor(self.sensor, log_sensor_options(
@@ -126,7 +146,7 @@ class LogTrialTask:
             parts=self.parts, steps=self.steps, particles=self.particles,
             options=self.localizer_options,
             updates=log_updates(self.log_path, self.scans, self.update_min_m,
-                                self.update_min_deg),
+                                self.update_min_deg, self.update_rule, self.sign_from_truth),
             landmark_radius_m=self.landmark_radius_m, tracking_std=self.tracking_std,
             radius_m=self.radius_m, make_localizer=localizer_factory(self.localizer))
         rows = trace.rows(environment=self.environment, placer=self.placer, count=self.count,
@@ -181,8 +201,7 @@ def expand_log_trials(spec, layouts, out: Path) -> list[LogTrialTask]:
         map_path = build_log_map(env, out)
         sources = ("real", "sim") if env.simulate else ("real",)
         for mode in env.modes:
-            options = preset_options(spec.preset, mode, **(
-                env.global_options if mode == "global" else env.tracking_options))
+            options = log_options(spec, env, mode)
             parts = range(env.parts) if mode == "global" else range(1)
             for source in sources:
                 if mode == "tracking" and source == "sim" and not env.simulate_tracking:
@@ -204,5 +223,7 @@ def expand_log_trials(spec, layouts, out: Path) -> list[LogTrialTask]:
                             radius_m=spec.radius_m, landmark_radius_m=env.landmark_radius_m,
                             max_range_m=env.max_range_m, update_min_m=env.update_min_m,
                             update_min_deg=env.update_min_deg, parts=env.parts,
-                            scans=None if env.scans is None else tuple(env.scans)))
+                            scans=None if env.scans is None else tuple(env.scans),
+                            update_rule=log_update_rule(options),
+                            sign_from_truth=env.odometry_sign_from_truth))
     return tasks

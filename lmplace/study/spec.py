@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +53,9 @@ class Environment:
     tracking_runs: int = 1
     global_options: dict[str, Any] = field(default_factory=dict)
     tracking_options: dict[str, Any] = field(default_factory=dict)
+    #: a CORRECTION of the log: the sign of each odometry translation from the truth
+    #: (:func:`lmplace.maps.carmen.odometry_sign_from_truth`, docs/real-data.md)
+    odometry_sign_from_truth: bool = False
     # -- any environment: traffic weights and clutter sites (docs/installing.md) --
     traffic: str | None = None
     traffic_transform: str | None = None
@@ -64,7 +67,10 @@ class Environment:
 LOG_FIELDS = ("log", "scans", "log_resolution_m", "map_range_m", "max_range_m", "landmark_radius_m",
               "parts", "modes", "simulate", "simulate_tracking", "update_min_m",
               "update_min_deg", "tracking_particles", "tracking_runs", "global_options",
-              "tracking_options")
+              "tracking_options", "odometry_sign_from_truth")
+#: Log-environment fields added later, left out of ``spec.json`` at these defaults (earlier
+#: studies resume).
+LOG_NEWER_DEFAULTS = {"odometry_sign_from_truth": False}
 
 
 #: Environment fields left out of ``spec.json`` at their defaults (earlier studies resume).
@@ -95,7 +101,7 @@ def _traffic_fields(e, base: Path | None, log: str | None) -> dict[str, Any]:
             "allow_clutter": e.bool("allow_clutter", False)}
 #: Spec fields added after studies were first run, with their defaults: left out of
 #: ``spec.json`` at these values.
-NEWER_DEFAULTS = {"baseline_seeds": 1, "candidates": "visible"}
+NEWER_DEFAULTS = {"baseline_seeds": 1, "candidates": "visible", "amcl_options": {}}
 
 
 @dataclass(frozen=True)
@@ -122,6 +128,9 @@ class StudySpec:
     localizer: str = "mcl"
     preset: str = "paper"
     localizer_options: dict[str, Any] = field(default_factory=dict)
+    #: the filter options of ``amcl_params`` (also in ``localizer_options``): log trials take
+    #: them under their environment's mode options
+    amcl_options: dict[str, Any] = field(default_factory=dict)
     particles: int = 10000
     trajectories: int = 10
     runs: int = 1
@@ -139,9 +148,17 @@ class StudySpec:
             if env.get("log") is None:
                 for key in LOG_FIELDS:
                     env.pop(key, None)
-            for key, default in TRAFFIC_DEFAULTS.items():
+            for key, default in {**TRAFFIC_DEFAULTS, **LOG_NEWER_DEFAULTS}.items():
                 if env.get(key) == default:
                     env.pop(key, None)
+        # The scans a log trial integrates follow from its options (AMCL's trigger with an
+        # AMCL motion model): recorded where it is not lmplace's distance rule, so a folder
+        # run under the other rule does not resume.
+        for env, entry in zip(self.environments, data["environments"], strict=True):
+            if env.log is not None:
+                rules = {m: log_update_rule(log_options(self, env, m)) for m in env.modes}
+                if any(r != "distance" for r in rules.values()):
+                    entry["update_rule"] = rules
         # Keys at their defaults are left out, so folders of earlier studies still resume.
         for key, default in NEWER_DEFAULTS.items():
             if data.get(key) == default:
@@ -151,6 +168,25 @@ class StudySpec:
     @property
     def has_logs(self) -> bool:
         return any(env.log is not None for env in self.environments)
+
+
+def log_options(spec: StudySpec, env: Environment, mode: str) -> dict[str, Any]:
+    """The filter options of a log trial: the spec's preset for ``mode``, updated by
+    ``amcl_params``' filter options, updated by the environment's ``{mode}_options``."""
+    from lmplace.localization.presets import preset_options
+
+    own = env.global_options if mode == "global" else env.tracking_options
+    return preset_options(spec.preset, mode, **{**spec.amcl_options, **own})
+
+
+def log_update_rule(options: dict[str, Any]) -> str:
+    """``"nav2"`` (AMCL's trigger, :func:`lmplace.localization.amcl.nav2_update_indices`)
+    when the options run one of AMCL's motion models (``amcl_params``, ``preset = "amcl"``),
+    else ``"distance"``: what ``lmplace localize --log`` does."""
+    from lmplace.localization.motion import AMCL_MOTION_MODELS
+
+    return "nav2" if str(options.get("motion_model", "thrun")) in AMCL_MOTION_MODELS \
+        else "distance"
 
 
 #: Size bound of a study spec file.
@@ -268,6 +304,7 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
     if not isinstance(envs, list) or not envs:
         raise r.fail("environments", "a non-empty array of tables ([[environments]])", envs)
     environments = []
+    env_keys: list[set] = []  # the keys each environment table sets
     for i, table in enumerate(envs):
         if not isinstance(table, dict):
             raise r.fail(f"environments[{i}]", "a table", table)
@@ -280,6 +317,7 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
                          "(a CARMEN log)")
         if log_path is not None:
             environments.append(_log_environment(e, log_path, base))
+            env_keys.append(set(table))
             e.check_unknown()
             continue
         if synthetic is not None:
@@ -387,6 +425,20 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
                                prefix="sensor.")
         if "particles" not in loc.table:
             particles = amcl.max_particles
+        amcl_options = amcl.filter_options()
+        # log environments: AMCL's update thresholds and particle count where they set none
+        update_m, update_deg = amcl.update_thresholds()
+        logs = iter(env_keys)
+        for i, env in enumerate(environments):
+            if env.log is None:
+                continue
+            keys = next(logs)
+            environments[i] = replace(env, **{
+                k: v for k, v in (("update_min_m", update_m), ("update_min_deg", update_deg),
+                                  ("tracking_particles", amcl.max_particles))
+                if k not in keys})
+    else:
+        amcl_options = {}
     trajectory_options = loc.options("trajectory")
     trajectory_option_set().check(trajectory_options, owner="random trajectories",
                                   source=source, prefix=loc.key("trajectory."))
@@ -414,7 +466,8 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
         placers=tuple(placers_value), counts=counts, epsilon=epsilon, placer_options=options,
         curve_landmarks=curve, baseline_seeds=n_baseline_seeds, candidates=candidates,
         localizer=localizer, preset=preset, localizer_options=localizer_options,
-        particles=particles, trajectories=trajectories, runs=runs, steps=steps,
+        amcl_options=amcl_options, particles=particles, trajectories=trajectories, runs=runs,
+        steps=steps,
         report_steps=tuple(sorted(set(report_steps))), radius_m=radius_m,
         trajectory_options=trajectory_options, executor=executor,
         executor_options=executor_options, source=source,
@@ -465,7 +518,21 @@ def _log_environment(e: _Reader, log_path: str, base: Path | None) -> Environmen
         tracking_particles=e.int("tracking_particles", 5000, minimum=1),
         tracking_runs=e.int("tracking_runs", 1, minimum=1),
         global_options=options["global"], tracking_options=options["tracking"],
+        odometry_sign_from_truth=_sign_correction(e, resolved),
         **_traffic_fields(e, base, str(resolved.resolve())))
+
+
+def _sign_correction(e: _Reader, log_path: Path) -> bool:
+    """``odometry_sign_from_truth``: true or false; true needs a log with truth poses (a CARMEN
+    log's corrected poses, a bag's truth topic or ``/tf`` from the map frame)."""
+    value = e.bool("odometry_sign_from_truth", False)
+    if value:
+        from lmplace.study.real import _read_full
+
+        if _read_full(str(log_path.resolve())).info.get("truth") == "odometry":
+            raise e.fail("odometry_sign_from_truth", "false for a log without truth poses (the "
+                         "correction takes the sign from the truth; the bag has none)", value)
+    return value
 
 
 def _check_plugin(registry, kind: str, name: str, source: str, key: str) -> None:

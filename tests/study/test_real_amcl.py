@@ -1,0 +1,179 @@
+"""Studies on logs with AMCL's settings (``amcl_params``, ``preset = "amcl"``): AMCL's update
+trigger and the file's filter options reach the log trials, as in ``lmplace localize --log``;
+and ``odometry_sign_from_truth``, the explicit correction of a log whose odometry lost its sign."""
+
+from __future__ import annotations
+
+import math
+import textwrap
+
+import numpy as np
+import pytest
+
+from lmplace.errors import InputError
+from lmplace.localization.amcl import nav2_update_indices
+from lmplace.localization.trials import update_indices
+from lmplace.maps import load_map
+from lmplace.maps.carmen import odometry_sign_from_truth, read_carmen_log
+from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
+from lmplace.study.real import expand_log_trials, read_log
+from lmplace.study.runner import check_study_folder, run_study
+from lmplace.study.spec import load_spec
+
+# the signless log is meant to be warned about
+pytestmark = pytest.mark.filterwarnings("ignore:.*odometry never goes backward")
+
+
+def _write_log(path, map_yaml, *, signless=False, n_beams=21):
+    """A CARMEN log along the rooms' doorway row: 0.1 m steps forward, then backward
+    (reversing, same heading). ``signless``: the ODOM poses keep going forward where the truth
+    reverses (a log whose odometry lost its sign). No ODOM lines: the odometry is the FLASER
+    lines' odometry poses."""
+    grid = load_map(map_yaml)
+    sensor = LikelihoodFieldSensor(fov_deg=180.0, n_beams=n_beams, max_range_m=8.0,
+                                   range_noise_m=0.0)
+    th = 0.3
+    s = np.concatenate([np.arange(0.0, 3.0, 0.1), np.arange(3.0, 0.0, -0.1)])
+    along = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(s)))]) if signless else s
+    lines = ["# synthetic", "PARAM robot_frontlaser_offset 0.0 nohost 0"]
+    rng = np.random.default_rng(1)
+    for k in range(len(s)):
+        x, y = 1.0 + s[k] * math.cos(th), 1.6 + s[k] * math.sin(th) * 0.2
+        scan = sensor.simulate(grid, np.zeros(0, dtype=np.int64), np.array([x, y, th]), rng)
+        r = np.where(np.isfinite(scan.ranges), scan.ranges, 81.83)
+        # the odometry frame is yawed: its heading is 45 deg, where nav2's per-axis trigger
+        # fires a scan later than the distance rule
+        ox, oy = along[k] * math.cos(math.pi / 4), along[k] * math.sin(math.pi / 4)
+        lines.append(f"FLASER {n_beams} " + " ".join(f"{v:.3f}" for v in r)
+                     + f" {x:.4f} {y:.4f} {th:.4f} {ox:.4f} {oy:.4f} {math.pi / 4:.4f}"
+                       f" {k + 0.5:.1f} h {k + 0.5:.1f}")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _spec(tmp_path, tiny_map, localization="", env="", signless=False):
+    (tmp_path / "data").mkdir(exist_ok=True)
+    _write_log(tmp_path / "data" / "rooms.log", tiny_map, signless=signless)
+    path = tmp_path / "real.toml"
+    path.write_text(textwrap.dedent("""
+        name = "real-amcl"
+        seed = 5
+        [[environments]]
+        log = "data/rooms.log"
+        name = "rooms-log"
+        resolution_m = 0.1
+        map_range_m = 8.0
+        max_range_m = 6.0
+        modes = ["tracking"]
+        simulate = false
+        tracking_particles = 60
+    """) + textwrap.dedent(env) + textwrap.dedent("""
+        [sensor]
+        n_beams = 21
+        [placement]
+        placers = ["none"]
+        counts = [2]
+        [localization]
+        particles = 60
+    """) + textwrap.dedent(localization) + textwrap.dedent("""
+        [executor]
+        plugin = "serial"
+    """))
+    return path
+
+
+def _nav2_file(tmp_path, d=0.15, a=0.3):
+    path = tmp_path / "amcl.yaml"
+    path.write_text(textwrap.dedent(f"""
+        amcl:
+          ros__parameters:
+            laser_model_type: likelihood_field_prob
+            max_beams: 11
+            min_particles: 40
+            max_particles: 80
+            update_min_d: {d}
+            update_min_a: {a}
+    """))
+    return path
+
+
+def test_amcl_preset_log_trials_use_nav2s_trigger(tmp_path, tiny_map):
+    spec = load_spec(_spec(tmp_path, tiny_map, 'preset = "amcl"\n',
+                           env="update_min_m = 0.25\nupdate_min_deg = 60.0\n"))
+    (task,) = expand_log_trials(spec, _layouts(spec, tmp_path), tmp_path / "out")
+    assert task.update_rule == "nav2"
+    log = read_log(task.log_path)
+    want = nav2_update_indices(log.odometry, 0.25, math.radians(60.0),
+                               float(log.odom_poses[0, 2]))
+    distance = update_indices(log.odometry, 0.25, 60.0)
+    assert len(want) != len(distance)  # the rules differ on this log
+    rows = task.run_trial()["rows"]
+    assert len(rows) == len(want)
+    # recorded in spec.json: a folder run under the distance rule does not resume
+    assert spec.to_dict()["environments"][0]["update_rule"] == {"tracking": "nav2"}
+    plain = load_spec(_spec(tmp_path, tiny_map))
+    assert "update_rule" not in plain.to_dict()["environments"][0]
+    (ptask,) = expand_log_trials(plain, _layouts(plain, tmp_path), tmp_path / "out2")
+    assert ptask.update_rule == "distance"
+
+
+def test_amcl_params_reach_log_trials(tmp_path, tiny_map):
+    amcl = _nav2_file(tmp_path)
+    spec = load_spec(_spec(tmp_path, tiny_map, f'amcl_params = "{amcl.name}"\n'))
+    env = spec.environments[0]
+    # the file's thresholds where the environment sets none; tracking_particles is set
+    assert env.update_min_m == pytest.approx(0.15)
+    assert env.update_min_deg == pytest.approx(math.degrees(0.3))
+    assert env.tracking_particles == 60
+    (task,) = expand_log_trials(spec, _layouts(spec, tmp_path), tmp_path / "out")
+    opts = task.localizer_options
+    assert opts["combination"] == "amcl-prob" and opts["beam_rule"] == "nav2-prob"
+    assert opts["max_beams"] == 11 and opts["kld"]["max_particles"] == 80
+    assert task.update_rule == "nav2"
+    # the environment's own keys win over the file's
+    own = load_spec(_spec(tmp_path, tiny_map, f'amcl_params = "{amcl.name}"\n',
+                          env='update_min_m = 0.4\ntracking_options = {max_beams = 7}\n'))
+    (otask,) = expand_log_trials(own, _layouts(own, tmp_path), tmp_path / "out3")
+    assert own.environments[0].update_min_m == 0.4
+    assert otask.localizer_options["max_beams"] == 7
+
+
+def _layouts(spec, out):
+    from lmplace.study.runner import compute_layouts
+
+    return compute_layouts(spec, out / "layouts-tmp")
+
+
+def test_sign_correction_key(tmp_path, tiny_map):
+    signless = _spec(tmp_path, tiny_map, signless=True,
+                     env="odometry_sign_from_truth = true\n")
+    spec = load_spec(signless)
+    env = spec.environments[0]
+    assert env.odometry_sign_from_truth
+    assert spec.to_dict()["environments"][0]["odometry_sign_from_truth"] is True
+    (task,) = expand_log_trials(spec, _layouts(spec, tmp_path), tmp_path / "out")
+    assert task.sign_from_truth
+    raw = read_carmen_log(env.log)
+    fixed = read_log(task.log_path, None, True)
+    assert fixed.info["odometry_sign_from_truth"] > 20  # the reversing half
+    np.testing.assert_array_equal(fixed.odometry, odometry_sign_from_truth(raw).odometry)
+    assert np.any(fixed.odometry[:, 0] < -0.05) and not np.any(raw.odometry[:, 0] < -0.05)
+    # the corrected trial differs from the one as shipped
+    rows = task.run_trial()["rows"]
+    from dataclasses import replace
+
+    shipped = replace(task, sign_from_truth=False).run_trial()["rows"]
+    assert [r["error_m"] for r in rows] != [r["error_m"] for r in shipped]
+    # resume notices a change of the key
+    out = tmp_path / "study"
+    run_study(spec, out)
+    shipped_spec = load_spec(_spec(tmp_path, tiny_map, signless=True))
+    assert "odometry_sign_from_truth" not in shipped_spec.to_dict()["environments"][0]
+    with pytest.raises(InputError, match="different spec"):
+        check_study_folder(shipped_spec, out)
+
+
+def test_sign_correction_key_is_validated(tmp_path, tiny_map):
+    with pytest.raises(InputError, match=r"environments\[0\]\.odometry_sign_from_truth.*true "
+                                         r"or false"):
+        load_spec(_spec(tmp_path, tiny_map, env='odometry_sign_from_truth = "yes"\n'))
