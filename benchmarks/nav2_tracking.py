@@ -73,6 +73,12 @@ def configs(particles: int, which=("paper", "nav2")):
         yield ("ROS 1 amcl defaults, diff-corrected",
                {**r.filter_options(), "motion_model": "nav2-differential"}, r.sensor_options(),
                r.max_particles, dict(update_min_m=rd, update_min_deg=ra))
+    if "ros1-prob" in which:  # the same file with laser_model_type: likelihood_field_prob
+        r = read_amcl_params(ROS1_PARAMS)
+        rd, ra = r.update_thresholds()
+        yield ("ROS 1 amcl defaults, likelihood_field_prob",
+               {**r.filter_options(), "combination": "amcl-prob", "beam_rule": "nav2-prob"},
+               r.sensor_options(), r.max_particles, dict(update_min_m=rd, update_min_deg=ra))
     if "nav2-prob" in which:  # the same file with laser_model_type: likelihood_field_prob
         prob = {**p.filter_options(), "combination": "amcl-prob", "beam_rule": "nav2-prob"}
         yield ("stock nav2 params, likelihood_field_prob", prob, p.sensor_options(),
@@ -192,7 +198,7 @@ def main() -> None:
                     help="also run LOG with --odometry-sign-from-truth's correction")
     ap.add_argument("--landmarks", action="append", default=[], help="LOG=landmarks.yaml")
     ap.add_argument("--config", action="append", choices=("paper", "nav2", "nav2-prob", "ros1",
-                                              "ros1-corrected"),
+                                              "ros1-corrected", "ros1-prob"),
                     default=None, help="filter settings to run (default: paper and nav2)")
     ap.add_argument("--summary-only", action="store_true")
     args = ap.parse_args()

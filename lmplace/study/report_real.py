@@ -26,6 +26,27 @@ REFERENCE = "greedy"
 #: The unit of the global-localization tests on a log, and of the tracking tests.
 GLOBAL_UNIT = "part of the log"
 TRACKING_UNIT = "filter run (one log)"
+#: A tracking run is *lost* when its error exceeds this after the first updates (as
+#: ``benchmarks/nav2_tracking.py`` defines it).
+LOST_M = 1.0
+LOST_AFTER_UPDATES = 5
+
+
+def lost_runs(rows: list[dict]) -> dict[tuple, dict[tuple, bool]]:
+    """``(environment, source, placer, count) -> {(trajectory, run, layout): lost}`` of the
+    tracking rows:
+    a run is lost when its error exceeds :data:`LOST_M` at any update after the first
+    :data:`LOST_AFTER_UPDATES` (steps are counted from 1). Each layout's run is its own trial
+    (a placer with several baseline seeds has one per layout)."""
+    out: dict[tuple, dict[tuple, bool]] = defaultdict(dict)
+    for r in rows:
+        if r["mode"] != "tracking":
+            continue
+        key = (r["environment"], r["source"], r["placer"], r["count"])
+        run = (r["trajectory"], r["run"], r.get("layout", ""))
+        late = int(r["step"]) > LOST_AFTER_UPDATES and float(r["error_m"]) > LOST_M
+        out[key][run] = out[key].get(run, False) or late
+    return out
 
 
 def _global_groups(rows, source=None):
@@ -58,8 +79,12 @@ def tables(rows: list[dict], report_steps, seed: int = 0) -> dict[str, list[dict
         stats_by[key] = {run: (float(np.sqrt(np.mean(np.square(e)))), float(np.max(e)),
                                float(np.mean(np.asarray(e) > 1.0)), len(e))
                          for run, e in runs.items()}
+    lost_by = lost_runs(rows)
     tracking = []
     for (env, src, pl, c), runs in sorted(stats_by.items()):
+        lost = lost_by.get((env, src, pl, c), {})
+        gone = {run[:2] for run, flag in lost.items() if flag}
+        kept = [k for k in runs if k not in gone]
         rmse = np.array([x[0] for x in runs.values()])
         ref_key = next((k for k in stats_by if k[:3] == (env, src, REFERENCE)), None)
         ref = stats_by.get(ref_key, {})
@@ -76,6 +101,10 @@ def tables(rows: list[dict], report_steps, seed: int = 0) -> dict[str, list[dict
             "max_error_m": float(max(x[1] for x in runs.values())),
             "mean_max_error_m": float(np.mean([x[1] for x in runs.values()])),
             "fraction_over_1m": float(np.mean([x[2] for x in runs.values()])),
+            "runs_lost": int(sum(lost.values())), "trials": len(lost),
+            "share_lost": float(np.mean(list(lost.values()))) if lost else math.nan,
+            "rmse_not_lost_m": float(np.median([runs[k][0] for k in kept]))
+            if kept else math.nan,
             "greedy_rmse_m": float(np.mean([x[0] for x in ref.values()])) if ref else math.nan,
             "unit": TRACKING_UNIT, "pairs": len(common) if test else 0,
             "p_t": test.p_t if test else math.nan, "p_w": test.p_w if test else math.nan,
@@ -188,12 +217,17 @@ def markdown(spec: dict, real: dict) -> str:
             lines += ["", f"### {env}: position tracking", "",
                       f"Unit: the {TRACKING_UNIT}: each run tracks the whole log with its own "
                       "filter seed, so the tests compare the placers on this log only.", "",
-                      "| source | placer | landmarks | runs | updates | RMSE m | max error m | "
+                      f"A run is lost when its error exceeds {LOST_M:g} m at any update after "
+                      f"the {LOST_AFTER_UPDATES}th.", "",
+                      "| source | placer | landmarks | runs | updates | lost | RMSE of the runs "
+                      "not lost (median) m | RMSE m | max error m | "
                       "updates > 1 m | p (greedy's RMSE vs this, paired Wilcoxon, Holm) |",
-                      "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+                      "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
             for r in track:
                 lines.append(f"| {r['source']} | {r['placer']} | {r['count']} | {r['runs']} | "
-                             f"{r['updates']} | {r['rmse_m']:.3f} ± {r['rmse_std_m']:.3f} | "
+                             f"{r['updates']} | {r['runs_lost']} of {r['trials']} | "
+                             f"{r['rmse_not_lost_m']:.3f} | "
+                             f"{r['rmse_m']:.3f} ± {r['rmse_std_m']:.3f} | "
                              f"{r['max_error_m']:.2f} | {100 * r['fraction_over_1m']:.1f} % | "
                              f"{r['p_w_holm']:.3g} |")
         lines.append("")

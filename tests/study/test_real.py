@@ -148,6 +148,7 @@ def test_log_study_runs_resumes_and_reports(tmp_path, log_spec):
     report = make_report(out)
     text = report.markdown.read_text()
     assert "Real data" in text and "tracking" in text
+    assert "| lost | RMSE of the runs not lost" in text
     names = {p.name for p in report.figures}
     assert {"fig6-rooms-log.png", "fig7-rooms-log.png", "fig8-rooms-log.png"} <= names
     assert (report.folder / "real_summary.csv").exists()

@@ -177,3 +177,38 @@ def test_sign_correction_key_is_validated(tmp_path, tiny_map):
     with pytest.raises(InputError, match=r"environments\[0\]\.odometry_sign_from_truth.*true "
                                          r"or false"):
         load_spec(_spec(tmp_path, tiny_map, env='odometry_sign_from_truth = "yes"\n'))
+
+
+def _tracking_rows(placer, errors_per_run, layout=None):
+    rows = []
+    for run, errors in enumerate(errors_per_run):
+        for step, e in enumerate(errors, start=1):
+            rows.append({"environment": "log", "source": "real", "placer": placer,
+                         "count": 0 if placer == "none" else 2, "trajectory": 0, "run": run,
+                         "step": step, "error_m": e, "mode": "tracking",
+                         "layout": layout or f"{placer}-2"})
+    return rows
+
+
+def test_report_counts_lost_runs():
+    """A run is lost when its error exceeds 1 m after the fifth update (an early spike is the
+    initial spread, not a loss); the table gives the lost count and the RMSE of the others."""
+    from lmplace.study.report_real import tables
+
+    good = [0.1] * 10
+    early = [2.0, 1.5] + [0.1] * 8          # above 1 m only in the first 5 updates
+    lost = [0.1] * 6 + [1.5] * 4             # above 1 m at update 7
+    rows = _tracking_rows("greedy", [good, early, lost, good]) + _tracking_rows(
+        "none", [lost, lost, good, early])
+    out = {t["placer"]: t for t in tables(rows, report_steps={2})["tracking"]}
+    g, n = out["greedy"], out["none"]
+    assert (g["runs_lost"], g["trials"], g["share_lost"]) == (1, 4, 0.25)
+    assert (n["runs_lost"], n["trials"], n["share_lost"]) == (2, 4, 0.5)
+    rmse = lambda e: float(np.sqrt(np.mean(np.square(e))))  # noqa: E731
+    assert g["rmse_not_lost_m"] == pytest.approx(np.median([rmse(good), rmse(early),
+                                                            rmse(good)]))
+    assert n["rmse_not_lost_m"] == pytest.approx(np.median([rmse(good), rmse(early)]))
+    every_lost = {t["placer"]: t for t in tables(_tracking_rows("greedy", [lost, lost]),
+                                                 report_steps={2})["tracking"]}
+    assert every_lost["greedy"]["runs_lost"] == 2
+    assert math.isnan(every_lost["greedy"]["rmse_not_lost_m"])
