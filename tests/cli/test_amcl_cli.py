@@ -75,3 +75,20 @@ def test_place_takes_a_sensor_plugin(tmp_path, capsys):
 
     meta = yaml.safe_load((tmp_path / "p" / "checkpoint.json").read_text())
     assert meta["inputs"]["options"]["sensor"] == "likelihood-field"
+
+
+def test_ros1_amcl_params_drive_localize(tmp_path, capsys):
+    """A ROS 1 amcl file: its key names are read, its unused keys listed in one warning."""
+    ros1 = NAV2.parent / "amcl_ros1_params.yaml"
+    map_yaml = write_ros_map(make_environment("office"), tmp_path / "office" / "map.yaml")
+    status = main(["localize", str(map_yaml), "--amcl-params", str(ros1), "--trajectories",
+                   "1", "--steps", "3", "--particles", "300", "-o", str(tmp_path / "out")])
+    out, err = capsys.readouterr()
+    assert status == 0, err
+    assert "amcl (ROS 1 file, in nav2's names): laser_model_type=likelihood_field" in out
+    assert "z_hit=0.95" in out and "robot_model_type=diff" in out
+    warnings = [line for line in err.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1 and "laser_lambda_short" in warnings[0]
+    assert "odom_alpha1" not in warnings[0]
+    with (tmp_path / "out" / "localization.csv").open() as fh:
+        assert len(list(csv.DictReader(fh))) == 3
