@@ -51,10 +51,10 @@ def _setup():
 
 
 def run(quick: bool) -> list[dict]:
-    from lmplace.localization import _kernels as K
     from lmplace.localization.mcl import MonteCarloLocalizer, ReferenceMonteCarloLocalizer
     from lmplace.localization.resample import RESAMPLERS
     from lmplace.localization.trajectories import random_trajectories
+    from lmplace.sensing import _kernels as K
     from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
 
     m, name = _setup()

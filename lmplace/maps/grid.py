@@ -30,6 +30,7 @@ from typing import ClassVar
 import numpy as np
 from scipy import ndimage
 
+from lmplace._recent import RecentValues
 from lmplace.errors import InputError
 from lmplace.interfaces import MapModel, check_ray_arguments
 from lmplace.maps.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
@@ -140,7 +141,7 @@ class OccupancyGridMap(MapModel):
         #: Thresholds that overrode the map file's (``from_yaml``), for messages.
         self.thresholds: dict[str, float] = {}
         self._dist: dict[bool, DistanceGrid] = {}
-        self._lm_cache: dict[tuple[bool, tuple[int, ...]], np.ndarray] = {}
+        self._lm_fields: RecentValues[np.ndarray] = RecentValues(8)
 
     @classmethod
     def from_yaml(cls, path: str | PathLike, working_resolution_m: float = 0.5, *,
@@ -222,8 +223,8 @@ class OccupancyGridMap(MapModel):
         cells inside them (``working=False``).
         """
         ids = self._check_sites(landmark_ids)
-        key = (bool(working), tuple(int(i) for i in ids))
-        if key not in self._lm_cache:
+
+        def field() -> np.ndarray:
             if working:
                 mask = np.zeros(self.working.raster.size, bool)
                 mask[ids] = True
@@ -232,10 +233,9 @@ class OccupancyGridMap(MapModel):
                 mask = np.isin(self.native_to_working, ids) & self.grid.occupied
             d = _edt_m(mask, self._grid(working).resolution_m)
             d.setflags(write=False)
-            if len(self._lm_cache) >= 8:
-                self._lm_cache.pop(next(iter(self._lm_cache)))
-            self._lm_cache[key] = d
-        return self._lm_cache[key]
+            return d
+
+        return self._lm_fields.get((bool(working), tuple(int(i) for i in ids)), field)
 
     def landmark_distance(self, points: np.ndarray, landmark_ids: np.ndarray, *,
                           working: bool = False) -> np.ndarray:

@@ -233,7 +233,7 @@ def _fig3(out: Path, folder: Path, env: str, spec: dict, stem: str = "fig3") -> 
     path = out / "layouts" / env / "uniqueness.npz"
     if not path.exists():
         return []
-    from lmplace.study.runner import _load
+    from lmplace.study.loading import load_map_cached
     from lmplace.types import StateSpace
     from lmplace.uniqueness.figures import draw_uniqueness
 
@@ -241,8 +241,7 @@ def _fig3(out: Path, folder: Path, env: str, spec: dict, stem: str = "fig3") -> 
     envs = {e["name"]: e for e in spec["environments"]}
     e = envs[env]
     map_path = e["map"] or str(out / "maps" / env / "map.yaml")
-    map_ = _load(map_path, e["kind"], spec["resolution_m"], json.dumps(e["options"],
-                                                                       sort_keys=True))
+    map_ = load_map_cached(map_path, e["kind"], spec["resolution_m"], e["options"])
     states = StateSpace(xy=data["xy"], theta=data["theta"], cell_ids=data["cell_ids"],
                         heading_index=data["heading_index"], n_theta=int(data["n_theta"]))
     layouts = [k[len("u_n:"):] for k in data.files if k.startswith("u_n:")]

@@ -56,7 +56,6 @@ from lmplace._io import atomic_write, file_digest, write_text_atomic
 from lmplace.errors import InputError, Interrupted, UnknownPluginError, caused_by_interrupt
 from lmplace.localization.presets import preset_options
 from lmplace.localization.trials import trial_rng
-from lmplace.study.loading import _load as _load_cached
 from lmplace.study.loading import create_sensor, load_map_cached, localizer_factory
 from lmplace.study.spec import NO_LANDMARKS, StudySpec
 from lmplace.study.store import COLUMNS, ResultStore, StudyLock
@@ -169,9 +168,6 @@ def _seed(*words: int) -> np.random.Generator:
     return trial_rng(*words)
 
 
-#: Former private name of :func:`lmplace.study.loading.load_map_cached` (kept for callers).
-_load = _load_cached
-_sensor = create_sensor
 
 
 def run_trial(task) -> dict[str, Any]:
@@ -241,11 +237,10 @@ def compute_layouts(spec: StudySpec, out: Path, *,
         folder = env_folder(out, "layouts", env.name)
         folder.mkdir(parents=True, exist_ok=True)
         map_path = environment_map_path(spec, env, out)
-        map_ = _load(map_path, env.kind, spec.resolution_m, json.dumps(env.options,
-                                                                       sort_keys=True))
+        map_ = load_map_cached(map_path, env.kind, spec.resolution_m, env.options)
         if progress:
             progress(f"layouts: {env.name}")
-        sensor = _sensor(spec.sensor, env_sensor_options(spec, env))
+        sensor = create_sensor(spec.sensor, env_sensor_options(spec, env))
         objective = registry.create("objective", spec.objective)
         problem = build_placement_problem(map_, sensor, objective=objective,
                                           engine=spec.engine, n_theta=spec.n_theta,

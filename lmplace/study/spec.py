@@ -538,9 +538,9 @@ def _sign_correction(e: _Reader, log_path: Path) -> bool:
     log's corrected poses, a bag's truth topic or ``/tf`` from the map frame)."""
     value = e.bool("odometry_sign_from_truth", False)
     if value:
-        from lmplace.study.real import _read_full
+        from lmplace.maps.logs import read_log
 
-        if _read_full(str(log_path.resolve())).info.get("truth") == "odometry":
+        if read_log(str(log_path.resolve()), skip_malformed=True).info.get("truth") == "odometry":
             raise e.fail("odometry_sign_from_truth", "false for a log without truth poses (the "
                          "correction takes the sign from the truth; the bag has none)", value)
     return value

@@ -28,6 +28,7 @@ from collections.abc import Iterable
 import numpy as np
 from scipy.special import logsumexp
 
+from lmplace._recent import RecentValues
 from lmplace.errors import InputError
 from lmplace.interfaces import Engine
 from lmplace.uniqueness.problem import UniquenessProblem, check_memory
@@ -56,20 +57,18 @@ class LandmarkEngine(Engine):
         m = len(problem.states)
         check_memory(m * 64 * 24, problem.memory_limit_bytes,
                      f"the landmark engine ({m:,} states)")
-        self._cache: dict[tuple[int, ...], tuple] = {}
+        self._models: RecentValues[tuple] = RecentValues(4)
 
     def _model(self, landmarks: tuple[int, ...]):
         """``(evaluator, expected)`` for a landmark set (the last few kept)."""
         key = tuple(sorted(landmarks))
-        got = self._cache.get(key)
-        if got is None:
-            p = self.problem
+        p = self.problem
+
+        def model() -> tuple:
             ev = p.sensor.evaluator(p.map, np.asarray(key, dtype=np.int64), working=True)
-            got = (ev, ev.expected(p.states.poses))
-            if len(self._cache) >= 4:
-                self._cache.pop(next(iter(self._cache)))
-            self._cache[key] = got
-        return got
+            return ev, ev.expected(p.states.poses)
+
+        return self._models.get(key, model)
 
     def loglik_row(self, x: int, landmarks: Iterable[int] = ()) -> np.ndarray:
         """``log p(z^{x*} | x~, m)`` for every state ``x~`` ``(M,)``."""

@@ -16,6 +16,7 @@ from collections.abc import Iterable
 import numpy as np
 from scipy.special import logsumexp
 
+from lmplace._recent import RecentValues
 from lmplace.interfaces import Engine, Objective, objective_value
 from lmplace.types import Scan
 from lmplace.uniqueness.problem import UniquenessProblem, check_memory
@@ -42,21 +43,16 @@ class ReferenceEngine(Engine):
         check_memory(m * k * 8 * 12 + m * k * 17, problem.memory_limit_bytes,
                      f"the reference engine ({m:,} states x {k} beams)")
         self._bound_const: float | None = None
-        self._evaluators: dict[tuple[int, ...], object] = {}
+        self._evaluators: RecentValues = RecentValues(4)
 
     # -- literal log-likelihoods ------------------------------------------------------------
     def evaluator(self, landmarks: tuple[int, ...] = ()):
         """The sensor's weighting function on the working map with ``landmarks`` (cached for
         the last few landmark sets: a session re-evaluates one set per candidate)."""
         key = tuple(sorted(int(i) for i in landmarks))
-        ev = self._evaluators.get(key)
-        if ev is None:
-            p = self.problem
-            ev = p.sensor.evaluator(p.map, np.asarray(key, dtype=np.int64), working=True)
-            if len(self._evaluators) >= 4:
-                self._evaluators.pop(next(iter(self._evaluators)))
-            self._evaluators[key] = ev
-        return ev
+        p = self.problem
+        return self._evaluators.get(key, lambda: p.sensor.evaluator(
+            p.map, np.asarray(key, dtype=np.int64), working=True))
 
     def _scan(self, x: int, landmarks: tuple[int, ...]) -> Scan:
         sc = self.problem.scans

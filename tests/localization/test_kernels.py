@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from rooms import LEFT_WALL_SITE
 
-from lmplace.localization import _kernels as K
 from lmplace.localization.mcl import MonteCarloLocalizer
+from lmplace.sensing import _kernels as K
 from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
 from lmplace.types import Raster, Scan
 

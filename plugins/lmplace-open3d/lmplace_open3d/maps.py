@@ -53,6 +53,7 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy import ndimage
 
+from lmplace._recent import RecentValues
 from lmplace.errors import InputError
 from lmplace.interfaces import MapModel, check_ray_arguments
 from lmplace.types import DistanceGrid, FreeSpace, Sites
@@ -186,7 +187,7 @@ class PlanarMap(MapModel):
         self._site_cells_int8 = np.ascontiguousarray(self.site_mask.astype(np.int8))
         self._kd_surface = PlanarKDTree(self.surface_xy, self._offset)
         self._dist: dict[bool, DistanceGrid] = {}
-        self._lm_cache: dict[tuple[bool, tuple[int, ...]], np.ndarray] = {}
+        self._lm_fields: RecentValues[np.ndarray] = RecentValues(8)
         self._lm_kd: dict[tuple[int, ...], PlanarKDTree] = {}
         self._fine_free: np.ndarray | None = None
         self.free_mask = self._free_region(source)
@@ -404,8 +405,8 @@ class PlanarMap(MapModel):
         fine cells that hold it. ``inf`` everywhere without landmarks.
         """
         ids = self._check_sites(landmark_ids)
-        key = (bool(working), tuple(int(i) for i in ids))
-        if key not in self._lm_cache:
+
+        def field() -> np.ndarray:
             raster = self.working_raster if working else self.fine_raster
             if len(ids) == 0:
                 d = np.full(raster.shape, np.inf)
@@ -421,10 +422,9 @@ class PlanarMap(MapModel):
                 d[self._surface_fine_cell[np.isin(self.surface_cell, ids)]] = 0.0
                 d = d.reshape(raster.shape)
             d.setflags(write=False)
-            if len(self._lm_cache) >= 8:
-                self._lm_cache.pop(next(iter(self._lm_cache)))
-            self._lm_cache[key] = d
-        return self._lm_cache[key]
+            return d
+
+        return self._lm_fields.get((bool(working), tuple(int(i) for i in ids)), field)
 
     def landmark_distance(self, points: np.ndarray, landmark_ids: np.ndarray, *,
                           working: bool = False) -> np.ndarray:
