@@ -312,10 +312,16 @@ def sample_nav2_omni(poses: np.ndarray, odometry: np.ndarray, rng: np.random.Gen
     ----------
     nav2_amcl, ``OmniMotionModel::odometryUpdate``.
     """
+    return _sample_omni(poses, odometry, rng, nav2_omni_std(odometry, alphas, alpha5))
+
+
+def _sample_omni(poses, odometry, rng, spreads) -> np.ndarray:
+    """The omni models' sampling with the spreads ``(s_trans, s_rot, s_strafe)`` of one of
+    them (nav2's or ROS 1's)."""
     poses = np.ascontiguousarray(poses, dtype=np.float64)
     if poses.ndim != 2 or poses.shape[1] != 3:
         raise ValueError(f"poses must have shape (P, 3), got {poses.shape}")
-    st, sr, ss = nav2_omni_std(odometry, alphas, alpha5)
+    st, sr, ss = spreads
     u = np.asarray(odometry, dtype=np.float64)
     trans = math.hypot(float(u[0]), float(u[1]))
     bearing = math.atan2(float(u[1]), float(u[0]))
@@ -396,15 +402,4 @@ def sample_ros1_omni(poses: np.ndarray, odometry: np.ndarray, rng: np.random.Gen
     ----------
     ROS 1 amcl, ``AMCLOdom::UpdateAction``, case ``ODOM_MODEL_OMNI``.
     """
-    poses = np.ascontiguousarray(poses, dtype=np.float64)
-    if poses.ndim != 2 or poses.shape[1] != 3:
-        raise ValueError(f"poses must have shape (P, 3), got {poses.shape}")
-    st, sr, ss = ros1_omni_std(odometry, alphas, alpha5)
-    u = np.asarray(odometry, dtype=np.float64)
-    trans = math.hypot(float(u[0]), float(u[1]))
-    bearing = math.atan2(float(u[1]), float(u[0]))
-    rot = float(angle_diff(float(u[2]), 0.0))
-    noise = standard_normal(rng, (3, len(poses)))
-    out = np.empty_like(poses)
-    _move_omni(poses, noise, trans, bearing, rot, st, sr, ss, out)
-    return out
+    return _sample_omni(poses, odometry, rng, ros1_omni_std(odometry, alphas, alpha5))

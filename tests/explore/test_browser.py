@@ -175,13 +175,19 @@ def test_selected_landmark_shows_its_mount_and_stripe(page, explorer, tmp_path):
     assert page.text_content("#selected .mount-xy") == f"({m['x']:.3f}, {m['y']:.3f})"
     assert page.text_content("#selected .stripe-size") == \
         f"{m['width_m']:.2f} m × {m['stripe_height_m']:.2f} m"
-    # the stripe is drawn on the map: its yellow core at the stripe's centre
+    # the stripe is drawn on the map: its yellow core beside the centre (the normal's blue
+    # line starts at the centre; a 0.26 m stripe is a few pixels long at fit zoom, so the core
+    # is looked for among the pixels around a point 30 % along it)
     (x0, y0), (x1, y1) = doc["stripe"]
-    rgb = page.evaluate(f"""(() => {{
-        const [x, y] = window.lmplace.toScreen({(x0 + x1) / 2}, {(y0 + y1) / 2});
-        return Array.from(document.getElementById('map').getContext('2d')
-            .getImageData(Math.round(x), Math.round(y), 1, 1).data).slice(0, 3); }})()""")
-    assert rgb == [255, 209, 102]
+    px, py = x0 + 0.3 * (x1 - x0), y0 + 0.3 * (y1 - y0)
+    rgbs = page.evaluate(f"""(() => {{
+        const [x, y] = window.lmplace.toScreen({px}, {py});
+        const d = document.getElementById('map').getContext('2d')
+            .getImageData(Math.round(x) - 2, Math.round(y) - 2, 5, 5).data;
+        const out = [];
+        for (let i = 0; i < d.length; i += 4) out.push([d[i], d[i + 1], d[i + 2]]);
+        return out; }})()""")
+    assert [255, 209, 102] in rgbs
     page.screenshot(path=str(shots / "explore-mount.png"))
 
 

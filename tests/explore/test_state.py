@@ -282,7 +282,8 @@ def test_native_map_and_mounts_for_the_page(explorer, tmp_path):
         assert m["mount"]["x"] == pytest.approx(exported[s].x_m, abs=1e-6)
         assert m["mount"]["width_m"] == pytest.approx(exported[s].width_m, abs=1e-6)
         (x0, y0), (x1, y1) = m["stripe"]
-        assert math.hypot(x1 - x0, y1 - y0) == pytest.approx(exported[s].width_m)
+        # the layout file keeps 6 decimals
+        assert math.hypot(x1 - x0, y1 - y0) == pytest.approx(exported[s].width_m, abs=1e-6)
         assert [e["side"] for e in m["ends"]] == ["left", "right"]
     with pytest.raises(InputError, match="not a candidate"):
         explorer.mount(-5)

@@ -163,7 +163,9 @@ def test_uniqueness_figure_draws_landmarks_on_their_walls(yaw):
         local = to_image.transform(xy) / m.working.raster.resolution_m
         cols, rows = np.floor(local).astype(int).T
         assert (kind[rows, cols] == 1).all()  # the wall layer, under every landmark
-        scattered = ax.collections[-1].get_offsets()
-        assert np.allclose(scattered, xy)
+        # the landmarks' markers, at their sites (the numbers beside them and their boxes are
+        # collections of their own, offset from the sites)
+        offsets = [np.asarray(c.get_offsets()) for c in ax.collections]
+        assert any(o.shape == xy.shape and np.allclose(o, xy) for o in offsets)
     finally:
         plt.close(fig)

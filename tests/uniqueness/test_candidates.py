@@ -42,7 +42,10 @@ def test_an_unseen_candidate_changes_nothing_and_n_scales_the_stop_rule(small_se
     m = _hidden_site_room()
     problem = build_problem(m, small_sensor, candidates="occupied")
     hidden = 5 * 14 + 6
+    # the engines for a laser's problem (the landmark engine takes landmark-only sensors)
     for engine in ENGINES.values():
+        if getattr(engine, "observes", "beams") != "beams":
+            continue
         eng = engine(problem)
         assert eng.evaluate([hidden]).average == pytest.approx(eng.evaluate([]).average,
                                                                rel=1e-12)
