@@ -76,7 +76,7 @@ def report_command(
         real = (f"; on logs in {sum(t['better'] for t in report.real_tests)} of "
                 f"{len(report.real_tests)}")
     console.print(f"wrote {report.markdown} ({len(report.figures)} figure files; greedy better "
-                  f"(paired Wilcoxon, Holm-adjusted p < {ALPHA}) in {better} of "
+                  f"(Wilcoxon on the trajectory means, Holm-adjusted p < {ALPHA}) in {better} of "
                   f"{len(report.tests)} comparisons{real})", soft_wrap=True)
     for line in report.headlines:
         console.print(f"headline: {line}", soft_wrap=True, highlight=False)
