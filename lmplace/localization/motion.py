@@ -146,14 +146,7 @@ def sample_motion_model_odometry(poses: np.ndarray, odometry: np.ndarray,
     ----------
     Thrun, Burgard, Fox, *Probabilistic Robotics* (2005), table 5.6.
     """
-    poses = np.ascontiguousarray(poses, dtype=np.float64)
-    if poses.ndim != 2 or poses.shape[1] != 3:
-        raise ValueError(f"poses must have shape (P, 3), got {poses.shape}")
-    parts = _increment_parts(odometry, alphas)
-    noise = standard_normal(rng, (3, len(poses)))
-    out = np.empty_like(poses)
-    _move(poses, noise, *parts, out)
-    return out
+    return _sample_differential(poses, rng, lambda: _increment_parts(odometry, alphas))
 
 
 @nb.njit(cache=True, nogil=True)
@@ -204,6 +197,24 @@ def _move(poses, noise, rot1, trans, rot2, s1, st, s2, out):
         shifted = heading + r2 + np.pi
         # the floored modulo returns a value already in (0, 2 pi) unchanged (fmod is exact)
         out[i, 2] = (shifted if 0.0 < shifted < two_pi else shifted % two_pi) - np.pi
+
+
+def _checked_poses(poses) -> np.ndarray:
+    poses = np.ascontiguousarray(poses, dtype=np.float64)
+    if poses.ndim != 2 or poses.shape[1] != 3:
+        raise ValueError(f"poses must have shape (P, 3), got {poses.shape}")
+    return poses
+
+
+def _sample_differential(poses, rng, parts) -> np.ndarray:
+    """The differential models' sampling (:func:`_move`) with ``parts()``: the decomposed
+    increment and its spreads, of Thrun's, nav2's or ROS 1's model (computed after the poses
+    are checked)."""
+    poses = _checked_poses(poses)
+    noise = standard_normal(rng, (3, len(poses)))
+    out = np.empty_like(poses)
+    _move(poses, noise, *parts(), out)
+    return out
 
 
 def perturb_odometry(true_increment: np.ndarray, rng: np.random.Generator,
@@ -273,14 +284,7 @@ def sample_nav2_differential(poses: np.ndarray, odometry: np.ndarray, rng: np.ra
     ----------
     nav2_amcl, ``DifferentialMotionModel::odometryUpdate``; Thrun, Burgard, Fox (2005), table 5.6.
     """
-    poses = np.ascontiguousarray(poses, dtype=np.float64)
-    if poses.ndim != 2 or poses.shape[1] != 3:
-        raise ValueError(f"poses must have shape (P, 3), got {poses.shape}")
-    parts = nav2_differential_parts(odometry, alphas)
-    noise = standard_normal(rng, (3, len(poses)))
-    out = np.empty_like(poses)
-    _move(poses, noise, *parts, out)
-    return out
+    return _sample_differential(poses, rng, lambda: nav2_differential_parts(odometry, alphas))
 
 
 def nav2_omni_std(odometry, alphas, alpha5: float) -> tuple[float, float, float]:
@@ -312,16 +316,14 @@ def sample_nav2_omni(poses: np.ndarray, odometry: np.ndarray, rng: np.random.Gen
     ----------
     nav2_amcl, ``OmniMotionModel::odometryUpdate``.
     """
-    return _sample_omni(poses, odometry, rng, nav2_omni_std(odometry, alphas, alpha5))
+    return _sample_omni(poses, odometry, rng, lambda: nav2_omni_std(odometry, alphas, alpha5))
 
 
 def _sample_omni(poses, odometry, rng, spreads) -> np.ndarray:
-    """The omni models' sampling with the spreads ``(s_trans, s_rot, s_strafe)`` of one of
-    them (nav2's or ROS 1's)."""
-    poses = np.ascontiguousarray(poses, dtype=np.float64)
-    if poses.ndim != 2 or poses.shape[1] != 3:
-        raise ValueError(f"poses must have shape (P, 3), got {poses.shape}")
-    st, sr, ss = spreads
+    """The omni models' sampling with ``spreads()``: ``(s_trans, s_rot, s_strafe)`` of nav2's
+    or ROS 1's model (computed after the poses are checked)."""
+    poses = _checked_poses(poses)
+    st, sr, ss = spreads()
     u = np.asarray(odometry, dtype=np.float64)
     trans = math.hypot(float(u[0]), float(u[1]))
     bearing = math.atan2(float(u[1]), float(u[0]))
@@ -371,14 +373,7 @@ def sample_ros1_diff(poses: np.ndarray, odometry: np.ndarray, rng: np.random.Gen
     ----------
     ROS 1 amcl, ``AMCLOdom::UpdateAction``, case ``ODOM_MODEL_DIFF``.
     """
-    poses = np.ascontiguousarray(poses, dtype=np.float64)
-    if poses.ndim != 2 or poses.shape[1] != 3:
-        raise ValueError(f"poses must have shape (P, 3), got {poses.shape}")
-    parts = ros1_diff_parts(odometry, alphas)
-    noise = standard_normal(rng, (3, len(poses)))
-    out = np.empty_like(poses)
-    _move(poses, noise, *parts, out)
-    return out
+    return _sample_differential(poses, rng, lambda: ros1_diff_parts(odometry, alphas))
 
 
 def ros1_omni_std(odometry, alphas, alpha5: float) -> tuple[float, float, float]:
@@ -402,4 +397,4 @@ def sample_ros1_omni(poses: np.ndarray, odometry: np.ndarray, rng: np.random.Gen
     ----------
     ROS 1 amcl, ``AMCLOdom::UpdateAction``, case ``ODOM_MODEL_OMNI``.
     """
-    return _sample_omni(poses, odometry, rng, ros1_omni_std(odometry, alphas, alpha5))
+    return _sample_omni(poses, odometry, rng, lambda: ros1_omni_std(odometry, alphas, alpha5))
