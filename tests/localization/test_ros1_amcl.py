@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_nav2_parity import nav2_angle_diff
 
 from lmplace.errors import InputError
 from lmplace.geometry import compose_pose
@@ -36,17 +37,8 @@ ALPHAS = (0.2, 0.1, 0.3, 0.05)
 # -- ROS 1 amcl, transcribed ---------------------------------------------------------------------
 
 
-def ros1_normalize(z):
-    return math.atan2(math.sin(z), math.cos(z))
-
-
-def ros1_angle_diff(a, b):
-    a, b = ros1_normalize(a), ros1_normalize(b)
-    d1 = a - b
-    d2 = 2 * math.pi - abs(d1)
-    if d1 > 0:
-        d2 *= -1.0
-    return d1 if abs(d1) < abs(d2) else d2
+# ROS 1's angle_diff (amcl's pf_vector.c / amcl_odom.cpp) is the one nav2 ported unchanged
+ros1_angle_diff = nav2_angle_diff
 
 
 def ros1_update_action(model, samples, pose, delta, alphas, alpha5, gauss):
