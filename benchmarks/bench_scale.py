@@ -49,6 +49,9 @@ CASES = {
     "intel 0.25 m x4": ("intel", 0.25, 4, False, False),
     "intel 0.25 m x8": ("intel", 0.25, 8, False, False),
     "infinite corridor 0.5 m x4": ("corridor-log", 0.5, 4, True, False),
+    # a real building's size and density: Intel's native map mirrored into 2 x 2 wings
+    "intel 2x2 wings 0.5 m x4": ("intel-2x2", 0.5, 4, True, False),
+    "intel 2x2 wings 0.25 m x8": ("intel-2x2", 0.25, 8, False, False),  # ~150k states
 }
 QUICK = ("office-tiled-1", "office-tiled-2", "intel 0.5 m x4")
 
@@ -59,12 +62,32 @@ def _map(name: str, resolution: float):
 
     if name == "intel":
         return OccupancyGridMap.from_yaml(INTEL, resolution)
+    if name == "intel-2x2":
+        return OccupancyGridMap(intel_wings(), resolution)
     if name == "corridor-log":
         from lmplace.maps.carmen import build_map_from_log, read_carmen_log
 
         grid = build_map_from_log(read_carmen_log(CORRIDOR_LOG), 0.1, max_range_m=10.0)
         return OccupancyGridMap(grid, resolution)
     return OccupancyGridMap(make_environment(name), resolution)
+
+
+def intel_wings():
+    """A real-building-sized floor (issue-sized: about 20k states at 0.5 m and 4 headings):
+    Intel's native grid and its mirror images as four wings, ``[[flipped up-down, both
+    flipped], [as is, flipped left-right]]``, touching (their outer walls meet), so that the
+    density of walls, rooms and clutter is a real map's and the look-alike wings are the
+    kind of symmetry landmarks are for."""
+    from lmplace.maps.grid import OccupancyGridMap
+    from lmplace.maps.occupancy import OccupancyGrid
+    from lmplace.types import Raster
+
+    native = OccupancyGridMap.from_yaml(INTEL, 0.5).grid
+    c = np.asarray(native.cells)
+    cells = np.block([[c, c[:, ::-1]], [c[::-1, :], c[::-1, ::-1]]])
+    r = native.raster
+    return OccupancyGrid(cells, Raster(r.origin_x_m, r.origin_y_m, 0.0, r.resolution_m,
+                                       cells.shape[0], cells.shape[1]))
 
 
 def _rss_bytes() -> int:
@@ -147,7 +170,7 @@ def _case(label: str, quick: bool) -> dict:
 def run(quick: bool = False) -> list[dict]:
     rows = []
     for label in (QUICK if quick else CASES):
-        if CASES[label][0] == "intel" and not INTEL.is_file():
+        if CASES[label][0].startswith("intel") and not INTEL.is_file():
             continue
         if CASES[label][0] == "corridor-log" and not CORRIDOR_LOG.is_file():
             continue
