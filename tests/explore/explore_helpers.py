@@ -12,6 +12,11 @@ import pytest
 #: Sensor options of every explorer test (small, so the engine builds in a second or two).
 SENSOR_ARGS = ["--beams", "21", "--max-range", "6"]
 
+#: Seconds before a request to the test server counts as hung. A guard, not a timing: on a
+#: loaded machine (load 30+) a request that builds an engine or compiles kernels for the
+#: first time has taken over a minute.
+HANG_S = 900
+
 
 def small_sensor():
     from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
@@ -35,7 +40,7 @@ class Client:
         for k, v in (headers or {}).items():
             req.add_header(k, v)
         try:
-            with urllib.request.urlopen(req, timeout=60) as res:
+            with urllib.request.urlopen(req, timeout=HANG_S) as res:
                 return res.status, res.headers, res.read()
         except urllib.error.HTTPError as exc:
             return exc.code, exc.headers, exc.read()

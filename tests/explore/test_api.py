@@ -10,6 +10,7 @@ import socket
 
 import numpy as np
 import pytest
+from explore_helpers import HANG_S
 
 from lmplace.explore.server import MAX_BODY_BYTES
 
@@ -24,7 +25,7 @@ def _one_line_error(raw: bytes) -> str:
 
 def _raw(server, payload: bytes) -> bytes:
     """Send raw bytes, return the whole response (the server closes the connection)."""
-    with socket.create_connection(("127.0.0.1", server.server_address[1]), timeout=30) as s:
+    with socket.create_connection(("127.0.0.1", server.server_address[1]), timeout=HANG_S) as s:
         s.sendall(payload)
         chunks = []
         while True:
@@ -108,7 +109,7 @@ def test_wrong_content_type_and_foreign_host(client):
 def test_huge_bodies_are_refused_unread(server, client):
     port = server.server_address[1]
     # announced but never sent: the server answers 413 without waiting for the body
-    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=HANG_S)
     conn.putrequest("POST", "/api/landmarks")
     conn.putheader("Content-Type", "application/json")
     conn.putheader("Content-Length", str(50 * 1024 * 1024))

@@ -19,7 +19,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from explore_helpers import CHROMIUM, assert_same_layout_format, launch_chromium, small_sensor
+from explore_helpers import (
+    CHROMIUM,
+    HANG_S,
+    assert_same_layout_format,
+    launch_chromium,
+    small_sensor,
+)
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="pip install playwright (dev extra)")
 if not os.access(CHROMIUM, os.X_OK):
@@ -51,6 +57,7 @@ def settled(page, action):
 def open_page(pw, url):
     browser = launch_chromium(pw)
     page = browser.new_page(viewport={"width": 1300, "height": 720})
+    page.set_default_timeout(HANG_S * 1000)  # waits end on the page's events; this is a guard
     errors: list[str] = []
     page.on("pageerror", lambda exc: errors.append(str(exc)))
     page.on("console", lambda msg: errors.append(msg.text) if msg.type == "error" else None)

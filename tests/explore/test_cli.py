@@ -13,7 +13,7 @@ import sys
 import urllib.request
 
 import pytest
-from explore_helpers import SENSOR_ARGS
+from explore_helpers import HANG_S, SENSOR_ARGS
 
 from lmplace.cli import main
 
@@ -62,11 +62,11 @@ def test_serves_until_ctrl_c(symmetric_file, tmp_path):
         line = proc.stdout.readline()
         assert line.startswith("explorer at http://127.0.0.1:"), line + proc.stderr.read()
         url = line.split()[2]
-        with urllib.request.urlopen(url + "api/state", timeout=60) as res:
+        with urllib.request.urlopen(url + "api/state", timeout=HANG_S) as res:
             state = json.loads(res.read())
         assert state["landmarks"] == [] and 0 < state["average"] <= 1
         req = urllib.request.Request(url + "api/export", data=b"", method="POST")
-        with urllib.request.urlopen(req, timeout=60) as res:
+        with urllib.request.urlopen(req, timeout=HANG_S) as res:
             assert json.loads(res.read())["files"][0] == str(tmp_path / "out" / "landmarks.yaml")
         proc.send_signal(signal.SIGINT)
         assert proc.wait(30) == 130
