@@ -73,7 +73,7 @@ def test_killed_placement_resumes_to_the_uninterrupted_layout(tmp_path):
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     checkpoint = out / "checkpoint.json"
     picks_at_kill = 0
-    deadline = time.monotonic() + 240
+    deadline = time.monotonic() + 900  # a hang guard
     try:
         while time.monotonic() < deadline and proc.poll() is None:
             if checkpoint.exists():

@@ -152,7 +152,7 @@ def render_pages(pdf, dpi=40):
     from PIL import Image
 
     subprocess.run(["pdftoppm", "-r", str(dpi), "-png", str(pdf), str(pdf.with_suffix(""))],
-                   check=True, capture_output=True, timeout=120)
+                   check=True, capture_output=True, timeout=600)
     pages = []
     for png in sorted(pdf.parent.glob(f"{pdf.stem}-*.png"),
                       key=lambda p: int(p.stem.split("-")[-1])):

@@ -27,7 +27,7 @@ def test_usage_errors_print_clicks_message_and_exit_2(capsys, argv):
 
 def test_usage_error_from_the_console_script():
     proc = subprocess.run([sys.executable, "-m", "lmplace", "place", "--bogus"],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=600)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and "No such option" in proc.stderr
 

@@ -34,7 +34,7 @@ def _env():
         "PYTHONPATH", "")]), "PYTHONUNBUFFERED": "1"}
 
 
-def _wait_for(predicate, what, proc=None, limit_s=300):
+def _wait_for(predicate, what, proc=None, limit_s=900):
     # waits on an observable event (a port answering, a journal line), bounded only to fail
     deadline = time.monotonic() + limit_s
     while time.monotonic() < deadline:

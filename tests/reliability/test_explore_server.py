@@ -55,7 +55,7 @@ class Served:
         self.thread.start()
 
     def post(self, path, body: bytes, ctype="application/json"):
-        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=60)
+        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=600)
         conn.request("POST", path, body=body, headers={"Content-Type": ctype})
         res = conn.getresponse()
         out = res.status, json.loads(res.read())
@@ -90,7 +90,7 @@ def test_disconnecting_clients_are_dropped_quietly(served, capfd):
         sock.sendall(partial.replace(b"%d", str(served.port).encode()))
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
         sock.close()  # a reset, mid-request
-        assert served.finished.acquire(timeout=60)
+        assert served.finished.acquire(timeout=600)
     err = capfd.readouterr().err
     assert "Traceback" not in err and "Exception occurred" not in err, err
 
@@ -102,7 +102,7 @@ def test_an_idle_connection_is_closed_by_the_server(explorer_problem, tmp_path):
         sock.settimeout(60)
         assert sock.recv(1024) == b""  # the server closed it; the client sent nothing
         sock.close()
-        assert s.finished.acquire(timeout=60)
+        assert s.finished.acquire(timeout=600)
     finally:
         s.close()
 

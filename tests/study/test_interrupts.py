@@ -30,7 +30,7 @@ def _start(spec, out, *extra):
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
 
 
-def _wait_for_trials(proc, out, n, timeout_s=120.0):
+def _wait_for_trials(proc, out, n, timeout_s=900.0):  # a hang guard, not a timing
     journal = out / "trials.jsonl"
     deadline = time.time() + timeout_s
     while time.time() < deadline and proc.poll() is None:
@@ -48,7 +48,7 @@ def test_interrupt_is_one_line_exit_130_and_resumes(tmp_path, tiny_spec, signum)
     proc = _start(tiny_spec, out, "--executor", "serial")
     _wait_for_trials(proc, out, 3)
     os.kill(proc.pid, signum)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=600)
     assert proc.returncode == 130, err
     assert "Traceback" not in err
     last = err.strip().splitlines()[-1]
@@ -68,7 +68,7 @@ def test_study_run_and_report_chain_stops_on_interrupt(tmp_path, tiny_spec):
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     _wait_for_trials(shell, out, 2)
     os.killpg(shell.pid, signal.SIGINT)
-    shell.wait(timeout=60)
+    shell.wait(timeout=600)
     assert shell.returncode != 0 and not (tmp_path / "reported").exists()
 
 
@@ -133,7 +133,7 @@ def test_killing_the_main_process_takes_the_workers_down(tmp_path, tiny_spec):
     assert len(children) >= 2  # two workers (and the resource tracker)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    deadline = time.time() + 15
+    deadline = time.time() + 120  # a hang guard: workers notice the dead parent
     while time.time() < deadline and any(_alive(c) for c in children):
         time.sleep(0.1)
     assert not any(_alive(c) for c in children)

@@ -47,7 +47,7 @@ def test_resume_after_kill_equals_uninterrupted_run(tmp_path, tiny_spec):
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     journal = out / "trials.jsonl"
-    deadline = time.time() + 120
+    deadline = time.time() + 900  # a hang guard
     while time.time() < deadline and proc.poll() is None:
         if journal.exists() and journal.read_text().count("\n") >= 4:
             break

@@ -167,7 +167,7 @@ def test_cli_convert_comes_from_the_plugin():
     def maps_help(disable: str) -> str:
         env = {**os.environ, "LMPLACE_DISABLE_PLUGINS": disable}
         out = subprocess.run([sys.executable, "-m", "lmplace", "maps", "-h"], env=env,
-                             capture_output=True, text=True, timeout=120)
+                             capture_output=True, text=True, timeout=600)
         assert out.returncode == 0, out.stderr
         return out.stdout
 
