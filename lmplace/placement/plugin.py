@@ -10,6 +10,7 @@ def lmplace_register_placers(register):
     # imported here, not at module level: loading the plugin must stay cheap (`lmplace -h`)
     from lmplace.options import options_from
     from lmplace.placement.baselines import ContourPlacer, RandomPlacer, SpacePlacer
+    from lmplace.placement.coverage_placers import CoveragePlacer, CoverageUniquenessPlacer
     from lmplace.placement.greedy import GreedyPlacer, MinUniquenessPlacer
 
     register("greedy", GreedyPlacer,
@@ -24,3 +25,10 @@ def lmplace_register_placers(register):
              summary="uniform space sampling: candidate nearest each square region's centre")
     register("random", RandomPlacer, options=options_from(RandomPlacer).without("region_m"),
              summary="random candidates with radius exclusion")
+    # the integrator's rules (docs/reflectors.md); the CLI's --objective coverage is its own
+    register("coverage", CoveragePlacer,
+             summary="coverage first: every place sees >= min_visible landmarks (GDOP <= "
+                     "max_gdop); at a larger count the rule is raised by one")
+    register("coverage-uniqueness", CoverageUniquenessPlacer,
+             summary="coverage and geometry first, then greedy on uniqueness until the "
+                     "gradient rule stops")
