@@ -21,6 +21,8 @@ def _reflector(map, sensor, landmark_ids=(), **options):
 
 #: ``lmplace localize`` gives it no preset options (the presets are MCL's settings).
 _reflector.uses_presets = False
+#: Studies record its fixes, false fixes and refusals (lmplace.study.reflector).
+_reflector.reports_fix = True
 
 
 @hookimpl

@@ -410,6 +410,8 @@ class ReflectorLocalizer(Localizer):
     """
 
     name = "reflector"
+    #: studies record its fixes, false fixes and refusals (lmplace.study.reflector)
+    reports_fix = True
 
     def __init__(self, map, sensor, landmark_ids=(), *,
                  alphas: tuple[float, float, float, float] = DEFAULT_ALPHAS,

@@ -369,6 +369,13 @@ def make_report(out: Path | str) -> Report:
     text = _markdown(spec, summary, tests, heads, figures, folder, layouts, notes)
     if real is not None:
         text += report_real.markdown(spec, real)
+    if rows and "scan_false" in rows[0]:  # a localizer that reports fixes (reflector)
+        from lmplace.study.reflector import fix_markdown, fix_tables
+
+        fixes = fix_tables(rows, seed)
+        for name, table in fixes.items():
+            _write_csv(folder / f"fix_{name}.csv", table)
+        text += fix_markdown(fixes)
     markdown.write_text(text)
     return Report(folder, markdown, summary, tests, figures,
                   real["tests"] if real is not None else [], heads)

@@ -240,7 +240,9 @@ def compute_layouts(spec: StudySpec, out: Path, *,
         map_ = load_map_cached(map_path, env.kind, spec.resolution_m, env.options)
         if progress:
             progress(f"layouts: {env.name}")
-        sensor = create_sensor(spec.sensor, env_sensor_options(spec, env))
+        sensor = create_sensor(spec.sensor, env_sensor_options(spec, env)) \
+            if spec.placement_sensor is None else \
+            create_sensor(spec.placement_sensor, spec.placement_sensor_options)
         objective = registry.create("objective", spec.objective)
         problem = build_placement_problem(map_, sensor, objective=objective,
                                           engine=spec.engine, n_theta=spec.n_theta,
@@ -295,12 +297,36 @@ def _resolve_counts(spec, problem, folder: Path, registry) -> list[int]:
                  "n_states": len(problem.uniqueness.states),
                  "seconds": placement.info.get("seconds")}
         write_text_atomic(curve_path, json.dumps(curve))
+    if spec.counts == "auto" and spec.count_placer != "greedy":
+        return [_own_count(spec, problem, folder, registry)]
     if spec.counts == "auto":
         if curve["stop_count"] < 1:
             raise InputError("the gradient rule placed no landmark (lower epsilon or give "
                              "explicit counts)", source=spec.source, field="placement.counts")
         return [int(curve["stop_count"])]
     return [int(c) for c in spec.counts]
+
+
+def _own_count(spec, problem, folder: Path, registry) -> int:
+    """``counts = "auto"`` with ``count_placer``: the count that placer's own stop gives
+    (saved in ``count.json``)."""
+    path = folder / "count.json"
+    data = _read_saved(path, ("placer", "count"))
+    if data is None or data["placer"] != spec.count_placer:
+        options = _placer_options(spec, spec.count_placer)
+        if spec.count_placer in ("greedy", "min-u", "coverage-uniqueness"):
+            options.setdefault("epsilon", spec.epsilon)
+        placement = registry.create("placer", spec.count_placer, **options).place(
+            problem, np.random.default_rng(spec.seed))
+        data = {"placer": spec.count_placer,
+                "count": len(placement.landmark_ids[:placement.stop_count]),
+                "info": {k: v for k, v in placement.info.items()
+                         if isinstance(v, int | float | str | bool)}}
+        write_text_atomic(path, json.dumps(data))
+    if data["count"] < 1:
+        raise InputError(f"{spec.count_placer} placed no landmark (give explicit counts)",
+                         source=spec.source, field="placement.count_placer")
+    return int(data["count"])
 
 
 def _read_saved(path: Path, keys: tuple[str, ...]) -> dict[str, Any] | None:
@@ -382,7 +408,7 @@ def _layout(spec, env, env_index, placer, count, problem, folder: Path, registry
         ids: tuple[int, ...] = ()
     else:
         options = _placer_options(spec, placer)
-        if placer in ("greedy", "min-u"):
+        if placer in ("greedy", "min-u", "coverage-uniqueness"):
             options.setdefault("epsilon", spec.epsilon)
         options["count"] = count
         # seed 0 keeps the single-draw stream of earlier versions (their folders resume)
@@ -414,7 +440,15 @@ def _layout(spec, env, env_index, placer, count, problem, folder: Path, registry
 def expand_trials(spec: StudySpec, layouts: list[Layout], out: Path) -> list[TrialTask]:
     """Every (layout, trajectory, run) as a trial task, in a fixed order (log environments'
     trials come from :func:`lmplace.study.real.expand_log_trials`)."""
+    from lmplace.study.reflector import ReflectorTrialTask, reports_fix
+
     envs = {env.name: (i, env) for i, env in enumerate(spec.environments)}
+    fixes = reports_fix(spec.localizer)
+    task_type = ReflectorTrialTask if fixes else TrialTask
+    # a localizer without MCL's settings (uses_presets = False) takes only the spec's options
+    filter_options = dict(spec.localizer_options) if fixes or not getattr(
+        localizer_factory(spec.localizer), "uses_presets", True) else \
+        preset_options(spec.preset, "simulated", **spec.localizer_options)
     tasks = []
     for layout in layouts:
         env_index, env = envs[layout.environment]
@@ -423,13 +457,12 @@ def expand_trials(spec: StudySpec, layouts: list[Layout], out: Path) -> list[Tri
         map_path = environment_map_path(spec, env, out)
         for i in range(spec.trajectories):
             for j in range(spec.runs):
-                tasks.append(TrialTask(
+                tasks.append(task_type(
                     key=trial_key(env.name, layout.name, i, j), environment=env.name,
                     env_index=env_index, map_path=map_path, map_kind=env.kind,
                     map_options=dict(env.options), resolution_m=spec.resolution_m,
                     sensor=spec.sensor, sensor_options=dict(spec.sensor_options),
-                    localizer=spec.localizer, localizer_options=preset_options(
-                        spec.preset, "simulated", **spec.localizer_options),
+                    localizer=spec.localizer, localizer_options=dict(filter_options),
                     trajectory_options=dict(spec.trajectory_options), placer=layout.placer,
                     count=layout.count, site_ids=layout.site_ids, trajectory=i, run=j,
                     seed=spec.seed, particles=spec.particles, steps=spec.steps,
@@ -517,7 +550,10 @@ def _run_locked(spec, out, executor, on_trial, progress, start) -> StudyRun:
         store = ResultStore(out, COLUMNS + LOG_COLUMNS)
         tasks = expand_trials(spec, layouts, out) + expand_log_trials(spec, layouts, out)
     else:
-        store = ResultStore(out, COLUMNS)
+        from lmplace.study.reflector import FIX_COLUMNS, reports_fix
+
+        store = ResultStore(out, COLUMNS + (FIX_COLUMNS if reports_fix(spec.localizer)
+                                            else []))
         tasks = expand_trials(spec, layouts, out)
     todo = [t for t in tasks if t.key not in store]
     skipped = len(tasks) - len(todo)

@@ -101,7 +101,9 @@ def _traffic_fields(e, base: Path | None, log: str | None) -> dict[str, Any]:
             "allow_clutter": e.bool("allow_clutter", False)}
 #: Spec fields added after studies were first run, with their defaults: left out of
 #: ``spec.json`` at these values.
-NEWER_DEFAULTS = {"baseline_seeds": 1, "candidates": "visible", "amcl_options": {}}
+NEWER_DEFAULTS = {"baseline_seeds": 1, "candidates": "visible", "amcl_options": {},
+                  "placement_sensor": None, "placement_sensor_options": {},
+                  "count_placer": "greedy"}
 
 
 @dataclass(frozen=True)
@@ -125,6 +127,12 @@ class StudySpec:
     curve_landmarks: int = 0
     baseline_seeds: int = 1
     candidates: str = "visible"
+    #: the sensor the layouts are placed (and their uniqueness computed) with, when not the
+    #: trials' ``sensor`` (``[placement.sensor]``; docs/reflectors.md)
+    placement_sensor: str | None = None
+    placement_sensor_options: dict[str, Any] = field(default_factory=dict)
+    #: the placer whose own stop fixes ``counts = "auto"``
+    count_placer: str = "greedy"
     localizer: str = "mcl"
     preset: str = "paper"
     localizer_options: dict[str, Any] = field(default_factory=dict)
@@ -393,6 +401,17 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
     from lmplace.uniqueness.problem import CANDIDATE_SETS
 
     candidates = p.str("candidates", "visible", choices=CANDIDATE_SETS)
+    placement_sensor_options = p.options("sensor")
+    placement_sensor = placement_sensor_options.pop("plugin", None)
+    if "sensor" in p.table:
+        if not isinstance(placement_sensor, str) or not placement_sensor:
+            raise p.fail("sensor.plugin", "a sensor plugin name", placement_sensor)
+        _check_plugin(registry, "sensor", placement_sensor, source, p.key("sensor.plugin"))
+        registry.check_options("sensor", placement_sensor, placement_sensor_options,
+                               source=source, prefix=p.key("sensor."))
+    count_placer = p.str("count_placer", "greedy")
+    if count_placer not in placers_value and count_placer != "greedy":
+        raise p.fail("count_placer", "a placer listed in 'placers'", count_placer)
     options = p.options("options")
     for pl, opts in options.items():
         if pl not in placers_value:
@@ -476,6 +495,8 @@ def parse_spec(doc: dict, *, source: str = "<spec>", base: Path | None = None,
         engine=engine, normalization=normalization, objective=objective,
         placers=tuple(placers_value), counts=counts, epsilon=epsilon, placer_options=options,
         curve_landmarks=curve, baseline_seeds=n_baseline_seeds, candidates=candidates,
+        placement_sensor=placement_sensor, placement_sensor_options=placement_sensor_options,
+        count_placer=count_placer,
         localizer=localizer, preset=preset, localizer_options=localizer_options,
         amcl_options=amcl_options, particles=particles, trajectories=trajectories, runs=runs,
         steps=steps,
