@@ -23,7 +23,9 @@ noise of Thrun's odometry model, table 5.6, linearized); each detection is assoc
 reflector with the smallest Mahalanobis distance of its range-bearing innovation, within the
 χ² gate (2 degrees of freedom, ``gate_probability``), one-to-one, and the associated ones update
 the filter one after the other. The *innovation test* fails when, with at least
-``min_associated`` reflectors expected in view, fewer than that many associate: the filter is
+``min_associated`` reflectors expected in view, fewer than that many associate, or fewer than
+``min_associated_share`` of those expected (a wrong pose in a dense reflector field still
+associates a few detections by chance; a right one nearly all but the missed): the filter is
 then lost and the next scan is matched globally again (re-localization).
 
 References
@@ -405,6 +407,9 @@ class ReflectorLocalizer(Localizer):
     min_associated : int
         Associated detections below which, with that many reflectors expected in view, the
         innovation test fails and the filter re-localizes.
+    min_associated_share : float
+        The innovation test also fails when fewer than this share of the reflectors expected
+        in view associate (0 turns the test off).
     min_inliers, base_pairs, ambiguity_log_ratio
         Of the :class:`ConstellationMatcher`.
     """
@@ -416,6 +421,7 @@ class ReflectorLocalizer(Localizer):
     def __init__(self, map, sensor, landmark_ids=(), *,
                  alphas: tuple[float, float, float, float] = DEFAULT_ALPHAS,
                  gate_probability: float = 0.99, min_associated: int = 2,
+                 min_associated_share: float = 0.5,
                  min_inliers: int = 3, base_pairs: int = 8,
                  ambiguity_log_ratio: float = math.log(100.0)):
         from lmplace.sensing.reflector import ReflectorSensor, site_reflectors
@@ -427,6 +433,10 @@ class ReflectorLocalizer(Localizer):
             raise ValueError(f"gate_probability must be in (0, 1), got {gate_probability!r}")
         self.gate = float(chi2.ppf(float(gate_probability), 2))
         self.min_associated = int(min_associated)
+        if not 0.0 <= float(min_associated_share) <= 1.0:
+            raise ValueError(f"min_associated_share must be in [0, 1], got "
+                             f"{min_associated_share!r}")
+        self.min_associated_share = float(min_associated_share)
         refl = sensor.reflectors(map, self.ids) if hasattr(sensor, "reflectors") else \
             site_reflectors(map, self.ids)
         self.reflectors = refl
@@ -546,7 +556,9 @@ class ReflectorLocalizer(Localizer):
                 used_j.add(j)
                 chosen.append((i, j, m2))
         local = self._local_match(r, b) if self._wide() else None
-        if local is not None and len(local[1]) >= len(chosen):
+        # a wide prediction gates wrong reflectors one by one; the scan's own constellation
+        # inside the prediction's gate is jointly consistent, so it wins whenever it exists
+        if local is not None:
             pose, matches = local
             self._pose_update(pose, matches, rc)
             self._diag.update(associated=float(len(matches)), expected=float(
@@ -555,7 +567,9 @@ class ReflectorLocalizer(Localizer):
         expected = self._expected_count(x)
         self._diag.update(associated=float(len(chosen)), expected=float(expected),
                           nis=float(np.nansum([c[2] for c in chosen])))
-        if expected >= self.min_associated and len(chosen) < self.min_associated:
+        if expected >= self.min_associated and (
+                len(chosen) < self.min_associated
+                or len(chosen) < self.min_associated_share * expected):
             return False
         for i, j, _ in chosen:
             self.ekf.update_landmark([r[i], b[i]], self.reflectors.xy[j], rc)
