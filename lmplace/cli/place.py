@@ -172,7 +172,9 @@ def place_command(
 
     check_common_options(headings=headings, beams=beams)
     check_seed(seed)
-    if objective == "coverage" or min_visible is not None or max_gdop is not None:
+    coverage_placer = placer in COVERAGE_PLACERS
+    if objective == "coverage" or (not coverage_placer and (min_visible is not None
+                                                             or max_gdop is not None)):
         from lmplace.cli.coverage import place_for_coverage
 
         return place_for_coverage(**{k: v for k, v in locals().items()
@@ -192,7 +194,8 @@ def place_command(
 
     options = {k: v for k, v in {"epsilon": epsilon, "count": count, "max_count": max_count,
                                  "extend_to": extend_to, "radius_m": radius,
-                                 "region_m": region}.items() if v is not None}
+                                 "region_m": region, "min_visible": min_visible,
+                                 "max_gdop": max_gdop}.items() if v is not None}
     _check_placer_options(placer, options)
     placer_options = options
     get_registry().create("placer", placer, **options)  # bad values fail before any map is read
@@ -396,7 +399,10 @@ def _objective_options(objective: str, miss_rate, miss_samples, seed: int,
 
 #: The flags of placer options, for messages naming what the user typed.
 PLACER_FLAGS = {"epsilon": "--epsilon", "count": "--count", "max_count": "--max-count",
-                "extend_to": "--extend-to", "radius_m": "--radius", "region_m": "--region"}
+                "extend_to": "--extend-to", "radius_m": "--radius", "region_m": "--region",
+                "min_visible": "--min-visible", "max_gdop": "--max-gdop"}
+#: Placers of the coverage rule: --min-visible/--max-gdop are their options (docs/reflectors.md)
+COVERAGE_PLACERS = ("coverage", "coverage-uniqueness")
 
 
 def _check_placer_options(placer: str, options: dict) -> None:

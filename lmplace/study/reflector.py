@@ -251,18 +251,18 @@ def fix_markdown(tables: dict[str, list[dict]]) -> str:
              "FALSE fix % (k of scans) | refused % | first fix wrong % | fixed by end % | "
              "scans to 1st fix | route false-fix % | lost % | tracking RMSE m (median) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in tables["summary"]:
-        def ci(key: str) -> str:
-            return (f"{_pct(r[key])} [{_pct(r[key + '_low'])}, {_pct(r[key + '_high'])}]"
-                    if np.isfinite(r[key + "_low"]) else _pct(r[key]))
+    def ci(r: dict, key: str) -> str:
+        return (f"{_pct(r[key])} [{_pct(r[key + '_low'])}, {_pct(r[key + '_high'])}]"
+                if np.isfinite(r[key + "_low"]) else _pct(r[key]))
 
+    for r in tables["summary"]:
         lines.append(
             f"| {r['environment']} | {r['placer']} | {r['count']} | {r['n']} | {r['scans']} | "
-            f"{ci('scan_fix')} | {ci('scan_false')} ({r['scan_false_count']} of "
-            f"{r['scans']}) | {ci('scan_refused')} | {_pct(r['first_wrong'])} | "
+            f"{ci(r, 'scan_fix')} | {ci(r, 'scan_false')} ({r['scan_false_count']} of "
+            f"{r['scans']}) | {ci(r, 'scan_refused')} | {_pct(r['first_wrong'])} | "
             f"{_pct(r['fixed_share'])} | "
             + ("—" if not np.isfinite(r["first_fix_mean"]) else f"{r['first_fix_mean']:.2f}")
-            + f" | {ci('route_false')} | {_pct(r['lost'])} | "
+            + f" | {ci(r, 'route_false')} | {_pct(r['lost'])} | "
             + ("—" if not np.isfinite(r["rmse_median_m"]) else f"{r['rmse_median_m']:.3f}")
             + " |")
     if tables["tests"]:
