@@ -77,3 +77,11 @@ def test_place_cli_with_the_coverage_uniqueness_placer(tmp_path):
     doc = yaml.safe_load((out / "landmarks.yaml").read_text())
     assert doc["placer"] == "coverage-uniqueness"
     assert doc["objective_after"] > doc["objective_before"] and len(doc["landmarks"]) >= 2
+
+
+def test_coverage_placers_meet_the_placer_contract(problem):
+    from lmplace.testing import check_placer
+
+    for name in ("coverage", "coverage-uniqueness"):
+        check_placer(get_registry().create("placer", name, coverage_sensor="reflector",
+                                           tie_break="site", min_visible=2), problem)
