@@ -191,3 +191,19 @@ def test_fix_table_has_the_trajectory_as_unit():
     assert s["coverage-uniqueness"]["scan_false"] == pytest.approx((1.0 + 0.0) / 2)
     test = [x for x in t["tests"] if x["metric"] == "scan_false"][0]
     assert test["units"] == 2 and test["versus"] == "p"
+
+
+@pytest.mark.parametrize("table, expect", [
+    ('[placement.sensor]\nplugin = "nope"\n', "placement.sensor.plugin"),
+    ('[placement.sensor]\nplugin = "likelihood-field"\nfov_degg = 90\n', "fov_degg"),
+    ('[placement.sensor]\nn_beams = 9\n', "placement.sensor.plugin"),
+    ('[placement]\ncount_placer = "coverage"\n', "placement.count_placer"),
+])
+def test_placement_sensor_and_count_placer_are_checked_at_load(tmp_path, table, expect):
+    from lmplace.errors import InputError
+    from lmplace.study.spec import load_spec
+
+    path = tmp_path / "s.toml"
+    path.write_text('[[environments]]\nsynthetic = "symmetric"\n' + table)
+    with pytest.raises(InputError, match=expect):
+        load_spec(path)
