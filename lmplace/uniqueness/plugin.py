@@ -31,8 +31,16 @@ def _landmark(problem, **options):
     return LandmarkEngine(problem, **options)
 
 
-#: The problems the landmark engine takes: a landmark-only sensor's (contract checks read it).
+def _landmark_fast(problem, **options):
+    """Factory of the ``landmark-fast`` engine (eq. 5 over the associable pairs only)."""
+    from lmplace.uniqueness.landmark_fast import LandmarkFastEngine
+
+    return LandmarkFastEngine(problem, **options)
+
+
+#: The problems the landmark engines take: a landmark-only sensor's (contract checks read it).
 _landmark.observes = "landmarks"
+_landmark_fast.observes = "landmarks"
 
 
 @hookimpl
@@ -45,6 +53,10 @@ def lmplace_register_engines(register):
     register("landmark", _landmark, options="lmplace.uniqueness.landmark:LandmarkEngine",
              summary="eq. 5 literally for landmark-only sensors (reflector): each state's "
                      "ideal detections scored from every state; small maps")
+    register("landmark-fast", _landmark_fast,
+             options="lmplace.uniqueness.landmark_fast:LandmarkFastEngine",
+             summary="eq. 5 for landmark-only sensors over the pairs whose constellations "
+                     "overlap within the association gate (the rest exactly by size); floors")
 
 
 @hookimpl
