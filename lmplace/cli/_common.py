@@ -26,6 +26,8 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
+from lmplace.errors import InputError
+
 #: Summaries (stdout); silent under ``--quiet``.
 console = Console(stderr=False)
 
@@ -92,10 +94,60 @@ CellValueOption = typer.Option(
     "mean", "--cell-value", help="What a cell of the figure shows: mean (default) or min of "
     "U_n over its headings.", rich_help_panel=PLACEMENT_PANEL)
 
+IncidenceOption = typer.Option(
+    None, "--incidence-limit-deg", help="Reflector sensor: largest angle between the beam and "
+    "a mount's normal at which the reflector still returns, degrees in (0, 90] (default: the "
+    "sensor's, 60).", rich_help_panel=SENSOR_PANEL)
+SeparationOption = typer.Option(
+    None, "--min-separation-deg", help="Reflector sensor: two reflectors closer than this in "
+    "bearing are not resolved, degrees in [0, 180) (default: the sensor's, 1).",
+    rich_help_panel=SENSOR_PANEL)
+
+#: CLI flags of the reflector scanner's own options (docs/reflectors.md).
+REFLECTOR_FLAGS = {"incidence_limit_deg": "--incidence-limit-deg",
+                   "min_separation_deg": "--min-separation-deg"}
 #: CLI flags of sensor options, for messages naming what the user typed.
 SENSOR_FLAGS = {"fov_deg": "--fov-deg", "n_beams": "--beams", "max_range_m": "--max-range",
                 "range_noise_m": "--range-noise", "false_negative_rate": "--fn-rate",
-                "false_positive_rate": "--fp-rate"}
+                "false_positive_rate": "--fp-rate", **REFLECTOR_FLAGS}
+
+
+def reflector_options(sensor: str, incidence_limit_deg: float | None,
+                      min_separation_deg: float | None) -> dict[str, float]:
+    """The options of ``--incidence-limit-deg`` / ``--min-separation-deg`` (only those given)
+    for the sensor plugin ``sensor``: refused in one line naming the flag when the sensor does
+    not take it or the value is out of range."""
+    given = {k: v for k, v in (("incidence_limit_deg", incidence_limit_deg),
+                               ("min_separation_deg", min_separation_deg)) if v is not None}
+    if not given:
+        return {}
+    check_plugin_options("sensor", sensor, given, SENSOR_FLAGS)
+    from lmplace.validation import check_number
+
+    out = {}
+    if incidence_limit_deg is not None:
+        out["incidence_limit_deg"] = check_number(incidence_limit_deg, "--incidence-limit-deg",
+                                                  positive=True, maximum=90.0)
+    if min_separation_deg is not None:
+        sep = check_number(min_separation_deg, "--min-separation-deg", minimum=0.0)
+        if sep >= 180.0:
+            raise InputError(f"expected a number >= 0 and < 180 (degrees), got "
+                             f"{min_separation_deg:g}", field="--min-separation-deg")
+        out["min_separation_deg"] = sep
+    return out
+
+
+def landmark_only(sensor: str) -> bool:
+    """Whether the sensor plugin ``sensor`` observes landmarks only (the reflector scanner):
+    then the planning commands pass it only the sensor flags typed, as ``localize`` does (the
+    flags' defaults are the laser's: 180°, 61 beams, 10 m)."""
+    from lmplace.registry import get_registry
+
+    try:
+        factory = get_registry().get("sensor", sensor).factory
+    except Exception:  # an unknown sensor is refused with its own line later
+        return False
+    return getattr(factory, "observes", "beams") == "landmarks"
 
 _quiet = {"root": False, "command": False}
 
@@ -247,6 +299,27 @@ def planning_sensor_options(fov_deg: float, n_beams: int, max_range_m: float,
     amcl = read_amcl(amcl_params, planning=True) if amcl_params else None
     return resolve_sensor_options({"fov_deg": fov_deg, "n_beams": n_beams,
                                    "max_range_m": max_range_m}, amcl).values
+
+
+def planning_sensor_flags(sensor: str, fov_deg: float, n_beams: int, max_range_m: float,
+                          amcl_params=None, incidence_limit_deg: float | None = None,
+                          min_separation_deg: float | None = None) -> dict:
+    """The sensor options of ``place`` and ``uniqueness`` for the sensor plugin ``sensor``:
+    :func:`planning_sensor_options` and the reflector flags (:func:`reflector_options`); a
+    landmark-only sensor gets only the flags typed (the flags' defaults are the laser's) and
+    no AMCL file (its keys are the laser likelihood field's)."""
+    refl = reflector_options(sensor, incidence_limit_deg, min_separation_deg)
+    if not landmark_only(sensor):
+        return {**planning_sensor_options(fov_deg, n_beams, max_range_m, amcl_params), **refl}
+    if amcl_params is not None:
+        raise InputError(f"AMCL parameters are the laser likelihood field's; sensor {sensor} "
+                         f"takes its own flags", field="--amcl-params")
+    given = given_flags()
+    typed = {key: v for key, flag, v in (("fov_deg", "fov_deg", fov_deg),
+                                         ("n_beams", "beams", n_beams),
+                                         ("max_range_m", "max_range", max_range_m))
+             if flag in given}
+    return {**typed, **refl}
 
 
 class ProgressReporter:

@@ -7,7 +7,13 @@ from pathlib import Path
 
 import typer
 
-from lmplace.cli._common import MapKindOption, ResolutionOption, console
+from lmplace.cli._common import (
+    IncidenceOption,
+    MapKindOption,
+    ResolutionOption,
+    SeparationOption,
+    console,
+)
 
 app = typer.Typer()
 
@@ -28,6 +34,8 @@ def check_command(
                                     "(default: the sensor's, 30)."),
     fov_deg: float = typer.Option(None, "--fov-deg", help="Field of view, degrees (default: "
                                   "the sensor's, 360)."),
+    incidence_limit_deg: float = IncidenceOption,
+    min_separation_deg: float = SeparationOption,
     out: Path = typer.Option(None, "--out", "-o", help="Also write coverage.csv here."),
     dxf: Path = typer.Option(None, "--dxf", help="Also write the layout as a DXF drawing over "
                              "the map's walls (needs ezdxf: pip install 'lmplace[dxf]')."),
@@ -35,7 +43,12 @@ def check_command(
     resolution: float = ResolutionOption,
 ) -> None:
     """Check a reflector layout: coverage, GDOP and ambiguous places."""
-    from lmplace.cli._common import SENSOR_FLAGS, check_plugin_options, load_map
+    from lmplace.cli._common import (
+        SENSOR_FLAGS,
+        check_plugin_options,
+        load_map,
+        reflector_options,
+    )
     from lmplace.localization.layout_check import check_layout
     from lmplace.registry import get_registry
     from lmplace.validation import check_number, check_whole
@@ -45,6 +58,7 @@ def check_command(
     options = {k: v for k, v in {"max_range_m": max_range, "fov_deg": fov_deg}.items()
                if v is not None}
     check_plugin_options("sensor", sensor, options, SENSOR_FLAGS)
+    options.update(reflector_options(sensor, incidence_limit_deg, min_separation_deg))
     sensor_obj = get_registry().create("sensor", sensor, **options)
     m = load_map(map_path, map_kind, resolution)
     result = check_layout(m, sensor_obj, layout, min_visible=min_visible, max_gdop=max_gdop)

@@ -25,10 +25,16 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
                        sensor: str, fov_deg, beams, max_range, map_kind, resolution, headings,
                        engine: str, existing, mask_forbidden, mask_mountable, allow_clutter,
                        traffic, map_transform, traffic_kernel, mount_height, stripe_hits,
-                       detection_range, laser_resolution_deg, stripe_height, **others) -> None:
+                       detection_range, laser_resolution_deg, stripe_height,
+                       incidence_limit_deg=None, min_separation_deg=None, **others) -> None:
     """Check the flags, run :func:`lmplace.placement.coverage.run_coverage_job` and print the
     coverage share and the worst places."""
-    from lmplace.cli._common import SENSOR_FLAGS, check_plugin_options, console
+    from lmplace.cli._common import (
+        SENSOR_FLAGS,
+        check_plugin_options,
+        console,
+        reflector_options,
+    )
     from lmplace.cli.sheet import mount_options
     from lmplace.placement.coverage import run_coverage_job
     from lmplace.validation import (
@@ -63,6 +69,7 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
                                                   ("n_beams", "beams", beams),
                                                   ("max_range_m", "max_range", max_range))
                       if flag in given or sensor == "likelihood-field"}
+    sensor_options.update(reflector_options(sensor, incidence_limit_deg, min_separation_deg))
     check_plugin_options("sensor", sensor, sensor_options, SENSOR_FLAGS)
     result, report = run_coverage_job(
         str(map_paths[0]), out, sensor=sensor, sensor_options=sensor_options,

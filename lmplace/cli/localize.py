@@ -16,11 +16,13 @@ from lmplace.cli._common import (
     SENSOR_PANEL,
     BaseFrameOption,
     FovOption,
+    IncidenceOption,
     MapArgument,
     MapKindOption,
     OdomTopicOption,
     ResolutionOption,
     ScanTopicOption,
+    SeparationOption,
     TruthTopicOption,
     console,
     load_map,
@@ -79,6 +81,8 @@ def localize(
                                   "detections).", rich_help_panel=SENSOR_PANEL),
     fp_rate: float = typer.Option(0.01, "--fp-rate", help="Landmark false positives (simulated "
                                   "detections).", rich_help_panel=SENSOR_PANEL),
+    incidence_limit_deg: float = IncidenceOption,
+    min_separation_deg: float = SeparationOption,
     particles: int = typer.Option(10000, "--particles", help="Particles.",
                                   rich_help_panel=FILTER_PANEL),
     amcl_params: Path = typer.Option(None, "--amcl-params", help="Your AMCL parameters (nav2 "
@@ -162,7 +166,7 @@ def localize(
 ) -> None:
     """Localize along random trajectories (paper Fig. 4) or a real log (--log, Fig. 8)."""
     from lmplace._io import output_folder
-    from lmplace.cli._common import read_amcl, resolve_sensor_options
+    from lmplace.cli._common import read_amcl, reflector_options, resolve_sensor_options
     from lmplace.resources import check_filter_memory
 
     _check_flags(seed=seed, beams=beams, radius=radius, converged=converged, log=log,
@@ -172,6 +176,7 @@ def localize(
                          "--particles": particles, "--runs": runs, "--beam-step": beam_step,
                          "--max-beams": max_beams})
     mode = mode or "tracking"
+    refl = reflector_options(sensor_name, incidence_limit_deg, min_separation_deg)
     check_filter_memory(particles)
     output_folder(out)
     amcl = None if amcl_params is None else read_amcl(amcl_params, planning=False)
@@ -193,10 +198,11 @@ def localize(
         range_noise_m=range_noise, false_negative_rate=fn_rate, false_positive_rate=fp_rate,
         fov_deg=fov_deg, n_beams=beams, max_range_m=max_range), amcl)
     if log is None:
-        sensor = _sensor(sensor_name, sensor_options.values if sensor_name == "likelihood-field"
-                         # another sensor keeps its own defaults (a reflector scanner's 360°,
-                         # 30 m, 2 cm): it gets only the sensor flags given
-                         else sensor_options.from_("explicit"))
+        sensor = _sensor(sensor_name, {**(
+            sensor_options.values if sensor_name == "likelihood-field"
+            # another sensor keeps its own defaults (a reflector scanner's 360°, 30 m, 2 cm):
+            # it gets only the sensor flags given
+            else sensor_options.from_("explicit")), **refl})
         out.mkdir(parents=True, exist_ok=True)
         _simulated(m, sensor, ids, out, trajectories, steps, particles, runs, seed, radius,
                    opts, make_localizer)
@@ -204,8 +210,8 @@ def localize(
     recorded = _read_log(log, map_transform, dict(
         scan_topic=scan_topic, odom_topic=odom_topic, truth_topic=truth_topic,
         base_frame=base_frame), odometry_sign_from_truth)
-    sensor = _sensor(sensor_name, _log_sensor_options(sensor_options.values, recorded,
-                                                      fov_deg))
+    sensor = _sensor(sensor_name, {**_log_sensor_options(sensor_options.values, recorded,
+                                                         fov_deg), **refl})
     out.mkdir(parents=True, exist_ok=True)
     _on_log(m, sensor, ids, recorded, Path(log).name, out, opts=opts, mode=mode,
             particles=particles, seed=seed, radius=radius, converged=converged,

@@ -15,12 +15,14 @@ from lmplace.cli._common import (
     FovOption,
     FreeThreshOption,
     HeadingsOption,
+    IncidenceOption,
     MapKindOption,
     MaxRangeOption,
     NormalizationOption,
     OccupiedThreshOption,
     ResolutionOption,
     SensorOption,
+    SeparationOption,
     console,
 )
 
@@ -45,6 +47,8 @@ def uniqueness(
     fov_deg: float = FovOption,
     beams: int = BeamsOption,
     max_range: float = MaxRangeOption,
+    incidence_limit_deg: float = IncidenceOption,
+    min_separation_deg: float = SeparationOption,
     amcl_params: str = AmclParamsOption,
     normalization: str = NormalizationOption,
     candidates: str = CandidatesOption,
@@ -62,10 +66,10 @@ def uniqueness(
 
     from lmplace._io import output_folder
     from lmplace.cli._common import (
+        SENSOR_FLAGS,
         check_plugin_options,
-        make_sensor,
         map_options,
-        planning_sensor_options,
+        planning_sensor_flags,
         progress_bar,
     )
     from lmplace.maps import load_map
@@ -84,9 +88,12 @@ def uniqueness(
     output_folder(out)
     engine_options = {"tau": tau} if tau is not None else {}
     check_plugin_options("engine", engine, engine_options, {"tau": "--tau"})
-    extra = planning_sensor_options(fov_deg, beams, max_range, amcl_params)
-    sensor_model = make_sensor(extra.pop("fov_deg"), extra.pop("n_beams"),
-                               extra.pop("max_range_m"), sensor=sensor, **extra)
+    sensor_options = planning_sensor_flags(sensor, fov_deg, beams, max_range, amcl_params,
+                                           incidence_limit_deg, min_separation_deg)
+    check_plugin_options("sensor", sensor, sensor_options, SENSOR_FLAGS)
+    from lmplace.registry import get_registry
+
+    sensor_model = get_registry().create("sensor", sensor, **sensor_options)
     check_reduction(cell_value, field="--cell-value")
     m = load_map(map_path, map_kind, working_resolution_m=resolution, **thresholds)
     ids = ()

@@ -403,27 +403,43 @@ def _repair(problem, vis: LandmarkVisibility, result: CoverageResult, max_count,
 
 
 def _uniqueness_tie_break(problem, engine: str, weights):
-    """Scores tied candidates by average uniqueness after adding them (one engine session,
-    brought up to the current picks)."""
+    """Scores tied candidates by average uniqueness after adding them: one engine session,
+    brought up to the current picks, evaluates the tied candidates only (``values_of`` when
+    the session has it), each value cached for the picks it was computed with."""
     from lmplace.uniqueness import make_engine
     from lmplace.uniqueness.objectives import AverageUniqueness
 
     eng = make_engine(engine, problem)
-    state: dict[str, Any] = {"session": None, "ids": ()}
+    state: dict[str, Any] = {"session": None, "ids": (), "cache": {}, "evaluated": 0}
     avg = AverageUniqueness()
+    cand_ids = np.asarray(problem.candidates.ids, dtype=np.int64)
 
     def score(tied: np.ndarray, picks: tuple[int, ...]) -> np.ndarray:
+        picks = tuple(int(s) for s in picks)
         session = state["session"]
-        if session is None or tuple(picks[:len(state["ids"])]) != state["ids"]:
+        if session is None or picks[:len(state["ids"])] != state["ids"]:
             session = eng.session(picks)
         else:
             for s in picks[len(state["ids"]):]:
                 session.add(int(s))
-        state["session"], state["ids"] = session, tuple(picks)
-        values = np.asarray(session.candidate_values(avg, weights), dtype=np.float64)
-        pos = np.searchsorted(problem.candidates.ids, tied)
-        return values[np.minimum(pos, len(values) - 1)]
+        if picks != state["ids"]:
+            state["cache"] = {}
+        state["session"], state["ids"] = session, picks
+        cache = state["cache"]
+        todo = np.array([int(s) for s in tied if int(s) not in cache], dtype=np.int64)
+        if len(todo):
+            values_of = getattr(session, "values_of", None)
+            if values_of is not None:
+                vals = np.asarray(values_of(todo, avg, weights), dtype=np.float64)
+            else:  # an engine without it scores every candidate
+                every = np.asarray(session.candidate_values(avg, weights), dtype=np.float64)
+                pos = np.minimum(np.searchsorted(cand_ids, todo), len(every) - 1)
+                vals = np.where(cand_ids[pos] == todo, every[pos], np.nan)
+            cache.update(zip(todo.tolist(), vals.tolist(), strict=True))
+            state["evaluated"] += len(todo)
+        return np.array([cache[int(s)] for s in tied], dtype=np.float64)
 
+    score.state = state
     return score
 
 
@@ -507,7 +523,9 @@ def reflector_mounts(problem, vis: LandmarkVisibility, site_ids: Sequence[int],
         d = np.hypot(*(vis.place_xy[seen] - refl.xy[i]).T) if seen.any() else np.zeros(0)
         out.append(MountPoint(int(s), float(refl.xy[i, 0]), float(refl.xy[i, 1]),
                               float(refl.normals[i, 0]), float(refl.normals[i, 1]),
-                              options.height_m, 0.0, options.stripe_height_m, int(seen.sum()),
+                              # a reflector as wide as it is high (a layout file needs a width)
+                              options.height_m, options.stripe_height_m,
+                              options.stripe_height_m, int(seen.sum()),
                               float(d.min()) if len(d) else math.nan,
                               float(d.max()) if len(d) else math.nan, 0))
     return out

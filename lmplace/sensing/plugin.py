@@ -17,6 +17,10 @@ def _reflector(**options):
     return ReflectorSensor(**options)
 
 
+#: What the reflector scanner observes (the CLI reads it without importing the class).
+_reflector.observes = "landmarks"
+
+
 @hookimpl
 def lmplace_register_sensors(register):
     # options from the class's signature, imported only when they are first checked

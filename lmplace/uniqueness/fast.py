@@ -1020,6 +1020,22 @@ class FastSession(Session):
             out[idx] = self._values(idx, objective, w, getattr(objective, "reduction", None))
         return out
 
+    def values_of(self, site_ids, objective: Objective, weights=None) -> np.ndarray:
+        """Objective after adding each of ``site_ids`` (candidates; NaN for placed ones or
+        non-candidates): :meth:`candidate_values` of those candidates only (what a tie-break
+        among a few candidates needs)."""
+        w = check_weights(weights, self.engine.n_states)
+        site_ids = np.asarray(site_ids, dtype=np.int64).reshape(-1)
+        pos = np.searchsorted(self._cand_ids, site_ids)
+        pos = np.minimum(pos, max(len(self._cand_ids) - 1, 0))
+        ok = (len(self._cand_ids) > 0) & (self._cand_ids[pos] == site_ids) if len(site_ids) \
+            else np.zeros(0, bool)
+        ok &= ~np.isin(site_ids, np.asarray(self._state.landmarks, dtype=np.int64))
+        out = np.full(len(site_ids), np.nan)
+        if ok.any():
+            out[ok] = self._values(pos[ok], objective, w, getattr(objective, "reduction", None))
+        return out
+
     def best_candidate(self, objective: Objective, weights=None) -> tuple[int | None, float]:
         """Argmax over candidates (ties: lowest id), skipping candidates by exact bounds.
 

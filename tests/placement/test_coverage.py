@@ -187,3 +187,29 @@ def test_coverage_with_traffic_counts_where_robots_drive(tmp_path, capsys):
     plain = yaml.safe_load((tmp_path / "u" / "landmarks.yaml").read_text())
     assert weighted["traffic"] == str(log)
     assert len(weighted["landmarks"]) < len(plain["landmarks"])
+
+
+def test_the_uniqueness_tie_break_scores_only_the_tied_candidates(tiny_map, tiny_sensor):
+    from lmplace.placement.coverage import _uniqueness_tie_break
+    from lmplace.uniqueness import build_problem, make_engine
+    from lmplace.uniqueness.objectives import AverageUniqueness
+
+    problem = build_problem(tiny_map, tiny_sensor)
+    ids = problem.candidates.ids
+    score = _uniqueness_tie_break(problem, "fast", None)
+    picks = (int(ids[0]), int(ids[3]))
+    tied = ids[[5, 1, 8]]
+    values = score(tied, picks)
+    every = make_engine("fast", problem).session(picks).candidate_values(AverageUniqueness())
+    np.testing.assert_allclose(values, every[[5, 1, 8]], rtol=0, atol=1e-12)
+    assert score.state["evaluated"] == 3
+    # the same picks again: cached; one more pick: the session moves on, the values are new
+    np.testing.assert_array_equal(score(tied[:2], picks), values[:2])
+    assert score.state["evaluated"] == 3
+    later = score(tied[1:], (*picks, int(ids[5])))
+    every = make_engine("fast", problem).session((*picks, int(ids[5]))).candidate_values(
+        AverageUniqueness())
+    np.testing.assert_allclose(later, every[[1, 8]], rtol=0, atol=1e-12)
+    assert score.state["evaluated"] == 5
+    # placed candidates are NaN, as candidate_values gives them
+    assert np.isnan(score(ids[[0]], picks)).all()
