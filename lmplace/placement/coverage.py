@@ -85,8 +85,8 @@ class CoverageResult:
 def coverage_greedy(vis: LandmarkVisibility, *, min_visible: int = 3,
                     max_gdop: float | None = None, weights=None, existing_ids=(),
                     candidate_ids=None, count: int | None = None, max_count: int | None = None,
-                    tie_break: Callable[[np.ndarray, tuple[int, ...]], np.ndarray] | None = None
-                    ) -> CoverageResult:
+                    tie_break: Callable[[np.ndarray, tuple[int, ...]], np.ndarray] | None = None,
+                    tie_share: float = 0.0) -> CoverageResult:
     """Greedy multi-cover (module docstring).
 
     Parameters
@@ -108,6 +108,9 @@ def coverage_greedy(vis: LandmarkVisibility, *, min_visible: int = 3,
         ``max_count``.
     tie_break : callable, optional
         ``tie_break(tied_site_ids, picks_so_far) -> scores``; the highest score wins a tie.
+    tie_share : float
+        Candidates whose gain is within this share of the best gain count as tied (0: equal
+        gains only), so the tie-break may trade a little coverage per pick for uniqueness.
     """
     start = time.perf_counter()
     if isinstance(min_visible, bool) or int(min_visible) != min_visible or min_visible < 1:
@@ -165,7 +168,7 @@ def coverage_greedy(vis: LandmarkVisibility, *, min_visible: int = 3,
                 stop = "covered" if not need.any() else "no gain"
                 break
             best = 0.0
-        tied = np.flatnonzero(free & (gains >= best - _TIE))
+        tied = np.flatnonzero(free & (gains >= best - max(_TIE, tie_share * best)))
         pick = tied[0]
         if tie_break is not None and len(tied) > 1:
             scores = np.asarray(tie_break(cand[tied], (*existing, *picks)), dtype=np.float64)
@@ -322,7 +325,8 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
                    n_theta: int = 4, weights=None, existing_ids=(), allowed_site_ids=None,
                    allow_clutter: bool = False, count: int | None = None,
                    max_count: int | None = None, tie_break: str | None = "uniqueness",
-                   engine: str = "fast") -> tuple[Any, CoverageResult, LandmarkVisibility]:
+                   engine: str = "fast", tie_share: float = 0.0, tie_sensor=None
+                   ) -> tuple[Any, CoverageResult, LandmarkVisibility]:
     """Coverage-first placement on a loaded map: ``(problem, result, visibility)``.
 
     The problem is a :class:`~lmplace.uniqueness.problem.UniquenessProblem` (states, probe
@@ -333,7 +337,7 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     """
     import dataclasses
 
-    from lmplace.placement.mounts import wall_site_mask
+    from lmplace.placement.mounts import MountOptions, wall_site_mask
     from lmplace.types import Sites
     from lmplace.uniqueness import build_problem
 
@@ -345,7 +349,13 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     problem = build_problem(map, sensor, n_theta=n_theta, allowed_site_ids=allowed)
     cand = problem.candidates
     if not allow_clutter:
-        keep = wall_site_mask(problem, cand.ids)
+        # a reflector is a small fixed target, not a laser stripe sized for the range: its
+        # face needs the reflector's width plus the margin (docs/reflectors.md)
+        face = None
+        if getattr(sensor, "observes", "beams") == "landmarks":
+            mo = MountOptions()
+            face = mo.stripe_height_m + mo.wall_margin_m
+        keep = wall_site_mask(problem, cand.ids, min_face_m=face)
         problem = dataclasses.replace(problem, candidates=Sites(cand.ids[keep],
                                                                 cand.positions[keep]))
     if callable(weights):
@@ -353,10 +363,21 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     used = np.union1d(problem.candidates.ids, np.asarray(existing, dtype=np.int64))
     vis = landmark_visibility(problem, used, resolve=False)
     scorer, how = None, "lowest site id"
-    if tie_break == "uniqueness" and sensor.gaussian_field() is not None:
-        scorer, how = _uniqueness_tie_break(problem, engine, weights), f"uniqueness ({engine})"
+    if not (math.isfinite(float(tie_share)) and 0.0 <= float(tie_share) < 1.0):
+        raise InputError(f"expected a share in [0, 1), got {tie_share!r}", field="tie_share")
+    judge = sensor if tie_sensor is None else tie_sensor
+    if tie_break == "uniqueness" and judge.gaussian_field() is not None:
+        # uniqueness for another sensor than the rule's (a reflector layout scored by the
+        # laser's uniqueness): its own problem on the same map and headings
+        tie_problem = problem if tie_sensor is None else build_problem(map, tie_sensor,
+                                                                        n_theta=n_theta)
+        scorer = _uniqueness_tie_break(tie_problem, engine, weights)  # the same states
+        how = f"uniqueness ({engine}" + ("" if tie_sensor is None else
+                                         f", {tie_sensor.label}") + ")" + (
+            f", gains within {100 * tie_share:g} % tied" if tie_share else "")
     options = dict(min_visible=min_visible, max_gdop=max_gdop, weights=weights,
-                   candidate_ids=problem.candidates.ids, tie_break=scorer)
+                   candidate_ids=problem.candidates.ids, tie_break=scorer,
+                   tie_share=float(tie_share))
     result = coverage_greedy(vis, existing_ids=existing, count=count, max_count=max_count,
                              **options)
     if count is None:

@@ -305,14 +305,16 @@ def native_beam_hits(problem, site_ids) -> NativeBeamHits:
 
 
 def wall_site_mask(problem, site_ids, *, min_wall_px: int | None = None,
-                   options: MountOptions | None = None) -> np.ndarray:
+                   options: MountOptions | None = None,
+                   min_face_m: float | None = None) -> np.ndarray:
     """Bool ``(N,)``: is each site a wall (not clutter)? See the module docstring.
 
     A wall site has enough occupied native pixels (``min_wall_px``, default
     ``options.min_wall_px``), a face some re-cast ideal beam hits, and a straight face through
     its mount point at least ``options.min_face_m`` long (stripe plus margin, measured with
-    :func:`wall_ends`): specks and short pieces of furniture hold no stripe. Maps without a
-    native occupancy grid have no clutter test: every site passes.
+    :func:`wall_ends`; ``min_face_m`` instead when given, e.g. a reflector's width plus the
+    margin): specks and short pieces of furniture hold no stripe. Maps without a native
+    occupancy grid have no clutter test: every site passes.
     """
     options = options or MountOptions()
     min_wall_px = options.min_wall_px if min_wall_px is None else min_wall_px
@@ -323,7 +325,8 @@ def wall_site_mask(problem, site_ids, *, min_wall_px: int | None = None,
                                                                              min_wall_px)
     seen = native_beam_hits(problem, site_ids[enough]).site
     keep = enough & np.isin(site_ids, seen)
-    need = options.min_face_m(problem.sensor.max_range_m)
+    need = options.min_face_m(problem.sensor.max_range_m) if min_face_m is None \
+        else float(min_face_m)
     idx = np.flatnonzero(keep)
     grid = problem.map.grid
     for i, mount in zip(idx, mount_points(problem, site_ids[idx], options, strict=False),

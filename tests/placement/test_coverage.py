@@ -213,3 +213,49 @@ def test_the_uniqueness_tie_break_scores_only_the_tied_candidates(tiny_map, tiny
     assert score.state["evaluated"] == 5
     # placed candidates are NaN, as candidate_values gives them
     assert np.isnan(score(ids[[0]], picks)).all()
+
+
+def test_reflector_candidates_need_a_reflector_wide_face_not_a_stripe(tiny_map):
+    from lmplace.placement.coverage import place_coverage
+    from lmplace.placement.mounts import MountOptions, wall_site_mask
+    from lmplace.sensing.reflector import ReflectorSensor
+    from lmplace.uniqueness import build_problem
+
+    sensor = ReflectorSensor()
+    full = build_problem(tiny_map, sensor, n_theta=4)
+    stripe = wall_site_mask(full, full.candidates.ids)  # a 30 m laser's stripe: ~0.9 m of face
+    o = MountOptions()
+    small = wall_site_mask(full, full.candidates.ids,
+                           min_face_m=o.stripe_height_m + o.wall_margin_m)
+    assert (small >= stripe).all() and small.sum() > stripe.sum()
+    problem = place_coverage(tiny_map, sensor, min_visible=3)[0]
+    assert set(problem.candidates.ids.tolist()) == set(full.candidates.ids[small].tolist())
+
+
+def test_tie_share_lets_the_tie_break_trade_a_little_coverage():
+    seen = np.zeros((10, 2), bool)
+    seen[:, 0] = True
+    seen[:9, 1] = True
+    prefer_high_id = lambda ids, picks: np.asarray(ids, float)  # noqa: E731
+    exact = coverage_greedy(_vis(seen), min_visible=1, tie_break=prefer_high_id)
+    loose = coverage_greedy(_vis(seen), min_visible=1, tie_break=prefer_high_id, tie_share=0.15)
+    tight = coverage_greedy(_vis(seen), min_visible=1, tie_break=prefer_high_id, tie_share=0.05)
+    assert exact.landmark_ids == (0,) and tight.landmark_ids == (0,)
+    assert loose.landmark_ids == (10, 0) and loose.share_trace[-1] == 1.0
+
+
+def test_reflector_coverage_ties_by_the_lasers_uniqueness(tiny_map, tiny_sensor):
+    from lmplace.errors import InputError
+    from lmplace.placement.coverage import place_coverage
+    from lmplace.sensing.reflector import ReflectorSensor
+
+    refl = ReflectorSensor(max_range_m=8.0, n_beams=36)
+    plain = place_coverage(tiny_map, refl, min_visible=2)[1]
+    assert plain.info["tie_break"] == "lowest site id"
+    _, r, _ = place_coverage(tiny_map, refl, min_visible=2, tie_sensor=tiny_sensor,
+                             tie_share=0.3)
+    assert r.info["tie_break"] == ("uniqueness (fast, likelihood-field), gains within 30 % "
+                                   "tied")
+    assert r.share_trace[-1] == 1.0
+    with pytest.raises(InputError, match="share"):
+        place_coverage(tiny_map, refl, tie_share=1.0)
