@@ -26,7 +26,8 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
                        engine: str, existing, mask_forbidden, mask_mountable, allow_clutter,
                        traffic, map_transform, traffic_kernel, mount_height, stripe_hits,
                        detection_range, laser_resolution_deg, stripe_height,
-                       incidence_limit_deg=None, min_separation_deg=None, **others) -> None:
+                       incidence_limit_deg=None, min_separation_deg=None, tie_sensor=None,
+                       tie_share=None, **others) -> None:
     """Check the flags, run :func:`lmplace.placement.coverage.run_coverage_job` and print the
     coverage share and the worst places."""
     from lmplace.cli._common import (
@@ -45,9 +46,11 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
     )
 
     if objective != "coverage":
-        raise InputError(f"--min-visible and --max-gdop apply only to --objective coverage "
-                         f"(got --objective {objective})",
-                         field="--min-visible" if min_visible is not None else "--max-gdop")
+        flag = next(f for f, v in (("--min-visible", min_visible), ("--max-gdop", max_gdop),
+                                   ("--tie-sensor", tie_sensor), ("--tie-share", tie_share))
+                    if v is not None)
+        raise InputError(f"--min-visible, --max-gdop, --tie-sensor and --tie-share apply only "
+                         f"to --objective coverage (got --objective {objective})", field=flag)
     if placer != "greedy":
         raise InputError(f"--objective coverage places with its own greedy (got --placer "
                          f"{placer})", field="--placer")
@@ -62,6 +65,15 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
     for option, value in (("--count", count), ("--max-count", max_count)):
         check_whole(value, option, minimum=0)
     check_at_most(count, "--count", max_count, "--max-count")
+    share = 0.0 if tie_share is None else check_number(tie_share, "--tie-share", minimum=0.0)
+    if share >= 1.0:
+        raise InputError(f"expected a share >= 0 and < 1, got {tie_share:g}", field="--tie-share")
+    tie_options = {"tie_share": share}
+    if tie_sensor is not None:
+        from lmplace.registry import get_registry
+
+        get_registry().get("sensor", tie_sensor)  # an unknown name is one line
+        tie_options["tie_sensor"] = tie_sensor
     # only the sensor flags given on the command line: place's defaults are the laser's
     # (180°, 61 beams, 10 m), not every sensor's
     given = given_flags()
@@ -80,6 +92,7 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
         mask_forbidden=None if mask_forbidden is None else str(mask_forbidden),
         mask_mountable=None if mask_mountable is None else str(mask_mountable),
         allow_clutter=allow_clutter, count=count, max_count=max_count, engine=engine,
+        **tie_options,
         mounting=asdict(mount_options(mount_height, stripe_hits, detection_range,
                                       laser_resolution_deg, stripe_height)))
     console.print(f"placed {len(result.landmark_ids)} landmarks ({len(result.existing_ids)} "

@@ -94,6 +94,14 @@ def place_command(
                                    help="coverage: a covered place also needs the position "
                                         "DOP of what it sees at most this.",
                                         rich_help_panel=PLACEMENT_PANEL),
+    tie_sensor: str = typer.Option(None, "--tie-sensor",
+                                   help="coverage: break ties by this sensor's uniqueness "
+                                        "(e.g. likelihood-field for a reflector layout).",
+                                        rich_help_panel=PLACEMENT_PANEL),
+    tie_share: float = typer.Option(None, "--tie-share",
+                                    help="coverage: gains within this share of the best count "
+                                         "as tied (0..1; default 0).",
+                                         rich_help_panel=PLACEMENT_PANEL),
     miss_rate: float = typer.Option(None, "--miss-rate",
                                     help="robust-avg: probability that a landmark is missing "
                                          "(0 < P < 1).", rich_help_panel=PLACEMENT_PANEL),
@@ -176,7 +184,8 @@ def place_command(
 
     check_common_options(headings=headings, beams=beams)
     check_seed(seed)
-    if objective == "coverage" or min_visible is not None or max_gdop is not None:
+    if objective == "coverage" or min_visible is not None or max_gdop is not None \
+            or tie_sensor is not None or tie_share is not None:
         from lmplace.cli.coverage import place_for_coverage
 
         return place_for_coverage(**{k: v for k, v in locals().items()

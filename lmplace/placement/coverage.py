@@ -473,7 +473,8 @@ def run_coverage_job(map_path, out, *, sensor: str = "reflector",
                      mask_mountable: str | None = None, allow_clutter: bool = False,
                      count: int | None = None, max_count: int | None = None,
                      engine: str = "fast", mounting: dict | None = None,
-                     placer: str = "coverage-greedy") -> tuple[CoverageResult, CoverageReport]:
+                     placer: str = "coverage-greedy", tie_share: float = 0.0,
+                     tie_sensor: str | None = None) -> tuple[CoverageResult, CoverageReport]:
     """``lmplace place MAP --objective coverage``: place, then write ``landmarks.yaml``/``.csv``
     (reflector points and normals as mounts), ``coverage.csv`` and ``coverage.png``."""
     from lmplace.maps import load_map
@@ -502,7 +503,9 @@ def run_coverage_job(map_path, out, *, sensor: str = "reflector",
     problem, result, vis = place_coverage(
         map_, sensor_obj, min_visible=min_visible, max_gdop=max_gdop, n_theta=n_theta,
         weights=weights, existing_ids=existing_ids, allowed_site_ids=allowed,
-        allow_clutter=allow_clutter, count=count, max_count=max_count, engine=engine)
+        allow_clutter=allow_clutter, count=count, max_count=max_count, engine=engine,
+        tie_share=tie_share, tie_sensor=None if tie_sensor is None else
+        get_registry().create("sensor", tie_sensor))
     seconds = time.perf_counter() - start
     state_w = weights(problem.states) if callable(weights) else weights
     coverable = _coverable(vis, problem.candidates.ids, existing_ids, min_visible, max_gdop)

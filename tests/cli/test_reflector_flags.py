@@ -99,3 +99,30 @@ def test_uniqueness_with_the_reflector_keeps_its_own_defaults(reflector_layout, 
     text = capsys.readouterr().out
     assert "engine landmark-fast" in text and "U_n average" in text
     assert (tmp_path / "u" / "uniqueness.csv").is_file()
+
+
+def test_place_coverage_ties_by_the_lasers_uniqueness(tmp_path, capsys):
+    grid = write_ros_map(make_tiny_grid(), tmp_path / "map" / "map.yaml")
+    assert main(["place", str(grid), "--sensor", "reflector", "--objective", "coverage",
+                 "--tie-sensor", "likelihood-field", "--tie-share", "0.3",
+                 "-o", str(tmp_path / "o")]) == 0
+    text = " ".join(capsys.readouterr().out.split())  # the console wraps long lines
+    assert "ties by uniqueness (fast, likelihood-field), gains within 30 % tied" in text
+    assert "coverage: 100.00 %" in text
+
+
+@pytest.mark.parametrize("flags, words", [
+    (["--objective", "coverage", "--tie-share", "1.5"], ["--tie-share", "< 1"]),
+    (["--objective", "coverage", "--tie-share", "-0.1"], ["--tie-share", ">= 0"]),
+    (["--objective", "coverage", "--tie-sensor", "sonar"], ["unknown sensor 'sonar'"]),
+    (["--objective", "avg", "--tie-share", "0.2"], ["--tie-share", "only to --objective "
+                                                    "coverage"]),
+])
+def test_bad_tie_flags_get_one_line(tmp_path, capsys, flags, words):
+    grid = write_ros_map(make_tiny_grid(), tmp_path / "map" / "map.yaml")
+    assert main(["place", str(grid), "--sensor", "reflector", *flags,
+                 "-o", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    for w in words:
+        assert w in err[0]
