@@ -20,15 +20,17 @@ from lmplace.cli._common import (
     FovOption,
     FreeThreshOption,
     HeadingsOption,
+    IncidenceOption,
     MapKindOption,
     MaxRangeOption,
     NormalizationOption,
     OccupiedThreshOption,
     ResolutionOption,
     SensorOption,
+    SeparationOption,
     console,
     is_quiet,
-    planning_sensor_options,
+    planning_sensor_flags,
     progress_bar,
 )
 from lmplace.cli.sheet import (
@@ -76,6 +78,8 @@ def place_command(
     fov_deg: float = FovOption,
     beams: int = BeamsOption,
     max_range: float = MaxRangeOption,
+    incidence_limit_deg: float = IncidenceOption,
+    min_separation_deg: float = SeparationOption,
     amcl_params: Path = AmclParamsOption,
     placer: str = typer.Option("greedy", "--placer", help="Placer plugin (lmplace plugins).",
                                rich_help_panel=PLACEMENT_PANEL),
@@ -90,6 +94,14 @@ def place_command(
                                    help="coverage: a covered place also needs the position "
                                         "DOP of what it sees at most this.",
                                         rich_help_panel=PLACEMENT_PANEL),
+    tie_sensor: str = typer.Option(None, "--tie-sensor",
+                                   help="coverage: break ties by this sensor's uniqueness "
+                                        "(e.g. likelihood-field for a reflector layout).",
+                                        rich_help_panel=PLACEMENT_PANEL),
+    tie_share: float = typer.Option(None, "--tie-share",
+                                    help="coverage: gains within this share of the best count "
+                                         "as tied (0..1; default 0).",
+                                         rich_help_panel=PLACEMENT_PANEL),
     miss_rate: float = typer.Option(None, "--miss-rate",
                                     help="robust-avg: probability that a landmark is missing "
                                          "(0 < P < 1).", rich_help_panel=PLACEMENT_PANEL),
@@ -173,8 +185,8 @@ def place_command(
     check_common_options(headings=headings, beams=beams)
     check_seed(seed)
     coverage_placer = placer in COVERAGE_PLACERS
-    if objective == "coverage" or (not coverage_placer and (min_visible is not None
-                                                             or max_gdop is not None)):
+    if objective == "coverage" or tie_sensor is not None or tie_share is not None or (
+            not coverage_placer and (min_visible is not None or max_gdop is not None)):
         from lmplace.cli.coverage import place_for_coverage
 
         return place_for_coverage(**{k: v for k, v in locals().items()
@@ -206,7 +218,8 @@ def place_command(
         placer=placer, placer_options=placer_options, objective=objective,
         objective_options=objective_options, tolerance=tolerance,
         sensor=sensor,
-        sensor_options=planning_sensor_options(fov_deg, beams, max_range, amcl_params),
+        sensor_options=planning_sensor_flags(sensor, fov_deg, beams, max_range, amcl_params,
+                                             incidence_limit_deg, min_separation_deg),
         map_kind=map_kind, map_options=thresholds, resolution_m=resolution, n_theta=headings,
         engine=engine,
         normalization=normalization,

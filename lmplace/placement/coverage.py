@@ -85,8 +85,8 @@ class CoverageResult:
 def coverage_greedy(vis: LandmarkVisibility, *, min_visible: int = 3,
                     max_gdop: float | None = None, weights=None, existing_ids=(),
                     candidate_ids=None, count: int | None = None, max_count: int | None = None,
-                    tie_break: Callable[[np.ndarray, tuple[int, ...]], np.ndarray] | None = None
-                    ) -> CoverageResult:
+                    tie_break: Callable[[np.ndarray, tuple[int, ...]], np.ndarray] | None = None,
+                    tie_share: float = 0.0) -> CoverageResult:
     """Greedy multi-cover (module docstring).
 
     Parameters
@@ -108,6 +108,9 @@ def coverage_greedy(vis: LandmarkVisibility, *, min_visible: int = 3,
         ``max_count``.
     tie_break : callable, optional
         ``tie_break(tied_site_ids, picks_so_far) -> scores``; the highest score wins a tie.
+    tie_share : float
+        Candidates whose gain is within this share of the best gain count as tied (0: equal
+        gains only), so the tie-break may trade a little coverage per pick for uniqueness.
     """
     start = time.perf_counter()
     if isinstance(min_visible, bool) or int(min_visible) != min_visible or min_visible < 1:
@@ -165,7 +168,7 @@ def coverage_greedy(vis: LandmarkVisibility, *, min_visible: int = 3,
                 stop = "covered" if not need.any() else "no gain"
                 break
             best = 0.0
-        tied = np.flatnonzero(free & (gains >= best - _TIE))
+        tied = np.flatnonzero(free & (gains >= best - max(_TIE, tie_share * best)))
         pick = tied[0]
         if tie_break is not None and len(tied) > 1:
             scores = np.asarray(tie_break(cand[tied], (*existing, *picks)), dtype=np.float64)
@@ -322,7 +325,8 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
                    n_theta: int = 4, weights=None, existing_ids=(), allowed_site_ids=None,
                    allow_clutter: bool = False, count: int | None = None,
                    max_count: int | None = None, tie_break: str | None = "uniqueness",
-                   engine: str = "fast") -> tuple[Any, CoverageResult, LandmarkVisibility]:
+                   engine: str = "fast", tie_share: float = 0.0, tie_sensor=None
+                   ) -> tuple[Any, CoverageResult, LandmarkVisibility]:
     """Coverage-first placement on a loaded map: ``(problem, result, visibility)``.
 
     The problem is a :class:`~lmplace.uniqueness.problem.UniquenessProblem` (states, probe
@@ -333,7 +337,7 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     """
     import dataclasses
 
-    from lmplace.placement.mounts import wall_site_mask
+    from lmplace.placement.mounts import MountOptions, wall_site_mask
     from lmplace.types import Sites
     from lmplace.uniqueness import build_problem
 
@@ -345,7 +349,13 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     problem = build_problem(map, sensor, n_theta=n_theta, allowed_site_ids=allowed)
     cand = problem.candidates
     if not allow_clutter:
-        keep = wall_site_mask(problem, cand.ids)
+        # a reflector is a small fixed target, not a laser stripe sized for the range: its
+        # face needs the reflector's width plus the margin (docs/reflectors.md)
+        face = None
+        if getattr(sensor, "observes", "beams") == "landmarks":
+            mo = MountOptions()
+            face = mo.stripe_height_m + mo.wall_margin_m
+        keep = wall_site_mask(problem, cand.ids, min_face_m=face)
         problem = dataclasses.replace(problem, candidates=Sites(cand.ids[keep],
                                                                 cand.positions[keep]))
     if callable(weights):
@@ -353,10 +363,21 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     used = np.union1d(problem.candidates.ids, np.asarray(existing, dtype=np.int64))
     vis = landmark_visibility(problem, used, resolve=False)
     scorer, how = None, "lowest site id"
-    if tie_break == "uniqueness" and sensor.gaussian_field() is not None:
-        scorer, how = _uniqueness_tie_break(problem, engine, weights), f"uniqueness ({engine})"
+    if not (math.isfinite(float(tie_share)) and 0.0 <= float(tie_share) < 1.0):
+        raise InputError(f"expected a share in [0, 1), got {tie_share!r}", field="tie_share")
+    judge = sensor if tie_sensor is None else tie_sensor
+    if tie_break == "uniqueness" and judge.gaussian_field() is not None:
+        # uniqueness for another sensor than the rule's (a reflector layout scored by the
+        # laser's uniqueness): its own problem on the same map and headings
+        tie_problem = problem if tie_sensor is None else build_problem(map, tie_sensor,
+                                                                        n_theta=n_theta)
+        scorer = _uniqueness_tie_break(tie_problem, engine, weights)  # the same states
+        how = f"uniqueness ({engine}" + ("" if tie_sensor is None else
+                                         f", {tie_sensor.label}") + ")" + (
+            f", gains within {100 * tie_share:g} % tied" if tie_share else "")
     options = dict(min_visible=min_visible, max_gdop=max_gdop, weights=weights,
-                   candidate_ids=problem.candidates.ids, tie_break=scorer)
+                   candidate_ids=problem.candidates.ids, tie_break=scorer,
+                   tie_share=float(tie_share))
     result = coverage_greedy(vis, existing_ids=existing, count=count, max_count=max_count,
                              **options)
     if count is None:
@@ -403,27 +424,43 @@ def _repair(problem, vis: LandmarkVisibility, result: CoverageResult, max_count,
 
 
 def _uniqueness_tie_break(problem, engine: str, weights):
-    """Scores tied candidates by average uniqueness after adding them (one engine session,
-    brought up to the current picks)."""
+    """Scores tied candidates by average uniqueness after adding them: one engine session,
+    brought up to the current picks, evaluates the tied candidates only (``values_of`` when
+    the session has it), each value cached for the picks it was computed with."""
     from lmplace.uniqueness import make_engine
     from lmplace.uniqueness.objectives import AverageUniqueness
 
     eng = make_engine(engine, problem)
-    state: dict[str, Any] = {"session": None, "ids": ()}
+    state: dict[str, Any] = {"session": None, "ids": (), "cache": {}, "evaluated": 0}
     avg = AverageUniqueness()
+    cand_ids = np.asarray(problem.candidates.ids, dtype=np.int64)
 
     def score(tied: np.ndarray, picks: tuple[int, ...]) -> np.ndarray:
+        picks = tuple(int(s) for s in picks)
         session = state["session"]
-        if session is None or tuple(picks[:len(state["ids"])]) != state["ids"]:
+        if session is None or picks[:len(state["ids"])] != state["ids"]:
             session = eng.session(picks)
         else:
             for s in picks[len(state["ids"]):]:
                 session.add(int(s))
-        state["session"], state["ids"] = session, tuple(picks)
-        values = np.asarray(session.candidate_values(avg, weights), dtype=np.float64)
-        pos = np.searchsorted(problem.candidates.ids, tied)
-        return values[np.minimum(pos, len(values) - 1)]
+        if picks != state["ids"]:
+            state["cache"] = {}
+        state["session"], state["ids"] = session, picks
+        cache = state["cache"]
+        todo = np.array([int(s) for s in tied if int(s) not in cache], dtype=np.int64)
+        if len(todo):
+            values_of = getattr(session, "values_of", None)
+            if values_of is not None:
+                vals = np.asarray(values_of(todo, avg, weights), dtype=np.float64)
+            else:  # an engine without it scores every candidate
+                every = np.asarray(session.candidate_values(avg, weights), dtype=np.float64)
+                pos = np.minimum(np.searchsorted(cand_ids, todo), len(every) - 1)
+                vals = np.where(cand_ids[pos] == todo, every[pos], np.nan)
+            cache.update(zip(todo.tolist(), vals.tolist(), strict=True))
+            state["evaluated"] += len(todo)
+        return np.array([cache[int(s)] for s in tied], dtype=np.float64)
 
+    score.state = state
     return score
 
 
@@ -436,7 +473,8 @@ def run_coverage_job(map_path, out, *, sensor: str = "reflector",
                      mask_mountable: str | None = None, allow_clutter: bool = False,
                      count: int | None = None, max_count: int | None = None,
                      engine: str = "fast", mounting: dict | None = None,
-                     placer: str = "coverage-greedy") -> tuple[CoverageResult, CoverageReport]:
+                     placer: str = "coverage-greedy", tie_share: float = 0.0,
+                     tie_sensor: str | None = None) -> tuple[CoverageResult, CoverageReport]:
     """``lmplace place MAP --objective coverage``: place, then write ``landmarks.yaml``/``.csv``
     (reflector points and normals as mounts), ``coverage.csv`` and ``coverage.png``."""
     from lmplace.maps import load_map
@@ -465,7 +503,9 @@ def run_coverage_job(map_path, out, *, sensor: str = "reflector",
     problem, result, vis = place_coverage(
         map_, sensor_obj, min_visible=min_visible, max_gdop=max_gdop, n_theta=n_theta,
         weights=weights, existing_ids=existing_ids, allowed_site_ids=allowed,
-        allow_clutter=allow_clutter, count=count, max_count=max_count, engine=engine)
+        allow_clutter=allow_clutter, count=count, max_count=max_count, engine=engine,
+        tie_share=tie_share, tie_sensor=None if tie_sensor is None else
+        get_registry().create("sensor", tie_sensor))
     seconds = time.perf_counter() - start
     state_w = weights(problem.states) if callable(weights) else weights
     coverable = _coverable(vis, problem.candidates.ids, existing_ids, min_visible, max_gdop)
@@ -507,7 +547,9 @@ def reflector_mounts(problem, vis: LandmarkVisibility, site_ids: Sequence[int],
         d = np.hypot(*(vis.place_xy[seen] - refl.xy[i]).T) if seen.any() else np.zeros(0)
         out.append(MountPoint(int(s), float(refl.xy[i, 0]), float(refl.xy[i, 1]),
                               float(refl.normals[i, 0]), float(refl.normals[i, 1]),
-                              options.height_m, 0.0, options.stripe_height_m, int(seen.sum()),
+                              # a reflector as wide as it is high (a layout file needs a width)
+                              options.height_m, options.stripe_height_m,
+                              options.stripe_height_m, int(seen.sum()),
                               float(d.min()) if len(d) else math.nan,
                               float(d.max()) if len(d) else math.nan, 0))
     return out
