@@ -78,5 +78,8 @@ def report_command(
     console.print(f"wrote {report.markdown} ({len(report.figures)} figure files; greedy better "
                   f"(Wilcoxon on the trajectory means, Holm-adjusted p < {ALPHA}) in {better} of "
                   f"{len(report.tests)} comparisons{real})", soft_wrap=True)
+    if report.completeness:
+        console.print(report.completeness[0].replace("**", ""), soft_wrap=True,
+                      highlight=False)
     for line in report.headlines:
         console.print(f"headline: {line}", soft_wrap=True, highlight=False)

@@ -90,6 +90,8 @@ class Report:
     real_tests: list[dict] = field(default_factory=list)
     #: One line per environment: greedy's fraction at the last reported step and the tests.
     headlines: list[str] = field(default_factory=list)
+    #: How much of the spec the report rests on (:func:`completeness`; first line: the total).
+    completeness: list[str] = field(default_factory=list)
 
 
 def _read_rows(out: Path) -> list[dict]:
@@ -172,6 +174,84 @@ def _migrate(rows: list[dict], layouts: list[dict]) -> tuple[list[dict], list[st
             if not (r["seed_index"] and is_deterministic(r["placer"]))
             and (r["environment"], r["placer"], r["count"]) not in same]
     return kept, notes
+
+
+#: A log environment's keys at the spec's defaults (:func:`lmplace.study.spec.load_spec`), for
+#: ``spec.json`` files written before a key existed.
+_LOG_DEFAULTS = {"parts": 5, "modes": ["global", "tracking"], "simulate": True,
+                 "simulate_tracking": False, "tracking_runs": 1, "tracking_particles": 5000,
+                 "odometry_sign_from_truth": False}
+
+
+def _log_env(env: dict) -> dict:
+    return {**_LOG_DEFAULTS, **{k: v for k, v in env.items() if v is not None}}
+
+
+def expected_trials(spec: dict, layouts: list[dict]) -> dict[tuple, int]:
+    """``(environment, layout, mode, source) -> trials`` the spec runs for each layout of
+    ``layouts.json`` (what :func:`lmplace.study.runner.expand_trials` and
+    :func:`lmplace.study.real.expand_log_trials` expand; simulated environments have mode and
+    source ``""``). Layouts the report leaves out (a deterministic placer's extra seeds of an
+    older folder, a layout equal to an earlier one) expect none."""
+    from lmplace.study.runner import layout_name
+
+    envs = {e["name"]: e for e in spec["environments"]}
+    same = layout_duplicates(layouts)
+    out: dict[tuple, int] = {}
+    for lay in layouts:
+        env = envs.get(lay["environment"])
+        placer, count, seed = lay["placer"], lay["count"], lay.get("seed_index", 0)
+        if env is None or (seed and is_deterministic(placer)) \
+                or (lay["environment"], placer, count) in same:
+            continue
+        name = layout_name(placer, count, seed)
+        if not env.get("log"):
+            out[(env["name"], name, "", "")] = spec["trajectories"] * spec["runs"]
+            continue
+        e = _log_env(env)
+        for mode in e["modes"]:
+            for source in ("real", "sim") if e["simulate"] else ("real",):
+                if mode == "tracking" and source == "sim" and not e["simulate_tracking"]:
+                    continue
+                out[(e["name"], name, mode, source)] = (
+                    e["parts"] * spec["runs"] if mode == "global" else e["tracking_runs"])
+    return out
+
+
+def finished_trials(rows: list[dict]) -> dict[tuple, int]:
+    """``(environment, layout, mode, source) -> trials`` with rows in ``results.csv`` (a trial
+    is one (trajectory or part, run) of a layout; its rows are written together)."""
+    seen: dict[tuple, set] = defaultdict(set)
+    for r in rows:
+        seen[(r["environment"], r.get("layout") or f"{r['placer']}-{r['count']}",
+              r["mode"], r.get("source") or "")].add((r["trajectory"], r["run"]))
+    return {k: len(v) for k, v in seen.items()}
+
+
+def completeness(spec: dict, layouts: list[dict], rows: list[dict]) -> list[str]:
+    """Lines for ``report.md`` saying how much of the spec the rows are: ``"all N trials of
+    the spec"``, or, for a partial study, the finished and expected trials in total and of
+    every incomplete group (so partial numbers are never read as the whole spec). Without
+    ``layouts.json`` (no layouts placed yet) the expected trials are unknown and said so."""
+    done = finished_trials(rows)
+    if not layouts:
+        return [f"{sum(done.values())} trials finished; the folder has no layouts.json, so "
+                "how many the spec runs is unknown: **treat the numbers as partial**."]
+    want = expected_trials(spec, layouts)
+    total, have = sum(want.values()), sum(min(done.get(k, 0), n) for k, n in want.items())
+    if have == total:
+        return [f"All {total:,} trials of the spec finished."]
+    lines = [f"**Incomplete study: {have:,} of the spec's {total:,} trials finished.** Every "
+             "number below rests on the finished trials only (each row says its n); the "
+             "groups not finished (environment, layout, mode, source: finished of expected):",
+             ""]
+    for (env, name, mode, source), n in sorted(want.items()):
+        got = done.get((env, name, mode, source), 0)
+        if got < n:
+            what = " ".join(p for p in (env, name, mode, source) if p)
+            lines.append(f"- {what}: {got} of {n}")
+    return lines + ["", "Run `lmplace study run` again with the same spec and folder to "
+                    "finish it (finished trials are kept)."]
 
 
 def headlines(tests: list[dict], radius_m: float) -> list[str]:
@@ -366,12 +446,13 @@ def make_report(out: Path | str) -> Report:
         figures += _fig5(summary, folder, env)
     markdown = folder / "report.md"
     heads = headlines(tests, spec["radius_m"]) if tests else []
-    text = _markdown(spec, summary, tests, heads, figures, folder, layouts, notes)
+    status = completeness(spec, layouts, all_rows)
+    text = _markdown(spec, summary, tests, heads, figures, folder, layouts, notes, status)
     if real is not None:
         text += report_real.markdown(spec, real)
     markdown.write_text(text)
     return Report(folder, markdown, summary, tests, figures,
-                  real["tests"] if real is not None else [], heads)
+                  real["tests"] if real is not None else [], heads, status)
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
@@ -390,17 +471,55 @@ def _fmt_ci(r: dict) -> str:
     return f"{r['mean']:.3f} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]"
 
 
-def _markdown(spec, summary, tests, heads, figures, folder: Path, layouts: list[dict],
-              notes: list[str]) -> str:
-    steps = spec["report_steps"]
+def _design_lines(spec: dict) -> list[str]:
+    """What the spec runs: the simulated design, and per log environment its parts, runs and
+    tracking runs (and the odometry correction, when the environment applies it)."""
     seeds = spec.get("baseline_seeds", 1)
-    lines = [f"# Study report: {spec['name']}", "",
-             f"Seed {spec['seed']}; {spec['trajectories']} trajectories x {spec['runs']} "
-             f"run{'s' if spec['runs'] > 1 else ''}, "
-             f"{spec['particles']} particles, {spec['steps']} steps; radius "
-             f"{spec['radius_m']} m; working resolution {spec['resolution_m']} m, "
-             f"{spec['n_theta']} headings; random baselines from {seeds} seed"
-             f"{'s' if seeds > 1 else ''} each.", ""]
+    runs = spec["runs"]
+    lines = []
+    simulated = [e["name"] for e in spec["environments"] if not e.get("log")]
+    if simulated:
+        lines.append(f"Seed {spec['seed']}; {', '.join(simulated)}: {spec['trajectories']} "
+                     f"trajectories x {runs} run{'s' if runs > 1 else ''}, "
+                     f"{spec['particles']} particles, {spec['steps']} steps; radius "
+                     f"{spec['radius_m']} m; working resolution {spec['resolution_m']} m, "
+                     f"{spec['n_theta']} headings; random baselines from {seeds} seed"
+                     f"{'s' if seeds > 1 else ''} each.")
+    else:
+        lines.append(f"Seed {spec['seed']}; working resolution {spec['resolution_m']} m, "
+                     f"{spec['n_theta']} headings; random baselines from {seeds} seed"
+                     f"{'s' if seeds > 1 else ''} each.")
+    for e in spec["environments"]:
+        if not e.get("log"):
+            continue
+        e = _log_env(e)
+        sources = "real and sim scans" if e["simulate"] else "real scans"
+        what = []
+        if "global" in e["modes"]:
+            what.append(f"global localization from {e['parts']} parts x {runs} "
+                        f"run{'s' if runs > 1 else ''} ({sources}, {spec['particles']} "
+                        f"particles, {spec['steps']} steps, radius {spec['radius_m']} m)")
+        if "tracking" in e["modes"]:
+            what.append(f"position tracking over the whole log, {e['tracking_runs']} "
+                        f"run{'s' if e['tracking_runs'] > 1 else ''} "
+                        f"({e['tracking_particles']} particles)")
+        lines.append(f"Log {e['name']}: " + "; ".join(what) + ".")
+        if e.get("odometry_sign_from_truth"):
+            lines.append(f"**{e['name']}: the odometry's translation sign is restored from the "
+                         "truth poses (`odometry_sign_from_truth`), a correction of the log: "
+                         "these runs say what the filter does with an odometry that has a "
+                         "sign, not with the log as shipped.**")
+    return lines
+
+
+def _markdown(spec, summary, tests, heads, figures, folder: Path, layouts: list[dict],
+              notes: list[str], status: list[str] = ()) -> str:
+    steps = spec["report_steps"]
+    lines = [f"# Study report: {spec['name']}", ""]
+    for line in _design_lines(spec):
+        lines += [line, ""]
+    if status:
+        lines += list(status) + [""]
     if summary:
         lines += ["**Unit: the trajectory.** The runs of one trajectory share its path, odometry "
                   "and scans (only the filter seed differs), so they are not independent: every "

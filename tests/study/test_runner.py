@@ -87,8 +87,10 @@ def test_report_writes_figures_tables_and_markdown(tmp_path, tiny_spec, capsys):
     assert {(t["unit"], int(t["units"]), int(t["runs_per_unit"])) for t in tests} == {
         ("trajectory", 3, 2)}
     assert "Unit: the trajectory" in text
+    assert "All 18 trials of the spec finished." in text and "Incomplete" not in text
     assert all(float(t["p_w_holm"]) >= float(t["p_w"]) or t["p_w"] == "nan" for t in tests)
     printed = capsys.readouterr().out
+    assert "All 18 trials of the spec finished." in printed
     assert "headline: rooms, step 3: greedy" in printed
     assert (out / "versions.yaml").read_text().startswith("python:")
 
@@ -140,3 +142,34 @@ def test_resume_with_another_spec_is_refused(tmp_path, tiny_spec, capsys):
     tiny_spec.write_text(tiny_spec.read_text().replace("seed = 3", "seed = 4"))
     assert main(["study", "run", str(tiny_spec), "--out", str(out)]) == 2
     assert "different spec" in capsys.readouterr().err
+
+
+def test_report_of_a_partial_study_says_what_it_rests_on(tmp_path, tiny_spec, capsys):
+    """A study interrupted after 7 of its 18 trials: the report says so in report.md and on
+    the console, with the finished and expected trials of every unfinished layout, and its
+    tests rest on the pairs finished (their n says how many)."""
+    from lmplace.errors import Interrupted
+    from lmplace.study.report import make_report
+
+    out = tmp_path / "partial"
+
+    def stop_after_seven(done, total):
+        if done >= 7:
+            raise KeyboardInterrupt
+
+    with pytest.raises(Interrupted, match="7 of 18 trials done"):
+        run_study(load_spec(tiny_spec), out, on_trial=stop_after_seven)
+    report = make_report(out)
+    text = (out / "report" / "report.md").read_text()
+    assert "**Incomplete study: 7 of the spec's 18 trials finished.**" in text
+    # the trials run layout by layout (none, greedy, random), 6 each
+    assert "- rooms greedy-2: 1 of 6" in text and "- rooms random-2: 0 of 6" in text
+    assert "rooms none-0" not in text
+    assert report.completeness[0].startswith("**Incomplete study: 7 of")
+    by = {t["versus"]: t for t in report.tests}
+    assert set(by) == {"none"} and by["none"]["pairs"] == 1 and by["none"]["units"] == 1
+    assert main(["study", "report", str(out)]) == 0
+    assert "Incomplete study: 7 of the spec's 18 trials finished." in capsys.readouterr().out
+    # finishing the run makes it complete
+    run_study(load_spec(tiny_spec), out)
+    assert make_report(out).completeness == ["All 18 trials of the spec finished."]

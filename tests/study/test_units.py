@@ -101,3 +101,63 @@ def test_an_old_folder_is_read_with_notes():
     # a new folder says so itself
     new = [dict(layouts[1], same_as="greedy-4"), layouts[0]]
     assert layout_duplicates(new) == {("e", "min-u", 4): "greedy-4"}
+
+
+def _log_spec(**env):
+    base = {"name": "fr", "log": "/x/fr.log.gz", "parts": 4, "modes": ["global", "tracking"],
+            "simulate": True, "simulate_tracking": False, "tracking_runs": 5,
+            "tracking_particles": 100}
+    return {"name": "s", "seed": 1, "trajectories": 7, "runs": 3, "particles": 10, "steps": 2,
+            "radius_m": 1.5, "resolution_m": 0.5, "n_theta": 4, "report_steps": [2],
+            "environments": [{**base, **env}, {"name": "sym", "log": None}]}
+
+
+def test_expected_trials_follow_the_spec():
+    from lmplace.study.report import completeness, expected_trials
+
+    layouts = [{"environment": e, "placer": p, "count": c, "seed_index": s, "site_ids": ids,
+                "same_as": same}
+               for e, p, c, s, ids, same in (
+                   ("fr", "none", 0, 0, [], None), ("fr", "greedy", 3, 0, [1, 2, 3], None),
+                   ("fr", "min-u", 3, 0, [1, 2, 3], "greedy-3"),
+                   ("fr", "random", 3, 1, [4, 5, 6], None), ("sym", "greedy", 3, 0, [1], None))]
+    want = expected_trials(_log_spec(), layouts)
+    assert want == {
+        ("fr", "none-0", "global", "real"): 12, ("fr", "none-0", "global", "sim"): 12,
+        ("fr", "none-0", "tracking", "real"): 5,
+        ("fr", "greedy-3", "global", "real"): 12, ("fr", "greedy-3", "global", "sim"): 12,
+        ("fr", "greedy-3", "tracking", "real"): 5,
+        ("fr", "random-3-s1", "global", "real"): 12, ("fr", "random-3-s1", "global", "sim"): 12,
+        ("fr", "random-3-s1", "tracking", "real"): 5, ("sym", "greedy-3", "", ""): 21}
+    only = expected_trials(_log_spec(modes=["tracking"], simulate_tracking=True), layouts[:1])
+    assert only == {("fr", "none-0", "tracking", "real"): 5,
+                    ("fr", "none-0", "tracking", "sim"): 5}
+    # tracking finished for none (5 runs, one row per update), nothing else
+    rows = [{"environment": "fr", "layout": "none-0", "placer": "none", "count": 0,
+             "mode": "tracking", "source": "real", "trajectory": 0, "run": j, "step": k}
+            for j in range(5) for k in range(1, 4)]
+    lines = completeness(_log_spec(), layouts, rows)
+    assert lines[0].startswith("**Incomplete study: 5 of the spec's 108 trials finished.**")
+    assert "- fr none-0 global real: 0 of 12" in lines
+    assert not any("none-0 tracking" in x for x in lines)
+    assert completeness(_log_spec(), [], rows)[0].startswith("5 trials finished; the folder "
+                                                              "has no layouts.json")
+
+
+def test_a_log_only_report_describes_its_design_and_the_correction():
+    from lmplace.study.report import _design_lines
+
+    spec = _log_spec(modes=["tracking"], simulate=False, odometry_sign_from_truth=True)
+    spec["environments"] = spec["environments"][:1]
+    lines = _design_lines(spec)
+    assert "trajectories" not in lines[0]
+    assert lines[1] == "Log fr: position tracking over the whole log, 5 runs (100 particles)."
+    assert "restored from the truth" in lines[2] and "correction of the log" in lines[2]
+    # an older spec.json without the newer keys reads at the defaults
+    old = _log_spec(modes=["global"])
+    for key in ("simulate_tracking", "tracking_runs", "tracking_particles"):
+        del old["environments"][0][key]
+    lines = _design_lines(old)
+    assert "7 trajectories x 3 runs" in lines[0] and "sym" in lines[0]
+    assert lines[1].startswith("Log fr: global localization from 4 parts x 3 runs (real and "
+                               "sim scans")
