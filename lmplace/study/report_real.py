@@ -184,18 +184,22 @@ def markdown(spec: dict, real: dict) -> str:
     for env in envs:
         lines += [f"### {env}: fraction within {spec['radius_m']} m (mean over parts [95 % "
                   "cluster-bootstrap interval])", "",
-                  "| source | placer | landmarks | " + " | ".join(f"t={s}" for s in steps)
-                  + " |", "|---|---|---:|" + "---:|" * len(steps)]
+                  f"Unit: the {GLOBAL_UNIT}; 'parts x runs' is what each row rests on.", "",
+                  "| source | placer | landmarks | parts x runs | "
+                  + " | ".join(f"t={s}" for s in steps) + " |",
+                  "|---|---|---:|---:|" + "---:|" * len(steps)]
         keys = sorted({(r["source"], r["placer"], r["count"]) for r in real["summary"]
                        if r["environment"] == env})
         for src, pl, c in keys:
-            cells = []
+            cells, sizes = [], set()
             for s in steps:
                 m = [r for r in real["summary"] if r["environment"] == env and
                      (r["source"], r["placer"], r["count"], r["step"]) == (src, pl, c, s)]
                 cells.append(f"{m[0]['mean']:.3f} [{m[0]['ci_low']:.2f}, "
                              f"{m[0]['ci_high']:.2f}]" if m else "")
-            lines.append(f"| {src} | {pl} | {c} | " + " | ".join(cells) + " |")
+                sizes |= {f"{m[0]['n']} x {m[0]['runs_per_unit']}"} if m else set()
+            lines.append(f"| {src} | {pl} | {c} | {', '.join(sorted(sizes))} | "
+                         + " | ".join(cells) + " |")
         mine = [t for t in real["tests"] if t["environment"] == env]
         family = max((t["family"] for t in mine), default=0)
         lines += ["", "Paired tests, greedy against each other placer (same parts and seeds). "

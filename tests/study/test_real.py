@@ -149,6 +149,12 @@ def test_log_study_runs_resumes_and_reports(tmp_path, log_spec):
     text = report.markdown.read_text()
     assert "Real data" in text and "tracking" in text
     assert "| lost | RMSE of the runs not lost" in text
+    # what the numbers rest on: the design, all trials, and the unit and n of each row
+    assert "Log rooms-log: global localization from 2 parts x 2 runs (real and sim scans" in text
+    assert "position tracking over the whole log, 1 run" in text and "trajectories" not in text
+    assert f"All {first.n_trials} trials of the spec finished." in text
+    assert "Unit: the part of the log; 'parts x runs'" in text
+    assert "| real | greedy | 2 | 2 x 2 |" in text and "| sim | none | 0 | 2 x 2 |" in text
     names = {p.name for p in report.figures}
     assert {"fig6-rooms-log.png", "fig7-rooms-log.png", "fig8-rooms-log.png"} <= names
     assert (report.folder / "real_summary.csv").exists()
