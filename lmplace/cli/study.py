@@ -70,14 +70,19 @@ def report_command(
     for line in completeness_warnings(out):
         typer.echo(f"warning: {line}", err=True)
     report = make_report(out)
-    better = sum(t["better"] for t in report.tests)
-    real = ""
+    verdicts = []
+    if report.tests:
+        verdicts.append(f"greedy better (Wilcoxon on the trajectory means, Holm-adjusted p < "
+                        f"{ALPHA}) in {sum(t['better'] for t in report.tests)} of "
+                        f"{len(report.tests)} comparisons")
     if report.real_tests:
-        real = (f"; on logs in {sum(t['better'] for t in report.real_tests)} of "
-                f"{len(report.real_tests)}")
-    console.print(f"wrote {report.markdown} ({len(report.figures)} figure files; greedy better "
-                  f"(Wilcoxon on the trajectory means, Holm-adjusted p < {ALPHA}) in {better} of "
-                  f"{len(report.tests)} comparisons{real})", soft_wrap=True)
+        verdicts.append(f"on logs (Wilcoxon on the part means) in "
+                        f"{sum(t['better'] for t in report.real_tests)} of "
+                        f"{len(report.real_tests)}")
+    if not verdicts:
+        verdicts.append("no global-localization comparisons (see report.md for tracking)")
+    console.print(f"wrote {report.markdown} ({len(report.figures)} figure files; "
+                  f"{'; '.join(verdicts)})", soft_wrap=True)
     if report.completeness:
         console.print(report.completeness[0].replace("**", ""), soft_wrap=True,
                       highlight=False)

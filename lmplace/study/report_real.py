@@ -182,6 +182,9 @@ def markdown(spec: dict, real: dict) -> str:
     envs = sorted({r["environment"] for r in real["summary"]} |
                   {r["environment"] for r in real["tracking"]})
     for env in envs:
+        if not any(r["environment"] == env for r in real["summary"]):
+            lines += _tracking_lines(real, env)  # tracking only: no empty global tables
+            continue
         lines += [f"### {env}: fraction within {spec['radius_m']} m (mean over parts [95 % "
                   "cluster-bootstrap interval])", "",
                   f"Unit: the {GLOBAL_UNIT}; 'parts x runs' is what each row rests on.", "",
@@ -216,23 +219,30 @@ def markdown(spec: dict, real: dict) -> str:
                          f"{t['runs_per_unit']} | {t['mean']:.3f} | {t['versus_mean']:.3f} | "
                          f"{t['p_t_holm']:.3g} | {t['p_signflip_holm']:.3g} | "
                          f"{t['p_w_holm']:.3g} | {verdict} |")
-        track = [r for r in real["tracking"] if r["environment"] == env]
-        if track:
-            lines += ["", f"### {env}: position tracking", "",
-                      f"Unit: the {TRACKING_UNIT}: each run tracks the whole log with its own "
-                      "filter seed, so the tests compare the placers on this log only.", "",
-                      f"A run is lost when its error exceeds {LOST_M:g} m at any update after "
-                      f"the {LOST_AFTER_UPDATES}th.", "",
-                      "| source | placer | landmarks | runs | updates | lost | RMSE of the runs "
-                      "not lost (median) m | RMSE m | max error m | "
-                      "updates > 1 m | p (greedy's RMSE vs this, paired Wilcoxon, Holm) |",
-                      "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-            for r in track:
-                lines.append(f"| {r['source']} | {r['placer']} | {r['count']} | {r['runs']} | "
-                             f"{r['updates']} | {r['runs_lost']} of {r['trials']} | "
-                             f"{r['rmse_not_lost_m']:.3f} | "
-                             f"{r['rmse_m']:.3f} ± {r['rmse_std_m']:.3f} | "
-                             f"{r['max_error_m']:.2f} | {100 * r['fraction_over_1m']:.1f} % | "
-                             f"{r['p_w_holm']:.3g} |")
-        lines.append("")
+        lines += _tracking_lines(real, env)
     return "\n".join(lines) + "\n"
+
+
+def _tracking_lines(real: dict, env: str) -> list[str]:
+    """The tracking table of ``env`` (no lines without tracking rows)."""
+    track = [r for r in real["tracking"] if r["environment"] == env]
+    if not track:
+        return [""]
+    lines = ["", f"### {env}: position tracking", "",
+             f"Unit: the {TRACKING_UNIT}: each run tracks the whole log with its own "
+             "filter seed, so the tests compare the placers on this log only.", "",
+             f"A run is lost when its error exceeds {LOST_M:g} m at any update after "
+             f"the {LOST_AFTER_UPDATES}th.", "",
+             "| source | placer | landmarks | runs | updates | lost | RMSE of the runs "
+             "not lost (median) m | RMSE m | max error m | updates > 1 m | p (greedy's RMSE "
+             "vs this, paired Wilcoxon, Holm; pairs = runs both have) |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in track:
+        p = ("–" if r["placer"] == REFERENCE or not r["pairs"]
+             else f"{r['p_w_holm']:.3g} ({r['pairs']} pairs)")
+        lines.append(f"| {r['source']} | {r['placer']} | {r['count']} | {r['runs']} | "
+                     f"{r['updates']} | {r['runs_lost']} of {r['trials']} | "
+                     f"{r['rmse_not_lost_m']:.3f} | "
+                     f"{r['rmse_m']:.3f} ± {r['rmse_std_m']:.3f} | "
+                     f"{r['max_error_m']:.2f} | {100 * r['fraction_over_1m']:.1f} % | {p} |")
+    return lines + [""]

@@ -246,3 +246,24 @@ def test_localize_on_a_log_is_the_study_log_trial(tmp_path, tiny_map):
             assert a["step"] == b["step"] and a["landmark_beams"] == b["landmark_beams"]
             for key in ("error_m", "heading_error_deg", "fraction_within"):
                 assert float(a[key]) == pytest.approx(float(b[key]), rel=1e-5, abs=1e-9)
+
+
+def test_a_tracking_only_log_study_reports_tracking_only(tmp_path, log_spec, capsys):
+    """``modes = ["tracking"]`` (as examples/freiburg-tracking-*.toml): report.md has the
+    tracking table with each comparison's pairs and no empty global tables, and the console
+    does not claim '0 of 0 comparisons'."""
+    from lmplace.cli import main
+
+    log_spec.write_text(log_spec.read_text().replace(
+        "tracking_particles = 200", 'tracking_particles = 200\nmodes = ["tracking"]\n'
+                                    "tracking_runs = 2"))
+    out = tmp_path / "tracking"
+    assert main(["study", "run", str(log_spec), "--out", str(out)]) == 0
+    assert main(["study", "report", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "0 of 0" not in printed and "no global-localization comparisons" in printed
+    assert "All 6 trials of the spec finished." in printed
+    text = (out / "report" / "report.md").read_text()
+    assert "fraction within" not in text and "Paired tests" not in text
+    assert "### rooms-log: position tracking" in text
+    assert "(2 pairs) |" in text and "| real | greedy | 2 | 2 |" in text
