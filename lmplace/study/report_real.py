@@ -117,6 +117,7 @@ def tables(rows: list[dict], report_steps, seed: int = 0) -> dict[str, list[dict
     for t in tracking:
         # lower RMSE is better for greedy
         t["better"] = bool(t["p_w_holm"] < ALPHA and t["greedy_rmse_m"] < t["rmse_m"])
+        t["worse"] = bool(t["p_w_holm"] < ALPHA and t["greedy_rmse_m"] > t["rmse_m"])
     return {"summary": summary, "tests": tests, "tracking": tracking}
 
 
@@ -238,8 +239,9 @@ def _tracking_lines(real: dict, env: str) -> list[str]:
              "vs this, paired Wilcoxon, Holm; pairs = runs both have) |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in track:
+        verdict = ", greedy better" if r["better"] else ", greedy worse" if r["worse"] else ""
         p = ("–" if r["placer"] == REFERENCE or not r["pairs"]
-             else f"{r['p_w_holm']:.3g} ({r['pairs']} pairs)")
+             else f"{r['p_w_holm']:.3g} ({r['pairs']} pairs{verdict})")
         lines.append(f"| {r['source']} | {r['placer']} | {r['count']} | {r['runs']} | "
                      f"{r['updates']} | {r['runs_lost']} of {r['trials']} | "
                      f"{r['rmse_not_lost_m']:.3f} | "

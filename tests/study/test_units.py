@@ -161,3 +161,27 @@ def test_a_log_only_report_describes_its_design_and_the_correction():
     assert "7 trajectories x 3 runs" in lines[0] and "sym" in lines[0]
     assert lines[1].startswith("Log fr: global localization from 4 parts x 3 runs (real and "
                                "sim scans")
+
+
+def test_tracking_verdicts_say_better_and_worse_by_rmse():
+    """Per filter run, greedy's RMSE below none's and above contour's in all 8 runs: greedy
+    better than none and worse than contour (Holm over the log's 2 comparisons), and
+    report.md's p column says so with the pairs."""
+    from lmplace.study import report_real
+
+    rng = np.random.default_rng(4)
+    rows = []
+    for placer, level in (("greedy", 0.2), ("none", 0.5), ("contour", 0.1)):
+        for run in range(8):
+            noise = rng.uniform(0, 0.01)
+            for step in range(1, 11):
+                rows.append({"environment": "log", "source": "real", "mode": "tracking",
+                             "placer": placer, "count": 0 if placer == "none" else 3,
+                             "trajectory": 0, "run": run, "step": step,
+                             "error_m": level + noise, "layout": f"{placer}-3"})
+    track = {t["placer"]: t for t in report_real.tables(rows, {2})["tracking"]}
+    assert track["none"]["better"] and not track["none"]["worse"]
+    assert track["contour"]["worse"] and not track["contour"]["better"]
+    assert track["none"]["pairs"] == 8 and track["none"]["p_w_holm"] < 0.05
+    text = "\n".join(report_real._tracking_lines({"tracking": list(track.values())}, "log"))
+    assert "(8 pairs, greedy better) |" in text and "(8 pairs, greedy worse) |" in text
