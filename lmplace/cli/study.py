@@ -76,7 +76,8 @@ def report_command(
                         f"{ALPHA}) in {sum(t['better'] for t in report.tests)} of "
                         f"{len(report.tests)} comparisons")
     if report.real_tests:
-        verdicts.append(f"on logs (Wilcoxon on the part means) in "
+        verdicts.append(f"{'on logs' if report.tests else 'greedy better on logs'} "
+                        f"(Wilcoxon on the part means, Holm-adjusted p < {ALPHA}) in "
                         f"{sum(t['better'] for t in report.real_tests)} of "
                         f"{len(report.real_tests)}")
     if not verdicts:
