@@ -149,6 +149,12 @@ def test_log_study_runs_resumes_and_reports(tmp_path, log_spec):
     text = report.markdown.read_text()
     assert "Real data" in text and "tracking" in text
     assert "| lost | RMSE of the runs not lost" in text
+    # what the numbers rest on: the design, all trials, and the unit and n of each row
+    assert "Log rooms-log: global localization from 2 parts x 2 runs (real and sim scans" in text
+    assert "position tracking over the whole log, 1 run" in text and "trajectories" not in text
+    assert f"All {first.n_trials} trials of the spec finished." in text
+    assert "Unit: the part of the log; 'parts x runs'" in text
+    assert "| real | greedy | 2 | 2 x 2 |" in text and "| sim | none | 0 | 2 x 2 |" in text
     names = {p.name for p in report.figures}
     assert {"fig6-rooms-log.png", "fig7-rooms-log.png", "fig8-rooms-log.png"} <= names
     assert (report.folder / "real_summary.csv").exists()
@@ -240,3 +246,24 @@ def test_localize_on_a_log_is_the_study_log_trial(tmp_path, tiny_map):
             assert a["step"] == b["step"] and a["landmark_beams"] == b["landmark_beams"]
             for key in ("error_m", "heading_error_deg", "fraction_within"):
                 assert float(a[key]) == pytest.approx(float(b[key]), rel=1e-5, abs=1e-9)
+
+
+def test_a_tracking_only_log_study_reports_tracking_only(tmp_path, log_spec, capsys):
+    """``modes = ["tracking"]`` (as examples/freiburg-tracking-*.toml): report.md has the
+    tracking table with each comparison's pairs and no empty global tables, and the console
+    does not claim '0 of 0 comparisons'."""
+    from lmplace.cli import main
+
+    log_spec.write_text(log_spec.read_text().replace(
+        "tracking_particles = 200", 'tracking_particles = 200\nmodes = ["tracking"]\n'
+                                    "tracking_runs = 2"))
+    out = tmp_path / "tracking"
+    assert main(["study", "run", str(log_spec), "--out", str(out)]) == 0
+    assert main(["study", "report", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "0 of 0" not in printed and "no global-localization comparisons" in printed
+    assert "All 6 trials of the spec finished." in printed
+    text = (out / "report" / "report.md").read_text()
+    assert "fraction within" not in text and "Paired tests" not in text
+    assert "### rooms-log: position tracking" in text
+    assert "(2 pairs) |" in text and "| real | greedy | 2 | 2 |" in text
