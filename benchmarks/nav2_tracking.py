@@ -120,8 +120,8 @@ def run(args) -> None:
         if args.scans:
             start, _, stop = args.scans.rpartition(":")
             log = log.slice(int(start or 0), int(stop))
-        variants = [("as shipped", log)]
-        if name in args.restore_sign:
+        variants = [] if name in args.only_restored else [("as shipped", log)]
+        if name in args.restore_sign or name in args.only_restored:
             variants.append(("sign from truth", odometry_sign_from_truth(log)))
         lm_sets = [("none", ())]
         if name in layouts:
@@ -196,6 +196,8 @@ def main() -> None:
     ap.add_argument("--corridor-map", default=None)
     ap.add_argument("--restore-sign", action="append", default=[],
                     help="also run LOG with --odometry-sign-from-truth's correction")
+    ap.add_argument("--only-restored", action="append", default=[],
+                    help="run LOG with the sign restored only (not as shipped)")
     ap.add_argument("--landmarks", action="append", default=[], help="LOG=landmarks.yaml")
     ap.add_argument("--config", action="append", choices=("paper", "nav2", "nav2-prob", "ros1",
                                               "ros1-corrected", "ros1-prob"),
