@@ -72,9 +72,9 @@ import numpy as np
 
 from lmplace.errors import InputError
 
-__all__ = ["AmclParams", "KLD_BIN_SIZES", "NAV2_OMNI_MODELS", "cluster_estimate",
-           "kld_sample_limit", "kld_resample_count", "nav2_update_indices", "particle_clusters",
-           "read_amcl_params"]
+__all__ = ["AmclParams", "KLD_BIN_SIZES", "NAV2_OMNI_MODELS", "SPARSE_LOG_FACTOR",
+           "cluster_estimate", "kld_sample_limit", "kld_resample_count", "nav2_update_indices",
+           "particle_clusters", "read_amcl_params", "sparse_log_message"]
 
 #: AMCL's kd-tree bin sizes for KLD sampling: x, y (metres), heading (radians).
 KLD_BIN_SIZES = (0.5, 0.5, math.radians(10.0))
@@ -423,6 +423,39 @@ def nav2_filter_semantics(laser_model_type: str = "likelihood_field",
     return {"motion_model": _MOTION_MODELS.get(str(robot_model_type), "nav2-differential"),
             "beam_rule": "nav2-prob" if prob else "nav2",
             "combination": "amcl-prob" if prob else "amcl", "estimate": "cluster"}
+
+
+#: A log whose scans are more than this many ``update_min_d`` apart (median over the steps
+#: that move) is too sparse for nav2's motion noise: :func:`sparse_log_message`.
+SPARSE_LOG_FACTOR = 2.0
+
+
+def sparse_log_message(odometry: np.ndarray, update_min_m: float, alphas, *,
+                       source: str = "log") -> str | None:
+    """One warning line when a log's scans lie much further apart than nav2 integrates, else
+    None.
+
+    nav2's motion noise grows in proportion to the step (σ_trans ≈ √α3·t, σ_rot ≈ √α2·t), so
+    its variance per metre grows with the spacing of the updates: on a log with a scan per
+    metre (the corrected Intel log) nav2's own filter code with the stock α 0.2 loses the
+    robot, on one with a scan per 0.11 m (Freiburg 079) it tracks (docs/localization.md,
+    "nav2's own code on the same logs"). ``odometry`` ``(S, 3)``: the log's increments;
+    steps under 5 cm (turns in place) are left out of the median.
+    """
+    t = np.hypot(np.asarray(odometry, float)[1:, 0], np.asarray(odometry, float)[1:, 1])
+    moving = t[t > 0.05]
+    if not len(moving) or not update_min_m > 0:
+        return None
+    step = float(np.median(moving))
+    if step <= SPARSE_LOG_FACTOR * update_min_m:
+        return None
+    a = [float(v) for v in alphas]
+    sig_t, sig_r = math.sqrt(a[2]) * step, math.sqrt(a[1]) * step
+    return (f"{source}: the robot moves a median {step:.2f} m between scans, "
+            f"{step / update_min_m:.1f}x update_min_d ({update_min_m:g} m): nav2's motion noise "
+            f"grows with the step (alphas {a[1]:g}/{a[2]:g}: sigma {sig_t:.2f} m and "
+            f"{math.degrees(sig_r):.0f} deg per scan), and nav2's own filter loses such logs "
+            "with these alphas (docs/localization.md, nav2's own code on the same logs)")
 
 
 def nav2_update_indices(odometry: np.ndarray, min_d_m: float, min_a_rad: float,

@@ -32,12 +32,13 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from lmplace.errors import InputError
+from lmplace.errors import InputError, LmplaceWarning
 from lmplace.interfaces import Localizer, MapModel, SensorModel
 from lmplace.localization.metrics import (
     DEFAULT_RADIUS_M,
@@ -380,6 +381,16 @@ def log_trial(map: MapModel, sensor: SensorModel, log, *, landmark_ids: Sequence
                          field="update_rule")
     if updates is None:
         updates = log_update_indices(log, update_min_m, update_min_deg, update_rule)
+    motion_model = str((options or {}).get("motion_model", "thrun"))
+    if motion_model in ("nav2-differential", "nav2-omni"):
+        from lmplace.localization.amcl import sparse_log_message
+        from lmplace.localization.motion import DEFAULT_ALPHAS
+
+        message = sparse_log_message(log.odometry, update_min_m,
+                                     (options or {}).get("alphas", DEFAULT_ALPHAS),
+                                     source=str(getattr(log, "source", "log")))
+        if message:
+            warnings.warn(message, LmplaceWarning, stacklevel=2)
     if mode == "global":
         n = len(updates) if steps is None else steps
         first = part_starts(len(updates), parts, n)[part]

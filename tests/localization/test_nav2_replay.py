@@ -92,3 +92,49 @@ def test_simulated_log_keeps_the_logs_odometry(intel_slice, replay):
     assert steps.max() <= 0.1 + 1e-9
     for p in short.poses:
         assert np.min(np.hypot(*(dense.poses[:, :2] - p[:2]).T)) < 1e-9
+
+
+# -- the warning on logs too sparse for nav2's motion noise --------------------------------------
+
+def _steps(step_m: float, n: int = 30, turn_rad: float = 0.0) -> np.ndarray:
+    odo = np.zeros((n, 3))
+    odo[1:, 0] = step_m
+    odo[1:, 2] = turn_rad
+    return odo
+
+
+def test_sparse_log_message_fires_on_metre_steps_only():
+    from lmplace.localization.amcl import sparse_log_message
+
+    msg = sparse_log_message(_steps(1.0), 0.25, (0.2,) * 4, source="x.log")
+    assert msg is not None and msg.startswith("x.log: ") and "median 1.00 m" in msg
+    assert "4.0x update_min_d (0.25 m)" in msg and "sigma 0.45 m and 26 deg" in msg
+    assert "\n" not in msg
+    assert sparse_log_message(_steps(0.11), 0.25, (0.2,) * 4) is None  # Freiburg's spacing
+    assert sparse_log_message(_steps(0.5), 0.25, (0.2,) * 4) is None  # 2x: at the limit
+    assert sparse_log_message(_steps(0.0, turn_rad=0.5), 0.25, (0.2,) * 4) is None  # turns
+    # the spacing is judged against the file's own update_min_d
+    assert sparse_log_message(_steps(1.0), 0.6, (0.2,) * 4) is None
+
+
+def test_log_trial_warns_on_the_intel_slice_with_nav2s_model(intel_slice, shared_data):
+    from lmplace.errors import LmplaceWarning
+    from lmplace.localization.amcl import read_amcl_params
+    from lmplace.localization.trials import log_trial
+    from lmplace.maps import load_map
+    from lmplace.registry import get_registry
+
+    log, map_yaml = intel_slice
+    short = log.slice(0, 20)
+    m = load_map(map_yaml)
+    p = read_amcl_params(ROOT / "examples" / "nav2_params.yaml")
+    sensor = get_registry().create("sensor", "likelihood-field", n_beams=short.ranges.shape[1],
+                                   fov_deg=180.0, max_range_m=30.0, sigma_range_m=0.2)
+    opts = {**p.filter_options(), "kld": None}
+    with pytest.warns(LmplaceWarning, match=r"median 1\.0\d m between scans, 4\.\dx update_min_d"):
+        log_trial(m, sensor, short, particles=100, options=opts, update_min_m=0.25,
+                  update_min_deg=math.degrees(0.2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LmplaceWarning)  # Thrun's model: no nav2 warning
+        log_trial(m, sensor, short, particles=100, options={}, update_min_m=0.5,
+                  update_min_deg=30.0)
