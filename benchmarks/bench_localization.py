@@ -40,6 +40,76 @@ def _best_interleaved(fns: dict, repeat: int) -> dict:
     return {k: min(v) for k, v in times.items()}
 
 
+def _cpu_and_best(fns: dict, repeat: int) -> dict:
+    """Per function: best wall time and mean CPU time (``time.process_time``, all threads of
+    the process) of one call, the functions taking turns."""
+    for fn in fns.values():
+        fn()
+    wall = {k: [] for k in fns}
+    cpu = dict.fromkeys(fns, 0.0)
+    for _ in range(repeat):
+        for k, fn in fns.items():
+            c, t = time.process_time(), time.perf_counter()
+            fn()
+            wall[k].append(time.perf_counter() - t)
+            cpu[k] += time.process_time() - c
+    return {k: (min(wall[k]), cpu[k] / repeat) for k in fns}
+
+
+def _fused_rows(m, sensor, tr, scan, quick: bool) -> list[dict]:
+    """The whole step at 10,000 and 2,000 particles: the fused step of this version (serial
+    scorer below ``PARALLEL_MIN_POSES`` particles) against the unfused compiled step with the
+    parallel scorer at every count (the step before the fusion), taking turns; equal bit for
+    bit (checked)."""
+    import os
+
+    from lmplace.localization.mcl import MonteCarloLocalizer
+    from lmplace.sensing import _kernels as K
+
+    class Unfused(MonteCarloLocalizer):
+        _fuse = False
+
+    load = os.getloadavg()[0]
+    rows = []
+    for n in ((2_000,) if quick else (10_000, 2_000)):
+        filters = {"fused": MonteCarloLocalizer(m, sensor), "unfused": Unfused(m, sensor)}
+        start = None
+        for filt in filters.values():
+            filt.init_global(n, np.random.default_rng(0))
+            if start is None:
+                start = filt.particles.copy()
+        limit = K.PARALLEL_MIN_POSES
+
+        def run(name, parallel_at=None, filters=filters, start=start, limit=limit):
+            filt = filters[name]
+
+            def step():
+                if parallel_at is not None:
+                    K.PARALLEL_MIN_POSES = parallel_at
+                try:
+                    filt.init_particles(start, np.random.default_rng(1))
+                    filt.step(tr.odometry[1], scan)
+                finally:
+                    K.PARALLEL_MIN_POSES = limit
+            return step
+
+        fns = {"fused": run("fused"), "unfused, parallel scorer": run("unfused", 0),
+               "fused, serial scorer": run("fused", 10**9)}
+        a, b = filters["fused"], filters["unfused"]
+        fns["fused"]()
+        fns["unfused, parallel scorer"]()
+        if not (np.array_equal(a.particles, b.particles)
+                and np.array_equal(a.log_weights, b.log_weights)):
+            raise AssertionError("the fused step differs from the unfused step")
+        times = _cpu_and_best(fns, 3 if quick else 60)
+        ref = times["unfused, parallel scorer"][0]
+        for what, (wall, cpu) in times.items():
+            rows.append({"what": f"filter step, {what}", "particles": n, "beams": sensor.n_beams,
+                         "ms": wall * 1e3, "ns/(particle*beam)": wall / (n * 61) * 1e9,
+                         "speedup": ref / wall, "cpu ms": cpu * 1e3, "load": load})
+    return rows
+
+
 def _setup():
     from lmplace.maps.grid import OccupancyGridMap
     from lmplace.maps.synthetic import make_environment
@@ -82,9 +152,9 @@ def run(quick: bool) -> list[dict]:
          "ms": slow * 1e3, "ns/(particle*beam)": slow / pb * 1e9, "speedup": 1.0},
     ]
 
-    def step_with(filt):
+    def step_with(filt, start=parts):
         def step():
-            filt.init_particles(parts, np.random.default_rng(1))
+            filt.init_particles(start, np.random.default_rng(1))
             filt.step(tr.odometry[1], scan)
         return step
 
@@ -111,6 +181,7 @@ def run(quick: bool) -> list[dict]:
         t1 = _best_interleaved({k: steps[k] for k in ("before", "after")}, 3 if quick else 30)
     finally:
         numba.set_num_threads(threads)
+    rows.extend(_fused_rows(m, sensor, tr, scan, quick))
     parts_t = _best_interleaved({
         "predict before": lambda: before.predict(tr.odometry[1]),
         "predict after": lambda: mcl.predict(tr.odometry[1]),

@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         notes = [r.pop("note") for r in rows if "note" in r]
         table = Table(title=f"{module.TITLE}  ({time.perf_counter() - start:.0f} s)",
                       header_style="bold", show_edge=False)
-        keys = list(rows[0]) if rows else []
+        keys = list(dict.fromkeys(k for row in rows for k in row))  # every row's keys
         for key in keys:
             table.add_column(key, justify="right")
         for row in rows:

@@ -103,6 +103,8 @@ from lmplace.localization.amcl import cluster_estimate, kld_resample_count
 from lmplace.localization.motion import (
     DEFAULT_ALPHAS,
     MOTION_MODELS,
+    nav2_differential_parts,
+    ros1_diff_parts,
     sample_motion_model_odometry,
     sample_motion_model_odometry_numpy,
     sample_nav2_differential,
@@ -437,7 +439,10 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
     def correct(self, scan: Scan) -> None:
         """Weight the particles by the scan (log space), then resample per the policy."""
         self._require_init()
-        ll = self.scan_log_likelihood(scan)
+        self._weigh(self.scan_log_likelihood(scan))
+
+    def _weigh(self, ll: np.ndarray) -> None:
+        """The correction given the scan log-likelihoods ``ll`` ``(P,)`` of the particles."""
         if self.temperature != 1.0:
             ll = ll / self.temperature  # what self.evaluator(...) returns, without a 2nd pass
         log_w = self._log_w + ll
@@ -544,10 +549,75 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
     def step(self, odometry: np.ndarray | None, scan: Scan | None) -> None:
         """Predict with ``odometry`` (if given), then correct with ``scan`` (if given)."""
         self._require_init()
+        if odometry is not None and scan is not None and self._fused_step():
+            idx = self.select_beams(scan)
+            self.last_beams = len(idx)
+            if len(idx):
+                self._predict_and_correct(odometry, scan, idx)
+                return
         if odometry is not None:
             self.predict(odometry)
         if scan is not None:
             self.correct(scan)
+
+    #: Whether :meth:`step` may take the fused compiled path (:mod:`lmplace.localization._step`);
+    #: the reference turns it off.
+    _fuse = True
+    _FUSED_PARTS = {"thrun": None, "nav2-differential": nav2_differential_parts,
+                    "ros1-diff": ros1_diff_parts}
+
+    def _fused_step(self) -> bool:
+        """The fused step applies: a differential motion model, the likelihood-field sensor on
+        rasters, and ``predict``/``correct``/scoring not overridden by a subclass (their
+        result is then what the fused step computes, bit for bit)."""
+        ok = getattr(self, "_fused_ok", None)
+        if ok is None:
+            from lmplace.sensing.likelihood_field import LikelihoodFieldEvaluator
+
+            cls, base = type(self), MonteCarloLocalizer
+            ok = (self._fuse and self.motion_model in self._FUSED_PARTS
+                  and type(self.evaluator) is LikelihoodFieldEvaluator
+                  and self.evaluator.method == "tables"
+                  and all(getattr(cls, name) is getattr(base, name)
+                          for name in ("predict", "correct", "scan_log_likelihood",
+                                       "_selected", "select_beams"))
+                  and cls._sample_motion is base._sample_motion)
+            if ok:
+                from lmplace.localization._step import StepBuffers
+
+                self._buffers = StepBuffers()
+                raster = self.evaluator.raster
+                yaw = float(raster.yaw_rad)
+                c, s = (float(np.cos(yaw)), float(np.sin(yaw))) if yaw != 0.0 else (1.0, 0.0)
+                self._frame = (float(raster.origin_x_m), float(raster.origin_y_m), yaw, c, s,
+                               yaw != 0.0, float(raster.resolution_m))
+            self._fused_ok = ok
+        return ok
+
+    def _predict_and_correct(self, odometry: np.ndarray, scan: Scan, idx: np.ndarray) -> None:
+        """``predict(odometry)`` then ``correct(scan)`` through one compiled call for the motion
+        and the beam sums (:func:`lmplace.localization._step.predict_and_score`), the scan's
+        beams ``idx`` already selected."""
+        from lmplace.localization._step import predict_and_score, thrun_parts
+        from lmplace.sensing._kernels import beam_batch, combine
+
+        parts_of = self._FUSED_PARTS[self.motion_model]
+        poses = np.ascontiguousarray(self._particles, dtype=np.float64)
+        if poses.ndim != 2 or poses.shape[1] != 3:
+            raise ValueError(f"poses must have shape (P, 3), got {poses.shape}")
+        parts = (thrun_parts(odometry, self.alphas) if parts_of is None
+                 else parts_of(odometry, self.alphas))
+        ev = self.evaluator
+        ranges = np.asarray(scan.ranges, dtype=np.float64)[idx]
+        bearings = np.asarray(scan.bearings_rad, dtype=np.float64)[idx]
+        flags = np.asarray(scan.landmark, dtype=bool)[idx]
+        valid = np.isfinite(ranges)
+        if not valid.all():
+            ranges, bearings, flags = ranges[valid], bearings[valid], flags[valid]
+        beams = beam_batch(ev.raster, ev.table, ranges, bearings, flags)
+        self._particles, sums = predict_and_score(self._rng, poses, parts, self._frame, beams,
+                                                  ev.table, self._buffers)
+        self._weigh(combine(sums, ev.combination))
 
     # -- results -----------------------------------------------------------------------------
     def estimate(self) -> np.ndarray:
@@ -608,6 +678,7 @@ class ReferenceMonteCarloLocalizer(MonteCarloLocalizer):
     """
 
     _sample_motion = staticmethod(sample_motion_model_odometry_numpy)
+    _fuse = False
 
     @staticmethod
     def _logsumexp(a: np.ndarray) -> float:

@@ -39,7 +39,7 @@ from lmplace.types import Raster
 
 __all__ = ["COMBINATIONS", "LOG_SQRT_2PI", "BeamBatch", "TermTable", "beam_batch",
            "beam_constant", "beam_penalty", "beam_term", "beam_value", "combine",
-           "endpoint_cell", "gather_sum",
+           "PARALLEL_MIN_POSES", "endpoint_cell", "gather_sum", "use_parallel",
            "local_poses", "local_poses_numpy", "log_likelihood", "log_likelihood_numpy",
            "penalty_scale", "term_tables"]
 
@@ -209,41 +209,67 @@ def beam_batch(raster: Raster, table: TermTable, ranges_m, bearings_rad, landmar
                      np.where(lm, table.off_landmark, table.off_range).astype(np.float64))
 
 
+#: Below this many poses :func:`gather_sum` runs its serial kernel: starting and joining the
+#: worker threads costs more than the second core saves on a few thousand poses, and on a
+#: loaded machine a parallel region waits for every thread (docs/localization.md, "Speed").
+PARALLEL_MIN_POSES = 5000
+
+
+@numba.njit(fastmath=True, cache=True, nogil=True, boundscheck=False, inline="always")
+def _pose_sum(x, y, theta, beams, values, rows, cols):
+    """Sum over ``beams`` of the tabulated value at each endpoint from one local pose (cells):
+    the body of both scorers, so that the serial and the parallel kernel give the same bits."""
+    c = math.cos(theta)
+    s = math.sin(theta)
+    acc = 0.0
+    for k in range(beams.r_cells.shape[0]):
+        r = beams.r_cells[k]
+        ex = x + r * (c * beams.cos_b[k] - s * beams.sin_b[k])
+        ey = y + r * (s * beams.cos_b[k] + c * beams.sin_b[k])
+        v = beams.off_value[k]
+        if ex >= 0.0 and ey >= 0.0:
+            col = int(ex)
+            row = int(ey)
+            if col < cols and row < rows:
+                v = values[beams.offset[k] + row * cols + col]
+        acc += v
+    return acc
+
+
 @numba.njit(parallel=True, fastmath=True, cache=True, nogil=True, boundscheck=False)
 def _gather_sum(local, beams, table, out):
-    n = local.shape[0]
-    k_beams = beams.r_cells.shape[0]
     values = table.values
     rows = table.rows
     cols = table.cols
-    for p in numba.prange(n):
-        x = local[p, 0]
-        y = local[p, 1]
-        c = math.cos(local[p, 2])
-        s = math.sin(local[p, 2])
-        acc = 0.0
-        for k in range(k_beams):
-            r = beams.r_cells[k]
-            ex = x + r * (c * beams.cos_b[k] - s * beams.sin_b[k])
-            ey = y + r * (s * beams.cos_b[k] + c * beams.sin_b[k])
-            v = beams.off_value[k]
-            if ex >= 0.0 and ey >= 0.0:
-                col = int(ex)
-                row = int(ey)
-                if col < cols and row < rows:
-                    v = values[beams.offset[k] + row * cols + col]
-            acc += v
-        out[p] = acc
+    for p in numba.prange(local.shape[0]):
+        out[p] = _pose_sum(local[p, 0], local[p, 1], local[p, 2], beams, values, rows, cols)
+
+
+@numba.njit(fastmath=True, cache=True, nogil=True, boundscheck=False)
+def _gather_sum_serial(local, beams, table, out):
+    """:func:`_gather_sum` on the calling thread (no thread start-up: small particle sets)."""
+    values = table.values
+    rows = table.rows
+    cols = table.cols
+    for p in range(local.shape[0]):
+        out[p] = _pose_sum(local[p, 0], local[p, 1], local[p, 2], beams, values, rows, cols)
+
+
+def use_parallel(n_poses: int) -> bool:
+    """Whether :func:`gather_sum` takes the parallel kernel for ``n_poses`` poses: at least
+    :data:`PARALLEL_MIN_POSES` of them and more than one numba thread."""
+    return n_poses >= PARALLEL_MIN_POSES and numba.get_num_threads() > 1
 
 
 def gather_sum(raster: Raster, table: TermTable, poses: np.ndarray, beams: BeamBatch,
                out: np.ndarray | None = None) -> np.ndarray:
-    """Sum over beams of the tabulated value at each beam's endpoint, ``(P,)`` (compiled,
-    parallel over poses)."""
+    """Sum over beams of the tabulated value at each beam's endpoint, ``(P,)`` (compiled;
+    parallel over poses from :data:`PARALLEL_MIN_POSES` poses, serial below: the same values
+    bit for bit)."""
     local = local_poses(raster, poses)
     if out is None:
         out = np.empty(len(local), dtype=np.float64)
-    _gather_sum(local, beams, table, out)
+    (_gather_sum if use_parallel(len(local)) else _gather_sum_serial)(local, beams, table, out)
     return out
 
 

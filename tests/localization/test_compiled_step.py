@@ -164,3 +164,86 @@ def test_compiled_local_poses_equal_the_numpy_reference(yaw):
     np.testing.assert_array_equal(local_poses(raster, poses), local_poses_numpy(raster, poses))
     np.testing.assert_array_equal(local_poses(raster, poses[::2]),
                                   local_poses_numpy(raster, poses[::2]))
+
+
+def test_thrun_parts_equal_the_motion_models_parts():
+    from lmplace.localization._step import thrun_parts
+    from lmplace.localization.motion import _increment_parts
+
+    rng = np.random.default_rng(3)
+    alphas = np.array([0.05, 0.1, 0.02, 0.3])
+    incs = np.column_stack([rng.normal(0, 0.3, 4000), rng.normal(0, 0.3, 4000),
+                            rng.uniform(-4, 4, 4000)])
+    incs[:500, :2] *= 1e-7  # below MIN_TRANS_M: no first rotation
+    incs[500:600, 2] = np.pi  # the wrap's edge
+    for u in incs:
+        assert thrun_parts(u, alphas) == _increment_parts(u, alphas)
+    with pytest.raises(ValueError, match="finite"):
+        thrun_parts(np.array([0.0, np.nan, 0.0]), alphas)
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_serial_and_parallel_scorers_give_the_same_bits(parallel, monkeypatch):
+    from lmplace.sensing import _kernels as K
+    from lmplace.types import Raster
+
+    rng = np.random.default_rng(5)
+    raster = Raster(-1.0, 2.0, 0.3, 0.1, 60, 45)
+    table = K.term_tables(rng.uniform(0, 3, raster.shape), rng.uniform(0, 3, raster.shape),
+                          sigma_range_m=0.2, sigma_landmark_m=0.4, max_dist_m=2.0)
+    poses = np.column_stack([rng.uniform(-3, 7, 6000), rng.uniform(0, 8, 6000),
+                             rng.uniform(-np.pi, np.pi, 6000)])
+    beams = K.beam_batch(raster, table, rng.uniform(0.1, 6, 61),
+                         np.linspace(-np.pi / 2, np.pi / 2, 61), rng.random(61) < 0.2)
+    local = K.local_poses(raster, poses)
+    serial, par = np.empty(6000), np.empty(6000)
+    K._gather_sum_serial(local, beams, table, serial)
+    K._gather_sum(local, beams, table, par)
+    np.testing.assert_array_equal(serial, par)
+    monkeypatch.setattr(K, "PARALLEL_MIN_POSES", 0 if parallel else 10**9)
+    assert K.use_parallel(6000) == (parallel and numba.get_num_threads() > 1)
+    np.testing.assert_array_equal(K.gather_sum(raster, table, poses, beams), serial)
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+@pytest.mark.parametrize("options", [
+    {}, {"motion_model": "nav2-differential"}, {"motion_model": "ros1-diff"},
+    {"temperature": 2.0, "z_hit": 0.7, "z_rand": 0.3, "combination": "amcl", "max_beams": 20},
+    {"kld": {"min_particles": 100, "max_particles": 900, "pf_err": 0.05, "pf_z": 0.99}},
+])
+def test_fused_step_equals_predict_then_correct(unique_room, sensor, options, parallel,
+                                                monkeypatch):
+    """The fused compiled step (lmplace.localization._step) against the unfused parts."""
+    from lmplace.sensing import _kernels as K
+
+    monkeypatch.setattr(K, "PARALLEL_MIN_POSES", 0 if parallel else 10**9)
+    traj = random_trajectories(unique_room, sensor, (), 1, 6, seed=7)[0]
+    fused = MonteCarloLocalizer(unique_room, sensor, **options)
+    plain = MonteCarloLocalizer(unique_room, sensor, **options)
+    assert fused._fused_step()
+    for filt in (fused, plain):
+        filt.init_global(700, np.random.default_rng(3))
+    for t in range(1, len(traj)):
+        fused.step(traj.odometry[t], traj.scans[t])
+        plain.predict(traj.odometry[t])
+        plain.correct(traj.scans[t])
+        for a, b in ((fused.particles, plain.particles), (fused.log_weights, plain.log_weights),
+                     (fused.estimate(), plain.estimate())):
+            np.testing.assert_array_equal(a, b)
+        assert fused.last_beams == plain.last_beams and fused.n_resamples == plain.n_resamples
+    assert fused.n_updates == plain.n_updates == len(traj) - 1
+
+
+def test_the_fused_step_is_off_where_it_does_not_apply(unique_room, sensor):
+    class Corrected(MonteCarloLocalizer):
+        def correct(self, scan):
+            self.corrections = getattr(self, "corrections", 0) + 1
+
+    assert not ReferenceMonteCarloLocalizer(unique_room, sensor)._fused_step()
+    assert not MonteCarloLocalizer(unique_room, sensor, motion_model="nav2-omni")._fused_step()
+    filt = Corrected(unique_room, sensor)
+    assert not filt._fused_step()
+    filt.init_global(50, np.random.default_rng(0))
+    traj = random_trajectories(unique_room, sensor, (), 1, 2, seed=1)[0]
+    filt.step(traj.odometry[1], traj.scans[1])
+    assert filt.corrections == 1
