@@ -27,7 +27,12 @@ from lmplace.cli._common import (
     progress_bar,
 )
 from lmplace.errors import InputError
-from lmplace.localization.presets import DEFAULT_PRESET, LOG_PRESETS, PRESETS  # noqa: F401
+
+#: The presets' names and the default one, for the help text without importing
+#: lmplace.localization.presets at start-up (it imports numpy through its amcl preset);
+#: tests/cli/test_startup.py checks them against the presets.
+PRESET_NAMES = ("paper", "plain", "amcl")
+DEFAULT_PRESET = "paper"
 
 app = typer.Typer()
 
@@ -91,7 +96,7 @@ def localize(
                                        "preset's options and the filter flags.",
                                        rich_help_panel=FILTER_PANEL),
     preset: str = typer.Option(DEFAULT_PRESET, "--preset", help="Filter settings: "
-                               + ", ".join(PRESETS) + " (docs/localization.md). amcl: nav2's "
+                               + ", ".join(PRESET_NAMES) + " (docs/localization.md). amcl: nav2's "
                                "likelihood_field weighting (1 + sum p^3, z_hit = z_rand = "
                                "0.5), nav2's beam rule (every floor((n-1)/59)-th beam, invalid "
                                "ones skipped), nav2's differential motion model (alphas 0.2), "

@@ -59,3 +59,16 @@ def test_the_probe_sees_a_heavy_import():
     proc = subprocess.run([sys.executable, "-c", env_probe, "null"], env=env,
                           capture_output=True, text=True, check=True)
     assert "numba" in json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_the_help_texts_preset_names_are_the_presets():
+    from lmplace.cli import localize
+    from lmplace.localization import presets
+
+    assert localize.PRESET_NAMES == tuple(presets.PRESETS)
+    assert localize.DEFAULT_PRESET == presets.DEFAULT_PRESET
+
+
+def test_version_and_help_do_not_import_numpy():
+    for args in (["--version"], ["-h"]):
+        assert "numpy" not in _top_level_modules(args), args
