@@ -186,18 +186,28 @@ class DaskExecutor(Executor):
             if self.address:
                 self._client = _connect(Client, self.address)
             else:
-                self._cluster = LocalCluster(n_workers=self.workers or os.cpu_count() or 1,
-                                             threads_per_worker=1, processes=True,
-                                             dashboard_address=None)
+                n_workers = self.workers or os.cpu_count() or 1
+                self._cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1,
+                                             processes=True, dashboard_address=None)
                 self._client = Client(self._cluster)
+                self._client.wait_for_workers(n_workers)
         return self._client
+
+    def _host_threads(self) -> dict[str, int]:
+        """Task threads of the cluster's workers per host (scheduler_info), so that each task
+        gives its numba kernels that host's cores divided among them."""
+        hosts: dict[str, int] = {}
+        for worker in self._get_client().scheduler_info(n_workers=-1)["workers"].values():
+            host = str(worker.get("host", ""))
+            hosts[host] = hosts.get(host, 0) + int(worker.get("nthreads", 1))
+        return hosts
 
     def map_unordered(self, fn, items):
         from dask.distributed import as_completed
 
         client = self._get_client()
         items = list(items)
-        futures = client.map(fn, items, pure=False)
+        futures = client.map(_WithCoreShare(fn, self._host_threads()), items, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         try:
             completed = iter(as_completed(futures))
@@ -250,6 +260,34 @@ class DaskExecutor(Executor):
                 except Exception:  # noqa: S110
                     pass
                 self._cluster = None
+
+
+class _WithCoreShare:
+    """``fn`` run on a dask worker with numba's threads limited to the worker host's cores
+    divided by the task threads of all workers on that host (at least 1): a LocalCluster of one
+    process per core otherwise starts a full set of numba threads in every process, and the
+    parallel kernels of the processes then oversubscribe the cores (as the process executor's
+    ``_limit_threads``). Results do not depend on the thread count (docs/reliability.md)."""
+
+    def __init__(self, fn: Callable[[Any], Any], host_threads: dict[str, int]):
+        self.fn = fn
+        self.host_threads = host_threads
+
+    def __call__(self, item):
+        try:
+            from dask.distributed import get_worker
+
+            host = get_worker().address.rpartition(":")[0].partition("://")[2]
+        except Exception:  # noqa: BLE001 - not on a worker (a test calling it directly)
+            host = ""
+        n = max(1, (os.cpu_count() or 1) // max(1, self.host_threads.get(host, 1)))
+        try:
+            import numba
+
+            numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+        except Exception:  # noqa: BLE001, S110 - numba missing or its threading layer unavailable
+            pass
+        return self.fn(item)
 
 
 #: Loggers of dask and distributed (docs/reliability.md: only CRITICAL lines are shown, so
