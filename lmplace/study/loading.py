@@ -5,9 +5,67 @@ from __future__ import annotations
 
 import functools
 import json
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["create_sensor", "load_map_cached", "localizer_factory"]
+__all__ = ["BaseTrialTask", "create_sensor", "load_map_cached", "localizer_factory"]
+
+
+@dataclass(frozen=True)
+class BaseTrialTask(ABC):
+    """The fields every study trial has, simulated path (:class:`lmplace.study.runner.TrialTask`)
+    or recorded log (:class:`lmplace.study.real.LogTrialTask`): plain values, cheap to pickle.
+
+    Attributes
+    ----------
+    key : str
+        The trial's key in the result store (finished keys are skipped on resume).
+    environment : str
+    env_index : int
+        The environment's position in the spec (it enters the trial's seeds).
+    map_path : str
+    resolution_m : float
+        Working resolution of the map.
+    sensor, localizer : str
+        Registered plugin names; ``sensor_options`` and ``localizer_options`` (resolved when
+        the task is made) are passed to them.
+    placer : str
+    count : int
+    site_ids : tuple of int
+        The layout's landmarks.
+    run : int
+        The filter run (its seed adds ``run``).
+    seed : int
+        The study seed.
+    particles : int
+    steps : int or None
+        Filter updates per run (None: the whole log).
+    radius_m : float
+        Localized when the estimate is within this distance of the truth.
+    """
+
+    key: str
+    environment: str
+    env_index: int
+    map_path: str
+    resolution_m: float
+    sensor: str
+    sensor_options: dict[str, Any]
+    localizer: str
+    localizer_options: dict[str, Any]
+    placer: str
+    count: int
+    site_ids: tuple[int, ...]
+    run: int
+    seed: int
+    particles: int
+    steps: int | None
+    radius_m: float
+
+    @abstractmethod
+    def run_trial(self) -> dict[str, Any]:
+        """``{"key", "rows", "seconds"}``: the trial's rows of the result store."""
 
 
 @functools.lru_cache(maxsize=8)

@@ -48,7 +48,7 @@ from lmplace.localization.trials import (  # noqa: F401 - re-exported (earlier h
     part_starts,
     update_indices,
 )
-from lmplace.study.loading import create_sensor, load_map_cached, localizer_factory
+from lmplace.study.loading import BaseTrialTask, create_sensor, load_map_cached, localizer_factory
 from lmplace.study.spec import log_options, log_update_rule
 
 #: Extra result columns of log trials (appended to the runner's columns).
@@ -94,30 +94,14 @@ def log_updates(path: str, scans, min_m: float, min_deg: float, rule: str = "dis
 
 
 @dataclass(frozen=True)
-class LogTrialTask:
-    """One filter run on a log (plain values: cheap to pickle)."""
+class LogTrialTask(BaseTrialTask):
+    """One filter run on a log: the fields of every trial (:class:`BaseTrialTask`) and the
+    log's."""
 
-    key: str
-    environment: str
-    env_index: int
     log_path: str
-    map_path: str
-    resolution_m: float
-    sensor: str
-    sensor_options: dict[str, Any]
-    localizer: str
-    localizer_options: dict[str, Any]
-    placer: str
-    count: int
-    site_ids: tuple[int, ...]
     mode: str
     source: str
     part: int
-    run: int
-    seed: int
-    particles: int
-    steps: int | None
-    radius_m: float
     landmark_radius_m: float
     max_range_m: float | None
     update_min_m: float

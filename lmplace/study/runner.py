@@ -56,7 +56,7 @@ from lmplace._io import atomic_write, file_digest, write_text_atomic
 from lmplace.errors import InputError, Interrupted, UnknownPluginError, caused_by_interrupt
 from lmplace.localization.presets import preset_options
 from lmplace.localization.trials import trial_rng
-from lmplace.study.loading import create_sensor, load_map_cached, localizer_factory
+from lmplace.study.loading import BaseTrialTask, create_sensor, load_map_cached, localizer_factory
 from lmplace.study.spec import NO_LANDMARKS, StudySpec
 from lmplace.study.store import COLUMNS, ResultStore, StudyLock
 
@@ -107,33 +107,18 @@ class Layout:
 
 
 @dataclass(frozen=True)
-class TrialTask:
-    """Everything a worker needs for one simulated-path trial (plain values: cheap to pickle).
+class TrialTask(BaseTrialTask):
+    """One simulated-path trial: the fields of every trial (:class:`BaseTrialTask`) and the
+    path's.
 
     ``localizer_options`` are resolved (preset and spec options merged) when the task is made.
     """
 
-    key: str
-    environment: str
-    env_index: int
-    map_path: str
     map_kind: str | None
     map_options: dict[str, Any]
-    resolution_m: float
-    sensor: str
-    sensor_options: dict[str, Any]
-    localizer: str
-    localizer_options: dict[str, Any]
     trajectory_options: dict[str, Any]
-    placer: str
-    count: int
-    site_ids: tuple[int, ...]
     trajectory: int
-    run: int
-    seed: int
-    particles: int
     steps: int
-    radius_m: float
 
     def run_trial(self) -> dict[str, Any]:
         """Global localization from uniform particles along a random path
