@@ -12,6 +12,7 @@ shapes given. "Working" means the coarse representation placement runs on (cells
 from __future__ import annotations
 
 import math
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -20,7 +21,15 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from lmplace.errors import InputError
-from lmplace.types import DistanceGrid, FreeSpace, Placement, Scan, ScanBatch, Sites
+from lmplace.types import (
+    DistanceGrid,
+    FreeSpace,
+    Placement,
+    Scan,
+    ScanBatch,
+    Sites,
+    UniquenessResult,
+)
 
 
 def check_ray_arguments(origins, angles, max_range_m) -> tuple[np.ndarray, np.ndarray, float,
@@ -248,10 +257,36 @@ class Engine(ABC):
     name: ClassVar[str] = ""
     problem: Any
 
-    @abstractmethod
-    def evaluate(self, landmark_ids: Iterable[int] = ()) -> Any:
-        """The :class:`~lmplace.uniqueness.result.UniquenessResult` of every state with
-        landmarks at ``landmark_ids``."""
+    def evaluate_rows(self, landmark_ids: Iterable[int], rows: Iterable[int]
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """``(log_u, log_un)`` of the states ``rows`` only, with landmarks at ``landmark_ids``.
+
+        An engine implements this or :meth:`evaluate` (each defaults to the other). The
+        default takes the rows of a whole :meth:`evaluate`.
+        """
+        if type(self).evaluate is Engine.evaluate:
+            raise NotImplementedError(f"{type(self).__name__} implements neither evaluate "
+                                      "nor evaluate_rows")
+        rows = np.asarray(list(rows), dtype=np.int64)
+        result = self.evaluate(landmark_ids)
+        return result.log_u[rows], result.log_un[rows]
+
+    def evaluate(self, landmark_ids: Iterable[int] = ()) -> UniquenessResult:
+        """The :class:`~lmplace.types.UniquenessResult` of every state with landmarks at
+        ``landmark_ids``.
+
+        The default evaluates every row through :meth:`evaluate_rows` (``info["pairs"]`` is
+        ``M²``: every pair); an engine with a whole-map path of its own overrides it.
+        """
+        if type(self).evaluate_rows is Engine.evaluate_rows:
+            raise NotImplementedError(f"{type(self).__name__} implements neither evaluate "
+                                      "nor evaluate_rows")
+        start = time.perf_counter()
+        landmarks = self.problem.check_landmarks(landmark_ids)
+        log_u, log_un = self.evaluate_rows(landmarks, range(self.n_states))
+        return UniquenessResult(log_u, log_un, landmarks, self.name,
+                                time.perf_counter() - start, self.problem.normalization,
+                                {"pairs": self.n_states ** 2})
 
     @abstractmethod
     def session(self, landmark_ids: Iterable[int] = ()) -> Any:

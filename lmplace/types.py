@@ -222,3 +222,53 @@ class Placement:
     def selected_ids(self) -> tuple[int, ...]:
         """Existing landmarks plus the picks the stopping rule keeps."""
         return self.existing_ids + self.landmark_ids[: self.stop_count]
+
+
+@dataclass(frozen=True, eq=False)
+class UniquenessResult:
+    """Per-state uniqueness for one landmark set.
+
+    Attributes
+    ----------
+    log_u : ndarray, shape (M,)
+        ``log U(x, m) = -log sum_x~ p(z^{x*} | x~, m)`` (eq. 5, natural log).
+    log_un : ndarray, shape (M,)
+        Log normalized uniqueness (``"self"``: ``log p(z^{x*}|x,m) + log U``; ``"bound"``:
+        ``log U + min_x log p(z^{x*}|x,∅)``).
+    landmark_ids : tuple of int
+    engine : str
+        The engine's registered name (``"reference"``, ``"fast"``, ...).
+    seconds : float
+        Wall time of the evaluation (the fast engine's one-off screening is in ``info``).
+    normalization : str
+    info : dict
+        Engine facts (surviving pairs, ...).
+    """
+
+    log_u: np.ndarray
+    log_un: np.ndarray
+    landmark_ids: tuple[int, ...]
+    engine: str
+    seconds: float
+    normalization: str = "self"
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def u(self) -> np.ndarray:
+        """``U(x, m)`` ``(M,)`` (may under/overflow; prefer ``log_u``)."""
+        return np.exp(self.log_u)
+
+    @property
+    def u_n(self) -> np.ndarray:
+        """Normalized uniqueness ``(M,)``, in ``(0, 1]`` for ``"self"``."""
+        return np.exp(self.log_un)
+
+    @property
+    def average(self) -> float:
+        """Mean normalized uniqueness (eq. 6)."""
+        return float(np.mean(self.u_n))
+
+    @property
+    def minimum(self) -> float:
+        """Minimum normalized uniqueness (*min u*)."""
+        return float(np.min(self.u_n))

@@ -22,7 +22,6 @@ D. Meyer-Delius, M. Beinhofer, A. Kleiner, W. Burgard, ICRA 2011, eq. (5).
 
 from __future__ import annotations
 
-import time
 from collections.abc import Iterable
 
 import numpy as np
@@ -32,7 +31,7 @@ from lmplace._recent import RecentValues
 from lmplace.errors import InputError
 from lmplace.interfaces import Engine
 from lmplace.uniqueness.problem import UniquenessProblem, check_memory
-from lmplace.uniqueness.result import UniquenessResult
+from lmplace.uniqueness.reference import ReferenceSession
 
 __all__ = ["LandmarkEngine"]
 
@@ -93,15 +92,6 @@ class LandmarkEngine(Engine):
             log_un[i] = ll[x] - lse
         return log_u, log_un
 
-    def evaluate(self, landmark_ids: Iterable[int] = ()) -> UniquenessResult:
-        """Uniqueness of every state with landmarks at ``landmark_ids``."""
-        start = time.perf_counter()
-        landmarks = self.problem.check_landmarks(landmark_ids)
-        log_u, log_un = self.evaluate_rows(landmarks, range(len(self.problem.states)))
-        return UniquenessResult(log_u, log_un, landmarks, self.name,
-                                time.perf_counter() - start, self.problem.normalization,
-                                {"pairs": len(log_u) ** 2})
-
     @property
     def bound_constant(self) -> float:
         """Not defined for a landmark-only sensor: its landmark-free scan is empty."""
@@ -109,8 +99,6 @@ class LandmarkEngine(Engine):
                          "paper's bound is a laser's landmark-free scan)",
                          field="normalization")
 
-    def session(self, landmark_ids: Iterable[int] = ()):
+    def session(self, landmark_ids: Iterable[int] = ()) -> ReferenceSession:
         """A literal incremental session (full re-evaluation per candidate)."""
-        from lmplace.uniqueness.reference import ReferenceSession
-
         return ReferenceSession(self, landmark_ids)

@@ -10,7 +10,6 @@ engine is tested against.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Iterable
 
 import numpy as np
@@ -20,7 +19,7 @@ from lmplace._recent import RecentValues
 from lmplace.interfaces import Engine, Objective, objective_value
 from lmplace.types import Scan
 from lmplace.uniqueness.problem import UniquenessProblem, check_memory
-from lmplace.uniqueness.result import Session, UniquenessResult, check_weights, min_tie_keys
+from lmplace.uniqueness.result import Session, check_weights, min_tie_keys
 
 __all__ = ["ReferenceEngine", "ReferenceSession"]
 
@@ -98,24 +97,16 @@ class ReferenceEngine(Engine):
             log_un[i] = ll[x] - lse if self.problem.normalization == "self" else bound - lse
         return log_u, log_un
 
-    def evaluate(self, landmark_ids: Iterable[int] = ()) -> UniquenessResult:
-        """Uniqueness of every state with landmarks at ``landmark_ids``."""
-        start = time.perf_counter()
-        landmarks = self.problem.check_landmarks(landmark_ids)
-        log_u, log_un = self.evaluate_rows(landmarks, range(len(self.problem.states)))
-        return UniquenessResult(log_u, log_un, landmarks, self.name,
-                                time.perf_counter() - start, self.problem.normalization,
-                                {"pairs": len(log_u) ** 2})
-
     def session(self, landmark_ids: Iterable[int] = ()) -> ReferenceSession:
         """A literal incremental session (full re-evaluation per candidate)."""
         return ReferenceSession(self, landmark_ids)
 
 
 class ReferenceSession(Session):
-    """Algorithm 1 done literally: every candidate value is a full :meth:`evaluate`."""
+    """Algorithm 1 done literally: every candidate value is a full :meth:`evaluate` (of any
+    :class:`~lmplace.interfaces.Engine`: the landmark engine's sessions are these too)."""
 
-    def __init__(self, engine: ReferenceEngine, landmark_ids: Iterable[int] = ()):
+    def __init__(self, engine: Engine, landmark_ids: Iterable[int] = ()):
         super().__init__(engine.problem)
         self.engine = engine
         self._landmarks = list(engine.problem.check_landmarks(landmark_ids))

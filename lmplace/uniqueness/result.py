@@ -1,15 +1,16 @@
-"""Result and session types shared by the uniqueness engines."""
+"""Result and session types shared by the uniqueness engines (:class:`UniquenessResult` lives in
+:mod:`lmplace.types`, beside the other values that flow between the steps, so that the engine
+base class :class:`lmplace.interfaces.Engine` can return it; it is re-exported here)."""
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from lmplace.errors import InputError
 from lmplace.interfaces import Objective
+from lmplace.types import UniquenessResult
 
 __all__ = ["MIN_COUNT_RTOL", "TIE_TOL", "Session", "UniquenessResult", "argmax_lowest_id",
            "argmax_min_ties", "min_tie_keys"]
@@ -20,56 +21,6 @@ TIE_TOL = 1e-12
 #: For the *min u* tie rule: states with ``U_n <= min * (1 + MIN_COUNT_RTOL)`` count as at the
 #: minimum (mirror states agree to rounding, ~1e-12; engines to the pruning bound, ~1e-9).
 MIN_COUNT_RTOL = 1e-6
-
-
-@dataclass(frozen=True, eq=False)
-class UniquenessResult:
-    """Per-state uniqueness for one landmark set.
-
-    Attributes
-    ----------
-    log_u : ndarray, shape (M,)
-        ``log U(x, m) = -log sum_x~ p(z^{x*} | x~, m)`` (eq. 5, natural log).
-    log_un : ndarray, shape (M,)
-        Log normalized uniqueness (``"self"``: ``log p(z^{x*}|x,m) + log U``; ``"bound"``:
-        ``log U + min_x log p(z^{x*}|x,∅)``).
-    landmark_ids : tuple of int
-    engine : str
-        ``"reference"`` or ``"fast"``.
-    seconds : float
-        Wall time of the evaluation (the fast engine's one-off screening is in ``info``).
-    normalization : str
-    info : dict
-        Engine facts (surviving pairs, ...).
-    """
-
-    log_u: np.ndarray
-    log_un: np.ndarray
-    landmark_ids: tuple[int, ...]
-    engine: str
-    seconds: float
-    normalization: str = "self"
-    info: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def u(self) -> np.ndarray:
-        """``U(x, m)`` ``(M,)`` (may under/overflow; prefer ``log_u``)."""
-        return np.exp(self.log_u)
-
-    @property
-    def u_n(self) -> np.ndarray:
-        """Normalized uniqueness ``(M,)``, in ``(0, 1]`` for ``"self"``."""
-        return np.exp(self.log_un)
-
-    @property
-    def average(self) -> float:
-        """Mean normalized uniqueness (eq. 6)."""
-        return float(np.mean(self.u_n))
-
-    @property
-    def minimum(self) -> float:
-        """Minimum normalized uniqueness (*min u*)."""
-        return float(np.min(self.u_n))
 
 
 def argmax_lowest_id(values: np.ndarray, ids: np.ndarray) -> tuple[int | None, float]:
