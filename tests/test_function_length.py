@@ -1,10 +1,13 @@
-"""No function over :data:`MAX_LINES` lines in the packages a maintainer reads first
-(docs/design.md, section 4), and no kernel record read by position.
+"""No function over :data:`MAX_LINES` lines in the packages a maintainer reads first, and no
+kernel record read by position.
 
-A function's length is its whole span in the source (``def`` to its last line, docstring
-included), read with :mod:`ast`. The few numba kernels that stay longer are listed in
-:data:`ALLOWED` with the reason; an entry that no longer needs its exemption fails too, so
-the list stays short and true.
+Packages: ``lmplace/uniqueness`` (docs/design.md, section 4: the engine a new maintainer reads)
+and ``lmplace/cli`` (section 7: commands are thin — parse, call a library function returning a
+value, print). Read with :mod:`ast`: a function's length is its body, from the first line
+below the signature (the docstring included) to its last line. The signature is counted apart:
+a typer command declares one option per parameter, and declarations are not logic. The few
+functions that stay longer are listed in :data:`ALLOWED` with the reason; an entry that no
+longer needs its exemption fails too, so the list stays short and true.
 """
 
 from __future__ import annotations
@@ -16,10 +19,11 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+#: Most lines a function body may have.
 MAX_LINES = 80
-#: Packages checked (the CLI is checked once its commands are thin; add "lmplace/cli" then).
-PACKAGES = ("lmplace/uniqueness",)
-#: ``module:function`` -> why it may be longer than :data:`MAX_LINES`.
+#: Packages checked (paths below the project root).
+PACKAGES = ("lmplace/uniqueness", "lmplace/cli")
+#: ``"path:qualified.name"`` -> why it may be longer than :data:`MAX_LINES`.
 ALLOWED = {
     "lmplace/uniqueness/_screening.py:emit_rows":
         "numba kernel: eight hand-unrolled independent sums per heading hide the add latency; "
@@ -37,29 +41,68 @@ ALLOWED = {
 }
 
 
-def _functions(package: str):
-    for path in sorted((ROOT / package).rglob("*.py")):
-        tree = ast.parse(path.read_text(), filename=str(path))
-        for node in ast.walk(tree):
-            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                rel = path.relative_to(ROOT).as_posix()
-                yield f"{rel}:{node.name}", node.end_lineno - node.lineno + 1
+def function_lengths(path: Path, name: str) -> list[tuple[str, int]]:
+    """``("name:qualified.function", body lines)`` of every function in ``path`` (methods and
+    nested functions by their qualified names)."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    out = []
+
+    def visit(node, prefix: str) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef):
+                out.append((f"{name}:{prefix}{child.name}",
+                            child.end_lineno - child.body[0].lineno + 1))
+                visit(child, f"{prefix}{child.name}.")
+            elif isinstance(child, ast.ClassDef):
+                visit(child, f"{prefix}{child.name}.")
+            else:
+                visit(child, prefix)
+
+    visit(tree, "")
+    return out
+
+
+def package_lengths(package: str) -> dict[str, int]:
+    return {fn: n for path in sorted((ROOT / package).rglob("*.py"))
+            for fn, n in function_lengths(path, path.relative_to(ROOT).as_posix())}
+
+
+LENGTHS = {package: package_lengths(package) for package in PACKAGES}
 
 
 @pytest.mark.parametrize("package", PACKAGES)
 def test_no_function_is_longer_than_the_limit(package):
-    long = {name: n for name, n in _functions(package) if n > MAX_LINES}
+    long = {name: n for name, n in LENGTHS[package].items() if n > MAX_LINES}
     unexplained = {name: n for name, n in long.items() if name not in ALLOWED}
-    assert not unexplained, f"functions over {MAX_LINES} lines: {unexplained}"
-    stale = [name for name in ALLOWED if name.startswith(package) and name not in long]
-    assert not stale, f"allowed but no longer long (drop from ALLOWED): {stale}"
+    assert not unexplained, (f"functions over {MAX_LINES} lines: {unexplained}: split them, "
+                             "or add them to ALLOWED with the reason")
 
 
-def test_the_check_sees_a_long_function(tmp_path):
+@pytest.mark.parametrize("package", PACKAGES)
+def test_the_allow_list_names_long_functions_only(package):
+    stale = [name for name in ALLOWED if name.startswith(package + "/")
+             and LENGTHS[package].get(name, 0) <= MAX_LINES]
+    assert not stale, f"allowed but not (or no longer) long, drop from ALLOWED: {stale}"
+    assert all(why.strip() for why in ALLOWED.values()), "every entry says why"
+
+
+def test_every_allowed_entry_is_in_a_checked_package():
+    assert all(name.split(":")[0].startswith(PACKAGES) for name in ALLOWED)
+
+
+def test_the_check_reads_every_package():
+    files = {name.split(":")[0] for lengths in LENGTHS.values() for name in lengths}
+    assert {"lmplace/cli/place.py", "lmplace/cli/localize.py", "lmplace/cli/_common.py",
+            "lmplace/uniqueness/fast.py", "lmplace/uniqueness/_kernels.py"} <= files
+
+
+def test_a_long_function_is_caught(tmp_path):
+    """The signature is not counted, the body (docstring included) is."""
     body = "\n".join(f"    x{i} = {i}" for i in range(MAX_LINES))
-    tree = ast.parse(f"def f():\n{body}\n")
-    node = tree.body[0]
-    assert node.end_lineno - node.lineno + 1 > MAX_LINES
+    path = tmp_path / "long.py"
+    path.write_text('class C:\n    def f(\n        a,\n    ):\n        """Doc."""\n'
+                    + "\n".join("    " + line for line in body.splitlines()) + "\n")
+    assert function_lengths(path, "long") == [("long:C.f", MAX_LINES + 1)]
 
 
 #: Kernel records of lmplace.uniqueness (``st``, ``geo``, ``par``, ``dyn``, ``cache``,
