@@ -869,9 +869,10 @@ def candidate_min_keys(sites, st, par, geo, dyn, weights, order_rows, rtol, acc,
     no_rec = np.zeros(0, np.int32)
     for s in numba.prange(slots):
         for i in range(s, n, slots):
-            out[i, 0] = _candidate_one(sites[i], st, par, geo, dyn, weights, True, order_rows,
-                                       B_FULL, live, live.dead, no_rec, live.dead, acc[s], mark[s],
-                                       fac[s], rds[s], rmark[s], keys, i)[0]
+            out[i, 0], _ = _candidate_one(sites[i], st, par, geo, dyn, weights, True,
+                                          order_rows, B_FULL, live, live.dead, no_rec,
+                                          live.dead, acc[s], mark[s], fac[s], rds[s], rmark[s],
+                                          keys, i)
     out[:, 1] = keys[:, 0]
     out[:, 2] = keys[:, 1]
     return out
