@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import json
+import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any
@@ -96,3 +97,44 @@ def localizer_factory(name: str):
 
     entry = get_registry().get("localizer", name)
     return entry.factory
+
+
+@dataclass(frozen=True)
+class TrialTask(BaseTrialTask):
+    """One simulated-path trial: the fields of every trial (:class:`BaseTrialTask`) and the
+    path's.
+
+    ``localizer_options`` are resolved (preset and spec options merged) when the task is made.
+    """
+
+    map_kind: str | None
+    map_options: dict[str, Any]
+    trajectory_options: dict[str, Any]
+    trajectory: int
+    steps: int
+
+    def run_trial(self) -> dict[str, Any]:
+        """Global localization from uniform particles along a random path
+        (:func:`lmplace.localization.trials.path_trial`); one row per step."""
+        from lmplace.localization.trials import path_trial
+        from lmplace.study.store import COLUMNS
+
+        start = time.perf_counter()
+        map_ = load_map_cached(self.map_path, self.map_kind, self.resolution_m,
+                               self.map_options)
+        trace = path_trial(map_, create_sensor(self.sensor, self.sensor_options),
+                           self.site_ids, seed=self.seed, env_index=self.env_index,
+                           trajectory=self.trajectory, run=self.run, steps=self.steps,
+                           particles=self.particles, options=self.localizer_options,
+                           trajectory_options=self.trajectory_options, radius_m=self.radius_m,
+                           make_localizer=localizer_factory(self.localizer))
+        rows = trace.rows(environment=self.environment, placer=self.placer, count=self.count,
+                          trajectory=self.trajectory, run=self.run,
+                          n_landmarks=len(self.site_ids), particles=self.particles)
+        return {"key": self.key, "rows": [select_columns(r, COLUMNS) for r in rows],
+                "seconds": time.perf_counter() - start}
+
+
+def select_columns(row: dict[str, Any], columns) -> dict[str, Any]:
+    """The ``columns`` of ``row`` that it has, in the order of ``columns``."""
+    return {k: row[k] for k in columns if k in row}

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from lmplace.study.runner import TrialTask, _columns
+from lmplace.study.loading import TrialTask, select_columns
 from lmplace.study.statistics import ALPHA, bootstrap_ci, holm, paired_test
 from lmplace.study.store import COLUMNS
 
@@ -125,7 +125,7 @@ class ReflectorTrialTask(TrialTask):
                 "scan_fix": int(single == "fix"), "scan_false": int(single == "false"),
                 "scan_refused": int(single == "refused"), "detections": len(r),
                 "relocalized": int(diag.get("relocalized", 0.0))})
-        return {"key": self.key, "rows": [_columns(r, COLUMNS + FIX_COLUMNS) for r in rows],
+        return {"key": self.key, "rows": [select_columns(r, COLUMNS + FIX_COLUMNS) for r in rows],
                 "seconds": time.perf_counter() - start}
 
 

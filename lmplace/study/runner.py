@@ -56,7 +56,7 @@ from lmplace._io import atomic_write, file_digest, write_text_atomic
 from lmplace.errors import InputError, Interrupted, UnknownPluginError, caused_by_interrupt
 from lmplace.localization.presets import preset_options
 from lmplace.localization.trials import trial_rng
-from lmplace.study.loading import BaseTrialTask, create_sensor, load_map_cached, localizer_factory
+from lmplace.study.loading import TrialTask, create_sensor, load_map_cached, localizer_factory
 from lmplace.study.spec import NO_LANDMARKS, StudySpec
 from lmplace.study.store import COLUMNS, ResultStore, StudyLock
 
@@ -104,45 +104,6 @@ class Layout:
     @property
     def name(self) -> str:
         return layout_name(self.placer, self.count, self.seed_index)
-
-
-@dataclass(frozen=True)
-class TrialTask(BaseTrialTask):
-    """One simulated-path trial: the fields of every trial (:class:`BaseTrialTask`) and the
-    path's.
-
-    ``localizer_options`` are resolved (preset and spec options merged) when the task is made.
-    """
-
-    map_kind: str | None
-    map_options: dict[str, Any]
-    trajectory_options: dict[str, Any]
-    trajectory: int
-    steps: int
-
-    def run_trial(self) -> dict[str, Any]:
-        """Global localization from uniform particles along a random path
-        (:func:`lmplace.localization.trials.path_trial`); one row per step."""
-        from lmplace.localization.trials import path_trial
-
-        start = time.perf_counter()
-        map_ = load_map_cached(self.map_path, self.map_kind, self.resolution_m,
-                               self.map_options)
-        trace = path_trial(map_, create_sensor(self.sensor, self.sensor_options),
-                           self.site_ids, seed=self.seed, env_index=self.env_index,
-                           trajectory=self.trajectory, run=self.run, steps=self.steps,
-                           particles=self.particles, options=self.localizer_options,
-                           trajectory_options=self.trajectory_options, radius_m=self.radius_m,
-                           make_localizer=localizer_factory(self.localizer))
-        rows = trace.rows(environment=self.environment, placer=self.placer, count=self.count,
-                          trajectory=self.trajectory, run=self.run,
-                          n_landmarks=len(self.site_ids), particles=self.particles)
-        return {"key": self.key, "rows": [_columns(r, COLUMNS) for r in rows],
-                "seconds": time.perf_counter() - start}
-
-
-def _columns(row: dict[str, Any], columns) -> dict[str, Any]:
-    return {k: row[k] for k in columns if k in row}
 
 
 def trial_key(environment: str, layout: str, trajectory: int, run: int) -> str:
