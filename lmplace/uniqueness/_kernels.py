@@ -1366,3 +1366,43 @@ def self_pairs(row_ptr, tilde):
         lo, hi = row_ptr[x], row_ptr[x + 1]
         out[x] = lo + np.searchsorted(tilde[lo:hi], x)
     return out
+
+
+@numba.njit(cache=True)
+def important_entries(pairs, cells, rel, pen_l, log_threshold, reach):
+    """Per endpoint-index entry ``(pairs[i], cells[i])`` of one landmark's beams: whether its
+    pair could reach ``log_threshold`` if all its beams of the landmark scored ``d = 0``,
+    ``rel[p] + sum pen_l[c] >= log_threshold`` (``FastEngine._important``). ``reach`` is a
+    float per pair, zero on entry and on return: the sums are gathered there in entry order
+    (as a ``bincount`` would) instead of sorting the entries by pair."""
+    n = pairs.shape[0]
+    for i in range(n):
+        reach[pairs[i]] += pen_l[cells[i]]
+    out = np.empty(n, np.bool_)
+    for i in range(n):
+        p = pairs[i]
+        out[i] = rel[p] + reach[p] >= log_threshold
+    for i in range(n):
+        reach[pairs[i]] = 0.0
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def row_sums_live(rows, st, par, is_lm, erel, S, C, threshold, live_pair, n_live, dead):
+    """:func:`row_sums` and :func:`live_rows` of ``rows`` in one pass over their pairs (a
+    commit's changed rows: each pair's ``exp(rel)`` is read once), with the same sums in the
+    same order as the two kernels."""
+    row_ptr, selfp = st.row_ptr, st.selfp
+    for i in numba.prange(rows.shape[0]):
+        x = rows[i]
+        _row_sum(x, st, par, is_lm, erel, S, C)
+        k = row_ptr[x]
+        d = 0.0
+        for p in range(row_ptr[x], row_ptr[x + 1]):
+            if erel[p] >= threshold or p == selfp[x]:
+                live_pair[k] = p
+                k += 1
+            else:
+                d += erel[p]
+        n_live[x] = k - row_ptr[x]
+        dead[x] = d

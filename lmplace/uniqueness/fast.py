@@ -668,12 +668,11 @@ class FastEngine(Engine):
     @staticmethod
     def _by_cell(pairs: np.ndarray, cells: np.ndarray, n_cells: int):
         """``(ptr, pairs)``: entries as one CSR by cell (stable within a cell)."""
-        srt = np.argsort(cells, kind="stable")
-        ptr = np.zeros(n_cells + 1, dtype=np.int64)
-        np.cumsum(np.bincount(cells, minlength=n_cells), out=ptr[1:])
+        ptr, srt = K.counting_sort(np.ascontiguousarray(cells, dtype=np.int64), n_cells)
         return ptr, pairs[srt].astype(np.int32)
 
-    def _important(self, state: _State, pairs: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    def _important(self, state: _State, pairs: np.ndarray, cells: np.ndarray,
+                   reach: np.ndarray | None = None) -> np.ndarray:
         """Which entries of one landmark's beams (``landmark_entries``) are *important*: those
         of the pairs that could reach :data:`IMPORTANT_THRESHOLD` if all their beams of this
         landmark scored ``d = 0`` at once, ``rel[p] + sum pen_l[c] >= log(threshold)``.
@@ -682,13 +681,16 @@ class FastEngine(Engine):
         next to each other when replayed, so one candidate near them raises them together,
         and a pair far below the threshold through each beam alone can come near the row's
         maximum through all of them (on Intel, a per-entry rule left ``ub2`` loose for about
-        150 candidates per step after 75 picks, this rule for 1 or 2).
+        150 candidates per step after 75 picks, this rule for 1 or 2). ``reach``: a float
+        per pair, zero on entry and on return (a scratch row; default: a new one).
         """
-        # per pair of these entries (not a bincount over every pair: a large map has tens
-        # of millions of pairs and a commit a few thousand entries)
-        uniq, which = np.unique(pairs, return_inverse=True)
-        reach = np.bincount(which, weights=state.pen_l[cells], minlength=len(uniq))
-        return state.rel[pairs] + reach[which] >= math.log(IMPORTANT_THRESHOLD)
+        # per pair of these entries, summed in a scratch row that is zero between calls (not
+        # a bincount over every pair, nor a sort of the entries: a large map has tens of
+        # millions of pairs and a commit hundreds of thousands of entries)
+        return K.important_entries(np.ascontiguousarray(pairs, dtype=np.int32),
+                                   np.ascontiguousarray(cells, dtype=np.int64), state.rel,
+                                   state.pen_l, math.log(IMPORTANT_THRESHOLD),
+                                   np.zeros(self.n_pairs) if reach is None else reach)
 
     def scratch(self, slots: int) -> K.Scratch:
         """Scratch arrays of the candidate kernels: per slot two floats and a flag per pair,
@@ -698,7 +700,8 @@ class FastEngine(Engine):
                          np.zeros((slots, self.n_pairs)), np.zeros((slots, self.n_states)),
                          np.zeros((slots, self.n_states), np.bool_))
 
-    def commit(self, state: _State, site: int, scratch: K.Scratch) -> np.ndarray:
+    def commit(self, state: _State, site: int, scratch: K.Scratch,
+               live: K.LivePairs | None = None) -> np.ndarray:
         """Add a landmark to a session state: pair values, field, row sums, endpoint index;
         returns the rows whose pairs or sums changed (ascending).
 
@@ -707,7 +710,8 @@ class FastEngine(Engine):
         recomputed from them; the new landmark beams' endpoints form a new layer of the index,
         and those of them that are important (:meth:`_important`, with the values after the
         commit) a new layer of the important index; both are merged into their main CSR every
-        :data:`MERGE_LAYERS` commits.
+        :data:`MERGE_LAYERS` commits. ``live`` (a session's live pairs, :data:`LIVE_THRESHOLD`)
+        is brought up to date for the changed rows in the same pass as their sums.
         """
         cell = int(self.cells(site))
         slot = 0  # the commit runs in the calling thread: the first slot's scratch
@@ -718,12 +722,17 @@ class FastEngine(Engine):
         state.is_lm[cell] = True
         state.landmarks.append(int(site))
         rows = np.union1d(rows, self.rows_hitting(cell)).astype(np.int64)
-        K.row_sums(rows, self.arrays, self.params, state.is_lm, state.erel, state.S, state.C)
+        if live is None:
+            K.row_sums(rows, self.arrays, self.params, state.is_lm, state.erel, state.S,
+                       state.C)
+        else:
+            K.row_sums_live(rows, self.arrays, self.params, state.is_lm, state.erel, state.S,
+                            state.C, LIVE_THRESHOLD, *live)
         self._update_log_un(state, rows)
         # endpoint index: the new landmark beams form a layer (CSR by cell)
         new_pairs, new_cells = K.landmark_entries(cell, self.arrays, self.grid, state.dlm)
         n_cells = len(state.dlm)
-        important = self._important(state, new_pairs, new_cells)
+        important = self._important(state, new_pairs, new_cells, scratch.acc[slot])
         for pairs, cells, ptr_name, pair_name in (
                 (new_pairs, new_cells, "rec_ptr", "rec_pair"),
                 (new_pairs[important], new_cells[important], "irec_ptr", "irec_pair")):
@@ -808,7 +817,8 @@ class FastEngine(Engine):
             # hitting l, with the entries of their remaining landmark beams and of c_l
             new_pairs = np.concatenate([add_pairs, at_cell.astype(np.int32)])
             new_cells = np.concatenate([add_cells, np.full(len(at_cell), cell, np.int64)])
-            self._reindex_removal(state, cell, new_pairs, new_cells, skip_pair)
+            self._reindex_removal(state, cell, new_pairs, new_cells, skip_pair,
+                                  scratch.acc[0])
         finally:
             for r in ranges:
                 skip_pair[r] = 0
@@ -840,12 +850,14 @@ class FastEngine(Engine):
         return pen_old, raised
 
     def _reindex_removal(self, state: _State, cell: int, new_pairs: np.ndarray,
-                         new_cells: np.ndarray, skip_pair: np.ndarray) -> None:
+                         new_cells: np.ndarray, skip_pair: np.ndarray,
+                         reach: np.ndarray | None = None) -> None:
         """The endpoint index and its important subset, each merged into one CSR without the
         entries of the pairs flagged in ``skip_pair`` (the rows hitting the removed landmark)
         and of ``cell``, with the entries ``new_pairs``/``new_cells`` (the per-pair rule of
-        :meth:`_important` over these entries: any subset is a valid bound)."""
-        important = self._important(state, new_pairs, new_cells)
+        :meth:`_important` over these entries: any subset is a valid bound; ``reach`` its
+        scratch)."""
+        important = self._important(state, new_pairs, new_cells, reach)
         n_cells = len(state.dlm)
         empty_ptr = np.zeros((0, n_cells + 1), dtype=np.int64)
         for sel, ptr_name, pair_name, rec_ptr_name, rec_pair_name in (
@@ -1048,9 +1060,7 @@ class FastSession(Session):
 
     def add(self, site_id: int) -> None:
         s = self._check_new(site_id)
-        rows = self.engine.commit(self._state, s, self._slots())
-        if self._live is not None:
-            self._live_update(rows)
+        self.engine.commit(self._state, s, self._slots(), self._live)  # live pairs too
         self._commits += 1
         if self._bounds is not None:
             cell = int(self.engine.cells(s))
@@ -1249,9 +1259,11 @@ class _GreedyStep:
         ub0, fresh, _ = self.kept_bounds(idx)
         srt = np.lexsort((ids[idx], -ub0))
         idx, ub0, fresh = idx[srt], ub0[srt], fresh[srt]
-        # the first exact evaluations: one per slot where the kept bounds are tight
+        # the first exact evaluations: where the kept bounds are tight, the top bound and
+        # the best gain of the previous step (an exact evaluation costs as much as about ten
+        # bounds late in a run, so guessing more of them wastes more than it prunes)
         chunk = len(self.scratch.acc) * (1 if self.kept is not None else 4)
-        first = self.first(idx, chunk)
+        first = self.first(idx, 1 if self.kept is not None else chunk)
         keep = ~np.isin(idx, first) & ~self.below(ub0)
         rest, ub, counts = idx[keep], ub0[keep], []
         if self.engine.exact_self:
