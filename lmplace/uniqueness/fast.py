@@ -664,7 +664,8 @@ class FastEngine(Engine):
         cells = np.concatenate([c for _, c in parts]) if parts else np.zeros(0, np.int64)
         state.ent_ptr, state.ent_pair = self._by_cell(pairs, cells, n_cells)
         state.rec_ptr, state.rec_pair = empty_index(n_cells)[2:]
-        important = np.concatenate([self._important(state, p, c) for p, c in parts] or
+        reach = np.zeros(self.n_pairs)  # one scratch row for every landmark
+        important = np.concatenate([self._important(state, p, c, reach) for p, c in parts] or
                                    [np.zeros(0, np.bool_)])
         state.imp_ptr, state.imp_pair = self._by_cell(pairs[important], cells[important],
                                                       n_cells)
@@ -1270,10 +1271,11 @@ class _GreedyStep:
         srt = np.lexsort((ids[idx], -ub0))
         idx, ub0, fresh = idx[srt], ub0[srt], fresh[srt]
         # the first exact evaluations: where the kept bounds are tight, the top bound and
-        # the best gain of the previous step (an exact evaluation costs as much as about ten
-        # bounds late in a run, so guessing more of them wastes more than it prunes)
-        chunk = len(self.scratch.acc) * (1 if self.kept is not None else 4)
-        first = self.first(idx, 1 if self.kept is not None else chunk)
+        # the best gain of the previous step, and then one at a time in bound order (an
+        # exact evaluation costs as much as about ten bounds late in a run: one evaluated
+        # in parallel on a guess costs more CPU than it saves wall time, on a shared machine)
+        chunk = 1 if self.kept is not None else 4 * len(self.scratch.acc)
+        first = self.first(idx, chunk)
         keep = ~np.isin(idx, first) & ~self.below(ub0)
         rest, ub, counts = idx[keep], ub0[keep], []
         if self.engine.exact_self:
