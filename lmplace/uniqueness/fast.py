@@ -1270,11 +1270,10 @@ class _GreedyStep:
         ub0, fresh, _ = self.kept_bounds(idx)
         srt = np.lexsort((ids[idx], -ub0))
         idx, ub0, fresh = idx[srt], ub0[srt], fresh[srt]
-        # the first exact evaluations: where the kept bounds are tight, the top bound and
-        # the best gain of the previous step, and then one at a time in bound order (an
-        # exact evaluation costs as much as about ten bounds late in a run: one evaluated
-        # in parallel on a guess costs more CPU than it saves wall time, on a shared machine)
-        chunk = 1 if self.kept is not None else 4 * len(self.scratch.acc)
+        # the first exact evaluations: one per slot where the kept bounds are tight (one
+        # per list and then one at a time was tried: fewer exact evaluations, but a weaker
+        # first best value left up to 700 candidates to the bounds, docs/uniqueness.md)
+        chunk = len(self.scratch.acc) * (1 if self.kept is not None else 4)
         first = self.first(idx, chunk)
         keep = ~np.isin(idx, first) & ~self.below(ub0)
         rest, ub, counts = idx[keep], ub0[keep], []
