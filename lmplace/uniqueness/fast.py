@@ -21,12 +21,12 @@ Algorithm (docs/design.md, section 4; :mod:`lmplace.uniqueness._kernels` has the
 5. Committing a pick applies exactly these per-pair deltas to ``rel`` (and ``exp(rel)``),
    lowers the landmark distance field in a disc of radius ``d_max``, recomputes the changed
    rows' sums, and adds the new landmark beams' endpoints to the index as a layer (merged into
-   the main index every :data:`MERGE_LAYERS` to :data:`MAX_LAYERS` commits). The entries of
-   the layer whose pair could reach :data:`IMPORTANT_THRESHOLD` through all its beams of this
-   landmark at once (``rel[p] + sum_c pen_l[c]`` after the commit, the pair's value if those
-   beams scored ``d = 0``; :meth:`FastEngine._important`) also form a layer of the
-   *important index*, merged like the endpoint index. It is a sub-multiset of the endpoint
-   index, and that is all the bound ``ub2`` below needs.
+   the main index every :data:`MERGE_LAYERS` commits). The entries of the layer whose pair
+   could reach :data:`IMPORTANT_THRESHOLD` through all its beams of this landmark at once
+   (``rel[p] + sum_c pen_l[c]`` after the commit, the pair's value if those beams scored
+   ``d = 0``; :meth:`FastEngine._important`) also form a layer of the *important index*,
+   merged like the endpoint index. It is a sub-multiset of the endpoint index, and that is
+   all the bound ``ub2`` below needs.
 
 Greedy step (:meth:`FastSession.best_candidate`): the objective is not submodular, so stale
 gains are no bounds and lazy greedy is not used. Instead every step prunes with exact upper
@@ -120,15 +120,8 @@ PAIR_BYTES = {"sweep": 40, "pairs": 52}
 #: and, per scratch slot (parallel worker), the candidate kernels' two floats and a flag (17).
 SESSION_PAIR_BYTES = 20
 SLOT_PAIR_BYTES = 17
-#: Commits whose new endpoint-index entries stay in separate layers before a merge (at
-#: least; see :data:`MAX_LAYERS`).
+#: Commits whose new endpoint-index entries stay in separate layers before a merge.
 MERGE_LAYERS = 8
-#: Layers kept at most. Past :data:`MERGE_LAYERS` the layers are merged only once they hold
-#: a quarter of the main index's entries: a merge rewrites the whole index (late on a
-#: 20k-state floor tens of millions of entries, 0.17 s), and a cell's entries read the same
-#: in the same order whether merged or not (main first, then the layers in order), so the
-#: values do not depend on when merges happen.
-MAX_LAYERS = 32
 #: Pair screening schemes of :class:`FastEngine` (both keep exactly the same pairs).
 SCREENINGS = ("sweep", "pairs")
 #: Endpoint-index entries whose pair could reach at least this relative likelihood (the row
@@ -718,9 +711,8 @@ class FastEngine(Engine):
         recomputed from them; the new landmark beams' endpoints form a new layer of the index,
         and those of them that are important (:meth:`_important`, with the values after the
         commit) a new layer of the important index; both are merged into their main CSR every
-        :data:`MERGE_LAYERS` to :data:`MAX_LAYERS` commits. ``live`` (a session's live
-        pairs, :data:`LIVE_THRESHOLD`) is brought up to date for the changed rows in the same
-        pass as their sums.
+        :data:`MERGE_LAYERS` commits. ``live`` (a session's live pairs, :data:`LIVE_THRESHOLD`)
+        is brought up to date for the changed rows in the same pass as their sums.
         """
         cell = int(self.cells(site))
         slot = 0  # the commit runs in the calling thread: the first slot's scratch
@@ -750,9 +742,7 @@ class FastEngine(Engine):
             setattr(state, ptr_name,
                     np.vstack([getattr(state, ptr_name), layer + len(old_pairs)]))
             setattr(state, pair_name, np.concatenate([old_pairs, sorted_pairs]))
-        n_layers = len(state.rec_ptr)
-        if n_layers >= MAX_LAYERS or n_layers >= MERGE_LAYERS \
-                and 4 * len(state.rec_pair) >= len(state.ent_pair):
+        if len(state.rec_ptr) >= MERGE_LAYERS:
             state.ent_ptr, state.ent_pair = K.merge_layers(state.ent_ptr, state.ent_pair,
                                                            state.rec_ptr, state.rec_pair,
                                                            state.dlm)
