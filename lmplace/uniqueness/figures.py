@@ -11,6 +11,7 @@ the colour bar) and the colours of walls and of cells without states are off the
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -159,10 +160,8 @@ def _draw_numbers(ax, xy, *, fontsize: float = 6.0, colour: str = "black",
     ``"landmark numbers"`` and its strings in ``glyphs.numbers``.
     """
     from matplotlib.collections import PathCollection
-    from matplotlib.font_manager import FontProperties
     from matplotlib.patches import BoxStyle
     from matplotlib.path import get_path_collection_extents
-    from matplotlib.textpath import TextPath
     from matplotlib.transforms import Affine2D
 
     class PointPaths(PathCollection):
@@ -174,11 +173,11 @@ def _draw_numbers(ax, xy, *, fontsize: float = 6.0, colour: str = "black",
                                                self.get_offsets(), self.get_offset_transform())
 
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-    font = FontProperties(size=fontsize)
     box_style = BoxStyle("round", pad=0.1)
+    digits = _digit_paths(fontsize)
     glyphs, boxes = [], []
     for k in range(1, len(xy) + 1):
-        path = TextPath((0.0, 0.0), str(k), prop=font)
+        path = _number_path(str(k), digits)
         # the control points' hull, not Path.get_extents (Bezier extrema in Python: 20 ms)
         x0, x1 = float(path.vertices[:, 0].min()), float(path.vertices[:, 0].max())
         top = max(float(path.vertices[:, 1].max()), fontsize * 0.75)
@@ -197,6 +196,34 @@ def _draw_numbers(ax, xy, *, fontsize: float = 6.0, colour: str = "black",
     made[1].set_gid("landmark numbers")
     made[1].numbers = [str(k) for k in range(1, len(xy) + 1)]
     return tuple(made)
+
+
+@functools.lru_cache(maxsize=8)
+def _digit_paths(fontsize: float) -> dict:
+    """Per digit character its glyph path (points, baseline at 0) and its advance (points),
+    laid out once per font size: a :class:`~matplotlib.textpath.TextPath` per number costs a
+    font lookup and a layout each (hundreds of numbers: a fifth of a second)."""
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.textpath import TextPath, text_to_path
+
+    font = FontProperties(size=fontsize)
+    return {d: (TextPath((0.0, 0.0), d, prop=font),
+                text_to_path.get_text_width_height_descent(d, font, ismath=False)[0])
+            for d in "0123456789"}
+
+
+def _number_path(text: str, digits: dict):
+    """The glyph path of the digit string ``text``: its digits' cached paths side by side at
+    their advances (digits have no kerning in matplotlib's fonts: the layout of a
+    :class:`~matplotlib.textpath.TextPath` of ``text``)."""
+    from matplotlib.path import Path as MplPath
+
+    parts, x = [], 0.0
+    for d in text:
+        path, advance = digits[d]
+        parts.append(MplPath(path.vertices + (x, 0.0), path.codes))
+        x += advance
+    return parts[0] if len(parts) == 1 else MplPath.make_compound_path(*parts)
 
 
 def uniqueness_colorbar(fig, shown, axes, reduce: str = "mean", *, masked: bool = False):

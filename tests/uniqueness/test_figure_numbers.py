@@ -7,6 +7,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 from tiny_maps import grid_map, odd_room  # noqa: E402
 
 from lmplace.uniqueness.figures import draw_uniqueness  # noqa: E402
@@ -56,3 +58,21 @@ def test_a_number_beyond_the_axes_is_given_room_by_the_layout(small_sensor):
     assert extent.width > 0 and extent.x1 > ax.transData.transform((right, 0))[0]
     assert ax.get_tightbbox().x1 >= extent.x1 - 0.5  # counted by the constrained layout
     plt.close(fig)
+
+
+@settings(max_examples=60, deadline=None)
+@given(number=st.integers(min_value=1, max_value=10**6),
+       fontsize=st.sampled_from([5.0, 6.0, 8.5]))
+def test_a_number_composed_from_cached_digits_is_its_text_path(number, fontsize):
+    """The glyphs of a landmark number are built from per-digit paths laid out once: the same
+    vertices and codes as matplotlib's own ``TextPath`` of the number."""
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.textpath import TextPath
+
+    from lmplace.uniqueness.figures import _digit_paths, _number_path
+
+    want = TextPath((0.0, 0.0), str(number), prop=FontProperties(size=fontsize))
+    got = _number_path(str(number), _digit_paths(fontsize))
+    assert got.vertices.shape == want.vertices.shape
+    assert np.allclose(got.vertices, want.vertices, rtol=0.0, atol=1e-9)
+    assert np.array_equal(got.codes, want.codes)
