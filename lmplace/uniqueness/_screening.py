@@ -118,9 +118,11 @@ def screen_offset_ids(delta, order, nvalid, lut, lo, ids):
 @numba.njit(cache=True, parallel=True)
 def filter_masks(r0, r1, ids, count, tile_state, tile_head, base, pen32, offsets, thr,
                  n_slots):
-    """``mask[tile, x - r0]``: bit ``s`` set when state ``s`` of the tile passes the ``float32``
-    filter for row ``x`` (parallel over tiles; ``n_slots`` at least the worker threads, each
-    with its own table, so that no table is allocated per tile).
+    """``(mask, beams)``: ``mask[tile, x - r0]`` has bit ``s`` set when state ``s`` of the tile
+    passes the ``float32`` filter for row ``x`` (parallel over tiles; ``n_slots`` at least the
+    worker threads, each with its own table, so that no table is allocated per tile);
+    ``beams[tile]`` is the number of beams the filter added over the rows, each to all
+    :data:`TILE` members (its work: ``TILE * beams.sum()`` pair-beam terms).
 
     Four beams are added to the members' sums in one vector pass (one load and store of the
     sums per four beams); every :data:`BEAMS_PER_CHECK` beams the tile is abandoned for the
@@ -128,6 +130,7 @@ def filter_masks(r0, r1, ids, count, tile_state, tile_head, base, pen32, offsets
     n_tiles = tile_state.shape[0]
     n_off = offsets.shape[0]
     mask = np.zeros((n_tiles, r1 - r0), np.uint64)
+    beams = np.zeros(n_tiles, np.int64)
     tabs = np.empty((n_slots, n_off, TILE), np.float32)
     accs = np.empty((n_slots, TILE), np.float32)
     half = (n_tiles + 1) // 2
@@ -139,6 +142,7 @@ def filter_masks(r0, r1, ids, count, tile_state, tile_head, base, pen32, offsets
         acc = accs[numba.get_thread_id()]
         j = tile_head[tile]
         _tile_table(tab, tile, tile_state, base, pen32, offsets, _NO_STATE)
+        added = 0
         for x in range(r0, r1):
             n = count[j, x]
             row = ids[j, x]
@@ -164,13 +168,15 @@ def filter_masks(r0, r1, ids, count, tile_state, tile_head, base, pen32, offsets
                     live += acc[s] >= thr
                 if live == 0:
                     break
+            added += q0
             if live:
                 bits = np.uint64(0)
                 for s in range(TILE):
                     if acc[s] >= thr and tile_state[tile, s] >= 0:  # (no beam: n == 0)
                         bits |= np.uint64(1) << np.uint64(s)
                 mask[tile, x - r0] = bits
-    return mask
+        beams[tile] = added
+    return mask, beams
 
 
 @numba.njit(cache=True, inline="always")
@@ -373,6 +379,9 @@ class SweepScreening:
                                     delta.shape[2])
         self._out = (np.empty(0, np.int32), np.empty(0), np.empty(0), np.empty(0, np.int32))
         self._end = 0
+        #: Work so far (:meth:`work`): rows screened, pair-beam terms the filter added, pairs
+        #: the filter kept (each then summed exactly).
+        self.rows_done = self.filter_terms = self.filter_kept = 0
 
     @staticmethod
     def id_dtype(n_offsets: int) -> type:
@@ -413,12 +422,15 @@ class SweepScreening:
         # static scheduling: dynamic chunks of tiles ran the sums markedly slower (numba 0.6x)
         previous = numba.set_parallel_chunksize(0)
         try:
-            mask = filter_masks(r0, r1, self.ids, self.count, self.tile_state,
-                                self.tile_head, self.base, self.pen32, self.offsets, self.thr,
-                                numba.config.NUMBA_NUM_THREADS)  # (table_bytes)
+            mask, beams = filter_masks(r0, r1, self.ids, self.count, self.tile_state,
+                                       self.tile_head, self.base, self.pen32, self.offsets,
+                                       self.thr, numba.config.NUMBA_NUM_THREADS)  # (table_bytes)
         finally:
             numba.set_parallel_chunksize(previous)
         cap = row_capacity(r0, mask, self.state_slot)
+        self.rows_done += r1 - r0
+        self.filter_terms += TILE * int(beams.sum())
+        self.filter_kept += int(cap.sum())
         slot = np.empty(r1 - r0, np.int64)
         slot[0] = self._end
         np.cumsum(cap[:-1], out=slot[1:])
@@ -433,6 +445,18 @@ class SweepScreening:
         self._end = int(close_gaps(slot, counts, *self._out)) if np.any(counts != cap) \
             else need
         return counts
+
+    def work(self) -> dict:
+        """What the screening touched so far: ``pairs_visited`` (pairs the per-beam filter
+        summed at least one beam of: every state of every screened row, since every tile is
+        swept), ``filter_terms`` (pair-beam terms it added, empty tile slots included),
+        ``filter_kept`` (pairs it passed to the exact sums, self pairs it dropped included;
+        the kept pairs are a subset), and ``beams_per_visited_pair``."""
+        visited = self.rows_done * len(self.heading)
+        slots = self.rows_done * self.tile_state.size
+        return {"pairs_visited": visited, "filter_terms": self.filter_terms,
+                "filter_kept": self.filter_kept,
+                "beams_per_visited_pair": self.filter_terms / slots if slots else 0.0}
 
     def pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(x~ int32, value, exp(value), row int32)`` of every pair screened so far, row by

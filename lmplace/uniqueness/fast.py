@@ -279,6 +279,9 @@ class ScreenedPairs(NamedTuple):
     erel: np.ndarray
     pair_row: np.ndarray
     seconds: float
+    #: What the screening touched (:meth:`~lmplace.uniqueness._screening.SweepScreening.work`;
+    #: the pair-by-pair screening visits every pair and keeps what it returns).
+    work: dict
 
 
 class MemoryBudget(NamedTuple):
@@ -346,13 +349,15 @@ def screen_pairs(ras: BeamRaster, off: BeamOffsets, n_theta: int, log_tau: float
     row_ptr = np.zeros(m + 1, dtype=np.int64)
     np.cumsum(counts_all, out=row_ptr[1:])
     if screening == "sweep":
+        work = sweep.work()
         tilde, rel0, erel0, pair_row = sweep.pairs()
     else:
+        work = {"pairs_visited": m * m, "filter_kept": int(counts_all.sum())}
         tilde = np.concatenate(chunks) if chunks else np.zeros(0, np.int32)
         rel0 = np.concatenate(val_chunks) if val_chunks else np.zeros(0)
         pair_row = np.repeat(np.arange(m, dtype=np.int32), counts_all)
         erel0 = K.exp_of(rel0)
-    return ScreenedPairs(row_ptr, tilde, rel0, erel0, pair_row, seconds)
+    return ScreenedPairs(row_ptr, tilde, rel0, erel0, pair_row, seconds, work)
 
 
 def inverted_index(hit: np.ndarray, ok: np.ndarray, n_cells: int
@@ -484,6 +489,12 @@ class FastEngine(Engine):
         Time of the ordering + screening + first evaluation.
     screening_seconds : float
         Time of the pair screening alone.
+    screening_work : dict
+        What the screening touched: ``pairs_visited`` (pairs the per-beam filter summed; all
+        ``M^2``, since no tile of pairs is skipped: docs/uniqueness.md, "Scale"),
+        ``filter_kept`` (pairs passed to the exact sums) and with ``sweep`` the filter's
+        pair-beam terms and ``beams_per_visited_pair``
+        (:meth:`~lmplace.uniqueness._screening.SweepScreening.work`).
     arrays : PairArrays
         The kernels' static arrays (:class:`~lmplace.uniqueness._kernels.PairArrays`).
     params : ModelParams
@@ -528,6 +539,7 @@ class FastEngine(Engine):
         pairs = screen_pairs(ras, off, n_theta, math.log(tau), screening,
                              MemoryBudget(dense, pair_bytes, limit), progress)
         self.screening_seconds = pairs.seconds
+        self.screening_work = pairs.work
         # 3. the inverted index (and the self pairs, the landmark disc)
         selfp = K.self_pairs(pairs.row_ptr, pairs.tilde)  # rows are sorted by x~
         n_cells = len(ras.real)
@@ -553,6 +565,7 @@ class FastEngine(Engine):
         self.info = {"pairs": self.n_pairs, "pairs_per_state": self.n_pairs / m, "tau": tau,
                      "build_seconds": self.build_seconds,
                      "screening_seconds": self.screening_seconds, "screening": screening,
+                     **{f"screening_{k}": v for k, v in pairs.work.items()},
                      "pruning_bound": pruning_bound(m, tau),
                      "memory_estimate_bytes": self.memory_estimate_bytes(),
                      "threads": numba.get_num_threads()}

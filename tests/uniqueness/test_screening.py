@@ -191,3 +191,23 @@ def test_counting_sort_is_a_stable_sort(keys, extra):
 def test_unknown_screening_is_refused(small_map, small_sensor):
     with pytest.raises(ValueError, match="screening"):
         ENGINES["fast"](build_problem(small_map, small_sensor), screening="blocks")
+
+
+@pytest.mark.parametrize("kind", ["symmetric", "office"])
+def test_screening_work_counts_what_the_filter_touched(small_sensor, kind, monkeypatch):
+    """The work the engine reports (and the scale benchmark prints): the sweep visits every
+    pair, adds at least one and at most ``K`` beams per pair slot, and passes on a superset of
+    the kept pairs; several calls add up to one (same counts)."""
+    problem = build_problem(OccupancyGridMap(make_environment(kind), 0.5), small_sensor)
+    m, k = problem.scans.ranges.shape
+    sweep = ENGINES["fast"](problem, screening="sweep")
+    work = sweep.screening_work
+    assert work["pairs_visited"] == m * m
+    assert sweep.n_pairs <= work["filter_kept"] <= m * m
+    assert 1.0 <= work["beams_per_visited_pair"] <= k
+    assert work["filter_terms"] % S.TILE == 0
+    assert sweep.info["screening_filter_kept"] == work["filter_kept"]
+    pairs = ENGINES["fast"](problem, screening="pairs")
+    assert pairs.screening_work == {"pairs_visited": m * m, "filter_kept": pairs.n_pairs}
+    monkeypatch.setattr(SweepScreening, "rows_for", classmethod(lambda cls, m, t: 37))
+    assert ENGINES["fast"](problem, screening="sweep").screening_work == work
