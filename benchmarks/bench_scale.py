@@ -1,8 +1,11 @@
 """Scaling of the fast engine: a tiled building (1x, 2x, 4x, 8x) and Intel at finer grids.
 
 One subprocess per case (so memory is measured per case; sizes as in docs/uniqueness.md,
-"Speed"): states M, candidates N, surviving pairs, screening and engine time (build + one
-evaluation) with the default vectorized screening (``sweep``), the engine time per surviving
+"Speed"): states M, candidates N, the pairs the screening's per-beam filter visited (all
+``M^2``: no tile of pairs is skipped, docs/uniqueness.md, "Scale"), the pairs it passed on to
+the exact sums and the pairs kept, the filter's beams per visited pair, screening and engine
+time (build + one evaluation; wall and CPU seconds, and the load average: the machine is
+shared) with the default vectorized screening (``sweep``), the engine time per surviving
 pair, the measured peak memory
 growth of building the engine and one evaluation (the process's peak resident set,
 ``ru_maxrss``, minus its resident set before; the warm-up compiles on a tiny room so its peak
@@ -115,15 +118,21 @@ def _case(label: str, quick: bool) -> dict:
     m = _map(name, res)
     problem = build_problem(m, sensor, n_theta=n_theta)
     before = _rss_bytes()
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     engine = FastEngine(problem)
     engine.evaluate()
-    engine_s = time.perf_counter() - t
+    engine_s, engine_cpu = time.perf_counter() - t, time.process_time() - cpu
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - before
+    work = engine.screening_work
     row = {"case": label, "M": len(problem.states), "N": len(problem.candidates),
-           "pairs": engine.n_pairs, "screen_s": engine.screening_seconds,
-           "engine_s": engine_s, "ns_per_pair": 1e9 * engine_s / engine.n_pairs,
-           "peak_MB": peak / 1e6, "estimate_MB": engine.memory_estimate_bytes() / 1e6}
+           "pairs visited": work["pairs_visited"], "filter kept": work["filter_kept"],
+           "pairs": engine.n_pairs,
+           "beams per visited pair": round(work.get("beams_per_visited_pair", 0.0), 1),
+           "screen_s": engine.screening_seconds, "engine_s": engine_s,
+           "engine_cpu_s": engine_cpu, "ns_per_pair": 1e9 * engine_s / engine.n_pairs,
+           "ns_per_pair_cpu": 1e9 * engine_cpu / engine.n_pairs,
+           "peak_MB": peak / 1e6, "estimate_MB": engine.memory_estimate_bytes() / 1e6,
+           "load": os.getloadavg()[0]}
     del engine
     if greedy and not quick:
         pp = build_placement_problem(m, sensor, objective=AverageUniqueness(),
