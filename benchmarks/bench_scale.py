@@ -54,7 +54,7 @@ CASES = {
     "infinite corridor 0.5 m x4": ("corridor-log", 0.5, 4, True, False),
     # a real building's size and density: Intel's native map mirrored into 2 x 2 wings
     "intel 2x2 wings 0.5 m x4": ("intel-2x2", 0.5, 4, True, False),
-    "intel 2x2 wings 0.25 m x8": ("intel-2x2", 0.25, 8, False, False),  # ~150k states
+    "intel 2x2 wings 0.25 m x8": ("intel-2x2", 0.25, 8, False, False),  # 205,312 states
 }
 QUICK = ("office-tiled-1", "office-tiled-2", "intel 0.5 m x4")
 
