@@ -39,7 +39,8 @@ from lmplace.errors import InputError
 from lmplace.maps.grid import FREE, OCCUPIED
 
 __all__ = ["MountOptions", "MountPoint", "NativeBeamHits", "NORMAL_RADIUS_PX", "SIDE_NORMALS",
-           "RAY_NUDGE_PX", "mount_points", "native_beam_hits", "stripe_width_m", "wall_site_mask",
+           "RAY_NUDGE_PX", "RAY_QUANTUM_PX", "raster_rays", "mount_points", "native_beam_hits",
+           "stripe_width_m", "wall_site_mask",
            "angular_resolution_rad", "clutter_threshold_px", "DEFAULT_LASER_RESOLUTION_DEG",
            "laser_resolution_deg_of_log", "resized_stripes", "straight_face_m", "WallEnd",
            "surface_mount_points",
@@ -59,6 +60,11 @@ NORMAL_RADIUS_PX = 2.0
 #: Sideways shift (native pixels) of an axis-parallel re-cast ray to its left, so that a ray
 #: along a pixel line passes the same side of it whatever the map's yaw (:func:`native_beam_hits`).
 RAY_NUDGE_PX = 1e-7
+#: Grid (native pixels) that re-cast ray origins and direction components are rounded to in the
+#: raster frame (:func:`raster_rays`): a power of two, so that rounded values are exact in
+#: double precision for maps up to 2**22 pixels across, and far above the ~1e-12 px of rounding
+#: error a frame change leaves.
+RAY_QUANTUM_PX = 2.0 ** -30
 
 
 @dataclass(frozen=True)
@@ -250,6 +256,44 @@ def occupied_pixels(map_, site_ids) -> np.ndarray:
     return counts[np.asarray(site_ids, dtype=np.int64)]
 
 
+def _quantized(values: np.ndarray) -> np.ndarray:
+    """``values`` rounded to the nearest multiple of :data:`RAY_QUANTUM_PX` (``-0.0`` is
+    ``0.0``)."""
+    return np.round(np.asarray(values, dtype=np.float64) / RAY_QUANTUM_PX) * RAY_QUANTUM_PX + 0.0
+
+
+def raster_rays(raster, origins_xy_m, angles_rad) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ray origins ``(R, 2)`` (native pixel units) and unit directions ``dx, dy`` ``(R,)`` of
+    map-frame rays, in the raster's local frame, quantized and nudged (module step 1).
+
+    The same physical ray of a map and of its copy turned by a yaw comes out of the frame
+    change with different last bits (``R(-yaw)`` applied to rotated points, ``θ - yaw`` for a
+    heading ``θ`` that differs by the turn). Those bits decide which way a ray exactly through
+    a pixel corner or along a pixel line goes, so the origins and the direction components are
+    rounded to a multiple of :data:`RAY_QUANTUM_PX` first. The frame change errs by ~1e-12 px
+    in an origin (coordinates of thousands of pixels at double precision) and ~1e-16 in a
+    direction component, far below the quantum (~9.3e-10), and an origin at a working cell
+    centre is itself a multiple of it. Two frames then give the same bits unless a value lies
+    within that error of a rounding boundary: for a direction component of a generic bearing the
+    odds are ~2e-7. The quantized direction is renormalized (a deterministic step) and an
+    axis-parallel ray is then moved :data:`RAY_NUDGE_PX` to its left.
+    """
+    origin = _quantized(raster.to_local(np.asarray(origins_xy_m, dtype=np.float64))
+                        / raster.resolution_m)
+    angle = np.asarray(angles_rad, dtype=np.float64) - raster.yaw_rad
+    dx, dy = _quantized(np.cos(angle)), _quantized(np.sin(angle))
+    norm = np.hypot(dx, dy)
+    dx, dy = dx / norm, dy / norm
+    # A state at a working cell centre often sits on a native pixel line (an even number of
+    # pixels per cell), so an axis-parallel beam would run along the line and pass the pixel
+    # row on one side or the other by rounding. The ray is moved RAY_NUDGE_PX to its own left:
+    # the same physical side in any frame. Only axis-parallel rays: a ray through a pixel
+    # corner keeps the corner rule of the traversal.
+    along = (dx == 0.0) | (dy == 0.0)
+    origin = origin + RAY_NUDGE_PX * np.column_stack([-dy, dx]) * along[:, None]
+    return origin, np.ascontiguousarray(dx), np.ascontiguousarray(dy)
+
+
 def native_beam_hits(problem, site_ids) -> NativeBeamHits:
     """Re-cast the ideal beams that hit ``site_ids`` on the native grid (module step 1).
 
@@ -269,16 +313,11 @@ def native_beam_hits(problem, site_ids) -> NativeBeamHits:
     target = hits[s_idx, k_idx]
     r = grid.raster
     res = r.resolution_m
-    origin = r.to_local(problem.states.xy[s_idx]) / res
-    angle = problem.states.theta[s_idx] + np.asarray(problem.scans.bearings_rad)[k_idx] - r.yaw_rad
-    dx, dy = np.cos(angle), np.sin(angle)
-    # A state at a working cell centre often sits on a native pixel line (an even number of
-    # pixels per cell), so an axis-parallel beam would run along the line and floating point
-    # would pick the pixel row on one side or the other, differently for every origin yaw. The
-    # ray is moved RAY_NUDGE_PX to its own left: the same physical side in any frame. Only
-    # axis-parallel rays: a ray through a pixel corner keeps the corner rule of the traversal.
-    along = (np.abs(dx) < 1e-9) | (np.abs(dy) < 1e-9)
-    origin = origin + RAY_NUDGE_PX * np.column_stack([-dy, dx]) * along[:, None]
+    # The rays are quantized in the raster's own frame (:func:`raster_rays`), so that a copy of
+    # the map turned by a multiple of 2π/n_theta casts bit-identical rays.
+    origin, dx, dy = raster_rays(r, problem.states.xy[s_idx],
+                                 problem.states.theta[s_idx]
+                                 + np.asarray(problem.scans.bearings_rad)[k_idx])
     # A working hit counts when the ray enters the cell within max range; its native pixel may
     # lie up to a cell diagonal farther.
     max_t = (problem.sensor.max_range_m + math.sqrt(2.0) * map_.working_resolution_m) / res
@@ -433,7 +472,9 @@ def mount_points(problem, site_ids, options: MountOptions | None = None, *,
         rows, cols = beams.row[on], beams.col[on]
         faces = np.unique(np.column_stack([rows, cols]), axis=0)
         centres = _face_centre(faces[:, 0], faces[:, 1], np.full(len(faces), side))
-        mean_hit = beams.point[on].mean(axis=0)
+        # summed in sorted order: the same total whatever order the states come in (a yawed
+        # copy lists its headings in another order)
+        mean_hit = np.sort(beams.point[on], axis=0).sum(axis=0) / int(on.sum())
         d = np.hypot(*(centres - mean_hit).T)
         # Ties (a mean hit halfway between faces) by rules that turn with the map (lowest row
         # and column would not): the face on the straighter wall (normal nearest the side's),
