@@ -558,7 +558,8 @@ def surface_mount_points(problem, site_ids, options: MountOptions | None = None,
 class WallEnd:
     """Where the wall face through a mount point ends, in one direction along the wall.
 
-    ``distance_m``: straight-line distance from the mount point to the end of the last face;
+    ``distance_m``: straight-line distance from the mount point (the centre of its face) to the
+    end of the last face;
     ``kind``: ``"corner"`` (the wall turns towards the room: an inside corner), ``"opening"`` (the
     wall stops or turns away: a door edge or an outside corner), ``"unknown"`` (unmapped pixels),
     ``"map edge"`` or ``"limit"`` (longer than the search); ``x_m, y_m``: the end point.
@@ -634,6 +635,7 @@ def wall_ends(grid, mount: MountPoint, *, max_m: float = 30.0,
     offsets = [0]
     for k in range(1, max_step_px + 1):
         offsets += [k, -k]
+    start_px = _face_centre(row0, col0, side)
     ends = []
     for t in (-right_step, right_step):  # left first, then right
         rr, cc = row0, col0
@@ -663,8 +665,11 @@ def wall_ends(grid, mount: MountPoint, *, max_m: float = 30.0,
             break
         end_px = _face_centre(rr, cc, side) + 0.5 * np.array([t[1], t[0]], dtype=float)
         xy = r.to_map(end_px * r.resolution_m)
-        ends.append(WallEnd(float(np.hypot(xy[0] - mount.x_m, xy[1] - mount.y_m)), kind,
-                            float(xy[0]), float(xy[1])))
+        # measured in pixels from the face under the mount point, not from the file's rounded
+        # map coordinates: the same bits on a yawed copy (a distance of k/40 m would otherwise
+        # print as 3.42 on one map and 3.43 on the other)
+        span_px = np.hypot(*(end_px - start_px))
+        ends.append(WallEnd(float(span_px * r.resolution_m), kind, float(xy[0]), float(xy[1])))
     return ends[0], ends[1]
 
 

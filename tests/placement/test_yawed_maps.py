@@ -4,6 +4,7 @@ as the map itself, up to the rotation (docs/maps.md, "Origins with a yaw")."""
 from __future__ import annotations
 
 import math
+import re
 from types import SimpleNamespace
 
 import matplotlib
@@ -23,6 +24,7 @@ from lmplace.placement.exports import geojson, marker_array, mount_mask  # noqa:
 from lmplace.placement.landmarks import read_layout  # noqa: E402
 from lmplace.placement.mounts import mount_points, wall_ends  # noqa: E402
 from lmplace.placement.place import PlaceJob, run_place_job  # noqa: E402
+from lmplace.placement.sheet import _facts, build_sheet  # noqa: E402
 from lmplace.uniqueness import build_problem  # noqa: E402
 from lmplace.uniqueness.figures import draw_uniqueness  # noqa: E402
 
@@ -64,9 +66,11 @@ def _check_same_layout(job0: PlaceJob, job1: PlaceJob, yaw: float, map1) -> None
                            [mb.normal_x, mb.normal_y], atol=1e-5)
         assert abs(_wrap(ma.yaw_rad + yaw - mb.yaw_rad)) < 1e-4  # faces yaw, map frame
         assert ma.width_m == mb.width_m
-        # beams through a pixel corner may go either way once the ray is rotated in floating
-        # point: the counts agree closely, not exactly
-        assert mb.beams == pytest.approx(ma.beams, rel=0.2)
+        # the re-cast rays are quantized in the raster frame (mounts.raster_rays): with a yaw
+        # that is a multiple of 2π/n_theta they are the same rays bit for bit
+        assert (mb.beams, mb.beams_behind) == (ma.beams, ma.beams_behind)
+        assert (mb.range_min_m, mb.range_max_m) == pytest.approx((ma.range_min_m,
+                                                                   ma.range_max_m), abs=1e-9)
         # the sheet's distances to the wall ends, from the rounded coordinates of the file
         ea, eb = wall_ends(map0.grid, ma), wall_ends(map1.grid, mb)
         assert ea is not None and eb is not None, "a mount read back is not on a wall face"
@@ -91,11 +95,40 @@ def _check_same_layout(job0: PlaceJob, job1: PlaceJob, yaw: float, map1) -> None
     assert np.array_equal(mount_mask(map0.grid, mounts_a).cells,
                           mount_mask(map1.grid, mounts_b).cells)
     assert mount_mask(map0.grid, mounts_a).occupied.sum() == sum(m is not None for m in mounts_a)
+    _check_same_sheet(map0, a, map1, b, yaw)
 
 
-def _place_both(tmp_path, yaml_path, yaw):
+_NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?")
+#: Card lines whose numbers are map-frame coordinates or headings (they turn with the map).
+_TURNING = {"site", "mount point (map frame)", "wall faces"}
+
+
+def _check_same_sheet(map0, layout0, map1, layout1, yaw: float) -> None:
+    """The installer sheet of the yawed copy: the same cards, word for word, except the
+    map-frame coordinates and the heading, which turn with the map."""
+    sheets = build_sheet(map0, layout0), build_sheet(map1, layout1)
+    assert sheets[0].notes == sheets[1].notes
+    for ea, eb in zip(*(s.entries for s in sheets), strict=True):
+        fa, fb = _facts(sheets[0], ea), _facts(sheets[1], eb)
+        assert [k for k, _ in fa] == [k for k, _ in fb]
+        for (key, ta), (_, tb) in zip(fa, fb, strict=True):
+            if key not in _TURNING:
+                assert ta == tb, (ea.number, key)  # wall ends, stripe, beams, warnings
+                continue
+            assert _NUMBER.sub("#", ta) == _NUMBER.sub("#", tb), (ea.number, key)
+        if ea.mount is None:
+            continue
+        xa, xb = (np.array([e.mount.x_m, e.mount.y_m]) for e in (ea, eb))
+        assert np.allclose(rotate_xy(xa, yaw), xb, atol=1e-5)
+        assert abs(_wrap(ea.mount.yaw_rad + yaw - eb.mount.yaw_rad)) < 1e-4
+        assert [e.distance_m for e in ea.ends] == pytest.approx(
+            [e.distance_m for e in eb.ends], abs=1e-4)
+
+
+def _place_both(tmp_path, yaml_path, yaw, *, count=3, n_beams=31):
     yawed = write_yawed_ros_map(yaml_path, tmp_path / "yawed.yaml", yaw)
-    options = dict(placer_options={"count": 3}, sensor_options={"n_beams": 31})
+    options = dict(placer_options={} if count is None else {"count": count},
+                   sensor_options={} if n_beams is None else {"n_beams": n_beams})
     jobs = [PlaceJob(map_path=str(p), out=str(tmp_path / name), **options)
             for p, name in ((yaml_path, "plain"), (yawed, "yawed"))]
     for job in jobs:
@@ -115,6 +148,37 @@ def test_yawed_synthetic_map_places_the_same(tmp_path, yaw):
 def test_yawed_shared_maps_place_the_same(tmp_path, shared_data, name):
     jobs, map1 = _place_both(tmp_path, shared_data / "maps" / name, math.pi)
     _check_same_layout(*jobs, math.pi, map1)
+
+
+def test_yawed_depot_with_the_defaults_places_the_same(tmp_path, shared_data):
+    """The defaults (61 beams, automatic stop) on the Nav2 depot turned by π: before the
+    re-cast rays were quantized, one of its 9 mount points moved by a native pixel (a ray
+    through a pixel corner went the other way) and several beam counts differed."""
+    jobs, map1 = _place_both(tmp_path, shared_data / "maps" / "nav2-depot" / "depot.yaml",
+                             math.pi, count=None, n_beams=None)
+    _check_same_layout(*jobs, math.pi, map1)
+
+
+def test_every_depot_site_mounts_the_same_on_a_copy_turned_by_pi(shared_data):
+    """All visible sites of the depot, not only the placed ones: the same mount points and
+    beam counts bit for bit (7 of 370 moved and 144 counted other beams before)."""
+    from lmplace.registry import get_registry
+
+    path = shared_data / "maps" / "nav2-depot" / "depot.yaml"
+    map0 = OccupancyGridMap.from_yaml(path)
+    map1 = OccupancyGridMap(yawed_grid(map0.grid, math.pi), map0.working_resolution_m)
+    sensor_ = get_registry().create("sensor", "likelihood-field")
+    p0, p1 = build_problem(map0, sensor_), build_problem(map1, sensor_)
+    sites = [int(s) for s in np.unique(p0.scans.hit_ids[p0.scans.hit_ids >= 0])]
+    assert len(sites) > 300
+    for a, b in zip(mount_points(p0, sites, strict=False), mount_points(p1, sites, strict=False),
+                    strict=True):
+        assert (a is None) == (b is None), a or b
+        if a is None:
+            continue
+        assert np.allclose(rotate_xy([a.x_m, a.y_m], math.pi), [b.x_m, b.y_m], atol=1e-9)
+        assert (a.beams, a.beams_behind) == (b.beams, b.beams_behind), a.site_id
+        assert a.range_min_m == pytest.approx(b.range_min_m, abs=1e-12)
 
 
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
