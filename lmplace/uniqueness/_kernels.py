@@ -1306,6 +1306,22 @@ def exp_rows(rows, row_ptr, rel, erel):
             erel[p] = math.exp(rel[p])
 
 
+@numba.njit(cache=True)
+def _split_live(x, row_ptr, selfp, erel, threshold, live_pair, n_live, dead):
+    """Row ``x``'s live pairs (ascending) and the sum of its other pairs' ``exp(rel)``: the
+    body of :func:`live_rows` and :func:`row_sums_live`."""
+    k = row_ptr[x]
+    d = 0.0
+    for p in range(row_ptr[x], row_ptr[x + 1]):
+        if erel[p] >= threshold or p == selfp[x]:
+            live_pair[k] = p
+            k += 1
+        else:
+            d += erel[p]
+    n_live[x] = k - row_ptr[x]
+    dead[x] = d
+
+
 @numba.njit(cache=True, parallel=True)
 def live_rows(rows, row_ptr, selfp, erel, threshold, live_pair, n_live, dead):
     """Rebuild the *live* pairs of ``rows`` in place: per row ``x``, ``live_pair[row_ptr[x]:
@@ -1318,16 +1334,7 @@ def live_rows(rows, row_ptr, selfp, erel, threshold, live_pair, n_live, dead):
     """
     for i in numba.prange(rows.shape[0]):
         x = rows[i]
-        k = row_ptr[x]
-        d = 0.0
-        for p in range(row_ptr[x], row_ptr[x + 1]):
-            if erel[p] >= threshold or p == selfp[x]:
-                live_pair[k] = p
-                k += 1
-            else:
-                d += erel[p]
-        n_live[x] = k - row_ptr[x]
-        dead[x] = d
+        _split_live(x, row_ptr, selfp, erel, threshold, live_pair, n_live, dead)
 
 
 @numba.njit(cache=True)
@@ -1397,13 +1404,4 @@ def row_sums_live(rows, st, par, is_lm, erel, S, C, threshold, live_pair, n_live
     for i in numba.prange(rows.shape[0]):
         x = rows[i]
         _row_sum(x, st, par, is_lm, erel, S, C)
-        k = row_ptr[x]
-        d = 0.0
-        for p in range(row_ptr[x], row_ptr[x + 1]):
-            if erel[p] >= threshold or p == selfp[x]:
-                live_pair[k] = p
-                k += 1
-            else:
-                d += erel[p]
-        n_live[x] = k - row_ptr[x]
-        dead[x] = d
+        _split_live(x, row_ptr, selfp, erel, threshold, live_pair, n_live, dead)

@@ -78,11 +78,7 @@ class LandmarkEngine(Engine):
     def evaluate_rows(self, landmark_ids: Iterable[int], rows: Iterable[int]
                       ) -> tuple[np.ndarray, np.ndarray]:
         """``(log_u, log_un)`` for the given state indices only."""
-        landmarks = self.problem.check_landmarks(landmark_ids)
-        if self.problem.normalization != "self":
-            raise InputError("the landmark engine supports normalization 'self' only (the "
-                             "paper's bound is a laser's landmark-free scan)",
-                             field="normalization")
+        landmarks = self._checked_landmarks(landmark_ids)
         rows = np.asarray(list(rows), dtype=np.int64)
         log_u, log_un = np.empty(len(rows)), np.empty(len(rows))
         for i, x in enumerate(rows):
@@ -92,13 +88,23 @@ class LandmarkEngine(Engine):
             log_un[i] = ll[x] - lse
         return log_u, log_un
 
+    def _checked_landmarks(self, landmark_ids: Iterable[int]) -> np.ndarray:
+        """The problem's checked landmark ids; only the ``"self"`` normalization exists here."""
+        landmarks = self.problem.check_landmarks(landmark_ids)
+        if self.problem.normalization != "self":
+            raise _self_normalization_only()
+        return landmarks
+
     @property
     def bound_constant(self) -> float:
         """Not defined for a landmark-only sensor: its landmark-free scan is empty."""
-        raise InputError("the landmark engine supports normalization 'self' only (the "
-                         "paper's bound is a laser's landmark-free scan)",
-                         field="normalization")
+        raise _self_normalization_only()
 
     def session(self, landmark_ids: Iterable[int] = ()) -> ReferenceSession:
         """A literal incremental session (full re-evaluation per candidate)."""
         return ReferenceSession(self, landmark_ids)
+
+
+def _self_normalization_only() -> InputError:
+    return InputError("the landmark engine supports normalization 'self' only (the paper's "
+                      "bound is a laser's landmark-free scan)", field="normalization")

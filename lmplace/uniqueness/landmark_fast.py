@@ -218,11 +218,7 @@ class LandmarkFastEngine(LandmarkEngine):
     def evaluate_rows(self, landmark_ids: Iterable[int], rows: Iterable[int]
                       ) -> tuple[np.ndarray, np.ndarray]:
         """``(log_u, log_un)`` for the given state indices only (every state enters each sum)."""
-        landmarks = self.problem.check_landmarks(landmark_ids)
-        if self.problem.normalization != "self":
-            raise InputError("the landmark engine supports normalization 'self' only (the "
-                             "paper's bound is a laser's landmark-free scan)",
-                             field="normalization")
+        landmarks = self._checked_landmarks(landmark_ids)
         rows = np.asarray(list(rows), dtype=np.int64).reshape(-1)
         ev, exp = self._model(tuple(int(i) for i in landmarks))
         params = getattr(ev, "_params", None)
