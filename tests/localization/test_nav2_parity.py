@@ -218,7 +218,7 @@ def recorded_increments(intel_log):
     return np.vstack([intel_log.odometry[1:], composed_odometry(intel_log.odometry, idx)[1:]])
 
 
-def _odometry_frame(increments, start=(1.5, -2.0, 0.7)):
+def odometry_frame(increments, start=(1.5, -2.0, 0.7)):
     """Odometry-frame poses chained from robot-frame increments (what a bag's /odom gives)."""
     poses = [np.asarray(start, dtype=np.float64)]
     for u in increments:
@@ -226,14 +226,14 @@ def _odometry_frame(increments, start=(1.5, -2.0, 0.7)):
     return np.array(poses)
 
 
-def _same_heading(a, b):
+def same_heading(a, b):
     return np.abs((a - b + np.pi) % (2 * np.pi) - np.pi)
 
 
 # -- 1, 2: the differential motion model ---------------------------------------------------------
 
 def _check_differential(increments, n=64, seed=3):
-    odom = _odometry_frame(increments)
+    odom = odometry_frame(increments)
     rng = np.random.default_rng(seed)
     samples = np.column_stack([rng.normal(0, 2, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
     for k in range(1, len(odom)):
@@ -242,14 +242,14 @@ def _check_differential(increments, n=64, seed=3):
         want, parts = nav2_diff_odometry_update(samples, odom[k], delta, ALPHAS, gauss)
         got_parts = nav2_differential_parts(increments[k - 1], ALPHAS)
         # rot1 and rot2 are angles: nav2's angle_diff may return +pi where lmplace has -pi
-        assert _same_heading(got_parts[0], parts[0]) < 1e-9
-        assert _same_heading(got_parts[2], parts[2]) < 1e-9
+        assert same_heading(got_parts[0], parts[0]) < 1e-9
+        assert same_heading(got_parts[2], parts[2]) < 1e-9
         np.testing.assert_allclose(got_parts[1], parts[1], rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(got_parts[3:], parts[3:], rtol=1e-9, atol=1e-12)
         got = sample_nav2_differential(samples, increments[k - 1],
                                        np.random.default_rng([seed, k]), ALPHAS)
         np.testing.assert_allclose(got[:, :2], want[:, :2], rtol=0, atol=1e-9)
-        assert _same_heading(got[:, 2], want[:, 2]).max() < 1e-9
+        assert same_heading(got[:, 2], want[:, 2]).max() < 1e-9
 
 
 def test_differential_model_equals_nav2_on_synthetic_steps():
@@ -286,7 +286,7 @@ def test_in_place_turns_have_no_first_rotation(recorded_increments):
 
 def test_omni_model_equals_nav2():
     increments = SYNTHETIC
-    odom = _odometry_frame(increments)
+    odom = odometry_frame(increments)
     n, seed = 48, 5
     rng = np.random.default_rng(seed)
     samples = np.column_stack([rng.normal(0, 2, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
@@ -301,7 +301,7 @@ def test_omni_model_equals_nav2():
         got = sample_nav2_omni(samples, increments[k - 1], np.random.default_rng([seed, k]),
                                ALPHAS, 0.3)
         np.testing.assert_allclose(got[:, :2], want[:, :2], rtol=0, atol=1e-9)
-        assert _same_heading(got[:, 2], want[:, 2]).max() < 1e-9
+        assert same_heading(got[:, 2], want[:, 2]).max() < 1e-9
 
 
 def test_noise_free_models_follow_the_odometry():
@@ -315,7 +315,7 @@ def test_noise_free_models_follow_the_odometry():
                 (sample_nav2_differential(poses, u, np.random.default_rng(0), (0,) * 4), near),
                 (sample_nav2_omni(poses, u, np.random.default_rng(0), (0,) * 4, 0.0), 1e-12)):
             np.testing.assert_allclose(got[:, :2], want[:, :2], rtol=0, atol=atol)
-            assert _same_heading(got[:, 2], want[:, 2]).max() < 1e-12
+            assert same_heading(got[:, 2], want[:, 2]).max() < 1e-12
 
 
 # -- 3, 4: beams and the likelihood-field models -------------------------------------------------
@@ -426,7 +426,7 @@ def test_update_trigger_equals_nav2(intel_log):
               (np.vstack([np.zeros(3), SYNTHETIC, SYNTHETIC[::-1]]), 0.2, 0.3)]
     for increments, d, a in cases:
         start = (0.0, 0.0, math.pi / 4)
-        odom = _odometry_frame(increments[1:], start)
+        odom = odometry_frame(increments[1:], start)
         got = nav2_update_indices(increments, d, a, start_heading_rad=start[2])
         assert got.tolist() == nav2_should_update(odom, d, a)
     # on the diagonal nav2 waits until x or y alone passes d: 0.25/cos 45° ≈ 0.354 m
@@ -441,7 +441,7 @@ def test_amcl_trials_use_the_nav2_trigger(intel_log, unique_room, sensor):
     assert preset_options("amcl", "tracking")["motion_model"] == "nav2-differential"
     log = intel_log.slice(0, 200)
     got = log_update_indices(log, 0.25, math.degrees(0.2), "nav2")
-    want = nav2_should_update(_odometry_frame(log.odometry[1:], (0, 0, log.odom_poses[0, 2])),
+    want = nav2_should_update(odometry_frame(log.odometry[1:], (0, 0, log.odom_poses[0, 2])),
                               0.25, 0.2)
     assert got.tolist() == want
 

@@ -16,10 +16,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_nav2_parity import nav2_angle_diff
+from test_nav2_parity import nav2_angle_diff, odometry_frame, same_heading
 
 from lmplace.errors import InputError
-from lmplace.geometry import compose_pose
 from lmplace.localization.amcl import ROS1_DEFAULTS, read_amcl_params
 from lmplace.localization.mcl import MonteCarloLocalizer
 from lmplace.localization.motion import (
@@ -103,19 +102,8 @@ def recorded_increments(shared_data):
     return np.vstack([log.odometry[1:400:5], composed_odometry(log.odometry, idx)[1:400:3]])
 
 
-def _odometry_frame(increments, start=(1.5, -2.0, 0.7)):
-    poses = [np.asarray(start, dtype=np.float64)]
-    for u in increments:
-        poses.append(compose_pose(poses[-1], u))
-    return np.array(poses)
-
-
-def _same_heading(a, b):
-    return np.abs((a - b + np.pi) % (2 * np.pi) - np.pi)
-
-
 def _check(model, increments, n=40, seed=7, alpha5=0.25):
-    odom = _odometry_frame(increments)
+    odom = odometry_frame(increments)
     rng = np.random.default_rng(seed)
     samples = np.column_stack([rng.normal(0, 2, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
     checked = 0
@@ -132,7 +120,7 @@ def _check(model, increments, n=40, seed=7, alpha5=0.25):
         else:
             got = sample_ros1_omni(samples, u, np.random.default_rng([seed, k]), ALPHAS, alpha5)
         np.testing.assert_allclose(got[:, :2], want[:, :2], rtol=0, atol=1e-9)
-        assert _same_heading(got[:, 2], want[:, 2]).max() < 1e-9
+        assert same_heading(got[:, 2], want[:, 2]).max() < 1e-9
         checked += 1
     assert checked >= 0.9 * len(increments)
 
