@@ -13,23 +13,6 @@ from lmplace.maps.grid import OccupancyGrid
 from lmplace.maps.ros import write_ros_map
 from lmplace.types import Raster
 
-ROWS = [
-    "###########",
-    "#....#....#",
-    "#.........#",
-    "#....#....#",
-    "###########",
-]
-
-
-@pytest.fixture
-def map_yaml(tmp_path):
-    code = {"#": 1, ".": 0}
-    cells = np.array([[code[c] for c in r] for r in reversed(ROWS)], dtype=np.int8)
-    cells = np.kron(cells, np.ones((5, 5), dtype=np.int8))  # 0.1 m native
-    grid = OccupancyGrid(cells, Raster(0.0, 0.0, 0.0, 0.1, *cells.shape))
-    return write_ros_map(grid, tmp_path / "map" / "map.yaml")
-
 
 def _one_error_line(capsys) -> str:
     err = capsys.readouterr().err.strip().splitlines()
@@ -37,9 +20,9 @@ def _one_error_line(capsys) -> str:
     return err[0]
 
 
-def test_place_writes_layout_figures_and_trace(tmp_path, map_yaml, capsys):
+def test_place_writes_layout_figures_and_trace(tmp_path, two_rooms_yaml, capsys):
     out = tmp_path / "out"
-    assert main(["place", str(map_yaml), "--beams", "21", "--extend-to", "6",
+    assert main(["place", str(two_rooms_yaml), "--beams", "21", "--extend-to", "6",
                  "--out", str(out)]) == 0
     summary = capsys.readouterr().out
     assert "greedy:" in summary and "avg U_n" in summary
@@ -55,7 +38,7 @@ def test_place_writes_layout_figures_and_trace(tmp_path, map_yaml, capsys):
 
     # The layout reads back as existing landmarks: kept, and new ones added after them.
     out2 = tmp_path / "out2"
-    assert main(["place", str(map_yaml), "--beams", "21", "--count", "2",
+    assert main(["place", str(two_rooms_yaml), "--beams", "21", "--count", "2",
                  "--existing", str(out / "landmarks.yaml"), "--out", str(out2)]) == 0
     doc2 = yaml.safe_load((out2 / "landmarks.yaml").read_text())
     existing = [e for e in doc2["landmarks"] if e["order"] == 0]
@@ -63,8 +46,8 @@ def test_place_writes_layout_figures_and_trace(tmp_path, map_yaml, capsys):
     assert len(doc2["landmarks"]) == len(kept) + 2
 
 
-def test_place_baseline_at_count(tmp_path, map_yaml):
-    assert main(["place", str(map_yaml), "--beams", "21", "--placer", "space", "--count", "3",
+def test_place_baseline_at_count(tmp_path, two_rooms_yaml):
+    assert main(["place", str(two_rooms_yaml), "--beams", "21", "--placer", "space", "--count", "3",
                  "--out", str(tmp_path / "o")]) == 0
     doc = yaml.safe_load((tmp_path / "o" / "landmarks.yaml").read_text())
     assert len(doc["landmarks"]) == 3
@@ -76,25 +59,25 @@ def test_place_baseline_at_count(tmp_path, map_yaml):
     (["--placer", "nope"], "unknown placer 'nope'"),
     (["--objective", "median"], "unknown objective 'median'"),
 ])
-def test_place_bad_input(tmp_path, map_yaml, capsys, args, expected):
-    assert main(["place", str(map_yaml), "--beams", "21", *args,
+def test_place_bad_input(tmp_path, two_rooms_yaml, capsys, args, expected):
+    assert main(["place", str(two_rooms_yaml), "--beams", "21", *args,
                  "--out", str(tmp_path / "o")]) == 2
     assert expected in _one_error_line(capsys)
 
 
-def test_place_unknown_landmark_position(tmp_path, map_yaml, capsys):
+def test_place_unknown_landmark_position(tmp_path, two_rooms_yaml, capsys):
     bad = tmp_path / "bad.yaml"
     bad.write_text("landmarks:\n  - {x: 2.75, y: 0.25}\n  - {x: 40.0, y: 40.0}\n")
-    assert main(["place", str(map_yaml), "--existing", str(bad), "--out",
+    assert main(["place", str(two_rooms_yaml), "--existing", str(bad), "--out",
                  str(tmp_path / "o")]) == 2
     line = _one_error_line(capsys)
     assert "bad.yaml: landmarks[1]: position (40.000, 40.000)" in line
 
 
-def test_place_mask_mismatch(tmp_path, map_yaml, capsys):
+def test_place_mask_mismatch(tmp_path, two_rooms_yaml, capsys):
     cells = np.zeros((10, 10), dtype=np.int8)
     mask = write_ros_map(OccupancyGrid(cells, Raster(0.0, 0.0, 0.0, 0.1, 10, 10)),
                          tmp_path / "mask" / "mask.yaml")
-    assert main(["place", str(map_yaml), "--mask-forbidden", str(mask), "--out",
+    assert main(["place", str(two_rooms_yaml), "--mask-forbidden", str(mask), "--out",
                  str(tmp_path / "o")]) == 2
     assert "mask.yaml: image: mask size 10x10 px" in _one_error_line(capsys)

@@ -4,37 +4,16 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 import yaml
 
 from lmplace.cli import main
-from lmplace.maps.grid import OccupancyGrid
-from lmplace.maps.ros import write_ros_map
 from lmplace.placement.mounts import (
     DEFAULT_LASER_RESOLUTION_DEG,
     MountOptions,
     laser_resolution_deg_of_log,
     stripe_width_m,
 )
-from lmplace.types import Raster
-
-ROWS = [
-    "###########",
-    "#....#....#",
-    "#.........#",
-    "#....#....#",
-    "###########",
-]
-
-
-@pytest.fixture
-def map_yaml(tmp_path):
-    code = {"#": 1, ".": 0}
-    cells = np.array([[code[c] for c in r] for r in reversed(ROWS)], dtype=np.int8)
-    cells = np.kron(cells, np.ones((5, 5), dtype=np.int8))
-    return write_ros_map(OccupancyGrid(cells, Raster(0.0, 0.0, 0.0, 0.1, *cells.shape)),
-                         tmp_path / "map" / "map.yaml")
 
 
 def _widths(path):
@@ -50,21 +29,22 @@ def test_the_default_stripe_is_installable_on_an_office_wall():
         DEFAULT_LASER_RESOLUTION_DEG)))
 
 
-def test_place_sizes_stripes_for_the_given_laser_and_sheet_resizes(tmp_path, map_yaml, capsys):
+def test_place_sizes_stripes_for_the_given_laser_and_sheet_resizes(tmp_path, two_rooms_yaml,
+                                                                  capsys):
     out = tmp_path / "p"
-    assert main(["place", str(map_yaml), "--beams", "21", "--count", "2", "--out",
+    assert main(["place", str(two_rooms_yaml), "--beams", "21", "--count", "2", "--out",
                  str(out)]) == 0
     assert "beams 0.5° apart" in capsys.readouterr().out
     assert _widths(out / "landmarks.yaml") == {round(MountOptions().stripe_width_m(10.0), 4)}
     out1 = tmp_path / "p1"
-    assert main(["place", str(map_yaml), "--beams", "21", "--count", "2",
+    assert main(["place", str(two_rooms_yaml), "--beams", "21", "--count", "2",
                  "--laser-resolution-deg", "1", "--out", str(out1)]) == 0
     one_deg = round(MountOptions(angular_resolution_deg=1.0).stripe_width_m(10.0), 4)
     assert _widths(out1 / "landmarks.yaml") == {one_deg}
     capsys.readouterr()
     # the sheet asked for another laser resizes the layout's stripes, and says so
     sheet = tmp_path / "s"
-    assert main(["sheet", str(out1 / "landmarks.yaml"), "--map", str(map_yaml),
+    assert main(["sheet", str(out1 / "landmarks.yaml"), "--map", str(two_rooms_yaml),
                  "--laser-resolution-deg", "0.25", "--out", str(sheet)]) == 0
     said = " ".join(capsys.readouterr().out.split())
     quarter = MountOptions(angular_resolution_deg=0.25).stripe_width_m(10.0)
@@ -84,8 +64,8 @@ def test_the_laser_of_a_log_sizes_the_stripe(tmp_path):
     assert laser_resolution_deg_of_log(tmp_path / "run.log") == pytest.approx(1.0)
 
 
-def test_bad_laser_resolution_is_one_line(tmp_path, map_yaml, capsys):
-    assert main(["place", str(map_yaml), "--laser-resolution-deg", "0",
+def test_bad_laser_resolution_is_one_line(tmp_path, two_rooms_yaml, capsys):
+    assert main(["place", str(two_rooms_yaml), "--laser-resolution-deg", "0",
                  "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--laser-resolution-deg" in err[0], err
