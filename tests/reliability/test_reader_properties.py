@@ -102,18 +102,26 @@ def _outcome(result) -> str:
     return "refused" if isinstance(result, InputError | ResourceError) else "read"
 
 
-def test_map_yaml(folder):
+def fuzz_reader(path: Path, base: bytes, read, check=None) -> None:
+    """The property of a reader of one file: ``base`` mutated and written to ``path`` is read
+    or refused in one line by ``read(path)`` (and ``check`` holds for what is read), and the
+    examples saw both outcomes."""
     seen: set[str] = set()
 
     @PROPERTY
     @given(choice=inputs)
     def prop(choice):
-        path = folder / "fuzz.yaml"
-        path.write_bytes(_content((folder / "map.yaml").read_bytes(), choice))
-        back = _result_or_refusal(read_ros_map, path)
+        path.write_bytes(_content(base, choice))
+        back = _result_or_refusal(read, path)
         seen.add(_outcome(back))
+        if check is not None and not isinstance(back, Exception):
+            check(back)
 
     saw_both_outcomes(prop, seen)
+
+
+def test_map_yaml(folder):
+    fuzz_reader(folder / "fuzz.yaml", (folder / "map.yaml").read_bytes(), read_ros_map)
 
 
 def _png_bytes() -> bytes:
@@ -237,38 +245,18 @@ plugin = "serial"
 
 
 def test_study_specs(folder):
-    seen: set[str] = set()
+    from lmplace.study.spec import load_spec
 
-    @PROPERTY
-    @given(choice=inputs)
-    def prop(choice):
-        from lmplace.study.spec import load_spec
-
-        path = folder / "fuzz.toml"
-        path.write_bytes(_content(SPEC, choice))
-        back = _result_or_refusal(load_spec, path)
-        seen.add(_outcome(back))
-
-    saw_both_outcomes(prop, seen)
+    fuzz_reader(folder / "fuzz.toml", SPEC, load_spec)
 
 
 AMCL = (Path(__file__).resolve().parents[2] / "examples" / "nav2_params.yaml").read_bytes()
 
 
 def test_amcl_parameter_files(folder):
-    seen: set[str] = set()
+    from lmplace.localization.amcl import read_amcl_params
 
-    @PROPERTY
-    @given(choice=inputs)
-    def prop(choice):
-        from lmplace.localization.amcl import read_amcl_params
-
-        path = folder / "fuzz-amcl.yaml"
-        path.write_bytes(_content(AMCL, choice))
-        back = _result_or_refusal(read_amcl_params, path)
-        seen.add(_outcome(back))
-
-    saw_both_outcomes(prop, seen)
+    fuzz_reader(folder / "fuzz-amcl.yaml", AMCL, read_amcl_params)
 
 
 CHECKPOINT = (b'{"format":"lmplace-place-checkpoint","version":1,"inputs":{"map":{"file":'
@@ -277,21 +265,12 @@ CHECKPOINT = (b'{"format":"lmplace-place-checkpoint","version":1,"inputs":{"map"
 
 
 def test_placement_checkpoints(folder):
-    seen: set[str] = set()
+    from lmplace.placement.checkpoint import read_checkpoint
 
-    @PROPERTY
-    @given(choice=inputs)
-    def prop(choice):
-        from lmplace.placement.checkpoint import read_checkpoint
+    def usable(back):  # what is read is usable: ids and objectives checked
+        assert all(isinstance(s, int) and s >= 0 and v == v for s, v in back.picks)
 
-        path = folder / "checkpoint.json"
-        path.write_bytes(_content(CHECKPOINT, choice))
-        back = _result_or_refusal(read_checkpoint, path)
-        seen.add(_outcome(back))
-        if not isinstance(back, Exception):  # what is read is usable: ids and objectives checked
-            assert all(isinstance(s, int) and s >= 0 and v == v for s, v in back.picks)
-
-    saw_both_outcomes(prop, seen)
+    fuzz_reader(folder / "checkpoint.json", CHECKPOINT, read_checkpoint, usable)
 
 
 def test_the_unmutated_inputs_are_read(folder):
