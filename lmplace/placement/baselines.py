@@ -135,8 +135,9 @@ class _BaselinePlacer(Placer):
         positions = problem.candidates.positions
         n = len(positions)
         if self.count is not None and self.count > n:
-            raise InputError(f"count {self.count} is larger than the number of candidates "
-                             f"({n})", field="count")
+            from lmplace.placement.problem import count_error
+
+            raise count_error(self.count, problem)
         if n == 0:
             raise InputError("no candidates to place landmarks on", field="candidates")
         xmin, ymin, xmax, ymax = problem.map.bounds

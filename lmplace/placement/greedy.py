@@ -78,8 +78,9 @@ class GreedyPlacer(Placer):
         objective = self.objective or problem.objective
         n = problem.n_candidates
         if self.count is not None and self.count > n:
-            raise InputError(f"count {self.count} is larger than the number of candidates "
-                             f"({n})", field="count")
+            from lmplace.placement.problem import count_error
+
+            raise count_error(self.count, problem)
         start = time.perf_counter()
         session = problem.engine.session(problem.existing_ids)
         trace = [objective_value(objective, session.u_n, problem.weights,

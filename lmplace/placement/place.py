@@ -408,7 +408,8 @@ def nothing_placed_reason(result: PlacementResult, job: PlaceJob | None = None) 
     """One line: why a placement placed no landmark, and what to try.
 
     In order: no site any ideal beam sees (walls read as unknown or free), every candidate
-    clutter, thresholds that do not fit the image's histogram (a ROS map;
+    clutter (with the thresholds' problem, if any, in brackets), thresholds that do not fit the
+    image's histogram (a ROS map;
     :func:`lmplace.maps.ros.threshold_problem`), or the first pick's gain below the stop rule.
     """
     problem = result.problem
@@ -431,12 +432,13 @@ def nothing_placed_reason(result: PlacementResult, job: PlaceJob | None = None) 
                   + (thresholds if thresholds else
                      "check that the walls read as occupied (lmplace maps show), or lower "
                      "--occupied-thresh"))
-    elif thresholds:
-        reason = thresholds
     elif n_candidates == 0:
         reason = (f"all {n_clutter} candidates are clutter (specks, or no straight wall face "
                   "as long as the stripe plus margin); try --allow-clutter, the real laser's "
-                  "--laser-resolution-deg (a shorter stripe) or --occupied-thresh")
+                  "--laser-resolution-deg (a shorter stripe) or --occupied-thresh"
+                  + (f" ({thresholds})" if thresholds else ""))
+    elif thresholds:
+        reason = thresholds
     else:
         reason = (f"the first pick's gain does not pass the stop rule ({n_candidates} "
                   "candidates); try --count N for a budget or a smaller --epsilon")

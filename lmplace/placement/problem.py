@@ -130,3 +130,16 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
         # for figures: the sites a mask keeps a landmark off
         info["masked_site_ids"] = sites.ids[~np.isin(sites.ids, allowed)]
     return PlacementProblem(uniqueness, eng, objective, candidates, existing, weights, info)
+
+
+def count_error(count: int, problem) -> InputError:
+    """The error for a ``count`` above the candidates of ``problem``, saying how many clutter
+    sites were left out (and how to keep them) when that is why there are so few."""
+    n = problem.n_candidates
+    info = getattr(getattr(problem, "uniqueness", None), "info", None) or {}
+    n_clutter = int(info.get("n_clutter", 0))
+    why = (f"; {n_clutter} clutter sites (specks, or no straight wall face as long as the "
+           "stripe plus margin) were left out: --allow-clutter keeps them" if n_clutter else "")
+    return InputError(f"count {count} is larger than the number of candidates ({n}){why}",
+                      field="count")
+

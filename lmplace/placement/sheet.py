@@ -464,8 +464,16 @@ def _facts(sheet: Sheet, e: SheetEntry) -> list[tuple[str, str]]:
     rows.append(("seen by", f"{m.beams} ideal beams, ranges {m.range_min_m:.1f}-"
                             f"{m.range_max_m:.1f} m"))
     if m.beams and m.beams_behind >= 0.25 * m.beams:
-        rows.append(("warning", f"{m.beams_behind} of those beams see the other face of this "
-                                "wall: tape both faces"))
+        if e.ends is not None and run < m.width_m:
+            # seen from both sides and shorter than the stripe: a speck or a piece of
+            # furniture (kept with --allow-clutter, or a hand-written site), not a wall
+            rows.append(("warning", f"{m.beams_behind} of those beams see the other side of "
+                                    f"this {run:.2f} m piece: a free-standing speck or piece "
+                                    "of furniture, not a wall to tape; move the landmark to "
+                                    "a wall"))
+        else:
+            rows.append(("warning", f"{m.beams_behind} of those beams see the other face of "
+                                    "this wall: tape both faces"))
     if e.computed:
         rows.append(("note", "mount computed for the sheet (the layout had none)"))
     return rows

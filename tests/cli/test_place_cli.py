@@ -81,3 +81,33 @@ def test_place_mask_mismatch(tmp_path, two_rooms_yaml, capsys):
     assert main(["place", str(two_rooms_yaml), "--mask-forbidden", str(mask), "--out",
                  str(tmp_path / "o")]) == 2
     assert "mask.yaml: image: mask size 10x10 px" in _one_error_line(capsys)
+
+
+def test_placement_figure_keeps_its_axis_labels(tmp_path, two_rooms_yaml, monkeypatch):
+    """Every axis label and title of placement.png lies inside the saved image (the y label
+    was clipped at the left edge): checked on the region ``savefig`` writes, in inches."""
+    import lmplace.placement.figures as figures
+
+    real_save = figures.save_figure
+    checked = []
+
+    def save_and_check(fig, path, **kwargs):
+        renderer = fig.canvas.get_renderer()
+        if kwargs.get("bbox_inches") == "tight":
+            saved = fig.get_tightbbox(renderer).padded(kwargs.get("pad_inches", 0.1))
+        else:
+            saved = fig.bbox_inches
+        for ax in fig.axes:
+            for text in (ax.yaxis.label, ax.xaxis.label, ax.title):
+                if not text.get_text():
+                    continue
+                box = text.get_window_extent(renderer).transformed(fig.dpi_scale_trans.inverted())
+                assert saved.x0 - 1e-6 <= box.x0 and box.x1 <= saved.x1 + 1e-6, text.get_text()
+                assert saved.y0 - 1e-6 <= box.y0 and box.y1 <= saved.y1 + 1e-6, text.get_text()
+                checked.append(text.get_text())
+        return real_save(fig, path, **kwargs)
+
+    monkeypatch.setattr(figures, "save_figure", save_and_check)
+    assert main(["place", str(two_rooms_yaml), "--beams", "21", "--count", "2",
+                 "--out", str(tmp_path / "out")]) == 0
+    assert any("y" in t for t in checked) and len(checked) >= 4

@@ -97,3 +97,29 @@ def test_bad_thresholds_are_one_line(tmp_path, grey_map, capsys, args, expected)
     assert main(["place", str(grey_map), *args, "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and expected in err[0], err
+
+
+def test_only_clutter_says_so(tmp_path, capsys):
+    """A floor whose only occupied pixels are specks: every candidate is clutter, and the note
+    says so and what to try."""
+    from lmplace.maps.grid import UNKNOWN, OccupancyGrid
+    from lmplace.maps.ros import write_ros_map
+    from lmplace.types import Raster
+
+    cells = np.full((40, 40), UNKNOWN, np.int8)
+    cells[2:-2, 2:-2] = 0
+    for r, c in ((10, 10), (10, 30), (30, 20)):
+        cells[r, c] = 1
+    path = write_ros_map(OccupancyGrid(cells, Raster(0.0, 0.0, 0.0, 0.1, 40, 40)),
+                         tmp_path / "specks.yaml")
+    assert main(["place", str(path), "--beams", "21", "--out", str(tmp_path / "o")]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    # the thresholds look wrong too (3 occupied cells): the note names the clutter first
+    assert "nothing placed: all 3 candidates are clutter" in out, out
+    assert "--allow-clutter" in out
+    # a budget larger than what is left says why so few are left
+    assert main(["place", str(path), "--beams", "21", "--count", "2",
+                 "--out", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "count 2 is larger than the number of candidates (0); 3 clutter sites" in err, err
+    assert "--allow-clutter keeps them" in err

@@ -111,3 +111,28 @@ def test_no_mount_on_the_shared_maps_sits_on_a_piece_shorter_than_the_stripe(tmp
         assert mount.width_m <= 0.4  # the default laser's stripe is installable
         ends = wall_ends(grid, mount)  # what the sheet prints
         assert ends[0].distance_m + ends[1].distance_m >= need - 1e-6, (record.id, ends)
+
+
+def _sheet_facts(m, native_rc):
+    """The card of a hand-written landmark (no mount: the sheet computes it) at a native pixel."""
+    from lmplace.placement.landmarks import LandmarkRecord, Layout
+    from lmplace.placement.sheet import _facts, build_sheet
+
+    site = int(m.native_to_working[native_rc])
+    x, y = m.working.raster.centres([site])[0]
+    sheet = build_sheet(m, Layout([LandmarkRecord(site, float(x), float(y), 1, 0.0)], {}),
+                        sensor=sensor())
+    return _facts(sheet, sheet.entries[0])
+
+
+def test_the_sheet_never_says_tape_both_faces_for_a_speck():
+    """A speck seen from all round is a free-standing piece, not a wall to tape on both faces;
+    a thin partition seen from both rooms still is."""
+    speck = _sheet_facts(room(blobs=[(15, 20)]), (15, 20))
+    text = " ".join(v for _, v in speck)
+    assert "tape both faces" not in text
+    assert "free-standing speck or piece of furniture, not a wall to tape" in text
+    wall = [(r, 20) for r in range(2, 28) if not 13 <= r <= 16]  # a partition with a door
+    partition = _sheet_facts(room(blobs=wall), (8, 20))
+    text = " ".join(v for _, v in partition)
+    assert "tape both faces" in text and "free-standing" not in text
