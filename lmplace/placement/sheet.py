@@ -9,17 +9,19 @@ overview an embedded SVG, the crops PNG), the figures beside them, and the expor
 (:mod:`lmplace.placement.exports`).
 
 Every figure is drawn in the **map frame** (x right, y up) whatever the raster's yaw: the native
-cells become polygons through :meth:`Raster.to_map` (:func:`cell_rectangles` merges each wall
-into few rectangles), so mount points, normals and the "faces yaw" of the text all agree with
-the picture.
+cells become paths through :meth:`Raster.to_map` (:func:`cell_outlines`: one compound path
+per layer, each straight run of a wall's outline one segment), so mount points, normals and
+the "faces yaw" of the text all agree with the picture.
 """
 
 from __future__ import annotations
 
 import base64
+import dataclasses
 import html
 import io
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,7 +32,7 @@ from lmplace.placement.landmarks import LandmarkRecord, Layout
 from lmplace.placement.mounts import MountOptions, MountPoint, WallEnd, mount_points, wall_ends
 
 __all__ = ["Sheet", "SheetEntry", "build_sheet", "render_html", "write_sheet", "tolerance_of",
-           "write_pdf", "sheet_pages", "sheet_images", "cell_rectangles", "PAPER_IN",
+           "write_pdf", "sheet_pages", "sheet_images", "cell_outlines", "PAPER_IN",
            "PAGE_MARGIN_IN", "stripe_offset_m"]
 
 CROP_HALF_M = 2.0
@@ -137,44 +139,77 @@ def build_sheet(map_, layout: Layout, *, sensor=None, n_theta: int = 4,
 
 # -- vector walls ----------------------------------------------------------------------------
 
-def cell_rectangles(mask: np.ndarray) -> np.ndarray:
-    """Cover the true cells of a boolean ``(rows, cols)`` mask with disjoint rectangles.
+#: Matplotlib path codes (``matplotlib.path.Path``), here to keep the import lazy.
+_MOVETO, _LINETO, _CLOSEPOLY = 1, 2, 79
 
-    Each row's runs of true cells are merged with the identical runs of the rows above them, so
-    a straight wall of any length is one rectangle. Returns ``(n, 4)`` int64 rows
-    ``(row0, row1, col0, col1)``, half-open (cells ``row0 <= r < row1``, ``col0 <= c < col1``).
+
+def cell_outlines(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The boundary of the true cells of a boolean ``(rows, cols)`` mask as one compound path.
+
+    Every cell side between a true cell and a false one (or the mask's edge) is a directed edge
+    with the true cell on its left; the edges are chained into closed loops (outer contours
+    counter-clockwise, holes clockwise) and each straight run becomes one segment. Filled with
+    the nonzero (or even-odd) rule the path covers exactly the true cells: the winding number is
+    1 inside them and 0 elsewhere, however the loops are split at cells that touch only by a
+    corner. A straight wall of any length is 4 vertices; a whole floor's walls one path instead
+    of thousands of rectangles (the sheet's overview, docs/installing.md).
+
+    Returns ``(vertices, codes)``: ``(n, 2)`` float64 vertices in cell units (x = column,
+    y = row, the cell ``(r, c)`` spans ``[c, c + 1] x [r, r + 1]``) and ``(n,)`` uint8
+    ``matplotlib.path.Path`` codes (MOVETO, LINETO..., CLOSEPOLY per loop).
     """
     mask = np.asarray(mask, dtype=bool)
     if mask.ndim != 2:
         raise ValueError(f"mask must be 2-D, got shape {mask.shape}")
-    rows = mask.shape[0]
-    padded = np.zeros((rows, mask.shape[1] + 2), dtype=np.int8)
-    padded[:, 1:-1] = mask
-    steps = np.diff(padded, axis=1)
-    open_runs: dict[tuple[int, int], int] = {}  # (col0, col1) -> first row
-    out: list[tuple[int, int, int, int]] = []
-    for r in range(rows + 1):
-        if r < rows:
-            starts = np.flatnonzero(steps[r] == 1)
-            stops = np.flatnonzero(steps[r] == -1)
-            runs = set(zip(starts.tolist(), stops.tolist(), strict=True))
-        else:
-            runs = set()
-        for run in [k for k in open_runs if k not in runs]:
-            out.append((open_runs.pop(run), r, run[0], run[1]))
-        for run in runs:
-            open_runs.setdefault(run, r)
-    return np.array(sorted(out), dtype=np.int64).reshape(-1, 4)
-
-
-def _cell_polygons(raster, rects: np.ndarray, row_off: int = 0, col_off: int = 0) -> np.ndarray:
-    """Map-frame corner polygons ``(n, 4, 2)`` of raster-cell rectangles (yaw respected)."""
-    res = raster.resolution_m
-    r0, r1 = (rects[:, 0] + row_off) * res, (rects[:, 1] + row_off) * res
-    c0, c1 = (rects[:, 2] + col_off) * res, (rects[:, 3] + col_off) * res
-    local = np.stack([np.stack([c0, r0], -1), np.stack([c1, r0], -1),
-                      np.stack([c1, r1], -1), np.stack([c0, r1], -1)], axis=1)
-    return raster.to_map(local)
+    rows, cols = mask.shape
+    pad = np.zeros((rows + 2, cols + 2), dtype=bool)
+    pad[1:-1, 1:-1] = mask
+    inner = pad[1:-1, 1:-1]
+    starts, ends = [], []
+    # (neighbour that must be false, start corner, end corner), corners as (dx, dy) offsets
+    for nb, (sx, sy), (ex, ey) in ((pad[:-2, 1:-1], (0, 0), (1, 0)),    # bottom side
+                                   (pad[1:-1, 2:], (1, 0), (1, 1)),     # right side
+                                   (pad[2:, 1:-1], (1, 1), (0, 1)),     # top side
+                                   (pad[1:-1, :-2], (0, 1), (0, 0))):   # left side
+        r, c = np.nonzero(inner & ~nb)
+        starts.append(np.stack([c + sx, r + sy], 1))
+        ends.append(np.stack([c + ex, r + ey], 1))
+    start, end = np.concatenate(starts), np.concatenate(ends)
+    if len(start) == 0:
+        return np.zeros((0, 2)), np.zeros(0, dtype=np.uint8)
+    width = cols + 1
+    start_key = start[:, 1] * width + start[:, 0]
+    end_key = end[:, 1] * width + end[:, 0]
+    order = np.argsort(start_key, kind="stable")
+    first = np.searchsorted(start_key[order], end_key)  # an edge leaving where each one ends
+    # at a corner two cells share diagonally two edges leave: the second goes to the other
+    # edge that arrives there (any pairing keeps the winding numbers)
+    taken = np.zeros(len(start), dtype=bool)
+    nxt = np.empty(len(start), dtype=np.int64)
+    for e in np.argsort(end_key, kind="stable"):
+        k = first[e]
+        if taken[order[k]]:
+            k += 1
+        taken[order[k]] = True
+        nxt[e] = order[k]
+    seen = np.zeros(len(start), dtype=bool)
+    verts, codes = [], []
+    for e0 in range(len(start)):
+        if seen[e0]:
+            continue
+        loop = []
+        e = e0
+        while not seen[e]:
+            seen[e] = True
+            loop.append(e)
+            e = nxt[e]
+        p = start[loop].astype(np.float64)
+        d = end[loop] - start[loop]
+        keep = np.any(d != np.roll(d, 1, axis=0), axis=1)  # where the direction turns
+        p = p[keep]
+        verts.append(np.vstack([p, p[:1]]))
+        codes.append(np.r_[_MOVETO, np.full(len(p) - 1, _LINETO), _CLOSEPOLY].astype(np.uint8))
+    return np.concatenate(verts), np.concatenate(codes)
 
 
 _FREE_COLOUR = "#eef2f6"
@@ -182,13 +217,20 @@ _UNKNOWN_COLOUR = "#d4d4d4"
 _WALL_COLOUR = "#111111"
 
 
-def _draw_walls(ax, grid, window=None, *, free: bool = True, unknown: bool = False) -> None:
-    """The native map as vector polygons in the map frame (walls black, free space pale).
+def _draw_walls(ax, grid, window=None, *, free: bool = True, unknown: bool = False,
+                floor_image: bool = False) -> None:
+    """The native map in the map frame: walls black vectors over a pale floor.
 
-    ``window`` ``((x0, y0), (x1, y1))`` (map frame) limits it to the raster cells that can
-    appear in that box, whatever the raster's yaw.
+    Each layer is one compound path (:func:`cell_outlines`): unknown cells grey, free cells
+    pale, the walls black on top. With ``floor_image`` the pale floor is instead one image at
+    native resolution, drawn unsmoothed (``interpolation="none"``: a vector backend embeds the
+    pixels as they are and scales them crisply) under the vector walls: on a scanned floor the
+    free space's outline has more vertices than the walls (Intel: 20k against 16k), and it
+    carries nothing the installer measures. ``window`` ``((x0, y0), (x1, y1))`` (map frame)
+    limits the drawing to the raster cells that can appear in that box, whatever the yaw.
     """
-    from matplotlib.collections import PolyCollection
+    from matplotlib.collections import PathCollection
+    from matplotlib.path import Path as MplPath
 
     from lmplace.maps.grid import FREE as FREE_CELL
     from lmplace.maps.grid import OCCUPIED as OCC_CELL
@@ -206,17 +248,30 @@ def _draw_walls(ax, grid, window=None, *, free: bool = True, unknown: bool = Fal
     cells = grid.cells[r0:r1, c0:c1]
     layers = []
     if unknown:
-        layers.append((~np.isin(cells, (FREE_CELL, OCC_CELL)), _UNKNOWN_COLOUR))
-    if free:
-        layers.append((cells == FREE_CELL, _FREE_COLOUR))
-    layers.append((cells == OCC_CELL, _WALL_COLOUR))
-    for mask, colour in layers:
-        rects = cell_rectangles(mask)
-        if len(rects):
-            # an edge of the face colour closes the hairline seams between touching rectangles
-            ax.add_collection(PolyCollection(_cell_polygons(r, rects, r0, c0), facecolors=colour,
-                                             edgecolors=colour, linewidths=0.25,
-                                             rasterized=False))
+        layers.append((~np.isin(cells, (FREE_CELL, OCC_CELL)), _UNKNOWN_COLOUR, "unknown"))
+    if free and floor_image:
+        from matplotlib.colors import to_rgba
+
+        from lmplace.maps.figures import raster_imshow
+
+        rgba = np.zeros((*cells.shape, 4))
+        rgba[cells == FREE_CELL] = to_rgba(_FREE_COLOUR)
+        ox, oy = r.to_map(np.array([c0, r0]) * r.resolution_m)  # the window's first cell
+        sub = dataclasses.replace(r, origin_x_m=float(ox), origin_y_m=float(oy),
+                                  rows=cells.shape[0], cols=cells.shape[1])
+        raster_imshow(ax, rgba, sub, interpolation="none", zorder=0.9, label="floor")
+    elif free:
+        layers.append((cells == FREE_CELL, _FREE_COLOUR, "free"))
+    layers.append((cells == OCC_CELL, _WALL_COLOUR, "walls"))
+    for mask, colour, label in layers:
+        verts, codes = cell_outlines(mask)
+        if not len(verts):
+            continue
+        local = (verts + [c0, r0]) * r.resolution_m
+        path = MplPath(r.to_map(local), codes)
+        # an edge of the face colour, a hair wide, closes the antialiasing seam between layers
+        ax.add_collection(PathCollection([path], facecolors=colour, edgecolors=colour,
+                                         linewidths=0.25, rasterized=False, label=label))
 
 
 def _known_bounds(grid) -> tuple[float, float, float, float]:
@@ -306,7 +361,7 @@ def _plan_axes(ax, sheet: Sheet, *, fontsize: float = 8) -> None:
     ax.set_aspect("equal", adjustable="box")
     ax.set_xticks([])
     ax.set_yticks([])
-    _draw_walls(ax, grid)
+    _draw_walls(ax, grid, floor_image=True)
     arrow = span / 40
     for e in sheet.entries:
         if e.mount is None:
@@ -340,8 +395,15 @@ def overview_figure(sheet: Sheet, width_in: float = 10.0):
     return fig
 
 
+_SVG_PATH_DATA = re.compile(rb' d="[^"]*"')
+_SVG_LONG_NUMBER = re.compile(rb"(\d\.\d\d)\d+")
+
+
 def overview_svg(sheet: Sheet) -> bytes:
-    return _save(overview_figure(sheet), "svg")
+    """The overview plan as SVG, its path coordinates cut to two decimals (under 0.01 pt,
+    0.004 mm on the page; Matplotlib writes six, a third of the file on a scanned floor)."""
+    svg = _save(overview_figure(sheet), "svg")
+    return _SVG_PATH_DATA.sub(lambda m: _SVG_LONG_NUMBER.sub(rb"\1", m.group(0)), svg)
 
 
 def _crop_axes(ax, sheet: Sheet, entry: SheetEntry, half_m: float, *,

@@ -119,7 +119,13 @@ def test_sheet_html_validates_and_lists_every_landmark(placed):
     overview, *crops = html.images  # self-contained: the plan an SVG, the crops PNG
     assert overview["src"].startswith("data:image/svg+xml;base64,") and overview.get("alt")
     svg = base64.b64decode(overview["src"].split(",", 1)[1])
-    assert b"<svg" in svg[:400] and b"<image" not in svg  # vectors, no embedded raster
+    assert b"<svg" in svg[:400]
+    # walls and landmarks are vectors; the pale floor under them is one unsmoothed image at
+    # the map's native resolution (not the working grid's blocks)
+    images = re.findall(rb"<image [^>]*>", svg)
+    assert len(images) == 1 and b"image-rendering:pixelated" in images[0]
+    assert b'width="65" height="30"' in images[0]  # the 13 x 6 plan at 0.1 m: 65 x 30 px
+    assert svg.count(b"<path") > 5
     for img in crops:
         assert img["src"].startswith("data:image/png;base64,") and img.get("alt")
         assert base64.b64decode(img["src"].split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"

@@ -30,7 +30,7 @@ from lmplace.placement.sheet import (
     _figure,
     _table_pages,
     build_sheet,
-    cell_rectangles,
+    cell_outlines,
     sheet_pages,
     write_pdf,
 )
@@ -88,23 +88,61 @@ def sheet13():
 
 # -- vector walls ----------------------------------------------------------------------------
 
+def winding_numbers(verts, codes, points) -> np.ndarray:
+    """The slow obvious reference: the winding number of a compound path about each point
+    (the sum over its loops of the signed crossings of a ray to +x)."""
+    w = np.zeros(len(points), dtype=int)
+    starts = np.flatnonzero(codes == 1)
+    for s0, s1 in zip(starts, [*starts[1:], len(codes)][:len(starts)], strict=True):
+        loop = verts[s0:s1 - 1]  # the CLOSEPOLY vertex repeats the first
+        for (x0, y0), (x1, y1) in zip(loop, np.roll(loop, -1, axis=0), strict=True):
+            for k, (px, py) in enumerate(points):
+                if (y0 <= py < y1 or y1 <= py < y0) and \
+                        x0 + (py - y0) * (x1 - x0) / (y1 - y0) > px:
+                    w[k] += 1 if y1 > y0 else -1
+    return w
+
+
+def inside_path(path, point) -> bool:
+    """Even-odd over the loops of a compound path (``Path.contains_point`` takes the union of
+    its subpaths, so it sees no holes)."""
+    from matplotlib.path import Path
+
+    return sum(Path(p, closed=True).contains_point(point)
+               for p in path.to_polygons(closed_only=True)) % 2 == 1
+
+
 @settings(max_examples=60, deadline=None)
 @given(st.integers(1, 12), st.integers(1, 12), st.integers(0, 2 ** 31 - 1))
-def test_cell_rectangles_cover_the_mask_exactly_once(rows, cols, seed):
+def test_cell_outlines_wind_once_round_every_true_cell(rows, cols, seed):
     mask = np.random.default_rng(seed).random((rows, cols)) < 0.5
-    rects = cell_rectangles(mask)
-    painted = np.zeros(mask.shape, dtype=int)
-    for r0, r1, c0, c1 in rects:  # the slow obvious reference: paint every rectangle
-        assert r0 < r1 and c0 < c1
-        painted[r0:r1, c0:c1] += 1
-    assert np.array_equal(painted, mask.astype(int))
+    verts, codes = cell_outlines(mask)
+    r, c = np.mgrid[0:rows, 0:cols]
+    centres = np.stack([c.ravel() + 0.5, r.ravel() + 0.5], 1)
+    assert np.array_equal(winding_numbers(verts, codes, centres).reshape(mask.shape),
+                          mask.astype(int))
+    # what a renderer fills (nonzero rule): the true cells, and nothing else
+    from matplotlib.path import Path
+
+    path = Path(verts, codes)
+    assert [inside_path(path, p) for p in centres] == mask.ravel().tolist()
+    # no vertex in the middle of a straight run
+    for s0 in np.flatnonzero(codes == 1):
+        s1 = s0 + int(np.argmax(codes[s0:] == 79))
+        loop = verts[s0:s1]
+        d = np.diff(np.vstack([loop, loop[:1]]), axis=0)
+        assert not np.any(np.all(d == np.roll(d, 1, axis=0), axis=1))
 
 
-def test_a_straight_wall_is_one_rectangle():
-    cells = building_cells() == OCCUPIED
-    rects = cell_rectangles(cells)
-    assert [5, 9, 5, 185] in rects.tolist()  # the bottom wall, 180 pixels long
-    assert len(rects) < 20  # a few per wall, not one per pixel
+def test_a_straight_wall_is_four_vertices():
+    cells = np.zeros((20, 200), dtype=bool)
+    cells[5:9, 5:185] = True  # a wall 180 pixels long
+    verts, codes = cell_outlines(cells)
+    assert codes.tolist() == [1, 2, 2, 2, 79]
+    assert sorted(map(tuple, verts[:4].tolist())) == [(5, 5), (5, 9), (185, 5), (185, 9)]
+    walls = building_cells() == OCCUPIED  # outer ring, dividing wall with a door, a pillar
+    verts, codes = cell_outlines(walls)
+    assert len(verts) < 40  # a few per wall, not one per pixel
 
 
 # -- the PDF ---------------------------------------------------------------------------------
@@ -239,15 +277,13 @@ def test_a_yawed_map_gives_the_same_cards(sheet13, yaw_rad):
 
 
 def test_the_plan_of_a_yawed_map_is_drawn_in_the_map_frame():
-    from matplotlib.collections import PolyCollection
-
     yaw = math.pi / 2
     map_ = building(yaw)
     sheet = build_sheet(map_, layout_of(mounts_on(map_, 3)))
     fig = sheet_pages(sheet, "a4")[0]
     ax = fig.axes[0]
-    walls = [c for c in ax.collections if isinstance(c, PolyCollection)
-             and np.allclose(c.get_facecolor()[0][:3], 0.0667, atol=0.01)]
+    walls = [c for c in ax.collections if c.get_label() == "walls"]
+    assert np.allclose(walls[0].get_facecolor()[0][:3], 0.0667, atol=0.01)
     assert walls
     xy = np.concatenate([p.vertices for p in walls[0].get_paths()])
     # rotated by 90°: the 9 m side runs along y, the 6 m side along x
@@ -259,8 +295,8 @@ def test_the_plan_of_a_yawed_map_is_drawn_in_the_map_frame():
     for m in (e.mount for e in sheet.entries):  # every mount lies on a drawn wall's face
         p, n = np.array([m.x_m, m.y_m]), np.array([m.normal_x, m.normal_y])
         behind, ahead = p - 0.3 * NATIVE_M * n, p + 0.3 * NATIVE_M * n
-        assert any(path.contains_point(behind) for path in paths)
-        assert not any(path.contains_point(ahead) for path in paths)
+        assert any(inside_path(path, behind) for path in paths)
+        assert not any(inside_path(path, ahead) for path in paths)
 
 
 def _yawed_copy(path, yaw_rad, tmp_path):
