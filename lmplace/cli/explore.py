@@ -10,10 +10,12 @@ from lmplace.cli._common import (
     BeamsOption,
     FovOption,
     HeadingsOption,
+    IncidenceOption,
     MapArgument,
     MapKindOption,
     MaxRangeOption,
     ResolutionOption,
+    SeparationOption,
     load_map,
     make_sensor,
     progress_bar,
@@ -57,12 +59,25 @@ def explore_command(
     fov_deg: float = FovOption,
     beams: int = BeamsOption,
     max_range: float = MaxRangeOption,
+    sensor_name: str = typer.Option(
+        "likelihood-field", "--sensor", help="likelihood-field (the laser), or a landmark-only "
+        "sensor (reflector): then a layer of reflectors seen and ambiguous places is added; "
+        "U_n, Suggest and Auto stay the laser's."),
+    min_visible: int = typer.Option(3, "--min-visible", help="Reflector layer: reflectors "
+                                    "every place must see."),
+    reflector_range: float = typer.Option(None, "--reflector-range",
+                                          help="Reflector layer: the scanner's reflector "
+                                               "range, metres (default: the sensor's, 30)."),
+    incidence_limit_deg: float = IncidenceOption,
+    min_separation_deg: float = SeparationOption,
 ) -> None:
     """Try layouts live in the browser: http://127.0.0.1:PORT/ until Ctrl-C."""
     from lmplace.errors import InputError
     from lmplace.explore import build_explorer, make_server
     from lmplace.placement.landmarks import read_landmarks
 
+    reflector = _reflector_sensor(sensor_name, min_visible, reflector_range,
+                                  incidence_limit_deg, min_separation_deg)
     server = make_server(None, out, port=port, verbose=verbose)  # a busy port fails first
     try:
         map_ = load_map(map_path, map_kind, resolution)
@@ -77,7 +92,8 @@ def explore_command(
                     epsilon=epsilon, tau=tau, progress=lambda done, total: advance(done, total),
                     meta={"map": str(map_path), "working_resolution_m": resolution},
                     mount_options=mount_options(mount_height, stripe_hits, detection_range,
-                                                laser_resolution_deg, stripe_height))
+                                                laser_resolution_deg, stripe_height),
+                    reflector_sensor=reflector, min_visible=min_visible)
             except InputError as exc:  # name the layout file a bad starting site came from
                 if exc.field != "landmarks" or landmarks is None:
                     raise
@@ -94,3 +110,32 @@ def explore_command(
                           f"(into {out}/)") from None
     finally:
         server.server_close()
+
+
+def _reflector_sensor(name: str, min_visible: int, range_m, incidence_limit_deg,
+                      min_separation_deg):
+    """The reflector layer's sensor for ``--sensor NAME`` (None for a beam sensor, the
+    explorer's own); the reflector flags refused in one line without a landmark-only sensor."""
+    from lmplace.cli._common import landmark_only, reflector_options
+    from lmplace.errors import InputError
+    from lmplace.registry import get_registry
+    from lmplace.validation import check_number, check_whole
+
+    registry = get_registry()
+    check_whole(min_visible, "--min-visible", minimum=1)
+    if not landmark_only(name):
+        if name != "likelihood-field":
+            raise InputError(f"expected likelihood-field or a landmark-only sensor "
+                             f"(reflector), got {name!r}", field="--sensor")
+        for flag, value in (("--reflector-range", range_m),
+                            ("--incidence-limit-deg", incidence_limit_deg),
+                            ("--min-separation-deg", min_separation_deg)):
+            if value is not None:
+                raise InputError(f"{flag} is for the reflector layer: add --sensor reflector",
+                                 field=flag)
+        return None
+    options = reflector_options(name, incidence_limit_deg, min_separation_deg)
+    if range_m is not None:
+        options["max_range_m"] = check_number(range_m, "--reflector-range", positive=True)
+    return registry.create("sensor", name, **options)
+

@@ -10,6 +10,7 @@ GET      ``/api/state``              layout, per-state ``U_n``, average, minimum
 GET      ``/api/version``            layout version (other pages poll it)
 GET      ``/api/confusions?state=I`` ``U_n`` of state ``I`` and the states it is confused with
 GET      ``/api/mount?site=S``       mount point, stripe and wall ends of a landmark at site ``S``
+GET      ``/api/reflector?cell=C``   reflector layer: what the worst place of cell ``C`` sees, why
 POST     ``/api/landmarks``          ``{"site": S}``: add a landmark
 DELETE   ``/api/landmarks/S``        remove the landmark at site ``S``
 POST     ``/api/undo``, ``/api/redo``
@@ -214,6 +215,8 @@ class _Handler(BaseHTTPRequestHandler):
             "/api/confusions": {"GET": lambda: self._json(200, st.confusions(
                 self._query_int("state")))},
             "/api/mount": {"GET": lambda: self._json(200, st.mount(self._query_int("site")))},
+            "/api/reflector": {"GET": lambda: self._json(200, st.reflector_place(
+                self._query_int("cell")))},
             "/api/landmarks": {"POST": lambda: self._json(200, st.add(
                 self._field(body(), "site")))},
             "/api/undo": {"POST": lambda: (body(), self._json(200, st.undo()))},

@@ -127,16 +127,23 @@ class ExplorerState:
     mount_options : MountOptions, optional
         How mount points and stripes are sized (:meth:`mount`, :meth:`export`); default
         :class:`~lmplace.placement.mounts.MountOptions`.
+    reflector_layer : ReflectorLayer, optional
+        For a landmark-only sensor (``lmplace explore --sensor reflector``): every snapshot
+        also carries the layout's coverage and constellation ambiguity
+        (:class:`lmplace.explore.reflector.ReflectorLayer`), :meth:`reflector_place` the
+        hover panel of a place.
     """
 
     def __init__(self, problem: PlacementProblem, landmark_ids: Sequence[int] = (), *,
-                 epsilon: float = 1.0, meta: dict | None = None, mount_options=None):
+                 epsilon: float = 1.0, meta: dict | None = None, mount_options=None,
+                 reflector_layer=None):
         if not hasattr(problem.engine, "n_pairs"):
             raise InputError("the explorer needs the fast engine", field="engine")
         self.problem = problem
         self.epsilon = float(GreedyPlacer(epsilon=epsilon).epsilon)
         self.meta = dict(meta or {})
         self.mount_options = mount_options
+        self.reflector_layer = reflector_layer
         self._existing = tuple(int(s) for s in problem.existing_ids)
         self._candidates = {int(s) for s in problem.candidates.ids}
         self._lock = threading.Lock()
@@ -276,6 +283,8 @@ class ExplorerState:
             "epsilon": self.epsilon,
             "pairs": int(p.engine.n_pairs),
             "native": native_payload(getattr(p.map, "grid", None)),
+            "reflector": None if self.reflector_layer is None else
+            self.reflector_layer.static_payload(),
         }
 
     def mount(self, site) -> dict[str, Any]:
@@ -333,6 +342,8 @@ class ExplorerState:
             "can_redo": self._position < len(self._history) - 1,
             "engine_seconds": self.last_change_seconds,
         }
+        if self.reflector_layer is not None:
+            snap["reflector"] = self.reflector_layer.payload((*self._existing, *self._layout))
         self._last_snapshot = snap
         return snap
 
@@ -377,6 +388,16 @@ class ExplorerState:
                 "heading_deg": float(np.degrees(st.theta[i])), "u_n": u_n,
                 "self_share": self_share, "pairs": int(len(tilde)),
                 "n_confusers": int(others.sum()), "confused_with": listed}
+
+    def reflector_place(self, cell) -> dict[str, Any]:
+        """The reflector layer's hover panel for working cell ``cell`` under the current layout
+        (:meth:`lmplace.explore.reflector.ReflectorLayer.place_at_cell`)."""
+        if self.reflector_layer is None:
+            raise InputError("this explorer has no reflector layer (start it with --sensor "
+                             "reflector)", field="cell")
+        c = check_site(cell, field="cell")
+        layout = tuple(lm["site"] for lm in self._last_snapshot["landmarks"])  # as drawn
+        return self.reflector_layer.place_at_cell((*self._existing, *layout), c)
 
     # -- public: changing the layout ------------------------------------------------------
     def add(self, site) -> dict[str, Any]:
@@ -558,7 +579,8 @@ def build_explorer(map, sensor=None, *, objective: str = "avg", n_theta: int = 4
                    tau: float = 1e-12, weights=None,
                    progress: Callable[[int, int], None] | None = None,
                    meta: dict | None = None, registry=None,
-                   mount_options=None) -> ExplorerState:
+                   mount_options=None, reflector_sensor=None,
+                   min_visible: int = 3) -> ExplorerState:
     """Build the problem and the fast engine for ``map`` and wrap them in an explorer state.
 
     Parameters
@@ -580,6 +602,9 @@ def build_explorer(map, sensor=None, *, objective: str = "avg", n_theta: int = 4
         ``progress(rows_done, rows_total)`` while the engine screens pairs.
     mount_options : MountOptions, optional
         Mount point and stripe sizing of the page's mounts and of Export.
+    reflector_sensor : SensorModel, optional
+        A landmark-only sensor: adds the reflector layer (coverage of ``min_visible``
+        reflectors, constellation ambiguity; :mod:`lmplace.explore.reflector`).
     """
     from lmplace.registry import get_registry
 
@@ -589,5 +614,10 @@ def build_explorer(map, sensor=None, *, objective: str = "avg", n_theta: int = 4
         map, sensor, objective=registry.create("objective", objective), engine="fast",
         n_theta=n_theta, normalization=normalization, existing_ids=existing_ids,
         weights=weights, engine_options={"tau": tau, "progress": progress})
+    layer = None
+    if reflector_sensor is not None:
+        from lmplace.explore.reflector import ReflectorLayer
+
+        layer = ReflectorLayer(map, reflector_sensor, n_theta=n_theta, min_visible=min_visible)
     return ExplorerState(problem, landmark_ids, epsilon=epsilon, meta=meta,
-                         mount_options=mount_options)
+                         mount_options=mount_options, reflector_layer=layer)

@@ -33,7 +33,7 @@ from lmplace.placement.mounts import MountOptions, MountPoint, WallEnd, mount_po
 
 __all__ = ["Sheet", "SheetEntry", "build_sheet", "render_html", "write_sheet", "tolerance_of",
            "write_pdf", "sheet_pages", "sheet_images", "cell_outlines", "PAPER_IN",
-           "PAGE_MARGIN_IN", "stripe_offset_m"]
+           "PAGE_MARGIN_IN", "stripe_offset_m", "is_reflector_layout"]
 
 CROP_HALF_M = 2.0
 
@@ -47,6 +47,7 @@ class SheetEntry:
     mount: MountPoint | None
     ends: tuple[WallEnd, WallEnd] | None
     computed: bool  # the mount was computed here (the layout had none)
+    reflector: bool = False  # a retro-reflector of a reflector layout, not a stripe of tape
 
     @property
     def installed(self) -> bool:
@@ -56,8 +57,9 @@ class SheetEntry:
     def stripe_offset_m(self) -> float:
         """Where the stripe's centre goes, metres to the installer's right of the mount point:
         0 unless a wall end is nearer than half the stripe; then slid to fit, or centred on the
-        straight wall when the wall is shorter than the stripe."""
-        return stripe_offset_m(self.mount, self.ends)
+        straight wall when the wall is shorter than the stripe. 0 for a reflector (it goes at
+        its mount point)."""
+        return 0.0 if self.reflector else stripe_offset_m(self.mount, self.ends)
 
 
 def stripe_offset_m(mount: MountPoint | None, ends: tuple[WallEnd, WallEnd] | None) -> float:
@@ -81,6 +83,18 @@ class Sheet:
     entries: list[SheetEntry]
     title: str = "Landmark installation sheet"
     notes: list[str] = field(default_factory=list)
+    reflector: bool = False  # the layout is a reflector scanner's (cards per reflector)
+
+    @property
+    def noun(self) -> str:
+        """What the sheet installs: ``"Reflector"`` or ``"Landmark"``."""
+        return "Reflector" if self.reflector else "Landmark"
+
+
+def is_reflector_layout(layout: Layout) -> bool:
+    """Whether ``layout`` was placed for a landmark-only reflector scanner (its ``sensor``
+    key, written by ``lmplace place --sensor reflector``, names the reflector plugin)."""
+    return str(layout.meta.get("sensor", "")).split("(")[0].strip() == "reflector"
 
 
 def tolerance_of(record: LandmarkRecord) -> str | None:
@@ -102,12 +116,15 @@ def tolerance_of(record: LandmarkRecord) -> str | None:
 
 
 def build_sheet(map_, layout: Layout, *, sensor=None, n_theta: int = 4,
-                options: MountOptions | None = None) -> Sheet:
+                options: MountOptions | None = None, reflector: bool | None = None) -> Sheet:
     """Mount points and wall ends of every landmark of ``layout`` (already matched to ``map_``).
 
     Landmarks without a ``mount`` (older layouts, hand-written lists) get one computed from the
     ideal scans of ``sensor`` (default: ``likelihood-field`` with its defaults) and ``options``.
+    ``reflector`` (default: :func:`is_reflector_layout`) makes reflector cards: the reflector's
+    point, normal and mounting height, no stripe.
     """
+    reflector = is_reflector_layout(layout) if reflector is None else bool(reflector)
     if getattr(map_, "grid", None) is None:
         raise InputError("the installer sheet needs an occupancy-grid map (ROS map YAML)",
                          source=getattr(map_, "source", None))
@@ -129,11 +146,14 @@ def build_sheet(map_, layout: Layout, *, sensor=None, n_theta: int = 4,
     for number, r in enumerate(records, start=1):
         mount = r.mount if r.mount is not None else computed.get(r.id)
         ends = wall_ends(map_.grid, mount) if mount is not None else None
-        entries.append(SheetEntry(number, r, mount, ends, r.mount is None))
+        entries.append(SheetEntry(number, r, mount, ends, r.mount is None, reflector))
     bad = [e.number for e in entries if e.mount is None]
     if bad:
         notes.append(f"landmark(s) {', '.join(map(str, bad))}: no wall face seen by the sensor "
                      "(clutter); no mount point")
+    if reflector:
+        return Sheet(map_, layout, entries, title="Reflector installation sheet", notes=notes,
+                     reflector=True)
     return Sheet(map_, layout, entries, notes=notes)
 
 
@@ -390,7 +410,8 @@ def overview_figure(sheet: Sheet, width_in: float = 10.0):
     fig = _figure(width_in, max(3.0, min(1.4 * width_in, width_in * aspect)) + 0.5)
     ax = fig.add_axes((0.01, 0.01, 0.98, 0.98 - 0.4 / fig.get_figheight()))
     _plan_axes(ax, sheet)
-    ax.set_title(f"{len(sheet.entries)} landmarks, map frame (orange: to install, green: "
+    ax.set_title(f"{len(sheet.entries)} {sheet.noun.lower()}s, map frame (orange: to install, "
+                 "green: "
                  "installed; arrow: the face's outward normal)", fontsize=9)
     return fig
 
@@ -422,9 +443,13 @@ def _crop_axes(ax, sheet: Sheet, entry: SheetEntry, half_m: float, *,
         n = np.array([m.normal_x, m.normal_y])
         t = np.array([-n[1], n[0]])  # the installer's right, facing the wall
         c = centre + entry.stripe_offset_m * t
-        stripe = np.array([c - 0.5 * m.width_m * t, c + 0.5 * m.width_m * t]) + 0.03 * n
-        ax.plot(stripe[:, 0], stripe[:, 1], "-", color="tab:orange", lw=4, alpha=0.9,
-                solid_capstyle="butt", zorder=3, label=f"stripe {m.width_m:.2f} m")
+        if entry.reflector:  # the reflector, as wide as it is, on the face
+            ax.plot(*(centre + 0.05 * n), "s", color="tab:orange", ms=7, mec="black", mew=0.6,
+                    zorder=3, label=f"reflector {m.width_m:.2f} m")
+        else:
+            stripe = np.array([c - 0.5 * m.width_m * t, c + 0.5 * m.width_m * t]) + 0.03 * n
+            ax.plot(stripe[:, 0], stripe[:, 1], "-", color="tab:orange", lw=4, alpha=0.9,
+                    solid_capstyle="butt", zorder=3, label=f"stripe {m.width_m:.2f} m")
         ax.annotate("", xy=centre + 0.6 * n, xytext=centre, zorder=4,
                     arrowprops={"arrowstyle": "-|>", "color": "tab:blue", "lw": 1.5})
         ax.plot(*centre, "o", color="tab:red", ms=4, mec="black", mew=0.5, zorder=5)
@@ -485,7 +510,39 @@ def _fmt_end(end: WallEnd) -> str:
     return f"{end.distance_m:.2f} m to {end.kind}"
 
 
+def _reflector_facts(e: SheetEntry) -> list[tuple[str, str]]:
+    """A reflector's card: where it goes, which way it faces, how high; no stripe."""
+    m = e.mount
+    rows = [("site", f"{e.record.id} (working cell centre {e.record.x:.2f}, {e.record.y:.2f})")]
+    if e.installed:
+        rows.append(("status", "already installed (kept)"))
+    if m is None:
+        rows.append(("mount", "none: no wall face here"))
+        return rows
+    rows += [
+        ("reflector (map frame)", f"x = {m.x_m:.3f} m, y = {m.y_m:.3f} m"),
+        ("faces", f"yaw {math.degrees(m.yaw_rad):.1f}° (normal {m.normal_x:+.3f}, "
+                  f"{m.normal_y:+.3f}): its reflecting side towards the arrow"),
+        ("mounting height", f"{m.height_m:.2f} m above the floor (reflector centre, the "
+                            "scanner's plane)"),
+        ("size", f"{m.width_m:.2f} m × {m.stripe_height_m:.2f} m (or the reflector you use: "
+                 "its centre at the mount point)"),
+    ]
+    if e.ends is not None:
+        rows += [("along the wall, left", _fmt_end(e.ends[0])),
+                 ("along the wall, right", _fmt_end(e.ends[1]))]
+    tol = tolerance_of(e.record)
+    if tol is not None:
+        rows.append(("tolerance", tol))
+    if m.beams:
+        rows.append(("seen from", f"{m.beams} places, {m.range_min_m:.1f}-{m.range_max_m:.1f} m "
+                                  "away"))
+    return rows
+
+
 def _facts(sheet: Sheet, e: SheetEntry) -> list[tuple[str, str]]:
+    if e.reflector:
+        return _reflector_facts(e)
     m = e.mount
     rows = [("site", f"{e.record.id} (working cell centre {e.record.x:.2f}, {e.record.y:.2f})")]
     if e.installed:
@@ -586,7 +643,8 @@ def render_html(sheet: Sheet, *, images: dict[str, bytes] | None = None) -> str:
         parts += [f'<section class="landmark" id="landmark-{e.number}">',
                   f'<img src="{_data_uri("x.png", images[f"landmark-{e.number}.png"])}" '
                   f'alt="map around landmark {e.number}">',
-                  "<div>", f"<h2>Landmark {e.number}</h2>", '<table class="facts">', "<tbody>"]
+                  "<div>", f"<h2>{sheet.noun} {e.number}</h2>", '<table class="facts">',
+                  "<tbody>"]
         for key, value in _facts(sheet, e):
             cls = ' class="warn"' if key == "warning" else ""
             parts.append(f"<tr{cls}><th>{esc(key)}</th><td>{esc(value)}</td></tr>")
@@ -735,7 +793,8 @@ def _table_pages(sheet: Sheet, paper: str) -> list:
     pages = []
     for p in range(n_pages):
         fig = _page(paper)
-        title = "All landmarks" + (f" ({p + 1} of {n_pages})" if n_pages > 1 else "")
+        title = f"All {sheet.noun.lower()}s" + (f" ({p + 1} of {n_pages})" if n_pages > 1
+                                                else "")
         fig.text(m / w_in, 1 - m / h_in, title, fontsize=12, weight="bold", va="top")
         y = m + 0.45
         x = m + 0.03
@@ -787,7 +846,7 @@ def _card(fig, sheet: Sheet, entry: SheetEntry, top_in: float, height_in: float)
             break
         fontsize -= 0.5
     y = top_in + pad
-    fig.text(x_key / w_in, 1 - y / h_in, f"Landmark {entry.number}", fontsize=11,
+    fig.text(x_key / w_in, 1 - y / h_in, f"{sheet.noun} {entry.number}", fontsize=11,
              weight="bold", va="top")
     y += 0.3
     for key, values in wrapped:
@@ -811,7 +870,7 @@ def _card_pages(sheet: Sheet, paper: str) -> list:
     for p in range(n_pages):
         fig = _page(paper)
         chunk = entries[p * CARDS_PER_PAGE:(p + 1) * CARDS_PER_PAGE]
-        fig.text(m / w_in, 1 - m / h_in, f"Landmarks {chunk[0].number}–{chunk[-1].number} "
+        fig.text(m / w_in, 1 - m / h_in, f"{sheet.noun}s {chunk[0].number}–{chunk[-1].number} "
                  f"(page {p + 1} of {n_pages}; facing the wall: left and right)",
                  fontsize=9, weight="bold", va="top")
         for k, e in enumerate(chunk):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import json
 import re
 import shutil
 import subprocess
@@ -229,3 +230,38 @@ def test_sheet_pdf_paper_sizes_and_no_pdf(placed, capsys):
                  "--paper", "a3"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--paper" in err[0] and "a4" in err[0]
+
+
+def test_a_reflector_layout_gets_reflector_cards(placed, capsys):
+    """``place --sensor reflector --objective coverage`` then ``sheet``: one card per reflector
+    with its point, the way it faces and its mounting height; no stripe, in the HTML and the
+    PDF."""
+    tmp, map_yaml = placed
+    out = tmp / "refl-place"
+    assert main(["place", str(map_yaml), "--sensor", "reflector", "--objective", "coverage",
+                 "--min-visible", "3", "--out", str(out)]) == 0
+    layout = yaml.safe_load((out / "landmarks.yaml").read_text())
+    n = len(layout["landmarks"])
+    assert n >= 3 and layout["sensor"].startswith("reflector")
+    sheet = run_sheet(tmp, map_yaml, out / "landmarks.yaml", "refl-sheet")
+    html = parse(sheet / "sheet.html")
+    assert html.headings[0] == "Reflector installation sheet"
+    assert [h for h in html.headings if h.split()[-1].isdigit()] == \
+        [f"Reflector {i}" for i in range(1, n + 1)]
+    assert html.rows.count("mounting height") == n and html.rows.count("faces") == n
+    for entry in layout["landmarks"]:
+        m = entry["mount"]
+        assert f"x = {m['x']:.3f} m, y = {m['y']:.3f} m" in html.rows
+        assert f"{m['height_m']:.2f} m above the floor (reflector centre, the scanner's " \
+            "plane)" in html.rows
+    text = " ".join(html.rows)
+    assert "stripe" not in text and "tape both faces" not in text
+    geo = json.loads((sheet / "landmarks.geojson").read_text())
+    points = [f for f in geo["features"] if f["geometry"]["type"] == "Point"]
+    assert [p["geometry"]["coordinates"] for p in points] == \
+        [pytest.approx([e["mount"]["x"], e["mount"]["y"]]) for e in layout["landmarks"]]
+    if shutil.which("pdftotext"):
+        pdf = subprocess.run(["pdftotext", "-layout", str(sheet / "sheet.pdf"), "-"],
+                             capture_output=True, text=True, check=True).stdout
+        assert "All reflectors" in pdf and "Reflector 1" in pdf and "mounting height" in pdf
+        assert "stripe" not in pdf

@@ -10,7 +10,7 @@ const app = {
   view: { k: 10, cx: 0, cy: 0 }, // pixels per metre; the map-frame point at the stage centre
   W: 600, H: 400, redraws: 0, updates: 0, clickStart: null, lastClickMs: null,
   hoverCell: -1, hoverState: null, hoverConf: null, hoverSeq: 0, mouse: null,
-  suggestions: [], selected: null, mounts: new Map(),
+  suggestions: [], selected: null, mounts: new Map(), layer: "uniqueness",
   queue: Promise.resolve(), pending: 0, drag: null,
 };
 window.lmplace = app; // tests read state, geometry and timings from here
@@ -131,6 +131,13 @@ function setupMap(map) {
   map.siteAt = new Map();
   map.candidates.forEach((s, k) => map.siteAt.set(map.candidate_cells[k], s));
   map.existingAt = new Set(map.existing_cells);
+  if (map.reflector) { // a landmark-only sensor: the reflector layer, shown first
+    map.reflIndex = new Map();
+    map.reflector.cells.forEach((c, k) => map.reflIndex.set(c, k));
+    for (const el of document.querySelectorAll(".refl")) el.hidden = false;
+    $("refl-k").textContent = String(map.reflector.min_visible);
+    app.layer = "reflectors";
+  }
   if (map.native) { // the native map under everything: walls dark, free white, unknown grey
     const nat = map.native, cells = decode(nat.cells, Int8Array);
     app.nativeCanvas = rasterCanvas(nat.rows, nat.cols, (cell, d, p) => {
@@ -177,7 +184,29 @@ function cellValues() {
   return out;
 }
 
+// reflector layer colours: sees none, fewer than K, K or more but ambiguous, K or more unique
+const REFL_RGB = { none: [185, 28, 28], few: [245, 158, 11], ambiguous: [192, 38, 211], ok: [22, 163, 74] };
+
+function reflectorClass(k) { // what the reflector layer says of its k-th cell
+  const r = app.state.reflector, seen = r.seen[k];
+  if (seen === 0) return "none";
+  if (seen < app.map.reflector.min_visible) return "few";
+  return r.ambiguous[k] ? "ambiguous" : "ok";
+}
+
+function buildReflectorLayer() { // per working cell: reflectors seen / ambiguity
+  const map = app.map, hasNative = Boolean(app.nativeCanvas);
+  app.uniqCanvas = rasterCanvas(map.rows, map.cols, (cell, d, p) => {
+    let rgb = null;
+    const k = map.reflIndex.get(cell);
+    if (k !== undefined) rgb = REFL_RGB[reflectorClass(k)];
+    else if (!hasNative && map.kind[cell] === 1) rgb = [16, 16, 20];
+    if (rgb) { d[p] = rgb[0]; d[p + 1] = rgb[1]; d[p + 2] = rgb[2]; d[p + 3] = hasNative ? 200 : 255; }
+  });
+}
+
 function buildUniquenessLayer() { // per working cell: U_n in viridis over free cells
+  if (app.layer === "reflectors" && app.state.reflector) { buildReflectorLayer(); return; }
   const map = app.map, v = cellValues(), hasNative = Boolean(app.nativeCanvas);
   app.uniqCanvas = rasterCanvas(map.rows, map.cols, (cell, d, p) => {
     let rgb = null, a = 255;
@@ -304,6 +333,13 @@ function applyState(doc) {
   $("count").textContent = String(doc.landmarks.length + app.map.existing.length);
   $("avg").textContent = fmt(doc.average, 4); $("avg").dataset.value = String(doc.average);
   $("min").textContent = fmt(doc.minimum, 4); $("min").dataset.value = String(doc.minimum);
+  if (doc.reflector) {
+    const r = doc.reflector;
+    $("covered").textContent = `${(100 * r.covered_share).toFixed(1)} % (${r.n_covered} of ${r.n_places})`;
+    $("covered").dataset.value = String(r.covered_share);
+    $("ambiguous").textContent = String(r.n_ambiguous);
+    $("ambiguous").dataset.value = String(r.n_ambiguous);
+  }
   $("undo").disabled = !doc.can_undo || app.auto;
   $("redo").disabled = !doc.can_redo || app.auto;
   renderSuggestions();
@@ -394,6 +430,22 @@ function mountHtml(doc) {
     `<div>along the wall (facing it): ${ends}</div>`;
 }
 
+async function showReflector(cell) { // the reflector layer's hover: what the place sees, why
+  const seq = ++app.hoverSeq;
+  let doc;
+  try { doc = await api("GET", `/api/reflector?cell=${cell}`); } catch (e) { return; }
+  if (seq !== app.hoverSeq) return; // a newer hover won
+  const notSeen = Object.entries(doc.not_seen).map(([why, n]) => `${n} ${why}`).join(", ");
+  $("hover").innerHTML =
+    `<div>place (${doc.x.toFixed(2)}, ${doc.y.toFixed(2)}) m</div>` +
+    `<div>sees <b id="hover-seen">${doc.seen}</b> of the layout's reflectors (needs ` +
+    `${doc.min_visible}): <b id="hover-covered">${doc.covered ? "covered" : "not covered"}</b>` +
+    (doc.gdop === null ? ", no fix geometry" : `, GDOP ${doc.gdop.toFixed(2)}`) + "</div>" +
+    `<div>constellation U<sub>n</sub> <b id="hover-refl-un">${doc.u_n.toFixed(4)}</b>: ` +
+    `<b id="hover-ambiguous">${doc.ambiguous ? "ambiguous" : "unique"}</b> (worst heading)</div>` +
+    `<div id="hover-why">${notSeen ? `not seen: ${notSeen}` : "every reflector of the layout is seen"}</div>`;
+}
+
 async function showConfusions(state) {
   const seq = ++app.hoverSeq;
   let conf;
@@ -433,6 +485,11 @@ async function refreshHover() {
     } else if (map.existingAt.has(cell)) hover.innerHTML = '<div id="hover-what">existing landmark (kept)</div>';
     else if (map.siteAt.has(cell)) hover.innerHTML = `<div id="hover-what">candidate site ${map.siteAt.get(cell)}: click to add a landmark</div>`;
     else hover.innerHTML = '<div id="hover-what" class="muted">no state, no candidate site here</div>';
+    return;
+  }
+  if (app.layer === "reflectors" && map.reflIndex && map.reflIndex.has(cell)) {
+    app.hoverState = app.hoverConf = null; drawOverlay();
+    await showReflector(cell);
     return;
   }
   let state;
@@ -596,6 +653,10 @@ async function main() {
   $("heading").addEventListener("change", (e) => {
     app.heading = e.target.value;
     enqueue("heading", async () => { buildUniquenessLayer(); app.hoverState = null; redraw(); });
+  });
+  $("layer").addEventListener("change", (e) => {
+    app.layer = e.target.value;
+    enqueue("layer", async () => { buildUniquenessLayer(); app.hoverState = app.hoverConf = null; redraw(); });
   });
   $("suggest").onclick = () => enqueue("suggest", suggest);
   $("auto").onclick = () => enqueue("auto", auto);
