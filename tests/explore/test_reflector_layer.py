@@ -104,6 +104,46 @@ def test_explore_reflector_flags_need_the_reflector_sensor(symmetric_file, tmp_p
     assert "expected likelihood-field or a landmark-only sensor" in capsys.readouterr().err
 
 
+def test_explore_sensor_reflector_serves_the_layer(symmetric_file, tmp_path):
+    """``lmplace explore MAP --sensor reflector`` as a process: the map and state carry the
+    layer with the flags' rule, a place answers why, Ctrl-C stops it."""
+    import json
+    import signal
+    import subprocess
+    import sys
+    import urllib.request
+
+    from explore_helpers import SENSOR_ARGS
+
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lmplace", "explore", str(symmetric_file), "--port", "0",
+         "--out", str(tmp_path / "out"), "--sensor", "reflector", "--min-visible", "2",
+         "--reflector-range", "12", *SENSOR_ARGS],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("explorer at http://127.0.0.1:"), line + proc.stderr.read()
+        url = line.split()[2]
+
+        def get(path):
+            with urllib.request.urlopen(url + path, timeout=HANG_S) as res:
+                return json.loads(res.read())
+
+        refl = get("api/map")["reflector"]
+        assert refl["min_visible"] == 2 and refl["max_range_m"] == 12.0
+        state = get("api/state")["reflector"]
+        assert state["n_covered"] == 0 and len(state["seen"]) == len(refl["cells"])
+        place = get(f"api/reflector?cell={refl['cells'][0]}")
+        assert place["seen"] == 0 and place["covered"] is False
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(30) == 130
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
 # -- in the browser ------------------------------------------------------------------------
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="pip install playwright (dev extra)")
