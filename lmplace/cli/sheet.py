@@ -94,7 +94,13 @@ def sheet_command(
     options = mount_options(mount_height, stripe_hits, detection_range, laser_resolution_deg,
                             stripe_height)
     matched = matched_layout(layout, map_)
-    if laser_resolution_deg is not None or detection_range is not None:
+    from lmplace.placement.sheet import is_reflector_layout
+
+    if is_reflector_layout(matched):
+        if laser_resolution_deg is not None or detection_range is not None:
+            console.print("a reflector layout: --laser-resolution-deg and --detection-range "
+                          "size stripes of tape, not reflectors; the layout's reflectors kept")
+    elif laser_resolution_deg is not None or detection_range is not None:
         matched = _resize_stripes(matched, options, max_range)
     sheet = build_sheet(map_, matched,
                         sensor=make_sensor(fov_deg, beams, max_range), n_theta=headings,

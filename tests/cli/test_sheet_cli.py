@@ -243,7 +243,10 @@ def test_a_reflector_layout_gets_reflector_cards(placed, capsys):
     layout = yaml.safe_load((out / "landmarks.yaml").read_text())
     n = len(layout["landmarks"])
     assert n >= 3 and layout["sensor"].startswith("reflector")
-    sheet = run_sheet(tmp, map_yaml, out / "landmarks.yaml", "refl-sheet")
+    sheet = run_sheet(tmp, map_yaml, out / "landmarks.yaml", "refl-sheet",
+                      "--laser-resolution-deg", "1")
+    assert "size stripes of tape, not reflectors; the layout's reflectors kept" in \
+        " ".join(capsys.readouterr().out.split())
     html = parse(sheet / "sheet.html")
     assert html.headings[0] == "Reflector installation sheet"
     assert [h for h in html.headings if h.split()[-1].isdigit()] == \
