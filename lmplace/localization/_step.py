@@ -23,21 +23,22 @@ the worker threads for too few particles.
 from __future__ import annotations
 
 import math
+import weakref
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
 
+from lmplace.localization._normals import bulk_standard_normal
 from lmplace.localization.motion import MIN_TRANS_M, _move
 from lmplace.sensing._kernels import (
     BeamBatch,
     TermTable,
-    _gather_sum,
-    _gather_sum_serial,
     _local_poses,
     use_parallel,
 )
 
-__all__ = ["StepBuffers", "predict_and_score", "thrun_parts"]
+__all__ = ["CodedTable", "StepBuffers", "coded_table", "predict_and_score", "thrun_parts"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -69,35 +70,111 @@ def thrun_parts(odometry, alphas: np.ndarray) -> tuple[float, ...]:
 
 
 class StepBuffers:
-    """Scratch arrays of the fused step, kept between steps and resized when the particle
-    count changes (KLD sampling): raster-frame poses ``(P, 3)`` and beam sums ``(P,)``."""
+    """Work arrays of the fused step, kept between steps and resized when the particle count
+    changes (KLD sampling): normals ``(3, P)``, raster-frame poses ``(P, 3)``, beam sums
+    ``(P,)``."""
 
     def __init__(self) -> None:
-        self.local = np.empty((0, 3))
-        self.sums = np.empty(0)
+        self.resize(0)
+
+    def resize(self, n: int) -> None:
+        self.noise = np.empty((3, n))
+        self.local = np.empty((n, 3))
+        self.sums = np.empty(n)
 
     def ensure(self, n: int) -> None:
         if len(self.sums) != n:
-            self.local = np.empty((n, 3))
-            self.sums = np.empty(n)
+            self.resize(n)
+
+
+class CodedTable(NamedTuple):
+    """A :class:`~lmplace.sensing._kernels.TermTable`'s values as small integer codes into
+    their distinct values: ``values[i] == lut[codes[i]]`` bit for bit.
+
+    A distance raster holds few distinct distances (an exact distance transform gives
+    ``resolution·sqrt(integer)``, clipped at ``max_dist``: 544 values on the Intel map), so
+    the codes fit in ``uint16`` -- a quarter of the float64 table's bytes (Intel: 1.3 MB
+    against 5.4 MB), which keeps a global particle cloud's random gathers in the caches of a
+    shared machine. Tables with more distinct values keep their own values (``codes`` the
+    identity, ``uint32``).
+    """
+
+    codes: np.ndarray
+    lut: np.ndarray
+
+
+_CODED: dict[int, CodedTable] = {}
+
+
+def coded_table(table: TermTable) -> CodedTable:
+    """The :class:`CodedTable` of ``table``, built once per values array (about 40 ms on the
+    Intel map) and dropped with it. Distinct values are distinct bit patterns (so ``-0.0``
+    and each NaN keep their own bits)."""
+    key = id(table.values)
+    coded = _CODED.get(key)
+    if coded is None or coded.codes.shape != table.values.shape:
+        bits = table.values.view(np.int64)
+        uniq, inverse = np.unique(bits, return_inverse=True)
+        if len(uniq) <= 2**16:
+            coded = CodedTable(inverse.astype(np.uint16).reshape(-1),
+                               np.ascontiguousarray(uniq.view(np.float64)))
+        else:
+            coded = CodedTable(np.arange(len(bits), dtype=np.uint32), table.values)
+        _CODED[key] = coded
+        weakref.finalize(table.values, _CODED.pop, key, None)
+    return coded
+
+
+@nb.njit(fastmath=True, cache=True, nogil=True, boundscheck=False, inline="always")
+def _pose_sum_coded(x, y, theta, beams, codes, lut, rows, cols):
+    """:func:`lmplace.sensing._kernels._pose_sum` reading ``lut[codes[cell]]`` for
+    ``values[cell]``: the same arithmetic, so the same sums bit for bit."""
+    c = math.cos(theta)
+    s = math.sin(theta)
+    acc = 0.0
+    for k in range(beams.r_cells.shape[0]):
+        r = beams.r_cells[k]
+        ex = x + r * (c * beams.cos_b[k] - s * beams.sin_b[k])
+        ey = y + r * (s * beams.cos_b[k] + c * beams.sin_b[k])
+        v = beams.off_value[k]
+        if ex >= 0.0 and ey >= 0.0:
+            col = int(ex)
+            row = int(ey)
+            if col < cols and row < rows:
+                v = lut[codes[beams.offset[k] + row * cols + col]]
+        acc += v
+    return acc
+
+
+@nb.njit(fastmath=True, cache=True, nogil=True, boundscheck=False)
+def _gather_coded_serial(local, beams, codes, lut, rows, cols, out):
+    for p in range(local.shape[0]):
+        out[p] = _pose_sum_coded(local[p, 0], local[p, 1], local[p, 2], beams, codes, lut,
+                                 rows, cols)
+
+
+@nb.njit(parallel=True, fastmath=True, cache=True, nogil=True, boundscheck=False)
+def _gather_coded_parallel(local, beams, codes, lut, rows, cols, out):
+    for p in nb.prange(local.shape[0]):
+        out[p] = _pose_sum_coded(local[p, 0], local[p, 1], local[p, 2], beams, codes, lut,
+                                 rows, cols)
 
 
 @nb.njit(cache=True, nogil=True)
-def _predict_score_serial(rng, poses, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
-                          rotate, resolution, beams, table, new, local, sums):
-    noise = rng.standard_normal((3, poses.shape[0]))
+def _predict_score_serial(poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
+                          rotate, resolution, beams, codes, lut, rows, cols, new, local, sums):
     _move(poses, noise, rot1, trans, rot2, s1, st, s2, new)
     _local_poses(new, ox, oy, yaw, c, s, rotate, resolution, local)
-    _gather_sum_serial(local, beams, table, sums)
+    _gather_coded_serial(local, beams, codes, lut, rows, cols, sums)
 
 
 @nb.njit(cache=True, nogil=True)
-def _predict_score_parallel(rng, poses, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
-                            rotate, resolution, beams, table, new, local, sums):
-    noise = rng.standard_normal((3, poses.shape[0]))
+def _predict_score_parallel(poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
+                            rotate, resolution, beams, codes, lut, rows, cols, new, local,
+                            sums):
     _move(poses, noise, rot1, trans, rot2, s1, st, s2, new)
     _local_poses(new, ox, oy, yaw, c, s, rotate, resolution, local)
-    _gather_sum(local, beams, table, sums)
+    _gather_coded_parallel(local, beams, codes, lut, rows, cols, sums)
 
 
 def predict_and_score(rng: np.random.Generator, poses: np.ndarray, parts: tuple[float, ...],
@@ -113,7 +190,10 @@ def predict_and_score(rng: np.random.Generator, poses: np.ndarray, parts: tuple[
     """
     n = poses.shape[0]
     buffers.ensure(n)
+    noise = bulk_standard_normal(rng, (3, n), buffers.noise)
+    coded = coded_table(table)
     new = np.empty((n, 3))
     kernel = _predict_score_parallel if use_parallel(n) else _predict_score_serial
-    kernel(rng, poses, *parts, *frame, beams, table, new, buffers.local, buffers.sums)
+    kernel(poses, noise, *parts, *frame, beams, coded.codes, coded.lut, table.rows, table.cols,
+           new, buffers.local, buffers.sums)
     return new, buffers.sums

@@ -155,11 +155,14 @@ def _standard_normal(rng, rows, cols):
 
 
 def standard_normal(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
-    """``rng.standard_normal(shape)`` drawn by numba's port of numpy's ziggurat: the same
-    values from the same bit-generator words, leaving ``rng`` in the same state, about three
-    times faster (tested equal to numpy's in ``tests/localization/test_compiled_step.py``)."""
-    rows, cols = shape
-    return _standard_normal(rng, int(rows), int(cols))
+    """``rng.standard_normal(shape)``: the same values from the same bit-generator words,
+    leaving ``rng`` in the same state, several times faster -- for PCG64 (``default_rng``)
+    numpy's ziggurat on a block of raw words
+    (:func:`lmplace.localization._normals.bulk_standard_normal`), for other bit generators
+    numba's port of it (tested equal to numpy's in ``tests/localization/test_compiled_step.py``)."""
+    from lmplace.localization._normals import bulk_standard_normal
+
+    return bulk_standard_normal(rng, shape)
 
 
 def sample_motion_model_odometry_numpy(poses: np.ndarray, odometry: np.ndarray,
