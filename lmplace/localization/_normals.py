@@ -6,10 +6,10 @@ bit generator (``PCG64``) this module instead takes the generator's raw 64-bit w
 block (``bit_generator.random_raw``, a C loop), turns them into normals by numpy's ziggurat
 in compiled code (:func:`_ziggurat`: the same tables, the same branches, the same word per
 branch, ``log1p``/``exp`` of the C library as numpy's), asking for more words only as the
-draws need them (never one that numpy would not have drawn). The values and the generator's state afterwards are those of
-``rng.standard_normal(shape)`` (tested on millions of draws, wedge and tail branches
-included, ``tests/localization/test_compiled_step.py``). Other bit generators take numba's
-port (:func:`lmplace.localization.motion._standard_normal`).
+draws need them (never one that numpy would not have drawn). The values and the generator's
+state afterwards are those of ``rng.standard_normal(shape)`` (tested on millions of draws,
+wedge and tail branches included, ``tests/localization/test_compiled_step.py``). Other bit
+generators take numba's port (:func:`lmplace.localization.motion._standard_normal`).
 
 References
 ----------

@@ -30,11 +30,10 @@ import numba as nb
 import numpy as np
 
 from lmplace.localization._normals import bulk_standard_normal
-from lmplace.localization.motion import MIN_TRANS_M, _move
+from lmplace.localization.motion import MIN_TRANS_M, _move_one
 from lmplace.sensing._kernels import (
     BeamBatch,
     TermTable,
-    _local_poses,
     use_parallel,
 )
 
@@ -160,20 +159,45 @@ def _gather_coded_parallel(local, beams, codes, lut, rows, cols, out):
                                  rows, cols)
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _move_local_one(i, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s, rotate,
+                    resolution, new, local):
+    """Particle ``i``: :func:`~lmplace.localization.motion._move`'s then
+    :func:`~lmplace.sensing._kernels._local_poses`' operations (no fastmath here: the
+    reference's rounding; the beam sums, compiled with fastmath as the unfused scorer's, are
+    a loop of their own)."""
+    x, y, th = _move_one(poses[i, 0], poses[i, 1], poses[i, 2], noise[0, i], noise[1, i],
+                         noise[2, i], rot1, trans, rot2, s1, st, s2)
+    new[i, 0] = x
+    new[i, 1] = y
+    new[i, 2] = th
+    dx = x - ox
+    dy = y - oy
+    if rotate:  # Raster.to_local: (c dx + s dy, -s dx + c dy)
+        local[i, 0] = (c * dx + s * dy) / resolution
+        local[i, 1] = (-s * dx + c * dy) / resolution
+    else:
+        local[i, 0] = dx / resolution
+        local[i, 1] = dy / resolution
+    local[i, 2] = th - yaw
+
+
 @nb.njit(cache=True, nogil=True)
 def _predict_score_serial(poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
                           rotate, resolution, beams, codes, lut, rows, cols, new, local, sums):
-    _move(poses, noise, rot1, trans, rot2, s1, st, s2, new)
-    _local_poses(new, ox, oy, yaw, c, s, rotate, resolution, local)
+    for i in range(poses.shape[0]):
+        _move_local_one(i, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
+                        rotate, resolution, new, local)
     _gather_coded_serial(local, beams, codes, lut, rows, cols, sums)
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, parallel=True)
 def _predict_score_parallel(poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
                             rotate, resolution, beams, codes, lut, rows, cols, new, local,
                             sums):
-    _move(poses, noise, rot1, trans, rot2, s1, st, s2, new)
-    _local_poses(new, ox, oy, yaw, c, s, rotate, resolution, local)
+    for i in nb.prange(poses.shape[0]):
+        _move_local_one(i, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
+                        rotate, resolution, new, local)
     _gather_coded_parallel(local, beams, codes, lut, rows, cols, sums)
 
 

@@ -184,22 +184,30 @@ def sample_motion_model_odometry_numpy(poses: np.ndarray, odometry: np.ndarray,
     return out
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _move_one(x, y, theta, n0, n1, n2, rot1, trans, rot2, s1, st, s2):
+    """One particle of :func:`_move`: ``(x, y, theta)`` moved by normals ``n0, n1, n2``
+    (inlined only into functions compiled without fastmath, as :func:`_move` and the fused
+    step's kernels, so that it keeps the reference's rounding)."""
+    r1 = rot1 - s1 * n0
+    t = trans - st * n1
+    r2 = rot2 - s2 * n2
+    heading = theta + r1
+    shifted = heading + r2 + np.pi
+    # the floored modulo returns a value already in (0, 2 pi) unchanged (fmod is exact)
+    wrapped = (shifted if 0.0 < shifted < 2.0 * np.pi else shifted % (2.0 * np.pi)) - np.pi
+    return x + t * math.cos(heading), y + t * math.sin(heading), wrapped
+
+
 @nb.njit(cache=True, nogil=True)
 def _move(poses, noise, rot1, trans, rot2, s1, st, s2, out):
     """Per particle, the reference's operations in its order (no fused multiply-add: numba
     compiles without fastmath; ``math.cos``/``sin`` are the C library's, as numpy's are here,
     and ``%`` is Python's floored modulo, as ``np.remainder``)."""
-    two_pi = 2.0 * np.pi
     for i in range(poses.shape[0]):
-        r1 = rot1 - s1 * noise[0, i]
-        t = trans - st * noise[1, i]
-        r2 = rot2 - s2 * noise[2, i]
-        heading = poses[i, 2] + r1
-        out[i, 0] = poses[i, 0] + t * math.cos(heading)
-        out[i, 1] = poses[i, 1] + t * math.sin(heading)
-        shifted = heading + r2 + np.pi
-        # the floored modulo returns a value already in (0, 2 pi) unchanged (fmod is exact)
-        out[i, 2] = (shifted if 0.0 < shifted < two_pi else shifted % two_pi) - np.pi
+        out[i, 0], out[i, 1], out[i, 2] = _move_one(
+            poses[i, 0], poses[i, 1], poses[i, 2], noise[0, i], noise[1, i], noise[2, i],
+            rot1, trans, rot2, s1, st, s2)
 
 
 def _checked_poses(poses) -> np.ndarray:
