@@ -80,6 +80,7 @@ class StepBuffers:
         self.noise = np.empty((3, n))
         self.local = np.empty((n, 3))
         self.sums = np.empty(n)
+        self.scratch = np.empty(n)
 
     def ensure(self, n: int) -> None:
         if len(self.sums) != n:
@@ -221,3 +222,178 @@ def predict_and_score(rng: np.random.Generator, poses: np.ndarray, parts: tuple[
     kernel(poses, noise, *parts, *frame, beams, coded.codes, coded.lut, table.rows, table.cols,
            new, buffers.local, buffers.sums)
     return new, buffers.sums
+
+
+# -- the correction and the systematic resampling, compiled (the common configuration) ----------
+# numpy's sums of a contiguous float64 array are pairwise (``pairwise_sum`` in numpy's
+# ``loops_utils.h``: eight running sums over blocks of at most 128, halves split at a multiple
+# of 8); :func:`_pairwise_sum` is that order, so that the compiled correction gives
+# ``np.sum``'s bits (tested against it on every length up to a few blocks and beyond).
+_PW_BLOCK = 128
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _block_sum(a, lo, n):
+    """numpy's ``pairwise_sum`` on at most ``_PW_BLOCK`` values."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0 = a[lo]
+    r1 = a[lo + 1]
+    r2 = a[lo + 2]
+    r3 = a[lo + 3]
+    r4 = a[lo + 4]
+    r5 = a[lo + 5]
+    r6 = a[lo + 6]
+    r7 = a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@nb.njit(cache=True, nogil=True)
+def _pairwise_sum(a, lo, n):
+    """numpy's recursion (halves split at a multiple of 8, blocks of at most 128) walked
+    with an explicit stack, left half before right, ``left + right`` at each node."""
+    if n <= _PW_BLOCK:
+        return _block_sum(a, lo, n)
+    frames_lo = np.empty(64, np.int64)
+    frames_n = np.empty(64, np.int64)
+    frames_stage = np.empty(64, np.int64)
+    values = np.empty(64)
+    top = 0
+    n_values = 0
+    frames_lo[0], frames_n[0], frames_stage[0] = lo, n, 0
+    while top >= 0:
+        f_lo, f_n = frames_lo[top], frames_n[top]
+        if f_n <= _PW_BLOCK:
+            values[n_values] = _block_sum(a, f_lo, f_n)
+            n_values += 1
+            top -= 1
+            continue
+        half = f_n // 2
+        half -= half % 8
+        stage = frames_stage[top]
+        frames_stage[top] = stage + 1
+        if stage == 0:
+            top += 1
+            frames_lo[top], frames_n[top], frames_stage[top] = f_lo, half, 0
+        elif stage == 1:
+            top += 1
+            frames_lo[top], frames_n[top], frames_stage[top] = f_lo + half, f_n - half, 0
+        else:
+            n_values -= 1
+            values[n_values - 1] = values[n_values - 1] + values[n_values]
+            top -= 1
+    return values[0]
+
+
+def pairwise_sum(a: np.ndarray) -> float:
+    """``np.sum(a)`` of a 1-D contiguous float64 array in numpy's pairwise order (compiled)."""
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    return float(_pairwise_sum(a, 0, a.shape[0]))
+
+
+@nb.njit(cache=True, nogil=True)
+def _weigh(prior, sums, amcl, temperature, log_w, w, scratch):
+    """:meth:`MonteCarloLocalizer._weigh`'s arithmetic up to the resampling decision: the
+    scan log-likelihoods (``log1p`` of the sums for the AMCL combination, divided by a
+    temperature other than 1), the new log-weights ``prior + ll`` normalized by
+    :func:`lmplace.localization.mcl.logsumexp`'s algorithm, the weights and ``N_eff``.
+    Returns ``(ok, n_eff)``; ``ok`` is False (nothing to trust in the outputs) when the
+    normalizer is not finite or an input is NaN: the caller then takes the Python path."""
+    n = prior.shape[0]
+    for i in range(n):
+        ll = math.log1p(sums[i]) if amcl else sums[i]
+        if temperature != 1.0:
+            ll = ll / temperature
+        log_w[i] = prior[i] + ll
+    a_max = log_w[0]
+    for i in range(1, n):
+        v = log_w[i]
+        if v != v:
+            return False, 0.0
+        if v > a_max:
+            a_max = v
+    if not (math.isfinite(a_max)):
+        return False, 0.0
+    m = 0
+    for i in range(n):
+        if log_w[i] == a_max:
+            m += 1
+            scratch[i] = 0.0  # exp(-inf): the maxima are counted apart
+        else:
+            scratch[i] = math.exp(log_w[i] - a_max)
+    s = _pairwise_sum(scratch, 0, n)
+    if s != 0:
+        s = s / m
+    total = math.log1p(s) + math.log(m) + a_max
+    if not math.isfinite(total):
+        return False, 0.0
+    for i in range(n):
+        log_w[i] = log_w[i] - total
+        w[i] = math.exp(log_w[i])
+        scratch[i] = w[i] * w[i]
+    return True, 1.0 / _pairwise_sum(scratch, 0, n)
+
+
+def weigh(prior: np.ndarray, sums: np.ndarray, combination: str, temperature: float,
+          buffers: StepBuffers) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """The compiled correction of the beam ``sums``: ``(log_w, w, n_eff)`` (fresh arrays; the
+    caller keeps them) or None when the Python path must decide (a normalizer that is not
+    finite, NaN)."""
+    n = prior.shape[0]
+    log_w = np.empty(n)
+    w = np.empty(n)
+    if buffers.scratch.shape[0] != n:
+        buffers.scratch = np.empty(n)
+    ok, n_eff = _weigh(prior, sums, combination == "amcl", float(temperature), log_w, w,
+                       buffers.scratch)
+    return (log_w, w, float(n_eff)) if ok else None
+
+
+@nb.njit(cache=True, nogil=True)
+def _systematic_take(particles, w, u, scratch, out):
+    """:func:`lmplace.localization.resample.systematic_indices` of ``w / sum(w)`` (pairwise
+    sum, then ``np.cumsum``'s running sum) and the gather of the chosen particles."""
+    n = w.shape[0]
+    total = _pairwise_sum(w, 0, n)
+    acc = 0.0
+    for i in range(n):
+        acc += w[i] / total
+        scratch[i] = acc
+    j = 0
+    for i in range(n):
+        pos = (u + i) / n
+        while j < n - 1 and not pos < scratch[j]:
+            j += 1
+        out[i, 0] = particles[j, 0]
+        out[i, 1] = particles[j, 1]
+        out[i, 2] = particles[j, 2]
+
+
+def systematic_take(particles: np.ndarray, w: np.ndarray, u: float,
+                    buffers: StepBuffers) -> np.ndarray:
+    """The particles systematic resampling with the uniform ``u`` draws from weights ``w``
+    (normalized again, as :meth:`MonteCarloLocalizer.resample` does), a fresh array."""
+    n = w.shape[0]
+    if buffers.scratch.shape[0] != n:
+        buffers.scratch = np.empty(n)
+    out = np.empty((n, 3))
+    _systematic_take(particles, w, float(u), buffers.scratch, out)
+    return out

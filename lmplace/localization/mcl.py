@@ -617,7 +617,50 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
         beams = beam_batch(ev.raster, ev.table, ranges, bearings, flags)
         self._particles, sums = predict_and_score(self._rng, poses, parts, self._frame, beams,
                                                   ev.table, self._buffers)
-        self._weigh(combine(sums, ev.combination))
+        if not (self._compiled_correction() and self._correct_compiled(sums)):
+            self._weigh(combine(sums, ev.combination))
+
+    def _compiled_correction(self) -> bool:
+        """The correction and the resampling may be compiled too
+        (:func:`lmplace.localization._step.weigh`,
+        :func:`~lmplace.localization._step.systematic_take`): the systematic resampler,
+        no KLD sampling, no recovery, and the methods involved not overridden."""
+        ok = getattr(self, "_compiled_ok", None)
+        if ok is None:
+            cls, base = type(self), MonteCarloLocalizer
+            ok = (self.resampler == "systematic" and self.kld is None
+                  and self.recovery_alphas == (0.0, 0.0)
+                  and all(getattr(cls, name) is getattr(base, name)
+                          for name in ("_weigh", "resample", "_resample_indices", "_logsumexp",
+                                       "_finish_resample", "weights", "n_eff")))
+            self._compiled_ok = ok
+        return ok
+
+    def _correct_compiled(self, sums: np.ndarray) -> bool:
+        """:meth:`_weigh` of the beam ``sums`` then :meth:`resample`, compiled: the same
+        log-weights, weights, ``N_eff``, draws and particles bit for bit
+        (``tests/localization/test_compiled_step.py``). False when the normalizer is not
+        finite (nothing changed: :meth:`_weigh` then handles it)."""
+        from lmplace.localization._step import systematic_take, weigh
+        from lmplace.localization.resample import legacy_uniforms
+
+        out = weigh(self._log_w, sums, self.evaluator.combination, self.temperature,
+                    self._buffers)
+        if out is None:
+            return False
+        log_w, w, n_eff = out
+        w.flags.writeable = False
+        self._log_w, self._w = log_w, w
+        self.n_updates += 1
+        self.last_n_eff = n_eff
+        self._since_resample += 1
+        if self._since_resample < self.resample_interval:
+            return True
+        if self.resample_neff_ratio is None or n_eff < self.resample_neff_ratio * len(log_w):
+            # the systematic resampler's draw (resample._filterpy_draws)
+            u = legacy_uniforms(int(self._rng.integers(2**32)))
+            self._finish_resample(systematic_take(self._particles, w, u, self._buffers))
+        return True
 
     # -- results -----------------------------------------------------------------------------
     def estimate(self) -> np.ndarray:
