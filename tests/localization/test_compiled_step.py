@@ -247,3 +247,99 @@ def test_the_fused_step_is_off_where_it_does_not_apply(unique_room, sensor):
     traj = random_trajectories(unique_room, sensor, (), 1, 2, seed=1)[0]
     filt.step(traj.odometry[1], traj.scans[1])
     assert filt.corrections == 1
+
+
+@pytest.mark.parametrize("seed", [0, 1, 7, 2**31 + 5])
+def test_bulk_normals_equal_numpys_from_any_generator_state(seed):
+    """Raw words in bulk (lmplace.localization._normals): numpy's values and state, also
+    after draws that leave PCG64's buffered half word set (integers(2**32)), and for other
+    bit generators (numba's port)."""
+    from lmplace.localization._normals import bulk_standard_normal
+
+    for make in (np.random.PCG64, np.random.MT19937, np.random.SFC64):
+        a, b = np.random.Generator(make(seed)), np.random.Generator(make(seed))
+        for g in (a, b):
+            g.integers(2**32)
+            g.random(int(seed % 5))
+        for shape in ((3, 0), (3, 1), (1, 7), (3, 2001), (3, 120_000)):
+            out = np.full(shape, np.nan)
+            got = bulk_standard_normal(a, shape, out)
+            assert got is out
+            np.testing.assert_array_equal(got, b.standard_normal(shape))
+            assert _same_state(a.bit_generator.state, b.bit_generator.state)
+        assert a.integers(2**32) == b.integers(2**32)  # the buffered half word survived
+
+
+def _same_state(a, b) -> bool:
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same_state(a[k], b[k]) for k in a)
+    return bool(np.array_equal(a, b))
+
+
+def test_pairwise_sum_is_numpys_sum():
+    from lmplace.localization._step import pairwise_sum
+
+    g = np.random.default_rng(0)
+    for n in [*range(0, 300), 383, 384, 385, 1000, 1024, 1031, 4097, 10_000, 65_537]:
+        a = g.exponential(1.0, n) * g.choice([1e-200, 1.0, 1e30])
+        assert pairwise_sum(a) == np.sum(a)
+
+
+def test_coded_table_gives_the_values_bit_for_bit():
+    from lmplace.localization._step import coded_table
+    from lmplace.sensing._kernels import TermTable
+
+    g = np.random.default_rng(1)
+    few = np.concatenate([g.choice([-1.5, -0.0, 0.0, -3.25, np.nan], 5000), [np.inf]])
+    for values, dtype in ((few, np.uint16), (g.normal(size=70_000), np.uint32)):
+        table = TermTable(values, -9.0, -9.0, len(values) // 2, 2)
+        coded = coded_table(table)
+        assert coded.codes.dtype == dtype and coded_table(table) is coded  # kept per table
+        np.testing.assert_array_equal(coded.lut[coded.codes].view(np.int64),
+                                      values.view(np.int64))
+
+
+def test_compiled_correction_leaves_impossible_scans_to_the_python_path(unique_room, sensor):
+    """Every particle impossible (a normalizer of -inf): the compiled correction declines
+    and the filter keeps its prior weights as the Python path does."""
+    from lmplace.localization._step import StepBuffers, weigh
+
+    buffers = StepBuffers()
+    prior = np.full(40, -math.log(40))
+    assert weigh(prior, np.full(40, -np.inf), "product", 1.0, buffers) is None
+    assert weigh(prior, np.r_[np.nan, np.zeros(39)], "product", 1.0, buffers) is None
+    log_w, w, n_eff = weigh(prior, np.linspace(0, 3, 40), "amcl", 2.0, buffers)
+    ref = MonteCarloLocalizer(unique_room, sensor, temperature=2.0, combination="amcl")
+    ref.init_particles(np.zeros((40, 3)), np.random.default_rng(0))
+    ref.resample_interval = 10**9  # the weights, not a resampling
+    ref._weigh(np.log1p(np.linspace(0, 3, 40)))
+    np.testing.assert_array_equal(log_w, ref.log_weights)
+    np.testing.assert_array_equal(w, ref.weights)
+    assert n_eff == ref.last_n_eff
+
+
+@pytest.mark.parametrize("options", [
+    {"resample_interval": 2}, {"resample_neff_ratio": 0.6, "temperature": 1.5},
+    {"combination": "amcl-prob", "random_particle_ratio": 0.1},
+])
+def test_compiled_correction_equals_the_python_correction(unique_room, sensor, options):
+    """The fused step's compiled correction and resampling (lmplace.localization._step.weigh,
+    systematic_take) against predict then correct, over a run, bit for bit."""
+    traj = random_trajectories(unique_room, sensor, (), 1, 7, seed=11)[0]
+    fused = MonteCarloLocalizer(unique_room, sensor, **options)
+    plain = MonteCarloLocalizer(unique_room, sensor, **options)
+    for filt in (fused, plain):
+        filt.init_global(900, np.random.default_rng(4))
+    assert fused._fused_step() and fused._compiled_correction()
+    for t in range(1, len(traj)):
+        fused.step(traj.odometry[t], traj.scans[t])
+        plain.predict(traj.odometry[t])
+        plain.correct(traj.scans[t])
+        for a, b in ((fused.particles, plain.particles), (fused.log_weights, plain.log_weights),
+                     (fused.weights, plain.weights)):
+            np.testing.assert_array_equal(a, b)
+        assert fused.last_n_eff == plain.last_n_eff
+        assert fused.n_resamples == plain.n_resamples
+    assert plain.n_resamples > 0
+    stratified = MonteCarloLocalizer(unique_room, sensor, resampler="stratified")
+    assert not stratified._compiled_correction()
