@@ -192,11 +192,13 @@ def _predict_score_serial(poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, y
     _gather_coded_serial(local, beams, codes, lut, rows, cols, sums)
 
 
-@nb.njit(cache=True, nogil=True, parallel=True)
+@nb.njit(cache=True, nogil=True)
 def _predict_score_parallel(poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
                             rotate, resolution, beams, codes, lut, rows, cols, new, local,
                             sums):
-    for i in nb.prange(poses.shape[0]):
+    # one parallel region, the gather (the motion is a tenth of the step): on a loaded
+    # machine every region waits until both threads have been scheduled
+    for i in range(poses.shape[0]):
         _move_local_one(i, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
                         rotate, resolution, new, local)
     _gather_coded_parallel(local, beams, codes, lut, rows, cols, sums)
