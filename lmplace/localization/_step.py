@@ -23,7 +23,9 @@ the worker threads for too few particles.
 from __future__ import annotations
 
 import math
+import os
 import weakref
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import numba as nb
@@ -153,13 +155,6 @@ def _gather_coded_serial(local, beams, codes, lut, rows, cols, out):
                                  rows, cols)
 
 
-@nb.njit(parallel=True, fastmath=True, cache=True, nogil=True, boundscheck=False)
-def _gather_coded_parallel(local, beams, codes, lut, rows, cols, out):
-    for p in nb.prange(local.shape[0]):
-        out[p] = _pose_sum_coded(local[p, 0], local[p, 1], local[p, 2], beams, codes, lut,
-                                 rows, cols)
-
-
 @nb.njit(cache=True, nogil=True, inline="always")
 def _move_local_one(i, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s, rotate,
                     resolution, new, local):
@@ -193,15 +188,44 @@ def _predict_score_serial(poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, y
 
 
 @nb.njit(cache=True, nogil=True)
-def _predict_score_parallel(poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
-                            rotate, resolution, beams, codes, lut, rows, cols, new, local,
-                            sums):
-    # one parallel region, the gather (the motion is a tenth of the step): on a loaded
-    # machine every region waits until both threads have been scheduled
+def _move_local(poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s, rotate,
+                resolution, new, local):
     for i in range(poses.shape[0]):
         _move_local_one(i, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
                         rotate, resolution, new, local)
-    _gather_coded_parallel(local, beams, codes, lut, rows, cols, sums)
+
+
+# The parallel gather runs on Python threads (the kernels release the GIL), not in a numba
+# parallel region: numba's OpenMP workers spin after each region, and on a loaded machine
+# the spinning takes the cores the step waits for (docs/localization.md, "Speed"). Each
+# thread sums a contiguous slice with the serial kernel, so the sums are the same bits.
+_POOL: ThreadPoolExecutor | None = None
+_POOL_SIZE = 0
+
+
+def _reset_pool() -> None:
+    global _POOL, _POOL_SIZE  # noqa: PLW0603
+    _POOL, _POOL_SIZE = None, 0
+
+
+os.register_at_fork(after_in_child=_reset_pool)  # a forked child has none of the threads
+
+
+def _gather_threaded(local, beams, codes, lut, rows, cols, sums, n_threads: int) -> None:
+    global _POOL, _POOL_SIZE  # noqa: PLW0603
+    if _POOL is None or _POOL_SIZE != n_threads - 1:
+        if _POOL is not None:
+            _POOL.shutdown(wait=False)
+        _POOL = ThreadPoolExecutor(n_threads - 1, thread_name_prefix="lmplace-step")
+        _POOL_SIZE = n_threads - 1
+    n = local.shape[0]
+    bounds = [n * k // n_threads for k in range(n_threads + 1)]
+    futures = [_POOL.submit(_gather_coded_serial, local[lo:hi], beams, codes, lut, rows, cols,
+                            sums[lo:hi])
+               for lo, hi in zip(bounds[1:-1], bounds[2:], strict=True)]
+    _gather_coded_serial(local[:bounds[1]], beams, codes, lut, rows, cols, sums[:bounds[1]])
+    for f in futures:
+        f.result()
 
 
 def predict_and_score(rng: np.random.Generator, poses: np.ndarray, parts: tuple[float, ...],
@@ -220,9 +244,13 @@ def predict_and_score(rng: np.random.Generator, poses: np.ndarray, parts: tuple[
     noise = bulk_standard_normal(rng, (3, n), buffers.noise)
     coded = coded_table(table)
     new = np.empty((n, 3))
-    kernel = _predict_score_parallel if use_parallel(n) else _predict_score_serial
-    kernel(poses, noise, *parts, *frame, beams, coded.codes, coded.lut, table.rows, table.cols,
-           new, buffers.local, buffers.sums)
+    if use_parallel(n):
+        _move_local(poses, noise, *parts, *frame, new, buffers.local)
+        _gather_threaded(buffers.local, beams, coded.codes, coded.lut, table.rows, table.cols,
+                         buffers.sums, nb.get_num_threads())
+    else:
+        _predict_score_serial(poses, noise, *parts, *frame, beams, coded.codes, coded.lut,
+                              table.rows, table.cols, new, buffers.local, buffers.sums)
     return new, buffers.sums
 
 

@@ -343,3 +343,31 @@ def test_compiled_correction_equals_the_python_correction(unique_room, sensor, o
     assert plain.n_resamples > 0
     stratified = MonteCarloLocalizer(unique_room, sensor, resampler="stratified")
     assert not stratified._compiled_correction()
+
+
+def _threaded_step_in_child(filt, odometry, scan):
+    filt.step(odometry, scan)
+    return filt.log_weights
+
+
+@pytest.mark.skipif(numba.get_num_threads() < 2, reason="needs two numba threads")
+def test_threaded_gather_works_in_a_forked_child(unique_room, sensor, monkeypatch):
+    """The parallel gather's thread pool does not survive a fork: a child (dask's and
+    multiprocessing's fork workers) makes its own instead of waiting for the parent's."""
+    import multiprocessing
+
+    from lmplace.sensing import _kernels as K
+
+    monkeypatch.setattr(K, "PARALLEL_MIN_POSES", 0)
+    traj = random_trajectories(unique_room, sensor, (), 1, 3, seed=2)[0]
+    filt = MonteCarloLocalizer(unique_room, sensor)
+    filt.init_global(600, np.random.default_rng(1))
+    filt.step(traj.odometry[1], traj.scans[1])  # the parent's pool exists now
+    twin = MonteCarloLocalizer(unique_room, sensor)
+    twin.init_particles(filt.particles, np.random.default_rng(5))
+    filt.init_particles(twin.particles, np.random.default_rng(5))
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        child = pool.apply_async(_threaded_step_in_child, (twin, traj.odometry[2],
+                                                           traj.scans[2])).get(timeout=600)
+    filt.step(traj.odometry[2], traj.scans[2])
+    np.testing.assert_array_equal(child, filt.log_weights)
