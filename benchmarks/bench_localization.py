@@ -107,6 +107,57 @@ def _fused_rows(m, sensor, tr, scan, quick: bool) -> list[dict]:
             rows.append({"what": f"filter step, {what}", "particles": n, "beams": sensor.n_beams,
                          "ms": wall * 1e3, "ns/(particle*beam)": wall / (n * 61) * 1e9,
                          "speedup": ref / wall, "cpu ms": cpu * 1e3, "load": load})
+        rows.extend(_part_rows(a, tr, scan, start, n, quick, load))
+    return rows
+
+
+def _part_rows(filt, tr, scan, start, n, quick, load) -> list[dict]:
+    """The fused step's parts (serial), each against what it replaced, taking turns: the
+    normals (raw words in bulk against numba's per-draw port), the gather (uint16 codes
+    against the float64 table), the correction with resampling (compiled against Python)."""
+    from lmplace.localization import _step as S
+    from lmplace.localization._normals import bulk_standard_normal
+    from lmplace.localization.motion import _standard_normal
+    from lmplace.sensing import _kernels as K
+
+    ev = filt.evaluator
+    idx = filt.select_beams(scan)
+    beams = K.beam_batch(ev.raster, ev.table, scan.ranges[idx], scan.bearings_rad[idx],
+                         scan.landmark[idx])
+    coded = S.coded_table(ev.table)
+    rng = np.random.default_rng(3)
+    noise = np.empty((3, n))
+    local = K.local_poses(ev.raster, start)
+    sums = np.empty(n)
+    filt.init_particles(start, np.random.default_rng(1))
+    ll = K.log_likelihood(ev.raster, ev.table, start, scan.ranges[idx],
+                          scan.bearings_rad[idx], scan.landmark[idx])
+
+    def correct(compiled):
+        def run():
+            filt.init_particles(start, np.random.default_rng(1))
+            if not (compiled and filt._correct_compiled(ll)):
+                filt._weigh(ll)
+        return run
+
+    fns = {"normals, bulk raw words": lambda: bulk_standard_normal(rng, (3, n), noise),
+           "normals, numba per draw (before)": lambda: _standard_normal(rng, 3, n),
+           "gather, uint16 codes": lambda: S._gather_coded_serial(
+               local, beams, coded.codes, coded.lut, ev.table.rows, ev.table.cols, sums),
+           "gather, float64 table (before)": lambda: K._gather_sum_serial(
+               local, beams, ev.table, sums),
+           "correction + resampling, compiled": correct(True),
+           "correction + resampling, Python (before)": correct(False)}
+    times = _cpu_and_best(fns, 3 if quick else 60)
+    rows = []
+    names = list(times)
+    for after, before in zip(names[::2], names[1::2], strict=True):
+        for what in (after, before):
+            wall, cpu = times[what]
+            rows.append({"what": f"  part: {what}", "particles": n, "beams": len(idx),
+                         "ms": wall * 1e3, "ns/(particle*beam)": float("nan"),
+                         "speedup": times[before][0] / wall, "cpu ms": cpu * 1e3,
+                         "load": load})
     return rows
 
 
