@@ -1,23 +1,31 @@
-"""The filter step's fused compiled path: motion sample, raster frame and beam sum in one call.
+"""The filter step's fused compiled path: motion sample, raster frame, beam sum, correction.
 
 :meth:`lmplace.localization.mcl.MonteCarloLocalizer.step` with odometry and a scan, a
 differential motion model (Thrun's, nav2's or ROS 1's) and the likelihood-field sensor on
 distance rasters runs :func:`predict_and_score` instead of ``predict`` then ``correct``'s
-scoring: one compiled call draws the ``(3, P)`` normals from the filter's Generator, moves the
-particles (:func:`lmplace.localization.motion._move`), puts them in the raster's frame
-(:func:`lmplace.sensing._kernels._local_poses`) and sums the tabulated beam values
-(:func:`lmplace.sensing._kernels._pose_sum`, serial below
-:data:`~lmplace.sensing._kernels.PARALLEL_MIN_POSES` particles, parallel above). The scratch
-arrays (raster-frame poses, sums) live in a :class:`StepBuffers` reused from step to step; the
-new particles are a fresh array (callers may keep the old ones). Each part is the unfused
-code's own compiled function, so the fused step gives the unfused step's particles and weights
-bit for bit (``tests/localization/test_compiled_step.py``), and that one the plain numpy
-reference's.
+scoring, and (systematic resampler, no KLD sampling, no recovery) :func:`weigh` and
+:func:`systematic_take` instead of ``_weigh``/``resample``:
 
-The fixed costs of a step are what this removes at a few thousand particles (docs/localization.md,
-"Speed"): the Python between the parts, a numpy round trip per scalar of the motion
-decomposition, re-validating the selected beams, allocating scratch per step, and starting
-the worker threads for too few particles.
+- the ``(3, P)`` normals come from a block of the Generator's raw words
+  (:func:`lmplace.localization._normals.bulk_standard_normal`: numpy's values and state);
+- one compiled loop moves each particle (:func:`lmplace.localization.motion._move_one`, the
+  motion model's own arithmetic) and puts it in the raster's frame (the operations of
+  :func:`lmplace.sensing._kernels._local_poses`);
+- the beam sums read the table through ``uint16`` codes of its distinct values
+  (:class:`CodedTable`, ``lut[codes[i]] == values[i]`` bit for bit, a quarter of the bytes)
+  with the arithmetic of :func:`lmplace.sensing._kernels._pose_sum`; on the calling thread
+  below :data:`~lmplace.sensing._kernels.PARALLEL_MIN_POSES` particles, else on two Python
+  threads summing halves with the same serial kernel (numba's OpenMP workers spin between
+  regions and, on a loaded machine, take the cores the step waits for);
+- the correction and the resampling are compiled: ``logsumexp`` by scipy's algorithm, the sums
+  in numpy's pairwise order (:func:`pairwise_sum`), the resampler's draw and ``cumsum``.
+
+The work arrays (normals, raster-frame poses, sums, scratch) live in a :class:`StepBuffers`
+kept by the filter; the new particles and weights are fresh arrays (callers may keep the
+old ones). Each part performs the unfused code's operations in its order, so the fused step
+gives the unfused step's particles, log-weights, weights and ``N_eff`` bit for bit
+(``tests/localization/test_compiled_step.py``), and that one the plain numpy reference's
+(docs/localization.md, "Speed").
 """
 
 from __future__ import annotations
