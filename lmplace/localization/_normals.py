@@ -41,10 +41,11 @@ _TO_DOUBLE = 1.0 / 9007199254740992.0
 
 
 @nb.njit(cache=True, nogil=True, boundscheck=False)
-def _ziggurat(words, out, i, ki, wi, fi, r_tail, inv_r):
+def _ziggurat(words, out, i):
     """Fill ``out[i:]`` with normals from ``words``; returns ``(i, used)``: the first normal
     not drawn and the words consumed. A draw that would need a word past the end is left
     whole (``used`` stops at its first word) so that it can be redone with more words."""
+    ki, wi, fi, r_tail, inv_r = _KI, _WI, _FI, _R, _INV_R  # compiled in as constants
     n = out.shape[0]
     n_words = words.shape[0]
     pos = 0
@@ -116,8 +117,8 @@ def bulk_standard_normal(rng: np.random.Generator, shape: tuple[int, int],
     # many words as normals remain never overshoots; about 1 % of the draws take a second
     # word (wedges, tail), so a few short rounds follow the first.
     words = bits.random_raw(n)
-    i, used = _ziggurat(words, flat, 0, _KI, _WI, _FI, _R, _INV_R)
+    i, used = _ziggurat(words, flat, 0)
     while i < n:
         words = np.concatenate([words[used:], bits.random_raw(n - i)])
-        i, used = _ziggurat(words, flat, i, _KI, _WI, _FI, _R, _INV_R)
+        i, used = _ziggurat(words, flat, i)
     return out

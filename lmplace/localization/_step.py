@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import weakref
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
@@ -207,29 +208,36 @@ def _move_local(poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s, 
 # parallel region: numba's OpenMP workers spin after each region, and on a loaded machine
 # the spinning takes the cores the step waits for (docs/localization.md, "Speed"). Each
 # thread sums a contiguous slice with the serial kernel, so the sums are the same bits.
-_POOL: ThreadPoolExecutor | None = None
-_POOL_SIZE = 0
+_POOLS: dict[int, ThreadPoolExecutor] = {}  # by helper count (numba's thread count is per
+_POOLS_LOCK = threading.Lock()               # thread); never shut down while in use
 
 
-def _reset_pool() -> None:
-    global _POOL, _POOL_SIZE  # noqa: PLW0603
-    _POOL, _POOL_SIZE = None, 0
+def _reset_pools() -> None:
+    global _POOLS_LOCK  # noqa: PLW0603
+    _POOLS.clear()
+    _POOLS_LOCK = threading.Lock()
 
 
-os.register_at_fork(after_in_child=_reset_pool)  # a forked child has none of the threads
+os.register_at_fork(after_in_child=_reset_pools)  # a forked child has none of the threads
+
+
+def _pool(helpers: int) -> ThreadPoolExecutor:
+    pool = _POOLS.get(helpers)
+    if pool is None:
+        with _POOLS_LOCK:
+            pool = _POOLS.get(helpers)
+            if pool is None:
+                pool = _POOLS[helpers] = ThreadPoolExecutor(helpers,
+                                                            thread_name_prefix="lmplace-step")
+    return pool
 
 
 def _gather_threaded(local, beams, codes, lut, rows, cols, sums, n_threads: int) -> None:
-    global _POOL, _POOL_SIZE  # noqa: PLW0603
-    if _POOL is None or _POOL_SIZE != n_threads - 1:
-        if _POOL is not None:
-            _POOL.shutdown(wait=False)
-        _POOL = ThreadPoolExecutor(n_threads - 1, thread_name_prefix="lmplace-step")
-        _POOL_SIZE = n_threads - 1
+    pool = _pool(n_threads - 1)
     n = local.shape[0]
     bounds = [n * k // n_threads for k in range(n_threads + 1)]
-    futures = [_POOL.submit(_gather_coded_serial, local[lo:hi], beams, codes, lut, rows, cols,
-                            sums[lo:hi])
+    futures = [pool.submit(_gather_coded_serial, local[lo:hi], beams, codes, lut, rows, cols,
+                           sums[lo:hi])
                for lo, hi in zip(bounds[1:-1], bounds[2:], strict=True)]
     _gather_coded_serial(local[:bounds[1]], beams, codes, lut, rows, cols, sums[:bounds[1]])
     for f in futures:
