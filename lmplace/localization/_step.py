@@ -152,7 +152,9 @@ def _pose_sum_coded(x, y, theta, beams, codes, lut, rows, cols):
             col = int(ex)
             row = int(ey)
             if col < cols and row < rows:
-                v = lut[codes[beams.offset[k] + row * cols + col]]
+                # an unsigned index: numba's wraparound of negative indices is three
+                # instructions of the loop's thirty (the index is >= 0 here)
+                v = lut[codes[np.uint64(beams.offset[k] + row * cols + col)]]
         acc += v
     return acc
 
