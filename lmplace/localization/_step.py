@@ -48,7 +48,8 @@ from lmplace.sensing._kernels import (
     use_parallel,
 )
 
-__all__ = ["CodedTable", "StepBuffers", "coded_table", "predict_and_score", "thrun_parts"]
+__all__ = ["CodedTable", "StepBuffers", "coded_table", "pairwise_sum", "predict_and_score",
+           "systematic_take", "thrun_parts", "weigh"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -124,7 +125,7 @@ def coded_table(table: TermTable) -> CodedTable:
     key = id(table.values)
     coded = _CODED.get(key)
     if coded is None or coded.codes.shape != table.values.shape:
-        bits = table.values.view(np.int64)
+        bits = np.ascontiguousarray(table.values, dtype=np.float64).view(np.int64)
         uniq, inverse = np.unique(bits, return_inverse=True)
         if len(uniq) <= 2**16:
             coded = CodedTable(inverse.astype(np.uint16).reshape(-1),
