@@ -133,9 +133,12 @@ def _part_rows(filt, tr, scan, start, n, quick, load) -> list[dict]:
     ll = K.log_likelihood(ev.raster, ev.table, start, scan.ranges[idx],
                           scan.bearings_rad[idx], scan.landmark[idx])
 
+    prior = np.full(n, -np.log(n))
+
     def correct(compiled):
-        def run():
-            filt.init_particles(start, np.random.default_rng(1))
+        def run():  # the same prior each time, without re-initializing the filter
+            filt._particles = start
+            filt._set_log_weights(prior)
             if not (compiled and filt._correct_compiled(ll)):
                 filt._weigh(ll)
         return run
