@@ -1,43 +1,55 @@
-"""The filter step's fused compiled path: motion sample, raster frame and beam sum in one call.
+"""The filter step's fused compiled path: motion sample, raster frame, beam sum, correction.
 
 :meth:`lmplace.localization.mcl.MonteCarloLocalizer.step` with odometry and a scan, a
 differential motion model (Thrun's, nav2's or ROS 1's) and the likelihood-field sensor on
 distance rasters runs :func:`predict_and_score` instead of ``predict`` then ``correct``'s
-scoring: one compiled call draws the ``(3, P)`` normals from the filter's Generator, moves the
-particles (:func:`lmplace.localization.motion._move`), puts them in the raster's frame
-(:func:`lmplace.sensing._kernels._local_poses`) and sums the tabulated beam values
-(:func:`lmplace.sensing._kernels._pose_sum`, serial below
-:data:`~lmplace.sensing._kernels.PARALLEL_MIN_POSES` particles, parallel above). The scratch
-arrays (raster-frame poses, sums) live in a :class:`StepBuffers` reused from step to step; the
-new particles are a fresh array (callers may keep the old ones). Each part is the unfused
-code's own compiled function, so the fused step gives the unfused step's particles and weights
-bit for bit (``tests/localization/test_compiled_step.py``), and that one the plain numpy
-reference's.
+scoring, and (systematic resampler, no KLD sampling, no recovery) :func:`weigh` and
+:func:`systematic_take` instead of ``_weigh``/``resample``:
 
-The fixed costs of a step are what this removes at a few thousand particles (docs/localization.md,
-"Speed"): the Python between the parts, a numpy round trip per scalar of the motion
-decomposition, re-validating the selected beams, allocating scratch per step, and starting
-the worker threads for too few particles.
+- the ``(3, P)`` normals come from a block of the Generator's raw words
+  (:func:`lmplace.localization._normals.bulk_standard_normal`: numpy's values and state);
+- one compiled loop moves each particle (:func:`lmplace.localization.motion._move_one`, the
+  motion model's own arithmetic) and puts it in the raster's frame (the operations of
+  :func:`lmplace.sensing._kernels._local_poses`);
+- the beam sums read the table through ``uint16`` codes of its distinct values
+  (:class:`CodedTable`, ``lut[codes[i]] == values[i]`` bit for bit, a quarter of the bytes)
+  with the arithmetic of :func:`lmplace.sensing._kernels._pose_sum`; on the calling thread
+  below :data:`~lmplace.sensing._kernels.PARALLEL_MIN_POSES` particles, else on two Python
+  threads summing halves with the same serial kernel (numba's OpenMP workers spin between
+  regions and, on a loaded machine, take the cores the step waits for);
+- the correction and the resampling are compiled: ``logsumexp`` by scipy's algorithm, the sums
+  in numpy's pairwise order (:func:`pairwise_sum`), the resampler's draw and ``cumsum``.
+
+The work arrays (normals, raster-frame poses, sums, scratch) live in a :class:`StepBuffers`
+kept by the filter; the new particles and weights are fresh arrays (callers may keep the
+old ones). Each part performs the unfused code's operations in its order, so the fused step
+gives the unfused step's particles, log-weights, weights and ``N_eff`` bit for bit
+(``tests/localization/test_compiled_step.py``), and that one the plain numpy reference's
+(docs/localization.md, "Speed").
 """
 
 from __future__ import annotations
 
 import math
+import os
+import threading
+import weakref
+from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
 
-from lmplace.localization.motion import MIN_TRANS_M, _move
+from lmplace.localization._normals import bulk_standard_normal
+from lmplace.localization.motion import MIN_TRANS_M, _move_one
 from lmplace.sensing._kernels import (
     BeamBatch,
     TermTable,
-    _gather_sum,
-    _gather_sum_serial,
-    _local_poses,
     use_parallel,
 )
 
-__all__ = ["StepBuffers", "predict_and_score", "thrun_parts"]
+__all__ = ["CodedTable", "StepBuffers", "coded_table", "pairwise_sum", "predict_and_score",
+           "systematic_take", "thrun_parts", "weigh"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -69,35 +81,170 @@ def thrun_parts(odometry, alphas: np.ndarray) -> tuple[float, ...]:
 
 
 class StepBuffers:
-    """Scratch arrays of the fused step, kept between steps and resized when the particle
-    count changes (KLD sampling): raster-frame poses ``(P, 3)`` and beam sums ``(P,)``."""
+    """Work arrays of the fused step, kept between steps and resized when the particle count
+    changes (KLD sampling): normals ``(3, P)``, raster-frame poses ``(P, 3)``, beam sums
+    ``(P,)``."""
 
     def __init__(self) -> None:
-        self.local = np.empty((0, 3))
-        self.sums = np.empty(0)
+        self.resize(0)
+
+    def resize(self, n: int) -> None:
+        self.noise = np.empty((3, n))
+        self.local = np.empty((n, 3))
+        self.sums = np.empty(n)
+        self.scratch = np.empty(n)
 
     def ensure(self, n: int) -> None:
         if len(self.sums) != n:
-            self.local = np.empty((n, 3))
-            self.sums = np.empty(n)
+            self.resize(n)
+
+
+class CodedTable(NamedTuple):
+    """A :class:`~lmplace.sensing._kernels.TermTable`'s values as small integer codes into
+    their distinct values: ``values[i] == lut[codes[i]]`` bit for bit.
+
+    A distance raster holds few distinct distances (an exact distance transform gives
+    ``resolution·sqrt(integer)``, clipped at ``max_dist``: 544 values on the Intel map), so
+    the codes fit in ``uint16`` -- a quarter of the float64 table's bytes (Intel: 1.3 MB
+    against 5.4 MB), which keeps a global particle cloud's random gathers in the caches of a
+    shared machine. Tables with more distinct values keep their own values (``codes`` the
+    identity, ``uint32``).
+    """
+
+    codes: np.ndarray
+    lut: np.ndarray
+
+
+_CODED: dict[int, CodedTable] = {}
+
+
+def coded_table(table: TermTable) -> CodedTable:
+    """The :class:`CodedTable` of ``table``, built once per values array (about 40 ms on the
+    Intel map) and dropped with it. Distinct values are distinct bit patterns (so ``-0.0``
+    and each NaN keep their own bits)."""
+    key = id(table.values)
+    coded = _CODED.get(key)
+    if coded is None or coded.codes.shape != table.values.shape:
+        bits = np.ascontiguousarray(table.values, dtype=np.float64).view(np.int64)
+        uniq, inverse = np.unique(bits, return_inverse=True)
+        if len(uniq) <= 2**16:
+            coded = CodedTable(inverse.astype(np.uint16).reshape(-1),
+                               np.ascontiguousarray(uniq.view(np.float64)))
+        else:
+            coded = CodedTable(np.arange(len(bits), dtype=np.uint32), table.values)
+        _CODED[key] = coded
+        weakref.finalize(table.values, _CODED.pop, key, None)
+    return coded
+
+
+@nb.njit(fastmath=True, cache=True, nogil=True, boundscheck=False, inline="always")
+def _pose_sum_coded(x, y, theta, beams, codes, lut, rows, cols):
+    """:func:`lmplace.sensing._kernels._pose_sum` reading ``lut[codes[cell]]`` for
+    ``values[cell]``: the same arithmetic, so the same sums bit for bit."""
+    c = math.cos(theta)
+    s = math.sin(theta)
+    acc = 0.0
+    for k in range(beams.r_cells.shape[0]):
+        r = beams.r_cells[k]
+        ex = x + r * (c * beams.cos_b[k] - s * beams.sin_b[k])
+        ey = y + r * (s * beams.cos_b[k] + c * beams.sin_b[k])
+        v = beams.off_value[k]
+        if ex >= 0.0 and ey >= 0.0:
+            col = int(ex)
+            row = int(ey)
+            if col < cols and row < rows:
+                # an unsigned index: numba's wraparound of negative indices is three
+                # instructions of the loop's thirty (the index is >= 0 here)
+                v = lut[codes[np.uint64(beams.offset[k] + row * cols + col)]]
+        acc += v
+    return acc
+
+
+@nb.njit(fastmath=True, cache=True, nogil=True, boundscheck=False)
+def _gather_coded_serial(local, beams, codes, lut, rows, cols, out):
+    for p in range(local.shape[0]):
+        out[p] = _pose_sum_coded(local[p, 0], local[p, 1], local[p, 2], beams, codes, lut,
+                                 rows, cols)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _move_local_one(i, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s, rotate,
+                    resolution, new, local):
+    """Particle ``i``: :func:`~lmplace.localization.motion._move`'s then
+    :func:`~lmplace.sensing._kernels._local_poses`' operations (no fastmath here: the
+    reference's rounding; the beam sums, compiled with fastmath as the unfused scorer's, are
+    a loop of their own)."""
+    x, y, th = _move_one(poses[i, 0], poses[i, 1], poses[i, 2], noise[0, i], noise[1, i],
+                         noise[2, i], rot1, trans, rot2, s1, st, s2)
+    new[i, 0] = x
+    new[i, 1] = y
+    new[i, 2] = th
+    dx = x - ox
+    dy = y - oy
+    if rotate:  # Raster.to_local: (c dx + s dy, -s dx + c dy)
+        local[i, 0] = (c * dx + s * dy) / resolution
+        local[i, 1] = (-s * dx + c * dy) / resolution
+    else:
+        local[i, 0] = dx / resolution
+        local[i, 1] = dy / resolution
+    local[i, 2] = th - yaw
 
 
 @nb.njit(cache=True, nogil=True)
-def _predict_score_serial(rng, poses, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
-                          rotate, resolution, beams, table, new, local, sums):
-    noise = rng.standard_normal((3, poses.shape[0]))
-    _move(poses, noise, rot1, trans, rot2, s1, st, s2, new)
-    _local_poses(new, ox, oy, yaw, c, s, rotate, resolution, local)
-    _gather_sum_serial(local, beams, table, sums)
+def _predict_score_serial(poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
+                          rotate, resolution, beams, codes, lut, rows, cols, new, local, sums):
+    for i in range(poses.shape[0]):
+        _move_local_one(i, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
+                        rotate, resolution, new, local)
+    _gather_coded_serial(local, beams, codes, lut, rows, cols, sums)
 
 
 @nb.njit(cache=True, nogil=True)
-def _predict_score_parallel(rng, poses, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
-                            rotate, resolution, beams, table, new, local, sums):
-    noise = rng.standard_normal((3, poses.shape[0]))
-    _move(poses, noise, rot1, trans, rot2, s1, st, s2, new)
-    _local_poses(new, ox, oy, yaw, c, s, rotate, resolution, local)
-    _gather_sum(local, beams, table, sums)
+def _move_local(poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s, rotate,
+                resolution, new, local):
+    for i in range(poses.shape[0]):
+        _move_local_one(i, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
+                        rotate, resolution, new, local)
+
+
+# The parallel gather runs on Python threads (the kernels release the GIL), not in a numba
+# parallel region: numba's OpenMP workers spin after each region, and on a loaded machine
+# the spinning takes the cores the step waits for (docs/localization.md, "Speed"). Each
+# thread sums a contiguous slice with the serial kernel, so the sums are the same bits.
+_POOLS: dict[int, ThreadPoolExecutor] = {}  # by helper count (numba's thread count is per
+_POOLS_LOCK = threading.Lock()               # thread); never shut down while in use
+
+
+def _reset_pools() -> None:
+    global _POOLS_LOCK  # noqa: PLW0603
+    _POOLS.clear()
+    _POOLS_LOCK = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_reset_pools)  # a forked child has none of the threads
+
+
+def _pool(helpers: int) -> ThreadPoolExecutor:
+    pool = _POOLS.get(helpers)
+    if pool is None:
+        with _POOLS_LOCK:
+            pool = _POOLS.get(helpers)
+            if pool is None:
+                pool = _POOLS[helpers] = ThreadPoolExecutor(helpers,
+                                                            thread_name_prefix="lmplace-step")
+    return pool
+
+
+def _gather_threaded(local, beams, codes, lut, rows, cols, sums, n_threads: int) -> None:
+    pool = _pool(n_threads - 1)
+    n = local.shape[0]
+    bounds = [n * k // n_threads for k in range(n_threads + 1)]
+    futures = [pool.submit(_gather_coded_serial, local[lo:hi], beams, codes, lut, rows, cols,
+                           sums[lo:hi])
+               for lo, hi in zip(bounds[1:-1], bounds[2:], strict=True)]
+    _gather_coded_serial(local[:bounds[1]], beams, codes, lut, rows, cols, sums[:bounds[1]])
+    for f in futures:
+        f.result()
 
 
 def predict_and_score(rng: np.random.Generator, poses: np.ndarray, parts: tuple[float, ...],
@@ -113,7 +260,189 @@ def predict_and_score(rng: np.random.Generator, poses: np.ndarray, parts: tuple[
     """
     n = poses.shape[0]
     buffers.ensure(n)
+    noise = bulk_standard_normal(rng, (3, n), buffers.noise)
+    coded = coded_table(table)
     new = np.empty((n, 3))
-    kernel = _predict_score_parallel if use_parallel(n) else _predict_score_serial
-    kernel(rng, poses, *parts, *frame, beams, table, new, buffers.local, buffers.sums)
+    if use_parallel(n):
+        _move_local(poses, noise, *parts, *frame, new, buffers.local)
+        _gather_threaded(buffers.local, beams, coded.codes, coded.lut, table.rows, table.cols,
+                         buffers.sums, nb.get_num_threads())
+    else:
+        _predict_score_serial(poses, noise, *parts, *frame, beams, coded.codes, coded.lut,
+                              table.rows, table.cols, new, buffers.local, buffers.sums)
     return new, buffers.sums
+
+
+# -- the correction and the systematic resampling, compiled (the common configuration) ----------
+# numpy's sums of a contiguous float64 array are pairwise (``pairwise_sum`` in numpy's
+# ``loops_utils.h``: eight running sums over blocks of at most 128, halves split at a multiple
+# of 8); :func:`_pairwise_sum` is that order, so that the compiled correction gives
+# ``np.sum``'s bits (tested against it on every length up to a few blocks and beyond).
+_PW_BLOCK = 128
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _block_sum(a, lo, n):
+    """numpy's ``pairwise_sum`` on at most ``_PW_BLOCK`` values."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0 = a[lo]
+    r1 = a[lo + 1]
+    r2 = a[lo + 2]
+    r3 = a[lo + 3]
+    r4 = a[lo + 4]
+    r5 = a[lo + 5]
+    r6 = a[lo + 6]
+    r7 = a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@nb.njit(cache=True, nogil=True)
+def _pairwise_sum(a, lo, n):
+    """numpy's recursion (halves split at a multiple of 8, blocks of at most 128) walked
+    with an explicit stack, left half before right, ``left + right`` at each node."""
+    if n <= _PW_BLOCK:
+        return _block_sum(a, lo, n)
+    frames_lo = np.empty(64, np.int64)
+    frames_n = np.empty(64, np.int64)
+    frames_stage = np.empty(64, np.int64)
+    values = np.empty(64)
+    top = 0
+    n_values = 0
+    frames_lo[0], frames_n[0], frames_stage[0] = lo, n, 0
+    while top >= 0:
+        f_lo, f_n = frames_lo[top], frames_n[top]
+        if f_n <= _PW_BLOCK:
+            values[n_values] = _block_sum(a, f_lo, f_n)
+            n_values += 1
+            top -= 1
+            continue
+        half = f_n // 2
+        half -= half % 8
+        stage = frames_stage[top]
+        frames_stage[top] = stage + 1
+        if stage == 0:
+            top += 1
+            frames_lo[top], frames_n[top], frames_stage[top] = f_lo, half, 0
+        elif stage == 1:
+            top += 1
+            frames_lo[top], frames_n[top], frames_stage[top] = f_lo + half, f_n - half, 0
+        else:
+            n_values -= 1
+            values[n_values - 1] = values[n_values - 1] + values[n_values]
+            top -= 1
+    return values[0]
+
+
+def pairwise_sum(a: np.ndarray) -> float:
+    """``np.sum(a)`` of a 1-D contiguous float64 array in numpy's pairwise order (compiled)."""
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    return float(_pairwise_sum(a, 0, a.shape[0]))
+
+
+@nb.njit(cache=True, nogil=True)
+def _weigh(prior, sums, amcl, temperature, log_w, w, scratch):
+    """:meth:`MonteCarloLocalizer._weigh`'s arithmetic up to the resampling decision: the
+    scan log-likelihoods (``log1p`` of the sums for the AMCL combination, divided by a
+    temperature other than 1), the new log-weights ``prior + ll`` normalized by
+    :func:`lmplace.localization.mcl.logsumexp`'s algorithm, the weights and ``N_eff``.
+    Returns ``(ok, n_eff)``; ``ok`` is False (nothing to trust in the outputs) when the
+    normalizer is not finite or an input is NaN: the caller then takes the Python path."""
+    n = prior.shape[0]
+    for i in range(n):
+        ll = math.log1p(sums[i]) if amcl else sums[i]
+        if temperature != 1.0:
+            ll = ll / temperature
+        log_w[i] = prior[i] + ll
+    a_max = log_w[0]
+    for i in range(1, n):
+        v = log_w[i]
+        if v != v:
+            return False, 0.0
+        if v > a_max:
+            a_max = v
+    if not (math.isfinite(a_max)):
+        return False, 0.0
+    m = 0
+    for i in range(n):
+        if log_w[i] == a_max:
+            m += 1
+            scratch[i] = 0.0  # exp(-inf): the maxima are counted apart
+        else:
+            scratch[i] = math.exp(log_w[i] - a_max)
+    s = _pairwise_sum(scratch, 0, n)
+    if s != 0:
+        s = s / m
+    total = math.log1p(s) + math.log(m) + a_max
+    if not math.isfinite(total):
+        return False, 0.0
+    for i in range(n):
+        log_w[i] = log_w[i] - total
+        w[i] = math.exp(log_w[i])
+        scratch[i] = w[i] * w[i]
+    return True, 1.0 / _pairwise_sum(scratch, 0, n)
+
+
+def weigh(prior: np.ndarray, sums: np.ndarray, combination: str, temperature: float,
+          buffers: StepBuffers) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """The compiled correction of the beam ``sums``: ``(log_w, w, n_eff)`` (fresh arrays; the
+    caller keeps them) or None when the Python path must decide (a normalizer that is not
+    finite, NaN)."""
+    n = prior.shape[0]
+    log_w = np.empty(n)
+    w = np.empty(n)
+    if buffers.scratch.shape[0] != n:
+        buffers.scratch = np.empty(n)
+    ok, n_eff = _weigh(prior, sums, combination == "amcl", float(temperature), log_w, w,
+                       buffers.scratch)
+    return (log_w, w, float(n_eff)) if ok else None
+
+
+@nb.njit(cache=True, nogil=True)
+def _systematic_take(particles, w, u, scratch, out):
+    """:func:`lmplace.localization.resample.systematic_indices` of ``w / sum(w)`` (pairwise
+    sum, then ``np.cumsum``'s running sum) and the gather of the chosen particles."""
+    n = w.shape[0]
+    total = _pairwise_sum(w, 0, n)
+    acc = 0.0
+    for i in range(n):
+        acc += w[i] / total
+        scratch[i] = acc
+    j = 0
+    for i in range(n):
+        pos = (u + i) / n
+        while j < n - 1 and not pos < scratch[j]:
+            j += 1
+        out[i, 0] = particles[j, 0]
+        out[i, 1] = particles[j, 1]
+        out[i, 2] = particles[j, 2]
+
+
+def systematic_take(particles: np.ndarray, w: np.ndarray, u: float,
+                    buffers: StepBuffers) -> np.ndarray:
+    """The particles systematic resampling with the uniform ``u`` draws from weights ``w``
+    (normalized again, as :meth:`MonteCarloLocalizer.resample` does), a fresh array."""
+    n = w.shape[0]
+    if buffers.scratch.shape[0] != n:
+        buffers.scratch = np.empty(n)
+    out = np.empty((n, 3))
+    _systematic_take(particles, w, float(u), buffers.scratch, out)
+    return out
