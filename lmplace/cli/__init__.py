@@ -12,39 +12,72 @@ import signal
 import sys
 import threading
 import warnings
-
-import typer
+from typing import TYPE_CHECKING, Any
 
 from lmplace import __version__
 from lmplace.errors import LmplaceError
 
-app = typer.Typer(
-    name="lmplace",
-    help="Place artificial landmarks so Monte Carlo localization stops confusing look-alike "
-    "places, and measure the gain.",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-)
+if TYPE_CHECKING:
+    import typer
+
+#: The root options that may stand beside ``--version``: ``lmplace --version`` (and
+#: ``lmplace -q --version``) is answered before Typer and rich are imported (docs/design.md,
+#: section 7); anything else goes through the app, whose ``--version`` says the same.
+_VERSION_ONLY = frozenset({"--version", "--quiet", "-q"})
+
+_root_app: typer.Typer | None = None
 
 
-def _version_callback(value: bool) -> None:
-    if value:
-        typer.echo(f"lmplace {__version__}")
-        raise typer.Exit()
+def _make_root_app() -> typer.Typer:
+    """The root app with its ``--version`` and ``--quiet`` options, no commands yet."""
+    import typer
+
+    root = typer.Typer(
+        name="lmplace",
+        help="Place artificial landmarks so Monte Carlo localization stops confusing "
+        "look-alike places, and measure the gain.",
+        no_args_is_help=True,
+        add_completion=False,
+        pretty_exceptions_enable=False,
+    )
+
+    def _version_callback(value: bool) -> None:
+        if value:
+            typer.echo(_version_line())
+            raise typer.Exit()
+
+    @root.callback()
+    def _root(
+        version: bool = typer.Option(False, "--version", callback=_version_callback,
+                                     is_eager=True, help="Print the version and exit."),
+        quiet: bool = typer.Option(False, "--quiet", "-q",
+                                   help="No progress bars and no summaries (errors still show)."),
+    ) -> None:
+        """lmplace: landmark placement for laser Monte Carlo localization."""
+        from lmplace.cli._common import set_quiet
+
+        set_quiet(root=quiet, command=False)
+
+    return root
 
 
-@app.callback()
-def _root(
-    version: bool = typer.Option(False, "--version", callback=_version_callback,
-                                 is_eager=True, help="Print the version and exit."),
-    quiet: bool = typer.Option(False, "--quiet", "-q",
-                               help="No progress bars and no summaries (errors still show)."),
-) -> None:
-    """lmplace: landmark placement for laser Monte Carlo localization."""
-    from lmplace.cli._common import set_quiet
+def _version_line() -> str:
+    return f"lmplace {__version__}"
 
-    set_quiet(root=quiet, command=False)
+
+def _root() -> typer.Typer:
+    global _root_app
+    if _root_app is None:
+        _root_app = _make_root_app()
+    return _root_app
+
+
+def __getattr__(name: str) -> Any:
+    # ``lmplace.cli.app``: the root app, built on first access (importing this package does
+    # not import Typer).
+    if name == "app":
+        return _root()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 #: ``-h`` works as ``--help`` on every group and command (click passes the setting down).
@@ -54,6 +87,7 @@ CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"]}
 def _assemble() -> None:
     from lmplace.cli import check, localize, maps, place, plugins, sheet, study, uniqueness
 
+    app = _root()
     app.info.context_settings = {**(app.info.context_settings or {}), **CONTEXT_SETTINGS}
     groups = {"maps": maps.app, "study": study.app}
     app.add_typer(plugins.app)
@@ -75,6 +109,8 @@ def _add_plugin_commands(groups: dict[str, typer.Typer]) -> None:
     ``"name"``: a command group (a Typer app, or a zero-argument factory returning one);
     ``"group name"``: a command function added to the core group ``group``.
     """
+    import typer
+
     from lmplace.errors import LmplaceError
     from lmplace.registry import get_registry
 
@@ -89,13 +125,15 @@ def _add_plugin_commands(groups: dict[str, typer.Typer]) -> None:
             groups[group].command(command.strip(), help=entry.summary or None)(entry.factory)
             continue
         sub = entry.factory if isinstance(entry.factory, typer.Typer) else entry.factory()
-        app.add_typer(sub, name=entry.name, help=entry.summary or None)
+        _root().add_typer(sub, name=entry.name, help=entry.summary or None)
 
 
 def _with_quiet(callback):
     """``callback`` with a ``--quiet``/``-q`` flag added to its signature."""
     import functools
     import inspect
+
+    import typer
 
     sig = inspect.signature(callback)
     if "quiet" in sig.parameters or getattr(callback, "_lmplace_quiet", False):
@@ -135,12 +173,14 @@ def get_app() -> typer.Typer:
     if not _assembled:
         _assemble()
         _assembled = True
-    return app
+    return _root()
 
 
 def _click_exceptions() -> tuple[type, type, type]:
     """``(ClickException, Abort, Exit)`` of the click that Typer runs on: Typer >= 0.20 vendors
     its own as ``typer._click`` (a separately installed ``click`` is a different class tree)."""
+    import typer
+
     try:
         from typer._click import exceptions as ce
     except ImportError:  # older Typer on the real click
@@ -150,6 +190,8 @@ def _click_exceptions() -> tuple[type, type, type]:
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
     """lmplace's own warnings as one ``warning:`` line; others as Python prints them."""
+    import typer
+
     from lmplace.errors import LmplaceWarning, shorten
 
     if issubclass(category, LmplaceWarning):
@@ -175,7 +217,15 @@ def main(argv: list[str] | None = None) -> int:
     Usage errors print Click's message and return 2; an :class:`LmplaceError` (bad input,
     resources) one ``error:`` line and 2; an interrupt (Ctrl-C, or SIGTERM) one line and 130;
     an operating-system error on a file (a full disk) one line and 1 (docs/reliability.md).
+    ``lmplace --version`` is answered before Typer is imported.
     """
+    args = sys.argv[1:] if argv is None else list(argv)
+    if "--version" in args and _VERSION_ONLY.issuperset(args):
+        sys.stdout.write(_version_line() + "\n")
+        sys.stdout.flush()
+        return 0
+    import typer
+
     from lmplace.errors import Interrupted, caused_by_interrupt, shorten
 
     click_error, click_abort, click_exit = _click_exceptions()

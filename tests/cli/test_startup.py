@@ -72,3 +72,30 @@ def test_the_help_texts_preset_names_are_the_presets():
 def test_version_and_help_do_not_import_numpy():
     for args in (["--version"], ["-h"]):
         assert "numpy" not in _top_level_modules(args), args
+
+
+@pytest.mark.parametrize("args", [["--version"], ["-q", "--version"]], ids=" ".join)
+def test_version_is_answered_before_typer_and_rich(args):
+    loaded = _top_level_modules(args)
+    assert not {"typer", "rich", "click", "pluggy"} & loaded, sorted(loaded)
+
+
+def test_version_fast_path_says_what_the_app_says():
+    # the app's own --version (reached when another root option stands beside it) and the
+    # console script's answer are the same line
+    import contextlib
+    import io
+
+    import lmplace
+    import lmplace.cli
+
+    lines = []
+    for args in (["--version"], ["--version", "--help"]):
+        with contextlib.redirect_stdout(io.StringIO()) as out:
+            assert lmplace.cli.main(args) == 0
+        lines.append(out.getvalue())
+    assert lines[0] == lines[1] == f"lmplace {lmplace.__version__}\n"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.run([sys.executable, "-m", "lmplace", "--version"], env=env,
+                          capture_output=True, text=True, check=True)
+    assert proc.stdout == lines[0]
