@@ -33,6 +33,8 @@ TITLE = "CLI: start-up, numba cache, outputs on a 20k-state floor"
 
 ROOT = Path(__file__).resolve().parents[1]
 HEAVY = ("numba", "matplotlib", "scipy", "dask", "distributed", "rosbags", "open3d", "numpy")
+#: What ``--version`` answers without (the help needs them).
+UI = ("typer", "rich", "pluggy")
 
 MODULES_PROBE = """
 import contextlib, io, json, sys
@@ -102,8 +104,9 @@ def _start_up(repeat: int) -> list[dict]:
         if args is not None:
             out = subprocess.run([py, "-c", MODULES_PROBE, json.dumps(args)], env=_env(),
                                  capture_output=True, text=True, check=True).stdout
-            heavy = ", ".join(sorted(set(HEAVY) & set(json.loads(out.splitlines()[-1])))) \
-                or "none"
+            loaded = set(json.loads(out.splitlines()[-1]))
+            heavy = ", ".join(sorted(set(HEAVY) & loaded)) or "none"
+            heavy += "; typer/rich/pluggy: " + (", ".join(sorted(set(UI) & loaded)) or "none")
         rows.append({"what": f"start-up: {label}", "best_s": min(times),
                      "median_s": statistics.median(times), "cpu_s": min(cpu), "runs": repeat,
                      "detail": f"heavy imports: {heavy}" if heavy else "",

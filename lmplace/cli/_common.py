@@ -13,20 +13,15 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 
 from lmplace.errors import InputError
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
 
 #: Summaries (stdout); silent under ``--quiet``.
 console = Console(stderr=False)
@@ -356,6 +351,16 @@ class ProgressReporter:
     # -- lifecycle --------------------------------------------------------------------------
     def __enter__(self) -> ProgressReporter:
         if not self.quiet and self.terminal:
+            # imported by the first bar, not at start-up (``lmplace -h``)
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
+
             self._bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
                                  MofNCompleteColumn(), TimeElapsedColumn(), TextColumn("left"),
                                  TimeRemainingColumn(),
