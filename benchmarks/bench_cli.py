@@ -9,8 +9,11 @@
 * outputs: ``uniqueness.csv``, ``uniqueness.png`` (235 numbered landmarks) and the two-panel
   ``placement.png`` on ``office-tiled-4`` at 0.5 m x 4 headings (18,256 states; the values are
   random: drawing and writing do not depend on them), in this process after matplotlib's
-  import (reported on its own); and the wall time of the whole ``lmplace uniqueness`` command
-  on that floor (start-up, map, problem, engine, files).
+  import (reported on its own).
+* the whole ``lmplace -q uniqueness`` command on that floor and, with the shared data, on the
+  real-building-sized Intel 2 x 2 wings of bench_scale (19,020 states; target 3 s wall), split
+  into start-up (imports and the app), map, problem, engine, ``uniqueness.csv`` and
+  ``uniqueness.png``.
 
 ``python benchmarks/run.py --only cli`` (``--quick``: fewer repetitions, no whole command).
 The machine may be shared: compare rows of one run, and prefer the best of the repetitions;
@@ -227,20 +230,90 @@ def _outputs(repeat: int) -> list[dict]:
     return rows
 
 
-def _uniqueness_command() -> list[dict]:
-    from lmplace.maps.ros import write_ros_map
+#: ``lmplace -q uniqueness`` in this process, its parts timed (wall and CPU seconds) by
+#: wrapping the library calls the command makes; prints one JSON object.
+PHASES_PROBE = """
+import json, sys, time
+t0, c0 = time.perf_counter(), time.process_time()
+import lmplace.cli as cli
+cli.get_app()
+import lmplace.maps, lmplace.uniqueness.figures as figures, lmplace.uniqueness.run as urun
+parts = {"start-up": [time.perf_counter() - t0, time.process_time() - c0]}
+def timed(module, name, label):
+    original = getattr(module, name)
+    def call(*args, **kwargs):
+        t, c = time.perf_counter(), time.process_time()
+        try:
+            value = original(*args, **kwargs)
+        finally:
+            parts[label] = [time.perf_counter() - t, time.process_time() - c]
+        if label == "problem and engine":
+            parts["problem"] = [value.seconds["problem"], None]
+            parts["engine"] = [value.seconds["engine"] + value.seconds["evaluate"], None]
+        return value
+    setattr(module, name, call)
+timed(lmplace.maps, "load_map", "map")
+timed(urun, "uniqueness_map", "problem and engine")
+timed(figures, "write_uniqueness_csv", "uniqueness.csv")
+timed(figures, "plot_uniqueness", "uniqueness.png")
+assert cli.main(sys.argv[1:]) == 0
+parts["whole process"] = [time.perf_counter() - t0, time.process_time()]
+print(json.dumps(parts))
+"""
+
+#: The parts of the command, in order (``problem`` and ``engine`` are the run's own timers,
+#: wall only; what the parts leave out is the plugin options' imports: numpy, numba).
+PHASES = ("start-up", "map", "problem", "engine", "problem and engine", "uniqueness.csv",
+          "uniqueness.png", "whole process")
+
+
+def _floors() -> list[tuple[str, object]]:
+    """The command's floors: office-tiled-4 (generated) and, when the shared data is there,
+    the real-building-sized Intel 2 x 2 wings of bench_scale (19,020 states at 0.5 m x 4)."""
     from lmplace.maps.synthetic import make_environment
 
-    with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp)
-        map_yaml = write_ros_map(make_environment("office-tiled-4"), folder / "map.yaml")
-        argv = [sys.executable, "-m", "lmplace", "-q", "uniqueness", str(map_yaml), "-o",
-                str(folder / "out")]
-        _wall(argv, 1)  # numba cache and page cache warm
-        times, cpu = _wall(argv, 2)
-    return [{"what": "lmplace uniqueness office-tiled-4 (whole command)", "best_s": min(times),
-             "median_s": statistics.median(times), "cpu_s": min(cpu), "runs": len(times),
-             "detail": "start-up, map, problem, engine, CSV and PNG"}]
+    floors = [("office-tiled-4", make_environment("office-tiled-4"))]
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_scale import INTEL, intel_wings
+
+    if INTEL.is_file():
+        floors.append(("intel 2x2 wings", intel_wings()))
+    return floors
+
+
+def _uniqueness_command(repeat: int = 2) -> list[dict]:
+    """The whole ``lmplace -q uniqueness MAP -o DIR`` (a ROS map YAML, 0.5 m, 4 headings) in
+    fresh processes, and its parts in the best run (target on the wings: 3 s wall)."""
+    from lmplace.maps.ros import write_ros_map
+
+    rows = []
+    for label, grid in _floors():
+        with tempfile.TemporaryDirectory() as tmp:
+            folder = Path(tmp)
+            map_yaml = write_ros_map(grid, folder / "map.yaml")
+            args = ["-q", "uniqueness", str(map_yaml), "-o", str(folder / "out")]
+            argv = [sys.executable, "-c", PHASES_PROBE, *args]
+            _wall(argv, 1)  # numba cache and page cache warm
+            runs = []
+            for _ in range(repeat):
+                c = _children_cpu_s()
+                out = subprocess.run(argv, env=_env(), capture_output=True, text=True,
+                                     check=True).stdout
+                runs.append((json.loads(out.strip().splitlines()[-1]), _children_cpu_s() - c))
+        best, cpu = min(runs, key=lambda r: r[0]["whole process"][0])
+        rows.append({"what": f"lmplace uniqueness {label} (whole command)",
+                     "best_s": best["whole process"][0],
+                     "median_s": statistics.median(r[0]["whole process"][0] for r in runs),
+                     "cpu_s": cpu, "runs": repeat,
+                     "detail": "start-up, map, problem, engine, CSV and PNG",
+                     "note": "uniqueness wall target: 3 s on the wings (start-up and files "
+                             "included)"})
+        for part in PHASES[:-1]:
+            wall, part_cpu = best[part]
+            rows.append({"what": f"  {label}: {part}", "best_s": wall, "median_s": "",
+                         "cpu_s": part_cpu if part_cpu is not None else "", "runs": 1,
+                         "detail": "of the best run"})
+    return rows
 
 
 def run(quick: bool = False) -> list[dict]:
