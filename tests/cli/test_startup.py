@@ -99,3 +99,60 @@ def test_version_fast_path_says_what_the_app_says():
     proc = subprocess.run([sys.executable, "-m", "lmplace", "--version"], env=env,
                           capture_output=True, text=True, check=True)
     assert proc.stdout == lines[0]
+
+
+#: numba's compiling decorators: each must cache its machine code on disk (``cache=True``), so
+#: that a second run of a command loads the kernels instead of compiling them (benchmarks/
+#: bench_cli.py counts the compilations of two runs against an empty cache: 56, then 0).
+COMPILERS = {"njit", "jit", "vectorize", "guvectorize", "stencil", "generated_jit"}
+
+
+def _uncached_compilations(source: str) -> list[int]:
+    """Line numbers of numba compilations (``@njit``, ``@numba.njit(...)``, ``nb.jit(...)``)
+    in ``source`` that do not pass ``cache=True``."""
+    import ast
+
+    def name(node) -> str | None:
+        if isinstance(node, ast.Attribute):
+            return node.attr
+        if isinstance(node, ast.Name):
+            return node.id
+        return None
+
+    lines = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            for deco in node.decorator_list:
+                if not isinstance(deco, ast.Call) and name(deco) in COMPILERS:
+                    lines.append(deco.lineno)  # bare @njit: no cache
+        if isinstance(node, ast.Call) and name(node.func) in COMPILERS:
+            cached = any(k.arg == "cache" and isinstance(k.value, ast.Constant)
+                         and k.value.value is True for k in node.keywords)
+            if not cached:
+                lines.append(node.lineno)
+    return sorted(lines)
+
+
+def test_every_numba_kernel_is_cached_on_disk():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    files = [*(root / "lmplace").rglob("*.py"), *(root / "plugins").rglob("*.py")]
+    kernels, uncached = 0, []
+    for path in files:
+        text = path.read_text(encoding="utf-8")
+        if "numba" not in text:
+            continue
+        kernels += text.count("njit(")
+        uncached += [f"{path.relative_to(root)}:{line}" for line in _uncached_compilations(text)]
+    assert kernels > 30  # the scan sees the kernels
+    assert not uncached, f"numba kernels without cache=True: {uncached}"
+
+
+def test_the_cache_scan_sees_an_uncached_kernel():
+    source = ("import numba\nfrom numba import njit\n"
+              "@numba.njit(cache=True, parallel=True)\ndef a(x):\n    return x\n"
+              "@njit\ndef b(x):\n    return x\n"
+              "@numba.njit(parallel=True)\ndef c(x):\n    return x\n"
+              "d = numba.njit(cache=False)(a.py_func)\n")
+    assert _uncached_compilations(source) == [6, 9, 12]
