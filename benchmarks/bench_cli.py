@@ -7,9 +7,10 @@
   processes against an empty ``NUMBA_CACHE_DIR``; the kernels compiled by each run (the second
   must compile nothing: every kernel has ``cache=True``).
 * outputs: ``uniqueness.csv``, ``uniqueness.png`` (235 numbered landmarks) and the two-panel
-  ``placement.png`` on ``office-tiled-4`` at 0.5 m x 4 headings (18,256 states; the values are
-  random: drawing and writing do not depend on them), in this process after matplotlib's
-  import (reported on its own).
+  ``placement.png`` on ``office-tiled-4`` at 0.5 m x 4 headings (18,256 states) and, with the
+  shared data, on the Intel 2 x 2 wings (19,020 states; the values are random: drawing and
+  writing do not depend on them), in this process after matplotlib's import (reported on
+  its own).
 * the whole ``lmplace -q uniqueness`` command on that floor and, with the shared data, on the
   real-building-sized Intel 2 x 2 wings of bench_scale (19,020 states; target 3 s wall), split
   into start-up (imports and the app), map, problem, engine, ``uniqueness.csv`` and
@@ -163,18 +164,19 @@ def _numba_cache() -> list[dict]:
         return rows
 
 
-def _outputs(repeat: int) -> list[dict]:
+def _random_placement(grid):
+    """A uniqueness problem of ``grid`` (0.5 m, 4 headings), random U_n values and up to 235
+    random landmarks as a placement (drawing and writing do not depend on the values)."""
     from types import SimpleNamespace
 
     import numpy as np
 
     from lmplace.maps.grid import OccupancyGridMap
-    from lmplace.maps.synthetic import make_environment
     from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
     from lmplace.uniqueness import build_problem
     from lmplace.uniqueness.result import UniquenessResult
 
-    m = OccupancyGridMap(make_environment("office-tiled-4"), 0.5)
+    m = OccupancyGridMap(grid, 0.5)
     sensor = LikelihoodFieldSensor(fov_deg=180, n_beams=61, max_range_m=10.0)
     problem = build_problem(m, sensor, n_theta=4)
     rng = np.random.default_rng(0)
@@ -192,6 +194,11 @@ def _outputs(repeat: int) -> list[dict]:
                              placement=SimpleNamespace(existing_ids=(), stop_count=n_landmarks,
                                                        landmark_ids=tuple(ids.tolist()),
                                                        placer="greedy"))
+    return problem, result, ids, placed
+
+
+def _outputs(repeat: int) -> list[dict]:
+    floors = [(label, _random_placement(grid)) for label, grid in _floors()]
     t, c = time.perf_counter(), time.process_time()
     import matplotlib
 
@@ -202,31 +209,31 @@ def _outputs(repeat: int) -> list[dict]:
     from lmplace.uniqueness.figures import plot_uniqueness, write_uniqueness_csv
 
     import_s, import_cpu = time.perf_counter() - t, time.process_time() - c
-    size = f"M = {len(problem.states):,}, {n_landmarks} numbered landmarks"
     rows = [{"what": "outputs: import matplotlib and the figure modules", "best_s": import_s,
              "median_s": "", "cpu_s": import_cpu, "runs": 1,
              "detail": "once per command that draws"}]
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp)
-        for label, write in (
-                ("uniqueness.csv", lambda: write_uniqueness_csv(problem, result,
-                                                                out / "uniqueness.csv")),
-                ("uniqueness.png", lambda: plot_uniqueness(problem, result.u_n,
-                                                           out / "uniqueness.png",
-                                                           landmark_ids=ids)),
-                ("placement.png (2 panels)", lambda: placement_figure(placed,
-                                                                      out / "placement.png"))):
-            times, cpu = [], []
-            for _ in range(repeat):
-                t, c = time.perf_counter(), time.process_time()
-                write()
-                times.append(time.perf_counter() - t)
-                cpu.append(time.process_time() - c)
-            rows.append({"what": f"outputs: {label}", "best_s": min(times),
-                         "median_s": statistics.median(times), "cpu_s": min(cpu),
-                         "runs": repeat, "detail": size,
-                         "note": "outputs target: CSV and figures well under 1 s on a "
-                                 "20k-state floor"})
+    for floor, (problem, result, ids, placed) in floors:
+        size = f"{floor}: M = {len(problem.states):,}, {len(ids)} numbered landmarks"
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp)
+            for label, write, args, kwargs in (
+                    ("uniqueness.csv", write_uniqueness_csv,
+                     (problem, result, out / "uniqueness.csv"), {}),
+                    ("uniqueness.png", plot_uniqueness,
+                     (problem, result.u_n, out / "uniqueness.png"), {"landmark_ids": ids}),
+                    ("placement.png (2 panels)", placement_figure,
+                     (placed, out / "placement.png"), {})):
+                times, cpu = [], []
+                for _ in range(repeat):
+                    t, c = time.perf_counter(), time.process_time()
+                    write(*args, **kwargs)
+                    times.append(time.perf_counter() - t)
+                    cpu.append(time.process_time() - c)
+                rows.append({"what": f"outputs: {label}, {floor}", "best_s": min(times),
+                             "median_s": statistics.median(times), "cpu_s": min(cpu),
+                             "runs": repeat, "detail": size,
+                             "note": "outputs target: CSV and figures well under 1 s on a "
+                                     "20k-state floor"})
     return rows
 
 
