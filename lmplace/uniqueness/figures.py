@@ -23,8 +23,9 @@ from lmplace.types import Raster, StateSpace
 from lmplace.uniqueness.problem import UniquenessProblem
 from lmplace.uniqueness.result import UniquenessResult
 
-__all__ = ["REDUCTIONS", "check_reduction", "cell_minimum", "cell_reduce", "draw_uniqueness",
-           "figure_size", "plot_uniqueness", "uniqueness_colorbar", "write_uniqueness_csv"]
+__all__ = ["REDUCTIONS", "WALL_VALUE", "check_reduction", "cell_minimum", "cell_reduce",
+           "draw_uniqueness", "figure_size", "masked_value", "plot_uniqueness",
+           "uniqueness_colorbar", "write_uniqueness_csv"]
 
 #: How a cell's headings are combined into one pixel: ``"mean"`` (default; the average U_n of
 #: the states in the cell, so the picture agrees with the average in the title) or ``"min"``
@@ -40,6 +41,14 @@ NO_STATE_COLOUR = "#f2f2f2"
 LANDMARK_COLOUR = "#ff2d2d"
 EXISTING_COLOUR = "#00bcd4"
 U_N_CMAP = "viridis"
+#: The value of a wall cell in the drawn image (below the U_n scale: drawn in WALL_COLOUR).
+WALL_VALUE = -1.0
+
+
+def masked_value(top: float) -> float:
+    """The value of a masked site in the drawn image (above the U_n scale ``[0, top]``:
+    drawn in MASKED_COLOUR)."""
+    return 2.0 * top + 1.0
 
 
 def check_reduction(reduce: str, *, field: str = "reduce") -> str:
@@ -103,29 +112,31 @@ def draw_uniqueness(ax, map, states: StateSpace, u_n: np.ndarray, landmark_xy=No
     frame) land on their cells. Returns the U_n image (for a colour bar).
     """
     import matplotlib.pyplot as plt
-    from matplotlib.colors import ListedColormap
 
     from lmplace.maps.figures import raster_imshow, set_raster_limits
 
     grid = map.distance_grid(working=True)
     raster = grid.raster
     image = cell_reduce(states, u_n, raster, reduce)
-    # 0: no state, 1: wall, 2: masked site; NaN where U_n is drawn
-    kind = np.where(grid.obstacle_m == 0, 1.0, 0.0)
-    if masked_site_ids is not None and len(masked_site_ids):
-        flat = kind.ravel()
-        ids = np.asarray(masked_site_ids, dtype=np.int64)
-        flat[ids[(ids >= 0) & (ids < flat.size)]] = 2.0
-        kind = flat.reshape(kind.shape)
-    kind[np.isfinite(image)] = np.nan
-    ax.set_facecolor(NO_STATE_COLOUR)
-    raster_imshow(ax, kind, raster, vmin=0, vmax=2,
-                  cmap=ListedColormap([NO_STATE_COLOUR, WALL_COLOUR, MASKED_COLOUR]))
     top = vmax if vmax is not None else max(float(np.nanmax(image)) if np.isfinite(
         image).any() else 1.0, 1e-12)
-    shown = raster_imshow(ax, image, raster,
-                          cmap=plt.get_cmap(U_N_CMAP).with_extremes(bad=(0, 0, 0, 0)),
-                          vmin=0.0, vmax=top)
+    # One image: U_n clipped to [0, top] where a cell holds states (values past the ends took
+    # the end colours before), else the cell's kind as a value off the scale: a wall below it
+    # (the colour map's "under"), a masked site above it ("over"), no state NaN ("bad").
+    # Two layers cost twice the resampling and colouring at the output's size, which is most
+    # of a figure's drawing (docs/uniqueness.md, "Figures").
+    drawn = np.isfinite(image)
+    cells = np.where(grid.obstacle_m == 0, WALL_VALUE, np.nan)
+    if masked_site_ids is not None and len(masked_site_ids):
+        flat = cells.ravel()
+        ids = np.asarray(masked_site_ids, dtype=np.int64)
+        flat[ids[(ids >= 0) & (ids < flat.size)]] = masked_value(top)
+        cells = flat.reshape(cells.shape)
+    cells[drawn] = np.clip(image[drawn], 0.0, top)
+    ax.set_facecolor(NO_STATE_COLOUR)
+    cmap = plt.get_cmap(U_N_CMAP).with_extremes(under=WALL_COLOUR, over=MASKED_COLOUR,
+                                                bad=NO_STATE_COLOUR)
+    shown = raster_imshow(ax, cells, raster, cmap=cmap, vmin=0.0, vmax=top)
     size = max(12.0, min(40.0, 2000.0 / max(raster.cols, 1)))
     if existing_xy is not None and len(existing_xy):
         ax.scatter(existing_xy[:, 0], existing_xy[:, 1], s=size, marker="s",

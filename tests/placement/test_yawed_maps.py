@@ -26,7 +26,7 @@ from lmplace.placement.mounts import mount_points, wall_ends  # noqa: E402
 from lmplace.placement.place import PlaceJob, run_place_job  # noqa: E402
 from lmplace.placement.sheet import _facts, build_sheet  # noqa: E402
 from lmplace.uniqueness import build_problem  # noqa: E402
-from lmplace.uniqueness.figures import draw_uniqueness  # noqa: E402
+from lmplace.uniqueness.figures import WALL_VALUE, draw_uniqueness  # noqa: E402
 
 SHARED_MAPS = ["tb3-world/map.yaml", "nav2-depot/depot.yaml", "intel/intel_res0.05.yaml"]
 #: With 4 headings a quarter turn maps the state set onto itself, so the layout is the same
@@ -221,12 +221,12 @@ def test_uniqueness_figure_draws_landmarks_on_their_walls(yaw):
         x0, x1 = ax.get_xlim()
         y0, y1 = ax.get_ylim()
         assert ((xy[:, 0] > x0) & (xy[:, 0] < x1) & (xy[:, 1] > y0) & (xy[:, 1] < y1)).all()
-        walls = ax.images[0]
-        kind = walls.get_array()
-        to_image = (walls.get_transform() - ax.transData).inverted()
+        (cells,) = ax.images  # one image: U_n, and walls below its scale
+        kind = cells.get_array()
+        to_image = (cells.get_transform() - ax.transData).inverted()
         local = to_image.transform(xy) / m.working.raster.resolution_m
         cols, rows = np.floor(local).astype(int).T
-        assert (kind[rows, cols] == 1).all()  # the wall layer, under every landmark
+        assert (kind[rows, cols] == WALL_VALUE).all()  # a wall cell under every landmark
         # the landmarks' markers, at their sites (the numbers beside them and their boxes are
         # collections of their own, offset from the sites)
         offsets = [np.asarray(c.get_offsets()) for c in ax.collections]

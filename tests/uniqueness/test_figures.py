@@ -73,3 +73,19 @@ def test_figure_size_grows_with_the_floor():
     # at 130 dpi a 0.5 m cell of the 90 m floor gets several pixels
     assert (w90 - 1.3) * 130 / (90 / 0.5) >= 8
     assert h90 > 2 * 0.9
+
+
+@pytest.mark.parametrize("value, end", [(1.5, 1.0), (-0.5, 0.0)])
+def test_values_past_the_scale_take_its_end_colours_not_a_wall_or_mask_colour(small_sensor,
+                                                                               value, end):
+    # walls and masked sites are drawn as values below and above the U_n scale in the one
+    # image: a U_n past an end of the scale must still read as that end
+    m = grid_map(symmetric_room())
+    problem = build_problem(m, small_sensor)
+    fig, ax = plt.subplots(figsize=(4, 4), dpi=100)
+    draw_uniqueness(ax, m, problem.states, np.full(len(problem.states), value), vmax=1.0,
+                    masked_site_ids=m.candidates().ids[:3])
+    state = _pixel(ax, fig, problem.states.xy[0])
+    assert state[:3] == pytest.approx(plt.get_cmap("viridis")(end)[:3], abs=0.02)
+    assert len(ax.images) == 1
+    plt.close(fig)
