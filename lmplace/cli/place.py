@@ -211,6 +211,8 @@ def place_command(
     _check_placer_options(placer, options)
     placer_options = options
     get_registry().create("placer", placer, **options)  # bad values fail before any map is read
+    if engine is not None:
+        get_registry().get("engine", engine)  # an unknown name fails before "compiling kernels"
     if (address or workers is not None) and executor is None:
         raise InputError("expected --executor process or dask with --address/--workers",
                          field="executor")
