@@ -45,6 +45,8 @@ from lmplace.uniqueness._kernels import _AMB, _screen_offsets, _screen_sum, dist
 TILE = 64
 #: Beams added between two "is any member of the tile still alive" tests.
 BEAMS_PER_CHECK = 8
+#: Rows whose tile bounds :func:`filter_masks` sums together (independent chains).
+BOUND_ROWS = 8
 #: Rows of one parallel task of :func:`emit_rows` (its bitmap and value scratch are per task).
 ROW_BLOCK = 8
 #: Filter value of a tile slot without a state (never survives).
@@ -94,6 +96,52 @@ def state_tiles(heading: np.ndarray, base: np.ndarray, n_theta: int, cols_p: int
     return np.concatenate(tiles), np.concatenate(heads)
 
 
+def scan_tiles(heading: np.ndarray, ranges: np.ndarray, ok: np.ndarray, n_theta: int):
+    """Tiles of :data:`TILE` states of one heading whose ideal scans look alike.
+
+    Per heading, the states are split recursively in two at the median of the beam whose
+    range spreads most (max - min) over them, into halves of whole tiles, until a part fits
+    one tile: a k-d tree over the range vectors (no return: longer than every range) whose
+    leaves have tight per-beam range envelopes. States whose own scans agree see about the
+    same walls at the same cell offsets, so their penalties at every offset agree and the tile
+    bound of :func:`filter_masks` (the members' minimum penalty per offset) is nearly every
+    member's penalty; the states of a row's pairs are those whose scans resemble the row's,
+    so they gather in few tiles. (Tiles of nearby states bound nothing: some wall is always
+    near one of them; docs/uniqueness.md, "Scale".)
+
+    Returns ``(tile_state (T, TILE) int64, members ascending, -1 for an empty slot;
+    tile_head (T,) int64)``; deterministic (stable sorts), at most one part-filled tile per
+    heading.
+    """
+    heading = np.asarray(heading, np.int64)
+    ok = np.asarray(ok, bool)
+    ranges = np.asarray(ranges, np.float64)
+    longest = float(ranges[ok].max()) if ok.any() else 0.0
+    feat = np.where(ok, ranges, 2.0 * longest + 1.0).astype(np.float32)
+    tiles, heads = [], []
+    for j in range(n_theta):
+        stack = [np.flatnonzero(heading == j)]
+        while stack:
+            ids = stack.pop()
+            if len(ids) == 0:  # a heading without states
+                continue
+            if len(ids) <= TILE:
+                block = np.full(TILE, -1, np.int64)
+                block[:len(ids)] = np.sort(ids)
+                tiles.append(block)
+                heads.append(j)
+                continue
+            f = feat[ids]
+            beam = int(np.argmax(f.max(axis=0) - f.min(axis=0)))
+            part = ids[np.argsort(f[:, beam], kind="stable")]
+            n_left = (-(-len(ids) // TILE) // 2) * TILE
+            stack.append(part[n_left:])
+            stack.append(part[:n_left])  # popped first: the left half's tiles come first
+    if not tiles:
+        return np.zeros((0, TILE), np.int64), np.zeros(0, np.int64)
+    return np.stack(tiles), np.asarray(heads, np.int64)
+
+
 @numba.njit(cache=True, parallel=True)
 def screen_offset_ids(delta, order, nvalid, lut, lo, ids):
     """Per heading of ``x~`` and row: the ids (:func:`distinct_offsets`) of the row's
@@ -117,22 +165,34 @@ def screen_offset_ids(delta, order, nvalid, lut, lo, ids):
 
 @numba.njit(cache=True, parallel=True)
 def filter_masks(r0, r1, ids, count, tile_state, tile_head, base, pen32, offsets, thr,
-                 n_slots):
-    """``(mask, beams)``: ``mask[tile, x - r0]`` has bit ``s`` set when state ``s`` of the tile
-    passes the ``float32`` filter for row ``x`` (parallel over tiles; ``n_slots`` at least the
-    worker threads, each with its own table, so that no table is allocated per tile);
-    ``beams[tile]`` is the number of beams the filter added over the rows, each to all
-    :data:`TILE` members (its work: ``TILE * beams.sum()`` pair-beam terms).
+                 n_slots, bound):
+    """``(mask, beams, pruned, bound_terms)``: ``mask[tile, x - r0]`` has bit ``s`` set when
+    state ``s`` of the tile passes the ``float32`` filter for row ``x`` (parallel over tiles;
+    ``n_slots`` at least the worker threads, each with its own table, so that no table is
+    allocated per tile); ``beams[tile]`` is the number of beams the filter added over the
+    rows, each to all :data:`TILE` members (its work: ``TILE * beams.sum()`` pair-beam terms).
 
     Four beams are added to the members' sums in one vector pass (one load and store of the
     sums per four beams); every :data:`BEAMS_PER_CHECK` beams the tile is abandoned for the
-    row when no member is above the threshold."""
+    row when no member is above the threshold.
+
+    With ``bound``, each (row, tile) block first gets the *tile bound*: the same ``float32``
+    sum in the same order over the tile's minimum penalty at each cell offset. IEEE addition
+    is monotone, so every partial bound is at least every member's partial filter sum, and a
+    partial sum only decreases: once the bound falls below ``thr`` no member can pass, and
+    the block is skipped (``pruned[tile]`` blocks, ``bound_terms[tile]`` minima added) with
+    the very mask the vector pass would give. It prunes when the tile's members look alike
+    (:func:`scan_tiles`)."""
     n_tiles = tile_state.shape[0]
     n_off = offsets.shape[0]
     mask = np.zeros((n_tiles, r1 - r0), np.uint64)
     beams = np.zeros(n_tiles, np.int64)
+    pruned = np.zeros(n_tiles, np.int64)
+    bound_terms = np.zeros(n_tiles, np.int64)
     tabs = np.empty((n_slots, n_off, TILE), np.float32)
+    mins = np.empty((n_slots, n_off + 1), np.float32)
     accs = np.empty((n_slots, TILE), np.float32)
+    blos = np.empty((n_slots, BOUND_ROWS), np.float32)
     half = (n_tiles + 1) // 2
     for k in numba.prange(n_tiles):
         # even tiles first, then odd ones: the static halves of two workers hold tiles from
@@ -140,12 +200,31 @@ def filter_masks(r0, r1, ids, count, tile_state, tile_head, base, pen32, offsets
         tile = 2 * k if k < half else 2 * (k - half) + 1
         tab = tabs[numba.get_thread_id()]
         acc = accs[numba.get_thread_id()]
+        low = mins[numba.get_thread_id()]
+        blo = blos[numba.get_thread_id()]
         j = tile_head[tile]
         _tile_table(tab, tile, tile_state, base, pen32, offsets, _NO_STATE)
+        if bound:
+            for o in range(n_off):
+                v = tab[o, 0]
+                for s in range(1, TILE):
+                    v = min(v, tab[o, s])  # empty slots hold _NO_STATE, never the minimum
+                low[o] = v
+            low[n_off] = 0.0  # the sentinel id past a row's count
         added = 0
+        skipped = 0
+        bound_added = 0
         for x in range(r0, r1):
             n = count[j, x]
             row = ids[j, x]
+            if bound:
+                h = (x - r0) % BOUND_ROWS
+                if h == 0:  # the bounds of the next BOUND_ROWS rows at once
+                    bound_added += _tile_bounds(x, min(r1, x + BOUND_ROWS), j, ids, count,
+                                                low, thr, blo)
+                if blo[h] < thr:
+                    skipped += 1
+                    continue
             for s in range(TILE):
                 acc[s] = 0.0
             q0 = 0
@@ -176,7 +255,53 @@ def filter_masks(r0, r1, ids, count, tile_state, tile_head, base, pen32, offsets
                         bits |= np.uint64(1) << np.uint64(s)
                 mask[tile, x - r0] = bits
         beams[tile] = added
-    return mask, beams
+        pruned[tile] = skipped
+        bound_terms[tile] = bound_added
+    return mask, beams, pruned, bound_terms
+
+
+@numba.njit(cache=True, inline="always")
+def _tile_bounds(x0, x1, j, ids, count, low, thr, out):
+    """The tile bounds of rows ``x0..x1-1`` (at most :data:`BOUND_ROWS` = 8) into ``out``:
+    per row the ``float32`` sum ``-low[id]`` over its offset ids in order. The eight sums run
+    together (independent chains hide the add latency) over the longest row's ids: past its
+    count a row's ids are the sentinel whose ``low`` is 0, which leaves its sum unchanged.
+    Stopped once every row is below ``thr`` (checked every :data:`BEAMS_PER_CHECK` beams; a
+    row's sum is then a partial sum). Returns the minima added."""
+    nr = x1 - x0
+    n_max = 0
+    for h in range(nr):
+        n_max = max(n_max, count[j, x0 + h])
+    i0 = ids[j, x0]
+    i1 = ids[j, x0 + 1 if nr > 1 else x0]
+    i2 = ids[j, x0 + 2 if nr > 2 else x0]
+    i3 = ids[j, x0 + 3 if nr > 3 else x0]
+    i4 = ids[j, x0 + 4 if nr > 4 else x0]
+    i5 = ids[j, x0 + 5 if nr > 5 else x0]
+    i6 = ids[j, x0 + 6 if nr > 6 else x0]
+    i7 = ids[j, x0 + 7 if nr > 7 else x0]
+    b0 = b1 = b2 = b3 = b4 = b5 = b6 = b7 = np.float32(0.0)
+    q0 = 0
+    while q0 < n_max:
+        q1 = min(n_max, q0 + BEAMS_PER_CHECK)
+        for q in range(q0, q1):
+            b0 -= low[i0[q]]
+            b1 -= low[i1[q]]
+            b2 -= low[i2[q]]
+            b3 -= low[i3[q]]
+            b4 -= low[i4[q]]
+            b5 -= low[i5[q]]
+            b6 -= low[i6[q]]
+            b7 -= low[i7[q]]
+        q0 = q1
+        if max(max(max(b0, b1), max(b2, b3)), max(max(b4, b5), max(b6, b7))) < thr:
+            break
+    out[0], out[1], out[2], out[3] = b0, b1, b2, b3
+    out[4], out[5], out[6], out[7] = b4, b5, b6, b7
+    added = 0
+    for h in range(nr):
+        added += min(q0, count[j, x0 + h])
+    return added
 
 
 @numba.njit(cache=True, inline="always")
@@ -347,6 +472,10 @@ class SweepScreening:
     offsets : tuple, optional
         ``distinct_offsets(delta)`` when already computed
         (:func:`~lmplace.uniqueness._kernels.distinct_offsets`).
+    ranges, ok : ndarray, optional
+        ``(M, K)`` ideal ranges and which beams have a return: with them (and
+        :attr:`tile_order` ``"scan"``) the tiles are :func:`scan_tiles`, else
+        :func:`state_tiles`.
 
     Notes
     -----
@@ -360,17 +489,27 @@ class SweepScreening:
     mask_budget_bytes = 64 << 20
     #: Below this many states one call screens every row (the tables are gathered once).
     single_call_states = 16384
+    #: ``"scan"``: tiles of look-alike scans (:func:`scan_tiles`, when the ranges are given);
+    #: ``"map"``: tiles of nearby states (:func:`state_tiles`). Same pairs either way.
+    tile_order = "scan"
+    #: Skip (row, tile) blocks whose tile bound rules them out (:func:`filter_masks`).
+    tile_bound = True
 
     def __init__(self, heading, base, delta, order, nvalid, pen_s, n_theta, cols_p, log_tau,
-                 offsets=None):
+                 offsets=None, ranges=None, ok=None):
         self.heading, self.base, self.delta = heading, base, delta
         self.order, self.nvalid, self.pen_s = order, nvalid, pen_s
         self.log_tau = float(log_tau)
         self.offsets, lut, lo = distinct_offsets(delta) if offsets is None else offsets
-        self.ids = np.zeros((n_theta, len(heading), delta.shape[2]),
-                            self.id_dtype(len(self.offsets)))
+        # past a row's count its ids are the sentinel len(offsets) (_tile_bounds)
+        self.ids = np.full((n_theta, len(heading), delta.shape[2]), len(self.offsets),
+                           self.id_dtype(len(self.offsets)))
         self.count = screen_offset_ids(delta, order, nvalid, lut, lo, self.ids)
-        self.tile_state, self.tile_head = state_tiles(heading, base, n_theta, cols_p)
+        if ranges is not None and self.tile_order == "scan":
+            self.tile_state, self.tile_head = scan_tiles(heading, ranges, ok, n_theta)
+        else:
+            self.tile_state, self.tile_head = state_tiles(heading, base, n_theta, cols_p)
+        self.bound = bool(self.tile_bound)
         self.state_slot = np.empty(len(heading), np.int64)  # tile and member of each state
         filled = self.tile_state.ravel() >= 0
         self.state_slot[self.tile_state.ravel()[filled]] = np.flatnonzero(filled)
@@ -380,14 +519,17 @@ class SweepScreening:
         self._out = (np.empty(0, np.int32), np.empty(0), np.empty(0), np.empty(0, np.int32))
         self._end = 0
         #: Work so far (:meth:`work`): rows screened, pair-beam terms the filter added, pairs
-        #: the filter kept (each then summed exactly).
+        #: the filter kept (each then summed exactly), (row, tile) blocks the tile bound ruled
+        #: out and the minima it added.
         self.rows_done = self.filter_terms = self.filter_kept = 0
+        self.blocks_pruned = self.slots_pruned = self.bound_terms = 0
+        self._tile_size = (self.tile_state >= 0).sum(axis=1)
 
     @staticmethod
     def id_dtype(n_offsets: int) -> type:
         """Integer type of the offset ids: ``int16`` when they fit (half the bytes the filter
         reads per row), else ``int32``."""
-        return np.int16 if n_offsets <= np.iinfo(np.int16).max else np.int32
+        return np.int16 if n_offsets < np.iinfo(np.int16).max else np.int32  # (+ sentinel)
 
     def rows_per_call(self, m: int) -> int:
         """Rows per :meth:`screen` call (:meth:`rows_for`)."""
@@ -422,15 +564,19 @@ class SweepScreening:
         # static scheduling: dynamic chunks of tiles ran the sums markedly slower (numba 0.6x)
         previous = numba.set_parallel_chunksize(0)
         try:
-            mask, beams = filter_masks(r0, r1, self.ids, self.count, self.tile_state,
-                                       self.tile_head, self.base, self.pen32, self.offsets,
-                                       self.thr, numba.config.NUMBA_NUM_THREADS)  # (table_bytes)
+            mask, beams, pruned, bound_terms = filter_masks(
+                r0, r1, self.ids, self.count, self.tile_state, self.tile_head, self.base,
+                self.pen32, self.offsets, self.thr, numba.config.NUMBA_NUM_THREADS,
+                self.bound)  # (table_bytes)
         finally:
             numba.set_parallel_chunksize(previous)
         cap = row_capacity(r0, mask, self.state_slot)
         self.rows_done += r1 - r0
         self.filter_terms += TILE * int(beams.sum())
         self.filter_kept += int(cap.sum())
+        self.blocks_pruned += int(pruned.sum())
+        self.slots_pruned += int(pruned @ self._tile_size)
+        self.bound_terms += int(bound_terms.sum())
         slot = np.empty(r1 - r0, np.int64)
         slot[0] = self._end
         np.cumsum(cap[:-1], out=slot[1:])
@@ -448,15 +594,20 @@ class SweepScreening:
 
     def work(self) -> dict:
         """What the screening touched so far: ``pairs_visited`` (pairs the per-beam filter
-        summed at least one beam of: every state of every screened row, since every tile is
-        swept), ``filter_terms`` (pair-beam terms it added, empty tile slots included),
-        ``filter_kept`` (pairs it passed to the exact sums, self pairs it dropped included;
-        the kept pairs are a subset), and ``beams_per_visited_pair``."""
-        visited = self.rows_done * len(self.heading)
-        slots = self.rows_done * self.tile_state.size
+        summed at least one beam of: the members of every (row, tile) block the tile bound
+        did not rule out), ``filter_terms`` (pair-beam terms it added, empty tile slots
+        included), ``filter_kept`` (pairs it passed to the exact sums, self pairs it dropped
+        included; the kept pairs are a subset), ``beams_per_visited_pair``, ``tile_blocks``
+        and ``tile_blocks_pruned`` ((row, tile) blocks, and those the tile bound ruled out)
+        and ``bound_terms`` (minima the tile bound added)."""
+        blocks = self.rows_done * len(self.tile_state)
+        visited = self.rows_done * len(self.heading) - self.slots_pruned
+        slots = (blocks - self.blocks_pruned) * TILE
         return {"pairs_visited": visited, "filter_terms": self.filter_terms,
                 "filter_kept": self.filter_kept,
-                "beams_per_visited_pair": self.filter_terms / slots if slots else 0.0}
+                "beams_per_visited_pair": self.filter_terms / slots if slots else 0.0,
+                "tile_blocks": blocks, "tile_blocks_pruned": self.blocks_pruned,
+                "bound_terms": self.bound_terms}
 
     def pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(x~ int32, value, exp(value), row int32)`` of every pair screened so far, row by

@@ -318,7 +318,8 @@ def screen_pairs(ras: BeamRaster, off: BeamOffsets, n_theta: int, log_tau: float
     m = len(ras.heading)
     if screening == "sweep":
         sweep = SweepScreening(ras.heading, ras.base, off.delta, off.order, off.nvalid,
-                               ras.pen_s, n_theta, ras.geo.cols_padded, log_tau, off.offsets)
+                               ras.pen_s, n_theta, ras.geo.cols_padded, log_tau, off.offsets,
+                               ras.ranges, ras.ok)
         block = sweep.rows_per_call(m)
     else:
         block = screening_rows(m)

@@ -202,12 +202,108 @@ def test_screening_work_counts_what_the_filter_touched(small_sensor, kind, monke
     m, k = problem.scans.ranges.shape
     sweep = ENGINES["fast"](problem, screening="sweep")
     work = sweep.screening_work
-    assert work["pairs_visited"] == m * m
-    assert sweep.n_pairs <= work["filter_kept"] <= m * m
+    # the tile bound skips whole (row, tile) blocks: their members are not visited
+    n_tiles = -(-m // S.TILE) + problem.states.n_theta  # at most one part-filled per heading
+    assert work["tile_blocks"] <= m * n_tiles
+    assert 0 <= work["tile_blocks_pruned"] <= work["tile_blocks"]
+    assert work["pairs_visited"] <= m * m - work["tile_blocks_pruned"]
+    assert work["pairs_visited"] >= m * m - S.TILE * work["tile_blocks_pruned"]
+    assert work["tile_blocks_pruned"] > 0 or kind == "symmetric"
+    assert sweep.n_pairs <= work["filter_kept"] <= work["pairs_visited"]
     assert 1.0 <= work["beams_per_visited_pair"] <= k
     assert work["filter_terms"] % S.TILE == 0
     assert sweep.info["screening_filter_kept"] == work["filter_kept"]
     pairs = ENGINES["fast"](problem, screening="pairs")
     assert pairs.screening_work == {"pairs_visited": m * m, "filter_kept": pairs.n_pairs}
     monkeypatch.setattr(SweepScreening, "rows_for", classmethod(lambda cls, m, t: 37))
-    assert ENGINES["fast"](problem, screening="sweep").screening_work == work
+    split = ENGINES["fast"](problem, screening="sweep").screening_work
+    # (the bound's minima depend on how rows group into eights, its decisions do not)
+    assert {**split, "bound_terms": 0} == {**work, "bound_terms": 0}
+    monkeypatch.setattr(SweepScreening, "tile_bound", False)  # every block swept
+    unbounded = ENGINES["fast"](problem, screening="sweep").screening_work
+    assert unbounded["pairs_visited"] == m * m and unbounded["tile_blocks_pruned"] == 0
+    assert unbounded["bound_terms"] == 0
+    assert unbounded["filter_terms"] >= work["filter_terms"]
+
+
+def test_scan_tiles_partition_the_states_by_heading():
+    rng = np.random.default_rng(5)
+    m, k = 700, 9
+    heading = rng.integers(0, 4, size=m)
+    heading[heading == 2] = 1  # a heading without states gets no tile
+    ranges = rng.uniform(0.2, 6.0, (m, k))
+    ok = rng.random((m, k)) > 0.2
+    tile_state, tile_head = S.scan_tiles(heading, ranges, ok, 4)
+    members = tile_state[tile_state >= 0]
+    assert sorted(members) == list(range(m))
+    assert 2 not in tile_head and list(tile_head) == sorted(tile_head)
+    for t, j in zip(tile_state, tile_head, strict=True):
+        filled = t[t >= 0]
+        assert len(filled) and np.all(heading[filled] == j)
+        assert np.all(np.diff(filled) > 0) and np.all(t[len(filled):] == -1)
+    assert np.sum((tile_state < 0).any(axis=1)) <= 3
+    again = S.scan_tiles(heading, ranges, ok, 4)  # deterministic
+    assert np.array_equal(again[0], tile_state) and np.array_equal(again[1], tile_head)
+    # the k-d split gathers look-alike scans: per tile, the spread of the beam ranges is
+    # smaller than over a heading's states (no return counted as beyond every range)
+    feat = np.where(ok, ranges, 13.0)
+    spread = [np.ptp(feat[t[t >= 0]], axis=0).mean() for t in tile_state]
+    assert np.mean(spread) < np.ptp(feat[heading == 0], axis=0).mean()
+
+
+def test_tile_bound_gives_the_masks_of_the_full_filter(small_sensor):
+    # the bound only skips blocks where no member can pass: the same survivor bits, and on
+    # an office (look-alike rooms) it skips some of them
+    from lmplace.uniqueness import fast as F
+
+    problem = build_problem(OccupancyGridMap(make_environment("office"), 0.5), small_sensor,
+                            n_theta=2)
+    engine = ENGINES["fast"](problem)
+    field, grid = F._model(problem, 1e-12, "sweep")
+    ras = F.build_raster(problem, grid, field, engine.sigma_screen)
+    off = F.beam_offsets(ras, tuple(np.ascontiguousarray(a) for a in problem.directions), 16)
+    sweep = SweepScreening(ras.heading, ras.base, off.delta, off.order, off.nvalid, ras.pen_s,
+                           2, ras.geo.cols_padded, np.log(1e-12), off.offsets, ras.ranges,
+                           ras.ok)
+    m = len(ras.heading)
+    args = (0, m, sweep.ids, sweep.count, sweep.tile_state, sweep.tile_head, sweep.base,
+            sweep.pen32, sweep.offsets, sweep.thr, 4)
+    full, beams_full, pruned_full, _ = S.filter_masks(*args, False)
+    bounded, beams, pruned, bound_terms = S.filter_masks(*args, True)
+    assert np.array_equal(full, bounded)
+    assert pruned_full.sum() == 0 and pruned.sum() > 0 and bound_terms.sum() > 0
+    assert beams.sum() < beams_full.sum()
+
+
+@pytest.mark.parametrize("tile_order, tile_bound", [("map", True), ("scan", False),
+                                                    ("map", False)])
+def test_every_tiling_equals_pairs(small_sensor, monkeypatch, tile_order, tile_bound):
+    problem = build_problem(OccupancyGridMap(make_environment("office"), 0.5), small_sensor)
+    pairs = ENGINES["fast"](problem, screening="pairs")
+    monkeypatch.setattr(SweepScreening, "tile_order", tile_order)
+    monkeypatch.setattr(SweepScreening, "tile_bound", tile_bound)
+    _same_pairs(ENGINES["fast"](problem, screening="sweep"), pairs)
+
+
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), rows=st.integers(5, 16), cols=st.integers(5, 18),
+       n_theta=st.sampled_from([1, 2, 4, 8]), n_beams=st.integers(1, 15),
+       max_range=st.floats(0.8, 6.0), tau=st.sampled_from([1e-12, 1e-6, 1e-2]))
+def test_sweep_equals_pairs_on_random_maps(seed, rows, cols, n_theta, n_beams, max_range,
+                                           tau):
+    # random walls, pillars and unknown cells, any heading count and beam fan: the scan-space
+    # tiles and their bound keep exactly the pairs of the pair-by-pair screening
+    from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
+
+    rng = np.random.default_rng(seed)
+    cells = room(rows, cols)
+    inner = cells[1:-1, 1:-1]
+    inner[rng.random(inner.shape) < rng.uniform(0.0, 0.25)] = 1
+    inner[rng.random(inner.shape) < 0.05] = -1
+    if not (cells == 0).any():
+        cells[rows // 2, cols // 2] = 0
+    sensor = LikelihoodFieldSensor(fov_deg=float(rng.choice([90, 180, 270])),
+                                   n_beams=n_beams, max_range_m=max_range)
+    problem = build_problem(grid_map(cells), sensor, n_theta=n_theta)
+    _same_pairs(ENGINES["fast"](problem, tau=tau, screening="sweep"),
+                ENGINES["fast"](problem, tau=tau, screening="pairs"))
