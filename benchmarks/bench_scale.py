@@ -1,8 +1,9 @@
 """Scaling of the fast engine: a tiled building (1x, 2x, 4x, 8x) and Intel at finer grids.
 
 One subprocess per case (so memory is measured per case; sizes as in docs/uniqueness.md,
-"Speed"): states M, candidates N, the pairs the screening's per-beam filter visited (all
-``M^2``: no tile of pairs is skipped, docs/uniqueness.md, "Scale"), the pairs it passed on to
+"Speed"): states M, candidates N, the (row, tile) blocks and the share of them the tile bound
+ruled out, the pairs the screening's per-beam filter visited (the members of the other
+blocks; docs/uniqueness.md, "Scale"), the pairs it passed on to
 the exact sums and the pairs kept, the filter's beams per visited pair, screening and engine
 time (build + one evaluation; wall and CPU seconds, and the load average: the machine is
 shared) with the default vectorized screening (``sweep``), the engine time per surviving
@@ -13,7 +14,11 @@ is lower) next to the engine's own estimate (``FastEngine.memory_estimate_bytes`
 some cases the automatic greedy (Algorithm 1, gradient stop, ``avg``: seconds, picks, mean
 seconds of the first and the last five picks; on Intel also with every bound computed afresh,
 ``FastSession.reuse_bounds = False``, for the ratio) and the latency of adding / removing one
-landmark in a session holding ten. The whole Infinite Corridor map is built from the shared
+landmark in a session holding ten. On the 0.5 m wings the engine's CPU time is also compared
+in the same process (A/B interleaved, three rounds, medians) with the sweep over tiles of
+nearby states without the tile bound (the sweep before issue 26) and, once, with the
+pair-by-pair screening (``screening="pairs"``), each checked to keep the very same pairs.
+The whole Infinite Corridor map is built from the shared
 log with the ``maps from-log`` builder (0.1 m), then resampled to 0.5 m. ``--quick``: three
 small cases; ``--case LABEL``: one case. (The 2x2-block screening the engine used before the
 sweep is gone; its ratio to the sweep is a figure in docs/uniqueness.md, "Scale".)
@@ -39,7 +44,8 @@ DATA = HERE.parents[1] / "shared" / "data"
 INTEL = DATA / "maps" / "intel" / "intel_res0.05.yaml"
 CORRIDOR_LOG = DATA / "logs" / "infinite-corridor-corrected.log.gz"
 
-# case: (map, resolution_m, headings, greedy, latency)
+# case: (map, resolution_m, headings, greedy, latency); cases in AB also get the screening
+# comparison
 CASES = {
     "office-tiled-1": ("office-tiled-1", 0.5, 4, False, False),
     "office-tiled-2": ("office-tiled-2", 0.5, 4, False, False),
@@ -57,6 +63,7 @@ CASES = {
     "intel 2x2 wings 0.25 m x8": ("intel-2x2", 0.25, 8, False, False),  # 205,312 states
 }
 QUICK = ("office-tiled-1", "office-tiled-2", "intel 0.5 m x4")
+AB = ("intel 2x2 wings 0.5 m x4",)
 
 
 def _map(name: str, resolution: float):
@@ -125,6 +132,9 @@ def _case(label: str, quick: bool) -> dict:
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - before
     work = engine.screening_work
     row = {"case": label, "M": len(problem.states), "N": len(problem.candidates),
+           "tiles": work["tile_order"], "tile blocks": work["tile_blocks"],
+           "blocks pruned %": round(100 * work["tile_blocks_pruned"]
+                                    / max(1, work["tile_blocks"]), 1),
            "pairs visited": work["pairs_visited"], "filter kept": work["filter_kept"],
            "pairs": engine.n_pairs,
            "beams per visited pair": round(work.get("beams_per_visited_pair", 0.0), 1),
@@ -133,6 +143,8 @@ def _case(label: str, quick: bool) -> dict:
            "ns_per_pair_cpu": 1e9 * engine_cpu / engine.n_pairs,
            "peak_MB": peak / 1e6, "estimate_MB": engine.memory_estimate_bytes() / 1e6,
            "load": os.getloadavg()[0]}
+    if label in AB and not quick:
+        row.update(_screening_ab(problem, engine))
     del engine
     if greedy and not quick:
         pp = build_placement_problem(m, sensor, objective=AverageUniqueness(),
@@ -174,6 +186,45 @@ def _case(label: str, quick: bool) -> dict:
         row["add_ms"] = 1e3 * statistics.median(adds)
         row["remove_ms"] = 1e3 * statistics.median(removes)
     return row
+
+
+def _engine_cpu(problem, **options):
+    from lmplace.uniqueness import FastEngine
+
+    cpu = time.process_time()
+    engine = FastEngine(problem, **options)
+    engine.evaluate()
+    return time.process_time() - cpu, engine
+
+
+def _screening_ab(problem, default) -> dict:
+    """Engine CPU seconds of the default screening (``tile_order = "auto"``: scan-space tiles
+    with the tile bound where they cost less) against the sweep over nearby-state tiles
+    without the bound (the sweep before issue 26) and the pair-by-pair screening, in this
+    process (ABAB..., medians); every variant must keep the default's pairs."""
+    from lmplace.uniqueness._screening import SweepScreening
+
+    def same(engine):
+        a, b = engine.arrays, default.arrays
+        if not (np.array_equal(a.row_ptr, b.row_ptr) and np.array_equal(a.tilde, b.tilde)
+                and np.array_equal(engine._base.rel, default._base.rel)):
+            raise AssertionError("screenings kept different pairs")
+
+    times = {"auto": [], "map": []}
+    for _ in range(3):
+        for variant in times:
+            SweepScreening.tile_order = variant
+            seconds, engine = _engine_cpu(problem)
+            same(engine)
+            times[variant].append(seconds)
+            del engine
+    SweepScreening.tile_order = "auto"
+    pairs_s, engine = _engine_cpu(problem, screening="pairs")
+    same(engine)
+    new, old = statistics.median(times["auto"]), statistics.median(times["map"])
+    return {"engine_cpu_s (median)": new, "engine_cpu_s map tiles, no bound": old,
+            "speedup vs map tiles": old / new, "engine_cpu_s pairs": pairs_s,
+            "speedup vs pairs": pairs_s / new, "load after A/B": os.getloadavg()[0]}
 
 
 def run(quick: bool = False) -> list[dict]:

@@ -4,22 +4,26 @@ The pair-by-pair screening (:func:`~lmplace.uniqueness._kernels.screen_block`) a
 penalties ``pen[base[x~] + delta[x, heading(x~), k]]`` beam by beam and drops the pair once the
 sum falls below ``log tau``. In buildings one beam adds little (most endpoints land within a
 metre of some wall), so a pair needs about 30 beams to drop, and every step is a scalar random
-read: the cost is ``M^2`` pairs times those steps. Bounding whole blocks of states by the block
-minimum (``tiles``) saves little, since a block wider than a cell or two nearly always has a
-wall nearby.
+read: the cost is ``M^2`` pairs times those steps. Bounding whole blocks of *nearby* states by
+the block minimum saves little, since a block wider than a cell or two nearly always has a
+wall nearby; blocks of states whose scans look alike bound well (:func:`scan_tiles`).
 
 The *sweep* screening does the same sums as wide vector arithmetic instead:
 
-1. States of one heading are cut into *tiles* of :data:`TILE` states near each other (Z-order
-   of their cells). For a tile, the penalty of every distinct cell offset ``o`` at each member,
-   ``tab[o, s] = pen[base[state s] + o]``, is gathered once into a table (``n_offsets x TILE``).
-2. For every row ``x``, the tile's ``TILE`` partial sums are then one contiguous row of the
-   table per beam: ``acc -= tab[offset id of beam k]``, which compiles to SIMD subtractions
-   with no gather. Every :data:`BEAMS_PER_CHECK` beams the tile is abandoned for this row when
-   no member is still above the threshold.
+1. States of one heading are cut into *tiles* of :data:`TILE` states whose ideal scans look
+   alike (:func:`scan_tiles`: a k-d split on the beam ranges). For a tile, the penalty of
+   every distinct cell offset ``o`` at each member, ``tab[o, s] = pen[base[state s] + o]``,
+   is gathered once into a table (``n_offsets x TILE``), and its minimum over the members
+   per offset (the *tile bound*).
+2. For every row ``x`` and tile, the tile bound summed over the row's offsets in screening
+   order (eight rows at a time) is at least every member's sum: when it falls below the
+   threshold, the (row, tile) block is skipped. Otherwise the tile's ``TILE`` partial sums
+   are one contiguous row of the table per beam: ``acc -= tab[offset id of beam k]``, which
+   compiles to SIMD subtractions with no gather. Every :data:`BEAMS_PER_CHECK` beams the tile
+   is abandoned for this row when no member is still above the threshold.
 3. The filter runs in ``float32`` against ``log tau`` minus a margin that covers its rounding
    (:func:`filter_threshold`), so it keeps every pair the exact screening keeps, and a few more
-   (:func:`filter_masks`: one bit per tile member and row).
+   (:func:`filter_masks`: one bit per tile member and row; the tile bound changes no bit).
 4. Row by row, the members the filter kept in every tile are screened again exactly
    (``float64``, beam order: the very sum of the pair-by-pair screening, eight members of one
    heading at a time), so the result is the same pairs with bit-identical values; a bitmap over
@@ -27,8 +31,9 @@ The *sweep* screening does the same sums as wide vector arithmetic instead:
    the engine's per-pair arrays at a slot the filter's counts reserve (:func:`emit_rows`,
    :class:`SweepScreening`).
 
-The work is ``M^2 K / (vector width)`` subtractions from tables that fit the cache, instead of
-``M^2`` times ~30 scalar random reads, plus one ``float64`` sum per kept pair.
+The work is at most ``M^2 K / (vector width)`` subtractions from tables that fit the cache
+(about half of it on a real floor, where the tile bound rules out half of the blocks),
+instead of ``M^2`` times ~30 scalar random reads, plus one ``float64`` sum per kept pair.
 """
 
 from __future__ import annotations
@@ -47,6 +52,13 @@ TILE = 64
 BEAMS_PER_CHECK = 8
 #: Rows whose tile bounds :func:`filter_masks` sums together (independent chains).
 BOUND_ROWS = 8
+#: A tile's bound is computed for the first :data:`BOUND_PROBE` rows of every
+#: :data:`BOUND_PERIOD` rows of a call, and for the rest of the period only when it ruled out
+#: at least the share :data:`BOUND_MIN_SHARE` of the probed blocks (below that the bound costs
+#: about what it saves). Which blocks are swept changes no survivor bit.
+BOUND_PERIOD = 512
+BOUND_PROBE = 64
+BOUND_MIN_SHARE = 0.25
 #: Rows of one parallel task of :func:`emit_rows` (its bitmap and value scratch are per task).
 ROW_BLOCK = 8
 #: Filter value of a tile slot without a state (never survives).
@@ -165,7 +177,7 @@ def screen_offset_ids(delta, order, nvalid, lut, lo, ids):
 
 @numba.njit(cache=True, parallel=True)
 def filter_masks(r0, r1, ids, count, tile_state, tile_head, base, pen32, offsets, thr,
-                 n_slots, bound):
+                 n_slots, bound, min_share=BOUND_MIN_SHARE):
     """``(mask, beams, pruned, bound_terms)``: ``mask[tile, x - r0]`` has bit ``s`` set when
     state ``s`` of the tile passes the ``float32`` filter for row ``x`` (parallel over tiles;
     ``n_slots`` at least the worker threads, each with its own table, so that no table is
@@ -182,7 +194,8 @@ def filter_masks(r0, r1, ids, count, tile_state, tile_head, base, pen32, offsets
     partial sum only decreases: once the bound falls below ``thr`` no member can pass, and
     the block is skipped (``pruned[tile]`` blocks, ``bound_terms[tile]`` minima added) with
     the very mask the vector pass would give. It prunes when the tile's members look alike
-    (:func:`scan_tiles`)."""
+    (:func:`scan_tiles`); a tile whose bound rules out too few blocks stops computing it
+    until its next probe (:data:`BOUND_PERIOD`)."""
     n_tiles = tile_state.shape[0]
     n_off = offsets.shape[0]
     mask = np.zeros((n_tiles, r1 - r0), np.uint64)
@@ -203,27 +216,33 @@ def filter_masks(r0, r1, ids, count, tile_state, tile_head, base, pen32, offsets
         low = mins[numba.get_thread_id()]
         blo = blos[numba.get_thread_id()]
         j = tile_head[tile]
-        _tile_table(tab, tile, tile_state, base, pen32, offsets, _NO_STATE)
-        if bound:
-            for o in range(n_off):
-                v = tab[o, 0]
-                for s in range(1, TILE):
-                    v = min(v, tab[o, s])  # empty slots hold _NO_STATE, never the minimum
-                low[o] = v
-            low[n_off] = 0.0  # the sentinel id past a row's count
+        _tile_table(tab, tile, tile_state, base, pen32, offsets, _NO_STATE, low, bound)
+        low[n_off] = 0.0  # the sentinel id past a row's count
         added = 0
         skipped = 0
         bound_added = 0
+        active = True  # whether this tile's bound is computed outside its probe windows
+        probe_skipped = 0
         for x in range(r0, r1):
             n = count[j, x]
             row = ids[j, x]
             if bound:
                 h = (x - r0) % BOUND_ROWS
                 if h == 0:  # the bounds of the next BOUND_ROWS rows at once
-                    bound_added += _tile_bounds(x, min(r1, x + BOUND_ROWS), j, ids, count,
-                                                low, thr, blo)
+                    phase = (x - r0) % BOUND_PERIOD
+                    if phase == 0:
+                        probe_skipped = 0
+                    elif phase == BOUND_PROBE:  # keep the bound where it rules out enough
+                        active = probe_skipped >= min_share * BOUND_PROBE
+                    if phase < BOUND_PROBE or active:
+                        bound_added += _tile_bounds(x, min(r1, x + BOUND_ROWS), j, ids,
+                                                    count, low, thr, blo)
+                    else:
+                        blo[:] = 0.0  # no bound: every block is swept
                 if blo[h] < thr:
                     skipped += 1
+                    if (x - r0) % BOUND_PERIOD < BOUND_PROBE:
+                        probe_skipped += 1
                     continue
             for s in range(TILE):
                 acc[s] = 0.0
@@ -305,17 +324,26 @@ def _tile_bounds(x0, x1, j, ids, count, low, thr, out):
 
 
 @numba.njit(cache=True, inline="always")
-def _tile_table(tab, tile, tile_state, base, pen, offsets, empty):
+def _tile_table(tab, tile, tile_state, base, pen, offsets, empty, low, with_min):
     """``tab[o, s] = pen[base[state s of the tile] + offsets[o]]`` (``empty`` for a slot
-    without a state)."""
+    without a state) and, with ``with_min``, ``low[o]`` the minimum over the members (in the
+    same pass: an empty slot first reads its tile's first member, so it never lowers it)."""
     cells = np.empty(TILE, np.int64)
     for s in range(TILE):
         t = tile_state[tile, s]
         cells[s] = base[t] if t >= 0 else base[tile_state[tile, 0]]
     for o in range(offsets.shape[0]):
         off = offsets[o]
-        for s in range(TILE):
-            tab[o, s] = pen[cells[s] + off]
+        if with_min:
+            v = pen[cells[0] + off]
+            for s in range(TILE):
+                a = pen[cells[s] + off]
+                tab[o, s] = a
+                v = min(v, a)
+            low[o] = v
+        else:
+            for s in range(TILE):
+                tab[o, s] = pen[cells[s] + off]
     for s in range(TILE):
         if tile_state[tile, s] < 0:
             for o in range(offsets.shape[0]):
@@ -489,11 +517,18 @@ class SweepScreening:
     mask_budget_bytes = 64 << 20
     #: Below this many states one call screens every row (the tables are gathered once).
     single_call_states = 16384
-    #: ``"scan"``: tiles of look-alike scans (:func:`scan_tiles`, when the ranges are given);
-    #: ``"map"``: tiles of nearby states (:func:`state_tiles`). Same pairs either way.
-    tile_order = "scan"
-    #: Skip (row, tile) blocks whose tile bound rules them out (:func:`filter_masks`).
+    #: ``"scan"``: tiles of look-alike scans (:func:`scan_tiles`, when the ranges are given)
+    #: with the tile bound; ``"map"``: tiles of nearby states (:func:`state_tiles`) without
+    #: it (it rules out almost nothing there); ``"auto"``: whichever of the two costs less on
+    #: sample rows (:meth:`choose_tiles`). Same pairs either way.
+    tile_order = "auto"
+    #: Whether the tile bound may be used at all (:func:`filter_masks`).
     tile_bound = True
+    #: Cost of one tile-bound term in filter terms (one scalar read and add against one lane
+    #: of the 64-lane vector pass), for :meth:`choose_tiles`.
+    bound_term_cost = 16
+    #: Sample rows of :meth:`choose_tiles`: two blocks of this many rows.
+    sample_rows = 128
 
     def __init__(self, heading, base, delta, order, nvalid, pen_s, n_theta, cols_p, log_tau,
                  offsets=None, ranges=None, ok=None):
@@ -505,17 +540,22 @@ class SweepScreening:
         self.ids = np.full((n_theta, len(heading), delta.shape[2]), len(self.offsets),
                            self.id_dtype(len(self.offsets)))
         self.count = screen_offset_ids(delta, order, nvalid, lut, lo, self.ids)
-        if ranges is not None and self.tile_order == "scan":
-            self.tile_state, self.tile_head = scan_tiles(heading, ranges, ok, n_theta)
-        else:
-            self.tile_state, self.tile_head = state_tiles(heading, base, n_theta, cols_p)
-        self.bound = bool(self.tile_bound)
-        self.state_slot = np.empty(len(heading), np.int64)  # tile and member of each state
-        filled = self.tile_state.ravel() >= 0
-        self.state_slot[self.tile_state.ravel()[filled]] = np.flatnonzero(filled)
         self.pen32 = pen_s.astype(np.float32)
         self.thr = filter_threshold(log_tau, float(pen_s.max()) if pen_s.size else 0.0,
                                     delta.shape[2])
+        by_map = state_tiles(heading, base, n_theta, cols_p)
+        tiling = self.tile_order if ranges is not None else "map"
+        if tiling != "map":
+            by_scan = scan_tiles(heading, ranges, ok, n_theta)
+            if tiling == "auto":
+                tiling = self.choose_tiles(by_scan, by_map)
+        #: The tiling in use, ``"scan"`` or ``"map"``.
+        self.order_used = tiling
+        self.tile_state, self.tile_head = by_scan if tiling == "scan" else by_map
+        self.bound = bool(self.tile_bound) and tiling == "scan"
+        self.state_slot = np.empty(len(heading), np.int64)  # tile and member of each state
+        filled = self.tile_state.ravel() >= 0
+        self.state_slot[self.tile_state.ravel()[filled]] = np.flatnonzero(filled)
         self._out = (np.empty(0, np.int32), np.empty(0), np.empty(0), np.empty(0, np.int32))
         self._end = 0
         #: Work so far (:meth:`work`): rows screened, pair-beam terms the filter added, pairs
@@ -524,6 +564,31 @@ class SweepScreening:
         self.rows_done = self.filter_terms = self.filter_kept = 0
         self.blocks_pruned = self.slots_pruned = self.bound_terms = 0
         self._tile_size = (self.tile_state >= 0).sum(axis=1)
+
+    def choose_tiles(self, by_scan, by_map) -> str:
+        """``"scan"`` or ``"map"``: the tiling whose filter does less work on two blocks of
+        :attr:`sample_rows` rows (at a quarter and three quarters of the states), counted as
+        the filter's terms plus :attr:`bound_term_cost` per tile-bound term (scan tiles with
+        the bound, map tiles without). Deterministic: the counts, not timings. Look-alike
+        scans gather a row's pairs in few tiles on 0.5 m floors (docs/uniqueness.md,
+        "Scale"); on fine grids a row's pairs are mostly its neighbours within a cell or two,
+        which tiles of nearby states gather better."""
+        m = len(self.heading)
+        n = min(m, self.sample_rows)
+        starts = sorted({min(m - n, m // 4), min(m - n, (3 * m) // 4)})
+        cost = {}
+        for name, (tile_state, tile_head) in (("scan", by_scan), ("map", by_map)):
+            bound = bool(self.tile_bound) and name == "scan"
+            total = 0
+            for r0 in starts:
+                _, beams, _, bound_terms = filter_masks(
+                    r0, r0 + n, self.ids, self.count, tile_state, tile_head, self.base,
+                    self.pen32, self.offsets, self.thr, numba.config.NUMBA_NUM_THREADS,
+                    bound)
+                total += TILE * int(beams.sum()) + self.bound_term_cost * int(
+                    bound_terms.sum())
+            cost[name] = total
+        return "scan" if cost["scan"] < cost["map"] else "map"
 
     @staticmethod
     def id_dtype(n_offsets: int) -> type:
@@ -599,11 +664,12 @@ class SweepScreening:
         included), ``filter_kept`` (pairs it passed to the exact sums, self pairs it dropped
         included; the kept pairs are a subset), ``beams_per_visited_pair``, ``tile_blocks``
         and ``tile_blocks_pruned`` ((row, tile) blocks, and those the tile bound ruled out)
-        and ``bound_terms`` (minima the tile bound added)."""
+        and ``bound_terms`` (minima the tile bound added); ``tile_order``, the tiling used."""
         blocks = self.rows_done * len(self.tile_state)
         visited = self.rows_done * len(self.heading) - self.slots_pruned
         slots = (blocks - self.blocks_pruned) * TILE
-        return {"pairs_visited": visited, "filter_terms": self.filter_terms,
+        return {"tile_order": self.order_used,
+                "pairs_visited": visited, "filter_terms": self.filter_terms,
                 "filter_kept": self.filter_kept,
                 "beams_per_visited_pair": self.filter_terms / slots if slots else 0.0,
                 "tile_blocks": blocks, "tile_blocks_pruned": self.blocks_pruned,

@@ -200,8 +200,10 @@ def test_screening_work_counts_what_the_filter_touched(small_sensor, kind, monke
     the kept pairs; several calls add up to one (same counts)."""
     problem = build_problem(OccupancyGridMap(make_environment(kind), 0.5), small_sensor)
     m, k = problem.scans.ranges.shape
+    monkeypatch.setattr(SweepScreening, "tile_order", "scan")  # (not left to "auto")
     sweep = ENGINES["fast"](problem, screening="sweep")
     work = sweep.screening_work
+    assert work["tile_order"] == "scan"
     # the tile bound skips whole (row, tile) blocks: their members are not visited
     n_tiles = -(-m // S.TILE) + problem.states.n_theta  # at most one part-filled per heading
     assert work["tile_blocks"] <= m * n_tiles
@@ -217,8 +219,9 @@ def test_screening_work_counts_what_the_filter_touched(small_sensor, kind, monke
     assert pairs.screening_work == {"pairs_visited": m * m, "filter_kept": pairs.n_pairs}
     monkeypatch.setattr(SweepScreening, "rows_for", classmethod(lambda cls, m, t: 37))
     split = ENGINES["fast"](problem, screening="sweep").screening_work
-    # (the bound's minima depend on how rows group into eights, its decisions do not)
-    assert {**split, "bound_terms": 0} == {**work, "bound_terms": 0}
+    # (which blocks the bound is tried on depends on the calls, what the filter keeps not)
+    for key in ("tile_blocks", "filter_kept"):
+        assert split[key] == work[key]
     monkeypatch.setattr(SweepScreening, "tile_bound", False)  # every block swept
     unbounded = ENGINES["fast"](problem, screening="sweep").screening_work
     assert unbounded["pairs_visited"] == m * m and unbounded["tile_blocks_pruned"] == 0
@@ -269,20 +272,46 @@ def test_tile_bound_gives_the_masks_of_the_full_filter(small_sensor):
     args = (0, m, sweep.ids, sweep.count, sweep.tile_state, sweep.tile_head, sweep.base,
             sweep.pen32, sweep.offsets, sweep.thr, 4)
     full, beams_full, pruned_full, _ = S.filter_masks(*args, False)
-    bounded, beams, pruned, bound_terms = S.filter_masks(*args, True)
+    bounded, beams, pruned, bound_terms = S.filter_masks(*args, True, 0.0)  # always tried
     assert np.array_equal(full, bounded)
     assert pruned_full.sum() == 0 and pruned.sum() > 0 and bound_terms.sum() > 0
     assert beams.sum() < beams_full.sum()
+    # tried on the probe rows only where it rules out too few: fewer minima, same bits
+    probed, _, pruned_probed, terms_probed = S.filter_masks(*args, True, 1.0)
+    assert np.array_equal(full, probed)
+    assert m > S.BOUND_PERIOD and terms_probed.sum() < bound_terms.sum()
+    assert 0 < pruned_probed.sum() < pruned.sum()
 
 
-@pytest.mark.parametrize("tile_order, tile_bound", [("map", True), ("scan", False),
-                                                    ("map", False)])
+@pytest.mark.parametrize("tile_order, tile_bound", [("scan", True), ("scan", False),
+                                                    ("map", True), ("auto", True)])
 def test_every_tiling_equals_pairs(small_sensor, monkeypatch, tile_order, tile_bound):
     problem = build_problem(OccupancyGridMap(make_environment("office"), 0.5), small_sensor)
     pairs = ENGINES["fast"](problem, screening="pairs")
     monkeypatch.setattr(SweepScreening, "tile_order", tile_order)
     monkeypatch.setattr(SweepScreening, "tile_bound", tile_bound)
-    _same_pairs(ENGINES["fast"](problem, screening="sweep"), pairs)
+    sweep = ENGINES["fast"](problem, screening="sweep")
+    _same_pairs(sweep, pairs)
+    used = sweep.screening_work["tile_order"]
+    assert used == tile_order if tile_order != "auto" else used in ("scan", "map")
+    if used == "map" or not tile_bound:  # the bound only with scan-space tiles
+        assert sweep.screening_work["tile_blocks_pruned"] == 0
+
+
+def test_auto_tiling_takes_the_cheaper_filter(small_sensor, monkeypatch):
+    # the choice counts the sample rows' filter work: with tile-bound terms made free the
+    # scan tiles (fewer vector terms on the office's look-alike rooms) win, made dear the
+    # map tiles do; the pairs are the same either way
+    problem = build_problem(OccupancyGridMap(make_environment("office"), 0.5), small_sensor)
+    chosen = {}
+    for cost in (0, 10**9):
+        monkeypatch.setattr(SweepScreening, "bound_term_cost", cost)
+        engine = ENGINES["fast"](problem, screening="sweep")
+        chosen[cost] = engine.screening_work["tile_order"]
+        if cost == 0:
+            first = engine
+    assert chosen == {0: "scan", 10**9: "map"}
+    _same_pairs(first, engine)
 
 
 @settings(max_examples=12, deadline=None)
