@@ -491,9 +491,10 @@ class FastEngine(Engine):
     screening_seconds : float
         Time of the pair screening alone.
     screening_work : dict
-        What the screening touched: ``pairs_visited`` (pairs the per-beam filter summed; all
-        ``M^2``, since no tile of pairs is skipped: docs/uniqueness.md, "Scale"),
-        ``filter_kept`` (pairs passed to the exact sums) and with ``sweep`` the filter's
+        What the screening touched: ``pairs_visited`` (pairs the per-beam filter summed:
+        ``M^2`` less the members of the (row, tile) blocks the tile bound ruled out,
+        docs/uniqueness.md, "Scale"), ``filter_kept`` (pairs passed to the exact sums) and
+        with ``sweep`` the tiling used, the blocks and those ruled out, the filter's
         pair-beam terms and ``beams_per_visited_pair``
         (:meth:`~lmplace.uniqueness._screening.SweepScreening.work`).
     arrays : PairArrays
