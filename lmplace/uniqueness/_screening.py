@@ -4,22 +4,26 @@ The pair-by-pair screening (:func:`~lmplace.uniqueness._kernels.screen_block`) a
 penalties ``pen[base[x~] + delta[x, heading(x~), k]]`` beam by beam and drops the pair once the
 sum falls below ``log tau``. In buildings one beam adds little (most endpoints land within a
 metre of some wall), so a pair needs about 30 beams to drop, and every step is a scalar random
-read: the cost is ``M^2`` pairs times those steps. Bounding whole blocks of states by the block
-minimum (``tiles``) saves little, since a block wider than a cell or two nearly always has a
-wall nearby.
+read: the cost is ``M^2`` pairs times those steps. Bounding whole blocks of *nearby* states by
+the block minimum saves little, since a block wider than a cell or two nearly always has a
+wall nearby; blocks of states whose scans look alike bound well (:func:`scan_tiles`).
 
 The *sweep* screening does the same sums as wide vector arithmetic instead:
 
-1. States of one heading are cut into *tiles* of :data:`TILE` states near each other (Z-order
-   of their cells). For a tile, the penalty of every distinct cell offset ``o`` at each member,
-   ``tab[o, s] = pen[base[state s] + o]``, is gathered once into a table (``n_offsets x TILE``).
-2. For every row ``x``, the tile's ``TILE`` partial sums are then one contiguous row of the
-   table per beam: ``acc -= tab[offset id of beam k]``, which compiles to SIMD subtractions
-   with no gather. Every :data:`BEAMS_PER_CHECK` beams the tile is abandoned for this row when
-   no member is still above the threshold.
+1. States of one heading are cut into *tiles* of :data:`TILE` states whose ideal scans look
+   alike (:func:`scan_tiles`: a k-d split on the beam ranges). For a tile, the penalty of
+   every distinct cell offset ``o`` at each member, ``tab[o, s] = pen[base[state s] + o]``,
+   is gathered once into a table (``n_offsets x TILE``), and its minimum over the members
+   per offset (the *tile bound*).
+2. For every row ``x`` and tile, the tile bound summed over the row's offsets in screening
+   order (eight rows at a time) is at least every member's sum: when it falls below the
+   threshold, the (row, tile) block is skipped. Otherwise the tile's ``TILE`` partial sums
+   are one contiguous row of the table per beam: ``acc -= tab[offset id of beam k]``, which
+   compiles to SIMD subtractions with no gather. Every :data:`BEAMS_PER_CHECK` beams the tile
+   is abandoned for this row when no member is still above the threshold.
 3. The filter runs in ``float32`` against ``log tau`` minus a margin that covers its rounding
    (:func:`filter_threshold`), so it keeps every pair the exact screening keeps, and a few more
-   (:func:`filter_masks`: one bit per tile member and row).
+   (:func:`filter_masks`: one bit per tile member and row; the tile bound changes no bit).
 4. Row by row, the members the filter kept in every tile are screened again exactly
    (``float64``, beam order: the very sum of the pair-by-pair screening, eight members of one
    heading at a time), so the result is the same pairs with bit-identical values; a bitmap over
@@ -27,8 +31,9 @@ The *sweep* screening does the same sums as wide vector arithmetic instead:
    the engine's per-pair arrays at a slot the filter's counts reserve (:func:`emit_rows`,
    :class:`SweepScreening`).
 
-The work is ``M^2 K / (vector width)`` subtractions from tables that fit the cache, instead of
-``M^2`` times ~30 scalar random reads, plus one ``float64`` sum per kept pair.
+The work is at most ``M^2 K / (vector width)`` subtractions from tables that fit the cache
+(about half of it on a real floor, where the tile bound rules out half of the blocks),
+instead of ``M^2`` times ~30 scalar random reads, plus one ``float64`` sum per kept pair.
 """
 
 from __future__ import annotations
@@ -45,6 +50,15 @@ from lmplace.uniqueness._kernels import _AMB, _screen_offsets, _screen_sum, dist
 TILE = 64
 #: Beams added between two "is any member of the tile still alive" tests.
 BEAMS_PER_CHECK = 8
+#: Rows whose tile bounds :func:`filter_masks` sums together (independent chains).
+BOUND_ROWS = 8
+#: A tile's bound is computed for the first :data:`BOUND_PROBE` rows of every
+#: :data:`BOUND_PERIOD` rows of a call, and for the rest of the period only when it ruled out
+#: at least the share :data:`BOUND_MIN_SHARE` of the probed blocks (below that the bound costs
+#: about what it saves). Which blocks are swept changes no survivor bit.
+BOUND_PERIOD = 512
+BOUND_PROBE = 64
+BOUND_MIN_SHARE = 0.25
 #: Rows of one parallel task of :func:`emit_rows` (its bitmap and value scratch are per task).
 ROW_BLOCK = 8
 #: Filter value of a tile slot without a state (never survives).
@@ -94,6 +108,52 @@ def state_tiles(heading: np.ndarray, base: np.ndarray, n_theta: int, cols_p: int
     return np.concatenate(tiles), np.concatenate(heads)
 
 
+def scan_tiles(heading: np.ndarray, ranges: np.ndarray, ok: np.ndarray, n_theta: int):
+    """Tiles of :data:`TILE` states of one heading whose ideal scans look alike.
+
+    Per heading, the states are split recursively in two at the median of the beam whose
+    range spreads most (max - min) over them, into halves of whole tiles, until a part fits
+    one tile: a k-d tree over the range vectors (no return: longer than every range) whose
+    leaves have tight per-beam range envelopes. States whose own scans agree see about the
+    same walls at the same cell offsets, so their penalties at every offset agree and the tile
+    bound of :func:`filter_masks` (the members' minimum penalty per offset) is nearly every
+    member's penalty; the states of a row's pairs are those whose scans resemble the row's,
+    so they gather in few tiles. (Tiles of nearby states bound nothing: some wall is always
+    near one of them; docs/uniqueness.md, "Scale".)
+
+    Returns ``(tile_state (T, TILE) int64, members ascending, -1 for an empty slot;
+    tile_head (T,) int64)``; deterministic (stable sorts), at most one part-filled tile per
+    heading.
+    """
+    heading = np.asarray(heading, np.int64)
+    ok = np.asarray(ok, bool)
+    ranges = np.asarray(ranges, np.float64)
+    longest = float(ranges[ok].max()) if ok.any() else 0.0
+    feat = np.where(ok, ranges, 2.0 * longest + 1.0).astype(np.float32)
+    tiles, heads = [], []
+    for j in range(n_theta):
+        stack = [np.flatnonzero(heading == j)]
+        while stack:
+            ids = stack.pop()
+            if len(ids) == 0:  # a heading without states
+                continue
+            if len(ids) <= TILE:
+                block = np.full(TILE, -1, np.int64)
+                block[:len(ids)] = np.sort(ids)
+                tiles.append(block)
+                heads.append(j)
+                continue
+            f = feat[ids]
+            beam = int(np.argmax(f.max(axis=0) - f.min(axis=0)))
+            part = ids[np.argsort(f[:, beam], kind="stable")]
+            n_left = (-(-len(ids) // TILE) // 2) * TILE
+            stack.append(part[n_left:])
+            stack.append(part[:n_left])  # popped first: the left half's tiles come first
+    if not tiles:
+        return np.zeros((0, TILE), np.int64), np.zeros(0, np.int64)
+    return np.stack(tiles), np.asarray(heads, np.int64)
+
+
 @numba.njit(cache=True, parallel=True)
 def screen_offset_ids(delta, order, nvalid, lut, lo, ids):
     """Per heading of ``x~`` and row: the ids (:func:`distinct_offsets`) of the row's
@@ -117,22 +177,35 @@ def screen_offset_ids(delta, order, nvalid, lut, lo, ids):
 
 @numba.njit(cache=True, parallel=True)
 def filter_masks(r0, r1, ids, count, tile_state, tile_head, base, pen32, offsets, thr,
-                 n_slots):
-    """``(mask, beams)``: ``mask[tile, x - r0]`` has bit ``s`` set when state ``s`` of the tile
-    passes the ``float32`` filter for row ``x`` (parallel over tiles; ``n_slots`` at least the
-    worker threads, each with its own table, so that no table is allocated per tile);
-    ``beams[tile]`` is the number of beams the filter added over the rows, each to all
-    :data:`TILE` members (its work: ``TILE * beams.sum()`` pair-beam terms).
+                 n_slots, bound, min_share=BOUND_MIN_SHARE):
+    """``(mask, beams, pruned, bound_terms)``: ``mask[tile, x - r0]`` has bit ``s`` set when
+    state ``s`` of the tile passes the ``float32`` filter for row ``x`` (parallel over tiles;
+    ``n_slots`` at least the worker threads, each with its own table, so that no table is
+    allocated per tile); ``beams[tile]`` is the number of beams the filter added over the
+    rows, each to all :data:`TILE` members (its work: ``TILE * beams.sum()`` pair-beam terms).
 
     Four beams are added to the members' sums in one vector pass (one load and store of the
     sums per four beams); every :data:`BEAMS_PER_CHECK` beams the tile is abandoned for the
-    row when no member is above the threshold."""
+    row when no member is above the threshold.
+
+    With ``bound``, each (row, tile) block first gets the *tile bound*: the same ``float32``
+    sum in the same order over the tile's minimum penalty at each cell offset. IEEE addition
+    is monotone, so every partial bound is at least every member's partial filter sum, and a
+    partial sum only decreases: once the bound falls below ``thr`` no member can pass, and
+    the block is skipped (``pruned[tile]`` blocks, ``bound_terms[tile]`` minima added) with
+    the very mask the vector pass would give. It prunes when the tile's members look alike
+    (:func:`scan_tiles`); a tile whose bound rules out too few blocks stops computing it
+    until its next probe (:data:`BOUND_PERIOD`)."""
     n_tiles = tile_state.shape[0]
     n_off = offsets.shape[0]
     mask = np.zeros((n_tiles, r1 - r0), np.uint64)
     beams = np.zeros(n_tiles, np.int64)
+    pruned = np.zeros(n_tiles, np.int64)
+    bound_terms = np.zeros(n_tiles, np.int64)
     tabs = np.empty((n_slots, n_off, TILE), np.float32)
+    mins = np.empty((n_slots, n_off + 1), np.float32)
     accs = np.empty((n_slots, TILE), np.float32)
+    blos = np.empty((n_slots, BOUND_ROWS), np.float32)
     half = (n_tiles + 1) // 2
     for k in numba.prange(n_tiles):
         # even tiles first, then odd ones: the static halves of two workers hold tiles from
@@ -140,12 +213,37 @@ def filter_masks(r0, r1, ids, count, tile_state, tile_head, base, pen32, offsets
         tile = 2 * k if k < half else 2 * (k - half) + 1
         tab = tabs[numba.get_thread_id()]
         acc = accs[numba.get_thread_id()]
+        low = mins[numba.get_thread_id()]
+        blo = blos[numba.get_thread_id()]
         j = tile_head[tile]
-        _tile_table(tab, tile, tile_state, base, pen32, offsets, _NO_STATE)
+        _tile_table(tab, tile, tile_state, base, pen32, offsets, _NO_STATE, low, bound)
+        low[n_off] = 0.0  # the sentinel id past a row's count
         added = 0
+        skipped = 0
+        bound_added = 0
+        active = True  # whether this tile's bound is computed outside its probe windows
+        probe_skipped = 0
         for x in range(r0, r1):
             n = count[j, x]
             row = ids[j, x]
+            if bound:
+                h = (x - r0) % BOUND_ROWS
+                if h == 0:  # the bounds of the next BOUND_ROWS rows at once
+                    phase = (x - r0) % BOUND_PERIOD
+                    if phase == 0:
+                        probe_skipped = 0
+                    elif phase == BOUND_PROBE:  # keep the bound where it rules out enough
+                        active = probe_skipped >= min_share * BOUND_PROBE
+                    if phase < BOUND_PROBE or active:
+                        bound_added += _tile_bounds(x, min(r1, x + BOUND_ROWS), j, ids,
+                                                    count, low, thr, blo)
+                    else:
+                        blo[:] = 0.0  # no bound: every block is swept
+                if blo[h] < thr:
+                    skipped += 1
+                    if (x - r0) % BOUND_PERIOD < BOUND_PROBE:
+                        probe_skipped += 1
+                    continue
             for s in range(TILE):
                 acc[s] = 0.0
             q0 = 0
@@ -176,21 +274,76 @@ def filter_masks(r0, r1, ids, count, tile_state, tile_head, base, pen32, offsets
                         bits |= np.uint64(1) << np.uint64(s)
                 mask[tile, x - r0] = bits
         beams[tile] = added
-    return mask, beams
+        pruned[tile] = skipped
+        bound_terms[tile] = bound_added
+    return mask, beams, pruned, bound_terms
 
 
 @numba.njit(cache=True, inline="always")
-def _tile_table(tab, tile, tile_state, base, pen, offsets, empty):
+def _tile_bounds(x0, x1, j, ids, count, low, thr, out):
+    """The tile bounds of rows ``x0..x1-1`` (at most :data:`BOUND_ROWS` = 8) into ``out``:
+    per row the ``float32`` sum ``-low[id]`` over its offset ids in order. The eight sums run
+    together (independent chains hide the add latency) over the longest row's ids: past its
+    count a row's ids are the sentinel whose ``low`` is 0, which leaves its sum unchanged.
+    Stopped once every row is below ``thr`` (checked every :data:`BEAMS_PER_CHECK` beams; a
+    row's sum is then a partial sum). Returns the minima added."""
+    nr = x1 - x0
+    n_max = 0
+    for h in range(nr):
+        n_max = max(n_max, count[j, x0 + h])
+    i0 = ids[j, x0]
+    i1 = ids[j, x0 + 1 if nr > 1 else x0]
+    i2 = ids[j, x0 + 2 if nr > 2 else x0]
+    i3 = ids[j, x0 + 3 if nr > 3 else x0]
+    i4 = ids[j, x0 + 4 if nr > 4 else x0]
+    i5 = ids[j, x0 + 5 if nr > 5 else x0]
+    i6 = ids[j, x0 + 6 if nr > 6 else x0]
+    i7 = ids[j, x0 + 7 if nr > 7 else x0]
+    b0 = b1 = b2 = b3 = b4 = b5 = b6 = b7 = np.float32(0.0)
+    q0 = 0
+    while q0 < n_max:
+        q1 = min(n_max, q0 + BEAMS_PER_CHECK)
+        for q in range(q0, q1):
+            b0 -= low[i0[q]]
+            b1 -= low[i1[q]]
+            b2 -= low[i2[q]]
+            b3 -= low[i3[q]]
+            b4 -= low[i4[q]]
+            b5 -= low[i5[q]]
+            b6 -= low[i6[q]]
+            b7 -= low[i7[q]]
+        q0 = q1
+        if max(max(max(b0, b1), max(b2, b3)), max(max(b4, b5), max(b6, b7))) < thr:
+            break
+    out[0], out[1], out[2], out[3] = b0, b1, b2, b3
+    out[4], out[5], out[6], out[7] = b4, b5, b6, b7
+    added = 0
+    for h in range(nr):
+        added += min(q0, count[j, x0 + h])
+    return added
+
+
+@numba.njit(cache=True, inline="always")
+def _tile_table(tab, tile, tile_state, base, pen, offsets, empty, low, with_min):
     """``tab[o, s] = pen[base[state s of the tile] + offsets[o]]`` (``empty`` for a slot
-    without a state)."""
+    without a state) and, with ``with_min``, ``low[o]`` the minimum over the members (in the
+    same pass: an empty slot first reads its tile's first member, so it never lowers it)."""
     cells = np.empty(TILE, np.int64)
     for s in range(TILE):
         t = tile_state[tile, s]
         cells[s] = base[t] if t >= 0 else base[tile_state[tile, 0]]
     for o in range(offsets.shape[0]):
         off = offsets[o]
-        for s in range(TILE):
-            tab[o, s] = pen[cells[s] + off]
+        if with_min:
+            v = pen[cells[0] + off]
+            for s in range(TILE):
+                a = pen[cells[s] + off]
+                tab[o, s] = a
+                v = min(v, a)
+            low[o] = v
+        else:
+            for s in range(TILE):
+                tab[o, s] = pen[cells[s] + off]
     for s in range(TILE):
         if tile_state[tile, s] < 0:
             for o in range(offsets.shape[0]):
@@ -347,6 +500,10 @@ class SweepScreening:
     offsets : tuple, optional
         ``distinct_offsets(delta)`` when already computed
         (:func:`~lmplace.uniqueness._kernels.distinct_offsets`).
+    ranges, ok : ndarray, optional
+        ``(M, K)`` ideal ranges and which beams have a return: with them (and
+        :attr:`tile_order` ``"scan"``) the tiles are :func:`scan_tiles`, else
+        :func:`state_tiles`.
 
     Notes
     -----
@@ -360,34 +517,84 @@ class SweepScreening:
     mask_budget_bytes = 64 << 20
     #: Below this many states one call screens every row (the tables are gathered once).
     single_call_states = 16384
+    #: ``"scan"``: tiles of look-alike scans (:func:`scan_tiles`, when the ranges are given)
+    #: with the tile bound; ``"map"``: tiles of nearby states (:func:`state_tiles`) without
+    #: it (it rules out almost nothing there); ``"auto"``: whichever of the two costs less on
+    #: sample rows (:meth:`choose_tiles`). Same pairs either way.
+    tile_order = "auto"
+    #: Whether the tile bound may be used at all (:func:`filter_masks`).
+    tile_bound = True
+    #: Cost of one tile-bound term in filter terms (one scalar read and add against one lane
+    #: of the 64-lane vector pass), for :meth:`choose_tiles`.
+    bound_term_cost = 16
+    #: Sample rows of :meth:`choose_tiles`: two blocks of this many rows.
+    sample_rows = 128
 
     def __init__(self, heading, base, delta, order, nvalid, pen_s, n_theta, cols_p, log_tau,
-                 offsets=None):
+                 offsets=None, ranges=None, ok=None):
         self.heading, self.base, self.delta = heading, base, delta
         self.order, self.nvalid, self.pen_s = order, nvalid, pen_s
         self.log_tau = float(log_tau)
         self.offsets, lut, lo = distinct_offsets(delta) if offsets is None else offsets
-        self.ids = np.zeros((n_theta, len(heading), delta.shape[2]),
-                            self.id_dtype(len(self.offsets)))
+        # past a row's count its ids are the sentinel len(offsets) (_tile_bounds)
+        self.ids = np.full((n_theta, len(heading), delta.shape[2]), len(self.offsets),
+                           self.id_dtype(len(self.offsets)))
         self.count = screen_offset_ids(delta, order, nvalid, lut, lo, self.ids)
-        self.tile_state, self.tile_head = state_tiles(heading, base, n_theta, cols_p)
-        self.state_slot = np.empty(len(heading), np.int64)  # tile and member of each state
-        filled = self.tile_state.ravel() >= 0
-        self.state_slot[self.tile_state.ravel()[filled]] = np.flatnonzero(filled)
         self.pen32 = pen_s.astype(np.float32)
         self.thr = filter_threshold(log_tau, float(pen_s.max()) if pen_s.size else 0.0,
                                     delta.shape[2])
+        by_map = state_tiles(heading, base, n_theta, cols_p)
+        tiling = self.tile_order if ranges is not None else "map"
+        if tiling != "map":
+            by_scan = scan_tiles(heading, ranges, ok, n_theta)
+            if tiling == "auto":
+                tiling = self.choose_tiles(by_scan, by_map)
+        #: The tiling in use, ``"scan"`` or ``"map"``.
+        self.order_used = tiling
+        self.tile_state, self.tile_head = by_scan if tiling == "scan" else by_map
+        self.bound = bool(self.tile_bound) and tiling == "scan"
+        self.state_slot = np.empty(len(heading), np.int64)  # tile and member of each state
+        filled = self.tile_state.ravel() >= 0
+        self.state_slot[self.tile_state.ravel()[filled]] = np.flatnonzero(filled)
         self._out = (np.empty(0, np.int32), np.empty(0), np.empty(0), np.empty(0, np.int32))
         self._end = 0
         #: Work so far (:meth:`work`): rows screened, pair-beam terms the filter added, pairs
-        #: the filter kept (each then summed exactly).
+        #: the filter kept (each then summed exactly), (row, tile) blocks the tile bound ruled
+        #: out and the minima it added.
         self.rows_done = self.filter_terms = self.filter_kept = 0
+        self.blocks_pruned = self.slots_pruned = self.bound_terms = 0
+        self._tile_size = (self.tile_state >= 0).sum(axis=1)
+
+    def choose_tiles(self, by_scan, by_map) -> str:
+        """``"scan"`` or ``"map"``: the tiling whose filter does less work on two blocks of
+        :attr:`sample_rows` rows (at a quarter and three quarters of the states), counted as
+        the filter's terms plus :attr:`bound_term_cost` per tile-bound term (scan tiles with
+        the bound, map tiles without). Deterministic: the counts, not timings. Look-alike
+        scans gather a row's pairs in few tiles on 0.5 m floors (docs/uniqueness.md,
+        "Scale"); on fine grids a row's pairs are mostly its neighbours within a cell or two,
+        which tiles of nearby states gather better."""
+        m = len(self.heading)
+        n = min(m, self.sample_rows)
+        starts = sorted({min(m - n, m // 4), min(m - n, (3 * m) // 4)})
+        cost = {}
+        for name, (tile_state, tile_head) in (("scan", by_scan), ("map", by_map)):
+            bound = bool(self.tile_bound) and name == "scan"
+            total = 0
+            for r0 in starts:
+                _, beams, _, bound_terms = filter_masks(
+                    r0, r0 + n, self.ids, self.count, tile_state, tile_head, self.base,
+                    self.pen32, self.offsets, self.thr, numba.config.NUMBA_NUM_THREADS,
+                    bound)
+                total += TILE * int(beams.sum()) + self.bound_term_cost * int(
+                    bound_terms.sum())
+            cost[name] = total
+        return "scan" if cost["scan"] < cost["map"] else "map"
 
     @staticmethod
     def id_dtype(n_offsets: int) -> type:
         """Integer type of the offset ids: ``int16`` when they fit (half the bytes the filter
         reads per row), else ``int32``."""
-        return np.int16 if n_offsets <= np.iinfo(np.int16).max else np.int32
+        return np.int16 if n_offsets < np.iinfo(np.int16).max else np.int32  # (+ sentinel)
 
     def rows_per_call(self, m: int) -> int:
         """Rows per :meth:`screen` call (:meth:`rows_for`)."""
@@ -422,15 +629,19 @@ class SweepScreening:
         # static scheduling: dynamic chunks of tiles ran the sums markedly slower (numba 0.6x)
         previous = numba.set_parallel_chunksize(0)
         try:
-            mask, beams = filter_masks(r0, r1, self.ids, self.count, self.tile_state,
-                                       self.tile_head, self.base, self.pen32, self.offsets,
-                                       self.thr, numba.config.NUMBA_NUM_THREADS)  # (table_bytes)
+            mask, beams, pruned, bound_terms = filter_masks(
+                r0, r1, self.ids, self.count, self.tile_state, self.tile_head, self.base,
+                self.pen32, self.offsets, self.thr, numba.config.NUMBA_NUM_THREADS,
+                self.bound)  # (table_bytes)
         finally:
             numba.set_parallel_chunksize(previous)
         cap = row_capacity(r0, mask, self.state_slot)
         self.rows_done += r1 - r0
         self.filter_terms += TILE * int(beams.sum())
         self.filter_kept += int(cap.sum())
+        self.blocks_pruned += int(pruned.sum())
+        self.slots_pruned += int(pruned @ self._tile_size)
+        self.bound_terms += int(bound_terms.sum())
         slot = np.empty(r1 - r0, np.int64)
         slot[0] = self._end
         np.cumsum(cap[:-1], out=slot[1:])
@@ -448,15 +659,21 @@ class SweepScreening:
 
     def work(self) -> dict:
         """What the screening touched so far: ``pairs_visited`` (pairs the per-beam filter
-        summed at least one beam of: every state of every screened row, since every tile is
-        swept), ``filter_terms`` (pair-beam terms it added, empty tile slots included),
-        ``filter_kept`` (pairs it passed to the exact sums, self pairs it dropped included;
-        the kept pairs are a subset), and ``beams_per_visited_pair``."""
-        visited = self.rows_done * len(self.heading)
-        slots = self.rows_done * self.tile_state.size
-        return {"pairs_visited": visited, "filter_terms": self.filter_terms,
+        summed at least one beam of: the members of every (row, tile) block the tile bound
+        did not rule out), ``filter_terms`` (pair-beam terms it added, empty tile slots
+        included), ``filter_kept`` (pairs it passed to the exact sums, self pairs it dropped
+        included; the kept pairs are a subset), ``beams_per_visited_pair``, ``tile_blocks``
+        and ``tile_blocks_pruned`` ((row, tile) blocks, and those the tile bound ruled out)
+        and ``bound_terms`` (minima the tile bound added); ``tile_order``, the tiling used."""
+        blocks = self.rows_done * len(self.tile_state)
+        visited = self.rows_done * len(self.heading) - self.slots_pruned
+        slots = (blocks - self.blocks_pruned) * TILE
+        return {"tile_order": self.order_used,
+                "pairs_visited": visited, "filter_terms": self.filter_terms,
                 "filter_kept": self.filter_kept,
-                "beams_per_visited_pair": self.filter_terms / slots if slots else 0.0}
+                "beams_per_visited_pair": self.filter_terms / slots if slots else 0.0,
+                "tile_blocks": blocks, "tile_blocks_pruned": self.blocks_pruned,
+                "bound_terms": self.bound_terms}
 
     def pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(x~ int32, value, exp(value), row int32)`` of every pair screened so far, row by
