@@ -61,6 +61,12 @@ _SEARCH_FACTOR = 3.0
 BASE_PAIR_SHARE = 0.3
 #: χ² gate (3 degrees of freedom, 0.999) of a constellation hypothesis around the prediction.
 POSE_GATE = float(chi2.ppf(0.999, 3))
+#: Scans with at most this many detections try every base pair and accept a candidate pose
+#: when one of its check points lands (a scan of 5 may hold 3 reflectors and 2 false ones).
+SMALL_SCAN = 6
+#: A best hypothesis with at least this many inliers (and two thirds of the detections) lets
+#: the search skip base pairs it explains.
+SETTLED_INLIERS = 5
 
 
 @dataclass(frozen=True)
@@ -84,13 +90,18 @@ class GlobalFix:
     ----------
     hypotheses : list of Hypothesis
     ambiguous : bool
-        More than one hypothesis within the ambiguity margin of the best: no fix is taken.
+        More than one hypothesis within the ambiguity margin of the best, or a best resting on
+        fewer than ``robust_inliers`` inliers two of which fit another pose (``look_alikes``):
+        no fix is taken.
     n_detections : int
+    look_alikes : int
+        Other poses seeing two of a thin fix's detections as reflectors (0 when not checked).
     """
 
     hypotheses: list[Hypothesis]
     ambiguous: bool
     n_detections: int
+    look_alikes: int = 0
 
     @property
     def pose(self) -> np.ndarray | None:
@@ -144,12 +155,17 @@ class ConstellationMatcher:
     evaluator : optional
         A :class:`~lmplace.sensing.reflector.ReflectorEvaluator` to score hypotheses with the
         full model (expected reflectors, misses, clutter); without it inliers score them.
+    robust_inliers : int
+        A best hypothesis with fewer inliers (default 4: three) is taken only when no other
+        pose sees two of its detections as reflectors (:meth:`_look_alikes`; with the
+        evaluator's map the pose must be free and see both, without a map any other fitting
+        pair counts). ``min_inliers`` or less turns the check off.
     """
 
     def __init__(self, reflector_xy, *, max_range_m: float = 30.0, range_noise_m: float = 0.02,
                  bearing_noise_deg: float = 0.1, gate_m: float = 0.05, min_inliers: int = 3,
                  base_pairs: int = 8, ambiguity_log_ratio: float = math.log(100.0),
-                 evaluator=None):
+                 evaluator=None, robust_inliers: int = 4):
         xy = np.asarray(reflector_xy, dtype=np.float64).reshape(-1, 2)
         if not (max_range_m > 0 and range_noise_m > 0 and bearing_noise_deg > 0
                 and gate_m >= 0):
@@ -163,6 +179,7 @@ class ConstellationMatcher:
         self.sigma_b = math.radians(float(bearing_noise_deg))
         self.gate_m = float(gate_m)
         self.min_inliers = int(min_inliers)
+        self.robust_inliers = int(robust_inliers)
         self.base_pairs = int(base_pairs)
         self.ambiguity_log_ratio = float(ambiguity_log_ratio)
         self.evaluator = evaluator
@@ -197,11 +214,78 @@ class ConstellationMatcher:
             if found:
                 best = max(found, key=lambda h: (h.inliers, -h.rms_m))
                 explained[:] = False
-                explained[best.matches[:, 0]] = True
+                # only a best that explains most of a scan may stand for its pairs: a wrong
+                # one built on two true detections and a false one would hide the truth
+                if best.inliers >= SETTLED_INLIERS and 3 * best.inliers >= 2 * d:
+                    explained[best.matches[:, 0]] = True
         hyps = self._distinct(found)
         hyps = self._scored(hyps, r, b)
         ambiguous = len(hyps) > 1 and (hyps[0].score - hyps[1].score) < self.ambiguity_log_ratio
-        return GlobalFix(hyps, bool(ambiguous), d)
+        look_alikes = 0
+        if hyps and not ambiguous and hyps[0].inliers < self.robust_inliers:
+            look_alikes = self._look_alikes(pts, sig, hyps[0])
+            ambiguous = look_alikes > 0
+        return GlobalFix(hyps, bool(ambiguous), d, look_alikes)
+
+    def _look_alikes(self, pts, sig, fix: Hypothesis) -> int:
+        """Poses, other than ``fix``'s, at which two of its matched detections are two
+        reflectors the map lets that pose see (in free space, in range, within the incidence
+        limit, in line of sight): there the third detection would be a false one and a
+        reflector missed. A fix resting on fewer than ``robust_inliers`` inliers has no other
+        hypothesis to lose to (two detections are below ``min_inliers``), so it stands only
+        when no such pose exists. Counts up to the first one found with a map (0: none)."""
+        m = fix.matches
+        own = {(int(m[k, 0]), int(m[k, 1])) for k in range(len(m))}
+        count = 0
+        for u in range(len(m)):
+            for v in range(u + 1, len(m)):
+                i, j = int(m[u, 0]), int(m[v, 0])
+                mine = {int(m[u, 1]), int(m[v, 1])}
+                for pose, a, b in self._pair_poses(pts, sig, i, j):
+                    if (i, a) in own and (j, b) in own:
+                        continue
+                    if (np.hypot(*(pose[:2] - fix.pose[:2])) <= 0.3
+                            and abs(wrap_angle(pose[2] - fix.pose[2])) <= math.radians(3.0)):
+                        continue
+                    if self.evaluator is None:
+                        # without a map the fix's own pair seen the other way round cannot
+                        # be judged (which side its mounts face): other pairs only
+                        count += {a, b} != mine
+                        continue
+                    if self._sees_pair(pose, a, b):
+                        return 1
+        return count
+
+    def _pair_poses(self, pts, sig, i, j):
+        """``(pose, a, b)`` for every map pair ``(a, b)`` whose distance fits that of detections
+        ``i, j`` (both orders): ``i`` at ``a``, ``j`` at ``b``."""
+        dij = float(np.hypot(*(pts[i] - pts[j])))
+        gate = _SEARCH_FACTOR * math.hypot(sig[i], sig[j]) + self.gate_m
+        lo, hi = np.searchsorted(self._dist, [dij - gate, dij + gate])
+        if hi <= lo:
+            return []
+        cand = self._pairs[lo:hi]
+        a = np.concatenate([cand[:, 0], cand[:, 1]])
+        bb = np.concatenate([cand[:, 1], cand[:, 0]])
+        out = []
+        for ka, kb in zip(a.tolist(), bb.tolist(), strict=True):
+            pose = _align(pts[[i, j]], self.xy[[ka, kb]])
+            pose[2] = wrap_angle(pose[2])
+            out.append((pose, ka, kb))
+        return out
+
+    def _sees_pair(self, pose, a, b) -> bool:
+        """Does ``pose`` stand in free space and detect reflectors ``a`` and ``b``?"""
+        from lmplace.sensing.reflector import visibility
+
+        ev = self.evaluator
+        if not bool(np.asarray(ev.map.is_free(pose[None, :2]))[0]):
+            return False
+        s = ev.sensor
+        vis = visibility(ev.map, pose[None, :], ev.reflectors.subset(np.array([a, b])),
+                         max_range_m=ev.max_range_m, fov_deg=s.fov_deg,
+                         incidence_limit_deg=s.incidence_limit_deg, working=False)
+        return bool(vis.visible.all())
 
     def _base_pairs(self, pts) -> list[tuple[int, int]]:
         """Pairs of detections, those nearest :data:`BASE_PAIR_SHARE` of the range apart first
@@ -212,16 +296,17 @@ class ConstellationMatcher:
         dist = np.hypot(*(pts[i] - pts[j]).T)
         target = BASE_PAIR_SHARE * self.max_range_m
         order = np.argsort(np.where(dist >= 1.0, np.abs(dist - target), np.inf), kind="stable")
+        small = d <= SMALL_SCAN  # every pair: two false detections may share a detection's pairs
         out, used = [], np.zeros(d, int)
         for k in order:
             if not np.isfinite(dist[k]) and out:
                 break
-            if used[i[k]] >= 2 or used[j[k]] >= 2:
+            if not small and (used[i[k]] >= 2 or used[j[k]] >= 2):
                 continue
             out.append((int(i[k]), int(j[k])))
             used[i[k]] += 1
             used[j[k]] += 1
-            if len(out) >= self.base_pairs:
+            if len(out) >= self.base_pairs and not small:
                 break
         return out
 
@@ -262,7 +347,8 @@ class ConstellationMatcher:
                 arm = 1.0 + 2.0 * float(np.hypot(*(pts[kk] - mid_r))) / max(dij, 1e-9)
                 landed += dist <= _SEARCH_FACTOR * (sig[kk] + arm * math.hypot(sig[i], sig[j])) \
                     + self.gate_m
-            keep = landed >= (2 if len(checks) == 3 else 1)
+            # in a small scan two of the three check points may be false detections
+            keep = landed >= (2 if len(checks) == 3 and len(pts) > SMALL_SCAN else 1)
         survivors = np.flatnonzero(keep)
         if len(survivors) == 0:
             return []
@@ -410,7 +496,7 @@ class ReflectorLocalizer(Localizer):
     min_associated_share : float
         The innovation test also fails when fewer than this share of the reflectors expected
         in view associate (0 turns the test off).
-    min_inliers, base_pairs, ambiguity_log_ratio
+    min_inliers, base_pairs, ambiguity_log_ratio, robust_inliers
         Of the :class:`ConstellationMatcher`.
     """
 
@@ -423,7 +509,7 @@ class ReflectorLocalizer(Localizer):
                  gate_probability: float = 0.99, min_associated: int = 2,
                  min_associated_share: float = 0.5,
                  min_inliers: int = 3, base_pairs: int = 8,
-                 ambiguity_log_ratio: float = math.log(100.0)):
+                 ambiguity_log_ratio: float = math.log(100.0), robust_inliers: int = 4):
         from lmplace.sensing.reflector import ReflectorSensor, site_reflectors
 
         self.map, self.sensor = map, sensor
@@ -451,7 +537,7 @@ class ReflectorLocalizer(Localizer):
             refl.xy, max_range_m=self.max_range_m, range_noise_m=self.sigma_r,
             bearing_noise_deg=math.degrees(self.sigma_b), min_inliers=min_inliers,
             base_pairs=base_pairs, ambiguity_log_ratio=ambiguity_log_ratio,
-            evaluator=evaluator)
+            evaluator=evaluator, robust_inliers=robust_inliers)
         self.ekf: ReflectorEKF | None = None
         self.fix: GlobalFix | None = None
         self._hyp = np.zeros((0, 3))
@@ -461,6 +547,7 @@ class ReflectorLocalizer(Localizer):
         self._n = 0
         self._rng = np.random.default_rng(0)
         self._diag: dict[str, float] = {}
+        self._scan_fix: GlobalFix | None = None
 
     # -- Localizer ------------------------------------------------------------------------
     def init_global(self, n_particles: int, rng: np.random.Generator) -> None:
@@ -490,6 +577,7 @@ class ReflectorLocalizer(Localizer):
                 self._hyp = np.array([compose_pose(h, u) for h in self._hyp])
         if scan is not None:
             r, b = detections_from_scan(scan)
+            self._scan_fix = None
             self._diag["detections"] = float(len(r))
             if self.ekf is not None:
                 if not self._track(r, b):
@@ -563,7 +651,7 @@ class ReflectorLocalizer(Localizer):
             self._pose_update(pose, matches, rc)
             self._diag.update(associated=float(len(matches)), expected=float(
                 self._expected_count(self.ekf.x[:, 0])), nis=math.nan, pose_update=1.0)
-            return True
+            return self._consistent(r, b)
         expected = self._expected_count(x)
         self._diag.update(associated=float(len(chosen)), expected=float(expected),
                           nis=float(np.nansum([c[2] for c in chosen])))
@@ -573,7 +661,38 @@ class ReflectorLocalizer(Localizer):
             return False
         for i, j, _ in chosen:
             self.ekf.update_landmark([r[i], b[i]], self.reflectors.xy[j], rc)
-        return True
+        return self._consistent(r, b)
+
+    def _consistent(self, r, b) -> bool:
+        """After the update: is the tracked pose still one the map allows and the scan does
+        not contradict? False (re-localize) when it left free space, or when the scan's own
+        clear global fix lies outside the pose's gate and is more than
+        ``ambiguity_log_ratio`` likelier than the tracked pose (a filter that drifted onto
+        wrong reflectors still associates a few of them; the constellation does not)."""
+        x = self.ekf.x[:, 0]
+        if not bool(np.asarray(self.map.is_free(x[None, :2]))[0]):
+            self._diag["left_free_space"] = 1.0
+            return False
+        ev = self.matcher.evaluator
+        fix = self._match(r, b)
+        if ev is None or fix.pose is None:
+            return True
+        dx = fix.pose - x
+        dx[2] = wrap_angle(dx[2])
+        if float(dx @ np.linalg.inv(self.ekf.P) @ dx) <= POSE_GATE:
+            return True
+        tracked = float(ev.score(r, b, ev.expected(x[None, :]))[0])
+        if fix.hypotheses[0].score - tracked < self.matcher.ambiguity_log_ratio:
+            return True
+        self._diag["contradicted"] = 1.0
+        return False
+
+    def _match(self, r, b) -> GlobalFix:
+        """The scan's global fix, matched once per scan (tracking and re-localization share
+        it)."""
+        if self._scan_fix is None:
+            self._scan_fix = self.matcher.match(r, b)
+        return self._scan_fix
 
     def _local_match(self, r, b) -> tuple[np.ndarray, np.ndarray] | None:
         """Association from the constellation: the best hypothesis of this scan inside the
@@ -585,7 +704,7 @@ class ReflectorLocalizer(Localizer):
         x, p = self.ekf.x[:, 0], self.ekf.P
         p_inv = np.linalg.inv(p)
         best = None
-        for h in self.matcher.match(r, b).hypotheses:
+        for h in self._match(r, b).hypotheses:
             dx = h.pose - x
             dx[2] = wrap_angle(dx[2])
             if float(dx @ p_inv @ dx) <= POSE_GATE and (best is None or h.score > best.score):
@@ -623,7 +742,7 @@ class ReflectorLocalizer(Localizer):
         return int(ev.expected(pose[None, :]).visible.sum())
 
     def _global(self, r, b) -> None:
-        fix = self.matcher.match(r, b)
+        fix = self._match(r, b)
         self.fix = fix
         self._diag["hypotheses_found"] = float(len(fix.hypotheses))
         self._diag["ambiguous"] = float(fix.ambiguous)
