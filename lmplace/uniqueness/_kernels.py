@@ -209,13 +209,15 @@ class KeptBounds(NamedTuple):
 
 class Scratch(NamedTuple):
     """Scratch arrays of the candidate kernels, one row per slot (parallel worker): per pair
-    two floats and a flag, per row a float and a flag; all zero/False between calls."""
+    two floats and a flag, per row a float and two flags; all zero/False between calls."""
 
     acc: np.ndarray
     mark: np.ndarray
     fac: np.ndarray
     rds: np.ndarray
     rmark: np.ndarray
+    #: per row: it hits the site of the candidate being evaluated (:func:`_candidate_one`)
+    hit: np.ndarray
 
 
 #: The ``live`` argument of :func:`candidate_values` that visits every pair (inside kernels:
@@ -539,17 +541,18 @@ def _no_live():
 
 
 @numba.njit(cache=True, inline="always")
-def _reads(p, outside, use_live, mark, inv_row, a0, a1, pair_row):
+def _reads(p, outside, use_live, mark, hit, pair_row):
     """Effect (b) of :func:`_gather` reads pair ``p``: for ``outside``, only when its row does
     not hit the site; with live pairs, when its row does not hit the site or ``p`` is live
-    (marked by effect (a)); else always."""
+    (marked by effect (a)); else always. ``hit``: per row, it hits the site (one read, not a
+    search of the site's inverted-index rows per entry)."""
     if outside:
-        return _count_in(inv_row, a0, a1, pair_row[p]) == 0
-    return not use_live or mark[p] or _count_in(inv_row, a0, a1, pair_row[p]) == 0
+        return not hit[pair_row[p]]
+    return not use_live or mark[p] or not hit[pair_row[p]]
 
 
 @numba.njit(cache=True)
-def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live):
+def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live, hit):
     """Per-pair change of ``rel`` if a landmark is added at padded cell ``site``.
 
     Two effects: (a) beams of rows hitting ``site`` turn into landmark beams, scored against
@@ -568,7 +571,8 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live):
     an upper bound (``bmode != B_FULL``) to the *live* pairs of the rows hitting ``site``:
     effect (a) visits only those, and effect (b) leaves out the other pairs of those rows
     (:func:`_touched_rows` then drops their current terms, ``dead``, from the row sums: a
-    lower bound of the new sum, whatever their deltas).
+    lower bound of the new sum, whatever their deltas). ``hit``: per row, True for the rows
+    hitting ``site`` (read only by the bound modes; :func:`_candidate_one` sets it).
     """
     heading, base, delta, xy = st.heading, st.base, st.delta, st.xy
     ranges, ucos, usin = st.ranges, st.ucos, st.usin
@@ -647,12 +651,12 @@ def _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live):
             f = math.expm1(dl)
             for e in range(ent_ptr[c], ent_ptr[c + 1]):
                 p = ent_pair[e]
-                if _reads(p, outside, use_live, mark, inv_row, a0, a1, pair_row):
+                if _reads(p, outside, use_live, mark, hit, pair_row):
                     npair = _push(p, dl, f, acc, mark, fac, plist, npair)
             for layer in range(rec_ptr.shape[0]):
                 for e in range(rec_ptr[layer, c], rec_ptr[layer, c + 1]):
                     p = rec_pair[e]
-                    if _reads(p, outside, use_live, mark, inv_row, a0, a1, pair_row):
+                    if _reads(p, outside, use_live, mark, hit, pair_row):
                         npair = _push(p, dl, f, acc, mark, fac, plist, npair)
     return plist, npair, na
 
@@ -730,7 +734,7 @@ def _drop_negligible(dyn, rec_r, rec_v, n, n_hit, total):
 
 @numba.njit(cache=True)
 def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode, live, row_ub,
-                   rec_r, rec_v, acc, mark, fac, rds, rmark, keys, i):
+                   rec_r, rec_v, acc, mark, fac, rds, rmark, hit, keys, i):
     """Objective change of a landmark at padded cell ``site``.
 
     ``mode_min = False``: ``sum_x w_x (U_n'(x) - U_n(x))`` over the rows it changes (add it to
@@ -746,7 +750,8 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
     live pairs of the rows hitting the site, cheaper again and still upper bounds.
     ``acc``/``mark``/``fac`` (per pair) and ``rds``/``rmark`` (per row) are scratch arrays that
     enter and leave all-zero/False, so no sort is needed to gather the deltas of a pair or the
-    pairs of a row. ``bmode = B_OUTSIDE`` (mean only) returns the part of ``ub2`` of the rows
+    pairs of a row (``hit``, per row, likewise: the rows hitting the site while the candidate
+    is evaluated). ``bmode = B_OUTSIDE`` (mean only) returns the part of ``ub2`` of the rows
     not hitting the site (at most 0: add it to a bound of the rows hitting it).
 
     Per-row values for :func:`candidate_bounds` to reuse: with ``row_ub`` not empty (one float
@@ -759,7 +764,10 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
     """
     log_un = dyn.log_un
     store = row_ub.shape[0] > 0
-    plist, npair, na = _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live)
+    inv_ptr, inv_row = st.inv_ptr, st.inv_row
+    for q in range(inv_ptr[site], inv_ptr[site + 1]):
+        hit[inv_row[q]] = True
+    plist, npair, na = _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live, hit)
     dead = live.dead if bmode != B_FULL else live.dead[:0]
     rlist, nr = _touched_rows(plist, npair, na, st.pair_row, dyn.rel, dyn.erel, acc, mark, fac,
                               rds, rmark, dead)
@@ -776,13 +784,12 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
     n_rec = nr if rec_r.shape[0] >= nr and rec_r.shape[0] > 0 else -1
     n_hit = 0  # recorded rows hitting the site (they come first)
     outside_total = 0.0
-    inv_ptr, inv_row = st.inv_ptr, st.inv_row
     for j in range(nr):
         x = rlist[j]
         v = _new_log_un(x, site, st, par, dyn, acc, mark, rds)
         if n_rec >= 0:
             rec_r[j] = x
-            if _count_in(inv_row, inv_ptr[site], inv_ptr[site + 1], x) > 0:
+            if hit[x]:
                 rec_v[j] = v
                 n_hit += 1
             else:
@@ -821,12 +828,14 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
         rmark[rlist[j]] = False
     for j in range(npair):
         mark[plist[j]] = 0
+    for q in range(inv_ptr[site], inv_ptr[site + 1]):
+        hit[inv_row[q]] = False
     return out, n_rec
 
 
 @numba.njit(cache=True, parallel=True)
 def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, bmode, live,
-                     store, acc, mark, fac, rds, rmark):
+                     store, acc, mark, fac, rds, rmark, hit):
     """:func:`_candidate_one` per candidate, parallel over the ``acc.shape[0]`` scratch slots
     (candidates ``i, i + slots, ...`` use slot ``i``). ``live``: see :func:`_gather`
     (:data:`NO_LIVE`: every pair). ``store = (row_ub, rec_rows, rec_vals, rec_pos)``
@@ -848,7 +857,7 @@ def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, bm
             out[i], n_rec = _candidate_one(
                 sites[i], st, par, geo, dyn, weights, mode_min, order_rows, bmode, live, row_ub,
                 rec_rows[r, off:], rec_vals[r, off:], acc[s], mark[s], fac[s], rds[s],
-                rmark[s], keys, i)
+                rmark[s], hit[s], keys, i)
             if rec_pos.shape[0] > 0:
                 rec_pos[i, 0] = off
                 rec_pos[i, 1] = n_rec
@@ -858,7 +867,7 @@ def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, bm
 
 @numba.njit(cache=True, parallel=True)
 def candidate_min_keys(sites, st, par, geo, dyn, weights, order_rows, rtol, acc, mark, fac,
-                       rds, rmark):
+                       rds, rmark, hit):
     """The *min u* tie keys per candidate (:func:`_candidate_one`, exact): ``(n, 3)`` with the
     new minimum, the rows at it (within ``rtol``) and the weighted sum change of ``U_n``."""
     n = sites.shape[0]
@@ -872,7 +881,7 @@ def candidate_min_keys(sites, st, par, geo, dyn, weights, order_rows, rtol, acc,
             out[i, 0], _ = _candidate_one(sites[i], st, par, geo, dyn, weights, True,
                                           order_rows, B_FULL, live, live.dead, no_rec,
                                           live.dead, acc[s], mark[s], fac[s], rds[s], rmark[s],
-                                          keys, i)
+                                          hit[s], keys, i)
     out[:, 1] = keys[:, 0]
     out[:, 2] = keys[:, 1]
     return out
@@ -890,7 +899,8 @@ def candidate_effect(site, st, par, geo, dyn):
     rds = np.zeros(m)
     rmark = np.zeros(m, np.bool_)
     live = _no_live()
-    plist, npair, na = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac, live)
+    plist, npair, na = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac, live,
+                               np.zeros(0, np.bool_))  # B_FULL reads no row flags
     rlist, nr = _touched_rows(plist, npair, na, st.pair_row, dyn.rel, dyn.erel, acc, mark, fac,
                               rds, rmark, live.dead)
     rows = np.sort(rlist[:nr])
@@ -1031,7 +1041,8 @@ def commit_deltas(site, st, par, geo, dyn, acc, mark, fac, rmark):
     rel, erel = dyn.rel, dyn.erel
     pair_row = st.pair_row
     live = _no_live()
-    plist, npair, _ = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac, live)
+    plist, npair, _ = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac, live,
+                              np.zeros(0, np.bool_))  # B_FULL reads no row flags
     rows = np.empty(npair, np.int64)
     nr = 0
     for j in range(npair):

@@ -20,9 +20,10 @@ Algorithm (docs/design.md, section 4; :mod:`lmplace.uniqueness._kernels` has the
    those rows' surviving pairs, with per-pair and per-row scratch arrays instead of a sort.
 5. Committing a pick applies exactly these per-pair deltas to ``rel`` (and ``exp(rel)``),
    lowers the landmark distance field in a disc of radius ``d_max``, recomputes the changed
-   rows' sums, and adds the new landmark beams' endpoints to the index as a layer (merged into
-   the main index every :data:`MERGE_LAYERS` commits). The entries of the layer whose pair
-   could reach :data:`IMPORTANT_THRESHOLD` through all its beams of this landmark at once
+   rows' sums, and adds the new landmark beams' endpoints to the index as a layer (merged every
+   :data:`MERGE_LAYERS` commits into one recent layer, or into the main index once the recent
+   layers hold :data:`RECENT_SHARE` of it, :func:`_merge_recent`). The entries of the layer
+   whose pair could reach :data:`IMPORTANT_THRESHOLD` through all its beams of this landmark at once
    (``rel[p] + sum_c pen_l[c]`` after the commit, the pair's value if those beams scored
    ``d = 0``; :meth:`FastEngine._important`) also form a layer of the *important index*,
    merged like the endpoint index. It is a sub-multiset of the endpoint index, and that is
@@ -82,6 +83,7 @@ from a fresh evaluation by a few ulps).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable, Iterable
@@ -122,6 +124,14 @@ SESSION_PAIR_BYTES = 20
 SLOT_PAIR_BYTES = 17
 #: Commits whose new endpoint-index entries stay in separate layers before a merge.
 MERGE_LAYERS = 8
+#: The recent layers are merged into the main endpoint index once they hold at least this
+#: share of its entries; before that, into one recent layer (:func:`_merge_recent`).
+RECENT_SHARE = 0.25
+#: Candidate-kernel calls of a greedy step with at most this many candidates (bounds), or a
+#: single one (values), run in the calling thread alone: a parallel region's start and end
+#: cost more than the work (on a busy 2-core machine 0.6-8 ms of CPU per region, spent
+#: waiting for the other thread, against 0.01 ms in one thread; docs/uniqueness.md).
+SERIAL_CANDIDATES = 16
 #: Pair screening schemes of :class:`FastEngine` (both keep exactly the same pairs).
 SCREENINGS = ("sweep", "pairs")
 #: Endpoint-index entries whose pair could reach at least this relative likelihood (the row
@@ -461,6 +471,59 @@ def _model(problem: UniquenessProblem, tau: float, screening: str):
     return field, grid
 
 
+@contextlib.contextmanager
+def _one_thread(alone: bool):
+    """Run the numba kernels called inside in the calling thread only when ``alone`` (the
+    results are the same: every parallel kernel of the greedy step works per candidate)."""
+    if not alone:
+        yield
+        return
+    previous = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(previous)
+
+
+def _appended(old: np.ndarray, new: np.ndarray) -> np.ndarray:
+    """``old`` followed by ``new``, written in place after ``old`` when ``old`` is the start
+    of a buffer with room (a layer's entries are appended at every commit: copying all the
+    recent layers each time would cost more than the commit), else in a new buffer with room
+    for as many again."""
+    n, k = len(old), len(new)
+    buf = old.base
+    if not (n and isinstance(buf, np.ndarray) and buf.ndim == 1 and buf.dtype == old.dtype
+            and len(buf) >= n + k and buf.ctypes.data == old.ctypes.data):
+        buf = np.empty(max(2 * (n + k), 1 << 12), old.dtype)
+        buf[:n] = old
+    buf[n:n + k] = new
+    return buf[:n + k]
+
+
+def _merge_recent(state: _State, ptr_name: str, pair_name: str, rec_ptr_name: str,
+                  rec_pair_name: str) -> None:
+    """Merge the recent layers of one endpoint index (:data:`MERGE_LAYERS` of them): into
+    the main CSR once they hold at least :data:`RECENT_SHARE` of its entries, else into one
+    recent layer (entries keep their order within a cell either way: main, then the layers
+    oldest first). The main index is then rewritten only when it has grown by that share,
+    not every :data:`MERGE_LAYERS` commits (on a 20k-state floor it holds tens of millions
+    of entries after 200 picks)."""
+    main, rec_ptr, rec_pair = (getattr(state, ptr_name), getattr(state, pair_name)), \
+        getattr(state, rec_ptr_name), getattr(state, rec_pair_name)
+    if len(rec_pair) >= RECENT_SHARE * len(main[1]):
+        ptr, pairs = K.merge_layers(*main, rec_ptr, rec_pair, state.dlm)
+        setattr(state, ptr_name, ptr)
+        setattr(state, pair_name, pairs)
+        setattr(state, rec_ptr_name, rec_ptr[:0].copy())
+        setattr(state, rec_pair_name, rec_pair[:0].copy())
+        return
+    ptr, pairs = K.merge_layers(np.ascontiguousarray(rec_ptr[0]), rec_pair,
+                                np.ascontiguousarray(rec_ptr[1:]), rec_pair, state.dlm)
+    setattr(state, rec_ptr_name, ptr[None, :].copy())
+    setattr(state, rec_pair_name, pairs)
+
+
 class FastEngine(Engine):
     """Exact-up-to-τ uniqueness with sparse pairs and incremental landmark updates.
 
@@ -708,10 +771,11 @@ class FastEngine(Engine):
 
     def scratch(self, slots: int) -> K.Scratch:
         """Scratch arrays of the candidate kernels: per slot two floats and a flag per pair,
-        a float and a flag per row, all zero between calls."""
+        a float and two flags per row, all zero between calls."""
         return K.Scratch(np.zeros((slots, self.n_pairs)),
                          np.zeros((slots, self.n_pairs), np.int8),
                          np.zeros((slots, self.n_pairs)), np.zeros((slots, self.n_states)),
+                         np.zeros((slots, self.n_states), np.bool_),
                          np.zeros((slots, self.n_states), np.bool_))
 
     def commit(self, state: _State, site: int, scratch: K.Scratch,
@@ -723,9 +787,10 @@ class FastEngine(Engine):
         (:func:`~lmplace.uniqueness._kernels.commit_deltas`), then the changed rows' sums are
         recomputed from them; the new landmark beams' endpoints form a new layer of the index,
         and those of them that are important (:meth:`_important`, with the values after the
-        commit) a new layer of the important index; both are merged into their main CSR every
-        :data:`MERGE_LAYERS` commits. ``live`` (a session's live pairs, :data:`LIVE_THRESHOLD`)
-        is brought up to date for the changed rows in the same pass as their sums.
+        commit) a new layer of the important index; both are merged every
+        :data:`MERGE_LAYERS` commits (:func:`_merge_recent`). ``live`` (a session's live
+        pairs, :data:`LIVE_THRESHOLD`) is brought up to date for the changed rows in the same
+        pass as their sums.
         """
         cell = int(self.cells(site))
         slot = 0  # the commit runs in the calling thread: the first slot's scratch
@@ -754,18 +819,11 @@ class FastEngine(Engine):
             old_pairs = getattr(state, pair_name)
             setattr(state, ptr_name,
                     np.vstack([getattr(state, ptr_name), layer + len(old_pairs)]))
-            setattr(state, pair_name, np.concatenate([old_pairs, sorted_pairs]))
+            setattr(state, pair_name, _appended(old_pairs, sorted_pairs))
         if len(state.rec_ptr) >= MERGE_LAYERS:
-            state.ent_ptr, state.ent_pair = K.merge_layers(state.ent_ptr, state.ent_pair,
-                                                           state.rec_ptr, state.rec_pair,
-                                                           state.dlm)
-            state.rec_ptr = state.rec_ptr[:0].copy()
-            state.rec_pair = state.rec_pair[:0].copy()
-            state.imp_ptr, state.imp_pair = K.merge_layers(state.imp_ptr, state.imp_pair,
-                                                           state.irec_ptr, state.irec_pair,
-                                                           state.dlm)
-            state.irec_ptr = state.irec_ptr[:0].copy()
-            state.irec_pair = state.irec_pair[:0].copy()
+            for names in (("ent_ptr", "ent_pair", "rec_ptr", "rec_pair"),
+                          ("imp_ptr", "imp_pair", "irec_ptr", "irec_pair")):
+                _merge_recent(state, *names)
         return rows
 
     def _state_lookup(self) -> tuple[np.ndarray, np.ndarray]:
@@ -1184,18 +1242,21 @@ class _GreedyStep:
                 store: K.RowRecords) -> np.ndarray:
         """Raw :func:`~lmplace.uniqueness._kernels.candidate_values` of candidates ``take``."""
         e = self.engine
-        return K.candidate_values(self.session._cand_cells[take], e.arrays, e.params, e.grid,
-                                  self.dyn, self.weights, self.mode_min, self.order, mode, live,
-                                  store, *self.scratch)
+        with _one_thread(len(take) == 1):
+            return K.candidate_values(self.session._cand_cells[take], e.arrays, e.params,
+                                      e.grid, self.dyn, self.weights, self.mode_min, self.order,
+                                      mode, live, store, *self.scratch)
 
     def kept_bounds(self, take: np.ndarray):
         """``(ub0, fresh, inside)``: ``ub0`` tightened by the kept per-row values still valid
         (:func:`~lmplace.uniqueness._kernels.candidate_bounds`)."""
         e, kept = self.engine, self.kept
         cache = K.NO_CACHE if kept is None else kept.cache(take)
-        ub, fresh, inside = K.candidate_bounds(self.session._cand_cells[take], e.arrays,
-                                               e.params, e.grid, self.dyn, self.weights,
-                                               self.mode_min, self.order, e.exact_self, cache)
+        with _one_thread(len(take) <= SERIAL_CANDIDATES):
+            ub, fresh, inside = K.candidate_bounds(self.session._cand_cells[take], e.arrays,
+                                                   e.params, e.grid, self.dyn, self.weights,
+                                                   self.mode_min, self.order, e.exact_self,
+                                                   cache)
         return self.value(ub), fresh, self.value(inside)
 
     def evaluate(self, take: np.ndarray, mode: int, live: K.LivePairs) -> np.ndarray:
@@ -1247,6 +1308,7 @@ class _GreedyStep:
         counts = []
         session, kept = self.session, self.kept
         live = session._live_pairs() if session.live_bounds else K.NO_LIVE
+        kb = ub  # the kept bounds (the caller's are those of ``rest``)
         for mode in session.bound_modes:
             if not len(rest):
                 break
@@ -1264,10 +1326,15 @@ class _GreedyStep:
                 else:
                     computed[need] = self.evaluate(rest[need], mode, live)
             if kept is not None:
-                ub, fresh, _ = self.kept_bounds(rest)
+                # only the candidates just evaluated have new kept values: the others'
+                # kept bounds are those of the last call (the state is the step's)
+                if len(need):
+                    kb, fresh = kb.copy(), fresh.copy()
+                    kb[need], fresh[need], _ = self.kept_bounds(rest[need])
+                ub = kb
             ub = np.minimum(ub, computed)
             keep = ~self.below(ub)
-            rest, ub, fresh = rest[keep], ub[keep], fresh[keep]
+            rest, ub, fresh, kb = rest[keep], ub[keep], fresh[keep], kb[keep]
         srt = np.lexsort((session._cand_ids[rest], -ub))
         return rest[srt], ub[srt], counts
 

@@ -255,3 +255,78 @@ def test_bound_store_estimate_is_its_size_and_in_the_session_estimate(small_sens
         engine.memory_estimate_bytes() + expected)
     with pytest.raises(ValueError):
         BoundStore(n_entries, len(p.candidates), engine.n_states, 0)
+
+
+def _ordered_entries(ptr, pairs, rec_ptr, rec_pair, dlm) -> list[list[int]]:
+    """Per cell off landmark cells, its entries' pairs in reading order (main, then the
+    recent layers oldest first): the order effect (b) touches pairs in."""
+    out = []
+    for c in range(len(ptr) - 1):
+        if dlm[c] > 0:
+            cell = list(pairs[ptr[c]:ptr[c + 1]])
+            for r in rec_ptr:
+                cell += list(rec_pair[r[c]:r[c + 1]])
+            out.append(cell)
+    return out
+
+
+@pytest.mark.parametrize("share", [1e9, 2.0])
+def test_recent_layer_merges_keep_the_index_order_and_values(small_sensor, share,
+                                                              monkeypatch):
+    # merging the recent layers into one recent layer (RECENT_SHARE) instead of into the main
+    # index every MERGE_LAYERS commits (share 0) reads the same entries in the same order:
+    # the same candidate values bit for bit
+    p = build_problem(grid_map(pillared_hall()), small_sensor)
+    engine = FastEngine(p)
+    rng = np.random.default_rng(3)
+    picks = [int(i) for i in rng.choice(p.candidates.ids, size=3 * MERGE_LAYERS + 2,
+                                        replace=False)]
+    monkeypatch.setattr(fast, "RECENT_SHARE", 0.0)
+    every = engine.session()
+    monkeypatch.setattr(fast, "RECENT_SHARE", share)
+    recent = engine.session()
+    merged_into_recent = 0
+    for site in picks:
+        monkeypatch.setattr(fast, "RECENT_SHARE", 0.0)
+        every.add(site)
+        monkeypatch.setattr(fast, "RECENT_SHARE", share)
+        layers, main = len(recent._state.rec_ptr), len(recent._state.ent_pair)
+        recent.add(site)
+        merged_into_recent += (layers == MERGE_LAYERS - 1
+                               and len(recent._state.ent_pair) == main > 0)
+        a, b = every._state, recent._state
+        for names in (("ent_ptr", "ent_pair", "rec_ptr", "rec_pair"),
+                      ("imp_ptr", "imp_pair", "irec_ptr", "irec_pair")):
+            assert (_ordered_entries(*(getattr(a, n) for n in names), a.dlm)
+                    == _ordered_entries(*(getattr(b, n) for n in names), b.dlm))
+        np.testing.assert_array_equal(every.log_un, recent.log_un)
+        np.testing.assert_array_equal(every.candidate_values(AverageUniqueness()),
+                                      recent.candidate_values(AverageUniqueness()))
+    assert merged_into_recent > 0
+    # a layer appended in place leaves the entries before it (and any view of them) as
+    # they were
+    view = recent._state.rec_pair
+    before = view.copy()
+    recent.add(int(next(c for c in p.candidates.ids if c not in picks)))
+    np.testing.assert_array_equal(view, before)
+    np.testing.assert_array_equal(recent._state.rec_pair[:len(before)], before)
+
+
+def test_small_kernel_calls_in_one_thread_change_no_pick_and_no_value(small_sensor,
+                                                                      monkeypatch):
+    # every candidate-kernel call of the step in one thread, or every one parallel: the same
+    # picks and values bit for bit, and the thread count is restored after each call
+    import numba
+
+    p = build_problem(grid_map(pillared_hall()), small_sensor)
+    engine = FastEngine(p)
+    threads = numba.get_num_threads()
+    runs = []
+    for serial in (10**9, 0):
+        monkeypatch.setattr(fast, "SERIAL_CANDIDATES", serial)
+        runs.append(_greedy_run(engine.session(), AverageUniqueness(), None, MERGE_LAYERS + 2))
+        assert numba.get_num_threads() == threads
+    assert runs[0] == runs[1]
+    with fast._one_thread(True):
+        assert numba.get_num_threads() == 1
+    assert numba.get_num_threads() == threads
