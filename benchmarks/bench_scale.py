@@ -11,7 +11,8 @@ growth of building the engine and one evaluation (the process's peak resident se
 ``ru_maxrss``, minus its resident set before; the warm-up compiles on a tiny room so its peak
 is lower) next to the engine's own estimate (``FastEngine.memory_estimate_bytes``), and for
 some cases the automatic greedy (Algorithm 1, gradient stop, ``avg``: seconds, picks, mean
-seconds of the first and the last five picks; on Intel also with every bound computed afresh,
+seconds of the first and the last five picks, CPU seconds of the run and CPU milliseconds per
+pick over the first and the last fifty; on Intel also with every bound computed afresh,
 ``FastSession.reuse_bounds = False``, for the ratio) and the latency of adding / removing one
 landmark in a session holding ten. The whole Infinite Corridor map is built from the shared
 log with the ``maps from-log`` builder (0.1 m), then resampled to 0.5 m. ``--quick``: three
@@ -143,18 +144,24 @@ def _case(label: str, quick: bool) -> dict:
             FastSession.reuse_bounds = reuse
             stamps = []
             placer = GreedyPlacer(epsilon=1.0)
-            placer.on_pick = lambda *_, stamps=stamps: stamps.append(time.perf_counter())
-            t = time.perf_counter()
+            placer.on_pick = lambda *_, stamps=stamps: stamps.append(
+                (time.perf_counter(), time.process_time()))
+            t, cpu = time.perf_counter(), time.process_time()
             placement = placer.place(pp, None)
             if not reuse:
                 row["greedy_s fresh bounds"] = time.perf_counter() - t
                 continue
             row["greedy_s"] = time.perf_counter() - t
+            row["greedy_cpu_s"] = time.process_time() - cpu
             row["picks"] = placement.stop_count
-            steps = np.diff([t] + stamps)
+            steps = np.diff([t] + [w for w, _ in stamps])
+            cpu_steps = np.diff([cpu] + [c for _, c in stamps])
             if len(steps) >= 10:
                 row["pick_s_first5"] = float(np.mean(steps[:5]))
                 row["pick_s_last5"] = float(np.mean(steps[-5:]))
+                # CPU per pick over the first and the last fifty (the machine is shared)
+                row["pick_cpu_ms_first50"] = 1e3 * float(np.mean(cpu_steps[:50]))
+                row["pick_cpu_ms_last50"] = 1e3 * float(np.mean(cpu_steps[-50:]))
         FastSession.reuse_bounds = True
     if latency:
         engine = FastEngine(problem)
