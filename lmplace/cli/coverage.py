@@ -36,7 +36,7 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
         console,
         reflector_options,
     )
-    from lmplace.cli.sheet import mount_options
+    from lmplace.cli._groups import MountFlags
     from lmplace.placement.coverage import run_coverage_job
     from lmplace.validation import (
         check_at_most,
@@ -93,8 +93,8 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
         mask_mountable=None if mask_mountable is None else str(mask_mountable),
         allow_clutter=allow_clutter, count=count, max_count=max_count, engine=engine,
         **tie_options,
-        mounting=asdict(mount_options(mount_height, stripe_hits, detection_range,
-                                      laser_resolution_deg, stripe_height)))
+        mounting=asdict(MountFlags(mount_height, stripe_hits, detection_range,
+                                   laser_resolution_deg, stripe_height).options()))
     console.print(f"placed {len(result.landmark_ids)} landmarks ({len(result.existing_ids)} "
                   f"kept) for coverage with sensor {sensor}: stop: {result.stop_reason}; "
                   f"coverable {100 * result.coverable_share:.2f} %; ties by "

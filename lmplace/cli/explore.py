@@ -9,28 +9,19 @@ import typer
 from lmplace.cli._common import (
     BeamsOption,
     FovOption,
-    HeadingsOption,
     MapArgument,
-    MapKindOption,
     MaxRangeOption,
-    ResolutionOption,
     load_map,
     make_sensor,
     progress_bar,
 )
-from lmplace.cli.sheet import (
-    DetectionRangeOption,
-    LaserResolutionOption,
-    MountHeightOption,
-    StripeHeightOption,
-    StripeHitsOption,
-    mount_options,
-)
+from lmplace.cli._groups import MapFlags, MountFlags, with_groups
 
 app = typer.Typer()
 
 
 @app.command("explore")
+@with_groups
 def explore_command(
     map_path: Path = MapArgument,
     landmarks: Path = typer.Option(None, "--landmarks",
@@ -46,14 +37,9 @@ def explore_command(
     normalization: str = typer.Option("self", "--normalization", help="self or bound."),
     tau: float = typer.Option(1e-12, "--tau", help="Fast engine pruning threshold."),
     verbose: bool = typer.Option(False, "--verbose", help="Log every request to stderr."),
-    mount_height: float = MountHeightOption,
-    stripe_hits: int = StripeHitsOption,
-    detection_range: float = DetectionRangeOption,
-    laser_resolution_deg: float = LaserResolutionOption,
-    stripe_height: float = StripeHeightOption,
-    map_kind: str = MapKindOption,
-    resolution: float = ResolutionOption,
-    headings: int = HeadingsOption,
+    *,
+    mounting: MountFlags,
+    grid: MapFlags,
     fov_deg: float = FovOption,
     beams: int = BeamsOption,
     max_range: float = MaxRangeOption,
@@ -65,19 +51,18 @@ def explore_command(
 
     server = make_server(None, out, port=port, verbose=verbose)  # a busy port fails first
     try:
-        map_ = load_map(map_path, map_kind, resolution)
+        map_ = load_map(map_path, grid.map_kind, grid.resolution, **grid.thresholds())
         sensor = make_sensor(fov_deg, beams, max_range)
         existing_ids = tuple(int(s) for s in read_landmarks(existing, map_)) if existing else ()
         start = tuple(int(s) for s in read_landmarks(landmarks, map_)) if landmarks else ()
         with progress_bar("screening pairs") as advance:
             try:
                 state = build_explorer(
-                    map_, sensor, objective=objective, n_theta=headings,
+                    map_, sensor, objective=objective, n_theta=grid.headings,
                     normalization=normalization, existing_ids=existing_ids, landmark_ids=start,
                     epsilon=epsilon, tau=tau, progress=lambda done, total: advance(done, total),
-                    meta={"map": str(map_path), "working_resolution_m": resolution},
-                    mount_options=mount_options(mount_height, stripe_hits, detection_range,
-                                                laser_resolution_deg, stripe_height))
+                    meta={"map": str(map_path), "working_resolution_m": grid.resolution},
+                    mount_options=mounting.options())
             except InputError as exc:  # name the layout file a bad starting site came from
                 if exc.field != "landmarks" or landmarks is None:
                     raise

@@ -12,35 +12,15 @@ from lmplace.cli._common import (
     INSTALLER_PANEL,
     MAP_PANEL,
     PLACEMENT_PANEL,
-    AmclParamsOption,
-    BeamsOption,
     CandidatesOption,
     CellValueOption,
     EngineOption,
-    FovOption,
-    FreeThreshOption,
-    HeadingsOption,
-    IncidenceOption,
-    MapKindOption,
-    MaxRangeOption,
     NormalizationOption,
-    OccupiedThreshOption,
-    ResolutionOption,
-    SensorOption,
-    SeparationOption,
     console,
     is_quiet,
-    planning_sensor_flags,
     progress_bar,
 )
-from lmplace.cli.sheet import (
-    DetectionRangeOption,
-    LaserResolutionOption,
-    MountHeightOption,
-    StripeHeightOption,
-    StripeHitsOption,
-    mount_options,
-)
+from lmplace.cli._groups import MapFlags, MountFlags, SensorFlags, with_groups
 from lmplace.errors import InputError
 
 app = typer.Typer()
@@ -51,6 +31,7 @@ MapsArgument = typer.Argument(..., metavar="MAP",
 
 
 @app.command("place")
+@with_groups
 def place_command(
     map_paths: list[Path] = MapsArgument,
     out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
@@ -69,18 +50,9 @@ def place_command(
     traffic_kernel: float = typer.Option(0.5, "--traffic-kernel",
                                          help="Std of the traffic kernel around each logged "
                                               "pose, metres.", rich_help_panel=MAP_PANEL),
-    map_kind: str = MapKindOption,
-    resolution: float = ResolutionOption,
-    headings: int = HeadingsOption,
-    occupied_thresh: float = OccupiedThreshOption,
-    free_thresh: float = FreeThreshOption,
-    sensor: str = SensorOption,
-    fov_deg: float = FovOption,
-    beams: int = BeamsOption,
-    max_range: float = MaxRangeOption,
-    incidence_limit_deg: float = IncidenceOption,
-    min_separation_deg: float = SeparationOption,
-    amcl_params: Path = AmclParamsOption,
+    *,
+    grid: MapFlags,
+    sensing: SensorFlags,
     placer: str = typer.Option("greedy", "--placer", help="Placer plugin (lmplace plugins).",
                                rich_help_panel=PLACEMENT_PANEL),
     objective: str = typer.Option("avg", "--objective",
@@ -139,11 +111,7 @@ def place_command(
                                    help="Write each landmark's tolerance_m: how far it may "
                                         "move along its wall before the objective drops 1 %.",
                                         rich_help_panel=INSTALLER_PANEL),
-    mount_height: float = MountHeightOption,
-    stripe_hits: int = StripeHitsOption,
-    detection_range: float = DetectionRangeOption,
-    laser_resolution_deg: float = LaserResolutionOption,
-    stripe_height: float = StripeHeightOption,
+    mounting: MountFlags,
     seed: int = typer.Option(0, "--seed", help="Seed of random choices (baselines).",
                              rich_help_panel=EXECUTION_PANEL),
     engine: str = EngineOption,
@@ -171,7 +139,6 @@ def place_command(
     Several maps are placed independently, each into OUT/<map name>/, with summary.csv.
     """
     from lmplace._io import output_folder
-    from lmplace.cli._common import map_options
     from lmplace.placement.place import PlaceJob, map_jobs
     from lmplace.registry import get_registry
     from lmplace.validation import (
@@ -182,16 +149,18 @@ def place_command(
         check_whole,
     )
 
-    check_common_options(headings=headings, beams=beams)
+    check_common_options(headings=grid.headings, beams=sensing.beams)
     check_seed(seed)
     coverage_placer = placer in COVERAGE_PLACERS
     if objective == "coverage" or tie_sensor is not None or tie_share is not None or (
             not coverage_placer and (min_visible is not None or max_gdop is not None)):
         from lmplace.cli.coverage import place_for_coverage
 
-        return place_for_coverage(**{k: v for k, v in locals().items()
-                                     if k != "place_for_coverage"})
-    thresholds = map_options(occupied_thresh, free_thresh)
+        flags = {k: v for k, v in locals().items()
+                 if k not in ("place_for_coverage", "grid", "sensing", "mounting")}
+        return place_for_coverage(**flags, **asdict(grid), **asdict(sensing),
+                                  **asdict(mounting))
+    thresholds = grid.thresholds()
     for option, value in (("--count", count), ("--max-count", max_count),
                           ("--extend-to", extend_to)):
         check_whole(value, option, minimum=0)
@@ -217,10 +186,9 @@ def place_command(
     job_options = dict(
         placer=placer, placer_options=placer_options, objective=objective,
         objective_options=objective_options, tolerance=tolerance,
-        sensor=sensor,
-        sensor_options=planning_sensor_flags(sensor, fov_deg, beams, max_range, amcl_params,
-                                             incidence_limit_deg, min_separation_deg),
-        map_kind=map_kind, map_options=thresholds, resolution_m=resolution, n_theta=headings,
+        sensor=sensing.sensor, sensor_options=sensing.planning_options(),
+        map_kind=grid.map_kind, map_options=thresholds, resolution_m=grid.resolution,
+        n_theta=grid.headings,
         engine=engine,
         normalization=normalization,
         mask_forbidden=None if mask_forbidden is None else str(mask_forbidden),
@@ -229,12 +197,11 @@ def place_command(
         checkpoint_every_s=checkpoint_every, allow_clutter=allow_clutter,
         traffic=None if traffic is None else str(traffic), map_transform=map_transform,
         traffic_kernel_m=traffic_kernel, candidates=candidates, cell_value=cell_value,
-        mounting=asdict(mount_options(mount_height, stripe_hits, detection_range,
-                                      _laser_resolution(laser_resolution_deg, traffic),
-                                      stripe_height)))
+        mounting=asdict(mounting.options(
+            _laser_resolution(mounting.laser_resolution_deg, traffic))))
     from lmplace.cli._common import SENSOR_FLAGS, check_plugin_options
 
-    check_plugin_options("sensor", sensor, job_options["sensor_options"], SENSOR_FLAGS)
+    check_plugin_options("sensor", sensing.sensor, job_options["sensor_options"], SENSOR_FLAGS)
     if len(map_paths) == 1:
         jobs = [PlaceJob(map_path=str(map_paths[0]), out=str(out), seed=seed, **job_options)]
     else:

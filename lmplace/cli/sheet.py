@@ -8,7 +8,6 @@ from pathlib import Path
 import typer
 
 from lmplace.cli._common import (
-    INSTALLER_PANEL,
     BeamsOption,
     FovOption,
     HeadingsOption,
@@ -18,36 +17,13 @@ from lmplace.cli._common import (
     load_map,
     make_sensor,
 )
+from lmplace.cli._groups import MountFlags, with_groups
 
 app = typer.Typer()
 
-# Mount-point options, shared with ``lmplace place`` (docs/installing.md).
-MountHeightOption = typer.Option(0.3, "--mount-height",
-                                 help="Height of the laser plane (stripe centre), metres.",
-                                 rich_help_panel=INSTALLER_PANEL)
-StripeHitsOption = typer.Option(3, "--stripe-hits",
-                                help="Beam hits the stripe must give at the detection range.",
-                                rich_help_panel=INSTALLER_PANEL)
-DetectionRangeOption = typer.Option(None, "--detection-range",
-                                    help="Range for --stripe-hits, metres (default: max range).",
-                                    rich_help_panel=INSTALLER_PANEL)
-LaserResolutionOption = typer.Option(None, "--laser-resolution-deg",
-                                     help="Angle between beams of the real laser, degrees; "
-                                          "sizes the stripe (default 0.5, or a --traffic "
-                                          "log's).", rich_help_panel=INSTALLER_PANEL)
-StripeHeightOption = typer.Option(0.1, "--stripe-height",
-                                  help="Vertical extent of the stripe, metres.",
-                                  rich_help_panel=INSTALLER_PANEL)
-
-
-def mount_options(height_m, k_hits, detection_range_m, resolution_deg, stripe_height_m):
-    from lmplace.placement.mounts import MountOptions
-
-    return MountOptions(height_m=height_m, k_hits=k_hits, detection_range_m=detection_range_m,
-                        angular_resolution_deg=resolution_deg, stripe_height_m=stripe_height_m)
-
 
 @app.command("sheet")
+@with_groups
 def sheet_command(
     layout: Path = typer.Argument(..., help="Landmark layout (landmarks.yaml or .csv)."),
     map_path: Path = typer.Option(..., "--map", help="The map the layout was made on (ROS "
@@ -64,11 +40,8 @@ def sheet_command(
     pdf: bool = typer.Option(True, "--pdf/--no-pdf", help="Write sheet.pdf (vector overview, "
                              "table, four cards per page)."),
     paper: str = typer.Option("a4", "--paper", help="Paper size of sheet.pdf: a4 or letter."),
-    mount_height: float = MountHeightOption,
-    stripe_hits: int = StripeHitsOption,
-    detection_range: float = DetectionRangeOption,
-    laser_resolution_deg: float = LaserResolutionOption,
-    stripe_height: float = StripeHeightOption,
+    *,
+    mounting: MountFlags,
     headings: int = HeadingsOption,
     fov_deg: float = FovOption,
     beams: int = BeamsOption,
@@ -91,10 +64,9 @@ def sheet_command(
         wres = read_layout(layout).meta.get("working_resolution_m")
         resolution = float(wres) if isinstance(wres, (int, float)) else 0.5
     map_ = load_map(map_path, map_kind, resolution)
-    options = mount_options(mount_height, stripe_hits, detection_range, laser_resolution_deg,
-                            stripe_height)
+    options = mounting.options()
     matched = matched_layout(layout, map_)
-    if laser_resolution_deg is not None or detection_range is not None:
+    if mounting.laser_resolution_deg is not None or mounting.detection_range is not None:
         matched = _resize_stripes(matched, options, max_range)
     sheet = build_sheet(map_, matched,
                         sensor=make_sensor(fov_deg, beams, max_range), n_theta=headings,

@@ -7,49 +7,30 @@ import typer
 from lmplace.cli._common import (
     EXECUTION_PANEL,
     MAP_PANEL,
-    AmclParamsOption,
-    BeamsOption,
     CandidatesOption,
     CellValueOption,
     EngineOption,
-    FovOption,
-    FreeThreshOption,
-    HeadingsOption,
-    IncidenceOption,
-    MapKindOption,
-    MaxRangeOption,
     NormalizationOption,
-    OccupiedThreshOption,
-    ResolutionOption,
-    SensorOption,
-    SeparationOption,
     console,
 )
+from lmplace.cli._groups import MapFlags, SensorFlags, with_groups
 
 app = typer.Typer()
 
 
 @app.command("uniqueness")
+@with_groups
 def uniqueness(
     map_path: str = typer.Argument(..., metavar="MAP", help="Map file (ROS map YAML, or any "
                                    "installed map kind)."),
     out: str = typer.Option(..., "--out", "-o", help="Folder for uniqueness.csv and "
                             "uniqueness.png."),
-    map_kind: str = MapKindOption,
     landmarks: str = typer.Option(None, "--landmarks", help="Landmark layout (landmarks.yaml "
                                   "or landmarks.csv from `lmplace place`).",
                                   rich_help_panel=MAP_PANEL),
-    resolution: float = ResolutionOption,
-    headings: int = HeadingsOption,
-    occupied_thresh: float = OccupiedThreshOption,
-    free_thresh: float = FreeThreshOption,
-    sensor: str = SensorOption,
-    fov_deg: float = FovOption,
-    beams: int = BeamsOption,
-    max_range: float = MaxRangeOption,
-    incidence_limit_deg: float = IncidenceOption,
-    min_separation_deg: float = SeparationOption,
-    amcl_params: str = AmclParamsOption,
+    *,
+    grid: MapFlags,
+    sensing: SensorFlags,
     normalization: str = NormalizationOption,
     candidates: str = CandidatesOption,
     cell_value: str = CellValueOption,
@@ -68,8 +49,6 @@ def uniqueness(
     from lmplace.cli._common import (
         SENSOR_FLAGS,
         check_plugin_options,
-        map_options,
-        planning_sensor_flags,
         progress_bar,
     )
     from lmplace.maps import load_map
@@ -82,27 +61,26 @@ def uniqueness(
     from lmplace.uniqueness.run import uniqueness_map
     from lmplace.validation import check_common_options
 
-    check_common_options(headings=headings, beams=beams)
-    thresholds = map_options(occupied_thresh, free_thresh)
+    check_common_options(headings=grid.headings, beams=sensing.beams)
+    thresholds = grid.thresholds()
     set_memory_limit_mb(memory_limit_mb)  # the map loading checks it too
     output_folder(out)
     engine_options = {"tau": tau} if tau is not None else {}
     check_plugin_options("engine", engine, engine_options, {"tau": "--tau"})
-    sensor_options = planning_sensor_flags(sensor, fov_deg, beams, max_range, amcl_params,
-                                           incidence_limit_deg, min_separation_deg)
-    check_plugin_options("sensor", sensor, sensor_options, SENSOR_FLAGS)
+    sensor_options = sensing.planning_options()
+    check_plugin_options("sensor", sensing.sensor, sensor_options, SENSOR_FLAGS)
     from lmplace.registry import get_registry
 
-    sensor_model = get_registry().create("sensor", sensor, **sensor_options)
+    sensor_model = get_registry().create("sensor", sensing.sensor, **sensor_options)
     check_reduction(cell_value, field="--cell-value")
-    m = load_map(map_path, map_kind, working_resolution_m=resolution, **thresholds)
+    m = load_map(map_path, grid.map_kind, working_resolution_m=grid.resolution, **thresholds)
     ids = ()
     if landmarks:
         from lmplace.placement.landmarks import read_landmarks
 
         ids = tuple(int(i) for i in read_landmarks(landmarks, m))
     with progress_bar("screening pairs (rows of states)") as progress:
-        run = uniqueness_map(m, sensor_model, n_theta=headings, normalization=normalization,
+        run = uniqueness_map(m, sensor_model, n_theta=grid.headings, normalization=normalization,
                              engine=engine, landmark_ids=ids, landmarks_source=landmarks,
                              engine_options=engine_options, memory_limit_mb=memory_limit_mb,
                              progress=progress, candidates=candidates)
