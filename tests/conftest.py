@@ -10,6 +10,24 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = ROOT.parent / "shared" / "data"
 
 
+@pytest.fixture
+def sensors_made(monkeypatch) -> list[dict]:
+    """The options of every sensor the plugin registry builds in the test, in order (a spy
+    on ``get_registry().create``: the real sensors are still built)."""
+    from lmplace.registry import get_registry
+
+    made: list[dict] = []
+    real_create = get_registry().create
+
+    def spy(kind, name, *args, **options):
+        if kind == "sensor":
+            made.append(options)
+        return real_create(kind, name, *args, **options)
+
+    monkeypatch.setattr(get_registry(), "create", spy)
+    return made
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """``../shared/data`` beside the project, or skip the test."""

@@ -37,19 +37,9 @@ def test_a_beam_model_is_refused_in_one_line(tmp_path, capsys):
     assert "amcl.yaml" in err and "laser_model_type" in err
 
 
-def test_nav2_params_set_the_sensor_of_uniqueness_and_place(tmp_path, capsys, monkeypatch):
-    from lmplace.registry import get_registry
-
+def test_nav2_params_set_the_sensor_of_uniqueness_and_place(tmp_path, capsys, sensors_made):
     map_yaml = write_ros_map(make_environment("office"), tmp_path / "office" / "map.yaml")
-    made = []
-    real_create = get_registry().create
-
-    def spy(kind, name, *args, **options):
-        if kind == "sensor":
-            made.append(options)
-        return real_create(kind, name, *args, **options)
-
-    monkeypatch.setattr(get_registry(), "create", spy)
+    made = sensors_made
     assert main(["uniqueness", str(map_yaml), "--amcl-params", str(NAV2), "-o",
                  str(tmp_path / "u")]) == 0
     out = capsys.readouterr().out

@@ -78,21 +78,12 @@ def test_localize_flags_given_win_over_the_amcl_run_options(tmp_path, monkeypatc
     assert r.sources["update_min_deg"] == "amcl"
 
 
-def test_place_plans_with_max_range_not_amcls(tmp_path, capsys, monkeypatch):
+def test_place_plans_with_max_range_not_amcls(tmp_path, capsys, sensors_made):
     from lmplace.cli import main
     from lmplace.maps.ros import write_ros_map
     from lmplace.maps.synthetic import make_environment
-    from lmplace.registry import get_registry
 
-    made = []
-    real_create = get_registry().create
-
-    def spy(kind, name, *args, **options):
-        if kind == "sensor":
-            made.append(options)
-        return real_create(kind, name, *args, **options)
-
-    monkeypatch.setattr(get_registry(), "create", spy)
+    made = sensors_made
     map_yaml = write_ros_map(make_environment("office"), tmp_path / "office" / "map.yaml")
     amcl = _amcl_file(tmp_path, 4.0)
     assert main(["uniqueness", str(map_yaml), "--amcl-params", str(amcl), "-q", "-o",
