@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lmplace._recent import RecentValues
 from lmplace.interfaces import Objective, ObjectiveContext
 
 __all__ = ["CoverageObjective", "LandmarkVisibility", "REASONS", "gdop", "gdop_from_sums",
@@ -207,18 +208,15 @@ class CoverageObjective(Objective):
             raise ValueError(f"max_gdop must be a number > 0, got {max_gdop!r}")
         self.min_visible = int(min_visible)
         self.max_gdop = None if max_gdop is None else float(max_gdop)
-        self._visibility: dict[tuple, tuple[object, LandmarkVisibility]] = {}
+        self._visibility: RecentValues[tuple[object, LandmarkVisibility]] = RecentValues(8)
 
     def visibility(self, problem, landmark_ids) -> LandmarkVisibility:
         """:class:`LandmarkVisibility` of a landmark set on the problem (the last few kept)."""
-        key = (id(problem), tuple(sorted(int(i) for i in landmark_ids)))
-        got = self._visibility.get(key)
-        if got is None or got[0] is not problem:
-            got = (problem, landmark_visibility(problem, key[1]))
-            if len(self._visibility) >= 8:
-                self._visibility.pop(next(iter(self._visibility)))
-            self._visibility[key] = got
-        return got[1]
+        ids = tuple(sorted(int(i) for i in landmark_ids))
+        # the kept value holds the problem, so no other problem can take its id meanwhile
+        _, vis = self._visibility.get((id(problem), ids),
+                                      lambda: (problem, landmark_visibility(problem, ids)))
+        return vis
 
     def covered(self, vis: LandmarkVisibility, landmark_ids) -> np.ndarray:
         """Bool ``(P,)``: the places meeting the rule with landmarks ``landmark_ids``."""
