@@ -245,6 +245,9 @@ class BeamOffsets(NamedTuple):
     #: :func:`~lmplace.uniqueness._kernels.distinct_offsets` of ``delta``.
     offsets: tuple
     n_ambiguous: int
+    #: ``np.nonzero(ok)``: (row, beam) of every valid beam, in order (the inverted index
+    #: reuses it).
+    valid: tuple
 
 
 def beam_offsets(ras: BeamRaster, directions, n_sample: int) -> BeamOffsets:
@@ -267,7 +270,7 @@ def beam_offsets(ras: BeamRaster, directions, n_sample: int) -> BeamOffsets:
     offsets = K.distinct_offsets(delta)
     order = K.beam_order(ras.heading, ras.base, delta, validk, nvalid, ras.pen_s, int(n_sample),
                          *offsets)
-    return BeamOffsets(delta, validk, nvalid, order, offsets, n_ambiguous)
+    return BeamOffsets(delta, validk, nvalid, order, offsets, n_ambiguous, (vr, vk))
 
 
 class ScreenedPairs(NamedTuple):
@@ -360,12 +363,13 @@ def screen_pairs(ras: BeamRaster, off: BeamOffsets, n_theta: int, log_tau: float
     return ScreenedPairs(row_ptr, tilde, rel0, erel0, pair_row, seconds, work)
 
 
-def inverted_index(hit: np.ndarray, ok: np.ndarray, n_cells: int
+def inverted_index(hit: np.ndarray, ok: np.ndarray, n_cells: int, valid: tuple | None = None
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Step 3: ``(inv_ptr, inv_row, inv_beam)``, padded cell -> (row, beam) of the ideal
     beams hitting it (CSR; ``np.nonzero`` lists (row, beam) in order and a stable sort by cell
-    keeps that order within a cell)."""
-    vr, vk = np.nonzero(ok)
+    keeps that order within a cell). ``valid``: ``np.nonzero(ok)`` when already at hand
+    (:attr:`BeamOffsets.valid`)."""
+    vr, vk = np.nonzero(ok) if valid is None else valid
     inv_ptr, srt = K.counting_sort(hit[vr, vk], n_cells)
     return inv_ptr, vr[srt].astype(np.int64), vk[srt].astype(np.int64)
 
@@ -546,8 +550,8 @@ class FastEngine(Engine):
         self.arrays = K.PairArrays(
             ras.heading, ras.base, off.delta, ras.xy, ras.ranges, *directions, off.validk,
             off.nvalid, ras.hit, pairs.row_ptr, pairs.tilde, pairs.pair_row, selfp,
-            *inverted_index(ras.hit, ras.ok, n_cells), *landmark_disc(dmax, geo.resolution_m),
-            ras.pen_r, ras.real)
+            *inverted_index(ras.hit, ras.ok, n_cells, off.valid),
+            *landmark_disc(dmax, geo.resolution_m), ras.pen_r, ras.real)
         self.n_pairs = int(pairs.row_ptr[-1])
         self._lookup = None  # states by (cell, heading), built at the first removal
         # 4. the landmark-free state; the normalizer B needs its self pairs
