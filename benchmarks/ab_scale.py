@@ -10,7 +10,8 @@ automatic greedy (``GreedyPlacer(epsilon=1.0)``, ``avg``) on the cases the scale
 times it on. The
 repetitions interleave (A B, B A, A B, ...: each pair swaps which goes first, so a drift of
 the machine's load falls on both), and the report gives the median CPU seconds
-(``time.process_time``) of each side, their ratio new / old and the load average. The greedy
+(``time.process_time``) of each side, their ratio new / old with a bootstrap 90 % interval,
+and the load average. The greedy
 picks of both sides are compared (a changed pick is reported, not timed over).
 
 The machine is shared (docs/uniqueness.md, "Scale"): read the ratio, not the seconds.
@@ -112,6 +113,19 @@ class _Side:
             self.proc.kill()
 
 
+def ratio_interval(old: list[float], new: list[float], draws: int = 2000
+                   ) -> tuple[float, float]:
+    """A seeded bootstrap 90 % interval of ``median(new) / median(old)`` (each side's
+    repetitions resampled on their own: a rep is the unit; both sides saw the same load)."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    a, b = np.asarray(old), np.asarray(new)
+    ratios = [np.median(rng.choice(b, b.size)) / np.median(rng.choice(a, a.size))
+              for _ in range(draws)]
+    return float(np.quantile(ratios, 0.05)), float(np.quantile(ratios, 0.95))
+
+
 def compare(old: Path, new: Path, label: str, kinds: list[str], reps: int) -> list[dict]:
     """Interleaved repetitions of each kind for one case; one row per kind."""
     sides = {"old": _Side(old, label), "new": _Side(new, label)}
@@ -130,9 +144,11 @@ def compare(old: Path, new: Path, label: str, kinds: list[str], reps: int) -> li
                     seen[name].add(out.get("sites", out.get("u")))
                 loads.append(os.getloadavg()[0])
             med = {k: statistics.median(v) for k, v in times.items()}
+            low, high = ratio_interval(times["old"], times["new"])
             rows.append({"case": label, "timed": kind, "reps": reps,
                          "old_cpu_s": round(med["old"], 4), "new_cpu_s": round(med["new"], 4),
                          "new/old": round(med["new"] / med["old"], 4),
+                         "new/old 90%": f"{low:.3f}-{high:.3f}",
                          "same result": seen["old"] == seen["new"],
                          "load": f"{min(loads):.1f}-{max(loads):.1f}",
                          "old_all": [round(t, 3) for t in times["old"]],
