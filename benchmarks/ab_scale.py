@@ -140,6 +140,8 @@ def compare(old: Path, new: Path, label: str, kinds: list[str], reps: int) -> li
             for r in range(reps):
                 for name in (("old", "new") if r % 2 == 0 else ("new", "old")):
                     out = sides[name].rep(kind)
+                    print(f"{label} {kind} rep {r + 1}/{reps} {name}: {out['cpu']:.3f} s CPU",
+                          file=sys.stderr, flush=True)
                     times[name].append(out["cpu"])
                     seen[name].add(out.get("sites", out.get("u")))
                 loads.append(os.getloadavg()[0])
