@@ -12,7 +12,9 @@ repetitions interleave (A B, B A, A B, ...: each pair swaps which goes first, so
 the machine's load falls on both), and the report gives the median CPU seconds
 (``time.process_time``) of each side, their ratio new / old with a bootstrap 90 % interval,
 and the load average. The greedy
-picks of both sides are compared (a changed pick is reported, not timed over).
+picks of both sides are compared (``same result``); where the checkouts' candidate rules
+differ (the clutter rule changed after #25's baseline), ``--allow-clutter`` gives both the
+same candidates.
 
 The machine is shared (docs/uniqueness.md, "Scale"): read the ratio, not the seconds.
 """
@@ -81,13 +83,14 @@ def worker(label: str) -> None:
             from lmplace.uniqueness.objectives import AverageUniqueness
 
             placement_problem = build_placement_problem(
-                m, sensor, objective=AverageUniqueness(), n_theta=n_theta)
+                m, sensor, objective=AverageUniqueness(), n_theta=n_theta,
+                allow_clutter=os.environ.get("AB_ALLOW_CLUTTER") == "1")
         print(json.dumps(_greedy_rep(placement_problem)), flush=True)
 
 
 class _Side:
-    def __init__(self, tree: Path, label: str):
-        env = dict(os.environ, PYTHONPATH=str(tree))
+    def __init__(self, tree: Path, label: str, allow_clutter: bool = False):
+        env = dict(os.environ, PYTHONPATH=str(tree), AB_ALLOW_CLUTTER=str(int(allow_clutter)))
         self.proc = subprocess.Popen(
             [sys.executable, str(Path(__file__).resolve()), "--worker", label],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=tree)
@@ -126,9 +129,10 @@ def ratio_interval(old: list[float], new: list[float], draws: int = 2000
     return float(np.quantile(ratios, 0.05)), float(np.quantile(ratios, 0.95))
 
 
-def compare(old: Path, new: Path, label: str, kinds: list[str], reps: int) -> list[dict]:
+def compare(old: Path, new: Path, label: str, kinds: list[str], reps: int,
+            allow_clutter: bool = False) -> list[dict]:
     """Interleaved repetitions of each kind for one case; one row per kind."""
-    sides = {"old": _Side(old, label), "new": _Side(new, label)}
+    sides = {"old": _Side(old, label, allow_clutter), "new": _Side(new, label, allow_clutter)}
     rows = []
     try:
         for kind in kinds:
@@ -171,6 +175,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--greedy", action="store_true",
                         help="also time the greedy, on the cases bench_scale times it on")
     parser.add_argument("--no-engine", action="store_true", help="time only the greedy")
+    parser.add_argument("--allow-clutter", action="store_true",
+                        help="greedy over every candidate, clutter sites too (the same set in "
+                             "checkouts whose clutter rule differs)")
     args = parser.parse_args(argv)
     sys.path.insert(0, str(HERE))
     import bench_scale
@@ -178,7 +185,8 @@ def main(argv: list[str] | None = None) -> int:
     for label in args.case or ["intel 0.5 m x4"]:
         greedy = args.greedy and bench_scale.CASES[label][3]
         kinds = ([] if args.no_engine else ["engine"]) + (["greedy"] if greedy else [])
-        compare(args.old.resolve(), args.new.resolve(), label, kinds, args.reps)
+        compare(args.old.resolve(), args.new.resolve(), label, kinds, args.reps,
+                args.allow_clutter)
     return 0
 
 
