@@ -116,8 +116,7 @@ def _part_rows(filt, tr, scan, start, n, quick, load) -> list[dict]:
     normals (raw words in bulk against numba's per-draw port), the gather (uint16 codes
     against the float64 table), the correction with resampling (compiled against Python)."""
     from lmplace.localization import _step as S
-    from lmplace.localization._normals import bulk_standard_normal
-    from lmplace.localization.motion import _standard_normal
+    from lmplace.localization._normals import _standard_normal, bulk_standard_normal
     from lmplace.sensing import _kernels as K
 
     ev = filt.evaluator

@@ -25,6 +25,10 @@ MAX_LINES = 80
 PACKAGES = ("lmplace/uniqueness", "lmplace/cli")
 #: ``"path:qualified.name"`` -> why it may be longer than :data:`MAX_LINES`.
 ALLOWED = {
+    "lmplace/uniqueness/_screening.py:filter_masks":
+        "numba kernel (prange body): the tile bound's probe windows and the vector pass share "
+        "the thread's table, sums and bounds in one loop over the rows; helpers would pass "
+        "that per-thread state through memory in the screening's hottest loop",
     "lmplace/uniqueness/_screening.py:emit_rows":
         "numba kernel: eight hand-unrolled independent sums per heading hide the add latency; "
         "a helper per group would pass the accumulators through memory",

@@ -9,7 +9,7 @@ branch, ``log1p``/``exp`` of the C library as numpy's), asking for more words on
 draws need them (never one that numpy would not have drawn). The values and the generator's
 state afterwards are those of ``rng.standard_normal(shape)`` (tested on millions of draws,
 wedge and tail branches included, ``tests/localization/test_compiled_step.py``). Other bit
-generators take numba's port (:func:`lmplace.localization.motion._standard_normal`).
+generators take numba's port (:func:`_standard_normal`).
 
 References
 ----------
@@ -95,6 +95,12 @@ def _ziggurat(words, out, i):
     return i, pos
 
 
+@nb.njit(cache=True, nogil=True)
+def _standard_normal(rng, rows, cols):
+    """numba's port of numpy's ziggurat, one draw at a time (any bit generator)."""
+    return rng.standard_normal((rows, cols))
+
+
 def bulk_standard_normal(rng: np.random.Generator, shape: tuple[int, int],
                          out: np.ndarray | None = None) -> np.ndarray:
     """``rng.standard_normal(shape)`` (float64, C order), leaving ``rng`` in the same state,
@@ -104,8 +110,6 @@ def bulk_standard_normal(rng: np.random.Generator, shape: tuple[int, int],
         out = np.empty((rows, cols))
     bits = rng.bit_generator
     if type(bits) is not np.random.PCG64:
-        from lmplace.localization.motion import _standard_normal
-
         out[...] = _standard_normal(rng, rows, cols)
         return out
     flat = out.reshape(-1)

@@ -149,11 +149,6 @@ def sample_motion_model_odometry(poses: np.ndarray, odometry: np.ndarray,
     return _sample_differential(poses, rng, lambda: _increment_parts(odometry, alphas))
 
 
-@nb.njit(cache=True, nogil=True)
-def _standard_normal(rng, rows, cols):
-    return rng.standard_normal((rows, cols))
-
-
 def standard_normal(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
     """``rng.standard_normal(shape)``: the same values from the same bit-generator words,
     leaving ``rng`` in the same state, several times faster -- for PCG64 (``default_rng``)
