@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import resource
+import time
 from pathlib import Path
 
 import pytest
@@ -32,3 +34,65 @@ def pytest_collection_modifyitems(config, items):
             if defs and defs[-1].scope in ("module", "class"):
                 item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
                 break
+
+
+# --cpu-durations=N: the N tests that cost the most CPU seconds (this process's threads, numba's
+# included, plus the children it waited for: subprocess CLI runs, spawned pool workers). Unlike
+# --durations' wall seconds this ranking holds on a busy shared machine. Each xdist worker
+# measures its own tests and sends the figure in the report's user_properties.
+CPU_KEY = "cpu_s"
+
+
+def pytest_addoption(parser):
+    parser.addoption("--cpu-durations", type=int, default=None, metavar="N",
+                     help="list the N tests with the most CPU seconds (0: all)")
+
+
+def _cpu_s() -> float:
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + children.ru_utime + children.ru_stime
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_setup(item):
+    start = _cpu_s()
+    yield
+    if item.config.getoption("cpu_durations") is not None:
+        item.user_properties.append((CPU_KEY, _cpu_s() - start))
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_call(item):
+    start = _cpu_s()
+    yield
+    if item.config.getoption("cpu_durations") is not None:
+        item.user_properties.append((CPU_KEY, _cpu_s() - start))
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_teardown(item, nextitem):
+    start = _cpu_s()
+    yield
+    if item.config.getoption("cpu_durations") is not None:
+        item.user_properties.append((CPU_KEY, _cpu_s() - start))
+
+
+def pytest_runtest_logreport(report):
+    if report.when == "teardown":
+        cpu = sum(v for k, v in report.user_properties if k == CPU_KEY)
+        if cpu:
+            _CPU_BY_TEST[report.nodeid] = cpu
+
+
+_CPU_BY_TEST: dict[str, float] = {}
+
+
+def pytest_terminal_summary(terminalreporter, config):
+    n = config.getoption("cpu_durations")
+    if n is None or not _CPU_BY_TEST:
+        return
+    ranked = sorted(_CPU_BY_TEST.items(), key=lambda kv: -kv[1])
+    total = sum(_CPU_BY_TEST.values())
+    terminalreporter.write_sep("=", f"CPU seconds per test (total {total:.1f})")
+    for nodeid, cpu in ranked[:n] if n else ranked:
+        terminalreporter.write_line(f"{cpu:8.2f}s  {nodeid}")
