@@ -256,17 +256,22 @@ class ConstellationMatcher:
                         return 1
         return count
 
-    def _pair_poses(self, pts, sig, i, j):
-        """``(pose, a, b)`` for every map pair ``(a, b)`` whose distance fits that of detections
-        ``i, j`` (both orders): ``i`` at ``a``, ``j`` at ``b``."""
+    def _pairs_at_distance(self, pts, sig, i, j) -> tuple[np.ndarray, np.ndarray]:
+        """Map reflectors ``(a, b)`` whose distance fits that of detections ``i, j`` within
+        the search gate, in both orders (``i`` at ``a``, ``j`` at ``b``)."""
         dij = float(np.hypot(*(pts[i] - pts[j])))
         gate = _SEARCH_FACTOR * math.hypot(sig[i], sig[j]) + self.gate_m
         lo, hi = np.searchsorted(self._dist, [dij - gate, dij + gate])
-        if hi <= lo:
+        cand = self._pairs[lo:max(lo, hi)]
+        return (np.concatenate([cand[:, 0], cand[:, 1]]),
+                np.concatenate([cand[:, 1], cand[:, 0]]))
+
+    def _pair_poses(self, pts, sig, i, j):
+        """``(pose, a, b)`` for every map pair ``(a, b)`` whose distance fits that of detections
+        ``i, j`` (both orders): ``i`` at ``a``, ``j`` at ``b``."""
+        a, bb = self._pairs_at_distance(pts, sig, i, j)
+        if not len(a):
             return []
-        cand = self._pairs[lo:hi]
-        a = np.concatenate([cand[:, 0], cand[:, 1]])
-        bb = np.concatenate([cand[:, 1], cand[:, 0]])
         out = []
         for ka, kb in zip(a.tolist(), bb.tolist(), strict=True):
             pose = _align(pts[[i, j]], self.xy[[ka, kb]])
@@ -311,14 +316,10 @@ class ConstellationMatcher:
         return out
 
     def _from_base(self, pts, sig, i, j) -> list[Hypothesis]:
-        dij = float(np.hypot(*(pts[i] - pts[j])))
-        gate = _SEARCH_FACTOR * math.hypot(sig[i], sig[j]) + self.gate_m
-        lo, hi = np.searchsorted(self._dist, [dij - gate, dij + gate])
-        if hi <= lo:
+        a, bb = self._pairs_at_distance(pts, sig, i, j)
+        if not len(a):
             return []
-        cand = self._pairs[lo:hi]
-        a = np.concatenate([cand[:, 0], cand[:, 1]])
-        bb = np.concatenate([cand[:, 1], cand[:, 0]])
+        dij = float(np.hypot(*(pts[i] - pts[j])))
         # pose from the pair: rotation from the direction, translation from the midpoint
         v_r = pts[j] - pts[i]
         v_m = self.xy[bb] - self.xy[a]
