@@ -9,6 +9,10 @@ tiny_grid, tiny_map, tiny_sensor, tiny_problem
     A 6 x 4 m room (:func:`make_tiny_grid`), its occupancy-grid map at 0.5 m, a 19-beam
     likelihood-field sensor and a placement problem on them (fast engine, ``avg``).
 
+Maps drawn in text
+------------------
+:func:`write_ascii_map` writes a ROS map (YAML + PGM) from rows of ``#`` and ``.``.
+
 Contract tests (plain functions that raise ``AssertionError``)
 ---------------------------------------------------------------
 :func:`check_map_model`, :func:`check_sensor_model`, :func:`check_engine`,
@@ -81,6 +85,25 @@ def check_executor(executor, n_items: int = 6) -> None:
 # ---------------------------------------------------------------------------------------------
 # Small synthetic fixtures for plugin authors
 # ---------------------------------------------------------------------------------------------
+def write_ascii_map(rows: list[str], path, *, x0_m: float = 0.0, y0_m: float = 0.0):
+    """Write a ROS map (``path``, a YAML beside its PGM) drawn as text and return its path.
+
+    Each character of ``rows`` (the first row at the top) is a 0.5 m block of 5 x 5 native
+    cells at 0.1 m, ``#`` occupied and ``.`` free, so the default working cells of 0.5 m are
+    the characters; the origin is ``(x0_m, y0_m)`` with yaw 0.
+    """
+    import numpy as np
+
+    from lmplace.maps.grid import OccupancyGrid
+    from lmplace.maps.ros import write_ros_map
+    from lmplace.types import Raster
+
+    code = {"#": 1, ".": 0}
+    cells = np.array([[code[c] for c in r] for r in reversed(rows)], dtype=np.int8)
+    cells = np.kron(cells, np.ones((5, 5), dtype=np.int8))
+    return write_ros_map(OccupancyGrid(cells, Raster(x0_m, y0_m, 0.0, 0.1, *cells.shape)), path)
+
+
 def make_tiny_grid():
     """A 6 x 4 m room at 0.05 m with a wall stub and a pillar (so places differ), walls 0.1 m.
 

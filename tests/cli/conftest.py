@@ -7,6 +7,7 @@ import pytest
 
 from lmplace.maps.grid import OccupancyGrid
 from lmplace.maps.ros import write_ros_map
+from lmplace.testing import write_ascii_map
 from lmplace.types import Raster
 
 
@@ -32,8 +33,4 @@ TWO_ROOMS = [
 @pytest.fixture
 def two_rooms_yaml(tmp_path):
     """Two rooms joined by a doorway, 5.5 x 2.5 m at 0.1 m native (0.5 m design cells)."""
-    code = {"#": 1, ".": 0}
-    cells = np.array([[code[ch] for ch in r] for r in reversed(TWO_ROOMS)], dtype=np.int8)
-    cells = np.kron(cells, np.ones((5, 5), dtype=np.int8))
-    grid = OccupancyGrid(cells, Raster(0.0, 0.0, 0.0, 0.1, *cells.shape))
-    return write_ros_map(grid, tmp_path / "map" / "map.yaml")
+    return write_ascii_map(TWO_ROOMS, tmp_path / "map" / "map.yaml")

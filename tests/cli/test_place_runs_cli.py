@@ -11,15 +11,12 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from lmplace.cli import main
 from lmplace.cli.place import pick_status
-from lmplace.maps.grid import OccupancyGrid
-from lmplace.maps.ros import write_ros_map
 from lmplace.placement.place import PickProgress
-from lmplace.types import Raster
+from lmplace.testing import write_ascii_map
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -45,13 +42,6 @@ TWIN = [
 FILES = ("landmarks.yaml", "landmarks.csv", "trace.csv")
 
 
-def write_map(rows, path: Path) -> Path:
-    code = {"#": 1, ".": 0}
-    cells = np.array([[code[c] for c in r] for r in reversed(rows)], dtype=np.int8)
-    cells = np.kron(cells, np.ones((5, 5), dtype=np.int8))  # 0.1 m native
-    return write_ros_map(OccupancyGrid(cells, Raster(0.0, 0.0, 0.0, 0.1, *cells.shape)), path)
-
-
 def same_files(a: Path, b: Path) -> None:
     for name in FILES:
         assert (a / name).read_text() == (b / name).read_text(), name
@@ -64,7 +54,7 @@ def _one_error_line(capsys) -> str:
 
 
 def test_killed_placement_resumes_to_the_uninterrupted_layout(tmp_path):
-    map_yaml = write_map(ROOMS, tmp_path / "maps" / "rooms.yaml")
+    map_yaml = write_ascii_map(ROOMS, tmp_path / "maps" / "rooms.yaml")
     args = [str(map_yaml), "--beams", "21", "--max-range", "6", "--count", "40"]
     out = tmp_path / "killed"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -100,7 +90,7 @@ def test_killed_placement_resumes_to_the_uninterrupted_layout(tmp_path):
 
 
 def test_resume_refuses_other_inputs_and_skips_a_finished_run(tmp_path, capsys):
-    map_yaml = write_map(TWIN, tmp_path / "maps" / "twin.yaml")
+    map_yaml = write_ascii_map(TWIN, tmp_path / "maps" / "twin.yaml")
     out = tmp_path / "o"
     base = ["place", str(map_yaml), "--beams", "21", "--out", str(out)]
     assert main([*base, "--count", "2"]) == 0
@@ -115,7 +105,7 @@ def test_resume_refuses_other_inputs_and_skips_a_finished_run(tmp_path, capsys):
     assert "checkpoint.json: cannot resume" in line
     assert "count 2 -> 3" in line and "n_theta 4 -> 8" in line
 
-    write_map(TWIN[:-2] + ["#.........#", "###########"], map_yaml)  # the map was edited
+    write_ascii_map(TWIN[:-2] + ["#.........#", "###########"], map_yaml)  # the map was edited
     assert main([*base, "--count", "2", "--resume"]) == 2
     assert "map file content changed" in _one_error_line(capsys)
     assert main([*base, "--count", "2"]) == 0  # without --resume: start over
@@ -141,9 +131,9 @@ def dask_address():
 
 
 def test_several_maps_same_layouts_on_every_executor(tmp_path, dask_address, capsys):
-    maps = [write_map(TWIN, tmp_path / "a" / "floor.yaml"),
-            write_map(TWIN, tmp_path / "b" / "floor.yaml"),
-            write_map(ROOMS[:4] + ROOMS[:1], tmp_path / "lab.yaml")]
+    maps = [write_ascii_map(TWIN, tmp_path / "a" / "floor.yaml"),
+            write_ascii_map(TWIN, tmp_path / "b" / "floor.yaml"),
+            write_ascii_map(ROOMS[:4] + ROOMS[:1], tmp_path / "lab.yaml")]
     # random placer: the layouts depend on each map's seed, (seed, map index)
     common = [*map(str, maps), "--beams", "21", "--placer", "random", "--count", "3",
               "--seed", "5"]
@@ -178,7 +168,7 @@ def test_several_maps_same_layouts_on_every_executor(tmp_path, dask_address, cap
 
 
 def test_several_maps_bad_input_is_one_line(tmp_path, capsys):
-    good = write_map(TWIN, tmp_path / "twin.yaml")
+    good = write_ascii_map(TWIN, tmp_path / "twin.yaml")
     # -q: on a busy machine the first map's placement may outlast the progress interval, and
     # its plain progress line is not the error line this test is about
     assert main(["place", str(good), str(tmp_path / "missing.yaml"), "--beams", "21",

@@ -15,9 +15,7 @@ import pytest
 import yaml
 
 from lmplace.cli import main
-from lmplace.maps.grid import OccupancyGrid
-from lmplace.maps.ros import write_ros_map
-from lmplace.types import Raster
+from lmplace.testing import write_ascii_map
 
 ROWS = [
     "#############",
@@ -36,11 +34,7 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-backg
 @pytest.fixture(scope="module")
 def placed(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("sheet")
-    code = {"#": 1, ".": 0}
-    cells = np.array([[code[c] for c in r] for r in reversed(ROWS)], dtype=np.int8)
-    cells = np.kron(cells, np.ones((5, 5), dtype=np.int8))  # 0.1 m native, 0.5 m working
-    grid = OccupancyGrid(cells, Raster(1.0, -2.0, 0.0, 0.1, *cells.shape))
-    map_yaml = write_ros_map(grid, tmp / "map" / "map.yaml")
+    map_yaml = write_ascii_map(ROWS, tmp / "map" / "map.yaml", x0_m=1.0, y0_m=-2.0)
     assert main(["place", str(map_yaml), "--count", "3", "--beams", "21", "--max-range", "6",
                  "--out", str(tmp / "place")]) == 0
     return tmp, map_yaml

@@ -12,7 +12,7 @@ import yaml
 from lmplace.cli import main
 from lmplace.maps.ros import write_ros_map
 from lmplace.placement.coverage import coverage_greedy, coverage_report
-from lmplace.testing import check_objective, make_tiny_grid
+from lmplace.testing import check_objective, make_tiny_grid, write_ascii_map
 from lmplace.uniqueness.coverage import (
     CoverageObjective,
     LandmarkVisibility,
@@ -159,8 +159,6 @@ def test_the_layout_meets_the_rule_with_its_own_angular_separation(tiny_map):
 def test_coverage_with_traffic_counts_where_robots_drive(tmp_path, capsys):
     """Two rooms joined by a door; robots drive only in the left one: with --traffic the
     layout covers the left room (share 100 %) with fewer reflectors than both rooms need."""
-    from lmplace.maps.grid import OccupancyGrid
-    from lmplace.types import Raster
 
     def write_log(path, poses):  # a CARMEN log of these poses (as tests/placement/test_traffic)
         path.write_text("".join(f"FLASER 3 1.0 1.0 1.0 {x} {y} {t} {x} {y} {t} {k}.0 host "
@@ -173,10 +171,7 @@ def test_coverage_with_traffic_counts_where_robots_drive(tmp_path, capsys):
             "#.......#.......#",
             "#.......#.......#",
             "#################"]
-    cells = np.array([[1 if c == "#" else 0 for c in r] for r in reversed(rows)], np.int8)
-    cells = np.kron(cells, np.ones((5, 5), np.int8))
-    map_yaml = write_ros_map(OccupancyGrid(cells, Raster(0, 0, 0, 0.1, *cells.shape)),
-                             tmp_path / "map.yaml")
+    map_yaml = write_ascii_map(rows, tmp_path / "map.yaml")
     log = write_log(tmp_path / "left.log", [(x, y, t) for x in (1.0, 1.8, 2.6, 3.4)
                                             for y in (1.2, 2.0) for t in (0.0, 3.14)])
     base = ["place", str(map_yaml), "--sensor", "reflector", "--objective", "coverage"]

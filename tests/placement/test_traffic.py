@@ -20,6 +20,7 @@ from lmplace.placement.traffic import (
     traffic_weights,
     traffic_weights_reference,
 )
+from lmplace.testing import write_ascii_map
 from lmplace.types import StateSpace
 
 
@@ -104,9 +105,6 @@ def test_place_with_traffic_puts_landmarks_where_robots_drive(tmp_path):
     """Two identical rooms; robots only drive in the left one: the weighted layout's landmarks
     are all seen from it, the unweighted one's are not."""
     from lmplace.cli import main
-    from lmplace.maps.grid import OccupancyGrid
-    from lmplace.maps.ros import write_ros_map
-    from lmplace.types import Raster
 
     rows = ["#################",
             "#.......#.......#",
@@ -114,10 +112,7 @@ def test_place_with_traffic_puts_landmarks_where_robots_drive(tmp_path):
             "#.......#.......#",
             "#.......#.......#",
             "#################"]
-    cells = np.array([[1 if c == "#" else 0 for c in r] for r in reversed(rows)], np.int8)
-    cells = np.kron(cells, np.ones((5, 5), np.int8))
-    map_yaml = write_ros_map(OccupancyGrid(cells, Raster(0, 0, 0, 0.1, *cells.shape)),
-                             tmp_path / "map.yaml")
+    map_yaml = write_ascii_map(rows, tmp_path / "map.yaml")
     log = write_log(tmp_path / "left.log", [(x, y, t) for x in (1.0, 1.8, 2.6, 3.4)
                                             for y in (1.2, 2.0) for t in (0.0, 3.14)])
     common = ["--count", "3", "--beams", "21", "--max-range", "5"]

@@ -4,12 +4,9 @@ from __future__ import annotations
 
 import textwrap
 
-import numpy as np
 import pytest
 
-from lmplace.maps.grid import OccupancyGrid
-from lmplace.maps.ros import write_ros_map
-from lmplace.types import Raster
+from lmplace.testing import write_ascii_map
 
 ROWS = [
     "#############",
@@ -23,11 +20,7 @@ ROWS = [
 
 @pytest.fixture
 def tiny_map(tmp_path):
-    code = {"#": 1, ".": 0}
-    cells = np.array([[code[c] for c in r] for r in reversed(ROWS)], dtype=np.int8)
-    cells = np.kron(cells, np.ones((5, 5), dtype=np.int8))
-    grid = OccupancyGrid(cells, Raster(0.0, 0.0, 0.0, 0.1, *cells.shape))
-    return write_ros_map(grid, tmp_path / "maps" / "rooms.yaml")
+    return write_ascii_map(ROWS, tmp_path / "maps" / "rooms.yaml")
 
 
 @pytest.fixture
