@@ -3,9 +3,10 @@
 ``python benchmarks/filter_step_ab.py --baseline /work/main [--rounds 4] [--steps 60]`` runs,
 ``rounds`` times each and alternately, one process with the baseline's code
 (``PYTHONPATH=<baseline>``) and one with this tree's, each timing ``steps`` filter steps
-(re-initialize the particles, then ``step(odometry, scan)``: motion, 61-beam correction,
-resampling, as ``bench_localization``) at 2,000 and 10,000 particles, for a global cloud
-(uniform over the Intel map's free space) and a tracking cloud (Gaussian around one pose).
+(``step(odometry, scan)``: motion, 61-beam correction, resampling, from the same particles
+each time: the re-initialization before each step is not timed) at 2,000 and 10,000
+particles, for a global cloud (uniform over the Intel map's free space) and a tracking cloud
+(Gaussian around one pose).
 It prints per case the best and median wall time and the mean CPU time (``time.process_time``,
 all threads) of each side, their ratios, and the load average; both sides must give the same
 log-weights (checked). Not a ``bench_*`` module: ``run.py`` does not run it.
@@ -48,21 +49,19 @@ def worker(steps: int) -> dict:
             filt.init_tracking(tr.poses[1], (0.2, 0.2, 0.1), n, np.random.default_rng(0))
         start = filt.particles.copy()
 
-        def step(filt=filt, start=start):
+        for _ in range(5):  # compiled, caches warm
             filt.init_particles(start, np.random.default_rng(1))
             filt.step(tr.odometry[1], scan)
-
-        for _ in range(5):  # compiled, caches warm
-            step()
         walls = []
-        cpu = time.process_time()
+        cpu = 0.0
         for _ in range(steps):
-            t = time.perf_counter()
-            step()
+            filt.init_particles(start, np.random.default_rng(1))  # not timed
+            c, t = time.process_time(), time.perf_counter()
+            filt.step(tr.odometry[1], scan)
             walls.append(time.perf_counter() - t)
+            cpu += time.process_time() - c
         out[f"{kind} {n}"] = {"best": min(walls), "median": float(np.median(walls)),
-                              "cpu": (time.process_time() - cpu) / steps,
-                              "check": float(np.sum(filt.log_weights))}
+                              "cpu": cpu / steps, "check": float(np.sum(filt.log_weights))}
     return out
 
 

@@ -32,24 +32,23 @@ from __future__ import annotations
 
 import math
 import os
+import queue
 import threading
 import weakref
-from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import numba as nb
 import numpy as np
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from lmplace.localization._normals import bulk_standard_normal
 from lmplace.localization.motion import MIN_TRANS_M, _move_one
-from lmplace.sensing._kernels import (
-    BeamBatch,
-    TermTable,
-    use_parallel,
-)
+from lmplace.sensing._kernels import BeamBatch, TermTable
 
-__all__ = ["CodedTable", "StepBuffers", "coded_table", "pairwise_sum", "predict_and_score",
-           "systematic_take", "thrun_parts", "weigh"]
+__all__ = ["PARALLEL_MIN_PARTICLES", "CodedTable", "StepBuffers", "coded_table", "pairwise_sum",
+           "predict_and_score", "systematic_take", "thrun_parts", "use_threads", "weigh"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -191,12 +190,15 @@ def _move_local_one(i, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw,
 
 
 @nb.njit(cache=True, nogil=True)
-def _predict_score_serial(poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
-                          rotate, resolution, beams, codes, lut, rows, cols, new, local, sums):
-    for i in range(poses.shape[0]):
+def _predict_score_range(lo, hi, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c,
+                         s, rotate, resolution, beams, codes, lut, rows, cols, new, local, sums):
+    """Particles ``lo:hi``: moved, put in the raster's frame, their beams summed -- one
+    thread's whole share of a step (each particle's arithmetic does not depend on the
+    range, so any split gives the same bits)."""
+    for i in range(lo, hi):
         _move_local_one(i, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
                         rotate, resolution, new, local)
-    _gather_coded_serial(local, beams, codes, lut, rows, cols, sums)
+    _gather_coded_serial(local[lo:hi], beams, codes, lut, rows, cols, sums[lo:hi])
 
 
 @nb.njit(cache=True, nogil=True)
@@ -207,44 +209,222 @@ def _move_local(poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s, 
                         rotate, resolution, new, local)
 
 
-# The parallel gather runs on Python threads (the kernels release the GIL), not in a numba
-# parallel region: numba's OpenMP workers spin after each region, and on a loaded machine
-# the spinning takes the cores the step waits for (docs/localization.md, "Speed"). Each
-# thread sums a contiguous slice with the serial kernel, so the sums are the same bits.
-_POOLS: dict[int, ThreadPoolExecutor] = {}  # by helper count (numba's thread count is per
-_POOLS_LOCK = threading.Lock()               # thread); never shut down while in use
+@intrinsic
+def _fetch_add(typingctx, state, index, value):
+    """``state[index] += value`` as one atomic read-modify-write; returns the old value."""
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, signature.args[0], ary, [args[1]])
+        return builder.atomic_rmw("add", ptr, args[2], "seq_cst")
+
+    return types.int64(state, index, value), codegen
 
 
-def _reset_pools() -> None:
-    global _POOLS_LOCK  # noqa: PLW0603
-    _POOLS.clear()
-    _POOLS_LOCK = threading.Lock()
+@intrinsic
+def _load(typingctx, state, index):
+    """``state[index]`` read atomically (a spin loop re-reads it from memory)."""
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, signature.args[0], ary, [args[1]])
+        return builder.load_atomic(ptr, "seq_cst", 8)
+
+    return types.int64(state, index), codegen
 
 
-os.register_at_fork(after_in_child=_reset_pools)  # a forked child has none of the threads
+@intrinsic
+def _compare_swap(typingctx, state, index, expected, value):
+    """``state[index] = value`` if it holds ``expected``, atomically; returns the old value."""
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, signature.args[0], ary, [args[1]])
+        pair = builder.cmpxchg(ptr, args[2], args[3], "seq_cst", "seq_cst")
+        return builder.extract_value(pair, 0)
+
+    return types.int64(state, index, expected, value), codegen
 
 
-def _pool(helpers: int) -> ThreadPoolExecutor:
-    pool = _POOLS.get(helpers)
-    if pool is None:
-        with _POOLS_LOCK:
-            pool = _POOLS.get(helpers)
-            if pool is None:
-                pool = _POOLS[helpers] = ThreadPoolExecutor(helpers,
-                                                            thread_name_prefix="lmplace-step")
-    return pool
+@intrinsic
+def _store(typingctx, state, index, value):
+    """``state[index] = value`` written atomically (seen by the other thread's loads)."""
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, signature.args[0], ary, [args[1]])
+        builder.store_atomic(args[2], ptr, "seq_cst", 8)
+        return context.get_dummy_value()
+
+    return types.none(state, index, value), codegen
 
 
-def _gather_threaded(local, beams, codes, lut, rows, cols, sums, n_threads: int) -> None:
-    pool = _pool(n_threads - 1)
-    n = local.shape[0]
-    bounds = [n * k // n_threads for k in range(n_threads + 1)]
-    futures = [pool.submit(_gather_coded_serial, local[lo:hi], beams, codes, lut, rows, cols,
-                           sums[lo:hi])
-               for lo, hi in zip(bounds[1:-1], bounds[2:], strict=True)]
-    _gather_coded_serial(local[:bounds[1]], beams, codes, lut, rows, cols, sums[:bounds[1]])
-    for f in futures:
-        f.result()
+#: Particles per block of the two-thread step (about 10 µs of work at 61 beams).
+BLOCK_PARTICLES = 64
+#: Atomic reads the calling thread waits for a block the helper is computing before it
+#: computes that block itself (a few block times; the helper may have lost its core).
+_PATIENCE = 20_000
+
+# a block's status: the helper is computing it (0), copying it in (1), done (2); the caller
+# took it over (3) or computed it (4). state[0]: next block to claim; state[1]: helper failed
+_COMPUTING, _COPYING, _COPIED, _TAKEN, _OWN = 0, 1, 2, 3, 4
+
+
+@nb.njit(cache=True, nogil=True)
+def _predict_score_blocks(state, status, helper, h_new, h_local, h_sums, poses, noise, rot1,
+                          trans, rot2, s1, st, s2, ox, oy, yaw, c, s, rotate, resolution, beams,
+                          codes, lut, rows, cols, new, local, sums):
+    """Claim blocks of :data:`BLOCK_PARTICLES` particles from a counter shared by the two
+    threads and run :func:`_predict_score_range` on each.
+
+    The helper computes a block into its own arrays (``h_*``) and copies it into the outputs
+    only if the caller has not taken the block over. The caller, once no block is left to
+    claim, waits a little for the helper's block in progress and otherwise computes it itself;
+    so it never waits for a helper that the machine does not run, and no thread writes the
+    outputs after the caller returns. Every particle's values come from the same arithmetic
+    whichever thread computes them (the same bits). Returns False if the helper failed."""
+    n = poses.shape[0]
+    n_blocks = status.shape[0]
+    while True:
+        b = _fetch_add(state, 0, 1)
+        if b >= n_blocks:
+            break
+        lo = b * BLOCK_PARTICLES
+        hi = min(lo + BLOCK_PARTICLES, n)
+        if not helper:
+            _predict_score_range(lo, hi, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy,
+                                 yaw, c, s, rotate, resolution, beams, codes, lut, rows, cols,
+                                 new, local, sums)
+            status[b] = _OWN
+            continue
+        m = hi - lo
+        _predict_score_range(0, m, poses[lo:hi], noise[:, lo:hi], rot1, trans, rot2, s1, st,
+                             s2, ox, oy, yaw, c, s, rotate, resolution, beams, codes, lut, rows,
+                             cols, h_new, h_local, h_sums)
+        if _compare_swap(status, b, _COMPUTING, _COPYING) == _COMPUTING:
+            for i in range(m):
+                new[lo + i, 0] = h_new[i, 0]
+                new[lo + i, 1] = h_new[i, 1]
+                new[lo + i, 2] = h_new[i, 2]
+                local[lo + i, 0] = h_local[i, 0]
+                local[lo + i, 1] = h_local[i, 1]
+                local[lo + i, 2] = h_local[i, 2]
+                sums[lo + i] = h_sums[i]
+            _store(status, b, _COPIED)
+    if helper:
+        return True
+    for b in range(n_blocks):  # the helper's blocks
+        if status[b] == _OWN:
+            continue
+        tries = 0
+        while _load(status, b) == _COMPUTING and tries < _PATIENCE:
+            tries += 1
+        if _compare_swap(status, b, _COMPUTING, _TAKEN) == _COMPUTING:
+            lo = b * BLOCK_PARTICLES
+            _predict_score_range(lo, min(lo + BLOCK_PARTICLES, n), poses, noise, rot1, trans,
+                                 rot2, s1, st, s2, ox, oy, yaw, c, s, rotate, resolution, beams,
+                                 codes, lut, rows, cols, new, local, sums)
+            continue
+        while _load(status, b) != _COPIED:  # a copy of 64 particles in progress
+            if _load(state, 1) != 0:
+                return False
+    return True
+
+
+#: From this many particles the fused step shares its motion and beam sums with a helper
+#: thread (when numba is allowed more than one thread). The split does not change a bit of
+#: the results, only the time (docs/localization.md, "Speed").
+PARALLEL_MIN_PARTICLES = 1000
+
+
+def use_threads(n: int) -> bool:
+    """Whether the fused step of ``n`` particles offers half its blocks to the helper thread:
+    at least :data:`PARALLEL_MIN_PARTICLES` of them and more than one numba thread."""
+    return n >= PARALLEL_MIN_PARTICLES and nb.get_num_threads() > 1
+
+
+def _lower_priority() -> None:
+    """Give the calling thread the lowest nice value (19, Linux: per thread). Woken by a step,
+    a normal thread preempts the thread that woke it when no core is free (that thread then
+    waits behind the machine's other work: measured, the step's median time doubled at load
+    12); a nice-19 thread does not, and still runs at once on a free core (where it helps).
+    The idle scheduling class would be starved longer, and a starved helper that waits for
+    the GIL can make the caller wait at a forced GIL switch."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)
+    except (OSError, AttributeError):  # not permitted or not supported: a normal thread
+        pass
+
+
+class _Helper:
+    """One persistent thread that joins the calling thread's blocks.
+
+    The calling thread hands a step over through a queue and starts on the blocks at once; the
+    helper, once woken, claims blocks from the same counter. The caller never waits for the
+    helper to wake: when the machine gives the helper no core, the caller does every block
+    itself (and the helper, when it runs, finds none left), and otherwise waits at most for
+    the helper's block in progress. Between steps the helper sleeps in the queue (no spinning:
+    on a loaded machine a spinning worker takes the core the step waits for). Several threads
+    may hand steps over at once: each has its own counter.
+    """
+
+    def __init__(self) -> None:
+        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
+        self.error: BaseException | None = None
+        self._new = np.empty((BLOCK_PARTICLES, 3))  # the helper's own block arrays
+        self._local = np.empty((BLOCK_PARTICLES, 3))
+        self._sums = np.empty(BLOCK_PARTICLES)
+        threading.Thread(target=self._run, name="lmplace-step", daemon=True).start()
+
+    def _run(self) -> None:
+        _lower_priority()
+        while True:
+            state, status, args = self._jobs.get()
+            try:
+                _predict_score_blocks(state, status, True, self._new, self._local, self._sums,
+                                      *args)
+            except BaseException as exc:  # noqa: BLE001 -- the caller raises it
+                self.error = exc
+                state[1] = 1
+
+    def submit(self, state: np.ndarray, status: np.ndarray, args: tuple) -> None:
+        self._jobs.put((state, status, args))
+
+
+_HELPER: _Helper | None = None
+_HELPER_LOCK = threading.Lock()
+
+
+def _reset_helper() -> None:
+    global _HELPER, _HELPER_LOCK  # noqa: PLW0603
+    _HELPER = None
+    _HELPER_LOCK = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_reset_helper)  # a forked child has none of the threads
+
+
+def _helper() -> _Helper:
+    global _HELPER  # noqa: PLW0603
+    helper = _HELPER
+    if helper is None:
+        with _HELPER_LOCK:
+            if _HELPER is None:
+                _HELPER = _Helper()
+            helper = _HELPER
+    return helper
+
+
+_NO_BLOCK = (np.empty((BLOCK_PARTICLES, 3)), np.empty(BLOCK_PARTICLES))  # the caller's h_*
+
+
+def _predict_score_shared(args: tuple) -> None:
+    """:func:`_predict_score_blocks` on this thread with the helper joining in."""
+    helper = _helper()
+    n = args[0].shape[0]
+    state = np.zeros(2, np.int64)
+    status = np.zeros((n + BLOCK_PARTICLES - 1) // BLOCK_PARTICLES, np.int64)
+    helper.submit(state, status, args)
+    if not _predict_score_blocks(state, status, False, _NO_BLOCK[0], _NO_BLOCK[0],
+                                 _NO_BLOCK[1], *args):
+        error, helper.error = helper.error, None
+        raise RuntimeError("the filter step's helper thread failed") from error
 
 
 def predict_and_score(rng: np.random.Generator, poses: np.ndarray, parts: tuple[float, ...],
@@ -257,19 +437,19 @@ def predict_and_score(rng: np.random.Generator, poses: np.ndarray, parts: tuple[
     ``frame`` is the raster's ``(origin_x, origin_y, yaw, cos_yaw, sin_yaw, rotate,
     resolution)`` as :func:`lmplace.sensing._kernels.local_poses` passes it. Returns the new
     poses (a fresh array) and the sums (``buffers.sums``, overwritten by the next step).
+    From :data:`PARALLEL_MIN_PARTICLES` particles the motion and the sums run on two threads.
     """
     n = poses.shape[0]
     buffers.ensure(n)
     noise = bulk_standard_normal(rng, (3, n), buffers.noise)
     coded = coded_table(table)
     new = np.empty((n, 3))
-    if use_parallel(n):
-        _move_local(poses, noise, *parts, *frame, new, buffers.local)
-        _gather_threaded(buffers.local, beams, coded.codes, coded.lut, table.rows, table.cols,
-                         buffers.sums, nb.get_num_threads())
+    args = (poses, noise, *parts, *frame, beams, coded.codes, coded.lut, table.rows,
+            table.cols, new, buffers.local, buffers.sums)
+    if use_threads(n):
+        _predict_score_shared(args)
     else:
-        _predict_score_serial(poses, noise, *parts, *frame, beams, coded.codes, coded.lut,
-                              table.rows, table.cols, new, buffers.local, buffers.sums)
+        _predict_score_range(0, n, *args)
     return new, buffers.sums
 
 

@@ -214,9 +214,11 @@ def test_serial_and_parallel_scorers_give_the_same_bits(parallel, monkeypatch):
 def test_fused_step_equals_predict_then_correct(unique_room, sensor, options, parallel,
                                                 monkeypatch):
     """The fused compiled step (lmplace.localization._step) against the unfused parts."""
+    from lmplace.localization import _step
     from lmplace.sensing import _kernels as K
 
     monkeypatch.setattr(K, "PARALLEL_MIN_POSES", 0 if parallel else 10**9)
+    monkeypatch.setattr(_step, "PARALLEL_MIN_PARTICLES", 0 if parallel else 10**9)
     traj = random_trajectories(unique_room, sensor, (), 1, 6, seed=7)[0]
     fused = MonteCarloLocalizer(unique_room, sensor, **options)
     plain = MonteCarloLocalizer(unique_room, sensor, **options)
@@ -352,13 +354,15 @@ def _threaded_step_in_child(filt, odometry, scan):
 
 @pytest.mark.skipif(numba.get_num_threads() < 2, reason="needs two numba threads")
 def test_threaded_gather_works_in_a_forked_child(unique_room, sensor, monkeypatch):
-    """The parallel gather's thread pool does not survive a fork: a child (dask's and
-    multiprocessing's fork workers) makes its own instead of waiting for the parent's."""
+    """The step's helper thread does not survive a fork: a child (dask's and
+    multiprocessing's fork workers) makes its own instead of handing blocks to none."""
     import multiprocessing
 
+    from lmplace.localization import _step
     from lmplace.sensing import _kernels as K
 
     monkeypatch.setattr(K, "PARALLEL_MIN_POSES", 0)
+    monkeypatch.setattr(_step, "PARALLEL_MIN_PARTICLES", 0)
     traj = random_trajectories(unique_room, sensor, (), 1, 3, seed=2)[0]
     filt = MonteCarloLocalizer(unique_room, sensor)
     filt.init_global(600, np.random.default_rng(1))
@@ -371,3 +375,108 @@ def test_threaded_gather_works_in_a_forked_child(unique_room, sensor, monkeypatc
                                                            traj.scans[2])).get(timeout=600)
     filt.step(traj.odometry[2], traj.scans[2])
     np.testing.assert_array_equal(child, filt.log_weights)
+
+
+def _block_inputs(n, seed=11):
+    """Arguments of ``_step._predict_score_blocks`` after the state arrays (a random map-free
+    table and cloud), and a serial run's outputs."""
+    from lmplace.localization import _step
+    from lmplace.sensing import _kernels as K
+    from lmplace.types import Raster
+
+    rng = np.random.default_rng(seed)
+    raster = Raster(-1.0, 2.0, 0.3, 0.1, 60, 45)
+    table = K.term_tables(rng.uniform(0, 3, raster.shape), rng.uniform(0, 3, raster.shape),
+                          sigma_range_m=0.2, sigma_landmark_m=0.4, max_dist_m=2.0)
+    coded = _step.coded_table(table)
+    beams = K.beam_batch(raster, table, rng.uniform(0.1, 6, 61),
+                         np.linspace(-np.pi / 2, np.pi / 2, 61), rng.random(61) < 0.2)
+    poses = np.column_stack([rng.uniform(-3, 7, n), rng.uniform(0, 8, n),
+                             rng.uniform(-np.pi, np.pi, n)])
+    noise = rng.standard_normal((3, n))
+    c, s = math.cos(0.3), math.sin(0.3)
+    head = (poses, noise, 0.1, 0.5, -0.2, 0.02, 0.03, 0.02, -1.0, 2.0, 0.3, c, s, True, 0.1,
+            beams, coded.codes, coded.lut, table.rows, table.cols)
+
+    def outputs():
+        return np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
+
+    serial = outputs()
+    _step._predict_score_range(0, n, *head, *serial)
+    return head, outputs, serial
+
+
+def test_blocks_shared_with_the_helper_give_the_serial_bits():
+    """Whatever blocks the helper finishes -- none, some, all -- and whether the caller takes
+    over blocks the helper claimed and never finished (a helper that lost its core), every
+    particle gets the serial bits, and the caller returns without the helper."""
+    from lmplace.localization import _step
+
+    n_blocks = 11
+    n = (n_blocks - 1) * _step.BLOCK_PARTICLES + 17
+    head, outputs, serial = _block_inputs(n)
+    h = (np.empty((_step.BLOCK_PARTICLES, 3)), np.empty((_step.BLOCK_PARTICLES, 3)),
+         np.empty(_step.BLOCK_PARTICLES))
+    for finished, claimed in ((0, 0), (4, 4), (11, 11), (6, 8), (0, 3)):
+        out = outputs()
+        state = np.zeros(2, np.int64)
+        status = np.zeros(n_blocks, np.int64)
+        # the helper alone on the first blocks (its counter stops there), into its own arrays
+        assert _step._predict_score_blocks(np.zeros(2, np.int64), status[:finished], True, *h,
+                                           *head, *out)
+        assert (status[:finished] == _step._COPIED).all()
+        state[0] = claimed  # blocks finished..claimed-1: claimed, never computed
+        assert _step._predict_score_blocks(state, status, False, *h, *head, *out)
+        for a, b in zip(out, serial, strict=True):
+            np.testing.assert_array_equal(a, b)
+        assert (status[finished:claimed] == _step._TAKEN).all()
+        assert (status[claimed:] == _step._OWN).all()
+
+
+def test_a_helper_block_the_caller_took_over_is_not_copied():
+    """The helper, finishing a block the caller took over, leaves the outputs alone."""
+    from lmplace.localization import _step
+
+    n = 3 * _step.BLOCK_PARTICLES
+    head, outputs, serial = _block_inputs(n, seed=4)
+    h = (np.empty((_step.BLOCK_PARTICLES, 3)), np.empty((_step.BLOCK_PARTICLES, 3)),
+         np.empty(_step.BLOCK_PARTICLES))
+    out = outputs()
+    for a in out:
+        a.fill(-7.0)
+    status = np.full(3, _step._TAKEN, np.int64)
+    assert _step._predict_score_blocks(np.zeros(2, np.int64), status, True, *h, *head, *out)
+    assert all((a == -7.0).all() for a in out) and (status == _step._TAKEN).all()
+    np.testing.assert_array_equal(h[2], serial[2][-_step.BLOCK_PARTICLES:])
+
+
+@pytest.mark.skipif(numba.get_num_threads() < 2, reason="needs two numba threads")
+def test_steps_from_several_threads_share_the_helper(unique_room, sensor, monkeypatch):
+    """Filters stepped from four Python threads at once (one helper between them) give the
+    bits of the same filters stepped one after the other."""
+    import threading
+
+    from lmplace.localization import _step
+
+    monkeypatch.setattr(_step, "PARALLEL_MIN_PARTICLES", 0)
+    traj = random_trajectories(unique_room, sensor, (), 1, 5, seed=3)[0]
+
+    def run(seed, out):
+        filt = MonteCarloLocalizer(unique_room, sensor)
+        filt.init_global(900, np.random.default_rng(seed))
+        for t in range(1, len(traj)):
+            filt.step(traj.odometry[t], traj.scans[t])
+        out[seed] = (filt.particles.copy(), filt.log_weights.copy())
+
+    alone: dict = {}
+    for seed in range(4):
+        run(seed, alone)
+    together: dict = {}
+    threads = [threading.Thread(target=run, args=(seed, together)) for seed in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for seed in range(4):
+        for a, b in zip(together[seed], alone[seed], strict=True):
+            np.testing.assert_array_equal(a, b)
