@@ -47,8 +47,9 @@ from lmplace.localization._normals import bulk_standard_normal
 from lmplace.localization.motion import MIN_TRANS_M, _move_one
 from lmplace.sensing._kernels import BeamBatch, TermTable
 
-__all__ = ["PARALLEL_MIN_PARTICLES", "CodedTable", "StepBuffers", "coded_table", "pairwise_sum",
-           "predict_and_score", "systematic_take", "thrun_parts", "use_threads", "weigh"]
+__all__ = ["PARALLEL_MIN_PARTICLES", "CodedTable", "StepBuffers", "coded_table", "normalize",
+           "pairwise_sum", "predict_and_score", "systematic_take", "thrun_parts", "use_threads",
+           "weigh"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -189,16 +190,32 @@ def _move_local_one(i, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw,
     local[i, 2] = th - yaw
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _log_weight_terms(lo, hi, prior, sums, amcl, temperature, log_w):
+    """``log_w[lo:hi] = prior + ll``: the scan log-likelihoods of the beam sums (``log1p``
+    for the AMCL combination, divided by a temperature other than 1) added to the prior
+    log-weights, as :meth:`MonteCarloLocalizer._weigh` does (no fastmath here)."""
+    for i in range(lo, hi):
+        ll = math.log1p(sums[i]) if amcl else sums[i]
+        if temperature != 1.0:
+            ll = ll / temperature
+        log_w[i] = prior[i] + ll
+
+
 @nb.njit(cache=True, nogil=True)
 def _predict_score_range(lo, hi, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c,
-                         s, rotate, resolution, beams, codes, lut, rows, cols, new, local, sums):
-    """Particles ``lo:hi``: moved, put in the raster's frame, their beams summed -- one
-    thread's whole share of a step (each particle's arithmetic does not depend on the
-    range, so any split gives the same bits)."""
+                         s, rotate, resolution, beams, codes, lut, rows, cols, new, local, sums,
+                         prior, amcl, temperature, log_w):
+    """Particles ``lo:hi``: moved, put in the raster's frame, their beams summed and, given a
+    ``prior`` (not empty), their unnormalized log-weights -- one thread's whole share of a
+    step (each particle's arithmetic does not depend on the range, so any split gives the
+    same bits)."""
     for i in range(lo, hi):
         _move_local_one(i, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
                         rotate, resolution, new, local)
     _gather_coded_serial(local[lo:hi], beams, codes, lut, rows, cols, sums[lo:hi])
+    if prior.shape[0] > 0:
+        _log_weight_terms(lo, hi, prior, sums, amcl, temperature, log_w)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -267,9 +284,10 @@ _COMPUTING, _COPYING, _COPIED, _TAKEN, _OWN = 0, 1, 2, 3, 4
 
 
 @nb.njit(cache=True, nogil=True)
-def _predict_score_blocks(state, status, helper, h_new, h_local, h_sums, poses, noise, rot1,
-                          trans, rot2, s1, st, s2, ox, oy, yaw, c, s, rotate, resolution, beams,
-                          codes, lut, rows, cols, new, local, sums):
+def _predict_score_blocks(state, status, helper, h_new, h_local, h_sums, h_log_w, poses, noise,
+                          rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s, rotate, resolution,
+                          beams, codes, lut, rows, cols, new, local, sums, prior, amcl,
+                          temperature, log_w):
     """Claim blocks of :data:`BLOCK_PARTICLES` particles from a counter shared by the two
     threads and run :func:`_predict_score_range` on each.
 
@@ -290,13 +308,14 @@ def _predict_score_blocks(state, status, helper, h_new, h_local, h_sums, poses, 
         if not helper:
             _predict_score_range(lo, hi, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy,
                                  yaw, c, s, rotate, resolution, beams, codes, lut, rows, cols,
-                                 new, local, sums)
+                                 new, local, sums, prior, amcl, temperature, log_w)
             status[b] = _OWN
             continue
         m = hi - lo
         _predict_score_range(0, m, poses[lo:hi], noise[:, lo:hi], rot1, trans, rot2, s1, st,
                              s2, ox, oy, yaw, c, s, rotate, resolution, beams, codes, lut, rows,
-                             cols, h_new, h_local, h_sums)
+                             cols, h_new, h_local, h_sums, prior[lo:hi], amcl, temperature,
+                             h_log_w)
         if _compare_swap(status, b, _COMPUTING, _COPYING) == _COMPUTING:
             for i in range(m):
                 new[lo + i, 0] = h_new[i, 0]
@@ -306,6 +325,9 @@ def _predict_score_blocks(state, status, helper, h_new, h_local, h_sums, poses, 
                 local[lo + i, 1] = h_local[i, 1]
                 local[lo + i, 2] = h_local[i, 2]
                 sums[lo + i] = h_sums[i]
+            if prior.shape[0] > 0:
+                for i in range(m):
+                    log_w[lo + i] = h_log_w[i]
             _store(status, b, _COPIED)
     if helper:
         return True
@@ -319,7 +341,8 @@ def _predict_score_blocks(state, status, helper, h_new, h_local, h_sums, poses, 
             lo = b * BLOCK_PARTICLES
             _predict_score_range(lo, min(lo + BLOCK_PARTICLES, n), poses, noise, rot1, trans,
                                  rot2, s1, st, s2, ox, oy, yaw, c, s, rotate, resolution, beams,
-                                 codes, lut, rows, cols, new, local, sums)
+                                 codes, lut, rows, cols, new, local, sums, prior, amcl,
+                                 temperature, log_w)
             continue
         while _load(status, b) != _COPIED:  # a copy of 64 particles in progress
             if _load(state, 1) != 0:
@@ -370,6 +393,7 @@ class _Helper:
         self._new = np.empty((BLOCK_PARTICLES, 3))  # the helper's own block arrays
         self._local = np.empty((BLOCK_PARTICLES, 3))
         self._sums = np.empty(BLOCK_PARTICLES)
+        self._log_w = np.empty(BLOCK_PARTICLES)
         threading.Thread(target=self._run, name="lmplace-step", daemon=True).start()
 
     def _run(self) -> None:
@@ -378,7 +402,7 @@ class _Helper:
             state, status, args = self._jobs.get()
             try:
                 _predict_score_blocks(state, status, True, self._new, self._local, self._sums,
-                                      *args)
+                                      self._log_w, *args)
             except BaseException as exc:  # noqa: BLE001 -- the caller raises it
                 self.error = exc
                 state[1] = 1
@@ -422,35 +446,50 @@ def _predict_score_shared(args: tuple) -> None:
     status = np.zeros((n + BLOCK_PARTICLES - 1) // BLOCK_PARTICLES, np.int64)
     helper.submit(state, status, args)
     if not _predict_score_blocks(state, status, False, _NO_BLOCK[0], _NO_BLOCK[0],
-                                 _NO_BLOCK[1], *args):
+                                 _NO_BLOCK[1], _NO_BLOCK[1], *args):
         error, helper.error = helper.error, None
         raise RuntimeError("the filter step's helper thread failed") from error
 
 
+_NO_PRIOR = np.empty(0)
+
+
 def predict_and_score(rng: np.random.Generator, poses: np.ndarray, parts: tuple[float, ...],
-                      frame: tuple, beams: BeamBatch, table: TermTable,
-                      buffers: StepBuffers) -> tuple[np.ndarray, np.ndarray]:
+                      frame: tuple, beams: BeamBatch, table: TermTable, buffers: StepBuffers,
+                      correction: tuple | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Move ``poses`` ``(P, 3)`` (C-contiguous float64) by the differential motion ``parts``
     (``rot1, trans, rot2, s_rot1, s_trans, s_rot2``) with normals from ``rng``, then sum the
     tabulated values of ``beams`` from the moved poses.
 
     ``frame`` is the raster's ``(origin_x, origin_y, yaw, cos_yaw, sin_yaw, rotate,
-    resolution)`` as :func:`lmplace.sensing._kernels.local_poses` passes it. Returns the new
-    poses (a fresh array) and the sums (``buffers.sums``, overwritten by the next step).
-    From :data:`PARALLEL_MIN_PARTICLES` particles the motion and the sums run on two threads.
+    resolution)`` as :func:`lmplace.sensing._kernels.local_poses` passes it. ``correction``
+    ``(prior, combination, temperature)``: also the unnormalized log-weights ``prior + ll``
+    (:func:`normalize` finishes them). Returns the new poses (a fresh array), the sums
+    (``buffers.sums``, overwritten by the next step) and the log-weights (a fresh array; None
+    without ``correction``). From :data:`PARALLEL_MIN_PARTICLES` particles the work after
+    the normals runs on two threads.
     """
     n = poses.shape[0]
     buffers.ensure(n)
     noise = bulk_standard_normal(rng, (3, n), buffers.noise)
     coded = coded_table(table)
     new = np.empty((n, 3))
+    if correction is None:
+        prior, amcl, temperature, log_w = _NO_PRIOR, False, 1.0, _NO_PRIOR
+    else:
+        prior = np.ascontiguousarray(correction[0], dtype=np.float64)
+        if prior.shape != (n,):
+            raise ValueError(f"prior log-weights must have shape ({n},), got {prior.shape}")
+        amcl, temperature = correction[1] == "amcl", float(correction[2])
+        log_w = np.empty(n)
     args = (poses, noise, *parts, *frame, beams, coded.codes, coded.lut, table.rows,
-            table.cols, new, buffers.local, buffers.sums)
+            table.cols, new, buffers.local, buffers.sums, prior, amcl, temperature, log_w)
     if use_threads(n):
         _predict_score_shared(args)
     else:
         _predict_score_range(0, n, *args)
-    return new, buffers.sums
+    return new, buffers.sums, (None if correction is None else log_w)
 
 
 # -- the correction and the systematic resampling, compiled (the common configuration) ----------
@@ -539,19 +578,13 @@ def pairwise_sum(a: np.ndarray) -> float:
 
 
 @nb.njit(cache=True, nogil=True)
-def _weigh(prior, sums, amcl, temperature, log_w, w, scratch):
-    """:meth:`MonteCarloLocalizer._weigh`'s arithmetic up to the resampling decision: the
-    scan log-likelihoods (``log1p`` of the sums for the AMCL combination, divided by a
-    temperature other than 1), the new log-weights ``prior + ll`` normalized by
-    :func:`lmplace.localization.mcl.logsumexp`'s algorithm, the weights and ``N_eff``.
-    Returns ``(ok, n_eff)``; ``ok`` is False (nothing to trust in the outputs) when the
-    normalizer is not finite or an input is NaN: the caller then takes the Python path."""
-    n = prior.shape[0]
-    for i in range(n):
-        ll = math.log1p(sums[i]) if amcl else sums[i]
-        if temperature != 1.0:
-            ll = ll / temperature
-        log_w[i] = prior[i] + ll
+def _normalize(log_w, w, scratch):
+    """Unnormalized log-weights ``log_w`` normalized in place by
+    :func:`lmplace.localization.mcl.logsumexp`'s algorithm, the weights into ``w`` and
+    ``N_eff``. Returns ``(ok, n_eff)``; ``ok`` is False (nothing to trust in the outputs)
+    when the normalizer is not finite or a log-weight is NaN: the caller then takes the
+    Python path."""
+    n = log_w.shape[0]
     a_max = log_w[0]
     for i in range(1, n):
         v = log_w[i]
@@ -581,6 +614,14 @@ def _weigh(prior, sums, amcl, temperature, log_w, w, scratch):
     return True, 1.0 / _pairwise_sum(scratch, 0, n)
 
 
+@nb.njit(cache=True, nogil=True)
+def _weigh(prior, sums, amcl, temperature, log_w, w, scratch):
+    """:meth:`MonteCarloLocalizer._weigh`'s arithmetic up to the resampling decision:
+    :func:`_log_weight_terms` then :func:`_normalize`."""
+    _log_weight_terms(0, prior.shape[0], prior, sums, amcl, temperature, log_w)
+    return _normalize(log_w, w, scratch)
+
+
 def weigh(prior: np.ndarray, sums: np.ndarray, combination: str, temperature: float,
           buffers: StepBuffers) -> tuple[np.ndarray, np.ndarray, float] | None:
     """The compiled correction of the beam ``sums``: ``(log_w, w, n_eff)`` (fresh arrays; the
@@ -593,6 +634,18 @@ def weigh(prior: np.ndarray, sums: np.ndarray, combination: str, temperature: fl
         buffers.scratch = np.empty(n)
     ok, n_eff = _weigh(prior, sums, combination == "amcl", float(temperature), log_w, w,
                        buffers.scratch)
+    return (log_w, w, float(n_eff)) if ok else None
+
+
+def normalize(log_w: np.ndarray, buffers: StepBuffers
+              ) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """:func:`weigh` of log-weights that :func:`predict_and_score` left unnormalized
+    (normalized in place): ``(log_w, w, n_eff)`` or None as :func:`weigh`."""
+    n = log_w.shape[0]
+    w = np.empty(n)
+    if buffers.scratch.shape[0] != n:
+        buffers.scratch = np.empty(n)
+    ok, n_eff = _normalize(log_w, w, buffers.scratch)
     return (log_w, w, float(n_eff)) if ok else None
 
 

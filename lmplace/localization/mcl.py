@@ -615,9 +615,12 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
         if not valid.all():
             ranges, bearings, flags = ranges[valid], bearings[valid], flags[valid]
         beams = beam_batch(ev.raster, ev.table, ranges, bearings, flags)
-        self._particles, sums = predict_and_score(self._rng, poses, parts, self._frame, beams,
-                                                  ev.table, self._buffers)
-        if not (self._compiled_correction() and self._correct_compiled(sums)):
+        compiled = self._compiled_correction()
+        correction = (self._log_w, ev.combination, self.temperature) if compiled else None
+        self._particles, sums, log_w = predict_and_score(self._rng, poses, parts, self._frame,
+                                                         beams, ev.table, self._buffers,
+                                                         correction)
+        if not (compiled and self._correct_compiled(sums, log_w)):
             self._weigh(combine(sums, ev.combination))
 
     def _compiled_correction(self) -> bool:
@@ -636,16 +639,17 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
             self._compiled_ok = ok
         return ok
 
-    def _correct_compiled(self, sums: np.ndarray) -> bool:
+    def _correct_compiled(self, sums: np.ndarray, log_w: np.ndarray | None = None) -> bool:
         """:meth:`_weigh` of the beam ``sums`` then :meth:`resample`, compiled: the same
         log-weights, weights, ``N_eff``, draws and particles bit for bit
-        (``tests/localization/test_compiled_step.py``). False when the normalizer is not
-        finite (nothing changed: :meth:`_weigh` then handles it)."""
-        from lmplace.localization._step import systematic_take, weigh
+        (``tests/localization/test_compiled_step.py``). ``log_w``: the unnormalized
+        log-weights of these sums, already computed by the fused step. False when the
+        normalizer is not finite (nothing changed: :meth:`_weigh` then handles it)."""
+        from lmplace.localization._step import normalize, systematic_take, weigh
         from lmplace.localization.resample import legacy_uniforms
 
-        out = weigh(self._log_w, sums, self.evaluator.combination, self.temperature,
-                    self._buffers)
+        out = (weigh(self._log_w, sums, self.evaluator.combination, self.temperature,
+                     self._buffers) if log_w is None else normalize(log_w, self._buffers))
         if out is None:
             return False
         log_w, w, n_eff = out

@@ -398,11 +398,16 @@ def _block_inputs(n, seed=11):
     head = (poses, noise, 0.1, 0.5, -0.2, 0.02, 0.03, 0.02, -1.0, 2.0, 0.3, c, s, True, 0.1,
             beams, coded.codes, coded.lut, table.rows, table.cols)
 
-    def outputs():
-        return np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
+    prior = np.log(rng.dirichlet(np.ones(n)))
 
-    serial = outputs()
-    _step._predict_score_range(0, n, *head, *serial)
+    def outputs():
+        """new poses, raster-frame poses, sums, log-weights; then the kernel's last arguments"""
+        out = np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n)
+        return out, (*out[:3], prior, False, 2.0, out[3])
+
+    serial, tail = outputs()
+    _step._predict_score_range(0, n, *head, *tail)
+    np.testing.assert_array_equal(serial[3], prior + serial[2] / 2.0)  # the Python correction
     return head, outputs, serial
 
 
@@ -416,17 +421,17 @@ def test_blocks_shared_with_the_helper_give_the_serial_bits():
     n = (n_blocks - 1) * _step.BLOCK_PARTICLES + 17
     head, outputs, serial = _block_inputs(n)
     h = (np.empty((_step.BLOCK_PARTICLES, 3)), np.empty((_step.BLOCK_PARTICLES, 3)),
-         np.empty(_step.BLOCK_PARTICLES))
+         np.empty(_step.BLOCK_PARTICLES), np.empty(_step.BLOCK_PARTICLES))
     for finished, claimed in ((0, 0), (4, 4), (11, 11), (6, 8), (0, 3)):
-        out = outputs()
+        out, tail = outputs()
         state = np.zeros(2, np.int64)
         status = np.zeros(n_blocks, np.int64)
         # the helper alone on the first blocks (its counter stops there), into its own arrays
         assert _step._predict_score_blocks(np.zeros(2, np.int64), status[:finished], True, *h,
-                                           *head, *out)
+                                           *head, *tail)
         assert (status[:finished] == _step._COPIED).all()
         state[0] = claimed  # blocks finished..claimed-1: claimed, never computed
-        assert _step._predict_score_blocks(state, status, False, *h, *head, *out)
+        assert _step._predict_score_blocks(state, status, False, *h, *head, *tail)
         for a, b in zip(out, serial, strict=True):
             np.testing.assert_array_equal(a, b)
         assert (status[finished:claimed] == _step._TAKEN).all()
@@ -440,14 +445,15 @@ def test_a_helper_block_the_caller_took_over_is_not_copied():
     n = 3 * _step.BLOCK_PARTICLES
     head, outputs, serial = _block_inputs(n, seed=4)
     h = (np.empty((_step.BLOCK_PARTICLES, 3)), np.empty((_step.BLOCK_PARTICLES, 3)),
-         np.empty(_step.BLOCK_PARTICLES))
-    out = outputs()
+         np.empty(_step.BLOCK_PARTICLES), np.empty(_step.BLOCK_PARTICLES))
+    out, tail = outputs()
     for a in out:
         a.fill(-7.0)
     status = np.full(3, _step._TAKEN, np.int64)
-    assert _step._predict_score_blocks(np.zeros(2, np.int64), status, True, *h, *head, *out)
+    assert _step._predict_score_blocks(np.zeros(2, np.int64), status, True, *h, *head, *tail)
     assert all((a == -7.0).all() for a in out) and (status == _step._TAKEN).all()
     np.testing.assert_array_equal(h[2], serial[2][-_step.BLOCK_PARTICLES:])
+    np.testing.assert_array_equal(h[3], serial[3][-_step.BLOCK_PARTICLES:])
 
 
 @pytest.mark.skipif(numba.get_num_threads() < 2, reason="needs two numba threads")
