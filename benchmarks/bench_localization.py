@@ -57,12 +57,14 @@ def _cpu_and_best(fns: dict, repeat: int) -> dict:
 
 
 def _fused_rows(m, sensor, tr, scan, quick: bool) -> list[dict]:
-    """The whole step at 10,000 and 2,000 particles: the fused step of this version (serial
-    scorer below ``PARALLEL_MIN_POSES`` particles) against the unfused compiled step with the
-    parallel scorer at every count (the step before the fusion), taking turns; equal bit for
-    bit (checked)."""
+    """The whole step at 10,000 and 2,000 particles: the fused step of this version (one thread
+    below ``_step.PARALLEL_MIN_PARTICLES`` particles, else sharing blocks with the helper
+    thread; and each of the two forced) against the unfused compiled step with the parallel
+    scorer at every count (the step before the fusion), taking turns; equal bit for bit
+    (checked). Then the step's phases."""
     import os
 
+    from lmplace.localization import _step as S
     from lmplace.localization.mcl import MonteCarloLocalizer
     from lmplace.sensing import _kernels as K
 
@@ -78,23 +80,24 @@ def _fused_rows(m, sensor, tr, scan, quick: bool) -> list[dict]:
             filt.init_global(n, np.random.default_rng(0))
             if start is None:
                 start = filt.particles.copy()
-        limit = K.PARALLEL_MIN_POSES
+        limits = K.PARALLEL_MIN_POSES, S.PARALLEL_MIN_PARTICLES
 
-        def run(name, parallel_at=None, filters=filters, start=start, limit=limit):
+        def run(name, parallel_at=None, filters=filters, start=start, limits=limits):
             filt = filters[name]
 
             def step():
                 if parallel_at is not None:
-                    K.PARALLEL_MIN_POSES = parallel_at
+                    K.PARALLEL_MIN_POSES = S.PARALLEL_MIN_PARTICLES = parallel_at
                 try:
                     filt.init_particles(start, np.random.default_rng(1))
                     filt.step(tr.odometry[1], scan)
                 finally:
-                    K.PARALLEL_MIN_POSES = limit
+                    K.PARALLEL_MIN_POSES, S.PARALLEL_MIN_PARTICLES = limits
             return step
 
         fns = {"fused": run("fused"), "unfused, parallel scorer": run("unfused", 0),
-               "fused, serial scorer": run("fused", 10**9)}
+               "fused, one thread": run("fused", 10**9),
+               "fused, with the helper thread": run("fused", 0)}
         a, b = filters["fused"], filters["unfused"]
         fns["fused"]()
         fns["unfused, parallel scorer"]()
@@ -108,7 +111,71 @@ def _fused_rows(m, sensor, tr, scan, quick: bool) -> list[dict]:
                          "ms": wall * 1e3, "ns/(particle*beam)": wall / (n * 61) * 1e9,
                          "speedup": ref / wall, "cpu ms": cpu * 1e3, "load": load})
         rows.extend(_part_rows(a, tr, scan, start, n, quick, load))
+        rows.extend(_phase_rows(a, tr, scan, start, n, quick, load))
     return rows
+
+
+def _phase_rows(filt, tr, scan, start, n, quick, load) -> list[dict]:
+    """The one-thread fused step by phase, each timed alone (best wall and mean CPU, taking
+    turns): beam selection and set-up, motion increment, normals, motion with the raster
+    frame, the beam sums (lookup and add), the log-weight terms, the normalization, the
+    resampling draw and gather; and the hand-off to the helper thread (a step of no
+    particles' blocks: queue, wake, claim)."""
+    from lmplace.localization import _step as S
+    from lmplace.localization._normals import bulk_standard_normal
+    from lmplace.localization.resample import legacy_uniforms
+    from lmplace.sensing import _kernels as K
+
+    ev, table = filt.evaluator, filt.evaluator.table
+    idx = filt.select_beams(scan)
+    r, b, lm = scan.ranges[idx], scan.bearings_rad[idx], scan.landmark[idx]
+    beams = K.beam_batch(ev.raster, table, r, b, lm)
+    coded = S.coded_table(table)
+    parts = S.thrun_parts(tr.odometry[1], filt.alphas)
+    buf = S.StepBuffers()
+    buf.ensure(n)
+    rng = np.random.default_rng(3)
+    noise = bulk_standard_normal(rng, (3, n), buf.noise)
+    new = np.empty((n, 3))
+    S._move_local(start, noise, *parts, *filt._frame, new, buf.local)
+    S._gather_coded_serial(buf.local, beams, coded.codes, coded.lut, table.rows, table.cols,
+                           buf.sums)
+    prior = np.full(n, -np.log(n))
+    log_w, w = np.empty(n), np.empty(n)
+    amcl = ev.combination == "amcl"
+    S._log_weight_terms(0, n, prior, buf.sums, amcl, 1.0, log_w)
+    terms = log_w.copy()
+    ok, _ = S._normalize(log_w, w, buf.scratch)
+    if not ok:
+        raise AssertionError("an impossible scan in the benchmark")
+    empty = np.empty((0, 3))
+    no_blocks = (empty, np.empty((3, 0)), *parts, *filt._frame, beams, coded.codes, coded.lut,
+                 table.rows, table.cols, np.empty((0, 3)), np.empty((0, 3)), np.empty(0),
+                 np.empty(0), amcl, 1.0, np.empty(0))
+
+    def normalize():
+        log_w[:] = terms
+        S._normalize(log_w, w, buf.scratch)
+
+    fns = {"beam selection and set-up": lambda: K.beam_batch(
+               ev.raster, table, scan.ranges[filt.select_beams(scan)], b, lm),
+           "motion increment (thrun_parts)": lambda: S.thrun_parts(tr.odometry[1],
+                                                                   filt.alphas),
+           "normals (3 x P)": lambda: bulk_standard_normal(rng, (3, n), buf.noise),
+           "motion and raster frame": lambda: S._move_local(start, noise, *parts, *filt._frame,
+                                                            new, buf.local),
+           "beam sums (lookup and add)": lambda: S._gather_coded_serial(
+               buf.local, beams, coded.codes, coded.lut, table.rows, table.cols, buf.sums),
+           "log-weight terms": lambda: S._log_weight_terms(0, n, prior, buf.sums, amcl, 1.0,
+                                                           log_w),
+           "normalization, weights, N_eff": normalize,
+           "resampling draw and gather": lambda: S.systematic_take(
+               new, w, legacy_uniforms(int(rng.integers(2**32))), buf),
+           "hand-off to the helper (no blocks)": lambda: S._predict_score_shared(no_blocks)}
+    times = _cpu_and_best(fns, 3 if quick else 60)
+    return [{"what": f"  phase: {what}", "particles": n, "beams": len(idx), "ms": wall * 1e3,
+             "ns/(particle*beam)": float("nan"), "speedup": float("nan"), "cpu ms": cpu * 1e3,
+             "load": load} for what, (wall, cpu) in times.items()]
 
 
 def _part_rows(filt, tr, scan, start, n, quick, load) -> list[dict]:

@@ -3,7 +3,7 @@
 :meth:`lmplace.localization.mcl.MonteCarloLocalizer.step` with odometry and a scan, a
 differential motion model (Thrun's, nav2's or ROS 1's) and the likelihood-field sensor on
 distance rasters runs :func:`predict_and_score` instead of ``predict`` then ``correct``'s
-scoring, and (systematic resampler, no KLD sampling, no recovery) :func:`weigh` and
+scoring, and (systematic resampler, no KLD sampling, no recovery) :func:`normalize` and
 :func:`systematic_take` instead of ``_weigh``/``resample``:
 
 - the ``(3, P)`` normals come from a block of the Generator's raw words
@@ -13,10 +13,14 @@ scoring, and (systematic resampler, no KLD sampling, no recovery) :func:`weigh` 
   :func:`lmplace.sensing._kernels._local_poses`);
 - the beam sums read the table through ``uint16`` codes of its distinct values
   (:class:`CodedTable`, ``lut[codes[i]] == values[i]`` bit for bit, a quarter of the bytes)
-  with the arithmetic of :func:`lmplace.sensing._kernels._pose_sum`; on the calling thread
-  below :data:`~lmplace.sensing._kernels.PARALLEL_MIN_POSES` particles, else on two Python
-  threads summing halves with the same serial kernel (numba's OpenMP workers spin between
-  regions and, on a loaded machine, take the cores the step waits for);
+  with the arithmetic of :func:`lmplace.sensing._kernels._pose_sum`, and the unnormalized
+  log-weights ``prior + ll`` follow in the same pass (:func:`_predict_score_range`);
+- from :data:`PARALLEL_MIN_PARTICLES` particles that pass is shared with one helper thread in
+  blocks of :data:`BLOCK_PARTICLES` claimed through an atomic counter
+  (:func:`_predict_score_blocks`): the calling thread never waits for a helper that the
+  machine does not run (it takes over a block the helper claimed and did not finish), and the
+  helper sleeps between steps at nice 19 (no spinning, and it does not take the caller's
+  core when it wakes);
 - the correction and the resampling are compiled: ``logsumexp`` by scipy's algorithm, the sums
   in numpy's pairwise order (:func:`pairwise_sum`), the resampler's draw and ``cumsum``.
 
@@ -353,7 +357,7 @@ def _predict_score_blocks(state, status, helper, h_new, h_local, h_sums, h_log_w
 #: From this many particles the fused step shares its motion and beam sums with a helper
 #: thread (when numba is allowed more than one thread). The split does not change a bit of
 #: the results, only the time (docs/localization.md, "Speed").
-PARALLEL_MIN_PARTICLES = 1000
+PARALLEL_MIN_PARTICLES = 5000
 
 
 def use_threads(n: int) -> bool:
