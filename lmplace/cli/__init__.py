@@ -32,8 +32,11 @@ def _make_root_app() -> typer.Typer:
     """The root app with its ``--version`` and ``--quiet`` options, no commands yet."""
     import typer
 
+    from lmplace.cli._help import group_class
+
     root = typer.Typer(
         name="lmplace",
+        cls=group_class(),
         help="Place artificial landmarks so Monte Carlo localization stops confusing "
         "look-alike places, and measure the gain.",
         no_args_is_help=True,
@@ -84,23 +87,56 @@ def __getattr__(name: str) -> Any:
 CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"]}
 
 
+#: The core commands by name, in the help's order, each the module whose ``app`` adds it;
+#: ``maps`` and ``study`` are groups that plugins extend (``"maps convert"``).
+CORE_COMMANDS = {"plugins": "plugins", "maps": "maps", "uniqueness": "uniqueness",
+                 "place": "place", "localize": "localize", "sheet": "sheet", "check": "check",
+                 "study": "study", "explore": "explore"}
+_GROUPS = ("maps", "study")
+
+
+def _command_app(name: str) -> typer.Typer:
+    import importlib
+
+    return importlib.import_module(f"lmplace.cli.{CORE_COMMANDS[name]}").app
+
+
 def _assemble() -> None:
-    from lmplace.cli import check, localize, maps, place, plugins, sheet, study, uniqueness
+    from lmplace.cli._help import group_class
 
     app = _root()
     app.info.context_settings = {**(app.info.context_settings or {}), **CONTEXT_SETTINGS}
-    groups = {"maps": maps.app, "study": study.app}
-    app.add_typer(plugins.app)
-    app.add_typer(maps.app, name="maps")
-    app.add_typer(uniqueness.app)
-    app.add_typer(place.app)
-    app.add_typer(localize.app)
-    app.add_typer(sheet.app)
-    app.add_typer(check.app)
-    app.add_typer(study.app, name="study")
-    app.add_typer(__import__("lmplace.cli.explore", fromlist=["app"]).app)
+    groups = {}
+    for name in CORE_COMMANDS:
+        sub = _command_app(name)
+        if name in _GROUPS:
+            groups[name] = sub
+            app.add_typer(sub, name=name, cls=group_class())
+        else:
+            app.add_typer(sub)
     _add_plugin_commands(groups)
     _add_quiet_option(app)
+
+
+_single_apps: dict[str, typer.Typer] = {}
+
+
+def _app_for(args: list[str]) -> typer.Typer:
+    """The app that runs ``args``: for a core command that is not a group (``lmplace place
+    ...``, ``lmplace uniqueness -h``) a root app holding that command alone, so neither the
+    other commands' modules nor the plugins are imported before the command needs them; else
+    the whole app (:func:`get_app`). The root options and the command's own are the same in
+    both (docs/design.md, section 7, start-up)."""
+    name = next((a for a in args if not a.startswith("-")), None)
+    if name not in CORE_COMMANDS or name in _GROUPS or _assembled:
+        return get_app()
+    if name not in _single_apps:
+        app = _make_root_app()
+        app.info.context_settings = {**(app.info.context_settings or {}), **CONTEXT_SETTINGS}
+        app.add_typer(_command_app(name))
+        _add_quiet_option(app)
+        _single_apps[name] = app
+    return _single_apps[name]
 
 
 def _add_plugin_commands(groups: dict[str, typer.Typer]) -> None:
@@ -124,6 +160,10 @@ def _add_plugin_commands(groups: dict[str, typer.Typer]) -> None:
                     f"{', '.join(groups)} and a command function")
             groups[group].command(command.strip(), help=entry.summary or None)(entry.factory)
             continue
+        if group in CORE_COMMANDS:
+            raise LmplaceError(
+                f"plugin {entry.plugin} ({entry.distribution}) registered command "
+                f"{entry.name!r}: that name is a core command; choose another")
         sub = entry.factory if isinstance(entry.factory, typer.Typer) else entry.factory()
         _root().add_typer(sub, name=entry.name, help=entry.summary or None)
 
@@ -229,10 +269,14 @@ def main(argv: list[str] | None = None) -> int:
     from lmplace.errors import Interrupted, caused_by_interrupt, shorten
 
     click_error, click_abort, click_exit = _click_exceptions()
+    if not args or "-h" in args or "--help" in args:
+        from lmplace.cli._help import load_rich_utils
+
+        load_rich_utils()
     previous_term = _install_sigterm()
     warnings.showwarning = _show_warning
     try:
-        status = get_app()(args=argv, prog_name="lmplace", standalone_mode=False)
+        status = _app_for(args)(args=argv, prog_name="lmplace", standalone_mode=False)
     except click_exit as exc:
         status = exc.exit_code
     except (click_abort, KeyboardInterrupt):

@@ -156,3 +156,80 @@ def test_the_cache_scan_sees_an_uncached_kernel():
               "@numba.njit(parallel=True)\ndef c(x):\n    return x\n"
               "d = numba.njit(cache=False)(a.py_func)\n")
     assert _uncached_compilations(source) == [6, 9, 12]
+
+
+#: Help pages that skip imports: rich.markdown (markdown-it), rich.traceback (attrs) and
+#: pydantic are never needed to draw one; a core command's page needs no plugin and no other
+#: command's module (lmplace.cli._help, lmplace.cli._app_for).
+HELP_SKIPS = ("markdown_it", "attr", "pydantic")
+
+
+@pytest.mark.parametrize("args", [["-h"], ["place", "-h"], ["uniqueness", "-h"],
+                                  ["maps", "-h"], ["maps", "make", "-h"], ["study", "run", "-h"]],
+                         ids=" ".join)
+def test_help_imports_neither_markdown_nor_tracebacks_nor_pydantic(args):
+    loaded = _top_level_modules(args)
+    assert not set(HELP_SKIPS) & loaded, sorted(set(HELP_SKIPS) & loaded)
+
+
+@pytest.mark.parametrize("command", ["place", "uniqueness", "localize", "check"])
+def test_a_core_commands_help_loads_that_command_alone(command):
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    probe = PROBE.replace("print(json.dumps(sorted({name.partition",
+                          "print(json.dumps(sorted({name for name in sys.modules}))) #")
+    proc = subprocess.run([sys.executable, "-c", probe, json.dumps([command, "-h"])], env=env,
+                          capture_output=True, text=True, check=True)
+    loaded = set(json.loads(proc.stdout.strip().splitlines()[-1]))
+    cli_modules = {m for m in loaded if m.startswith("lmplace.cli.") and not m.startswith(
+        "lmplace.cli._")}
+    assert cli_modules == {f"lmplace.cli.{command}"}
+    assert "pluggy" not in loaded and "importlib.metadata" not in loaded
+
+
+#: The same page drawn the ordinary way: Typer's rich_utils with the real rich modules and
+#: the whole app (every command, the plugins) built first.
+FULL_HELP_PROBE = """
+import contextlib, io, json, sys
+import typer.rich_utils
+import lmplace.cli
+lmplace.cli.get_app()
+with contextlib.redirect_stdout(io.StringIO()) as out:
+    status = lmplace.cli.main(json.loads(sys.argv[1]))
+assert "markdown_it" in sys.modules
+sys.stdout.write(json.dumps([status, out.getvalue()]))
+"""
+
+
+@pytest.mark.parametrize("args", [["-h"], [], ["place", "-h"], ["uniqueness", "--help"],
+                                  ["-q", "localize", "-h"], ["maps", "-h"],
+                                  ["maps", "make", "-h"], ["study", "run", "-h"]],
+                         ids=lambda a: " ".join(a) or "no-args")
+def test_the_quick_help_is_the_same_text(args):
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), "COLUMNS": "100"}
+    quick = subprocess.run([sys.executable, "-m", "lmplace", *args], env=env,
+                           capture_output=True, text=True, check=False)
+    full = subprocess.run([sys.executable, "-c", FULL_HELP_PROBE, json.dumps(args)], env=env,
+                          capture_output=True, text=True, check=True)
+    status, text = json.loads(full.stdout)
+    assert quick.returncode == status == (2 if not args else 0)  # no args: help, exit 2
+    assert "╭─ Options" in text
+    assert quick.stdout == text
+
+
+def test_the_deferred_rich_classes_are_the_real_ones():
+    probe = """
+import sys
+from lmplace.cli._help import load_rich_utils
+load_rich_utils()
+import typer.rich_utils as ru
+assert "rich.markdown" not in sys.modules and "rich.traceback" not in sys.modules
+md = ru.Markdown("*x*")
+import rich.markdown, rich.traceback
+assert type(md) is rich.markdown.Markdown
+assert ru.Traceback.from_exception.__func__ is rich.traceback.Traceback.from_exception.__func__
+print("ok")
+"""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True,
+                          text=True, check=False)
+    assert proc.stdout.strip() == "ok", proc.stderr
