@@ -1,8 +1,9 @@
 """The command line: start-up, numba's cache, and the outputs on a 20,000-state floor.
 
-* start-up: ``lmplace --version`` and ``-h`` (and two commands' ``-h``) in fresh processes,
+* start-up: ``lmplace --version`` and ``-h`` (and three commands' ``-h``) in fresh processes,
   best and median of several runs, with ``python -c pass`` and ``import typer`` for scale
-  (targets: under 0.3 s); the heavy libraries each one imported (none expected).
+  (targets: under 0.3 s); the heavy libraries each one imported (none expected); and the
+  parts of ``-h`` and ``place -h`` (Typer, its help renderer, the app, the page).
 * numba cache: a tiny ``lmplace uniqueness``, ``place`` and ``localize`` run twice in fresh
   processes against an empty ``NUMBA_CACHE_DIR``; the kernels compiled by each run (the second
   must compile nothing: every kernel has ``cache=True``).
@@ -38,7 +39,7 @@ TITLE = "CLI: start-up, numba cache, outputs on a 20k-state floor"
 ROOT = Path(__file__).resolve().parents[1]
 HEAVY = ("numba", "matplotlib", "scipy", "dask", "distributed", "rosbags", "open3d", "numpy")
 #: What ``--version`` answers without (the help needs them).
-UI = ("typer", "rich", "pluggy")
+UI = ("typer", "rich", "pluggy", "pydantic")
 
 MODULES_PROBE = """
 import contextlib, io, json, sys
@@ -87,6 +88,57 @@ def _wall(argv: list[str], repeat: int, env: dict | None = None
     return times, cpu
 
 
+#: What ``lmplace -h`` / ``lmplace place -h`` spend, in this process (CPU seconds): Typer's
+#: import, its help renderer (``typer.rich_utils``, without ``rich.markdown`` and
+#: ``rich.traceback``: lmplace.cli._help), the app (the command modules; for ``-h`` the
+#: plugins' entry points too) and drawing the page; prints one JSON object.
+HELP_PHASES_PROBE = """
+import contextlib, io, json, sys, time
+args = json.loads(sys.argv[1])
+c = time.process_time()
+parts = {}
+def lap(label):
+    global c
+    now = time.process_time()
+    parts[label] = now - c
+    c = now
+import typer, typer.main
+lap("import typer")
+from lmplace.cli._help import load_rich_utils
+load_rich_utils()
+lap("typer.rich_utils")
+import lmplace.cli as cli
+cli._app_for(args)
+lap("the app (command modules, plugins)")
+with contextlib.redirect_stdout(io.StringIO()):
+    assert cli.main(args) == 0
+lap("the page (click command, parse, draw)")
+parts["process (with the interpreter)"] = time.process_time()
+print(json.dumps(parts))
+"""
+
+
+def _help_phases(repeat: int) -> list[dict]:
+    """The parts of ``lmplace -h`` and ``lmplace place -h`` (best run of ``repeat``, by CPU),
+    bytecode cached."""
+    cache = tempfile.TemporaryDirectory()
+    env = {k: v for k, v in _env(PYTHONPYCACHEPREFIX=cache.name).items()
+           if k != "PYTHONDONTWRITEBYTECODE"}
+    rows = []
+    for args in (["-h"], ["place", "-h"]):
+        argv = [sys.executable, "-c", HELP_PHASES_PROBE, json.dumps(args)]
+        runs = [json.loads(subprocess.run(argv, env=env, capture_output=True, text=True,
+                                          check=True).stdout.strip().splitlines()[-1])
+                for _ in range(repeat + 1)][1:]  # the first writes the bytecode
+        best = min(runs, key=lambda r: r["process (with the interpreter)"])
+        for part, cpu in best.items():
+            rows.append({"what": f"  lmplace {' '.join(args)}: {part}", "best_s": "",
+                         "median_s": "", "cpu_s": cpu, "runs": repeat,
+                         "detail": "CPU seconds, in-process timers, best run"})
+    cache.cleanup()
+    return rows
+
+
 def _start_up(repeat: int) -> list[dict]:
     py = sys.executable
     cases = [("python -c pass", [py, "-c", "pass"], None),
@@ -95,7 +147,8 @@ def _start_up(repeat: int) -> list[dict]:
              ("lmplace -h", [py, "-m", "lmplace", "-h"], ["-h"]),
              ("lmplace uniqueness -h", [py, "-m", "lmplace", "uniqueness", "-h"],
               ["uniqueness", "-h"]),
-             ("lmplace place -h", [py, "-m", "lmplace", "place", "-h"], ["place", "-h"])]
+             ("lmplace place -h", [py, "-m", "lmplace", "place", "-h"], ["place", "-h"]),
+             ("lmplace maps -h", [py, "-m", "lmplace", "maps", "-h"], ["maps", "-h"])]
     # as installed: bytecode cached (in a temporary prefix, even under PYTHONDONTWRITEBYTECODE)
     cache = tempfile.TemporaryDirectory()
     env = {k: v for k, v in _env(PYTHONPYCACHEPREFIX=cache.name).items()
@@ -110,7 +163,8 @@ def _start_up(repeat: int) -> list[dict]:
                                  capture_output=True, text=True, check=True).stdout
             loaded = set(json.loads(out.splitlines()[-1]))
             heavy = ", ".join(sorted(set(HEAVY) & loaded)) or "none"
-            heavy += "; typer/rich/pluggy: " + (", ".join(sorted(set(UI) & loaded)) or "none")
+            ui = ", ".join(sorted(set(UI) & loaded)) or "none"
+            heavy += f"; typer/rich/pluggy/pydantic: {ui}"
         rows.append({"what": f"start-up: {label}", "best_s": min(times),
                      "median_s": statistics.median(times), "cpu_s": min(cpu), "runs": repeat,
                      "detail": f"heavy imports: {heavy}" if heavy else "",
@@ -243,7 +297,8 @@ PHASES_PROBE = """
 import json, sys, time
 t0, c0 = time.perf_counter(), time.process_time()
 import lmplace.cli as cli
-cli.get_app()
+# the app main() runs (the uniqueness command alone; older code: the whole app)
+getattr(cli, "_app_for", lambda args: cli.get_app())(sys.argv[1:])
 import lmplace.maps, lmplace.uniqueness.figures as figures, lmplace.uniqueness.run as urun
 parts = {"start-up": [time.perf_counter() - t0, time.process_time() - c0]}
 def timed(module, name, label):
@@ -325,6 +380,7 @@ def _uniqueness_command(repeat: int = 2) -> list[dict]:
 
 def run(quick: bool = False) -> list[dict]:
     rows = _start_up(3 if quick else 9)
+    rows += _help_phases(2 if quick else 5)
     rows += _numba_cache()
     rows += _outputs(1 if quick else 3)
     if not quick:
