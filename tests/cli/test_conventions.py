@@ -157,3 +157,19 @@ def test_plugin_commands_join_core_groups(lmplace_registry):
     _add_plugin_commands({"maps": maps})
     result = CliRunner().invoke(maps, ["hello", "--name", "lab"])
     assert result.exit_code == 0 and result.output == "hello lab\n"
+
+
+def test_a_plugin_group_may_not_take_a_core_commands_name(lmplace_registry):
+    # `lmplace place ...` builds the core command alone (lmplace.cli._app_for), so a plugin
+    # group named "place" would be shadowed there: it is refused in one line instead
+    from lmplace.errors import LmplaceError
+
+    class Plugin:
+        @staticmethod
+        @__import__("lmplace").hookimpl
+        def lmplace_register_commands(register):
+            register("place", typer.Typer(), summary="another place")
+
+    lmplace_registry.add_plugin(Plugin(), name="place-plugin")
+    with pytest.raises(LmplaceError, match="'place': that name is a core command"):
+        _add_plugin_commands({"maps": typer.Typer(), "study": typer.Typer()})
