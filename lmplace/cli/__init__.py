@@ -197,9 +197,17 @@ def _with_quiet(callback):
 
 
 def _add_quiet_option(typer_app: typer.Typer) -> None:
-    """Give every command of ``typer_app`` and its sub-apps ``--quiet``/``-q``."""
+    """Give every command of ``typer_app`` and its sub-apps ``--quiet``/``-q``, and the
+    command class that converts values without pydantic when it can
+    (:func:`lmplace.cli._coercion.command_class`)."""
+    from typer.core import TyperCommand
+
+    from lmplace.cli._coercion import command_class
+
     for info in typer_app.registered_commands:
         info.callback = _with_quiet(info.callback)
+        if info.cls in (None, TyperCommand):  # a command's own class is left alone
+            info.cls = command_class()
     for group in typer_app.registered_groups:
         _add_quiet_option(group.typer_instance)
 

@@ -233,3 +233,56 @@ print("ok")
     proc = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True,
                           text=True, check=False)
     assert proc.stdout.strip() == "ok", proc.stderr
+
+
+def _parsed(command: str, args: list[str], *, typer_conversion: bool):
+    """``(params, error)`` of ``lmplace COMMAND ARGS`` parsed by the command's click command,
+    with lmplace's as-is conversion (lmplace.cli._coercion) or with Typer's own."""
+    import typer.main
+
+    import lmplace.cli as cli
+
+    click_command = typer.main.get_command(cli._app_for([command])).commands[command]
+    if typer_conversion:
+        for param in click_command.params:
+            param._runtime_param = None  # Typer builds its pydantic conversion
+    try:
+        ctx = click_command.make_context(command, list(args))
+    except Exception as exc:  # a usage error: its message
+        return None, (type(exc).__name__, exc.format_message())
+    return ctx.params, None
+
+
+@pytest.mark.parametrize("command, args", [
+    ("uniqueness", ["m.yaml", "-o", "out"]),
+    ("uniqueness", ["m.yaml", "-o", "out", "--resolution", "0.25", "--headings", "8",
+                    "--beams", "21", "--tau", "1e-9", "--amcl-params", "p.yaml"]),
+    ("uniqueness", ["m.yaml", "-o", "out", "--beams", "2x1"]),
+    ("uniqueness", ["m.yaml", "-o", "out", "--resolution", "abc"]),
+    ("uniqueness", ["m.yaml"]),
+    ("place", ["m.yaml", "-o", "out"]),
+    ("place", ["m.yaml", "-o", "out", "--count", "3", "--beams", "-5", "--max-range", "inf"]),
+    ("localize", ["m.yaml", "-o", "out", "--particles", "1.5"]),
+    ("check", ["m.yaml", "landmarks.yaml"]),
+], ids=lambda v: v if isinstance(v, str) else " ".join(v))
+def test_values_are_typers_without_pydantic(command, args):
+    fast = _parsed(command, args, typer_conversion=False)
+    typer_own = _parsed(command, args, typer_conversion=True)
+    assert fast == typer_own
+    if fast[0] is not None:
+        assert {type(v) for v in fast[0].values()} == {type(v) for v in typer_own[0].values()}
+
+
+def test_a_command_run_with_default_values_imports_no_pydantic(tmp_path):
+    from lmplace.testing import write_ascii_map
+
+    map_yaml = write_ascii_map(["#########", "#.......#", "#..#....#", "#.......#",
+                                "#########"], tmp_path / "map.yaml")
+    probe = PROBE.replace("assert out.getvalue()", "pass  #")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    args = ["-q", "uniqueness", str(map_yaml), "-o", str(tmp_path / "out")]
+    proc = subprocess.run([sys.executable, "-c", probe, json.dumps(args)], env=env,
+                          capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert "pydantic" not in json.loads(proc.stdout.strip().splitlines()[-1])
+    assert (tmp_path / "out" / "uniqueness.csv").is_file()
