@@ -27,7 +27,7 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
                        traffic, map_transform, traffic_kernel, mount_height, stripe_hits,
                        detection_range, laser_resolution_deg, stripe_height,
                        incidence_limit_deg=None, min_separation_deg=None, tie_sensor=None,
-                       tie_share=None, **others) -> None:
+                       tie_share=None, swap_rounds=None, **others) -> None:
     """Check the flags, run :func:`lmplace.placement.coverage.run_coverage_job` and print the
     coverage share and the worst places."""
     from lmplace.cli._common import (
@@ -47,10 +47,12 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
 
     if objective != "coverage":
         flag = next(f for f, v in (("--min-visible", min_visible), ("--max-gdop", max_gdop),
-                                   ("--tie-sensor", tie_sensor), ("--tie-share", tie_share))
+                                   ("--tie-sensor", tie_sensor), ("--tie-share", tie_share),
+                                   ("--swap-rounds", swap_rounds))
                     if v is not None)
-        raise InputError(f"--min-visible, --max-gdop, --tie-sensor and --tie-share apply only "
-                         f"to --objective coverage (got --objective {objective})", field=flag)
+        raise InputError(f"--min-visible, --max-gdop, --tie-sensor, --tie-share and "
+                         f"--swap-rounds apply only to --objective coverage (got --objective "
+                         f"{objective})", field=flag)
     if placer != "greedy":
         raise InputError(f"--objective coverage places with its own greedy (got --placer "
                          f"{placer})", field="--placer")
@@ -68,12 +70,18 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
     share = 0.0 if tie_share is None else check_number(tie_share, "--tie-share", minimum=0.0)
     if share >= 1.0:
         raise InputError(f"expected a share >= 0 and < 1, got {tie_share:g}", field="--tie-share")
-    tie_options = {"tie_share": share}
+    tie_options = {"tie_share": share,
+                   "swap_rounds": 0 if swap_rounds is None else
+                   check_whole(swap_rounds, "--swap-rounds", minimum=0)}
     if tie_sensor is not None:
         from lmplace.registry import get_registry
 
         get_registry().get("sensor", tie_sensor)  # an unknown name is one line
         tie_options["tie_sensor"] = tie_sensor
+    if tie_options["swap_rounds"] and tie_sensor is None and sensor != "likelihood-field":
+        raise InputError(f"swaps raise a likelihood-field sensor's uniqueness: give "
+                         f"--tie-sensor likelihood-field with --sensor {sensor}",
+                         field="--swap-rounds")
     # only the sensor flags given on the command line: place's defaults are the laser's
     # (180°, 61 beams, 10 m), not every sensor's
     given = given_flags()
@@ -83,8 +91,9 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
                       if flag in given or sensor == "likelihood-field"}
     sensor_options.update(reflector_options(sensor, incidence_limit_deg, min_separation_deg))
     check_plugin_options("sensor", sensor, sensor_options, SENSOR_FLAGS)
-    result, report = run_coverage_job(
-        str(map_paths[0]), out, sensor=sensor, sensor_options=sensor_options,
+    result, report = _run_with_progress(
+        run_coverage_job, tie_options["swap_rounds"], str(map_paths[0]), out, sensor=sensor,
+        sensor_options=sensor_options,
         map_kind=map_kind, resolution_m=resolution, n_theta=headings, min_visible=k,
         max_gdop=max_gdop, traffic=None if traffic is None else str(traffic),
         map_transform=map_transform, traffic_kernel_m=traffic_kernel,
@@ -101,6 +110,33 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
                   f"{result.info.get('tie_break')}")
     for line in report.lines():
         console.print(line)
-    console.print(f"wrote {out}/landmarks.yaml, landmarks.csv, coverage.csv, coverage.png")
+    swaps = result.info.get("swaps")
+    if swaps is not None:
+        console.print(f"swaps: {len(swaps.swaps)} in {swaps.rounds} round"
+                      f"{'s' * (swaps.rounds != 1)} (stop: {swaps.stop_reason}); average "
+                      f"uniqueness {swaps.value_before:.4f} -> {swaps.value_after:.4f}; "
+                      f"coverage {100 * swaps.share_before:.2f} % -> "
+                      f"{100 * swaps.share_after:.2f} %")
+    console.print(f"wrote {out}/landmarks.yaml, landmarks.csv, coverage.csv, coverage.png"
+                  + (", swaps.csv" if swaps is not None else ""))
+
+
+def _run_with_progress(run, n_rounds: int, *args, **kwargs):
+    """``run(*args, **kwargs)`` with a bar over the swap rounds' landmarks when there are
+    swaps."""
+    if not n_rounds:
+        return run(*args, **kwargs)
+    from lmplace.cli._common import progress_bar
+
+    with progress_bar("swaps (landmarks tried)") as advance:
+        state = {"round": 1, "last": 0}
+
+        def progress(done: int, total: int) -> None:
+            if done < state["last"]:
+                state["round"] += 1
+            state["last"] = done
+            advance(done, total, status=f"round {state['round']} of at most {n_rounds}")
+
+        return run(*args, swap_progress=progress, **kwargs)
 
 

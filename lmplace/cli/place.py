@@ -74,6 +74,12 @@ def place_command(
                                     help="coverage: gains within this share of the best count "
                                          "as tied (0..1; default 0).",
                                          rich_help_panel=PLACEMENT_PANEL),
+    swap_rounds: int = typer.Option(None, "--swap-rounds",
+                                    help="coverage: after coverage, at most N rounds of swaps "
+                                         "that keep the covered share and raise the laser's "
+                                         "average uniqueness (default 0; needs a "
+                                         "likelihood-field sensor or --tie-sensor).",
+                                         rich_help_panel=PLACEMENT_PANEL),
     miss_rate: float = typer.Option(None, "--miss-rate",
                                     help="robust-avg: probability that a landmark is missing "
                                          "(0 < P < 1).", rich_help_panel=PLACEMENT_PANEL),
@@ -152,7 +158,8 @@ def place_command(
     check_common_options(headings=grid.headings, beams=sensing.beams)
     check_seed(seed)
     coverage_placer = placer in COVERAGE_PLACERS
-    if objective == "coverage" or tie_sensor is not None or tie_share is not None or (
+    if objective == "coverage" or tie_sensor is not None or tie_share is not None or \
+            swap_rounds is not None or (
             not coverage_placer and (min_visible is not None or max_gdop is not None)):
         from lmplace.cli.coverage import place_for_coverage
 

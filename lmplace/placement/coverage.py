@@ -325,7 +325,8 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
                    n_theta: int = 4, weights=None, existing_ids=(), allowed_site_ids=None,
                    allow_clutter: bool = False, count: int | None = None,
                    max_count: int | None = None, tie_break: str | None = "uniqueness",
-                   engine: str = "fast", tie_share: float = 0.0, tie_sensor=None
+                   engine: str = "fast", tie_share: float = 0.0, tie_sensor=None,
+                   swap_rounds: int = 0, swap_progress=None
                    ) -> tuple[Any, CoverageResult, LandmarkVisibility]:
     """Coverage-first placement on a loaded map: ``(problem, result, visibility)``.
 
@@ -334,6 +335,12 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     "uniqueness"`` ties go to the candidate that raises average uniqueness most, scored by a
     session of ``engine`` when the sensor's model is the likelihood field (the fast engine),
     otherwise by the lowest site id (what the report says as ``tie_break``).
+
+    ``swap_rounds > 0`` then runs :func:`~lmplace.placement.coverage_swap.swap_search` on the
+    layout for at most that many rounds: swaps that keep the covered share and raise the
+    average uniqueness of the likelihood-field sensor (``tie_sensor``, or ``sensor`` itself),
+    with ``swap_progress(done, total)`` after each landmark tried; the result's
+    ``info["swaps"]`` is its :class:`~lmplace.placement.coverage_swap.SwapResult`.
     """
     import dataclasses
 
@@ -365,12 +372,21 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     scorer, how = None, "lowest site id"
     if not (math.isfinite(float(tie_share)) and 0.0 <= float(tie_share) < 1.0):
         raise InputError(f"expected a share in [0, 1), got {tie_share!r}", field="tie_share")
+    if isinstance(swap_rounds, bool) or int(swap_rounds) != swap_rounds or swap_rounds < 0:
+        raise InputError(f"expected a whole number >= 0, got {swap_rounds!r}",
+                         field="swap_rounds")
     judge = sensor if tie_sensor is None else tie_sensor
-    if tie_break == "uniqueness" and judge.gaussian_field() is not None:
+    tie_problem = None
+    if judge.gaussian_field() is not None and (tie_break == "uniqueness" or swap_rounds):
         # uniqueness for another sensor than the rule's (a reflector layout scored by the
         # laser's uniqueness): its own problem on the same map and headings
         tie_problem = problem if tie_sensor is None else build_problem(map, tie_sensor,
                                                                         n_theta=n_theta)
+    elif swap_rounds:
+        raise InputError(f"swaps raise a likelihood-field sensor's uniqueness; sensor "
+                         f"{judge.label!r} has none (give tie_sensor, e.g. likelihood-field)",
+                         field="tie_sensor")
+    if tie_break == "uniqueness" and tie_problem is not None:
         scorer = _uniqueness_tie_break(tie_problem, engine, weights)  # the same states
         how = f"uniqueness ({engine}" + ("" if tie_sensor is None else
                                          f", {tie_sensor.label}") + ")" + (
@@ -383,7 +399,44 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     if count is None:
         result = _repair(problem, vis, result, max_count, options)
     result.info["tie_break"] = how
+    if swap_rounds:
+        eng = scorer.engine if scorer is not None else None
+        result = _swap(problem, tie_problem, vis, result, options, int(swap_rounds), engine,
+                       eng, swap_progress)
     return problem, result, vis
+
+
+def _swap(problem, tie_problem, vis: LandmarkVisibility, result: CoverageResult, options,
+          rounds: int, engine: str, eng, progress) -> CoverageResult:
+    """:func:`~lmplace.placement.coverage_swap.swap_search` on the finished layout."""
+    import dataclasses
+
+    from lmplace.placement.coverage_swap import LayoutCoverage, swap_search
+    from lmplace.uniqueness import make_engine
+    from lmplace.uniqueness.objectives import AverageUniqueness
+
+    chosen = result.selected_ids
+    if not result.landmark_ids:
+        return result
+    sensor = problem.sensor
+    sep = math.radians(float(getattr(sensor, "min_separation_deg", 0.0))) \
+        if hasattr(sensor, "landmark_visibility") else 0.0
+    weights = options["weights"]
+    cov = LayoutCoverage(vis, vis.columns(chosen), min_visible=options["min_visible"],
+                         max_gdop=options["max_gdop"], place_weights=vis.place_weights(weights),
+                         min_separation_rad=sep)
+    if eng is None:
+        eng = make_engine(engine, tie_problem)
+    session = eng.session(chosen)
+    cand = np.intersect1d(np.asarray(problem.candidates.ids, dtype=np.int64),
+                          np.asarray(tie_problem.candidates.ids, dtype=np.int64))
+    done = swap_search(cov, session, AverageUniqueness(), result.landmark_ids,
+                       candidate_ids=cand, fixed_ids=result.existing_ids, weights=weights,
+                       max_rounds=rounds, progress=progress)
+    trace = np.asarray(result.share_trace, dtype=np.float64).copy()
+    trace[-1] = done.share_after
+    return dataclasses.replace(result, landmark_ids=done.landmark_ids, share_trace=trace,
+                               info={**result.info, "swaps": done})
 
 
 def _repair(problem, vis: LandmarkVisibility, result: CoverageResult, max_count, options,
@@ -461,6 +514,7 @@ def _uniqueness_tie_break(problem, engine: str, weights):
         return np.array([cache[int(s)] for s in tied], dtype=np.float64)
 
     score.state = state
+    score.engine = eng
     return score
 
 
@@ -474,7 +528,8 @@ def run_coverage_job(map_path, out, *, sensor: str = "reflector",
                      count: int | None = None, max_count: int | None = None,
                      engine: str = "fast", mounting: dict | None = None,
                      placer: str = "coverage-greedy", tie_share: float = 0.0,
-                     tie_sensor: str | None = None) -> tuple[CoverageResult, CoverageReport]:
+                     tie_sensor: str | None = None, swap_rounds: int = 0,
+                     swap_progress=None) -> tuple[CoverageResult, CoverageReport]:
     """``lmplace place MAP --objective coverage``: place, then write ``landmarks.yaml``/``.csv``
     (reflector points and normals as mounts), ``coverage.csv`` and ``coverage.png``."""
     from lmplace.maps import load_map
@@ -505,7 +560,8 @@ def run_coverage_job(map_path, out, *, sensor: str = "reflector",
         weights=weights, existing_ids=existing_ids, allowed_site_ids=allowed,
         allow_clutter=allow_clutter, count=count, max_count=max_count, engine=engine,
         tie_share=tie_share, tie_sensor=None if tie_sensor is None else
-        get_registry().create("sensor", tie_sensor))
+        get_registry().create("sensor", tie_sensor), swap_rounds=swap_rounds,
+        swap_progress=swap_progress)
     seconds = time.perf_counter() - start
     state_w = weights(problem.states) if callable(weights) else weights
     coverable = _coverable(vis, problem.candidates.ids, existing_ids, min_visible, max_gdop)
@@ -579,7 +635,8 @@ def write_coverage_layout(problem, result: CoverageResult, vis: LandmarkVisibili
         "objective_before": float(result.share_trace[0]),
         "objective_after": float(result.share_trace[-1]),
         "coverable_share": result.coverable_share, "stop": result.stop_reason,
-        "tie_break": result.info.get("tie_break", ""), "seconds": round(seconds, 3)})
+        "tie_break": result.info.get("tie_break", ""), "seconds": round(seconds, 3),
+        **_swap_meta(result.info.get("swaps"))})
     write_coverage_csv(report, out / "coverage.csv")
     with atomic_write(out / "coverage_trace.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
@@ -588,9 +645,27 @@ def write_coverage_layout(problem, result: CoverageResult, vis: LandmarkVisibili
         for k, s in enumerate(result.landmark_ids):
             writer.writerow([len(result.existing_ids) + k + 1, s,
                              f"{result.share_trace[k + 1]:.6f}"])
+    swaps = result.info.get("swaps")
+    if swaps is not None:
+        with atomic_write(out / "swaps.csv", "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(["swap", "removed_site_id", "added_site_id", "uniqueness_avg"])
+            writer.writerow([0, "", "", f"{swaps.value_before:.6f}"])
+            for k, (r, c, v) in enumerate(swaps.swaps, 1):
+                writer.writerow([k, r, c, f"{v:.6f}"])
     face = np.array([[m.x_m, m.y_m] if m is not None else pos[k] for k, m in
                      enumerate(mounts)]).reshape(-1, 2) if mounts is not None else pos
     coverage_figure(problem, report, face, mounts, out / "coverage.png")
+
+
+def _swap_meta(swaps) -> dict:
+    """The ``landmarks.yaml`` keys of a swap search (none without one)."""
+    if swaps is None:
+        return {}
+    return {"swaps": len(swaps.swaps), "swap_rounds": swaps.rounds,
+            "swap_stop": swaps.stop_reason,
+            "uniqueness_before_swaps": round(swaps.value_before, 6),
+            "uniqueness_after_swaps": round(swaps.value_after, 6)}
 
 
 def _site_xy(problem, ids) -> np.ndarray:
