@@ -131,11 +131,12 @@ def _run_with_progress(run, n_rounds: int, *args, **kwargs):
     with progress_bar("swaps (landmarks tried)") as advance:
         state = {"round": 1, "last": 0}
 
-        def progress(done: int, total: int) -> None:
+        def progress(done: int, total: int, n_swaps: int, value: float) -> None:
             if done < state["last"]:
                 state["round"] += 1
             state["last"] = done
-            advance(done, total, status=f"round {state['round']} of at most {n_rounds}")
+            advance(done, total, status=f"round {state['round']} of at most {n_rounds}, "
+                                        f"{n_swaps} swaps, avg U_n {value:.4f}")
 
         return run(*args, swap_progress=progress, **kwargs)
 

@@ -339,7 +339,7 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     ``swap_rounds > 0`` then runs :func:`~lmplace.placement.coverage_swap.swap_search` on the
     layout for at most that many rounds: swaps that keep the covered share and raise the
     average uniqueness of the likelihood-field sensor (``tie_sensor``, or ``sensor`` itself),
-    with ``swap_progress(done, total)`` after each landmark tried; the result's
+    with ``swap_progress(done, total, n_swaps, value)`` after each landmark tried; the result's
     ``info["swaps"]`` is its :class:`~lmplace.placement.coverage_swap.SwapResult`.
     """
     import dataclasses

@@ -229,7 +229,8 @@ def swap_search(coverage: LayoutCoverage, session, objective, landmark_ids: Sequ
     shortlist, near : int
         Candidates scored per removed landmark, of them the nearest to it (module docstring).
     progress : callable, optional
-        ``progress(done, total)`` after each removed landmark of a round.
+        ``progress(done, total, n_swaps, value)`` after each landmark of a round (landmarks
+        tried of the round, swaps so far, the average now).
     """
     start = time.perf_counter()
     if isinstance(max_rounds, bool) or int(max_rounds) != max_rounds or max_rounds < 0:
@@ -278,7 +279,7 @@ def swap_search(coverage: LayoutCoverage, session, objective, landmark_ids: Sequ
                 free &= reach >= need - _TOL
             pool = np.flatnonzero(free)
             if len(pool) == 0:
-                _progress(progress, done, len(order))
+                _progress(progress, done, len(order), len(swaps), value)
                 continue
             session.remove(r)
             accepted = None
@@ -310,7 +311,7 @@ def swap_search(coverage: LayoutCoverage, session, objective, landmark_ids: Sequ
                 value = float(objective(session.u_n, weights))
                 swaps.append((r, c, value))
                 changed = True
-            _progress(progress, done, len(order))
+            _progress(progress, done, len(order), len(swaps), value)
         if not changed:
             stop = "no swap"
             break
@@ -366,6 +367,6 @@ def _shortlist(pool: np.ndarray, vis: LandmarkVisibility, cand_cols: np.ndarray,
     return np.sort(np.concatenate([by_d, by_g]))
 
 
-def _progress(progress, done: int, total: int) -> None:
+def _progress(progress, done: int, total: int, n_swaps: int, value: float) -> None:
     if progress is not None:
-        progress(done, total)
+        progress(done, total, n_swaps, value)
