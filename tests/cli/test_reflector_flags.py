@@ -117,6 +117,12 @@ def test_place_coverage_ties_by_the_lasers_uniqueness(tmp_path, capsys):
     (["--objective", "coverage", "--tie-sensor", "sonar"], ["unknown sensor 'sonar'"]),
     (["--objective", "avg", "--tie-share", "0.2"], ["--tie-share", "only to --objective "
                                                     "coverage"]),
+    (["--objective", "coverage", "--tie-sensor", "likelihood-field", "--swap-rounds", "-1"],
+     ["--swap-rounds", "expected a whole number"]),
+    (["--objective", "coverage", "--swap-rounds", "2"], ["--swap-rounds",
+                                                         "--tie-sensor likelihood-field"]),
+    (["--objective", "avg", "--swap-rounds", "2"], ["--swap-rounds", "only to --objective "
+                                                    "coverage"]),
 ])
 def test_bad_tie_flags_get_one_line(tmp_path, capsys, flags, words):
     grid = write_ros_map(make_tiny_grid(), tmp_path / "map" / "map.yaml")

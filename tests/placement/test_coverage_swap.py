@@ -175,7 +175,7 @@ def test_place_swaps_from_the_cli(tmp_path, capsys):
             "--min-visible", "2", "--max-range", "8", "--tie-sensor", "likelihood-field",
             "--beams", "19", "--swap-rounds", "2", "-o", str(out)]
     assert main(args) == 0
-    text = capsys.readouterr().out
+    text = " ".join(capsys.readouterr().out.split())  # the console wraps long lines
     assert "swaps: " in text and "average uniqueness" in text
     doc = yaml.safe_load((out / "landmarks.yaml").read_text())
     assert doc["uniqueness_after_swaps"] >= doc["uniqueness_before_swaps"]
