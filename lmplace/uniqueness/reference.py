@@ -4,8 +4,9 @@ For every state ``x`` it scores x's ideal scan from every state ``x~`` with the 
 weighting function (:meth:`lmplace.interfaces.SensorModel.evaluator` on the working map, so any
 sensor plugin works here) and takes ``log U(x) = -logsumexp_x~ log p(z^{x*} | x~, m)``.
 ``O(M² K)`` per evaluation; its session (:class:`ReferenceSession`) re-evaluates everything for
-each candidate, which is the paper's Algorithm 1 done literally. It is the ground truth the fast
-engine is tested against.
+each candidate, which is the paper's Algorithm 1 done literally (keeping each candidate's
+evaluation until the landmarks change, so that scoring a round under several objectives and
+weights evaluates each candidate once). It is the ground truth the fast engine is tested against.
 """
 
 from __future__ import annotations
@@ -102,15 +103,39 @@ class ReferenceEngine(Engine):
         return ReferenceSession(self, landmark_ids)
 
 
+#: a session keeps the round's evaluations (one ``(M,)`` float array per candidate) only while
+#: they take at most this much memory; beyond it every call evaluates again
+ROUND_CACHE_BYTES = 64 * 2 ** 20
+
+
 class ReferenceSession(Session):
     """Algorithm 1 done literally: every candidate value is a full :meth:`evaluate` (of any
-    :class:`~lmplace.interfaces.Engine`: the landmark engine's sessions are these too)."""
+    :class:`~lmplace.interfaces.Engine`: the landmark engine's sessions are these too).
+
+    ``evaluate`` is a function of the landmark set alone, so the ``U_n`` of the current
+    landmarks plus one candidate is kept from the first call that needs it until a landmark is
+    added or removed (when the round's arrays fit :data:`ROUND_CACHE_BYTES`): the values are
+    the ones a fresh evaluation gives, bit for bit.
+    """
 
     def __init__(self, engine: Engine, landmark_ids: Iterable[int] = ()):
         super().__init__(engine.problem)
         self.engine = engine
         self._landmarks = list(engine.problem.check_landmarks(landmark_ids))
         self._result = engine.evaluate(self._landmarks)
+        self._keep_round = (len(self._cand_ids) * len(engine.problem.states) * 8
+                            <= ROUND_CACHE_BYTES)
+        self._round: dict[int, np.ndarray] = {}
+
+    def _u_n_with(self, site: int) -> np.ndarray:
+        """``U_n`` with the current landmarks and ``site`` (a full evaluation, kept for the
+        round)."""
+        if site in self._round:
+            return self._round[site]
+        u_n = self.engine.evaluate([*self._landmarks, site]).u_n
+        if self._keep_round:
+            self._round[site] = u_n
+        return u_n
 
     @property
     def u_n(self) -> np.ndarray:
@@ -131,7 +156,7 @@ class ReferenceSession(Session):
             if int(site) in placed:
                 continue
             ids = (*self._landmarks, int(site))
-            out[i] = objective_value(objective, self.engine.evaluate(ids).u_n, weights,
+            out[i] = objective_value(objective, self._u_n_with(int(site)), weights,
                                      engine=self.engine, landmark_ids=ids)
         return out
 
@@ -141,15 +166,17 @@ class ReferenceSession(Session):
         out = np.full((len(self._cand_ids), 3), np.nan)
         for i, site in enumerate(self._cand_ids):
             if int(site) not in placed:
-                out[i] = min_tie_keys(self.engine.evaluate([*self._landmarks, int(site)]).u_n, w)
+                out[i] = min_tie_keys(self._u_n_with(int(site)), w)
         return out
 
     def add(self, site_id: int) -> None:
         s = self._check_new(site_id)
         self._landmarks.append(s)
+        self._round.clear()
         self._result = self.engine.evaluate(self._landmarks)
 
     def remove(self, site_id: int) -> None:
         s = self._check_placed(site_id)
         self._landmarks.remove(s)
+        self._round.clear()
         self._result = self.engine.evaluate(self._landmarks)
