@@ -24,6 +24,10 @@ from lmplace.uniqueness.result import Session, check_weights, min_tie_keys
 
 __all__ = ["ReferenceEngine", "ReferenceSession"]
 
+#: :meth:`ReferenceEngine.evaluate_rows` scores this many ``log p`` values (rows x states) at a
+#: time (32 MB of float64)
+ROW_BLOCK_VALUES = 2 ** 22
+
 
 class ReferenceEngine(Engine):
     """Brute-force uniqueness (eq. 5) over all ``M²`` pairs.
@@ -39,8 +43,10 @@ class ReferenceEngine(Engine):
         self.problem = problem
         st, sc = problem.states, problem.scans
         m, k = len(st), sc.ranges.shape[1]
-        # per row: endpoints, cells and terms of (M, K) float arrays inside the evaluator
-        check_memory(m * k * 8 * 12 + m * k * 17, problem.memory_limit_bytes,
+        # per row: endpoints, cells and terms of (M, K) float arrays inside the evaluator;
+        # a block of rows' log-likelihoods
+        check_memory(m * k * 8 * 12 + m * k * 17 + 8 * min(m * m, ROW_BLOCK_VALUES + m),
+                     problem.memory_limit_bytes,
                      f"the reference engine ({m:,} states x {k} beams)")
         self._bound_const: float | None = None
         self._evaluators: RecentValues = RecentValues(4)
@@ -91,11 +97,17 @@ class ReferenceEngine(Engine):
         log_u = np.empty(len(rows))
         log_un = np.empty(len(rows))
         bound = self.bound_constant if self.problem.normalization == "bound" else 0.0
-        for i, x in enumerate(rows):
-            ll = self.loglik_row(int(x), landmarks, ev)
-            lse = float(logsumexp(ll))
-            log_u[i] = -lse
-            log_un[i] = ll[x] - lse if self.problem.normalization == "self" else bound - lse
+        block = max(1, ROW_BLOCK_VALUES // max(1, self.problem.n_states))
+        for start in range(0, len(rows), block):
+            xs = rows[start:start + block]
+            ll = np.stack([self.loglik_row(int(x), landmarks, ev) for x in xs])
+            # one logsumexp per block of rows: the values row by row calls give, bit for bit,
+            # without scipy's per-call overhead (most of the reference's time on tiny maps)
+            lse = logsumexp(ll, axis=1)
+            log_u[start:start + len(xs)] = -lse
+            log_un[start:start + len(xs)] = (ll[np.arange(len(xs)), xs] - lse
+                                             if self.problem.normalization == "self"
+                                             else bound - lse)
         return log_u, log_un
 
     def session(self, landmark_ids: Iterable[int] = ()) -> ReferenceSession:

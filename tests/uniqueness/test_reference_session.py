@@ -53,3 +53,23 @@ def test_kept_round_values_are_fresh_evaluations(small_sensor, monkeypatch, keep
                 session.candidate_min_keys(weights),
                 _expected(ids, fresh, lambda u: min_tie_keys(u, weights), 3))
         assert len(session._round) == (len(fresh) if keep_bytes else 0)
+
+
+@pytest.mark.parametrize("normalization", ["self", "bound"])
+def test_rows_in_blocks_are_eq_5_row_by_row(small_sensor, monkeypatch, normalization):
+    # evaluate_rows takes logsumexp over blocks of rows: the values of eq. 5 taken one row at
+    # a time, bit for bit, whatever the block size (one row, a partial last block, all rows)
+    from scipy.special import logsumexp
+
+    p = build_problem(grid_map(room(5, 7)), small_sensor, normalization=normalization)
+    ids = tuple(int(i) for i in p.candidates.ids[::4])
+    engine = ReferenceEngine(p)
+    ll = [engine.loglik_row(x, ids) for x in range(p.n_states)]
+    lse = np.array([float(logsumexp(row)) for row in ll])
+    own = np.array([row[x] for x, row in enumerate(ll)])
+    expected_un = own - lse if normalization == "self" else engine.bound_constant - lse
+    for values in (1, 7 * p.n_states, reference.ROW_BLOCK_VALUES):
+        monkeypatch.setattr(reference, "ROW_BLOCK_VALUES", values)
+        result = ReferenceEngine(p).evaluate(ids)
+        np.testing.assert_array_equal(result.log_u, -lse)
+        np.testing.assert_array_equal(result.log_un, expected_un)
