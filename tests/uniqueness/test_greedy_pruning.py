@@ -112,8 +112,9 @@ def test_session_equals_fresh_evaluate_across_merges(small_sensor):
             assert values[i] == pytest.approx(ref, rel=1e-10, abs=1e-12)
 
 
-def _greedy_run(session, objective, weights, steps, **switches):
-    """``steps`` greedy picks on ``session`` with the class switches of FastSession set."""
+def _greedy_run(session, objective, weights, steps, counts=None, **switches):
+    """``steps`` greedy picks on ``session`` with the class switches of FastSession set
+    (``counts`` gets each step's candidates left and candidates evaluated exactly)."""
     saved = {k: getattr(fast.FastSession, k) for k in switches}
     try:
         for k, v in switches.items():
@@ -121,6 +122,8 @@ def _greedy_run(session, objective, weights, steps, **switches):
         out = []
         for _ in range(steps):
             site, value = session.best_candidate(objective, weights)
+            if counts is not None:
+                counts.append((len(session._remaining()), session.last_evaluated))
             out.append((site, value))
             session.add(site)
         return out
@@ -145,14 +148,22 @@ def test_live_bounds_change_no_pick_and_no_value(small_sensor, name):
     engine = FastEngine(p)
     weights = np.random.default_rng(3).random(len(p.states))
     weights[::5] = 0.0
-    # past a merge of the index layers on the tiny maps; a few picks on the larger ones
-    steps = min(MERGE_LAYERS + 3 if name in MAPS else 4, len(p.candidates) - 1)
+    # past a merge of the index layers on the tiny maps; a few picks on the larger ones: 4
+    # for the mean, 2 for min u (a min-u pick on them costs ~5 mean picks: on the symmetric
+    # building its mirror ties leave every candidate to an exact evaluation, and the later
+    # min-u picks take the same paths as the first two: bounds from stored rows, commits)
+    pruned = 0
     for objective in (AverageUniqueness(), MinimumUniqueness()):
+        steps = min(MERGE_LAYERS + 3 if name in MAPS else 4 if objective.reduction == "mean"
+                    else 2, len(p.candidates) - 1)
         for w in (None, weights):
-            runs = [_greedy_run(engine.session(), objective, w, steps, **sw) for sw in (
-                {"live_bounds": True}, {"live_bounds": False}, {"bound_modes": ()},
-                {"reuse_bounds": False})]
+            counts: list[tuple[int, int]] = []
+            runs = [_greedy_run(engine.session(), objective, w, steps, counts=counts, **sw)
+                    for sw in ({"live_bounds": True}, {"live_bounds": False},
+                               {"bound_modes": ()}, {"reuse_bounds": False})]
             assert runs[0] == runs[1] == runs[2] == runs[3]
+            pruned += sum(evaluated < remaining for remaining, evaluated in counts)
+    assert pruned > 0  # the bounds ruled candidates out: the runs took different paths
 
 
 def _hall_session(sensor, normalization, seed):
