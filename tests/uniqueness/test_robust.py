@@ -49,11 +49,11 @@ def test_robust_average_equals_brute_force(problems, engine, p):
     weights = np.linspace(0.5, 2.0, problem.uniqueness.n_states)
     for ids in [*_layouts(problem), (int(problem.candidates.ids[0]),), ()]:
         ctx = ObjectiveContext(e, ids, weights)
+        expected = expected_average_bruteforce(e, ids, p, weights)  # 2^|ids| evaluations
         for delta in (0.0, 1e-12):
             objective = RobustAverage(p, negligible_pair=delta)
             value = objective(e.evaluate(ids).u_n, weights, context=ctx)
-            assert value == pytest.approx(expected_average_bruteforce(e, ids, p, weights),
-                                          rel=1e-9, abs=1e-12)
+            assert value == pytest.approx(expected, rel=1e-9, abs=1e-12)
 
 
 @pytest.mark.parametrize("engine", ["fast", "reference"])
