@@ -194,7 +194,10 @@ def test_diagonal_wall_is_sealed(angle_deg):
 
 def test_diagonal_wall_44_46_match_plain_traversal():
     """Off 45° no ray passes through a vertex, so the corner rule changes nothing."""
-    cells = _diagonal_wall()
+    # a 20-cell wall (190 rays per angle): the fine-step reference samples each ray every
+    # 1e-4 cells, and the rays that pass closest to a vertex start next to the wall, which
+    # a 40-cell wall (780 rays, 14 CPU s) only adds longer, easier rays to
+    cells = _diagonal_wall(20)
     for angle_deg in (44.0, 46.0):
         ox, oy, dx, dy = _wall_rays(cells, angle_deg)
         for i in range(len(ox)):
