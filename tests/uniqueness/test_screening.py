@@ -64,8 +64,9 @@ def test_sweep_equals_pairs_rotated_raster_and_eight_headings(small_sensor):
 
 
 def test_sweep_with_int32_offset_ids_equals_pairs(small_sensor, monkeypatch):
-    # maps with more than 32767 distinct cell offsets (fine grids, long beams) use int32 ids
-    problem = build_problem(OccupancyGridMap(make_environment("office"), 0.5), small_sensor)
+    # maps with more than 32767 distinct cell offsets (fine grids, long beams) use int32 ids;
+    # forced here, so the office at 1 m (856 states) takes the same path as a fine grid
+    problem = build_problem(OccupancyGridMap(make_environment("office"), 1.0), small_sensor)
     assert SweepScreening.id_dtype(40000) is np.int32
     monkeypatch.setattr(SweepScreening, "id_dtype", staticmethod(lambda n: np.int32))
     _same_pairs(ENGINES["fast"](problem, screening="sweep"),
