@@ -4,8 +4,9 @@ For every state ``x`` it scores x's ideal scan from every state ``x~`` with the 
 weighting function (:meth:`lmplace.interfaces.SensorModel.evaluator` on the working map, so any
 sensor plugin works here) and takes ``log U(x) = -logsumexp_x~ log p(z^{x*} | x~, m)``.
 ``O(M² K)`` per evaluation; its session (:class:`ReferenceSession`) re-evaluates everything for
-each candidate, which is the paper's Algorithm 1 done literally. It is the ground truth the fast
-engine is tested against.
+each candidate, which is the paper's Algorithm 1 done literally (keeping each candidate's
+evaluation until the landmarks change, so that scoring a round under several objectives and
+weights evaluates each candidate once). It is the ground truth the fast engine is tested against.
 """
 
 from __future__ import annotations
@@ -23,6 +24,10 @@ from lmplace.uniqueness.result import Session, check_weights, min_tie_keys
 
 __all__ = ["ReferenceEngine", "ReferenceSession"]
 
+#: :meth:`ReferenceEngine.evaluate_rows` scores this many ``log p`` values (rows x states) at a
+#: time (32 MB of float64)
+ROW_BLOCK_VALUES = 2 ** 22
+
 
 class ReferenceEngine(Engine):
     """Brute-force uniqueness (eq. 5) over all ``M²`` pairs.
@@ -38,8 +43,10 @@ class ReferenceEngine(Engine):
         self.problem = problem
         st, sc = problem.states, problem.scans
         m, k = len(st), sc.ranges.shape[1]
-        # per row: endpoints, cells and terms of (M, K) float arrays inside the evaluator
-        check_memory(m * k * 8 * 12 + m * k * 17, problem.memory_limit_bytes,
+        # per row: endpoints, cells and terms of (M, K) float arrays inside the evaluator;
+        # a block of rows' log-likelihoods
+        check_memory(m * k * 8 * 12 + m * k * 17 + 8 * min(m * m, ROW_BLOCK_VALUES + m),
+                     problem.memory_limit_bytes,
                      f"the reference engine ({m:,} states x {k} beams)")
         self._bound_const: float | None = None
         self._evaluators: RecentValues = RecentValues(4)
@@ -90,11 +97,17 @@ class ReferenceEngine(Engine):
         log_u = np.empty(len(rows))
         log_un = np.empty(len(rows))
         bound = self.bound_constant if self.problem.normalization == "bound" else 0.0
-        for i, x in enumerate(rows):
-            ll = self.loglik_row(int(x), landmarks, ev)
-            lse = float(logsumexp(ll))
-            log_u[i] = -lse
-            log_un[i] = ll[x] - lse if self.problem.normalization == "self" else bound - lse
+        block = max(1, ROW_BLOCK_VALUES // max(1, self.problem.n_states))
+        for start in range(0, len(rows), block):
+            xs = rows[start:start + block]
+            ll = np.stack([self.loglik_row(int(x), landmarks, ev) for x in xs])
+            # one logsumexp per block of rows: the values row by row calls give, bit for bit,
+            # without scipy's per-call overhead (most of the reference's time on tiny maps)
+            lse = logsumexp(ll, axis=1)
+            log_u[start:start + len(xs)] = -lse
+            log_un[start:start + len(xs)] = (ll[np.arange(len(xs)), xs] - lse
+                                             if self.problem.normalization == "self"
+                                             else bound - lse)
         return log_u, log_un
 
     def session(self, landmark_ids: Iterable[int] = ()) -> ReferenceSession:
@@ -102,15 +115,39 @@ class ReferenceEngine(Engine):
         return ReferenceSession(self, landmark_ids)
 
 
+#: a session keeps the round's evaluations (one ``(M,)`` float array per candidate) only while
+#: they take at most this much memory; beyond it every call evaluates again
+ROUND_CACHE_BYTES = 64 * 2 ** 20
+
+
 class ReferenceSession(Session):
     """Algorithm 1 done literally: every candidate value is a full :meth:`evaluate` (of any
-    :class:`~lmplace.interfaces.Engine`: the landmark engine's sessions are these too)."""
+    :class:`~lmplace.interfaces.Engine`: the landmark engine's sessions are these too).
+
+    ``evaluate`` is a function of the landmark set alone, so the ``U_n`` of the current
+    landmarks plus one candidate is kept from the first call that needs it until a landmark is
+    added or removed (when the round's arrays fit :data:`ROUND_CACHE_BYTES`): the values are
+    the ones a fresh evaluation gives, bit for bit.
+    """
 
     def __init__(self, engine: Engine, landmark_ids: Iterable[int] = ()):
         super().__init__(engine.problem)
         self.engine = engine
         self._landmarks = list(engine.problem.check_landmarks(landmark_ids))
         self._result = engine.evaluate(self._landmarks)
+        self._keep_round = (len(self._cand_ids) * len(engine.problem.states) * 8
+                            <= ROUND_CACHE_BYTES)
+        self._round: dict[int, np.ndarray] = {}
+
+    def _u_n_with(self, site: int) -> np.ndarray:
+        """``U_n`` with the current landmarks and ``site`` (a full evaluation, kept for the
+        round)."""
+        if site in self._round:
+            return self._round[site]
+        u_n = self.engine.evaluate([*self._landmarks, site]).u_n
+        if self._keep_round:
+            self._round[site] = u_n
+        return u_n
 
     @property
     def u_n(self) -> np.ndarray:
@@ -131,7 +168,7 @@ class ReferenceSession(Session):
             if int(site) in placed:
                 continue
             ids = (*self._landmarks, int(site))
-            out[i] = objective_value(objective, self.engine.evaluate(ids).u_n, weights,
+            out[i] = objective_value(objective, self._u_n_with(int(site)), weights,
                                      engine=self.engine, landmark_ids=ids)
         return out
 
@@ -141,15 +178,17 @@ class ReferenceSession(Session):
         out = np.full((len(self._cand_ids), 3), np.nan)
         for i, site in enumerate(self._cand_ids):
             if int(site) not in placed:
-                out[i] = min_tie_keys(self.engine.evaluate([*self._landmarks, int(site)]).u_n, w)
+                out[i] = min_tie_keys(self._u_n_with(int(site)), w)
         return out
 
     def add(self, site_id: int) -> None:
         s = self._check_new(site_id)
         self._landmarks.append(s)
+        self._round.clear()
         self._result = self.engine.evaluate(self._landmarks)
 
     def remove(self, site_id: int) -> None:
         s = self._check_placed(site_id)
         self._landmarks.remove(s)
+        self._round.clear()
         self._result = self.engine.evaluate(self._landmarks)
