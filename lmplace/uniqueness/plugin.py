@@ -1,5 +1,5 @@
-"""Built-in plugin: the ``reference`` and ``fast`` engines and the ``avg``, ``min``, ``robust-avg``
-``worst-one`` and ``coverage`` objectives.
+"""Built-in plugin: the ``reference``, ``fast`` and ``streaming`` engines and the ``avg``,
+``min``, ``robust-avg``, ``worst-one`` and ``coverage`` objectives.
 
 Engines are a plugin kind like any other (docs/design.md, section 5): a third-party engine
 registers ``(problem, **options) -> Engine`` under ``lmplace_register_engines``.
@@ -22,6 +22,13 @@ def _fast(problem, **options):
     from lmplace.uniqueness.fast import FastEngine
 
     return FastEngine(problem, **options)
+
+
+def _streaming(problem, **options):
+    """Factory of the ``streaming`` engine (the fast engine's sums, pairs not stored)."""
+    from lmplace.uniqueness.streaming import StreamingEngine
+
+    return StreamingEngine(problem, **options)
 
 
 def _landmark(problem, **options):
@@ -50,6 +57,10 @@ def lmplace_register_engines(register):
     register("fast", _fast, options="lmplace.uniqueness.fast:FastEngine",
              summary="screened pairs (relative likelihood >= tau), incremental greedy sessions "
                      "with exact bounds (likelihood-field sensors)")
+    register("streaming", _streaming, options="lmplace.uniqueness.streaming:StreamingEngine",
+             summary="the fast engine's uniqueness map (same pairs, same values) block by "
+                     "block without storing the pairs: fine grids in O(M) memory, "
+                     "checkpointed; no placement sessions")
     register("landmark", _landmark, options="lmplace.uniqueness.landmark:LandmarkEngine",
              summary="eq. 5 literally for landmark-only sensors (reflector): each state's "
                      "ideal detections scored from every state; small maps")
