@@ -21,7 +21,9 @@ nearby states without the tile bound (the sweep before issue 26) and, once, with
 pair-by-pair screening (``screening="pairs"``), each checked to keep the very same pairs.
 The whole Infinite Corridor map is built from the shared
 log with the ``maps from-log`` builder (0.1 m), then resampled to 0.5 m. ``--quick``: three
-small cases; ``--case LABEL``: one case. (The 2x2-block screening the engine used before the
+small cases; ``--case LABEL``: one case; ``--case LABEL --engine streaming [--checkpoint
+FILE]``: one case with the streaming engine (:func:`_streaming_case`; the fast engine refuses
+the finest cases for memory). (The 2x2-block screening the engine used before the
 sweep is gone; its ratio to the sweep is a figure in docs/uniqueness.md, "Scale".)
 """
 
@@ -195,6 +197,54 @@ def _case(label: str, quick: bool) -> dict:
     return row
 
 
+def _streaming_case(label: str, checkpoint: str | None = None) -> dict:
+    """One case with the streaming engine (``--engine streaming``), in this process: wall and
+    CPU seconds of building the engine and one landmark-free evaluation, the pairs kept, the
+    process's peak resident set (``ru_maxrss``: everything, the problem included) and its
+    growth over the resident set before the engine, the engine's estimate, the blocks, the
+    load average before and after."""
+    from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
+    from lmplace.uniqueness import build_problem
+    from lmplace.uniqueness.streaming import StreamingEngine
+
+    name, res, n_theta, _, _ = CASES[label]
+    sensor = LikelihoodFieldSensor(fov_deg=180, n_beams=61, max_range_m=10.0)
+    load_before = os.getloadavg()
+    t = time.perf_counter()
+    problem = build_problem(_map(name, res), sensor, n_theta=n_theta)
+    problem_s = time.perf_counter() - t
+    before = _rss_bytes()
+    t, cpu = time.perf_counter(), time.process_time()
+    stamps = []
+
+    def progress(done, total):  # rows per second while it runs (stderr), for long cases
+        stamps.append((time.perf_counter() - t, done))
+        print(f"{stamps[-1][0]:.1f} s: {done:,} of {total:,} rows, load "
+              f"{os.getloadavg()[0]:.1f}", file=sys.stderr, flush=True)
+
+    engine = StreamingEngine(problem, progress=progress, checkpoint=checkpoint)
+    setup_s = time.perf_counter() - t
+    result = engine.evaluate()
+    engine_s, engine_cpu = time.perf_counter() - t, time.process_time() - cpu
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    info = engine.info
+    return {"case": label, "engine": "streaming", "M": len(problem.states),
+            "N": len(problem.candidates), "pairs": engine.n_pairs,
+            "pairs per state": round(engine.n_pairs / len(problem.states)),
+            "pairs visited": info.get("screening_pairs_visited"),
+            "filter kept": info.get("screening_filter_kept"), "tiles": info["tile_order"],
+            "blocks": info["blocks"], "problem_s": problem_s, "setup_s": setup_s,
+            "engine_s": engine_s, "engine_cpu_s": engine_cpu,
+            "ns_per_pair": 1e9 * engine_s / engine.n_pairs,
+            "ns_per_pair_cpu": 1e9 * engine_cpu / engine.n_pairs,
+            "peak_rss_MB": peak / 1e6, "peak_growth_MB": (peak - before) / 1e6,
+            "estimate_MB": engine.memory_estimate_bytes() / 1e6,
+            **{k: info[k] for k in ("screen_seconds", "screen_cpu_seconds", "reduce_seconds",
+                                   "reduce_cpu_seconds", "rows_resumed")},
+            "mean U_n": float(np.mean(result.u_n)), "threads": info["threads"],
+            "load before": load_before, "load after": os.getloadavg()}
+
+
 def _engine_cpu(problem, **options):
     from lmplace.uniqueness import FastEngine
 
@@ -265,7 +315,12 @@ if __name__ == "__main__":  # pragma: no cover
     if "--case" in sys.argv:
         sys.path.insert(0, str(HERE))
         label = sys.argv[sys.argv.index("--case") + 1]
-        print(json.dumps(_case(label, "--quick" in sys.argv)))
+        if "--engine" in sys.argv and sys.argv[sys.argv.index("--engine") + 1] == "streaming":
+            path = (sys.argv[sys.argv.index("--checkpoint") + 1]
+                    if "--checkpoint" in sys.argv else None)
+            print(json.dumps(_streaming_case(label, path)))
+        else:
+            print(json.dumps(_case(label, "--quick" in sys.argv)))
     else:
         for r in run("--quick" in sys.argv):
             print(r)

@@ -313,8 +313,9 @@ class MemoryBudget(NamedTuple):
                 f"the fast engine's surviving pairs need about "
                 f"{format_bytes(self.dense + projected * self.pair_bytes)} (projected from "
                 f"{rows_done:,} of {m:,} rows), more than the memory limit "
-                f"{format_bytes(self.limit)}; use a coarser working resolution, fewer "
-                "headings, fewer beams, a smaller max range or a larger tau")
+                f"{format_bytes(self.limit)}; for a uniqueness map use --engine streaming "
+                "(the same values without storing the pairs), else a coarser working "
+                "resolution, fewer headings, fewer beams, a smaller max range or a larger tau")
 
 
 def screening_rows(m: int) -> int:

@@ -84,12 +84,14 @@ class RowCheckpoint:
         """The arrays of a checkpoint for ``key`` with ``m`` rows, or None."""
         if not self.path.is_file():
             return None
+        import zipfile
+
         try:
             with np.load(self.path, allow_pickle=False) as data:
                 if str(data["format"]) != CHECKPOINT_FORMAT or str(data["key"]) != key:
                     return None
                 arrays = {n: np.array(data[n]) for n in self.names}
-        except (OSError, ValueError, KeyError, EOFError):  # torn or foreign: start over
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):  # start over
             return None
         if any(a.shape != (m,) for a in arrays.values()):
             return None
@@ -254,6 +256,9 @@ class StreamingEngine(Engine):
                         np.zeros(m, np.int64) if n == "count" else np.zeros(m))
                     for n in RowCheckpoint.names}
         work0 = self.sweep.work()
+        # where the time goes: the sweep (filter + exact re-screening) and the reduction
+        self._times = dict.fromkeys(("screen_seconds", "screen_cpu_seconds", "reduce_seconds",
+                                     "reduce_cpu_seconds"), 0.0)
         blocks = 0
         last_save = time.perf_counter()
         pairs_per_row = None
@@ -355,7 +360,11 @@ class StreamingEngine(Engine):
         :func:`lmplace.uniqueness.fast.base_state`, then the landmark rows as
         :meth:`FastEngine._state_with <lmplace.uniqueness.fast.FastEngine>`); returns the
         pairs kept."""
+        t0, c0_cpu = time.perf_counter(), time.process_time()
         tilde, rel, erel, counts = self._screen(r0, r1)
+        t1, c1_cpu = time.perf_counter(), time.process_time()
+        self._times["screen_seconds"] += t1 - t0
+        self._times["screen_cpu_seconds"] += c1_cpu - c0_cpu
         m = self.n_states
         ras, off, par, geo = self._ras, self._off, self.params, self.grid
         # a CSR over all M rows with only this block's rows filled: the kernels index by row
@@ -388,6 +397,8 @@ class StreamingEngine(Engine):
         rows["selfv"][r0:r1] = rel[selfp[r0:r1]]
         rows["count"][r0:r1] = counts
         rows["done"][r0:r1] = True
+        self._times["reduce_seconds"] += time.perf_counter() - t1
+        self._times["reduce_cpu_seconds"] += time.process_time() - c1_cpu
         return int(row_ptr[r1])
 
     def _result(self, landmarks, rows: dict, seconds: float, blocks: int, resumed: int,
@@ -409,7 +420,7 @@ class StreamingEngine(Engine):
         self.info.update({
             "pairs": self.n_pairs, "pairs_per_state": self.n_pairs / m, "blocks": blocks,
             "rows_computed": m - resumed, "rows_resumed": resumed,
-            "evaluate_seconds": seconds, "tile_order": work["tile_order"],
+            "evaluate_seconds": seconds, **self._times, "tile_order": work["tile_order"],
             **{f"screening_{k}": v for k, v in done_here.items()},
             "memory_estimate": format_bytes(self.memory_estimate_bytes()),
             "threads": numba.get_num_threads()})
