@@ -76,8 +76,10 @@ SensorOption = typer.Option("likelihood-field", "--sensor",
                             rich_help_panel=SENSOR_PANEL)
 EngineOption = typer.Option("fast", "--engine",
                             help="Uniqueness engine plugin: fast, reference (eq. 5 over all "
-                                 "pairs; slow) or an installed one (`lmplace plugins --kind "
-                                 "engine`).", rich_help_panel=EXECUTION_PANEL)
+                                 "pairs; slow), streaming (uniqueness maps only: fast's values "
+                                 "without storing the pairs, for fine grids; checkpointed) or "
+                                 "an installed one (`lmplace plugins --kind engine`).",
+                            rich_help_panel=EXECUTION_PANEL)
 NormalizationOption = typer.Option(
     "self", "--normalization", help="self (posterior of the true state) or bound (the "
     "paper's).", rich_help_panel=PLACEMENT_PANEL)

@@ -17,6 +17,9 @@ from lmplace.cli._groups import MapFlags, SensorFlags, with_groups
 
 app = typer.Typer()
 
+#: The finished rows of an engine that checkpoints (``--engine streaming``), in ``--out``.
+CHECKPOINT_FILE = "uniqueness-rows.npz"
+
 
 @app.command("uniqueness")
 @with_groups
@@ -35,14 +38,18 @@ def uniqueness(
     candidates: str = CandidatesOption,
     cell_value: str = CellValueOption,
     engine: str = EngineOption,
-    tau: float = typer.Option(None, "--tau", help="Fast engine: pairs below this relative "
-                              "likelihood are dropped (default 1e-12).",
+    tau: float = typer.Option(None, "--tau", help="Fast and streaming engines: pairs below "
+                              "this relative likelihood are dropped (default 1e-12).",
                               rich_help_panel=EXECUTION_PANEL),
     memory_limit_mb: float = typer.Option(None, "--memory-limit-mb", help="Refuse runs "
                                           "needing more (default: half the free RAM).",
                                           rich_help_panel=EXECUTION_PANEL),
 ) -> None:
-    """Per-state uniqueness: uniqueness.csv (x, y, theta, U, U_n) and uniqueness.png."""
+    """Per-state uniqueness: uniqueness.csv (x, y, theta, U, U_n) and uniqueness.png.
+
+    With --engine streaming (fine grids the fast engine refuses for memory) the finished rows
+    are kept in uniqueness-rows.npz in the output folder, and a rerun continues from them.
+    """
     from pathlib import Path
 
     from lmplace._io import output_folder
@@ -67,9 +74,14 @@ def uniqueness(
     output_folder(out)
     engine_options = {"tau": tau} if tau is not None else {}
     check_plugin_options("engine", engine, engine_options, {"tau": "--tau"})
+    from lmplace.registry import get_registry
+
+    if "checkpoint" in get_registry().get("engine", engine).options:
+        # an engine that keeps its finished work (streaming): a rerun into the same folder
+        # continues where a killed run stopped
+        engine_options["checkpoint"] = str(Path(out) / CHECKPOINT_FILE)
     sensor_options = sensing.planning_options()
     check_plugin_options("sensor", sensing.sensor, sensor_options, SENSOR_FLAGS)
-    from lmplace.registry import get_registry
 
     sensor_model = get_registry().create("sensor", sensing.sensor, **sensor_options)
     check_reduction(cell_value, field="--cell-value")
