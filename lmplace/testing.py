@@ -454,7 +454,7 @@ class LiteralLandmarkEngine:
 
 
 def check_engine(factory, problem, *, atol_log: float = 1e-6, n_picks: int = 2,
-                 seed: int = 0, reference=None) -> None:
+                 seed: int = 0, reference=None, sessions: bool = True) -> None:
     """Contract test of a uniqueness engine factory ``(problem, **options) -> engine``.
 
     ``evaluate`` gives a :class:`~lmplace.uniqueness.result.UniquenessResult` of the right
@@ -463,7 +463,9 @@ def check_engine(factory, problem, *, atol_log: float = 1e-6, n_picks: int = 2,
     matches a fresh ``evaluate``; ``candidate_values`` (``avg``) is NaN for placed
     candidates and equals fresh evaluations for the others; ``best_candidate`` is their argmax.
     ``reference`` is the ground truth's factory (default the reference engine; for a
-    landmark-only sensor's problem :class:`LiteralLandmarkEngine`).
+    landmark-only sensor's problem :class:`LiteralLandmarkEngine`). ``sessions=False`` (a
+    factory declaring ``sessions = False``, e.g. the streaming engine): ``session()`` must
+    refuse with one :class:`~lmplace.errors.InputError` line instead.
     """
     import numpy as np
 
@@ -489,6 +491,17 @@ def check_engine(factory, problem, *, atol_log: float = 1e-6, n_picks: int = 2,
         ref = reference.evaluate(ids)
         np.testing.assert_allclose(res.log_u, ref.log_u, rtol=0, atol=atol_log,
                                    err_msg="log U must agree with the reference engine")
+    if not sessions:
+        from lmplace.errors import InputError
+
+        try:
+            engine.session()
+        except InputError as exc:
+            assert "\n" not in str(exc), "the refusal of session() must be one line"
+        else:
+            raise AssertionError("an engine without sessions must refuse session() with an "
+                                 "InputError")
+        return
     session = engine.session()
     for k, s in enumerate(picks):
         session.add(s)
@@ -633,7 +646,8 @@ class PluginCheck:
         elif self.kind == "engine":
             landmark_only = getattr(entry.factory, "observes", "beams") == "landmarks"
             check_engine(lambda problem: entry.factory(problem, **opts),
-                         _landmark_problem() if landmark_only else tiny.coarse)
+                         _landmark_problem() if landmark_only else tiny.coarse,
+                         sessions=getattr(entry.factory, "sessions", True))
         elif self.kind == "placer":
             check_placer(entry.factory(**opts), tiny.problem)
         elif self.kind == "localizer":

@@ -45,6 +45,8 @@ def _landmark_fast(problem, **options):
     return LandmarkFastEngine(problem, **options)
 
 
+#: No incremental sessions (uniqueness maps only; the contract check reads it).
+_streaming.sessions = False
 #: The problems the landmark engines take: a landmark-only sensor's (contract checks read it).
 _landmark.observes = "landmarks"
 _landmark_fast.observes = "landmarks"
