@@ -23,7 +23,8 @@ The whole Infinite Corridor map is built from the shared
 log with the ``maps from-log`` builder (0.1 m), then resampled to 0.5 m. ``--quick``: three
 small cases; ``--case LABEL``: one case; ``--case LABEL --engine streaming [--checkpoint
 FILE]``: one case with the streaming engine (:func:`_streaming_case`; the fast engine refuses
-the finest cases for memory). (The 2x2-block screening the engine used before the
+the finest cases for memory), ``... --split ROWS``: where its time goes
+(:func:`_streaming_split`). (The 2x2-block screening the engine used before the
 sweep is gone; its ratio to the sweep is a figure in docs/uniqueness.md, "Scale".)
 """
 
@@ -245,6 +246,60 @@ def _streaming_case(label: str, checkpoint: str | None = None) -> dict:
             "load before": load_before, "load after": os.getloadavg()}
 
 
+def _streaming_split(label: str, rows: int) -> dict:
+    """Where the streaming engine's time goes (``--engine streaming --split ROWS``): on blocks
+    of ``rows`` rows at a quarter, half and three quarters of the states, CPU seconds of the
+    ``float32`` filter alone (``filter_masks`` with the sweep's own arguments), of the whole
+    sweep call (the filter and the exact re-screening of what it passes) and of the engine's
+    reduction, with the filter's pair-beam terms and the pairs kept."""
+    import numba
+
+    from lmplace.sensing.likelihood_field import LikelihoodFieldSensor
+    from lmplace.uniqueness import build_problem
+    from lmplace.uniqueness._screening import filter_masks
+    from lmplace.uniqueness.streaming import RowCheckpoint, StreamingEngine
+
+    name, res, n_theta, _, _ = CASES[label]
+    sensor = LikelihoodFieldSensor(fov_deg=180, n_beams=61, max_range_m=10.0)
+    cpu = time.process_time()
+    problem = build_problem(_map(name, res), sensor, n_theta=n_theta)
+    problem_cpu = time.process_time() - cpu
+    cpu = time.process_time()
+    engine = StreamingEngine(problem)
+    setup_cpu = time.process_time() - cpu
+    m, sw = len(problem.states), engine.sweep
+    n_cells = len(engine._ras.real)
+    no_lm = np.zeros(n_cells, bool)
+    pen_l = np.full(n_cells, engine.params.pen_l_off)
+    sums = {n: np.zeros(m, bool if n == "done" else np.int64 if n == "count" else float)
+            for n in RowCheckpoint.names}
+    out = {"case": label, "M": m, "problem_cpu_s": problem_cpu, "setup_cpu_s": setup_cpu,
+           "tiling": sw.order_used, "tiles": len(sw.tile_state), "offsets": len(sw.offsets),
+           "blocks": []}
+    for share in (0.25, 0.5, 0.75):
+        r0 = int(share * m)
+        r1 = min(m, r0 + rows)
+        cpu = time.process_time()
+        previous = numba.set_parallel_chunksize(0)  # as SweepScreening.screen
+        try:
+            _, beams, _, _ = filter_masks(r0, r1, sw.ids, sw.count, sw.tile_state,
+                                          sw.tile_head, sw.base, sw.pen32, sw.offsets, sw.thr,
+                                          numba.config.NUMBA_NUM_THREADS, sw.bound)
+        finally:
+            numba.set_parallel_chunksize(previous)
+        filter_cpu = time.process_time() - cpu
+        engine._times = dict.fromkeys(("screen_seconds", "screen_cpu_seconds",
+                                       "reduce_seconds", "reduce_cpu_seconds"), 0.0)
+        kept = engine._block(r0, r1, sums, no_lm, pen_l, np.zeros(m, bool))
+        out["blocks"].append({"r0": r0, "rows": r1 - r0, "pairs": kept,
+                              "filter_cpu_s": filter_cpu,
+                              "sweep_cpu_s": engine._times["screen_cpu_seconds"],
+                              "reduce_cpu_s": engine._times["reduce_cpu_seconds"],
+                              "filter_terms": int(64 * beams.sum()),
+                              "load": os.getloadavg()[0]})
+    return out
+
+
 def _engine_cpu(problem, **options):
     from lmplace.uniqueness import FastEngine
 
@@ -318,7 +373,11 @@ if __name__ == "__main__":  # pragma: no cover
         if "--engine" in sys.argv and sys.argv[sys.argv.index("--engine") + 1] == "streaming":
             path = (sys.argv[sys.argv.index("--checkpoint") + 1]
                     if "--checkpoint" in sys.argv else None)
-            print(json.dumps(_streaming_case(label, path)))
+            if "--split" in sys.argv:
+                rows = int(sys.argv[sys.argv.index("--split") + 1])
+                print(json.dumps(_streaming_split(label, rows)))
+            else:
+                print(json.dumps(_streaming_case(label, path)))
         else:
             print(json.dumps(_case(label, "--quick" in sys.argv)))
     else:
