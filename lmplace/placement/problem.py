@@ -69,6 +69,23 @@ class PlacementProblem:
         return np.asarray(values)
 
 
+def _check_sessions(engine: str) -> None:
+    """Refuse, before any work, an engine plugin whose factory declares ``sessions = False``
+    (uniqueness maps only, e.g. ``streaming``): placement runs on incremental sessions."""
+    from lmplace.errors import UnknownPluginError
+    from lmplace.registry import get_registry
+
+    try:
+        factory = get_registry().get("engine", engine).factory
+    except UnknownPluginError:
+        return  # make_engine reports it
+    if getattr(factory, "sessions", True) is False:
+        raise InputError(f"the {engine} engine computes uniqueness maps only (lmplace "
+                         "uniqueness); placement needs incremental sessions: use --engine "
+                         "fast (with a coarser working resolution or fewer headings if it "
+                         "runs out of memory)", field="engine")
+
+
 def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Objective,
                             engine: str = "fast", n_theta: int = 4,
                             normalization: str = "self", allowed_site_ids=None,
@@ -93,6 +110,7 @@ def build_placement_problem(map: MapModel, sensor: SensorModel, *, objective: Ob
     from lmplace.placement.mounts import wall_site_mask
     from lmplace.uniqueness import build_problem, make_engine
 
+    _check_sessions(engine)
     existing = tuple(int(s) for s in existing_ids)
     sites = map.candidates()
     known = set(sites.ids.tolist())
