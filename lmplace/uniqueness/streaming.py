@@ -348,7 +348,13 @@ class StreamingEngine(Engine):
         """``(x~, value, exp(value), counts)``: the surviving pairs of rows ``r0..r1-1`` (row
         by row, ``x~`` ascending) and their number per row, by the sweep; the sweep is then
         emptied for the next block (its output is handed over, :meth:`SweepScreening.pairs`)."""
-        counts = self.sweep.screen(r0, r1)
+        # rows differ in cost: dynamic chunks balance the threads of the exact re-screening
+        # (as the fast engine's screen_pairs; the filter sets its own static schedule)
+        previous = numba.set_parallel_chunksize(8)
+        try:
+            counts = self.sweep.screen(r0, r1)
+        finally:
+            numba.set_parallel_chunksize(previous)
         tilde, rel, erel, _ = self.sweep.pairs()
         self.sweep._out = (np.empty(0, np.int32), np.empty(0), np.empty(0),  # a fresh output
                            np.empty(0, np.int32))
