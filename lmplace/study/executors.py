@@ -22,6 +22,9 @@ from lmplace.interfaces import Executor
 DASK_CONNECT_TIMEOUT_S = 4.0
 #: How often a pool worker checks that its parent process is still alive.
 WATCHDOG_PERIOD_S = 0.5
+#: dask config a LocalCluster of :class:`DaskExecutor` is started with: no per-worker
+#: statistical profiler (it serves only a dashboard, which such a cluster does not start).
+LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False}
 
 
 def _watch_parent(parent_pid: int, period_s: float = WATCHDOG_PERIOD_S) -> None:
@@ -186,9 +189,16 @@ class DaskExecutor(Executor):
             if self.address:
                 self._client = _connect(Client, self.address)
             else:
+                import dask
+
                 n_workers = self.workers or os.cpu_count() or 1
-                self._cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1,
-                                             processes=True, dashboard_address=None)
+                # the workers' statistical profiler (a stack sample every 10 ms, for the
+                # dashboard this cluster does not serve) costs each idle worker ~1.7 % of a
+                # core and more while tasks run (docs/placement.md, the campus benchmark);
+                # the spawned workers inherit this config
+                with dask.config.set(LOCAL_CLUSTER_CONFIG):
+                    self._cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1,
+                                                 processes=True, dashboard_address=None)
                 self._client = Client(self._cluster)
                 self._client.wait_for_workers(n_workers)
         return self._client

@@ -28,3 +28,23 @@ def test_a_task_limits_numbas_threads_to_its_share_of_the_cores(host_threads):
 
 def test_the_wrapper_returns_the_functions_result():
     assert _WithCoreShare(lambda x: x * 2, {})(21) == 42
+
+
+def _profiling_enabled():
+    import dask
+
+    return dask.config.get("distributed.worker.profile.enabled")
+
+
+def test_a_local_cluster_starts_its_workers_without_the_statistical_profiler():
+    pytest.importorskip("dask.distributed")
+    from lmplace.study.executors import DaskExecutor
+
+    executor = DaskExecutor(workers=1)
+    try:
+        client = executor._get_client()
+        assert set(client.run(_profiling_enabled).values()) == {False}
+        assert dict(executor.map_unordered(lambda x: x + 1, [1, 2])) == {0: 2, 1: 3}
+    finally:
+        executor.close()
+    assert _profiling_enabled() is True  # this process's config is left as it was
