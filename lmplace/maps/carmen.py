@@ -625,13 +625,18 @@ def check_odometry(log: CarmenLog, *, off_m: float = OFF_M,
                          k[off], error_m, error_deg, float(off_m), float(off_deg))
 
 
+class OdometryWarning(LmplaceWarning):
+    """The one line of :func:`warn_on_odometry` (its own class, so that a reader that
+    has already said it, as a study does once for all its trials, can silence repeats)."""
+
+
 def warn_on_odometry(log: CarmenLog, *, stacklevel: int = 3) -> OdometryCheck:
-    """:func:`check_odometry`, with its one warning line (:class:`LmplaceWarning`) when the
-    odometry disagrees with the truth."""
+    """:func:`check_odometry`, with its one warning line (:class:`OdometryWarning`, an
+    :class:`LmplaceWarning`) when the odometry disagrees with the truth."""
     result = check_odometry(log)
     line = result.warning(log.source)
     if line:
-        warnings.warn(line, LmplaceWarning, stacklevel=stacklevel)
+        warnings.warn(line, OdometryWarning, stacklevel=stacklevel)
     return result
 
 

@@ -62,10 +62,27 @@ SOURCES = LOG_SOURCES
 @functools.lru_cache(maxsize=2)
 def _read_full(path: str):
     """The whole log: a CARMEN file or a ROS bag (its topics found as ``maps from-log`` finds
-    them by default)."""
+    them by default). Without the odometry check's warning: the study says it once
+    (:func:`warn_log_odometry`), not once per process that reads the log."""
+    import warnings
+
+    from lmplace.maps.carmen import OdometryWarning
     from lmplace.maps.logs import read_log
 
-    return read_log(path, skip_malformed=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OdometryWarning)
+        return read_log(path, skip_malformed=True)
+
+
+def warn_log_odometry(path: str) -> None:
+    """The odometry check's one warning line for a log with truth poses
+    (:func:`lmplace.maps.carmen.warn_on_odometry`): said by the study's own process once per
+    log environment, while every read of the log for the map and the trials is silent."""
+    from lmplace.maps.carmen import warn_on_odometry
+
+    log = _read_full(path)
+    if log.info.get("truth") != "odometry":  # a bag without truth: nothing to check against
+        warn_on_odometry(log, stacklevel=2)
 
 
 @functools.lru_cache(maxsize=4)
@@ -178,10 +195,14 @@ def expand_log_trials(spec, layouts, out: Path) -> list[LogTrialTask]:
     """Every (log environment, layout, mode, source, part, run) as a trial, in a fixed order."""
     envs = {env.name: (i, env) for i, env in enumerate(spec.environments)}
     tasks = []
+    warned: set[str] = set()
     for layout in layouts:
         env_index, env = envs[layout.environment]
         if env.log is None or layout.same_as is not None:
             continue
+        if env.log not in warned:  # once per log, not per layout or per worker
+            warned.add(env.log)
+            warn_log_odometry(env.log)
         map_path = build_log_map(env, out)
         sources = ("real", "sim") if env.simulate else ("real",)
         for mode in env.modes:

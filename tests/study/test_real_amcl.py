@@ -212,3 +212,14 @@ def test_report_counts_lost_runs():
                                                  report_steps={2})["tracking"]}
     assert every_lost["greedy"]["runs_lost"] == 2
     assert math.isnan(every_lost["greedy"]["rmse_not_lost_m"])
+
+
+def test_a_signless_logs_odometry_warning_is_said_once_per_study(tmp_path, tiny_map):
+    from lmplace.maps.carmen import OdometryWarning
+
+    path = _spec(tmp_path, tiny_map, signless=True, env="odometry_sign_from_truth = true\n")
+    with pytest.warns(OdometryWarning) as record:  # "always": every warn call is recorded
+        spec = load_spec(path)  # reads the log to check it has truth poses: silent
+        run_study(spec, tmp_path / "study")  # the map, the trials: one line for the log
+    lines = [str(w.message) for w in record if "odometry never goes backward" in str(w.message)]
+    assert len(lines) == 1 and "rooms.log" in lines[0]
