@@ -427,6 +427,24 @@ def overview_svg(sheet: Sheet) -> bytes:
     return _SVG_PATH_DATA.sub(lambda m: _SVG_LONG_NUMBER.sub(rb"\1", m.group(0)), svg)
 
 
+#: Text colour of a crop's wall-end distance labels: a dark purple (the ends' markers are
+#: tab:purple), well above WCAG's 4.5:1 contrast on the labels' opaque white background.
+WALL_END_LABEL_COLOUR = "#4b1d70"
+
+
+def _wall_end_label(ax, xy, text: str, fontsize: float):
+    """A wall-end distance label that stays legible over black walls: an opaque white box
+    edged in the ends' purple, and a white halo round the glyphs (before: 70 % white behind
+    tab:purple, grey and faint where the label lay over a wall)."""
+    from matplotlib import patheffects
+
+    return ax.text(*xy, text, fontsize=fontsize, color=WALL_END_LABEL_COLOUR, clip_on=True,
+                   zorder=5, ha="center", va="bottom",
+                   bbox={"fc": "white", "ec": "tab:purple", "lw": 0.5, "pad": 0.3,
+                         "alpha": 1.0},
+                   path_effects=[patheffects.withStroke(linewidth=2.0, foreground="white")])
+
+
 def _crop_axes(ax, sheet: Sheet, entry: SheetEntry, half_m: float, *,
                fontsize: float = 7) -> None:
     """The map around one mount (map frame): stripe, normal, the wall's ends, a 1 m bar."""
@@ -457,10 +475,8 @@ def _crop_axes(ax, sheet: Sheet, entry: SheetEntry, half_m: float, *,
             for side, end in zip(("L", "R"), entry.ends, strict=True):
                 xy = np.array([end.x_m, end.y_m])
                 ax.plot(*xy, "D", color="tab:purple", ms=3.5, zorder=5, clip_on=True)
-                ax.text(*(xy + 0.12 * n), f"{side} {end.distance_m:.2f} m", fontsize=fontsize,
-                        color="tab:purple", clip_on=True, zorder=5, ha="center",
-                        va="bottom", bbox={"fc": "white", "ec": "none", "pad": 0.3,
-                                           "alpha": 0.7})
+                _wall_end_label(ax, xy + 0.12 * n, f"{side} {end.distance_m:.2f} m",
+                                fontsize)
     else:
         ax.plot(*centre, "x", color="tab:red", ms=7, zorder=5)
     from matplotlib.patches import Rectangle

@@ -347,3 +347,43 @@ def test_many_notes_never_push_the_plan_off_the_page(sheet13):
     assert y0 >= PAGE_MARGIN_IN - 0.02 and y1 <= h - PAGE_MARGIN_IN + 0.02
     assert fig.axes[0].get_position().height * h > 0.4 * h  # the plan keeps most of the page
     assert any("more lines of notes" in t.get_text() for t in fig.texts)
+
+
+def _luminance(rgb) -> float:
+    """WCAG relative luminance of an sRGB colour in 0..1."""
+    c = np.asarray(rgb, dtype=float)[:3]
+    c = np.where(c <= 0.03928, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    return float(0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2])
+
+
+def test_wall_end_distance_labels_stand_out_over_black_walls(sheet13):
+    """Each crop's wall-end label, rendered: the most common colour inside its box (the box,
+    whatever lies under it: often a black wall) against its text colour reaches WCAG's 4.5:1
+    (70 % white behind tab:purple gave about 2:1 over a wall)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.colors import to_rgb
+
+    labelled = [e for e in sheet13.entries if e.ends is not None][:3]
+    assert labelled
+    for entry in labelled:
+        fig = _figure(3, 3)
+        ax = fig.add_axes((0, 0, 1, 1))
+        _crop_axes(ax, sheet13, entry, 2.0)
+        canvas = FigureCanvasAgg(fig)
+        canvas.draw()
+        image = np.asarray(canvas.buffer_rgba())[..., :3] / 255.0
+        height = image.shape[0]
+        labels = [t for t in ax.texts if re.match(r"[LR] \d", t.get_text())]
+        assert len(labels) == 2
+        for label in labels:
+            box = label.get_bbox_patch().get_window_extent()
+            x0, x1 = int(box.x0) + 1, int(box.x1) - 1
+            y0, y1 = height - int(box.y1) + 1, height - int(box.y0) - 1
+            patch = image[max(y0, 0):y1, max(x0, 0):x1].reshape(-1, 3)
+            if len(patch) == 0:  # clipped out of the crop
+                continue
+            colours, counts = np.unique(np.round(patch, 2), axis=0, return_counts=True)
+            background = colours[np.argmax(counts)]
+            lighter, darker = sorted((_luminance(background),
+                                      _luminance(to_rgb(label.get_color()))), reverse=True)
+            assert (lighter + 0.05) / (darker + 0.05) >= 4.5, (label.get_text(), background)
