@@ -69,13 +69,15 @@ def _children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def _place(maps, out: Path, count: int, *extra: str) -> tuple[float, float]:
+def _place(maps, out: Path, count: int, *extra: str,
+           env: dict | None = None) -> tuple[float, float]:
     """Wall and CPU seconds (the lmplace process and the children it waited for) of one
     ``lmplace place`` run."""
     cmd = [sys.executable, "-m", "lmplace", "place", *map(str, maps), "--out", str(out),
            "--count", str(count), "-q", *extra]
     c0, t0 = _children_cpu(), time.perf_counter()
-    proc = subprocess.run(cmd, env=_env(), capture_output=True, text=True, check=False)
+    proc = subprocess.run(cmd, env={**_env(), **(env or {})}, capture_output=True, text=True,
+                          check=False)
     wall, cpu = time.perf_counter() - t0, _children_cpu() - c0
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd[2:5])} ... failed ({proc.returncode}):\n"
@@ -149,47 +151,127 @@ class ExternalCluster:
             f.close()
 
 
-def run(quick: bool, floors: int | None = None, count: int | None = None) -> list[dict]:
+#: The runs, in the order each repetition makes them: (label, lmplace options, environment).
+RUNS = (
+    ("serial (one process)", ("--executor", "serial"), {}),
+    ("serial, 1 numba thread", ("--executor", "serial"), {"NUMBA_NUM_THREADS": "1"}),
+    ("dask LocalCluster, 2 workers", ("--executor", "dask", "--workers", "2"), {}),
+    ("dask scheduler + 2 workers (--address)", ("--executor", "dask"), {}),
+)
+
+#: Starts and stops the LocalCluster ``lmplace place --executor dask --workers 2`` uses,
+#: without a task: the dask start-up (and shutdown) cost of that run.
+_LOCAL_STARTUP = """
+import time
+t0 = time.perf_counter()
+from lmplace.study.executors import DaskExecutor
+executor = DaskExecutor(workers=2)
+executor._get_client()
+t1 = time.perf_counter()
+executor.close()
+print(t1 - t0, time.perf_counter() - t1)
+"""
+
+
+def local_startup() -> tuple[float, float, float]:
+    """Wall seconds to start a 2-worker LocalCluster as lmplace does (``import distributed``
+    included), wall seconds to close it, and CPU seconds of the whole (a fresh process)."""
+    c0 = _children_cpu()
+    proc = subprocess.run([sys.executable, "-c", _LOCAL_STARTUP], env=_env(),
+                          capture_output=True, text=True, check=True)
+    start_s, close_s = map(float, proc.stdout.split()[-2:])
+    return start_s, close_s, _children_cpu() - c0
+
+
+def _median(values):
+    import statistics
+
+    return statistics.median(values)
+
+
+def run(quick: bool, floors: int | None = None, count: int | None = None,
+        repeat: int | None = None) -> list[dict]:
+    """The four runs of :data:`RUNS`, ``repeat`` times interleaved (ABCD ABCD ...); medians.
+
+    ``throughput x serial``: the serial run's wall over this run's (what a user sees against
+    ``--executor serial``, whose numba kernels already use more than one core);
+    ``throughput x serial 1-thread``: against the serial run with one numba thread (the
+    per-process work of a 2-worker run, so the ratio shows what the second worker adds);
+    ``startup_s``/``startup_cpu_s``: the dask start-up alone (LocalCluster: a fresh process
+    that starts and closes the cluster lmplace would start, no task; --address: from starting
+    ``dask scheduler`` and 2 ``dask worker`` to the workers' registration, not part of the
+    lmplace run's wall); ``cpu_s/floor``: CPU seconds of the run (lmplace, its dask processes)
+    per floor.
+    """
     floors = floors or (4 if quick else 10)
     count = count or (4 if quick else 12)
+    repeat = repeat or 1
     work = Path(tempfile.mkdtemp(prefix="lmplace-campus-"))
     try:
         maps = make_floors(work / "maps", floors)
         _place(maps[:1], work / "warm", 2)  # numba's cache, before any timing
-        rows, picks = [], {}
-
-        def row(what, wall, cpu, extra_cpu=0.0):
-            serial = rows[0]["wall_s"] if rows else wall
-            rows.append({"what": what, "floors": floors, "picks/floor": count,
-                         "wall_s": wall, "floors/min": floors / wall * 60,
-                         "throughput x serial": serial / wall, "cpu_s": cpu + extra_cpu,
-                         "load": os.getloadavg()[0]})
-
-        wall, cpu = _place(maps, work / "serial", count, "--executor", "serial")
-        picks["serial"] = _picks(work / "serial", maps)
-        row("serial (one process)", wall, cpu)
-        wall, cpu = _place(maps, work / "local", count, "--executor", "dask", "--workers", "2")
-        picks["local"] = _picks(work / "local", maps)
-        row("dask LocalCluster, 2 workers", wall, cpu)
-        cluster = ExternalCluster(2, work)
-        try:
-            before = _tree_cpu(cluster.procs)
-            wall, cpu = _place(maps, work / "remote", count, "--executor", "dask",
-                               "--address", cluster.address)
-            extra = _tree_cpu(cluster.procs) - before
-        finally:
-            cluster.close()
-        picks["remote"] = _picks(work / "remote", maps)
-        row("dask scheduler + 2 workers (--address)", wall, cpu, extra)
-        same = all(picks[k] == picks["serial"] for k in picks)
-        for r in rows:
-            r["picks equal serial"] = same
-        rows[0]["note"] = (f"floors: {', '.join(KINDS)} and mirror images"
-                           + " (3,808 and 3,184 states at 0.5 m x 4)"
-                           + "; cpu_s of the LocalCluster run: lmplace and the dask processes "
-                           "it reaped; of the --address run: lmplace + scheduler + workers")
+        samples = {label: {"wall": [], "cpu": [], "startup": [], "startup_cpu": [],
+                           "load": []} for label, _, _ in RUNS}
+        picks: dict[str, dict[str, str]] = {}
+        for rep in range(repeat):
+            for k, (label, options, extra_env) in enumerate(RUNS):
+                out = work / f"run{k}-{rep}"
+                sample = samples[label]
+                if "--workers" in options:
+                    start_s, _close_s, start_cpu = local_startup()
+                    sample["startup"].append(start_s)
+                    sample["startup_cpu"].append(start_cpu)
+                if label.endswith("(--address)"):
+                    t0 = time.perf_counter()
+                    cluster = ExternalCluster(2, work)
+                    sample["startup"].append(time.perf_counter() - t0)
+                    try:
+                        before = _tree_cpu(cluster.procs)
+                        sample["startup_cpu"].append(before)
+                        wall, cpu = _place(maps, out, count, *options,
+                                           "--address", cluster.address)
+                        cpu += _tree_cpu(cluster.procs) - before
+                    finally:
+                        cluster.close()
+                else:
+                    wall, cpu = _place(maps, out, count, *options, env=extra_env)
+                sample["wall"].append(wall)
+                sample["cpu"].append(cpu)
+                sample["load"].append(os.getloadavg()[0])
+                picks[f"{label} #{rep}"] = _picks(out, maps)
+                shutil.rmtree(out, ignore_errors=True)
+        reference = next(iter(picks.values()))
+        same = all(p == reference for p in picks.values())
+        serial = _median(samples[RUNS[0][0]]["wall"])
+        serial_1 = _median(samples[RUNS[1][0]]["wall"])
+        rows = []
+        for label, _, _ in RUNS:
+            sample = samples[label]
+            wall, cpu = _median(sample["wall"]), _median(sample["cpu"])
+            rows.append({
+                "what": label, "floors": floors, "picks/floor": count, "runs": repeat,
+                "wall_s": wall, "floors/min": floors / wall * 60,
+                "throughput x serial": serial / wall,
+                "throughput x serial 1-thread": serial_1 / wall,
+                "cpu_s": cpu, "cpu_s/floor": cpu / floors,
+                "cores used": cpu / wall,
+                "startup_s": _median(sample["startup"]) if sample["startup"] else 0.0,
+                "startup_cpu_s": (_median(sample["startup_cpu"]) if sample["startup_cpu"]
+                                  else 0.0),
+                "load": _median(sample["load"]), "picks equal serial": same})
+        rows[0]["note"] = (
+            f"floors: {', '.join(KINDS)} and mirror images (3,808 and 3,184 states at 0.5 m "
+            "x 4; a corridor floor costs ~3x an irregular one); medians of the interleaved "
+            "runs; x serial = serial wall / this wall (the serial run's numba kernels already "
+            "use >1 core), x serial 1-thread = the serial run with NUMBA_NUM_THREADS=1 "
+            "(each dask worker's kernels get one thread on 2 cores) / this wall; cpu_s: "
+            "lmplace and the dask processes it reaped (LocalCluster) or lmplace + scheduler + "
+            "workers during the run (--address); startup_s/startup_cpu_s: the dask start-up "
+            "alone (LocalCluster: a fresh process starting and closing that cluster, "
+            "included in the run's wall; --address: starting the scheduler and workers, "
+            "not included)")
         if not same:
-            raise AssertionError("dask placed different landmarks than the serial run")
+            raise AssertionError("the runs placed different landmarks")
         return rows
     finally:
         shutil.rmtree(work, ignore_errors=True)
@@ -200,8 +282,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--floors", type=int)
     parser.add_argument("--count", type=int)
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="interleaved repetitions of the four runs (medians reported)")
     args = parser.parse_args(argv)
-    rows = run(args.quick, args.floors, args.count)
+    rows = run(args.quick, args.floors, args.count, args.repeat)
     notes = [r.pop("note") for r in rows if "note" in r]
     keys = list(dict.fromkeys(k for r in rows for k in r))
     print("\t".join(keys))

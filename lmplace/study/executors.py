@@ -22,9 +22,20 @@ from lmplace.interfaces import Executor
 DASK_CONNECT_TIMEOUT_S = 4.0
 #: How often a pool worker checks that its parent process is still alive.
 WATCHDOG_PERIOD_S = 0.5
-#: dask config a LocalCluster of :class:`DaskExecutor` is started with: no per-worker
-#: statistical profiler (it serves only a dashboard, which such a cluster does not start).
-LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False}
+#: dask config a LocalCluster of :class:`DaskExecutor` is started with (its workers inherit
+#: it): no statistical profiler (a stack sample every 10 ms, for a dashboard such a cluster
+#: does not serve), the event loop's health tick every 1 s instead of 20 ms, the system
+#: monitor (dashboard metrics) every 5 s instead of 0.5 s, and each worker's memory check
+#: every 1 s instead of 0.1 s. An idle 2-worker cluster then costs ~2 % of a core instead of
+#: ~13 % (each worker 0.5 % instead of 3.8 %, the scheduler's process 1.1 % instead of 5 %;
+#: docs/placement.md, the campus benchmark): time-proportional CPU that a loaded machine,
+#: where a task's wall is many times its CPU, multiplies. Results do not depend on it.
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 
 
 def _watch_parent(parent_pid: int, period_s: float = WATCHDOG_PERIOD_S) -> None:
@@ -192,10 +203,8 @@ class DaskExecutor(Executor):
                 import dask
 
                 n_workers = self.workers or os.cpu_count() or 1
-                # the workers' statistical profiler (a stack sample every 10 ms, for the
-                # dashboard this cluster does not serve) costs each idle worker ~1.7 % of a
-                # core and more while tasks run (docs/placement.md, the campus benchmark);
-                # the spawned workers inherit this config
+                # dask's periodic work (profiler, ticks, monitors) at a pace for batch
+                # tasks; the spawned workers inherit this config (LOCAL_CLUSTER_CONFIG)
                 with dask.config.set(LOCAL_CLUSTER_CONFIG):
                     self._cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1,
                                                  processes=True, dashboard_address=None)

@@ -30,21 +30,26 @@ def test_the_wrapper_returns_the_functions_result():
     assert _WithCoreShare(lambda x: x * 2, {})(21) == 42
 
 
-def _profiling_enabled():
+def _config(keys):
     import dask
 
-    return dask.config.get("distributed.worker.profile.enabled")
+    return {key: dask.config.get(key) for key in keys}
 
 
-def test_a_local_cluster_starts_its_workers_without_the_statistical_profiler():
+def test_a_local_cluster_starts_its_workers_at_a_batch_pace():
+    """No statistical profiler, slower ticks and monitors in the workers (and the scheduler's
+    process) of the LocalCluster the dask executor starts; this process's config unchanged."""
     pytest.importorskip("dask.distributed")
-    from lmplace.study.executors import DaskExecutor
+    from lmplace.study.executors import LOCAL_CLUSTER_CONFIG, DaskExecutor
 
+    before = _config(LOCAL_CLUSTER_CONFIG)
+    assert before["distributed.worker.profile.enabled"] is True  # dask's default
     executor = DaskExecutor(workers=1)
     try:
         client = executor._get_client()
-        assert set(client.run(_profiling_enabled).values()) == {False}
+        (seen,) = client.run(_config, list(LOCAL_CLUSTER_CONFIG)).values()
+        assert seen == LOCAL_CLUSTER_CONFIG
         assert dict(executor.map_unordered(lambda x: x + 1, [1, 2])) == {0: 2, 1: 3}
     finally:
         executor.close()
-    assert _profiling_enabled() is True  # this process's config is left as it was
+    assert _config(LOCAL_CLUSTER_CONFIG) == before
