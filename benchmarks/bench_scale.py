@@ -1,13 +1,17 @@
 """Scaling of the fast engine: a tiled building (1x, 2x, 4x, 8x) and Intel at finer grids.
 
 One subprocess per case (so memory is measured per case; sizes as in docs/uniqueness.md,
-"Speed"): states M, candidates N, the (row, tile) blocks and the share of them the tile bound
-ruled out, the pairs the screening's per-beam filter visited (the members of the other
+"Speed"): states M, candidates N, the (row, tile) blocks, the share of them the tile bound
+ruled out and the share holding a member the filter passed (*live*: swept to the last beam),
+the pairs the screening's per-beam filter visited (the members of the other
 blocks; docs/uniqueness.md, "Scale"), the pairs it passed on to
 the exact sums and the pairs kept, the filter's beams per visited pair, screening and engine
 time (build + one evaluation; wall and CPU seconds, and the load average: the machine is
-shared) with the default vectorized screening (``sweep``), the engine time per surviving
-pair, the measured peak memory
+shared) with the default vectorized screening (``sweep``), the screening's CPU seconds per
+stage (``tiling``: offset ids, tiles and the tiling choice; ``filter``; ``exact``: the
+``float64`` sums and the pair arrays written), the minor page faults of the build (first
+touches of memory, which this virtual machine charges unevenly: docs/uniqueness.md,
+"Scale"), the engine time per surviving pair, the measured peak memory
 growth of building the engine and one evaluation (the process's peak resident set,
 ``ru_maxrss``, minus its resident set before; the warm-up compiles on a tiny room so its peak
 is lower) next to the engine's own estimate (``FastEngine.memory_estimate_bytes``), and for
@@ -126,23 +130,31 @@ def _case(label: str, quick: bool) -> dict:
     m = _map(name, res)
     problem = build_problem(m, sensor, n_theta=n_theta)
     before = _rss_bytes()
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     t, cpu = time.perf_counter(), time.process_time()
     engine = FastEngine(problem)
     engine.evaluate()
     engine_s, engine_cpu = time.perf_counter() - t, time.process_time() - cpu
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - before
     work = engine.screening_work
     row = {"case": label, "M": len(problem.states), "N": len(problem.candidates),
            "tiles": work["tile_order"], "tile blocks": work["tile_blocks"],
            "blocks pruned %": round(100 * work["tile_blocks_pruned"]
                                     / max(1, work["tile_blocks"]), 1),
+           "blocks live %": round(100 * work["tile_blocks_live"]
+                                  / max(1, work["tile_blocks"]), 1),
            "pairs visited": work["pairs_visited"], "filter kept": work["filter_kept"],
            "pairs": engine.n_pairs,
            "beams per visited pair": round(work.get("beams_per_visited_pair", 0.0), 1),
-           "screen_s": engine.screening_seconds, "engine_s": engine_s,
+           "screen_s": engine.screening_seconds,
+           **{f"{stage}_cpu_s": work[f"{stage}_cpu_s"] for stage in ("tiling", "filter",
+                                                                      "exact")},
+           "engine_s": engine_s,
            "engine_cpu_s": engine_cpu, "ns_per_pair": 1e9 * engine_s / engine.n_pairs,
            "ns_per_pair_cpu": 1e9 * engine_cpu / engine.n_pairs,
-           "peak_MB": peak / 1e6, "estimate_MB": engine.memory_estimate_bytes() / 1e6,
+           "page faults": faults, "peak_MB": peak / 1e6,
+           "estimate_MB": engine.memory_estimate_bytes() / 1e6,
            "load": os.getloadavg()[0]}
     if label in AB and not quick:
         row.update(_screening_ab(problem, engine))

@@ -39,6 +39,7 @@ instead of ``M^2`` times ~30 scalar random reads, plus one ``float64`` sum per k
 from __future__ import annotations
 
 import math
+import time
 
 import numba
 import numpy as np
@@ -532,6 +533,7 @@ class SweepScreening:
 
     def __init__(self, heading, base, delta, order, nvalid, pen_s, n_theta, cols_p, log_tau,
                  offsets=None, ranges=None, ok=None):
+        cpu, wall = time.process_time(), time.perf_counter()
         self.heading, self.base, self.delta = heading, base, delta
         self.order, self.nvalid, self.pen_s = order, nvalid, pen_s
         self.log_tau = float(log_tau)
@@ -563,7 +565,19 @@ class SweepScreening:
         #: out and the minima it added.
         self.rows_done = self.filter_terms = self.filter_kept = 0
         self.blocks_pruned = self.slots_pruned = self.bound_terms = 0
+        #: (row, tile) blocks in which some member passed the filter: the vector pass sums
+        #: every beam of these for all :data:`TILE` members (docs/uniqueness.md, "Scale").
+        self.blocks_live = 0
         self._tile_size = (self.tile_state >= 0).sum(axis=1)
+        #: CPU (``time.process_time``, all threads) and wall seconds per stage so far:
+        #: ``tiling`` (offset ids, tiles and the tiling choice), ``filter``, ``exact`` (the
+        #: ``float64`` sums and the rows written, :func:`emit_rows`).
+        self.seconds = {"tiling": [time.process_time() - cpu, time.perf_counter() - wall],
+                        "filter": [0.0, 0.0], "exact": [0.0, 0.0]}
+
+    def _clock(self, stage: str, cpu: float, wall: float) -> None:
+        self.seconds[stage][0] += time.process_time() - cpu
+        self.seconds[stage][1] += time.perf_counter() - wall
 
     def choose_tiles(self, by_scan, by_map) -> str:
         """``"scan"`` or ``"map"``: the tiling whose filter does less work on two blocks of
@@ -628,6 +642,7 @@ class SweepScreening:
         return their counts."""
         # static scheduling: dynamic chunks of tiles ran the sums markedly slower (numba 0.6x)
         previous = numba.set_parallel_chunksize(0)
+        cpu, wall = time.process_time(), time.perf_counter()
         try:
             mask, beams, pruned, bound_terms = filter_masks(
                 r0, r1, self.ids, self.count, self.tile_state, self.tile_head, self.base,
@@ -635,7 +650,10 @@ class SweepScreening:
                 self.bound)  # (table_bytes)
         finally:
             numba.set_parallel_chunksize(previous)
+        self._clock("filter", cpu, wall)
+        cpu, wall = time.process_time(), time.perf_counter()
         cap = row_capacity(r0, mask, self.state_slot)
+        self.blocks_live += int(np.count_nonzero(mask))
         self.rows_done += r1 - r0
         self.filter_terms += TILE * int(beams.sum())
         self.filter_kept += int(cap.sum())
@@ -655,6 +673,7 @@ class SweepScreening:
         del mask
         self._end = int(close_gaps(slot, counts, *self._out)) if np.any(counts != cap) \
             else need
+        self._clock("exact", cpu, wall)
         return counts
 
     def work(self) -> dict:
@@ -664,7 +683,11 @@ class SweepScreening:
         included), ``filter_kept`` (pairs it passed to the exact sums, self pairs it dropped
         included; the kept pairs are a subset), ``beams_per_visited_pair``, ``tile_blocks``
         and ``tile_blocks_pruned`` ((row, tile) blocks, and those the tile bound ruled out)
-        and ``bound_terms`` (minima the tile bound added); ``tile_order``, the tiling used."""
+        and ``bound_terms`` (minima the tile bound added), ``tile_blocks_live`` (blocks in
+        which some member passed the filter: the vector pass sums all their beams);
+        ``tile_order``, the tiling used; ``STAGE_cpu_s`` and ``STAGE_wall_s`` per stage
+        ``tiling``, ``filter`` and ``exact`` (the last with the pair arrays' growth): CPU
+        seconds of all threads and wall seconds."""
         blocks = self.rows_done * len(self.tile_state)
         visited = self.rows_done * len(self.heading) - self.slots_pruned
         slots = (blocks - self.blocks_pruned) * TILE
@@ -673,7 +696,9 @@ class SweepScreening:
                 "filter_kept": self.filter_kept,
                 "beams_per_visited_pair": self.filter_terms / slots if slots else 0.0,
                 "tile_blocks": blocks, "tile_blocks_pruned": self.blocks_pruned,
-                "bound_terms": self.bound_terms}
+                "tile_blocks_live": self.blocks_live, "bound_terms": self.bound_terms,
+                **{f"{k}_cpu_s": v[0] for k, v in self.seconds.items()},
+                **{f"{k}_wall_s": v[1] for k, v in self.seconds.items()}}
 
     def pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(x~ int32, value, exp(value), row int32)`` of every pair screened so far, row by

@@ -215,12 +215,19 @@ def test_screening_work_counts_what_the_filter_touched(small_sensor, kind, monke
     assert 1.0 <= work["beams_per_visited_pair"] <= k
     assert work["filter_terms"] % S.TILE == 0
     assert sweep.info["screening_filter_kept"] == work["filter_kept"]
+    # live blocks: those with a member the filter passed (1..TILE each; the self pairs the
+    # filter dropped are in filter_kept but in no block)
+    live = work["tile_blocks_live"]
+    assert 0 < live <= work["tile_blocks"] - work["tile_blocks_pruned"]
+    assert work["filter_kept"] - m <= S.TILE * live and live <= work["filter_kept"]
+    for stage in ("tiling", "filter", "exact"):
+        assert work[f"{stage}_cpu_s"] >= 0.0 and work[f"{stage}_wall_s"] >= 0.0
     pairs = ENGINES["fast"](problem, screening="pairs")
     assert pairs.screening_work == {"pairs_visited": m * m, "filter_kept": pairs.n_pairs}
     monkeypatch.setattr(SweepScreening, "rows_for", classmethod(lambda cls, m, t: 37))
     split = ENGINES["fast"](problem, screening="sweep").screening_work
     # (which blocks the bound is tried on depends on the calls, what the filter keeps not)
-    for key in ("tile_blocks", "filter_kept"):
+    for key in ("tile_blocks", "filter_kept", "tile_blocks_live"):
         assert split[key] == work[key]
     monkeypatch.setattr(SweepScreening, "tile_bound", False)  # every block swept
     unbounded = ENGINES["fast"](problem, screening="sweep").screening_work
