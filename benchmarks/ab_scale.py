@@ -5,7 +5,9 @@ checkout (``PYTHONPATH`` at that tree, so each imports its own ``lmplace`` and n
 builds the case's problem once, warms the kernels with one untimed repetition and then, on
 the driver's word, times one repetition at a time: ``FastEngine(problem).evaluate()`` (the
 problem's build is not timed, as in ``bench_scale``; the engine keeps nothing on the
-problem between repetitions), and with ``--greedy`` the
+problem between repetitions; where a checkout reports the screening's stages,
+``FastEngine.screening_work``, their median CPU seconds are given too), and with
+``--greedy`` the
 automatic greedy (``GreedyPlacer(epsilon=1.0)``, ``avg``) on the cases the scale benchmark
 times it on. The
 repetitions interleave (A B, B A, A B, ...: each pair swaps which goes first, so a drift of
@@ -32,6 +34,9 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+#: Per-stage CPU seconds of the sweep screening (``FastEngine.screening_work``), reported as
+#: medians per side when the checkout has them.
+STAGES = ("tiling_cpu_s", "filter_cpu_s", "exact_cpu_s")
 
 
 def _problem(label: str):
@@ -50,9 +55,13 @@ def _engine_rep(problem) -> dict:
     from lmplace.uniqueness import FastEngine
 
     cpu, wall = time.process_time(), time.perf_counter()
-    result = FastEngine(problem).evaluate()
+    engine = FastEngine(problem)
+    result = engine.evaluate()
     cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
-    return {"cpu": cpu, "wall": wall, "u": float(result.average)}
+    work = getattr(engine, "screening_work", {})
+    # the screening's stages, where the checkout reports them (SweepScreening.work)
+    stages = {k: work[k] for k in STAGES if k in work}
+    return {"cpu": cpu, "wall": wall, "u": float(result.average), "stages": stages}
 
 
 def _greedy_rep(placement_problem) -> dict:
@@ -140,6 +149,7 @@ def compare(old: Path, new: Path, label: str, kinds: list[str], reps: int,
                 side.rep(kind)
             times = {"old": [], "new": []}
             seen = {"old": set(), "new": set()}
+            stages = {"old": {}, "new": {}}
             loads = []
             for r in range(reps):
                 for name in (("old", "new") if r % 2 == 0 else ("new", "old")):
@@ -148,6 +158,8 @@ def compare(old: Path, new: Path, label: str, kinds: list[str], reps: int,
                           file=sys.stderr, flush=True)
                     times[name].append(out["cpu"])
                     seen[name].add(out.get("sites", out.get("u")))
+                    for stage, seconds in out.get("stages", {}).items():
+                        stages[name].setdefault(stage, []).append(seconds)
                 loads.append(os.getloadavg()[0])
             med = {k: statistics.median(v) for k, v in times.items()}
             low, high = ratio_interval(times["old"], times["new"])
@@ -158,7 +170,9 @@ def compare(old: Path, new: Path, label: str, kinds: list[str], reps: int,
                          "same result": seen["old"] == seen["new"],
                          "load": f"{min(loads):.1f}-{max(loads):.1f}",
                          "old_all": [round(t, 3) for t in times["old"]],
-                         "new_all": [round(t, 3) for t in times["new"]]})
+                         "new_all": [round(t, 3) for t in times["new"]],
+                         **{f"{name}_{stage} (median)": round(statistics.median(v), 4)
+                            for name in ("old", "new") for stage, v in stages[name].items()}})
             print(json.dumps(rows[-1]), flush=True)
     finally:
         for side in sides.values():

@@ -583,26 +583,49 @@ class SweepScreening:
         """``"scan"`` or ``"map"``: the tiling whose filter does less work on two blocks of
         :attr:`sample_rows` rows (at a quarter and three quarters of the states), counted as
         the filter's terms plus :attr:`bound_term_cost` per tile-bound term (scan tiles with
-        the bound, map tiles without). Deterministic: the counts, not timings. Look-alike
-        scans gather a row's pairs in few tiles on 0.5 m floors (docs/uniqueness.md,
-        "Scale"); on fine grids a row's pairs are mostly its neighbours within a cell or two,
-        which tiles of nearby states gather better."""
+        the bound, map tiles without; :meth:`sample_cost`). Deterministic: the counts, not
+        timings. Look-alike scans gather a row's pairs in few tiles on 0.5 m floors
+        (docs/uniqueness.md, "Scale"); on fine grids a row's pairs are mostly its neighbours
+        within a cell or two, which tiles of nearby states gather better."""
         m = len(self.heading)
         n = min(m, self.sample_rows)
         starts = sorted({min(m - n, m // 4), min(m - n, (3 * m) // 4)})
-        cost = {}
-        for name, (tile_state, tile_head) in (("scan", by_scan), ("map", by_map)):
-            bound = bool(self.tile_bound) and name == "scan"
-            total = 0
-            for r0 in starts:
-                _, beams, _, bound_terms = filter_masks(
-                    r0, r0 + n, self.ids, self.count, tile_state, tile_head, self.base,
-                    self.pen32, self.offsets, self.thr, numba.config.NUMBA_NUM_THREADS,
-                    bound)
-                total += TILE * int(beams.sum()) + self.bound_term_cost * int(
-                    bound_terms.sum())
-            cost[name] = total
+        cost = {name: self.sample_cost(tiles, bool(self.tile_bound) and name == "scan",
+                                       starts, n)
+                for name, tiles in (("scan", by_scan), ("map", by_map))}
         return "scan" if cost["scan"] < cost["map"] else "map"
+
+    def sample_cost(self, tiles, bound: bool, starts, n: int) -> int:
+        """The filter's counted work (pair-beam terms plus :attr:`bound_term_cost` per
+        tile-bound term) on the blocks of ``n`` rows from each of ``starts``, for ``tiles``
+        ``(tile_state, tile_head)``, in one :func:`filter_masks` call, so that each tile's
+        table is gathered once, not once per block (on small maps the tables cost more than
+        the sample rows' sums). The blocks' offset ids are copied :data:`BOUND_PERIOD` rows
+        apart (a multiple of it for ``n`` larger) with rows without beams between them,
+        which add no term: every block starts a probe window of the tile bound as a call of
+        its own would, so the counts are those of one call per block. (With ``n`` not a
+        multiple of :data:`BOUND_ROWS` a block's last group of bound rows would take rows
+        without beams, which change where its sums stop: one call per block then.)"""
+        if n % BOUND_ROWS:
+            return sum(self.sample_cost(tiles, bound, [r0], n) for r0 in starts) \
+                if len(starts) > 1 else self._filter_cost(tiles, bound, starts[0], n,
+                                                          self.ids, self.count)
+        period = -(-n // BOUND_PERIOD) * BOUND_PERIOD
+        rows = period * (len(starts) - 1) + n
+        n_theta, _, k_beams = self.ids.shape
+        ids = np.full((n_theta, rows, k_beams), len(self.offsets), self.ids.dtype)
+        count = np.zeros((n_theta, rows), np.int64)
+        for b, r0 in enumerate(starts):
+            ids[:, b * period:b * period + n] = self.ids[:, r0:r0 + n]
+            count[:, b * period:b * period + n] = self.count[:, r0:r0 + n]
+        return self._filter_cost(tiles, bound, 0, rows, ids, count)
+
+    def _filter_cost(self, tiles, bound, r0, n, ids, count) -> int:
+        """Counted work of one :func:`filter_masks` call over rows ``r0..r0+n-1``."""
+        _, beams, _, bound_terms = filter_masks(
+            r0, r0 + n, ids, count, tiles[0], tiles[1], self.base, self.pen32, self.offsets,
+            self.thr, numba.config.NUMBA_NUM_THREADS, bound)
+        return TILE * int(beams.sum()) + self.bound_term_cost * int(bound_terms.sum())
 
     @staticmethod
     def id_dtype(n_offsets: int) -> type:

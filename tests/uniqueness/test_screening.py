@@ -321,6 +321,41 @@ def test_auto_tiling_takes_the_cheaper_filter(small_sensor, monkeypatch):
     _same_pairs(first, engine)
 
 
+@pytest.mark.parametrize("n", [40, 128, 704, 61])
+def test_tiling_sample_in_one_call_counts_as_one_call_per_block(small_sensor, n):
+    # choose_tiles counts the sample blocks' filter work in one call (each tile's table
+    # gathered once): the same terms as a call per block, for blocks shorter than a probe
+    # window, of the default length and longer than a bound period, with and without the
+    # bound, overlapping blocks included (61: not a multiple of the bound's row groups, one
+    # call per block)
+    from lmplace.uniqueness import fast as F
+
+    problem = build_problem(OccupancyGridMap(make_environment("office"), 0.5), small_sensor,
+                            n_theta=2)
+    field, grid = F._model(problem, 1e-12, "sweep")
+    ras = F.build_raster(problem, grid, field, max(field.sigma_range_m, field.sigma_landmark_m))
+    off = F.beam_offsets(ras, tuple(np.ascontiguousarray(a) for a in problem.directions), 16)
+    sweep = SweepScreening(ras.heading, ras.base, off.delta, off.order, off.nvalid, ras.pen_s,
+                           2, ras.geo.cols_padded, np.log(1e-12), off.offsets, ras.ranges,
+                           ras.ok)
+    m = len(ras.heading)
+    n = min(m, n)
+    starts = sorted({min(m - n, m // 4), min(m - n, (3 * m) // 4), 0})
+    tilings = {"scan": S.scan_tiles(ras.heading, ras.ranges, ras.ok, 2),
+               "map": S.state_tiles(ras.heading, ras.base, 2, ras.geo.cols_padded)}
+    for name, tiles in tilings.items():
+        for bound in (True, False):
+            separate = 0
+            for r0 in starts:
+                _, beams, _, bound_terms = S.filter_masks(
+                    r0, r0 + n, sweep.ids, sweep.count, tiles[0], tiles[1], sweep.base,
+                    sweep.pen32, sweep.offsets, sweep.thr, 2, bound)
+                separate += S.TILE * int(beams.sum()) + sweep.bound_term_cost * int(
+                    bound_terms.sum())
+            assert sweep.sample_cost(tiles, bound, starts, n) == separate, (name, bound)
+            assert separate > 0
+
+
 @settings(max_examples=12, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), rows=st.integers(5, 16), cols=st.integers(5, 18),
        n_theta=st.sampled_from([1, 2, 4, 8]), n_beams=st.integers(1, 15),
