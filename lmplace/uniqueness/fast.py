@@ -1003,7 +1003,7 @@ class FastSession(Session):
     #: again (:func:`~lmplace.uniqueness._kernels.candidate_bounds`); False (the default)
     #: leaves those rows out. Off: on the 20k-state wings floor a row's pairs times its
     #: landmark beams cost more than the outside part's important entries near the
-    #: candidate (picks 76-125 took 1.2-1.4 times main's CPU; docs/uniqueness.md). The tests
+    #: candidate (picks 76-118 took 1.2-1.4 times main's CPU; docs/uniqueness.md). The tests
     #: compare both.
     refresh_bounds = False
 
