@@ -998,14 +998,11 @@ class FastSession(Session):
     #: have changed (:func:`~lmplace.uniqueness._kernels.candidate_bounds`); False computes
     #: every bound afresh (the tests compare both).
     reuse_bounds = True
-    #: Recompute the kept records' rows that commits have made stale, row by row, for the
-    #: candidates still in the running, instead of evaluating the candidate's outside part
-    #: again (:func:`~lmplace.uniqueness._kernels.candidate_bounds`); False (the default)
-    #: leaves those rows out. Off: on the 20k-state wings floor a row's pairs times its
-    #: landmark beams cost more than the outside part's important entries near the
-    #: candidate (picks 76-118 took 1.2-1.4 times main's CPU; docs/uniqueness.md). The tests
-    #: compare both.
-    refresh_bounds = False
+    #: Recompute the kept records' rows that commits have hit since, row by row, for the
+    #: candidates still in the running, instead of evaluating the candidate again
+    #: (:func:`~lmplace.uniqueness._kernels.candidate_bounds`); False leaves those rows out
+    #: (the tests compare both).
+    refresh_bounds = True
 
     def __init__(self, engine: FastEngine, landmark_ids: Iterable[int] = ()):
         super().__init__(engine.problem)

@@ -151,7 +151,7 @@ def test_live_bounds_change_no_pick_and_no_value(small_sensor, name):
         for w in (None, weights):
             runs = [_greedy_run(engine.session(), objective, w, steps, **sw) for sw in (
                 {"live_bounds": True}, {"live_bounds": False}, {"bound_modes": ()},
-                {"reuse_bounds": False}, {"refresh_bounds": True})]
+                {"reuse_bounds": False}, {"refresh_bounds": False})]
             assert runs[0] == runs[1] == runs[2] == runs[3] == runs[4]
 
 
