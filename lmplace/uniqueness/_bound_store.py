@@ -60,13 +60,11 @@ class BoundStore:
         self.ub_step = np.full(n_candidates, -1, np.int64)
         self.near = np.zeros(n_candidates, np.int64)
         self.row_hit_step = np.zeros(n_states, np.int64)
-        self.row_changed_step = np.zeros(n_states, np.int64)
         self.rec_start = np.zeros(n_candidates, np.int64)
         self.rec_len = np.full(n_candidates, -1, np.int64)
         self.rec_step = np.full(n_candidates, -1, np.int64)
         self.rec_rows = np.zeros(1 << 16, np.int32)
         self.rec_vals = np.zeros(1 << 16)
-        self.rec_at = np.zeros(1 << 16, np.int64)
         self.used = 0
         cap = _slot_capacity(n_states)
         self._slot_rows = np.zeros((slots, cap), np.int32)
@@ -78,33 +76,27 @@ class BoundStore:
         slots' record buffers (records themselves stay small: a few hundred rows per
         candidate once the negligible ones are left out)."""
         cap = _slot_capacity(n_states)
-        return (8 * n_entries + 8 * (5 * n_candidates + 2 * n_states) + 12 * slots * cap
-                + 20 * (1 << 16))
+        return 8 * n_entries + 8 * (5 * n_candidates + n_states) + 12 * (slots * cap + (1 << 16))
 
     @property
     def nbytes(self) -> int:
         """Bytes held (for the memory estimate)."""
         return sum(a.nbytes for a in (
-            self.row_ub, self.ub_step, self.near, self.row_hit_step, self.row_changed_step,
+            self.row_ub, self.ub_step, self.near, self.row_hit_step,
             self.rec_start, self.rec_len,
-            self.rec_step, self.rec_rows, self.rec_vals, self.rec_at, self._slot_rows,
-            self._slot_vals))
+            self.rec_step, self.rec_rows, self.rec_vals, self._slot_rows, self._slot_vals))
 
     def chunk(self) -> int:
         """Candidates per candidate-kernel call that records rows (a candidate whose rows find
         no room in its slot is not recorded, and is computed again next time)."""
         return len(self._slot_rows) * PER_SLOT
 
-    def cache(self, take: np.ndarray, refresh_at: int = -1) -> KeptBounds:
+    def cache(self, take: np.ndarray) -> KeptBounds:
         """The ``cache`` argument of :func:`~lmplace.uniqueness._kernels.candidate_bounds`
-        for candidate indices ``take``; with ``refresh_at`` (the session's commit count) the
-        kernel recomputes, from their rows alone, the recorded rows a commit has hit since
-        their value was computed, and keeps the new values here."""
+        for candidate indices ``take``."""
         return KeptBounds(self.row_ub, self.ub_step[take], self.near[take], self.row_hit_step,
-                          self.rec_rows, self.rec_vals, self.rec_start[take],
-                          self.rec_len[take], self.rec_step[take], self.row_changed_step,
-                          self.rec_at,
-                          np.full(1, refresh_at, np.int64))
+                self.rec_rows, self.rec_vals, self.rec_start[take], self.rec_len[take],
+                self.rec_step[take])
 
     def level_one(self) -> RowRecords:
         """The ``store`` argument of :func:`~lmplace.uniqueness._kernels.candidate_values`
@@ -136,7 +128,6 @@ class BoundStore:
             offset[s] = self.used
             self.rec_rows[self.used:self.used + ends[s]] = slot_rows[s, :ends[s]]
             self.rec_vals[self.used:self.used + ends[s]] = slot_vals[s, :ends[s]]
-            self.rec_at[self.used:self.used + ends[s]] = commits
             self.used += int(ends[s])
         self.rec_start[take[ok]] = offset[slot[ok]] + pos[ok, 0]
         self.rec_len[take] = np.where(ok, pos[:, 1], -1)
@@ -150,24 +141,17 @@ class BoundStore:
         live = np.flatnonzero(self.rec_len > 0)
         total = int(self.rec_len[live].sum())
         size = max(len(self.rec_rows), 3 * (total + n))
-        rows, vals, at = np.zeros(size, np.int32), np.zeros(size), np.zeros(size, np.int64)
+        rows, vals = np.zeros(size, np.int32), np.zeros(size)
         if len(live):
             starts, lens = self.rec_start[live], self.rec_len[live]
             new_starts = np.cumsum(lens) - lens
             src = np.repeat(starts - new_starts, lens) + np.arange(total)
             rows[:total], vals[:total] = self.rec_rows[src], self.rec_vals[src]
-            at[:total] = self.rec_at[src]
             self.rec_start[live] = new_starts
-        self.rec_rows, self.rec_vals, self.rec_at, self.used = rows, vals, at, total
+        self.rec_rows, self.rec_vals, self.used = rows, vals, total
 
-    def committed(self, hit_rows: np.ndarray, near: np.ndarray, commits: int,
-                  changed_rows: np.ndarray | None = None) -> None:
+    def committed(self, hit_rows: np.ndarray, near: np.ndarray, commits: int) -> None:
         """Commit number ``commits``: ``hit_rows`` hit its landmark, ``near`` are the
-        candidates within ``2 d_max`` of it, ``changed_rows`` every row whose pairs it
-        changed (default: every row)."""
+        candidates within ``2 d_max`` of it."""
         self.row_hit_step[hit_rows] = commits
-        if changed_rows is None:
-            self.row_changed_step[:] = commits
-        else:
-            self.row_changed_step[changed_rows] = commits
         self.near[near] = commits

@@ -205,14 +205,6 @@ class KeptBounds(NamedTuple):
     rec_start: np.ndarray
     rec_len: np.ndarray
     rec_step: np.ndarray
-    #: per row: the last commit that changed any of its pairs (hit it, or raised its pairs)
-    row_changed_step: np.ndarray
-    #: per recorded row: the commit count when its value was computed (its own clock: a
-    #: refreshed row is newer than its record)
-    rec_at: np.ndarray
-    #: ``(1,)``: the current commit count, to refresh the recorded rows a commit has hit
-    #: since (:func:`_row_refresh`); ``-1``: leave them out instead
-    now: np.ndarray
 
 
 class Scratch(NamedTuple):
@@ -237,8 +229,7 @@ NO_STORE = RowRecords(np.zeros(0), np.zeros((1, 0), np.int32), np.zeros((1, 0)),
 #: The ``cache`` argument of :func:`candidate_bounds` without kept per-row values (``ub0``).
 NO_CACHE = KeptBounds(np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64),
                       np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0),
-                      np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64),
-                      np.zeros(0, np.int64), np.zeros(0, np.int64), np.full(1, -1, np.int64))
+                      np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
 
 @numba.njit(cache=True, parallel=True)
 def cell_offsets(ranges, ucos, usin, cos_yaw, sin_yaw, resolution, cols_p):
@@ -919,91 +910,6 @@ def candidate_effect(site, st, par, geo, dyn):
     return rows, vals
 
 
-#: A record's rows changed since are refreshed (:func:`_row_refresh`) while at most
-#: ``1 / REFRESH_SHARE`` of its rows.
-REFRESH_SHARE = 4
-
-
-@numba.njit(cache=True, inline="always")
-def _rec_stale(x, at, near_i, row_hit_step, changed):
-    """A recorded value of row ``x`` computed after ``at`` commits may no longer bound: a
-    commit hit the row since, or changed it while within ``2 d_max`` of the candidate (a
-    commit that changes neither the row nor the field the candidate reads leaves the row's
-    part of its evaluation as it was; one farther away only raises the row's pairs)."""
-    return row_hit_step[x] > at or (near_i > at and changed[x] > at)
-
-
-@numba.njit(cache=True)
-def _row_refresh(x, site, q0, q1, st, par, geo, dyn):
-    """Row ``x``'s exact change if a landmark is added at padded cell ``site``, computed from
-    the row alone (no endpoint index): the new ``log U_n`` when ``q0 < q1`` (the row hits the
-    site through the beams ``inv_beam[q0:q1]``, effect (a) of :func:`_gather`), else the rise
-    ``D`` of its row sum ``S``. Effect (b) is every landmark beam of the row whose endpoint is
-    within ``d_max`` of the site and nearer than the nearest landmark: the entries of the full
-    endpoint index of this row (:func:`landmark_entries` leaves out only endpoints off the
-    raster or on a landmark, which never qualify), so this is the row's part of the exact
-    evaluation (up to the order of the sums) and bounds it wherever a kept value may.
-    """
-    heading, base, delta, xy = st.heading, st.base, st.delta, st.xy
-    ranges, ucos, usin = st.ranges, st.ucos, st.usin
-    row_ptr, tilde, real, pen_r = st.row_ptr, st.tilde, st.real, st.pen_r
-    inv_beam, validk, nvalid, hitc = st.inv_beam, st.validk, st.nvalid, st.hit
-    pen_r_off, pen_l_off, inv_l, dmax = par.pen_r_off, par.pen_l_off, par.inv_2sl2, par.max_dist
-    dlm, pen_l, is_lm, rel, erel = dyn.dlm, dyn.pen_l, dyn.is_lm, dyn.rel, dyn.erel
-    res = geo.resolution_m
-    cols_p = geo.cols_padded
-    lr = site // cols_p
-    lc = site - lr * cols_p
-    nv = nvalid[x]
-    lmk = np.empty(nv, np.int64)  # the row's landmark beams
-    n_lm = 0
-    for j in range(nv):
-        k = validk[x, j]
-        if is_lm[hitc[x, k]]:
-            lmk[n_lm] = k
-            n_lm += 1
-    sp = st.selfp[x]
-    self_acc = 0.0
-    ds = 0.0
-    for p in range(row_ptr[x], row_ptr[x + 1]):
-        t = tilde[p]
-        dl = 0.0
-        for q in range(q0, q1):  # effect (a), as in _gather
-            c = _pc(x, t, inv_beam[q], heading, base, delta, xy, ranges, ucos, usin, geo)
-            if not real[c]:
-                dl += pen_r_off - pen_l_off
-            else:
-                cr = c // cols_p
-                dr = (cr - lr) * res
-                dc = (c - cr * cols_p - lc) * res
-                dd = math.sqrt(dr * dr + dc * dc)
-                if dlm[c] < dd:
-                    dd = dlm[c]
-                if dd > dmax:
-                    dd = dmax
-                dl += pen_r[c] - dd * dd * inv_l
-        for j in range(n_lm):  # effect (b): this pair's entries that qualify
-            c = _pc(x, t, lmk[j], heading, base, delta, xy, ranges, ucos, usin, geo)
-            if not real[c]:
-                continue
-            cr = c // cols_p
-            dr = (cr - lr) * res
-            dc = (c - cr * cols_p - lc) * res
-            nd = math.sqrt(dr * dr + dc * dc)
-            if nd < dmax and nd < dlm[c]:
-                dl += pen_l[c] - nd * nd * inv_l
-        if dl != 0.0:
-            ds += math.exp(rel[p] + dl) - erel[p]
-        if p == sp:
-            self_acc = dl
-    if q1 <= q0:
-        return ds
-    if par.norm_self:
-        return rel[sp] + self_acc - math.log(dyn.S[x] + ds)
-    return par.bound_const - (dyn.C[x] + (q1 - q0) * (par.c_l - par.c_r)) \
-        - math.log(dyn.S[x] + ds)
-
-
 @numba.njit(cache=True, parallel=True)
 def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, exact_self, cache):
     """Exact upper bound per candidate of what :func:`candidate_values` returns.
@@ -1021,16 +927,13 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
     ``b_x`` is the cap, or smaller where ``cache`` keeps per-row values of earlier steps that
     are still upper bounds (:data:`NO_CACHE`: none, the bound ``ub0``; docs/design.md,
     section 4). ``cache = (row_ub, ub_step, near, row_hit_step, rec_rows, rec_vals,
-    rec_start, rec_len, rec_step, row_changed_step, rec_at, now)`` (:class:`KeptBounds`):
-    ``row_ub`` the new ``log U_n`` per inverted-index entry
+    rec_start, rec_len, rec_step)``: ``row_ub`` the new ``log U_n`` per inverted-index entry
     from the last ``ub1`` of the site (effect (a) only), computed after ``ub_step[i]``
     commits; ``rec_*`` a record of the rows a richer evaluation (the outside part of ``ub2``
     or the exact value) changed (:func:`_candidate_one`: the new ``log U_n`` of the rows of
-    ``H``, the rise ``D`` of the row sum of the others), made after ``rec_step[i]`` commits,
-    each recorded row's value after ``rec_at[k]`` (``rec_len[i]`` -1: none);
-    ``row_hit_step[x]`` the last commit whose landmark row ``x`` hits, ``row_changed_step[x]``
-    the last that changed its pairs and ``near[i]`` the last commit within ``2 d_max`` of the
-    site.
+    ``H``, the rise ``D`` of the row sum of the others), after ``rec_step[i]`` commits
+    (``rec_len[i]`` -1: none); ``row_hit_step[x]`` the last commit whose landmark row ``x``
+    hits and ``near[i]`` the last commit within ``2 d_max`` of the site.
 
     Why they stay bounds: every kept value of a row of ``H`` is ``K_x / S'_x``, the row's
     self term over a lower bound of its row sum with the candidate (``ub1`` drops terms, the
@@ -1041,16 +944,8 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
     then at least as large as before, so ``K_x / S'_x`` stays an upper bound of the new
     ``U_n'(x)`` while ``row_hit_step[x] <= ub_step[i]``. The candidate's effect (b) also reads
     the field within ``d_max`` of the site and the row's entries there; a commit changes the
-    field only within ``d_max`` of itself and adds entries only to the rows hitting it, and a
-    commit that changes neither row ``x`` (``row_changed_step``, the rows of its
-    :func:`commit_deltas`: those it hits and those with entries in the cells where it lowers
-    the field) nor the field within ``d_max`` of the site leaves the row's part of the
-    evaluation as it was: a recorded value of row ``x``, computed after ``rec_at[k]`` commits,
-    needs also ``near[i] <= rec_at[k]`` or ``row_changed_step[x] <= rec_at[k]``
-    (:func:`_rec_stale`). With ``now >= 0`` the recorded rows that fail this, when at most
-    ``1 / REFRESH_SHARE`` of the record, are recomputed from the row alone
-    (:func:`_row_refresh`, the row's part of the exact evaluation) and kept with
-    ``rec_at[k] = now``, instead of left out. A row outside ``H`` changes by
+    field only within ``d_max`` of itself and adds entries only to the rows hitting it: a
+    recorded value needs also ``near[i] <= rec_step[i]``. A row outside ``H`` changes by
     ``U_n' - U_n = -U_n D / (S + D) <= 0``; under such commits ``D`` can only grow (the same
     entries and deltas, larger ``exp(rel)``), so this change with the recorded ``D`` and the
     current ``S`` and ``U_n`` is at least the current one: the recorded rows outside ``H`` add
@@ -1068,10 +963,7 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
     row_ub, ub_step, near = cache.row_ub, cache.ub_step, cache.near
     row_hit_step = cache.row_hit_step
     rec_rows, rec_vals, rec_start = cache.rec_rows, cache.rec_vals, cache.rec_start
-    rec_len, rec_at = cache.rec_len, cache.rec_at
-    changed = cache.row_changed_step
-    now = cache.now[0]
-    refresh = now >= 0
+    rec_len, rec_step = cache.rec_len, cache.rec_step
     cached = row_ub.shape[0] > 0
     n = sites.shape[0]
     out = np.empty(n)
@@ -1091,19 +983,9 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
                 if _count_in(inv_row, a0, a1, x) == 0:
                     mn = math.exp(log_un[x])
                     break
-        rec = cached and rec_len[i] >= 0
+        rec = cached and rec_len[i] >= 0 and near[i] <= rec_step[i]
         k = rec_start[i] if rec else 0
         k_end = k + rec_len[i] if rec else 0
-        if rec and refresh:
-            # refresh the rows changed since only when they are few (else the bound modes
-            # evaluate the candidate again, which also renews the whole record)
-            n_stale = 0
-            for k2 in range(k, k_end):
-                if _rec_stale(rec_rows[k2], rec_at[k2], near[i], row_hit_step, changed):
-                    n_stale += 1
-            refresh_i = n_stale * REFRESH_SHARE <= k_end - k
-        else:
-            refresh_i = False
         every = cached
         stale = False  # a recorded row changed since the record
         s = 0.0
@@ -1124,10 +1006,7 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
                 if ok:
                     cap = min(cap, math.exp(row_ub[q0]))
                 if k < k_end and rec_rows[k] == x:  # the record lists H first, ascending
-                    if refresh_i and _rec_stale(x, rec_at[k], near[i], row_hit_step, changed):
-                        rec_vals[k] = _row_refresh(x, site, q0, q, st, par, geo, dyn)
-                        rec_at[k] = now
-                    if not _rec_stale(x, rec_at[k], near[i], row_hit_step, changed):
+                    if row_hit_step[x] <= rec_step[i]:
                         cap = min(cap, math.exp(rec_vals[k]))
                         ok = True
                     else:
@@ -1143,10 +1022,7 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
         if rec and not mode_min:
             for k2 in range(k, k_end):  # recorded rows outside H (still valid ones only)
                 x = rec_rows[k2]
-                if refresh_i and _rec_stale(x, rec_at[k2], near[i], row_hit_step, changed):
-                    rec_vals[k2] = _row_refresh(x, site, 0, 0, st, par, geo, dyn)
-                    rec_at[k2] = now
-                if not _rec_stale(x, rec_at[k2], near[i], row_hit_step, changed):
+                if row_hit_step[x] <= rec_step[i]:
                     s -= weights[x] * max(0.0, _outside_change(x, rec_vals[k2], dyn))
                 else:
                     stale = True

@@ -998,11 +998,6 @@ class FastSession(Session):
     #: have changed (:func:`~lmplace.uniqueness._kernels.candidate_bounds`); False computes
     #: every bound afresh (the tests compare both).
     reuse_bounds = True
-    #: Recompute the kept records' rows that commits have hit since, row by row, for the
-    #: candidates still in the running, instead of evaluating the candidate again
-    #: (:func:`~lmplace.uniqueness._kernels.candidate_bounds`); False leaves those rows out
-    #: (the tests compare both).
-    refresh_bounds = True
 
     def __init__(self, engine: FastEngine, landmark_ids: Iterable[int] = ()):
         super().__init__(engine.problem)
@@ -1159,12 +1154,12 @@ class FastSession(Session):
 
     def add(self, site_id: int) -> None:
         s = self._check_new(site_id)
-        changed = self.engine.commit(self._state, s, self._slots(), self._live)  # live too
+        self.engine.commit(self._state, s, self._slots(), self._live)  # live pairs too
         self._commits += 1
         if self._bounds is not None:
             cell = int(self.engine.cells(s))
             self._bounds.committed(self.engine.rows_hitting(cell), self._near(cell),
-                                   self._commits, changed)
+                                   self._commits)
 
     def _near(self, cell: int) -> np.ndarray:
         """Candidates within ``2 d_max`` (plus a cell) of padded cell ``cell``: those whose
@@ -1258,14 +1253,11 @@ class _GreedyStep:
                                       e.grid, self.dyn, self.weights, self.mode_min, self.order,
                                       mode, live, store, *self.scratch)
 
-    def kept_bounds(self, take: np.ndarray, refresh: bool = False):
+    def kept_bounds(self, take: np.ndarray):
         """``(ub0, fresh, inside)``: ``ub0`` tightened by the kept per-row values still valid
-        (:func:`~lmplace.uniqueness._kernels.candidate_bounds`); with ``refresh`` (and
-        :attr:`FastSession.refresh_bounds`) the recorded rows a commit has hit since are
-        recomputed from their rows alone and kept, instead of left out."""
+        (:func:`~lmplace.uniqueness._kernels.candidate_bounds`)."""
         e, kept = self.engine, self.kept
-        now = self.session._commits if refresh and self.session.refresh_bounds else -1
-        cache = K.NO_CACHE if kept is None else kept.cache(take, now)
+        cache = K.NO_CACHE if kept is None else kept.cache(take)
         with _one_thread(len(take) <= SERIAL_CANDIDATES):
             ub, fresh, inside = K.candidate_bounds(self.session._cand_cells[take], e.arrays,
                                                    e.params, e.grid, self.dyn, self.weights,
@@ -1323,14 +1315,6 @@ class _GreedyStep:
         session, kept = self.session, self.kept
         live = session._live_pairs() if session.live_bounds else K.NO_LIVE
         kb = ub  # the kept bounds (the caller's are those of ``rest``)
-        if kept is not None and len(rest) and session.refresh_bounds:
-            # the rows of the records that commits hit since, recomputed row by row for the
-            # candidates the kept bounds leave in (a few rows each, where the bound modes
-            # below would evaluate the candidate again over every row)
-            kb, fresh, _ = self.kept_bounds(rest, refresh=True)
-            ub = np.minimum(ub, kb)
-            keep = ~self.below(ub)
-            rest, ub, fresh, kb = rest[keep], ub[keep], fresh[keep], kb[keep]
         for mode in session.bound_modes:
             if not len(rest):
                 break
@@ -1352,7 +1336,7 @@ class _GreedyStep:
                 # kept bounds are those of the last call (the state is the step's)
                 if len(need):
                     kb, fresh = kb.copy(), fresh.copy()
-                    kb[need], fresh[need], _ = self.kept_bounds(rest[need], refresh=True)
+                    kb[need], fresh[need], _ = self.kept_bounds(rest[need])
                 ub = kb
             ub = np.minimum(ub, computed)
             keep = ~self.below(ub)

@@ -151,8 +151,8 @@ def test_live_bounds_change_no_pick_and_no_value(small_sensor, name):
         for w in (None, weights):
             runs = [_greedy_run(engine.session(), objective, w, steps, **sw) for sw in (
                 {"live_bounds": True}, {"live_bounds": False}, {"bound_modes": ()},
-                {"reuse_bounds": False}, {"refresh_bounds": False})]
-            assert runs[0] == runs[1] == runs[2] == runs[3] == runs[4]
+                {"reuse_bounds": False})]
+            assert runs[0] == runs[1] == runs[2] == runs[3]
 
 
 def _hall_session(sensor, normalization, seed):
@@ -220,46 +220,11 @@ def test_kept_bounds_stay_upper_bounds_across_commits(small_sensor, normalizatio
             tol = 1e-12 * np.maximum(1.0, np.abs(exact))
             assert np.all(bound >= exact - tol)
             assert np.all(bound <= plain + tol)  # never looser than ub0
-            # the recorded rows hit since recomputed row by row: still bounds, and tighter
-            # than leaving them out (computed on a copy: the left-out ones above come first)
-            refreshed, rfresh, _ = K.candidate_bounds(
-                *args, True, kept.cache(idx, session._commits)._replace(
-                    rec_vals=kept.rec_vals.copy(), rec_at=kept.rec_at.copy()))
-            assert np.all(refreshed >= exact - tol)
-            assert np.all(refreshed <= bound + tol)
-            assert np.all(rfresh >= fresh)
             if not mode_min:
                 assert np.all(bound <= inside + tol)  # the outside part is at most 0
                 checked_fresh += int(np.sum(fresh[:, 1]))
         session.add(int(rng.choice(p.candidates.ids[idx])))
     assert checked_fresh > 0  # some candidates had a whole valid record
-
-
-@pytest.mark.parametrize("normalization", ["self", "bound"])
-def test_row_refresh_is_the_rows_part_of_the_exact_evaluation(small_sensor, normalization):
-    # the kept records' rows a commit hits are recomputed from the row alone
-    # (K._row_refresh): right after each commit, for every candidate and every row its exact
-    # evaluation changes, the new log U_n of a row hitting it and the rise of the row sum of
-    # the others give that row's exact new log U_n
-    p, engine, session, rng, _ = _hall_session(small_sensor, normalization, 13)
-    st, par, geo = engine.arrays, engine.params, engine.grid
-    checked = {True: 0, False: 0}
-    for _ in range(MERGE_LAYERS + 2):
-        session.add(int(rng.choice(p.candidates.ids[session._remaining()])))
-        dyn = session._state.dyn()
-        for i in session._remaining()[::3]:
-            site = int(session._cand_cells[i])
-            rows, vals = K.candidate_effect(site, st, par, geo, dyn)
-            a0, a1 = st.inv_ptr[site], st.inv_ptr[site + 1]
-            for x, v in zip(rows, vals, strict=True):
-                q0 = a0 + np.searchsorted(st.inv_row[a0:a1], x, side="left")
-                q1 = a0 + np.searchsorted(st.inv_row[a0:a1], x, side="right")
-                got = K._row_refresh(int(x), site, int(q0), int(q1), st, par, geo, dyn)
-                if q1 == q0:  # outside: the row sum rises by got, the self term stays
-                    got = dyn.log_un[x] + np.log(dyn.S[x]) - np.log(dyn.S[x] + got)
-                assert got == pytest.approx(v, rel=1e-10, abs=1e-12)
-                checked[bool(q1 > q0)] += 1
-    assert checked[True] > 0 and checked[False] > 0
 
 
 def test_kept_bounds_are_forgotten_on_remove(small_sensor):
