@@ -15,12 +15,18 @@ from pathlib import Path
 import pytest
 from reliability_helpers import box_grid
 
+from lmplace.cli import main
 from lmplace.maps.ros import write_ros_map
 
 pytest.importorskip("distributed")
 
 ROOT = Path(__file__).resolve().parents[2]
 DASK = Path(sys.executable).with_name("dask")
+#: With placers = ["none"] no layout is used, but the study still runs the greedy curve of
+#: Fig. 2 in the main process: an epsilon no gain reaches stops it at the first pick (4/5 of
+#: these runs' CPU before), and explicit counts keep the spec valid. The trials compared here
+#: do not depend on it (the same results.csv rows with and without).
+NO_CURVE = 'counts = [1]\nepsilon = 1e9\n'
 
 
 def _free_port() -> int:
@@ -60,7 +66,7 @@ def spec(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text(f'name = "dask-fault"\nseed = 1\n[[environments]]\nmap = "{map_yaml}"\n'
                     '[sensor]\nn_beams = 11\nmax_range_m = 4.0\n'
-                    '[placement]\nplacers = ["none"]\n'
+                    f'[placement]\nplacers = ["none"]\n{NO_CURVE}'
                     '[localization]\nparticles = 200\ntrajectories = 12\nsteps = 6\n'
                     'report_steps = [6]\n')
     return path
@@ -112,16 +118,13 @@ def test_a_lost_scheduler_is_one_line_exit_2_and_the_study_resumes(tmp_path, spe
                 except ProcessLookupError:
                     pass
                 p.wait()
-    resumed = subprocess.run([sys.executable, "-m", "lmplace", "-q", "study", "run", str(spec),
-                              "--out", str(out), "--executor", "serial"], env=_env(),
-                             capture_output=True, text=True, timeout=600)
-    assert resumed.returncode == 0, resumed.stderr
+    # the resume and the reference are not about a process of their own: run in this one
+    assert main(["-q", "study", "run", str(spec), "--out", str(out), "--executor",
+                 "serial"]) == 0
     assert journal.read_text().count("\n") == 12
     reference = tmp_path / "reference"
-    fresh = subprocess.run([sys.executable, "-m", "lmplace", "-q", "study", "run", str(spec),
-                            "--out", str(reference), "--executor", "serial"], env=_env(),
-                           capture_output=True, text=True, timeout=600)
-    assert fresh.returncode == 0, fresh.stderr
+    assert main(["-q", "study", "run", str(spec), "--out", str(reference), "--executor",
+                 "serial"]) == 0
     assert _rows(out) == _rows(reference)
 
 
@@ -130,8 +133,8 @@ def test_dask_results_equal_serial_bit_for_bit(tmp_path):
     this process but not in dask's single-threaded workers (the ~1e-13 of the old estimate)."""
     spec = tmp_path / "big.toml"
     spec.write_text('name = "bits"\nseed = 1\n[[environments]]\nsynthetic = "symmetric"\n'
-                    '[sensor]\nn_beams = 11\nmax_range_m = 4.0\n[placement]\nplacers = ["none"]\n'
-                    '[localization]\nparticles = 30000\ntrajectories = 1\nsteps = 3\n'
+                    f'[sensor]\nn_beams = 11\nmax_range_m = 4.0\n[placement]\nplacers = ["none"]\n'
+                    f'{NO_CURVE}[localization]\nparticles = 30000\ntrajectories = 1\nsteps = 3\n'
                     'report_steps = [3]\n')
     rows = {}
     for executor, extra in (("serial", []), ("dask", ["--workers", "1"])):
