@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import re
+from pathlib import Path
 from types import SimpleNamespace
 
 import matplotlib
@@ -125,22 +126,37 @@ def _check_same_sheet(map0, layout0, map1, layout1, yaw: float) -> None:
             [e.distance_m for e in eb.ends], abs=1e-4)
 
 
-def _place_both(tmp_path, yaml_path, yaw, *, count=3, n_beams=31):
-    yawed = write_yawed_ros_map(yaml_path, tmp_path / "yawed.yaml", yaw)
-    options = dict(placer_options={} if count is None else {"count": count},
+def _place_job(path, out, *, count=3, n_beams=31) -> PlaceJob:
+    job = PlaceJob(map_path=str(path), out=str(out),
+                   placer_options={} if count is None else {"count": count},
                    sensor_options={} if n_beams is None else {"n_beams": n_beams})
-    jobs = [PlaceJob(map_path=str(p), out=str(tmp_path / name), **options)
-            for p, name in ((yaml_path, "plain"), (yawed, "yawed"))]
-    for job in jobs:
-        run_place_job(job)
-        assert (tmp_path / job.out / "placement.png").stat().st_size > 0
+    run_place_job(job)
+    assert (Path(job.out) / "placement.png").stat().st_size > 0
+    return job
+
+
+def _place_both(tmp_path, yaml_path, yaw, *, count=3, n_beams=31, plain=None):
+    """The map and its copy turned by ``yaw`` placed alike (``plain``: the map's job, placed
+    earlier with the same options)."""
+    yawed = write_yawed_ros_map(yaml_path, tmp_path / "yawed.yaml", yaw)
+    if plain is None:
+        plain = _place_job(yaml_path, tmp_path / "plain", count=count, n_beams=n_beams)
+    jobs = [plain, _place_job(yawed, tmp_path / "yawed", count=count, n_beams=n_beams)]
     return jobs, OccupancyGridMap.from_yaml(yawed)
 
 
+@pytest.fixture(scope="module")
+def office_placed(tmp_path_factory):
+    """The office placed once for every yaw (only read by the tests)."""
+    folder = tmp_path_factory.mktemp("office")
+    write_ros_map(make_environment("office"), folder / "office.yaml")
+    return folder / "office.yaml", _place_job(folder / "office.yaml", folder / "plain")
+
+
 @pytest.mark.parametrize("yaw", YAWS)
-def test_yawed_synthetic_map_places_the_same(tmp_path, yaw):
-    write_ros_map(make_environment("office"), tmp_path / "office.yaml")
-    jobs, map1 = _place_both(tmp_path, tmp_path / "office.yaml", yaw)
+def test_yawed_synthetic_map_places_the_same(tmp_path, office_placed, yaw):
+    office, plain = office_placed
+    jobs, map1 = _place_both(tmp_path, office, yaw, plain=plain)
     _check_same_layout(*jobs, yaw, map1)
 
 
