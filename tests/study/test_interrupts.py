@@ -15,8 +15,6 @@ from pathlib import Path
 import pytest
 
 from lmplace.cli import main
-from lmplace.study.runner import run_study
-from lmplace.study.spec import load_spec
 
 
 def _rows(folder):
@@ -41,9 +39,8 @@ def _wait_for_trials(proc, out, n, timeout_s=900.0):  # a hang guard, not a timi
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_interrupt_is_one_line_exit_130_and_resumes(tmp_path, tiny_spec, signum):
-    reference = tmp_path / "reference"
-    run_study(load_spec(tiny_spec), reference)
+def test_interrupt_is_one_line_exit_130_and_resumes(tmp_path, tiny_spec, tiny_reference,
+                                                    signum):
     out = tmp_path / "study"
     proc = _start(tiny_spec, out, "--executor", "serial")
     _wait_for_trials(proc, out, 3)
@@ -57,7 +54,7 @@ def test_interrupt_is_one_line_exit_130_and_resumes(tmp_path, tiny_spec, signum)
     leftovers = [p for p in out.rglob("*") if p.name.endswith(".tmp") or ".tmp" in p.name]
     assert leftovers == []
     assert main(["study", "run", str(tiny_spec), "--out", str(out)]) == 0
-    assert _rows(out) == _rows(reference)
+    assert _rows(out) == _rows(tiny_reference)
 
 
 def test_study_run_and_report_chain_stops_on_interrupt(tmp_path, tiny_spec):

@@ -38,9 +38,7 @@ def test_executors_give_identical_results(tmp_path, tiny_spec):
     assert results["serial"] == results["process"] == results["dask"]
 
 
-def test_resume_after_kill_equals_uninterrupted_run(tmp_path, tiny_spec):
-    reference = tmp_path / "reference"
-    assert main(["study", "run", str(tiny_spec), "--out", str(reference)]) == 0
+def test_resume_after_kill_equals_uninterrupted_run(tmp_path, tiny_spec, tiny_reference):
     out = tmp_path / "killed"
     proc = subprocess.Popen([sys.executable, "-m", "lmplace", "study", "run", str(tiny_spec),
                              "--out", str(out), "--executor", "serial"],
@@ -62,7 +60,7 @@ def test_resume_after_kill_equals_uninterrupted_run(tmp_path, tiny_spec):
     rows = _rows(out)
     keys = [(r["placer"], r["trajectory"], r["run"], r["step"]) for r in rows]
     assert len(keys) == len(set(keys))
-    assert rows == _rows(reference)
+    assert rows == _rows(tiny_reference)
     # A third run has nothing left to do.
     assert main(["study", "run", str(tiny_spec), "--out", str(out)]) == 0
     assert _rows(out) == rows
