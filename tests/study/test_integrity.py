@@ -124,9 +124,7 @@ def test_atomic_write_leaves_the_old_file_on_failure(tmp_path):
 
 
 def test_a_full_disk_is_one_line_and_the_study_resumes(tmp_path, tiny_spec, capsys,
-                                                       monkeypatch):
-    reference = tmp_path / "reference"
-    run_study(load_spec(tiny_spec), reference)
+                                                       monkeypatch, tiny_reference):
     out = tmp_path / "study"
     real_add = ResultStore.add
     calls = {"n": 0}
@@ -147,7 +145,7 @@ def test_a_full_disk_is_one_line_and_the_study_resumes(tmp_path, tiny_spec, caps
     monkeypatch.setattr(ResultStore, "add", real_add)  # the disk was freed
     assert len(ResultStore(out, runner.COLUMNS)) == 5
     assert main(["study", "run", str(tiny_spec), "--out", str(out)]) == 0
-    assert _rows(out) == _rows(reference)
+    assert _rows(out) == _rows(tiny_reference)
 
 
 def test_report_on_a_partial_study_warns(finished, capsys):
