@@ -27,7 +27,8 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
                        traffic, map_transform, traffic_kernel, mount_height, stripe_hits,
                        detection_range, laser_resolution_deg, stripe_height,
                        incidence_limit_deg=None, min_separation_deg=None, tie_sensor=None,
-                       tie_share=None, swap_rounds=None, **others) -> None:
+                       tie_share=None, swap_rounds=None, swap_shortlist=None,
+                       **others) -> None:
     """Check the flags, run :func:`lmplace.placement.coverage.run_coverage_job` and print the
     coverage share and the worst places."""
     from lmplace.cli._common import (
@@ -48,11 +49,12 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
     if objective != "coverage":
         flag = next(f for f, v in (("--min-visible", min_visible), ("--max-gdop", max_gdop),
                                    ("--tie-sensor", tie_sensor), ("--tie-share", tie_share),
-                                   ("--swap-rounds", swap_rounds))
+                                   ("--swap-rounds", swap_rounds),
+                                   ("--swap-shortlist", swap_shortlist))
                     if v is not None)
-        raise InputError(f"--min-visible, --max-gdop, --tie-sensor, --tie-share and "
-                         f"--swap-rounds apply only to --objective coverage (got --objective "
-                         f"{objective})", field=flag)
+        raise InputError(f"--min-visible, --max-gdop, --tie-sensor, --tie-share, "
+                         f"--swap-rounds and --swap-shortlist apply only to --objective "
+                         f"coverage (got --objective {objective})", field=flag)
     if placer != "greedy":
         raise InputError(f"--objective coverage places with its own greedy (got --placer "
                          f"{placer})", field="--placer")
@@ -72,7 +74,12 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
         raise InputError(f"expected a share >= 0 and < 1, got {tie_share:g}", field="--tie-share")
     tie_options = {"tie_share": share,
                    "swap_rounds": 0 if swap_rounds is None else
-                   check_whole(swap_rounds, "--swap-rounds", minimum=0)}
+                   check_whole(swap_rounds, "--swap-rounds", minimum=0),
+                   "swap_shortlist": None if swap_shortlist is None else
+                   check_whole(swap_shortlist, "--swap-shortlist", minimum=1)}
+    if tie_options["swap_shortlist"] is not None and not tie_options["swap_rounds"]:
+        raise InputError("--swap-shortlist sizes the swaps: give --swap-rounds N (N >= 1) too",
+                         field="--swap-shortlist")
     if tie_sensor is not None:
         from lmplace.registry import get_registry
 

@@ -80,6 +80,11 @@ def place_command(
                                          "average uniqueness (default 0; needs a "
                                          "likelihood-field sensor or --tie-sensor).",
                                          rich_help_panel=PLACEMENT_PANEL),
+    swap_shortlist: int = typer.Option(None, "--swap-shortlist",
+                                       help="coverage swaps: candidates scored exactly per "
+                                            "removed reflector, half of them the nearest "
+                                            "(default 24).",
+                                            rich_help_panel=PLACEMENT_PANEL),
     miss_rate: float = typer.Option(None, "--miss-rate",
                                     help="robust-avg: probability that a landmark is missing "
                                          "(0 < P < 1).", rich_help_panel=PLACEMENT_PANEL),
@@ -159,7 +164,7 @@ def place_command(
     check_seed(seed)
     coverage_placer = placer in COVERAGE_PLACERS
     if objective == "coverage" or tie_sensor is not None or tie_share is not None or \
-            swap_rounds is not None or (
+            swap_rounds is not None or swap_shortlist is not None or (
             not coverage_placer and (min_visible is not None or max_gdop is not None)):
         from lmplace.cli.coverage import place_for_coverage
 

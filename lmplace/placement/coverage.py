@@ -326,7 +326,7 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
                    allow_clutter: bool = False, count: int | None = None,
                    max_count: int | None = None, tie_break: str | None = "uniqueness",
                    engine: str = "fast", tie_share: float = 0.0, tie_sensor=None,
-                   swap_rounds: int = 0, swap_progress=None
+                   swap_rounds: int = 0, swap_progress=None, swap_shortlist: int | None = None
                    ) -> tuple[Any, CoverageResult, LandmarkVisibility]:
     """Coverage-first placement on a loaded map: ``(problem, result, visibility)``.
 
@@ -341,6 +341,8 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     average uniqueness of the likelihood-field sensor (``tie_sensor``, or ``sensor`` itself),
     with ``swap_progress(done, total, n_swaps, value)`` after each landmark tried; the result's
     ``info["swaps"]`` is its :class:`~lmplace.placement.coverage_swap.SwapResult`.
+    ``swap_shortlist`` is the candidates scored per removed landmark (default
+    :data:`~lmplace.placement.coverage_swap.SHORTLIST`; half of them the nearest).
     """
     import dataclasses
 
@@ -375,6 +377,11 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     if isinstance(swap_rounds, bool) or int(swap_rounds) != swap_rounds or swap_rounds < 0:
         raise InputError(f"expected a whole number >= 0, got {swap_rounds!r}",
                          field="swap_rounds")
+    if swap_shortlist is not None and (isinstance(swap_shortlist, bool) or
+                                       int(swap_shortlist) != swap_shortlist or
+                                       swap_shortlist < 1):
+        raise InputError(f"expected a whole number >= 1, got {swap_shortlist!r}",
+                         field="swap_shortlist")
     judge = sensor if tie_sensor is None else tie_sensor
     tie_problem = None
     if judge.gaussian_field() is not None and (tie_break == "uniqueness" or swap_rounds):
@@ -402,16 +409,17 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     if swap_rounds:
         eng = scorer.engine if scorer is not None else None
         result = _swap(problem, tie_problem, vis, result, options, int(swap_rounds), engine,
-                       eng, swap_progress)
+                       eng, swap_progress, swap_shortlist)
     return problem, result, vis
 
 
 def _swap(problem, tie_problem, vis: LandmarkVisibility, result: CoverageResult, options,
-          rounds: int, engine: str, eng, progress) -> CoverageResult:
+          rounds: int, engine: str, eng, progress,
+          shortlist: int | None = None) -> CoverageResult:
     """:func:`~lmplace.placement.coverage_swap.swap_search` on the finished layout."""
     import dataclasses
 
-    from lmplace.placement.coverage_swap import LayoutCoverage, swap_search
+    from lmplace.placement.coverage_swap import SHORTLIST, LayoutCoverage, swap_search
     from lmplace.uniqueness import make_engine
     from lmplace.uniqueness.objectives import AverageUniqueness
 
@@ -432,11 +440,18 @@ def _swap(problem, tie_problem, vis: LandmarkVisibility, result: CoverageResult,
                           np.asarray(tie_problem.candidates.ids, dtype=np.int64))
     done = swap_search(cov, session, AverageUniqueness(), result.landmark_ids,
                        candidate_ids=cand, fixed_ids=result.existing_ids, weights=weights,
-                       max_rounds=rounds, progress=progress)
+                       max_rounds=rounds, progress=progress, **shortlist_options(
+                           SHORTLIST if shortlist is None else int(shortlist)))
     trace = np.asarray(result.share_trace, dtype=np.float64).copy()
     trace[-1] = done.share_after
     return dataclasses.replace(result, landmark_ids=done.landmark_ids, share_trace=trace,
                                info={**result.info, "swaps": done})
+
+
+def shortlist_options(size: int) -> dict:
+    """``swap_search``'s ``shortlist`` and ``near`` for a shortlist of ``size``: half of it
+    (rounded down) the nearest to the removed landmark, as the default 24 / 12."""
+    return {"shortlist": int(size), "near": int(size) // 2}
 
 
 def _repair(problem, vis: LandmarkVisibility, result: CoverageResult, max_count, options,
@@ -529,7 +544,8 @@ def run_coverage_job(map_path, out, *, sensor: str = "reflector",
                      engine: str = "fast", mounting: dict | None = None,
                      placer: str = "coverage-greedy", tie_share: float = 0.0,
                      tie_sensor: str | None = None, swap_rounds: int = 0,
-                     swap_progress=None) -> tuple[CoverageResult, CoverageReport]:
+                     swap_progress=None, swap_shortlist: int | None = None
+                     ) -> tuple[CoverageResult, CoverageReport]:
     """``lmplace place MAP --objective coverage``: place, then write ``landmarks.yaml``/``.csv``
     (reflector points and normals as mounts), ``coverage.csv`` and ``coverage.png``."""
     from lmplace.maps import load_map
@@ -561,7 +577,7 @@ def run_coverage_job(map_path, out, *, sensor: str = "reflector",
         allow_clutter=allow_clutter, count=count, max_count=max_count, engine=engine,
         tie_share=tie_share, tie_sensor=None if tie_sensor is None else
         get_registry().create("sensor", tie_sensor), swap_rounds=swap_rounds,
-        swap_progress=swap_progress)
+        swap_progress=swap_progress, swap_shortlist=swap_shortlist)
     seconds = time.perf_counter() - start
     state_w = weights(problem.states) if callable(weights) else weights
     coverable = _coverable(vis, problem.candidates.ids, existing_ids, min_visible, max_gdop)

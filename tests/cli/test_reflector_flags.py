@@ -123,6 +123,12 @@ def test_place_coverage_ties_by_the_lasers_uniqueness(tmp_path, capsys):
                                                          "--tie-sensor likelihood-field"]),
     (["--objective", "avg", "--swap-rounds", "2"], ["--swap-rounds", "only to --objective "
                                                     "coverage"]),
+    (["--objective", "coverage", "--tie-sensor", "likelihood-field", "--swap-rounds", "1",
+      "--swap-shortlist", "0"], ["--swap-shortlist", "expected a whole number"]),
+    (["--objective", "coverage", "--tie-sensor", "likelihood-field", "--swap-shortlist", "8"],
+     ["--swap-shortlist", "give --swap-rounds"]),
+    (["--objective", "avg", "--swap-shortlist", "8"], ["--swap-shortlist",
+                                                       "only to --objective coverage"]),
 ])
 def test_bad_tie_flags_get_one_line(tmp_path, capsys, flags, words):
     grid = write_ros_map(make_tiny_grid(), tmp_path / "map" / "map.yaml")

@@ -10,8 +10,13 @@ import numpy as np
 import pytest
 import yaml
 
-from lmplace.placement.coverage import coverage_greedy, coverage_report, place_coverage
-from lmplace.placement.coverage_swap import LayoutCoverage, swap_search
+from lmplace.placement.coverage import (
+    coverage_greedy,
+    coverage_report,
+    place_coverage,
+    shortlist_options,
+)
+from lmplace.placement.coverage_swap import SHORTLIST, LayoutCoverage, swap_search
 from lmplace.sensing.reflector import ReflectorSensor
 from lmplace.uniqueness import build_problem, make_engine
 from lmplace.uniqueness.coverage import landmark_visibility
@@ -93,17 +98,23 @@ def _reference_swaps(problem, laser, ids, fixed, cand, k, rounds, epsilon):
     return tuple(layout), swaps, value
 
 
-def test_the_swap_search_equals_an_exhaustive_reference_search(tiny_map, tiny_sensor):
+@pytest.mark.parametrize("options", [{"shortlist": 10 ** 6, "near": 0}, {},
+                                     shortlist_options(48)],
+                         ids=["every-candidate", "default", "shortlist-48"])
+def test_the_swap_search_equals_an_exhaustive_reference_search(tiny_map, tiny_sensor,
+                                                               options):
     problem, result, vis, laser, cand = _reflector_case(tiny_map, tiny_sensor, count=3)
     cand = cand[::3]  # a dozen candidates keep the reference's evaluations few
     ids = tuple(s for s in result.landmark_ids)
     cand = np.union1d(cand, ids)
+    # no more candidates than the default shortlist: every option scores all of them
+    assert len(cand) <= SHORTLIST
     k = 2
     cov = LayoutCoverage(vis, vis.columns(ids), min_visible=k, max_gdop=None,
                          place_weights=vis.place_weights(), min_separation_rad=math.radians(1))
     session = make_engine("fast", laser).session(ids)
     got = swap_search(cov, session, AverageUniqueness(), ids, candidate_ids=cand,
-                      max_rounds=2, epsilon=1e-6, shortlist=10 ** 6, near=0)
+                      max_rounds=2, epsilon=1e-6, **options)
     want, swaps, value = _reference_swaps(problem, laser, ids, (), [int(c) for c in cand], k,
                                           2, 1e-6)
     assert swaps  # the case has swaps to find
@@ -155,6 +166,32 @@ def test_installed_landmarks_are_never_swapped_and_a_partial_share_is_kept(tiny_
     assert _layout_share(problem, r.selected_ids, 3) == pytest.approx(done.share_after)
 
 
+def test_a_shortlist_scores_fewer_candidates_and_keeps_the_rule(tiny_map, tiny_sensor):
+    problem, result, vis, laser, _ = _reflector_case(tiny_map, tiny_sensor, separation_deg=8.0)
+    k = 2
+    before = _layout_share(problem, result.selected_ids, k)
+    runs = {size: place_coverage(tiny_map, problem.sensor, min_visible=k,
+                                 tie_sensor=tiny_sensor, swap_rounds=3,
+                                 swap_shortlist=size)[1] for size in (1, 2, None, 10 ** 6)}
+    scored = {size: r.info["swaps"].info["scored"] for size, r in runs.items()}
+    assert scored[1] < scored[None] and scored[2] <= scored[None] <= scored[10 ** 6]
+    fast = make_engine("fast", laser)
+    for r in runs.values():
+        done = r.info["swaps"]
+        assert done.value_after >= done.value_before
+        assert fast.evaluate(r.selected_ids).average == pytest.approx(done.value_after,
+                                                                      abs=1e-9)
+        assert _layout_share(problem, r.selected_ids, k) >= before - 1e-12
+    assert shortlist_options(24) == {"shortlist": 24, "near": 12}
+    assert shortlist_options(1) == {"shortlist": 1, "near": 0}
+    from lmplace.errors import InputError
+
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(InputError, match="swap_shortlist"):
+            place_coverage(tiny_map, problem.sensor, min_visible=k, tie_sensor=tiny_sensor,
+                           swap_rounds=1, swap_shortlist=bad)
+
+
 def test_swaps_need_a_likelihood_field_uniqueness(tiny_map):
     from lmplace.errors import InputError
 
@@ -188,3 +225,13 @@ def test_place_swaps_from_the_cli(tmp_path, capsys):
     assert "--tie-sensor likelihood-field" in capsys.readouterr().err
     assert main(["place", str(grid), "--swap-rounds", "1", "-o", str(tmp_path / "o3")]) == 2
     assert "apply only to --objective coverage" in capsys.readouterr().err
+    coverage = args[:-2]
+    assert main([*coverage, "--swap-shortlist", "4", "-o", str(tmp_path / "o4")]) == 0
+    assert yaml.safe_load((tmp_path / "o4" / "landmarks.yaml").read_text())["swap_rounds"] >= 1
+    capsys.readouterr()
+    assert main([*coverage, "--swap-shortlist", "0", "-o", str(tmp_path / "o5")]) == 2
+    assert "--swap-shortlist" in capsys.readouterr().err
+    at = coverage.index("--swap-rounds")
+    no_rounds = coverage[:at] + coverage[at + 2:]
+    assert main([*no_rounds, "--swap-shortlist", "4", "-o", str(tmp_path / "o6")]) == 2
+    assert "give --swap-rounds" in " ".join(capsys.readouterr().err.split())
