@@ -1,9 +1,10 @@
 """Coverage + swaps against greedy-avg at 20 reflectors on a part of a real map
 (docs/reflectors.md, "Twenty reflectors on a real building part").
 
-Crops a box of the Intel lab map (``--box x0,y0,x1,y1`` in metres of the map frame; default the
-south-west quarter) from the native 0.05 m grid, closes the cut with a one-cell occupied ring
-(the cut corridors become walls, as closed doors), writes it as a ROS map
+Crops a box of the Intel lab map (``--box x0,y0,x1,y1`` in metres of the map frame; default
+(0, 0)-(10.5, 7) m, the south-west quarter) from the native 0.05 m grid, closes the cut with
+a one-cell occupied ring (the cut corridors become walls, as closed doors), writes it as a ROS
+map
 (:func:`lmplace.maps.ros.write_ros_map`), then runs with ``lmplace``:
 
 1. ``place --sensor reflector --objective coverage --tie-sensor likelihood-field``: the
@@ -24,14 +25,15 @@ import argparse
 import re
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 MAP = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "maps" / "intel" / \
     "intel_res0.05.yaml"
-BOX = (0.0, 0.0, 14.5, 7.0)
+#: The south-west quarter of the lab: the west rooms, the south rooms to x = 10.5 m and the
+#: corridor between them (19 reflectors cover it; the south wing to x = 14.5 m needs 26).
+BOX = (0.0, 0.0, 10.5, 7.0)
 
 
 def crop_grid(grid, box):
@@ -76,6 +78,8 @@ def main() -> None:
                         help="x0,y0,x1,y1 in metres (map frame)")
     parser.add_argument("--count", type=int, default=20)
     parser.add_argument("--swap-rounds", type=int, default=12)
+    parser.add_argument("--swap-shortlist", type=int, default=None,
+                        help="place's --swap-shortlist (default: place's own)")
     args = parser.parse_args()
     from lmplace.maps import load_map
     from lmplace.maps.ros import write_ros_map
@@ -92,13 +96,13 @@ def main() -> None:
     base = ["place", str(crop), "--sensor", "reflector", "--objective", "coverage",
             "--tie-sensor", "likelihood-field"]
     rows = []
-    t = time.process_time()
     text = lmplace(*base, "--out", str(out / "coverage"))
     n_cov = len(read_landmarks(out / "coverage" / "landmarks.yaml", m))
     rows.append(("coverage only (its stop), laser ties", out / "coverage", share_of(text)))
     n = min(args.count, n_cov)
-    text = lmplace(*base, "--count", str(n), "--swap-rounds", str(args.swap_rounds), "--out",
-                   str(out / "coverage_swaps"))
+    wide = [] if args.swap_shortlist is None else ["--swap-shortlist", str(args.swap_shortlist)]
+    text = lmplace(*base, "--count", str(n), "--swap-rounds", str(args.swap_rounds), *wide,
+                   "--out", str(out / "coverage_swaps"))
     print("\n".join(line for line in text.splitlines() if line.startswith("swaps:")))
     rows.append((f"coverage at {n}, laser ties, then swaps", out / "coverage_swaps",
                  share_of(text)))
@@ -107,7 +111,6 @@ def main() -> None:
     rows.append((f"greedy-avg (laser), --count {n}", out / "greedy", share_of(text)))
     laser = build_problem(m, get_registry().create("sensor", "likelihood-field"), n_theta=4)
     eng = make_engine("fast", laser)
-    print(f"\nchild CPU {time.process_time() - t:.1f} s (this process)")
     print("| layout | reflectors | places seeing >= 3 | laser avg U_n |")
     print("| --- | --- | --- | --- |")
     for name, folder, share in rows:
