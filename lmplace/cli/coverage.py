@@ -69,26 +69,8 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
     for option, value in (("--count", count), ("--max-count", max_count)):
         check_whole(value, option, minimum=0)
     check_at_most(count, "--count", max_count, "--max-count")
-    share = 0.0 if tie_share is None else check_number(tie_share, "--tie-share", minimum=0.0)
-    if share >= 1.0:
-        raise InputError(f"expected a share >= 0 and < 1, got {tie_share:g}", field="--tie-share")
-    tie_options = {"tie_share": share,
-                   "swap_rounds": 0 if swap_rounds is None else
-                   check_whole(swap_rounds, "--swap-rounds", minimum=0),
-                   "swap_shortlist": None if swap_shortlist is None else
-                   check_whole(swap_shortlist, "--swap-shortlist", minimum=1)}
-    if tie_options["swap_shortlist"] is not None and not tie_options["swap_rounds"]:
-        raise InputError("--swap-shortlist sizes the swaps: give --swap-rounds N (N >= 1) too",
-                         field="--swap-shortlist")
-    if tie_sensor is not None:
-        from lmplace.registry import get_registry
-
-        get_registry().get("sensor", tie_sensor)  # an unknown name is one line
-        tie_options["tie_sensor"] = tie_sensor
-    if tie_options["swap_rounds"] and tie_sensor is None and sensor != "likelihood-field":
-        raise InputError(f"swaps raise a likelihood-field sensor's uniqueness: give "
-                         f"--tie-sensor likelihood-field with --sensor {sensor}",
-                         field="--swap-rounds")
+    tie_options = _tie_and_swap_options(sensor, tie_sensor, tie_share, swap_rounds,
+                                        swap_shortlist)
     # only the sensor flags given on the command line: place's defaults are the laser's
     # (180°, 61 beams, 10 m), not every sensor's
     given = given_flags()
@@ -126,6 +108,35 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
                       f"{100 * swaps.share_after:.2f} %")
     console.print(f"wrote {out}/landmarks.yaml, landmarks.csv, coverage.csv, coverage.png"
                   + (", swaps.csv" if swaps is not None else ""))
+
+
+def _tie_and_swap_options(sensor: str, tie_sensor, tie_share, swap_rounds,
+                          swap_shortlist) -> dict:
+    """The checked ``--tie-*`` and ``--swap-*`` options as keywords of
+    :func:`lmplace.placement.coverage.run_coverage_job`."""
+    from lmplace.validation import check_number, check_whole
+
+    share = 0.0 if tie_share is None else check_number(tie_share, "--tie-share", minimum=0.0)
+    if share >= 1.0:
+        raise InputError(f"expected a share >= 0 and < 1, got {tie_share:g}", field="--tie-share")
+    tie_options = {"tie_share": share,
+                   "swap_rounds": 0 if swap_rounds is None else
+                   check_whole(swap_rounds, "--swap-rounds", minimum=0),
+                   "swap_shortlist": None if swap_shortlist is None else
+                   check_whole(swap_shortlist, "--swap-shortlist", minimum=1)}
+    if tie_options["swap_shortlist"] is not None and not tie_options["swap_rounds"]:
+        raise InputError("--swap-shortlist sizes the swaps: give --swap-rounds N (N >= 1) too",
+                         field="--swap-shortlist")
+    if tie_sensor is not None:
+        from lmplace.registry import get_registry
+
+        get_registry().get("sensor", tie_sensor)  # an unknown name is one line
+        tie_options["tie_sensor"] = tie_sensor
+    if tie_options["swap_rounds"] and tie_sensor is None and sensor != "likelihood-field":
+        raise InputError(f"swaps raise a likelihood-field sensor's uniqueness: give "
+                         f"--tie-sensor likelihood-field with --sensor {sensor}",
+                         field="--swap-rounds")
+    return tie_options
 
 
 def _run_with_progress(run, n_rounds: int, *args, **kwargs):
