@@ -68,7 +68,7 @@ def _one_error_line(capsys) -> str:
     (["uniqueness", "--engine", "reference", "--tau", "1e-9"],
      ["engine 'reference' takes no option '--tau'"]),
     (["uniqueness", "--engine", "quick"],
-     ["unknown engine 'quick' (known: fast, landmark, landmark-fast, reference)"]),
+     ["unknown engine 'quick' (known: fast, landmark, landmark-fast, reference, streaming)"]),
     (["uniqueness", "--sensor", "sonar"], ["unknown sensor 'sonar' (known: likelihood-field"]),
     (["place", "--engine", "quick"], ["unknown engine 'quick'"]),
 ])
