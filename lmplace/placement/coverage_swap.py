@@ -270,7 +270,7 @@ def swap_search(coverage: LayoutCoverage, session, objective, landmark_ids: Sequ
             need = target - weight_rm
             if need > 0:
                 # only places one short (or short of geometry) can a single landmark cover
-                short = ~coverage.covered.copy()
+                short = ~coverage.covered  # a new array
                 short[rows] = ~cov_rm
                 counts = coverage.counts.copy()
                 counts[rows] = cnt_rm
