@@ -9,17 +9,20 @@ the log has them (:func:`check_odometry`: one warning line when they disagree).
 
 from __future__ import annotations
 
+import functools
+
 from lmplace.maps.bags import BagTopics, is_bag, read_bag_log
 from lmplace.maps.carmen import (
     CarmenLog,
     OdometryCheck,
+    OdometryWarning,
     check_odometry,
     odometry_sign_from_truth,
     read_carmen_log,
 )
 
 __all__ = ["OdometryCheck", "check_log", "check_odometry", "odometry_sign_from_truth",
-           "read_log"]
+           "read_log", "read_log_quietly"]
 
 
 def read_log(path, *, skip_malformed: bool = False,
@@ -28,6 +31,22 @@ def read_log(path, *, skip_malformed: bool = False,
     if is_bag(path):
         return read_bag_log(path, topics)
     return read_carmen_log(path, skip_malformed=skip_malformed)
+
+
+@functools.lru_cache(maxsize=2)
+def read_log_quietly(path: str) -> CarmenLog:
+    """The whole log at ``path`` (malformed lines skipped, a bag's topics found as ``maps
+    from-log`` finds them), read once per process and without the odometry check's warning.
+
+    For callers that read one log several times and say the odometry warning once themselves
+    (a study: its spec checks the log for truth poses, its trials read the scans). The cached
+    log is shared: do not modify it.
+    """
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OdometryWarning)
+        return read_log(path, skip_malformed=True)
 
 
 def check_log(path, *, topics: BagTopics | None = None) -> OdometryCheck:

@@ -48,6 +48,7 @@ from lmplace.localization.trials import (  # noqa: F401 - re-exported (earlier h
     part_starts,
     update_indices,
 )
+from lmplace.maps.logs import read_log_quietly
 from lmplace.study.loading import BaseTrialTask, create_sensor, load_map_cached, localizer_factory
 from lmplace.study.spec import log_options, log_update_rule
 
@@ -59,28 +60,13 @@ SOURCES = LOG_SOURCES
 
 
 
-@functools.lru_cache(maxsize=2)
-def _read_full(path: str):
-    """The whole log: a CARMEN file or a ROS bag (its topics found as ``maps from-log`` finds
-    them by default). Without the odometry check's warning: the study says it once
-    (:func:`warn_log_odometry`), not once per process that reads the log."""
-    import warnings
-
-    from lmplace.maps.carmen import OdometryWarning
-    from lmplace.maps.logs import read_log
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", OdometryWarning)
-        return read_log(path, skip_malformed=True)
-
-
 def warn_log_odometry(path: str) -> None:
     """The odometry check's one warning line for a log with truth poses
     (:func:`lmplace.maps.carmen.warn_on_odometry`): said by the study's own process once per
     log environment, while every read of the log for the map and the trials is silent."""
     from lmplace.maps.carmen import warn_on_odometry
 
-    log = _read_full(path)
+    log = read_log_quietly(path)
     if log.info.get("truth") != "odometry":  # a bag without truth: nothing to check against
         warn_on_odometry(log, stacklevel=2)
 
@@ -92,7 +78,7 @@ def read_log(path: str, scans: tuple[int, int] | None = None,
     trials of one log); ``sign_from_truth``: with the explicit odometry correction
     :func:`lmplace.maps.carmen.odometry_sign_from_truth` (the environment's
     ``odometry_sign_from_truth``)."""
-    log = _read_full(path)
+    log = read_log_quietly(path)
     if scans is not None:
         log = log.slice(*scans)
     if sign_from_truth:

@@ -559,14 +559,10 @@ def _sign_correction(e: _Reader, log_path: Path) -> bool:
     log's corrected poses, a bag's truth topic or ``/tf`` from the map frame)."""
     value = e.bool("odometry_sign_from_truth", False)
     if value:
-        import warnings
+        from lmplace.maps.logs import read_log_quietly
 
-        from lmplace.maps.carmen import OdometryWarning
-        from lmplace.maps.logs import read_log
-
-        with warnings.catch_warnings():  # said once when the trials are expanded
-            warnings.simplefilter("ignore", OdometryWarning)
-            truth = read_log(str(log_path.resolve()), skip_malformed=True).info.get("truth")
+        # the trials read the same cached log; the warning is said once at expansion
+        truth = read_log_quietly(str(log_path.resolve())).info.get("truth")
         if truth == "odometry":
             raise e.fail("odometry_sign_from_truth", "false for a log without truth poses (the "
                          "correction takes the sign from the truth; the bag has none)", value)

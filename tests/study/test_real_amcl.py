@@ -223,3 +223,19 @@ def test_a_signless_logs_odometry_warning_is_said_once_per_study(tmp_path, tiny_
         run_study(spec, tmp_path / "study")  # the map, the trials: one line for the log
     lines = [str(w.message) for w in record if "odometry never goes backward" in str(w.message)]
     assert len(lines) == 1 and "rooms.log" in lines[0]
+
+
+def test_a_study_reads_its_log_once_per_process(tmp_path, tiny_map, monkeypatch):
+    """The spec's truth check and the trials share one read of the log file."""
+    import lmplace.maps.logs as logs
+
+    parsed = []
+    parse = logs.read_carmen_log
+    monkeypatch.setattr(logs, "read_carmen_log",
+                        lambda path, **kw: parsed.append(path) or parse(path, **kw))
+    spec = load_spec(_spec(tmp_path, tiny_map, signless=True,
+                           env="odometry_sign_from_truth = true\n"))
+    env = spec.environments[0]
+    assert read_log(env.log, None, True).info["odometry_sign_from_truth"] > 20
+    assert read_log(env.log, (0, 10)).ranges.shape[0] == 10
+    assert len(parsed) == 1
