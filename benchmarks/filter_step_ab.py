@@ -9,7 +9,7 @@ particles, for a global cloud (uniform over the Intel map's free space) and a tr
 (Gaussian around one pose).
 It prints per case the best and median wall time and the mean CPU time (``time.process_time``,
 all threads) of each side, their ratios, and the load average; both sides must give the same
-log-weights (checked). Not a ``bench_*`` module: ``run.py`` does not run it.
+log-weights and particles (checked). Not a ``bench_*`` module: ``run.py`` does not run it.
 """
 
 from __future__ import annotations
@@ -61,7 +61,8 @@ def worker(steps: int) -> dict:
             walls.append(time.perf_counter() - t)
             cpu += time.process_time() - c
         out[f"{kind} {n}"] = {"best": min(walls), "median": float(np.median(walls)),
-                              "cpu": cpu / steps, "check": float(np.sum(filt.log_weights))}
+                              "cpu": cpu / steps, "check": [float(np.sum(filt.log_weights)),
+                                        float(np.sum(filt.particles))]}
     return out
 
 
@@ -96,9 +97,9 @@ def main(argv: list[str] | None = None) -> int:
             agg[side] = (min(r[key]["best"] for r in rs),
                          float(np.median([r[key]["median"] for r in rs])),
                          float(np.mean([r[key]["cpu"] for r in rs])))
-        checks = {r[key]["check"] for rs in runs.values() for r in rs}
+        checks = {tuple(np.ravel(r[key]["check"])) for rs in runs.values() for r in rs}
         if len(checks) != 1:
-            raise AssertionError(f"{key}: the two sides' log-weights differ: {checks}")
+            raise AssertionError(f"{key}: the two sides' log-weights or particles differ: {checks}")
         b, t = agg["baseline"], agg["this"]
         print(f"{key:>16} | {b[0] * 1e3:9.3f} / {t[0] * 1e3:9.3f} | {b[1] * 1e3:7.3f} / "
               f"{t[1] * 1e3:7.3f} | {b[2] * 1e3:6.3f} / {t[2] * 1e3:6.3f} | "

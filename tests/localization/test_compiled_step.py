@@ -294,11 +294,11 @@ def test_coded_table_gives_the_values_bit_for_bit():
     g = np.random.default_rng(1)
     few = np.concatenate([g.choice([-1.5, -0.0, 0.0, -3.25, np.nan], 5000), [np.inf]])
     for values, dtype in ((few, np.uint16), (g.normal(size=70_000), np.uint32)):
-        table = TermTable(values, -9.0, -9.0, len(values) // 2, 2)
+        table = TermTable(values, -9.0, -7.5, len(values) // 2, 2)
         coded = coded_table(table)
         assert coded.codes.dtype == dtype and coded_table(table) is coded  # kept per table
         np.testing.assert_array_equal(coded.lut[coded.codes].view(np.int64),
-                                      values.view(np.int64))
+                                      np.r_[values, -9.0, -7.5].view(np.int64))
 
 
 def test_compiled_correction_leaves_impossible_scans_to_the_python_path(unique_room, sensor):
@@ -486,3 +486,25 @@ def test_steps_from_several_threads_share_the_helper(unique_room, sensor, monkey
     for seed in range(4):
         for a, b in zip(together[seed], alone[seed], strict=True):
             np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 64, 301])
+def test_two_pass_beam_sums_equal_the_one_pass_loop(n):
+    """The vectorized beam cells then their values, two poses at a time
+    (``_step._gather_cells``), give the one-pass loop's sums bit for bit, for odd counts,
+    sub-ranges and endpoints on and off the raster (landmark and range beams)."""
+    from lmplace.localization import _step
+
+    head, _, _ = _block_inputs(n, seed=n)
+    beams, codes, lut, rows, cols = head[15:20]
+    rng = np.random.default_rng(n)
+    local = np.column_stack([rng.uniform(-20, 80, n), rng.uniform(-20, 70, n),
+                             rng.uniform(-4, 4, n)])
+    one_pass = np.empty(n)
+    _step._gather_coded_serial(local, beams, codes, lut, rows, cols, one_pass)
+    assert (one_pass != 0).all()
+    for lo, hi in ((0, n), (n // 3, n), (0, max(n - 1, 0))):
+        two_pass = np.full(n, np.nan)
+        _step._gather_cells(local, lo, hi, beams, codes, lut, rows, cols, two_pass)
+        np.testing.assert_array_equal(two_pass[lo:hi], one_pass[lo:hi])
+        assert np.isnan(two_pass[:lo]).all() and np.isnan(two_pass[hi:]).all()
