@@ -49,11 +49,12 @@ from numba.extending import intrinsic
 
 from lmplace.localization._normals import bulk_standard_normal
 from lmplace.localization.motion import MIN_TRANS_M, _move_one
+from lmplace.localization.resample import _legacy_uniforms
 from lmplace.sensing._kernels import BeamBatch, TermTable
 
 __all__ = ["PARALLEL_MIN_PARTICLES", "CodedTable", "StepBuffers", "coded_table", "normalize",
-           "pairwise_sum", "predict_and_score", "systematic_take", "thrun_parts", "use_threads",
-           "weigh"]
+           "pairwise_sum", "predict_and_score", "predict_and_weigh", "scan_beams",
+           "systematic_take", "systematic_take_seeded", "thrun_parts", "use_threads", "weigh"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -97,6 +98,11 @@ class StepBuffers:
         self.local = np.empty((n, 3))
         self.sums = np.empty(n)
         self.scratch = np.empty(n)
+        # the moved particles, log-weights and weights of a step that resamples (they do not
+        # outlive the step: :func:`predict_and_weigh`'s ``reuse``)
+        self.moved = np.empty((n, 3))
+        self.log_w = np.empty(n)
+        self.w = np.empty(n)
 
     def ensure(self, n: int) -> None:
         if len(self.sums) != n:
@@ -426,16 +432,42 @@ def _predict_score_blocks(state, status, helper, h_new, h_local, h_sums, h_log_w
     return True
 
 
-#: From this many particles the fused step shares its motion and beam sums with a helper
-#: thread (when numba is allowed more than one thread). The split does not change a bit of
-#: the results, only the time (docs/localization.md, "Speed").
+#: From this many particles the fused step always shares its motion and beam sums with a
+#: helper thread (when numba is allowed more than one thread). The split does not change a
+#: bit of the results, only the time (docs/localization.md, "Speed").
 PARALLEL_MIN_PARTICLES = 5000
+#: From this many (and below :data:`PARALLEL_MIN_PARTICLES`) it shares them while the helper
+#: has been getting a core: its share of the blocks of recent shared steps at least
+#: :data:`_MIN_SHARE`; otherwise one step in :data:`_PROBE_EVERY` finds out again. On a
+#: loaded machine the helper takes ~1 % of the blocks and the hand-off costs a small step
+#: 3-10 %; on a free core it takes about half.
+SHARED_MIN_PARTICLES = 1000
+_MIN_SHARE = 0.2
+_PROBE_EVERY = 32
+#: The helper's share of the blocks (a running mean over shared steps) and the small steps
+#: run alone since the last probe; racy between threads, harmless (a timing choice only).
+_share = [0.5, 0]
 
 
 def use_threads(n: int) -> bool:
     """Whether the fused step of ``n`` particles offers half its blocks to the helper thread:
-    at least :data:`PARALLEL_MIN_PARTICLES` of them and more than one numba thread."""
-    return n >= PARALLEL_MIN_PARTICLES and nb.get_num_threads() > 1
+    more than one numba thread and at least :data:`PARALLEL_MIN_PARTICLES` particles, or at
+    least :data:`SHARED_MIN_PARTICLES` while the helper has been getting a core."""
+    if n < SHARED_MIN_PARTICLES and n < PARALLEL_MIN_PARTICLES or nb.get_num_threads() < 2:
+        return False
+    if n >= PARALLEL_MIN_PARTICLES or _share[0] >= _MIN_SHARE:
+        return True
+    _share[1] += 1
+    if _share[1] >= _PROBE_EVERY:
+        _share[1] = 0
+        return True
+    return False
+
+
+def _record_share(status: np.ndarray) -> None:
+    done = float(np.count_nonzero(status == _COPIED)) / max(status.shape[0], 1)
+    # the helper's share if it had the time: a step of fewer than two blocks leaves it none
+    _share[0] = 0.5 * _share[0] + 0.5 * min(1.0, 2.0 * done)
 
 
 def _lower_priority() -> None:
@@ -477,8 +509,8 @@ class _Helper:
         while True:
             state, status, args = self._jobs.get()
             try:
-                _predict_score_blocks(state, status, True, self._new, self._local, self._sums,
-                                      self._log_w, *args)
+                _helper_blocks(state, status, self._new, self._local, self._sums, self._log_w,
+                               *args)
             except BaseException as exc:  # noqa: BLE001 -- the caller raises it
                 self.error = exc
                 state[1] = 1
@@ -512,19 +544,54 @@ def _helper() -> _Helper:
 
 
 _NO_BLOCK = (np.empty((BLOCK_PARTICLES, 3)), np.empty(BLOCK_PARTICLES))  # the caller's h_*
+#: Atomic reads the helper waits for the caller's normals (``state[2]``) before it gives up on
+#: the step (a caller that lost its core; the caller then computes every block).
+_READY_PATIENCE = 2_000_000
+_WAITING, _READY, _ABORTED = 0, 1, 2
 
 
-def _predict_score_shared(args: tuple) -> None:
-    """:func:`_predict_score_blocks` on this thread with the helper joining in."""
+@nb.njit(cache=True, nogil=True)
+def _helper_blocks(state, status, h_new, h_local, h_sums, h_log_w, poses, noise, rot1, trans,
+                   rot2, s1, st, s2, ox, oy, yaw, c, s, rotate, resolution, beams, codes, lut,
+                   rows, cols, new, local, sums, prior, amcl, temperature, log_w):
+    """The helper's part of a step handed over before its normals were drawn: wait for
+    ``state[2]`` to say they are (a bounded number of reads), then
+    :func:`_predict_score_blocks`."""
+    tries = 0
+    while _load(state, 2) == _WAITING:
+        tries += 1
+        if tries > _READY_PATIENCE:
+            return True
+    if _load(state, 2) != _READY:
+        return True
+    return _predict_score_blocks(state, status, True, h_new, h_local, h_sums, h_log_w, poses,
+                                 noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s, rotate,
+                                 resolution, beams, codes, lut, rows, cols, new, local, sums,
+                                 prior, amcl, temperature, log_w)
+
+
+def _predict_score_shared(args: tuple, draw=None) -> None:
+    """:func:`_predict_score_blocks` on this thread with the helper joining in. ``draw``: a
+    callable filling the normals (``args[1]``), run after the hand-off so that the helper
+    wakes meanwhile."""
     helper = _helper()
     n = args[0].shape[0]
-    state = np.zeros(2, np.int64)
+    state = np.zeros(3, np.int64)
+    state[2] = _WAITING if draw is not None else _READY
     status = np.zeros((n + BLOCK_PARTICLES - 1) // BLOCK_PARTICLES, np.int64)
     helper.submit(state, status, args)
+    if draw is not None:
+        try:
+            draw()
+        except BaseException:
+            state[2] = _ABORTED
+            raise
+        state[2] = _READY
     if not _predict_score_blocks(state, status, False, _NO_BLOCK[0], _NO_BLOCK[0],
                                  _NO_BLOCK[1], _NO_BLOCK[1], *args):
         error, helper.error = helper.error, None
         raise RuntimeError("the filter step's helper thread failed") from error
+    _record_share(status)
 
 
 _NO_PRIOR = np.empty(0)
@@ -754,4 +821,110 @@ def systematic_take(particles: np.ndarray, w: np.ndarray, u: float,
         buffers.scratch = np.empty(n)
     out = np.empty((n, 3))
     _systematic_take(particles, w, float(u), buffers.scratch, out)
+    return out
+
+
+# -- one compiled call per step (the serial path) -----------------------------------------------
+@nb.njit(cache=True, nogil=True)
+def _scan_beams(ranges, bearings, landmark, idx, resolution, plane, off_range, off_landmark):
+    """:func:`lmplace.sensing._kernels.beam_batch` of the beams ``idx`` of a scan with a
+    finite range: the same divisions and libm ``cos``/``sin`` (numpy's on this machine, as the
+    motion model's), so the same arrays."""
+    k = 0
+    for j in range(idx.shape[0]):
+        if math.isfinite(ranges[idx[j]]):
+            k += 1
+    r_cells = np.empty(k)
+    cos_b = np.empty(k)
+    sin_b = np.empty(k)
+    offset = np.empty(k, np.int64)
+    off_value = np.empty(k)
+    i = 0
+    for j in range(idx.shape[0]):
+        b = idx[j]
+        r = ranges[b]
+        if not math.isfinite(r):
+            continue
+        r_cells[i] = r / resolution
+        cos_b[i] = math.cos(bearings[b])
+        sin_b[i] = math.sin(bearings[b])
+        offset[i] = plane if landmark[b] else 0
+        off_value[i] = off_landmark if landmark[b] else off_range
+        i += 1
+    return BeamBatch(r_cells, cos_b, sin_b, offset, off_value)
+
+
+def scan_beams(scan, idx: np.ndarray, resolution_m: float, table: TermTable) -> BeamBatch:
+    """The :class:`~lmplace.sensing._kernels.BeamBatch` of ``scan``'s beams ``idx`` (those with
+    a finite range) in one compiled call: what ``beam_batch`` makes of the selected beams."""
+    return _scan_beams(np.asarray(scan.ranges, dtype=np.float64),
+                       np.asarray(scan.bearings_rad, dtype=np.float64),
+                       np.asarray(scan.landmark, dtype=np.bool_),
+                       np.asarray(idx, dtype=np.int64), float(resolution_m),
+                       table.rows * table.cols, float(table.off_range),
+                       float(table.off_landmark))
+
+
+@nb.njit(cache=True, nogil=True)
+def _predict_weigh_serial(poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
+                          rotate, resolution, beams, codes, lut, rows, cols, new, local, sums,
+                          prior, amcl, temperature, log_w, w, scratch):
+    """:func:`_predict_score_range` over every particle then :func:`_normalize`: the whole
+    serial step up to the resampling decision in one call."""
+    _predict_score_range(0, poses.shape[0], poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy,
+                         yaw, c, s, rotate, resolution, beams, codes, lut, rows, cols, new,
+                         local, sums, prior, amcl, temperature, log_w)
+    return _normalize(log_w, w, scratch)
+
+
+def predict_and_weigh(rng: np.random.Generator, poses: np.ndarray, parts: tuple[float, ...],
+                      frame: tuple, beams: BeamBatch, table: TermTable, buffers: StepBuffers,
+                      prior: np.ndarray, amcl: bool, temperature: float, reuse: bool
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, bool]:
+    """:func:`predict_and_score` with the correction (``prior`` the log-weights ``(P,)``,
+    float64) then :func:`normalize`: ``(new, log_w, w, n_eff, ok)``, ``ok`` False as
+    :func:`normalize`'s None (the beam sums are then in ``buffers.sums``). One compiled call
+    below :func:`use_threads`' count. ``reuse``: the step resamples (the caller knows before),
+    so the moved particles, log-weights and weights go to ``buffers`` (no allocation);
+    otherwise they are fresh arrays."""
+    n = poses.shape[0]
+    buffers.ensure(n)
+    coded = coded_table(table)
+    if reuse and poses is not buffers.moved and prior is not buffers.log_w:
+        new, log_w, w = buffers.moved, buffers.log_w, buffers.w
+        w.flags.writeable = True  # the filter exposed it read-only during the last step
+    else:
+        new, log_w, w = np.empty((n, 3)), np.empty(n), np.empty(n)
+    if prior.shape != (n,):
+        raise ValueError(f"prior log-weights must have shape ({n},), got {prior.shape}")
+    if use_threads(n):
+        _predict_score_shared((poses, buffers.noise, *parts, *frame, beams, coded.codes,
+                               coded.lut, table.rows, table.cols, new, buffers.local,
+                               buffers.sums, prior, amcl, temperature, log_w),
+                              lambda: bulk_standard_normal(rng, (3, n), buffers.noise))
+        ok, n_eff = _normalize(log_w, w, buffers.scratch)
+    else:
+        noise = bulk_standard_normal(rng, (3, n), buffers.noise)
+        ok, n_eff = _predict_weigh_serial(poses, noise, *parts, *frame, beams, coded.codes,
+                                          coded.lut, table.rows, table.cols, new, buffers.local,
+                                          buffers.sums, prior, amcl, temperature, log_w, w,
+                                          buffers.scratch)
+    return new, log_w, w, n_eff, ok
+
+
+@nb.njit(cache=True, nogil=True)
+def _systematic_take_seeded(particles, w, seed, scratch, out):
+    _systematic_take(particles, w, _legacy_uniforms(seed, 1)[0], scratch, out)
+
+
+def systematic_take_seeded(particles: np.ndarray, w: np.ndarray, seed: int,
+                           buffers: StepBuffers) -> np.ndarray:
+    """:func:`systematic_take` with the uniform
+    :func:`lmplace.localization.resample.legacy_uniforms` makes of ``seed`` (``[0, 2**32)``),
+    in one compiled call."""
+    n = w.shape[0]
+    if buffers.scratch.shape[0] != n:
+        buffers.scratch = np.empty(n)
+    out = np.empty((n, 3))
+    _systematic_take_seeded(particles, w, np.uint64(seed), buffers.scratch, out)
     return out

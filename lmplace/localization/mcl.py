@@ -583,9 +583,10 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
                                        "_selected", "select_beams"))
                   and cls._sample_motion is base._sample_motion)
             if ok:
-                from lmplace.localization._step import StepBuffers
+                from lmplace.localization import _step
 
-                self._buffers = StepBuffers()
+                self._step_module = _step
+                self._buffers = _step.StepBuffers()
                 raster = self.evaluator.raster
                 yaw = float(raster.yaw_rad)
                 c, s = (float(np.cos(yaw)), float(np.sin(yaw))) if yaw != 0.0 else (1.0, 0.0)
@@ -597,31 +598,38 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
     def _predict_and_correct(self, odometry: np.ndarray, scan: Scan, idx: np.ndarray) -> None:
         """``predict(odometry)`` then ``correct(scan)`` through one compiled call for the motion
         and the beam sums (:func:`lmplace.localization._step.predict_and_score`), the scan's
-        beams ``idx`` already selected."""
-        from lmplace.localization._step import predict_and_score, thrun_parts
-        from lmplace.sensing._kernels import beam_batch, combine
-
+        beams ``idx`` already selected; with the compiled correction, the normalization in
+        the same call (:func:`~lmplace.localization._step.predict_and_weigh`)."""
+        step = self._step_module
         parts_of = self._FUSED_PARTS[self.motion_model]
         poses = np.ascontiguousarray(self._particles, dtype=np.float64)
         if poses.ndim != 2 or poses.shape[1] != 3:
             raise ValueError(f"poses must have shape (P, 3), got {poses.shape}")
-        parts = (thrun_parts(odometry, self.alphas) if parts_of is None
+        parts = (step.thrun_parts(odometry, self.alphas) if parts_of is None
                  else parts_of(odometry, self.alphas))
         ev = self.evaluator
-        ranges = np.asarray(scan.ranges, dtype=np.float64)[idx]
-        bearings = np.asarray(scan.bearings_rad, dtype=np.float64)[idx]
-        flags = np.asarray(scan.landmark, dtype=bool)[idx]
-        valid = np.isfinite(ranges)
-        if not valid.all():
-            ranges, bearings, flags = ranges[valid], bearings[valid], flags[valid]
-        beams = beam_batch(ev.raster, ev.table, ranges, bearings, flags)
-        compiled = self._compiled_correction()
-        correction = (self._log_w, ev.combination, self.temperature) if compiled else None
-        self._particles, sums, log_w = predict_and_score(self._rng, poses, parts, self._frame,
-                                                         beams, ev.table, self._buffers,
-                                                         correction)
-        if not (compiled and self._correct_compiled(sums, log_w)):
-            self._weigh(combine(sums, ev.combination))
+        beams = step.scan_beams(scan, idx, self._frame[6], ev.table)
+        if self._compiled_correction():
+            # the step resamples whatever its N_eff: its moved particles and weights may live
+            # in the buffers (the resampled particles and uniform weights are fresh arrays)
+            reuse = (self.resample_neff_ratio is None
+                     and self._since_resample + 1 >= self.resample_interval)
+            prior = np.ascontiguousarray(self._log_w, dtype=np.float64)
+            new, log_w, w, n_eff, ok = step.predict_and_weigh(
+                self._rng, poses, parts, self._frame, beams, ev.table, self._buffers, prior,
+                ev.combination == "amcl", float(self.temperature), reuse)
+            self._particles = new
+            if ok:
+                self._finish_compiled(log_w, w, n_eff)
+                return
+            sums = self._buffers.sums
+        else:
+            self._particles, sums, _ = step.predict_and_score(self._rng, poses, parts,
+                                                              self._frame, beams, ev.table,
+                                                              self._buffers)
+        from lmplace.sensing._kernels import combine
+
+        self._weigh(combine(sums, ev.combination))
 
     def _compiled_correction(self) -> bool:
         """The correction and the resampling may be compiled too
@@ -639,32 +647,20 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
             self._compiled_ok = ok
         return ok
 
-    def _correct_compiled(self, sums: np.ndarray, log_w: np.ndarray | None = None) -> bool:
-        """:meth:`_weigh` of the beam ``sums`` then :meth:`resample`, compiled: the same
-        log-weights, weights, ``N_eff``, draws and particles bit for bit
-        (``tests/localization/test_compiled_step.py``). ``log_w``: the unnormalized
-        log-weights of these sums, already computed by the fused step. False when the
-        normalizer is not finite (nothing changed: :meth:`_weigh` then handles it)."""
-        from lmplace.localization._step import normalize, systematic_take, weigh
-        from lmplace.localization.resample import legacy_uniforms
-
-        out = (weigh(self._log_w, sums, self.evaluator.combination, self.temperature,
-                     self._buffers) if log_w is None else normalize(log_w, self._buffers))
-        if out is None:
-            return False
-        log_w, w, n_eff = out
+    def _finish_compiled(self, log_w: np.ndarray, w: np.ndarray, n_eff: float) -> None:
+        """The bookkeeping of :meth:`_weigh` after the compiled normalization, then the
+        systematic resampling if due (compiled, the resampler's draw from the filter's
+        generator as ``resample._filterpy_draws`` makes it)."""
         w.flags.writeable = False
         self._log_w, self._w = log_w, w
         self.n_updates += 1
-        self.last_n_eff = n_eff
+        self.last_n_eff = n_eff = float(n_eff)
         self._since_resample += 1
         if self._since_resample < self.resample_interval:
-            return True
+            return
         if self.resample_neff_ratio is None or n_eff < self.resample_neff_ratio * len(log_w):
-            # the systematic resampler's draw (resample._filterpy_draws)
-            u = legacy_uniforms(int(self._rng.integers(2**32)))
-            self._finish_resample(systematic_take(self._particles, w, u, self._buffers))
-        return True
+            self._finish_resample(self._step_module.systematic_take_seeded(
+                self._particles, w, int(self._rng.integers(2**32)), self._buffers))
 
     # -- results -----------------------------------------------------------------------------
     def estimate(self) -> np.ndarray:
