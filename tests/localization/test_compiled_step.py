@@ -508,3 +508,95 @@ def test_two_pass_beam_sums_equal_the_one_pass_loop(n):
         _step._gather_cells(local, lo, hi, beams, codes, lut, rows, cols, two_pass)
         np.testing.assert_array_equal(two_pass[lo:hi], one_pass[lo:hi])
         assert np.isnan(two_pass[:lo]).all() and np.isnan(two_pass[hi:]).all()
+
+
+def test_scan_beams_equal_beam_batch_of_the_finite_selected_beams():
+    from lmplace.localization import _step
+    from lmplace.sensing import _kernels as K
+    from lmplace.types import Raster, Scan
+
+    rng = np.random.default_rng(8)
+    raster = Raster(-1.0, 2.0, 0.3, 0.05, 60, 45)
+    table = K.term_tables(rng.uniform(0, 3, raster.shape), rng.uniform(0, 3, raster.shape),
+                          sigma_range_m=0.2, sigma_landmark_m=0.4, max_dist_m=2.0)
+    ranges = rng.uniform(0.1, 6, 90)
+    ranges[[3, 17, 40]] = (np.nan, np.inf, -np.inf)
+    scan = Scan(ranges, rng.random(90) < 0.3, np.linspace(-2.0, 2.0, 90))
+    for idx in (np.arange(90), np.arange(0, 90, 3), np.array([3, 17]), np.arange(0)):
+        got = _step.scan_beams(scan, idx, raster.resolution_m, table)
+        keep = idx[np.isfinite(ranges[idx])]
+        want = K.beam_batch(raster, table, ranges[keep], scan.bearings_rad[keep],
+                            scan.landmark[keep])
+        for a, b in zip(got, want, strict=True):
+            assert a.dtype == b.dtype
+            np.testing.assert_array_equal(a, b)
+
+
+def test_seeded_systematic_take_equals_the_uniform_of_its_seed():
+    from lmplace.localization import _step
+
+    rng = np.random.default_rng(2)
+    particles = rng.normal(size=(500, 3))
+    w = rng.dirichlet(np.ones(500))
+    buffers = _step.StepBuffers()
+    for seed in (0, 1, 12345, 2**32 - 1):
+        np.testing.assert_array_equal(
+            _step.systematic_take_seeded(particles, w, seed, buffers),
+            _step.systematic_take(particles, w, legacy_uniforms(seed), buffers))
+
+
+def test_arrays_a_caller_kept_do_not_change_in_later_steps(unique_room, sensor):
+    """The step keeps its moved particles and weights in buffers only when it resamples: the
+    particles, log-weights and weights a caller took after a step stay as they were."""
+    traj = random_trajectories(unique_room, sensor, (), 1, 6, seed=5)[0]
+    for options in ({}, {"resample_interval": 2}, {"resample_neff_ratio": 0.5}):
+        filt = MonteCarloLocalizer(unique_room, sensor, **options)
+        filt.init_global(800, np.random.default_rng(6))
+        kept = []
+        for t in range(1, len(traj)):
+            filt.step(traj.odometry[t], traj.scans[t])
+            arrays = (filt.particles, filt.log_weights, filt.weights)
+            kept.append((arrays, [a.copy() for a in arrays]))
+        for arrays, copies in kept:
+            for a, b in zip(arrays, copies, strict=True):
+                np.testing.assert_array_equal(a, b)
+
+
+def test_small_steps_offer_blocks_while_the_helper_gets_a_core(monkeypatch):
+    """From SHARED_MIN_PARTICLES the helper is offered blocks while its share of recent
+    blocks is high enough, else one step in _PROBE_EVERY (a timing choice only)."""
+    from lmplace.localization import _step
+
+    monkeypatch.setattr(numba, "get_num_threads", lambda: 2)
+    monkeypatch.setattr(_step, "_share", [0.9, 0])
+    assert _step.use_threads(_step.SHARED_MIN_PARTICLES)
+    assert not _step.use_threads(_step.SHARED_MIN_PARTICLES - 1)
+    for _ in range(3):
+        _step._record_share(np.zeros(10, np.int64))  # the helper took none
+    assert _step._share[0] < _step._MIN_SHARE
+    offered = [_step.use_threads(2000) for _ in range(3 * _step._PROBE_EVERY)]
+    assert sum(offered) == 3 and offered[_step._PROBE_EVERY - 1]
+    assert _step.use_threads(_step.PARALLEL_MIN_PARTICLES)  # always from there
+    _step._record_share(np.full(10, _step._COPIED, np.int64))
+    assert _step.use_threads(2000)
+    monkeypatch.setattr(numba, "get_num_threads", lambda: 1)
+    assert not _step.use_threads(10**6)
+
+
+def test_the_helper_waits_for_the_normals_and_leaves_an_aborted_step():
+    from lmplace.localization import _step
+
+    n = 3 * _step.BLOCK_PARTICLES + 5
+    head, outputs, serial = _block_inputs(n, seed=9)
+    h = (np.empty((_step.BLOCK_PARTICLES, 3)), np.empty((_step.BLOCK_PARTICLES, 3)),
+         np.empty(_step.BLOCK_PARTICLES), np.empty(_step.BLOCK_PARTICLES))
+    out, tail = outputs()
+    status = np.zeros(4, np.int64)
+    state = np.array([0, 0, _step._ABORTED], np.int64)
+    assert _step._helper_blocks(state, status, *h, *head, *tail)
+    assert state[0] == 0 and (status == 0).all()  # claimed nothing
+    state[2] = _step._READY
+    assert _step._helper_blocks(state, status, *h, *head, *tail)
+    assert (status == _step._COPIED).all()
+    for a, b in zip(out, serial, strict=True):
+        np.testing.assert_array_equal(a, b)
