@@ -80,7 +80,7 @@ def _fused_rows(m, sensor, tr, scan, quick: bool) -> list[dict]:
             filt.init_global(n, np.random.default_rng(0))
             if start is None:
                 start = filt.particles.copy()
-        limits = K.PARALLEL_MIN_POSES, S.PARALLEL_MIN_PARTICLES
+        limits = K.PARALLEL_MIN_POSES, S.PARALLEL_MIN_PARTICLES, S.SHARED_MIN_PARTICLES
 
         def run(name, parallel_at=None, filters=filters, start=start, limits=limits):
             filt = filters[name]
@@ -88,11 +88,12 @@ def _fused_rows(m, sensor, tr, scan, quick: bool) -> list[dict]:
             def step():
                 if parallel_at is not None:
                     K.PARALLEL_MIN_POSES = S.PARALLEL_MIN_PARTICLES = parallel_at
+                    S.SHARED_MIN_PARTICLES = parallel_at
                 try:
                     filt.init_particles(start, np.random.default_rng(1))
                     filt.step(tr.odometry[1], scan)
                 finally:
-                    K.PARALLEL_MIN_POSES, S.PARALLEL_MIN_PARTICLES = limits
+                    K.PARALLEL_MIN_POSES, S.PARALLEL_MIN_PARTICLES, S.SHARED_MIN_PARTICLES = limits
             return step
 
         fns = {"fused": run("fused"), "unfused, parallel scorer": run("unfused", 0),
@@ -123,7 +124,6 @@ def _phase_rows(filt, tr, scan, start, n, quick, load) -> list[dict]:
     particles' blocks: queue, wake, claim)."""
     from lmplace.localization import _step as S
     from lmplace.localization._normals import bulk_standard_normal
-    from lmplace.localization.resample import legacy_uniforms
     from lmplace.sensing import _kernels as K
 
     ev, table = filt.evaluator, filt.evaluator.table
@@ -138,8 +138,8 @@ def _phase_rows(filt, tr, scan, start, n, quick, load) -> list[dict]:
     noise = bulk_standard_normal(rng, (3, n), buf.noise)
     new = np.empty((n, 3))
     S._move_local(start, noise, *parts, *filt._frame, new, buf.local)
-    S._gather_coded_serial(buf.local, beams, coded.codes, coded.lut, table.rows, table.cols,
-                           buf.sums)
+    S._gather_cells(buf.local, 0, n, beams, coded.codes, coded.lut, table.rows, table.cols,
+                    buf.sums)
     prior = np.full(n, -np.log(n))
     log_w, w = np.empty(n), np.empty(n)
     amcl = ev.combination == "amcl"
@@ -157,20 +157,21 @@ def _phase_rows(filt, tr, scan, start, n, quick, load) -> list[dict]:
         log_w[:] = terms
         S._normalize(log_w, w, buf.scratch)
 
-    fns = {"beam selection and set-up": lambda: K.beam_batch(
-               ev.raster, table, scan.ranges[filt.select_beams(scan)], b, lm),
+    fns = {"beam selection and set-up": lambda: S.scan_beams(
+               scan, filt.select_beams(scan), ev.raster.resolution_m, table),
            "motion increment (thrun_parts)": lambda: S.thrun_parts(tr.odometry[1],
                                                                    filt.alphas),
            "normals (3 x P)": lambda: bulk_standard_normal(rng, (3, n), buf.noise),
            "motion and raster frame": lambda: S._move_local(start, noise, *parts, *filt._frame,
                                                             new, buf.local),
-           "beam sums (lookup and add)": lambda: S._gather_coded_serial(
-               buf.local, beams, coded.codes, coded.lut, table.rows, table.cols, buf.sums),
+           "beam sums (cells, then lookup and add)": lambda: S._gather_cells(
+               buf.local, 0, n, beams, coded.codes, coded.lut, table.rows, table.cols,
+               buf.sums),
            "log-weight terms": lambda: S._log_weight_terms(0, n, prior, buf.sums, amcl, 1.0,
                                                            log_w),
            "normalization, weights, N_eff": normalize,
-           "resampling draw and gather": lambda: S.systematic_take(
-               new, w, legacy_uniforms(int(rng.integers(2**32))), buf),
+           "resampling draw and gather": lambda: S.systematic_take_seeded(
+               new, w, int(rng.integers(2**32)), buf),
            "hand-off to the helper (no blocks)": lambda: S._predict_score_shared(no_blocks)}
     times = _cpu_and_best(fns, 3 if quick else 60)
     return [{"what": f"  phase: {what}", "particles": n, "beams": len(idx), "ms": wall * 1e3,
@@ -180,8 +181,9 @@ def _phase_rows(filt, tr, scan, start, n, quick, load) -> list[dict]:
 
 def _part_rows(filt, tr, scan, start, n, quick, load) -> list[dict]:
     """The fused step's parts (serial), each against what it replaced, taking turns: the
-    normals (raw words in bulk against numba's per-draw port), the gather (uint16 codes
-    against the float64 table), the correction with resampling (compiled against Python)."""
+    normals (raw words in bulk against numba's per-draw port), the gather (two passes against
+    one; uint16 codes against the float64 table), the correction with resampling (compiled
+    against Python)."""
     from lmplace.localization import _step as S
     from lmplace.localization._normals import _standard_normal, bulk_standard_normal
     from lmplace.sensing import _kernels as K
@@ -205,15 +207,23 @@ def _part_rows(filt, tr, scan, start, n, quick, load) -> list[dict]:
         def run():  # the same prior each time, without re-initializing the filter
             filt._particles = start
             filt._set_log_weights(prior)
-            if not (compiled and filt._correct_compiled(ll)):
+            out = (S.weigh(prior, ll, ev.combination, filt.temperature, filt._buffers)
+                   if compiled else None)
+            if out is None:
                 filt._weigh(ll)
+            else:
+                filt._finish_compiled(*out)
         return run
 
     fns = {"normals, bulk raw words": lambda: bulk_standard_normal(rng, (3, n), noise),
            "normals, numba per draw (before)": lambda: _standard_normal(rng, 3, n),
-           "gather, uint16 codes": lambda: S._gather_coded_serial(
+           "gather, two passes, uint16 codes": lambda: S._gather_cells(
+               local, 0, n, beams, coded.codes, coded.lut, ev.table.rows, ev.table.cols, sums),
+           "gather, one pass, uint16 codes (before)": lambda: S._gather_coded_serial(
                local, beams, coded.codes, coded.lut, ev.table.rows, ev.table.cols, sums),
-           "gather, float64 table (before)": lambda: K._gather_sum_serial(
+           "gather, one pass, uint16 codes": lambda: S._gather_coded_serial(
+               local, beams, coded.codes, coded.lut, ev.table.rows, ev.table.cols, sums),
+           "gather, one pass, float64 table (before)": lambda: K._gather_sum_serial(
                local, beams, ev.table, sums),
            "correction + resampling, compiled": correct(True),
            "correction + resampling, Python (before)": correct(False)}
