@@ -54,7 +54,8 @@ from lmplace.sensing._kernels import BeamBatch, TermTable
 
 __all__ = ["PARALLEL_MIN_PARTICLES", "CodedTable", "StepBuffers", "coded_table", "normalize",
            "pairwise_sum", "predict_and_score", "predict_and_weigh", "scan_beams",
-           "systematic_take", "systematic_take_seeded", "thrun_parts", "use_threads", "weigh"]
+           "mean_pose", "systematic_take", "systematic_take_seeded", "thrun_parts", "use_threads",
+           "weigh"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -928,3 +929,35 @@ def systematic_take_seeded(particles: np.ndarray, w: np.ndarray, seed: int,
     out = np.empty((n, 3))
     _systematic_take_seeded(particles, w, np.uint64(seed), buffers.scratch, out)
     return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _mean_pose_sums(particles, w, scratch):
+    """``sum(w x)``, ``sum(w y)``, ``sum(w sin th)``, ``sum(w cos th)``, each product array
+    summed in numpy's pairwise order (:func:`_pairwise_sum`): what ``np.add.reduce(w * x)``
+    gives, with libm ``sin``/``cos`` (numpy's on this machine, as the motion model's)."""
+    n = w.shape[0]
+    out = np.empty(4)
+    for j in range(4):
+        for i in range(n):
+            if j < 2:
+                v = particles[i, j]
+            elif j == 2:
+                v = math.sin(particles[i, 2])
+            else:
+                v = math.cos(particles[i, 2])
+            scratch[i] = w[i] * v
+        out[j] = _pairwise_sum(scratch, 0, n)
+    return out
+
+
+def mean_pose(particles: np.ndarray, w: np.ndarray, buffers: StepBuffers) -> np.ndarray:
+    """The weighted mean pose ``(3,)`` of :meth:`MonteCarloLocalizer.estimate` (``"mean"``) in
+    one compiled call: the same sums bit for bit, the heading by Python's ``math.atan2`` of
+    them as there."""
+    n = w.shape[0]
+    if buffers.scratch.shape[0] != n:
+        buffers.scratch = np.empty(n)
+    x, y, s, c = _mean_pose_sums(np.ascontiguousarray(particles, dtype=np.float64),
+                                 np.ascontiguousarray(w, dtype=np.float64), buffers.scratch)
+    return np.array([x, y, math.atan2(s, c)])

@@ -671,6 +671,8 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
         if self.estimate_kind == "cluster":
             return cluster_estimate(self._particles, w)
         p = self._particles
+        if getattr(self, "_step_module", None) is not None and len(w) == len(p):
+            return self._step_module.mean_pose(p, w, self._buffers)  # the same bits, compiled
         th = math.atan2(_weighted_sum(w, np.sin(p[:, 2])), _weighted_sum(w, np.cos(p[:, 2])))
         return np.array([_weighted_sum(w, p[:, 0]), _weighted_sum(w, p[:, 1]), th])
 

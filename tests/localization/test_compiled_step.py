@@ -600,3 +600,19 @@ def test_the_helper_waits_for_the_normals_and_leaves_an_aborted_step():
     assert (status == _step._COPIED).all()
     for a, b in zip(out, serial, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_compiled_mean_pose_equals_the_numpy_sums():
+    from lmplace.localization import _step
+    from lmplace.localization.mcl import _weighted_sum
+
+    rng = np.random.default_rng(12)
+    buffers = _step.StepBuffers()
+    for n in (1, 7, 128, 129, 2000, 10_001):
+        p = np.column_stack([rng.uniform(-50, 50, n), rng.uniform(-50, 50, n),
+                             rng.uniform(-4, 4, n)])
+        for w in (rng.dirichlet(np.ones(n)), np.exp(np.full(n, -math.log(n)))):
+            want = np.array([_weighted_sum(w, p[:, 0]), _weighted_sum(w, p[:, 1]),
+                             math.atan2(_weighted_sum(w, np.sin(p[:, 2])),
+                                        _weighted_sum(w, np.cos(p[:, 2])))])
+            np.testing.assert_array_equal(_step.mean_pose(p, w, buffers), want)
