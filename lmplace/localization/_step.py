@@ -2,10 +2,12 @@
 
 :meth:`lmplace.localization.mcl.MonteCarloLocalizer.step` with odometry and a scan, a
 differential motion model (Thrun's, nav2's or ROS 1's) and the likelihood-field sensor on
-distance rasters runs :func:`predict_and_score` instead of ``predict`` then ``correct``'s
-scoring, and (systematic resampler, no KLD sampling, no recovery) :func:`normalize` and
-:func:`systematic_take` instead of ``_weigh``/``resample``:
+distance rasters runs :func:`predict_and_weigh` (systematic resampler, no KLD sampling, no
+recovery: the step up to the resampling decision in one compiled call below the helper's
+threshold) then :func:`systematic_take_seeded`, or otherwise :func:`predict_and_score` then
+the Python correction, instead of ``predict`` then ``correct``:
 
+- the scan's selected beams are prepared in one call (:func:`scan_beams`);
 - the ``(3, P)`` normals come from a block of the Generator's raw words
   (:func:`lmplace.localization._normals.bulk_standard_normal`: numpy's values and state);
 - one compiled loop moves each particle (:func:`lmplace.localization.motion._move_one`, the
@@ -13,21 +15,26 @@ scoring, and (systematic resampler, no KLD sampling, no recovery) :func:`normali
   :func:`lmplace.sensing._kernels._local_poses`);
 - the beam sums read the table through ``uint16`` codes of its distinct values
   (:class:`CodedTable`, ``lut[codes[i]] == values[i]`` bit for bit, a quarter of the bytes)
-  with the arithmetic of :func:`lmplace.sensing._kernels._pose_sum`, and the unnormalized
-  log-weights ``prior + ll`` follow in the same pass (:func:`_predict_score_range`);
-- from :data:`PARALLEL_MIN_PARTICLES` particles that pass is shared with one helper thread in
-  blocks of :data:`BLOCK_PARTICLES` claimed through an atomic counter
-  (:func:`_predict_score_blocks`): the calling thread never waits for a helper that the
-  machine does not run (it takes over a block the helper claimed and did not finish), and the
-  helper sleeps between steps at nice 19 (no spinning, and it does not take the caller's
-  core when it wakes);
+  in two passes per pose (:func:`_gather_cells`: the endpoint cells, vectorized, then their
+  values summed in beam order) with the arithmetic of
+  :func:`lmplace.sensing._kernels._pose_sum`, and the unnormalized log-weights
+  ``prior + ll`` follow in the same pass (:func:`_predict_score_range`);
+- from :data:`PARALLEL_MIN_PARTICLES` particles (from :data:`SHARED_MIN_PARTICLES` while the
+  helper has been getting a core) that pass is shared with one helper thread in blocks of
+  :data:`BLOCK_PARTICLES` claimed through an atomic counter (:func:`_predict_score_blocks`):
+  the calling thread never waits for a helper that the machine does not run (it takes over a
+  block the helper claimed and did not finish), the helper is woken before the normals are
+  drawn, and it sleeps between steps at nice 19 (no spinning, and it does not take the
+  caller's core when it wakes);
 - the correction and the resampling are compiled: ``logsumexp`` by scipy's algorithm, the sums
-  in numpy's pairwise order (:func:`pairwise_sum`), the resampler's draw and ``cumsum``.
+  in numpy's pairwise order (:func:`pairwise_sum`), the resampler's draw and ``cumsum``; the
+  mean pose too (:func:`mean_pose`).
 
-The work arrays (normals, raster-frame poses, sums, scratch) live in a :class:`StepBuffers`
-kept by the filter; the new particles and weights are fresh arrays (callers may keep the
-old ones). Each part performs the unfused code's operations in its order, so the fused step
-gives the unfused step's particles, log-weights, weights and ``N_eff`` bit for bit
+The work arrays (normals, raster-frame poses, sums, scratch; the moved particles and weights
+of a step that resamples) live in a :class:`StepBuffers` kept by the filter; the particles
+and weights the filter exposes are fresh arrays (callers may keep the old ones). Each part
+performs the unfused code's operations in its order, so the fused step gives the unfused
+step's particles, log-weights, weights and ``N_eff`` bit for bit
 (``tests/localization/test_compiled_step.py``), and that one the plain numpy reference's
 (docs/localization.md, "Speed").
 """
@@ -935,19 +942,21 @@ def systematic_take_seeded(particles: np.ndarray, w: np.ndarray, seed: int,
 def _mean_pose_sums(particles, w, scratch):
     """``sum(w x)``, ``sum(w y)``, ``sum(w sin th)``, ``sum(w cos th)``, each product array
     summed in numpy's pairwise order (:func:`_pairwise_sum`): what ``np.add.reduce(w * x)``
-    gives, with libm ``sin``/``cos`` (numpy's on this machine, as the motion model's)."""
+    gives, with libm ``sin``/``cos`` (numpy's on this machine, as the motion model's; one
+    loop computes both, which LLVM merges into one ``sincos`` call)."""
     n = w.shape[0]
     out = np.empty(4)
-    for j in range(4):
+    for j in range(2):
         for i in range(n):
-            if j < 2:
-                v = particles[i, j]
-            elif j == 2:
-                v = math.sin(particles[i, 2])
-            else:
-                v = math.cos(particles[i, 2])
-            scratch[i] = w[i] * v
+            scratch[i] = w[i] * particles[i, j]
         out[j] = _pairwise_sum(scratch, 0, n)
+    cos_part = np.empty(n)
+    for i in range(n):
+        th = particles[i, 2]
+        scratch[i] = w[i] * math.sin(th)
+        cos_part[i] = w[i] * math.cos(th)
+    out[2] = _pairwise_sum(scratch, 0, n)
+    out[3] = _pairwise_sum(cos_part, 0, n)
     return out
 
 
