@@ -2,10 +2,12 @@
 
 :meth:`lmplace.localization.mcl.MonteCarloLocalizer.step` with odometry and a scan, a
 differential motion model (Thrun's, nav2's or ROS 1's) and the likelihood-field sensor on
-distance rasters runs :func:`predict_and_score` instead of ``predict`` then ``correct``'s
-scoring, and (systematic resampler, no KLD sampling, no recovery) :func:`normalize` and
-:func:`systematic_take` instead of ``_weigh``/``resample``:
+distance rasters runs :func:`predict_and_weigh` (systematic resampler, no KLD sampling, no
+recovery: the step up to the resampling decision in one compiled call below the helper's
+threshold) then :func:`systematic_take_seeded`, or otherwise :func:`predict_and_score` then
+the Python correction, instead of ``predict`` then ``correct``:
 
+- the scan's selected beams are prepared in one call (:func:`scan_beams`);
 - the ``(3, P)`` normals come from a block of the Generator's raw words
   (:func:`lmplace.localization._normals.bulk_standard_normal`: numpy's values and state);
 - one compiled loop moves each particle (:func:`lmplace.localization.motion._move_one`, the
@@ -13,21 +15,26 @@ scoring, and (systematic resampler, no KLD sampling, no recovery) :func:`normali
   :func:`lmplace.sensing._kernels._local_poses`);
 - the beam sums read the table through ``uint16`` codes of its distinct values
   (:class:`CodedTable`, ``lut[codes[i]] == values[i]`` bit for bit, a quarter of the bytes)
-  with the arithmetic of :func:`lmplace.sensing._kernels._pose_sum`, and the unnormalized
-  log-weights ``prior + ll`` follow in the same pass (:func:`_predict_score_range`);
-- from :data:`PARALLEL_MIN_PARTICLES` particles that pass is shared with one helper thread in
-  blocks of :data:`BLOCK_PARTICLES` claimed through an atomic counter
-  (:func:`_predict_score_blocks`): the calling thread never waits for a helper that the
-  machine does not run (it takes over a block the helper claimed and did not finish), and the
-  helper sleeps between steps at nice 19 (no spinning, and it does not take the caller's
-  core when it wakes);
+  in two passes per pose (:func:`_gather_cells`: the endpoint cells, vectorized, then their
+  values summed in beam order) with the arithmetic of
+  :func:`lmplace.sensing._kernels._pose_sum`, and the unnormalized log-weights
+  ``prior + ll`` follow in the same pass (:func:`_predict_score_range`);
+- from :data:`PARALLEL_MIN_PARTICLES` particles (from :data:`SHARED_MIN_PARTICLES` while the
+  helper has been getting a core) that pass is shared with one helper thread in blocks of
+  :data:`BLOCK_PARTICLES` claimed through an atomic counter (:func:`_predict_score_blocks`):
+  the calling thread never waits for a helper that the machine does not run (it takes over a
+  block the helper claimed and did not finish), the helper is woken before the normals are
+  drawn, and it sleeps between steps at nice 19 (no spinning, and it does not take the
+  caller's core when it wakes);
 - the correction and the resampling are compiled: ``logsumexp`` by scipy's algorithm, the sums
-  in numpy's pairwise order (:func:`pairwise_sum`), the resampler's draw and ``cumsum``.
+  in numpy's pairwise order (:func:`pairwise_sum`), the resampler's draw and ``cumsum``; the
+  mean pose too (:func:`mean_pose`).
 
-The work arrays (normals, raster-frame poses, sums, scratch) live in a :class:`StepBuffers`
-kept by the filter; the new particles and weights are fresh arrays (callers may keep the
-old ones). Each part performs the unfused code's operations in its order, so the fused step
-gives the unfused step's particles, log-weights, weights and ``N_eff`` bit for bit
+The work arrays (normals, raster-frame poses, sums, scratch; the moved particles and weights
+of a step that resamples) live in a :class:`StepBuffers` kept by the filter; the particles
+and weights the filter exposes are fresh arrays (callers may keep the old ones). Each part
+performs the unfused code's operations in its order, so the fused step gives the unfused
+step's particles, log-weights, weights and ``N_eff`` bit for bit
 (``tests/localization/test_compiled_step.py``), and that one the plain numpy reference's
 (docs/localization.md, "Speed").
 """
@@ -49,10 +56,12 @@ from numba.extending import intrinsic
 
 from lmplace.localization._normals import bulk_standard_normal
 from lmplace.localization.motion import MIN_TRANS_M, _move_one
+from lmplace.localization.resample import _legacy_uniforms
 from lmplace.sensing._kernels import BeamBatch, TermTable
 
 __all__ = ["PARALLEL_MIN_PARTICLES", "CodedTable", "StepBuffers", "coded_table", "normalize",
-           "pairwise_sum", "predict_and_score", "systematic_take", "thrun_parts", "use_threads",
+           "pairwise_sum", "predict_and_score", "predict_and_weigh", "scan_beams",
+           "mean_pose", "systematic_take", "systematic_take_seeded", "thrun_parts", "use_threads",
            "weigh"]
 
 _TWO_PI = 2.0 * math.pi
@@ -97,6 +106,11 @@ class StepBuffers:
         self.local = np.empty((n, 3))
         self.sums = np.empty(n)
         self.scratch = np.empty(n)
+        # the moved particles, log-weights and weights of a step that resamples (they do not
+        # outlive the step: :func:`predict_and_weigh`'s ``reuse``)
+        self.moved = np.empty((n, 3))
+        self.log_w = np.empty(n)
+        self.w = np.empty(n)
 
     def ensure(self, n: int) -> None:
         if len(self.sums) != n:
@@ -113,6 +127,10 @@ class CodedTable(NamedTuple):
     against 5.4 MB), which keeps a global particle cloud's random gathers in the caches of a
     shared machine. Tables with more distinct values keep their own values (``codes`` the
     identity, ``uint32``).
+
+    Two cells follow the table's: ``codes[n]`` and ``codes[n + 1]`` (``n = len(values)``)
+    code the off-raster values ``off_range`` and ``off_landmark``, so that the beam sums read
+    an off-raster endpoint as one more cell, without a branch (:func:`_gather_cells`).
     """
 
     codes: np.ndarray
@@ -128,14 +146,19 @@ def coded_table(table: TermTable) -> CodedTable:
     and each NaN keep their own bits)."""
     key = id(table.values)
     coded = _CODED.get(key)
-    if coded is None or coded.codes.shape != table.values.shape:
+    n = table.values.shape[0]
+    if coded is None or coded.codes.shape != (n + 2,):
         bits = np.ascontiguousarray(table.values, dtype=np.float64).view(np.int64)
         uniq, inverse = np.unique(bits, return_inverse=True)
-        if len(uniq) <= 2**16:
-            coded = CodedTable(inverse.astype(np.uint16).reshape(-1),
-                               np.ascontiguousarray(uniq.view(np.float64)))
+        off = np.array([table.off_range, table.off_landmark], dtype=np.float64)
+        if len(uniq) <= 2**16 - 2:
+            codes = np.empty(n + 2, np.uint16)
+            codes[:n] = inverse.reshape(-1)
+            codes[n:] = (len(uniq), len(uniq) + 1)
+            coded = CodedTable(codes, np.concatenate([uniq.view(np.float64), off]))
         else:
-            coded = CodedTable(np.arange(len(bits), dtype=np.uint32), table.values)
+            coded = CodedTable(np.arange(n + 2, dtype=np.uint32),
+                               np.concatenate([table.values, off]))
         _CODED[key] = coded
         weakref.finalize(table.values, _CODED.pop, key, None)
     return coded
@@ -169,6 +192,69 @@ def _gather_coded_serial(local, beams, codes, lut, rows, cols, out):
     for p in range(local.shape[0]):
         out[p] = _pose_sum_coded(local[p, 0], local[p, 1], local[p, 2], beams, codes, lut,
                                  rows, cols)
+
+
+@nb.njit(fastmath=True, cache=True, nogil=True, boundscheck=False)
+def _beam_cells(x, y, c, s, beams, cols, rows, n_cells, cells):
+    """The table cell of each beam's endpoint from the local pose ``(x, y)`` with heading
+    cosine ``c`` and sine ``s`` (int32), the off-raster cell ``n_cells`` (range beams) or
+    ``n_cells + 1`` (landmark beams) when the endpoint is off the raster. The endpoint is
+    :func:`_pose_sum_coded`'s arithmetic (the same bits); the bounds ``0 <= e < cols`` as
+    float comparisons equal its ``e >= 0 and int(e) < cols`` (truncation of a non-negative
+    number, ``cols`` an integer). No branch and no load from the table: LLVM vectorizes this
+    loop (4 beams per AVX2 instruction, int32 truncations)."""
+    cols_f = float(cols)
+    rows_f = float(rows)
+    for k in range(beams.r_cells.shape[0]):
+        r = beams.r_cells[k]
+        ex = x + r * (c * beams.cos_b[k] - s * beams.sin_b[k])
+        ey = y + r * (s * beams.cos_b[k] + c * beams.sin_b[k])
+        inside = (ex >= 0.0) & (ey >= 0.0) & (ex < cols_f) & (ey < rows_f)
+        cell = np.int32(beams.offset[k]) + np.int32(ey) * np.int32(cols) + np.int32(ex)
+        off = np.int32(n_cells) + np.int32(beams.offset[k] != 0)
+        cells[k] = cell if inside else off
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False)
+def _sum_cells2(cells_a, cells_b, codes, lut):
+    """The tabulated values of two poses' beam cells summed beam by beam, in beam order (no
+    fastmath: the sums must not be reassociated), two independent chains of additions."""
+    a = 0.0
+    b = 0.0
+    for k in range(cells_a.shape[0]):
+        a += lut[codes[np.uint64(cells_a[k])]]
+        b += lut[codes[np.uint64(cells_b[k])]]
+    return a, b
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False)
+def _gather_cells(local, lo, hi, beams, codes, lut, rows, cols, out):
+    """``out[lo:hi]``: :func:`_gather_coded_serial`'s sums (the same bits, tested) in two
+    passes per pose -- the beam cells (:func:`_beam_cells`, vectorized), then their values
+    summed -- two poses at a time (about 1.3-1.6x faster than the one-pass loop, whose
+    branches and dependent loads keep LLVM from vectorizing anything). ``codes`` and
+    ``lut`` are a :class:`CodedTable`'s (the two off-raster cells after the table's);
+    tables of 2**31 cells or more take the one-pass loop (int32 cells)."""
+    n_cells = codes.shape[0] - 2
+    if n_cells + 2 >= 2**31:
+        _gather_coded_serial(local[lo:hi], beams, codes, lut, rows, cols, out[lo:hi])
+        return
+    k = beams.r_cells.shape[0]
+    cells_a = np.empty(k, np.int32)
+    cells_b = np.empty(k, np.int32)
+    i = lo
+    while i < hi:
+        th = local[i, 2]
+        _beam_cells(local[i, 0], local[i, 1], math.cos(th), math.sin(th), beams, cols, rows,
+                    n_cells, cells_a)
+        j = i + 1 if i + 1 < hi else i  # an odd count: the last pose twice
+        th = local[j, 2]
+        _beam_cells(local[j, 0], local[j, 1], math.cos(th), math.sin(th), beams, cols, rows,
+                    n_cells, cells_b)
+        a, b = _sum_cells2(cells_a, cells_b, codes, lut)
+        out[i] = a
+        out[j] = b
+        i += 2
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -217,7 +303,7 @@ def _predict_score_range(lo, hi, poses, noise, rot1, trans, rot2, s1, st, s2, ox
     for i in range(lo, hi):
         _move_local_one(i, poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
                         rotate, resolution, new, local)
-    _gather_coded_serial(local[lo:hi], beams, codes, lut, rows, cols, sums[lo:hi])
+    _gather_cells(local, lo, hi, beams, codes, lut, rows, cols, sums)
     if prior.shape[0] > 0:
         _log_weight_terms(lo, hi, prior, sums, amcl, temperature, log_w)
 
@@ -354,16 +440,42 @@ def _predict_score_blocks(state, status, helper, h_new, h_local, h_sums, h_log_w
     return True
 
 
-#: From this many particles the fused step shares its motion and beam sums with a helper
-#: thread (when numba is allowed more than one thread). The split does not change a bit of
-#: the results, only the time (docs/localization.md, "Speed").
+#: From this many particles the fused step always shares its motion and beam sums with a
+#: helper thread (when numba is allowed more than one thread). The split does not change a
+#: bit of the results, only the time (docs/localization.md, "Speed").
 PARALLEL_MIN_PARTICLES = 5000
+#: From this many (and below :data:`PARALLEL_MIN_PARTICLES`) it shares them while the helper
+#: has been getting a core: its share of the blocks of recent shared steps at least
+#: :data:`_MIN_SHARE`; otherwise one step in :data:`_PROBE_EVERY` finds out again. On a
+#: loaded machine the helper takes ~1 % of the blocks and the hand-off costs a small step
+#: 3-10 %; on a free core it takes about half.
+SHARED_MIN_PARTICLES = 1000
+_MIN_SHARE = 0.2
+_PROBE_EVERY = 32
+#: The helper's share of the blocks (a running mean over shared steps) and the small steps
+#: run alone since the last probe; racy between threads, harmless (a timing choice only).
+_share = [0.5, 0]
 
 
 def use_threads(n: int) -> bool:
     """Whether the fused step of ``n`` particles offers half its blocks to the helper thread:
-    at least :data:`PARALLEL_MIN_PARTICLES` of them and more than one numba thread."""
-    return n >= PARALLEL_MIN_PARTICLES and nb.get_num_threads() > 1
+    more than one numba thread and at least :data:`PARALLEL_MIN_PARTICLES` particles, or at
+    least :data:`SHARED_MIN_PARTICLES` while the helper has been getting a core."""
+    if n < SHARED_MIN_PARTICLES and n < PARALLEL_MIN_PARTICLES or nb.get_num_threads() < 2:
+        return False
+    if n >= PARALLEL_MIN_PARTICLES or _share[0] >= _MIN_SHARE:
+        return True
+    _share[1] += 1
+    if _share[1] >= _PROBE_EVERY:
+        _share[1] = 0
+        return True
+    return False
+
+
+def _record_share(status: np.ndarray) -> None:
+    done = float(np.count_nonzero(status == _COPIED)) / max(status.shape[0], 1)
+    # the helper's share if it had the time: a step of fewer than two blocks leaves it none
+    _share[0] = 0.5 * _share[0] + 0.5 * min(1.0, 2.0 * done)
 
 
 def _lower_priority() -> None:
@@ -405,8 +517,8 @@ class _Helper:
         while True:
             state, status, args = self._jobs.get()
             try:
-                _predict_score_blocks(state, status, True, self._new, self._local, self._sums,
-                                      self._log_w, *args)
+                _helper_blocks(state, status, self._new, self._local, self._sums, self._log_w,
+                               *args)
             except BaseException as exc:  # noqa: BLE001 -- the caller raises it
                 self.error = exc
                 state[1] = 1
@@ -440,19 +552,54 @@ def _helper() -> _Helper:
 
 
 _NO_BLOCK = (np.empty((BLOCK_PARTICLES, 3)), np.empty(BLOCK_PARTICLES))  # the caller's h_*
+#: Atomic reads the helper waits for the caller's normals (``state[2]``) before it gives up on
+#: the step (a caller that lost its core; the caller then computes every block).
+_READY_PATIENCE = 2_000_000
+_WAITING, _READY, _ABORTED = 0, 1, 2
 
 
-def _predict_score_shared(args: tuple) -> None:
-    """:func:`_predict_score_blocks` on this thread with the helper joining in."""
+@nb.njit(cache=True, nogil=True)
+def _helper_blocks(state, status, h_new, h_local, h_sums, h_log_w, poses, noise, rot1, trans,
+                   rot2, s1, st, s2, ox, oy, yaw, c, s, rotate, resolution, beams, codes, lut,
+                   rows, cols, new, local, sums, prior, amcl, temperature, log_w):
+    """The helper's part of a step handed over before its normals were drawn: wait for
+    ``state[2]`` to say they are (a bounded number of reads), then
+    :func:`_predict_score_blocks`."""
+    tries = 0
+    while _load(state, 2) == _WAITING:
+        tries += 1
+        if tries > _READY_PATIENCE:
+            return True
+    if _load(state, 2) != _READY:
+        return True
+    return _predict_score_blocks(state, status, True, h_new, h_local, h_sums, h_log_w, poses,
+                                 noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s, rotate,
+                                 resolution, beams, codes, lut, rows, cols, new, local, sums,
+                                 prior, amcl, temperature, log_w)
+
+
+def _predict_score_shared(args: tuple, draw=None) -> None:
+    """:func:`_predict_score_blocks` on this thread with the helper joining in. ``draw``: a
+    callable filling the normals (``args[1]``), run after the hand-off so that the helper
+    wakes meanwhile."""
     helper = _helper()
     n = args[0].shape[0]
-    state = np.zeros(2, np.int64)
+    state = np.zeros(3, np.int64)
+    state[2] = _WAITING if draw is not None else _READY
     status = np.zeros((n + BLOCK_PARTICLES - 1) // BLOCK_PARTICLES, np.int64)
     helper.submit(state, status, args)
+    if draw is not None:
+        try:
+            draw()
+        except BaseException:
+            state[2] = _ABORTED
+            raise
+        state[2] = _READY
     if not _predict_score_blocks(state, status, False, _NO_BLOCK[0], _NO_BLOCK[0],
                                  _NO_BLOCK[1], _NO_BLOCK[1], *args):
         error, helper.error = helper.error, None
         raise RuntimeError("the filter step's helper thread failed") from error
+    _record_share(status)
 
 
 _NO_PRIOR = np.empty(0)
@@ -683,3 +830,143 @@ def systematic_take(particles: np.ndarray, w: np.ndarray, u: float,
     out = np.empty((n, 3))
     _systematic_take(particles, w, float(u), buffers.scratch, out)
     return out
+
+
+# -- one compiled call per step (the serial path) -----------------------------------------------
+@nb.njit(cache=True, nogil=True)
+def _scan_beams(ranges, bearings, landmark, idx, resolution, plane, off_range, off_landmark):
+    """:func:`lmplace.sensing._kernels.beam_batch` of the beams ``idx`` of a scan with a
+    finite range: the same divisions and libm ``cos``/``sin`` (numpy's on this machine, as the
+    motion model's), so the same arrays."""
+    k = 0
+    for j in range(idx.shape[0]):
+        if math.isfinite(ranges[idx[j]]):
+            k += 1
+    r_cells = np.empty(k)
+    cos_b = np.empty(k)
+    sin_b = np.empty(k)
+    offset = np.empty(k, np.int64)
+    off_value = np.empty(k)
+    i = 0
+    for j in range(idx.shape[0]):
+        b = idx[j]
+        r = ranges[b]
+        if not math.isfinite(r):
+            continue
+        r_cells[i] = r / resolution
+        cos_b[i] = math.cos(bearings[b])
+        sin_b[i] = math.sin(bearings[b])
+        offset[i] = plane if landmark[b] else 0
+        off_value[i] = off_landmark if landmark[b] else off_range
+        i += 1
+    return BeamBatch(r_cells, cos_b, sin_b, offset, off_value)
+
+
+def scan_beams(scan, idx: np.ndarray, resolution_m: float, table: TermTable) -> BeamBatch:
+    """The :class:`~lmplace.sensing._kernels.BeamBatch` of ``scan``'s beams ``idx`` (those with
+    a finite range) in one compiled call: what ``beam_batch`` makes of the selected beams."""
+    return _scan_beams(np.asarray(scan.ranges, dtype=np.float64),
+                       np.asarray(scan.bearings_rad, dtype=np.float64),
+                       np.asarray(scan.landmark, dtype=np.bool_),
+                       np.asarray(idx, dtype=np.int64), float(resolution_m),
+                       table.rows * table.cols, float(table.off_range),
+                       float(table.off_landmark))
+
+
+@nb.njit(cache=True, nogil=True)
+def _predict_weigh_serial(poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy, yaw, c, s,
+                          rotate, resolution, beams, codes, lut, rows, cols, new, local, sums,
+                          prior, amcl, temperature, log_w, w, scratch):
+    """:func:`_predict_score_range` over every particle then :func:`_normalize`: the whole
+    serial step up to the resampling decision in one call."""
+    _predict_score_range(0, poses.shape[0], poses, noise, rot1, trans, rot2, s1, st, s2, ox, oy,
+                         yaw, c, s, rotate, resolution, beams, codes, lut, rows, cols, new,
+                         local, sums, prior, amcl, temperature, log_w)
+    return _normalize(log_w, w, scratch)
+
+
+def predict_and_weigh(rng: np.random.Generator, poses: np.ndarray, parts: tuple[float, ...],
+                      frame: tuple, beams: BeamBatch, table: TermTable, buffers: StepBuffers,
+                      prior: np.ndarray, amcl: bool, temperature: float, reuse: bool
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, bool]:
+    """:func:`predict_and_score` with the correction (``prior`` the log-weights ``(P,)``,
+    float64) then :func:`normalize`: ``(new, log_w, w, n_eff, ok)``, ``ok`` False as
+    :func:`normalize`'s None (the beam sums are then in ``buffers.sums``). One compiled call
+    below :func:`use_threads`' count. ``reuse``: the step resamples (the caller knows before),
+    so the moved particles, log-weights and weights go to ``buffers`` (no allocation);
+    otherwise they are fresh arrays."""
+    n = poses.shape[0]
+    buffers.ensure(n)
+    coded = coded_table(table)
+    if reuse and poses is not buffers.moved and prior is not buffers.log_w:
+        new, log_w, w = buffers.moved, buffers.log_w, buffers.w
+        w.flags.writeable = True  # the filter exposed it read-only during the last step
+    else:
+        new, log_w, w = np.empty((n, 3)), np.empty(n), np.empty(n)
+    if prior.shape != (n,):
+        raise ValueError(f"prior log-weights must have shape ({n},), got {prior.shape}")
+    if use_threads(n):
+        _predict_score_shared((poses, buffers.noise, *parts, *frame, beams, coded.codes,
+                               coded.lut, table.rows, table.cols, new, buffers.local,
+                               buffers.sums, prior, amcl, temperature, log_w),
+                              lambda: bulk_standard_normal(rng, (3, n), buffers.noise))
+        ok, n_eff = _normalize(log_w, w, buffers.scratch)
+    else:
+        noise = bulk_standard_normal(rng, (3, n), buffers.noise)
+        ok, n_eff = _predict_weigh_serial(poses, noise, *parts, *frame, beams, coded.codes,
+                                          coded.lut, table.rows, table.cols, new, buffers.local,
+                                          buffers.sums, prior, amcl, temperature, log_w, w,
+                                          buffers.scratch)
+    return new, log_w, w, n_eff, ok
+
+
+@nb.njit(cache=True, nogil=True)
+def _systematic_take_seeded(particles, w, seed, scratch, out):
+    _systematic_take(particles, w, _legacy_uniforms(seed, 1)[0], scratch, out)
+
+
+def systematic_take_seeded(particles: np.ndarray, w: np.ndarray, seed: int,
+                           buffers: StepBuffers) -> np.ndarray:
+    """:func:`systematic_take` with the uniform
+    :func:`lmplace.localization.resample.legacy_uniforms` makes of ``seed`` (``[0, 2**32)``),
+    in one compiled call."""
+    n = w.shape[0]
+    if buffers.scratch.shape[0] != n:
+        buffers.scratch = np.empty(n)
+    out = np.empty((n, 3))
+    _systematic_take_seeded(particles, w, np.uint64(seed), buffers.scratch, out)
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _mean_pose_sums(particles, w, scratch):
+    """``sum(w x)``, ``sum(w y)``, ``sum(w sin th)``, ``sum(w cos th)``, each product array
+    summed in numpy's pairwise order (:func:`_pairwise_sum`): what ``np.add.reduce(w * x)``
+    gives, with libm ``sin``/``cos`` (numpy's on this machine, as the motion model's; one
+    loop computes both, which LLVM merges into one ``sincos`` call)."""
+    n = w.shape[0]
+    out = np.empty(4)
+    for j in range(2):
+        for i in range(n):
+            scratch[i] = w[i] * particles[i, j]
+        out[j] = _pairwise_sum(scratch, 0, n)
+    cos_part = np.empty(n)
+    for i in range(n):
+        th = particles[i, 2]
+        scratch[i] = w[i] * math.sin(th)
+        cos_part[i] = w[i] * math.cos(th)
+    out[2] = _pairwise_sum(scratch, 0, n)
+    out[3] = _pairwise_sum(cos_part, 0, n)
+    return out
+
+
+def mean_pose(particles: np.ndarray, w: np.ndarray, buffers: StepBuffers) -> np.ndarray:
+    """The weighted mean pose ``(3,)`` of :meth:`MonteCarloLocalizer.estimate` (``"mean"``) in
+    one compiled call: the same sums bit for bit, the heading by Python's ``math.atan2`` of
+    them as there."""
+    n = w.shape[0]
+    if buffers.scratch.shape[0] != n:
+        buffers.scratch = np.empty(n)
+    x, y, s, c = _mean_pose_sums(np.ascontiguousarray(particles, dtype=np.float64),
+                                 np.ascontiguousarray(w, dtype=np.float64), buffers.scratch)
+    return np.array([x, y, math.atan2(s, c)])
