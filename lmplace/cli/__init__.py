@@ -32,8 +32,9 @@ def _make_root_app() -> typer.Typer:
     """The root app with its ``--version`` and ``--quiet`` options, no commands yet."""
     import typer
 
-    from lmplace.cli._help import group_class
+    from lmplace.cli._help import group_class, hide_flag_types
 
+    hide_flag_types()
     root = typer.Typer(
         name="lmplace",
         cls=group_class(),
@@ -128,6 +129,8 @@ def _app_for(args: list[str]) -> typer.Typer:
     the whole app (:func:`get_app`). The root options and the command's own are the same in
     both (docs/design.md, section 7, start-up)."""
     name = next((a for a in args if not a.startswith("-")), None)
+    if name is None and not _assembled:
+        return _root_page_app()
     if name not in CORE_COMMANDS or name in _GROUPS or _assembled:
         return get_app()
     if name not in _single_apps:
@@ -137,6 +140,26 @@ def _app_for(args: list[str]) -> typer.Typer:
         _add_quiet_option(app)
         _single_apps[name] = app
     return _single_apps[name]
+
+
+def _root_page_app() -> typer.Typer:
+    """The app for arguments without a command (``lmplace -h``, ``lmplace``, ``lmplace -q``):
+    a root app whose commands are the cached list of the whole app's, when that list still
+    describes this installation, else the whole app, whose list is then cached
+    (:mod:`lmplace.cli._listing`; docs/design.md, section 7, start-up)."""
+    from lmplace.cli import _listing
+
+    commands = _listing.read_listing()
+    if commands is None:
+        import typer.main
+
+        app = get_app()
+        _listing.write_listing(typer.main.get_command(app))
+        return app
+    app = _make_root_app()
+    app.info.context_settings = {**(app.info.context_settings or {}), **CONTEXT_SETTINGS}
+    app.info.cls = _listing.listed_group_class(app.info.cls, commands)
+    return app
 
 
 def _add_plugin_commands(groups: dict[str, typer.Typer]) -> None:

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import typer
 from rich.console import Console
 
+from lmplace.cli._help import hide_flag_types
 from lmplace.errors import InputError
 
 if TYPE_CHECKING:
@@ -40,25 +41,7 @@ FILTER_PANEL = "Filter"
 LOG_PANEL = "Recorded log"
 
 MapArgument = typer.Argument(..., help="Map file (ROS map YAML, or a file of a plugin map kind).")
-def _hide_flag_types() -> None:
-    """Help lists on/off flags (``--resume``) without a ``<bool>`` type, which reads as if the
-    flag took a value: typer's rich help shows every option's type, flags included."""
-    from typer.core import TyperOption
-
-    shown = TyperOption.display_type_rich
-    if getattr(shown, "_lmplace_flags_hidden", False):
-        return
-
-    def display_type_rich(self, ctx):
-        if getattr(self, "is_flag", False) and not getattr(self, "count", False):
-            return None
-        return shown(self, ctx)
-
-    display_type_rich._lmplace_flags_hidden = True
-    TyperOption.display_type_rich = display_type_rich
-
-
-_hide_flag_types()
+hide_flag_types()  # lmplace.cli._help: flags without a <bool> type
 
 MapKindOption = typer.Option(None, "--map-kind", help="Map plugin (default: by file type).",
                              rich_help_panel=MAP_PANEL)

@@ -87,3 +87,22 @@ def group_class() -> type:
             return option
 
     return Group
+
+
+def hide_flag_types() -> None:
+    """Help lists on/off flags (``--resume``) without a ``<bool>`` type, which reads as if the
+    flag took a value: typer's rich help shows every option's type, flags included. Called
+    by the root app's builder (every page) and by :mod:`lmplace.cli._common`."""
+    from typer.core import TyperOption
+
+    shown = TyperOption.display_type_rich
+    if getattr(shown, "_lmplace_flags_hidden", False):
+        return
+
+    def display_type_rich(self, ctx):
+        if getattr(self, "is_flag", False) and not getattr(self, "count", False):
+            return None
+        return shown(self, ctx)
+
+    display_type_rich._lmplace_flags_hidden = True
+    TyperOption.display_type_rich = display_type_rich

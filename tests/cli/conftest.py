@@ -34,3 +34,20 @@ TWO_ROOMS = [
 def two_rooms_yaml(tmp_path):
     """Two rooms joined by a doorway, 5.5 x 2.5 m at 0.1 m native (0.5 m design cells)."""
     return write_ascii_map(TWO_ROOMS, tmp_path / "map" / "map.yaml")
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _own_cache_folder(tmp_path_factory):
+    """The CLI's caches (the root page's list of commands, lmplace.cli._listing) in a folder
+    of this session, not the user's, for this process and the commands it starts."""
+    import os
+
+    from lmplace.cli._listing import CACHE_DIR_ENV
+
+    before = os.environ.get(CACHE_DIR_ENV)
+    os.environ[CACHE_DIR_ENV] = str(tmp_path_factory.mktemp("lmplace-cache"))
+    yield
+    if before is None:
+        os.environ.pop(CACHE_DIR_ENV, None)
+    else:
+        os.environ[CACHE_DIR_ENV] = before

@@ -200,20 +200,27 @@ sys.stdout.write(json.dumps([status, out.getvalue()]))
 """
 
 
-@pytest.mark.parametrize("args", [["-h"], [], ["place", "-h"], ["uniqueness", "--help"],
+@pytest.mark.parametrize("args", [["-h"], [], ["-q", "-h"], ["place", "-h"],
+                                  ["uniqueness", "--help"],
                                   ["-q", "localize", "-h"], ["maps", "-h"],
                                   ["maps", "make", "-h"], ["study", "run", "-h"]],
                          ids=lambda a: " ".join(a) or "no-args")
-def test_the_quick_help_is_the_same_text(args):
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), "COLUMNS": "100"}
-    quick = subprocess.run([sys.executable, "-m", "lmplace", *args], env=env,
-                           capture_output=True, text=True, check=False)
-    full = subprocess.run([sys.executable, "-c", FULL_HELP_PROBE, json.dumps(args)], env=env,
-                          capture_output=True, text=True, check=True)
+def test_the_quick_help_is_the_same_text(args, tmp_path):
+    # twice: the root page's first drawing builds the whole app and caches its list of
+    # commands, the second is drawn from that list (lmplace.cli._listing)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), "COLUMNS": "100",
+           "LMPLACE_CACHE_DIR": str(tmp_path)}
+    quick = [subprocess.run([sys.executable, "-m", "lmplace", *args], env=env,
+                            capture_output=True, text=True, check=False) for _ in range(2)]
+    full = subprocess.run([sys.executable, "-c", FULL_HELP_PROBE, json.dumps(args)],
+                          env={**env, "LMPLACE_CACHE_DIR": ""}, capture_output=True,
+                          text=True, check=True)
     status, text = json.loads(full.stdout)
-    assert quick.returncode == status == (2 if not args else 0)  # no args: help, exit 2
     assert "╭─ Options" in text
-    assert quick.stdout == text
+    for run in quick:
+        assert run.returncode == status == (2 if not args else 0)  # no args: help, exit 2
+        assert run.stdout == text
+    assert bool(list(tmp_path.glob("commands-*.json"))) == (args in ([], ["-h"], ["-q", "-h"]))
 
 
 def test_the_deferred_rich_classes_are_the_real_ones():
