@@ -329,8 +329,58 @@ def save_figure(fig, path: str | PathLike, **savefig_args) -> Path:
                          f"{', '.join('.' + k for k in sorted(supported))})", source=path,
                          field="--out")
     with atomic_write(path, "wb") as fh:
-        fig.savefig(fh, format=fmt, **savefig_args)
+        if savefig_args.get("bbox_inches") == "tight" and fmt == "png" and \
+                _one_pass_tight(fig, savefig_args):
+            with _layout_engine_off(fig):
+                fig.savefig(fh, format=fmt, **savefig_args)
+        else:
+            fig.savefig(fh, format=fmt, **savefig_args)
     return path
+
+
+def _one_pass_tight(fig, savefig_args: dict) -> bool:
+    """Replace ``bbox_inches="tight"`` in ``savefig_args`` by the box it stands for, found
+    without drawing: ``False`` (nothing changed) unless ``fig`` has a constrained layout.
+
+    ``savefig(bbox_inches="tight")`` of a figure with a layout engine draws the figure twice:
+    once with drawing turned off, to lay it out and measure it (a draw resamples each image
+    and lays out each text), then for the file. The layout and the box need no drawing: run
+    the layout engine at the saving dpi, take the figure's tight box with a renderer (text
+    extents), and pass that box; with the engine then off, ``savefig`` draws once, the same
+    pixels (tests/uniqueness/test_figure_save.py; docs/uniqueness.md, "Figures").
+    """
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
+
+    engine = fig.get_layout_engine()
+    if not isinstance(engine, ConstrainedLayoutEngine):
+        return False
+    dpi = savefig_args.get("dpi")
+    if dpi is not None and dpi != "figure":
+        fig.set_dpi(dpi)
+    renderer = fig.canvas.get_renderer()
+    engine.execute(fig)
+    pad = savefig_args.get("pad_inches")
+    if pad in (None, "layout"):
+        import matplotlib
+
+        pad = matplotlib.rcParams["savefig.pad_inches"]
+    box = fig.get_tightbbox(renderer, bbox_extra_artists=savefig_args.get(
+        "bbox_extra_artists"))
+    savefig_args["bbox_inches"] = box.padded(pad)
+    savefig_args.pop("pad_inches", None)
+    return True
+
+
+@contextmanager
+def _layout_engine_off(fig):
+    # no engine at all (``None``; ``"none"`` is a placeholder engine, which savefig would
+    # still lay out and draw for)
+    engine = fig.get_layout_engine()
+    fig.set_layout_engine(None)
+    try:
+        yield
+    finally:
+        fig.set_layout_engine(engine)
 
 
 #: File name of a folder's lock (:class:`FolderLock`).
