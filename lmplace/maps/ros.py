@@ -198,13 +198,22 @@ def read_image(path: str | PathLike) -> tuple[np.ndarray, np.ndarray | None]:
     alpha : ndarray of float64, shape (h, w), or None
         Opacity in ``[0, 1]`` (1 = opaque) when the image has an alpha channel.
     """
+    planes, alpha = _read_planes(path)
+    if planes.ndim == 2:
+        planes = np.repeat(planes[:, :, None], 3, axis=2)
+    return planes, alpha
+
+
+def _read_planes(path: str | PathLike) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`read_image` with a grey image's value once, ``(h, w)``, instead of repeated
+    into three channels: what :func:`classify` needs, at a third of the memory and time
+    (:func:`_shade_and_occupancy` sums a grey value thrice, as it sums three channels)."""
     path = Path(path)
     check_input_file(path, what="image file", field="image", max_bytes=MAX_IMAGE_BYTES)
     with open(path, "rb") as fh:
         magic = fh.read(2)
     if magic in (b"P5", b"P2"):
-        grey = _read_pgm(path)
-        return np.repeat(grey[:, :, None], 3, axis=2), None
+        return _read_pgm(path), None
     from PIL import Image, UnidentifiedImageError
 
     try:
@@ -242,9 +251,9 @@ def read_image(path: str | PathLike) -> tuple[np.ndarray, np.ndarray | None]:
                          source=path, field="image")
     arr = np.asarray(arr, dtype=np.float64) / scale
     if arr.ndim == 2:
-        return np.repeat(arr[:, :, None], 3, axis=2), None
+        return arr, None
     if mode == "LA":
-        return np.repeat(arr[:, :, :1], 3, axis=2), arr[:, :, 1]
+        return arr[:, :, 0], arr[:, :, 1]
     if mode == "RGBA":
         return arr[:, :, :3], arr[:, :, 3]
     return arr[:, :, :3], None
@@ -252,11 +261,14 @@ def read_image(path: str | PathLike) -> tuple[np.ndarray, np.ndarray | None]:
 
 def _shade_and_occupancy(rgb: np.ndarray, alpha: np.ndarray | None, *, mode: str,
                          negate: bool) -> tuple[np.ndarray, np.ndarray]:
-    """map_server's pixel shade and occupancy value ``occ`` in ``[0, 1]``."""
+    """map_server's pixel shade and occupancy value ``occ`` in ``[0, 1]``; ``rgb`` is
+    ``(h, w, 3)`` or a grey ``(h, w)`` (three equal channels: their sum is ``g + g + g``,
+    added in the order numpy sums three channels, so the values are the same bits)."""
+    total = rgb + rgb + rgb if rgb.ndim == 2 else rgb.sum(axis=2)
     if mode == "trinary" and alpha is not None:
-        shade = (rgb.sum(axis=2) + alpha) / 4.0
+        shade = (total + alpha) / 4.0
     else:
-        shade = rgb.sum(axis=2) / 3.0
+        shade = total / 3.0
     return shade, (shade if negate else 1.0 - shade)
 
 
@@ -350,7 +362,7 @@ def read_ros_map(yaml_path: str | PathLike, *, check_thresholds: bool = True,
         path, occupied_thresh, free_thresh)
     resolution = _number(doc, "resolution", path)
     ox, oy, yaw = (float(v) for v in doc["origin"])
-    rgb, alpha = read_image(image_path)
+    rgb, alpha = _read_planes(image_path)
     cells = classify(rgb, alpha, mode=mode, negate=negate, occupied_thresh=occupied_thresh,
                      free_thresh=free_thresh)[::-1]
     rows, cols = cells.shape
@@ -521,7 +533,7 @@ def diagnose_thresholds(yaml_path: str | PathLike, *, occupied_thresh: float | N
         warnings.simplefilter("ignore", LmplaceWarning)
         doc, image_path, mode, negate, occ_t, free_t = _header(
             Path(yaml_path), occupied_thresh, free_thresh)
-    rgb, alpha = read_image(image_path)
+    rgb, alpha = _read_planes(image_path)
     cells = classify(rgb, alpha, mode=mode, negate=negate, occupied_thresh=occ_t,
                      free_thresh=free_t)
     return threshold_problem(rgb, alpha, cells, mode=mode, negate=negate,
