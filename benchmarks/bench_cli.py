@@ -2,8 +2,10 @@
 
 * start-up: ``lmplace --version`` and ``-h`` (and three commands' ``-h``) in fresh processes,
   best and median of several runs, with ``python -c pass`` and ``import typer`` for scale
-  (targets: under 0.3 s); the heavy libraries each one imported (none expected); and the
-  parts of ``-h`` and ``place -h`` (Typer, its help renderer, the app, the page).
+  (targets: under 0.3 s); ``-h`` as a user sees it from the second time (drawn from the
+  cached list of commands, lmplace.cli._listing) and without the list (the whole app every
+  time); the heavy libraries each one imported (none expected); and the parts of ``-h`` and
+  ``place -h`` (Typer, its help renderer, the app, the page).
 * numba cache: a tiny ``lmplace uniqueness``, ``place`` and ``localize`` run twice in fresh
   processes against an empty ``NUMBA_CACHE_DIR``; the kernels compiled by each run (the second
   must compile nothing: every kernel has ``cache=True``).
@@ -109,7 +111,7 @@ load_rich_utils()
 lap("typer.rich_utils")
 import lmplace.cli as cli
 cli._app_for(args)
-lap("the app (command modules, plugins)")
+lap("the app (-h: the cached list; place -h: its module)")
 with contextlib.redirect_stdout(io.StringIO()):
     assert cli.main(args) == 0
 lap("the page (click command, parse, draw)")
@@ -120,9 +122,10 @@ print(json.dumps(parts))
 
 def _help_phases(repeat: int) -> list[dict]:
     """The parts of ``lmplace -h`` and ``lmplace place -h`` (best run of ``repeat``, by CPU),
-    bytecode cached."""
+    bytecode and the root page's list of commands cached."""
     cache = tempfile.TemporaryDirectory()
-    env = {k: v for k, v in _env(PYTHONPYCACHEPREFIX=cache.name).items()
+    env = {k: v for k, v in _env(PYTHONPYCACHEPREFIX=cache.name,
+                                 LMPLACE_CACHE_DIR=os.path.join(cache.name, "lmplace")).items()
            if k != "PYTHONDONTWRITEBYTECODE"}
     rows = []
     for args in (["-h"], ["place", "-h"]):
@@ -149,18 +152,25 @@ def _start_up(repeat: int) -> list[dict]:
               ["uniqueness", "-h"]),
              ("lmplace place -h", [py, "-m", "lmplace", "place", "-h"], ["place", "-h"]),
              ("lmplace maps -h", [py, "-m", "lmplace", "maps", "-h"], ["maps", "-h"])]
-    # as installed: bytecode cached (in a temporary prefix, even under PYTHONDONTWRITEBYTECODE)
+    # as installed: bytecode cached (in a temporary prefix, even under PYTHONDONTWRITEBYTECODE),
+    # and the root page's list of commands cached in a temporary folder (lmplace.cli._listing;
+    # the row "no cached list" draws the root page from the whole app every time)
     cache = tempfile.TemporaryDirectory()
-    env = {k: v for k, v in _env(PYTHONPYCACHEPREFIX=cache.name).items()
+    env = {k: v for k, v in _env(PYTHONPYCACHEPREFIX=cache.name,
+                                 LMPLACE_CACHE_DIR=os.path.join(cache.name, "lmplace")).items()
            if k != "PYTHONDONTWRITEBYTECODE"}
+    cases.insert(4, ("lmplace -h (no cached list)", [py, "-m", "lmplace", "-h"], None))
     rows = []
     for label, argv, args in cases:
-        _wall(argv, 1, env)  # writes the bytecode
-        times, cpu = _wall(argv, repeat, env)
+        case_env = {**env, "LMPLACE_CACHE_DIR": ""} if "no cached list" in label else env
+        _wall(argv, 1, case_env)  # writes the bytecode (and the list of commands)
+        times, cpu = _wall(argv, repeat, case_env)
         heavy = ""
         if args is not None:
-            out = subprocess.run([py, "-c", MODULES_PROBE, json.dumps(args)], env=_env(),
-                                 capture_output=True, text=True, check=True).stdout
+            for _ in range(2):  # the second: from the cached list of commands, as a user
+                out = subprocess.run([py, "-c", MODULES_PROBE, json.dumps(args)],
+                                     env=case_env, capture_output=True, text=True,
+                                     check=True).stdout
             loaded = set(json.loads(out.splitlines()[-1]))
             heavy = ", ".join(sorted(set(HEAVY) & loaded)) or "none"
             ui = ", ".join(sorted(set(UI) & loaded)) or "none"
