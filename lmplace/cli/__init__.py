@@ -126,8 +126,9 @@ def _app_for(args: list[str]) -> typer.Typer:
     """The app that runs ``args``: for a core command that is not a group (``lmplace place
     ...``, ``lmplace uniqueness -h``) a root app holding that command alone, so neither the
     other commands' modules nor the plugins are imported before the command needs them; else
-    the whole app (:func:`get_app`). The root options and the command's own are the same in
-    both (docs/design.md, section 7, start-up)."""
+    the whole app (:func:`get_app`); without a command (``lmplace -h``) the root page's app
+    (:func:`_root_page_app`). The root options and the command's own are the same in all
+    (docs/design.md, section 7, start-up)."""
     name = next((a for a in args if not a.startswith("-")), None)
     if name is None and not _assembled:
         return _root_page_app()
