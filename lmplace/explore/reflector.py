@@ -15,6 +15,11 @@ pose holds less than half of the posterior given its own ideal detections.
 Places are the states' cells for a 360° scanner (one place per cell) or the states themselves
 for a narrower field of view; the page draws one value per working cell, the worst place of
 the cell (fewest reflectors seen, then lowest ``U_n``).
+
+In this layer Suggest and Auto go by the coverage rule (:meth:`ReflectorLayer.coverage_gains`,
+one step of ``lmplace place --objective coverage``'s greedy from the layout as installed: the
+candidate seen by most places below ``K``, ties by the explorer's uniqueness gain, then the
+lowest site id); each snapshot lists the worst places and why they fail.
 """
 
 from __future__ import annotations
@@ -26,11 +31,13 @@ import numpy as np
 
 from lmplace.errors import InputError
 
-__all__ = ["AMBIGUOUS_U_N", "ReflectorLayer"]
+__all__ = ["AMBIGUOUS_U_N", "WORST_PLACES", "ReflectorLayer"]
 
 #: A place whose worst heading has a reflector ``U_n`` below this is ambiguous: its own
 #: constellation leaves the true pose less than half of the posterior.
 AMBIGUOUS_U_N = 0.5
+#: Uncovered places listed in each snapshot with why they fail (as ``place`` prints them).
+WORST_PLACES = 5
 
 
 class ReflectorLayer:
@@ -85,6 +92,87 @@ class ReflectorLayer:
 
         return landmark_visibility(self.problem, ids)
 
+    def coverage_candidates(self, site_ids) -> np.ndarray:
+        """Of ``site_ids`` (the explorer's candidates), the ones ``place --objective coverage``
+        would consider: sites this sensor sees whose wall face holds a reflector
+        (:func:`~lmplace.placement.mounts.wall_site_mask` with the reflector's face, as
+        :func:`~lmplace.placement.coverage.place_coverage` without ``--allow-clutter``)."""
+        from lmplace.placement.mounts import MountOptions, wall_site_mask
+
+        ids = np.intersect1d(np.asarray(site_ids, dtype=np.int64), self.problem.candidates.ids)
+        if not len(ids):
+            return ids
+        mo = MountOptions()
+        keep = wall_site_mask(self.problem, ids, min_face_m=mo.stripe_height_m + mo.wall_margin_m)
+        return ids[keep]
+
+    def _candidate_visibility(self, site_ids: np.ndarray):
+        """Visibility of candidate sites without the angular-separation test (candidates
+        hide each other only once installed; the coverage greedy's scoring), cached."""
+        from lmplace.uniqueness.coverage import landmark_visibility
+
+        key = tuple(int(s) for s in site_ids)
+        with self._lock:
+            cached = getattr(self, "_cand_vis", None)
+            if cached is None or cached[0] != key:
+                cached = (key, landmark_visibility(self.problem, np.asarray(key, np.int64),
+                                                   resolve=False))
+                self._cand_vis = cached
+            return cached[1]
+
+    def coverage_gains(self, landmark_ids, candidate_ids
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One step of the coverage greedy from the layout ``landmark_ids`` as installed.
+
+        The places still short of ``min_visible`` (with the separation test among the
+        layout's own reflectors, as the report counts them) that some layout of the candidates
+        could cover are the demand; a candidate's gain is how many of them see it, and
+        ``reach`` how many of those it brings to ``min_visible`` (those one short). The same
+        gains as :func:`~lmplace.placement.coverage.coverage_greedy` on the repair round's
+        visibility (docs/reflectors.md, "Coverage greedy").
+
+        Returns
+        -------
+        ids, gains, reach : ndarray
+            Free candidates (``candidate_ids`` not in the layout, sorted), their gains (place
+            weights: 1 each) and reach.
+        """
+        report, _ = self.evaluate_coverage(landmark_ids)
+        layout = {int(s) for s in landmark_ids}
+        ids = np.asarray(sorted(int(s) for s in candidate_ids if int(s) not in layout),
+                         dtype=np.int64)
+        if not len(ids):
+            return ids, np.zeros(0), np.zeros(0, np.int64)
+        vis = self._candidate_visibility(np.asarray(sorted(int(s) for s in candidate_ids),
+                                                    dtype=np.int64))
+        seen = vis.visible[:, vis.columns(ids)]
+        w = vis.place_weights(None)
+        coverable = report.counts + seen.sum(1) >= self.min_visible
+        short = ~report.covered & coverable & (report.counts < self.min_visible)
+        gains = (w * short) @ seen
+        reach = (short & (report.counts == self.min_visible - 1)).astype(np.int64) @ seen
+        return ids, np.asarray(gains, dtype=np.float64), np.asarray(reach, dtype=np.int64)
+
+    def evaluate_coverage(self, landmark_ids):
+        """``(CoverageReport, None)`` of a layout without the landmark engine (what Suggest
+        and Auto need; :meth:`evaluate` when its cache holds the layout)."""
+        from lmplace.placement.coverage import coverage_report
+
+        key = tuple(sorted(int(s) for s in landmark_ids))
+        with self._lock:
+            if self._cache is not None and self._cache[0] == key:
+                return self._cache[1], None
+            cached = getattr(self, "_report_cache", None)
+            if cached is not None and cached[0] == key:
+                return cached[1], None
+        if not key:
+            report = self.evaluate(())[0]
+        else:
+            report = coverage_report(self._visibility(key), key, min_visible=self.min_visible)
+        with self._lock:
+            self._report_cache = (key, report)
+        return report, None
+
     def evaluate(self, landmark_ids) -> tuple[Any, np.ndarray]:
         """``(CoverageReport, place_u_n)`` of a layout (cached for the last layout):
         ``place_u_n`` is the lowest reflector ``U_n`` over each place's states."""
@@ -132,9 +220,14 @@ class ReflectorLayer:
         report, place_u = self.evaluate(landmark_ids)
         worst = self._worst_places(report, place_u)
         ambiguous = place_u < self.ambiguous_u_n
+        cells = self.cells[self._cell_of_place]
         return {"seen": [int(v) for v in report.counts[worst]],
                 "ambiguous": [bool(v) for v in ambiguous[worst]],
                 "u_n": [float(v) for v in place_u[worst]],
+                "worst": [{"place": p, "cell": int(cells[p]), "x": float(self.place_xy[p, 0]),
+                           "y": float(self.place_xy[p, 1]), "seen": int(report.counts[p]),
+                           "why": report.why(p)} for p in report.worst(WORST_PLACES)],
+                "n_uncovered": int((~report.covered).sum()),
                 "covered_share": float(report.share), "n_places": int(report.n_places),
                 "n_covered": int(report.n_covered), "n_ambiguous": int(ambiguous.sum()),
                 "n_covered_unambiguous": int((report.covered & ~ambiguous).sum())}

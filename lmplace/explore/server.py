@@ -15,7 +15,9 @@ POST     ``/api/landmarks``          ``{"site": S}``: add a landmark
 DELETE   ``/api/landmarks/S``        remove the landmark at site ``S``
 POST     ``/api/undo``, ``/api/redo``
 POST     ``/api/suggest``            one exact greedy step: the best five candidates
+                                     (``{"objective": "coverage"}``: the coverage rule's)
 POST     ``/api/auto``               start greedy to the stop rule; GET: its progress
+                                     (``{"objective": "coverage"}``: the coverage greedy)
 POST     ``/api/auto/stop``          stop Auto after its current pick
 POST     ``/api/export``             write landmarks.yaml/.csv into the export folder
 =======  ==========================  =====================================================
@@ -221,9 +223,11 @@ class _Handler(BaseHTTPRequestHandler):
                 self._field(body(), "site")))},
             "/api/undo": {"POST": lambda: (body(), self._json(200, st.undo()))},
             "/api/redo": {"POST": lambda: (body(), self._json(200, st.redo()))},
-            "/api/suggest": {"POST": lambda: (body(), self._json(200, st.suggest()))},
+            "/api/suggest": {"POST": lambda: self._json(200, st.suggest(
+                objective=body().get("objective")))},
             "/api/auto": {"GET": lambda: self._json(200, st.auto_status()),
-                          "POST": lambda: (body(), self._json(202, st.start_auto()))},
+                          "POST": lambda: self._json(202, st.start_auto(
+                              objective=body().get("objective")))},
             "/api/auto/stop": {"POST": lambda: (body(), self._json(200, st.stop_auto()))},
             "/api/export": {"POST": lambda: (body(), self._json(200, self._export()))},
         }

@@ -107,6 +107,7 @@ class _AutoJob:
     stop_requested: bool = False
     stopped_by: str | None = None  # "rule", "user" or "error"
     error: str | None = None
+    mode: str = "uniqueness"  # or "coverage" (the reflector layer's rule)
 
 
 class ExplorerState:
@@ -440,14 +441,80 @@ class ExplorerState:
             self._apply_layout(self._history[self._position])
             return self._snapshot()
 
-    def suggest(self, count: int = SUGGESTIONS) -> dict[str, Any]:
+    def _check_objective(self, objective) -> str:
+        """``"uniqueness"`` (the problem's objective, Algorithm 1) or ``"coverage"`` (the
+        reflector layer's rule); None is the layer's default (coverage with a reflector
+        layer)."""
+        if objective is None:
+            return "uniqueness" if self.reflector_layer is None else "coverage"
+        if objective not in ("uniqueness", "coverage"):
+            raise InputError(f"expected 'uniqueness' or 'coverage', got {objective!r}",
+                             field="objective")
+        if objective == "coverage" and self.reflector_layer is None:
+            raise InputError("coverage suggestions need the reflector layer (start the "
+                             "explorer with --sensor reflector)", field="objective")
+        return objective
+
+    def _coverage_candidates(self) -> np.ndarray:
+        if getattr(self, "_cov_candidates", None) is None:
+            self._cov_candidates = self.reflector_layer.coverage_candidates(
+                self.problem.candidates.ids)
+        return self._cov_candidates
+
+    def _coverage_step(self, count: int) -> tuple[list[dict[str, Any]], float]:
+        """The ``count`` best candidates by the coverage rule (engine lock held): the first is
+        the pick of ``place --objective coverage`` from this layout (gain: places below ``K``
+        that see it; gains within the greedy's tie tolerance by the problem's objective
+        after adding it, from the live session; then the lowest id), the rest by gain, then
+        id. Empty when no candidate gains (every coverable place is covered)."""
+        from lmplace.placement.coverage import _TIE
+
+        p = self.problem
+        layer = self.reflector_layer
+        layout = (*self._existing, *self._layout)
+        ids, gains, reach = layer.coverage_gains(layout, self._coverage_candidates())
+        current = float(layer.evaluate_coverage(layout)[0].share)
+        if not len(ids) or not gains.max() > _TIE:
+            return [], current
+        best = float(gains.max())
+        order = np.lexsort((ids, -gains))
+        tied = np.sort(ids[gains >= best - _TIE])
+        values: dict[int, float] = {}
+        first = int(tied[0])
+        if len(tied) > 1:
+            vals = np.asarray(self._session.values_of(tied, p.objective, p.weights),
+                              dtype=np.float64)
+            values = {int(t): float(v) for t, v in zip(tied, vals, strict=True)}
+            if np.isfinite(vals).any():
+                top = float(np.nanmax(vals))
+                first = int(tied[np.flatnonzero(vals >= top - 1e-12)[0]])
+        j = int(np.flatnonzero(ids == first)[0])
+        order = np.concatenate([[j], order[order != j]])[:count]
+        xy = self._site_xy(ids[order])
+        return [{"site": int(ids[j]), "x": float(xy[k, 0]), "y": float(xy[k, 1]),
+                 "gain": float(gains[j]), "reach": int(reach[j]),
+                 "value": values.get(int(ids[j]))} for k, j in enumerate(order)], current
+
+    def suggest(self, count: int = SUGGESTIONS, objective: str | None = None
+                ) -> dict[str, Any]:
         """One exact greedy step: the ``count`` best candidates with their objective gains.
 
         Every remaining candidate is evaluated exactly
         (:meth:`~lmplace.uniqueness.result.Session.candidate_values`); ties go to the lowest
-        id, so the first suggestion is the pick of Algorithm 1.
+        id, so the first suggestion is the pick of Algorithm 1. With ``objective="coverage"``
+        (the default with a reflector layer) the step is the coverage greedy's instead
+        (:meth:`_coverage_step`): ``gain`` is the number of places below ``K`` that see the
+        candidate, ``reach`` those it brings to ``K``, ``value`` the objective after it for the
+        tied ones (None otherwise), ``current`` the covered share.
         """
         p = self.problem
+        if self._check_objective(objective) == "coverage":
+            with self._engine():
+                start = time.perf_counter()
+                cands, current = self._coverage_step(count)
+                seconds = time.perf_counter() - start
+            return {"objective": "coverage", "min_visible": self.reflector_layer.min_visible,
+                    "current": current, "seconds": seconds, "candidates": cands}
         with self._engine():
             start = time.perf_counter()
             values = self._session.candidate_values(p.objective, p.weights)
@@ -470,14 +537,21 @@ class ExplorerState:
                                for k, j in enumerate(order)]}
 
     # -- Auto (greedy to the stop rule, in a thread) --------------------------------------
-    def start_auto(self) -> dict[str, Any]:
+    def start_auto(self, objective: str | None = None) -> dict[str, Any]:
         """Start greedy placement from the current layout until the stop rule; returns the
-        job status at once (poll :meth:`auto_status`)."""
+        job status at once (poll :meth:`auto_status`). With ``objective="coverage"`` (the
+        default with a reflector layer) the greedy is the coverage rule's
+        (:meth:`_coverage_step`'s first pick each time) until no candidate gains, as ``place
+        --objective coverage`` stops; the job's ``objective`` is then the covered share."""
+        mode = self._check_objective(objective)
         with self._engine():
-            self._job = _AutoJob(running=True, started=time.perf_counter(),
-                                 objective=float(self.problem.objective(
-                                     self._session.u_n, self.problem.weights)))
-            self._thread = threading.Thread(target=self._run_auto, name="lmplace-auto",
+            value = float(self.problem.objective(self._session.u_n, self.problem.weights)) \
+                if mode == "uniqueness" else float(self.reflector_layer.evaluate_coverage(
+                    (*self._existing, *self._layout))[0].share)
+            self._job = _AutoJob(running=True, started=time.perf_counter(), objective=value,
+                                 mode=mode)
+            target = self._run_auto if mode == "uniqueness" else self._run_auto_coverage
+            self._thread = threading.Thread(target=target, name="lmplace-auto",
                                             daemon=True)
             self._thread.start()
             return self.auto_status()
@@ -514,16 +588,42 @@ class ExplorerState:
             except Exception as exc:  # reported to the page; the layout so far is kept
                 job.stopped_by, job.error = "error", f"{type(exc).__name__}: {exc}"
             finally:
-                after = self._picks()
-                self._layout = after
-                if after != before:
-                    del self._history[self._position + 1:]
-                    self._history.append(after)
-                    self._position += 1
+                self._finish_auto(job, before)
+
+    def _run_auto_coverage(self) -> None:
+        job = self._job
+        with self._lock:
+            before = self._layout
+            try:
+                while not job.stop_requested:
+                    cands, _ = self._coverage_step(1)
+                    if not cands:
+                        break
+                    self._session.add(cands[0]["site"])
+                    self._layout = self._picks()
+                    job.picks += 1
+                    job.objective = float(self.reflector_layer.evaluate_coverage(
+                        (*self._existing, *self._layout))[0].share)
+                    job.seconds = time.perf_counter() - job.started
                     self.version += 1
-                self._snapshot()
-                job.seconds = time.perf_counter() - job.started
-                job.running = False
+                    self._snapshot()  # pages follow Auto pick by pick
+                job.stopped_by = "user" if job.stop_requested else "rule"
+            except Exception as exc:  # reported to the page; the layout so far is kept
+                job.stopped_by, job.error = "error", f"{type(exc).__name__}: {exc}"
+            finally:
+                self._finish_auto(job, before)
+
+    def _finish_auto(self, job, before) -> None:
+        after = self._picks()
+        self._layout = after
+        if after != before:
+            del self._history[self._position + 1:]
+            self._history.append(after)
+            self._position += 1
+            self.version += 1
+        self._snapshot()
+        job.seconds = time.perf_counter() - job.started
+        job.running = False
 
     def _picks(self) -> tuple[int, ...]:
         return tuple(s for s in self._session.landmark_ids if s not in self._existing)
@@ -539,7 +639,8 @@ class ExplorerState:
         return {"running": j.running, "picks": j.picks,
                 "objective": None if math.isnan(j.objective) else j.objective,
                 "seconds": (time.perf_counter() - j.started) if j.running else j.seconds,
-                "stopped_by": j.stopped_by, "error": j.error, "version": self.version}
+                "stopped_by": j.stopped_by, "error": j.error, "version": self.version,
+                "mode": j.mode}
 
     def wait_auto(self, timeout: float | None = None) -> None:
         """Block until a running Auto has finished (tests, shutdown)."""

@@ -232,3 +232,67 @@ def test_the_page_draws_coverage_and_ambiguity_and_hover_says_why(reflector_page
     detail = settled(page, lambda: page.select_option("#layer", "uniqueness"))
     assert detail["reason"] == "layer"
     settled(page, lambda: page.select_option("#layer", "reflectors"))
+
+
+def test_suggest_in_the_reflector_layer_is_the_coverage_greedy_pick(reflector_explorer):
+    """Suggest by coverage gives ``place --objective coverage``'s next pick (the candidate
+    seen by most places below K, ties by the laser's uniqueness gain) step by step; Auto runs
+    that greedy until every coverable place is covered."""
+    from lmplace.placement.coverage import place_coverage
+
+    st = reflector_explorer
+    layer = st.reflector_layer
+    _, placed, _ = place_coverage(st.problem.map, layer.sensor, min_visible=layer.min_visible,
+                                  n_theta=st.problem.uniqueness.states.n_theta,
+                                  allowed_site_ids=st.problem.candidates.ids, max_count=3,
+                                  tie_sensor=small_sensor())
+    assert len(placed.landmark_ids) == 3
+    for pick in placed.landmark_ids:
+        doc = st.suggest(objective="coverage")
+        assert doc["objective"] == "coverage" and doc["candidates"][0]["site"] == pick
+        gains = [c["gain"] for c in doc["candidates"]]
+        assert gains[0] == max(gains) and gains[1:] == sorted(gains[1:], reverse=True)
+        st.add(pick)
+    # from a layout whose reflectors hide each other from afar (two 0.5 m apart), the step is
+    # place's repair step: the greedy on the layout as installed sees it
+    from lmplace.placement.coverage import _uniqueness_tie_break, coverage_greedy
+    from lmplace.uniqueness import build_problem
+    from lmplace.uniqueness.coverage import LandmarkVisibility, landmark_visibility
+
+    chosen = (*st.existing_ids, *st.layout)
+    cand = layer.coverage_candidates(st.problem.candidates.ids)
+    vis = landmark_visibility(layer.problem, np.union1d(cand, chosen), resolve=False)
+    lay = landmark_visibility(layer.problem, chosen)
+    merged = LandmarkVisibility(vis.site_ids, vis.landmark_xy, vis.place_xy, vis.reason.copy(),
+                                vis.state_place, vis.per_state)
+    merged.reason[:, vis.columns(chosen)] = lay.reason[:, lay.columns(chosen)]
+    tie = _uniqueness_tie_break(build_problem(st.problem.map, small_sensor(),
+                                              n_theta=st.problem.uniqueness.states.n_theta),
+                                "fast", None)
+    step = coverage_greedy(merged, min_visible=layer.min_visible, existing_ids=chosen,
+                           candidate_ids=cand, max_count=1, tie_break=tie)
+    assert st.suggest(objective="coverage")["candidates"][0]["site"] == step.landmark_ids[0]
+    assert st.suggest()["objective"] == "coverage"  # the layer's default
+    assert st.suggest(objective="uniqueness")["objective"] == st.problem.objective.name
+    # the gain is the places below K that see the candidate (a loop over the places)
+    report, _ = layer.evaluate((*st.existing_ids, *st.layout))
+    top = st.suggest(objective="coverage")["candidates"][0]
+    sees = layer.sensor.landmark_visibility(
+        layer.problem.map, np.column_stack([layer.place_xy, np.zeros(len(layer.place_xy))]),
+        layer.sensor.reflectors(layer.problem.map, np.array([top["site"]]))).reason[:, 0] == 0
+    assert top["gain"] == sum(  # every place is coverable here (Auto covers all, below)
+        1 for p in range(len(sees)) if sees[p] and report.counts[p] < layer.min_visible)
+    status = st.start_auto(objective="coverage")
+    assert status["mode"] == "coverage"
+    st.wait_auto()
+    job = st.auto_status()
+    assert job["stopped_by"] == "rule" and job["picks"] >= 1 and job["objective"] == 1.0, job
+    assert st.suggest(objective="coverage")["candidates"] == []  # nothing more to cover
+    snap = st.snapshot()["reflector"]
+    assert snap["n_uncovered"] == len(layer.place_xy) - snap["n_covered"]
+    report, _ = layer.evaluate((*st.existing_ids, *st.layout))
+    assert [w["why"] for w in snap["worst"]] == [report.why(p) for p in report.worst(5)]
+    from lmplace.errors import InputError
+
+    with pytest.raises(InputError, match="objective"):
+        st.suggest(objective="best")

@@ -27,6 +27,7 @@ def problem():
 
 
 def _place(problem, name, **options):
+    options.setdefault("swap_rounds", 0)  # the greedy alone (swaps: tests/study)
     return get_registry().create("placer", name, coverage_sensor="reflector",
                                  tie_break="site", **options).place(problem, None)
 
@@ -66,6 +67,25 @@ def test_bad_rule_options_are_refused():
         get_registry().create("placer", "coverage", min_visible=0)
     with pytest.raises(InputError, match="tie_break"):
         get_registry().create("placer", "coverage-uniqueness", tie_break="best")
+    for bad in ({"swap_rounds": -1}, {"swap_rounds": 1.5}, {"swap_shortlist": 0},
+                {"swap_rounds": 0, "swap_shortlist": 8}):
+        with pytest.raises(InputError, match=next(iter(bad)) if len(bad) == 1 else
+                           "swap_shortlist"):
+            get_registry().create("placer", "coverage", **bad)
+
+
+def test_swaps_need_the_problem_sensor_to_be_a_likelihood_field():
+    from lmplace.errors import InputError
+    from lmplace.maps.grid import OccupancyGridMap
+    from lmplace.placement.coverage_placers import swap_rounds_for
+
+    reg = get_registry()
+    m = OccupancyGridMap(make_tiny_grid(), 0.5)
+    own = build_placement_problem(m, reg.create("sensor", "reflector"),
+                                  objective=reg.create("objective", "avg"), engine="landmark")
+    assert swap_rounds_for(own, None) == 0  # nothing for swaps to raise: off by default
+    with pytest.raises(InputError, match="swap_rounds"):
+        reg.create("placer", "coverage", min_visible=2, swap_rounds=1).place(own, None)
 
 
 def test_place_cli_with_the_coverage_uniqueness_placer(tmp_path):

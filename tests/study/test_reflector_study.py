@@ -55,6 +55,7 @@ def reflector_spec(tmp_path, tiny_map):
         coverage_sensor_options = {{max_range_m = 10.0}}
         tie_break = "site"
         min_visible = 2
+        swap_rounds = 0  # with swaps its gradient rule adds none here: the coverage layout
 
         [placement.options.coverage]
         coverage_sensor = "reflector"
@@ -92,6 +93,8 @@ def test_tiny_reflector_study_end_to_end(reflector_spec, tmp_path):
     assert {r["count"] for r in layouts.values()} == {count}
     assert len(layouts["coverage-uniqueness"]["site_ids"]) == count
     assert run.n_trials == 3 * 3 and run.n_run == 9
+    saved = json.loads((out / "layouts" / "rooms" / f"coverage-{count}.json").read_text())
+    assert saved["info"]["swap_rounds"] >= 1  # the coverage placer swapped (its default)
     with (out / "results.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 9 * 4 and set(FIX_COLUMNS) <= set(rows[0])
@@ -121,6 +124,50 @@ def test_tiny_reflector_study_end_to_end(reflector_spec, tmp_path):
                for r in summary)
     again = run_study(spec, out)  # resume: nothing is run twice
     assert again.n_run == 0
+
+
+def test_reflector_study_placers_swap_as_the_place_cli_does(tmp_path):
+    """The study's coverage placers end with the swaps of ``place --objective coverage``: with
+    the same flags on a tiny map the same layout (and the swaps change it)."""
+    import yaml
+
+    from lmplace.cli import main
+    from lmplace.maps import load_map
+    from lmplace.maps.ros import write_ros_map
+    from lmplace.placement import build_placement_problem
+    from lmplace.registry import get_registry
+    from lmplace.testing import make_tiny_grid
+
+    path = write_ros_map(make_tiny_grid(), tmp_path / "map.yaml")
+    out = tmp_path / "out"
+    code = main(["place", str(path), "--sensor", "reflector", "--objective", "coverage",
+                 "--min-visible", "2", "--tie-sensor", "likelihood-field", "--swap-rounds", "2",
+                 "--swap-shortlist", "6", "--out", str(out)])
+    assert code in (0, None)
+    doc = yaml.safe_load((out / "landmarks.yaml").read_text())
+    cli_ids = tuple(int(r["id"]) for r in doc["landmarks"])
+    assert doc["swaps"] >= 1
+    reg = get_registry()
+    m = load_map(str(path), working_resolution_m=0.5)
+    problem = build_placement_problem(m, reg.create("sensor", "likelihood-field"),
+                                      objective=reg.create("objective", "avg"))
+
+    def place(name, **options):
+        return reg.create("placer", name, coverage_sensor="reflector", min_visible=2,
+                          **options).place(problem, None)
+
+    swapped = place("coverage", swap_rounds=2, swap_shortlist=6)
+    assert swapped.landmark_ids == cli_ids
+    assert swapped.info["swaps"] == doc["swaps"] and swapped.info["swap_stop"] == doc["swap_stop"]
+    assert swapped.info["uniqueness_after_swaps"] == pytest.approx(
+        doc["uniqueness_after_swaps"], abs=1e-6)
+    assert place("coverage", swap_rounds=0).landmark_ids != cli_ids  # the swaps did something
+    from lmplace.placement.coverage_swap import SWAP_ROUNDS
+
+    assert place("coverage").info["swap_rounds"] <= SWAP_ROUNDS  # on by default here
+    # coverage-uniqueness starts from the same swapped layout
+    both = place("coverage-uniqueness", swap_rounds=2, swap_shortlist=6, epsilon=0.05)
+    assert both.landmark_ids[:len(cli_ids)] == cli_ids
 
 
 def _observe(xy, pose):

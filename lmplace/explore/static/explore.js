@@ -339,6 +339,7 @@ function applyState(doc) {
     $("covered").dataset.value = String(r.covered_share);
     $("ambiguous").textContent = String(r.n_ambiguous);
     $("ambiguous").dataset.value = String(r.n_ambiguous);
+    renderWorst(r);
   }
   $("undo").disabled = !doc.can_undo || app.auto;
   $("redo").disabled = !doc.can_redo || app.auto;
@@ -544,13 +545,27 @@ function onClick(ev) {
   });
 }
 
+function renderWorst(r) { // the reflector layer's worst places and why they fail, as place prints them
+  const ol = $("refl-worst");
+  ol.innerHTML = "";
+  $("refl-uncovered").textContent = String(r.n_uncovered);
+  for (const w of r.worst) {
+    const li = document.createElement("li");
+    li.textContent = w.why;
+    li.dataset.cell = String(w.cell);
+    ol.appendChild(li);
+  }
+}
+
 function renderSuggestions() {
   const ol = $("suggestions");
   ol.innerHTML = "";
   for (const s of app.suggestions) {
     const li = document.createElement("li");
-    li.textContent = `site ${s.site} (${s.x.toFixed(2)}, ${s.y.toFixed(2)}): ` +
-      `gain ${s.gain >= 0 ? "+" : ""}${s.gain.toFixed(5)}`;
+    li.textContent = `site ${s.site} (${s.x.toFixed(2)}, ${s.y.toFixed(2)}): ` + (s.reach !== undefined
+      ? `seen by ${s.gain} places below ${app.map.reflector.min_visible}, brings ${s.reach} to it` +
+        (s.value !== null ? ` (tie: objective ${fmt(s.value, 5)})` : "")
+      : `gain ${s.gain >= 0 ? "+" : ""}${s.gain.toFixed(5)}`);
     li.dataset.site = String(s.site);
     li.onclick = () => enqueue("suggestion", async () => applyState(await api("POST", "/api/landmarks", { site: s.site })));
     ol.appendChild(li);
@@ -581,12 +596,18 @@ async function select(site) {
   redraw();
 }
 
+// in the reflector layer Suggest and Auto go by the coverage rule, in the U_n layer by uniqueness
+function objectiveOfLayer() { return app.layer === "reflectors" ? "coverage" : "uniqueness"; }
+
 async function suggest() {
   $("progress").textContent = "evaluating every candidate…";
-  const doc = await api("POST", "/api/suggest");
+  const doc = await api("POST", "/api/suggest", { objective: objectiveOfLayer() });
   const cellOf = new Map(app.map.candidates.map((s, k) => [s, app.map.candidate_cells[k]]));
   app.suggestions = doc.candidates.map((c) => ({ ...c, cell: cellOf.get(c.site) }));
-  $("progress").textContent = `suggestions in ${(1000 * doc.seconds).toFixed(0)} ms`;
+  $("progress").textContent = `suggestions in ${(1000 * doc.seconds).toFixed(0)} ms` +
+    (doc.objective === "coverage" ? ` (coverage: ${doc.candidates.length ? "most places below " +
+      doc.min_visible + " first" : "no reflector covers more places"})` : "");
+  $("suggestions").dataset.objective = doc.objective;
   renderSuggestions();
   redraw();
 }
@@ -602,7 +623,7 @@ async function pollAuto() { // Auto's picks drawn as they come; resolves when Au
   for (;;) {
     const job = await api("GET", "/api/auto");
     $("progress").textContent = job.running
-      ? `Auto: ${job.picks} picks, objective ${fmt(job.objective)} (${job.seconds.toFixed(1)} s)`
+      ? `Auto: ${job.picks} picks, ${job.mode === "coverage" ? "covered share" : "objective"} ${fmt(job.objective)} (${job.seconds.toFixed(1)} s)`
       : `Auto ${job.stopped_by === "rule" ? "stopped by the rule" : job.stopped_by === "user" ? "stopped" : "failed"}` +
         ` after ${job.picks} picks (${job.seconds.toFixed(1)} s)` + (job.error ? `: ${job.error}` : "");
     if (!job.running) break;
@@ -614,7 +635,7 @@ async function pollAuto() { // Auto's picks drawn as they come; resolves when Au
 }
 
 async function auto() {
-  await api("POST", "/api/auto");
+  await api("POST", "/api/auto", { objective: objectiveOfLayer() });
   setAuto(true);
   await pollAuto();
 }
