@@ -126,23 +126,24 @@ class ReflectorLayer:
 
         The places still short of ``min_visible`` (with the separation test among the
         layout's own reflectors, as the report counts them) that some layout of the candidates
-        could cover are the demand; a candidate's gain is how many of them see it, and
-        ``reach`` how many of those it brings to ``min_visible`` (those one short). The same
-        gains as :func:`~lmplace.placement.coverage.coverage_greedy` on the repair round's
-        visibility (docs/reflectors.md, "Coverage greedy").
+        could cover are the demand; a candidate's gain is the weight of those that see it
+        (a place weighs its states, as in ``place`` without ``--traffic``), ``places`` their
+        number and ``reach`` how many of them it brings to ``min_visible`` (those one short).
+        The same gains as :func:`~lmplace.placement.coverage.coverage_greedy` on the repair
+        round's visibility (docs/reflectors.md, "Coverage greedy").
 
         Returns
         -------
-        ids, gains, reach : ndarray
-            Free candidates (``candidate_ids`` not in the layout, sorted), their gains (place
-            weights: 1 each) and reach.
+        ids, gains, places, reach : ndarray
+            Free candidates (``candidate_ids`` not in the layout, sorted), their gains, places
+            and reach.
         """
         report, _ = self.evaluate_coverage(landmark_ids)
         layout = {int(s) for s in landmark_ids}
         ids = np.asarray(sorted(int(s) for s in candidate_ids if int(s) not in layout),
                          dtype=np.int64)
         if not len(ids):
-            return ids, np.zeros(0), np.zeros(0, np.int64)
+            return ids, np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64)
         vis = self._candidate_visibility(np.asarray(sorted(int(s) for s in candidate_ids),
                                                     dtype=np.int64))
         seen = vis.visible[:, vis.columns(ids)]
@@ -150,8 +151,10 @@ class ReflectorLayer:
         coverable = report.counts + seen.sum(1) >= self.min_visible
         short = ~report.covered & coverable & (report.counts < self.min_visible)
         gains = (w * short) @ seen
+        places = short.astype(np.int64) @ seen
         reach = (short & (report.counts == self.min_visible - 1)).astype(np.int64) @ seen
-        return ids, np.asarray(gains, dtype=np.float64), np.asarray(reach, dtype=np.int64)
+        return (ids, np.asarray(gains, dtype=np.float64), np.asarray(places, dtype=np.int64),
+                np.asarray(reach, dtype=np.int64))
 
     def evaluate_coverage(self, landmark_ids):
         """``(CoverageReport, None)`` of a layout without the landmark engine (what Suggest

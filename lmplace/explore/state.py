@@ -472,7 +472,7 @@ class ExplorerState:
         p = self.problem
         layer = self.reflector_layer
         layout = (*self._existing, *self._layout)
-        ids, gains, reach = layer.coverage_gains(layout, self._coverage_candidates())
+        ids, gains, places, reach = layer.coverage_gains(layout, self._coverage_candidates())
         current = float(layer.evaluate_coverage(layout)[0].share)
         if not len(ids) or not gains.max() > _TIE:
             return [], current
@@ -492,7 +492,7 @@ class ExplorerState:
         order = np.concatenate([[j], order[order != j]])[:count]
         xy = self._site_xy(ids[order])
         return [{"site": int(ids[j]), "x": float(xy[k, 0]), "y": float(xy[k, 1]),
-                 "gain": float(gains[j]), "reach": int(reach[j]),
+                 "gain": float(gains[j]), "places": int(places[j]), "reach": int(reach[j]),
                  "value": values.get(int(ids[j]))} for k, j in enumerate(order)], current
 
     def suggest(self, count: int = SUGGESTIONS, objective: str | None = None
@@ -503,8 +503,9 @@ class ExplorerState:
         (:meth:`~lmplace.uniqueness.result.Session.candidate_values`); ties go to the lowest
         id, so the first suggestion is the pick of Algorithm 1. With ``objective="coverage"``
         (the default with a reflector layer) the step is the coverage greedy's instead
-        (:meth:`_coverage_step`): ``gain`` is the number of places below ``K`` that see the
-        candidate, ``reach`` those it brings to ``K``, ``value`` the objective after it for the
+        (:meth:`_coverage_step`): ``gain`` is the greedy's gain (the weight of the places
+        below ``K`` that see the candidate, a place weighing its states), ``places`` their
+        number, ``reach`` those it brings to ``K``, ``value`` the objective after it for the
         tied ones (None otherwise), ``current`` the covered share.
         """
         p = self.problem

@@ -280,8 +280,10 @@ def test_suggest_in_the_reflector_layer_is_the_coverage_greedy_pick(reflector_ex
     sees = layer.sensor.landmark_visibility(
         layer.problem.map, np.column_stack([layer.place_xy, np.zeros(len(layer.place_xy))]),
         layer.sensor.reflectors(layer.problem.map, np.array([top["site"]]))).reason[:, 0] == 0
-    assert top["gain"] == sum(  # every place is coverable here (Auto covers all, below)
-        1 for p in range(len(sees)) if sees[p] and report.counts[p] < layer.min_visible)
+    below = [p for p in range(len(sees)) if sees[p] and report.counts[p] < layer.min_visible]
+    assert top["places"] == len(below)  # every place is coverable here (Auto covers all)
+    states = np.bincount(layer.state_place, minlength=len(layer.place_xy))
+    assert top["gain"] == sum(states[p] for p in below)  # a place weighs its states
     status = st.start_auto(objective="coverage")
     assert status["mode"] == "coverage"
     st.wait_auto()
@@ -296,3 +298,35 @@ def test_suggest_in_the_reflector_layer_is_the_coverage_greedy_pick(reflector_ex
 
     with pytest.raises(InputError, match="objective"):
         st.suggest(objective="best")
+
+
+def test_the_page_suggests_by_coverage_in_the_reflector_layer_and_lists_the_worst(
+        reflector_page, reflector_explorer):
+    """In the reflector layer Suggest lists the coverage greedy's picks (the state's), the
+    panel the worst places with why they fail; in the U_n layer Suggest is the laser's."""
+    from test_browser import settled
+
+    page, st = reflector_page, reflector_explorer
+    assert page.input_value("#layer") == "reflectors"
+    settled(page, lambda: page.click("#suggest"))
+    items = page.locator("#suggestions li")
+    want = st.suggest(objective="coverage")["candidates"]
+    assert items.count() == len(want) == 5
+    assert [int(items.nth(k).get_attribute("data-site")) for k in range(5)] == \
+        [c["site"] for c in want]
+    assert page.get_attribute("#suggestions", "data-objective") == "coverage"
+    assert f"seen by {want[0]['places']} places below" in items.nth(0).text_content()
+    settled(page, lambda: items.nth(0).click())  # one click away
+    assert st.layout == (want[0]["site"],)
+    snap = st.snapshot()["reflector"]
+    worst = page.locator("#refl-worst li")
+    assert worst.count() == len(snap["worst"]) > 0
+    assert [worst.nth(k).text_content() for k in range(worst.count())] == \
+        [w["why"] for w in snap["worst"]]
+    assert "not seen:" in snap["worst"][0]["why"]  # the reasons: out of range, occluded, ...
+    assert page.text_content("#refl-uncovered") == str(snap["n_uncovered"])
+    settled(page, lambda: page.select_option("#layer", "uniqueness"))
+    settled(page, lambda: page.click("#suggest"))
+    best, _ = st.session.best_candidate(st.problem.objective)
+    assert int(items.nth(0).get_attribute("data-site")) == best
+    assert page.get_attribute("#suggestions", "data-objective") == st.problem.objective.name

@@ -563,7 +563,7 @@ function renderSuggestions() {
   for (const s of app.suggestions) {
     const li = document.createElement("li");
     li.textContent = `site ${s.site} (${s.x.toFixed(2)}, ${s.y.toFixed(2)}): ` + (s.reach !== undefined
-      ? `seen by ${s.gain} places below ${app.map.reflector.min_visible}, brings ${s.reach} to it` +
+      ? `seen by ${s.places} places below ${app.map.reflector.min_visible}, brings ${s.reach} to it` +
         (s.value !== null ? ` (tie: objective ${fmt(s.value, 5)})` : "")
       : `gain ${s.gain >= 0 ? "+" : ""}${s.gain.toFixed(5)}`);
     li.dataset.site = String(s.site);
