@@ -38,7 +38,7 @@ def test_check_on_a_yawed_copy_of_the_map_gives_the_same_report(tmp_path, capsys
     origin = doc["origin"][:2]
     yawed = tmp_path / "yawed" / "map.yaml"
     yawed.parent.mkdir()
-    yawed.write_text(yaml.safe_dump({**doc, "image": str((grid.parent / doc["image"])),
+    yawed.write_text(yaml.safe_dump({**doc, "image": str(grid.parent / doc["image"]),
                                      "origin": [*ORIGIN, YAW]}))
     rows = _rows(out / "landmarks.csv")
     assert rows and {"mount_x", "normal_x"} <= set(rows[0])
@@ -66,7 +66,10 @@ def test_check_on_a_yawed_copy_of_the_map_gives_the_same_report(tmp_path, capsys
     assert plain.replace(str(tmp_path / "c0"), "") == turned.replace(str(tmp_path / "c1"), "")
     a, b = _rows(tmp_path / "c0" / "coverage.csv"), _rows(tmp_path / "c1" / "coverage.csv")
     assert len(a) == len(b) > 0
-    keys = [k for k in a[0] if k not in ("x", "y")]
+    keys = [k for k in a[0] if k not in ("x", "y", "gdop")]
     assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in b]
+    # GDOP up to rounding (876.8135 against 876.8137 at a place seeing two nearly in line)
+    assert np.allclose([float(r["gdop"]) for r in a], [float(r["gdop"]) for r in b],
+                       rtol=1e-5, atol=1e-9)
     xy = np.array([_moved(float(r["x"]), float(r["y"]), origin) for r in a])
     assert np.allclose(xy, [[float(r["x"]), float(r["y"])] for r in b], atol=1e-3)
