@@ -159,7 +159,7 @@ def scan_tiles(heading: np.ndarray, ranges: np.ndarray, ok: np.ndarray, n_theta:
 def screen_offset_ids(delta, order, nvalid, lut, lo, ids):
     """Per heading of ``x~`` and row: the ids (:func:`distinct_offsets`) of the row's
     non-ambiguous cell offsets in screening order into ``ids`` ``(n_theta, M, K)`` (heading
-    first: the filter reads the rows of one heading one after the other; ``int16`` when the
+    first: the filter reads the rows of one heading one after the other; ``uint16`` when the
     ids fit), and their count ``(n_theta, M)`` (as
     :func:`~lmplace.uniqueness._kernels._screen_offsets`)."""
     m, n_theta, k_beams = delta.shape
@@ -374,7 +374,7 @@ def row_capacity(r0, mask, state_slot):
 
 @numba.njit(cache=True, parallel=True)
 def emit_rows(r0, mask, slot, tile_state, tile_head, heading, base, delta, order, nvalid,
-              pen_s, log_tau, out_t, out_v, out_e, out_row):
+              pen_s, log_tau, out_t, out_v, out_e, out_row, lo):
     """The exact screening of the pairs the filter's ``mask`` keeps, row by row (parallel over
     blocks of :data:`ROW_BLOCK` rows), written in place: row ``r0 + i`` goes to
     ``slot[i]:slot[i] + counts[i]`` of ``out_t`` (``x~`` ascending), ``out_v`` (value),
@@ -388,6 +388,12 @@ def emit_rows(r0, mask, slot, tile_state, tile_head, heading, base, delta, order
     :func:`~lmplace.uniqueness._kernels.screen_block` keeps it). The row's pairs are ordered
     by a bitmap over the states (a scan of the words between the lowest and the highest kept
     ``x~``), not by a sort.
+
+    ``lo`` is the smallest cell offset (``base[x~] + lo >= 0`` for every state, the padded
+    raster's border): the eight sums read ``pen_s`` through views starting at
+    ``base[x~] + lo`` at the unsigned indices ``offset - lo``, which needs neither a
+    negative-index test nor a register per base address per read (1.3-1.4x the sums of
+    the former ``pen_s[base + offset]``; the same reads, the same values).
     """
     n_tiles, rows = mask.shape
     m = heading.shape[0]
@@ -398,9 +404,13 @@ def emit_rows(r0, mask, slot, tile_state, tile_head, heading, base, delta, order
         value = np.empty(m)
         members = np.empty(m, np.int64)
         cs = np.empty(8, np.int64)
+        sdu = np.empty((delta.shape[1], delta.shape[2]), np.uint64)
         for i in range(blk * ROW_BLOCK, min(rows, (blk + 1) * ROW_BLOCK)):
             x = r0 + i
             sd, ns = _screen_offsets(x, delta, order, nvalid)
+            for j in range(delta.shape[1]):
+                for q in range(ns[j]):
+                    sdu[j, q] = np.uint64(sd[j, q] - lo)
             w_lo, w_hi = n_words, -1
             n_kept = 0  # the filter's survivors of the row, by heading (tiles are)
             for tile in range(n_tiles):
@@ -416,24 +426,27 @@ def emit_rows(r0, mask, slot, tile_state, tile_head, heading, base, delta, order
                 while g1 < n_kept and heading[members[g1]] == j:
                     g1 += 1
                 n = ns[j]
+                su = sdu[j]
                 # eight members at a time: eight independent sums hide the add latency (the
                 # last group repeats the heading's first member)
                 for g in range(g0, g1, 8):
                     for h in range(8):
-                        cs[h] = base[members[g + h] if g + h < g1 else members[g0]]
-                    c0, c1, c2, c3, c4, c5, c6, c7 = (cs[0], cs[1], cs[2], cs[3], cs[4],
-                                                      cs[5], cs[6], cs[7])
+                        cs[h] = base[members[g + h] if g + h < g1 else members[g0]] + lo
+                    p0, p1 = pen_s[cs[0]:], pen_s[cs[1]:]
+                    p2, p3 = pen_s[cs[2]:], pen_s[cs[3]:]
+                    p4, p5 = pen_s[cs[4]:], pen_s[cs[5]:]
+                    p6, p7 = pen_s[cs[6]:], pen_s[cs[7]:]
                     a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = 0.0
                     for q in range(n):
-                        o = sd[j, q]
-                        a0 -= pen_s[c0 + o]
-                        a1 -= pen_s[c1 + o]
-                        a2 -= pen_s[c2 + o]
-                        a3 -= pen_s[c3 + o]
-                        a4 -= pen_s[c4 + o]
-                        a5 -= pen_s[c5 + o]
-                        a6 -= pen_s[c6 + o]
-                        a7 -= pen_s[c7 + o]
+                        o = su[q]  # pen_s[base + offset] of each member
+                        a0 -= p0[o]
+                        a1 -= p1[o]
+                        a2 -= p2[o]
+                        a3 -= p3[o]
+                        a4 -= p4[o]
+                        a5 -= p5[o]
+                        a6 -= p6[o]
+                        a7 -= p7[o]
                     for h, a in ((0, a0), (1, a1), (2, a2), (3, a3), (4, a4), (5, a5), (6, a6),
                                  (7, a7)):
                         if g + h < g1 and a >= log_tau:
@@ -538,6 +551,11 @@ class SweepScreening:
         self.order, self.nvalid, self.pen_s = order, nvalid, pen_s
         self.log_tau = float(log_tau)
         self.offsets, lut, lo = distinct_offsets(delta) if offsets is None else offsets
+        #: The smallest cell offset (:func:`emit_rows` reads ``pen_s`` from ``base + lo``).
+        self.offset_lo = int(self.offsets[0])  # (sorted)
+        if len(base) and not (0 <= int(base.min()) + self.offset_lo
+                              and int(base.max()) + int(self.offsets[-1]) < len(pen_s)):
+            raise ValueError("sweep screening: cell offsets leave the padded raster")
         # past a row's count its ids are the sentinel len(offsets) (_tile_bounds)
         self.ids = np.full((n_theta, len(heading), delta.shape[2]), len(self.offsets),
                            self.id_dtype(len(self.offsets)))
@@ -629,9 +647,10 @@ class SweepScreening:
 
     @staticmethod
     def id_dtype(n_offsets: int) -> type:
-        """Integer type of the offset ids: ``int16`` when they fit (half the bytes the filter
-        reads per row), else ``int32``."""
-        return np.int16 if n_offsets < np.iinfo(np.int16).max else np.int32  # (+ sentinel)
+        """Integer type of the offset ids: ``uint16`` when they fit (half the bytes the filter
+        reads per row), else ``uint32``; unsigned, so that the filter's reads of a table row
+        by id need no negative-index test."""
+        return np.uint16 if n_offsets < np.iinfo(np.uint16).max else np.uint32  # (+ sentinel)
 
     def rows_per_call(self, m: int) -> int:
         """Rows per :meth:`screen` call (:meth:`rows_for`)."""
@@ -692,7 +711,7 @@ class SweepScreening:
             a.resize(need, refcheck=False)  # no view of them exists yet
         counts = emit_rows(r0, mask, slot, self.tile_state, self.tile_head, self.heading,
                            self.base, self.delta, self.order, self.nvalid, self.pen_s,
-                           self.log_tau, *self._out)
+                           self.log_tau, *self._out, self.offset_lo)
         del mask
         self._end = int(close_gaps(slot, counts, *self._out)) if np.any(counts != cap) \
             else need

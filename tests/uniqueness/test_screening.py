@@ -63,12 +63,15 @@ def test_sweep_equals_pairs_rotated_raster_and_eight_headings(small_sensor):
                 ENGINES["fast"](problem, screening="pairs"))
 
 
-def test_sweep_with_int32_offset_ids_equals_pairs(small_sensor, monkeypatch):
-    # maps with more than 32767 distinct cell offsets (fine grids, long beams) use int32 ids;
-    # forced here, so the office at 1 m (856 states) takes the same path as a fine grid
+@pytest.mark.parametrize("dtype", [np.uint32, np.int16])
+def test_sweep_with_wide_or_signed_offset_ids_equals_pairs(small_sensor, monkeypatch, dtype):
+    # maps with 65535 or more distinct cell offsets (fine grids, long beams) use uint32 ids;
+    # forced here, so the office at 1 m (856 states) takes the same path as a fine grid (and
+    # signed ids, as before the ids were unsigned, give the same pairs too)
     problem = build_problem(OccupancyGridMap(make_environment("office"), 1.0), small_sensor)
-    assert SweepScreening.id_dtype(40000) is np.int32
-    monkeypatch.setattr(SweepScreening, "id_dtype", staticmethod(lambda n: np.int32))
+    assert SweepScreening.id_dtype(40000) is np.uint16
+    assert SweepScreening.id_dtype(70000) is np.uint32
+    monkeypatch.setattr(SweepScreening, "id_dtype", staticmethod(lambda n: dtype))
     _same_pairs(ENGINES["fast"](problem, screening="sweep"),
                 ENGINES["fast"](problem, screening="pairs"))
 
