@@ -13,8 +13,9 @@ times it on. The
 repetitions interleave (A B, B A, A B, ...: each pair swaps which goes first, so a drift of
 the machine's load falls on both), and the report gives the median CPU seconds
 (``time.process_time``) of each side, their ratio new / old with a bootstrap 90 % interval,
-and the load average. The greedy
-picks of both sides are compared (``same result``); where the checkouts' candidate rules
+and the load average. The engine's
+kept pairs (``row_ptr``, ``x~``, their values) and ``U_n`` are compared bit for bit by a hash,
+and the greedy picks of both sides (``same result``); where the checkouts' candidate rules
 differ (the clutter rule changed after #25's baseline), ``--allow-clutter`` gives both the
 same candidates.
 
@@ -52,6 +53,8 @@ def _problem(label: str):
 
 
 def _engine_rep(problem) -> dict:
+    import numpy as np
+
     from lmplace.uniqueness import FastEngine
 
     cpu, wall = time.process_time(), time.perf_counter()
@@ -61,7 +64,12 @@ def _engine_rep(problem) -> dict:
     work = getattr(engine, "screening_work", {})
     # the screening's stages, where the checkout reports them (SweepScreening.work)
     stages = {k: work[k] for k in STAGES if k in work}
-    return {"cpu": cpu, "wall": wall, "u": float(result.average), "stages": stages}
+    # the kept pairs and their values bit for bit, and U_n (``same result`` compares these)
+    digest = hashlib.sha1()
+    for a in (engine.arrays.row_ptr, engine.arrays.tilde, engine._base.rel, result.log_un):
+        digest.update(np.ascontiguousarray(a).tobytes())
+    return {"cpu": cpu, "wall": wall, "u": f"{float(result.average)!r} {digest.hexdigest()[:16]}",
+            "stages": stages}
 
 
 def _greedy_rep(placement_problem) -> dict:
