@@ -328,13 +328,16 @@ def _tile_bounds(x0, x1, j, ids, count, low, thr, out):
 def _tile_table(tab, tile, tile_state, base, pen, offsets, empty, low, with_min):
     """``tab[o, s] = pen[base[state s of the tile] + offsets[o]]`` (``empty`` for a slot
     without a state) and, with ``with_min``, ``low[o]`` the minimum over the members (in the
-    same pass: an empty slot first reads its tile's first member, so it never lowers it)."""
-    cells = np.empty(TILE, np.int64)
+    same pass: an empty slot first reads its tile's first member, so it never lowers it).
+    The reads are at unsigned indices ``(base + offsets[0]) + (offset - offsets[0])`` (the
+    offsets are sorted; no negative-index test in the gather)."""
+    cells = np.empty(TILE, np.uint64)
+    lo = offsets[0]
     for s in range(TILE):
         t = tile_state[tile, s]
-        cells[s] = base[t] if t >= 0 else base[tile_state[tile, 0]]
+        cells[s] = np.uint64((base[t] if t >= 0 else base[tile_state[tile, 0]]) + lo)
     for o in range(offsets.shape[0]):
-        off = offsets[o]
+        off = np.uint64(offsets[o] - lo)
         if with_min:
             v = pen[cells[0] + off]
             for s in range(TILE):

@@ -382,3 +382,80 @@ def test_sweep_equals_pairs_on_random_maps(seed, rows, cols, n_theta, n_beams, m
     problem = build_problem(grid_map(cells), sensor, n_theta=n_theta)
     _same_pairs(ENGINES["fast"](problem, tau=tau, screening="sweep"),
                 ENGINES["fast"](problem, tau=tau, screening="pairs"))
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), m=st.integers(1, 70), n_theta=st.integers(1, 3),
+       k_beams=st.integers(1, 12), keep_share=st.floats(0.0, 1.0),
+       log_tau=st.sampled_from([-27.6, -8.0, -1.0]))
+def test_exact_rows_keep_every_survivor_bit_for_bit(seed, m, n_theta, k_beams, keep_share,
+                                                    log_tau):
+    # the exact stage alone (emit_rows: pen_s read through views at base + lo, unsigned
+    # offsets - lo) against the pair-by-pair sum written out in numpy: for the members a
+    # random filter mask passes, every pair whose float64 sum in beam order stays >= log tau
+    # is kept with the same value bit for bit, none else, plus the self pair; offsets of both
+    # signs, ambiguous ones, beams left out by nvalid
+    rng = np.random.default_rng(seed)
+    lo_cells, hi_cells = -40, 40
+    pen_s = rng.choice([0.0, 0.5, 2.0, 4.5, 8.0, 32.0], size=400) * rng.uniform(0.5, 1.0)
+    base = rng.integers(-lo_cells, len(pen_s) - hi_cells, size=m)
+    heading = rng.integers(0, n_theta, size=m)
+    delta = rng.integers(lo_cells, hi_cells + 1, size=(m, n_theta, k_beams))
+    delta[rng.random(delta.shape) < 0.1] = K._AMB
+    order = np.argsort(rng.random((m, n_theta, k_beams)), axis=2)
+    nvalid = rng.integers(0, k_beams + 1, size=m)
+    tile_state, tile_head = S.state_tiles(heading, base, n_theta, 1)
+    rows = m
+    mask = np.zeros((len(tile_state), rows), np.uint64)
+    for tile, members in enumerate(tile_state):
+        for s, t in enumerate(members):
+            for i in range(rows):
+                if t >= 0 and rng.random() < keep_share:
+                    mask[tile, i] |= np.uint64(1) << np.uint64(s)
+    cap = S.row_capacity(0, mask, _state_slot(tile_state, m))
+    slot = np.concatenate([[0], np.cumsum(cap)[:-1]]).astype(np.int64)
+    out = (np.zeros(cap.sum(), np.int32), np.zeros(cap.sum()), np.zeros(cap.sum()),
+           np.zeros(cap.sum(), np.int32))
+    sweep_lo = int(K.distinct_offsets(delta)[0][0])
+    counts = S.emit_rows(0, mask, slot, tile_state, tile_head, heading, base, delta, order,
+                         nvalid, pen_s, log_tau, *out, sweep_lo)
+    passed = {(i, int(t)) for tile, members in enumerate(tile_state)
+              for s, t in enumerate(members)
+              for i in range(rows) if int(mask[tile, i]) >> s & 1}
+    for x in range(m):
+        want = {}
+        for t in range(m):
+            offs = [delta[x, heading[t], order[x, heading[t], q]] for q in range(nvalid[x])]
+            offs = [d for d in offs if d != K._AMB]
+            a = 0.0
+            for d in offs:
+                a -= pen_s[base[t] + d]
+                if t == x and a < log_tau:
+                    break  # the self pair keeps its partial sum (as screen_block)
+            if ((x, t) in passed and a >= log_tau) or t == x:
+                want[t] = a
+        got_t = out[0][slot[x]:slot[x] + counts[x]]
+        got_v = out[1][slot[x]:slot[x] + counts[x]]
+        assert list(got_t) == sorted(want)
+        assert np.array_equal(got_v, np.array([want[t] for t in sorted(want)]))
+        assert np.array_equal(out[2][slot[x]:slot[x] + counts[x]], np.exp(got_v))
+        assert np.all(out[3][slot[x]:slot[x] + counts[x]] == x)
+
+
+def _state_slot(tile_state, m):
+    slot = np.empty(m, np.int64)
+    filled = tile_state.ravel() >= 0
+    slot[tile_state.ravel()[filled]] = np.flatnonzero(filled)
+    return slot
+
+
+def test_sweep_refuses_offsets_outside_the_raster():
+    # emit_rows reads pen_s from base + (smallest offset): a state whose offsets would leave
+    # the padded raster is refused (the engine's border makes this impossible)
+    heading = np.zeros(2, np.int64)
+    base = np.array([1, 5])
+    delta = np.array([[[-3, 2]], [[1, 0]]], np.int64)
+    order = np.tile(np.arange(2), (2, 1, 1))
+    with pytest.raises(ValueError, match="padded raster"):
+        SweepScreening(heading, base, delta, order, np.array([2, 2]), np.zeros(20), 1, 4,
+                       -27.6)
