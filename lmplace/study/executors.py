@@ -7,6 +7,7 @@ do not depend on the executor, the number of workers or the completion order.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import functools
 import multiprocessing
 import os
 import re
@@ -29,12 +30,18 @@ WATCHDOG_PERIOD_S = 0.5
 #: every 1 s instead of 0.1 s. An idle 2-worker cluster then costs ~2 % of a core instead of
 #: ~13 % (each worker 0.5 % instead of 3.8 %, the scheduler's process 1.1 % instead of 5 %;
 #: docs/placement.md, the campus benchmark): time-proportional CPU that a loaded machine,
-#: where a task's wall is many times its CPU, multiplies. Results do not depend on it.
+#: where a task's wall is many times its CPU, multiplies. And the workers do not get dask's
+#: ``MALLOC_TRIM_THRESHOLD_=65536`` (the nanny's pre-spawn environment): setting it turns off
+#: glibc's sliding mmap threshold, so every array over 128 KiB is mapped and unmapped afresh,
+#: each page faulted in and zeroed again (a corridor floor: 250,000 minor faults instead of
+#: 13,000, +1.0-1.4 CPU-s of 7-8; :func:`_roomy_malloc` does the same on a cluster lmplace did
+#: not start). Results do not depend on it.
 LOCAL_CLUSTER_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
     "distributed.admin.system-monitor.interval": "5s",
     "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,  # None: not set
 }
 
 
@@ -306,7 +313,75 @@ class _WithCoreShare:
             numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
         except Exception:  # noqa: BLE001, S110 - numba missing or its threading layer unavailable
             pass
-        return self.fn(item)
+        with _roomy_malloc():
+            return self.fn(item)
+
+
+#: glibc's ``mallopt`` parameters (malloc.h) and the values a plain process reaches with its
+#: sliding mmap threshold: blocks up to 32 MiB from the heap, 64 MiB kept free at its top.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_ROOMY_MMAP_THRESHOLD, _ROOMY_TRIM_THRESHOLD = 32 << 20, 64 << 20
+#: glibc's fixed mmap threshold once any threshold is set by the environment.
+_GLIBC_MMAP_THRESHOLD = 128 << 10
+_roomy_lock = threading.Lock()
+_roomy_tasks = 0
+
+
+class _roomy_malloc:  # noqa: N801 - used as a context manager, reads like contextlib's
+    """While lmplace tasks run on a dask worker whose environment fixes glibc's trim threshold
+    (``MALLOC_TRIM_THRESHOLD_``: the nanny's default pre-spawn environment), give the
+    allocator the thresholds a plain process slides to, so the tasks' arrays reuse heap
+    memory instead of a fresh mmap (a page fault and a zeroed page per 4 KiB) each time; the
+    environment's thresholds are restored, and free memory returned, when the last such task
+    of the process ends. Nothing is done elsewhere (no such variable, not glibc)."""
+
+    def __enter__(self):
+        global _roomy_tasks
+        self._libc = _glibc() if "MALLOC_TRIM_THRESHOLD_" in os.environ else None
+        if self._libc is not None:
+            with _roomy_lock:
+                _roomy_tasks += 1
+                if _roomy_tasks == 1:
+                    self._libc.mallopt(_M_MMAP_THRESHOLD, _ROOMY_MMAP_THRESHOLD)
+                    self._libc.mallopt(_M_TRIM_THRESHOLD, _ROOMY_TRIM_THRESHOLD)
+        return self
+
+    def __exit__(self, *exc):
+        global _roomy_tasks
+        if self._libc is None:
+            return
+        with _roomy_lock:
+            _roomy_tasks -= 1
+            if _roomy_tasks == 0:
+                self._libc.mallopt(_M_TRIM_THRESHOLD, _env_bytes("MALLOC_TRIM_THRESHOLD_",
+                                                                 _ROOMY_TRIM_THRESHOLD))
+                self._libc.mallopt(_M_MMAP_THRESHOLD, _env_bytes("MALLOC_MMAP_THRESHOLD_",
+                                                                 _GLIBC_MMAP_THRESHOLD))
+                self._libc.malloc_trim(0)
+
+
+def _env_bytes(name: str, default: int) -> int:
+    try:
+        return int(os.environ.get(name, default))
+    except ValueError:
+        return default
+
+
+@functools.lru_cache(maxsize=1)
+def _glibc():
+    """glibc's C library (ctypes) when this process runs on it, else None."""
+    import ctypes
+    import platform
+
+    if platform.libc_ver()[0] != "glibc":
+        return None
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
+        libc.malloc_trim.argtypes = (ctypes.c_size_t,)
+        return libc
+    except (OSError, AttributeError):
+        return None
 
 
 #: Loggers of dask and distributed (docs/reliability.md: only CRITICAL lines are shown, so
