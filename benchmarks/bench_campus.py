@@ -69,20 +69,27 @@ def _children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
+def _children_faults() -> int:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_CHILDREN).ru_minflt
+
+
 def _place(maps, out: Path, count: int, *extra: str,
-           env: dict | None = None) -> tuple[float, float]:
-    """Wall and CPU seconds (the lmplace process and the children it waited for) of one
-    ``lmplace place`` run."""
+           env: dict | None = None) -> tuple[float, float, int]:
+    """Wall and CPU seconds and minor page faults (the lmplace process and the children it
+    waited for) of one ``lmplace place`` run."""
     cmd = [sys.executable, "-m", "lmplace", "place", *map(str, maps), "--out", str(out),
            "--count", str(count), "-q", *extra]
-    c0, t0 = _children_cpu(), time.perf_counter()
+    c0, f0, t0 = _children_cpu(), _children_faults(), time.perf_counter()
     proc = subprocess.run(cmd, env={**_env(), **(env or {})}, capture_output=True, text=True,
                           check=False)
     wall, cpu = time.perf_counter() - t0, _children_cpu() - c0
+    faults = _children_faults() - f0
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd[2:5])} ... failed ({proc.returncode}):\n"
                            f"{proc.stderr[-2000:]}")
-    return wall, cpu
+    return wall, cpu, faults
 
 
 def _picks(out: Path, maps) -> dict[str, str]:
@@ -108,6 +115,24 @@ def _tree_cpu(procs) -> float:
                 t = q.cpu_times()
                 total += t.user + t.system + t.children_user + t.children_system
         except psutil.NoSuchProcess:
+            continue
+    return total
+
+
+def _tree_faults(procs) -> int:
+    """Minor page faults of ``procs`` and their descendants (theirs and their reaped
+    children's: /proc/PID/stat fields 10 and 11; alive ones)."""
+    import psutil
+
+    total = 0
+    for p in procs:
+        try:
+            root = psutil.Process(p.pid)
+            for q in [root, *root.children(recursive=True)]:
+                with open(f"/proc/{q.pid}/stat") as fh:
+                    fields = fh.read().rsplit(")", 1)[1].split()
+                total += int(fields[7]) + int(fields[8])
+        except (psutil.NoSuchProcess, OSError):
             continue
     return total
 
@@ -201,7 +226,9 @@ def run(quick: bool, floors: int | None = None, count: int | None = None,
     that starts and closes the cluster lmplace would start, no task; --address: from starting
     ``dask scheduler`` and 2 ``dask worker`` to the workers' registration, not part of the
     lmplace run's wall); ``cpu_s/floor``: CPU seconds of the run (lmplace, its dask processes)
-    per floor.
+    per floor; ``minor faults/floor``: their minor page faults per floor (a page mapped afresh
+    and zeroed: what dask's ``MALLOC_TRIM_THRESHOLD_`` multiplied before lmplace's tasks
+    undid it, docs/placement.md; a count a busy machine does not inflate).
     """
     floors = floors or (4 if quick else 10)
     count = count or (4 if quick else 12)
@@ -210,8 +237,8 @@ def run(quick: bool, floors: int | None = None, count: int | None = None,
     try:
         maps = make_floors(work / "maps", floors)
         _place(maps[:1], work / "warm", 2)  # numba's cache, before any timing
-        samples = {label: {"wall": [], "cpu": [], "startup": [], "startup_cpu": [],
-                           "load": []} for label, _, _ in RUNS}
+        samples = {label: {"wall": [], "cpu": [], "faults": [], "startup": [],
+                           "startup_cpu": [], "load": []} for label, _, _ in RUNS}
         picks: dict[str, dict[str, str]] = {}
         for rep in range(repeat):
             for k, (label, options, extra_env) in enumerate(RUNS):
@@ -227,16 +254,19 @@ def run(quick: bool, floors: int | None = None, count: int | None = None,
                     sample["startup"].append(time.perf_counter() - t0)
                     try:
                         before = _tree_cpu(cluster.procs)
+                        faults_before = _tree_faults(cluster.procs)
                         sample["startup_cpu"].append(before)
-                        wall, cpu = _place(maps, out, count, *options,
-                                           "--address", cluster.address)
+                        wall, cpu, faults = _place(maps, out, count, *options,
+                                                   "--address", cluster.address)
                         cpu += _tree_cpu(cluster.procs) - before
+                        faults += _tree_faults(cluster.procs) - faults_before
                     finally:
                         cluster.close()
                 else:
-                    wall, cpu = _place(maps, out, count, *options, env=extra_env)
+                    wall, cpu, faults = _place(maps, out, count, *options, env=extra_env)
                 sample["wall"].append(wall)
                 sample["cpu"].append(cpu)
+                sample["faults"].append(faults)
                 sample["load"].append(os.getloadavg()[0])
                 picks[f"{label} #{rep}"] = _picks(out, maps)
                 shutil.rmtree(out, ignore_errors=True)
@@ -255,6 +285,7 @@ def run(quick: bool, floors: int | None = None, count: int | None = None,
                 "throughput x serial 1-thread": serial_1 / wall,
                 "cpu_s": cpu, "cpu_s/floor": cpu / floors,
                 "cores used": cpu / wall,
+                "minor faults/floor": _median(sample["faults"]) / floors,
                 "startup_s": _median(sample["startup"]) if sample["startup"] else 0.0,
                 "startup_cpu_s": (_median(sample["startup_cpu"]) if sample["startup_cpu"]
                                   else 0.0),
@@ -266,7 +297,8 @@ def run(quick: bool, floors: int | None = None, count: int | None = None,
             "use >1 core), x serial 1-thread = the serial run with NUMBA_NUM_THREADS=1 "
             "(each dask worker's kernels get one thread on 2 cores) / this wall; cpu_s: "
             "lmplace and the dask processes it reaped (LocalCluster) or lmplace + scheduler + "
-            "workers during the run (--address); startup_s/startup_cpu_s: the dask start-up "
+            "workers during the run (--address); minor faults/floor: the same processes' "
+            "minor page faults; startup_s/startup_cpu_s: the dask start-up "
             "alone (LocalCluster: a fresh process starting and closing that cluster, "
             "included in the run's wall; --address: starting the scheduler and workers, "
             "not included)")
