@@ -14,8 +14,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 
-#: 40 arrays of 2 MiB, each freed before the next: 512 pages each when mapped afresh.
-ARRAYS, PAGES_EACH = 40, 512
+#: 40 arrays of 1 MiB, each freed before the next: 256 pages each when mapped afresh (below
+#: a 2 MiB transparent huge page, which could back a whole mapping with one fault).
+ARRAYS, PAGES_EACH = 40, 256
 
 
 def _faults_of_arrays(_item=None) -> int:
