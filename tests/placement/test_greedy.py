@@ -11,18 +11,34 @@ from lmplace.placement import GreedyPlacer, MinUniquenessPlacer, build_placement
 from lmplace.uniqueness.objectives import AverageUniqueness, MinimumUniqueness
 from lmplace.uniqueness.result import argmax_lowest_id, argmax_min_ties, min_tie_keys
 
+#: ``u_n`` of the reference engine per (map, landmark ids in pick order): the ``avg`` and ``min``
+#: cases of a map evaluate the same sets in their first round (every candidate) and in later
+#: rounds while their picks agree, so each set is evaluated once (the same values: the
+#: reference engine is deterministic).
+_REFERENCE_U_N: dict[tuple[str, tuple[int, ...]], np.ndarray] = {}
 
-def literal_algorithm_1(problem, objective, epsilon, limit):
-    """Algorithm 1 written out: evaluate every remaining candidate with the reference engine."""
+
+def literal_algorithm_1(problem, objective, epsilon, limit, cache_key=None):
+    """Algorithm 1 written out: evaluate every remaining candidate with the reference engine
+    (remembered per ``cache_key`` and landmark set when ``cache_key`` names the map)."""
     engine = problem.engine
+
+    def u_n_of(ids):
+        if cache_key is None:
+            return engine.evaluate(np.array(ids, dtype=np.int64)).u_n
+        key = (cache_key, tuple(ids))
+        if key not in _REFERENCE_U_N:
+            _REFERENCE_U_N[key] = engine.evaluate(np.array(ids, dtype=np.int64)).u_n
+        return _REFERENCE_U_N[key]
+
     chosen = list(problem.existing_ids)
-    trace = [objective(engine.evaluate(np.array(chosen, dtype=np.int64)).u_n)]
+    trace = [objective(u_n_of(chosen))]
     remaining = sorted(int(c) for c in problem.candidates.ids)
     stop = None
     picks = []
     n = len(remaining)
     while remaining and len(picks) < limit:
-        u_ns = [engine.evaluate(np.array(chosen + [c], dtype=np.int64)).u_n for c in remaining]
+        u_ns = [u_n_of(chosen + [c]) for c in remaining]
         values = [objective(u) for u in u_ns]
         # Ties (within the engines' tie tolerance) go to the lowest id; remaining is sorted.
         # min u: ties of the minimum by fewest states at it, then the mean (docs/placement.md)
@@ -40,16 +56,19 @@ def literal_algorithm_1(problem, objective, epsilon, limit):
     return picks, np.array(trace), len(picks) if stop is None else stop
 
 
+# one xdist worker runs every case, so a map's avg and min cases share their reference sets
+@pytest.mark.xdist_group("literal-algorithm-1")
 @pytest.mark.parametrize("objective", [AverageUniqueness(), MinimumUniqueness()],
                          ids=["avg", "min"])
-def test_fast_greedy_equals_literal_algorithm_1(small_map, small_sensor, objective):
+def test_fast_greedy_equals_literal_algorithm_1(small_map, small_sensor, objective, request):
     fast = build_placement_problem(small_map, small_sensor, objective=objective, engine="fast")
     ref = build_placement_problem(small_map, small_sensor, objective=objective,
                                   engine="reference")
     assert list(fast.candidates.ids) == list(ref.candidates.ids)
     limit = min(5, fast.n_candidates)
     placement = GreedyPlacer(epsilon=1.0, extend_to=limit).place(fast, None)
-    picks, trace, stop = literal_algorithm_1(ref, objective, 1.0, limit)
+    picks, trace, stop = literal_algorithm_1(ref, objective, 1.0, limit,
+                                             cache_key=request.node.callspec.params["small_map"])
     assert list(placement.landmark_ids) == picks
     np.testing.assert_allclose(placement.objective_trace, trace, rtol=1e-6, atol=1e-9)
     assert placement.stop_count == stop
