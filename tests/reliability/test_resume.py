@@ -37,13 +37,24 @@ def test_a_fifo_or_device_input_with_a_checkpoint_is_refused_not_hashed(tmp_path
     os.mkfifo(fifo)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get(
         "PYTHONPATH", "")])}
-    for flag, value in (("--existing", fifo), ("--mask-forbidden", "/dev/zero"),
-                        ("--traffic", fifo)):
-        proc = subprocess.run([sys.executable, "-m", "lmplace", "place", str(box_map), "--out",
-                               str(out), "--resume", flag, str(value), *FAST],
-                              capture_output=True, text=True, timeout=300, env=env)
-        assert proc.returncode == 2, proc.stderr
-        assert "regular file" in one_error_line(proc.stderr)
+    # one child process runs the three refused commands in turn (``lmplace.cli.main``, what
+    # ``python -m lmplace`` exits with), each followed by a marker line with its exit status:
+    # a child, so that reading a pipe or device by mistake is a timeout here, not a hang
+    argvs = [["place", str(box_map), "--out", str(out), "--resume", flag, str(value), *FAST]
+             for flag, value in (("--existing", fifo), ("--mask-forbidden", "/dev/zero"),
+                                 ("--traffic", fifo))]
+    script = ("import sys\nfrom lmplace.cli import main\n"
+              f"for argv in {argvs!r}:\n"
+              "    status = main(argv)\n"
+              "    print(f'@@ exit {status}', file=sys.stderr, flush=True)\n")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr
+    parts = re.split(r"^@@ exit (\S+)\n", proc.stderr, flags=re.M)
+    assert len(parts) == 2 * len(argvs) + 1 and not parts[-1].strip(), proc.stderr
+    for err, status in zip(parts[0:-1:2], parts[1::2], strict=True):
+        assert status == "2", proc.stderr
+        assert "regular file" in one_error_line(err)
 
 
 def test_a_place_folder_in_use_is_refused(capsys, tmp_path, box_map):
