@@ -121,8 +121,10 @@ def test_pick_status_says_where_the_placement_is():
     assert pick_status(counted) == "avg U_n 0.5000"
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def dask_address():
+    """A LocalCluster's scheduler address (function scope: one test uses it, and a module
+    fixture would put the whole file on one xdist worker)."""
     distributed = pytest.importorskip("dask.distributed")
     cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                                        host="127.0.0.1", dashboard_address=None)
