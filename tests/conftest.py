@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import resource
 import time
 from pathlib import Path
@@ -100,6 +101,72 @@ def pytest_runtest_logreport(report):
         cpu = sum(v for k, v in report.user_properties if k == CPU_KEY)
         if cpu:
             _CPU_BY_TEST[report.nodeid] = cpu
+
+
+# Numba's kernels are compiled on first use and kept in __pycache__ (cache=True). In a fresh
+# clone's parallel run both xdist workers would compile the same kernels at the same time (each
+# starts on the same areas): about 130 CPU s each, the same wall seconds twice over. So before its
+# tests each of two workers compiles one share on the tiny fixtures of lmplace.testing (the
+# argument types the suite's common paths use) and later loads the other's from the cache:
+# gw0 the fast engine's build, then the greedy's sessions; gw1 the filter step and, once gw0 has
+# built the tiny problem (a file in the run's base temporary folder: an event, not a delay),
+# the reflector's and the min-u greedy's; then both the rest of the engine's contract check.
+# With a warm cache a share costs imports and cache loads (about 2 CPU s).
+# LMPLACE_TEST_WARMUP=0 turns it off; -n 0 and other worker counts skip it.
+WARMUP_TIMEOUT_S = 900  # a hang guard only: gw1 goes on with its tests if gw0 never builds
+
+
+def _warmup_share(index: int, built: Path) -> None:
+    import numpy as np
+
+    from lmplace import testing
+    from lmplace.maps.grid import OccupancyGridMap
+    from lmplace.registry import get_registry
+
+    def check(check_id: str) -> None:
+        kind, name = check_id.split(":")
+        (plugin_check,) = testing.plugin_checks((kind,), names=(name,))
+        plugin_check()
+
+    if index == 0:
+        testing._tiny()  # the fast engine's build (screening) kernels
+        built.touch()
+        check("placer:greedy")  # candidate values, bounds and commits
+        check("engine:fast")
+        return
+    # gw1: nothing here builds a problem of the fast engine before gw0 has
+    registry = get_registry()
+    tiny_map = OccupancyGridMap(testing.make_tiny_grid(), 0.5)
+    sensor = registry.create("sensor", "likelihood-field", fov_deg=180.0, n_beams=19,
+                             max_range_m=6.0)
+    localizer = registry.create("localizer", "mcl", tiny_map, sensor, np.zeros(0, np.int64))
+    testing.check_localizer(localizer, tiny_map, sensor)
+    deadline = time.monotonic() + WARMUP_TIMEOUT_S
+    while not built.exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    # the reflector's check builds with the fast engine's screening too: after gw0 has
+    testing.check_sensor_model(registry.create("sensor", "reflector"), tiny_map)
+    check("placer:min-u")  # the min-u keys
+    check("engine:fast")  # removals and the rest of the sessions, whichever worker is first
+
+
+def pytest_sessionstart(session):
+    workerinput = getattr(session.config, "workerinput", None)
+    if (workerinput is None or int(workerinput.get("workercount", 0)) != 2
+            or os.environ.get("LMPLACE_TEST_WARMUP", "1") == "0"):
+        return
+    basetemp = session.config.option.basetemp
+    if not basetemp:
+        return
+    folder = Path(basetemp).parent  # the controller's base folder, one per run
+    index = int(str(workerinput["workerid"]).removeprefix("gw"))
+    try:
+        _warmup_share(index, folder / "numba-warmup-built")
+    except (Exception, pytest.skip.Exception):
+        pass  # only a warm-up: the tests of what failed here report it
+    finally:
+        if index == 0:
+            (folder / "numba-warmup-built").touch()
 
 
 _CPU_BY_TEST: dict[str, float] = {}
