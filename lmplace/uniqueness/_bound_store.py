@@ -14,11 +14,13 @@ again, while they are still valid:
   (``row_ub``; valid while no commit hits the row);
 * a *record* per candidate of every row its last richer evaluation (the outside part of
   ``ub2``, or the exact value) changed: the new ``log U_n`` of the rows hitting the candidate,
-  the rise of the row sum of the others (valid while no commit hits the row and none is
-  within ``2 d_max`` of the candidate).
+  the rise of the row sum of the others and their row sum then (valid while no commit hits
+  the row; a row a commit within ``2 d_max`` of the candidate changed is bounded through its
+  recorded sum with the candidate instead of its rise).
 
 The clock is the number of commits of the session: ``row_hit_step[x]`` is the last commit
-whose landmark row ``x`` hits, ``near[c]`` the last one within ``2 d_max`` of candidate ``c``,
+whose landmark row ``x`` hits, ``row_changed_step[x]`` the last one that changed its pairs,
+``near[c]`` the last one within ``2 d_max`` of candidate ``c``,
 and each kept value carries the commit count when it was computed.
 """
 
@@ -60,15 +62,18 @@ class BoundStore:
         self.ub_step = np.full(n_candidates, -1, np.int64)
         self.near = np.zeros(n_candidates, np.int64)
         self.row_hit_step = np.zeros(n_states, np.int64)
+        self.row_changed_step = np.zeros(n_states, np.int64)
         self.rec_start = np.zeros(n_candidates, np.int64)
         self.rec_len = np.full(n_candidates, -1, np.int64)
         self.rec_step = np.full(n_candidates, -1, np.int64)
         self.rec_rows = np.zeros(1 << 16, np.int32)
         self.rec_vals = np.zeros(1 << 16)
+        self.rec_base = np.zeros(1 << 16)
         self.used = 0
         cap = _slot_capacity(n_states)
         self._slot_rows = np.zeros((slots, cap), np.int32)
         self._slot_vals = np.zeros((slots, cap))
+        self._slot_base = np.zeros((slots, cap))
 
     @staticmethod
     def estimate_bytes(n_entries: int, n_candidates: int, n_states: int, slots: int) -> int:
@@ -76,15 +81,16 @@ class BoundStore:
         slots' record buffers (records themselves stay small: a few hundred rows per
         candidate once the negligible ones are left out)."""
         cap = _slot_capacity(n_states)
-        return 8 * n_entries + 8 * (5 * n_candidates + n_states) + 12 * (slots * cap + (1 << 16))
+        return (8 * n_entries + 8 * (5 * n_candidates + 2 * n_states)
+                + 20 * (slots * cap + (1 << 16)))
 
     @property
     def nbytes(self) -> int:
         """Bytes held (for the memory estimate)."""
         return sum(a.nbytes for a in (
-            self.row_ub, self.ub_step, self.near, self.row_hit_step,
-            self.rec_start, self.rec_len,
-            self.rec_step, self.rec_rows, self.rec_vals, self._slot_rows, self._slot_vals))
+            self.row_ub, self.ub_step, self.near, self.row_hit_step, self.row_changed_step,
+            self.rec_start, self.rec_len, self.rec_step, self.rec_rows, self.rec_vals,
+            self.rec_base, self._slot_rows, self._slot_vals, self._slot_base))
 
     def chunk(self) -> int:
         """Candidates per candidate-kernel call that records rows (a candidate whose rows find
@@ -95,14 +101,15 @@ class BoundStore:
         """The ``cache`` argument of :func:`~lmplace.uniqueness._kernels.candidate_bounds`
         for candidate indices ``take``."""
         return KeptBounds(self.row_ub, self.ub_step[take], self.near[take], self.row_hit_step,
-                self.rec_rows, self.rec_vals, self.rec_start[take], self.rec_len[take],
-                self.rec_step[take])
+                          self.rec_rows, self.rec_vals, self.rec_start[take],
+                          self.rec_len[take], self.rec_step[take], self.rec_base,
+                          self.row_changed_step)
 
     def level_one(self) -> RowRecords:
         """The ``store`` argument of :func:`~lmplace.uniqueness._kernels.candidate_values`
         that writes ``ub1`` values (:meth:`computed_level_one` afterwards)."""
         return RowRecords(self.row_ub, self._slot_rows[:1, :0], self._slot_vals[:1, :0],
-                          np.zeros((0, 2), np.int64))
+                          np.zeros((0, 2), np.int64), self._slot_base[:1, :0])
 
     def computed_level_one(self, take: np.ndarray, commits: int) -> None:
         """The ``ub1`` values of candidate indices ``take`` were written after ``commits``."""
@@ -112,11 +119,12 @@ class BoundStore:
         """The ``store`` argument that records the rows of ``n`` candidates (at most
         :meth:`chunk`; :meth:`keep` afterwards)."""
         return RowRecords(np.zeros(0), self._slot_rows, self._slot_vals,
-                          np.full((n, 2), -1, np.int64))
+                          np.full((n, 2), -1, np.int64), self._slot_base)
 
     def keep(self, take: np.ndarray, store: RowRecords, commits: int) -> None:
         """Keep the records a :meth:`recording` call made for candidate indices ``take``."""
         slot_rows, slot_vals, pos = store.rec_rows, store.rec_vals, store.rec_pos
+        slot_base = store.rec_base
         slots = len(slot_rows)
         ok = pos[:, 1] >= 0
         slot = np.arange(len(take)) % slots
@@ -128,6 +136,7 @@ class BoundStore:
             offset[s] = self.used
             self.rec_rows[self.used:self.used + ends[s]] = slot_rows[s, :ends[s]]
             self.rec_vals[self.used:self.used + ends[s]] = slot_vals[s, :ends[s]]
+            self.rec_base[self.used:self.used + ends[s]] = slot_base[s, :ends[s]]
             self.used += int(ends[s])
         self.rec_start[take[ok]] = offset[slot[ok]] + pos[ok, 0]
         self.rec_len[take] = np.where(ok, pos[:, 1], -1)
@@ -141,17 +150,24 @@ class BoundStore:
         live = np.flatnonzero(self.rec_len > 0)
         total = int(self.rec_len[live].sum())
         size = max(len(self.rec_rows), 3 * (total + n))
-        rows, vals = np.zeros(size, np.int32), np.zeros(size)
+        rows, vals, base = np.zeros(size, np.int32), np.zeros(size), np.zeros(size)
         if len(live):
             starts, lens = self.rec_start[live], self.rec_len[live]
             new_starts = np.cumsum(lens) - lens
             src = np.repeat(starts - new_starts, lens) + np.arange(total)
             rows[:total], vals[:total] = self.rec_rows[src], self.rec_vals[src]
+            base[:total] = self.rec_base[src]
             self.rec_start[live] = new_starts
-        self.rec_rows, self.rec_vals, self.used = rows, vals, total
+        self.rec_rows, self.rec_vals, self.rec_base, self.used = rows, vals, base, total
 
-    def committed(self, hit_rows: np.ndarray, near: np.ndarray, commits: int) -> None:
+    def committed(self, hit_rows: np.ndarray, near: np.ndarray, commits: int,
+                  changed_rows: np.ndarray | None = None) -> None:
         """Commit number ``commits``: ``hit_rows`` hit its landmark, ``near`` are the
-        candidates within ``2 d_max`` of it."""
+        candidates within ``2 d_max`` of it, ``changed_rows`` the rows whose pairs it changed
+        (default: every row)."""
         self.row_hit_step[hit_rows] = commits
+        if changed_rows is None:
+            self.row_changed_step[:] = commits
+        else:
+            self.row_changed_step[changed_rows] = commits
         self.near[near] = commits

@@ -190,6 +190,9 @@ class RowRecords(NamedTuple):
     rec_rows: np.ndarray
     rec_vals: np.ndarray
     rec_pos: np.ndarray
+    #: ``(slots, capacity)`` like ``rec_vals``: the row sum ``S`` when a row outside the
+    #: site's hit rows was recorded (:func:`candidate_bounds` reads ``S + D`` then)
+    rec_base: np.ndarray
 
 
 class KeptBounds(NamedTuple):
@@ -205,6 +208,10 @@ class KeptBounds(NamedTuple):
     rec_start: np.ndarray
     rec_len: np.ndarray
     rec_step: np.ndarray
+    #: per recorded row: its row sum ``S`` when recorded (rows outside the hit rows)
+    rec_base: np.ndarray
+    #: per row: the last commit that changed any of its pairs (hit it, or raised its pairs)
+    row_changed_step: np.ndarray
 
 
 class Scratch(NamedTuple):
@@ -225,11 +232,12 @@ class Scratch(NamedTuple):
 NO_LIVE = LivePairs(np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0))
 #: The ``store`` argument of :func:`candidate_values` that keeps no per-row values.
 NO_STORE = RowRecords(np.zeros(0), np.zeros((1, 0), np.int32), np.zeros((1, 0)),
-                      np.zeros((0, 2), np.int64))
+                      np.zeros((0, 2), np.int64), np.zeros((1, 0)))
 #: The ``cache`` argument of :func:`candidate_bounds` without kept per-row values (``ub0``).
 NO_CACHE = KeptBounds(np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64),
                       np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0),
-                      np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
+                      np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64),
+                      np.zeros(0), np.zeros(0, np.int64))
 
 @numba.njit(cache=True, parallel=True)
 def cell_offsets(ranges, ucos, usin, cos_yaw, sin_yaw, resolution, cols_p):
@@ -716,8 +724,16 @@ def _outside_change(x, d, dyn):
     return math.exp(log_un[x]) * d / (S[x] + d)
 
 
+@numba.njit(cache=True, inline="always")
+def _outside_change_from(x, s_new, dyn):
+    """How much a row outside ``H`` loses, ``U_n (1 - S / S')``, when its row sum with the
+    candidate is at least ``s_new = S'`` (none when ``S' <= S``)."""
+    S, log_un = dyn.S, dyn.log_un
+    return math.exp(log_un[x]) * (s_new - S[x]) / s_new
+
+
 @numba.njit(cache=True)
-def _drop_negligible(dyn, rec_r, rec_v, n, n_hit, total):
+def _drop_negligible(dyn, rec_r, rec_v, rec_b, n, n_hit, total):
     """Compact a record of :func:`_candidate_one` in place: keep its first ``n_hit`` rows (the
     rows hitting the site), and of the others only those whose change
     (:func:`_outside_change`) is at least :data:`NEGLIGIBLE_SHARE` of their ``total`` (any
@@ -728,13 +744,14 @@ def _drop_negligible(dyn, rec_r, rec_v, n, n_hit, total):
         if _outside_change(rec_r[j], rec_v[j], dyn) >= NEGLIGIBLE_SHARE * total:
             rec_r[kept] = rec_r[j]
             rec_v[kept] = rec_v[j]
+            rec_b[kept] = rec_b[j]
             kept += 1
     return kept
 
 
 @numba.njit(cache=True)
 def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode, live, row_ub,
-                   rec_r, rec_v, acc, mark, fac, rds, rmark, hit, keys, i):
+                   rec_r, rec_v, rec_b, acc, mark, fac, rds, rmark, hit, keys, i):
     """Objective change of a landmark at padded cell ``site``.
 
     ``mode_min = False``: ``sum_x w_x (U_n'(x) - U_n(x))`` over the rows it changes (add it to
@@ -794,6 +811,7 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
                 n_hit += 1
             else:
                 rec_v[j] = rds[x]
+                rec_b[j] = dyn.S[x]
                 outside_total += _outside_change(x, rds[x], dyn)
         if mode_min:
             if weights[x] > 0:
@@ -805,7 +823,7 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
         if with_keys or store:
             rds[x] = v  # scratch: no longer needed for this row
     if n_rec > 0:
-        n_rec = _drop_negligible(dyn, rec_r, rec_v, n_rec, n_hit, outside_total)
+        n_rec = _drop_negligible(dyn, rec_r, rec_v, rec_b, n_rec, n_hit, outside_total)
     if store:
         for q in range(inv_ptr[site], inv_ptr[site + 1]):
             row_ub[q] = rds[inv_row[q]] if rmark[inv_row[q]] else np.inf
@@ -845,7 +863,7 @@ def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, bm
     one row and no capacity: none), candidate ``i``'s at ``rec_pos[i] = (start, count)``
     (count -1: the slot had no room)."""
     row_ub, rec_pos = store.row_ub, store.rec_pos
-    rec_rows, rec_vals = store.rec_rows, store.rec_vals
+    rec_rows, rec_vals, rec_base = store.rec_rows, store.rec_vals, store.rec_base
     n = sites.shape[0]
     slots = acc.shape[0]
     out = np.empty(n)
@@ -856,8 +874,8 @@ def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, bm
         for i in range(s, n, slots):
             out[i], n_rec = _candidate_one(
                 sites[i], st, par, geo, dyn, weights, mode_min, order_rows, bmode, live, row_ub,
-                rec_rows[r, off:], rec_vals[r, off:], acc[s], mark[s], fac[s], rds[s],
-                rmark[s], hit[s], keys, i)
+                rec_rows[r, off:], rec_vals[r, off:], rec_base[r, off:], acc[s], mark[s],
+                fac[s], rds[s], rmark[s], hit[s], keys, i)
             if rec_pos.shape[0] > 0:
                 rec_pos[i, 0] = off
                 rec_pos[i, 1] = n_rec
@@ -880,8 +898,8 @@ def candidate_min_keys(sites, st, par, geo, dyn, weights, order_rows, rtol, acc,
         for i in range(s, n, slots):
             out[i, 0], _ = _candidate_one(sites[i], st, par, geo, dyn, weights, True,
                                           order_rows, B_FULL, live, live.dead, no_rec,
-                                          live.dead, acc[s], mark[s], fac[s], rds[s], rmark[s],
-                                          hit[s], keys, i)
+                                          live.dead, live.dead, acc[s], mark[s], fac[s],
+                                          rds[s], rmark[s], hit[s], keys, i)
     out[:, 1] = keys[:, 0]
     out[:, 2] = keys[:, 1]
     return out
@@ -931,9 +949,10 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
     from the last ``ub1`` of the site (effect (a) only), computed after ``ub_step[i]``
     commits; ``rec_*`` a record of the rows a richer evaluation (the outside part of ``ub2``
     or the exact value) changed (:func:`_candidate_one`: the new ``log U_n`` of the rows of
-    ``H``, the rise ``D`` of the row sum of the others), after ``rec_step[i]`` commits
-    (``rec_len[i]`` -1: none); ``row_hit_step[x]`` the last commit whose landmark row ``x``
-    hits and ``near[i]`` the last commit within ``2 d_max`` of the site.
+    ``H``, the rise ``D`` of the row sum of the others and, in ``rec_base``, their row sum ``S``
+    then), after ``rec_step[i]`` commits (``rec_len[i]`` -1: none); ``row_hit_step[x]`` the
+    last commit whose landmark row ``x`` hits, ``row_changed_step[x]`` the last that changed
+    its pairs and ``near[i]`` the last commit within ``2 d_max`` of the site.
 
     Why they stay bounds: every kept value of a row of ``H`` is ``K_x / S'_x``, the row's
     self term over a lower bound of its row sum with the candidate (``ub1`` drops terms, the
@@ -944,18 +963,26 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
     then at least as large as before, so ``K_x / S'_x`` stays an upper bound of the new
     ``U_n'(x)`` while ``row_hit_step[x] <= ub_step[i]``. The candidate's effect (b) also reads
     the field within ``d_max`` of the site and the row's entries there; a commit changes the
-    field only within ``d_max`` of itself and adds entries only to the rows hitting it: a
-    recorded value needs also ``near[i] <= rec_step[i]``. A row outside ``H`` changes by
-    ``U_n' - U_n = -U_n D / (S + D) <= 0``; under such commits ``D`` can only grow (the same
-    entries and deltas, larger ``exp(rel)``), so this change with the recorded ``D`` and the
-    current ``S`` and ``U_n`` is at least the current one: the recorded rows outside ``H`` add
-    it (for the mean; each is at most 0, so any subset of them gives a bound).
+    field only within ``d_max`` of itself and adds entries only to the rows hitting it. A row
+    outside ``H`` changes by ``U_n' - U_n = -U_n D / (S + D) <= 0``; under commits farther
+    than ``2 d_max`` ``D`` can only grow (the same entries and deltas, larger ``exp(rel)``), so
+    this change with the recorded ``D`` and the current ``S`` and ``U_n`` is at least the
+    current one: the recorded rows outside ``H`` add it (for the mean; each is at most 0, so
+    any subset of them gives a bound). A commit within ``2 d_max`` lowers the field where the
+    site's effect (b) reads it and can shrink ``D``, but not the row sum with the candidate:
+    per landmark beam the value with the candidate and the commit is at least the value with
+    the candidate alone (the beam scores against the nearest landmark), so the recorded
+    ``S_then + D`` stays below the new sum with the candidate, and the row's change is at most
+    ``U_n (S / (S_then + D) - 1)`` (and 0), used for the rows such a commit may have changed
+    (``near[i] > rec_step[i]`` and ``row_changed_step[x] > rec_step[i]``); the values of the
+    rows of ``H`` are row sums already (the same argument) and need nothing more.
 
     Returns ``(bound, fresh, inside)``: ``inside`` is the mean bound's part of the rows of
     ``H`` (the min bound for the min); ``fresh[i, 0]``, every row of ``H`` has a valid kept
     value (so ``ub1`` computed again could not be lower); ``fresh[i, 1]`` (mean only), also the
-    record is valid in every row (so the bound is as tight as the evaluation that made it,
-    computed again, except through rows it did not change then).
+    record is valid in every row and no commit within ``2 d_max`` came since (so the bound is
+    as tight as the evaluation that made it, computed again, except through rows it did not
+    change then; after a nearby commit it would also see that commit's landmark beams).
     """
     inv_ptr, inv_row = st.inv_ptr, st.inv_row
     c_r, c_l, norm_self, bconst = par.c_r, par.c_l, par.norm_self, par.bound_const
@@ -964,6 +991,7 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
     row_hit_step = cache.row_hit_step
     rec_rows, rec_vals, rec_start = cache.rec_rows, cache.rec_vals, cache.rec_start
     rec_len, rec_step = cache.rec_len, cache.rec_step
+    rec_base, changed = cache.rec_base, cache.row_changed_step
     cached = row_ub.shape[0] > 0
     n = sites.shape[0]
     out = np.empty(n)
@@ -983,7 +1011,8 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
                 if _count_in(inv_row, a0, a1, x) == 0:
                     mn = math.exp(log_un[x])
                     break
-        rec = cached and rec_len[i] >= 0 and near[i] <= rec_step[i]
+        rec = cached and rec_len[i] >= 0
+        near_since = rec and near[i] > rec_step[i]  # a commit within 2 d_max since
         k = rec_start[i] if rec else 0
         k_end = k + rec_len[i] if rec else 0
         every = cached
@@ -1022,13 +1051,19 @@ def candidate_bounds(sites, st, par, geo, dyn, weights, mode_min, order_rows, ex
         if rec and not mode_min:
             for k2 in range(k, k_end):  # recorded rows outside H (still valid ones only)
                 x = rec_rows[k2]
-                if row_hit_step[x] <= rec_step[i]:
-                    s -= weights[x] * max(0.0, _outside_change(x, rec_vals[k2], dyn))
-                else:
+                if row_hit_step[x] > rec_step[i]:
                     stale = True
+                elif near_since and changed[x] > rec_step[i]:
+                    # the rise D may have shrunk, the row sum with the candidate not
+                    s -= weights[x] * max(0.0, _outside_change_from(
+                        x, rec_base[k2] + rec_vals[k2], dyn))
+                else:
+                    s -= weights[x] * max(0.0, _outside_change(x, rec_vals[k2], dyn))
         out[i] = mn if mode_min else s
         fresh[i, 0] = every
-        fresh[i, 1] = rec and every and not stale and not mode_min
+        # after a commit within 2 d_max the record still bounds, but the evaluation computed
+        # again would also see that commit's landmark beams near the site: not as tight
+        fresh[i, 1] = rec and every and not stale and not near_since and not mode_min
     return out, fresh, inside
 
 

@@ -1155,12 +1155,12 @@ class FastSession(Session):
 
     def add(self, site_id: int) -> None:
         s = self._check_new(site_id)
-        self.engine.commit(self._state, s, self._slots(), self._live)  # live pairs too
+        changed = self.engine.commit(self._state, s, self._slots(), self._live)  # live too
         self._commits += 1
         if self._bounds is not None:
             cell = int(self.engine.cells(s))
             self._bounds.committed(self.engine.rows_hitting(cell), self._near(cell),
-                                   self._commits)
+                                   self._commits, changed)
 
     def _near(self, cell: int) -> np.ndarray:
         """Candidates within ``2 d_max`` (plus a cell) of padded cell ``cell``: those whose

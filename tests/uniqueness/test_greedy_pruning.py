@@ -238,6 +238,52 @@ def test_kept_bounds_stay_upper_bounds_across_commits(small_sensor, normalizatio
     assert checked_fresh > 0  # some candidates had a whole valid record
 
 
+def _add_near_last(session, rng) -> None:
+    """Commit a random one of the five candidates nearest the last landmark (within ``2
+    d_max`` of the records its neighbours keep)."""
+    engine = session.engine
+    ids = session._cand_ids[session._remaining()]
+    if session.landmark_ids:
+        cols = engine.grid.cols_padded
+        last = int(engine.cells(session.landmark_ids[-1]))
+        cells = engine.cells(ids)
+        d2 = (cells // cols - last // cols) ** 2 + (cells % cols - last % cols) ** 2
+        ids = ids[np.argsort(d2, kind="stable")[:5]]
+    session.add(int(rng.choice(ids)))
+
+
+@pytest.mark.parametrize("normalization", ["self", "bound"])
+def test_kept_records_stay_upper_bounds_after_nearby_commits(small_sensor, normalization):
+    # a record survives a commit within 2 d_max of its candidate (docs/uniqueness.md, "A
+    # record that survives nearby commits"): its rows of H until a commit hits them, its other
+    # rows through their row sum with the candidate (S + D when recorded) where such a commit
+    # changed them. The bound must stay above the exact value, and be tighter than dropping
+    # the record (the rule before) for some candidates, else this checks nothing new
+    p, engine, session, rng, weights = _hall_session(small_sensor, normalization, 13)
+    near_checked = tighter = 0
+    for step in range(MERGE_LAYERS + 4):
+        # the records as the next step reads them: after the step that kept them and a commit
+        session.best_candidate(AverageUniqueness(), weights if step % 2 else None)
+        _add_near_last(session, rng)
+        kept = session._bound_store()
+        idx = session._remaining()
+        near = (kept.rec_len[idx] >= 0) & (kept.near[idx] > kept.rec_step[idx])
+        for mode_min, args in _kernel_args(session, idx, weights):
+            exact = K.candidate_values(*args, K.B_FULL, K.NO_LIVE, K.NO_STORE,
+                                       *session._slots())
+            bound, fresh, _ = K.candidate_bounds(*args, True, kept.cache(idx))
+            dropped = kept.cache(idx)._replace(rec_len=np.where(near, -1, kept.rec_len[idx]))
+            before, _, _ = K.candidate_bounds(*args, True, dropped)
+            tol = 1e-12 * np.maximum(1.0, np.abs(exact))
+            assert np.all(bound >= exact - tol)
+            assert np.all(bound <= before + tol)
+            assert not np.any(fresh[near, 1])  # computed again it would be tighter
+            if not mode_min:
+                near_checked += int(near.sum())
+                tighter += int(np.sum(near & (bound < before - tol)))
+    assert near_checked > 0 and tighter > 0
+
+
 def test_kept_bounds_are_forgotten_on_remove(small_sensor):
     p = build_problem(grid_map(pillared_hall()), small_sensor)
     session = FastEngine(p).session()
