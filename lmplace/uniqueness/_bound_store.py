@@ -34,9 +34,6 @@ from lmplace.uniqueness._kernels import KeptBounds, RowRecords
 SLOT_CAPACITY = 1 << 21
 #: Candidates per slot and recording call.
 PER_SLOT = 128
-#: Per-pair deltas one slot keeps per exact-evaluation call at most (int64 + float64 each):
-#: the winner's deltas are applied by its commit instead of computed again.
-DELTA_CAPACITY = 1 << 21
 
 
 def _slot_capacity(n_states: int) -> int:
@@ -77,8 +74,6 @@ class BoundStore:
         self._slot_rows = np.zeros((slots, cap), np.int32)
         self._slot_vals = np.zeros((slots, cap))
         self._slot_base = np.zeros((slots, cap))
-        self._slot_dl_pair = np.zeros((slots, DELTA_CAPACITY), np.int64)
-        self._slot_dl_val = np.zeros((slots, DELTA_CAPACITY))
 
     @staticmethod
     def estimate_bytes(n_entries: int, n_candidates: int, n_states: int, slots: int) -> int:
@@ -87,7 +82,7 @@ class BoundStore:
         candidate once the negligible ones are left out)."""
         cap = _slot_capacity(n_states)
         return (8 * n_entries + 8 * (5 * n_candidates + 2 * n_states)
-                + 20 * (slots * cap + (1 << 16)) + 16 * slots * DELTA_CAPACITY)
+                + 20 * (slots * cap + (1 << 16)))
 
     @property
     def nbytes(self) -> int:
@@ -95,8 +90,7 @@ class BoundStore:
         return sum(a.nbytes for a in (
             self.row_ub, self.ub_step, self.near, self.row_hit_step, self.row_changed_step,
             self.rec_start, self.rec_len, self.rec_step, self.rec_rows, self.rec_vals,
-            self.rec_base, self._slot_rows, self._slot_vals, self._slot_base,
-            self._slot_dl_pair, self._slot_dl_val))
+            self.rec_base, self._slot_rows, self._slot_vals, self._slot_base))
 
     def chunk(self) -> int:
         """Candidates per candidate-kernel call that records rows (a candidate whose rows find
@@ -115,32 +109,17 @@ class BoundStore:
         """The ``store`` argument of :func:`~lmplace.uniqueness._kernels.candidate_values`
         that writes ``ub1`` values (:meth:`computed_level_one` afterwards)."""
         return RowRecords(self.row_ub, self._slot_rows[:1, :0], self._slot_vals[:1, :0],
-                          np.zeros((0, 2), np.int64), self._slot_base[:1, :0],
-                          self._slot_dl_pair[:1, :0], self._slot_dl_val[:1, :0],
-                          np.zeros((0, 2), np.int64))
+                          np.zeros((0, 2), np.int64), self._slot_base[:1, :0])
 
     def computed_level_one(self, take: np.ndarray, commits: int) -> None:
         """The ``ub1`` values of candidate indices ``take`` were written after ``commits``."""
         self.ub_step[take] = commits
 
-    def recording(self, n: int, deltas: bool = False) -> RowRecords:
+    def recording(self, n: int) -> RowRecords:
         """The ``store`` argument that records the rows of ``n`` candidates (at most
-        :meth:`chunk`; :meth:`keep` afterwards) and, with ``deltas`` (exact evaluations), their
-        per-pair deltas (:meth:`deltas_of`)."""
+        :meth:`chunk`; :meth:`keep` afterwards)."""
         return RowRecords(np.zeros(0), self._slot_rows, self._slot_vals,
-                          np.full((n, 2), -1, np.int64), self._slot_base,
-                          self._slot_dl_pair, self._slot_dl_val,
-                          np.full((n if deltas else 0, 2), -1, np.int64))
-
-    @staticmethod
-    def deltas_of(store: RowRecords, j: int) -> tuple[np.ndarray, np.ndarray] | None:
-        """Copies of the per-pair deltas a :meth:`recording` call with ``deltas`` kept for its
-        ``j``-th candidate (``(pairs, deltas)``; None: they did not fit)."""
-        if j >= len(store.dl_pos) or store.dl_pos[j, 1] < 0:
-            return None
-        slot = j % len(store.dl_pair)
-        a, n = int(store.dl_pos[j, 0]), int(store.dl_pos[j, 1])
-        return store.dl_pair[slot, a:a + n].copy(), store.dl_val[slot, a:a + n].copy()
+                          np.full((n, 2), -1, np.int64), self._slot_base)
 
     def keep(self, take: np.ndarray, store: RowRecords, commits: int) -> None:
         """Keep the records a :meth:`recording` call made for candidate indices ``take``."""

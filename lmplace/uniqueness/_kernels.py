@@ -193,13 +193,6 @@ class RowRecords(NamedTuple):
     #: ``(slots, capacity)`` like ``rec_vals``: the row sum ``S`` when a row outside the
     #: site's hit rows was recorded (:func:`candidate_bounds` reads ``S + D`` then)
     rec_base: np.ndarray
-    #: exact evaluations (``B_FULL``) only: their per-pair deltas (the touched pairs and
-    #: ``acc``, as :func:`commit_deltas` would apply them), those of slot ``s`` one after
-    #: another in ``dl_pair[s]``/``dl_val[s]``, candidate ``i``'s at ``dl_pos[i] = (start,
-    #: count)`` (count -1: no room; ``dl_pos`` without rows: none kept)
-    dl_pair: np.ndarray
-    dl_val: np.ndarray
-    dl_pos: np.ndarray
 
 
 class KeptBounds(NamedTuple):
@@ -239,8 +232,7 @@ class Scratch(NamedTuple):
 NO_LIVE = LivePairs(np.zeros(0, np.int32), np.zeros(0, np.int64), np.zeros(0))
 #: The ``store`` argument of :func:`candidate_values` that keeps no per-row values.
 NO_STORE = RowRecords(np.zeros(0), np.zeros((1, 0), np.int32), np.zeros((1, 0)),
-                      np.zeros((0, 2), np.int64), np.zeros((1, 0)),
-                      np.zeros((1, 0), np.int64), np.zeros((1, 0)), np.zeros((0, 2), np.int64))
+                      np.zeros((0, 2), np.int64), np.zeros((1, 0)))
 #: The ``cache`` argument of :func:`candidate_bounds` without kept per-row values (``ub0``).
 NO_CACHE = KeptBounds(np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64),
                       np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0),
@@ -759,7 +751,7 @@ def _drop_negligible(dyn, rec_r, rec_v, rec_b, n, n_hit, total):
 
 @numba.njit(cache=True)
 def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode, live, row_ub,
-                   rec_r, rec_v, rec_b, dl_p, dl_v, acc, mark, fac, rds, rmark, hit, keys, i):
+                   rec_r, rec_v, rec_b, acc, mark, fac, rds, rmark, hit, keys, i):
     """Objective change of a landmark at padded cell ``site``.
 
     ``mode_min = False``: ``sum_x w_x (U_n'(x) - U_n(x))`` over the rows it changes (add it to
@@ -785,10 +777,7 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
     the rows changed, those rows go to ``rec_r`` in first-touch order (the rows hitting the
     site first, ascending) and to ``rec_v`` the new ``log U_n`` of those hitting the site and
     the rise of the row sum ``S`` of the others, leaving out the others whose change is
-    negligible (:func:`_drop_negligible`). With ``dl_p`` not empty and ``bmode = B_FULL``,
-    the touched pairs and their deltas go to ``dl_p``/``dl_v`` when they fit (what
-    :func:`commit_deltas` would compute for this site, in its order: :func:`apply_deltas`).
-    Returns ``(value, rows recorded or -1, deltas kept or -1)``.
+    negligible (:func:`_drop_negligible`). Returns ``(value, rows recorded or -1)``.
     """
     log_un = dyn.log_un
     store = row_ub.shape[0] > 0
@@ -796,12 +785,6 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
     for q in range(inv_ptr[site], inv_ptr[site + 1]):
         hit[inv_row[q]] = True
     plist, npair, na = _gather(site, st, par, geo, dyn, bmode, acc, mark, fac, live, hit)
-    n_dl = -1
-    if bmode == B_FULL and dl_p.shape[0] > 0 and dl_p.shape[0] >= npair:
-        for j in range(npair):
-            dl_p[j] = plist[j]
-            dl_v[j] = acc[plist[j]]
-        n_dl = npair
     dead = live.dead if bmode != B_FULL else live.dead[:0]
     rlist, nr = _touched_rows(plist, npair, na, st.pair_row, dyn.rel, dyn.erel, acc, mark, fac,
                               rds, rmark, dead)
@@ -865,7 +848,7 @@ def _candidate_one(site, st, par, geo, dyn, weights, mode_min, order_rows, bmode
         mark[plist[j]] = 0
     for q in range(inv_ptr[site], inv_ptr[site + 1]):
         hit[inv_row[q]] = False
-    return out, n_rec, n_dl
+    return out, n_rec
 
 
 @numba.njit(cache=True, parallel=True)
@@ -881,29 +864,22 @@ def candidate_values(sites, st, par, geo, dyn, weights, mode_min, order_rows, bm
     (count -1: the slot had no room)."""
     row_ub, rec_pos = store.row_ub, store.rec_pos
     rec_rows, rec_vals, rec_base = store.rec_rows, store.rec_vals, store.rec_base
-    dl_pair, dl_val, dl_pos = store.dl_pair, store.dl_val, store.dl_pos
     n = sites.shape[0]
     slots = acc.shape[0]
     out = np.empty(n)
     keys = np.empty((0, 2))
     for s in numba.prange(slots):
         r = min(np.int64(s), np.int64(rec_rows.shape[0] - 1))
-        rd = min(np.int64(s), np.int64(dl_pair.shape[0] - 1))
         off = 0
-        doff = 0
         for i in range(s, n, slots):
-            out[i], n_rec, n_dl = _candidate_one(
+            out[i], n_rec = _candidate_one(
                 sites[i], st, par, geo, dyn, weights, mode_min, order_rows, bmode, live, row_ub,
-                rec_rows[r, off:], rec_vals[r, off:], rec_base[r, off:], dl_pair[rd, doff:],
-                dl_val[rd, doff:], acc[s], mark[s], fac[s], rds[s], rmark[s], hit[s], keys, i)
+                rec_rows[r, off:], rec_vals[r, off:], rec_base[r, off:], acc[s], mark[s],
+                fac[s], rds[s], rmark[s], hit[s], keys, i)
             if rec_pos.shape[0] > 0:
                 rec_pos[i, 0] = off
                 rec_pos[i, 1] = n_rec
-            if dl_pos.shape[0] > 0:
-                dl_pos[i, 0] = doff
-                dl_pos[i, 1] = n_dl
             off += max(n_rec, 0)
-            doff += max(n_dl, 0)
     return out
 
 
@@ -918,14 +894,12 @@ def candidate_min_keys(sites, st, par, geo, dyn, weights, order_rows, rtol, acc,
     keys = np.full((n, 2), rtol)
     live = _no_live()
     no_rec = np.zeros(0, np.int32)
-    no_dl = np.zeros(0, np.int64)
     for s in numba.prange(slots):
         for i in range(s, n, slots):
-            out[i, 0], _, _ = _candidate_one(sites[i], st, par, geo, dyn, weights, True,
-                                             order_rows, B_FULL, live, live.dead, no_rec,
-                                             live.dead, live.dead, no_dl, live.dead, acc[s],
-                                             mark[s], fac[s], rds[s], rmark[s], hit[s], keys,
-                                             i)
+            out[i, 0], _ = _candidate_one(sites[i], st, par, geo, dyn, weights, True,
+                                          order_rows, B_FULL, live, live.dead, no_rec,
+                                          live.dead, live.dead, acc[s], mark[s], fac[s],
+                                          rds[s], rmark[s], hit[s], keys, i)
     out[:, 1] = keys[:, 0]
     out[:, 2] = keys[:, 1]
     return out
@@ -1104,28 +1078,14 @@ def commit_deltas(site, st, par, geo, dyn, acc, mark, fac, rmark):
     live = _no_live()
     plist, npair, _ = _gather(site, st, par, geo, dyn, B_FULL, acc, mark, fac, live,
                               np.zeros(0, np.bool_))  # B_FULL reads no row flags
+    rows = np.empty(npair, np.int64)
+    nr = 0
     for j in range(npair):
         p = plist[j]
-        mark[p] = 0
-    rows = apply_deltas(plist[:npair], acc, True, rel, erel, pair_row, rmark)
-    for j in range(npair):
-        acc[plist[j]] = 0.0
-    return rows
-
-
-@numba.njit(cache=True)
-def apply_deltas(pairs, vals, by_pair, rel, erel, pair_row, rmark):
-    """Add the deltas of :func:`commit_deltas` to ``rel`` (and ``erel``) in place: ``pairs``
-    (each once) and their deltas ``vals[j]`` (``by_pair``: ``vals[pairs[j]]``), e.g. as an exact
-    evaluation kept them (:func:`_candidate_one`); returns the changed rows, ascending.
-    ``rmark``: per-row flags, all False on entry and on return."""
-    n = pairs.shape[0]
-    rows = np.empty(n, np.int64)
-    nr = 0
-    for j in range(n):
-        p = pairs[j]
-        rel[p] += vals[p] if by_pair else vals[j]
+        rel[p] += acc[p]
         erel[p] = math.exp(rel[p])
+        acc[p] = 0.0
+        mark[p] = 0
         x = pair_row[p]
         if not rmark[x]:
             rmark[x] = True

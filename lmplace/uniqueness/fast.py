@@ -786,8 +786,7 @@ class FastEngine(Engine):
                          np.zeros((slots, self.n_states), np.bool_))
 
     def commit(self, state: _State, site: int, scratch: K.Scratch,
-               live: K.LivePairs | None = None,
-               deltas: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+               live: K.LivePairs | None = None) -> np.ndarray:
         """Add a landmark to a session state: pair values, field, row sums, endpoint index;
         returns the rows whose pairs or sums changed (ascending).
 
@@ -798,22 +797,13 @@ class FastEngine(Engine):
         commit) a new layer of the important index; both are merged every
         :data:`MERGE_LAYERS` commits (:func:`_merge_recent`). ``live`` (a session's live
         pairs, :data:`LIVE_THRESHOLD`) is brought up to date for the changed rows in the same
-        pass as their sums. ``deltas``: ``(pairs, deltas)`` an exact evaluation of ``site`` in
-        this very state kept (:func:`~lmplace.uniqueness._kernels._candidate_one`), applied
-        instead of computed again (the same values in the same order).
+        pass as their sums.
         """
         cell = int(self.cells(site))
         slot = 0  # the commit runs in the calling thread: the first slot's scratch
-        if deltas is None:
-            rows = K.commit_deltas(cell, self.arrays, self.params, self.grid, state.dyn(),
-                                   scratch.acc[slot], scratch.mark[slot], scratch.fac[slot],
-                                   scratch.rmark[slot])
-        else:
-            rows = K.apply_deltas(deltas[0], deltas[1], False, state.rel, state.erel,
-                                  self.arrays.pair_row, scratch.rmark[slot])
-            # the scratch row _important sums in is zero at these pairs (they hold the
-            # evaluations' deltas, which commit_deltas would have cleared)
-            scratch.acc[slot][deltas[0]] = 0.0
+        rows = K.commit_deltas(cell, self.arrays, self.params, self.grid, state.dyn(),
+                               scratch.acc[slot], scratch.mark[slot], scratch.fac[slot],
+                               scratch.rmark[slot])
         self._disc_update(state, cell)
         state.is_lm[cell] = True
         state.landmarks.append(int(site))
@@ -1023,7 +1013,6 @@ class FastSession(Session):
         self._live = None  # live pairs of the bounds (_live_pairs), built on first use
         self._bounds = None  # per-row bound values kept between steps (_bound_store)
         self._commits = 0  # commits since the session started (the bound store's clock)
-        self._pending = None  # (candidate index, commits, pairs, deltas) of the last winner
         for s in engine.problem.check_landmarks(landmark_ids):
             engine.commit(self._state, s, self._slots())
 
@@ -1159,7 +1148,6 @@ class FastSession(Session):
         self.last_evaluated = 0
         if len(idx) == 0:
             return None, float("nan")
-        self._pending = None
         if reduction not in ("mean", "min"):
             self.last_evaluated = len(idx)
             return argmax_lowest_id(self.candidate_values(objective, weights), self._cand_ids)
@@ -1167,13 +1155,7 @@ class FastSession(Session):
 
     def add(self, site_id: int) -> None:
         s = self._check_new(site_id)
-        pending, self._pending = self._pending, None
-        deltas = None
-        if pending is not None and pending[1] == self._commits and \
-                int(self._cand_ids[pending[0]]) == s:
-            deltas = pending[2:]  # the last step's exact evaluation of this site, same state
-        changed = self.engine.commit(self._state, s, self._slots(), self._live,  # live too
-                                     deltas)
+        changed = self.engine.commit(self._state, s, self._slots(), self._live)  # live too
         self._commits += 1
         if self._bounds is not None:
             cell = int(self.engine.cells(s))
@@ -1219,7 +1201,6 @@ class FastSession(Session):
         :meth:`remove`)."""
         self._live = None
         self._bounds = None
-        self._pending = None
 
     def remove(self, site_id: int) -> None:
         """Take away a landmark, undoing only what it changed (:meth:`FastEngine.uncommit`:
@@ -1255,7 +1236,6 @@ class _GreedyStep:
         self.ev_ids: list[np.ndarray] = []
         self.ev_vals: list[np.ndarray] = []
         self.ev_keys: list[np.ndarray] = []
-        self.deltas: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # exact ones, by index
 
     def value(self, raw: np.ndarray) -> np.ndarray:
         """The objective from a kernel's raw output (as :meth:`FastSession._values`)."""
@@ -1299,14 +1279,9 @@ class _GreedyStep:
         step = kept.chunk()
         for a in range(0, len(take), step):
             part = take[a:a + step]
-            store = kept.recording(len(part), deltas=mode == K.B_FULL)
+            store = kept.recording(len(part))
             raw[a:a + step] = self._values(part, mode, live, store)
             kept.keep(part, store, commits)
-            if mode == K.B_FULL:  # the winner's commit applies its deltas (FastSession.add)
-                for j, c in enumerate(part):
-                    found = kept.deltas_of(store, j)
-                    if found is not None:
-                        self.deltas[int(c)] = found
         return self.value(raw)
 
     def exact(self, take: np.ndarray) -> None:
@@ -1406,9 +1381,4 @@ class _GreedyStep:
         session._hint[ev] = vals - self.base
         if self.mode_min:
             return argmax_min_ties(np.concatenate(self.ev_keys), ids[ev])
-        site, value = argmax_lowest_id(vals, ids[ev])
-        if site is not None:
-            c = int(np.searchsorted(ids, site))
-            if c in self.deltas:
-                session._pending = (c, session._commits, *self.deltas[c])
-        return site, value
+        return argmax_lowest_id(vals, ids[ev])

@@ -284,27 +284,6 @@ def test_kept_records_stay_upper_bounds_after_nearby_commits(small_sensor, norma
     assert near_checked > 0 and tighter > 0
 
 
-def test_commit_with_the_winners_kept_deltas_equals_a_fresh_commit(small_sensor):
-    # the greedy step keeps the per-pair deltas of its exact evaluations and the winner's
-    # commit applies them (FastSession.add) instead of computing them again: every array of
-    # the state must be what a commit computing them gives, bit for bit
-    p, engine, session, rng, weights = _hall_session(small_sensor, "self", 3)
-    reused = 0
-    for step in range(MERGE_LAYERS + 2):
-        site, _ = session.best_candidate(AverageUniqueness(), weights if step % 2 else None)
-        reused += session._pending is not None
-        fresh = session._state.copy()
-        engine.commit(fresh, site, engine.scratch(1))
-        session.add(site)
-        assert session._pending is None
-        for name in ("rel", "erel", "S", "C", "log_un", "dlm", "ent_pair", "imp_pair"):
-            np.testing.assert_array_equal(getattr(session._state, name), getattr(fresh, name))
-    assert reused > 0
-    session.best_candidate(AverageUniqueness())
-    session.remove(session.landmark_ids[0])  # a changed state forgets them
-    assert session._pending is None
-
-
 def test_kept_bounds_are_forgotten_on_remove(small_sensor):
     p = build_problem(grid_map(pillared_hall()), small_sensor)
     session = FastEngine(p).session()
