@@ -326,8 +326,8 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
                    allow_clutter: bool = False, count: int | None = None,
                    max_count: int | None = None, tie_break: str | None = "uniqueness",
                    engine: str = "fast", tie_share: float = 0.0, tie_sensor=None,
-                   swap_rounds: int = 0, swap_progress=None, swap_shortlist: int | None = None
-                   ) -> tuple[Any, CoverageResult, LandmarkVisibility]:
+                   swap_rounds: int = 0, swap_progress=None, swap_shortlist: int | None = None,
+                   swap_pairs: int = 0) -> tuple[Any, CoverageResult, LandmarkVisibility]:
     """Coverage-first placement on a loaded map: ``(problem, result, visibility)``.
 
     The problem is a :class:`~lmplace.uniqueness.problem.UniquenessProblem` (states, probe
@@ -343,6 +343,9 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     ``info["swaps"]`` is its :class:`~lmplace.placement.coverage_swap.SwapResult`.
     ``swap_shortlist`` is the candidates scored per removed landmark (default
     :data:`~lmplace.placement.coverage_swap.SHORTLIST`; half of them the nearest).
+    ``swap_pairs`` is the search's ``pair_near``: when a round of single swaps makes none, pair
+    moves with each landmark's ``swap_pairs`` nearest placed ones (0: none; CLI default
+    :data:`~lmplace.placement.coverage_swap.PAIR_NEAR`).
     """
     import dataclasses
 
@@ -382,6 +385,9 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
                                        swap_shortlist < 1):
         raise InputError(f"expected a whole number >= 1, got {swap_shortlist!r}",
                          field="swap_shortlist")
+    if isinstance(swap_pairs, bool) or int(swap_pairs) != swap_pairs or swap_pairs < 0:
+        raise InputError(f"expected a whole number >= 0, got {swap_pairs!r}",
+                         field="swap_pairs")
     judge = sensor if tie_sensor is None else tie_sensor
     tie_problem = None
     if judge.gaussian_field() is not None and (tie_break == "uniqueness" or swap_rounds):
@@ -409,13 +415,13 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     if swap_rounds:
         eng = scorer.engine if scorer is not None else None
         result = _swap(problem, tie_problem, vis, result, options, int(swap_rounds), engine,
-                       eng, swap_progress, swap_shortlist)
+                       eng, swap_progress, swap_shortlist, int(swap_pairs))
     return problem, result, vis
 
 
 def _swap(problem, tie_problem, vis: LandmarkVisibility, result: CoverageResult, options,
           rounds: int, engine: str, eng, progress,
-          shortlist: int | None = None) -> CoverageResult:
+          shortlist: int | None = None, pairs: int = 0) -> CoverageResult:
     """:func:`~lmplace.placement.coverage_swap.swap_search` on the finished layout."""
     import dataclasses
 
@@ -440,8 +446,8 @@ def _swap(problem, tie_problem, vis: LandmarkVisibility, result: CoverageResult,
                           np.asarray(tie_problem.candidates.ids, dtype=np.int64))
     done = swap_search(cov, session, AverageUniqueness(), result.landmark_ids,
                        candidate_ids=cand, fixed_ids=result.existing_ids, weights=weights,
-                       max_rounds=rounds, progress=progress, **shortlist_options(
-                           SHORTLIST if shortlist is None else int(shortlist)))
+                       max_rounds=rounds, progress=progress, pair_near=pairs,
+                       **shortlist_options(SHORTLIST if shortlist is None else int(shortlist)))
     trace = np.asarray(result.share_trace, dtype=np.float64).copy()
     trace[-1] = done.share_after
     return dataclasses.replace(result, landmark_ids=done.landmark_ids, share_trace=trace,
@@ -544,8 +550,8 @@ def run_coverage_job(map_path, out, *, sensor: str = "reflector",
                      engine: str = "fast", mounting: dict | None = None,
                      placer: str = "coverage-greedy", tie_share: float = 0.0,
                      tie_sensor: str | None = None, swap_rounds: int = 0,
-                     swap_progress=None, swap_shortlist: int | None = None
-                     ) -> tuple[CoverageResult, CoverageReport]:
+                     swap_progress=None, swap_shortlist: int | None = None,
+                     swap_pairs: int = 0) -> tuple[CoverageResult, CoverageReport]:
     """``lmplace place MAP --objective coverage``: place, then write ``landmarks.yaml``/``.csv``
     (reflector points and normals as mounts), ``coverage.csv`` and ``coverage.png``."""
     from lmplace.maps import load_map
@@ -577,7 +583,7 @@ def run_coverage_job(map_path, out, *, sensor: str = "reflector",
         allow_clutter=allow_clutter, count=count, max_count=max_count, engine=engine,
         tie_share=tie_share, tie_sensor=None if tie_sensor is None else
         get_registry().create("sensor", tie_sensor), swap_rounds=swap_rounds,
-        swap_progress=swap_progress, swap_shortlist=swap_shortlist)
+        swap_progress=swap_progress, swap_shortlist=swap_shortlist, swap_pairs=swap_pairs)
     seconds = time.perf_counter() - start
     state_w = weights(problem.states) if callable(weights) else weights
     coverable = _coverable(vis, problem.candidates.ids, existing_ids, min_visible, max_gdop)

@@ -41,7 +41,8 @@ import numpy as np
 
 from lmplace.uniqueness.coverage import LandmarkVisibility, gdop_from_sums
 
-__all__ = ["LayoutCoverage", "SwapResult", "swap_search", "SWAP_ROUNDS", "SWAP_EPSILON"]
+__all__ = ["LayoutCoverage", "SwapResult", "swap_search", "SWAP_ROUNDS", "SWAP_EPSILON",
+           "PAIR_NEAR", "PAIR_TRIES", "PAIR_SHORTLIST"]
 
 #: Default cap on rounds (passes over the layout) of :func:`swap_search`.
 SWAP_ROUNDS = 2
@@ -51,6 +52,12 @@ SWAP_EPSILON = 1e-5
 SHORTLIST = 24
 #: Of the shortlist, the candidates nearest to the removed landmark.
 NEAR = 12
+#: Pair moves: partners of a placed landmark (its nearest placed ones) the CLI tries.
+PAIR_NEAR = 4
+#: Pair moves: first additions examined per pair (by the average after adding them).
+PAIR_TRIES = 3
+#: Pair moves: candidates scored exactly per addition (half of them the nearest).
+PAIR_SHORTLIST = 12
 _TOL = 1e-9
 _TIE = 1e-12
 
@@ -160,7 +167,27 @@ class LayoutCoverage:
 
     def apply(self, out_col: int, in_col: int, rows, covered, counts) -> None:
         """Make the swap of :meth:`swapped`."""
-        self.columns = np.sort(np.append(self.columns[self.columns != out_col], in_col))
+        self.apply_many((out_col,), (in_col,), rows, covered, counts)
+
+    def replaced(self, out_cols: Sequence[int], in_cols: Sequence[int]
+                 ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`swapped` for several at once: ``(covered_weight, rows, covered, counts)`` of
+        the layout with ``in_cols`` instead of ``out_cols`` (``rows``: the places any of them
+        is seen from)."""
+        out_cols = np.asarray(out_cols, dtype=np.int64)
+        in_cols = np.asarray(in_cols, dtype=np.int64)
+        cols = np.sort(np.append(self.columns[~np.isin(self.columns, out_cols)], in_cols))
+        rows = np.flatnonzero(self._seen[:, np.append(out_cols, in_cols)].any(1))
+        cov, cnt = self.evaluate(rows, cols)
+        weight = self.covered_weight - float(np.dot(self.w[rows], self.covered[rows])) + \
+            float(np.dot(self.w[rows], cov))
+        return weight, rows, cov, cnt
+
+    def apply_many(self, out_cols: Sequence[int], in_cols: Sequence[int], rows, covered,
+                   counts) -> None:
+        """Make the change of :meth:`replaced`."""
+        keep = self.columns[~np.isin(self.columns, np.asarray(out_cols, dtype=np.int64))]
+        self.columns = np.sort(np.append(keep, np.asarray(in_cols, dtype=np.int64)))
         self.covered = self.covered.copy()
         self.counts = self.counts.copy()
         self.covered[rows], self.counts[rows] = covered, counts
@@ -202,7 +229,9 @@ def swap_search(coverage: LayoutCoverage, session, objective, landmark_ids: Sequ
                 candidate_ids, fixed_ids: Sequence[int] = (), weights=None,
                 max_rounds: int = SWAP_ROUNDS, epsilon: float = SWAP_EPSILON,
                 shortlist: int = SHORTLIST, near: int = NEAR,
-                progress: Callable[[int, int], None] | None = None) -> SwapResult:
+                progress: Callable[[int, int], None] | None = None, pair_near: int = 0,
+                pair_tries: int = PAIR_TRIES, pair_shortlist: int | None = PAIR_SHORTLIST
+                ) -> SwapResult:
     """Swap local search (module docstring).
 
     Parameters
@@ -231,6 +260,15 @@ def swap_search(coverage: LayoutCoverage, session, objective, landmark_ids: Sequ
     progress : callable, optional
         ``progress(done, total, n_swaps, value)`` after each landmark of a round (landmarks
         tried of the round, swaps so far, the average now).
+    pair_near : int
+        Pair moves (module docstring): when a round of single swaps makes none, the same
+        round tries each placed landmark with each of its ``pair_near`` nearest placed ones
+        (0: no pair moves, the single-swap search alone).
+    pair_tries : int
+        Pair moves: first additions examined per pair.
+    pair_shortlist : int, optional
+        Pair moves: candidates scored per addition, half of them the nearest to the removed
+        pair (None: ``shortlist`` and ``near``).
     """
     start = time.perf_counter()
     if isinstance(max_rounds, bool) or int(max_rounds) != max_rounds or max_rounds < 0:
@@ -240,6 +278,11 @@ def swap_search(coverage: LayoutCoverage, session, objective, landmark_ids: Sequ
     if shortlist < 1 or not 0 <= near <= shortlist:
         raise ValueError(f"expected shortlist >= 1 and 0 <= near <= shortlist, got "
                          f"{shortlist}, {near}")
+    for name, v, low in (("pair_near", pair_near, 0), ("pair_tries", pair_tries, 1),
+                         ("pair_shortlist", 1 if pair_shortlist is None else pair_shortlist,
+                          1)):
+        if isinstance(v, bool) or int(v) != v or v < low:
+            raise ValueError(f"{name} must be a whole number >= {low}, got {v!r}")
     vis = coverage.vis
     layout = [int(s) for s in landmark_ids]
     fixed = {int(s) for s in fixed_ids}
@@ -255,6 +298,8 @@ def swap_search(coverage: LayoutCoverage, session, objective, landmark_ids: Sequ
     value_before = value
     swaps: list[tuple[int, int, float]] = []
     rounds, stop, scored = 0, "no swap", 0
+    pair_moves: list[int] = []  # indices into swaps of the first swap of each pair move
+    cpu0, first_pairs_cpu = time.process_time(), None
     while rounds < max_rounds:
         rounds += 1
         gain0 = _add_gains(session, objective, weights, cand) - value
@@ -312,6 +357,16 @@ def swap_search(coverage: LayoutCoverage, session, objective, landmark_ids: Sequ
                 swaps.append((r, c, value))
                 changed = True
             _progress(progress, done, len(order), len(swaps), value)
+        if not changed and pair_near:
+            if first_pairs_cpu is None:  # the single swaps' local optimum (docs: CPU cost)
+                first_pairs_cpu = time.process_time() - cpu0
+            size, half = (shortlist, near) if pair_shortlist is None else \
+                (int(pair_shortlist), int(pair_shortlist) // 2)
+            pairs = _PairRound(coverage, session, objective, weights, cand, cand_cols, fixed,
+                               target, epsilon, size, half, int(pair_tries), gain0)
+            changed, value = pairs.run(layout, value, int(pair_near), swaps, pair_moves,
+                                       progress)
+            scored += pairs.scored
         if not changed:
             stop = "no swap"
             break
@@ -321,7 +376,128 @@ def swap_search(coverage: LayoutCoverage, session, objective, landmark_ids: Sequ
     return SwapResult(tuple(layout), tuple(swaps), value_before, value, share_before,
                       coverage.share, rounds, stop,
                       {"seconds": time.perf_counter() - start, "scored": scored,
-                       "epsilon": epsilon, "max_rounds": int(max_rounds)})
+                       "epsilon": epsilon, "max_rounds": int(max_rounds),
+                       "pair_near": int(pair_near), "pair_moves": tuple(pair_moves),
+                       "cpu_seconds": time.process_time() - cpu0,
+                       "cpu_seconds_to_first_pairs": first_pairs_cpu})
+
+
+class _PairRound:
+    """One pass of pair moves over the layout (module docstring, "Pair moves")."""
+
+    def __init__(self, coverage: LayoutCoverage, session, objective, weights, cand, cand_cols,
+                 fixed, target, epsilon, shortlist, near, tries, gain0):
+        self.cov, self.session, self.objective, self.weights = coverage, session, objective, \
+            weights
+        self.cand, self.cand_cols, self.fixed, self.target = cand, cand_cols, fixed, target
+        self.epsilon, self.shortlist, self.near, self.tries = epsilon, shortlist, near, tries
+        self.gain0, self.seen, self.scored = gain0, coverage.vis.visible, 0
+
+    def run(self, layout: list[int], value: float, pair_near: int, swaps: list,
+            pair_moves: list, progress) -> tuple[bool, float]:
+        """Try each placed landmark in order with its ``pair_near`` nearest placed ones (each
+        unordered pair once); make the first move that gains, then go on with the next
+        landmark. ``(changed, value)``; ``layout``, ``swaps`` and ``pair_moves`` in place."""
+        vis = self.cov.vis
+        order = [s for s in layout if s not in self.fixed]
+        tried: set[tuple[int, int]] = set()
+        changed = False
+        for done, r1 in enumerate(order, 1):
+            movable = np.asarray([s for s in layout if s not in self.fixed and s != r1],
+                                 dtype=np.int64)
+            if r1 in layout and len(movable):
+                d = np.hypot(*(vis.landmark_xy[vis.columns(movable)] -
+                               vis.landmark_xy[int(vis.columns([r1])[0])]).T)
+                for r2 in movable[np.lexsort((movable, d))][:pair_near].tolist():
+                    key = (min(r1, r2), max(r1, r2))
+                    if key in tried:
+                        continue
+                    tried.add(key)
+                    move = self.move(layout, r1, r2, value)
+                    if move is not None:
+                        c1, c2, value = move
+                        layout[layout.index(r1)] = c1
+                        layout[layout.index(r2)] = c2
+                        pair_moves.append(len(swaps))
+                        swaps += [(r1, c1, value), (r2, c2, value)]
+                        changed = True
+                        break
+            _progress(progress, done, len(order), len(swaps), value)
+        return changed, value
+
+    def move(self, layout: list[int], r1: int, r2: int, value: float):
+        """The pair move for ``(r1, r2)``: ``(c1, c2, value after)`` made (session and
+        coverage changed), or None (both unchanged up to the session's rounding)."""
+        cov, session, cand, cand_cols = self.cov, self.session, self.cand, self.cand_cols
+        vis = cov.vis
+        out = tuple(int(c) for c in vis.columns([r1, r2]))
+        pool = np.flatnonzero(~np.isin(cand, np.asarray(layout, dtype=np.int64)))
+        if len(pool) < 2:
+            return None
+        session.remove(r1)
+        session.remove(r2)
+        pick = _shortlist(pool, vis, cand_cols, out, self.gain0, self.shortlist, self.near)
+        vals = np.asarray(session.values_of(cand[pick], self.objective, self.weights),
+                          dtype=float)
+        self.scored += len(pick)
+        best, examined = None, 0
+        for i in pick[pick_order(vals, cand[pick], np.isfinite(vals))]:
+            if examined >= self.tries:
+                break
+            pool2 = self._restoring(out, int(cand_cols[i]), pool[pool != i])
+            if not len(pool2):
+                continue
+            examined += 1
+            found = self._second(out, int(i), pool2, value)
+            if found is not None and (best is None or found[0] > best[0] + _TIE):
+                best = found
+        if best is None:
+            session.add(r1)
+            session.add(r2)
+            return None
+        v, i, j, rows, cvd, cnt = best
+        session.add(int(cand[i]))
+        session.add(int(cand[j]))
+        cov.apply_many(out, (int(cand_cols[i]), int(cand_cols[j])), rows, cvd, cnt)
+        return int(cand[i]), int(cand[j]), float(self.objective(session.u_n, self.weights))
+
+    def _restoring(self, out: tuple[int, ...], c1_col: int, pool2: np.ndarray) -> np.ndarray:
+        """Of ``pool2``, the candidates that can bring the layout less ``out`` plus ``c1_col``
+        back to the target: all when it meets it, else those seeing enough weight of places
+        one landmark short (a landmark adds at most one to a place's count)."""
+        cov = self.cov
+        weight, rows, cvd, cnt = cov.replaced(out, (c1_col,))
+        need = self.target - weight
+        if need <= 0:
+            return pool2
+        short = ~cov.covered
+        short[rows] = ~cvd
+        counts = cov.counts.copy()
+        counts[rows] = cnt
+        short &= counts >= cov.k - 1
+        reach = (cov.w * short) @ self.seen[:, self.cand_cols[pool2]]
+        return pool2[reach >= need - _TOL]
+
+    def _second(self, out, i: int, pool2: np.ndarray, value: float):
+        """With candidate index ``i`` added: the best second addition of ``pool2`` (shortlist,
+        by value) that raises ``value`` by more than epsilon and meets the target, as
+        ``(value, i, j, rows, covered, counts)``, or None."""
+        session, cand, cand_cols = self.session, self.cand, self.cand_cols
+        session.add(int(cand[i]))
+        pick = _shortlist(pool2, self.cov.vis, cand_cols, out, self.gain0, self.shortlist,
+                          self.near)
+        vals = np.asarray(session.values_of(cand[pick], self.objective, self.weights),
+                          dtype=float)
+        self.scored += len(pick)
+        session.remove(int(cand[i]))
+        ok = np.isfinite(vals) & (vals > value + self.epsilon)
+        for at in pick_order(vals, cand[pick], ok):
+            j = int(pick[at])
+            weight, rows, cvd, cnt = self.cov.replaced(out, (int(cand_cols[i]),
+                                                             int(cand_cols[j])))
+            if weight >= self.target:
+                return float(vals[at]), i, j, rows, cvd, cnt
+        return None
 
 
 def _allowed(coverage: LayoutCoverage, r_col: int, idx, cand, cand_cols, target):
@@ -354,13 +530,15 @@ def _add_gains(session, objective, weights, cand: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(vals), vals, -np.inf)
 
 
-def _shortlist(pool: np.ndarray, vis: LandmarkVisibility, cand_cols: np.ndarray, r_col: int,
+def _shortlist(pool: np.ndarray, vis: LandmarkVisibility, cand_cols: np.ndarray, r_col,
                gain0: np.ndarray, size: int, near: int) -> np.ndarray:
-    """Up to ``size`` of ``pool``: the ``near`` nearest to column ``r_col``, then the best by
-    ``gain0`` (module docstring); sorted."""
+    """Up to ``size`` of ``pool``: the ``near`` nearest to column ``r_col`` (to the nearest of
+    several columns), then the best by ``gain0`` (module docstring); sorted."""
     if len(pool) <= size:
         return pool
-    d = np.hypot(*(vis.landmark_xy[cand_cols[pool]] - vis.landmark_xy[r_col]).T)
+    xy = vis.landmark_xy[cand_cols[pool]]
+    d = np.min([np.hypot(*(xy - vis.landmark_xy[int(c)]).T) for c in np.atleast_1d(r_col)],
+               axis=0)
     by_d = pool[np.lexsort((pool, d))][:near]
     rest = pool[~np.isin(pool, by_d)]
     by_g = rest[np.lexsort((rest, -gain0[rest]))][:size - len(by_d)]

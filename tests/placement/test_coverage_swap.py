@@ -98,6 +98,120 @@ def _reference_swaps(problem, laser, ids, fixed, cand, k, rounds, epsilon):
     return tuple(layout), swaps, value
 
 
+def _reference_pair_move(problem, ref, vis, layout, cand, k, value, target, epsilon, tries,
+                         r1, r2):
+    """The obvious pair move for ``(r1, r2)``: every candidate ``c1`` by the average of the
+    layout less both plus ``c1`` (fresh reference evaluations, descending, lowest id first);
+    the first ``tries`` of them from which some candidate can restore the target (one landmark
+    adds at most one to a place's count, judged on a fresh coverage report) are examined, each
+    with every second candidate ``c2`` by a fresh evaluation and a fresh report; the best pair
+    that raises the average by more than ``epsilon`` and meets the target."""
+    base = [s for s in layout if s not in (r1, r2)]
+    pool = [int(c) for c in cand if c not in layout]
+    w = vis.place_weights()
+    w = w / w.sum()
+    firsts = sorted(pool, key=lambda c: (-ref.evaluate([*base, c]).average, c))
+    best, examined = None, 0
+    for c1 in firsts:
+        if examined >= tries:
+            break
+        lay = landmark_visibility(problem, [*base, c1])
+        rep = coverage_report(lay, [*base, c1], min_visible=k)
+        need = target - rep.share
+        seen = vis.visible
+        short = ~rep.covered & (rep.counts >= k - 1)
+        seconds = [c for c in pool if c != c1 and (
+            need <= 0 or float(np.dot(w, short & seen[:, vis.columns([c])[0]])) >=
+            need - 1e-9)]
+        if not seconds:
+            continue
+        examined += 1
+        found = None
+        for c2 in seconds:
+            v = ref.evaluate([*base, c1, c2]).average
+            if v <= value + epsilon or _layout_share(problem, [*base, c1, c2], k) < \
+                    target - 1e-12:
+                continue
+            if found is None or v > found[0] + 1e-12 or (abs(v - found[0]) <= 1e-12 and
+                                                        c2 < found[2]):
+                found = (v, c1, c2)
+        if found is not None and (best is None or found[0] > best[0] + 1e-12):
+            best = found
+    return best
+
+
+def _reference_search(problem, laser, vis, ids, cand, k, rounds, epsilon, pair_near, tries):
+    """:func:`_reference_swaps` with pair moves: after a round without a single swap, each
+    placed landmark (in order) with each of its ``pair_near`` nearest placed ones (distance,
+    then id; each unordered pair once a round), the first pair move that gains made."""
+    ref = make_engine("reference", laser)
+    layout, swaps, value = list(ids), [], ref.evaluate(list(ids)).average
+    target = _layout_share(problem, layout, k)
+    for _ in range(rounds):
+        after, done, value = _reference_swaps(problem, laser, tuple(layout), (), cand, k, 1,
+                                              epsilon)
+        layout = list(after)
+        swaps += done
+        if done:
+            continue
+        tried = set()
+        for r1 in list(layout):
+            if r1 not in layout:
+                continue
+            xy = vis.landmark_xy
+            others = sorted((s for s in layout if s != r1), key=lambda s: (
+                float(np.hypot(*(xy[vis.columns([s])[0]] - xy[vis.columns([r1])[0]]))), s))
+            for r2 in others[:pair_near]:
+                if (min(r1, r2), max(r1, r2)) in tried:
+                    continue
+                tried.add((min(r1, r2), max(r1, r2)))
+                move = _reference_pair_move(problem, ref, vis, layout, cand, k, value, target,
+                                            epsilon, tries, r1, r2)
+                if move is not None:
+                    value, c1, c2 = move
+                    layout[layout.index(r1)], layout[layout.index(r2)] = c1, c2
+                    swaps += [(r1, c1), (r2, c2)]
+                    done = True
+                    break
+        if not done:
+            break
+    return tuple(layout), swaps, value
+
+
+def test_pair_moves_equal_an_exhaustive_reference_search(tiny_map, tiny_sensor):
+    """Pair moves (remove two nearby, add two) past the single swaps' local optimum: the fast
+    search with every candidate scored equals the obvious search with fresh reference-engine
+    evaluations and fresh coverage reports, its values equal a fresh engine's, it keeps the
+    covered share, and it is deterministic."""
+    problem, result, vis, laser, cand = _reflector_case(tiny_map, tiny_sensor, min_visible=3,
+                                                        count=5)
+    ids = tuple(result.landmark_ids)
+    cand = np.union1d(cand[::2], ids)
+    k = 3
+
+    def run(pair_near):
+        cov = LayoutCoverage(vis, vis.columns(ids), min_visible=k, max_gdop=None,
+                             place_weights=vis.place_weights(),
+                             min_separation_rad=math.radians(1))
+        session = make_engine("fast", laser).session(ids)
+        return swap_search(cov, session, AverageUniqueness(), ids, candidate_ids=cand,
+                           max_rounds=6, epsilon=1e-6, shortlist=10 ** 6, near=0,
+                           pair_near=pair_near, pair_tries=3)
+
+    single, got = run(0), run(4)
+    assert got.info["pair_moves"]  # the case has pair moves to find
+    assert got.value_after > single.value_after + 1e-3  # past the single swaps' optimum
+    want, swaps, value = _reference_search(problem, laser, vis, ids, [int(c) for c in cand],
+                                           k, 6, 1e-6, 4, 3)
+    assert got.landmark_ids == want
+    assert [(r, c) for r, c, _ in got.swaps] == swaps
+    assert got.value_after == pytest.approx(value, abs=1e-9)
+    fresh = make_engine("fast", laser).evaluate(got.landmark_ids).average
+    assert fresh == pytest.approx(got.value_after, abs=1e-9)
+    assert _layout_share(problem, got.landmark_ids, k) >= got.share_before - 1e-12
+    assert run(4).swaps == got.swaps
+
+
 @pytest.mark.parametrize("options", [{"shortlist": 10 ** 6, "near": 0}, {},
                                      shortlist_options(48)],
                          ids=["every-candidate", "default", "shortlist-48"])
