@@ -96,7 +96,7 @@ def main() -> None:
     base = ["place", str(crop), "--sensor", "reflector", "--objective", "coverage",
             "--tie-sensor", "likelihood-field"]
     rows = []
-    text = lmplace(*base, "--out", str(out / "coverage"))
+    text = lmplace(*base, "--swap-rounds", "0", "--out", str(out / "coverage"))
     n_cov = len(read_landmarks(out / "coverage" / "landmarks.yaml", m))
     rows.append(("coverage only (its stop), laser ties", out / "coverage", share_of(text)))
     n = min(args.count, n_cov)

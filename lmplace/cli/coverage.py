@@ -28,7 +28,7 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
                        detection_range, laser_resolution_deg, stripe_height,
                        incidence_limit_deg=None, min_separation_deg=None, tie_sensor=None,
                        tie_share=None, swap_rounds=None, swap_shortlist=None,
-                       **others) -> None:
+                       swap_pairs=None, **others) -> None:
     """Check the flags, run :func:`lmplace.placement.coverage.run_coverage_job` and print the
     coverage share and the worst places."""
     from lmplace.cli._common import (
@@ -50,11 +50,12 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
         flag = next(f for f, v in (("--min-visible", min_visible), ("--max-gdop", max_gdop),
                                    ("--tie-sensor", tie_sensor), ("--tie-share", tie_share),
                                    ("--swap-rounds", swap_rounds),
-                                   ("--swap-shortlist", swap_shortlist))
+                                   ("--swap-shortlist", swap_shortlist),
+                                   ("--swap-pairs", swap_pairs))
                     if v is not None)
         raise InputError(f"--min-visible, --max-gdop, --tie-sensor, --tie-share, "
-                         f"--swap-rounds and --swap-shortlist apply only to --objective "
-                         f"coverage (got --objective {objective})", field=flag)
+                         f"--swap-rounds, --swap-shortlist and --swap-pairs apply only to "
+                         f"--objective coverage (got --objective {objective})", field=flag)
     if placer != "greedy":
         raise InputError(f"--objective coverage places with its own greedy (got --placer "
                          f"{placer})", field="--placer")
@@ -70,7 +71,7 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
         check_whole(value, option, minimum=0)
     check_at_most(count, "--count", max_count, "--max-count")
     tie_options = _tie_and_swap_options(sensor, tie_sensor, tie_share, swap_rounds,
-                                        swap_shortlist)
+                                        swap_shortlist, swap_pairs)
     # only the sensor flags given on the command line: place's defaults are the laser's
     # (180°, 61 beams, 10 m), not every sensor's
     given = given_flags()
@@ -101,8 +102,10 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
         console.print(line)
     swaps = result.info.get("swaps")
     if swaps is not None:
+        pairs = len(swaps.info.get("pair_moves", ()))
         console.print(f"swaps: {len(swaps.swaps)} in {swaps.rounds} round"
-                      f"{'s' * (swaps.rounds != 1)} (stop: {swaps.stop_reason}); average "
+                      f"{'s' * (swaps.rounds != 1)} ({2 * pairs} of them in {pairs} pair "
+                      f"moves; stop: {swaps.stop_reason}); average "
                       f"uniqueness {swaps.value_before:.4f} -> {swaps.value_after:.4f}; "
                       f"coverage {100 * swaps.share_before:.2f} % -> "
                       f"{100 * swaps.share_after:.2f} %")
@@ -110,23 +113,45 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
                   + (", swaps.csv" if swaps is not None else ""))
 
 
+#: ``--swap-rounds`` when a reflector (landmark-only) layout gets the laser's uniqueness by
+#: default (docs/reflectors.md, "Swaps after coverage").
+DEFAULT_SWAP_ROUNDS = 12
+
+
 def _tie_and_swap_options(sensor: str, tie_sensor, tie_share, swap_rounds,
-                          swap_shortlist) -> dict:
+                          swap_shortlist, swap_pairs=None) -> dict:
     """The checked ``--tie-*`` and ``--swap-*`` options as keywords of
-    :func:`lmplace.placement.coverage.run_coverage_job`."""
+    :func:`lmplace.placement.coverage.run_coverage_job`.
+
+    Defaults: a landmark-only sensor (the reflector) takes the laser's uniqueness
+    (``--tie-sensor likelihood-field``) for ties and, with a tie sensor,
+    :data:`DEFAULT_SWAP_ROUNDS` rounds of swaps with pair moves; ``--tie-sensor none`` gives
+    ties by the lowest site id and no swaps, ``--swap-rounds 0`` no swaps."""
+    from lmplace.cli._common import landmark_only
+    from lmplace.placement.coverage_swap import PAIR_NEAR
     from lmplace.validation import check_number, check_whole
 
     share = 0.0 if tie_share is None else check_number(tie_share, "--tie-share", minimum=0.0)
     if share >= 1.0:
         raise InputError(f"expected a share >= 0 and < 1, got {tie_share:g}", field="--tie-share")
+    reflector = landmark_only(sensor)
+    if tie_sensor is None and reflector:
+        tie_sensor = "likelihood-field"
+    elif tie_sensor == "none":
+        tie_sensor = None
+    rounds = DEFAULT_SWAP_ROUNDS if reflector and tie_sensor is not None and \
+        not landmark_only(tie_sensor) else 0
     tie_options = {"tie_share": share,
-                   "swap_rounds": 0 if swap_rounds is None else
+                   "swap_rounds": rounds if swap_rounds is None else
                    check_whole(swap_rounds, "--swap-rounds", minimum=0),
                    "swap_shortlist": None if swap_shortlist is None else
-                   check_whole(swap_shortlist, "--swap-shortlist", minimum=1)}
-    if tie_options["swap_shortlist"] is not None and not tie_options["swap_rounds"]:
-        raise InputError("--swap-shortlist sizes the swaps: give --swap-rounds N (N >= 1) too",
-                         field="--swap-shortlist")
+                   check_whole(swap_shortlist, "--swap-shortlist", minimum=1),
+                   "swap_pairs": PAIR_NEAR if swap_pairs is None else
+                   check_whole(swap_pairs, "--swap-pairs", minimum=0)}
+    for flag, value in (("--swap-shortlist", swap_shortlist), ("--swap-pairs", swap_pairs)):
+        if value is not None and not tie_options["swap_rounds"]:
+            raise InputError(f"{flag} sizes the swaps: give --swap-rounds N (N >= 1) too",
+                             field=flag)
     if tie_sensor is not None:
         from lmplace.registry import get_registry
 

@@ -67,8 +67,9 @@ def place_command(
                                         "DOP of what it sees at most this.",
                                         rich_help_panel=PLACEMENT_PANEL),
     tie_sensor: str = typer.Option(None, "--tie-sensor",
-                                   help="coverage: break ties by this sensor's uniqueness "
-                                        "(e.g. likelihood-field for a reflector layout).",
+                                   help="coverage: break ties (and swap) by this sensor's "
+                                        "uniqueness (default likelihood-field with --sensor "
+                                        "reflector; none: lowest site id, no swaps).",
                                         rich_help_panel=PLACEMENT_PANEL),
     tie_share: float = typer.Option(None, "--tie-share",
                                     help="coverage: gains within this share of the best count "
@@ -77,14 +78,20 @@ def place_command(
     swap_rounds: int = typer.Option(None, "--swap-rounds",
                                     help="coverage: after coverage, at most N rounds of swaps "
                                          "that keep the covered share and raise the laser's "
-                                         "average uniqueness (default 0; needs a "
-                                         "likelihood-field sensor or --tie-sensor).",
+                                         "average uniqueness (default 12 with --sensor "
+                                         "reflector and a laser --tie-sensor, else 0; 0: "
+                                         "off; minutes of CPU on a floor).",
                                          rich_help_panel=PLACEMENT_PANEL),
     swap_shortlist: int = typer.Option(None, "--swap-shortlist",
                                        help="coverage swaps: candidates scored exactly per "
                                             "removed reflector, half of them the nearest "
                                             "(default 24).",
                                             rich_help_panel=PLACEMENT_PANEL),
+    swap_pairs: int = typer.Option(None, "--swap-pairs",
+                                   help="coverage swaps: when single swaps stop, pair moves "
+                                        "of each reflector with its N nearest (default 4; "
+                                        "0: single swaps only).",
+                                        rich_help_panel=PLACEMENT_PANEL),
     miss_rate: float = typer.Option(None, "--miss-rate",
                                     help="robust-avg: probability that a landmark is missing "
                                          "(0 < P < 1).", rich_help_panel=PLACEMENT_PANEL),
@@ -164,7 +171,8 @@ def place_command(
     check_seed(seed)
     coverage_placer = placer in COVERAGE_PLACERS
     if objective == "coverage" or tie_sensor is not None or tie_share is not None or \
-            swap_rounds is not None or swap_shortlist is not None or (
+            swap_rounds is not None or swap_shortlist is not None or \
+            swap_pairs is not None or (
             not coverage_placer and (min_visible is not None or max_gdop is not None)):
         from lmplace.cli.coverage import place_for_coverage
 

@@ -335,7 +335,7 @@ def test_place_swaps_from_the_cli(tmp_path, capsys):
     assert rows[0] == "swap,removed_site_id,added_site_id,uniqueness_avg"
     assert len(rows) == doc["swaps"] + 2
     assert main(["place", str(grid), "--sensor", "reflector", "--objective", "coverage",
-                 "--swap-rounds", "1", "-o", str(tmp_path / "o2")]) == 2
+                 "--tie-sensor", "none", "--swap-rounds", "1", "-o", str(tmp_path / "o2")]) == 2
     assert "--tie-sensor likelihood-field" in capsys.readouterr().err
     assert main(["place", str(grid), "--swap-rounds", "1", "-o", str(tmp_path / "o3")]) == 2
     assert "apply only to --objective coverage" in capsys.readouterr().err
@@ -346,6 +346,43 @@ def test_place_swaps_from_the_cli(tmp_path, capsys):
     assert main([*coverage, "--swap-shortlist", "0", "-o", str(tmp_path / "o5")]) == 2
     assert "--swap-shortlist" in capsys.readouterr().err
     at = coverage.index("--swap-rounds")
-    no_rounds = coverage[:at] + coverage[at + 2:]
+    no_rounds = [*coverage[:at], "--swap-rounds", "0", *coverage[at + 2:]]
     assert main([*no_rounds, "--swap-shortlist", "4", "-o", str(tmp_path / "o6")]) == 2
     assert "give --swap-rounds" in " ".join(capsys.readouterr().err.split())
+
+
+def test_the_issues_command_swaps_by_default_and_the_old_runs_stay_reachable(tmp_path,
+                                                                             capsys):
+    """``place MAP --sensor reflector --objective coverage``: ties and swaps (with pair
+    moves) by the laser's uniqueness without extra flags; ``--swap-rounds 0`` is the greedy
+    with laser ties alone, ``--tie-sensor none`` the greedy with lowest-id ties (the old
+    default), both with the same count."""
+    from lmplace.cli import main
+    from lmplace.maps.ros import write_ros_map
+    from lmplace.testing import make_tiny_grid
+
+    grid = write_ros_map(make_tiny_grid(), tmp_path / "map" / "map.yaml")
+    base = ["place", str(grid), "--sensor", "reflector", "--objective", "coverage",
+            "--min-visible", "3", "--max-range", "8", "--beams", "36"]
+    runs = {}
+    for name, extra in (("default", []), ("no swaps", ["--swap-rounds", "0"]),
+                        ("old", ["--tie-sensor", "none"]),
+                        ("singles", ["--swap-pairs", "0"])):
+        assert main([*base, *extra, "-o", str(tmp_path / name)]) == 0
+        text = " ".join(capsys.readouterr().out.split())
+        doc = yaml.safe_load((tmp_path / name / "landmarks.yaml").read_text())
+        runs[name] = (text, doc, (tmp_path / name / "swaps.csv").is_file())
+    text, doc, wrote = runs["default"]
+    assert "ties by uniqueness (fast, likelihood-field)" in text and "pair moves" in text
+    assert wrote and doc["swap_rounds"] >= 1
+    assert doc["uniqueness_after_swaps"] >= doc["uniqueness_before_swaps"]
+    text, doc, wrote = runs["no swaps"]
+    assert "ties by uniqueness (fast, likelihood-field)" in text and not wrote
+    assert "swaps" not in doc
+    text, doc, wrote = runs["old"]
+    assert "ties by lowest site id" in text and not wrote
+    counts = {name: len(d["landmarks"]) for name, (_, d, _) in runs.items()}
+    assert counts["default"] == counts["no swaps"] == counts["singles"], counts
+    # the same greedy layout before the swaps
+    assert runs["singles"][1]["uniqueness_before_swaps"] == \
+        runs["default"][1]["uniqueness_before_swaps"]
