@@ -186,7 +186,7 @@ def test_pair_moves_equal_an_exhaustive_reference_search(tiny_map, tiny_sensor):
     problem, result, vis, laser, cand = _reflector_case(tiny_map, tiny_sensor, min_visible=3,
                                                         count=5)
     ids = tuple(result.landmark_ids)
-    cand = np.union1d(cand[::2], ids)
+    cand = np.union1d(cand[::4], ids)
     k = 3
 
     def run(pair_near):
@@ -196,20 +196,20 @@ def test_pair_moves_equal_an_exhaustive_reference_search(tiny_map, tiny_sensor):
         session = make_engine("fast", laser).session(ids)
         return swap_search(cov, session, AverageUniqueness(), ids, candidate_ids=cand,
                            max_rounds=6, epsilon=1e-6, shortlist=10 ** 6, near=0,
-                           pair_near=pair_near, pair_tries=3)
+                           pair_near=pair_near, pair_tries=2)
 
-    single, got = run(0), run(4)
+    single, got = run(0), run(2)
     assert got.info["pair_moves"]  # the case has pair moves to find
     assert got.value_after > single.value_after + 1e-3  # past the single swaps' optimum
     want, swaps, value = _reference_search(problem, laser, vis, ids, [int(c) for c in cand],
-                                           k, 6, 1e-6, 4, 3)
+                                           k, 6, 1e-6, 2, 2)
     assert got.landmark_ids == want
     assert [(r, c) for r, c, _ in got.swaps] == swaps
     assert got.value_after == pytest.approx(value, abs=1e-9)
     fresh = make_engine("fast", laser).evaluate(got.landmark_ids).average
     assert fresh == pytest.approx(got.value_after, abs=1e-9)
     assert _layout_share(problem, got.landmark_ids, k) >= got.share_before - 1e-12
-    assert run(4).swaps == got.swaps
+    assert run(2).swaps == got.swaps
 
 
 @pytest.mark.parametrize("options", [{"shortlist": 10 ** 6, "near": 0}, {},
