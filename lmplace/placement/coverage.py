@@ -686,6 +686,7 @@ def _swap_meta(swaps) -> dict:
         return {}
     return {"swaps": len(swaps.swaps), "swap_rounds": swaps.rounds,
             "swap_stop": swaps.stop_reason,
+            "swap_pair_moves": len(swaps.info.get("pair_moves", ())),
             "uniqueness_before_swaps": round(swaps.value_before, 6),
             "uniqueness_after_swaps": round(swaps.value_after, 6)}
 

@@ -24,6 +24,22 @@ every candidate when ``r`` is slack) at most ``shortlist`` are scored exactly: t
 ``near`` nearest to ``r`` (where ``r``'s own uniqueness contribution was) and the best by
 their gain when added to the layout at the start of the round.
 
+Pair moves (``pair_near > 0``): single swaps stop at a local optimum where every landmark is
+either pinned by the rule (no candidate alone restores the places it closes) or already
+placed well. When a round makes no single swap, the round goes on with pair moves: each
+placed landmark ``r1`` in order with each of its ``pair_near`` nearest placed ones ``r2``
+(distance, then id; each unordered pair once a round) comes out of the session; the
+candidates ``c1`` of a shortlist are scored by the average with ``c1`` added (any ``c1``: it
+may uncover places), and in that order the first ``pair_tries`` of them from which some
+candidate can restore the target (a landmark adds at most one to a place's count, so only
+places one short count) are examined: with ``c1`` added, the shortlist of the restoring
+candidates ``c2`` is scored and the best whose layout meets the target and raises the average
+by more than ``epsilon`` is that ``c1``'s move. The best move over the examined ``c1`` is made
+(``r1 -> c1`` and ``r2 -> c2``: the first may uncover places, the second covers them again;
+only the pair is judged), otherwise ``r1`` and ``r2`` go back. After a round with a pair move
+the next round starts with single swaps again. Values come from the same session (``add``,
+``remove``, ``values_of``): they equal a fresh engine's evaluation of the layout.
+
 References
 ----------
 S. Lin, B. W. Kernighan, "An effective heuristic algorithm for the traveling-salesman
