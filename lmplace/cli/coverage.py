@@ -116,6 +116,10 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
 #: ``--swap-rounds`` when a reflector (landmark-only) layout gets the laser's uniqueness by
 #: default (docs/reflectors.md, "Swaps after coverage").
 DEFAULT_SWAP_ROUNDS = 12
+#: ``--swap-pairs`` by default: no pair moves. They move past the single swaps' optimum but a
+#: round of them costs minutes of CPU on a floor (docs/reflectors.md; ``--swap-pairs 4``,
+#: :data:`~lmplace.placement.coverage_swap.PAIR_NEAR`, is the measured setting).
+DEFAULT_SWAP_PAIRS = 0
 
 
 def _tie_and_swap_options(sensor: str, tie_sensor, tie_share, swap_rounds,
@@ -125,10 +129,9 @@ def _tie_and_swap_options(sensor: str, tie_sensor, tie_share, swap_rounds,
 
     Defaults: a landmark-only sensor (the reflector) takes the laser's uniqueness
     (``--tie-sensor likelihood-field``) for ties and, with a tie sensor,
-    :data:`DEFAULT_SWAP_ROUNDS` rounds of swaps with pair moves; ``--tie-sensor none`` gives
+    :data:`DEFAULT_SWAP_ROUNDS` rounds of single swaps; ``--tie-sensor none`` gives
     ties by the lowest site id and no swaps, ``--swap-rounds 0`` no swaps."""
     from lmplace.cli._common import landmark_only
-    from lmplace.placement.coverage_swap import PAIR_NEAR
     from lmplace.validation import check_number, check_whole
 
     share = 0.0 if tie_share is None else check_number(tie_share, "--tie-share", minimum=0.0)
@@ -146,7 +149,7 @@ def _tie_and_swap_options(sensor: str, tie_sensor, tie_share, swap_rounds,
                    check_whole(swap_rounds, "--swap-rounds", minimum=0),
                    "swap_shortlist": None if swap_shortlist is None else
                    check_whole(swap_shortlist, "--swap-shortlist", minimum=1),
-                   "swap_pairs": PAIR_NEAR if swap_pairs is None else
+                   "swap_pairs": DEFAULT_SWAP_PAIRS if swap_pairs is None else
                    check_whole(swap_pairs, "--swap-pairs", minimum=0)}
     for flag, value in (("--swap-shortlist", swap_shortlist), ("--swap-pairs", swap_pairs)):
         if value is not None and not tie_options["swap_rounds"]:

@@ -89,8 +89,8 @@ def place_command(
                                             rich_help_panel=PLACEMENT_PANEL),
     swap_pairs: int = typer.Option(None, "--swap-pairs",
                                    help="coverage swaps: when single swaps stop, pair moves "
-                                        "of each reflector with its N nearest (default 4; "
-                                        "0: single swaps only).",
+                                        "of each reflector with its N nearest (default 0: "
+                                        "single swaps only; 4 measured; costly).",
                                         rich_help_panel=PLACEMENT_PANEL),
     miss_rate: float = typer.Option(None, "--miss-rate",
                                     help="robust-avg: probability that a landmark is missing "

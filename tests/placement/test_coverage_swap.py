@@ -353,10 +353,10 @@ def test_place_swaps_from_the_cli(tmp_path, capsys):
 
 def test_the_issues_command_swaps_by_default_and_the_old_runs_stay_reachable(tmp_path,
                                                                              capsys):
-    """``place MAP --sensor reflector --objective coverage``: ties and swaps (with pair
-    moves) by the laser's uniqueness without extra flags; ``--swap-rounds 0`` is the greedy
-    with laser ties alone, ``--tie-sensor none`` the greedy with lowest-id ties (the old
-    default), both with the same count."""
+    """``place MAP --sensor reflector --objective coverage``: ties and swaps by the laser's
+    uniqueness without extra flags; ``--swap-pairs 2`` adds pair moves; ``--swap-rounds 0`` is
+    the greedy with laser ties alone, ``--tie-sensor none`` the greedy with lowest-id ties (the
+    old default), all with the same count."""
     from lmplace.cli import main
     from lmplace.maps.ros import write_ros_map
     from lmplace.testing import make_tiny_grid
@@ -367,14 +367,14 @@ def test_the_issues_command_swaps_by_default_and_the_old_runs_stay_reachable(tmp
     runs = {}
     for name, extra in (("default", []), ("no swaps", ["--swap-rounds", "0"]),
                         ("old", ["--tie-sensor", "none"]),
-                        ("singles", ["--swap-pairs", "0"])):
+                        ("pairs", ["--swap-pairs", "2"])):
         assert main([*base, *extra, "-o", str(tmp_path / name)]) == 0
         text = " ".join(capsys.readouterr().out.split())
         doc = yaml.safe_load((tmp_path / name / "landmarks.yaml").read_text())
         runs[name] = (text, doc, (tmp_path / name / "swaps.csv").is_file())
     text, doc, wrote = runs["default"]
-    assert "ties by uniqueness (fast, likelihood-field)" in text and "pair moves" in text
-    assert wrote and doc["swap_rounds"] >= 1
+    assert "ties by uniqueness (fast, likelihood-field)" in text and "0 pair moves" in text
+    assert wrote and doc["swap_rounds"] >= 1 and doc["swap_pair_moves"] == 0
     assert doc["uniqueness_after_swaps"] >= doc["uniqueness_before_swaps"]
     text, doc, wrote = runs["no swaps"]
     assert "ties by uniqueness (fast, likelihood-field)" in text and not wrote
@@ -382,7 +382,8 @@ def test_the_issues_command_swaps_by_default_and_the_old_runs_stay_reachable(tmp
     text, doc, wrote = runs["old"]
     assert "ties by lowest site id" in text and not wrote
     counts = {name: len(d["landmarks"]) for name, (_, d, _) in runs.items()}
-    assert counts["default"] == counts["no swaps"] == counts["singles"], counts
-    # the same greedy layout before the swaps
-    assert runs["singles"][1]["uniqueness_before_swaps"] == \
-        runs["default"][1]["uniqueness_before_swaps"]
+    assert counts["default"] == counts["no swaps"] == counts["pairs"], counts
+    # the same greedy layout before the swaps; pair moves only after the single swaps stop
+    pairs = runs["pairs"][1]
+    assert pairs["uniqueness_before_swaps"] == runs["default"][1]["uniqueness_before_swaps"]
+    assert pairs["uniqueness_after_swaps"] >= runs["default"][1]["uniqueness_after_swaps"]
