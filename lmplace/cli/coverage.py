@@ -102,15 +102,18 @@ def place_for_coverage(*, map_paths: list[Path], out: Path, objective: str, plac
         console.print(line)
     swaps = result.info.get("swaps")
     if swaps is not None:
-        pairs = len(swaps.info.get("pair_moves", ()))
-        console.print(f"swaps: {len(swaps.swaps)} in {swaps.rounds} round"
-                      f"{'s' * (swaps.rounds != 1)} ({2 * pairs} of them in {pairs} pair "
-                      f"moves; stop: {swaps.stop_reason}); average "
-                      f"uniqueness {swaps.value_before:.4f} -> {swaps.value_after:.4f}; "
-                      f"coverage {100 * swaps.share_before:.2f} % -> "
-                      f"{100 * swaps.share_after:.2f} %")
+        console.print(_swaps_line(swaps))
     console.print(f"wrote {out}/landmarks.yaml, landmarks.csv, coverage.csv, coverage.png"
                   + (", swaps.csv" if swaps is not None else ""))
+
+
+def _swaps_line(swaps) -> str:
+    """What a :class:`~lmplace.placement.coverage_swap.SwapResult` did, in one line."""
+    pairs = len(swaps.info.get("pair_moves", ()))
+    return (f"swaps: {len(swaps.swaps)} in {swaps.rounds} round{'s' * (swaps.rounds != 1)} "
+            f"({2 * pairs} of them in {pairs} pair moves; stop: {swaps.stop_reason}); average "
+            f"uniqueness {swaps.value_before:.4f} -> {swaps.value_after:.4f}; coverage "
+            f"{100 * swaps.share_before:.2f} % -> {100 * swaps.share_after:.2f} %")
 
 
 #: ``--swap-rounds`` when a reflector (landmark-only) layout gets the laser's uniqueness by
