@@ -98,6 +98,120 @@ def _reference_swaps(problem, laser, ids, fixed, cand, k, rounds, epsilon):
     return tuple(layout), swaps, value
 
 
+def _reference_pair_move(problem, ref, vis, layout, cand, k, value, target, epsilon, tries,
+                         r1, r2):
+    """The obvious pair move for ``(r1, r2)``: every candidate ``c1`` by the average of the
+    layout less both plus ``c1`` (fresh reference evaluations, descending, lowest id first);
+    the first ``tries`` of them from which some candidate can restore the target (one landmark
+    adds at most one to a place's count, judged on a fresh coverage report) are examined, each
+    with every second candidate ``c2`` by a fresh evaluation and a fresh report; the best pair
+    that raises the average by more than ``epsilon`` and meets the target."""
+    base = [s for s in layout if s not in (r1, r2)]
+    pool = [int(c) for c in cand if c not in layout]
+    w = vis.place_weights()
+    w = w / w.sum()
+    firsts = sorted(pool, key=lambda c: (-ref.evaluate([*base, c]).average, c))
+    best, examined = None, 0
+    for c1 in firsts:
+        if examined >= tries:
+            break
+        lay = landmark_visibility(problem, [*base, c1])
+        rep = coverage_report(lay, [*base, c1], min_visible=k)
+        need = target - rep.share
+        seen = vis.visible
+        short = ~rep.covered & (rep.counts >= k - 1)
+        seconds = [c for c in pool if c != c1 and (
+            need <= 0 or float(np.dot(w, short & seen[:, vis.columns([c])[0]])) >=
+            need - 1e-9)]
+        if not seconds:
+            continue
+        examined += 1
+        found = None
+        for c2 in seconds:
+            v = ref.evaluate([*base, c1, c2]).average
+            if v <= value + epsilon or _layout_share(problem, [*base, c1, c2], k) < \
+                    target - 1e-12:
+                continue
+            if found is None or v > found[0] + 1e-12 or (abs(v - found[0]) <= 1e-12 and
+                                                        c2 < found[2]):
+                found = (v, c1, c2)
+        if found is not None and (best is None or found[0] > best[0] + 1e-12):
+            best = found
+    return best
+
+
+def _reference_search(problem, laser, vis, ids, cand, k, rounds, epsilon, pair_near, tries):
+    """:func:`_reference_swaps` with pair moves: after a round without a single swap, each
+    placed landmark (in order) with each of its ``pair_near`` nearest placed ones (distance,
+    then id; each unordered pair once a round), the first pair move that gains made."""
+    ref = make_engine("reference", laser)
+    layout, swaps, value = list(ids), [], ref.evaluate(list(ids)).average
+    target = _layout_share(problem, layout, k)
+    for _ in range(rounds):
+        after, done, value = _reference_swaps(problem, laser, tuple(layout), (), cand, k, 1,
+                                              epsilon)
+        layout = list(after)
+        swaps += done
+        if done:
+            continue
+        tried = set()
+        for r1 in list(layout):
+            if r1 not in layout:
+                continue
+            xy = vis.landmark_xy
+            others = sorted((s for s in layout if s != r1), key=lambda s: (
+                float(np.hypot(*(xy[vis.columns([s])[0]] - xy[vis.columns([r1])[0]]))), s))
+            for r2 in others[:pair_near]:
+                if (min(r1, r2), max(r1, r2)) in tried:
+                    continue
+                tried.add((min(r1, r2), max(r1, r2)))
+                move = _reference_pair_move(problem, ref, vis, layout, cand, k, value, target,
+                                            epsilon, tries, r1, r2)
+                if move is not None:
+                    value, c1, c2 = move
+                    layout[layout.index(r1)], layout[layout.index(r2)] = c1, c2
+                    swaps += [(r1, c1), (r2, c2)]
+                    done = True
+                    break
+        if not done:
+            break
+    return tuple(layout), swaps, value
+
+
+def test_pair_moves_equal_an_exhaustive_reference_search(tiny_map, tiny_sensor):
+    """Pair moves (remove two nearby, add two) past the single swaps' local optimum: the fast
+    search with every candidate scored equals the obvious search with fresh reference-engine
+    evaluations and fresh coverage reports, its values equal a fresh engine's, it keeps the
+    covered share, and it is deterministic."""
+    problem, result, vis, laser, cand = _reflector_case(tiny_map, tiny_sensor, min_visible=3,
+                                                        count=5)
+    ids = tuple(result.landmark_ids)
+    cand = np.union1d(cand[::4], ids)
+    k = 3
+
+    def run(pair_near):
+        cov = LayoutCoverage(vis, vis.columns(ids), min_visible=k, max_gdop=None,
+                             place_weights=vis.place_weights(),
+                             min_separation_rad=math.radians(1))
+        session = make_engine("fast", laser).session(ids)
+        return swap_search(cov, session, AverageUniqueness(), ids, candidate_ids=cand,
+                           max_rounds=6, epsilon=1e-6, shortlist=10 ** 6, near=0,
+                           pair_near=pair_near, pair_tries=2)
+
+    single, got = run(0), run(2)
+    assert got.info["pair_moves"]  # the case has pair moves to find
+    assert got.value_after > single.value_after + 1e-3  # past the single swaps' optimum
+    want, swaps, value = _reference_search(problem, laser, vis, ids, [int(c) for c in cand],
+                                           k, 6, 1e-6, 2, 2)
+    assert got.landmark_ids == want
+    assert [(r, c) for r, c, _ in got.swaps] == swaps
+    assert got.value_after == pytest.approx(value, abs=1e-9)
+    fresh = make_engine("fast", laser).evaluate(got.landmark_ids).average
+    assert fresh == pytest.approx(got.value_after, abs=1e-9)
+    assert _layout_share(problem, got.landmark_ids, k) >= got.share_before - 1e-12
+    assert run(2).swaps == got.swaps
+
+
 @pytest.mark.parametrize("options", [{"shortlist": 10 ** 6, "near": 0}, {},
                                      shortlist_options(48)],
                          ids=["every-candidate", "default", "shortlist-48"])
@@ -221,7 +335,7 @@ def test_place_swaps_from_the_cli(tmp_path, capsys):
     assert rows[0] == "swap,removed_site_id,added_site_id,uniqueness_avg"
     assert len(rows) == doc["swaps"] + 2
     assert main(["place", str(grid), "--sensor", "reflector", "--objective", "coverage",
-                 "--swap-rounds", "1", "-o", str(tmp_path / "o2")]) == 2
+                 "--tie-sensor", "none", "--swap-rounds", "1", "-o", str(tmp_path / "o2")]) == 2
     assert "--tie-sensor likelihood-field" in capsys.readouterr().err
     assert main(["place", str(grid), "--swap-rounds", "1", "-o", str(tmp_path / "o3")]) == 2
     assert "apply only to --objective coverage" in capsys.readouterr().err
@@ -232,6 +346,44 @@ def test_place_swaps_from_the_cli(tmp_path, capsys):
     assert main([*coverage, "--swap-shortlist", "0", "-o", str(tmp_path / "o5")]) == 2
     assert "--swap-shortlist" in capsys.readouterr().err
     at = coverage.index("--swap-rounds")
-    no_rounds = coverage[:at] + coverage[at + 2:]
+    no_rounds = [*coverage[:at], "--swap-rounds", "0", *coverage[at + 2:]]
     assert main([*no_rounds, "--swap-shortlist", "4", "-o", str(tmp_path / "o6")]) == 2
     assert "give --swap-rounds" in " ".join(capsys.readouterr().err.split())
+
+
+def test_the_issues_command_swaps_by_default_and_the_old_runs_stay_reachable(tmp_path,
+                                                                             capsys):
+    """``place MAP --sensor reflector --objective coverage``: ties and swaps by the laser's
+    uniqueness without extra flags; ``--swap-pairs 2`` adds pair moves; ``--swap-rounds 0`` is
+    the greedy with laser ties alone, ``--tie-sensor none`` the greedy with lowest-id ties (the
+    old default), all with the same count."""
+    from lmplace.cli import main
+    from lmplace.maps.ros import write_ros_map
+    from lmplace.testing import make_tiny_grid
+
+    grid = write_ros_map(make_tiny_grid(), tmp_path / "map" / "map.yaml")
+    base = ["place", str(grid), "--sensor", "reflector", "--objective", "coverage",
+            "--min-visible", "3", "--max-range", "8", "--beams", "36"]
+    runs = {}
+    for name, extra in (("default", []), ("no swaps", ["--swap-rounds", "0"]),
+                        ("old", ["--tie-sensor", "none"]),
+                        ("pairs", ["--swap-pairs", "2"])):
+        assert main([*base, *extra, "-o", str(tmp_path / name)]) == 0
+        text = " ".join(capsys.readouterr().out.split())
+        doc = yaml.safe_load((tmp_path / name / "landmarks.yaml").read_text())
+        runs[name] = (text, doc, (tmp_path / name / "swaps.csv").is_file())
+    text, doc, wrote = runs["default"]
+    assert "ties by uniqueness (fast, likelihood-field)" in text and "0 pair moves" in text
+    assert wrote and doc["swap_rounds"] >= 1 and doc["swap_pair_moves"] == 0
+    assert doc["uniqueness_after_swaps"] >= doc["uniqueness_before_swaps"]
+    text, doc, wrote = runs["no swaps"]
+    assert "ties by uniqueness (fast, likelihood-field)" in text and not wrote
+    assert "swaps" not in doc
+    text, doc, wrote = runs["old"]
+    assert "ties by lowest site id" in text and not wrote
+    counts = {name: len(d["landmarks"]) for name, (_, d, _) in runs.items()}
+    assert counts["default"] == counts["no swaps"] == counts["pairs"], counts
+    # the same greedy layout before the swaps; pair moves only after the single swaps stop
+    pairs = runs["pairs"][1]
+    assert pairs["uniqueness_before_swaps"] == runs["default"][1]["uniqueness_before_swaps"]
+    assert pairs["uniqueness_after_swaps"] >= runs["default"][1]["uniqueness_after_swaps"]
