@@ -377,17 +377,11 @@ def place_coverage(map, sensor, *, min_visible: int = 3, max_gdop: float | None 
     scorer, how = None, "lowest site id"
     if not (math.isfinite(float(tie_share)) and 0.0 <= float(tie_share) < 1.0):
         raise InputError(f"expected a share in [0, 1), got {tie_share!r}", field="tie_share")
-    if isinstance(swap_rounds, bool) or int(swap_rounds) != swap_rounds or swap_rounds < 0:
-        raise InputError(f"expected a whole number >= 0, got {swap_rounds!r}",
-                         field="swap_rounds")
-    if swap_shortlist is not None and (isinstance(swap_shortlist, bool) or
-                                       int(swap_shortlist) != swap_shortlist or
-                                       swap_shortlist < 1):
-        raise InputError(f"expected a whole number >= 1, got {swap_shortlist!r}",
-                         field="swap_shortlist")
-    if isinstance(swap_pairs, bool) or int(swap_pairs) != swap_pairs or swap_pairs < 0:
-        raise InputError(f"expected a whole number >= 0, got {swap_pairs!r}",
-                         field="swap_pairs")
+    from lmplace.placement.greedy import _check_count
+
+    _check_count(swap_rounds, "swap_rounds", optional=False)
+    _check_count(swap_shortlist, "swap_shortlist", minimum=1)
+    _check_count(swap_pairs, "swap_pairs", optional=False)
     judge = sensor if tie_sensor is None else tie_sensor
     tie_problem = None
     if judge.gaussian_field() is not None and (tie_break == "uniqueness" or swap_rounds):

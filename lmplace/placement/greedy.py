@@ -19,11 +19,13 @@ from lmplace.interfaces import Objective, Placer, objective_value
 from lmplace.types import Placement
 
 
-def _check_count(value, name: str) -> int | None:
-    if value is None:
+def _check_count(value, name: str, *, minimum: int = 0, optional: bool = True) -> int | None:
+    """``value`` as an int ``>= minimum`` (``None`` passes when ``optional``); a float equal
+    to a whole number is accepted, as placer options read from TOML may be."""
+    if value is None and optional:
         return None
-    if isinstance(value, bool) or int(value) != value or value < 0:
-        raise InputError(f"expected a whole number >= 0, got {value!r}", field=name)
+    if isinstance(value, bool) or int(value) != value or value < minimum:
+        raise InputError(f"expected a whole number >= {minimum}, got {value!r}", field=name)
     return int(value)
 
 
