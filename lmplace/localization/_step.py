@@ -59,7 +59,7 @@ from lmplace.localization.motion import MIN_TRANS_M, _move_one
 from lmplace.localization.resample import _legacy_uniforms
 from lmplace.sensing._kernels import BeamBatch, TermTable
 
-__all__ = ["PARALLEL_MIN_PARTICLES", "CodedTable", "StepBuffers", "coded_table", "normalize",
+__all__ = ["PARALLEL_MIN_PARTICLES", "CodedTable", "StepBuffers", "coded_table",
            "pairwise_sum", "predict_and_score", "predict_and_weigh", "scan_beams",
            "mean_pose", "systematic_take", "systematic_take_seeded", "thrun_parts", "use_threads",
            "weigh"]
@@ -606,41 +606,32 @@ _NO_PRIOR = np.empty(0)
 
 
 def predict_and_score(rng: np.random.Generator, poses: np.ndarray, parts: tuple[float, ...],
-                      frame: tuple, beams: BeamBatch, table: TermTable, buffers: StepBuffers,
-                      correction: tuple | None = None
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+                      frame: tuple, beams: BeamBatch, table: TermTable, buffers: StepBuffers
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """Move ``poses`` ``(P, 3)`` (C-contiguous float64) by the differential motion ``parts``
     (``rot1, trans, rot2, s_rot1, s_trans, s_rot2``) with normals from ``rng``, then sum the
     tabulated values of ``beams`` from the moved poses.
 
     ``frame`` is the raster's ``(origin_x, origin_y, yaw, cos_yaw, sin_yaw, rotate,
-    resolution)`` as :func:`lmplace.sensing._kernels.local_poses` passes it. ``correction``
-    ``(prior, combination, temperature)``: also the unnormalized log-weights ``prior + ll``
-    (:func:`normalize` finishes them). Returns the new poses (a fresh array), the sums
-    (``buffers.sums``, overwritten by the next step) and the log-weights (a fresh array; None
-    without ``correction``). From :data:`PARALLEL_MIN_PARTICLES` particles the work after
-    the normals runs on two threads.
+    resolution)`` as :func:`lmplace.sensing._kernels.local_poses` passes it. Returns the new
+    poses (a fresh array) and the sums (``buffers.sums``, overwritten by the next step); the
+    correction is the caller's (:func:`predict_and_weigh` is this step with it compiled).
+    From :data:`PARALLEL_MIN_PARTICLES` particles the work after the normals runs on two
+    threads.
     """
     n = poses.shape[0]
     buffers.ensure(n)
     noise = bulk_standard_normal(rng, (3, n), buffers.noise)
     coded = coded_table(table)
     new = np.empty((n, 3))
-    if correction is None:
-        prior, amcl, temperature, log_w = _NO_PRIOR, False, 1.0, _NO_PRIOR
-    else:
-        prior = np.ascontiguousarray(correction[0], dtype=np.float64)
-        if prior.shape != (n,):
-            raise ValueError(f"prior log-weights must have shape ({n},), got {prior.shape}")
-        amcl, temperature = correction[1] == "amcl", float(correction[2])
-        log_w = np.empty(n)
+    # an empty prior: the kernels skip the log-weights
     args = (poses, noise, *parts, *frame, beams, coded.codes, coded.lut, table.rows,
-            table.cols, new, buffers.local, buffers.sums, prior, amcl, temperature, log_w)
+            table.cols, new, buffers.local, buffers.sums, _NO_PRIOR, False, 1.0, _NO_PRIOR)
     if use_threads(n):
         _predict_score_shared(args)
     else:
         _predict_score_range(0, n, *args)
-    return new, buffers.sums, (None if correction is None else log_w)
+    return new, buffers.sums
 
 
 # -- the correction and the systematic resampling, compiled (the common configuration) ----------
@@ -788,18 +779,6 @@ def weigh(prior: np.ndarray, sums: np.ndarray, combination: str, temperature: fl
     return (log_w, w, float(n_eff)) if ok else None
 
 
-def normalize(log_w: np.ndarray, buffers: StepBuffers
-              ) -> tuple[np.ndarray, np.ndarray, float] | None:
-    """:func:`weigh` of log-weights that :func:`predict_and_score` left unnormalized
-    (normalized in place): ``(log_w, w, n_eff)`` or None as :func:`weigh`."""
-    n = log_w.shape[0]
-    w = np.empty(n)
-    if buffers.scratch.shape[0] != n:
-        buffers.scratch = np.empty(n)
-    ok, n_eff = _normalize(log_w, w, buffers.scratch)
-    return (log_w, w, float(n_eff)) if ok else None
-
-
 @nb.njit(cache=True, nogil=True)
 def _systematic_take(particles, w, u, scratch, out):
     """:func:`lmplace.localization.resample.systematic_indices` of ``w / sum(w)`` (pairwise
@@ -890,8 +869,9 @@ def predict_and_weigh(rng: np.random.Generator, poses: np.ndarray, parts: tuple[
                       prior: np.ndarray, amcl: bool, temperature: float, reuse: bool
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, bool]:
     """:func:`predict_and_score` with the correction (``prior`` the log-weights ``(P,)``,
-    float64) then :func:`normalize`: ``(new, log_w, w, n_eff, ok)``, ``ok`` False as
-    :func:`normalize`'s None (the beam sums are then in ``buffers.sums``). One compiled call
+    float64) then its normalization: ``(new, log_w, w, n_eff, ok)``, ``ok`` False when the
+    normalizer is not finite, as :func:`weigh`'s None (the beam sums are then in
+    ``buffers.sums``). One compiled call
     below :func:`use_threads`' count. ``reuse``: the step resamples (the caller knows before),
     so the moved particles, log-weights and weights go to ``buffers`` (no allocation);
     otherwise they are fresh arrays."""

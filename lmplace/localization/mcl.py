@@ -624,9 +624,9 @@ max_range_m, temperature, z_hit, z_rand, combination, random_particle_ratio
                 return
             sums = self._buffers.sums
         else:
-            self._particles, sums, _ = step.predict_and_score(self._rng, poses, parts,
-                                                              self._frame, beams, ev.table,
-                                                              self._buffers)
+            self._particles, sums = step.predict_and_score(self._rng, poses, parts,
+                                                           self._frame, beams, ev.table,
+                                                           self._buffers)
         from lmplace.sensing._kernels import combine
 
         self._weigh(combine(sums, ev.combination))
